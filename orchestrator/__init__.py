@@ -1,0 +1,1 @@
+"""Scenarios, the co-simulation master over FMUs, sweeps, export, metrics, plots, report and the CLI."""

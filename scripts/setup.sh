@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# Set up a fresh machine for eyecosim: Debian packages (as root), a virtual environment in .venv with the
+# package and its test and interoperability extras. Safe to run again.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+  # libtbb12: the ecos simulator (ecospy) links it; it is our Python-free FMI host in the tests.
+  if ! dpkg -s libtbb12 >/dev/null 2>&1; then
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libtbb12 >/dev/null
+  fi
+fi
+PY=${PYTHON:-python3}
+if [ ! -x .venv/bin/python ]; then
+  "$PY" -m venv .venv
+fi
+.venv/bin/python -m pip install -q --upgrade pip >/dev/null
+.venv/bin/python -m pip install -q -e ".[test,interop]"
