@@ -1,0 +1,129 @@
+"""SISO feedback-loop algebra on state-space data: frequency responses, closed loops, stability.
+
+Everything downstream (H-infinity acceptance, mu analysis, reduction) evaluates loops here, in state
+space, because near-optimal controllers have poles from 1e-3 to 1e6 rad/s where polynomial
+(transfer-function) arithmetic loses the digits.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+__all__ = [
+    "StateSpaceData",
+    "as_ss",
+    "freqresp",
+    "feedback_matrix",
+    "closed_loop_poles",
+    "is_stable",
+    "default_grid",
+    "LoopResponse",
+    "loop_response",
+]
+
+
+@dataclass(frozen=True)
+class StateSpaceData:
+    """Plain (A, B, C, D) arrays of a continuous-time system."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+    @property
+    def order(self) -> int:
+        return self.A.shape[0]
+
+    def to_control(self) -> control.StateSpace:
+        return control.ss(self.A, self.B, self.C, self.D)
+
+
+def as_ss(sys) -> StateSpaceData:
+    """Any python-control LTI system (or a StateSpaceData) as plain arrays."""
+    if isinstance(sys, StateSpaceData):
+        return sys
+    ss = control.ss(sys) if not isinstance(sys, control.StateSpace) else sys
+    A = np.asarray(ss.A, dtype=float).reshape(ss.nstates, ss.nstates)
+    B = np.asarray(ss.B, dtype=float).reshape(ss.nstates, ss.ninputs)
+    C = np.asarray(ss.C, dtype=float).reshape(ss.noutputs, ss.nstates)
+    D = np.asarray(ss.D, dtype=float).reshape(ss.noutputs, ss.ninputs)
+    return StateSpaceData(A, B, C, D)
+
+
+def freqresp(sys, omega: np.ndarray) -> np.ndarray:
+    """Frequency response C (jwI - A)^-1 B + D, shape (len(omega), outputs, inputs)."""
+    data = as_ss(sys)
+    omega = np.asarray(omega, dtype=float)
+    p, m = data.D.shape
+    n = data.order
+    if n == 0:
+        return np.broadcast_to(data.D, (omega.size, p, m)).astype(complex)
+    # Diagonalize when well conditioned (fast); otherwise solve at every frequency.
+    eigvals, vecs = np.linalg.eig(data.A)
+    if np.linalg.cond(vecs) < 1e8:
+        Bm = np.linalg.solve(vecs, data.B)
+        Cm = data.C @ vecs
+        inv = 1.0 / (1j * omega[:, None] - eigvals[None, :])  # (N, n)
+        return np.einsum("pn,kn,nm->kpm", Cm, inv, Bm) + data.D[None, :, :]
+    eye = np.eye(n)
+    lhs = 1j * omega[:, None, None] * eye[None] - data.A[None]
+    sol = np.linalg.solve(lhs, np.broadcast_to(data.B, (omega.size, n, m)))
+    return np.einsum("pn,knm->kpm", data.C, sol) + data.D[None, :, :]
+
+
+def feedback_matrix(plant, controller) -> np.ndarray:
+    """State matrix of the SISO loop u = K (r - y), y = G u (plant states first)."""
+    G = as_ss(plant)
+    K = as_ss(controller)
+    dg = float(G.D[0, 0])
+    dk = float(K.D[0, 0])
+    denom = 1.0 + dk * dg
+    if abs(denom) < 1e-12:
+        raise ValueError("feedback loop is ill-posed: 1 + D_K D_G = 0")
+    # u = dk (r - y) + Ck xk ; y = Cg xg + dg u  ->  u = (dk r - dk Cg xg + Ck xk) / denom
+    ug = -dk * G.C / denom  # du/dxg
+    uk = K.C / denom  # du/dxk
+    y_g = G.C + dg * ug  # dy/dxg
+    y_k = dg * uk  # dy/dxk
+    top = np.hstack([G.A + G.B @ ug, G.B @ uk])
+    bottom = np.hstack([-K.B @ y_g, K.A - K.B @ y_k])
+    return np.vstack([top, bottom])
+
+
+def closed_loop_poles(plant, controller) -> np.ndarray:
+    """Poles of the SISO loop u = K (r - y)."""
+    return np.linalg.eigvals(feedback_matrix(plant, controller))
+
+
+def is_stable(plant, controller, margin: float = 0.0) -> bool:
+    """True when every closed-loop pole has real part < -margin."""
+    poles = closed_loop_poles(plant, controller)
+    return bool(np.all(poles.real < -margin))
+
+
+def default_grid(points: int = 600, low: float = 1e-4, high: float = 1e5) -> np.ndarray:
+    """The fixed log-spaced frequency grid [rad/s] used by analysis and D-K (deterministic)."""
+    return np.logspace(np.log10(low), np.log10(high), points)
+
+
+@dataclass(frozen=True)
+class LoopResponse:
+    """Loop functions of one SISO loop on a grid: G, K, S = 1/(1+GK), T = GK S, KS."""
+
+    omega: np.ndarray
+    G: np.ndarray
+    K: np.ndarray
+    S: np.ndarray
+    T: np.ndarray
+    KS: np.ndarray
+
+
+def loop_response(plant, controller, omega: np.ndarray) -> LoopResponse:
+    """S, T and KS of the loop on ``omega``."""
+    g = freqresp(plant, omega)[:, 0, 0]
+    k = freqresp(controller, omega)[:, 0, 0]
+    s = 1.0 / (1.0 + g * k)
+    return LoopResponse(omega=np.asarray(omega), G=g, K=k, S=s, T=g * k * s, KS=k * s)
