@@ -1,0 +1,1022 @@
+"""Scenario files (TOML): a schema written as data, full validation before anything runs, sweeps.
+
+`load_scenario(path)` reads and checks a scenario file completely (structure against `SCHEMA`, then
+meaning: times, saturation bounds, connections, references, CSV tables, sweep axes) and returns a
+`Scenario`; `expand_runs(scenario)` turns it into the cartesian product of its sweep axes, one
+`orchestrator.config.RunConfig` per run, in a deterministic order with readable ids. What needs the
+FMUs' model descriptions (variable names, causalities) is checked by
+`check_against_model_descriptions(runs, describe)`, still naming the scenario field at fault.
+
+Every problem is reported as a `ScenarioError` naming the file, the field path
+(``sweep.saturation[2].lower``), the line where it can be found, the allowed values and the actual
+value. All problems found are reported together.
+"""
+from __future__ import annotations
+
+import difflib
+import itertools
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Mapping, Sequence
+
+from . import references as _references
+from .config import Connection, FmuInstance, ParameterValue, Reference, RunConfig, Saturation
+
+__all__ = [
+    "ScenarioError",
+    "Field",
+    "SCHEMA",
+    "BUILTIN_FMUS",
+    "ALGORITHMS",
+    "DEFAULT_FMU_DIR",
+    "SaturationLevel",
+    "SweepAxis",
+    "Scenario",
+    "load_scenario",
+    "parse_scenario",
+    "expand_runs",
+    "check_against_model_descriptions",
+    "schema_markdown",
+]
+
+BUILTIN_FMUS: tuple[str, ...] = (
+    "DiamondRobot", "Hinf", "MuFull", "MuReduced", "MuPaper", "PID", "Saturation")
+ALGORITHMS: tuple[str, ...] = ("gauss-seidel", "jacobi")
+DEFAULT_FMU_DIR = Path(__file__).resolve().parent.parent / "fmus"
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_VARIABLE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.\[\]]*)$")
+_PARAMETER_AXIS = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_.\[\]]*$")
+_STEP_TOLERANCE = 1e-9
+
+
+class ScenarioError(ValueError):
+    """A scenario file is invalid. ``problems`` lists (field path, line or None, message)."""
+
+    def __init__(self, file: str | Path | None, problems: Sequence[tuple[str, int | None, str]]):
+        self.file = None if file is None else str(file)
+        self.problems = list(problems)
+        where = f"scenario '{self.file}'" if self.file else "scenario"
+        lines = []
+        for path, line, message in self.problems:
+            at = f", line {line}" if line else ""
+            lines.append(f"{where}{at}: field '{path}': {message}" if path else f"{where}{at}: {message}")
+        if len(lines) == 1:
+            text = lines[0]
+        else:
+            text = f"{len(lines)} problems in {where}:\n  " + "\n  ".join(lines)
+        super().__init__(text)
+
+
+# --------------------------------------------------------------------------------------------
+# the schema, as data
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of the scenario format. ``path`` uses ``<name>`` for free keys and ``[]`` for
+    array items; ``types`` are TOML types (string, number, integer, boolean, table, array)."""
+
+    path: str
+    types: tuple[str, ...]
+    description: str
+    required: bool = False
+    default: object = None
+    allowed: tuple[object, ...] = ()
+    minimum: float | None = None
+    exclusive_minimum: bool = False
+    key_pattern: str | None = None  # for a ``<name>`` segment: what a key must look like
+    open: bool = False  # a table whose other keys are checked elsewhere (reference parameters)
+
+
+SCHEMA: tuple[Field, ...] = (
+    Field("scenario", ("table",), "About the scenario."),
+    Field("scenario.name", ("string",), "Name of the scenario; the run id when nothing is swept.",
+          default="the file name without .toml"),
+    Field("scenario.description", ("string",), "Free text."),
+    Field("simulation", ("table",), "Time grid and master algorithm.", required=True),
+    Field("simulation.start_time", ("number",), "Start time t0 [s].", default=0.0),
+    Field("simulation.stop_time", ("number",), "Stop time [s], > start_time.", required=True),
+    Field("simulation.step_size", ("number",),
+          "Communication step h [s]; (stop - start)/h must be an integer within 1e-9.",
+          required=True, minimum=0.0, exclusive_minimum=True),
+    Field("simulation.algorithm", ("string",), "Master algorithm.", default="gauss-seidel",
+          allowed=ALGORITHMS),
+    Field("simulation.output_interval", ("integer",), "Record every n-th communication point.",
+          default=1, minimum=1),
+    Field("simulation.record", ("array",),
+          "Variables to record as \"instance.variable\"; empty = every output.", default=[]),
+    Field("simulation.record[]", ("string",), "One variable \"instance.variable\"."),
+    Field("simulation.order", ("array",),
+          "Order in which Gauss-Seidel steps the instances; default: the order of [fmus].",
+          default="the order of [fmus]"),
+    Field("simulation.order[]", ("string",), "An instance name."),
+    Field("fmus", ("table",), "The FMU instances, one table per instance name.", required=True),
+    Field("fmus.<instance>", ("table",), "One FMU instance; the key is its instance name.",
+          key_pattern=r"[A-Za-z_][A-Za-z0-9_]*"),
+    Field("fmus.<instance>.fmu", ("string",),
+          "A built-in name (" + ", ".join(BUILTIN_FMUS) + ") found in the FMU folder (--fmu-dir, "
+          "default fmus/), or a path to a .fmu relative to the scenario file.", required=True),
+    Field("fmus.<instance>.parameters", ("table",), "Start values of parameters, by name.",
+          default={}),
+    Field("fmus.<instance>.parameters.<name>", ("number", "integer", "boolean", "string"),
+          "Start value of one parameter.", key_pattern=r"[A-Za-z_][A-Za-z0-9_.\[\]]*"),
+    Field("connections", ("array",), "Connections, as [[connections]] tables.", default=[]),
+    Field("connections[]", ("table",), "One connection from an output to an input."),
+    Field("connections[].from", ("string",), "Source output \"instance.variable\".", required=True),
+    Field("connections[].to", ("string",), "Target input \"instance.variable\".", required=True),
+    Field("connections[].saturation", ("string", "table"),
+          "Block on the connection: \"none\", \"sweep\" (the level of the saturation sweep axis) "
+          "or a table {lower, upper, rate_limit}.", default="none", allowed=("none", "sweep")),
+    Field("connections[].saturation.lower", ("number",), "Lower limit.", default="-inf"),
+    Field("connections[].saturation.upper", ("number",), "Upper limit, >= lower.", default="inf"),
+    Field("connections[].saturation.rate_limit", ("number",),
+          "Largest rate of change [unit/s] after clamping.", minimum=0.0, exclusive_minimum=True),
+    Field("references", ("table",),
+          "Named sets of reference signals; a set maps inputs to signals.", default={}),
+    Field("references.<set>", ("table",), "One named set, e.g. step_phi.",
+          key_pattern=r"[A-Za-z0-9_][A-Za-z0-9_+-]*"),
+    Field("references.<set>.<input>", ("table",),
+          "The signal driving input \"instance.variable\": kind plus its parameters "
+          "(see Reference kinds).", key_pattern=_VARIABLE.pattern[1:-1], open=True),
+    Field("references.<set>.<input>.kind", ("string",), "Kind of signal.", required=True,
+          allowed=tuple(_references.KINDS)),
+    Field("sweep", ("table",), "Sweep axes; runs are their cartesian product.", default={}),
+    Field("sweep.controller", ("array",),
+          "FMUs (built-in names or paths) filling the controller slot.", ),
+    Field("sweep.controller[]", ("string",), "A built-in FMU name or a path to a .fmu."),
+    Field("sweep.controller_instance", ("string",), "The instance the controller axis fills.",
+          default="controller"),
+    Field("sweep.plant", ("string", "array"),
+          "Plant variants: \"all\" (nominal + pert01..pert15 of plant_fmu.variants), names, or "
+          "\"monte_carlo:N:seed\" where plant_fmu.variants offers it."),
+    Field("sweep.plant[]", ("string",), "A variant name, \"all\" or \"monte_carlo:N:seed\"."),
+    Field("sweep.plant_instance", ("string",), "The instance the plant axis sets parameters of.",
+          default="plant"),
+    Field("sweep.saturation", ("array",),
+          "Levels of the connections whose saturation is \"sweep\": \"none\", a number x (+-x) or "
+          "a table {lower, upper, rate_limit}."),
+    Field("sweep.saturation[]", ("string", "number", "table"), "One level.", allowed=("none",)),
+    Field("sweep.saturation[].lower", ("number",), "Lower limit.", default="-inf"),
+    Field("sweep.saturation[].upper", ("number",), "Upper limit, >= lower.", default="inf"),
+    Field("sweep.saturation[].rate_limit", ("number",), "Largest rate of change [unit/s].",
+          minimum=0.0, exclusive_minimum=True),
+    Field("sweep.reference", ("array",), "Names of reference sets (tables of [references])."),
+    Field("sweep.reference[]", ("string",), "A reference set name."),
+    Field("sweep.<instance.parameter>", ("array",),
+          "Values of one FMU parameter, key quoted: \"plant.Kp1\" = [30.0, 32.32].",
+          key_pattern=_PARAMETER_AXIS.pattern[1:-1]),
+    Field("sweep.<instance.parameter>[]", ("number", "integer", "boolean", "string"), "One value."),
+)
+
+
+@dataclass
+class _Node:
+    spec: Field | None = None
+    children: dict[str, "_Node"] = field(default_factory=dict)
+    wildcard: "_Node | None" = None
+    items: "_Node | None" = None
+
+
+def _split_schema_path(path: str) -> list[str]:
+    parts: list[str] = []
+    for token in re.findall(r"<[^>]*>|[^.\[\]<>]+|\[\]", path):
+        parts.append(token)
+    return parts
+
+
+def _schema_tree() -> _Node:
+    root = _Node(Field("", ("table",), "the scenario file"))
+    for item in SCHEMA:
+        node = root
+        for part in _split_schema_path(item.path):
+            if part == "[]":
+                node.items = node.items or _Node()
+                node = node.items
+            elif part.startswith("<"):
+                node.wildcard = node.wildcard or _Node()
+                node = node.wildcard
+            else:
+                node = node.children.setdefault(part, _Node())
+        node.spec = item
+    return root
+
+
+_TREE = _schema_tree()
+_TYPE_NAMES = {"string": "a string", "number": "a number", "integer": "an integer",
+               "boolean": "true or false", "table": "a table", "array": "an array"}
+
+
+def _toml_type(value: object) -> str:
+    if isinstance(value, bool):
+        return "boolean"
+    if isinstance(value, int):
+        return "integer"
+    if isinstance(value, float):
+        return "number"
+    if isinstance(value, str):
+        return "string"
+    if isinstance(value, dict):
+        return "table"
+    if isinstance(value, list):
+        return "array"
+    return type(value).__name__
+
+
+def _type_ok(value: object, types: tuple[str, ...]) -> bool:
+    actual = _toml_type(value)
+    return actual in types or (actual == "integer" and "number" in types)
+
+
+def _key(name: str) -> str:
+    return name if _NAME.match(name) else '"' + name.replace('"', '\\"') + '"'
+
+
+def _join(path: str, key: str | int) -> str:
+    if isinstance(key, int):
+        return f"{path}[{key}]"
+    return f"{path}.{_key(key)}" if path else _key(key)
+
+
+def _did_you_mean(word: str, choices: Iterable[str]) -> str:
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+# --------------------------------------------------------------------------------------------
+# finding the line of a field in the source text
+
+
+def _split_key(text: str) -> list[str]:
+    """Split a TOML dotted key (``a."b.c".d``) into its parts."""
+    parts = re.findall(r'"((?:[^"\\]|\\.)*)"|\'([^\']*)\'|([A-Za-z0-9_-]+)', text)
+    return [a or b or c for a, b, c in parts]
+
+
+def _path_parts(path: str) -> list[str | int]:
+    parts: list[str | int] = []
+    for quoted, bare, index in re.findall(r'"((?:[^"\\]|\\.)*)"|([A-Za-z0-9_+-]+)|\[(\d+)\]', path):
+        if index:
+            parts.append(int(index))
+        else:
+            parts.append(quoted or bare)
+    return parts
+
+
+class _LineFinder:
+    """Maps field paths to line numbers by scanning the text for table headers and keys."""
+
+    def __init__(self, text: str):
+        self.entries: list[tuple[tuple, int]] = []  # (path parts, line number)
+        self.lines = text.splitlines()
+        header: list = []
+        counts: dict[tuple, int] = {}
+        for number, raw in enumerate(self.lines, start=1):
+            line = raw.strip()
+            if not line or line.startswith("#"):
+                continue
+            match = re.match(r"^\[\[\s*([^\]]+?)\s*\]\]", line)
+            if match:
+                base = tuple(_split_key(match.group(1)))
+                counts[base] = counts.get(base, -1) + 1
+                header = [*base, counts[base]]
+                self.entries.append((tuple(header), number))
+                continue
+            match = re.match(r"^\[\s*([^\]]+?)\s*\]", line)
+            if match:
+                header = _split_key(match.group(1))
+                self.entries.append((tuple(header), number))
+                continue
+            match = re.match(r'^((?:"(?:[^"\\]|\\.)*"|\'[^\']*\'|[A-Za-z0-9_-]+)'
+                             r'(?:\s*\.\s*(?:"(?:[^"\\]|\\.)*"|\'[^\']*\'|[A-Za-z0-9_-]+))*)\s*=', line)
+            if match:
+                self.entries.append((tuple(header) + tuple(_split_key(match.group(1))), number))
+
+    def line_of(self, path: str) -> int | None:
+        target = tuple(_path_parts(path))
+        best, best_len = None, -1
+        for parts, number in self.entries:
+            if len(parts) <= len(target) and target[:len(parts)] == parts and len(parts) > best_len:
+                best, best_len = number, len(parts)
+        if best is None:
+            return None
+        rest = [part for part in target[best_len:] if isinstance(part, str)]
+        if rest:  # an inline table or array: look for the key on the following lines
+            pattern = re.compile(r'(^|[{,\s])"?' + re.escape(rest[-1]) + r'"?\s*=')
+            for number in range(best, min(best + 50, len(self.lines)) + 1):
+                text = self.lines[number - 1]
+                if number > best and text.strip().startswith("["):
+                    break
+                if pattern.search(text):
+                    return number
+        return best
+
+
+# --------------------------------------------------------------------------------------------
+# the parsed scenario
+
+
+@dataclass(frozen=True)
+class SaturationLevel:
+    """One level of the saturation axis; ``block`` None means no saturation."""
+
+    label: str
+    block: Saturation | None
+
+
+@dataclass(frozen=True)
+class SweepAxis:
+    """A named axis: ``name`` is controller, plant, saturation, reference or "inst.parameter"."""
+
+    name: str
+    source_field: str  # the scenario field that declares it
+    values: tuple[object, ...]
+    labels: tuple[str, ...]
+    id_parts: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class _ConnectionSpec:
+    source: tuple[str, str]
+    target: tuple[str, str]
+    block: Saturation | None
+    swept: bool
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fully validated scenario; `expand_runs` turns it into runs."""
+
+    path: str
+    name: str
+    description: str
+    start_time: float
+    stop_time: float
+    step_size: float
+    algorithm: str
+    output_interval: int
+    record: tuple[tuple[str, str], ...]
+    order: tuple[str, ...]
+    fmus: tuple[FmuInstance, ...]
+    connections: tuple[_ConnectionSpec, ...]
+    reference_sets: Mapping[str, tuple[Reference, ...]]
+    axes: tuple[SweepAxis, ...]
+    controller_instance: str
+    plant_instance: str
+    fmu_dir: str
+
+    @property
+    def n_steps(self) -> int:
+        """Number of communication steps, (stop - start) / h."""
+        return int(round((self.stop_time - self.start_time) / self.step_size))
+
+
+class _Checker:
+    """Collects problems with their field paths and lines, raised together as one ScenarioError."""
+
+    def __init__(self, file: str | None, text: str):
+        self.file = file
+        self.finder = _LineFinder(text)
+        self.problems: list[tuple[str, int | None, str]] = []
+
+    def error(self, path: str, message: str) -> None:
+        self.problems.append((path, self.finder.line_of(path) if path else None, message))
+
+    def raise_if_any(self) -> None:
+        if self.problems:
+            raise ScenarioError(self.file, self.problems)
+
+
+def _walk(value: object, node: _Node, path: str, check: _Checker) -> None:
+    spec = node.spec
+    if spec is not None and not _type_ok(value, spec.types):
+        expected = " or ".join(_TYPE_NAMES.get(t, t) for t in spec.types)
+        check.error(path, f"expected {expected}; got {value!r} ({_toml_type(value)})")
+        return
+    if spec is not None and spec.allowed and isinstance(value, str) and "string" in spec.types:
+        if value not in spec.allowed:
+            check.error(path, f"expected one of {', '.join(map(str, spec.allowed))}; got {value!r}"
+                        + _did_you_mean(value, map(str, spec.allowed)))
+            return
+    if spec is not None and spec.minimum is not None and _toml_type(value) in ("integer", "number"):
+        bad = value <= spec.minimum if spec.exclusive_minimum else value < spec.minimum
+        if bad or (isinstance(value, float) and not math.isfinite(value)):
+            relation = ">" if spec.exclusive_minimum else ">="
+            check.error(path, f"must be {relation} {spec.minimum:g}; got {value!r}")
+            return
+    if isinstance(value, dict) and (node.children or node.wildcard):
+        for key, item in value.items():
+            if key in node.children:
+                _walk(item, node.children[key], _join(path, key), check)
+            elif node.wildcard is not None and node.wildcard.spec is not None and re.fullmatch(
+                    node.wildcard.spec.key_pattern or r".+", key):
+                _walk(item, node.wildcard, _join(path, key), check)
+            elif spec is not None and spec.open:
+                continue
+            else:
+                choices = list(node.children)
+                hint = _did_you_mean(key, choices)
+                if node.wildcard is not None and node.wildcard.spec is not None:
+                    wild = node.wildcard.spec
+                    check.error(_join(path, key),
+                                f"unknown key {key!r}{hint}; expected one of {', '.join(choices)} "
+                                f"or a key like {wild.path.rsplit('.', 1)[-1]} "
+                                f"(pattern {wild.key_pattern})" if choices else
+                                f"invalid key {key!r}; expected a key matching {wild.key_pattern}")
+                else:
+                    check.error(_join(path, key),
+                                f"unknown key {key!r}{hint}; expected one of {', '.join(choices)}")
+        for key, child in node.children.items():
+            if child.spec is not None and child.spec.required and key not in value:
+                check.error(_join(path, key), f"is required ({child.spec.description})")
+    if isinstance(value, list) and node.items is not None:
+        for index, item in enumerate(value):
+            _walk(item, node.items, _join(path, index), check)
+
+
+# --------------------------------------------------------------------------------------------
+# loading
+
+
+def load_scenario(path: str | Path, fmu_dir: str | Path | None = None,
+                  check_files: bool = True) -> Scenario:
+    """Read and fully validate a scenario file.
+
+    ``fmu_dir`` is where built-in FMU names are found (default: the project's ``fmus/``);
+    ``check_files`` False skips the existence check of FMU archives (not of CSV tables), for
+    checking a scenario before the FMUs are built.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(path, [("", None, f"cannot be read: {exc}")]) from exc
+    return parse_scenario(text, path, fmu_dir=fmu_dir, check_files=check_files)
+
+
+def parse_scenario(text: str, path: str | Path, fmu_dir: str | Path | None = None,
+                   check_files: bool = True) -> Scenario:
+    """Validate scenario ``text`` as if read from ``path`` (relative paths resolve beside it)."""
+    path = Path(path)
+    check = _Checker(str(path), text)
+    try:
+        document = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        message = str(exc)
+        match = re.search(r"\(at line (\d+), column \d+\)", message)
+        line = int(match.group(1)) if match else None
+        twice = re.match(r"Cannot declare \((.*)\) twice", message)
+        where = ""
+        if twice:
+            keys = [k.strip().strip("'\"") for k in twice.group(1).split(",") if k.strip()]
+            where = ".".join(_key(k) for k in keys)
+            hint = " (duplicate instance name)" if keys and keys[0] == "fmus" else ""
+            raise ScenarioError(path, [(where, line, f"declared twice{hint}")]) from None
+        raise ScenarioError(path, [(where, line, f"not valid TOML: {message}")]) from None
+    _walk(document, _TREE, "", check)
+    check.raise_if_any()
+    scenario = _build(document, path, Path(fmu_dir) if fmu_dir else DEFAULT_FMU_DIR, check_files,
+                      check)
+    check.raise_if_any()
+    assert scenario is not None
+    return scenario
+
+
+def _resolve_fmu(value: str, where: str, base: Path, fmu_dir: Path, check_files: bool,
+                 check: _Checker) -> str | None:
+    if value in BUILTIN_FMUS or ("/" not in value and not value.endswith(".fmu")):
+        candidate = fmu_dir / f"{value}.fmu"
+        if value not in BUILTIN_FMUS and not candidate.is_file():
+            check.error(where, f"unknown FMU {value!r}{_did_you_mean(value, BUILTIN_FMUS)}; expected "
+                               f"a built-in name ({', '.join(BUILTIN_FMUS)}) or a path to a .fmu file")
+            return None
+        if check_files and not candidate.is_file():
+            check.error(where, f"FMU {value!r} not found: no file '{candidate}' (build the FMUs "
+                               f"with `eyecosim build`, or give --fmu-dir)")
+            return None
+        return str(candidate.resolve())
+    candidate = Path(value)
+    if not candidate.is_absolute():
+        candidate = base / candidate
+    if not value.endswith(".fmu"):
+        check.error(where, f"expected a path ending in .fmu or a built-in name; got {value!r}")
+        return None
+    if check_files and not candidate.is_file():
+        check.error(where, f"FMU file not found: '{candidate}' (relative paths are relative to the "
+                           f"scenario file's folder)")
+        return None
+    return str(candidate.resolve())
+
+
+def _variable(value: str, where: str, instances: Iterable[str], check: _Checker
+              ) -> tuple[str, str] | None:
+    match = _VARIABLE.match(value)
+    if not match:
+        check.error(where, f"expected \"instance.variable\" (e.g. \"plant.y1\"); got {value!r}")
+        return None
+    instance, variable = match.group(1), match.group(2)
+    names = list(instances)
+    if instance not in names:
+        check.error(where, f"unknown instance {instance!r} in {value!r}{_did_you_mean(instance, names)}; "
+                           f"instances are {', '.join(names)}")
+        return None
+    return instance, variable
+
+
+def _saturation_block(value: object, where: str, check: _Checker) -> Saturation | None:
+    """A Saturation from a table {lower, upper, rate_limit} (types already checked)."""
+    assert isinstance(value, dict)
+    lower = float(value.get("lower", -math.inf))
+    upper = float(value.get("upper", math.inf))
+    rate = value.get("rate_limit")
+    if math.isnan(lower) or math.isnan(upper):
+        check.error(where, "lower and upper must be numbers, not nan")
+        return None
+    if lower > upper:
+        check.error(_join(where, "lower"), f"must be <= upper ({upper:g}); got {lower:g}")
+        return None
+    if "lower" not in value and "upper" not in value and rate is None:
+        check.error(where, "a saturation table needs lower, upper or rate_limit; got an empty table")
+        return None
+    return Saturation(lower=lower, upper=upper, rate_limit=None if rate is None else float(rate))
+
+
+def _format_number(value: float) -> str:
+    return format(value, "g")
+
+
+def _saturation_label(block: Saturation | None) -> str:
+    if block is None:
+        return "none"
+    if block.lower == -block.upper and math.isfinite(block.upper):
+        label = _format_number(block.upper)
+    else:
+        label = f"{_format_number(block.lower)}_{_format_number(block.upper)}"
+    if block.rate_limit is not None:
+        label += f"r{_format_number(block.rate_limit)}"
+    return label
+
+
+def _id_part(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._=+-]", "_", text)
+
+
+def _plant_variants() -> list[tuple[str, dict]]:
+    from plant_fmu.variants import plant_variants  # the seeded design shared with identification
+
+    return [(name, dict(params)) for name, params in plant_variants()]
+
+
+def _monte_carlo(n: int, seed: int) -> list[tuple[str, dict]]:
+    from plant_fmu import variants
+
+    generator = getattr(variants, "monte_carlo_variants", None)
+    if generator is None:
+        raise LookupError("plant_fmu.variants offers no monte_carlo_variants(n, seed)")
+    return [(name, dict(params)) for name, params in generator(n, seed)]
+
+
+def _build(doc: dict, path: Path, fmu_dir: Path, check_files: bool, check: _Checker
+           ) -> Scenario | None:
+    base = path.resolve().parent
+    scenario_table = doc.get("scenario", {})
+    name = scenario_table.get("name", path.stem)
+    if not name:
+        check.error("scenario.name", "must not be empty")
+
+    # -- time grid --------------------------------------------------------------------------
+    sim = doc["simulation"]
+    start = float(sim.get("start_time", 0.0))
+    stop = float(sim["stop_time"])
+    step = float(sim["step_size"])
+    for key, value in (("start_time", start), ("stop_time", stop)):
+        if not math.isfinite(value):
+            check.error(f"simulation.{key}", f"must be a finite number; got {value!r}")
+    if math.isfinite(start) and math.isfinite(stop) and not stop > start:
+        check.error("simulation.stop_time", f"must be > start_time ({start:g}); got {stop:g}")
+    elif math.isfinite(start) and math.isfinite(stop) and step > 0:
+        n = (stop - start) / step
+        if abs(n - round(n)) > _STEP_TOLERANCE * max(1.0, abs(n)):
+            check.error("simulation.step_size",
+                        f"(stop_time - start_time) / step_size must be an integer within 1e-9; got "
+                        f"({stop:g} - {start:g}) / {step:g} = {n!r}")
+
+    # -- FMU instances ----------------------------------------------------------------------
+    fmus_table: dict = doc["fmus"]
+    if not fmus_table:
+        check.error("fmus", "needs at least one FMU instance")
+    instances: list[FmuInstance] = []
+    for instance, spec in fmus_table.items():
+        where = _join("fmus", instance)
+        resolved = _resolve_fmu(spec["fmu"], _join(where, "fmu"), base, fmu_dir, check_files, check)
+        parameters = dict(spec.get("parameters", {}))
+        for pname, pvalue in parameters.items():
+            if isinstance(pvalue, float) and not math.isfinite(pvalue):
+                check.error(_join(_join(where, "parameters"), pname),
+                            f"must be a finite number; got {pvalue!r}")
+        instances.append(FmuInstance(instance, resolved or spec["fmu"], parameters))
+    names = [fmu.name for fmu in instances]
+
+    # -- connections ------------------------------------------------------------------------
+    connections: list[_ConnectionSpec] = []
+    targets: dict[tuple[str, str], str] = {}
+    for index, spec in enumerate(doc.get("connections", [])):
+        where = _join("connections", index)
+        source = _variable(spec["from"], _join(where, "from"), names, check)
+        target = _variable(spec["to"], _join(where, "to"), names, check)
+        saturation = spec.get("saturation", "none")
+        block, swept = None, False
+        if isinstance(saturation, dict):
+            block = _saturation_block(saturation, _join(where, "saturation"), check)
+        elif saturation == "sweep":
+            swept = True
+        if target is not None:
+            if target in targets:
+                check.error(_join(where, "to"), f"input {spec['to']!r} is already driven by "
+                                                f"{targets[target]}; an input takes one connection")
+            else:
+                targets[target] = where
+        if source is not None and target is not None:
+            connections.append(_ConnectionSpec(source, target, block, swept))
+
+    # -- reference sets ---------------------------------------------------------------------
+    reference_sets: dict[str, tuple[Reference, ...]] = {}
+    for set_name, entries in doc.get("references", {}).items():
+        where_set = _join("references", set_name)
+        if not entries:
+            check.error(where_set, "a reference set needs at least one input")
+        items: list[Reference] = []
+        for target_text, spec in entries.items():
+            where = _join(where_set, target_text)
+            target = _variable(target_text, where, names, check)
+            if target is not None and target in targets:
+                check.error(where, f"input {target_text!r} is driven by {targets[target]} already; "
+                                   f"an input takes a connection or a reference, not both")
+                continue
+            kind = spec["kind"]
+            params = {k: v for k, v in spec.items() if k != "kind"}
+            try:
+                normalized = _references.validate_params(kind, params, base_dir=base)
+            except _references.SignalError as exc:
+                bad = re.search(r"parameter '([A-Za-z_]+)", str(exc)) or \
+                      re.search(r"'([A-Za-z_]+)' must", str(exc))
+                field_path = _join(where, bad.group(1)) if bad and bad.group(1) in params else where
+                check.error(field_path, str(exc))
+                continue
+            if target is not None:
+                items.append(Reference(target, kind, normalized))
+        reference_sets[set_name] = tuple(items)
+
+    # -- recording and order ----------------------------------------------------------------
+    record: list[tuple[str, str]] = []
+    for index, item in enumerate(sim.get("record", [])):
+        variable = _variable(item, _join("simulation.record", index), names, check)
+        if variable is not None:
+            if variable in record:
+                check.error(_join("simulation.record", index), f"{item!r} is listed twice")
+            record.append(variable)
+    order = list(sim.get("order", names))
+    for index, item in enumerate(order):
+        if item not in names:
+            check.error(_join("simulation.order", index),
+                        f"unknown instance {item!r}{_did_you_mean(item, names)}; instances are "
+                        f"{', '.join(names)}")
+    if "order" in sim and sorted(order) != sorted(names) and all(i in names for i in order):
+        check.error("simulation.order", f"must list every instance once: {', '.join(names)}; got "
+                                        f"{', '.join(order)}")
+
+    # -- sweep axes -------------------------------------------------------------------------
+    sweep = doc.get("sweep", {})
+    axes: list[SweepAxis] = []
+    controller_instance = sweep.get("controller_instance", "controller")
+    plant_instance = sweep.get("plant_instance", "plant")
+    for key, inst in (("controller_instance", controller_instance), ("plant_instance", plant_instance)):
+        axis = key.split("_")[0]
+        if axis in sweep and inst not in names:
+            where = f"sweep.{key}" if key in sweep else f"sweep.{axis}"
+            check.error(where, f"the {axis} axis fills instance {inst!r}, which is not in [fmus]"
+                               f"{_did_you_mean(inst, names)}; instances are {', '.join(names)}")
+
+    def _unique(values: Sequence[str], where: str) -> bool:
+        seen: set[str] = set()
+        for index, value in enumerate(values):
+            if value in seen:
+                check.error(_join(where, index), f"value {value!r} appears twice in the axis")
+                return False
+            seen.add(value)
+        if not values:
+            check.error(where, "an axis needs at least one value; got an empty array")
+            return False
+        return True
+
+    if "controller" in sweep:
+        values = sweep["controller"]
+        if _unique(values, "sweep.controller"):
+            resolved = [_resolve_fmu(v, _join("sweep.controller", i), base, fmu_dir, check_files, check)
+                        for i, v in enumerate(values)]
+            labels = [Path(v).stem if v.endswith(".fmu") else v for v in values]
+            axes.append(SweepAxis("controller", "sweep.controller",
+                                  tuple(r or v for r, v in zip(resolved, values)), tuple(labels),
+                                  tuple(_id_part(label) for label in labels)))
+
+    if "plant" in sweep:
+        raw = sweep["plant"]
+        items = [raw] if isinstance(raw, str) else list(raw)
+        variants: list[tuple[str, dict]] = []
+        try:
+            known = _plant_variants()
+        except ImportError as exc:
+            check.error("sweep.plant", f"plant_fmu.variants is not available: {exc}")
+            known = []
+        by_name = dict(known)
+        for index, item in enumerate(items):
+            where = "sweep.plant" if isinstance(raw, str) else _join("sweep.plant", index)
+            if item == "all":
+                variants.extend(known)
+            elif item.startswith("monte_carlo"):
+                match = re.fullmatch(r"monte_carlo:(\d+):(\d+)", item)
+                if not match or int(match.group(1)) < 1:
+                    check.error(where, f"expected \"monte_carlo:N:seed\" with integers N >= 1 and "
+                                       f"seed >= 0; got {item!r}")
+                    continue
+                try:
+                    variants.extend(_monte_carlo(int(match.group(1)), int(match.group(2))))
+                except (ImportError, LookupError) as exc:
+                    check.error(where, f"{item!r} cannot be expanded: {exc}")
+            elif item in by_name:
+                variants.append((item, by_name[item]))
+            elif known:
+                check.error(where, f"unknown plant variant {item!r}{_did_you_mean(item, by_name)}; "
+                                   f"expected \"all\", \"monte_carlo:N:seed\" or one of "
+                                   f"{', '.join(by_name)}")
+        if _unique([v[0] for v in variants], "sweep.plant"):
+            axes.append(SweepAxis("plant", "sweep.plant", tuple(v[1] for v in variants),
+                                  tuple(v[0] for v in variants),
+                                  tuple(_id_part(v[0]) for v in variants)))
+
+    swept_connections = [c for c in connections if c.swept]
+    if "saturation" in sweep:
+        levels: list[SaturationLevel] = []
+        for index, item in enumerate(sweep["saturation"]):
+            where = _join("sweep.saturation", index)
+            if isinstance(item, str):
+                levels.append(SaturationLevel("none", None))
+            elif isinstance(item, dict):
+                block = _saturation_block(item, where, check)
+                if block is not None:
+                    levels.append(SaturationLevel(_saturation_label(block), block))
+            else:
+                if not (item > 0 and math.isfinite(item)):
+                    check.error(where, f"a level x means [-x, +x] and must be a finite number > 0; "
+                                       f"got {item!r}")
+                    continue
+                block = Saturation(lower=-float(item), upper=float(item))
+                levels.append(SaturationLevel(_saturation_label(block), block))
+        if _unique([lvl.label for lvl in levels], "sweep.saturation"):
+            axes.append(SweepAxis("saturation", "sweep.saturation",
+                                  tuple(lvl.block for lvl in levels), tuple(lvl.label for lvl in levels),
+                                  tuple("sat" + _id_part(lvl.label) for lvl in levels)))
+        if not swept_connections:
+            check.error("sweep.saturation", "no connection has saturation = \"sweep\"; the axis "
+                                            "would change nothing")
+    elif swept_connections:
+        first = connections.index(swept_connections[0])
+        check.error(f"connections[{first}].saturation",
+                    "is \"sweep\" but [sweep] has no saturation axis")
+
+    if "reference" in sweep:
+        values = sweep["reference"]
+        good = True
+        for index, value in enumerate(values):
+            if value not in reference_sets:
+                good = False
+                check.error(_join("sweep.reference", index),
+                            f"unknown reference set {value!r}{_did_you_mean(value, reference_sets)}; "
+                            f"[references] has {', '.join(reference_sets) or 'no sets'}")
+        if good and _unique(values, "sweep.reference"):
+            axes.append(SweepAxis("reference", "sweep.reference", tuple(values), tuple(values),
+                                  tuple(_id_part(v) for v in values)))
+    elif len(reference_sets) > 1:
+        check.error("sweep.reference", f"[references] has {len(reference_sets)} sets "
+                                       f"({', '.join(reference_sets)}); name the ones to run in "
+                                       f"sweep.reference")
+
+    parameter_axes = [k for k in sweep if _PARAMETER_AXIS.fullmatch(k)]
+    short_names = [k.split(".", 1)[1] for k in parameter_axes]
+    for key in parameter_axes:
+        where = _join("sweep", key)
+        instance, parameter = key.split(".", 1)
+        if instance not in names:
+            check.error(where, f"unknown instance {instance!r}{_did_you_mean(instance, names)}; "
+                               f"instances are {', '.join(names)}")
+            continue
+        values = sweep[key]
+        texts = [_format_number(v) if isinstance(v, float) else str(v).lower()
+                 if isinstance(v, bool) else str(v) for v in values]
+        for index, value in enumerate(values):
+            if isinstance(value, float) and not math.isfinite(value):
+                check.error(_join(where, index), f"must be a finite number; got {value!r}")
+        if not _unique(texts, where):
+            continue
+        if len({type(v) for v in values}) > 1 and not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            check.error(where, f"all values of one parameter must have one type; got "
+                               f"{', '.join(type(v).__name__ for v in values)}")
+            continue
+        label_name = parameter if short_names.count(parameter) == 1 else key
+        axes.append(SweepAxis(key, where, tuple(values), tuple(texts),
+                              tuple(_id_part(f"{label_name}={t}") for t in texts)))
+
+    if check.problems:
+        return None
+    return Scenario(
+        path=str(path), name=name, description=scenario_table.get("description", ""),
+        start_time=start, stop_time=stop, step_size=step,
+        algorithm=sim.get("algorithm", "gauss-seidel"),
+        output_interval=int(sim.get("output_interval", 1)), record=tuple(record),
+        order=tuple(order), fmus=tuple(instances), connections=tuple(connections),
+        reference_sets=reference_sets, axes=tuple(axes),
+        controller_instance=controller_instance, plant_instance=plant_instance,
+        fmu_dir=str(fmu_dir))
+
+
+# --------------------------------------------------------------------------------------------
+# sweeps
+
+
+def expand_runs(scenario: Scenario) -> list[RunConfig]:
+    """Every run of the scenario: the cartesian product of its axes, in the axes' order
+    (controller, plant, saturation, reference, then parameter axes in file order), the last axis
+    varying fastest. Run ids join the axis values with ``__``; labels always hold controller,
+    plant, saturation and reference (the fixed value where that axis is not swept)."""
+    axes = scenario.axes
+    base_labels = _base_labels(scenario)
+    runs: list[RunConfig] = []
+    for combination in itertools.product(*(range(len(axis.values)) for axis in axes)):
+        fmus = {fmu.name: (fmu.path, dict(fmu.parameters)) for fmu in scenario.fmus}
+        block_level: Saturation | None = None
+        reference_set = next(iter(scenario.reference_sets), None)
+        labels = dict(base_labels)
+        id_parts: list[str] = []
+        for axis, index in zip(axes, combination):
+            value = axis.values[index]
+            labels[axis.name] = axis.labels[index]
+            id_parts.append(axis.id_parts[index])
+            if axis.name == "controller":
+                fmus[scenario.controller_instance] = (str(value), fmus[scenario.controller_instance][1])
+            elif axis.name == "plant":
+                fmus[scenario.plant_instance][1].update(value)  # type: ignore[arg-type]
+            elif axis.name == "saturation":
+                block_level = value  # type: ignore[assignment]
+            elif axis.name == "reference":
+                reference_set = str(value)
+        for axis, index in zip(axes, combination):  # parameter axes override variants
+            if "." in axis.name:
+                instance, parameter = axis.name.split(".", 1)
+                fmus[instance][1][parameter] = axis.values[index]  # type: ignore[assignment]
+        connections = tuple(
+            Connection(c.source, c.target, block_level if c.swept else c.block)
+            for c in scenario.connections)
+        references = scenario.reference_sets.get(reference_set, ()) if reference_set else ()
+        runs.append(RunConfig(
+            run_id="__".join(id_parts) if id_parts else _id_part(scenario.name),
+            fmus=tuple(FmuInstance(name, path, params) for name, (path, params) in fmus.items()),
+            connections=connections, references=tuple(references),
+            start_time=scenario.start_time, stop_time=scenario.stop_time,
+            step_size=scenario.step_size, algorithm=scenario.algorithm, record=scenario.record,
+            output_interval=scenario.output_interval, labels=labels, order=scenario.order))
+    ids = [run.run_id for run in runs]
+    if len(set(ids)) != len(ids):
+        duplicate = next(i for i in ids if ids.count(i) > 1)
+        raise ScenarioError(scenario.path, [("sweep", None, f"two runs get the id {duplicate!r}; "
+                                                            f"make the axis values distinct")])
+    return runs
+
+
+def _base_labels(scenario: Scenario) -> dict[str, str]:
+    by_name = {fmu.name: fmu for fmu in scenario.fmus}
+    controller = by_name.get(scenario.controller_instance)
+    fixed_blocks = {_saturation_label(c.block) for c in scenario.connections if c.block is not None}
+    return {
+        "controller": Path(controller.path).stem if controller else "",
+        "plant": "nominal" if scenario.plant_instance in by_name else "",
+        "saturation": ",".join(sorted(fixed_blocks)) if fixed_blocks else "none",
+        "reference": next(iter(scenario.reference_sets), ""),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# checks that need the FMUs' model descriptions
+
+_FMI_TYPES = {"Real": (float, int), "Integer": (int,), "Boolean": (bool,), "String": (str,),
+              "Enumeration": (int,)}
+
+
+def check_against_model_descriptions(
+        runs: Sequence[RunConfig],
+        describe: Callable[[str], Mapping[str, tuple[str, str]]],
+        scenario_file: str | Path | None = None) -> None:
+    """Check variable names, causalities and start-value types of ``runs`` against the FMUs.
+
+    ``describe(fmu_path)`` returns {variable: (causality, type)} (causality as in FMI 2.0:
+    parameter, calculatedParameter, input, output, local, independent; type Real, Integer,
+    Boolean, String or Enumeration); it is called once per distinct FMU path. Raises one
+    `ScenarioError` listing every problem, each naming the scenario field.
+    """
+    cache: dict[str, Mapping[str, tuple[str, str]]] = {}
+    problems: list[tuple[str, int | None, str]] = []
+    seen: set[tuple[str, str]] = set()
+    finder = None
+    if scenario_file is not None:
+        try:
+            finder = _LineFinder(Path(scenario_file).read_text(encoding="utf-8"))
+        except OSError:
+            finder = None
+
+    def add(path: str, message: str) -> None:
+        if (path, message) not in seen:
+            seen.add((path, message))
+            problems.append((path, finder.line_of(path) if finder else None, message))
+
+    def variables(fmu_path: str) -> Mapping[str, tuple[str, str]]:
+        if fmu_path not in cache:
+            cache[fmu_path] = describe(fmu_path)
+        return cache[fmu_path]
+
+    for run in runs:
+        by_name = {fmu.name: fmu for fmu in run.fmus}
+        try:
+            variant = dict(_plant_variants()).get(run.labels.get("plant", ""), {})
+        except ImportError:
+            variant = {}
+
+        def lookup(instance: str, variable: str, where: str, causalities: tuple[str, ...],
+                   role: str) -> tuple[str, str] | None:
+            fmu = by_name[instance]
+            known = variables(fmu.path)
+            fmu_text = f"instance '{instance}' (FMU '{Path(fmu.path).name}', run '{run.run_id}')"
+            if variable not in known:
+                add(where, f"{fmu_text} has no variable {variable!r}"
+                           f"{_did_you_mean(variable, known)}; its {role}s are "
+                           f"{', '.join(sorted(v for v, (c, _) in known.items() if c in causalities))}")
+                return None
+            causality, kind = known[variable]
+            if causalities and causality not in causalities:
+                add(where, f"{fmu_text}: variable {variable!r} has causality {causality!r}; "
+                           f"expected {' or '.join(causalities)} (a {role})")
+                return None
+            return causality, kind
+
+        for fmu in run.fmus:
+            for parameter, value in fmu.parameters.items():
+                axis = f"{fmu.name}.{parameter}"
+                if axis in run.labels:
+                    where = _join("sweep", axis)
+                elif parameter in variant and variant[parameter] == value:
+                    where = "sweep.plant"
+                else:
+                    where = _join(_join(_join("fmus", fmu.name), "parameters"), parameter)
+                found = lookup(fmu.name, parameter, where, ("parameter", "input"), "parameter")
+                if found is not None:
+                    allowed = _FMI_TYPES.get(found[1], ())
+                    if allowed and (not isinstance(value, allowed) or
+                                    (isinstance(value, bool) and bool not in allowed)):
+                        add(where, f"instance '{fmu.name}': parameter {parameter!r} is of type "
+                                   f"{found[1]}; got {value!r} ({type(value).__name__})")
+        for index, connection in enumerate(run.connections):
+            where = _join("connections", index)
+            lookup(*connection.source, _join(where, "from"), ("output",), "output")
+            lookup(*connection.target, _join(where, "to"), ("input",), "input")
+        for reference in run.references:
+            where = _join(_join("references", run.labels.get("reference", "")),
+                          ".".join(reference.target))
+            lookup(*reference.target, where, ("input",), "input")
+        for index, variable in enumerate(run.record):
+            lookup(*variable, _join("simulation.record", index), (), "variable")
+    if problems:
+        raise ScenarioError(scenario_file, problems)
+
+
+# --------------------------------------------------------------------------------------------
+# documentation
+
+
+def schema_markdown() -> str:
+    """The field reference of the scenario format (and the reference kinds) as Markdown tables."""
+    rows = ["| field | type | required | default | allowed | description |",
+            "|---|---|---|---|---|---|"]
+    for item in SCHEMA:
+        allowed = ", ".join(f"`{a}`" for a in item.allowed)
+        if item.minimum is not None:
+            relation = ">" if item.exclusive_minimum else ">="
+            allowed = (allowed + "; " if allowed else "") + f"{relation} {item.minimum:g}"
+        default = "" if item.default is None else f"`{item.default}`"
+        rows.append(f"| `{item.path}` | {' or '.join(item.types)} | {'yes' if item.required else ''} "
+                    f"| {default} | {allowed} | {item.description} |")
+    rows += ["", "| reference kind | parameter | meaning |", "|---|---|---|"]
+    for kind, params in _references.KINDS.items():
+        for pname, meaning in params.items():
+            rows.append(f"| `{kind}` | `{pname}` | {meaning} |")
+    return "\n".join(rows) + "\n"
