@@ -1,0 +1,299 @@
+"""`EyecosimSlave`: the pythonfmu slave base of every eyecosim FMU (stdlib + pythonfmu only).
+
+Why a base class: pythonfmu writes an incomplete model description (no units, no min/max, no
+`InitialUnknowns`, no output `dependencies`) and routes every get/set through generic type checks.
+This base lets a thin slave declare each variable once, with its unit, range, description and
+dependencies, and then
+
+* writes the complete FMI 2.0 model description from those declarations (`to_xml`), and
+* answers `fmi2Get*/fmi2Set*` through per-type lookup tables (the hot path of a co-simulation).
+
+Lifecycle as pythonfmu drives it: ``__init__`` (fmi2Instantiate and fmi2Reset) ->
+``setup_experiment`` -> ``enter_initialization_mode`` -> ``exit_initialization_mode`` ->
+``do_step``... -> ``terminate``. A Python exception in any of them becomes fmi2Fatal in pythonfmu
+0.7.0 (the only way to make fmi2ExitInitializationMode fail); a falsy ``do_step`` becomes
+fmi2Discard. `report_error` keeps the last message in the String output ``last_error`` and logs it.
+"""
+from __future__ import annotations
+
+from typing import Callable, Iterable, Mapping, Optional
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real, ScalarVariable, String
+
+from .units import UNIT_EXPONENTS
+
+__all__ = ["EyecosimSlave", "SlaveDefinitionError", "GENERATION_TOOL"]
+
+GENERATION_TOOL = "eyecosim fmibuild"
+
+_CAUSALITY = {
+    "parameter": Fmi2Causality.parameter,
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+}
+_VARIABILITY = {
+    "fixed": Fmi2Variability.fixed,
+    "tunable": Fmi2Variability.tunable,
+    "discrete": Fmi2Variability.discrete,
+    "continuous": Fmi2Variability.continuous,
+}
+
+
+class SlaveDefinitionError(ValueError):
+    """A slave declared a variable inconsistently (unknown unit, missing dependencies, ...)."""
+
+
+class _Meta:
+    """What pythonfmu's ScalarVariable does not carry: unit, range, dependencies."""
+
+    __slots__ = ("unit", "minimum", "maximum", "dependencies", "dependencies_kind")
+
+    def __init__(self, unit, minimum, maximum, dependencies, dependencies_kind):
+        self.unit = unit
+        self.minimum = minimum
+        self.maximum = maximum
+        self.dependencies = dependencies
+        self.dependencies_kind = dependencies_kind
+
+
+class EyecosimSlave(Fmi2Slave):
+    """Fmi2Slave with declared units/ranges/dependencies and table-driven get/set.
+
+    Subclasses call `add_real`/`add_integer`/`add_boolean`/`add_string` in ``__init__`` and set the
+    class attributes ``author``/``description``/``default_experiment``.
+    """
+
+    author = "eyecosim"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._meta: dict[str, _Meta] = {}
+        self._getters: dict[type, dict[int, Callable[[], object]]] = {
+            Real: {}, Integer: {}, Boolean: {}, String: {}
+        }
+        self._setters: dict[type, dict[int, Callable[[object], None]]] = {
+            Real: {}, Integer: {}, Boolean: {}, String: {}
+        }
+        self.last_error = ""
+
+    # ----------------------------------------------------------------------------- declaration
+    def add_real(self, name: str, *, causality: str, description: str, unit: str,
+                 variability: Optional[str] = None, minimum: Optional[float] = None,
+                 maximum: Optional[float] = None, depends_on: Optional[Iterable[str]] = None,
+                 dependencies_kind: str = "dependent",
+                 getter: Optional[Callable[[], float]] = None,
+                 setter: Optional[Callable[[float], None]] = None) -> None:
+        """Declare a Real variable; outputs must say which inputs they depend on directly."""
+        if unit not in UNIT_EXPONENTS:
+            raise SlaveDefinitionError(
+                f"FMU '{self.modelName}': variable '{name}' has unit {unit!r}; expected one of "
+                f"{sorted(UNIT_EXPONENTS)}")
+        if minimum is not None and maximum is not None and minimum > maximum:
+            raise SlaveDefinitionError(
+                f"FMU '{self.modelName}': variable '{name}' has min {minimum} > max {maximum}")
+        self._add(Real, name, causality, description, variability, getter, setter,
+                  _Meta(unit, minimum, maximum, depends_on, dependencies_kind))
+
+    def add_integer(self, name: str, *, causality: str, description: str,
+                    minimum: Optional[int] = None, maximum: Optional[int] = None,
+                    variability: Optional[str] = None,
+                    depends_on: Optional[Iterable[str]] = None,
+                    getter: Optional[Callable[[], int]] = None,
+                    setter: Optional[Callable[[int], None]] = None) -> None:
+        """Declare an Integer variable (parameters are ``fixed``)."""
+        self._add(Integer, name, causality, description, variability, getter, setter,
+                  _Meta(None, minimum, maximum, depends_on, "dependent"))
+
+    def add_boolean(self, name: str, *, causality: str, description: str,
+                    variability: Optional[str] = None,
+                    depends_on: Optional[Iterable[str]] = None,
+                    getter: Optional[Callable[[], bool]] = None,
+                    setter: Optional[Callable[[bool], None]] = None) -> None:
+        """Declare a Boolean variable (parameters are ``fixed``)."""
+        self._add(Boolean, name, causality, description, variability, getter, setter,
+                  _Meta(None, None, None, depends_on, "dependent"))
+
+    def add_string(self, name: str, *, causality: str, description: str,
+                   variability: Optional[str] = None,
+                   depends_on: Optional[Iterable[str]] = None,
+                   getter: Optional[Callable[[], str]] = None,
+                   setter: Optional[Callable[[str], None]] = None) -> None:
+        """Declare a String variable."""
+        self._add(String, name, causality, description, variability, getter, setter,
+                  _Meta(None, None, None, depends_on, "dependent"))
+
+    def add_last_error_output(self) -> None:
+        """Declare the String output ``last_error``: the message of the last failed call, or ""."""
+        self.add_string("last_error", causality="output", variability="discrete", depends_on=(),
+                        description="message of the last failed initialization or step "
+                                    "(empty if none); also sent to the FMI logger")
+
+    def _add(self, kind, name, causality, description, variability, getter, setter, meta):
+        if causality not in _CAUSALITY:
+            raise SlaveDefinitionError(
+                f"FMU '{self.modelName}': variable '{name}' has causality {causality!r}; "
+                f"expected one of {sorted(_CAUSALITY)}")
+        if not description:
+            raise SlaveDefinitionError(f"FMU '{self.modelName}': variable '{name}' has no description")
+        if variability is None:
+            if causality == "parameter":
+                variability = "fixed"
+            else:
+                variability = "continuous" if kind is Real else "discrete"
+        if variability not in _VARIABILITY:
+            raise SlaveDefinitionError(
+                f"FMU '{self.modelName}': variable '{name}' has variability {variability!r}; "
+                f"expected one of {sorted(_VARIABILITY)}")
+        if kind is not Real and variability == "continuous":
+            raise SlaveDefinitionError(
+                f"FMU '{self.modelName}': {kind.__name__} variable '{name}' cannot be continuous")
+        if causality == "output" and meta.dependencies is None:
+            raise SlaveDefinitionError(
+                f"FMU '{self.modelName}': output '{name}' must declare depends_on (the inputs it "
+                f"depends on directly; () for none)")
+        if name in self._meta:
+            raise SlaveDefinitionError(f"FMU '{self.modelName}': variable '{name}' declared twice")
+        # FMI 2.0 forbids the attribute `initial` on inputs; parameters are exact, outputs calculated.
+        initial = {"parameter": Fmi2Initial.exact, "output": Fmi2Initial.calculated}.get(causality)
+        variable = kind(name, causality=_CAUSALITY[causality], description=description,
+                        variability=_VARIABILITY[variability], initial=initial,
+                        getter=getter, setter=setter)
+        self.register_variable(variable)
+        if variable.setter is None and causality != "output":
+            raise SlaveDefinitionError(
+                f"FMU '{self.modelName}': {causality} '{name}' has no setter and no attribute")
+        self._meta[name] = meta
+        vr = variable.value_reference
+        self._getters[kind][vr] = variable.getter
+        if causality != "output":
+            self._setters[kind][vr] = variable.setter
+
+    # ----------------------------------------------------------------------------- errors
+    def report_error(self, message: str) -> None:
+        """Remember `message` in ``last_error`` and send it to the FMI logger as an error."""
+        self.last_error = message
+        self.log(message, status=Fmi2Status.error)
+
+    # ----------------------------------------------------------------------------- get / set
+    def _lookup(self, table, kind, vr):
+        try:
+            return table[kind][vr]
+        except KeyError:
+            raise TypeError(f"FMU '{self.modelName}': valueReference {vr} is not a settable/"
+                            f"readable {kind.__name__} variable") from None
+
+    def get_real(self, vrs):
+        getters = self._getters[Real]
+        try:
+            return [float(getters[vr]()) for vr in vrs]
+        except KeyError as exc:
+            self._lookup(self._getters, Real, exc.args[0])
+            raise
+
+    def set_real(self, vrs, values):
+        setters = self._setters[Real]
+        try:
+            for vr, value in zip(vrs, values):
+                setters[vr](value)
+        except KeyError as exc:
+            self._lookup(self._setters, Real, exc.args[0])
+            raise
+
+    def get_integer(self, vrs):
+        return [int(self._lookup(self._getters, Integer, vr)()) for vr in vrs]
+
+    def set_integer(self, vrs, values):
+        for vr, value in zip(vrs, values):
+            self._lookup(self._setters, Integer, vr)(int(value))
+
+    def get_boolean(self, vrs):
+        return [bool(self._lookup(self._getters, Boolean, vr)()) for vr in vrs]
+
+    def set_boolean(self, vrs, values):
+        for vr, value in zip(vrs, values):
+            self._lookup(self._setters, Boolean, vr)(bool(value))
+
+    def get_string(self, vrs):
+        return [str(self._lookup(self._getters, String, vr)()) for vr in vrs]
+
+    def set_string(self, vrs, values):
+        for vr, value in zip(vrs, values):
+            self._lookup(self._setters, String, vr)(str(value))
+
+    # ----------------------------------------------------------------------------- description
+    def to_xml(self, model_options: Optional[Mapping[str, str]] = None) -> Element:
+        """pythonfmu's description plus units, ranges, complete ModelStructure and our tool name."""
+        root = super().to_xml(dict(model_options or {}))
+        root.set("generationTool", GENERATION_TOOL)
+        self._add_unit_definitions(root)
+        self._annotate_variables(root)
+        self._write_model_structure(root)
+        return root
+
+    def _used_units(self) -> list[str]:
+        return sorted({m.unit for m in self._meta.values() if m.unit is not None})
+
+    def _add_unit_definitions(self, root: Element) -> None:
+        units = Element("UnitDefinitions")
+        for unit in self._used_units():
+            node = SubElement(units, "Unit", {"name": unit})
+            SubElement(node, "BaseUnit", {k: str(v) for k, v in UNIT_EXPONENTS[unit].items()})
+        # FMI 2.0 order: ModelExchange?, CoSimulation?, UnitDefinitions?, TypeDefinitions?, ...
+        position = [child.tag for child in root].index("CoSimulation") + 1
+        root.insert(position, units)
+
+    def _annotate_variables(self, root: Element) -> None:
+        for node in root.find("ModelVariables"):
+            meta = self._meta[node.get("name")]
+            typed = node[0]
+            if meta.unit is not None:
+                typed.set("unit", meta.unit)
+            if meta.minimum is not None:
+                typed.set("min", _xml_number(meta.minimum))
+            if meta.maximum is not None:
+                typed.set("max", _xml_number(meta.maximum))
+            # FMI 2.0 attribute order inside <Real>: unit before min/max before start (cosmetic).
+            start = typed.attrib.pop("start", None)
+            if start is not None:
+                typed.set("start", start)
+
+    def _index_of(self) -> dict[str, int]:
+        return {v.name: position + 1 for position, v in enumerate(self.vars.values())}
+
+    def _write_model_structure(self, root: Element) -> None:
+        old = root.find("ModelStructure")
+        root.remove(old)
+        structure = SubElement(root, "ModelStructure")
+        index = self._index_of()
+        inputs = {v.name for v in self.vars.values() if v.causality == Fmi2Causality.input}
+        outputs = [v for v in self.vars.values() if v.causality == Fmi2Causality.output]
+        if outputs:
+            node = SubElement(structure, "Outputs")
+            for v in outputs:
+                meta = self._meta[v.name]
+                deps = list(meta.dependencies)
+                unknown = [d for d in deps if d not in inputs]
+                if unknown:
+                    raise SlaveDefinitionError(
+                        f"FMU '{self.modelName}': output '{v.name}' depends on {unknown}, which are "
+                        f"not inputs; inputs are {sorted(inputs)}")
+                refs = sorted(index[d] for d in deps)
+                SubElement(node, "Unknown", {
+                    "index": str(index[v.name]),
+                    "dependencies": " ".join(map(str, refs)),
+                    "dependenciesKind": " ".join([meta.dependencies_kind] * len(refs)),
+                })
+        # FMI 2.0: InitialUnknowns are the outputs with initial approx/calculated (no states here);
+        # without a dependencies attribute each may depend on every exact parameter and input.
+        initial = [v for v in outputs if v.initial in (Fmi2Initial.calculated, Fmi2Initial.approx)]
+        if initial:
+            node = SubElement(structure, "InitialUnknowns")
+            for v in initial:
+                SubElement(node, "Unknown", {"index": str(index[v.name])})
+
+
+def _xml_number(value) -> str:
+    return str(value) if isinstance(value, int) and not isinstance(value, bool) else f"{value:.16g}"
