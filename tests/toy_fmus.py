@@ -1,0 +1,259 @@
+"""Tiny FMUs for the orchestrator's tests, built on the fly (pythonfmu, and one C FMU with gcc).
+
+* ``ToyPlant`` (pythonfmu): x_{k+1} = a·x_k + b·u_k, output y = x after the step, ``last_time`` = the
+  communication point the master passed to doStep. Fault switches: output NaN from ``nan_time`` on,
+  return Discard (do_step returns False) from ``discard_time`` on, log an error and raise (Fatal)
+  from ``fail_time`` on.
+* ``ToyGain`` (pythonfmu): u = g·(r - y), computed in do_step from the inputs set before it.
+* ``CToy`` (C, gcc): the same plant as ToyPlant in C, whose doStep returns the status in parameter
+  ``fail_status`` (2 = Discard, 3 = Error) with a logged message from ``fail_time`` on. It exists
+  because a pythonfmu slave cannot return fmi2Error (an exception becomes fmi2Fatal).
+
+Every slave script has a unique module name, as all pythonfmu FMUs in one process share
+``sys.modules``. Units are added to the model description afterwards (pythonfmu writes none).
+"""
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+__all__ = ["build_toy_plant", "build_toy_gain", "build_c_toy", "add_units", "have_c_compiler", "rewrite_archive"]
+
+_PLANT = '''
+import math
+from pythonfmu.fmi2slave import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Status
+
+
+class {cls}(Fmi2Slave):
+    """First-order discrete plant with fault switches (test fixture)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.a = 0.5
+        self.b = 1.0
+        self.x0 = 0.0
+        self.nan_time = 1e300
+        self.discard_time = 1e300
+        self.fail_time = 1e300
+        self.u = 0.0
+        self.y = 0.0
+        self.last_time = -1.0
+        for name in ("a", "b", "x0", "nan_time", "discard_time", "fail_time"):
+            self.register_variable(Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
+        self.register_variable(Real("u", causality=Fmi2Causality.input))
+        self.register_variable(Real("y", causality=Fmi2Causality.output))
+        self.register_variable(Real("last_time", causality=Fmi2Causality.output))
+
+    def exit_initialization_mode(self):
+        self.y = self.x0
+
+    def enter_initialization_mode(self):
+        self.y = self.x0
+
+    def do_step(self, current_time, step_size):
+        self.last_time = current_time
+        if current_time >= self.fail_time:
+            self.log(f"plant left its workspace at t={{current_time!r}}", Fmi2Status.error)
+            raise RuntimeError("left the workspace")
+        if current_time >= self.discard_time:
+            self.log(f"cannot step at t={{current_time!r}}", Fmi2Status.discard)
+            return False
+        self.y = self.a * self.y + self.b * self.u
+        if current_time >= self.nan_time:
+            self.y = math.nan
+        return True
+'''
+
+_GAIN = '''
+from pythonfmu.fmi2slave import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
+
+
+class {cls}(Fmi2Slave):
+    """u = g (r - y), computed in do_step (test fixture)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.g = 1.0
+        self.r = 0.0
+        self.y = 0.0
+        self.u = 0.0
+        self.register_variable(Real("g", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
+        self.register_variable(Real("r", causality=Fmi2Causality.input))
+        self.register_variable(Real("y", causality=Fmi2Causality.input))
+        self.register_variable(Real("u", causality=Fmi2Causality.output))
+
+    def do_step(self, current_time, step_size):
+        self.u = self.g * (self.r - self.y)
+        return True
+'''
+
+
+def rewrite_archive(src: Path, dest: Path, edit) -> Path:
+    """Copy a zip, letting ``edit(name, data) -> (name, data) | None`` change or drop entries."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            changed = edit(item.filename, zin.read(item.filename))
+            if changed is None:
+                continue
+            name, data = changed
+            info = zipfile.ZipInfo(name, date_time=item.date_time)
+            info.external_attr = item.external_attr
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zout.writestr(info, data)
+    return dest
+
+
+def add_units(fmu: Path, units: dict[str, str]) -> Path:
+    """Add ``unit="..."`` to the Real element of the named variables (in place)."""
+    def edit(name, data):
+        if name != "modelDescription.xml":
+            return name, data
+        text = data.decode("utf-8")
+        for var, unit in units.items():
+            pattern = re.compile(r'(<ScalarVariable name="%s"[^>]*>\s*<Real)' % re.escape(var))
+            text, count = pattern.subn(r'\1 unit="%s"' % unit, text)
+            assert count == 1, f"variable {var} not found in {fmu}"
+        return name, text.encode("utf-8")
+
+    tmp = fmu.with_suffix(".tmp.fmu")
+    rewrite_archive(fmu, tmp, edit)
+    tmp.replace(fmu)
+    return fmu
+
+
+def _build(source: str, module: str, cls: str, out_dir: Path) -> Path:
+    from pythonfmu.builder import FmuBuilder
+
+    src_dir = out_dir / f"src_{module}"
+    src_dir.mkdir(parents=True, exist_ok=True)
+    script = src_dir / f"{module}.py"
+    script.write_text(source.format(cls=cls))
+    return Path(FmuBuilder.build_FMU(script, dest=out_dir / f"{cls}.fmu"))
+
+
+def build_toy_plant(out_dir: Path, tag: str = "") -> Path:
+    """Build ToyPlant{tag}.fmu into out_dir (y in rad, u in rad, last_time in s)."""
+    cls = f"ToyPlant{tag}"
+    fmu = _build(_PLANT, f"eyecosim_toy_plant{tag.lower()}", cls, out_dir)
+    return add_units(fmu, {"y": "rad", "u": "rad", "last_time": "s"})
+
+
+def build_toy_gain(out_dir: Path, tag: str = "") -> Path:
+    """Build ToyGain{tag}.fmu into out_dir."""
+    cls = f"ToyGain{tag}"
+    fmu = _build(_GAIN, f"eyecosim_toy_gain{tag.lower()}", cls, out_dir)
+    return add_units(fmu, {"r": "rad", "y": "rad", "u": "rad"})
+
+
+def have_c_compiler() -> bool:
+    """Whether gcc is on PATH (the C fixture FMU needs it)."""
+    return shutil.which("gcc") is not None
+
+
+_C_SOURCE = r'''
+#include <stdlib.h>
+#include <string.h>
+#include <math.h>
+#include "fmi2Functions.h"
+
+typedef struct { double a, b, x0, fail_time, fail_status, u, y, last; const fmi2CallbackFunctions *cb; char name[64]; } Toy;
+
+fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String res,
+                              const fmi2CallbackFunctions *cb, fmi2Boolean visible, fmi2Boolean logging) {
+    Toy *t = calloc(1, sizeof(Toy));
+    t->a = 0.5; t->b = 1.0; t->fail_time = 1e300; t->fail_status = 3; t->last = -1; t->cb = cb;
+    strncpy(t->name, name, 63);
+    return t;
+}
+void fmi2FreeInstance(fmi2Component c) { free(c); }
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0, fmi2Boolean sd, fmi2Real t1) { return fmi2OK; }
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { return fmi2OK; }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { Toy *t = c; t->y = t->x0; return fmi2OK; }
+fmi2Status fmi2Terminate(fmi2Component c) { return fmi2OK; }
+fmi2Status fmi2Reset(fmi2Component c) { return fmi2OK; }
+static double *slot(Toy *t, fmi2ValueReference vr) {
+    switch (vr) { case 0: return &t->a; case 1: return &t->b; case 2: return &t->x0; case 3: return &t->fail_time;
+                  case 4: return &t->fail_status; case 5: return &t->u; case 6: return &t->y; case 7: return &t->last; }
+    return NULL;
+}
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
+    for (size_t i = 0; i < n; i++) { double *p = slot(c, vr[i]); if (!p) return fmi2Error; *p = v[i]; } return fmi2OK;
+}
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
+    for (size_t i = 0; i < n; i++) { double *p = slot(c, vr[i]); if (!p) return fmi2Error; v[i] = *p; } return fmi2OK;
+}
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t0, fmi2Real h, fmi2Boolean nsp) {
+    Toy *t = c; t->last = t0;
+    if (t0 >= t->fail_time) {
+        t->cb->logger(t->cb->componentEnvironment, t->name, (fmi2Status)(int)t->fail_status, "logStatusError",
+                      "ctoy: joint limit hit at t=%g", t0);
+        return (fmi2Status)(int)t->fail_status;
+    }
+    t->y = t->a * t->y + t->b * t->u; return fmi2OK;
+}
+const char *fmi2GetTypesPlatform(void) { return "default"; }
+const char *fmi2GetVersion(void) { return "2.0"; }
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) { return fmi2OK; }
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) { return fmi2Error; }
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) { return fmi2Error; }
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) { return fmi2Error; }
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) { return fmi2Error; }
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) { return fmi2Error; }
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { return fmi2Error; }
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { return fmi2Error; }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { return fmi2Error; }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { return fmi2Error; }
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) { return fmi2Error; }
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) { return fmi2Error; }
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) { return fmi2Error; }
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference a[], size_t na, const fmi2ValueReference b[], size_t nb, const fmi2Real d[], fmi2Real r[]) { return fmi2Error; }
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], const fmi2Real v[]) { return fmi2Error; }
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], fmi2Real v[]) { return fmi2Error; }
+fmi2Status fmi2CancelStep(fmi2Component c) { return fmi2Error; }
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *v) { return fmi2Error; }
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v) { return fmi2Error; }
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *v) { return fmi2Error; }
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v) { return fmi2Error; }
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *v) { return fmi2Error; }
+'''
+
+_C_MODEL_DESCRIPTION = '''<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="CToy" guid="{{c-toy-0001}}" generationTool="eyecosim tests">
+  <CoSimulation modelIdentifier="CToy" canHandleVariableCommunicationStepSize="true"/>
+  <ModelVariables>
+    <ScalarVariable name="a" valueReference="0" causality="parameter" variability="fixed"><Real start="0.5"/></ScalarVariable>
+    <ScalarVariable name="b" valueReference="1" causality="parameter" variability="fixed"><Real start="1"/></ScalarVariable>
+    <ScalarVariable name="x0" valueReference="2" causality="parameter" variability="fixed"><Real start="0"/></ScalarVariable>
+    <ScalarVariable name="fail_time" valueReference="3" causality="parameter" variability="fixed"><Real start="1e300"/></ScalarVariable>
+    <ScalarVariable name="fail_status" valueReference="4" causality="parameter" variability="fixed"><Real start="3"/></ScalarVariable>
+    <ScalarVariable name="u" valueReference="5" causality="input"><Real start="0" unit="rad"/></ScalarVariable>
+    <ScalarVariable name="y" valueReference="6" causality="output"><Real unit="rad"/></ScalarVariable>
+    <ScalarVariable name="last_time" valueReference="7" causality="output"><Real unit="s"/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure><Outputs><Unknown index="7"/><Unknown index="8"/></Outputs></ModelStructure>
+</fmiModelDescription>
+'''
+
+
+def build_c_toy(out_dir: Path) -> Path:
+    """Compile CToy.fmu with gcc against FMPy's FMI 2.0 headers."""
+    import fmpy
+
+    headers = Path(fmpy.__file__).parent / "c-code"
+    work = out_dir / "ctoy_src"
+    work.mkdir(parents=True, exist_ok=True)
+    (work / "ctoy.c").write_text(_C_SOURCE)
+    library = work / "CToy.so"
+    subprocess.run(
+        ["gcc", "-shared", "-fPIC", "-O2", f"-I{headers}", str(work / "ctoy.c"), "-o", str(library), "-lm"],
+        check=True, capture_output=True,
+    )
+    fmu = out_dir / "CToy.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("modelDescription.xml", _C_MODEL_DESCRIPTION)
+        archive.write(library, f"binaries/{fmpy.platform}/CToy.so")
+    return fmu
