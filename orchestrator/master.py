@@ -195,7 +195,7 @@ def _call(instance: _Instance, function: str, *args):
         if not result:
             raise FmiCallError([FmiFailure(instance.name, function, _ERROR, instance.messages() or ("returned NULL",))])
         return result
-    if result is not None and result > _WARNING:
+    if result is not None and result > _WARNING:  # void functions (fmi2FreeInstance) return None
         if result >= _FATAL:
             instance.fatal = True
         raise FmiCallError([FmiFailure(instance.name, function, int(result), instance.messages())])
@@ -591,7 +591,7 @@ def _release(instances: list[_Instance]) -> float:
                 _call(inst, "fmi2Terminate", inst.component)
             except FmiCallError as exc:
                 errors.extend(exc.failures)
-        inst.functions["fmi2FreeInstance"](inst.component)  # void: nothing to check
+        _call(inst, "fmi2FreeInstance", inst.component)  # void: nothing to check
         inst.component = None
     if errors:
         raise FmiCallError(errors)
