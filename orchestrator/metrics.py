@@ -43,7 +43,9 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from .config import Reference, RunConfig, RunResult
-from .references import make_signal, step_info, tool_axis
+from plant_fmu.kinematics import tool_tip
+
+from .references import make_signal, step_info
 
 __all__ = [
     "METRICS",
@@ -183,18 +185,11 @@ def saturated_fraction(u, lower: float = -math.inf, upper: float = math.inf, app
 
 
 def tip_positions(phi, gamma, depth: float):
-    """Tool-tip positions [m], shape (..., 3): the point at distance ``depth`` from the remote
-    centre of motion along the tool axis d(phi, gamma) (plant_fmu.kinematics when available)."""
-    try:
-        from plant_fmu import kinematics
-    except ImportError:
-        kinematics = None
-    tip = getattr(kinematics, "tool_tip", None) if kinematics is not None else None
+    """Tool-tip positions [m], shape (..., 3), by `plant_fmu.kinematics.tool_tip` at each sample
+    (the point at ``depth`` from the remote centre of motion along the tool axis, into the eye)."""
     phi, gamma = np.broadcast_arrays(np.asarray(phi, dtype=float), np.asarray(gamma, dtype=float))
-    if tip is not None:
-        flat = [tip(float(p), float(g), depth) for p, g in zip(phi.ravel(), gamma.ravel())]
-        return np.asarray(flat, dtype=float).reshape(phi.shape + (3,))
-    return depth * tool_axis(phi, gamma)
+    flat = [tool_tip(p, g, depth) for p, g in zip(phi.ravel().tolist(), gamma.ravel().tolist())]
+    return np.asarray(flat, dtype=float).reshape(phi.shape + (3,))
 
 
 def tip_error_um(phi, gamma, phi_ref, gamma_ref, depth: float) -> float:

@@ -253,12 +253,19 @@ def _validate_csv(p: Mapping[str, object], base_dir: str | Path | None) -> dict[
     if not isinstance(time_column, str) or not time_column:
         raise SignalError(f"reference kind 'csv': parameter 'time_column' must be a non-empty "
                           f"string; got {time_column!r}")
-    if "times" in p and "values" in p and "file" not in p:
+    if "times" in p and "values" in p:  # already read (a RunConfig carries its table)
         times, values = _numbers("csv", p, "times"), _numbers("csv", p, "values")
         if len(times) != len(values):
             raise SignalError(f"reference kind 'csv': 'values' has {len(values)} entries; "
-                              f"expected {len(times)}")
-        return {"column": column, "time_column": time_column, "times": times, "values": values}
+                              f"expected {len(times)} (the length of 'times')")
+        for index in range(1, len(times)):
+            if not times[index] > times[index - 1]:
+                raise SignalError(f"reference kind 'csv': 'times' must be strictly increasing; "
+                                  f"times[{index}] = {times[index]!r} after {times[index - 1]!r}")
+        out = {"column": column, "time_column": time_column, "times": times, "values": values}
+        if isinstance(p.get("file"), str):
+            out["file"] = p["file"]
+        return out
     file = p.get("file")
     if not isinstance(file, str) or not file:
         raise SignalError(f"reference kind 'csv': parameter 'file' must be a non-empty string; "
