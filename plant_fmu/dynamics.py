@@ -1,0 +1,462 @@
+"""Rigid-body dynamics of the ARAS-Diamond in task coordinates X = (φ, γ):
+
+    M(X) Ẍ + C(X, Ẋ) Ẋ + G(X) = J(X)ᵀ τ,
+
+with τ the actuator torques on θ1, θ2 and J = dθ/dX. Two formulations, tested against each other:
+
+`ReferenceDynamics` — general and plain: each link's rotation matrix R_i from its frame
+(z = axis p, y = p × q/|p × q|, x = y × p; README), inertia about O by the parallel-axis theorem
+I_O = I_com + m (|ρ|² E − ρ ρᵀ), angular velocities ω_i = vee(Ṙ_i R_iᵀ) and the Jacobians J_ωi from
+exact Taylor jets (`taylor.py`), M = Σ J_ωᵢᵀ R I_O Rᵀ J_ωᵢ, velocity terms by Newton–Euler about the
+fixed point O, C Ẋ = Σ J_ωᵢᵀ (I_i J̇_ωᵢ Ẋ + ω_i × I_i ω_i), and G = ∇V, V = −Σ m_i gᵀ R_i ρ_i.
+
+`FastDynamics` — the same physics reduced by the mechanism's structure (derivation in docs/model.md):
+  * M depends on γ only (turning the mechanism about a changes no inertia about O);
+  * proximal links turn about their fixed axis a: ω = θ̇ a, so they add J_zz,O θ̇²/2;
+  * a distal link turns with ω = θ̇ a + ψ̇ c; expressed in its own frame a = (sin α cos C, ∓sin α
+    sin C, cos α) with C the elbow angle, ψ̇ = ±C'(γ) γ̇, so its energy is a quadratic in cos C;
+  * parameters enter linearly: each robot is 11 inertia and 3 gravity coefficients, so one geometric
+    evaluation serves the perturbed robot and the nominal IDC model alike;
+  * C Ẋ from M' = dM/dγ by the Christoffel symbols (only ∂/∂γ ≠ 0):
+    (C Ẋ)_φ = γ̇ (M'_φφ φ̇ + M'_φγ γ̇), (C Ẋ)_γ = (M'_γγ γ̇² − M'_φφ φ̇²)/2;
+  * every centre of mass is a fixed combination k_a a + k_b b + k_c c + k_d d of the axes, so
+    V = −gᵀ(k_b b + k_c c + k_d d) + const and G is a few products of sines and cosines.
+
+Perturbations: per link, factors on the mass, the CoM distance and the inertia about the CoM
+(`LinkFactors`); gravity can be switched off.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping, NamedTuple
+
+from . import taylor
+from .datasheet import LINK_NAMES, Datasheet, LinkData
+from .kinematics import check_workspace
+
+__all__ = [
+    "LinkFactors",
+    "perturbed_links",
+    "ReferenceDynamics",
+    "DynamicsCoefficients",
+    "dynamics_coefficients",
+    "FastGeometry",
+    "FastDynamics",
+]
+
+Matrix2 = tuple[tuple[float, float], tuple[float, float]]
+
+
+class LinkFactors(NamedTuple):
+    """Perturbation factors of one link: on its mass, its CoM distance and its inertia about the CoM."""
+
+    mass: float = 1.0
+    com: float = 1.0
+    inertia: float = 1.0
+
+
+def perturbed_links(datasheet: Datasheet,
+                    factors: Mapping[str, LinkFactors] | None = None) -> tuple[LinkData, ...]:
+    """The data sheet's links with the given factors applied (missing links keep factors 1)."""
+    factors = factors or {}
+    unknown = sorted(set(factors) - set(LINK_NAMES))
+    if unknown:
+        raise ValueError(f"perturbation factors for unknown link(s) {unknown}; expected names from "
+                         f"{list(LINK_NAMES)}")
+    links = []
+    for link in datasheet.links:
+        f = LinkFactors(*factors.get(link.name, LinkFactors()))
+        links.append(LinkData(
+            name=link.name, axis=link.axis, toward=link.toward,
+            mass=link.mass * f.mass,
+            com_distance=link.com_distance * f.com,
+            com_arc=link.com_arc,
+            inertia_com=tuple(moment * f.inertia for moment in link.inertia_com),
+        ))
+    return tuple(links)
+
+
+# --------------------------------------------------------------------------------------------------
+# The general reference formulation.
+
+def _cross(u, v):
+    return (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+
+
+def _dot(u, v):
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def _matvec(m, v):
+    return tuple(_dot(row, v) for row in m)
+
+
+def _matmul(p, q):
+    return tuple(tuple(sum(p[i][k] * q[k][j] for k in range(3)) for j in range(3)) for i in range(3))
+
+
+def _transpose(m):
+    return tuple(tuple(m[j][i] for j in range(3)) for i in range(3))
+
+
+def _vee(w):
+    """The axial vector of the skew-symmetric part of a 3x3 matrix."""
+    return (0.5 * (w[2][1] - w[1][2]), 0.5 * (w[0][2] - w[2][0]), 0.5 * (w[1][0] - w[0][1]))
+
+
+def _link_frame(p, q):
+    """Rotation matrix (columns x, y, z) of the frame z = p, y = p × q/|p × q|, x = y × p."""
+    n = _cross(p, q)
+    norm = taylor.sqrt(_dot(n, n))
+    y = (n[0] / norm, n[1] / norm, n[2] / norm)
+    x = _cross(y, p)
+    return ((x[0], y[0], p[0]), (x[1], y[1], p[1]), (x[2], y[2], p[2]))
+
+
+def _coefficient(m, which):
+    """Matrix of one Taylor coefficient (0, 1 or 2) of a matrix of jets."""
+    attribute = ("c0", "c1", "c2")[which]
+    return tuple(tuple(getattr(entry, attribute) if isinstance(entry, taylor.Jet)
+                       else (entry if which == 0 else 0.0) for entry in row) for row in m)
+
+
+class ReferenceDynamics:
+    """General formulation (rotation matrices, exact jets): clarity over speed; the test oracle."""
+
+    def __init__(self, datasheet: Datasheet, factors: Mapping[str, LinkFactors] | None = None,
+                 gravity_on: bool = True) -> None:
+        self.datasheet = datasheet
+        self.alpha = datasheet.proximal_arc
+        self.beta = datasheet.distal_arc
+        self.gravity = datasheet.gravity if gravity_on else (0.0, 0.0, 0.0)
+        self.links = perturbed_links(datasheet, factors)
+        self._com = []  # ρ in the link frame
+        self._inertia_o = []  # I_O in the link frame
+        for link in self.links:
+            s, c = math.sin(link.com_arc), math.cos(link.com_arc)
+            rho = (link.com_distance * s, 0.0, link.com_distance * c)
+            rho2 = _dot(rho, rho)
+            inertia = tuple(
+                tuple((link.inertia_com[i] if i == j else 0.0)
+                      + link.mass * ((rho2 if i == j else 0.0) - rho[i] * rho[j]) for j in range(3))
+                for i in range(3))
+            self._com.append(rho)
+            self._inertia_o.append(inertia)
+
+    def _frames(self, phi, gamma):
+        """Rotation matrices of the four links (floats or jets), in LINK_NAMES order."""
+        sa, ca = math.sin(self.alpha), math.cos(self.alpha)
+        cos_open = (math.cos(self.beta) - ca * taylor.cos(gamma)) / (sa * taylor.sin(gamma))
+        opening = taylor.acos(cos_open)
+        theta1, theta2 = phi + opening, phi - opening
+        a = (0.0, 0.0, 1.0)
+        b = (sa * taylor.cos(theta2), sa * taylor.sin(theta2), ca)
+        c = (sa * taylor.cos(theta1), sa * taylor.sin(theta1), ca)
+        d = (taylor.sin(gamma) * taylor.cos(phi), taylor.sin(gamma) * taylor.sin(phi), taylor.cos(gamma))
+        named = {"a": a, "b": b, "c": c, "d": d}
+        return [_link_frame(named[link.axis], named[link.toward]) for link in self.links]
+
+    def link_rotations(self, phi: float, gamma: float) -> dict[str, tuple]:
+        """{link name: its rotation matrix R (rows)} at the pose (φ, γ)."""
+        check_workspace(phi, gamma, self.alpha, self.beta)
+        return {link.name: frame for link, frame in zip(self.links, self._frames(phi, gamma))}
+
+    def _motion(self, phi, gamma, phi_dot, gamma_dot):
+        """Per link (R, ω, ω̇ at Ẍ = 0) along the straight path X + Ẋ t."""
+        check_workspace(phi, gamma, self.alpha, self.beta)
+        frames = self._frames(taylor.Jet(phi, phi_dot), taylor.Jet(gamma, gamma_dot))
+        motion = []
+        for frame in frames:
+            r0, r1, r2 = (_coefficient(frame, k) for k in range(3))
+            r0t = _transpose(r0)
+            omega = _vee(_matmul(r1, r0t))
+            omega_dot = _vee(_matmul(tuple(tuple(2.0 * x for x in row) for row in r2), r0t))
+            motion.append((r0, omega, omega_dot))
+        return motion
+
+    def _world_inertia(self, index, rotation):
+        return _matmul(_matmul(rotation, self._inertia_o[index]), _transpose(rotation))
+
+    def angular_velocities(self, phi: float, gamma: float, phi_dot: float,
+                           gamma_dot: float) -> dict[str, tuple[float, float, float]]:
+        """{link name: ω [rad/s] in the base frame}."""
+        motion = self._motion(phi, gamma, phi_dot, gamma_dot)
+        return {link.name: m[1] for link, m in zip(self.links, motion)}
+
+    def kinetic_energy(self, phi: float, gamma: float, phi_dot: float, gamma_dot: float) -> float:
+        """T = Σ ωᵢᵀ I_O,i ωᵢ / 2 [J]."""
+        total = 0.0
+        for index, (rotation, omega, _) in enumerate(self._motion(phi, gamma, phi_dot, gamma_dot)):
+            total += 0.5 * _dot(omega, _matvec(self._world_inertia(index, rotation), omega))
+        return total
+
+    def potential_energy(self, phi: float, gamma: float) -> float:
+        """V = −Σ mᵢ gᵀ Rᵢ ρᵢ [J] (zero at O)."""
+        check_workspace(phi, gamma, self.alpha, self.beta)
+        return self._potential(self._frames(phi, gamma))
+
+    def _potential(self, frames):
+        total = 0.0
+        for link, rho, frame in zip(self.links, self._com, frames):
+            total = total - link.mass * _dot(self.gravity, _matvec(frame, rho))
+        return total
+
+    def mass_matrix(self, phi: float, gamma: float) -> Matrix2:
+        """M(X) = Σ J_ωᵢᵀ (R I_O Rᵀ) J_ωᵢ [kg m^2]."""
+        columns = [self._motion(phi, gamma, 1.0, 0.0), self._motion(phi, gamma, 0.0, 1.0)]
+        entries = [[0.0, 0.0], [0.0, 0.0]]
+        for index in range(len(self.links)):
+            inertia = self._world_inertia(index, columns[0][index][0])
+            for j in range(2):
+                for k in range(2):
+                    entries[j][k] += _dot(columns[j][index][1], _matvec(inertia, columns[k][index][1]))
+        return (entries[0][0], entries[0][1]), (entries[1][0], entries[1][1])
+
+    def velocity_terms(self, phi: float, gamma: float, phi_dot: float, gamma_dot: float) -> tuple[float, float]:
+        """C(X, Ẋ) Ẋ [N m] by Newton–Euler about O projected on the J_ωᵢ (Kane's equations)."""
+        jacobians = [self._motion(phi, gamma, 1.0, 0.0), self._motion(phi, gamma, 0.0, 1.0)]
+        motion = self._motion(phi, gamma, phi_dot, gamma_dot)
+        result = [0.0, 0.0]
+        for index, (rotation, omega, omega_dot) in enumerate(motion):
+            inertia = self._world_inertia(index, rotation)
+            moment = _matvec(inertia, omega_dot)
+            gyro = _cross(omega, _matvec(inertia, omega))
+            torque = (moment[0] + gyro[0], moment[1] + gyro[1], moment[2] + gyro[2])
+            for j in range(2):
+                result[j] += _dot(jacobians[j][index][1], torque)
+        return result[0], result[1]
+
+    def gravity_vector(self, phi: float, gamma: float) -> tuple[float, float]:
+        """G(X) = ∂V/∂X [N m], differentiated exactly with jets."""
+        check_workspace(phi, gamma, self.alpha, self.beta)
+        d_phi = self._potential(self._frames(taylor.Jet(phi, 1.0), taylor.Jet(gamma, 0.0)))
+        d_gamma = self._potential(self._frames(taylor.Jet(phi, 0.0), taylor.Jet(gamma, 1.0)))
+        return taylor.first(d_phi), taylor.first(d_gamma)
+
+
+# --------------------------------------------------------------------------------------------------
+# The fast formulation.
+
+@dataclass(frozen=True)
+class DynamicsCoefficients:
+    """The 14 numbers through which one robot's parameters enter the fast dynamics.
+
+    With w = cos C: M_φφ = m0 + m1 w + m2 w²; M_φγ = A'(n0 + n1 w + n2 w²) + C'(f0 + f1 w);
+    M_γγ = A'² M_φφ + 2 A' C'(e0 + e1 w) + C'² hz; V = −gᵀ(k_b b + k_c c + k_d d) + const, stored as
+    kb = k_b sin α, kc = k_c sin α, kd = k_d (zero when gravity is off).
+    """
+
+    m0: float
+    m1: float
+    m2: float
+    n0: float
+    n1: float
+    n2: float
+    e0: float
+    e1: float
+    f0: float
+    f1: float
+    hz: float
+    kb: float
+    kc: float
+    kd: float
+    k_const: float  # k_a gᵀa + cos α (k_b + k_c) g_z: the constant part of −V
+
+
+def dynamics_coefficients(datasheet: Datasheet, factors: Mapping[str, LinkFactors] | None = None,
+                          gravity_on: bool = True) -> DynamicsCoefficients:
+    """The coefficients of the (perturbed) robot: link inertias about O in their own frames and the
+    first moments m L of the links (docs/model.md, "Fast formulation")."""
+    sa, ca = math.sin(datasheet.proximal_arc), math.cos(datasheet.proximal_arc)
+    sb, cb = math.sin(datasheet.distal_arc), math.cos(datasheet.distal_arc)
+    inertia = {}
+    moment = {}
+    for link in perturbed_links(datasheet, factors):
+        s, c = math.sin(link.com_arc), math.cos(link.com_arc)
+        ml2 = link.mass * link.com_distance ** 2
+        ixx, iyy, izz = link.inertia_com
+        inertia[link.name] = (ixx + ml2 * c * c, iyy + ml2, izz + ml2 * s * s, -ml2 * s * c)
+        moment[link.name] = (link.mass * link.com_distance * s, link.mass * link.com_distance * c)
+    jz_p1 = inertia["proximal_1"][2]
+    jz_p2 = inertia["proximal_2"][2]
+    q = {}
+    for name in ("distal_1", "distal_2"):
+        jxx, jyy, jzz, jxz = inertia[name]
+        q[name] = (jyy * sa * sa + jzz * ca * ca, 2.0 * jxz * sa * ca, (jxx - jyy) * sa * sa)
+    q1, q2 = q["distal_1"], q["distal_2"]
+    jzz1, jxz1 = inertia["distal_1"][2], inertia["distal_1"][3]
+    jzz2, jxz2 = inertia["distal_2"][2], inertia["distal_2"][3]
+
+    # Centres of mass: proximal μ(sδ (p − cos α a)/sin α + cδ a) with p = c or b; distal
+    # μ(sδ (d − cos β p)/sin β + cδ p) with p = c or b (μ sδ, μ cδ = moment[...]).
+    k_a = k_b = k_c = k_d = 0.0
+    ms, mc = moment["proximal_1"]
+    k_c += ms / sa
+    k_a += mc - ms * ca / sa
+    ms, mc = moment["proximal_2"]
+    k_b += ms / sa
+    k_a += mc - ms * ca / sa
+    ms, mc = moment["distal_1"]
+    k_d += ms / sb
+    k_c += mc - ms * cb / sb
+    ms, mc = moment["distal_2"]
+    k_d += ms / sb
+    k_b += mc - ms * cb / sb
+    gx, gy, gz = datasheet.gravity if gravity_on else (0.0, 0.0, 0.0)
+    return DynamicsCoefficients(
+        m0=jz_p1 + jz_p2 + q1[0] + q2[0], m1=q1[1] + q2[1], m2=q1[2] + q2[2],
+        n0=jz_p1 - jz_p2 + q1[0] - q2[0], n1=q1[1] - q2[1], n2=q1[2] - q2[2],
+        e0=ca * (jzz1 + jzz2), e1=sa * (jxz1 + jxz2),
+        f0=ca * (jzz1 - jzz2), f1=sa * (jxz1 - jxz2),
+        hz=jzz1 + jzz2,
+        kb=k_b * sa if gravity_on else 0.0,
+        kc=k_c * sa if gravity_on else 0.0,
+        kd=k_d if gravity_on else 0.0,
+        k_const=(k_a + ca * (k_b + k_c)) * gz,
+    )
+
+
+class FastGeometry:
+    """The geometric part of the fast dynamics, shared by every parameter set of one mechanism."""
+
+    __slots__ = ("alpha", "beta", "gravity", "_sa", "_ca", "_cb", "_sasb", "_cacb", "_low", "_high")
+
+    def __init__(self, datasheet: Datasheet) -> None:
+        self.alpha = datasheet.proximal_arc
+        self.beta = datasheet.distal_arc
+        self.gravity = datasheet.gravity
+        self._sa, self._ca = math.sin(self.alpha), math.cos(self.alpha)
+        self._cb = math.cos(self.beta)
+        self._sasb = self._sa * math.sin(self.beta)
+        self._cacb = self._ca * self._cb
+        self._low, self._high = abs(self.alpha - self.beta), self.alpha + self.beta
+
+    def evaluate(self, phi: float, gamma: float) -> tuple:
+        """(w, w', A', A'', C', C'', sin φ, cos φ, sin γ, cos γ, cos A, sin A) at the pose.
+
+        w = cos C; ' = d/dγ. `WorkspaceError` outside the open workspace (never NaN).
+        """
+        if not self._low < gamma < self._high:
+            check_workspace(phi, gamma, self.alpha, self.beta)
+        sa, ca, cb, sasb = self._sa, self._ca, self._cb, self._sasb
+        cg = math.cos(gamma)
+        sg = math.sin(gamma)
+        # opening angle A at a: cos A = (cos β − cos α cos γ)/(sin α sin γ)
+        sa_sg = sa * sg
+        cos_a = (cb - ca * cg) / sa_sg
+        sin_a = math.sqrt(1.0 - cos_a * cos_a)
+        dcos = (ca - cb * cg) / (sa_sg * sg)
+        ddcos = (cb * sg * sg - 2.0 * cg * (ca - cb * cg)) / (sa_sg * sg * sg)
+        a1 = -dcos / sin_a
+        a2 = (-ddcos - cos_a * a1 * a1) / sin_a
+        # elbow angle C at c: cos C = (cos γ − cos α cos β)/(sin α sin β)
+        w = (cg - self._cacb) / sasb
+        sin_c = math.sqrt(1.0 - w * w)
+        dw = -sg / sasb
+        c1 = -dw / sin_c
+        c2 = (cg * sin_c + sg * w * dw / sin_c) / (sasb * sin_c * sin_c)
+        return w, dw, a1, a2, c1, c2, math.sin(phi), math.cos(phi), sg, cg, cos_a, sin_a
+
+
+class FastDynamics:
+    """Fast formulation for simulation (same interface as `ReferenceDynamics`, plus M' and C)."""
+
+    def __init__(self, datasheet: Datasheet, factors: Mapping[str, LinkFactors] | None = None,
+                 gravity_on: bool = True, geometry: FastGeometry | None = None) -> None:
+        self.datasheet = datasheet
+        self.geometry = geometry or FastGeometry(datasheet)
+        self.coefficients = dynamics_coefficients(datasheet, factors, gravity_on)
+        self.gravity = datasheet.gravity if gravity_on else (0.0, 0.0, 0.0)
+
+    def terms(self, geo: tuple, phi_dot: float, gamma_dot: float) -> tuple:
+        """(M_φφ, M_φγ, M_γγ, h_φ, h_γ) with h = C Ẋ + G, from `FastGeometry.evaluate` output."""
+        k = self.coefficients
+        w, dw, a1, a2, c1, c2, sp, cp, sg, cg, cos_a, sin_a = geo
+        m11 = k.m0 + w * (k.m1 + k.m2 * w)
+        p = k.n0 + w * (k.n1 + k.n2 * w)
+        fr = k.f0 + k.f1 * w
+        e = k.e0 + k.e1 * w
+        m12 = a1 * p + c1 * fr
+        m22 = a1 * a1 * m11 + 2.0 * a1 * c1 * e + c1 * c1 * k.hz
+        d11 = dw * (k.m1 + 2.0 * k.m2 * w)
+        d12 = a2 * p + a1 * dw * (k.n1 + 2.0 * k.n2 * w) + c2 * fr + c1 * k.f1 * dw
+        d22 = (2.0 * a1 * a2 * m11 + a1 * a1 * d11 + 2.0 * (a2 * c1 + a1 * c2) * e
+               + 2.0 * a1 * c1 * k.e1 * dw + 2.0 * c1 * c2 * k.hz)
+        h1 = gamma_dot * (d11 * phi_dot + d12 * gamma_dot)
+        h2 = 0.5 * (d22 * gamma_dot * gamma_dot - d11 * phi_dot * phi_dot)
+        g1, g2 = self._gravity(geo)
+        return m11, m12, m22, h1 + g1, h2 + g2
+
+    def _gravity(self, geo: tuple) -> tuple[float, float]:
+        k = self.coefficients
+        gx, gy, gz = self.gravity
+        w, dw, a1, a2, c1, c2, sp, cp, sg, cg, cos_a, sin_a = geo
+        st1 = sp * cos_a + cp * sin_a
+        ct1 = cp * cos_a - sp * sin_a
+        st2 = sp * cos_a - cp * sin_a
+        ct2 = cp * cos_a + sp * sin_a
+        gc = k.kc * (gy * ct1 - gx * st1)  # k_c g·∂c/∂θ1
+        gb = k.kb * (gy * ct2 - gx * st2)  # k_b g·∂b/∂θ2
+        g1 = -(gc + gb + k.kd * sg * (gy * cp - gx * sp))
+        g2 = -(a1 * (gc - gb) + k.kd * (cg * (gx * cp + gy * sp) - gz * sg))
+        return g1, g2
+
+    def mass_matrix(self, phi: float, gamma: float) -> Matrix2:
+        """M(γ) [kg m^2] (φ only names the pose in errors: M does not depend on it)."""
+        m11, m12, m22, _, _ = self.terms(self.geometry.evaluate(phi, gamma), 0.0, 0.0)
+        return (m11, m12), (m12, m22)
+
+    def mass_matrix_derivative(self, phi: float, gamma: float) -> Matrix2:
+        """M'(γ) = dM/dγ [kg m^2/rad]."""
+        k = self.coefficients
+        w, dw, a1, a2, c1, c2 = self.geometry.evaluate(phi, gamma)[:6]
+        m11 = k.m0 + w * (k.m1 + k.m2 * w)
+        p = k.n0 + w * (k.n1 + k.n2 * w)
+        fr = k.f0 + k.f1 * w
+        e = k.e0 + k.e1 * w
+        d11 = dw * (k.m1 + 2.0 * k.m2 * w)
+        d12 = a2 * p + a1 * dw * (k.n1 + 2.0 * k.n2 * w) + c2 * fr + c1 * k.f1 * dw
+        d22 = (2.0 * a1 * a2 * m11 + a1 * a1 * d11 + 2.0 * (a2 * c1 + a1 * c2) * e
+               + 2.0 * a1 * c1 * k.e1 * dw + 2.0 * c1 * c2 * k.hz)
+        return (d11, d12), (d12, d22)
+
+    def coriolis_matrix(self, phi: float, gamma: float, phi_dot: float, gamma_dot: float) -> Matrix2:
+        """C(X, Ẋ) from the Christoffel symbols of M(γ): C_kj = Σ_i Γ_kji Ẋ_i (so Ṁ − 2C is skew)."""
+        (d11, d12), (_, d22) = self.mass_matrix_derivative(phi, gamma)
+        # Γ_kji = (∂_i M_kj + ∂_j M_ki − ∂_k M_ij)/2 with only ∂_γ = M' nonzero.
+        c11 = 0.5 * d11 * gamma_dot
+        c12 = 0.5 * d11 * phi_dot + d12 * gamma_dot
+        c21 = -0.5 * d11 * phi_dot
+        c22 = 0.5 * d22 * gamma_dot
+        return (c11, c12), (c21, c22)
+
+    def velocity_terms(self, phi: float, gamma: float, phi_dot: float, gamma_dot: float) -> tuple[float, float]:
+        """C(X, Ẋ) Ẋ [N m]."""
+        geo = self.geometry.evaluate(phi, gamma)
+        _, _, _, h1, h2 = self.terms(geo, phi_dot, gamma_dot)
+        g1, g2 = self._gravity(geo)
+        return h1 - g1, h2 - g2
+
+    def gravity_vector(self, phi: float, gamma: float) -> tuple[float, float]:
+        """G(X) = ∂V/∂X [N m]."""
+        return self._gravity(self.geometry.evaluate(phi, gamma))
+
+    def potential_energy(self, phi: float, gamma: float) -> float:
+        """V = −gᵀ Σ mᵢ (CoM of link i) [J], the same zero as `ReferenceDynamics`."""
+        k = self.coefficients
+        gx, gy, gz = self.gravity
+        geo = self.geometry.evaluate(phi, gamma)
+        sp, cp, sg, cg, cos_a, sin_a = geo[6:]
+        st1 = sp * cos_a + cp * sin_a
+        ct1 = cp * cos_a - sp * sin_a
+        st2 = sp * cos_a - cp * sin_a
+        ct2 = cp * cos_a + sp * sin_a
+        # −V = k_const + kc (gx cos θ1 + gy sin θ1) + kb (gx cos θ2 + gy sin θ2) + kd g·d
+        return -(k.k_const + k.kc * (gx * ct1 + gy * st1) + k.kb * (gx * ct2 + gy * st2)
+                 + k.kd * (sg * (gx * cp + gy * sp) + gz * cg))
+
+    def kinetic_energy(self, phi: float, gamma: float, phi_dot: float, gamma_dot: float) -> float:
+        """T = Ẋᵀ M(γ) Ẋ / 2 [J]."""
+        (m11, m12), (_, m22) = self.mass_matrix(phi, gamma)
+        return 0.5 * (m11 * phi_dot * phi_dot + 2.0 * m12 * phi_dot * gamma_dot + m22 * gamma_dot * gamma_dot)
