@@ -1,0 +1,59 @@
+"""What the engine adapters share: their error class, the recorded variables, the result."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import RunConfig, RunResult
+from ..fmu_files import FmuInfo, check_fmu
+
+__all__ = ["EngineError", "checked_fmus", "recorded_variables", "nanoseconds", "make_result"]
+
+
+class EngineError(RuntimeError):
+    """A third-party engine refused or failed a run; names the engine, FMU instance and variable."""
+
+
+def checked_fmus(run: RunConfig, engine: str) -> dict[str, FmuInfo]:
+    """Each instance's checked FMU; `EngineError` for an unknown variable in parameters or connections."""
+    infos = {fmu.name: check_fmu(fmu.path) for fmu in run.fmus}
+    known = {name: {v.name for v in info.variables} for name, info in infos.items()}
+    for fmu in run.fmus:
+        for parameter in fmu.parameters:
+            if parameter not in known[fmu.name]:
+                raise EngineError(f"{engine}: FMU instance '{fmu.name}' ({infos[fmu.name].model_name}) has no "
+                                  f"variable '{parameter}' to set")
+    for conn in run.connections:
+        for side, (instance, variable) in (("source", conn.source), ("target", conn.target)):
+            if instance not in infos:
+                raise EngineError(f"{engine}: connection {side} '{instance}.{variable}': no FMU instance "
+                                  f"'{instance}'; instances are {', '.join(infos)}")
+            if variable not in known[instance]:
+                raise EngineError(f"{engine}: connection {side} '{instance}.{variable}': FMU instance "
+                                  f"'{instance}' ({infos[instance].model_name}) has no variable '{variable}'")
+    return infos
+
+
+def recorded_variables(run: RunConfig, infos: dict[str, FmuInfo]) -> list[tuple[str, str]]:
+    """``run.record``, or every Real output of every instance in run order (the master's rule)."""
+    if run.record:
+        return list(run.record)
+    order = list(run.order) if run.order else [fmu.name for fmu in run.fmus]
+    return [(name, v.name) for name in order for v in infos[name].by_causality("output") if v.type == "Real"]
+
+
+def nanoseconds(seconds: float, what: str, engine: str) -> int:
+    """``seconds`` as integer nanoseconds (libcosim's time), refusing a value off the 1 ns grid."""
+    ns = round(seconds * 1e9)
+    if abs(ns * 1e-9 - seconds) > 1e-12 * max(1.0, abs(seconds)):
+        raise EngineError(f"{engine}: {what} {seconds!r} s is not a whole number of nanoseconds")
+    return int(ns)
+
+
+def make_result(run: RunConfig, n_steps: int, columns: dict[str, list[float]], units: dict[str, str],
+                wall_time_s: float) -> RunResult:
+    """A `RunResult` on the grid t_k = t0 + k h, every output_interval-th point."""
+    interval = run.output_interval
+    time = float(run.start_time) + np.arange(0, n_steps + 1, interval, dtype=np.float64) * float(run.step_size)
+    signals = {key: np.asarray(values, dtype=np.float64)[::interval] for key, values in columns.items()}
+    return RunResult(run_id=run.run_id, labels=dict(run.labels), status="ok", time=time, signals=signals,
+                     units=dict(units), wall_time_s=wall_time_s, fmu_time_s=0.0)
