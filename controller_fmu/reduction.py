@@ -1,0 +1,377 @@
+"""Controller order reduction: Hankel singular values (Fig. 10), balanced reduction, order-4 tuning.
+
+Near-optimal D-K controllers have poles from 1e-3 to 1e6 rad/s and are badly scaled as returned by
+sb10fd; Gramians of that realization are computed with no correct digit (SLICOT's `hsvd` returns NaN
+or complex values for them). We first move to a diagonal (modal) realization with every mode's input
+and output gains equalized, where the Gramians have the closed form P_ij = -b_i b_j^* / (l_i + l_j^*),
+and compute the Hankel singular values from that, and balanced truncation / singular perturbation on
+the same well-conditioned real realization.
+
+`tune_reduced` then adjusts an order-n controller's gain, zeros and poles directly to minimize the
+peak robust-performance mu, with the controller's poles kept in the left half-plane by construction
+and closed-loop stability with the nominal and every perturbed model enforced.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import control
+import numpy as np
+from scipy.optimize import minimize
+
+from .loops import StateSpaceData, as_ss, default_grid, freqresp, is_stable
+from .mu import analyse_controller
+from .problem import ChannelProblem, SynthesisError
+from .weights import effort_weight, performance_weight
+
+__all__ = [
+    "ReductionError",
+    "ROOT_MAGNITUDE_BAND",
+    "modal_realization",
+    "hankel_singular_values",
+    "balanced_reduction",
+    "ReducedController",
+    "best_reduction",
+    "ZpkController",
+    "tune_reduced",
+]
+
+
+#: Magnitudes [rad/s] within which `tune_reduced` keeps every zero and pole of the controller.
+ROOT_MAGNITUDE_BAND: tuple[float, float] = (1e-4, 1e7)
+
+
+class ReductionError(SynthesisError):
+    """A controller that cannot be reduced as asked (names the controller and the reason)."""
+
+
+def _complex_modal(K: StateSpaceData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    eigvals, vecs = np.linalg.eig(K.A)
+    if np.linalg.cond(vecs) > 1e12:
+        raise ReductionError(
+            f"controller of order {K.order} is not diagonalizable to working precision "
+            f"(eigenvector condition {np.linalg.cond(vecs):.3g})"
+        )
+    b = np.linalg.solve(vecs, K.B)[:, 0]
+    c = (K.C @ vecs)[0]
+    # Equalize |b_i| = |c_i| (a diagonal similarity), which is what balancing does mode by mode.
+    scale = np.sqrt(np.abs(c) / np.maximum(np.abs(b), 1e-300))
+    scale[~np.isfinite(scale) | (scale == 0)] = 1.0
+    return eigvals, b * scale, c / scale
+
+
+def modal_realization(K) -> StateSpaceData:
+    """A real block-diagonal realization of SISO ``K`` with each mode's input/output gains equalized."""
+    K = as_ss(K)
+    if K.order == 0:
+        return K
+    eigvals, b, c = _complex_modal(K)
+    order = np.lexsort((eigvals.imag, np.abs(eigvals)))
+    eigvals, b, c = eigvals[order], b[order], c[order]
+    A = np.zeros((K.order, K.order))
+    B = np.zeros((K.order, 1))
+    C = np.zeros((1, K.order))
+    i = 0
+    used = np.zeros(K.order, dtype=bool)
+    for k in range(K.order):
+        if used[k]:
+            continue
+        lam = eigvals[k]
+        if abs(lam.imag) <= 1e-12 * max(1.0, abs(lam)):
+            A[i, i] = lam.real
+            # b*c is real for a real mode; put the sign on c
+            prod = b[k] * c[k]
+            mag = np.sqrt(abs(prod))
+            B[i, 0] = mag
+            C[0, i] = np.sign(prod.real) * mag if prod.real != 0 else 0.0
+            used[k] = True
+            i += 1
+            continue
+        # find its conjugate partner
+        partners = [j for j in range(K.order) if not used[j] and j != k and np.isclose(eigvals[j], np.conj(lam), rtol=1e-8, atol=1e-12)]
+        if not partners:
+            raise ReductionError(f"controller mode {lam:.6g} has no complex-conjugate partner")
+        j = partners[0]
+        # x = [Re z, Im z] of the complex mode z' = lam z + b u, y = 2 Re(c z)
+        sigma, omega = lam.real, lam.imag
+        A[i:i + 2, i:i + 2] = [[sigma, -omega], [omega, sigma]]
+        B[i:i + 2, 0] = [b[k].real, b[k].imag]
+        C[0, i:i + 2] = [2.0 * c[k].real, -2.0 * c[k].imag]
+        # equalize the pair's gains
+        nb, nc = np.linalg.norm(B[i:i + 2, 0]), np.linalg.norm(C[0, i:i + 2])
+        if nb > 0 and nc > 0:
+            f = np.sqrt(nc / nb)
+            B[i:i + 2, 0] *= f
+            C[0, i:i + 2] /= f
+        used[k] = used[j] = True
+        i += 2
+    return StateSpaceData(A, B, C, K.D.copy())
+
+
+def hankel_singular_values(K) -> np.ndarray:
+    """Hankel singular values of a stable SISO controller, largest first (Fig. 10).
+
+    Closed-form Gramians in modal coordinates: P_ij = -b_i conj(b_j)/(l_i + conj(l_j)),
+    Q_ij = -conj(c_i) c_j/(conj(l_i) + l_j); then sigma = sqrt(eig(P Q)) computed as the singular values
+    of L_Q^* L_P with eigen-factors of P and Q (never NaN: tiny negative eigenvalues are clipped).
+    """
+    K = as_ss(K)
+    if K.order == 0:
+        return np.zeros(0)
+    eigvals, b, c = _complex_modal(K)
+    if np.any(eigvals.real >= 0):
+        raise ReductionError(
+            f"Hankel singular values need a stable controller; poles with Re >= 0: "
+            f"{[complex(v) for v in eigvals[eigvals.real >= 0]]}"
+        )
+    P = -np.outer(b, np.conj(b)) / (eigvals[:, None] + np.conj(eigvals)[None, :])
+    Q = -np.outer(np.conj(c), c) / (np.conj(eigvals)[:, None] + eigvals[None, :])
+    LP = _psd_factor(P)
+    LQ = _psd_factor(Q)
+    return np.linalg.svd(LQ.conj().T @ LP, compute_uv=False)
+
+
+def _psd_factor(X: np.ndarray) -> np.ndarray:
+    X = 0.5 * (X + X.conj().T)
+    w, V = np.linalg.eigh(X)
+    return V * np.sqrt(np.clip(w, 0.0, None))[None, :]
+
+
+def balanced_reduction(K, order: int, method: str = "truncate") -> StateSpaceData:
+    """Balanced truncation (``"truncate"``) or singular perturbation (``"matchdc"``) of stable ``K``."""
+    K = as_ss(K)
+    if method not in ("truncate", "matchdc"):
+        raise ReductionError(f"reduction method {method!r} is not 'truncate' or 'matchdc'")
+    if not 0 <= order <= K.order:
+        raise ReductionError(f"reduced order {order} is outside 0..{K.order} (the controller's order)")
+    if order == K.order:
+        return K
+    modal = modal_realization(K)
+    if np.any(np.linalg.eigvals(modal.A).real >= 0):
+        raise ReductionError("balanced reduction needs a stable controller")
+    reduced = control.balred(modal.to_control(), order, method=method)
+    return as_ss(reduced)
+
+
+@dataclass(frozen=True)
+class ReducedController:
+    """A reduced controller, where it came from and its RP mu on the nominal model."""
+
+    K: StateSpaceData
+    source_iterate: int
+    method: str
+    peak_mu: float
+    stable_all: bool
+
+
+def best_reduction(channel: ChannelProblem, controllers, order: int = 4, a: float | None = None) -> ReducedController:
+    """Best of truncation and singular perturbation of every stable controller in ``controllers``.
+
+    Ranked by: closed loops stable with the nominal and all perturbed models, then peak RP mu.
+    """
+    candidates: list[ReducedController] = []
+    for index, K in enumerate(controllers):
+        K = as_ss(K)
+        if K.order < order or np.any(np.linalg.eigvals(K.A).real >= 0):
+            continue
+        for method in ("truncate", "matchdc"):
+            try:
+                Kr = balanced_reduction(K, order, method)
+            except (ReductionError, ValueError, np.linalg.LinAlgError):
+                continue
+            analysis = analyse_controller(channel, Kr, a=a)
+            candidates.append(ReducedController(Kr, index, method, analysis.peak_mu, analysis.all_stable))
+    if not candidates:
+        raise ReductionError(f"channel {channel.name!r}: no stable controller of order >= {order} to reduce")
+    return min(candidates, key=lambda c: (not c.stable_all, c.peak_mu, c.source_iterate, c.method))
+
+
+@dataclass(frozen=True)
+class ZpkController:
+    """K(s) = gain * prod(s - z) / prod(s - p), real coefficients (conjugate pairs kept together)."""
+
+    gain: float
+    zeros: tuple  # complex
+    poles: tuple  # complex
+
+    def polynomials(self) -> tuple[np.ndarray, np.ndarray]:
+        num = self.gain * np.real(np.poly(np.array(self.zeros))) if self.zeros else np.array([self.gain])
+        den = np.real(np.poly(np.array(self.poles))) if self.poles else np.array([1.0])
+        return np.atleast_1d(num), np.atleast_1d(den)
+
+    def state_space(self) -> StateSpaceData:
+        """A balanced-modal realization (well conditioned for wide pole spreads)."""
+        num, den = self.polynomials()
+        return modal_realization(as_ss(control.tf(num, den)))
+
+
+def _zpk_of(K: StateSpaceData) -> ZpkController:
+    tf = control.tf(K.to_control())
+    num = np.trim_zeros(np.asarray(tf.num[0][0], dtype=float), "f")
+    den = np.asarray(tf.den[0][0], dtype=float)
+    gain = num[0] / den[0]
+    return ZpkController(float(gain), tuple(np.roots(num)), tuple(np.roots(den)))
+
+
+class _RootCodec:
+    """Map roots to unconstrained parameters: real roots by log|r| (sign fixed), pairs by (log|l|, damping)."""
+
+    def __init__(self, roots, stable: bool):
+        roots = np.asarray(roots, dtype=complex)
+        self.stable = stable
+        self.real_signs: list[float] = []
+        self.n_pairs = 0
+        reals, pairs = [], []
+        for r in roots:
+            if abs(r.imag) <= 1e-9 * max(1.0, abs(r)):
+                reals.append(r.real)
+            elif r.imag > 0:
+                pairs.append(r)
+        self.real_signs = [(-1.0 if stable else float(np.sign(r) or -1.0)) for r in reals]
+        self.reals0 = np.array(reals)
+        self.pairs0 = np.array(pairs)
+        self.n_pairs = len(pairs)
+
+    def encode(self) -> np.ndarray:
+        values = [np.log(max(abs(r), 1e-12)) for r in self.reals0]
+        for p in self.pairs0:
+            mag = abs(p)
+            zeta = -p.real / mag
+            if self.stable:
+                zeta = np.clip(zeta, 1e-6, 1 - 1e-6)
+                values += [np.log(mag), np.log(zeta / (1 - zeta))]
+            else:
+                zeta = np.clip(zeta, -1 + 1e-6, 1 - 1e-6)
+                values += [np.log(mag), np.arctanh(zeta)]
+        return np.array(values, dtype=float)
+
+    def decode(self, theta: np.ndarray) -> list[complex]:
+        roots: list[complex] = []
+        k = 0
+        for sign in self.real_signs:
+            roots.append(complex(sign * np.exp(theta[k])))
+            k += 1
+        for _ in range(self.n_pairs):
+            mag = np.exp(theta[k])
+            zeta = 1.0 / (1.0 + np.exp(-theta[k + 1])) if self.stable else np.tanh(theta[k + 1])
+            k += 2
+            re, im = -zeta * mag, mag * np.sqrt(max(1 - zeta * zeta, 0.0))
+            roots += [complex(re, im), complex(re, -im)]
+        return roots
+
+    @property
+    def size(self) -> int:
+        return len(self.real_signs) + 2 * self.n_pairs
+
+
+def _plant_polys(G) -> tuple[np.ndarray, np.ndarray]:
+    tf = control.tf(G)
+    return np.asarray(tf.num[0][0], dtype=float), np.asarray(tf.den[0][0], dtype=float)
+
+
+def _stable_loop(plant_polys, num, den) -> bool:
+    for gn, gd in plant_polys:
+        char = np.polyadd(np.polymul(gd, den), np.polymul(gn, num))
+        if not np.all(np.roots(char).real < 0):
+            return False
+    return True
+
+
+def tune_reduced(
+    channel: ChannelProblem,
+    K,
+    *,
+    a: float | None = None,
+    omega: np.ndarray | None = None,
+    max_evaluations: int = 4000,
+) -> StateSpaceData:
+    """Minimize peak RP mu over the gain, zeros and poles of ``K`` (order kept, poles stable).
+
+    Nelder-Mead on the log-parametrized roots, from ``K``; any candidate whose closed loop with the
+    nominal or a perturbed model is unstable is rejected. Returns ``K`` itself if nothing improves.
+    """
+    a_value = channel.a_mu if a is None else float(a)
+    grid = default_grid() if omega is None else np.asarray(omega, dtype=float)
+    K = as_ss(K)
+    start = _zpk_of(K)
+    if any(p.real >= 0 for p in start.poles):
+        raise ReductionError(f"channel {channel.name!r}: tune_reduced needs a stable controller")
+    pole_codec = _RootCodec(start.poles, stable=True)
+    zero_codec = _RootCodec(start.zeros, stable=False)
+    gain_sign = np.sign(start.gain) or 1.0
+    theta0 = np.concatenate([[np.log(abs(start.gain))], zero_codec.encode(), pole_codec.encode()])
+    s = 1j * grid
+    g = freqresp(channel.G, grid)[:, 0, 0]
+    w = freqresp(channel.W, grid)[:, 0, 0]
+    ws = freqresp(performance_weight(a_value), grid)[:, 0, 0]
+    wu = freqresp(effort_weight(channel.alpha), grid)[:, 0, 0]
+    plants = [_plant_polys(channel.G)] + [_plant_polys(Gp) for Gp in channel.perturbed]
+    nz = zero_codec.size
+    # Root magnitudes stay within [1e-4, 1e7] rad/s (a pole at the origin is not stable; damping and
+    # gain parameters are free within +-40).
+    lower = np.full(theta0.size, -40.0)
+    upper = np.full(theta0.size, 40.0)
+    for offset, codec in ((1, zero_codec), (1 + nz, pole_codec)):
+        mags = [offset + k for k in range(len(codec.real_signs))]
+        mags += [offset + len(codec.real_signs) + 2 * k for k in range(codec.n_pairs)]
+        lower[mags] = np.log(ROOT_MAGNITUDE_BAND[0])
+        upper[mags] = np.log(ROOT_MAGNITUDE_BAND[1])
+    theta0 = np.clip(theta0, lower + 1e-9, upper - 1e-9)
+
+    def controller(theta):
+        gain = gain_sign * np.exp(theta[0])
+        zeros = zero_codec.decode(theta[1:1 + nz])
+        poles = pole_codec.decode(theta[1 + nz:])
+        return ZpkController(float(gain), tuple(zeros), tuple(poles))
+
+    def mu_curve(theta) -> np.ndarray:
+        c = controller(theta)
+        k = np.full(s.shape, c.gain, dtype=complex)
+        for z in c.zeros:
+            k *= s - z
+        for p in c.poles:
+            k /= s - p
+        sens = 1.0 / (1.0 + g * k)
+        return np.abs(w * g * k * sens) + np.sqrt(np.abs(ws * sens) ** 2 + np.abs(wu * k * sens) ** 2)
+
+    def peak_mu(theta) -> float:
+        return float(np.max(mu_curve(theta)))
+
+    def cost(theta) -> float:
+        if not np.all(np.isfinite(theta)) or np.any(theta < lower) or np.any(theta > upper):
+            return 1e6
+        c = controller(theta)
+        num, den = c.polynomials()
+        if not _stable_loop(plants, num, den):
+            return 1e6
+        return peak_mu(theta)
+
+    best_theta, best_cost = theta0, cost(theta0)
+    theta = theta0
+    for _ in range(3):  # restarts re-open a collapsed simplex
+        res = minimize(cost, theta, method="Nelder-Mead",
+                       options={"maxfev": max_evaluations // 3, "xatol": 1e-7, "fatol": 1e-9, "adaptive": True})
+        if res.fun < best_cost:
+            best_theta, best_cost = res.x, float(res.fun)
+        theta = best_theta
+    # Polish: the minimax problem in epigraph form (min t s.t. mu(w_k) <= t), smooth in theta, by SLSQP.
+    x0 = np.append(best_theta, best_cost)
+    try:
+        res = minimize(
+            lambda x: x[-1],
+            x0,
+            jac=lambda x: np.append(np.zeros(x.size - 1), 1.0),
+            method="SLSQP",
+            constraints=[{"type": "ineq", "fun": lambda x: x[-1] - mu_curve(x[:-1])}],
+            bounds=[(lo_, hi_) for lo_, hi_ in zip(lower, upper)] + [(0.0, None)],
+            options={"maxiter": 200, "ftol": 1e-10},
+        )
+        polished = cost(res.x[:-1])
+        if polished < best_cost:
+            best_theta, best_cost = res.x[:-1], polished
+    except (ValueError, np.linalg.LinAlgError):
+        pass
+    if best_cost >= 1e6:
+        raise ReductionError(f"channel {channel.name!r}: the controller to tune has an unstable closed loop")
+    tuned = controller(best_theta).state_space()
+    return tuned
