@@ -11,12 +11,12 @@ Three roles, after libcosim's observers / manipulators / algorithms:
 
 Lifecycle, in the order the master calls it (and keeps true):
 
-1. The master instantiates every FMU, sets its parameters and enters initialization mode.
-2. ``Manipulator.attach(setter, step_size)`` once per connection block; ``Observer.start(view, n_rows)``
-   once per observer.
-3. Initialization exchange at t0 (step index 0): for every instance in ``RunConfig.order`` the master
-   computes its inputs (``Manipulator.apply(0, value)`` on blocked connections) and reads its outputs.
-   Then it leaves initialization mode.
+1. ``Manipulator.attach(setter, step_size)`` once per connection block (this resets its memory).
+2. The master instantiates every FMU, sets its parameters and enters initialization mode;
+   ``Observer.start(view, n_rows)`` once per observer.
+3. Initialization exchange at t0 (step index 0): the master reads every instance's initial outputs,
+   then for every instance in ``RunConfig.order`` computes its inputs (``Manipulator.apply(0, value)``
+   on blocked connections), sets them and reads its outputs again. Then it leaves initialization mode.
 4. Each communication step k = 0 … N-1 (t_k = t0 + k·h): inputs are computed for the time index the
    algorithm reads them at (``apply(k, value)`` for Gauss-Seidel before an instance steps, ``apply(k+1,
    value)`` for Jacobi after all have stepped), the instances are stepped, outputs are read. At every

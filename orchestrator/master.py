@@ -475,6 +475,8 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
 
         # -- initialization exchange at t0, in order (feedthrough propagates along the order)
         tic = _time.perf_counter()
+        for inst in instances:  # first every instance's initial outputs, so no input reads a blank
+            get_outputs(inst, t0)
         for inst in instances:
             exchange(inst, 0, t0)
             set_inputs(inst)
