@@ -43,7 +43,8 @@ class FmuSource:
     """Everything one FMU is built from.
 
     ``model_files`` are glob patterns relative to ``model_package`` selecting what is shipped (the
-    runtime modules only, never design code); ``resource_files`` maps a file name in ``resources/``
+    runtime modules only, never design code); ``slave_modules`` are helper modules of the slave
+    script shipped next to it (imported as ``.name``); ``resource_files`` maps a file name in ``resources/``
     to its bytes; ``documentation_html`` is the body of ``documentation/index.html``.
     """
 
@@ -52,6 +53,7 @@ class FmuSource:
     slave_class: str
     model_package: Path
     model_files: tuple[str, ...] = ("*.py",)
+    slave_modules: tuple[Path, ...] = ()
     resource_files: Mapping[str, bytes] = field(default_factory=dict)
     documentation_html: str = ""
     title: str = ""
@@ -88,6 +90,8 @@ def unique_package_name(source: FmuSource) -> str:
     feed("python", f"{sys.version_info.major}.{sys.version_info.minor}".encode())
     feed("slave", Path(source.slave_script).read_bytes())
     feed("class", source.slave_class.encode())
+    for path in source.slave_modules:
+        feed("slave/" + Path(path).name, Path(path).read_bytes())
     for path in _runtime_files():
         feed("fmi/" + path.name, path.read_bytes())
     package = Path(source.model_package)
@@ -104,6 +108,11 @@ def _check_source(source: FmuSource) -> None:
         raise FmuBuildError(f"FMU model name {name!r} is not a valid identifier")
     if not Path(source.slave_script).is_file():
         raise FmuBuildError(f"FMU '{name}': slave script {source.slave_script} does not exist")
+    for path in source.slave_modules:
+        path = Path(path)
+        if not path.is_file() or path.suffix != ".py" or path.stem in ("slave", "fmi", "model"):
+            raise FmuBuildError(f"FMU '{name}': slave module {path} must be an existing .py file "
+                                f"not named slave/fmi/model")
     if not _IDENTIFIER.match(source.slave_class or ""):
         raise FmuBuildError(f"FMU '{name}': slave class {source.slave_class!r} is not an identifier")
     for resource in source.resource_files:
@@ -111,6 +120,20 @@ def _check_source(source: FmuSource) -> None:
                 "slavemodule.txt", "pythonfmu"):
             raise FmuBuildError(
                 f"FMU '{name}': resource file name {resource!r} must be a plain non-Python file name")
+
+
+# pythonfmu 0.7.0 finds the slave class by re-executing this module's source in the module's own
+# dict and then Py_DECREFs that dict (a borrowed reference from PyModule_GetDict) at every
+# fmi2Instantiate; after the first instance the dict is freed and the next instantiation fails
+# ("module has no attribute ...") or crashes. Each execution therefore parks one extra reference to
+# the dict in the dict itself, which balances the stolen one.
+_ENTRY_TEMPLATE = '''"""Entry module of FMU {model} (named in resources/slavemodule.txt)."""
+from {package}.slave import {cls}
+
+globals().setdefault("_pythonfmu_dict_references", []).append(globals())
+
+__all__ = ["{cls}"]
+'''
 
 
 def _stage(source: FmuSource, package: str, stage: Path) -> Path:
@@ -134,11 +157,11 @@ def _stage(source: FmuSource, package: str, stage: Path) -> Path:
         if not init.exists():
             init.write_text('"""Runtime model package shipped in the FMU."""\n')
     shutil.copy2(source.slave_script, root / "slave.py")
+    for path in source.slave_modules:
+        shutil.copy2(path, root / Path(path).name)
     entry = stage / f"{package}_slave.py"
-    entry.write_text(
-        f'"""Entry module of FMU {source.model_name} (named in resources/slavemodule.txt)."""\n'
-        f"from {package}.slave import {source.slave_class}\n\n"
-        f'__all__ = ["{source.slave_class}"]\n')
+    entry.write_text(_ENTRY_TEMPLATE.format(model=source.model_name, package=package,
+                                            cls=source.slave_class))
     resources = stage / "resource_files"
     resources.mkdir()
     for name, data in source.resource_files.items():
