@@ -21,6 +21,8 @@ __all__ = [
     "default_grid",
     "LoopResponse",
     "loop_response",
+    "StepMetrics",
+    "step_metrics",
 ]
 
 
@@ -127,3 +129,57 @@ def loop_response(plant, controller, omega: np.ndarray) -> LoopResponse:
     k = freqresp(controller, omega)[:, 0, 0]
     s = 1.0 / (1.0 + g * k)
     return LoopResponse(omega=np.asarray(omega), G=g, K=k, S=s, T=g * k * s, KS=k * s)
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Unit-step tracking of the linear loop: overshoot [%], 2 % settling time [s], peak |u|."""
+
+    overshoot_pct: float
+    settling_time: float
+    peak_effort: float
+    final_value: float
+
+
+def step_metrics(plant, controller, t_final: float = 3.0, dt: float = 1e-4) -> StepMetrics:
+    """Step r = 1 into the loop u = K (r - y); exact ZOH discretization (a step is piecewise constant).
+
+    Settling time: the last time |y - y_final| exceeds 2 % of y_final, with y_final the DC gain of T.
+    """
+    from scipy.linalg import expm
+
+    A = feedback_matrix(plant, controller)
+    G, K = as_ss(plant), as_ss(controller)
+    ng = G.order
+    dg, dk = float(G.D[0, 0]), float(K.D[0, 0])
+    denom = 1.0 + dk * dg
+    # input r: u = (dk r - dk Cg xg + Ck xk)/denom ; xg' gets Bg u ; xk' gets Bk (r - y), y = Cg xg + dg u
+    u_x = np.hstack([-dk * G.C, K.C]) / denom
+    u_r = dk / denom
+    y_x = np.hstack([G.C, np.zeros((1, K.order))]) + dg * u_x
+    y_r = dg * u_r
+    B = np.vstack([G.B * u_r, K.B * (1.0 - y_r)])
+    n = A.shape[0]
+    aug = np.zeros((n + 1, n + 1))
+    aug[:n, :n] = A * dt
+    aug[:n, n:] = B * dt
+    phi = expm(aug)
+    Ad, Bd = phi[:n, :n], phi[:n, n]
+    steps = int(round(t_final / dt))
+    x = np.zeros(n)
+    ys = np.empty(steps + 1)
+    us = np.empty(steps + 1)
+    for k in range(steps + 1):
+        ys[k] = float(y_x[0] @ x + y_r)
+        us[k] = float(u_x[0] @ x + u_r)
+        x = Ad @ x + Bd
+    try:
+        final = float(-(y_x @ np.linalg.solve(A, B))[0, 0] + y_r)
+    except np.linalg.LinAlgError:
+        final = float(ys[-1])
+    if not np.all(np.linalg.eigvals(A).real < 0):
+        return StepMetrics(float("inf"), float("inf"), float(np.max(np.abs(us))), final)
+    overshoot = max(0.0, (float(np.max(ys)) - final) / abs(final) * 100.0) if final != 0 else float("inf")
+    outside = np.nonzero(np.abs(ys - final) > 0.02 * abs(final))[0]
+    settling = float((outside[-1] + 1) * dt) if outside.size else 0.0
+    return StepMetrics(overshoot, settling, float(np.max(np.abs(us))), final)
