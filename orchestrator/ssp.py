@@ -47,10 +47,15 @@ __all__ = [
     "export_ssp",
     "load_ssp",
     "default_saturation_fmu",
+    "PARAMETER_SET",
+    "parameter_set_names",
 ]
 
 SSD_NAME = "SystemStructure.ssd"
 ANNOTATION_TYPE = "org.eyecosim"
+# Every component's .ssv carries this set name: libcosim applies each component's first set whatever
+# its name, ecos merges the sets of one name across components and applies the one chosen at init.
+PARAMETER_SET = "eyecosim"
 _FMU_MIME = "application/x-fmu-sharedlibrary"
 _NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -235,7 +240,7 @@ def _ssv_value(instance: str, name: str, value: object, variable) -> tuple[str, 
 
 def _ssv_document(instance: str, parameters: Mapping[str, object], variables: Mapping[str, object]
                   ) -> bytes:
-    root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": instance})
+    root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": PARAMETER_SET})
     params_el = ET.SubElement(root, _q("ssv", "Parameters"))
     for name, value in parameters.items():
         if name not in variables:
@@ -500,6 +505,20 @@ def _extract_dir(path: Path, extract_dir: str | os.PathLike | None) -> Path:
         return Path(extract_dir)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
     return Path(tempfile.gettempdir()) / f"eyecosim-ssp-{digest}"
+
+
+def parameter_set_names(path: str | os.PathLike) -> set[str]:
+    """The names of the parameter sets (``ssv:ParameterSet name``) the .ssv files of an archive hold."""
+    names: set[str] = set()
+    try:
+        with zipfile.ZipFile(path) as archive:
+            for member in archive.namelist():
+                if member.endswith(".ssv"):
+                    document = _Document(archive.read(member), member)
+                    names.add(document.root.get("name", ""))
+    except zipfile.BadZipFile:
+        raise SspError(f"SSP file '{path}' is not a zip archive") from None
+    return names
 
 
 def load_ssp(path: str | os.PathLike, *, extract_dir: str | os.PathLike | None = None,

@@ -56,7 +56,13 @@ class EyecosimReference(Fmi2Slave):
         self._function()  # a bad signal description fails at initialization, not mid-run
 
     def do_step(self, current_time, step_size):
-        if step_size != self._h:  # first step, or a host that changes the step: new grid from here
+        # Stay on the grid t0 + k h while the host steps on it; hosts with integer time (libcosim) hand
+        # over step sizes and times that differ from it in the last bits. A host that really changes
+        # the step, or jumps, starts a new grid here.
+        tolerance = 1e-9 * abs(step_size)
+        on_grid = (self._h > 0.0 and abs(step_size - self._h) <= tolerance
+                   and abs(current_time - (self._t0 + self._k * self._h)) <= tolerance)
+        if not on_grid:
             self._t0, self._h, self._k = float(current_time), float(step_size), 0
         self._k += 1
         return True
