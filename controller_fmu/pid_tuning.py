@@ -1,0 +1,318 @@
+"""The PID baseline of the paper's Fig. 14, tuned per channel by a rule that makes the comparison fair.
+
+K(s) = kp + ki/s + kd s/(tf s + 1) (parallel form, docs/interfaces.md). The rule (`tune_pid`):
+
+    minimize   IAE = int_0^T |e(t)| dt   of the nominal loop's unit-step tracking error e = S r
+    subject to Ms = ||S||_inf <= ms_bound        (2 by default, or the mu controller's Ms)
+               ||W_u K S||_inf <= 1, W_u = alpha (the effort weight the H-inf / mu designs use)
+               the loop stable with the nominal plant and with every perturbed plant
+               kp, ki, kd >= 0, tf >= tf_min
+
+so the PID gets the same effort budget and a robustness bound no looser than the robust controllers'.
+The search is Nelder-Mead on log-gains from fixed, deterministic start points, with an infeasible point
+valued above every feasible one (a barrier); the norms are taken on a log grid with a 0.1 % margin
+during the search and refined between grid points for the reported numbers.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import control
+import numpy as np
+import scipy.optimize
+import scipy.signal
+
+__all__ = ["PidTuningError", "PidGains", "pid_transfer_function", "tune_pid", "evaluate_pid"]
+
+
+class PidTuningError(ValueError):
+    """Bad input to the PID tuning, or no gains meet the constraints (the message says which)."""
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """PID gains of one channel and the numbers they achieve on the tuning problem.
+
+    ``iae`` is on the nominal plant over [0, ``horizon``] s; ``ms`` = ||S||_inf and ``effort_norm`` =
+    ||alpha K S||_inf on the nominal plant; ``max_pole_real`` is the largest closed-loop pole real part
+    over the nominal and every perturbed plant (< 0: all stable).
+    """
+
+    kp: float
+    ki: float
+    kd: float
+    tf: float
+    iae: float
+    ms: float
+    effort_norm: float
+    max_pole_real: float
+    ms_bound: float
+    alpha: float
+    horizon: float
+
+    def transfer_function(self) -> control.TransferFunction:
+        """K(s) = kp + ki/s + kd s/(tf s + 1) as one transfer function."""
+        return pid_transfer_function(self.kp, self.ki, self.kd, self.tf)
+
+    def state_space(self) -> tuple[list, list, list, list]:
+        """(A, B, C, D) of K: states the integral of e and the derivative filter's state."""
+        return (
+            [[0.0, 0.0], [0.0, -1.0 / self.tf]],
+            [[1.0], [1.0 / self.tf]],
+            [[self.ki, -self.kd / self.tf]],
+            [[self.kp + self.kd / self.tf]],
+        )
+
+
+def _pid_polynomials(kp: float, ki: float, kd: float, tf: float) -> tuple[np.ndarray, np.ndarray]:
+    num = np.array([kp * tf + kd, kp + ki * tf, ki])
+    den = np.array([tf, 1.0, 0.0])
+    return num, den
+
+
+def pid_transfer_function(kp: float, ki: float, kd: float, tf: float) -> control.TransferFunction:
+    """K(s) = kp + ki/s + kd s/(tf s + 1); tf > 0."""
+    for name, value in (("kp", kp), ("ki", ki), ("kd", kd), ("tf", tf)):
+        if not math.isfinite(value):
+            raise PidTuningError(f"PID: {name} must be finite; got {value!r}")
+    if tf <= 0.0:
+        raise PidTuningError(f"PID: tf must be > 0 (the derivative filter time constant); got {tf!r}")
+    num, den = _pid_polynomials(kp, ki, kd, tf)
+    return control.tf(num, den)
+
+
+def _plant_polynomials(G, what: str) -> tuple[np.ndarray, np.ndarray]:
+    if not isinstance(G, control.LTI):
+        raise PidTuningError(f"{what} must be a python-control LTI system; got {type(G).__name__}")
+    tf = control.tf(G)
+    if tf.ninputs != 1 or tf.noutputs != 1:
+        raise PidTuningError(f"{what} must be SISO; got {tf.noutputs} outputs x {tf.ninputs} inputs")
+    if not tf.isctime():
+        raise PidTuningError(f"{what} must be continuous-time; got sampling time {tf.dt}")
+    num = np.trim_zeros(np.asarray(tf.num[0][0], dtype=float), "f")
+    den = np.trim_zeros(np.asarray(tf.den[0][0], dtype=float), "f")
+    if num.size == 0:
+        raise PidTuningError(f"{what} is zero")
+    if num.size >= den.size:
+        raise PidTuningError(
+            f"{what} must be strictly proper; numerator degree {num.size - 1} >= denominator degree {den.size - 1}"
+        )
+    return num, den
+
+
+class _Loop:
+    """Fast evaluation of one plant's loop with a PID, by polynomials (the orders here are <= 5)."""
+
+    def __init__(self, num: np.ndarray, den: np.ndarray, omega: np.ndarray):
+        self.num, self.den = num, den
+        s = 1j * omega
+        self.g_num = np.polyval(num, s)
+        self.g_den = np.polyval(den, s)
+        self.s = s
+
+    def sensitivities(self, k_num, k_den) -> tuple[np.ndarray, np.ndarray]:
+        """|S(jw)| and |K S(jw)| on the grid."""
+        kn = np.polyval(k_num, self.s)
+        kd = np.polyval(k_den, self.s)
+        char = self.g_den * kd + self.g_num * kn
+        return np.abs(self.g_den * kd / char), np.abs(self.g_den * kn / char)
+
+
+class _Stability:
+    """Closed-loop poles of many plants with one PID at once: char_i = den_i * K_den + num_i * K_num.
+
+    The characteristic coefficients are linear in K's (3 + 3) coefficients, so they are one matrix
+    product; the roots are the eigenvalues of the stacked companion matrices (one LAPACK call).
+    """
+
+    def __init__(self, plants: Sequence[tuple[np.ndarray, np.ndarray]]):
+        degree = max(den.size - 1 for _, den in plants) + 2
+        rows = []
+        for num, den in plants:
+            cols = []
+            for poly in (den, num):
+                for basis in np.eye(3):
+                    prod = np.convolve(poly, basis)  # no trimming of leading zeros, unlike polymul
+                    cols.append(np.pad(prod, (degree + 1 - prod.size, 0)))
+            rows.append(np.array(cols).T)  # (degree + 1, 6)
+        self.maps = np.array(rows)  # (n_plants, degree + 1, 6)
+        self.degree = degree
+
+    def max_pole_real(self, k_num: np.ndarray, k_den: np.ndarray) -> float:
+        coeffs = self.maps @ np.concatenate([k_den, k_num])  # (n_plants, degree + 1)
+        lead = coeffs[:, 0]
+        if np.any(lead == 0.0):
+            return math.inf
+        n = self.degree
+        companion = np.zeros((coeffs.shape[0], n, n))
+        companion[:, 0, :] = -coeffs[:, 1:] / lead[:, None]
+        companion[:, np.arange(1, n), np.arange(n - 1)] = 1.0
+        return float(np.max(np.linalg.eigvals(companion).real))
+
+
+def _step_error(num: np.ndarray, den: np.ndarray, k_num: np.ndarray, k_den: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """e(t) for a unit step reference: the inverse Laplace transform of S(s)/s, by residues.
+
+    S/s = den_G den_K / (s char); den_K = s (tf s + 1), so S/s = den_G (tf s + 1) / char, strictly
+    proper. Distinct poles give e(t) = sum_i Q(l_i)/char'(l_i) e^{l_i t}; near-repeated poles fall back
+    to the exact (matrix-exponential) step response of scipy.
+    """
+    char = np.polyadd(np.polymul(den, k_den), np.polymul(num, k_num))
+    q = np.polymul(den, k_den[:-1])  # den_G (tf s + 1)
+    roots = np.roots(char)
+    gaps = np.abs(roots[:, None] - roots[None, :])
+    np.fill_diagonal(gaps, np.inf)
+    if roots.size and np.min(gaps) > 1e-6 * max(1.0, float(np.max(np.abs(roots)))):
+        residues = np.polyval(q, roots) / np.polyval(np.polyder(char), roots)
+        return np.real(np.exp(np.outer(t, roots)) @ residues)
+    _, e = scipy.signal.impulse((q, char), T=t)
+    return np.asarray(e, dtype=float)
+
+
+def _refined_peak(magnitude_of, omega: np.ndarray, values: np.ndarray, limit: float) -> float:
+    """Peak of a smooth magnitude from grid values, refined between the neighbours of the grid maximum."""
+    k = int(np.argmax(values))
+    peak = float(values[k])
+    lo = math.log(omega[max(k - 1, 0)])
+    hi = math.log(omega[min(k + 1, omega.size - 1)])
+    if hi > lo:
+        res = scipy.optimize.minimize_scalar(
+            lambda x: -magnitude_of(math.exp(x)), bounds=(lo, hi), method="bounded", options={"xatol": 1e-10}
+        )
+        peak = max(peak, float(-res.fun))
+    return max(peak, limit)
+
+
+def evaluate_pid(
+    G,
+    alpha: float,
+    kp: float,
+    ki: float,
+    kd: float,
+    tf: float,
+    perturbed: Sequence = (),
+    *,
+    ms_bound: float = 2.0,
+    horizon: float = 3.0,
+    dt: float = 1e-3,
+) -> PidGains:
+    """The numbers of `PidGains` for given gains: IAE, Ms, ||alpha K S||_inf (refined), worst pole."""
+    num, den = _plant_polynomials(G, "PID tuning: G")
+    omega = _omega_grid()
+    loop = _Loop(num, den, omega)
+    k_num, k_den = _pid_polynomials(kp, ki, kd, tf)
+    plants = [(num, den)] + [_plant_polynomials(g, f"PID tuning: perturbed[{i}]") for i, g in enumerate(perturbed)]
+    worst = max(float(np.max(np.roots(np.polyadd(np.polymul(d, k_den), np.polymul(n, k_num))).real)) for n, d in plants)
+    s_mag, ks_mag = loop.sensitivities(k_num, k_den)
+
+    def at(w: float) -> tuple[float, float]:
+        single = _Loop(num, den, np.array([w]))
+        a, b = single.sensitivities(k_num, k_den)
+        return float(a[0]), float(b[0])
+
+    ms = _refined_peak(lambda w: at(w)[0], omega, s_mag, 1.0)
+    ks = _refined_peak(lambda w: at(w)[1], omega, ks_mag, abs(kp + kd / tf))
+    t = np.arange(int(round(horizon / dt)) + 1) * dt
+    iae = float(np.trapezoid(np.abs(_step_error(num, den, k_num, k_den, t)), t)) if worst < 0 else math.inf
+    return PidGains(
+        kp=float(kp), ki=float(ki), kd=float(kd), tf=float(tf), iae=iae, ms=ms, effort_norm=alpha * ks,
+        max_pole_real=worst, ms_bound=float(ms_bound), alpha=float(alpha), horizon=float(horizon),
+    )
+
+
+def _omega_grid() -> np.ndarray:
+    return np.logspace(-3, 5, 801)
+
+
+def tune_pid(
+    G,
+    alpha: float,
+    perturbed: Sequence = (),
+    *,
+    ms_bound: float = 2.0,
+    horizon: float = 3.0,
+    dt: float = 1e-3,
+    tf_min: float = 1e-3,
+) -> PidGains:
+    """PID gains minimizing the nominal step IAE under the Ms, effort and stability constraints.
+
+    ``G`` and ``perturbed`` are SISO, strictly proper, continuous-time python-control systems;
+    ``alpha`` is W_u; ``ms_bound`` the sensitivity peak allowed; the IAE is over [0, ``horizon``] s on a
+    grid of ``dt``; tf >= ``tf_min`` (default one communication step, 1 ms). Deterministic: fixed start
+    points scaled by the plant's static gain, no randomness.
+    """
+    for name, value in (("alpha", alpha), ("ms_bound", ms_bound), ("horizon", horizon), ("dt", dt), ("tf_min", tf_min)):
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise PidTuningError(f"PID tuning: {name} must be a finite positive number; got {value!r}")
+    if ms_bound <= 1.0:
+        raise PidTuningError(f"PID tuning: ms_bound must exceed 1 (||S||_inf >= 1 always); got {ms_bound!r}")
+    if dt >= horizon:
+        raise PidTuningError(f"PID tuning: dt ({dt}) must be smaller than horizon ({horizon})")
+    num, den = _plant_polynomials(G, "PID tuning: G")
+    plants = [(num, den)] + [_plant_polynomials(g, f"PID tuning: perturbed[{i}]") for i, g in enumerate(perturbed)]
+    omega = _omega_grid()
+    loop = _Loop(num, den, omega)
+    stability = _Stability(plants)
+    # the search integrates on a coarser grid (at most 600 intervals); the reported IAE uses dt
+    search_dt = max(dt, horizon / 600)
+    t = np.arange(int(round(horizon / search_dt)) + 1) * search_dt
+    margin = 1.0 - 1e-3
+    static_gain = abs(float(np.polyval(num, 0.0) / np.polyval(den, 0.0))) if np.polyval(den, 0.0) != 0 else 1.0
+    penalty_base = 1e6
+
+    def gains(x: np.ndarray) -> tuple[float, float, float, float]:
+        return math.exp(x[0]), math.exp(x[1]), math.exp(x[2]), tf_min + math.exp(x[3])
+
+    def violation(kp, ki, kd, tf) -> float:
+        k_num, k_den = _pid_polynomials(kp, ki, kd, tf)
+        worst = stability.max_pole_real(k_num, k_den)
+        if worst >= -1e-9:
+            return 1.0 + worst
+        s_mag, ks_mag = loop.sensitivities(k_num, k_den)
+        ms = max(float(np.max(s_mag)), 1.0)
+        ks = max(float(np.max(ks_mag)), kp + kd / tf) * alpha
+        return max(0.0, ms - margin * ms_bound) + max(0.0, ks - margin * 1.0)
+
+    def objective(x: np.ndarray) -> float:
+        if np.any(np.abs(x) > 50):
+            return penalty_base * 10
+        kp, ki, kd, tf = gains(x)
+        v = violation(kp, ki, kd, tf)
+        if v > 0.0:
+            return penalty_base * (1.0 + v)
+        k_num, k_den = _pid_polynomials(kp, ki, kd, tf)
+        e = _step_error(num, den, k_num, k_den, t)
+        return float(np.trapezoid(np.abs(e), t))
+
+    # fixed starts: (kp, ki, kd, tf) in units of 1/static_gain, shrunk until feasible
+    starts = [(0.5, 2.0, 0.05, 0.02), (2.0, 5.0, 0.2, 0.01), (1.0, 10.0, 0.02, 0.05), (5.0, 10.0, 0.5, 0.02)]
+    best = None
+    for kp0, ki0, kd0, tf0 in starts:
+        scale = 1.0 / static_gain
+        kp0, ki0, kd0 = kp0 * scale, ki0 * scale, kd0 * scale
+        tf0 = max(tf0, 2 * tf_min)
+        for _ in range(40):
+            if violation(kp0, ki0, kd0, tf0) == 0.0:
+                break
+            kp0, ki0, kd0 = kp0 / 2, ki0 / 2, kd0 / 2
+        else:
+            continue
+        x0 = np.array([math.log(kp0), math.log(ki0), math.log(kd0), math.log(tf0 - tf_min)])
+        res = scipy.optimize.minimize(
+            objective, x0, method="Nelder-Mead", options={"xatol": 1e-7, "fatol": 1e-9, "maxiter": 4000, "maxfev": 6000}
+        )
+        # one restart from the result: Nelder-Mead's simplex often collapses on a constraint boundary
+        res = scipy.optimize.minimize(
+            objective, res.x, method="Nelder-Mead", options={"xatol": 1e-8, "fatol": 1e-10, "maxiter": 4000, "maxfev": 6000}
+        )
+        if res.fun < penalty_base and (best is None or res.fun < best.fun):
+            best = res
+    if best is None:
+        raise PidTuningError(
+            f"PID tuning: no start point meets Ms <= {ms_bound}, ||alpha K S|| <= 1 (alpha = {alpha}) and "
+            f"stability with all {len(plants) - 1} perturbed plants"
+        )
+    kp, ki, kd, tf = gains(best.x)
+    return evaluate_pid(G, alpha, kp, ki, kd, tf, perturbed, ms_bound=ms_bound, horizon=horizon, dt=dt)
