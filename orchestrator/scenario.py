@@ -751,7 +751,7 @@ def _build(doc: dict, path: Path, fmu_dir: Path, check_files: bool, check: _Chec
                 check.error(where, f"unknown plant variant {item!r}{_did_you_mean(item, by_name)}; "
                                    f"expected \"all\", \"monte_carlo:N:seed\" or one of "
                                    f"{', '.join(by_name)}")
-        if _unique([v[0] for v in variants], "sweep.plant"):
+        if known and _unique([v[0] for v in variants], "sweep.plant"):
             axes.append(SweepAxis("plant", "sweep.plant", tuple(v[1] for v in variants),
                                   tuple(v[0] for v in variants),
                                   tuple(_id_part(v[0]) for v in variants)))
