@@ -357,6 +357,30 @@ def _set_parameters(inst: _Instance, parameters) -> None:
             _call(inst, "fmi2SetString", inst.component, vr, 1, (ctypes.c_char_p * 1)(str(value).encode("utf-8")))
 
 
+def _reference_tables(config: RunConfig, n_steps: int) -> list[list[float]]:
+    """Each reference evaluated once on the whole grid t_k = t0 + k·h (vectorized where it can be)."""
+    if not config.references:
+        return []
+    from .references import make_signal
+
+    grid = float(config.start_time) + np.arange(n_steps + 1, dtype=np.float64) * float(config.step_size)
+    tables = []
+    for ref in config.references:
+        signal = make_signal(ref)
+        try:
+            table = np.asarray(signal(grid), dtype=np.float64)
+        except (TypeError, ValueError):
+            table = None
+        if table is None or table.shape != grid.shape:
+            table = np.array([float(signal(float(t))) for t in grid])
+        bad = np.flatnonzero(~np.isfinite(table))
+        if bad.size:
+            k = int(bad[0])
+            raise NonFiniteValueError(f"reference '{ref.kind}' -> {'.'.join(ref.target)}", float(table[k]), float(grid[k]))
+        tables.append(table.tolist())
+    return tables
+
+
 def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult:
     """Run one configuration; raises `RunConfigError`, `FmiCallError`, `NonFiniteValueError`, `FmuFileError`."""
     wall_start = _time.perf_counter()
@@ -366,11 +390,7 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
     interval = config.output_interval
     order = list(config.order) if config.order else [f.name for f in config.fmus]
     fmu_by_name = {f.name: f for f in config.fmus}
-    signals_fns: list[Callable[[float], float]] = []
-    if config.references:
-        from .references import make_signal
-
-        signals_fns = [make_signal(ref) for ref in config.references]
+    reference_tables = _reference_tables(config, n_steps)
 
     # -- layout: per instance [driven inputs][read variables], all in one array
     driven = {c.target: ("conn", c) for c in config.connections}
@@ -415,8 +435,8 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
             plan[conn.target[0]].append((2, tgt, src, block))
         else:
             plan[conn.target[0]].append((1, tgt, src, None))
-    for ref, fn in zip(config.references, signals_fns):
-        plan[ref.target[0]].append((0, index[ref.target], -1, fn))
+    for ref, table in zip(config.references, reference_tables):
+        plan[ref.target[0]].append((0, index[ref.target], -1, table))
 
     n_rows = n_steps // interval + 1
     recorder = _Recorder()
@@ -457,10 +477,7 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
                 elif kind == 2:
                     extra.apply(k, values[src])
                 else:
-                    v = extra(t)
-                    if not math.isfinite(v):
-                        raise NonFiniteValueError(names[tgt] + " (reference)", v, t)
-                    values[tgt] = v
+                    values[tgt] = extra[k]
 
         def set_inputs(inst: _Instance) -> None:
             if inst.n_in:

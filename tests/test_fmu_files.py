@@ -95,8 +95,8 @@ def test_missing_file_is_named(tmp_path):
 
 def test_describe_lists_value_references_causality_variability_type_unit_start(good_fmu):
     variables = {v.name: v for v in describe(good_fmu)}
-    # the slave registers a, b, x0, nan_time, discard_time, fail_time, u, y, last_time in that order
-    assert [v.value_reference for v in describe(good_fmu)] == list(range(9))
+    # the slave registers a, b, x0, nan_time, discard_time, fail_time, crash_time, u, y, last_time in order
+    assert [v.value_reference for v in describe(good_fmu)] == list(range(10))
     assert variables["a"].causality == "parameter" and variables["a"].variability == "fixed"
     assert variables["a"].type == "Real" and variables["a"].start == 0.5
     assert variables["u"].causality == "input" and variables["u"].unit == "rad" and variables["u"].start == 0.0

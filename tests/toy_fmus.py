@@ -3,7 +3,7 @@
 * ``ToyPlant`` (pythonfmu): x_{k+1} = a·x_k + b·u_k, output y = x after the step, ``last_time`` = the
   communication point the master passed to doStep. Fault switches: output NaN from ``nan_time`` on,
   return Discard (do_step returns False) from ``discard_time`` on, log an error and raise (Fatal)
-  from ``fail_time`` on.
+  from ``fail_time`` on, kill its own process (a crash) from ``crash_time`` on.
 * ``ToyGain`` (pythonfmu): u = g·(r - y), computed in do_step from the inputs set before it.
 * ``CToy`` (C, gcc): the same plant as ToyPlant in C, whose doStep returns the status in parameter
   ``fail_status`` (2 = Discard, 3 = Error) with a logged message from ``fail_time`` on. It exists
@@ -24,6 +24,8 @@ __all__ = ["build_toy_plant", "build_toy_gain", "build_c_toy", "add_units", "hav
 
 _PLANT = '''
 import math
+import os
+import signal
 from pythonfmu.fmi2slave import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
@@ -39,10 +41,11 @@ class {cls}(Fmi2Slave):
         self.nan_time = 1e300
         self.discard_time = 1e300
         self.fail_time = 1e300
+        self.crash_time = 1e300
         self.u = 0.0
         self.y = 0.0
         self.last_time = -1.0
-        for name in ("a", "b", "x0", "nan_time", "discard_time", "fail_time"):
+        for name in ("a", "b", "x0", "nan_time", "discard_time", "fail_time", "crash_time"):
             self.register_variable(Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
         self.register_variable(Real("u", causality=Fmi2Causality.input))
         self.register_variable(Real("y", causality=Fmi2Causality.output))
@@ -56,6 +59,8 @@ class {cls}(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         self.last_time = current_time
+        if current_time >= self.crash_time:
+            os.kill(os.getpid(), signal.SIGKILL)  # a crashing FMU takes its host process down
         if current_time >= self.fail_time:
             self.log(f"plant left its workspace at t={{current_time!r}}", Fmi2Status.error)
             raise RuntimeError("left the workspace")

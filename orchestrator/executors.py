@@ -1,0 +1,233 @@
+"""Executors: run a list of `RunConfig` and return their `RunResult`s, in the order given.
+
+Every executor has one method, ``run(configs, progress=None) -> list[RunResult]``. Results depend
+only on each configuration (the master is deterministic), never on how many workers ran them or in
+which order they finished, so ``-j 1`` and ``-j 2`` give bit-identical results. Run failures come
+back as ``RunResult(status="failed")``; they never stop the other runs. A Dask executor can be added
+behind the same method (submit `orchestrator.master.run_safely` per configuration, gather in order).
+
+`LocalExecutor` (the default) keeps a pool of worker processes with one task in flight each. When a
+worker dies (a segfault in an FMU, ``os._exit``, the OOM killer), only its current run is lost: it is
+reported as failed with the exit code or signal, a fresh worker takes its place and the sweep goes on.
+"""
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+from multiprocessing.connection import wait
+from typing import IO, Protocol, Sequence
+
+from .config import RunConfig, RunResult
+
+__all__ = ["Executor", "LocalExecutor", "InProcessExecutor", "Progress", "default_jobs", "make_executor"]
+
+
+def default_jobs() -> int:
+    """The number of cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class Progress:
+    """Runs done / failed and ETA on stderr: a redrawn line on a TTY, occasional plain lines otherwise."""
+
+    def __init__(self, total: int, stream: IO[str] | None = None, interactive: bool | None = None,
+                 label: str = "runs"):
+        self.total = total
+        self.stream = stream if stream is not None else sys.stderr
+        self.interactive = self.stream.isatty() if interactive is None else interactive
+        self.label = label
+        self.done = 0
+        self.failed = 0
+        self._start = time.monotonic()
+        self._last_print = -1.0
+        self._last_decile = -1
+
+    def line(self) -> str:
+        """The status text: ``runs 12/480 done, 1 failed, 3 s elapsed, ETA 117 s``."""
+        elapsed = time.monotonic() - self._start
+        eta = "?" if self.done == 0 else f"{elapsed / self.done * (self.total - self.done):.0f} s"
+        return (f"{self.label} {self.done}/{self.total} done, {self.failed} failed, "
+                f"{elapsed:.0f} s elapsed, ETA {eta}")
+
+    def update(self, result: RunResult) -> None:
+        """Count one finished run and redraw when it is time to."""
+        self.done += 1
+        if result.status != "ok":
+            self.failed += 1
+        now = time.monotonic()
+        if self.interactive:
+            if now - self._last_print >= 0.1 or self.done == self.total:
+                width = 30
+                filled = width * self.done // max(self.total, 1)
+                self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.line()}  ")
+                self.stream.flush()
+                self._last_print = now
+        else:
+            decile = 10 * self.done // max(self.total, 1)
+            if decile != self._last_decile or self.done == self.total:
+                self.stream.write(self.line() + "\n")
+                self.stream.flush()
+                self._last_decile = decile
+
+    def close(self) -> None:
+        """End the redrawn line."""
+        if self.interactive and self.done:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+class Executor(Protocol):
+    """Runs configurations; results in the order of ``configs``."""
+
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]: ...
+
+
+class InProcessExecutor:
+    """Runs everything in this process, one after the other (debugging, profiling, tiny sweeps)."""
+
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+        from .master import run_safely
+
+        results = []
+        for config in configs:
+            result = run_safely(config)
+            results.append(result)
+            if progress is not None:
+                progress.update(result)
+        return results
+
+
+def _worker_main(connection) -> None:
+    """Worker loop: receive (index, config), send back (index, result); ``None`` ends it."""
+    from .master import run_safely
+
+    while True:
+        try:
+            task = connection.recv()
+        except (EOFError, KeyboardInterrupt):
+            return
+        if task is None:
+            return
+        index, config = task
+        result = run_safely(config)
+        try:
+            connection.send((index, result))
+        except Exception as exc:  # e.g. a result that cannot be pickled
+            connection.send((index, RunResult(
+                run_id=config.run_id, labels=dict(config.labels), status="failed",
+                error=f"run '{config.run_id}': the worker could not send its result back ({type(exc).__name__}: {exc})")))
+
+
+@dataclass
+class _Worker:
+    process: multiprocessing.process.BaseProcess
+    connection: object
+    task: tuple[int, RunConfig] | None = None
+
+
+def _death_reason(exitcode: int | None) -> str:
+    if exitcode is None:
+        return "the worker process stopped answering"
+    if exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        return f"the worker process was killed by {name}"
+    return f"the worker process exited with code {exitcode}"
+
+
+class LocalExecutor:
+    """A pool of local worker processes (default: one per core), crash-tolerant and order-preserving."""
+
+    def __init__(self, jobs: int | None = None, start_method: str | None = None):
+        if jobs is not None and (not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1):
+            raise ValueError(f"executor: jobs {jobs!r}; expected an integer >= 1")
+        self.jobs = jobs or default_jobs()
+        # fork is cheap and does not re-import __main__; elsewhere spawn is the only safe choice
+        default_method = "fork" if sys.platform.startswith("linux") else "spawn"
+        self.context = multiprocessing.get_context(start_method or default_method)
+
+    def _start_worker(self) -> _Worker:
+        parent_end, child_end = self.context.Pipe(duplex=True)
+        process = self.context.Process(target=_worker_main, args=(child_end,), daemon=True)
+        process.start()
+        child_end.close()
+        return _Worker(process, parent_end)
+
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+        results: list[RunResult | None] = [None] * len(configs)
+        pending = deque(enumerate(configs))
+        workers: list[_Worker] = []
+
+        def finish(index: int, result: RunResult) -> None:
+            results[index] = result
+            if progress is not None:
+                progress.update(result)
+
+        def give_task(worker: _Worker) -> None:
+            worker.task = pending.popleft()
+            worker.connection.send(worker.task)
+
+        try:
+            for _ in range(min(self.jobs, len(configs))):
+                worker = self._start_worker()
+                workers.append(worker)
+                give_task(worker)
+            while any(w.task is not None for w in workers):
+                busy = [w for w in workers if w.task is not None]
+                ready = wait([w.connection for w in busy] + [w.process.sentinel for w in busy])
+                for worker in busy:
+                    if worker.connection not in ready and worker.process.sentinel not in ready:
+                        continue
+                    try:
+                        answer = worker.connection.recv() if worker.connection.poll() else None
+                    except (EOFError, OSError):
+                        answer = None
+                    if answer is not None:
+                        index, result = answer
+                        finish(index, result)
+                        worker.task = None
+                        if pending:
+                            give_task(worker)
+                        continue
+                    if worker.process.is_alive() and worker.process.sentinel not in ready:
+                        continue
+                    worker.process.join(timeout=5)
+                    index, config = worker.task
+                    finish(index, RunResult(
+                        run_id=config.run_id, labels=dict(config.labels), status="failed",
+                        error=f"run '{config.run_id}': {_death_reason(worker.process.exitcode)} during the run"))
+                    worker.task = None
+                    worker.connection.close()
+                    workers.remove(worker)
+                    if pending:
+                        replacement = self._start_worker()
+                        workers.append(replacement)
+                        give_task(replacement)
+        finally:
+            for worker in workers:
+                try:
+                    worker.connection.send(None)
+                except (OSError, ValueError):
+                    pass
+            for worker in workers:
+                worker.process.join(timeout=5)
+                if worker.process.is_alive():
+                    worker.process.kill()
+                    worker.process.join()
+                worker.connection.close()
+        return results  # type: ignore[return-value]
+
+
+def make_executor(jobs: int | None = None) -> Executor:
+    """The default executor for ``-j N``: a local process pool (N = number of cores when not given)."""
+    return LocalExecutor(jobs)
