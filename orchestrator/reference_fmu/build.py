@@ -1,62 +1,52 @@
-"""Build Reference.fmu from `slave.py` and `signals.py` with pythonfmu (cached by source hash).
+"""Build Reference.fmu (`slave.py` + `signals.py`) with `fmibuild`, cached by its content hash.
 
-The two runtime files are staged under unique module names (``eyecosim_reference_slave``,
-``eyecosim_reference_signals``) so that the FMU never imports the host's copy, nor another FMU's.
+`fmibuild` gives it what every eyecosim FMU has: a unique runtime package name (two FMUs in one
+process never share code), a complete model description, libpython declared in the binary (so a
+C host such as the ``ecos`` program can load it) and documentation/index.html.
 """
 from __future__ import annotations
 
-import hashlib
 import os
-import shutil
 import tempfile
 from pathlib import Path
 
-__all__ = ["ReferenceFmuBuildError", "build_reference_fmu", "REFERENCE_FMU_NAME"]
+__all__ = ["reference_fmu_source", "build_reference_fmu", "REFERENCE_FMU_NAME"]
 
 REFERENCE_FMU_NAME = "Reference.fmu"
 _HERE = Path(__file__).resolve().parent
-_SLAVE_MODULE = "eyecosim_reference_slave"
-_SIGNALS_MODULE = "eyecosim_reference_signals"
 
 
-class ReferenceFmuBuildError(RuntimeError):
-    """pythonfmu could not build Reference.fmu; the message carries its output."""
+def reference_fmu_source():
+    """The `fmibuild.build.FmuSource` of Reference.fmu."""
+    from fmibuild.build import FmuSource
 
-
-def _sources_digest() -> str:
-    digest = hashlib.sha256()
-    for name in ("slave.py", "signals.py", "build.py"):
-        digest.update((_HERE / name).read_bytes())
-    return digest.hexdigest()[:16]
+    return FmuSource(
+        model_name="Reference",
+        slave_script=_HERE / "slave.py",
+        slave_class="EyecosimReference",
+        model_package=_HERE,
+        model_files=("signals.py",),
+        documentation_html=(
+            "<p>One reference signal of an eyecosim scenario: output r = signal(t_k) [rad] at every "
+            "communication point t_k = t0 + k h. The String parameter <code>signal</code> holds "
+            "JSON <code>{\"kind\": ..., \"params\": {...}}</code> with a kind of "
+            "orchestrator.references (constant, step, multistep, sine, ramp, cone, csv) and its "
+            "normalized parameters. Standard library only.</p>"),
+        title="Reference signal",
+    )
 
 
 def build_reference_fmu(dest_dir: str | os.PathLike | None = None) -> Path:
-    """Return the path of a Reference.fmu built from the current sources.
+    """The path of a Reference.fmu built from the current sources (built once per content hash).
 
-    Without ``dest_dir`` the FMU is cached in the system temp folder under the sources' hash, so
-    repeated exports build it once.
+    Without ``dest_dir`` it is kept in the system temp folder under its unique package name.
     """
-    from pythonfmu.builder import FmuBuilder
+    from fmibuild.build import build_fmu, unique_package_name
 
+    source = reference_fmu_source()
     if dest_dir is None:
-        dest_dir = Path(tempfile.gettempdir()) / f"eyecosim-reference-fmu-{_sources_digest()}"
-    dest_dir = Path(dest_dir)
-    target = dest_dir / REFERENCE_FMU_NAME
-    if target.is_file():
-        return target
-    dest_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="eyecosim_reference_") as staging:
-        staging = Path(staging)
-        script = staging / f"{_SLAVE_MODULE}.py"
-        script.write_text((_HERE / "slave.py").read_text(encoding="utf-8"), encoding="utf-8")
-        shutil.copyfile(_HERE / "signals.py", staging / f"{_SIGNALS_MODULE}.py")
-        built_dir = staging / "out"
-        try:
-            built = FmuBuilder.build_FMU(script, dest=built_dir,
-                                         project_files=[staging / f"{_SIGNALS_MODULE}.py"])
-        except Exception as exc:  # pythonfmu raises bare exceptions of several kinds
-            raise ReferenceFmuBuildError(f"building {REFERENCE_FMU_NAME} from {script} failed: {exc}") from exc
-        temporary = dest_dir / f".{REFERENCE_FMU_NAME}.{os.getpid()}.tmp"
-        shutil.copyfile(built, temporary)
-        os.replace(temporary, target)
-    return target
+        dest_dir = Path(tempfile.gettempdir()) / f"eyecosim-fmus-{unique_package_name(source)}"
+        cached = Path(dest_dir) / REFERENCE_FMU_NAME
+        if cached.is_file():
+            return cached
+    return build_fmu(source, dest_dir)

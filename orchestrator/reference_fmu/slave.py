@@ -1,48 +1,54 @@
 """The thin slave of Reference.fmu: output ``r`` = signal(t_k) at every communication point.
 
-Built by `orchestrator.reference_fmu.build` under the unique module names ``eyecosim_reference_slave``
-(this file) and ``eyecosim_reference_signals`` (`signals.py`). The signal is the String parameter
-``signal``: JSON ``{"kind": ..., "params": {...}}`` with the normalized parameters of
-`orchestrator.references`. Time is kept as a step counter, t_k = t0 + k h, as our master keeps it,
-so a step at a grid point switches at the same k as in the master.
+Built by `orchestrator.reference_fmu.build` with `fmibuild` (staged as ``<unique package>/slave.py``,
+`signals.py` as ``<unique package>/model/signals.py``), so it imports only relatively. The signal
+is the String parameter ``signal``: JSON ``{"kind": ..., "params": {...}}`` with the normalized
+parameters of `orchestrator.references`. Time is a step counter, t_k = t0 + k h, as in our master,
+so a step at a grid point switches at the same k.
 """
+from __future__ import annotations
+
 import json
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real, String
+from pythonfmu.default_experiment import DefaultExperiment
 
-try:  # inside the FMU the signal code is shipped as a top-level module of a unique name
-    from eyecosim_reference_signals import runtime_signal
-except ImportError:  # imported from the source tree (tests, build-time checks)
-    from orchestrator.reference_fmu.signals import runtime_signal
+from .fmi.slave_base import EyecosimSlave
+from .model.signals import RuntimeSignalError, runtime_signal
 
 __all__ = ["EyecosimReference"]
 
 
-class EyecosimReference(Fmi2Slave):
-    """One reference signal as an FMU output; stateless apart from the time counter."""
+class EyecosimReference(EyecosimSlave):
+    """One reference signal as an FMU output; no state but the time counter."""
 
-    author = "eyecosim"
-    description = "Reference signal r(t) of an eyecosim scenario (constant, step, multistep, sine, ramp, cone, csv)"
+    description = "reference signal r(t) of an eyecosim scenario (constant, step, multistep, sine, ramp, cone, csv)"
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=1.0, step_size=0.001)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self.modelName = "Reference"
         self.signal = json.dumps({"kind": "constant", "params": {"value": 0.0}})
         self._compiled_text = None
         self._compiled = None
         self._t0 = 0.0
         self._h = 0.0
         self._k = 0
-        self.register_variable(String(
-            "signal", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-            description="JSON {kind, params} of the reference (orchestrator.references kinds, normalized)"))
-        self.register_variable(Real(
-            "r", causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
-            getter=self._value, description="reference value r(t) at the current communication point"))
+        self.add_string("signal", causality="parameter", variability="fixed",
+                        description="JSON {kind, params}: an orchestrator.references kind with its "
+                                    "normalized parameters")
+        self.add_real("r", causality="output", unit="rad", depends_on=(), getter=self._value,
+                      description="reference value r(t_k) at the current communication point [rad]")
+        self.add_last_error_output()
 
     def _function(self):
         if self._compiled_text != self.signal:
-            spec = json.loads(self.signal)
-            self._compiled = runtime_signal(spec["kind"], spec["params"])
+            try:
+                spec = json.loads(self.signal)
+                self._compiled = runtime_signal(spec["kind"], spec["params"])
+            except (ValueError, KeyError, TypeError, RuntimeSignalError) as exc:
+                self.report_error(f"FMU 'Reference' instance '{self.instance_name}': bad parameter "
+                                  f"'signal' {self.signal!r}: {exc}")
+                raise
             self._compiled_text = self.signal
         return self._compiled
 
@@ -50,15 +56,19 @@ class EyecosimReference(Fmi2Slave):
         return float(self._function()(self._t0 + self._k * self._h))
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        """Start the grid at the experiment's start time."""
         self._t0, self._h, self._k = float(start_time), 0.0, 0
 
     def exit_initialization_mode(self):
-        self._function()  # a bad signal description fails at initialization, not mid-run
+        """A bad signal description fails initialization, naming the parameter."""
+        self._function()
 
     def do_step(self, current_time, step_size):
-        # Stay on the grid t0 + k h while the host steps on it; hosts with integer time (libcosim) hand
-        # over step sizes and times that differ from it in the last bits. A host that really changes
-        # the step, or jumps, starts a new grid here.
+        """Advance the counter; stay on the grid t0 + k h while the host steps on it.
+
+        Hosts with integer time (libcosim) hand over times and step sizes that differ from the
+        grid in the last bits; a host that really changes the step, or jumps, starts a new grid.
+        """
         tolerance = 1e-9 * abs(step_size)
         on_grid = (self._h > 0.0 and abs(step_size - self._h) <= tolerance
                    and abs(current_time - (self._t0 + self._k * self._h)) <= tolerance)
