@@ -1,0 +1,63 @@
+"""Fixed-step classical Runge–Kutta (RK4) integration, with a number of substeps per step.
+
+Two forms: `rk4` for any first-order system y' = f(t, y) with y a sequence of floats, and
+`rk4_second_order` for the plant's q'' = a(q, q') with two coordinates, written out on plain floats
+(no lists, no allocation beyond the returned tuple) because it runs four times per millisecond of
+robot time. Both are fourth-order accurate: the global error over a fixed interval falls as h⁴.
+"""
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+__all__ = ["IntegratorError", "rk4", "rk4_second_order"]
+
+
+class IntegratorError(ValueError):
+    """A step size or a substep count outside its allowed range."""
+
+
+def _check(h: float, substeps: int) -> None:
+    if not isinstance(substeps, int) or isinstance(substeps, bool) or substeps < 1:
+        raise IntegratorError(f"substeps = {substeps!r}; expected an integer >= 1")
+    if not h > 0.0:
+        raise IntegratorError(f"step size h = {h!r}; expected a positive number of seconds")
+
+
+def rk4(f: Callable[[float, Sequence[float]], Sequence[float]], t: float, y: Sequence[float], h: float,
+        substeps: int = 1) -> tuple[float, ...]:
+    """y(t + h) from y(t) by `substeps` RK4 steps of h/substeps for y' = f(t, y)."""
+    _check(h, substeps)
+    dt = h / substeps
+    state = tuple(float(v) for v in y)
+    for index in range(substeps):
+        t0 = t + index * dt
+        k1 = f(t0, state)
+        k2 = f(t0 + 0.5 * dt, tuple(s + 0.5 * dt * k for s, k in zip(state, k1)))
+        k3 = f(t0 + 0.5 * dt, tuple(s + 0.5 * dt * k for s, k in zip(state, k2)))
+        k4 = f(t0 + dt, tuple(s + dt * k for s, k in zip(state, k3)))
+        state = tuple(s + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
+                      for s, a, b, c, d in zip(state, k1, k2, k3, k4))
+    return state
+
+
+def rk4_second_order(acceleration: Callable[[float, float, float, float], tuple[float, float]],
+                     q1: float, q2: float, v1: float, v2: float,
+                     dt: float) -> tuple[float, float, float, float]:
+    """One RK4 step of dt for q'' = acceleration(q1, q2, v1, v2), q = (q1, q2), v = q'.
+
+    The same scheme as `rk4` on y = (q, v), y' = (v, a); returns (q1, q2, v1, v2) at t + dt. The
+    caller loops over substeps (the plant checks its workspace after each one).
+    """
+    half = 0.5 * dt
+    a11, a12 = acceleration(q1, q2, v1, v2)
+    p1, p2 = v1 + half * a11, v2 + half * a12
+    a21, a22 = acceleration(q1 + half * v1, q2 + half * v2, p1, p2)
+    r1, r2 = v1 + half * a21, v2 + half * a22
+    a31, a32 = acceleration(q1 + half * p1, q2 + half * p2, r1, r2)
+    s1, s2 = v1 + dt * a31, v2 + dt * a32
+    a41, a42 = acceleration(q1 + dt * r1, q2 + dt * r2, s1, s2)
+    sixth = dt / 6.0
+    return (q1 + sixth * (v1 + 2.0 * p1 + 2.0 * r1 + s1),
+            q2 + sixth * (v2 + 2.0 * p2 + 2.0 * r2 + s2),
+            v1 + sixth * (a11 + 2.0 * a21 + 2.0 * a31 + a41),
+            v2 + sixth * (a12 + 2.0 * a22 + 2.0 * a32 + a42))

@@ -1,0 +1,411 @@
+"""The simulated robot as the FMU sees it: `PlantConfig` (every FMU parameter) and `Plant`.
+
+`Plant` integrates the perturbed robot M(X) Ẍ + C(X, Ẋ) Ẋ + G(X) = Jᵀ (τ + τ_friction) in task
+coordinates X = (φ, γ) with fixed-step RK4 (`substeps` per communication step). In setpoint mode
+(input_mode 0) τ comes from the nominal IDC + PD (`inner_loop.py`) with X* = (phi0 + u1, gamma0 + u2),
+evaluated at every RK4 stage; in torque mode (1) τ = (tau_cmd1, tau_cmd2). Then τ is clamped to
+±tau_max (0 = no limit), and joint friction τ_f,i = −viscous_i θ̇_i − coulomb_i sign(θ̇_i) acts on
+θ1, θ2. Inputs are held constant over a step (zero-order hold).
+
+The pose is checked after every substep: within `singularity_margin` of a singularity `do_step`
+raises `WorkspaceError` (naming φ, γ and the margin) and the plant keeps its last good state (the
+state before that `do_step`), so a host can retry or stop; no output is ever NaN.
+
+Outputs (attributes named as the FMU outputs, `OUTPUT_INFO`): tau1, tau2 are the torques applied
+at the current state with the last step's inputs; tip_x, tip_y, tip_z the tool tip at
+`insertion_depth` from O along −d (into the eye, `kinematics.tool_tip`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Mapping, NamedTuple
+
+from .datasheet import LINK_NAMES, Datasheet, load_datasheet
+from .dynamics import FastDynamics, FastGeometry, LinkFactors
+from .inner_loop import DEFAULT_KD, DEFAULT_KP, InverseDynamicsController
+from .integrator import rk4_second_order
+from .kinematics import WorkspaceError, check_workspace, tool_tip, workspace_limits
+
+__all__ = [
+    "ParameterError",
+    "StepError",
+    "WorkspaceError",
+    "ParameterInfo",
+    "OutputInfo",
+    "PlantConfig",
+    "PARAMETER_INFO",
+    "OUTPUT_INFO",
+    "INPUT_INFO",
+    "INPUT_MODE_SETPOINT",
+    "INPUT_MODE_TORQUE",
+    "Plant",
+]
+
+INPUT_MODE_SETPOINT = 0
+INPUT_MODE_TORQUE = 1
+
+
+class ParameterError(ValueError):
+    """A plant parameter of the wrong type or outside its allowed range."""
+
+
+class StepError(ValueError):
+    """A `do_step` argument that is not a finite number (or a step size that is not positive)."""
+
+
+class ParameterInfo(NamedTuple):
+    """How a parameter appears in the model description: FMI type, unit, range, description."""
+
+    type: str  # "Real" | "Integer" | "Boolean"
+    unit: str  # "" when dimensionless
+    min: float | None
+    max: float | None
+    description: str
+
+
+class OutputInfo(NamedTuple):
+    """Unit and description of an output (or an input) of the plant."""
+
+    unit: str
+    description: str
+
+
+_FACTOR_MIN, _FACTOR_MAX = 0.1, 10.0
+
+
+@dataclass
+class PlantConfig:
+    """Every FMU parameter of DiamondRobot.fmu with its default (docs/interfaces.md)."""
+
+    input_mode: int = INPUT_MODE_SETPOINT
+    phi0: float = math.radians(90.0)
+    gamma0: float = math.radians(50.0)
+    phi_dot0: float = 0.0
+    gamma_dot0: float = 0.0
+    Kp1: float = DEFAULT_KP[0]
+    Kp2: float = DEFAULT_KP[1]
+    Kd1: float = DEFAULT_KD[0]
+    Kd2: float = DEFAULT_KD[1]
+    mass_factor_proximal_1: float = 1.0
+    com_factor_proximal_1: float = 1.0
+    inertia_factor_proximal_1: float = 1.0
+    mass_factor_proximal_2: float = 1.0
+    com_factor_proximal_2: float = 1.0
+    inertia_factor_proximal_2: float = 1.0
+    mass_factor_distal_1: float = 1.0
+    com_factor_distal_1: float = 1.0
+    inertia_factor_distal_1: float = 1.0
+    mass_factor_distal_2: float = 1.0
+    com_factor_distal_2: float = 1.0
+    inertia_factor_distal_2: float = 1.0
+    viscous1: float = 0.0
+    viscous2: float = 0.0
+    coulomb1: float = 0.0
+    coulomb2: float = 0.0
+    tau_max1: float = 0.0
+    tau_max2: float = 0.0
+    gravity_on: bool = True
+    substeps: int = 1
+    insertion_depth: float = 0.012
+    singularity_margin: float = math.radians(5.0)
+
+    @classmethod
+    def from_parameters(cls, parameters: Mapping[str, object] | None = None) -> "PlantConfig":
+        """A config from {FMU parameter name: value}; unknown names raise `ParameterError`."""
+        parameters = dict(parameters or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(parameters) - known)
+        if unknown:
+            raise ParameterError(f"unknown plant parameter(s) {unknown}; expected names from "
+                                 f"{sorted(known)}")
+        return cls(**parameters)
+
+    def link_factors(self) -> dict[str, LinkFactors]:
+        """{link: LinkFactors(mass, com, inertia)} from the 12 perturbation factors."""
+        return {link: LinkFactors(getattr(self, f"mass_factor_{link}"), getattr(self, f"com_factor_{link}"),
+                                  getattr(self, f"inertia_factor_{link}")) for link in LINK_NAMES}
+
+    def validate(self, datasheet: Datasheet | None = None) -> "PlantConfig":
+        """Check every field's type and range (`PARAMETER_INFO`) and that (phi0, gamma0) lies inside
+        the workspace margins of `datasheet` (default: the shipped one); returns self."""
+        for field in fields(self):
+            info = PARAMETER_INFO[field.name]
+            value = getattr(self, field.name)
+            if info.type == "Boolean":
+                if not isinstance(value, bool):
+                    raise ParameterError(f"parameter {field.name} = {value!r}; expected a Boolean "
+                                         f"(True or False)")
+                continue
+            if info.type == "Integer":
+                if not isinstance(value, int) or isinstance(value, bool):
+                    raise ParameterError(f"parameter {field.name} = {value!r}; expected an Integer "
+                                         f"in {_range_text(info)}")
+            elif (not isinstance(value, (int, float)) or isinstance(value, bool)
+                  or not math.isfinite(value)):
+                raise ParameterError(f"parameter {field.name} = {value!r}; expected a finite Real "
+                                     f"in {_range_text(info)}")
+            if (info.min is not None and value < info.min) or (info.max is not None and value > info.max):
+                raise ParameterError(f"parameter {field.name} = {value!r}; expected a value in "
+                                     f"{_range_text(info)}")
+        sheet = datasheet if datasheet is not None else load_datasheet()
+        low, high = workspace_limits(sheet.proximal_arc, sheet.distal_arc)
+        margin = self.singularity_margin
+        if not high - low > 2.0 * margin:
+            raise ParameterError(
+                f"parameter singularity_margin = {margin!r} rad leaves no workspace: expected less "
+                f"than half of alpha + beta - |alpha - beta| = {high - low:.6g} rad")
+        if not low + margin < self.gamma0 < high - margin:
+            raise ParameterError(
+                f"parameter gamma0 = {self.gamma0!r} rad is within the singularity margin "
+                f"{margin:.6g} rad; expected {low + margin:.6g} < gamma0 < {high - margin:.6g} rad "
+                f"(singularities at gamma = {low:.6g} and {high:.6g} rad)")
+        return self
+
+
+def _range_text(info: ParameterInfo) -> str:
+    low = "-inf" if info.min is None else f"{info.min:g}"
+    high = "inf" if info.max is None else f"{info.max:g}"
+    return f"[{low}, {high}]" + (f" {info.unit}" if info.unit else "")
+
+
+def _parameter_info() -> dict[str, ParameterInfo]:
+    info = {
+        "input_mode": ParameterInfo("Integer", "", 0, 1,
+                                    "0 = setpoint: u1, u2 drive the nominal IDC + PD inner loop; "
+                                    "1 = torque: tau_cmd1, tau_cmd2 are the actuator torques"),
+        "phi0": ParameterInfo("Real", "rad", None, None,
+                              "operating point and initial azimuth of the tool axis (y1 = phi - phi0)"),
+        "gamma0": ParameterInfo("Real", "rad", 0.0, math.pi,
+                                "operating point and initial polar angle of the tool axis "
+                                "(y2 = gamma - gamma0); must lie inside the singularity margins"),
+        "phi_dot0": ParameterInfo("Real", "rad/s", None, None, "initial azimuth rate"),
+        "gamma_dot0": ParameterInfo("Real", "rad/s", None, None, "initial polar-angle rate"),
+        "Kp1": ParameterInfo("Real", "1/s2", 0.0, None, "inner-loop proportional gain, channel 1 (phi)"),
+        "Kp2": ParameterInfo("Real", "1/s2", 0.0, None, "inner-loop proportional gain, channel 2 (gamma)"),
+        "Kd1": ParameterInfo("Real", "1/s", 0.0, None, "inner-loop derivative gain, channel 1 (phi)"),
+        "Kd2": ParameterInfo("Real", "1/s", 0.0, None, "inner-loop derivative gain, channel 2 (gamma)"),
+    }
+    for link in LINK_NAMES:
+        words = link.replace("_", " link ")
+        info[f"mass_factor_{link}"] = ParameterInfo(
+            "Real", "", _FACTOR_MIN, _FACTOR_MAX, f"factor on the mass of the {words} (1 = data sheet)")
+        info[f"com_factor_{link}"] = ParameterInfo(
+            "Real", "", _FACTOR_MIN, _FACTOR_MAX,
+            f"factor on the distance from O to the centre of mass of the {words} (1 = data sheet)")
+        info[f"inertia_factor_{link}"] = ParameterInfo(
+            "Real", "", _FACTOR_MIN, _FACTOR_MAX,
+            f"factor on the inertia about the centre of mass of the {words} (1 = data sheet)")
+    info.update({
+        "viscous1": ParameterInfo("Real", "N.m.s/rad", 0.0, None, "viscous friction on joint theta1"),
+        "viscous2": ParameterInfo("Real", "N.m.s/rad", 0.0, None, "viscous friction on joint theta2"),
+        "coulomb1": ParameterInfo("Real", "N.m", 0.0, None, "Coulomb friction torque on joint theta1"),
+        "coulomb2": ParameterInfo("Real", "N.m", 0.0, None, "Coulomb friction torque on joint theta2"),
+        "tau_max1": ParameterInfo("Real", "N.m", 0.0, None, "torque limit of actuator 1 (0 = no limit)"),
+        "tau_max2": ParameterInfo("Real", "N.m", 0.0, None, "torque limit of actuator 2 (0 = no limit)"),
+        "gravity_on": ParameterInfo("Boolean", "", None, None,
+                                    "gravity acts on the robot (and the nominal IDC compensates it)"),
+        "substeps": ParameterInfo("Integer", "", 1, 1000, "RK4 substeps per communication step"),
+        "insertion_depth": ParameterInfo("Real", "m", 0.0, 0.1,
+                                         "distance of the tool tip from the remote centre of motion "
+                                         "O, along the tool axis into the eye (-d)"),
+        "singularity_margin": ParameterInfo("Real", "rad", 0.001, 0.5,
+                                            "closest allowed distance of gamma to a singularity "
+                                            "(gamma -> |alpha-beta| and gamma -> alpha+beta)"),
+    })
+    return info
+
+
+#: Per PlantConfig field: FMI type, unit, min, max, description (the FMU builder's source).
+PARAMETER_INFO: dict[str, ParameterInfo] = _parameter_info()
+
+#: The plant's inputs.
+INPUT_INFO: dict[str, OutputInfo] = {
+    "u1": OutputInfo("rad", "setpoint mode: command for phi as deviation from phi0"),
+    "u2": OutputInfo("rad", "setpoint mode: command for gamma as deviation from gamma0"),
+    "tau_cmd1": OutputInfo("N.m", "torque mode: torque of actuator 1 (joint theta1)"),
+    "tau_cmd2": OutputInfo("N.m", "torque mode: torque of actuator 2 (joint theta2)"),
+}
+
+#: The plant's outputs, named as the `Plant` attributes and the FMU variables.
+OUTPUT_INFO: dict[str, OutputInfo] = {
+    "phi": OutputInfo("rad", "azimuth of the tool axis d"),
+    "gamma": OutputInfo("rad", "polar angle of the tool axis d from the base axis a"),
+    "y1": OutputInfo("rad", "phi - phi0"),
+    "y2": OutputInfo("rad", "gamma - gamma0"),
+    "phi_dot": OutputInfo("rad/s", "azimuth rate"),
+    "gamma_dot": OutputInfo("rad/s", "polar-angle rate"),
+    "theta1": OutputInfo("rad", "actuated joint angle 1 (phi + A)"),
+    "theta2": OutputInfo("rad", "actuated joint angle 2 (phi - A)"),
+    "tau1": OutputInfo("N.m", "applied torque of actuator 1 (after the torque limit)"),
+    "tau2": OutputInfo("N.m", "applied torque of actuator 2 (after the torque limit)"),
+    "tip_x": OutputInfo("m", "tool tip x in the base frame"),
+    "tip_y": OutputInfo("m", "tool tip y in the base frame (up)"),
+    "tip_z": OutputInfo("m", "tool tip z in the base frame (along the base axis a)"),
+}
+
+
+class Plant:
+    """The perturbed robot with its inner loop, stepped by `do_step` (pure Python, stdlib only)."""
+
+    def __init__(self, config: PlantConfig | None = None, datasheet: Datasheet | None = None) -> None:
+        self.datasheet = datasheet if datasheet is not None else load_datasheet()
+        self.config = (config if config is not None else PlantConfig()).validate(self.datasheet)
+        cfg = self.config
+        self.geometry = FastGeometry(self.datasheet)
+        self.dynamics = FastDynamics(self.datasheet, cfg.link_factors(), cfg.gravity_on, self.geometry)
+        self.nominal = FastDynamics(self.datasheet, None, cfg.gravity_on, self.geometry)
+        self.controller = InverseDynamicsController(self.nominal, (cfg.Kp1, cfg.Kp2), (cfg.Kd1, cfg.Kd2))
+        low, high = workspace_limits(self.datasheet.proximal_arc, self.datasheet.distal_arc)
+        self._gamma_low = low + cfg.singularity_margin
+        self._gamma_high = high - cfg.singularity_margin
+        self._acceleration = self._make_acceleration()
+        self.reset()
+
+    # -- state ------------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Back to the initial state (phi0, gamma0, phi_dot0, gamma_dot0) with zero inputs."""
+        cfg = self.config
+        self._inputs = [0.0, 0.0, 0.0, 0.0]  # u1, u2, tau_cmd1, tau_cmd2 held over a step
+        self._set_state(float(cfg.phi0), float(cfg.gamma0), float(cfg.phi_dot0), float(cfg.gamma_dot0))
+        self.time = 0.0
+        self.steps = 0
+
+    def _set_state(self, phi: float, gamma: float, phi_dot: float, gamma_dot: float) -> None:
+        self.phi = phi
+        self.gamma = gamma
+        self.phi_dot = phi_dot
+        self.gamma_dot = gamma_dot
+        self.y1 = phi - self.config.phi0
+        self.y2 = gamma - self.config.gamma0
+        self._derived = None
+
+    @property
+    def state(self) -> tuple[float, float, float, float]:
+        """(φ, γ, φ̇, γ̇)."""
+        return self.phi, self.gamma, self.phi_dot, self.gamma_dot
+
+    # -- the model ---------------------------------------------------------------------------------
+    def _make_acceleration(self):
+        """Ẍ(X, Ẋ) with the held inputs, as one closure over precomputed constants (hot path)."""
+        cfg = self.config
+        evaluate = self.geometry.evaluate
+        plant_terms = self.dynamics.terms
+        idc = self.controller.torque
+        setpoint = cfg.input_mode == INPUT_MODE_SETPOINT
+        phi0, gamma0 = float(cfg.phi0), float(cfg.gamma0)
+        tmax1, tmax2 = float(cfg.tau_max1), float(cfg.tau_max2)
+        limited = tmax1 > 0.0 or tmax2 > 0.0
+        b1, b2 = float(cfg.viscous1), float(cfg.viscous2)
+        f1, f2 = float(cfg.coulomb1), float(cfg.coulomb2)
+        friction = b1 > 0.0 or b2 > 0.0 or f1 > 0.0 or f2 > 0.0
+        plant = self
+
+        def torques(geo, phi, gamma, phi_dot, gamma_dot):
+            u = plant._inputs
+            if setpoint:
+                t1, t2 = idc(geo, phi, gamma, phi_dot, gamma_dot, phi0 + u[0], gamma0 + u[1])
+            else:
+                t1, t2 = u[2], u[3]
+            if limited:
+                if tmax1 > 0.0:
+                    t1 = tmax1 if t1 > tmax1 else (-tmax1 if t1 < -tmax1 else t1)
+                if tmax2 > 0.0:
+                    t2 = tmax2 if t2 > tmax2 else (-tmax2 if t2 < -tmax2 else t2)
+            return t1, t2
+
+        def acceleration(phi, gamma, phi_dot, gamma_dot):
+            geo = evaluate(phi, gamma)
+            m11, m12, m22, h1, h2 = plant_terms(geo, phi_dot, gamma_dot)
+            t1, t2 = torques(geo, phi, gamma, phi_dot, gamma_dot)
+            a_prime = geo[2]
+            if friction:
+                rate1 = phi_dot + a_prime * gamma_dot
+                rate2 = phi_dot - a_prime * gamma_dot
+                t1 -= b1 * rate1 + (f1 if rate1 > 0.0 else (-f1 if rate1 < 0.0 else 0.0))
+                t2 -= b2 * rate2 + (f2 if rate2 > 0.0 else (-f2 if rate2 < 0.0 else 0.0))
+            q1 = t1 + t2 - h1
+            q2 = a_prime * (t1 - t2) - h2
+            det = m11 * m22 - m12 * m12
+            return (m22 * q1 - m12 * q2) / det, (m11 * q2 - m12 * q1) / det
+
+        self._torques = torques
+        return acceleration
+
+    # -- stepping -----------------------------------------------------------------------------------
+    def do_step(self, h: float, u1: float = 0.0, u2: float = 0.0, tau_cmd1: float = 0.0,
+                tau_cmd2: float = 0.0) -> None:
+        """Advance by the communication step h [s] with inputs held, in `substeps` RK4 substeps.
+
+        Raises `StepError` for a non-finite argument or h <= 0 and `WorkspaceError` when the pose
+        comes within the singularity margin; in both cases the state stays as it was.
+        """
+        if not (h > 0.0 and math.isfinite(h)):
+            raise StepError(f"do_step: step size h = {h!r}; expected a finite positive number of seconds")
+        for name, value in (("u1", u1), ("u2", u2), ("tau_cmd1", tau_cmd1), ("tau_cmd2", tau_cmd2)):
+            if not math.isfinite(value):
+                raise StepError(f"do_step: input {name} = {value!r}; expected a finite number")
+        previous_inputs = self._inputs
+        self._inputs = [u1, u2, tau_cmd1, tau_cmd2]
+        substeps = self.config.substeps
+        dt = h / substeps
+        acceleration = self._acceleration
+        low, high = self._gamma_low, self._gamma_high
+        phi, gamma, phi_dot, gamma_dot = self.phi, self.gamma, self.phi_dot, self.gamma_dot
+        try:
+            for _ in range(substeps):
+                phi, gamma, phi_dot, gamma_dot = rk4_second_order(acceleration, phi, gamma, phi_dot,
+                                                                  gamma_dot, dt)
+                if not low < gamma < high:
+                    check_workspace(phi, gamma, self.datasheet.proximal_arc, self.datasheet.distal_arc,
+                                    self.config.singularity_margin)
+        except WorkspaceError:
+            self._inputs = previous_inputs
+            raise
+        except (ZeroDivisionError, OverflowError, ValueError) as error:
+            self._inputs = previous_inputs
+            raise StepError(f"do_step failed from phi = {self.phi:.6g} rad, gamma = {self.gamma:.6g} rad "
+                            f"with h = {h!r}: {error}") from error
+        if not (math.isfinite(phi) and math.isfinite(phi_dot) and math.isfinite(gamma_dot)):
+            self._inputs = previous_inputs
+            raise StepError(f"do_step from phi = {self.phi:.6g} rad, gamma = {self.gamma:.6g} rad with "
+                            f"h = {h!r} gave a non-finite state (phi = {phi!r}, phi_dot = {phi_dot!r}, "
+                            f"gamma_dot = {gamma_dot!r}); the state is unchanged")
+        self._set_state(phi, gamma, phi_dot, gamma_dot)
+        self.steps += 1
+        self.time += h
+
+    def acceleration(self) -> tuple[float, float]:
+        """Ẍ at the current state with the last step's inputs [rad/s^2]."""
+        return self._acceleration(self.phi, self.gamma, self.phi_dot, self.gamma_dot)
+
+    # -- outputs derived from the state (computed once per step, on first use) ---------------------
+    def _derive(self) -> tuple:
+        if self._derived is None:
+            geo = self.geometry.evaluate(self.phi, self.gamma)
+            opening = math.atan2(geo[11], geo[10])
+            tau1, tau2 = self._torques(geo, self.phi, self.gamma, self.phi_dot, self.gamma_dot)
+            tip = tool_tip(self.phi, self.gamma, self.config.insertion_depth)
+            self._derived = (self.phi + opening, self.phi - opening, tau1, tau2) + tip
+        return self._derived
+
+    theta1 = property(lambda self: self._derive()[0], doc="actuated joint angle 1 [rad]")
+    theta2 = property(lambda self: self._derive()[1], doc="actuated joint angle 2 [rad]")
+    tau1 = property(lambda self: self._derive()[2], doc="applied torque of actuator 1 [N m]")
+    tau2 = property(lambda self: self._derive()[3], doc="applied torque of actuator 2 [N m]")
+    tip_x = property(lambda self: self._derive()[4], doc="tool tip x [m]")
+    tip_y = property(lambda self: self._derive()[5], doc="tool tip y [m]")
+    tip_z = property(lambda self: self._derive()[6], doc="tool tip z [m]")
+
+    def outputs(self) -> dict[str, float]:
+        """{output name: value} for every name in `OUTPUT_INFO`."""
+        return {name: float(getattr(self, name)) for name in OUTPUT_INFO}
+
+    # -- energies (for tests and diagnostics) --------------------------------------------------------
+    def kinetic_energy(self) -> float:
+        """T = Ẋᵀ M Ẋ / 2 of the (perturbed) robot [J]."""
+        return self.dynamics.kinetic_energy(self.phi, self.gamma, self.phi_dot, self.gamma_dot)
+
+    def potential_energy(self) -> float:
+        """Gravitational potential energy of the (perturbed) robot [J] (0 with gravity off)."""
+        return self.dynamics.potential_energy(self.phi, self.gamma)
