@@ -1,0 +1,346 @@
+"""The design pipeline of a preset: H-infinity, mu by D-K, reduction, the printed controllers, PID.
+
+`design_preset(preset, out_dir)` runs every stage for both channels and writes, into
+``out_dir/<preset>/``, one controller spec per controller (`Hinf`, `MuFull`, `MuReduced`, `MuPaper`,
+`PID`; docs/interfaces.md) and `summary.json`. Every stage is deterministic (fixed grids, fixed
+starts, no randomness), so two runs give identical files except for the one field `created`, which
+holds the UTC time and the wall time of each stage. The folder is written as a whole: all files go to
+a temporary sibling folder that replaces the old one only when everything succeeded.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .dk import DKResult, dk_iteration
+from .hinf import MixedSensitivityDesign, design_hinf
+from .loops import StateSpaceData, is_stable, step_metrics
+from .mu import analyse_controller
+from .printed import PAPER_CLAIMS, PrintedAnalysis, analyse_printed
+from .problem import DesignProblem, SynthesisError, paper_problem
+from .reduction import best_reduction, hankel_singular_values, modal_realization, tune_reduced
+
+__all__ = [
+    "PRESETS",
+    "CONTROLLER_NAMES",
+    "PAPER_REFERENCE",
+    "DesignSettings",
+    "ChannelDesign",
+    "load_problem",
+    "design_channel",
+    "design_preset",
+]
+
+PRESETS: tuple[str, ...] = ("paper", "identified")
+CONTROLLER_NAMES: tuple[str, ...] = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
+
+#: The paper's numbers, only to compare with (Sec. V): gamma_opt, the D-K history ends, orders.
+PAPER_REFERENCE: dict[str, dict[str, Any]] = {
+    "phi": {"gamma": 0.9987, "mu_initial": 1.197, "mu_final": 0.892, "order_full": 27, "wt_peak_about": 0.45},
+    "gamma": {"gamma": 0.9953, "mu_initial": 1.072, "mu_final": 0.833, "order_full": 24},
+}
+
+
+@dataclass(frozen=True)
+class DesignSettings:
+    """Knobs of the pipeline (the defaults are what `eyecosim design` uses)."""
+
+    dscale_order: int = 4
+    max_dk_iterations: int = 8
+    reduced_order: int = 4
+    tune_evaluations: int = 4000
+
+
+@dataclass
+class ChannelDesign:
+    """Everything designed for one channel, plus per-stage wall times [s]."""
+
+    name: str
+    hinf: MixedSensitivityDesign
+    dk: DKResult
+    mu_full: StateSpaceData
+    mu_reduced: StateSpaceData
+    reduced_from: dict
+    peak_reduced_untuned: float
+    printed: PrintedAnalysis
+    pid: Any
+    hsv: np.ndarray
+    times: dict = field(default_factory=dict)
+
+
+def load_problem(preset: str) -> DesignProblem:
+    """The DesignProblem of ``preset``: the paper's printed one, or the one identified from our robot.
+
+    For "paper" the 15 perturbed models (which the paper does not print) are the ones identified from
+    our perturbed robots by `controller_fmu.identified`, when that module is available.
+    """
+    if preset not in PRESETS:
+        raise SynthesisError(f"design preset {preset!r} is unknown; expected one of {PRESETS}")
+    try:
+        from . import identified
+    except ImportError as exc:
+        if preset == "identified":
+            raise SynthesisError(
+                f"design preset 'identified' needs controller_fmu.identified, which cannot be imported: {exc}"
+            ) from exc
+        return paper_problem()
+    if preset == "identified":
+        return identified.identified_problem()
+    problem = identified.identified_problem()
+    perturbed = {ch.name: ch.perturbed for ch in problem.channels}
+    base = paper_problem(perturbed)
+    source = dict(base.source)
+    source["perturbed"] = "identified from our 15 perturbed robot FMUs (controller_fmu.identified)"
+    source["identified_source"] = problem.source
+    return DesignProblem(preset="paper", channels=base.channels, source=source)
+
+
+def _timed(times: dict, stage: str, fn: Callable[[], Any]) -> Any:
+    start = time.perf_counter()
+    value = fn()
+    times[stage] = times.get(stage, 0.0) + time.perf_counter() - start
+    return value
+
+
+def _pid(channel) -> Any:
+    try:
+        from .pid_tuning import tune_pid
+    except ImportError:
+        return None
+    return tune_pid(channel.G, channel.alpha, channel.perturbed)
+
+
+def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDesign:
+    """All controllers of one channel (stages timed: hinf, dk, reduction, printed, pid)."""
+    settings = settings or DesignSettings()
+    times: dict[str, float] = {}
+    hinf = _timed(times, "hinf", lambda: design_hinf(channel))
+    dk = _timed(times, "dk", lambda: dk_iteration(
+        channel, dscale_order=settings.dscale_order, max_iterations=settings.max_dk_iterations))
+
+    def reduce() -> tuple:
+        stable = [it.K for it in dk.iterates]
+        best = best_reduction(channel, stable, order=settings.reduced_order)
+        tuned = tune_reduced(channel, best.K, max_evaluations=settings.tune_evaluations)
+        # keep the tuned controller only if it is better and stable with every model
+        tuned_analysis = analyse_controller(channel, tuned)
+        chosen = tuned if (tuned_analysis.all_stable and tuned_analysis.peak_mu < best.peak_mu) else best.K
+        hsv = hankel_singular_values(dk.best.K)
+        source = {"iterate": best.source_iterate, "method": best.method,
+                  "tuned": chosen is tuned}
+        return chosen, source, best.peak_mu, hsv
+
+    reduced, reduced_from, untuned_peak, hsv = _timed(times, "reduction", reduce)
+    printed = _timed(times, "printed", lambda: analyse_printed(channel))
+    pid = _timed(times, "pid", lambda: _pid(channel))
+    return ChannelDesign(
+        name=channel.name,
+        hinf=hinf,
+        dk=dk,
+        mu_full=modal_realization(dk.best.K),
+        mu_reduced=reduced,
+        reduced_from=reduced_from,
+        peak_reduced_untuned=untuned_peak,
+        printed=printed,
+        pid=pid,
+        hsv=hsv,
+        times=times,
+    )
+
+
+def _controllers(design: ChannelDesign) -> dict[str, Any]:
+    from .pid_tuning import pid_transfer_function  # noqa: F401  (only when PID exists)
+
+    out = {
+        "Hinf": modal_realization(design.hinf.K),
+        "MuFull": design.mu_full,
+        "MuReduced": design.mu_reduced,
+        "MuPaper": design.printed.K,
+    }
+    if design.pid is not None:
+        out["PID"] = modal_realization(design.pid.transfer_function())
+    return out
+
+
+def _round(value: float, digits: int = 12) -> float:
+    """Numbers in the summary to 12 significant digits (identical text for identical computations)."""
+    return float(f"{float(value):.{digits}g}")
+
+
+def _channel_summary(channel, design: ChannelDesign) -> dict[str, Any]:
+    controllers = _controllers(design)
+    rp: dict[str, float] = {}
+    stable: dict[str, bool] = {}
+    step: dict[str, dict[str, float]] = {}
+    for name in CONTROLLER_NAMES:
+        if name not in controllers:
+            continue
+        K = controllers[name]
+        analysis = analyse_controller(channel, K)
+        rp[name] = _round(analysis.peak_mu)
+        stable[name] = bool(analysis.all_stable)
+        metrics = step_metrics(channel.G, K)
+        step[name] = {"overshoot_pct": _round(metrics.overshoot_pct, 6),
+                      "settling_time_s": _round(metrics.settling_time, 6),
+                      "peak_effort": _round(metrics.peak_effort, 6)}
+    hinf_at_1 = analyse_controller(channel, design.hinf.K, a=channel.a_hinf)
+    paper = PAPER_REFERENCE[channel.name]
+    summary = {
+        "hinf": {
+            "gamma": _round(design.hinf.gamma),
+            "wt_peak": _round(design.hinf.wt_peak),
+            "ws_s_peak": _round(design.hinf.ws_s_peak),
+            "wu_ks_peak": _round(design.hinf.wu_ks_peak),
+            "order": int(design.hinf.K.order),
+            "rp_mu_at_a_hinf": _round(hinf_at_1.peak_mu),
+            "a": channel.a_hinf,
+            "alpha": channel.alpha,
+        },
+        "mu": {
+            "history": [_round(v) for v in design.dk.history],
+            "iterate_peaks": [_round(it.peak_mu) for it in design.dk.iterates],
+            "iterate_gammas": [_round(it.gamma) for it in design.dk.iterates],
+            "best_iterate": int(design.dk.best_index),
+            "order_full": int(design.mu_full.order),
+            "order_reduced": int(design.mu_reduced.order),
+            "peak_full": _round(rp["MuFull"]),
+            "peak_reduced": _round(rp["MuReduced"]),
+            "peak_reduced_before_tuning": _round(design.peak_reduced_untuned),
+            "reduced_from": design.reduced_from,
+            "hankel_singular_values": [_round(v, 8) for v in design.hsv],
+            "a": channel.a_mu,
+            "alpha": channel.alpha,
+            "dscale_order": int(design.dk.iterates[-1].dscale.order) if design.dk.iterates[-1].dscale else 0,
+        },
+        "rp_peak_mu": rp,
+        "stable_with_all_models": stable,
+        "perturbed_models": len(channel.perturbed),
+        "step_nominal": step,
+        "printed": {
+            "peak_mu": _round(design.printed.peak_mu),
+            "overshoot_pct": _round(design.printed.overshoot_pct, 6),
+            "settling_time_s": _round(design.printed.settling_time, 6),
+            "claims": PAPER_CLAIMS,
+            "notes": list(design.printed.disagreements) or [
+                "agrees with the paper's claims (RP mu < 1, overshoot < 20 %, settling < 1 s)"],
+        },
+        "paper": paper,
+    }
+    if design.pid is not None:
+        summary["pid"] = {k: _round(getattr(design.pid, k)) for k in ("kp", "ki", "kd", "tf", "iae", "ms", "effort_norm")}
+    return summary
+
+
+def _spec_design(name: str, channel, design: ChannelDesign) -> dict[str, Any]:
+    base = {"a": channel.a_mu, "alpha": channel.alpha, "W": _tf_json(channel.W), "G": _tf_json(channel.G)}
+    if name == "Hinf":
+        return {**base, "a": channel.a_hinf, "gamma": _round(design.hinf.gamma), "wt_peak": _round(design.hinf.wt_peak)}
+    if name == "MuFull":
+        return {**base, "mu_history": [_round(v) for v in design.dk.history], "order": int(design.mu_full.order)}
+    if name == "MuReduced":
+        return {**base, "order": int(design.mu_reduced.order), "order_full": int(design.mu_full.order),
+                "reduced_from": design.reduced_from}
+    if name == "MuPaper":
+        return {**base, "equation": "Eq. 15" if channel.name == "phi" else "Eq. 16"}
+    return {**base, **{k: _round(getattr(design.pid, k)) for k in ("kp", "ki", "kd", "tf")}}
+
+
+def _tf_json(sys) -> dict[str, list[float]]:
+    import control
+
+    tf = control.tf(sys)
+    return {"num": [float(v) for v in np.atleast_1d(tf.num[0][0])],
+            "den": [float(v) for v in np.atleast_1d(tf.den[0][0])]}
+
+
+METHODS = {
+    "Hinf": "H-infinity mixed sensitivity (Eq. 7), gamma bisection over sb10fd",
+    "MuFull": "mu-synthesis by D-K iteration (full order)",
+    "MuReduced": "mu-synthesis D-K, balanced reduction to order 4, order-4 parameters tuned for peak mu",
+    "MuPaper": "the paper's printed reduced mu controllers (Eq. 15-16)",
+    "PID": "PID tuned for step IAE under Ms and effort constraints (controller_fmu.pid_tuning)",
+}
+
+
+def design_preset(preset: str, out_dir: str | os.PathLike[str] = "designs",
+                  settings: DesignSettings | None = None) -> dict[str, Any]:
+    """Design every controller of ``preset`` and write ``out_dir/<preset>/``; returns the summary."""
+    from .spec import write_spec
+
+    total_start = time.perf_counter()
+    stage_times: dict[str, float] = {}
+    problem = _timed(stage_times, "problem", lambda: load_problem(preset))
+    designs = {}
+    for channel in problem.channels:
+        designs[channel.name] = design_channel(channel, settings)
+        for stage, seconds in designs[channel.name].times.items():
+            stage_times[f"{channel.name}.{stage}"] = seconds
+    summaries = _timed(stage_times, "analysis", lambda: {
+        ch.name: _channel_summary(ch, designs[ch.name]) for ch in problem.channels})
+    created = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    target = Path(out_dir) / preset
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{preset}.", dir=target.parent))
+    try:
+        write_start = time.perf_counter()
+        per_channel = {ch.name: _controllers(designs[ch.name]) for ch in problem.channels}
+        for name in CONTROLLER_NAMES:
+            if not all(name in per_channel[ch.name] for ch in problem.channels):
+                continue
+            if name == "PID":
+                channels = {ch.name: {k: getattr(designs[ch.name].pid, k) for k in ("kp", "ki", "kd", "tf")}
+                            for ch in problem.channels}
+                kind = "pid"
+            else:
+                channels = {ch.name: per_channel[ch.name][name].to_control() for ch in problem.channels}
+                kind = "lti"
+            write_spec(staging / f"{name}.json", name, kind, channels, METHODS[name], preset,
+                       {ch.name: _spec_design(name, ch, designs[ch.name]) for ch in problem.channels},
+                       created=created)
+        stage_times["write"] = time.perf_counter() - write_start
+        stage_times["total"] = time.perf_counter() - total_start
+        summary = {
+            "format": "eyecosim-design-summary",
+            "format_version": 1,
+            "preset": preset,
+            "source": _jsonable(problem.source),
+            "channels": summaries,
+            "controllers": [n for n in CONTROLLER_NAMES if (staging / f"{n}.json").exists()],
+            "created": {"utc": created,
+                        "stage_seconds": {k: round(v, 4) for k, v in sorted(stage_times.items())}},
+        }
+        text = json.dumps(summary, indent=2, sort_keys=True, allow_nan=False) + "\n"
+        (staging / "summary.json").write_text(text, encoding="utf-8")
+        staging.chmod(0o755)
+        for path in staging.iterdir():
+            path.chmod(0o644)
+        _replace_dir(staging, target)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return summary
+
+
+def _jsonable(value: Any) -> Any:
+    return json.loads(json.dumps(value, default=str, sort_keys=True))
+
+
+def _replace_dir(staging: Path, target: Path) -> None:
+    """Swap the finished staging folder in for ``target`` (two renames; the old one is removed)."""
+    if target.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
+        old.rmdir()
+        os.replace(target, old)
+        os.replace(staging, target)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(staging, target)

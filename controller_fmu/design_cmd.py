@@ -1,0 +1,50 @@
+"""`eyecosim design --preset paper|identified [--out DIR]`: run the design pipeline, print a table."""
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["add_arguments", "run", "format_table"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the `design` subcommand."""
+    parser.add_argument("--preset", choices=("paper", "identified"), default="paper",
+                        help="design problem: the paper's printed models or ours identified from the robot FMU")
+    parser.add_argument("--out", default="designs", metavar="DIR",
+                        help="root folder; specs go to DIR/<preset>/ (default: designs)")
+
+
+def format_table(summary: dict) -> str:
+    """A short per-channel table of the summary: gamma, mu history, orders, RP mu of each controller."""
+    lines = [f"design preset {summary['preset']!r}"]
+    for name, ch in summary["channels"].items():
+        paper = ch["paper"]
+        history = " -> ".join(f"{v:.4f}" for v in ch["mu"]["history"])
+        lines.append(f"channel {name}:")
+        lines.append(f"  H-inf gamma        {ch['hinf']['gamma']:.4f}   (paper {paper['gamma']})   ||WT|| {ch['hinf']['wt_peak']:.3f}")
+        lines.append(f"  D-K peak mu        {history}   (paper -> {paper['mu_final']})")
+        lines.append(f"  orders             full {ch['mu']['order_full']} (paper {paper['order_full']}), reduced {ch['mu']['order_reduced']}")
+        lines.append("  RP peak mu (a=%.2f) " % ch["mu"]["a"] + "  ".join(
+            f"{k} {v:.3f}{'' if ch['stable_with_all_models'][k] else ' (unstable!)'}" for k, v in ch["rp_peak_mu"].items()))
+        for note in ch["printed"]["notes"]:
+            lines.append(f"  note: {note}")
+    seconds = summary["created"]["stage_seconds"]
+    lines.append(f"total {seconds.get('total', 0.0):.1f} s")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Design the preset and print its table; returns the exit code (1 on a synthesis error)."""
+    import sys
+
+    from .design import design_preset
+    from .problem import SynthesisError
+
+    try:
+        summary = design_preset(args.preset, args.out)
+    except SynthesisError as exc:
+        print(f"eyecosim design: {exc}", file=sys.stderr)
+        return 1
+    print(format_table(summary))
+    print(f"wrote {args.out}/{args.preset}/ ({', '.join(summary['controllers'])}, summary.json)")
+    return 0
