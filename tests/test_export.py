@@ -1,0 +1,198 @@
+"""Export (orchestrator.export): CSV / HDF5 / MAT round trips, manifest content, atomic writes."""
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import re
+
+import h5py
+import numpy as np
+import pytest
+import scipy.io
+
+from orchestrator import export
+from orchestrator.config import Connection, FmuInstance, RunConfig, RunResult
+from orchestrator.export import (
+    ExportError, atomic_open, build_manifest, matlab_name, write_hdf5, write_manifest, write_mat, write_run_csv,
+)
+
+
+def _result(run_id="Hinf__nominal__sat_0.5", n=7, seed=0):
+    rng = np.random.default_rng(seed)  # arbitrary doubles: the round trip must keep every bit
+    time = 0.1 + np.arange(n) * 0.01
+    return RunResult(
+        run_id=run_id, labels={"controller": "Hinf", "plant": "nominal"}, status="ok", time=time,
+        signals={"plant.y1": rng.standard_normal(n), "ctrl.u1": rng.standard_normal(n) * 1e-300, "plant.n": rng.standard_normal(n)},
+        units={"plant.y1": "rad", "ctrl.u1": "rad", "plant.n": ""}, wall_time_s=0.5, fmu_time_s=0.25,
+    )
+
+
+def _failed(run_id="PID__pert03__sat_none"):
+    return RunResult(run_id=run_id, labels={"controller": "PID"}, status="failed",
+                     error="run 'x': FmiCallError: boom", wall_time_s=0.1)
+
+
+def test_csv_round_trip_is_bit_exact_with_units_in_the_header(tmp_path):
+    result = _result()
+    path = write_run_csv(result, tmp_path / "run.csv")
+    with open(path, newline="") as handle:
+        rows = list(csv.reader(handle))
+    assert rows[0] == ["time [s]", "plant.y1 [rad]", "ctrl.u1 [rad]", "plant.n"]
+    table = np.array([[float(x) for x in row] for row in rows[1:]])
+    assert table[:, 0].tobytes() == result.time.tobytes()
+    for j, name in enumerate(result.signals, start=1):
+        assert table[:, j].tobytes() == result.signals[name].tobytes()
+
+
+def test_csv_of_a_failed_run_is_refused(tmp_path):
+    with pytest.raises(ExportError, match=r"run 'PID__pert03__sat_none': status 'failed'; only successful runs"):
+        write_run_csv(_failed(), tmp_path / "x.csv")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_hdf5_round_trip_groups_attributes_and_units(tmp_path):
+    results = [_result(), _result("MuFull__pert01__sat_0.5", seed=1), _failed()]
+    config = RunConfig(run_id="Hinf__nominal__sat_0.5", fmus=(FmuInstance("plant", "/x/DiamondRobot.fmu", {"gravity_on": True}),),
+                       connections=(Connection(("a", "b"), ("c", "d")),), references=(), start_time=0.0,
+                       stop_time=1.0, step_size=0.001)
+    path = write_hdf5(results, tmp_path / "sweep.h5", configs=[config], attributes={"scenario": "paper"})
+    with h5py.File(path, "r") as h5:
+        assert h5.attrs["scenario"] == "paper"
+        assert list(h5["runs"]) == sorted(r.run_id for r in results)
+        for result in results[:2]:
+            group = h5["runs"][result.run_id]
+            assert group.attrs["status"] == "ok" and group.attrs["label.controller"] == result.labels["controller"]
+            assert json.loads(group.attrs["labels"]) == result.labels
+            assert group["time"][()].tobytes() == result.time.tobytes() and group["time"].attrs["unit"] == "s"
+            for name, column in result.signals.items():
+                assert group[name][()].tobytes() == column.tobytes()
+                assert group[name].attrs["unit"] == result.units[name]
+        stored = json.loads(h5["runs/Hinf__nominal__sat_0.5"].attrs["config"])
+        assert stored["fmus"][0]["parameters"] == {"gravity_on": True} and stored["step_size"] == 0.001
+        failed = h5["runs"]["PID__pert03__sat_none"]
+        assert failed.attrs["status"] == "failed" and failed.attrs["error"] == "run 'x': FmiCallError: boom"
+        assert "time" not in failed
+
+
+def _text(value):
+    """MATLAB stores '' as a 0x0 char array; loadmat gives it back as an empty array."""
+    return "" if isinstance(value, np.ndarray) and value.size == 0 else value
+
+
+def test_mat_round_trip_structs_with_valid_matlab_names(tmp_path):
+    results = [_result("Hinf__nominal__sat_0.5"), _result("9lives-run", seed=2), _result("9lives_run", seed=3), _failed()]
+    names = write_mat(results, tmp_path / "sweep.mat")
+    identifier = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,62}$")
+    assert all(identifier.match(n) for n in names.values())
+    assert len(set(names.values())) == len(results)  # "9lives-run" and "9lives_run" do not collide
+    data = scipy.io.loadmat(tmp_path / "sweep.mat", simplify_cells=True)
+    assert list(data["run_names"]) == [names[r.run_id] for r in results]
+    for result in results[:3]:
+        struct = data[names[result.run_id]]
+        assert struct["run_id"] == result.run_id and struct["status"] == "ok"
+        assert struct["time"].tobytes() == result.time.tobytes()
+        assert list(struct["variables"]) == list(result.signals)
+        for field, name in zip(struct["signals"], result.signals):
+            assert identifier.match(field)
+            assert struct["signals"][field].tobytes() == result.signals[name].tobytes()
+            assert _text(struct["units"][field]) == result.units[name]
+        assert struct["labels"] == result.labels
+    assert data[names["PID__pert03__sat_none"]]["error"] == "run 'x': FmiCallError: boom"
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("plant.y1", "plant_y1"), ("1st", "r_1st"), ("_x", "r__x"), ("a" * 80, "a" * 63), ("é-ß", "r____"),
+])
+def test_matlab_name(text, expected):
+    assert matlab_name(text) == expected
+
+
+def test_manifest_records_scenario_hashes_versions_git_runs_and_seed(tmp_path):
+    fmu = tmp_path / "Plant.fmu"
+    fmu.write_bytes(b"not really an fmu")
+    text = "[simulation]\nstop_time = 1.0\n"
+    results = [_result(), _failed()]
+    manifest = build_manifest(scenario_text=text, scenario_path="scenarios/x.toml",
+                              fmu_hashes={str(fmu): hashlib.sha256(fmu.read_bytes()).hexdigest()},
+                              results=results, seed=1234, jobs=2, wall_time_s=3.5)
+    path = write_manifest(tmp_path / "manifest.json", manifest)
+    loaded = json.loads(path.read_text())
+    assert loaded["scenario"]["text"] == text
+    assert loaded["scenario"]["sha256"] == hashlib.sha256(text.encode()).hexdigest()
+    assert loaded["fmus"] == {str(fmu): hashlib.sha256(b"not really an fmu").hexdigest()}
+    assert loaded["seed"] == 1234 and loaded["jobs"] == 2
+    assert loaded["versions"]["numpy"] == np.__version__ and loaded["versions"]["h5py"] == h5py.__version__
+    assert re.fullmatch(r"[0-9a-f]{40}", loaded["git"]["revision"])
+    assert [(r["run_id"], r["status"]) for r in loaded["runs"]] == [(r.run_id, r.status) for r in results]
+    assert loaded["runs"][0]["fmu_time_s"] == 0.25 and loaded["summary"] == {"runs": 2, "failed": 1}
+
+
+# ---- atomic writes ------------------------------------------------------------------------------------
+
+def _interrupt_after(calls: int):
+    state = {"n": 0}
+
+    def maybe_interrupt(*args, **kwargs):
+        state["n"] += 1
+        if state["n"] > calls:
+            raise KeyboardInterrupt
+        return maybe_interrupt.original(*args, **kwargs)
+    return maybe_interrupt
+
+
+def _csv_interrupted(tmp_path, monkeypatch):
+    hook = _interrupt_after(3)
+    hook.original = export._format_row
+    monkeypatch.setattr(export, "_format_row", hook)
+    write_run_csv(_result(), tmp_path / "out")
+
+
+def _hdf5_interrupted(tmp_path, monkeypatch):
+    hook = _interrupt_after(2)
+    hook.original = h5py.Group.create_dataset
+    monkeypatch.setattr(h5py.Group, "create_dataset", lambda self, *a, **k: hook(self, *a, **k))
+    write_hdf5([_result()], tmp_path / "out")
+
+
+def _mat_interrupted(tmp_path, monkeypatch):
+    def partial_then_interrupt(handle, *args, **kwargs):
+        handle.write(b"MATLAB 5.0 MAT-file, partial")
+        raise KeyboardInterrupt
+    monkeypatch.setattr(scipy.io, "savemat", partial_then_interrupt)
+    write_mat([_result()], tmp_path / "out")
+
+
+def _manifest_interrupted(tmp_path, monkeypatch):
+    def partial_then_interrupt(obj, handle, **kwargs):
+        handle.write('{"format": ')
+        raise KeyboardInterrupt
+    monkeypatch.setattr(json, "dump", partial_then_interrupt)
+    write_manifest(tmp_path / "out", {"format": "x"})
+
+
+@pytest.mark.parametrize("writer", [_csv_interrupted, _hdf5_interrupted, _mat_interrupted, _manifest_interrupted],
+                         ids=["csv", "hdf5", "mat", "manifest"])
+def test_interrupted_write_leaves_no_partial_file_and_keeps_the_old_one(tmp_path, monkeypatch, writer):
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    with pytest.raises(KeyboardInterrupt):
+        writer(fresh, monkeypatch)
+    assert list(fresh.iterdir()) == []  # neither the target nor a temporary file
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    (kept / "out").write_text("previous version")
+    with pytest.raises(KeyboardInterrupt):
+        writer(kept, monkeypatch)
+    assert [p.name for p in kept.iterdir()] == ["out"] and (kept / "out").read_text() == "previous version"
+
+
+def test_atomic_open_on_error_removes_the_temporary_file(tmp_path):
+    with pytest.raises(ZeroDivisionError):
+        with atomic_open(tmp_path / "a.txt") as handle:
+            handle.write("half")
+            1 / 0
+    assert list(tmp_path.iterdir()) == []
+    with atomic_open(tmp_path / "a.txt") as handle:
+        handle.write("whole")
+    assert (tmp_path / "a.txt").read_text() == "whole" and len(list(tmp_path.iterdir())) == 1
