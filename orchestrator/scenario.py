@@ -241,7 +241,9 @@ def _join(path: str, key: str | int) -> str:
 
 
 def _did_you_mean(word: str, choices: Iterable[str]) -> str:
-    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    choices = list(choices)
+    close = difflib.get_close_matches(word, choices, n=1, cutoff=0.6) or \
+        [c for c in choices if word and c.lower().startswith(word.lower())][:1]
     return f" (did you mean '{close[0]}'?)" if close else ""
 
 
@@ -660,8 +662,8 @@ def _build(doc: dict, path: Path, fmu_dir: Path, check_files: bool, check: _Chec
             try:
                 normalized = _references.validate_params(kind, params, base_dir=base)
             except _references.SignalError as exc:
-                bad = re.search(r"parameter '([A-Za-z_]+)", str(exc)) or \
-                      re.search(r"'([A-Za-z_]+)' must", str(exc))
+                bad = re.search(r"parameter '([^']+)'", str(exc)) or \
+                      re.search(r"'([^']+)' must", str(exc))
                 field_path = _join(where, bad.group(1)) if bad and bad.group(1) in params else where
                 check.error(field_path, str(exc))
                 continue
@@ -945,12 +947,13 @@ def check_against_model_descriptions(
             cache[fmu_path] = describe(fmu_path)
         return cache[fmu_path]
 
+    try:
+        known_variants = dict(_plant_variants()) if any("plant" in r.labels for r in runs) else {}
+    except ImportError:
+        known_variants = {}
     for run in runs:
         by_name = {fmu.name: fmu for fmu in run.fmus}
-        try:
-            variant = dict(_plant_variants()).get(run.labels.get("plant", ""), {})
-        except ImportError:
-            variant = {}
+        variant = known_variants.get(run.labels.get("plant", ""), {})
 
         def lookup(instance: str, variable: str, where: str, causalities: tuple[str, ...],
                    role: str) -> tuple[str, str] | None:
@@ -1020,3 +1023,7 @@ def schema_markdown() -> str:
         for pname, meaning in params.items():
             rows.append(f"| `{kind}` | `{pname}` | {meaning} |")
     return "\n".join(rows) + "\n"
+
+
+if __name__ == "__main__":  # python -m orchestrator.scenario > the reference part of docs/scenarios.md
+    print(schema_markdown(), end="")
