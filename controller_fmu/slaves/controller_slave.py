@@ -92,7 +92,7 @@ class ControllerSlave(EyecosimSlave):
             limits = {}
             if limited:
                 limits = {"u_min": getattr(self, f"u_min{i}"), "u_max": getattr(self, f"u_max{i}")}
-            name = f"FMU '{self.modelName}' channel {i} ({ch.name})"
+            name = f"channel {i} ({ch.name})"
             if spec.kind == "pid":
                 channels.append(PidChannel(ch.kp, ch.ki, ch.kd, ch.tf, name=name, **limits))
             else:

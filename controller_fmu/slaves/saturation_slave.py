@@ -44,7 +44,7 @@ class SaturationSlave(EyecosimSlave):
 
     def _make_blocks(self):
         return tuple(Saturation(getattr(self, f"lower{i}"), getattr(self, f"upper{i}"),
-                                name=f"FMU 'Saturation' channel {i}") for i in (1, 2))
+                                name=f"channel {i} (lower{i}, upper{i})") for i in (1, 2))
 
     def _output_getter(self, i):
         def output():
