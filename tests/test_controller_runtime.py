@@ -6,8 +6,14 @@ matrices, first-order and PID step responses) and scipy.integrate.solve_ivp on e
 """
 from __future__ import annotations
 
+import ast
+import json
 import math
+import shutil
+import subprocess
+import sys
 from decimal import Decimal, localcontext
+from pathlib import Path
 
 import control
 import numpy as np
@@ -545,3 +551,50 @@ def test_saturation_rate_limit_ramps_and_stays_in_bounds():
 def test_saturation_rejects_bad_limits(kwargs, pattern):
     with pytest.raises(ControllerError, match=pattern):
         Saturation(**kwargs)
+
+
+# ------------------------------------------------------------------------------------- shipping rules
+
+RUNTIME_DIR = Path(lti_module.__file__).resolve().parent
+
+
+@pytest.mark.parametrize("module", sorted(p.name for p in RUNTIME_DIR.glob("*.py")))
+def test_runtime_module_imports_only_stdlib_and_relatives(module):
+    """The runtime ships inside FMUs under another package name: stdlib + relative imports only."""
+    tree = ast.parse((RUNTIME_DIR / module).read_text(encoding="utf-8"))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            roots = [alias.name.split(".")[0] for alias in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            roots = [node.module.split(".")[0]]
+        else:
+            continue
+        for root in roots:
+            assert root in sys.stdlib_module_names or root == "__future__", f"{module} imports {root}"
+    assert "__all__" in {t.id for n in tree.body if isinstance(n, ast.Assign) for t in n.targets
+                         if isinstance(t, ast.Name)} | {n.target.id for n in tree.body
+                                                         if isinstance(n, ast.AnnAssign)}
+
+
+def test_runtime_runs_under_another_package_name(tmp_path):
+    """Copied as `eyecosim_Test_0123/model` (as fmibuild ships it), run by a Python without site-packages."""
+    package = tmp_path / "eyecosim_Test_0123"
+    shutil.copytree(RUNTIME_DIR, package / "model", ignore=shutil.ignore_patterns("__pycache__"))
+    (package / "__init__.py").write_text("")
+    spec = {"format": "eyecosim-controller", "format_version": 1, "name": "K", "kind": "lti", "method": "",
+            "preset": "", "design": {}, "package_version": "", "created": "",
+            "channels": [{"name": "phi", "A": [[-1.0]], "B": [[1.0]], "C": [[1.0]], "D": [[0.0]]},
+                         {"name": "gamma", "A": [], "B": [], "C": [], "D": [[2.0]]}]}
+    (tmp_path / "K.json").write_text(json.dumps(spec))
+    script = (
+        "import sys; sys.path.insert(0, sys.argv[2]); sys.modules['numpy'] = None\n"
+        "from eyecosim_Test_0123.model.controller import load_controller\n"
+        "c = load_controller(sys.argv[1], 0.5)\n"
+        "c.step([1.0, 1.0]); print(repr(c.output([1.0, 1.0])))\n"
+        "assert not [m for m in sys.modules if m.startswith('controller_fmu')]\n"
+    )
+    # -I -S: no site-packages (so neither numpy nor our installed package), no environment, no cwd.
+    result = subprocess.run([sys.executable, "-I", "-S", "-c", script, str(tmp_path / "K.json"), str(tmp_path)],
+                            cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert eval(result.stdout) == [-math.expm1(-0.5), 2.0]
