@@ -191,8 +191,8 @@ def _number(table: dict, key: str, section: str, source: str, low: float | None 
     too_low = low is not None and (value <= low if low_open else value < low)
     too_high = high is not None and (value >= high if high_open else value > high)
     if too_low or too_high:
-        left = "(" if low_open else "["
-        right = ")" if high_open else "]"
+        left = "(" if low_open or low is None else "["
+        right = ")" if high_open or high is None else "]"
         low_text = "-inf" if low is None else f"{low:g}"
         high_text = "inf" if high is None else f"{high:g}"
         raise DatasheetError(f"{source}: [{section}] {key} = {value!r}; expected a value in "

@@ -150,7 +150,8 @@ def forward_kinematics(theta1: float, theta2: float, alpha: float, beta: float,
 
     φ = (θ1 + θ2)/2; γ solves cos α cos γ + sin α cos A sin γ = cos β, i.e.
     R cos(γ − δ) = cos β with R = hypot(cos α, sin α cos A), δ = atan2(sin α cos A, cos α). Of its two
-    roots the one whose inverse kinematics gives back A is returned.
+    roots the one whose inverse kinematics gives back A is returned (for α = β the other root is
+    the singular γ = 0).
     """
     phi = 0.5 * (theta1 + theta2)
     opening = 0.5 * (theta1 - theta2)
@@ -175,7 +176,7 @@ def forward_kinematics(theta1: float, theta2: float, alpha: float, beta: float,
     for gamma in (delta + spread, delta - spread):
         if low < gamma < high:
             error = abs(opening_angle(gamma, alpha, beta) - opening)
-            if best is None or error < best[0]:
+            if error < 1e-8 and (best is None or error < best[0]):
                 best = (error, gamma)
     if best is None:
         raise WorkspaceError(
