@@ -163,13 +163,19 @@ def _componentize(run: RunConfig, saturation_fmu: Path, reference_fmu: Path | No
             fmus.append(FmuInstance(name, str(reference_fmu), {"signal": _signal_json(ref)}))
             connections.append(Connection((name, "r"), ref.target))
     base_order = list(run.order) if run.order else [fmu.name for fmu in run.fmus]
-    order = list(references)
+    order: list[str] = []
     for name in base_order:
         order.extend(sat_before.get(name, ()))
         order.append(name)
+    order = _with_references(order, references, run.algorithm)
     structural = replace(run, fmus=tuple(fmus), connections=tuple(connections), references=(),
                          order=tuple(order))
     return structural, roles
+
+
+def _with_references(order: list[str], references: list[str], algorithm: str) -> list[str]:
+    """Where reference instances go in the order (see `as_components`)."""
+    return order + references if algorithm == "gauss-seidel" else references + order
 
 
 def as_components(run: RunConfig, saturation_fmu: str | os.PathLike | None = None,
@@ -177,7 +183,11 @@ def as_components(run: RunConfig, saturation_fmu: str | os.PathLike | None = Non
     """The run with every block and reference replaced by a Saturation / Reference FMU instance.
 
     This is the system an SSP file holds and a third-party engine runs. Saturation instances are
-    ordered just before their target, references first (see the module notes on delays).
+    ordered just before their target, so our Gauss-Seidel master sees no extra delay through them.
+    Reference instances come first for Jacobi (the initialization exchange then hands r(t0) on)
+    and last for Gauss-Seidel (stepped first they would hand the consumer r(t_{k+1}) during step k;
+    last, the consumer reads r(t_k), as from the master's own references, except during the
+    initialization exchange, where it still reads 0).
     """
     sat = Path(saturation_fmu) if saturation_fmu is not None else default_saturation_fmu()
     ref = Path(reference_fmu) if reference_fmu is not None else None
@@ -732,14 +742,14 @@ def _componentized_order(run: RunConfig, roles: Mapping[str, str]) -> tuple[str,
     for conn in run.connections:
         if roles.get(conn.source[0]) == "saturation" and conn.source[0] not in feeds[conn.target[0]]:
             feeds[conn.target[0]].append(conn.source[0])
-    order = [name for name in run.order if roles.get(name) == "reference"]
-    order += [name for name in (f.name for f in run.fmus) if roles.get(name) == "reference" and name not in order]
+    references = [name for name in (f.name for f in run.fmus) if roles.get(name) == "reference"]
+    order: list[str] = []
     for name in run.order:
         if name in roles:
             continue
         order.extend(s for s in feeds.get(name, ()) if s not in order)
         order.append(name)
-    return tuple(order)
+    return tuple(_with_references(order, references, run.algorithm))
 
 
 def _restore(run: RunConfig, roles: Mapping[str, str], doc: _Document) -> RunConfig:

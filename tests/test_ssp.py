@@ -1,0 +1,369 @@
+"""SSP export/import (`orchestrator.ssp`): structure of the archive, libcosim on the exported file
+against our Jacobi master, exact round trip, the ``export-ssp`` command, and every malformed-file
+error by table."""
+from __future__ import annotations
+
+import math
+import re
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import numpy as np
+import pytest
+
+from orchestrator.config import Connection, RunConfig, Saturation
+from orchestrator.master import simulate
+from orchestrator.references import make_signal
+from orchestrator.reference_fmu.signals import RUNTIME_KINDS, RuntimeSignalError, runtime_signal
+from orchestrator.ssp import PARAMETER_SET, SSD_NAME, SspError, as_components, export_ssp, load_ssp
+
+from interop_fmus import build_interop_fmus, closed_loop_run
+
+pytestmark = pytest.mark.interop
+
+NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+      "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    return build_interop_fmus(tmp_path_factory.mktemp("ssp_fmus"))
+
+
+@pytest.fixture(scope="module")
+def loop(fmus):
+    return closed_loop_run(fmus, "MuPaper", stop_time=1.0)
+
+
+@pytest.fixture(scope="module")
+def exported(fmus, loop, tmp_path_factory):
+    return export_ssp(loop, tmp_path_factory.mktemp("ssp") / "loop.ssp", saturation_fmu=fmus["Saturation"],
+                      reference_fmu=fmus["Reference"])
+
+
+def _max_difference(a, b, keys):
+    return max(float(np.max(np.abs(a.signals[k] - b.signals[k]))) for k in keys)
+
+
+# ------------------------------------------------------------------------------------------------
+# the archive
+
+
+def test_archive_holds_structure_fmus_and_parameter_sets(exported, loop):
+    with zipfile.ZipFile(exported) as archive:
+        names = set(archive.namelist())
+        ssd = ET.fromstring(archive.read(SSD_NAME))
+        ssv_sat = ET.fromstring(archive.read("resources/sat_controller_plant.ssv"))
+        ssv_plant = ET.fromstring(archive.read("resources/plant.ssv"))
+    assert {"resources/Saturation.fmu", "resources/Reference.fmu", "resources/MuPaper.fmu",
+            "resources/EcsFixturePlant.fmu"} <= names
+    components = {c.get("name"): c for c in ssd.iterfind("ssd:System/ssd:Elements/ssd:Component", NS)}
+    # two saturated connections between the same instances share one two-channel Saturation instance
+    assert sorted(components) == ["controller", "plant", "ref_controller_r1", "ref_controller_r2",
+                                  "sat_controller_plant"]
+    for name, component in components.items():
+        assert ("resources/" + component.get("source").split("/")[-1]) in names
+    # connectors carry their type and, where the FMU declares one, the unit
+    sat_in1 = components["sat_controller_plant"].find("ssd:Connectors/ssd:Connector[@name='in1']", NS)
+    assert sat_in1.get("kind") == "input" and sat_in1.find("ssc:Real", NS).get("unit") == "rad"
+    assert {u.get("name") for u in ssd.iterfind("ssd:Units/ssc:Unit", NS)} >= {"rad"}
+    rad = ssd.find("ssd:Units/ssc:Unit[@name='rad']/ssc:BaseUnit", NS)
+    assert rad.get("rad") == "1"
+    # the saturation limits of the run are the instance's parameters
+    values = {p.get("name"): float(p[0].get("value")) for p in ssv_sat.iterfind("ssv:Parameters/ssv:Parameter", NS)}
+    blocks = [c.block for c in loop.connections if c.block is not None]
+    assert values == {"lower1": blocks[0].lower, "upper1": blocks[0].upper,
+                      "lower2": blocks[1].lower, "upper2": blocks[1].upper}
+    assert ssv_sat.get("name") == PARAMETER_SET
+    assert {p.get("name"): float(p[0].get("value")) for p in ssv_plant.iterfind("ssv:Parameters/ssv:Parameter", NS)} \
+        == dict(loop.fmus[0].parameters)
+    experiment = ssd.find("ssd:DefaultExperiment", NS)
+    assert float(experiment.get("startTime")) == loop.start_time
+    assert float(experiment.get("stopTime")) == loop.stop_time
+    step = experiment.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
+    assert float(step.get("baseStepSize")) == loop.step_size
+    connections = [(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+                   for c in ssd.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS)]
+    assert ("controller", "u1", "sat_controller_plant", "in1") in connections
+    assert ("sat_controller_plant", "out1", "plant", "u1") in connections
+    assert ("ref_controller_r1", "r", "controller", "r1") in connections
+
+
+def test_failed_export_leaves_no_file_and_keeps_the_old_one(fmus, loop, exported, tmp_path):
+    target = tmp_path / "kept.ssp"
+    target.write_bytes(exported.read_bytes())
+    limited = RunConfig(**{**loop.__dict__, "connections": (
+        Connection(("controller", "u1"), ("plant", "u1"), Saturation(-1.0, 1.0, rate_limit=5.0)),
+        *loop.connections[1:])})
+    with pytest.raises(SspError, match=r"connection 0 controller\.u1 -> plant\.u1: a rate limit \(5\.0/s\) "
+                                       r"cannot be exported"):
+        export_ssp(limited, target, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
+    assert target.read_bytes() == exported.read_bytes()
+    assert [p.name for p in tmp_path.iterdir()] == ["kept.ssp"]
+
+
+def test_export_rejects_a_parameter_its_fmu_lacks(fmus, loop, tmp_path):
+    bad = RunConfig(**{**loop.__dict__, "fmus": (
+        type(loop.fmus[0])("plant", loop.fmus[0].path, {"mass": 1.0}), loop.fmus[1])})
+    with pytest.raises(SspError, match=r"FMU instance 'plant': parameter 'mass' is not a variable of its FMU"):
+        export_ssp(bad, tmp_path / "bad.ssp", saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
+    assert not (tmp_path / "bad.ssp").exists()
+
+
+# ------------------------------------------------------------------------------------------------
+# running the exported file
+
+
+@pytest.mark.slow
+def test_exported_file_in_libcosim_equals_our_jacobi_master(exported):
+    from orchestrator.engines.libcosim import simulate_libcosim
+
+    system = load_ssp(exported, restore_blocks=False)  # what libcosim sees: Saturation, Reference FMUs
+    ours = simulate(RunConfig(**{**system.__dict__, "algorithm": "jacobi"}))
+    theirs = simulate_libcosim(exported)
+    assert np.array_equal(ours.time, theirs.time)
+    assert sorted(theirs.signals) == sorted(ours.signals)
+    assert _max_difference(ours, theirs, ours.signals) <= 1e-9
+    # the loop is non-trivial: the references switch, the controller saturates, the plant moves
+    u1 = theirs.signals["controller.u1"]
+    assert np.max(np.abs(u1)) > 0.5 and np.max(np.abs(theirs.signals["sat_controller_plant.out1"])) == 0.5
+    assert theirs.signals["ref_controller_r1.r"][49] == 0.0 and theirs.signals["ref_controller_r1.r"][50] == 0.1
+    assert np.max(np.abs(theirs.signals["plant.y1"])) > 1e-3
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_loading_an_exported_file_reproduces_the_run_exactly(fmus, tmp_path, algorithm):
+    run = closed_loop_run(fmus, "MuPaper", stop_time=0.4, algorithm=algorithm)
+    path = export_ssp(run, tmp_path / "loop.ssp", saturation_fmu=fmus["Saturation"],
+                      reference_fmu=fmus["Reference"])
+    loaded = load_ssp(path, extract_dir=tmp_path / "x")
+    assert [f.name for f in loaded.fmus] == [f.name for f in run.fmus]
+    assert [dict(f.parameters) for f in loaded.fmus] == [dict(f.parameters) for f in run.fmus]
+    assert [(c.source, c.target, c.block) for c in loaded.connections] == \
+        [(c.source, c.target, c.block) for c in run.connections]
+    assert (loaded.run_id, loaded.algorithm, loaded.order, loaded.start_time, loaded.stop_time, loaded.step_size) \
+        == (run.run_id, run.algorithm, run.order, run.start_time, run.stop_time, run.step_size)
+    grid = np.arange(401) * 1e-3
+    for original, restored in zip(run.references, loaded.references):
+        assert restored.target == original.target
+        assert np.array_equal(make_signal(restored)(grid), make_signal(original)(grid))
+    a, b = simulate(run), simulate(loaded)
+    assert sorted(a.signals) == sorted(b.signals)
+    assert all(np.array_equal(a.signals[k], b.signals[k]) for k in a.signals)
+
+
+def test_saturation_components_add_no_delay_under_gauss_seidel(fmus):
+    """The module's claim: stepped just before its target, a Saturation instance acts as the block."""
+    run = closed_loop_run(fmus, "pi", stop_time=0.5, algorithm="gauss-seidel", limit=0.3)
+    blocks, components = simulate(run), simulate(as_components(run, fmus["Saturation"], fmus["Reference"]))
+    keys = ["plant.y1", "plant.y2", "controller.u1", "controller.u2"]
+    assert _max_difference(blocks, components, keys) <= 1e-12
+    assert np.max(np.abs(blocks.signals["controller.u1"])) > 0.3  # the clamp was active
+
+
+def test_saturation_components_delay_one_step_under_jacobi(fmus):
+    """In a Jacobi master the component's output is clamp(u(t_{k-1})), the block's clamp(u(t_k))."""
+    run = closed_loop_run(fmus, "pi", stop_time=0.5, algorithm="jacobi", limit=0.3)
+    components = simulate(as_components(run, fmus["Saturation"], fmus["Reference"]))
+    u = components.signals["controller.u1"]
+    out = components.signals["sat_controller_plant.out1"]
+    assert np.array_equal(out[1:], np.clip(u[:-1], -0.3, 0.3))
+
+
+# ------------------------------------------------------------------------------------------------
+# the command
+
+
+def _scenario(tmp_path: Path, fmus) -> Path:
+    text = f"""
+[scenario]
+name = "ssp-check"
+
+[simulation]
+start_time = 0.0
+stop_time = 0.3
+step_size = 0.001
+algorithm = "gauss-seidel"
+order = ["plant", "controller"]
+record = ["plant.y1", "plant.y2", "plant.u1", "controller.u1", "controller.r1"]
+
+[fmus.plant]
+fmu = "{fmus['plant']}"
+parameters = {{ a1 = 3.0 }}
+
+[fmus.controller]
+fmu = "{fmus['MuPaper']}"
+
+[[connections]]
+from = "controller.u1"
+to = "plant.u1"
+saturation = {{ lower = -0.5, upper = 0.5 }}
+
+[[connections]]
+from = "controller.u2"
+to = "plant.u2"
+saturation = {{ lower = -0.5, upper = 0.5 }}
+
+[[connections]]
+from = "plant.y1"
+to = "controller.y1"
+
+[[connections]]
+from = "plant.y2"
+to = "controller.y2"
+
+[references.steps]
+"controller.r1" = {{ kind = "step", amplitude = 0.1, time = 0.0 }}
+"controller.r2" = {{ kind = "sine", amplitude = 0.02, frequency_hz = 2.0 }}
+"""
+    path = tmp_path / "ssp_check.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_export_ssp_command_writes_a_file_that_runs_as_the_scenario(fmus, tmp_path, capsys):
+    from orchestrator.cli import main
+    from orchestrator.scenario import expand_runs, load_scenario
+
+    scenario = _scenario(tmp_path, fmus)
+    out = tmp_path / "out.ssp"
+    assert main(["export-ssp", str(scenario), "--out", str(out), "--saturation-fmu", str(fmus["Saturation"])]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    run = expand_runs(load_scenario(scenario))[0]
+    a, b = simulate(run), simulate(load_ssp(out))
+    assert list(a.signals) == list(b.signals) == ["plant.y1", "plant.y2", "plant.u1", "controller.u1",
+                                                  "controller.r1"]
+    assert all(np.array_equal(a.signals[k], b.signals[k]) for k in a.signals)
+
+
+def test_export_ssp_command_names_an_unknown_run(fmus, tmp_path, capsys):
+    from orchestrator.cli import main
+
+    scenario = _scenario(tmp_path, fmus)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["export-ssp", str(scenario), "--run", "nope", "--saturation-fmu", str(fmus["Saturation"])])
+    assert exit_info.value.code == 2
+    assert re.search(r"has no run 'nope'; its runs are: ssp-check", capsys.readouterr().err)
+
+
+# ------------------------------------------------------------------------------------------------
+# malformed archives
+
+
+def _rewrite(source: Path, target: Path, edits: dict) -> Path:
+    """Copy an archive, replacing (bytes or (old, new) text pairs) or dropping (None) members."""
+    with zipfile.ZipFile(source) as src, zipfile.ZipFile(target, "w") as dst:
+        for name in src.namelist():
+            data = src.read(name)
+            if name in edits:
+                edit = edits[name]
+                if edit is None:
+                    continue
+                if isinstance(edit, tuple):
+                    old, new = edit
+                    assert old in data.decode(), f"{old!r} not in {name}"
+                    data = data.decode().replace(old, new, 1).encode()
+                else:
+                    data = edit
+            dst.writestr(name, data)
+    return target
+
+
+MALFORMED = [
+    ("missing FMU", {"resources/EcsFixturePlant.fmu": None},
+     r"loop\.ssp:SystemStructure\.ssd line \d+: <ssd:Component> 'plant': its FMU "
+     r"'resources/EcsFixturePlant\.fmu' is not in the archive"),
+    ("no ssd", {SSD_NAME: None}, r"has no SystemStructure\.ssd; it holds resources/"),
+    ("bad XML", {SSD_NAME: ("</ssd:Elements>", "</ssd:Element>")},
+     r"SystemStructure\.ssd: not well-formed XML at line \d+, column \d+: mismatched tag"),
+    ("connection to unknown component", {SSD_NAME: ('endElement="plant" endConnector="u1"',
+                                                    'endElement="robot" endConnector="u1"')},
+     r"line \d+: <ssd:Connection>: endElement 'robot' is not a component; components are controller, plant"),
+    ("connection to unknown connector", {SSD_NAME: ('endElement="plant" endConnector="u1"',
+                                                   'endElement="plant" endConnector="u9"')},
+     r"line \d+: <ssd:Connection>: endConnector 'u9' is not a connector of component 'plant'; its connectors "
+     r"are a1, b2, u1, u2, y1, y2"),
+    ("connector not in the FMU", {SSD_NAME: ('<ssd:Connector name="u2" kind="input">',
+                                             '<ssd:Connector name="torque" kind="input">')},
+     r"line \d+: <ssd:Connector> 'torque' of component 'plant': no variable 'torque' in its FMU "
+     r"'resources/EcsFixturePlant\.fmu'"),
+    ("connector kind against causality", {SSD_NAME: ('<ssd:Connector name="u2" kind="input">',
+                                                     '<ssd:Connector name="u2" kind="output">')},
+     r"<ssd:Connector> 'u2' of component 'plant': kind 'output' but the FMU variable's causality is 'input'"),
+    ("wrong root element", {SSD_NAME: ("SSP1/SystemStructureDescription", "SSP2/SystemStructureDescription")},
+     r"line 2: <SystemStructureDescription> 'loop': the root element must be <ssd:SystemStructureDescription>"),
+    ("parameter unknown to the FMU", {"resources/plant.ssv": ('name="a1"', 'name="a9"')},
+     r"resources/plant\.ssv line \d+: <ssv:Parameter> 'a9': component 'plant' has no variable 'a9'"),
+    ("parameter of the wrong type", {"resources/plant.ssv": ('value="3.0"', 'value="three"')},
+     r"resources/plant\.ssv line \d+: <ssv:Parameter> 'a1': value 'three' is not a valid Real"),
+    ("stop time not a number", {SSD_NAME: ('stopTime="1.0"', 'stopTime="soon"')},
+     r"line \d+: <ssd:DefaultExperiment>: 'stopTime' = 'soon' is not a number"),
+    ("component without source", {SSD_NAME: ('source="resources/MuPaper.fmu"', "")},
+     r"line \d+: <ssd:Component> 'controller' has no attribute 'source'"),
+]
+
+
+@pytest.mark.parametrize("edits, message", [case[1:] for case in MALFORMED], ids=[case[0] for case in MALFORMED])
+def test_malformed_archive_names_the_element(exported, tmp_path, edits, message):
+    path = _rewrite(exported, tmp_path / "loop.ssp", edits)
+    with pytest.raises(SspError, match=message):
+        load_ssp(path, extract_dir=tmp_path / "x")
+
+
+def test_not_a_zip_and_missing_file(tmp_path):
+    text = tmp_path / "plain.ssp"
+    text.write_text("<ssd:SystemStructureDescription/>")
+    with pytest.raises(SspError, match=r"SSP file '.*plain\.ssp' is not a zip archive"):
+        load_ssp(text)
+    with pytest.raises(SspError, match=r"SSP file '.*absent\.ssp' does not exist"):
+        load_ssp(tmp_path / "absent.ssp")
+
+
+def test_bad_xml_reports_the_line(exported, tmp_path):
+    with zipfile.ZipFile(exported) as archive:
+        lines = archive.read(SSD_NAME).decode().splitlines()
+    target_line = next(i for i, line in enumerate(lines, start=1) if "</ssd:Elements>" in line)
+    path = _rewrite(exported, tmp_path / "loop.ssp", {SSD_NAME: ("</ssd:Elements>", "</ssd:Element>")})
+    with pytest.raises(SspError, match=rf"not well-formed XML at line {target_line}, "):
+        load_ssp(path, extract_dir=tmp_path / "x")
+
+
+# ------------------------------------------------------------------------------------------------
+# the reference signal shipped in Reference.fmu
+
+
+SIGNALS = [
+    ("constant", {"value": 0.3}),
+    ("step", {"amplitude": 0.1, "time": 0.25, "initial": -0.02}),
+    ("multistep", {"times": [0.1, 0.2, 0.35], "values": [0.1, -0.1, 0.05], "initial": 0.01}),
+    ("sine", {"amplitude": 0.05, "frequency_hz": 2.5, "phase_deg": 30.0, "offset": 0.01}),
+    ("ramp", {"slope": 0.4, "start_time": 0.1, "stop_time": 0.3, "initial": 0.02}),
+    ("cone", {"channel": "phi", "half_angle_deg": 10.0, "period": 0.4, "ramp_time": 0.1}),
+    ("cone", {"channel": "gamma", "half_angle_deg": 12.0, "period": 0.3, "phase_deg": 45.0, "deviation": False}),
+    ("csv", {"column": "x", "times": [0.0, 0.1, 0.3], "values": [0.0, 0.2, -0.1]}),
+]
+
+
+@pytest.mark.parametrize("kind, params", SIGNALS, ids=[f"{k}-{i}" for i, (k, _) in enumerate(SIGNALS)])
+def test_runtime_signal_equals_the_master_signal(kind, params):
+    from orchestrator.references import validate_params
+
+    grid = np.arange(0, 501) * 1e-3  # includes every switching time as a grid point
+    expected = make_signal(kind, params)(grid)
+    normalized = dict(validate_params(kind, params))
+    normalized.pop("file", None)
+    fn = runtime_signal(kind, normalized)
+    assert max(abs(fn(float(t)) - e) for t, e in zip(grid, expected)) <= 1e-12
+    assert set(RUNTIME_KINDS) == {"constant", "step", "multistep", "sine", "ramp", "cone", "csv"}
+
+
+@pytest.mark.parametrize("kind, params, message", [
+    ("square", {}, r"unknown reference kind 'square'"),
+    ("step", {"time": 0.0, "initial": 0.0}, r"reference kind 'step': parameter 'amplitude' is missing"),
+])
+def test_runtime_signal_errors(kind, params, message):
+    with pytest.raises(RuntimeSignalError, match=message):
+        runtime_signal(kind, params)
