@@ -197,14 +197,31 @@ def _parse_model_description(path: str, xml_bytes: bytes) -> tuple[ET.Element, t
     return root, tuple(variables)
 
 
+_info_memo: dict[tuple[str, str, int, int], FmuInfo] = {}
+
+
 def check_fmu(path: str | os.PathLike) -> FmuInfo:
     """Check an FMU archive without extracting it; return its identity and variables.
 
-    Raises `FmuFileError` naming the file and the first problem found.
+    Raises `FmuFileError` naming the file and the first problem found. A file already checked in
+    this process (same path, size and modification time) is not read again.
     """
     path_str = os.fspath(path)
     if not os.path.isfile(path_str):
         raise FmuFileError(f"FMU '{path_str}': no such file")
+    st = os.stat(path_str)
+    key = (path_str, os.path.realpath(path_str), st.st_size, st.st_mtime_ns)
+    with _memo_lock:
+        known = _info_memo.get(key)
+    if known is not None:
+        return known
+    info = _check_fmu(path_str)
+    with _memo_lock:
+        _info_memo[key] = info
+    return info
+
+
+def _check_fmu(path_str: str) -> FmuInfo:
     if not zipfile.is_zipfile(path_str):
         raise FmuFileError(f"FMU '{path_str}': not a zip archive (an FMU is a zip file)")
     try:

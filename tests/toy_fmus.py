@@ -5,6 +5,8 @@
   return Discard (do_step returns False) from ``discard_time`` on, log an error and raise (Fatal)
   from ``fail_time`` on, kill its own process (a crash) from ``crash_time`` on.
 * ``ToyGain`` (pythonfmu): u = g·(r - y), computed in do_step from the inputs set before it.
+* ``ToyRobot`` / ``ToyController`` (pythonfmu): the same two, per channel i = 1, 2 with the variable
+  names of DiamondRobot.fmu and the controller FMUs (``u<i>``, ``y<i>``, ``r<i>``), for scenarios.
 * ``CToy`` (C, gcc): the same plant as ToyPlant in C, whose doStep returns the status in parameter
   ``fail_status`` (2 = Discard, 3 = Error) with a logged message from ``fail_time`` on. It exists
   because a pythonfmu slave cannot return fmi2Error (an exception becomes fmi2Fatal).
@@ -20,7 +22,7 @@ import subprocess
 import zipfile
 from pathlib import Path
 
-__all__ = ["build_toy_plant", "build_toy_gain", "build_c_toy", "add_units", "have_c_compiler", "rewrite_archive"]
+__all__ = ["build_toy_plant", "build_toy_gain", "build_toy_robot", "build_toy_controller", "build_c_toy", "add_units", "have_c_compiler", "rewrite_archive"]
 
 _PLANT = '''
 import math
@@ -97,6 +99,62 @@ class {cls}(Fmi2Slave):
 '''
 
 
+_ROBOT = '''
+import math
+from pythonfmu.fmi2slave import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
+
+
+class {cls}(Fmi2Slave):
+    """Two first-order channels x_i+ = a x_i + b u_i, y_i = x_i (test fixture)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.a = 0.9
+        self.b = 0.1
+        self.nan_time = 1e300
+        self.fail_time = 1e300
+        self.u1 = self.u2 = self.y1 = self.y2 = 0.0
+        for name in ("a", "b", "nan_time", "fail_time"):
+            self.register_variable(Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
+        for name in ("u1", "u2"):
+            self.register_variable(Real(name, causality=Fmi2Causality.input))
+        for name in ("y1", "y2"):
+            self.register_variable(Real(name, causality=Fmi2Causality.output))
+
+    def do_step(self, current_time, step_size):
+        if current_time >= self.fail_time:
+            raise RuntimeError("toy robot failed")
+        self.y1 = self.a * self.y1 + self.b * self.u1
+        self.y2 = self.a * self.y2 + self.b * self.u2
+        if current_time >= self.nan_time:
+            self.y1 = math.nan
+        return True
+'''
+
+_CONTROLLER = '''
+from pythonfmu.fmi2slave import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
+
+
+class {cls}(Fmi2Slave):
+    """u_i = g (r_i - y_i) per channel (test fixture)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.g = 2.0
+        self.r1 = self.r2 = self.y1 = self.y2 = self.u1 = self.u2 = 0.0
+        self.register_variable(Real("g", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
+        for name in ("r1", "r2", "y1", "y2"):
+            self.register_variable(Real(name, causality=Fmi2Causality.input))
+        for name in ("u1", "u2"):
+            self.register_variable(Real(name, causality=Fmi2Causality.output))
+
+    def do_step(self, current_time, step_size):
+        self.u1 = self.g * (self.r1 - self.y1)
+        self.u2 = self.g * (self.r2 - self.y2)
+        return True
+'''
+
+
 def rewrite_archive(src: Path, dest: Path, edit) -> Path:
     """Copy a zip, letting ``edit(name, data) -> (name, data) | None`` change or drop entries."""
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
@@ -152,6 +210,20 @@ def build_toy_gain(out_dir: Path, tag: str = "") -> Path:
     cls = f"ToyGain{tag}"
     fmu = _build(_GAIN, f"eyecosim_toy_gain{tag.lower()}", cls, out_dir)
     return add_units(fmu, {"r": "rad", "y": "rad", "u": "rad"})
+
+
+def build_toy_robot(out_dir: Path, tag: str = "") -> Path:
+    """Build ToyRobot{tag}.fmu (two channels, DiamondRobot's names) into out_dir."""
+    cls = f"ToyRobot{tag}"
+    fmu = _build(_ROBOT, f"eyecosim_toy_robot{tag.lower()}", cls, out_dir)
+    return add_units(fmu, {"u1": "rad", "u2": "rad", "y1": "rad", "y2": "rad"})
+
+
+def build_toy_controller(out_dir: Path, tag: str = "") -> Path:
+    """Build ToyController{tag}.fmu (two channels, the controller FMUs' names) into out_dir."""
+    cls = f"ToyController{tag}"
+    fmu = _build(_CONTROLLER, f"eyecosim_toy_controller{tag.lower()}", cls, out_dir)
+    return add_units(fmu, {n: "rad" for n in ("r1", "r2", "y1", "y2", "u1", "u2")})
 
 
 def have_c_compiler() -> bool:

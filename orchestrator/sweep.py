@@ -1,0 +1,167 @@
+"""A scenario's runs, executed: load + validate, check against the FMUs, execute, and the result object.
+
+`prepare(scenario_path, fmu_dir)` loads and validates a scenario, expands its runs and checks every
+connection, reference, record entry and parameter against the FMUs' model descriptions before
+anything runs (errors name the scenario field, the FMU and the variable). `execute(prepared, runs,
+executor)` runs them and returns a `SweepResult`, whose methods write the results (``to_csv_dir``,
+``to_hdf5``, ``to_mat``, ``manifest``, ``metrics``), so analysis returns data and writing/plotting are
+methods on it.
+"""
+from __future__ import annotations
+
+import os
+import re
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+from .config import RunConfig, RunResult
+from .executors import Executor, Progress
+from .export import (
+    build_manifest, write_hdf5, write_manifest, write_mat, write_run_csv,
+)
+from .fmu_files import check_fmu
+from .master import check_run_config
+
+__all__ = ["Prepared", "SweepResult", "prepare", "execute", "scenario_seeds"]
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A validated scenario with its runs and the SHA-256 of every FMU they use."""
+
+    scenario: object  # orchestrator.scenario.Scenario
+    scenario_path: str
+    scenario_text: str
+    runs: tuple[RunConfig, ...]
+    fmu_hashes: dict[str, str]
+
+
+def scenario_seeds(text: str) -> dict[str, object]:
+    """The seeds a scenario depends on: plant_fmu.variants' default and any monte_carlo:N:seed axis."""
+    seeds: dict[str, object] = {}
+    try:
+        import inspect
+
+        from plant_fmu.variants import plant_variants
+
+        seeds["plant_variants"] = inspect.signature(plant_variants).parameters["seed"].default
+    except (ImportError, KeyError, ValueError):
+        seeds["plant_variants"] = None
+    try:
+        plant_axis = tomllib.loads(text).get("sweep", {}).get("plant", [])
+    except tomllib.TOMLDecodeError:
+        plant_axis = []
+    entries = [plant_axis] if isinstance(plant_axis, str) else list(plant_axis)
+    monte_carlo = [int(m.group(2)) for e in entries if isinstance(e, str)
+                   for m in [re.fullmatch(r"monte_carlo:(\d+):(\d+)", e)] if m]
+    if monte_carlo:
+        seeds["monte_carlo"] = monte_carlo
+    return seeds
+
+
+def _describe_for_scenario(path: str) -> dict[str, tuple[str, str]]:
+    return {v.name: (v.causality, v.type) for v in check_fmu(path).variables}
+
+
+def prepare(scenario_path: str | os.PathLike, fmu_dir: str | os.PathLike | None = None) -> Prepared:
+    """Load, validate and expand a scenario; check every run against its FMUs.
+
+    Raises `orchestrator.scenario.ScenarioError`, `FmuFileError` or `master.RunConfigError`.
+    """
+    from .scenario import check_against_model_descriptions, expand_runs, load_scenario
+
+    scenario = load_scenario(scenario_path, fmu_dir=fmu_dir)
+    text = Path(scenario_path).read_text(encoding="utf-8")
+    runs = expand_runs(scenario)
+    hashes: dict[str, str] = {}
+    for run in runs:
+        for fmu in run.fmus:
+            if fmu.path not in hashes:
+                hashes[fmu.path] = check_fmu(fmu.path).sha256  # FmuFileError names the archive
+    check_against_model_descriptions(runs, _describe_for_scenario, scenario_path)
+    for run in runs:
+        check_run_config(run)  # the master's own rules (grid, blocks, driven twice, ...)
+    return Prepared(scenario, str(scenario_path), text, tuple(runs), hashes)
+
+
+@dataclass
+class SweepResult:
+    """The runs of a scenario with their results, and the ways to write them."""
+
+    prepared: Prepared
+    configs: list[RunConfig]
+    results: list[RunResult]
+    jobs: int | None = None
+    wall_time_s: float = 0.0
+    files: list[Path] = field(default_factory=list)
+
+    @property
+    def failed(self) -> list[RunResult]:
+        """The runs that did not finish."""
+        return [r for r in self.results if r.status != "ok"]
+
+    def fmu_time_s(self) -> float:
+        """Time spent inside FMU calls, summed over runs."""
+        return sum(r.fmu_time_s for r in self.results)
+
+    def master_time_s(self) -> float:
+        """Run wall time outside FMU calls (the master's own overhead), summed over runs."""
+        return sum(r.wall_time_s - r.fmu_time_s for r in self.results if r.status == "ok")
+
+    def to_csv_dir(self, directory: str | os.PathLike) -> list[Path]:
+        """One CSV per successful run, ``<directory>/<run_id>.csv``."""
+        written = []
+        for result in self.results:
+            if result.status == "ok":
+                written.append(write_run_csv(result, Path(directory) / f"{result.run_id}.csv"))
+        self.files.extend(written)
+        return written
+
+    def to_hdf5(self, path: str | os.PathLike) -> Path:
+        """Every run in one HDF5 file."""
+        written = write_hdf5(self.results, path, configs=self.configs,
+                             attributes={"scenario": self.prepared.scenario_path})
+        self.files.append(written)
+        return written
+
+    def to_mat(self, path: str | os.PathLike) -> Path:
+        """Every run as a MATLAB struct in one .mat file."""
+        write_mat(self.results, path)
+        self.files.append(Path(path))
+        return Path(path)
+
+    def manifest(self) -> dict:
+        """The manifest of this sweep (scenario, FMU hashes, versions, git, seeds, per-run status)."""
+        return build_manifest(
+            scenario_text=self.prepared.scenario_text, scenario_path=self.prepared.scenario_path,
+            fmu_hashes=self.prepared.fmu_hashes, results=self.results,
+            seed=scenario_seeds(self.prepared.scenario_text), jobs=self.jobs,
+            wall_time_s=self.wall_time_s,
+            extra={"fmu_time_s": self.fmu_time_s(), "master_time_s": self.master_time_s()})
+
+    def write_manifest(self, path: str | os.PathLike) -> Path:
+        """Write `manifest` as JSON."""
+        written = write_manifest(path, self.manifest())
+        self.files.append(written)
+        return written
+
+    def metrics(self):
+        """The metrics table of the successful runs (`orchestrator.metrics.compute_metrics`)."""
+        from .metrics import compute_metrics
+
+        return compute_metrics(self.results, self.configs)
+
+
+def execute(prepared: Prepared, runs: Sequence[RunConfig], executor: Executor,
+            progress: Progress | None = None, jobs: int | None = None) -> SweepResult:
+    """Run ``runs`` (a selection of ``prepared.runs``) on ``executor``."""
+    start = time.perf_counter()
+    try:
+        results = executor.run(list(runs), progress)
+    finally:
+        if progress is not None:
+            progress.close()
+    return SweepResult(prepared, list(runs), results, jobs=jobs, wall_time_s=time.perf_counter() - start)

@@ -1,0 +1,101 @@
+"""``eyecosim sweep SCENARIO [--out DIR] [-j N] [--fmu-dir DIR]``: every run of a scenario's sweep.
+
+Loads and validates the scenario, checks its connections against the FMUs' model descriptions,
+runs everything on a local process pool, then writes into ``--out`` (default ``results/<name>``):
+``runs/<run_id>.csv`` per successful run, ``results.h5``, ``results.mat``, ``metrics.csv``,
+``manifest.json`` and ``plots/``; prints the metrics table. Exit code 0 when every run succeeded,
+1 when any run failed (each named on stderr with its error), 2 when the scenario or an FMU is
+invalid (nothing is run then).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["add_arguments", "run", "add_common_arguments", "run_pipeline"]
+
+
+def add_common_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments ``run`` and ``sweep`` share."""
+    parser.add_argument("scenario", help="scenario file (TOML), e.g. scenarios/paper.toml")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="output folder (default: results/<scenario name>)")
+    parser.add_argument("--fmu-dir", metavar="DIR", default=None,
+                        help="folder with the built FMUs (default: the project's fmus/)")
+    parser.add_argument("--no-csv", action="store_true", help="do not write a CSV per run")
+    parser.add_argument("--no-plots", action="store_true", help="do not draw plots")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``eyecosim sweep``."""
+    add_common_arguments(parser)
+    parser.add_argument("-j", "--jobs", type=int, default=None, metavar="N",
+                        help="worker processes (default: the number of cores)")
+
+
+def _plots(sweep, out_dir: Path) -> list[Path]:
+    """Draw the sweep's plots with orchestrator.plots (the plotting module owns what is drawn)."""
+    from . import plots
+
+    return list(plots.plot_sweep(sweep.results, sweep.configs, out_dir / "plots") or [])
+
+
+def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
+    """Prepare, execute, export, metrics, plots; ``select(runs, parser)`` picks the runs to execute."""
+    from .executors import InProcessExecutor, LocalExecutor, Progress, default_jobs
+    from .fmu_files import FmuFileError
+    from .master import RunConfigError
+    from .scenario import ScenarioError
+    from .sweep import execute, prepare
+
+    err = sys.stderr
+    try:
+        prepared = prepare(args.scenario, args.fmu_dir)
+    except (ScenarioError, FmuFileError, RunConfigError) as exc:
+        print(f"eyecosim {args.command}: {exc}", file=err)
+        return 2
+    runs = list(prepared.runs) if select is None else select(list(prepared.runs), args.parser)
+    jobs = getattr(args, "jobs", None)
+    if jobs is not None and jobs < 1:
+        args.parser.error(f"-j/--jobs {jobs}; expected an integer >= 1")
+    if executor is None:
+        executor = InProcessExecutor() if len(runs) == 1 else LocalExecutor(jobs or default_jobs())
+    out_dir = Path(args.out) if args.out else Path("results") / prepared.scenario.name
+    print(f"eyecosim {args.command}: {len(runs)} run(s) of '{prepared.scenario_path}' -> {out_dir}", file=err)
+    sweep = execute(prepared, runs, executor, Progress(len(runs), stream=err),
+                    jobs=1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None))
+    status = 0
+    for failed in sweep.failed:
+        print(f"FAILED {failed.error}", file=err)
+        status = 1
+    if not args.no_csv:
+        sweep.to_csv_dir(out_dir / "runs")
+    sweep.to_hdf5(out_dir / "results.h5")
+    sweep.to_mat(out_dir / "results.mat")
+    try:
+        table = sweep.metrics()
+    except (ValueError, KeyError) as exc:  # MetricsError is a ValueError
+        print(f"eyecosim {args.command}: metrics: {exc}", file=err)
+        status = 1
+    else:
+        table.to_csv(out_dir / "metrics.csv")
+        print(table.format_table())
+    if not args.no_plots and len(sweep.failed) < len(sweep.results):
+        try:
+            _plots(sweep, out_dir)
+        except ImportError as exc:
+            print(f"eyecosim {args.command}: plots skipped: {exc}", file=err)
+        except (ValueError, KeyError) as exc:
+            print(f"eyecosim {args.command}: plots: {exc}", file=err)
+            status = 1
+    sweep.write_manifest(out_dir / "manifest.json")
+    ok = len(sweep.results) - len(sweep.failed)
+    print(f"eyecosim {args.command}: {ok} ok, {len(sweep.failed)} failed, {sweep.wall_time_s:.1f} s "
+          f"(FMU {sweep.fmu_time_s():.1f} s, master {sweep.master_time_s():.1f} s summed over runs)", file=err)
+    return status
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``eyecosim sweep``."""
+    return run_pipeline(args)
