@@ -291,14 +291,15 @@ def test_lti_stiff_controller_matches_scipy_discretization(order):
     rng = np.random.default_rng(RNG_SEED + order)
     a, b, c, d = _stiff_controller(order, rng)
     h = 1e-3
-    channel = LtiChannel(a.tolist(), b.tolist(), c.tolist(), d.tolist())
-    channel.set_step(h)
+    channel = LtiChannel(a.tolist(), b.tolist(), c.tolist(), d.tolist(), name="phi")
+    controller = LtiController([channel, LtiChannel([], [], [], [[1.0]], name="gamma")])
+    controller.set_step(h)
     ad_ref, bd_ref, _, _, _ = scipy.signal.cont2discrete((a, b, c, d), h, method="zoh")
     ad, bd = channel.discrete
     assert _rel(ad, ad_ref) < 1e-12
     assert _rel(bd, bd_ref[:, 0]) < 1e-12
     errors = rng.uniform(-1.0, 1.0, 300)
-    ours = np.array([channel.step(e) for e in errors])
+    ours = np.array([controller.step([e, 0.0])[0] for e in errors])
     # The hot path is u_k = C x_k + D e_k, x_{k+1} = Ad x_k + Bd e_k with its own matrices ...
     _, same_matrices, _ = scipy.signal.dlsim((np.array(ad), np.array(bd)[:, None], c, d, h), errors)
     assert _rel(ours, same_matrices[:, 0]) < 1e-13
@@ -438,8 +439,23 @@ def test_lti_rejects_misuse():
     channel.set_step(0.1)
     with pytest.raises(ControllerError, match=r"input e = nan; expected a finite number"):
         channel.advance(math.nan)
-    with pytest.raises(ControllerError, match=r"expected 1 finite numbers"):
-        channel.reset([1.0, 2.0])
+    with pytest.raises(ControllerError, match=r"phi: state \[1.0, 2.0\]; expected 1 finite numbers"):
+        channel.set_state([1.0, 2.0])
+
+
+def test_controller_state_save_and_restore_reproduces_the_run():
+    """FMU get/set state: restoring a saved state replays the same outputs."""
+    controller = LtiController([LtiChannel([[-1.0, 2.0], [0.0, -3.0]], [[1.0], [1.0]], [[1.0, 1.0]], [[0.1]]),
+                                PidChannel(1.0, 2.0, 0.1, 0.01)])
+    controller.set_step(0.01)
+    for k in range(10):
+        controller.step([math.sin(k), 1.0])
+    saved = controller.state
+    first = [controller.step([0.3, -0.2]) for _ in range(5)]
+    controller.set_state(json.loads(json.dumps(saved)))
+    assert [controller.step([0.3, -0.2]) for _ in range(5)] == first
+    controller.reset()
+    assert controller.state == ((0.0, 0.0), (0.0, 0.0))
 
 
 # ------------------------------------------------------------------------------------------------- PID
@@ -536,7 +552,11 @@ def test_saturation_rate_limit_ramps_and_stays_in_bounds():
     assert outputs[:50] == pytest.approx([0.02 * (k + 1) for k in range(50)], rel=1e-12)
     assert outputs[50:] == [1.0] * 10
     assert block.output(-10.0) == pytest.approx(0.98, rel=1e-12)  # pure: previous stays 1.0
-    assert block.previous == 1.0
+    assert block.previous == 1.0 and block.state == (1.0,)
+    block.set_state((0.5,))
+    assert block.step(10.0) == pytest.approx(0.52, rel=1e-12)
+    block.reset()
+    assert block.state == () and block.step(-10.0) == -1.0
 
 
 @pytest.mark.parametrize(

@@ -255,6 +255,20 @@ def test_written_spec_steps_like_its_zoh_discretization(tmp_path):
     assert np.array_equal(ours[:, 1], -ours[:, 0])
 
 
+def test_lti_limits_are_written_and_clamp_the_loaded_controller(tmp_path):
+    integrator = control.tf([2.0], [1.0, 0.0])
+    path = write_spec(tmp_path / "L.json", "L", "lti", {"phi": integrator, "gamma": integrator}, method="m",
+                      preset="p", limits={"phi": (-0.25, 0.5)}, created=CREATED)
+    data, _ = read_spec(path)
+    assert (data["channels"][0]["u_min"], data["channels"][0]["u_max"]) == (-0.25, 0.5)
+    assert "u_max" not in data["channels"][1]
+    controller = load_controller(str(path), 0.1)
+    outputs = [controller.step([1.0, 1.0]) for _ in range(10)]
+    assert outputs[-1][0] == 0.5 and outputs[-1][1] == pytest.approx(1.8, rel=1e-12)  # 2·Σ h e after 9 steps
+    with pytest.raises(SpecError, match=r"limits for unknown channels \['theta'\]"):
+        spec_to_json("L", "lti", {"phi": integrator, "gamma": integrator}, "m", "p", limits={"theta": (0, 1)})
+
+
 def test_output_is_deterministic_except_created(tmp_path):
     systems = {"phi": _paper_c_mu1(), "gamma": control.tf([1.0, 2.0], [1.0, 3.0])}
     first = spec_to_json("X", "lti", systems, "m", "p", {"a": [1.5, 2]}, created=CREATED)

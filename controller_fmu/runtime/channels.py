@@ -4,6 +4,7 @@ Lifecycle of a channel (and of a bank, channel by channel), with a communication
 input e_k sampled at t_k = t0 + k·h:
 
     reset()            state to its initial value (zero)
+    state, set_state() the state as plain floats, and its restoration (FMU get/set state)
     set_step(h)        before the first advance() and whenever h changes
     output(e_k) -> u_k pure: reads the state, changes nothing; may be called any number of times
     advance(e_k)       state k -> k+1 using e_k (and the output u_k it implies)
@@ -30,6 +31,11 @@ class Channel(Protocol):
     name: str
 
     def reset(self) -> None: ...
+
+    @property
+    def state(self) -> tuple[float, ...]: ...
+
+    def set_state(self, state: Sequence[float]) -> None: ...
 
     def set_step(self, h: float) -> None: ...
 
@@ -88,6 +94,18 @@ class ChannelBank:
         """Every channel's state to its initial value."""
         for channel in self.channels:
             channel.reset()
+
+    @property
+    def state(self) -> tuple[tuple[float, ...], ...]:
+        """Every channel's state, in channel order (plain floats: JSON-serializable for FMU state)."""
+        return tuple(tuple(channel.state) for channel in self.channels)
+
+    def set_state(self, states: Sequence[Sequence[float]]) -> None:
+        """Restore the channel states saved from ``state``."""
+        if len(states) != len(self.channels):
+            raise ControllerError(f"{self.name}: got {len(states)} channel states; expected {len(self.channels)}")
+        for channel, state in zip(self.channels, states):
+            channel.set_state(state)
 
     def set_step(self, h: float) -> None:
         """Use communication step h (each channel discretizes once per distinct h)."""

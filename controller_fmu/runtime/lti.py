@@ -125,11 +125,12 @@ class LtiChannel:
         adb = self._require_step("discrete")
         return tuple(row[:-1] for row in adb), tuple(row[-1] for row in adb)
 
-    def reset(self, state: Sequence[float] | None = None) -> None:
-        """State to zero, or to ``state`` (n finite numbers)."""
-        if state is None:
-            self._x = [0.0] * self.order
-            return
+    def reset(self) -> None:
+        """State to zero."""
+        self._x = [0.0] * self.order
+
+    def set_state(self, state: Sequence[float]) -> None:
+        """Restore a state x_k saved from ``state`` (n finite numbers), e.g. for FMU get/set state."""
         values = [float(v) for v in state]
         if len(values) != self.order or not all(math.isfinite(v) for v in values):
             raise ControllerError(f"{self.name}: state {list(state)!r}; expected {self.order} finite numbers")

@@ -87,6 +87,13 @@ class PidChannel:
         self.integral = 0.0
         self.filtered = 0.0
 
+    def set_state(self, state: tuple[float, float]) -> None:
+        """Restore (x_i, x_f) saved from ``state``."""
+        values = [float(v) for v in state]
+        if len(values) != 2 or not all(math.isfinite(v) for v in values):
+            raise ControllerError(f"{self.name}: state {list(state)!r}; expected 2 finite numbers (x_i, x_f)")
+        self.integral, self.filtered = values
+
     def set_step(self, h: float) -> None:
         """Use step h: the filter's exact ZOH factors exp(−h/tf) and 1 − exp(−h/tf)."""
         h = check_step(h, self.name)

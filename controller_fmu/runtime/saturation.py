@@ -43,6 +43,17 @@ class Saturation:
         """The last committed output y_{k−1} (None right after reset without an initial value)."""
         return self._previous
 
+    @property
+    def state(self) -> tuple[float, ...]:
+        """() right after reset, else (y_{k−1},): plain floats for FMU get/set state."""
+        return () if self._previous is None else (self._previous,)
+
+    def set_state(self, state: tuple[float, ...]) -> None:
+        """Restore a state saved from ``state``."""
+        if len(state) > 1:
+            raise ControllerError(f"{self.name}: state {list(state)!r}; expected () or (previous output,)")
+        self.reset(state[0] if state else None)
+
     def reset(self, initial: float | None = None) -> None:
         """Forget the previous output, or start from ``initial`` (must lie in [lower, upper])."""
         if initial is not None and not (self.lower <= initial <= self.upper):
