@@ -146,6 +146,25 @@ def _plain(value: Any, where: str) -> Any:
                     f"bool, None)")
 
 
+def _dumps(value: Any, indent: str = "") -> str:
+    """Deterministic JSON: sorted keys, one key per line, a list of numbers (a matrix row) on one line.
+
+    Numbers are written by json (float.__repr__: shortest text that reads back to the same float).
+    """
+    inner = indent + "  "
+    if isinstance(value, dict):
+        if not value:
+            return "{}"
+        items = [f"{inner}{json.dumps(key, ensure_ascii=False)}: {_dumps(value[key], inner)}"
+                 for key in sorted(value)]
+        return "{\n" + ",\n".join(items) + "\n" + indent + "}"
+    if isinstance(value, list):
+        if all(not isinstance(item, (dict, list)) for item in value):
+            return "[" + ", ".join(json.dumps(item, allow_nan=False, ensure_ascii=False) for item in value) + "]"
+        return "[\n" + ",\n".join(inner + _dumps(item, inner) for item in value) + "\n" + indent + "]"
+    return json.dumps(value, allow_nan=False, ensure_ascii=False)
+
+
 def _package_version() -> str:
     try:
         return metadata.version("eyecosim")
@@ -192,7 +211,7 @@ def spec_to_json(name: str, kind: str, channels: Any, method: str, preset: str,
         "package_version": _package_version(),
         "created": created,
     }
-    text = json.dumps(data, sort_keys=True, indent=1, allow_nan=False, ensure_ascii=False) + "\n"
+    text = _dumps(data) + "\n"
     # Validate exactly what will be on disk, with the code the FMUs run.
     validate_spec(json.loads(text), source=path, channel_names=channel_names)
     return text
