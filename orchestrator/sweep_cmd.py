@@ -50,15 +50,15 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
     from .sweep import execute, prepare
 
     err = sys.stderr
+    jobs = getattr(args, "jobs", None)
+    if jobs is not None and jobs < 1:
+        args.parser.error(f"-j/--jobs {jobs}; expected an integer >= 1")
     try:
         prepared = prepare(args.scenario, args.fmu_dir)
     except (ScenarioError, FmuFileError, RunConfigError) as exc:
         print(f"eyecosim {args.command}: {exc}", file=err)
         return 2
     runs = list(prepared.runs) if select is None else select(list(prepared.runs), args.parser)
-    jobs = getattr(args, "jobs", None)
-    if jobs is not None and jobs < 1:
-        args.parser.error(f"-j/--jobs {jobs}; expected an integer >= 1")
     if executor is None:
         executor = InProcessExecutor() if len(runs) == 1 else LocalExecutor(jobs or default_jobs())
     out_dir = Path(args.out) if args.out else Path("results") / prepared.scenario.name
