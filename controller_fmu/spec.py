@@ -242,6 +242,7 @@ def write_spec(path: str | os.PathLike[str], name: str, kind: str, channels: Any
             handle.write(text)
             handle.flush()
             os.fsync(handle.fileno())
+        os.chmod(handle.name, 0o644)  # mkstemp makes 0600; a spec is an ordinary readable file
         os.replace(handle.name, target)
     except BaseException:
         Path(handle.name).unlink(missing_ok=True)

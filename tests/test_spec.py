@@ -292,6 +292,7 @@ def test_write_is_atomic_and_validated_first(tmp_path):
         write_spec(target, "K", "lti", {"phi": control.tf([1.0], [1.0, 1.0])}, method="m", preset="p")
     assert target.read_bytes() == before
     assert sorted(p.name for p in target.parent.iterdir()) == ["K.json"]  # no temporary files left
+    assert target.stat().st_mode & 0o777 == 0o644
 
 
 @pytest.mark.parametrize(
