@@ -147,7 +147,10 @@ class ReferenceDynamics:
     def _frames(self, phi, gamma):
         """Rotation matrices of the four links (floats or jets), in LINK_NAMES order."""
         sa, ca = math.sin(self.alpha), math.cos(self.alpha)
-        cos_open = (math.cos(self.beta) - ca * taylor.cos(gamma)) / (sa * taylor.sin(gamma))
+        # cos β − cos α cos γ written without cancellation near γ = 0: (cos β − cos α) + 2 cos α sin²(γ/2)
+        half = taylor.sin(0.5 * gamma)
+        numerator = (math.cos(self.beta) - ca) + 2.0 * ca * half * half
+        cos_open = numerator / (sa * taylor.sin(gamma))
         opening = taylor.acos(cos_open)
         theta1, theta2 = phi + opening, phi - opening
         a = (0.0, 0.0, 1.0)
@@ -320,7 +323,8 @@ def dynamics_coefficients(datasheet: Datasheet, factors: Mapping[str, LinkFactor
 class FastGeometry:
     """The geometric part of the fast dynamics, shared by every parameter set of one mechanism."""
 
-    __slots__ = ("alpha", "beta", "gravity", "_sa", "_ca", "_cb", "_sasb", "_cacb", "_low", "_high")
+    __slots__ = ("alpha", "beta", "gravity", "_sa", "_ca", "_cb", "_sasb", "_cb_ca", "_ca_cb", "_k_low",
+                 "_low", "_high")
 
     def __init__(self, datasheet: Datasheet) -> None:
         self.alpha = datasheet.proximal_arc
@@ -329,30 +333,39 @@ class FastGeometry:
         self._sa, self._ca = math.sin(self.alpha), math.cos(self.alpha)
         self._cb = math.cos(self.beta)
         self._sasb = self._sa * math.sin(self.beta)
-        self._cacb = self._ca * self._cb
+        self._cb_ca = self._cb - self._ca
+        self._ca_cb = self._ca - self._cb
+        self._k_low = 2.0 * math.sin(0.5 * (self.alpha - self.beta)) ** 2
         self._low, self._high = abs(self.alpha - self.beta), self.alpha + self.beta
 
     def evaluate(self, phi: float, gamma: float) -> tuple:
         """(w, w', A', A'', C', C'', sin φ, cos φ, sin γ, cos γ, cos A, sin A) at the pose.
 
-        w = cos C; ' = d/dγ. `WorkspaceError` outside the open workspace (never NaN).
+        w = cos C; ' = d/dγ. `WorkspaceError` outside the open workspace (never NaN). Differences of
+        nearly equal cosines are written with s = sin(γ/2) (1 − cos γ = 2 s²), so that the small
+        quantities near γ → |α − β| keep their relative accuracy.
         """
         if not self._low < gamma < self._high:
             check_workspace(phi, gamma, self.alpha, self.beta)
         sa, ca, cb, sasb = self._sa, self._ca, self._cb, self._sasb
         cg = math.cos(gamma)
         sg = math.sin(gamma)
+        half = math.sin(0.5 * gamma)
+        half2 = half * half
         # opening angle A at a: cos A = (cos β − cos α cos γ)/(sin α sin γ)
         sa_sg = sa * sg
-        cos_a = (cb - ca * cg) / sa_sg
+        cos_a = (self._cb_ca + 2.0 * ca * half2) / sa_sg
         sin_a = math.sqrt(1.0 - cos_a * cos_a)
-        dcos = (ca - cb * cg) / (sa_sg * sg)
-        ddcos = (cb * sg * sg - 2.0 * cg * (ca - cb * cg)) / (sa_sg * sg * sg)
+        # d(cos A)/dγ = (cos α − cos β cos γ)/(sin α sin² γ); its derivative's numerator
+        # cos β sin² γ − 2 cos γ (cos α − cos β cos γ) = 4 cos β s⁴ − 2 cos γ (cos α − cos β)
+        dcos = (self._ca_cb + 2.0 * cb * half2) / (sa_sg * sg)
+        ddcos = (4.0 * cb * half2 * half2 - 2.0 * cg * self._ca_cb) / (sa_sg * sg * sg)
         a1 = -dcos / sin_a
         a2 = (-ddcos - cos_a * a1 * a1) / sin_a
-        # elbow angle C at c: cos C = (cos γ − cos α cos β)/(sin α sin β)
-        w = (cg - self._cacb) / sasb
-        sin_c = math.sqrt(1.0 - w * w)
+        # elbow angle C at c: cos C = (cos γ − cos α cos β)/(sin α sin β); 1 − cos C in closed form
+        one_minus_w = (2.0 * half2 - self._k_low) / sasb
+        w = 1.0 - one_minus_w
+        sin_c = math.sqrt(one_minus_w * (2.0 - one_minus_w))
         dw = -sg / sasb
         c1 = -dw / sin_c
         c2 = (cg * sin_c + sg * w * dw / sin_c) / (sasb * sin_c * sin_c)
@@ -433,10 +446,9 @@ class FastDynamics:
 
     def velocity_terms(self, phi: float, gamma: float, phi_dot: float, gamma_dot: float) -> tuple[float, float]:
         """C(X, Ẋ) Ẋ [N m]."""
-        geo = self.geometry.evaluate(phi, gamma)
-        _, _, _, h1, h2 = self.terms(geo, phi_dot, gamma_dot)
-        g1, g2 = self._gravity(geo)
-        return h1 - g1, h2 - g2
+        (d11, d12), (_, d22) = self.mass_matrix_derivative(phi, gamma)
+        return (gamma_dot * (d11 * phi_dot + d12 * gamma_dot),
+                0.5 * (d22 * gamma_dot * gamma_dot - d11 * phi_dot * phi_dot))
 
     def gravity_vector(self, phi: float, gamma: float) -> tuple[float, float]:
         """G(X) = ∂V/∂X [N m]."""
