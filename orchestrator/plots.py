@@ -1,0 +1,341 @@
+"""The paper's figures from co-simulation results: data in, PNG + PDF files out (written atomically).
+
+Analysis and drawing are separate (STYLE item 9): `select_step_family` and `select_tracking_errors`
+pick and arrange the data (plain arrays, testable without drawing) and return objects whose
+``.plot(path_stem)`` draws them; `plot_step_family` and `plot_tracking_error_comparison` do both in
+one call. Figures are drawn on matplotlib's Agg canvas without pyplot, so nothing global changes.
+
+- `plot_step_family`: one controller, one stepped channel, every plant variant: responses on top,
+  control efforts (the command before saturation) below — the paper's Figs. 9 (H-infinity) and 11
+  (reduced mu).
+- `plot_tracking_error_comparison`: |e| = |r - y| of two controllers (PID against the reduced mu
+  controller by default) on both channels, every plant variant — the paper's Fig. 14.
+"""
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+
+from .config import RunConfig, RunResult
+from .metrics import MetricsTable, channel_specs
+from .references import make_signal, step_info
+
+__all__ = [
+    "PlotError",
+    "Curve",
+    "StepFamily",
+    "TrackingErrors",
+    "select_step_family",
+    "select_tracking_errors",
+    "plot_step_family",
+    "plot_tracking_error_comparison",
+    "save_figure",
+]
+
+_CHANNELS = ("phi", "gamma")
+_SYMBOLS = {"phi": "φ", "gamma": "γ"}
+_COLORS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange")
+
+
+class PlotError(ValueError):
+    """The results asked for are not there (no such controller, channel or signal)."""
+
+
+def _channel_index(channel: str | int) -> int:
+    if channel in (1, "1", "phi"):
+        return 1
+    if channel in (2, "2", "gamma"):
+        return 2
+    raise PlotError(f"channel {channel!r}; expected 'phi' (1) or 'gamma' (2)")
+
+
+@dataclass(frozen=True)
+class Curve:
+    """One run's signals for one channel: t, output y, reference r, command u (may be None)."""
+
+    run_id: str
+    plant: str
+    time: np.ndarray
+    output: np.ndarray
+    reference: np.ndarray
+    command: np.ndarray | None
+
+    @property
+    def error(self) -> np.ndarray:
+        """Tracking error r - y."""
+        return self.reference - self.output
+
+
+def _curve(result: RunResult, config: RunConfig | None, index: int) -> Curve:
+    if result.status != "ok" or result.time is None:
+        raise PlotError(f"run '{result.run_id}' has status {result.status!r}; nothing to plot")
+    t = np.asarray(result.time, dtype=float)
+    if config is not None:
+        spec = channel_specs(config)[index - 1]
+        output_key, command_key, reference = spec.output, spec.command, spec.reference
+    else:
+        output_key, command_key, reference = f"plant.y{index}", f"controller.u{index}", None
+    if output_key not in result.signals:
+        raise PlotError(f"run '{result.run_id}': signal '{output_key}' was not recorded; recorded: "
+                        f"{', '.join(sorted(result.signals))}")
+    reference_key = ".".join(reference.target) if reference is not None else f"controller.r{index}"
+    if reference_key in result.signals:
+        r = np.asarray(result.signals[reference_key], dtype=float)
+    elif reference is not None:
+        r = np.asarray(make_signal(reference)(t), dtype=float)
+    else:
+        raise PlotError(f"run '{result.run_id}': no reference for channel {index}: record "
+                        f"'{reference_key}' or pass the run's RunConfig")
+    u = result.signals.get(command_key) if command_key else None
+    return Curve(result.run_id, str(result.labels.get("plant", "")), t,
+                 np.asarray(result.signals[output_key], dtype=float), r,
+                 None if u is None else np.asarray(u, dtype=float))
+
+
+def _steps_channel(result: RunResult, config: RunConfig | None, index: int) -> bool:
+    """Whether the run steps channel ``index`` (and only it): from the config's references when
+    given, else from the recorded references (one varies, the other is constant)."""
+    if config is not None:
+        specs = channel_specs(config)
+        stepped = [s.reference is not None and step_info(s.reference) is not None for s in specs]
+        return stepped[index - 1] and sum(stepped) == 1
+    varying = []
+    for i in (1, 2):
+        r = result.signals.get(f"controller.r{i}")
+        varying.append(r is not None and float(np.ptp(np.asarray(r, dtype=float))) > 0)
+    return varying[index - 1] and sum(varying) == 1
+
+
+def _plant_order(curves: list[Curve]) -> list[Curve]:
+    return sorted(curves, key=lambda c: (c.plant != "nominal", c.plant, c.run_id))
+
+
+def _configs_by_id(configs: Iterable[RunConfig] | None) -> dict[str, RunConfig]:
+    return {} if configs is None else {c.run_id: c for c in configs}
+
+
+def _filter(results: Iterable[RunResult], **labels: str | None) -> list[RunResult]:
+    return [r for r in results if r.status == "ok" and all(
+        value is None or str(r.labels.get(key, "")) == str(value) for key, value in labels.items())]
+
+
+# --------------------------------------------------------------------------------------------
+# analysis
+
+
+@dataclass(frozen=True)
+class StepFamily:
+    """Step responses and efforts of one controller on one stepped channel, nominal plant first."""
+
+    controller: str
+    channel: str
+    saturation: str
+    curves: tuple[Curve, ...]
+    summary: Mapping[str, float] = field(default_factory=dict)  # worst case over the plants
+
+    def plot(self, path_stem: str | Path) -> list[Path]:
+        """Draw (responses on top, efforts below) to ``path_stem``.png and .pdf."""
+        return _draw_step_family(self, path_stem)
+
+
+@dataclass(frozen=True)
+class TrackingErrors:
+    """|r - y| per controller and stepped channel: {channel: {controller: curves}}."""
+
+    controllers: tuple[str, ...]
+    saturation: str
+    curves: Mapping[str, Mapping[str, tuple[Curve, ...]]]
+    summary: Mapping[str, Mapping[str, float]] = field(default_factory=dict)  # max IAE by ch/ctrl
+
+    def plot(self, path_stem: str | Path) -> list[Path]:
+        """Draw one panel per channel to ``path_stem``.png and .pdf."""
+        return _draw_tracking_errors(self, path_stem)
+
+
+def _single_saturation(results: list[RunResult], saturation: str | None, what: str) -> str:
+    levels = sorted({str(r.labels.get("saturation", "none")) for r in results})
+    if saturation is not None:
+        return str(saturation)
+    if len(levels) > 1:
+        raise PlotError(f"{what}: the results have saturation levels {', '.join(levels)}; "
+                        f"choose one with saturation=")
+    return levels[0] if levels else "none"
+
+
+def select_step_family(results: Iterable[RunResult], controller: str, channel: str | int,
+                       saturation: str | None = None, configs: Iterable[RunConfig] | None = None,
+                       metrics: MetricsTable | None = None) -> StepFamily:
+    """The runs of ``controller`` that step ``channel`` (at one saturation level), one curve per
+    plant variant; ``metrics`` adds the worst overshoot and settling time over the plants."""
+    index = _channel_index(channel)
+    name = _CHANNELS[index - 1]
+    results = list(results)
+    by_id = _configs_by_id(configs)
+    mine = _filter(results, controller=controller)
+    if not mine:
+        known = sorted({str(r.labels.get("controller", "")) for r in results})
+        raise PlotError(f"no successful runs of controller {controller!r}; controllers: "
+                        f"{', '.join(known) or 'none'}")
+    level = _single_saturation(mine, saturation, f"controller {controller!r}")
+    chosen = [r for r in _filter(mine, saturation=level)
+              if _steps_channel(r, by_id.get(r.run_id), index)]
+    if not chosen:
+        raise PlotError(f"no run of controller {controller!r} at saturation {level!r} steps "
+                        f"channel '{name}' alone")
+    curves = _plant_order([_curve(r, by_id.get(r.run_id), index) for r in chosen])
+    summary: dict[str, float] = {}
+    if metrics is not None:
+        rows = [row for row in metrics.rows
+                if row["run"] in {c.run_id for c in curves} and row["channel"] == name]
+        for key in ("overshoot_pct", "settling_time_s", "peak_u"):
+            values = [float(row[key]) for row in rows]
+            summary[key] = max(values) if values and not all(math.isnan(v) for v in values) \
+                else math.nan
+    return StepFamily(controller, name, level, tuple(curves), summary)
+
+
+def select_tracking_errors(results: Iterable[RunResult],
+                           controllers: Sequence[str] = ("PID", "MuReduced"),
+                           saturation: str | None = None,
+                           configs: Iterable[RunConfig] | None = None,
+                           metrics: MetricsTable | None = None) -> TrackingErrors:
+    """For each channel, the tracking errors of each controller on the runs that step it."""
+    results = list(results)
+    by_id = _configs_by_id(configs)
+    wanted = [r for r in results if str(r.labels.get("controller", "")) in controllers]
+    level = _single_saturation(_filter(wanted), saturation, "tracking errors")
+    curves: dict[str, dict[str, tuple[Curve, ...]]] = {}
+    summary: dict[str, dict[str, float]] = {}
+    for index, name in enumerate(_CHANNELS, start=1):
+        curves[name] = {}
+        summary[name] = {}
+        for controller in controllers:
+            chosen = [r for r in _filter(results, controller=controller, saturation=level)
+                      if _steps_channel(r, by_id.get(r.run_id), index)]
+            if not chosen:
+                raise PlotError(f"no run of controller {controller!r} at saturation {level!r} "
+                                f"steps channel '{name}' alone")
+            family = _plant_order([_curve(r, by_id.get(r.run_id), index) for r in chosen])
+            curves[name][controller] = tuple(family)
+            if metrics is not None:
+                ids = {c.run_id for c in family}
+                values = [float(row["iae"]) for row in metrics.rows
+                          if row["run"] in ids and row["channel"] == name]
+                summary[name][controller] = max(values) if values else math.nan
+    return TrackingErrors(tuple(controllers), level, curves, summary)
+
+
+# --------------------------------------------------------------------------------------------
+# drawing
+
+
+def _figure(height: float):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(7.0, height), layout="constrained")
+    FigureCanvasAgg(figure)
+    return figure
+
+
+def save_figure(figure, path_stem: str | Path, formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
+    """Write ``figure`` as path_stem.<format> for each format, each atomically (temporary file
+    in the same folder, then renamed)."""
+    stem = Path(path_stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    written = []
+    for fmt in formats:
+        target = stem.parent / f"{stem.name}.{fmt}"
+        handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".{fmt}",
+                                             dir=target.parent)
+        os.close(handle)
+        try:
+            figure.savefig(temporary, format=fmt, dpi=150)
+            os.replace(temporary, target)
+        except BaseException:
+            Path(temporary).unlink(missing_ok=True)
+            raise
+        written.append(target)
+    return written
+
+
+def _style(curve: Curve) -> dict:
+    if curve.plant == "nominal":
+        return {"color": "black", "linewidth": 1.6, "zorder": 3}
+    return {"linewidth": 0.8, "alpha": 0.75}
+
+
+def _draw_step_family(family: StepFamily, path_stem: str | Path) -> list[Path]:
+    figure = _figure(6.0)
+    top, bottom = figure.subplots(2, 1, sharex=True)
+    symbol = _SYMBOLS[family.channel]
+    index = _CHANNELS.index(family.channel) + 1
+    for curve in family.curves:
+        label = "nominal" if curve.plant == "nominal" else None
+        top.plot(curve.time, curve.output, label=label, **_style(curve))
+        if curve.command is not None:
+            bottom.plot(curve.time, curve.command, **_style(curve))
+    reference = family.curves[0]
+    top.plot(reference.time, reference.reference, "k--", linewidth=1.0, label="reference")
+    perturbed = sum(c.plant != "nominal" for c in family.curves)
+    if perturbed:
+        top.plot([], [], color="0.5", linewidth=0.8, label=f"perturbed ({perturbed}, in colour)")
+    top.set_ylabel(f"y{index} = {symbol} − {symbol}0 [rad]")
+    top.set_title(f"{family.controller}: step on {symbol}, saturation {family.saturation}")
+    top.grid(True, alpha=0.3)
+    top.legend(loc="lower right", fontsize=8)
+    if family.summary:
+        text = "worst over plants: " + ", ".join(
+            f"{k} = {v:.3g}" for k, v in family.summary.items() if not math.isnan(v))
+        top.text(0.01, 0.02, text, transform=top.transAxes, fontsize=7, va="bottom")
+    bottom.set_ylabel(f"u{index} (controller output) [rad]")
+    bottom.set_xlabel("t [s]")
+    bottom.grid(True, alpha=0.3)
+    return save_figure(figure, path_stem)
+
+
+def _draw_tracking_errors(errors: TrackingErrors, path_stem: str | Path) -> list[Path]:
+    figure = _figure(6.0)
+    axes = figure.subplots(len(_CHANNELS), 1, sharex=True)
+    for ax, name in zip(axes, _CHANNELS):
+        for color, controller in zip(_COLORS, errors.controllers):
+            for curve in errors.curves[name][controller]:
+                nominal = curve.plant == "nominal"
+                ax.plot(curve.time, np.abs(curve.error), color=color,
+                        linewidth=1.6 if nominal else 0.6, alpha=1.0 if nominal else 0.4,
+                        label=controller if nominal or len(errors.curves[name][controller]) == 1
+                        else None)
+            worst = errors.summary.get(name, {}).get(controller)
+            if worst is not None and not math.isnan(worst):
+                ax.plot([], [], " ", label=f"{controller}: max IAE {worst:.3g} rad·s")
+        ax.set_ylabel(f"|e| on {_SYMBOLS[name]} [rad]")
+        ax.set_title(f"step on {_SYMBOLS[name]}, saturation {errors.saturation}", fontsize=10)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    return save_figure(figure, path_stem)
+
+
+def plot_step_family(results: Iterable[RunResult], controller: str, channel: str | int,
+                     path_stem: str | Path, *, saturation: str | None = None,
+                     configs: Iterable[RunConfig] | None = None,
+                     metrics: MetricsTable | None = None) -> list[Path]:
+    """Figs. 9/11: responses and efforts of ``controller`` on every plant for a step on
+    ``channel``; writes path_stem.png and path_stem.pdf and returns their paths."""
+    return select_step_family(results, controller, channel, saturation, configs, metrics).plot(path_stem)
+
+
+def plot_tracking_error_comparison(results: Iterable[RunResult], path_stem: str | Path, *,
+                                   controllers: Sequence[str] = ("PID", "MuReduced"),
+                                   saturation: str | None = None,
+                                   configs: Iterable[RunConfig] | None = None,
+                                   metrics: MetricsTable | None = None) -> list[Path]:
+    """Fig. 14: |tracking error| of ``controllers`` on both channels and every plant; writes
+    path_stem.png and path_stem.pdf and returns their paths."""
+    return select_tracking_errors(results, controllers, saturation, configs, metrics).plot(path_stem)
