@@ -352,10 +352,12 @@ def _siso_polynomials(G) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(tf.num[0][0], dtype=float), np.asarray(tf.den[0][0], dtype=float)
 
 
-def _as_omega(omega) -> np.ndarray:
+def _as_omega(omega, min_points: int = 2) -> np.ndarray:
     w = np.asarray(omega, dtype=float)
-    if w.ndim != 1 or w.size < 2:
-        raise IdentificationError(f"frequency grid: omega must be 1-D with >= 2 points; got shape {w.shape}")
+    if w.ndim != 1 or w.size < min_points:
+        raise IdentificationError(
+            f"frequency grid: omega must be 1-D with >= {min_points} points; got shape {w.shape}"
+        )
     if not np.all(np.isfinite(w)) or np.any(w <= 0.0):
         raise IdentificationError("frequency grid: omega must be finite and > 0 [rad/s]")
     if np.any(np.diff(w) <= 0.0):
@@ -365,7 +367,7 @@ def _as_omega(omega) -> np.ndarray:
 
 def multiplicative_profiles(nominal, perturbed: Sequence, omega) -> np.ndarray:
     """|G_p(jw)/G_o(jw) - 1| for every perturbed model (Eq. 5): shape (len(perturbed), len(omega))."""
-    w = _as_omega(omega)
+    w = _as_omega(omega, min_points=1)
     g_o = _frequency_response(nominal, w)
     if np.any(g_o == 0.0):
         raise IdentificationError("multiplicative profiles: the nominal model has a zero on the grid")
