@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import RunConfig, RunResult
-from ..fmu_files import FmuInfo, check_fmu
+from ..fmu_files import FmuFileError, FmuInfo, check_fmu
 
 __all__ = ["EngineError", "checked_fmus", "recorded_variables", "nanoseconds", "make_result"]
 
@@ -15,7 +15,12 @@ class EngineError(RuntimeError):
 
 def checked_fmus(run: RunConfig, engine: str) -> dict[str, FmuInfo]:
     """Each instance's checked FMU; `EngineError` for an unknown variable in parameters or connections."""
-    infos = {fmu.name: check_fmu(fmu.path) for fmu in run.fmus}
+    infos: dict[str, FmuInfo] = {}
+    for fmu in run.fmus:
+        try:
+            infos[fmu.name] = check_fmu(fmu.path)
+        except FmuFileError as exc:
+            raise EngineError(f"{engine}: FMU instance '{fmu.name}': {exc}") from exc
     known = {name: {v.name for v in info.variables} for name, info in infos.items()}
     for fmu in run.fmus:
         for parameter in fmu.parameters:
@@ -33,9 +38,16 @@ def checked_fmus(run: RunConfig, engine: str) -> dict[str, FmuInfo]:
     return infos
 
 
-def recorded_variables(run: RunConfig, infos: dict[str, FmuInfo]) -> list[tuple[str, str]]:
+def recorded_variables(run: RunConfig, infos: dict[str, FmuInfo], engine: str) -> list[tuple[str, str]]:
     """``run.record``, or every Real output of every instance in run order (the master's rule)."""
     if run.record:
+        for instance, variable in run.record:
+            where = f"{engine}: recorded variable '{instance}.{variable}'"
+            if instance not in infos:
+                raise EngineError(f"{where}: no FMU instance '{instance}'; instances are {', '.join(infos)}")
+            if variable not in {v.name for v in infos[instance].variables}:
+                raise EngineError(f"{where}: FMU instance '{instance}' ({infos[instance].model_name}) has no "
+                                  f"variable '{variable}'")
         return list(run.record)
     order = list(run.order) if run.order else [fmu.name for fmu in run.fmus]
     return [(name, v.name) for name in order for v in infos[name].by_causality("output") if v.type == "Real"]

@@ -103,7 +103,7 @@ def simulate_ecos(run: RunConfig | str | os.PathLike, *, saturation_fmu: str | o
         except Exception as exc:
             raise EngineError(f"{ENGINE}: cannot create the simulation: {exc}") from None
     n_steps = time_grid(system.start_time, system.stop_time, system.step_size)
-    wanted = recorded_variables(system, infos)
+    wanted = recorded_variables(system, infos, ENGINE)
     identifiers = [f"{instance}::{variable}" for instance, variable in wanted]
     for (instance, variable) in wanted:
         if infos[instance].variable(variable).type != "Real":

@@ -137,33 +137,41 @@ def simulate_libcosim(run: RunConfig | str | os.PathLike, *, saturation_fmu: str
                 raise EngineError(f"{ENGINE}: cannot connect {conn.source[0]}.{conn.source[1]} -> "
                                   f"{conn.target[0]}.{conn.target[1]}: {last_error()}")
     n_steps = time_grid(system.start_time, system.stop_time, system.step_size)
-    wanted = recorded_variables(system, infos)
+    wanted = recorded_variables(system, infos, ENGINE)
     observer = CosimObserver.create_time_series()
     if not execution.add_observer(observer):
         raise EngineError(f"{ENGINE}: cannot add the time-series observer: {last_error()}")
+    # libcosim observes an input as the value used during the step that ends at t_k; the master
+    # records the value applied from t_k on, which for a connected input is its source at t_k.
+    driven_by = {conn.target: conn.source for conn in system.connections}
+    observed: dict[tuple[str, str], tuple[str, str]] = {}
     references: dict[tuple[str, str], int] = {}
     units: dict[str, str] = {}
     for instance, variable in wanted:
-        reference, kind = _slave_variables(execution, slaves[instance])[variable]
+        source = driven_by.get((instance, variable), (instance, variable))
+        reference, kind = _slave_variables(execution, slaves[source[0]])[source[1]]
         if kind != CosimVariableType.REAL.value:
             raise EngineError(f"{ENGINE}: recorded variable '{instance}.{variable}' is not Real")
-        if not observer.start_time_series(slaves[instance], reference, CosimVariableType.REAL):
-            raise EngineError(f"{ENGINE}: cannot observe '{instance}.{variable}': {last_error()}")
-        references[(instance, variable)] = reference
+        if source not in references:
+            if not observer.start_time_series(slaves[source[0]], reference, CosimVariableType.REAL):
+                raise EngineError(f"{ENGINE}: cannot observe '{source[0]}.{source[1]}': {last_error()}")
+            references[source] = reference
+        observed[(instance, variable)] = source
         units[f"{instance}.{variable}"] = infos[instance].variable(variable).unit
     start_ns = nanoseconds(system.start_time, "start time", ENGINE)
     step_ns = nanoseconds(system.step_size, "step size", ENGINE)
     if not execution.simulate_until(start_ns + n_steps * step_ns):
         status = execution.status()
         raise EngineError(f"{ENGINE}: the simulation failed at t = {status.current_time * 1e-9!r} s: {last_error()}")
-    columns: dict[str, list[float]] = {}
+    samples: dict[tuple[str, str], list[float]] = {}
     expected_times = [start_ns + k * step_ns for k in range(n_steps + 1)]
     for (instance, variable), reference in references.items():
         times, values = _read_samples(lib, observer, slaves[instance], reference, n_steps + 1)
         if times != expected_times:
             raise EngineError(f"{ENGINE}: '{instance}.{variable}' was observed at {len(times)} points; expected "
                               f"the {n_steps + 1} points of the grid t0 + k h")
-        columns[f"{instance}.{variable}"] = values
+        samples[(instance, variable)] = values
+    columns = {f"{i}.{v}": samples[observed[(i, v)]] for i, v in wanted}
     result = make_result(system, n_steps, columns, units, _time.perf_counter() - wall_start)
     del observer, execution
     return result

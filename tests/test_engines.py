@@ -1,0 +1,130 @@
+"""libcosim and ecos (`orchestrator.engines`) against our Jacobi master on the same closed loop.
+
+The system both engines run is `orchestrator.ssp.as_components(run)`: the plant, a controller,
+a two-channel Saturation.fmu on the command and a Reference.fmu per step reference. Our master runs
+the same system with ``algorithm = "jacobi"``; every recorded value must agree within 1e-9 at every
+communication point (libcosim's integer-nanosecond time hands the FMUs step sizes that differ from
+h in the last bits, hence not bit-exact).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from orchestrator.master import simulate
+from orchestrator.ssp import as_components, export_ssp
+
+from interop_fmus import DESIGNS, build_interop_fmus, closed_loop_run
+
+pytestmark = pytest.mark.interop
+
+PAPER_RECORD = (("plant", "y1"), ("plant", "y2"), ("plant", "u1"), ("plant", "u2"),
+                ("controller", "r1"), ("controller", "r2"), ("controller", "u1"), ("controller", "u2"))
+
+
+def _engine(name):
+    if name == "libcosim":
+        from orchestrator.engines.libcosim import simulate_libcosim
+        return simulate_libcosim
+    from orchestrator.engines.ecos import simulate_ecos
+    return simulate_ecos
+
+
+def _controllers():
+    params = [pytest.param("MuPaper", id="MuPaper"), pytest.param("pi", id="PI-fixture")]
+    for name in ("Hinf", "MuReduced"):
+        reason = f"no committed design {DESIGNS / (name + '.json')} to build {name}.fmu from"
+        params.append(pytest.param(name, id=name, marks=pytest.mark.skipif(
+            not (DESIGNS / f"{name}.json").is_file(), reason=reason)))
+    return params
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    return build_interop_fmus(tmp_path_factory.mktemp("engine_fmus"))
+
+
+def _assert_close(ours, theirs, keys, tolerance=1e-9):
+    assert np.array_equal(ours.time, theirs.time)
+    worst = {k: float(np.max(np.abs(ours.signals[k] - theirs.signals[k]))) for k in keys}
+    assert max(worst.values()) <= tolerance, worst
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("engine", ["libcosim", "ecos"])
+@pytest.mark.parametrize("controller", _controllers())
+def test_engine_equals_our_jacobi_master(fmus, engine, controller):
+    run = closed_loop_run(fmus, controller, stop_time=1.0, record=PAPER_RECORD)
+    ours = simulate(as_components(run, fmus["Saturation"], fmus["Reference"]))
+    theirs = _engine(engine)(run, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
+    assert list(theirs.signals) == [f"{i}.{v}" for i, v in PAPER_RECORD]
+    _assert_close(ours, theirs, theirs.signals)
+    # a loop that does something: both references switched, the plant answered
+    assert theirs.signals["controller.r1"][-1] == 0.1 and theirs.signals["controller.r2"][-1] == -0.05
+    assert np.max(np.abs(theirs.signals["plant.y1"])) > 1e-3
+
+
+@pytest.mark.parametrize("engine", ["libcosim", "ecos"])
+def test_engine_runs_the_exported_file(fmus, tmp_path, engine):
+    run = closed_loop_run(fmus, "MuPaper", stop_time=0.5)
+    path = export_ssp(run, tmp_path / "loop.ssp", saturation_fmu=fmus["Saturation"],
+                      reference_fmu=fmus["Reference"])
+    ours = simulate(as_components(run, fmus["Saturation"], fmus["Reference"]))
+    theirs = _engine(engine)(path)
+    keys = [k for k in ours.signals if not k.startswith("sat_")]
+    assert sorted(theirs.signals) == sorted(ours.signals)
+    _assert_close(ours, theirs, keys)
+
+
+def test_libcosim_records_every_output_as_our_master(fmus):
+    from orchestrator.engines.libcosim import simulate_libcosim
+
+    run = closed_loop_run(fmus, "pi", stop_time=0.5, limit=0.3)
+    ours = simulate(as_components(run, fmus["Saturation"], fmus["Reference"]))
+    theirs = simulate_libcosim(run, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
+    assert sorted(theirs.signals) == sorted(ours.signals)
+    _assert_close(ours, theirs, ours.signals)
+
+
+def test_ecos_reads_feedthrough_outputs_after_the_transfer(fmus):
+    """ecos's post-step listener runs after the connections are transferred, so the Saturation's
+    direct-feedthrough output it reads at t_k is already clamp(u(t_k)): our master's value at t_{k+1}."""
+    from orchestrator.engines.ecos import simulate_ecos
+
+    run = closed_loop_run(fmus, "pi", stop_time=0.5, limit=0.3)
+    ours = simulate(as_components(run, fmus["Saturation"], fmus["Reference"]))
+    theirs = simulate_ecos(run, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
+    _assert_close(ours, theirs, [k for k in ours.signals if not k.startswith("sat_")], tolerance=0.0)
+    for channel in ("out1", "out2"):
+        key = f"sat_controller_plant.{channel}"
+        assert np.array_equal(theirs.signals[key][:-1], ours.signals[key][1:])
+        assert not np.array_equal(theirs.signals[key], ours.signals[key])
+
+
+@pytest.mark.parametrize("engine", ["libcosim", "ecos"])
+@pytest.mark.parametrize("change, message", [
+    (lambda run: replace(run, fmus=(replace(run.fmus[0], path="/nonexistent/Robot.fmu"), run.fmus[1])),
+     r"{engine}: FMU instance 'plant': .*Robot\.fmu"),
+    (lambda run: replace(run, fmus=(replace(run.fmus[0], parameters={"mass": 2.0}), run.fmus[1])),
+     r"{engine}: FMU instance 'plant' \(EcsFixturePlant\) has no variable 'mass' to set"),
+    (lambda run: replace(run, record=(("plant", "torque"),)),
+     r"{engine}: recorded variable 'plant\.torque': FMU instance 'plant' \(EcsFixturePlant\) has no variable "
+     r"'torque'"),
+], ids=["missing FMU", "unknown parameter", "unknown recorded variable"])
+def test_engine_errors_name_the_instance_and_variable(fmus, engine, change, message):
+    from orchestrator.engines.common import EngineError
+
+    run = change(closed_loop_run(fmus, "pi", stop_time=0.01))
+    with pytest.raises(EngineError, match=message.format(engine=engine)):
+        _engine(engine)(run, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
+
+
+def test_libcosim_refuses_a_step_off_the_nanosecond_grid(fmus):
+    from orchestrator.engines.common import EngineError
+    from orchestrator.engines.libcosim import simulate_libcosim
+
+    run = replace(closed_loop_run(fmus, "pi", stop_time=0.01), step_size=1e-3 / 3, stop_time=1e-3)
+    with pytest.raises(EngineError, match=r"libcosim: step size 0\.000333\d+ s is not a whole number of nanoseconds"):
+        simulate_libcosim(run, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
