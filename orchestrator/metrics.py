@@ -43,9 +43,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from .config import Reference, RunConfig, RunResult
-from plant_fmu.kinematics import tool_tip
-
-from .references import make_signal, step_info
+from .references import make_signal, step_info, tool_axis
 
 __all__ = [
     "METRICS",
@@ -185,11 +183,11 @@ def saturated_fraction(u, lower: float = -math.inf, upper: float = math.inf, app
 
 
 def tip_positions(phi, gamma, depth: float):
-    """Tool-tip positions [m], shape (..., 3), by `plant_fmu.kinematics.tool_tip` at each sample
-    (the point at ``depth`` from the remote centre of motion along the tool axis, into the eye)."""
+    """Tool-tip positions [m], shape (..., 3): -depth d(phi, gamma), the convention of
+    `plant_fmu.kinematics.tool_tip` (the point at ``depth`` from the remote centre of motion,
+    into the eye), vectorised over samples (tests check it against tool_tip)."""
     phi, gamma = np.broadcast_arrays(np.asarray(phi, dtype=float), np.asarray(gamma, dtype=float))
-    flat = [tool_tip(p, g, depth) for p, g in zip(phi.ravel().tolist(), gamma.ravel().tolist())]
-    return np.asarray(flat, dtype=float).reshape(phi.shape + (3,))
+    return -depth * tool_axis(phi, gamma)
 
 
 def tip_error_um(phi, gamma, phi_ref, gamma_ref, depth: float) -> float:

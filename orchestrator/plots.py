@@ -10,6 +10,10 @@ one call. Figures are drawn on matplotlib's Agg canvas without pyplot, so nothin
   (reduced mu).
 - `plot_tracking_error_comparison`: |e| = |r - y| of two controllers (PID against the reduced mu
   controller by default) on both channels, every plant variant — the paper's Fig. 14.
+- `plot_tracking`: reference and output of both channels for runs that are not single steps
+  (cones, CSV trajectories).
+- `plot_sweep`: all of the above that a sweep's results allow, into one folder (used by
+  ``eyecosim sweep``).
 """
 from __future__ import annotations
 
@@ -35,6 +39,8 @@ __all__ = [
     "select_tracking_errors",
     "plot_step_family",
     "plot_tracking_error_comparison",
+    "plot_tracking",
+    "plot_sweep",
     "save_figure",
 ]
 
@@ -339,3 +345,76 @@ def plot_tracking_error_comparison(results: Iterable[RunResult], path_stem: str 
     """Fig. 14: |tracking error| of ``controllers`` on both channels and every plant; writes
     path_stem.png and path_stem.pdf and returns their paths."""
     return select_tracking_errors(results, controllers, saturation, configs, metrics).plot(path_stem)
+
+
+def plot_tracking(results: Iterable[RunResult], path_stem: str | Path,
+                  configs: Iterable[RunConfig] | None = None) -> list[Path]:
+    """Reference (dashed) and output of both channels for each run given, plus |e| below."""
+    results = [r for r in results if r.status == "ok"]
+    if not results:
+        raise PlotError("no successful runs to plot")
+    by_id = _configs_by_id(configs)
+    figure = _figure(7.0)
+    axes = figure.subplots(3, 1, sharex=True)
+    for k, result in enumerate(results):
+        color = f"C{k % 10}"
+        curves = [_curve(result, by_id.get(result.run_id), index) for index in (1, 2)]
+        for curve, ax in zip(curves, axes[:2]):
+            ax.plot(curve.time, curve.output, color=color, linewidth=1.0,
+                    label=result.run_id if ax is axes[0] else None)
+            ax.plot(curve.time, curve.reference, color=color, linestyle="--", linewidth=0.8)
+        axes[2].plot(curves[0].time, np.hypot(curves[0].error, curves[1].error), color=color,
+                     linewidth=1.0)
+    axes[0].set_ylabel("φ − φ0 [rad]")
+    axes[1].set_ylabel("γ − γ0 [rad]")
+    axes[2].set_ylabel("|(e_φ, e_γ)| [rad]")
+    axes[2].set_xlabel("t [s]")
+    axes[0].set_title("tracking: output (solid) and reference (dashed)")
+    axes[0].legend(loc="upper right", fontsize=7)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    return save_figure(figure, path_stem)
+
+
+def _file_part(text: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "._=+-" else "_" for ch in text)
+
+
+def plot_sweep(results: Iterable[RunResult], configs: Iterable[RunConfig] | None,
+               out_dir: str | Path, metrics: MetricsTable | None = None) -> list[Path]:
+    """Every figure the results allow, into ``out_dir``: a step family per controller, saturation
+    level and stepped channel (``step_<controller>_<channel>_sat<level>``), the PID-vs-MuReduced
+    tracking errors per level (``tracking_error_PID_vs_MuReduced_sat<level>``) when both ran, and a
+    tracking plot per controller for the runs that are not single steps. Returns the files."""
+    from .metrics import compute_metrics
+
+    results = [r for r in results if r.status == "ok"]
+    configs = list(configs) if configs is not None else None
+    by_id = _configs_by_id(configs)
+    if metrics is None and configs is not None:
+        metrics = compute_metrics(results, configs)
+    out_dir = Path(out_dir)
+    written: list[Path] = []
+    controllers = sorted({str(r.labels.get("controller", "")) for r in results})
+    levels = sorted({str(r.labels.get("saturation", "none")) for r in results})
+    for controller in controllers:
+        for level in levels:
+            for index, name in enumerate(_CHANNELS, start=1):
+                if any(_steps_channel(r, by_id.get(r.run_id), index)
+                       for r in _filter(results, controller=controller, saturation=level)):
+                    stem = out_dir / _file_part(f"step_{controller}_{name}_sat{level}")
+                    written += plot_step_family(results, controller, name, stem, saturation=level,
+                                                configs=configs, metrics=metrics)
+        others = [r for r in _filter(results, controller=controller)
+                  if not any(_steps_channel(r, by_id.get(r.run_id), i) for i in (1, 2))]
+        if others:
+            written += plot_tracking(others, out_dir / _file_part(f"tracking_{controller or 'runs'}"),
+                                     configs=configs)
+    if {"PID", "MuReduced"} <= set(controllers):
+        for level in levels:
+            try:
+                errors = select_tracking_errors(results, ("PID", "MuReduced"), level, configs, metrics)
+            except PlotError:
+                continue  # not both channels stepped by both controllers at this level
+            written += errors.plot(out_dir / _file_part(f"tracking_error_PID_vs_MuReduced_sat{level}"))
+    return written

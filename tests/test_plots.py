@@ -8,8 +8,9 @@ import pytest
 
 from orchestrator.config import Connection, FmuInstance, Reference, RunConfig, RunResult, Saturation
 from orchestrator.metrics import compute_metrics
-from orchestrator.plots import (PlotError, plot_step_family, plot_tracking_error_comparison,
-                                select_step_family, select_tracking_errors)
+from orchestrator.plots import (PlotError, plot_step_family, plot_sweep,
+                                plot_tracking_error_comparison, select_step_family,
+                                select_tracking_errors)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 PDF_MAGIC = b"%PDF-"
@@ -145,3 +146,27 @@ def test_missing_signal_is_named():
         del result.signals["plant.y1"]
     with pytest.raises(PlotError, match=r"signal 'plant.y1' was not recorded"):
         select_step_family(results, "PID", "phi", configs=configs)
+
+
+def test_plot_sweep_draws_every_family_and_the_comparison(tmp_path):
+    results, configs = _runs(saturations=("1.5",))
+    paths = plot_sweep(results, configs, tmp_path / "plots")
+    names = sorted(p.name for p in paths)
+    expected = sorted(f"step_{c}_{ch}_sat1.5.{ext}" for c in CONTROLLERS for ch in ("phi", "gamma")
+                      for ext in ("png", "pdf"))
+    expected += [f"tracking_error_PID_vs_MuReduced_sat1.5.{ext}" for ext in ("png", "pdf")]
+    assert names == sorted(expected)
+    for path in paths:
+        magic = PNG_MAGIC if path.suffix == ".png" else PDF_MAGIC
+        assert path.read_bytes()[:len(magic)] == magic
+
+
+def test_plot_tracking_for_runs_that_are_not_steps(tmp_path):
+    results, configs = _runs()
+    cone = [RunConfig(**{**c.__dict__, "references": (
+        Reference(("controller", "r1"), "cone", {"channel": "phi", "half_angle_deg": 3.0, "period": 2.0}),
+        Reference(("controller", "r2"), "cone", {"channel": "gamma", "half_angle_deg": 3.0, "period": 2.0}))})
+        for c in configs[:2]]
+    paths = plot_sweep(results[:2], cone, tmp_path)
+    assert [p.name for p in paths] == ["tracking_PID.png", "tracking_PID.pdf"]
+    assert paths[0].read_bytes()[:8] == PNG_MAGIC
