@@ -73,6 +73,10 @@ def prepare(scenario_path: str | os.PathLike, fmu_dir: str | os.PathLike | None 
     """
     from .scenario import check_against_model_descriptions, expand_runs, load_scenario
 
+    if Path(scenario_path).suffix.lower() == ".ssp":  # an SSP archive (orchestrator.ssp_run)
+        from .ssp_run import prepare_ssp
+
+        return prepare_ssp(scenario_path)
     scenario = load_scenario(scenario_path, fmu_dir=fmu_dir)
     text = Path(scenario_path).read_text(encoding="utf-8")
     runs = expand_runs(scenario)

@@ -367,3 +367,28 @@ def test_runtime_signal_equals_the_master_signal(kind, params):
 def test_runtime_signal_errors(kind, params, message):
     with pytest.raises(RuntimeSignalError, match=message):
         runtime_signal(kind, params)
+
+
+def test_eyecosim_run_of_the_exported_file_reproduces_the_scenario(fmus, tmp_path):
+    from orchestrator.cli import main
+
+    scenario = _scenario(tmp_path, fmus)
+    ssp = tmp_path / "exported.ssp"
+    assert main(["export-ssp", str(scenario), "--out", str(ssp), "--saturation-fmu", str(fmus["Saturation"])]) == 0
+    assert main(["run", str(scenario), "--out", str(tmp_path / "from_toml"), "--no-plots"]) == 0
+    assert main(["run", str(ssp), "--out", str(tmp_path / "from_ssp"), "--no-plots"]) == 0
+    from_toml = sorted((tmp_path / "from_toml" / "runs").glob("*.csv"))
+    from_ssp = sorted((tmp_path / "from_ssp" / "runs").glob("*.csv"))
+    assert [p.name for p in from_toml] == [p.name for p in from_ssp] == ["ssp-check.csv"]
+    assert from_toml[0].read_text() == from_ssp[0].read_text()
+    assert (tmp_path / "from_toml" / "metrics.csv").read_text() == (tmp_path / "from_ssp" / "metrics.csv").read_text()
+
+
+def test_eyecosim_run_of_a_malformed_file_exits_2_naming_it(exported, tmp_path, capsys):
+    from orchestrator.cli import main
+
+    bad = _rewrite(exported, tmp_path / "loop.ssp", {"resources/EcsFixturePlant.fmu": None})
+    assert main(["run", str(bad), "--out", str(tmp_path / "out"), "--no-plots"]) == 2
+    assert re.search(r"<ssd:Component> 'plant': its FMU 'resources/EcsFixturePlant\.fmu' is not in the archive",
+                     capsys.readouterr().err)
+    assert not (tmp_path / "out").exists()
