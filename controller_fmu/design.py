@@ -9,6 +9,7 @@ a temporary sibling folder that replaces the old one only when everything succee
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 import shutil
@@ -77,30 +78,45 @@ class ChannelDesign:
     times: dict = field(default_factory=dict)
 
 
-def load_problem(preset: str) -> DesignProblem:
+#: Where `eyecosim build` puts the robot FMU; identification runs it when it exists.
+DEFAULT_PLANT_FMU = Path("fmus") / "DiamondRobot.fmu"
+
+
+@functools.lru_cache(maxsize=4)
+def _identification(plant_fmu: str | None):
+    from .identified import identify_robot
+
+    return identify_robot(plant_fmu)
+
+
+def _plant_fmu_path(plant_fmu: str | os.PathLike[str] | None) -> str | None:
+    if plant_fmu is not None:
+        path = Path(plant_fmu)
+        if not path.is_file():
+            raise SynthesisError(f"design: plant FMU {str(path)!r} does not exist")
+        return str(path.resolve())
+    return str(DEFAULT_PLANT_FMU.resolve()) if DEFAULT_PLANT_FMU.is_file() else None
+
+
+def load_problem(preset: str, plant_fmu: str | os.PathLike[str] | None = None) -> DesignProblem:
     """The DesignProblem of ``preset``: the paper's printed one, or the one identified from our robot.
 
-    For "paper" the 15 perturbed models (which the paper does not print) are the ones identified from
-    our perturbed robots by `controller_fmu.identified`, when that module is available.
+    Identification (`controller_fmu.identified`) runs ``plant_fmu`` (default fmus/DiamondRobot.fmu if
+    built, else the pure robot model). For "paper" the 15 perturbed models, which the paper does not
+    print, are the ones identified from our perturbed robots; they serve the stability checks.
     """
     if preset not in PRESETS:
         raise SynthesisError(f"design preset {preset!r} is unknown; expected one of {PRESETS}")
-    try:
-        from . import identified
-    except ImportError as exc:
-        if preset == "identified":
-            raise SynthesisError(
-                f"design preset 'identified' needs controller_fmu.identified, which cannot be imported: {exc}"
-            ) from exc
-        return paper_problem()
+    from .identified import identified_problem
+
+    ident = identified_problem(_identification(_plant_fmu_path(plant_fmu)))
     if preset == "identified":
-        return identified.identified_problem()
-    problem = identified.identified_problem()
-    perturbed = {ch.name: ch.perturbed for ch in problem.channels}
+        return ident
+    perturbed = {ch.name: ch.perturbed for ch in ident.channels}
     base = paper_problem(perturbed)
     source = dict(base.source)
-    source["perturbed"] = "identified from our 15 perturbed robot FMUs (controller_fmu.identified)"
-    source["identified_source"] = problem.source
+    source["perturbed"] = "identified from our 15 perturbed robots (controller_fmu.identified)"
+    source["identification"] = ident.source
     return DesignProblem(preset="paper", channels=base.channels, source=source)
 
 
@@ -272,13 +288,14 @@ METHODS = {
 
 
 def design_preset(preset: str, out_dir: str | os.PathLike[str] = "designs",
-                  settings: DesignSettings | None = None) -> dict[str, Any]:
+                  settings: DesignSettings | None = None, *,
+                  plant_fmu: str | os.PathLike[str] | None = None) -> dict[str, Any]:
     """Design every controller of ``preset`` and write ``out_dir/<preset>/``; returns the summary."""
     from .spec import write_spec
 
     total_start = time.perf_counter()
     stage_times: dict[str, float] = {}
-    problem = _timed(stage_times, "problem", lambda: load_problem(preset))
+    problem = _timed(stage_times, "problem", lambda: load_problem(preset, plant_fmu))
     designs = {}
     for channel in problem.channels:
         designs[channel.name] = design_channel(channel, settings)

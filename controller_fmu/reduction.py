@@ -196,6 +196,8 @@ class ZpkController:
 
     def polynomials(self) -> tuple[np.ndarray, np.ndarray]:
         num = self.gain * np.real(np.poly(np.array(self.zeros))) if self.zeros else np.array([self.gain])
+        if len(self.zeros) > len(self.poles):
+            raise ReductionError(f"controller with {len(self.zeros)} zeros and {len(self.poles)} poles is improper")
         den = np.real(np.poly(np.array(self.poles))) if self.poles else np.array([1.0])
         return np.atleast_1d(num), np.atleast_1d(den)
 
@@ -269,12 +271,47 @@ def _plant_polys(G) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(tf.num[0][0], dtype=float), np.asarray(tf.den[0][0], dtype=float)
 
 
-def _stable_loop(plant_polys, num, den) -> bool:
-    for gn, gd in plant_polys:
-        char = np.polyadd(np.polymul(gd, den), np.polymul(gn, num))
-        if not np.all(np.roots(char).real < 0):
+def _convolution_matrix(poly: np.ndarray, length: int) -> np.ndarray:
+    """Matrix M with M @ x = np.convolve(poly, x) for every x of ``length`` coefficients."""
+    rows = poly.size + length - 1
+    out = np.zeros((rows, length))
+    for j in range(length):
+        out[j:j + poly.size, j] = poly
+    return out
+
+
+class _LoopStability:
+    """Closed-loop stability of one controller order with many plants at once.
+
+    The characteristic polynomials den_G den_K + num_G num_K of all plants are one matrix product
+    (convolution matrices built once) and their roots one batched companion-eigenvalue call.
+    """
+
+    def __init__(self, plant_polys, controller_degree: int):
+        length = controller_degree + 1
+        dens = [np.atleast_1d(d) for _, d in plant_polys]
+        nums = [np.atleast_1d(n) for n, _ in plant_polys]
+        size = max(d.size for d in dens)
+        self.rows = size + length - 1
+        self.den_maps = np.stack([self._padded(_convolution_matrix(d, length)) for d in dens])
+        self.num_maps = np.stack([self._padded(_convolution_matrix(n, length)) for n in nums])
+        self.length = length
+
+    def _padded(self, matrix: np.ndarray) -> np.ndarray:
+        return np.vstack([np.zeros((self.rows - matrix.shape[0], matrix.shape[1])), matrix])
+
+    def stable(self, num: np.ndarray, den: np.ndarray) -> bool:
+        num = np.concatenate([np.zeros(self.length - num.size), num])
+        den = np.concatenate([np.zeros(self.length - den.size), den])
+        chars = self.den_maps @ den + self.num_maps @ num  # (plants, rows)
+        lead = chars[:, 0]
+        if np.any(lead == 0):
             return False
-    return True
+        degree = self.rows - 1
+        companions = np.zeros((chars.shape[0], degree, degree))
+        companions[:, 0, :] = -chars[:, 1:] / lead[:, None]
+        companions[:, 1:, :-1] = np.eye(degree - 1)
+        return bool(np.all(np.linalg.eigvals(companions).real < 0))
 
 
 def tune_reduced(
@@ -305,7 +342,8 @@ def tune_reduced(
     w = freqresp(channel.W, grid)[:, 0, 0]
     ws = freqresp(performance_weight(a_value), grid)[:, 0, 0]
     wu = freqresp(effort_weight(channel.alpha), grid)[:, 0, 0]
-    plants = [_plant_polys(channel.G)] + [_plant_polys(Gp) for Gp in channel.perturbed]
+    stability = _LoopStability([_plant_polys(channel.G)] + [_plant_polys(Gp) for Gp in channel.perturbed],
+                               controller_degree=len(start.poles))
     nz = zero_codec.size
     # Root magnitudes stay within [1e-4, 1e7] rad/s (a pole at the origin is not stable; damping and
     # gain parameters are free within +-40).
@@ -342,7 +380,7 @@ def tune_reduced(
             return 1e6
         c = controller(theta)
         num, den = c.polynomials()
-        if not _stable_loop(plants, num, den):
+        if not stability.stable(num, den):
             return 1e6
         return peak_mu(theta)
 
