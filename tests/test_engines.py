@@ -1,6 +1,7 @@
 """libcosim and ecos (`orchestrator.engines`) against our Jacobi master on the same closed loop.
 
-The system both engines run is `orchestrator.ssp.as_components(run)`: the plant, a controller,
+The system both engines run is `orchestrator.ssp.as_components(run)`: the robot (DiamondRobot.fmu
+at the paper's operating point) or a fixture plant, a controller,
 a two-channel Saturation.fmu on the command and a Reference.fmu per step reference. Our master runs
 the same system with ``algorithm = "jacobi"``; every recorded value must agree within 1e-9 at every
 communication point (libcosim's integer-nanosecond time hands the FMUs step sizes that differ from
@@ -52,11 +53,10 @@ def _assert_close(ours, theirs, keys, tolerance=1e-9):
     assert max(worst.values()) <= tolerance, worst
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("engine", ["libcosim", "ecos"])
 @pytest.mark.parametrize("controller", _controllers())
 def test_engine_equals_our_jacobi_master(fmus, engine, controller):
-    run = closed_loop_run(fmus, controller, stop_time=1.0, record=PAPER_RECORD)
+    run = closed_loop_run(fmus, controller, plant="robot", stop_time=1.0, record=PAPER_RECORD)
     ours = simulate(as_components(run, fmus["Saturation"], fmus["Reference"]))
     theirs = _engine(engine)(run, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
     assert list(theirs.signals) == [f"{i}.{v}" for i, v in PAPER_RECORD]
@@ -68,7 +68,7 @@ def test_engine_equals_our_jacobi_master(fmus, engine, controller):
 
 @pytest.mark.parametrize("engine", ["libcosim", "ecos"])
 def test_engine_runs_the_exported_file(fmus, tmp_path, engine):
-    run = closed_loop_run(fmus, "MuPaper", stop_time=0.5)
+    run = closed_loop_run(fmus, "MuPaper", plant="robot", stop_time=0.5)
     path = export_ssp(run, tmp_path / "loop.ssp", saturation_fmu=fmus["Saturation"],
                       reference_fmu=fmus["Reference"])
     ours = simulate(as_components(run, fmus["Saturation"], fmus["Reference"]))

@@ -213,6 +213,29 @@ def test_bad_parameter_fails_initialization_with_message(fixture_fmus):
         shutil.rmtree(directory, ignore_errors=True)
 
 
+def test_many_failed_initializations_keep_the_process_sound(fixture_fmus):
+    """pythonfmu releases the slave class, instance and log queue twice after an exception; the
+    slave base compensates, so after many failures (and a full GC) the FMU still works."""
+    import gc
+
+    from fmpy.fmi1 import FMICallException
+
+    for _ in range(25):
+        slave, refs, _, directory = instantiate(fixture_fmus["data"])
+        slave.setReal([refs["gain"]], [0.0])
+        slave.enterInitializationMode()
+        with pytest.raises(FMICallException):
+            slave.exitInitializationMode()
+        slave.freeInstance()
+        shutil.rmtree(directory, ignore_errors=True)
+        gc.collect()
+    runner = FmuRunner(fixture_fmus["data"])
+    runner.set("u", 2.0)
+    runner.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.25)
+    assert runner.real(["y"]) == [pytest.approx(1.5, abs=1e-15)]
+    runner.close()
+
+
 @pytest.mark.slow
 @pytest.mark.interop
 def test_ecos_runs_the_fixture_without_python(fixture_fmus, tmp_path):

@@ -135,6 +135,20 @@ def test_tighter_sensitivity_bound_is_respected_and_costs_iae(tuned):
     assert tight.iae > loose.iae
 
 
+def test_robust_stability_weight_is_respected_when_given():
+    """With W = (2s + 1)/(s + 20) (|W| -> 2 at high frequency) ||W T||_inf <= 1 binds: checked on
+    python-control's complementary sensitivity, and it costs IAE against the unweighted tuning."""
+    W = control.tf([2.0, 1.0], [1.0, 20.0])
+    gains = tune_pid(G1, ALPHA["phi"], weight=W)
+    K = control.ss(gains.transfer_function())
+    T = control.feedback(control.ss(G1) * K, control.ss([], [], [], [[1.0]]))
+    wt = float(np.max(np.abs((control.ss(W) * T).frequency_response(OMEGA_CHECK).complex)))
+    assert wt <= 1.0
+    assert gains.wt_norm == pytest.approx(wt, rel=1e-6)
+    assert gains.wt_norm > 0.99  # binding
+    assert gains.iae > tune_pid(G1, ALPHA["phi"]).iae
+
+
 @pytest.mark.parametrize("args, kwargs, pattern", [
     ((G1, 0.0), {}, "alpha must be a finite positive number; got 0.0"),
     ((G1, 0.018), {"ms_bound": 1.0}, "ms_bound must exceed 1"),
@@ -144,6 +158,8 @@ def test_tighter_sensitivity_bound_is_respected_and_costs_iae(tuned):
     ((control.tf([1.0], [1.0, 1.0], 0.01), 0.018), {}, "G must be continuous-time"),
     ((np.eye(2), 0.018), {}, "G must be a python-control LTI system; got ndarray"),
     ((G1, 0.018, (G1, control.tf([1.0, 0.0, 0.0], [1.0, 1.0]))), {}, r"perturbed\[1\] must be strictly proper"),
+    ((G1, 0.018), {"weight": control.tf([1.0, 0.0], [1.0])}, "weight must be proper; numerator degree 1 > denominator degree 0"),
+    ((G1, 0.018), {"weight": 0.5}, "weight must be a python-control LTI system; got float"),
 ])
 def test_bad_input_raises(args, kwargs, pattern):
     with pytest.raises(PidTuningError, match=pattern):

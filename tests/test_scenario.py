@@ -430,3 +430,23 @@ def test_docs_print_the_schema():
 def test_parse_scenario_from_text(workdir):
     scenario = parse_scenario(BASE, workdir / "virtual.toml", fmu_dir=workdir / "fmus")
     assert scenario.name == "base" and len(scenario.axes) == 4
+
+
+def test_swept_controller_slot_needs_no_own_file(workdir):
+    """The controller axis replaces the slot's FMU in every run, so only the axis' files count."""
+    (workdir / "fmus" / "MuPaper.fmu").unlink()
+    text = _mutate('[fmus.controller]\nfmu = "Hinf"', '[fmus.controller]\nfmu = "MuPaper"')
+    runs = expand_runs(_load(workdir, text))
+    assert {Path(f.path).stem for r in runs for f in r.fmus if f.name == "controller"} == {"Hinf", "PID"}
+
+
+def test_monte_carlo_plant_axis(workdir):
+    variants = _variants_or_skip()
+    text = _mutate('"plant.Kp1" = [30.0, 32.32]', 'plant = ["nominal", "monte_carlo:3:7"]')
+    runs = expand_runs(_load(workdir, text))
+    drawn = variants.monte_carlo_variants(3, 7)
+    assert len(runs) == 2 * 4 * 3 * 2
+    assert [r.labels["plant"] for r in runs[:4 * 6:6]] == ["nominal"] + [name for name, _ in drawn]
+    run = next(r for r in runs if r.labels["plant"] == drawn[1][0])
+    plant = next(f for f in run.fmus if f.name == "plant")
+    assert {k: plant.parameters[k] for k in drawn[1][1]} == drawn[1][1]

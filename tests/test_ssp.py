@@ -117,9 +117,13 @@ def test_export_rejects_a_parameter_its_fmu_lacks(fmus, loop, tmp_path):
 # running the exported file
 
 
-@pytest.mark.slow
-def test_exported_file_in_libcosim_equals_our_jacobi_master(exported):
+@pytest.mark.parametrize("plant", ["robot", "plant"], ids=["DiamondRobot", "fixture-plant"])
+def test_exported_file_in_libcosim_equals_our_jacobi_master(fmus, tmp_path, plant):
+    """The paper's closed loop (robot + MuPaper + saturation + step references) from the .ssp."""
     from orchestrator.engines.libcosim import simulate_libcosim
+
+    exported = export_ssp(closed_loop_run(fmus, "MuPaper", plant=plant, stop_time=1.0), tmp_path / "loop.ssp",
+                          saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
 
     system = load_ssp(exported, restore_blocks=False)  # what libcosim sees: Saturation, Reference FMUs
     ours = simulate(RunConfig(**{**system.__dict__, "algorithm": "jacobi"}))

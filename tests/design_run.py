@@ -1,0 +1,42 @@
+"""The paper-preset design pipeline, run at most once per test session (shared by the design tests).
+
+Synthesis is the expensive part of the design tests, so every test file that needs designed
+controllers asks `paper_design()`; the first call runs `design_preset("paper")` into a temporary
+folder and every later call returns the same result.
+"""
+from __future__ import annotations
+
+import functools
+import tempfile
+from pathlib import Path
+
+import control
+import numpy as np
+
+__all__ = ["PaperDesign", "paper_design", "uncertainty_set_members"]
+
+
+class PaperDesign:
+    """The summary, the output folder and the problem of one paper-preset run."""
+
+    def __init__(self, out_root: Path):
+        from controller_fmu.design import design_preset, load_problem
+
+        self.out_root = out_root
+        self.summary = design_preset("paper", out_root)
+        self.folder = out_root / "paper"
+        self.problem = load_problem("paper")
+
+
+@functools.lru_cache(maxsize=1)
+def paper_design() -> PaperDesign:
+    return PaperDesign(Path(tempfile.mkdtemp(prefix="eyecosim-design-test-")))
+
+
+def uncertainty_set_members(G, W) -> list:
+    """Real-rational members G (1 + delta W) of the multiplicative set of Eq. 4, |delta| <= 1.
+
+    Robust performance mu < 1 implies robust stability for every member (small-gain theorem), so
+    a controller with RP mu < 1 must stabilize all of them.
+    """
+    return [control.minreal(G * (1 + delta * W), verbose=False) for delta in np.linspace(-0.99, 0.99, 7)]
