@@ -430,7 +430,7 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
         tgt, src = index[conn.target], index[conn.source]
         if conn.block is not None:
             block = make_block(conn.block)
-            block.attach(lambda v, _i=tgt: values.__setitem__(_i, v), h)
+            block.attach(lambda v, _i=tgt: flat.__setitem__(_i, v), h)
             blocks.append(block)
             plan[conn.target[0]].append((2, tgt, src, block))
         else:
@@ -471,13 +471,13 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
             obs.start(view, n_rows)
 
         def exchange(inst: _Instance, k: int, t: float) -> None:
-            for kind, tgt, src, extra in inst.links:
+            for kind, tgt, src, extra in inst.links:  # flat: a ctypes view of values (faster items)
                 if kind == 1:
-                    values[tgt] = values[src]
+                    flat[tgt] = flat[src]
                 elif kind == 2:
-                    extra.apply(k, values[src])
+                    extra.apply(k, flat[src])
                 else:
-                    values[tgt] = extra[k]
+                    flat[tgt] = extra[k]
 
         def set_inputs(inst: _Instance) -> None:
             if inst.n_in:
@@ -518,9 +518,13 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
                     exchange(inst, k, t)
                     tic = perf()
                     try:
-                        set_inputs(inst)
+                        if inst.n_in:
+                            _call(inst, "fmi2SetReal", inst.component, inst.in_vr, inst.n_in, inst.in_buf)
                         _call(inst, "fmi2DoStep", inst.component, t, h, 1)
-                        get_outputs(inst, t_next)
+                        if inst.n_out:
+                            _call(inst, "fmi2GetReal", inst.component, inst.out_vr, inst.n_out, inst.out_buf)
+                            if not math.isfinite(sum(inst.out_buf)):
+                                _non_finite(values, names, inst.out_slice[0], inst.out_slice[1], t_next)
                     except FmiCallError as exc:
                         failures.extend(exc.failures)
                     fmu_time += perf() - tic

@@ -1,0 +1,129 @@
+"""Wall time of the paper sweep (480 runs x 3000 steps) with the default executor, and the split
+between time inside FMU calls and the master's own overhead.
+
+Run: .venv/bin/python benchmarks/sweep.py [--scenario scenarios/paper.toml] [--fmu-dir fmus] [-j N]
+     .venv/bin/python benchmarks/sweep.py --toy      # the same size on the test fixtures' toy FMUs
+     add --export DIR to also time writing HDF5 + MAT (+ CSV with --csv) of the whole sweep.
+
+With --toy (or when the scenario's FMUs are not built) each run is the toy two-channel robot and
+controller of tests/toy_fmus.py (pythonfmu, trivial models) with the paper's structure: two
+saturated command connections (master blocks), two feedback connections, two references, 12
+recorded variables, 5 x 16 x 3 x 2 = 480 runs of 3 s at h = 1 ms. That isolates the orchestrator's
+cost; the paper figure adds the real plant and controller models.
+Budget (issue): <= 60 s wall on 2 cores, goal 10 s.
+"""
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+
+__all__ = ["toy_runs", "main"]
+
+
+def toy_runs(fmu_dir: Path, stop_time: float = 3.0, step_size: float = 1e-3):
+    """480 RunConfigs of the paper's shape on the toy FMUs."""
+    from orchestrator.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+    from toy_fmus import build_toy_controller, build_toy_robot
+
+    plant = str(build_toy_robot(fmu_dir, "Bench"))
+    controller = str(build_toy_controller(fmu_dir, "Bench"))
+    references = {
+        "step_phi": (Reference(("controller", "r1"), "step", {"amplitude": 0.1}),
+                     Reference(("controller", "r2"), "constant", {"value": 0.0})),
+        "step_gamma": (Reference(("controller", "r1"), "constant", {"value": 0.0}),
+                       Reference(("controller", "r2"), "step", {"amplitude": 0.1})),
+    }
+    runs = []
+    for gain in (1.0, 2.0, 3.0, 4.0, 5.0):
+        for variant in range(16):
+            for level in (None, 2.5, 1.5):
+                block = None if level is None else Saturation(-level, level)
+                for ref_name, refs in references.items():
+                    runs.append(RunConfig(
+                        run_id=f"g{gain:g}__p{variant:02d}__sat{level}__{ref_name}",
+                        fmus=(FmuInstance("plant", plant, {"a": 0.99 - 0.001 * variant, "b": 0.01}),
+                              FmuInstance("controller", controller, {"g": gain})),
+                        connections=(Connection(("controller", "u1"), ("plant", "u1"), block),
+                                     Connection(("controller", "u2"), ("plant", "u2"), block),
+                                     Connection(("plant", "y1"), ("controller", "y1")),
+                                     Connection(("plant", "y2"), ("controller", "y2"))),
+                        references=refs, start_time=0.0, stop_time=stop_time, step_size=step_size,
+                        record=tuple(("plant", v) for v in ("y1", "y2", "u1", "u2"))
+                        + tuple(("controller", v) for v in ("r1", "r2", "u1", "u2", "y1", "y2")),
+                        order=("plant", "controller"),
+                        labels={"controller": f"g{gain:g}", "plant": f"p{variant:02d}",
+                                "saturation": str(level), "reference": ref_name}))
+    return runs
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default=str(ROOT / "scenarios" / "paper.toml"))
+    parser.add_argument("--fmu-dir", default=None)
+    parser.add_argument("-j", "--jobs", type=int, default=None)
+    parser.add_argument("--toy", action="store_true", help="use the toy fixture FMUs")
+    parser.add_argument("--export", metavar="DIR", default=None, help="also time the export into DIR")
+    parser.add_argument("--csv", action="store_true", help="with --export: also one CSV per run")
+    args = parser.parse_args(argv)
+
+    from orchestrator.executors import LocalExecutor, Progress
+    from orchestrator.sweep import Prepared, SweepResult, execute, prepare
+
+    if args.toy:
+        tmp = Path(tempfile.mkdtemp(prefix="eyecosim-bench-"))
+        runs = toy_runs(tmp)
+        prepared = Prepared(None, "toy", "", tuple(runs), {})
+        what = "toy fixture sweep"
+    else:
+        try:
+            prepared = prepare(args.scenario, args.fmu_dir)
+        except Exception as exc:  # FMUs not built yet, etc.: say so instead of timing nothing
+            print(f"cannot prepare {args.scenario}: {exc}\nbuild the FMUs (eyecosim build) or use --toy")
+            return 2
+        runs = list(prepared.runs)
+        what = f"scenario {args.scenario}"
+    executor = LocalExecutor(args.jobs)
+    n_steps = round((runs[0].stop_time - runs[0].start_time) / runs[0].step_size)
+    print(f"{what}: {len(runs)} runs x {n_steps} steps, {executor.jobs} worker(s)")
+    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    sweep: SweepResult = execute(prepared, runs, executor, Progress(len(runs)), jobs=executor.jobs)
+    cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)  # the workers have been joined
+    worker_cpu = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
+    ok = [r for r in sweep.results if r.status == "ok"]
+    fmu = sum(r.fmu_time_s for r in ok)
+    run_wall = sum(r.wall_time_s for r in ok)
+    print(f"wall time            {sweep.wall_time_s:8.2f} s  ({len(ok)} ok, {len(sweep.failed)} failed)")
+    print(f"worker CPU time      {worker_cpu:8.2f} s  (/{executor.jobs} = {worker_cpu / executor.jobs:.2f} s: "
+          "the wall time on otherwise idle cores)")
+    print(f"run time, summed     {run_wall:8.2f} s  (over all workers)")
+    print(f"  inside FMU calls   {fmu:8.2f} s  ({100 * fmu / run_wall:.0f} %)")
+    print(f"  master overhead    {run_wall - fmu:8.2f} s  "
+          f"({1e6 * (run_wall - fmu) / max(1, len(ok) * n_steps):.2f} us per step)")
+    for failed in sweep.failed[:5]:
+        print("FAILED", failed.error)
+    if args.export:
+        out = Path(args.export)
+        tic = time.perf_counter()
+        sweep.to_hdf5(out / "results.h5")
+        t_h5 = time.perf_counter() - tic
+        tic = time.perf_counter()
+        sweep.to_mat(out / "results.mat")
+        t_mat = time.perf_counter() - tic
+        print(f"export HDF5 {t_h5:.2f} s, MAT {t_mat:.2f} s", end="")
+        if args.csv:
+            tic = time.perf_counter()
+            sweep.to_csv_dir(out / "runs")
+            print(f", CSV per run {time.perf_counter() - tic:.2f} s", end="")
+        print()
+    return 0 if not sweep.failed else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
