@@ -610,9 +610,13 @@ def _build(doc: dict, path: Path, fmu_dir: Path, check_files: bool, check: _Chec
     if not fmus_table:
         check.error("fmus", "needs at least one FMU instance")
     instances: list[FmuInstance] = []
+    sweep = doc.get("sweep", {})
+    filled_slot = sweep.get("controller_instance", "controller") if "controller" in sweep else None
     for instance, spec in fmus_table.items():
         where = _join("fmus", instance)
-        resolved = _resolve_fmu(spec["fmu"], _join(where, "fmu"), base, fmu_dir, check_files, check)
+        # the controller axis replaces the slot's own FMU in every run: its file need not exist
+        resolved = _resolve_fmu(spec["fmu"], _join(where, "fmu"), base, fmu_dir,
+                                check_files and instance != filled_slot, check)
         parameters = dict(spec.get("parameters", {}))
         for pname, pvalue in parameters.items():
             if isinstance(pvalue, float) and not math.isfinite(pvalue):
@@ -690,7 +694,6 @@ def _build(doc: dict, path: Path, fmu_dir: Path, check_files: bool, check: _Chec
                                         f"{', '.join(order)}")
 
     # -- sweep axes -------------------------------------------------------------------------
-    sweep = doc.get("sweep", {})
     axes: list[SweepAxis] = []
     controller_instance = sweep.get("controller_instance", "controller")
     plant_instance = sweep.get("plant_instance", "plant")
@@ -745,7 +748,7 @@ def _build(doc: dict, path: Path, fmu_dir: Path, check_files: bool, check: _Chec
                     continue
                 try:
                     variants.extend(_monte_carlo(int(match.group(1)), int(match.group(2))))
-                except (ImportError, LookupError) as exc:
+                except (ImportError, LookupError, ValueError) as exc:
                     check.error(where, f"{item!r} cannot be expanded: {exc}")
             elif item in by_name:
                 variants.append((item, by_name[item]))

@@ -93,9 +93,9 @@ BAD = [
     ("wrong type of record", 'record = ["plant.y1", "controller.u1"]', 'record = "plant.y1"',
      "simulation.record", r"expected an array"),
     ("missing required field", "stop_time = 1.0\n", "", "simulation.stop_time", r"is required"),
-    ("missing FMU file", 'fmu = "Hinf"', 'fmu = "models/Nope.fmu"', "fmus.controller.fmu",
+    ("missing FMU file", 'fmu = "DiamondRobot"', 'fmu = "models/Nope.fmu"', "fmus.plant.fmu",
      r"FMU file not found: '.*models/Nope\.fmu'"),
-    ("unknown built-in FMU", 'fmu = "Hinf"', 'fmu = "Hnf"', "fmus.controller.fmu",
+    ("unknown built-in FMU", 'fmu = "Hinf"', 'fmu = "Hnf"', "fmus.controller.fmu",  # checked even so
      r"unknown FMU 'Hnf' \(did you mean 'Hinf'\?\)"),
     ("step = 0", "step_size = 0.001", "step_size = 0.0", "simulation.step_size", r"must be > 0; got 0.0"),
     ("step < 0", "step_size = 0.001", "step_size = -0.001", "simulation.step_size", r"must be > 0"),
