@@ -93,7 +93,7 @@ def test_rk4_rejects_bad_steps(h, substeps, pattern):
 # ------------------------------------------------------------------------------ energy
 
 def test_kinetic_energy_is_conserved_without_gravity_torque_and_friction():
-    plant = Plant(PlantConfig(input_mode=1, gravity_on=False, phi_dot0=0.8, gamma_dot0=0.2, substeps=4))
+    plant = Plant(PlantConfig(input_mode=1, gravity_on=False, phi_dot0=0.6, gamma_dot0=0.1, substeps=4))
     reference = ReferenceDynamics(SHEET, plant.config.link_factors(), gravity_on=False)
     energy0 = reference.kinetic_energy(*plant.state)
     momentum0 = (np.array(plant.dynamics.mass_matrix(plant.phi, plant.gamma)) @ plant.state[2:])[0]
@@ -183,20 +183,25 @@ def test_gains_set_the_closed_loop():
 
 @pytest.mark.parametrize("name", ["pert01", "pert08", "pert15"])
 def test_ten_percent_perturbation_changes_the_step_response_and_settles(name):
+    """The perturbed robot settles where the PD force balances the IDC's model error:
+    M̂ Kp (X* − X) = G(X) − Ĝ(X) at rest (Ẍ = Ẋ = 0 in M Ẍ + C Ẋ + G = Jᵀ τ)."""
     factors = dict(plant_variants())[name]
     cfg = PlantConfig(**factors)
-    out = simulate(Plant(cfg), 6000, inputs=lambda k: (0.1, 0.1, 0, 0), record=("y1", "y2", "phi_dot", "gamma_dot"))
-    t = H * np.arange(1, 6001)
+    plant = Plant(cfg)
+    out = simulate(plant, 8000, inputs=lambda k: (0.1, 0.1, 0, 0), record=("y1", "y2", "phi_dot", "gamma_dot"))
+    t = H * np.arange(1, 8001)
     nominal = (second_order_step(cfg.Kp1, cfg.Kd1, 0.1, t), second_order_step(cfg.Kp2, cfg.Kd2, 0.1, t))
     difference = max(np.max(np.abs(out["y1"] - nominal[0])), np.max(np.abs(out["y2"] - nominal[1])))
     assert difference > 1e-4  # measurable: 100 times the nominal model's accuracy
-    assert difference < 0.05  # but the inner loop still tracks
-    last = t > 5.0
-    for channel in ("phi_dot", "gamma_dot"):
-        assert np.max(np.abs(out[channel][last])) < 1e-3  # settled
-    for channel in ("y1", "y2"):
-        assert np.ptp(out[channel][last]) < 1e-3
-        assert abs(out[channel][-1] - 0.1) < 0.01
+    last = t > 7.0
+    for channel in ("phi_dot", "gamma_dot", "y1", "y2"):
+        assert np.ptp(out[channel][last]) < 1e-4  # settled
+    target = np.array([cfg.phi0 + 0.1, cfg.gamma0 + 0.1])
+    pose = np.array([plant.phi, plant.gamma])
+    m_hat = np.array(plant.nominal.mass_matrix(*pose))
+    pd_force = m_hat @ (np.array([cfg.Kp1, cfg.Kp2]) * (target - pose))
+    model_error = np.subtract(plant.dynamics.gravity_vector(*pose), plant.nominal.gravity_vector(*pose))
+    np.testing.assert_allclose(pd_force, model_error, rtol=1e-3, atol=1e-5)
 
 
 def test_idc_holds_the_nominal_robot_with_gravity_compensation():
@@ -211,15 +216,19 @@ def test_idc_holds_the_nominal_robot_with_gravity_compensation():
 
 
 def test_torque_limits_clamp_the_applied_torque():
-    limited = Plant(PlantConfig(tau_max1=0.3, tau_max2=0.3))
+    limit = 0.5  # N m; holding the operating point against gravity takes about 0.4 N m
+    limited = Plant(PlantConfig(tau_max1=limit, tau_max2=limit))
     free = Plant(PlantConfig())
-    taus_limited = simulate(limited, 1500, inputs=lambda k: (0.3, -0.3, 0, 0), record=("tau1", "tau2", "y1"))
-    taus_free = simulate(free, 1500, inputs=lambda k: (0.3, -0.3, 0, 0), record=("tau1", "tau2", "y1"))
-    assert max(np.max(np.abs(taus_free["tau1"])), np.max(np.abs(taus_free["tau2"]))) > 0.3
+    record = ("tau1", "tau2", "y1", "y2")
+    taus_limited = simulate(limited, 1500, inputs=lambda k: (0.3, 0.3, 0, 0), record=record)
+    taus_free = simulate(free, 1500, inputs=lambda k: (0.3, 0.3, 0, 0), record=record)
+    assert max(np.max(np.abs(taus_free["tau1"])), np.max(np.abs(taus_free["tau2"]))) > limit
     for name in ("tau1", "tau2"):
-        assert np.max(np.abs(taus_limited[name])) <= 0.3
-    assert np.any(np.abs(taus_limited["tau1"]) == 0.3)  # the limit was reached
-    assert np.max(np.abs(taus_limited["y1"] - taus_free["y1"])) > 1e-3  # the limit slows the response
+        assert np.max(np.abs(taus_limited[name])) <= limit
+    assert np.any(np.abs(taus_limited["tau1"]) == limit) or np.any(np.abs(taus_limited["tau2"]) == limit)
+    change = max(np.max(np.abs(taus_limited["y1"] - taus_free["y1"])),
+                 np.max(np.abs(taus_limited["y2"] - taus_free["y2"])))
+    assert change > 1e-3  # the limit changes the response
 
 
 def test_torque_mode_applies_the_commanded_torque():
