@@ -6,6 +6,8 @@ K(s) = kp + ki/s + kd s/(tf s + 1) (parallel form, docs/interfaces.md). The rule
     subject to Ms = ||S||_inf <= ms_bound        (2 by default, or the mu controller's Ms)
                ||W_u K S||_inf <= 1, W_u = alpha (the effort weight the H-inf / mu designs use)
                the loop stable with the nominal plant and with every perturbed plant
+               optionally ||W T||_inf <= 1 (robust stability for the uncertainty weight W, which the
+               H-inf / mu designs also guarantee)
                kp, ki, kd >= 0, tf >= tf_min
 
 so the PID gets the same effort budget and a robustness bound no looser than the robust controllers'.
@@ -37,7 +39,8 @@ class PidGains:
 
     ``iae`` is on the nominal plant over [0, ``horizon``] s; ``ms`` = ||S||_inf and ``effort_norm`` =
     ||alpha K S||_inf on the nominal plant; ``max_pole_real`` is the largest closed-loop pole real part
-    over the nominal and every perturbed plant (< 0: all stable).
+    over the nominal and every perturbed plant (< 0: all stable); ``wt_norm`` = ||W T||_inf for the
+    uncertainty weight W when one was given (None otherwise).
     """
 
     kp: float
@@ -51,6 +54,7 @@ class PidGains:
     ms_bound: float
     alpha: float
     horizon: float
+    wt_norm: float | None = None
 
     def transfer_function(self) -> control.TransferFunction:
         """K(s) = kp + ki/s + kd s/(tf s + 1) as one transfer function."""
@@ -112,12 +116,12 @@ class _Loop:
         self.g_den = np.polyval(den, s)
         self.s = s
 
-    def sensitivities(self, k_num, k_den) -> tuple[np.ndarray, np.ndarray]:
-        """|S(jw)| and |K S(jw)| on the grid."""
+    def sensitivities(self, k_num, k_den) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """|S(jw)|, |K S(jw)| and |T(jw)| on the grid."""
         kn = np.polyval(k_num, self.s)
         kd = np.polyval(k_den, self.s)
         char = self.g_den * kd + self.g_num * kn
-        return np.abs(self.g_den * kd / char), np.abs(self.g_den * kn / char)
+        return np.abs(self.g_den * kd / char), np.abs(self.g_den * kn / char), np.abs(self.g_num * kn / char)
 
 
 class _Stability:
@@ -197,29 +201,55 @@ def evaluate_pid(
     ms_bound: float = 2.0,
     horizon: float = 3.0,
     dt: float = 1e-3,
+    weight=None,
 ) -> PidGains:
-    """The numbers of `PidGains` for given gains: IAE, Ms, ||alpha K S||_inf (refined), worst pole."""
+    """The numbers of `PidGains` for given gains: IAE, Ms, ||alpha K S||_inf, ||W T||_inf (peaks refined
+    between grid points), worst closed-loop pole over all plants."""
     num, den = _plant_polynomials(G, "PID tuning: G")
     omega = _omega_grid()
     loop = _Loop(num, den, omega)
     k_num, k_den = _pid_polynomials(kp, ki, kd, tf)
     plants = [(num, den)] + [_plant_polynomials(g, f"PID tuning: perturbed[{i}]") for i, g in enumerate(perturbed)]
     worst = max(float(np.max(np.roots(np.polyadd(np.polymul(d, k_den), np.polymul(n, k_num))).real)) for n, d in plants)
-    s_mag, ks_mag = loop.sensitivities(k_num, k_den)
+    s_mag, ks_mag, t_mag = loop.sensitivities(k_num, k_den)
+    w_num, w_den = _weight_polynomials(weight)
 
-    def at(w: float) -> tuple[float, float]:
+    def at(w: float) -> tuple[float, float, float]:
         single = _Loop(num, den, np.array([w]))
-        a, b = single.sensitivities(k_num, k_den)
-        return float(a[0]), float(b[0])
+        a, b, c = single.sensitivities(k_num, k_den)
+        weight_mag = abs(np.polyval(w_num, 1j * w) / np.polyval(w_den, 1j * w))
+        return float(a[0]), float(b[0]), float(c[0]) * weight_mag
 
     ms = _refined_peak(lambda w: at(w)[0], omega, s_mag, 1.0)
     ks = _refined_peak(lambda w: at(w)[1], omega, ks_mag, abs(kp + kd / tf))
+    wt = None
+    if weight is not None:
+        weight_mag = np.abs(np.polyval(w_num, 1j * omega) / np.polyval(w_den, 1j * omega))
+        wt = _refined_peak(lambda w: at(w)[2], omega, t_mag * weight_mag, 0.0)
     t = np.arange(int(round(horizon / dt)) + 1) * dt
     iae = float(np.trapezoid(np.abs(_step_error(num, den, k_num, k_den, t)), t)) if worst < 0 else math.inf
     return PidGains(
         kp=float(kp), ki=float(ki), kd=float(kd), tf=float(tf), iae=iae, ms=ms, effort_norm=alpha * ks,
-        max_pole_real=worst, ms_bound=float(ms_bound), alpha=float(alpha), horizon=float(horizon),
+        max_pole_real=worst, ms_bound=float(ms_bound), alpha=float(alpha), horizon=float(horizon), wt_norm=wt,
     )
+
+
+def _weight_polynomials(weight) -> tuple[np.ndarray, np.ndarray]:
+    """(num, den) of the uncertainty weight (1 when None); it must be stable and proper."""
+    if weight is None:
+        return np.array([1.0]), np.array([1.0])
+    if not isinstance(weight, control.LTI):
+        raise PidTuningError(f"PID tuning: weight must be a python-control LTI system; got {type(weight).__name__}")
+    tf = control.tf(weight)
+    if tf.ninputs != 1 or tf.noutputs != 1 or not tf.isctime():
+        raise PidTuningError("PID tuning: weight must be a SISO continuous-time system")
+    num = np.trim_zeros(np.asarray(tf.num[0][0], dtype=float), "f")
+    den = np.trim_zeros(np.asarray(tf.den[0][0], dtype=float), "f")
+    if num.size > den.size:
+        raise PidTuningError(
+            f"PID tuning: weight must be proper; numerator degree {num.size - 1} > denominator degree {den.size - 1}"
+        )
+    return num, den
 
 
 def _omega_grid() -> np.ndarray:
@@ -235,12 +265,14 @@ def tune_pid(
     horizon: float = 3.0,
     dt: float = 1e-3,
     tf_min: float = 1e-3,
+    weight=None,
 ) -> PidGains:
     """PID gains minimizing the nominal step IAE under the Ms, effort and stability constraints.
 
     ``G`` and ``perturbed`` are SISO, strictly proper, continuous-time python-control systems;
     ``alpha`` is W_u; ``ms_bound`` the sensitivity peak allowed; the IAE is over [0, ``horizon``] s on a
-    grid of ``dt``; tf >= ``tf_min`` (default one communication step, 1 ms). Deterministic: fixed start
+    grid of ``dt``; tf >= ``tf_min`` (default one communication step, 1 ms); with ``weight`` (the
+    channel's multiplicative uncertainty weight W) also ||W T||_inf <= 1. Deterministic: fixed start
     points scaled by the plant's static gain, no randomness.
     """
     for name, value in (("alpha", alpha), ("ms_bound", ms_bound), ("horizon", horizon), ("dt", dt), ("tf_min", tf_min)):
@@ -255,6 +287,8 @@ def tune_pid(
     omega = _omega_grid()
     loop = _Loop(num, den, omega)
     stability = _Stability(plants)
+    w_num, w_den = _weight_polynomials(weight)
+    weight_mag = np.abs(np.polyval(w_num, 1j * omega) / np.polyval(w_den, 1j * omega)) if weight is not None else None
     # the search integrates on a coarser grid (at most 600 intervals); the reported IAE uses dt
     search_dt = max(dt, horizon / 600)
     t = np.arange(int(round(horizon / search_dt)) + 1) * search_dt
@@ -270,10 +304,11 @@ def tune_pid(
         worst = stability.max_pole_real(k_num, k_den)
         if worst >= -1e-9:
             return 1.0 + worst
-        s_mag, ks_mag = loop.sensitivities(k_num, k_den)
+        s_mag, ks_mag, t_mag = loop.sensitivities(k_num, k_den)
         ms = max(float(np.max(s_mag)), 1.0)
         ks = max(float(np.max(ks_mag)), kp + kd / tf) * alpha
-        return max(0.0, ms - margin * ms_bound) + max(0.0, ks - margin * 1.0)
+        wt = float(np.max(t_mag * weight_mag)) if weight_mag is not None else 0.0
+        return max(0.0, ms - margin * ms_bound) + max(0.0, ks - margin) + max(0.0, wt - margin)
 
     def objective(x: np.ndarray) -> float:
         if np.any(np.abs(x) > 50):
@@ -311,8 +346,9 @@ def tune_pid(
             best = res
     if best is None:
         raise PidTuningError(
-            f"PID tuning: no start point meets Ms <= {ms_bound}, ||alpha K S|| <= 1 (alpha = {alpha}) and "
-            f"stability with all {len(plants) - 1} perturbed plants"
+            f"PID tuning: no start point meets Ms <= {ms_bound}, ||alpha K S|| <= 1 (alpha = {alpha})"
+            + (", ||W T|| <= 1" if weight is not None else "")
+            + f" and stability with all {len(plants) - 1} perturbed plants"
         )
     kp, ki, kd, tf = gains(best.x)
-    return evaluate_pid(G, alpha, kp, ki, kd, tf, perturbed, ms_bound=ms_bound, horizon=horizon, dt=dt)
+    return evaluate_pid(G, alpha, kp, ki, kd, tf, perturbed, ms_bound=ms_bound, horizon=horizon, dt=dt, weight=weight)
