@@ -229,3 +229,25 @@ def test_table_rejects_rows_without_columns_and_unknown_columns():
     with pytest.raises(MetricsError, match=r"unknown column 'iea'"):
         MetricsTable([]).column("iea")
     assert set(METRICS) < set(COLUMNS)
+
+
+def test_tip_error_defaults_to_the_plant_insertion_depth_and_uses_recorded_pose():
+    """Without an insertion_depth parameter the plant's default (PlantConfig) is used; recorded
+    phi/gamma outputs are preferred over phi0 + y."""
+    from plant_fmu.robot import PlantConfig
+
+    config = _config()
+    plant = config.fmus[0]
+    params = {k: v for k, v in plant.parameters.items() if k != "insertion_depth"}
+    config = RunConfig(**{**config.__dict__,
+                          "fmus": (FmuInstance("plant", plant.path, params), config.fmus[1])})
+    result = _result(config, coupling=0.0)
+    gamma0 = math.radians(50)
+    result.signals["plant.phi"] = math.pi / 2 + result.signals["plant.y1"]
+    result.signals["plant.gamma"] = np.full_like(T, gamma0 + 0.02)  # a constant gamma error
+    rows = run_metrics(result, config)
+    depth = PlantConfig().insertion_depth
+    # worst at t = 0: phi off by A at gamma0 + 0.02 vs the reference pose (pi/2 + A, gamma0)
+    actual = tip_positions(np.array([math.pi / 2]), np.array([gamma0 + 0.02]), depth)
+    wanted = tip_positions(np.array([math.pi / 2 + AMP]), np.array([gamma0]), depth)
+    assert rows[0]["tip_error_um"] == pytest.approx(1e6 * np.linalg.norm(actual - wanted), rel=1e-9)
