@@ -13,9 +13,17 @@ Lifecycle as pythonfmu drives it: ``__init__`` (fmi2Instantiate and fmi2Reset) -
 ``do_step``... -> ``terminate``. A Python exception in any of them becomes fmi2Fatal in pythonfmu
 0.7.0 (the only way to make fmi2ExitInitializationMode fail); a falsy ``do_step`` becomes
 fmi2Discard. `report_error` keeps the last message in the String output ``last_error`` and logs it.
+
+pythonfmu 0.7.0 releases its references to the slave class, the slave and its log queue once when
+a Python exception reaches it and once more when the instance is freed; every entry point of this
+class therefore takes one extra reference to those three objects before an exception leaves it
+(`_balance_pythonfmu_references`), which keeps the counts exact instead of freeing live objects.
 """
 from __future__ import annotations
 
+import functools
+import sys
+import sysconfig
 from typing import Callable, Iterable, Mapping, Optional
 from xml.etree.ElementTree import Element, SubElement
 
@@ -40,6 +48,59 @@ _VARIABILITY = {
     "discrete": Fmi2Variability.discrete,
     "continuous": Fmi2Variability.continuous,
 }
+
+
+# The methods pythonfmu's C++ side calls on a slave after constructing it.
+_ENTRY_POINTS = (
+    "setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step",
+    "terminate", "get_real", "get_integer", "get_boolean", "get_string", "set_real",
+    "set_integer", "set_boolean", "set_string", "_get_fmu_state", "_set_fmu_state",
+)
+
+
+# References parked for pythonfmu when ctypes is unavailable (a C host cannot load extension
+# modules such as _ctypes, because it loads libpython privately): two per exception, so that the
+# stolen one never makes a parked object's count reach zero while the list still holds it.
+_PARKED_REFERENCES: list = []
+
+
+def _incref_function():
+    """Py_IncRef of the running libpython, or None where ctypes cannot be imported."""
+    try:
+        import ctypes
+    except ImportError:
+        return None
+    try:
+        return ctypes.pythonapi.Py_IncRef, ctypes.py_object
+    except AttributeError:
+        soname = sysconfig.get_config_var("INSTSONAME") or (
+            f"libpython{sys.version_info.major}.{sys.version_info.minor}.so.1.0")
+        return ctypes.PyDLL(soname).Py_IncRef, ctypes.py_object
+
+
+def _balance_pythonfmu_references(slave) -> None:
+    """One reference each to what pythonfmu will release once too often (see module docstring)."""
+    objects = (type(slave), slave, slave.log_queue)
+    found = _incref_function()
+    if found is None:
+        _PARKED_REFERENCES.extend(objects + objects)
+        return
+    incref, py_object = found
+    for obj in objects:
+        incref(py_object(obj))
+
+
+def _guarded(method):
+    """Wrap an FMI entry point so an escaping exception first balances pythonfmu's references."""
+    @functools.wraps(method)
+    def entry_point(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except BaseException:
+            _balance_pythonfmu_references(self)
+            raise
+    entry_point.__eyecosim_guarded__ = True
+    return entry_point
 
 
 class SlaveDefinitionError(ValueError):
@@ -67,6 +128,13 @@ class EyecosimSlave(Fmi2Slave):
     """
 
     author = "eyecosim"
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        for name in _ENTRY_POINTS:
+            method = cls.__dict__.get(name)
+            if method is not None and not getattr(method, "__eyecosim_guarded__", False):
+                setattr(cls, name, _guarded(method))
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -297,3 +365,8 @@ class EyecosimSlave(Fmi2Slave):
 
 def _xml_number(value) -> str:
     return str(value) if isinstance(value, int) and not isinstance(value, bool) else f"{value:.16g}"
+
+
+for _name in _ENTRY_POINTS:
+    setattr(EyecosimSlave, _name, _guarded(getattr(EyecosimSlave, _name)))
+del _name

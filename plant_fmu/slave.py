@@ -1,0 +1,97 @@
+"""Slave of DiamondRobot.fmu: registers `PlantConfig`/`INPUT_INFO`/`OUTPUT_INFO` and forwards to `Plant`.
+
+Shipped by `plant_fmu.build` inside the FMU's unique package, next to ``fmi`` (fmibuild.runtime)
+and ``model`` (the plant model modules), which it imports relatively; it is not meant to be
+imported from the source tree.
+
+* Parameters are the `PlantConfig` fields (a loop over `PARAMETER_INFO`, no hand copies); they are
+  validated in ``exit_initialization_mode``: a bad one raises (pythonfmu: fmi2Fatal) after logging
+  the message naming the parameter, its value and the allowed range, which also stays in the String
+  output ``last_error``.
+* ``do_step`` forwards the step size to `Plant.do_step` (time is never accumulated here); a
+  `WorkspaceError` (φ, γ, margin) or `StepError` returns False (fmi2Discard) with the message in the
+  log and in ``last_error``; the plant keeps its last good state, so no output is NaN.
+* The data sheet is ``resources/diamond.toml``, read through ``self.resources``.
+* fmi2Reset re-creates this object (pythonfmu), so instances never share state.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import fields
+
+from pythonfmu.default_experiment import DefaultExperiment
+
+from .fmi.slave_base import EyecosimSlave
+from .model.datasheet import load_datasheet
+from .model.robot import (INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, ParameterError, Plant,
+                          PlantConfig, StepError, WorkspaceError)
+
+__all__ = ["DiamondRobot", "DATASHEET_FILE"]
+
+DATASHEET_FILE = "diamond.toml"
+
+
+def _unit(unit: str) -> str:
+    return unit or "1"
+
+
+class DiamondRobot(EyecosimSlave):
+    """The ARAS-Diamond 2RT spherical parallel robot with its IDC + PD inner loop."""
+
+    description = ("ARAS-Diamond eye-surgery robot (2RT spherical parallel mechanism): perturbable "
+                   "rigid-body dynamics, joint friction, torque limits and the nominal IDC + PD inner "
+                   "loop, fixed-step RK4")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=3.0, step_size=0.001)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.modelName = "DiamondRobot"
+        self.datasheet = load_datasheet(os.path.join(self.resources, DATASHEET_FILE))
+        defaults = PlantConfig()
+        for field in fields(PlantConfig):
+            setattr(self, field.name, getattr(defaults, field.name))
+        for name in INPUT_INFO:
+            setattr(self, name, 0.0)
+        self.plant = Plant(defaults, self.datasheet)
+        for name, info in INPUT_INFO.items():
+            self.add_real(name, causality="input", unit=_unit(info.unit), description=info.description)
+        for name, info in OUTPUT_INFO.items():
+            self.add_real(name, causality="output", unit=_unit(info.unit), depends_on=(),
+                          description=info.description, getter=self._output_getter(name))
+        for field in fields(PlantConfig):
+            self._add_parameter(field.name, PARAMETER_INFO[field.name])
+        self.add_last_error_output()
+
+    def _add_parameter(self, name, info):
+        common = {"causality": "parameter", "description": info.description}
+        if info.type == "Real":
+            self.add_real(name, unit=_unit(info.unit), minimum=info.min, maximum=info.max, **common)
+        elif info.type == "Integer":
+            self.add_integer(name, minimum=info.min, maximum=info.max, **common)
+        else:
+            self.add_boolean(name, **common)
+
+    def _output_getter(self, name):
+        def output():
+            return getattr(self.plant, name)
+        return output
+
+    def exit_initialization_mode(self):
+        """Build the plant from the parameters; a bad parameter fails initialization."""
+        config = PlantConfig(**{field.name: getattr(self, field.name) for field in fields(PlantConfig)})
+        try:
+            self.plant = Plant(config, self.datasheet)
+        except ParameterError as exc:
+            self.report_error(f"FMU 'DiamondRobot' instance '{self.instance_name}': bad parameter: {exc}")
+            raise
+
+    def do_step(self, current_time, step_size):
+        """One communication step of the plant with the inputs held (zero-order hold)."""
+        try:
+            self.plant.do_step(step_size, self.u1, self.u2, self.tau_cmd1, self.tau_cmd2)
+        except (WorkspaceError, StepError) as exc:
+            self.report_error(f"FMU 'DiamondRobot' instance '{self.instance_name}': step from "
+                              f"t = {current_time!r} s with h = {step_size!r} s failed: {exc}")
+            return False
+        return True
