@@ -188,6 +188,42 @@ def test_expm_non_normal_stiff_matrix_matches_high_precision_reference():
     assert _rel(expm(a.tolist()), reference) < 1e-12
 
 
+@pytest.mark.parametrize("n", [3, 8])
+@pytest.mark.parametrize("radius", [1.0, 40.0])
+def test_expm_badly_scaled_matrix_matches_high_precision(n, radius):
+    """D⁻¹ A D with D spanning 1e±4: balancing keeps the error at round-off level of the balanced A."""
+    rng = np.random.default_rng(RNG_SEED + n)
+    scaling = np.diag(10.0 ** rng.uniform(-4, 4, n))
+    a = np.linalg.solve(scaling, rng.standard_normal((n, n)) * radius / math.sqrt(n) @ scaling)
+    assert _rel(expm(a.tolist()), _expm_decimal(a)) < 1e-13
+
+
+def _paper_hinf_controller() -> control.StateSpace:
+    """mixsyn on the paper's channel 1 (G1 Eq. 3, W1 Eq. 6, W_s Eq. 11 with a = 1, W_u = 0.018)."""
+    s = control.tf("s")
+    plant = 25.86 / (s ** 2 + 9.058 * s + 32.32)
+    w_t = 0.7556 * (s + 0.0017) / (s + 11.71)
+    w_s = (s ** 2 + 10 * s + 100) / ((s + 0.001) * (s + 10) * (0.001 * s + 1))
+    controller, _, _ = control.mixsyn(plant, w_s, control.tf(0.018, 1), w_t)
+    return controller
+
+
+@pytest.mark.filterwarnings("ignore:connect\\(\\) is deprecated:FutureWarning")
+def test_zoh_of_the_paper_s_hinf_controller_matches_high_precision():
+    """A shipped kind of controller: entries up to 1e10, a pole near 5.6e8 rad/s, h = 1 ms (‖M‖₁ ~ 2e7)."""
+    k = _paper_hinf_controller()
+    n, h = k.nstates, 1e-3
+    assert np.abs(k.poles()).max() > 1e8  # the stiffness this test is about
+    m = np.zeros((n + 1, n + 1))
+    m[:n, :n], m[:n, n:] = k.A * h, k.B * h
+    exact = _expm_decimal(m, digits=80)
+    ad, bd, _, _ = zoh_discretize(k.A.tolist(), k.B.tolist(), k.C.tolist(), k.D.tolist(), h)
+    # Measured: 3e-12 and 8e-12 (scipy.linalg.expm: 4e-12 and 2e-12; without balancing ours 2e-11, 8e-11).
+    assert _rel(ad, exact[:n, :n]) < 1e-11
+    assert _rel(bd, exact[:n, n:]) < 2e-11
+    assert _rel(ad, scipy.linalg.expm(m)[:n, :n]) < 2e-11
+
+
 @pytest.mark.parametrize("wt", [1e-6, 0.3, 2.0, 50.0, 700.0])
 def test_expm_rotation_generator_is_a_rotation(wt):
     """exp([[0, −ω], [ω, 0]] t) = [[cos ωt, −sin ωt], [sin ωt, cos ωt]]."""

@@ -204,6 +204,43 @@ def _ell(a: Matrix, degree: int, norm_a: float) -> int:
     return max(int(math.ceil(math.log2(alpha / _UNIT_ROUNDOFF) / (2 * degree))), 0)
 
 
+def _balance(a: Matrix) -> tuple[Matrix, list[float]]:
+    """(D⁻¹ A D, diag D) with D a diagonal of powers of two that evens out row and column norms.
+
+    The scaling step of LAPACK's gebal (Parlett & Reinsch 1969), without permutations: rows or
+    columns whose off-diagonal part is zero are left alone. Powers of two make D⁻¹ A D and the
+    back-transformation exact. A controller realization with entries from 1e-2 to 1e10 has a
+    1-norm far above its spectral radius; balancing removes most of that gap, so the
+    exponential needs fewer squarings and loses less to round-off.
+    """
+    n = len(a)
+    work = [list(row) for row in a]
+    scale = [1.0] * n
+    converged = False
+    while not converged:
+        converged = True
+        for i in range(n):
+            col = sum(abs(work[j][i]) for j in range(n) if j != i)
+            row = sum(abs(work[i][j]) for j in range(n) if j != i)
+            if col == 0.0 or row == 0.0:
+                continue
+            total = col + row
+            factor = 1.0  # column i is multiplied, row i divided by it; col tracks col·factor²
+            while col < row / 2.0:
+                factor *= 2.0
+                col *= 4.0
+            while col > row * 2.0:
+                factor /= 2.0
+                col /= 4.0
+            if (col + row) / factor < 0.95 * total:
+                converged = False
+                scale[i] *= factor
+                work[i] = [x / factor for x in work[i]]
+                for j in range(n):
+                    work[j][i] *= factor
+    return work, scale
+
+
 def _root_norm(a: Matrix, power: int) -> float:
     return norm1(a) ** (1.0 / power)
 
@@ -214,7 +251,9 @@ def expm(a: Sequence[Sequence[float]]) -> Matrix:
     Scaling and squaring with a Padé approximant of degree 3, 5, 7, 9 or 13 (Higham 2005); the
     degree and the number of squarings s are chosen from exact 1-norms of powers, d_k = ‖A^k‖₁^(1/k),
     as in Al-Mohy & Higham (2009) and scipy.linalg.expm, so stiff or non-normal matrices (a
-    controller with poles at 1e6 rad/s sampled at 1 ms has ‖A h‖ ~ 1e3) are not over-scaled.
+    controller with poles at 1e6 rad/s sampled at 1 ms has ‖A h‖ ~ 1e3) are not over-scaled. A
+    badly scaled matrix is first balanced by a diagonal similarity of powers of two (when that at
+    least halves its 1-norm), which scipy does not do.
     Raises LinalgError for a non-square matrix or non-finite entries.
     """
     n, n2 = _shape(a, "expm argument")
@@ -227,6 +266,17 @@ def expm(a: Sequence[Sequence[float]]) -> Matrix:
                 raise LinalgError(f"expm: entry [{i}][{j}] is {x}; expected a finite number")
     if all(mat[i][j] == 0.0 for i in range(n) for j in range(n) if i != j):
         return [[math.exp(mat[i][i]) if i == j else 0.0 for j in range(n)] for i in range(n)]
+    balanced, scale = _balance(mat)
+    if norm1(balanced) < 0.5 * norm1(mat):
+        # exp(D⁻¹ A D) = D⁻¹ exp(A) D, exactly (D holds powers of two).
+        result = _expm_unbalanced(balanced)
+        return [[result[i][j] * scale[i] / scale[j] for j in range(n)] for i in range(n)]
+    return _expm_unbalanced(mat)
+
+
+def _expm_unbalanced(mat: Matrix) -> Matrix:
+    """exp of a square finite non-diagonal matrix, without balancing (see expm)."""
+    n = len(mat)
     norm_a = norm1(mat)
     a2 = matmul(mat, mat)
     a4 = matmul(a2, a2)
