@@ -128,3 +128,18 @@ def test_libcosim_refuses_a_step_off_the_nanosecond_grid(fmus):
     run = replace(closed_loop_run(fmus, "pi", stop_time=0.01), step_size=1e-3 / 3, stop_time=1e-3)
     with pytest.raises(EngineError, match=r"libcosim: step size 0\.000333\d+ s is not a whole number of nanoseconds"):
         simulate_libcosim(run, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
+
+
+def test_ecos_program_without_python_runs_the_exported_file(fmus, tmp_path):
+    """The ``ecos`` program is a C++ host with no Python loaded and a bare environment: our FMUs load
+    only because their binaries declare libpython. Its CSV has 6 decimals, hence the tolerance."""
+    from orchestrator.engines.ecos import simulate_ecos_cli
+
+    run = closed_loop_run(fmus, "MuPaper", plant="robot", stop_time=0.3)
+    record = [("plant", "y1"), ("plant", "y2"), ("plant", "tau1"), ("controller", "u1"), ("controller", "u2")]
+    path = export_ssp(run, tmp_path / "loop.ssp", saturation_fmu=fmus["Saturation"],
+                      reference_fmu=fmus["Reference"])
+    ours = simulate(replace(as_components(run, fmus["Saturation"], fmus["Reference"]), record=tuple(record)))
+    theirs = simulate_ecos_cli(path, record)
+    _assert_close(ours, theirs, ours.signals, tolerance=5e-7 + 1e-12)
+    assert np.max(np.abs(theirs.signals["controller.u1"])) > 0.05

@@ -11,15 +11,20 @@ load our FMUs only when their binary declares libpython (``fmibuild`` does so); 
 """
 from __future__ import annotations
 
+import csv
 import os
+import stat
+import subprocess
+import tempfile
 import time as _time
 from pathlib import Path
+from xml.sax.saxutils import quoteattr
 
 from ..config import RunConfig, RunResult
 from ..master import time_grid
 from .common import EngineError, checked_fmus, make_result, recorded_variables
 
-__all__ = ["simulate_ecos", "ENGINE"]
+__all__ = ["simulate_ecos", "simulate_ecos_cli", "ecos_executable", "ENGINE"]
 
 ENGINE = "ecos"
 
@@ -142,3 +147,87 @@ def simulate_ecos(run: RunConfig | str | os.PathLike, *, saturation_fmu: str | o
     units = {f"{i}.{v}": infos[i].variable(v).unit for i, v in wanted}
     return make_result(system, n_steps, {f"{i}.{v}": column for (i, v), column in zip(wanted, columns)},
                        units, _time.perf_counter() - wall_start)
+
+
+def ecos_executable() -> Path:
+    """The ``ecos`` program shipped in ``ecospy/binaries`` (made executable if pip dropped the bit)."""
+    try:
+        import ecospy
+    except (ImportError, OSError) as exc:
+        raise EngineError(f"{ENGINE}: ecospy cannot be loaded ({exc})") from exc
+    program = Path(ecospy.__file__).resolve().parent / "binaries" / ("ecos.exe" if os.name == "nt" else "ecos")
+    if not program.is_file():
+        raise EngineError(f"{ENGINE}: no ecos program at {program}")
+    if not os.access(program, os.X_OK):
+        program.chmod(program.stat().st_mode | stat.S_IXUSR | stat.S_IXGRP | stat.S_IXOTH)
+    return program
+
+
+def _csv_config(record) -> str:
+    by_instance: dict[str, list[str]] = {}
+    for instance, variable in record:
+        by_instance.setdefault(instance, []).append(variable)
+    parts = [f"    <ecos:component name={quoteattr(i)}>" + "".join(
+        f"<ecos:variable name={quoteattr(v)}/>" for v in variables) + "</ecos:component>"
+        for i, variables in by_instance.items()]
+    return ('<?xml version="1.0" encoding="UTF-8"?>\n<ecos:CsvConfig xmlns:ecos="urn:ecos" decimationFactor="1">\n'
+            "  <ecos:components>\n" + "\n".join(parts) + "\n  </ecos:components>\n</ecos:CsvConfig>\n")
+
+
+def simulate_ecos_cli(ssp_path: str | os.PathLike, record, *, clean_environment: bool = True,
+                      timeout_s: float = 600.0) -> RunResult:
+    """Run an ``.ssp`` in the ``ecos`` program (a process without Python) and read its CSV.
+
+    ``record``: (instance, variable) pairs of Real variables. With ``clean_environment`` the program
+    runs with only PATH and HOME set, as a C host on a partner's machine would: our FMUs then load
+    libpython through the library they declare. Observed limits of the program (ecos 0.7.2): its
+    CSV holds reals with 6 decimals (``std::to_string``), and it writes no row for the stop time
+    itself (so we ask for half a step more); values are read after the connections are transferred.
+    """
+    from ..ssp import PARAMETER_SET, load_ssp, parameter_set_names
+
+    wall_start = _time.perf_counter()
+    ssp_path = Path(ssp_path).resolve()
+    system = load_ssp(ssp_path, restore_blocks=False)
+    infos = checked_fmus(system, ENGINE)
+    record = list(record)
+    for instance, variable in record:
+        if instance not in infos or variable not in {v.name for v in infos[instance].variables}:
+            raise EngineError(f"{ENGINE}: recorded variable '{instance}.{variable}' is not in '{ssp_path.name}'")
+    n_steps = time_grid(system.start_time, system.stop_time, system.step_size)
+    names = parameter_set_names(ssp_path)
+    with tempfile.TemporaryDirectory(prefix="eyecosim_ecos_cli_") as work:
+        work = Path(work)
+        (work / "csv.xml").write_text(_csv_config(record), encoding="utf-8")
+        command = [str(ecos_executable()), "simulate", "--path", str(ssp_path),
+                   "--startTime", repr(float(system.start_time)),
+                   "--stopTime", repr(float(system.stop_time) + 0.5 * float(system.step_size)),
+                   "--stepSize", repr(float(system.step_size)), "--csvConfig", str(work / "csv.xml"),
+                   "-l", "warn"]
+        if PARAMETER_SET in names:
+            command += ["--parameterSet", PARAMETER_SET]
+        environment = ({"PATH": "/usr/bin:/bin", "HOME": str(work)} if clean_environment else None)
+        try:
+            finished = subprocess.run(command, cwd=work, env=environment, capture_output=True, text=True,
+                                      timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            raise EngineError(f"{ENGINE}: the ecos program did not finish '{ssp_path.name}' in {timeout_s} s") from None
+        table = work / f"{ssp_path.stem}.csv"
+        if finished.returncode != 0 or not table.is_file():
+            tail = (finished.stderr or finished.stdout).strip().splitlines()[-5:]
+            raise EngineError(f"{ENGINE}: the ecos program failed on '{ssp_path.name}' (exit {finished.returncode}): "
+                              + " | ".join(tail))
+        with open(table, newline="", encoding="utf-8") as handle:
+            rows = [[cell.strip() for cell in row] for row in csv.reader(handle)]
+    header, body = rows[0], rows[1:]
+    if len(body) != n_steps + 1:
+        raise EngineError(f"{ENGINE}: the ecos program wrote {len(body)} rows; expected {n_steps + 1}")
+    columns = {}
+    for instance, variable in record:
+        title = f"{instance}::{variable}[REAL]"
+        if title not in header:
+            raise EngineError(f"{ENGINE}: the ecos program's CSV has no column {title}")
+        index = header.index(title)
+        columns[f"{instance}.{variable}"] = [float(row[index]) for row in body]
+    units = {f"{i}.{v}": infos[i].variable(v).unit for i, v in record}
+    return make_result(system, n_steps, columns, units, _time.perf_counter() - wall_start)
