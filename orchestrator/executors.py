@@ -9,6 +9,7 @@ behind the same method (submit `orchestrator.master.run_safely` per configuratio
 `LocalExecutor` (the default) keeps a pool of worker processes with one task in flight each. When a
 worker dies (a segfault in an FMU, ``os._exit``, the OOM killer), only its current run is lost: it is
 reported as failed with the exit code or signal, a fresh worker takes its place and the sweep goes on.
+A worker also retires after a run in which an FMU returned fmi2Fatal (see `_worker_main`).
 """
 from __future__ import annotations
 
@@ -106,8 +107,12 @@ class InProcessExecutor:
 
 
 def _worker_main(connection) -> None:
-    """Worker loop: receive (index, config), send back (index, result); ``None`` ends it."""
-    from .master import run_safely
+    """Worker loop: receive (index, config), send back (index, result, retire); ``None`` ends it.
+
+    ``retire`` is true after a run in which an FMU returned fmi2Fatal: FMI 2.0 then considers every
+    instance in the process corrupted, so the worker exits and the pool starts a fresh one.
+    """
+    from .master import fatal_count, run_safely
 
     while True:
         try:
@@ -117,13 +122,18 @@ def _worker_main(connection) -> None:
         if task is None:
             return
         index, config = task
+        fatal_before = fatal_count()
         result = run_safely(config)
+        retire = fatal_count() > fatal_before
         try:
-            connection.send((index, result))
+            connection.send((index, result, retire))
         except Exception as exc:  # e.g. a result that cannot be pickled
             connection.send((index, RunResult(
                 run_id=config.run_id, labels=dict(config.labels), status="failed",
-                error=f"run '{config.run_id}': the worker could not send its result back ({type(exc).__name__}: {exc})")))
+                error=f"run '{config.run_id}': the worker could not send its result back ({type(exc).__name__}: {exc})"),
+                retire))
+        if retire:
+            return
 
 
 @dataclass
@@ -193,10 +203,18 @@ class LocalExecutor:
                     except (EOFError, OSError):
                         answer = None
                     if answer is not None:
-                        index, result = answer
+                        index, result, retire = answer
                         finish(index, result)
                         worker.task = None
-                        if pending:
+                        if retire:  # the worker exits by itself; a fresh one takes its place
+                            worker.process.join(timeout=5)
+                            worker.connection.close()
+                            workers.remove(worker)
+                            if pending:
+                                replacement = self._start_worker()
+                                workers.append(replacement)
+                                give_task(replacement)
+                        elif pending:
                             give_task(worker)
                         continue
                     if worker.process.is_alive() and worker.process.sentinel not in ready:

@@ -41,6 +41,7 @@ __all__ = [
     "simulate",
     "run_safely",
     "time_grid",
+    "fatal_count",
     "ALGORITHMS",
 ]
 
@@ -198,8 +199,19 @@ def _call(instance: _Instance, function: str, *args):
     if result is not None and result > _WARNING:  # void functions (fmi2FreeInstance) return None
         if result >= _FATAL:
             instance.fatal = True
+            global _fatal_count
+            _fatal_count += 1
         raise FmiCallError([FmiFailure(instance.name, function, int(result), instance.messages())])
     return result
+
+
+_fatal_count = 0
+
+
+def fatal_count() -> int:
+    """How many FMI calls in this process returned fmi2Fatal (FMI 2.0: every instance is then
+    suspect; a worker process retires after a run that raised this count)."""
+    return _fatal_count
 
 
 # ---- configuration checks ---------------------------------------------------------------------------
@@ -603,13 +615,18 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
 
 
 def _release(instances: list[_Instance]) -> float:
-    """Terminate (when initialized and not fatal) and free every instance; the time it took."""
+    """Terminate (when initialized) and free every instance except a fatal one; the time it took."""
     tic = _time.perf_counter()
     errors: list[FmiFailure] = []
     for inst in instances:
         if inst.component is None:
             continue
-        if inst.initialized and not inst.fatal:
+        if inst.fatal:
+            # FMI 2.0: after fmi2Fatal no function may be called on the instance, not even
+            # fmi2FreeInstance (pythonfmu then corrupts the interpreter's heap); it is leaked.
+            inst.component = None
+            continue
+        if inst.initialized:
             try:
                 _call(inst, "fmi2Terminate", inst.component)
             except FmiCallError as exc:

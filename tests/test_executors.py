@@ -55,14 +55,15 @@ def test_results_are_in_order_and_identical_for_any_number_of_workers(fmus):
 
 
 def test_a_failing_run_and_a_crashing_worker_do_not_lose_the_others(fmus):
-    configs = sweep(fmus, faults={1: {"nan_time": 0.2}, 3: {"crash_time": 0.1}})
+    configs = sweep(fmus, faults={1: {"nan_time": 0.2}, 3: {"crash_time": 0.1}, 4: {"fail_time": 0.1}})
     results = LocalExecutor(jobs=2).run(configs)
     status = [r.status for r in results]
-    assert status == ["ok", "failed", "ok", "failed", "ok", "ok"]
+    assert status == ["ok", "failed", "ok", "failed", "failed", "ok"]
     assert f"plant.y = nan at t = {41 * 0.005!r} s" in results[1].error  # the grid point t_41, exactly
     assert "run 'g3': the worker process was killed by SIGKILL during the run" == results[3].error
-    reference = InProcessExecutor().run([configs[i] for i in (0, 2, 4, 5)])
-    _same([results[i] for i in (0, 2, 4, 5)], reference)
+    assert "'plant': fmi2DoStep returned Fatal" in results[4].error  # and its worker retired
+    reference = InProcessExecutor().run([configs[i] for i in (0, 2, 5)])
+    _same([results[i] for i in (0, 2, 5)], reference)
 
 
 def test_progress_counts_done_and_failed_and_estimates_time():

@@ -242,9 +242,12 @@ def test_instances_are_terminated_and_freed_also_on_failure(fmus, monkeypatch):
                           ("plant", "fmi2Terminate"), ("plant", "fmi2FreeInstance")]
     assert sum(1 for _, f in calls if f == "fmi2Instantiate") == 2  # once per run, never per step
     calls.clear()
+    fatal_before = master.fatal_count()
     run_safely(loop(fmus, plant_params={"fail_time": 0.05}))
-    assert ("plant", "fmi2FreeInstance") in calls and ("plant", "fmi2Terminate") not in calls  # no terminate after Fatal
-    assert calls[-1] == ("plant", "fmi2FreeInstance")
+    # FMI 2.0: no call at all on an instance after fmi2Fatal (freeing it crashes pythonfmu); the others are freed
+    assert calls[-2:] == [("ctrl", "fmi2Terminate"), ("ctrl", "fmi2FreeInstance")]
+    assert [c for c in calls if c[0] == "plant"][-1] == ("plant", "fmi2DoStep")  # the Fatal call was its last
+    assert master.fatal_count() == fatal_before + 1
 
 
 def _replace(config, **changes):
