@@ -245,7 +245,9 @@ def _figure(height: float):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    figure = Figure(figsize=(7.0, height), layout="constrained")
+    # Fixed margins: a layout engine would redo the layout on every save (twice its cost here).
+    figure = Figure(figsize=(7.0, height))
+    figure.subplots_adjust(left=0.12, right=0.97, top=0.94, bottom=0.08, hspace=0.18)
     FigureCanvasAgg(figure)
     return figure
 
