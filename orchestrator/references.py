@@ -32,6 +32,7 @@ d(phi, gamma) = (sin gamma cos phi, sin gamma sin phi, cos gamma).
 from __future__ import annotations
 
 import csv
+import difflib
 import math
 import tomllib
 from pathlib import Path
@@ -170,8 +171,10 @@ def validate_params(kind: str, params: Mapping[str, object],
         raise SignalError(f"unknown reference kind {kind!r}; expected one of {', '.join(KINDS)}")
     unknown = [name for name in params if name not in KINDS[kind]]
     if unknown:
+        close = difflib.get_close_matches(unknown[0], list(KINDS[kind]), n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
         raise SignalError(
-            f"reference kind '{kind}': unknown parameter '{unknown[0]}'; "
+            f"reference kind '{kind}': unknown parameter '{unknown[0]}'{hint}; "
             f"expected one of {', '.join(KINDS[kind])}")
     p = params
     if kind == "constant":

@@ -69,6 +69,9 @@ class ScenarioError(ValueError):
             text = f"{len(lines)} problems in {where}:\n  " + "\n  ".join(lines)
         super().__init__(text)
 
+    def __reduce__(self):  # picklable (e.g. across a process pool) despite the two arguments
+        return (type(self), (self.file, self.problems))
+
 
 # --------------------------------------------------------------------------------------------
 # the schema, as data
@@ -722,6 +725,11 @@ def _build(doc: dict, path: Path, fmu_dir: Path, check_files: bool, check: _Chec
             resolved = [_resolve_fmu(v, _join("sweep.controller", i), base, fmu_dir, check_files, check)
                         for i, v in enumerate(values)]
             labels = [Path(v).stem if v.endswith(".fmu") else v for v in values]
+            for index, label in enumerate(labels):
+                if labels.index(label) != index:
+                    check.error(_join("sweep.controller", index),
+                                f"{values[index]!r} has the same name {label!r} as "
+                                f"{values[labels.index(label)]!r}; run ids would collide")
             axes.append(SweepAxis("controller", "sweep.controller",
                                   tuple(r or v for r, v in zip(resolved, values)), tuple(labels),
                                   tuple(_id_part(label) for label in labels)))

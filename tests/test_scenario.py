@@ -121,7 +121,7 @@ BAD = [
     ("CSV with a non-numeric cell", 'file = "traj.csv"', 'file = "bad.csv"',
      'references.traj."controller.r2"', r"CSV file '.*bad\.csv', row 3, column 'phi': not a number: '0,1'"),
     ("unknown reference parameter", 'column = "phi"', 'column = "phi", file2 = 1',
-     'references.traj."controller.r2".file2', r"unknown parameter 'file2'"),
+     'references.traj."controller.r2".file2', r"unknown parameter 'file2' \(did you mean 'file'\?\)"),
     ("unknown reference kind", 'kind = "step"', 'kind = "stpe"', 'references.step_phi."controller.r1".kind',
      r"expected one of constant, step, .*; got 'stpe' \(did you mean 'step'\?\)"),
     ("reference parameter of wrong type", "amplitude = 0.1", 'amplitude = "big"',
@@ -148,6 +148,9 @@ BAD = [
      "sweep.controller[1]", r"value 'Hinf' appears twice in the axis"),
     ("empty axis", 'controller = ["Hinf", "PID"]', "controller = []", "sweep.controller",
      r"an axis needs at least one value"),
+    ("controllers with one name", 'controller = ["Hinf", "PID"]',
+     'controller = ["Hinf", "models/Hinf.fmu"]', "sweep.controller[1]",
+     r"'models/Hinf.fmu' has the same name 'Hinf' as 'Hinf'; run ids would collide"),
     ("unknown controller in sweep", 'controller = ["Hinf", "PID"]', 'controller = ["Hinf", "PDI"]',
      "sweep.controller[1]", r"unknown FMU 'PDI' \(did you mean 'PID'\?\)"),
     ("parameter axis on an unknown instance", '"plant.Kp1" = [30.0, 32.32]', '"plnt.Kp1" = [30.0]',
@@ -225,6 +228,14 @@ def test_all_problems_are_reported_together(workdir):
     with pytest.raises(ScenarioError, match=r"^2 problems in scenario") as info:
         _load(workdir, text)
     assert [p[0] for p in info.value.problems] == ["simulation.step_size", "simulation.algorithm"]
+
+
+def test_scenario_error_pickles():
+    import pickle
+
+    error = ScenarioError("x.toml", [("simulation.step_size", 7, "must be > 0; got 0.0")])
+    clone = pickle.loads(pickle.dumps(error))
+    assert str(clone) == str(error) and clone.problems == error.problems
 
 
 def test_unreadable_scenario_file(tmp_path):
