@@ -7,8 +7,9 @@ the command saturated at +-1.5 rad, a 0.1 rad step on r1 at t = 0 (Sec. V), h = 
 run the same component system (`orchestrator.ssp.as_components`: Saturation.fmu and Reference.fmu
 instances, so every engine runs exactly the same FMUs) with a Jacobi master; our master also runs
 the original run (saturation as a master block, references evaluated by the master) for reference.
-FMUs come from --fmu-dir when built there (``eyecosim build``); otherwise the robot, Saturation.fmu
-and MuPaper.fmu (the paper's printed controllers) are built into a temporary folder.
+FMUs come from --fmu-dir when built there (``eyecosim build``); otherwise they are built into a
+temporary folder: the robot, Saturation.fmu, the controller from designs/paper/<controller>.json
+(or MuPaper, the paper's printed controllers, when there is no design).
 Each engine runs once (one warm-up run of each first, so FMU extraction and imports are not timed);
 the ratio is our wall time / libcosim's (goal <= 1.05). The largest difference between the engines'
 trajectories is printed too, as a check that they ran the same thing.
@@ -37,8 +38,11 @@ def _fmus(fmu_dir: Path, controller: str, scratch: Path) -> dict[str, Path]:
     out = {"robot": found["DiamondRobot"] if found["DiamondRobot"].is_file() else build_plant_fmu(scratch),
            "Saturation": found["Saturation"] if found["Saturation"].is_file() else build_saturation_fmu(scratch),
            "Reference": build_reference_fmu()}
+    design = ROOT / "designs" / "paper" / f"{controller}.json"
     if found[controller].is_file():
         out["controller"] = found[controller]
+    elif design.is_file():
+        out["controller"] = build_controller_fmu(design, scratch)
     elif controller == "MuPaper":
         from controller_fmu.printed import printed_controller
         from controller_fmu.spec import write_spec
@@ -95,8 +99,10 @@ def main(argv: list[str] | None = None) -> int:
 
     with tempfile.TemporaryDirectory(prefix="eyecosim_bench_engines_") as scratch:
         controller = args.controller
-        if not (Path(args.fmu_dir) / f"{controller}.fmu").is_file() and controller != "MuPaper":
-            print(f"({Path(args.fmu_dir) / (controller + '.fmu')} not built: using MuPaper)", file=sys.stderr)
+        if (not (Path(args.fmu_dir) / f"{controller}.fmu").is_file() and controller != "MuPaper"
+                and not (ROOT / "designs" / "paper" / f"{controller}.json").is_file()):
+            print(f"(neither {Path(args.fmu_dir) / (controller + '.fmu')} nor designs/paper/{controller}.json: "
+                  f"using MuPaper)", file=sys.stderr)
             controller = "MuPaper"
         fmus = _fmus(Path(args.fmu_dir), controller, Path(scratch))
         run = paper_loop(fmus, args.stop_time)
@@ -118,10 +124,12 @@ def main(argv: list[str] | None = None) -> int:
               f"{n_steps} steps of 1 ms")
         reference = results["ours (Jacobi, components)"]
         for name in engines:
-            diff = max(float(np.max(np.abs(results[name].signals[k] - reference.signals[k])))
-                       for k in reference.signals)
+            diffs = {k: float(np.max(np.abs(results[name].signals[k] - reference.signals[k])))
+                     for k in reference.signals}
+            worst = max(diffs, key=diffs.get)
             print(f"  {name:28s} {times[name]:7.3f} s   {times[name] / n_steps * 1e6:7.1f} us/step   "
-                  f"max |difference| to ours (components) {diff:.3g}")
+                  f"max |difference| to ours (components) {diffs[worst]:.3g} ({worst}; "
+                  f"plant.y1 {diffs['plant.y1']:.3g})")
         ratio = times["ours (Jacobi, components)"] / times["libcosim"]
         print(f"ratio ours / libcosim = {ratio:.3f} (goal <= 1.05)")
     return 0
