@@ -34,11 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="worker processes (default: the number of cores)")
 
 
-def _plots(sweep, out_dir: Path) -> list[Path]:
+def _plots(sweep, out_dir: Path, table) -> list[Path]:
     """Draw the sweep's plots with orchestrator.plots (the plotting module owns what is drawn)."""
     from . import plots
 
-    return list(plots.plot_sweep(sweep.results, sweep.configs, out_dir / "plots") or [])
+    return list(plots.plot_sweep(sweep.results, sweep.configs, out_dir / "plots", metrics=table) or [])
 
 
 def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
@@ -73,6 +73,7 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
         sweep.to_csv_dir(out_dir / "runs")
     sweep.to_hdf5(out_dir / "results.h5")
     sweep.to_mat(out_dir / "results.mat")
+    table = None
     try:
         table = sweep.metrics()
     except (ValueError, KeyError) as exc:  # MetricsError is a ValueError
@@ -83,7 +84,7 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
         print(table.format_table())
     if not args.no_plots and len(sweep.failed) < len(sweep.results):
         try:
-            _plots(sweep, out_dir)
+            _plots(sweep, out_dir, table)
         except ImportError as exc:
             print(f"eyecosim {args.command}: plots skipped: {exc}", file=err)
         except (ValueError, KeyError) as exc:

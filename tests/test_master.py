@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -284,3 +285,29 @@ def test_bad_run_config_names_the_culprit(fmus, case, change, message):
         simulate(config)
     failed = run_safely(config)
     assert failed.status == "failed" and "RunConfigError" in failed.error
+
+
+def test_non_finite_reference_is_named_before_the_run(fmus, monkeypatch):
+    from orchestrator import references
+
+    monkeypatch.setattr(references, "make_signal", lambda ref: (lambda t: np.where(np.asarray(t) >= 0.05, np.inf, 0.0)))
+    step = Reference(("ctrl", "r"), "step", {"amplitude": 1.0})
+    with pytest.raises(NonFiniteValueError, match=r"reference 'step' -> ctrl\.r = inf at t = 0\.05 s"):
+        simulate(loop(fmus, references=[step], gain_params={"r": 0.0}))
+
+
+ROBOT = Path(__file__).resolve().parent.parent / "fmus" / "DiamondRobot.fmu"
+
+
+@pytest.mark.skipif(not ROBOT.is_file(), reason="fmus/DiamondRobot.fmu is not built (eyecosim build)")
+def test_the_real_plant_leaving_its_workspace_fails_the_run_naming_fmu_and_time():
+    """Open loop, setpoint mode: gamma0 = 50 deg plus a 0.8 rad command heads past the 90 deg singularity."""
+    config = RunConfig(
+        run_id="leave", fmus=(FmuInstance("plant", str(ROBOT), {"input_mode": 0}),), connections=(),
+        references=(Reference(("plant", "u2"), "step", {"amplitude": 0.8, "time": 0.1}),),
+        start_time=0.0, stop_time=2.0, step_size=0.001, record=(("plant", "gamma"),))
+    with pytest.raises(FmiCallError, match=r"'plant': fmi2DoStep returned Discard; FMU log: .*DiamondRobot.*step from t = ") as info:
+        simulate(config)
+    assert 0.1 < info.value.time < 2.0  # it got going, then left
+    result = run_safely(config)
+    assert result.status == "failed" and f"at t = {info.value.time!r} s" in result.error
