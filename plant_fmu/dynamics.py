@@ -43,6 +43,7 @@ __all__ = [
     "dynamics_coefficients",
     "FastGeometry",
     "FastDynamics",
+    "make_terms_evaluator",
 ]
 
 Matrix2 = tuple[tuple[float, float], tuple[float, float]]
@@ -323,53 +324,56 @@ def dynamics_coefficients(datasheet: Datasheet, factors: Mapping[str, LinkFactor
 class FastGeometry:
     """The geometric part of the fast dynamics, shared by every parameter set of one mechanism."""
 
-    __slots__ = ("alpha", "beta", "gravity", "_sa", "_ca", "_cb", "_sasb", "_cb_ca", "_ca_cb", "_k_low",
-                 "_low", "_high")
+    __slots__ = ("alpha", "beta", "gravity", "evaluate")
 
     def __init__(self, datasheet: Datasheet) -> None:
         self.alpha = datasheet.proximal_arc
         self.beta = datasheet.distal_arc
         self.gravity = datasheet.gravity
-        self._sa, self._ca = math.sin(self.alpha), math.cos(self.alpha)
-        self._cb = math.cos(self.beta)
-        self._sasb = self._sa * math.sin(self.beta)
-        self._cb_ca = self._cb - self._ca
-        self._ca_cb = self._ca - self._cb
-        self._k_low = 2.0 * math.sin(0.5 * (self.alpha - self.beta)) ** 2
-        self._low, self._high = abs(self.alpha - self.beta), self.alpha + self.beta
+        self.evaluate = self._make_evaluate()
 
-    def evaluate(self, phi: float, gamma: float) -> tuple:
-        """(w, w', A', A'', C', C'', sin φ, cos φ, sin γ, cos γ, cos A, sin A) at the pose.
+    def _make_evaluate(self):
+        alpha, beta = self.alpha, self.beta
+        sa, ca, cb = math.sin(alpha), math.cos(alpha), math.cos(beta)
+        sasb = sa * math.sin(beta)
+        cb_ca, ca_cb = cb - ca, ca - cb
+        k_low = 2.0 * math.sin(0.5 * (alpha - beta)) ** 2
+        low, high = abs(alpha - beta), alpha + beta
+        sin, cos, sqrt = math.sin, math.cos, math.sqrt
 
-        w = cos C; ' = d/dγ. `WorkspaceError` outside the open workspace (never NaN). Differences of
-        nearly equal cosines are written with s = sin(γ/2) (1 − cos γ = 2 s²), so that the small
-        quantities near γ → |α − β| keep their relative accuracy.
-        """
-        if not self._low < gamma < self._high:
-            check_workspace(phi, gamma, self.alpha, self.beta)
-        sa, ca, cb, sasb = self._sa, self._ca, self._cb, self._sasb
-        cg = math.cos(gamma)
-        sg = math.sin(gamma)
-        half = math.sin(0.5 * gamma)
-        half2 = half * half
-        # opening angle A at a: cos A = (cos β − cos α cos γ)/(sin α sin γ)
-        sa_sg = sa * sg
-        cos_a = (self._cb_ca + 2.0 * ca * half2) / sa_sg
-        sin_a = math.sqrt(1.0 - cos_a * cos_a)
-        # d(cos A)/dγ = (cos α − cos β cos γ)/(sin α sin² γ); its derivative's numerator
-        # cos β sin² γ − 2 cos γ (cos α − cos β cos γ) = 4 cos β s⁴ − 2 cos γ (cos α − cos β)
-        dcos = (self._ca_cb + 2.0 * cb * half2) / (sa_sg * sg)
-        ddcos = (4.0 * cb * half2 * half2 - 2.0 * cg * self._ca_cb) / (sa_sg * sg * sg)
-        a1 = -dcos / sin_a
-        a2 = (-ddcos - cos_a * a1 * a1) / sin_a
-        # elbow angle C at c: cos C = (cos γ − cos α cos β)/(sin α sin β); 1 − cos C in closed form
-        one_minus_w = (2.0 * half2 - self._k_low) / sasb
-        w = 1.0 - one_minus_w
-        sin_c = math.sqrt(one_minus_w * (2.0 - one_minus_w))
-        dw = -sg / sasb
-        c1 = -dw / sin_c
-        c2 = (cg * sin_c + sg * w * dw / sin_c) / (sasb * sin_c * sin_c)
-        return w, dw, a1, a2, c1, c2, math.sin(phi), math.cos(phi), sg, cg, cos_a, sin_a
+        def evaluate(phi: float, gamma: float) -> tuple:
+            """(w, w', A', A'', C', C'', sin φ, cos φ, sin γ, cos γ, cos A, sin A) at the pose.
+
+            w = cos C; ' = d/dγ. `WorkspaceError` outside the open workspace (never NaN).
+            Differences of nearly equal cosines are written with s = sin(γ/2) (1 − cos γ = 2 s²),
+            so that the small quantities near γ → |α − β| keep their relative accuracy.
+            """
+            if not low < gamma < high:
+                check_workspace(phi, gamma, alpha, beta)
+            cg = cos(gamma)
+            sg = sin(gamma)
+            half = sin(0.5 * gamma)
+            half2 = half * half
+            # opening angle A at a: cos A = (cos β − cos α cos γ)/(sin α sin γ)
+            sa_sg = sa * sg
+            cos_a = (cb_ca + 2.0 * ca * half2) / sa_sg
+            sin_a = sqrt(1.0 - cos_a * cos_a)
+            # d(cos A)/dγ = (cos α − cos β cos γ)/(sin α sin² γ); its derivative's numerator
+            # cos β sin² γ − 2 cos γ (cos α − cos β cos γ) = 4 cos β s⁴ − 2 cos γ (cos α − cos β)
+            dcos = (ca_cb + 2.0 * cb * half2) / (sa_sg * sg)
+            ddcos = (4.0 * cb * half2 * half2 - 2.0 * cg * ca_cb) / (sa_sg * sg * sg)
+            a1 = -dcos / sin_a
+            a2 = (-ddcos - cos_a * a1 * a1) / sin_a
+            # elbow angle C at c: cos C = (cos γ − cos α cos β)/(sin α sin β); 1 − cos C in closed form
+            one_minus_w = (2.0 * half2 - k_low) / sasb
+            w = 1.0 - one_minus_w
+            sin_c = sqrt(one_minus_w * (2.0 - one_minus_w))
+            dw = -sg / sasb
+            c1 = -dw / sin_c
+            c2 = (cg * sin_c + sg * w * dw / sin_c) / (sasb * sin_c * sin_c)
+            return w, dw, a1, a2, c1, c2, sin(phi), cos(phi), sg, cg, cos_a, sin_a
+
+        return evaluate
 
 
 class FastDynamics:
@@ -472,3 +476,107 @@ class FastDynamics:
         """T = Ẋᵀ M(γ) Ẋ / 2 [J]."""
         (m11, m12), (_, m22) = self.mass_matrix(phi, gamma)
         return 0.5 * (m11 * phi_dot * phi_dot + 2.0 * m12 * phi_dot * gamma_dot + m22 * gamma_dot * gamma_dot)
+
+
+def make_terms_evaluator(robot: FastDynamics, model: FastDynamics | None = None):
+    """The simulation's hot path: one function of (φ, γ, φ̇, γ̇) returning
+
+        (M_φφ, M_φγ, M_γγ, h_φ, h_γ, A', M̂_φφ, M̂_φγ, M̂_γγ, ĥ_φ, ĥ_γ),
+
+    h = C Ẋ + G, for the robot and (hats) for the model (the nominal one of the IDC; default: the
+    robot itself), from ONE geometric evaluation. The formulas of `FastGeometry.evaluate` and
+    `FastDynamics.terms` (tested equal), written out on local constants in one function because
+    it runs four times per RK4 step.
+    """
+    model = robot if model is None else model
+    if model.datasheet.proximal_arc != robot.datasheet.proximal_arc or \
+            model.datasheet.distal_arc != robot.datasheet.distal_arc:
+        raise ValueError("make_terms_evaluator: robot and model must have the same geometry (alpha, beta)")
+    if model.gravity != robot.gravity:
+        raise ValueError("make_terms_evaluator: robot and model must have the same gravity setting")
+    alpha, beta = robot.datasheet.proximal_arc, robot.datasheet.distal_arc
+    sa, ca, cb = math.sin(alpha), math.cos(alpha), math.cos(beta)
+    sasb = sa * math.sin(beta)
+    cb_ca, ca_cb = cb - ca, ca - cb
+    k_low = 2.0 * math.sin(0.5 * (alpha - beta)) ** 2
+    low, high = abs(alpha - beta), alpha + beta
+    sin, cos, sqrt = math.sin, math.cos, math.sqrt
+    gx, gy, gz = robot.gravity
+    k = robot.coefficients
+    m0, m1, m2, n0, n1, n2 = k.m0, k.m1, k.m2, k.n0, k.n1, k.n2
+    e0, e1, f0, f1, hz, kb, kc, kd = k.e0, k.e1, k.f0, k.f1, k.hz, k.kb, k.kc, k.kd
+    two_m2, two_n2, two_e1, two_hz = 2.0 * m2, 2.0 * n2, 2.0 * e1, 2.0 * hz
+    q = model.coefficients
+    qm0, qm1, qm2, qn0, qn1, qn2 = q.m0, q.m1, q.m2, q.n0, q.n1, q.n2
+    qe0, qe1, qf0, qf1, qhz, qkb, qkc, qkd = q.e0, q.e1, q.f0, q.f1, q.hz, q.kb, q.kc, q.kd
+    two_qm2, two_qn2, two_qe1, two_qhz = 2.0 * qm2, 2.0 * qn2, 2.0 * qe1, 2.0 * qhz
+
+    def robot_and_model_terms(phi, gamma, phi_dot, gamma_dot):
+        if not low < gamma < high:
+            check_workspace(phi, gamma, alpha, beta)
+        # geometry (FastGeometry.evaluate)
+        cg = cos(gamma)
+        sg = sin(gamma)
+        half = sin(0.5 * gamma)
+        half2 = half * half
+        sa_sg = sa * sg
+        cos_a = (cb_ca + 2.0 * ca * half2) / sa_sg
+        sin_a = sqrt(1.0 - cos_a * cos_a)
+        dcos = (ca_cb + 2.0 * cb * half2) / (sa_sg * sg)
+        ddcos = (4.0 * cb * half2 * half2 - 2.0 * cg * ca_cb) / (sa_sg * sg * sg)
+        a1 = -dcos / sin_a
+        a2 = (-ddcos - cos_a * a1 * a1) / sin_a
+        one_minus_w = (2.0 * half2 - k_low) / sasb
+        w = 1.0 - one_minus_w
+        sin_c = sqrt(one_minus_w * (2.0 - one_minus_w))
+        dw = -sg / sasb
+        c1 = -dw / sin_c
+        c2 = (cg * sin_c + sg * w * dw / sin_c) / (sasb * sin_c * sin_c)
+        sp = sin(phi)
+        cp = cos(phi)
+        # products shared by both parameter sets
+        a1a1 = a1 * a1
+        a1c1 = a1 * c1
+        c1c1 = c1 * c1
+        a1a2 = 2.0 * a1 * a2
+        mixed = 2.0 * (a2 * c1 + a1 * c2)
+        a1c1dw = a1c1 * dw
+        c1c2 = c1 * c2
+        a1dw = a1 * dw
+        c1dw = c1 * dw
+        st1 = sp * cos_a + cp * sin_a
+        ct1 = cp * cos_a - sp * sin_a
+        st2 = sp * cos_a - cp * sin_a
+        ct2 = cp * cos_a + sp * sin_a
+        gc1 = gy * ct1 - gx * st1
+        gb2 = gy * ct2 - gx * st2
+        gd_phi = sg * (gy * cp - gx * sp)
+        gd_gamma = cg * (gx * cp + gy * sp) - gz * sg
+        pd2 = phi_dot * phi_dot
+        gd2 = gamma_dot * gamma_dot
+        pdgd = phi_dot * gamma_dot
+        # the robot
+        m11 = m0 + w * (m1 + m2 * w)
+        p = n0 + w * (n1 + n2 * w)
+        fr = f0 + f1 * w
+        e = e0 + e1 * w
+        d11 = dw * (m1 + two_m2 * w)
+        d12 = a2 * p + a1dw * (n1 + two_n2 * w) + c2 * fr + c1dw * f1
+        d22 = a1a2 * m11 + a1a1 * d11 + mixed * e + two_e1 * a1c1dw + two_hz * c1c2
+        # the model
+        qm11 = qm0 + w * (qm1 + qm2 * w)
+        qp = qn0 + w * (qn1 + qn2 * w)
+        qfr = qf0 + qf1 * w
+        qe = qe0 + qe1 * w
+        qd11 = dw * (qm1 + two_qm2 * w)
+        qd12 = a2 * qp + a1dw * (qn1 + two_qn2 * w) + c2 * qfr + c1dw * qf1
+        qd22 = a1a2 * qm11 + a1a1 * qd11 + mixed * qe + two_qe1 * a1c1dw + two_qhz * c1c2
+        return (m11, a1 * p + c1 * fr, a1a1 * m11 + 2.0 * a1c1 * e + c1c1 * hz,
+                d11 * pdgd + d12 * gd2 - (kc * gc1 + kb * gb2 + kd * gd_phi),
+                0.5 * (d22 * gd2 - d11 * pd2) - (a1 * (kc * gc1 - kb * gb2) + kd * gd_gamma),
+                a1,
+                qm11, a1 * qp + c1 * qfr, a1a1 * qm11 + 2.0 * a1c1 * qe + c1c1 * qhz,
+                qd11 * pdgd + qd12 * gd2 - (qkc * gc1 + qkb * gb2 + qkd * gd_phi),
+                0.5 * (qd22 * gd2 - qd11 * pd2) - (a1 * (qkc * gc1 - qkb * gb2) + qkd * gd_gamma))
+
+    return robot_and_model_terms

@@ -22,10 +22,10 @@ from dataclasses import dataclass, fields
 from typing import Mapping, NamedTuple
 
 from .datasheet import LINK_NAMES, Datasheet, load_datasheet
-from .dynamics import FastDynamics, FastGeometry, LinkFactors
+from .dynamics import FastDynamics, FastGeometry, LinkFactors, make_terms_evaluator
 from .inner_loop import DEFAULT_KD, DEFAULT_KP, InverseDynamicsController
 from .integrator import rk4_second_order
-from .kinematics import WorkspaceError, check_workspace, tool_tip, workspace_limits
+from .kinematics import WorkspaceError, check_workspace, opening_angle, tool_tip, workspace_limits
 
 __all__ = [
     "ParameterError",
@@ -259,14 +259,15 @@ class Plant:
         low, high = workspace_limits(self.datasheet.proximal_arc, self.datasheet.distal_arc)
         self._gamma_low = low + cfg.singularity_margin
         self._gamma_high = high - cfg.singularity_margin
-        self._acceleration = self._make_acceleration()
+        self._held = [float(cfg.phi0), float(cfg.gamma0), 0.0, 0.0]
+        self._acceleration, self._torques = self._make_model()
         self.reset()
 
     # -- state ------------------------------------------------------------------------------------
     def reset(self) -> None:
         """Back to the initial state (phi0, gamma0, phi_dot0, gamma_dot0) with zero inputs."""
         cfg = self.config
-        self._inputs = [0.0, 0.0, 0.0, 0.0]  # u1, u2, tau_cmd1, tau_cmd2 held over a step
+        self._held[:] = [float(cfg.phi0), float(cfg.gamma0), 0.0, 0.0]  # zero inputs
         self._set_state(float(cfg.phi0), float(cfg.gamma0), float(cfg.phi_dot0), float(cfg.gamma_dot0))
         self.time = 0.0
         self.steps = 0
@@ -279,6 +280,7 @@ class Plant:
         self.y1 = phi - self.config.phi0
         self.y2 = gamma - self.config.gamma0
         self._derived = None
+        self._applied_torques = None
 
     @property
     def state(self) -> tuple[float, float, float, float]:
@@ -286,51 +288,67 @@ class Plant:
         return self.phi, self.gamma, self.phi_dot, self.gamma_dot
 
     # -- the model ---------------------------------------------------------------------------------
-    def _make_acceleration(self):
-        """Ẍ(X, Ẋ) with the held inputs, as one closure over precomputed constants (hot path)."""
+    def _make_model(self):
+        """(acceleration, torques): Ẍ(X, Ẋ) and the applied (τ1, τ2) with the held inputs, as
+        closures over precomputed constants. This is the hot path, so the IDC of `inner_loop`, the
+        torque limits and the friction are written out here; tests check them against
+        `InverseDynamicsController` and M Ẍ + C Ẋ + G = Jᵀ(τ + τ_f)."""
         cfg = self.config
-        evaluate = self.geometry.evaluate
-        plant_terms = self.dynamics.terms
-        idc = self.controller.torque
         setpoint = cfg.input_mode == INPUT_MODE_SETPOINT
-        phi0, gamma0 = float(cfg.phi0), float(cfg.gamma0)
+        terms = make_terms_evaluator(self.dynamics, self.nominal)
+        held = self._held  # [φ*, γ*, τ_cmd1, τ_cmd2], updated in place by do_step
+        kp1, kp2, kd1, kd2 = float(cfg.Kp1), float(cfg.Kp2), float(cfg.Kd1), float(cfg.Kd2)
         tmax1, tmax2 = float(cfg.tau_max1), float(cfg.tau_max2)
-        limited = tmax1 > 0.0 or tmax2 > 0.0
+        limit1, limit2 = tmax1 > 0.0, tmax2 > 0.0
         b1, b2 = float(cfg.viscous1), float(cfg.viscous2)
         f1, f2 = float(cfg.coulomb1), float(cfg.coulomb2)
         friction = b1 > 0.0 or b2 > 0.0 or f1 > 0.0 or f2 > 0.0
-        plant = self
 
-        def torques(geo, phi, gamma, phi_dot, gamma_dot):
-            u = plant._inputs
+        def torques(phi, gamma, phi_dot, gamma_dot):
             if setpoint:
-                t1, t2 = idc(geo, phi, gamma, phi_dot, gamma_dot, phi0 + u[0], gamma0 + u[1])
+                _, _, _, _, _, a1, n11, n12, n22, nh1, nh2 = terms(phi, gamma, phi_dot, gamma_dot)
+                acc1 = kp1 * (held[0] - phi) - kd1 * phi_dot
+                acc2 = kp2 * (held[1] - gamma) - kd2 * gamma_dot
+                force = n11 * acc1 + n12 * acc2 + nh1
+                ratio = (n12 * acc1 + n22 * acc2 + nh2) / a1
+                t1 = 0.5 * (force + ratio)
+                t2 = 0.5 * (force - ratio)
             else:
-                t1, t2 = u[2], u[3]
-            if limited:
-                if tmax1 > 0.0:
-                    t1 = tmax1 if t1 > tmax1 else (-tmax1 if t1 < -tmax1 else t1)
-                if tmax2 > 0.0:
-                    t2 = tmax2 if t2 > tmax2 else (-tmax2 if t2 < -tmax2 else t2)
+                t1 = held[2]
+                t2 = held[3]
+            if limit1:
+                t1 = tmax1 if t1 > tmax1 else (-tmax1 if t1 < -tmax1 else t1)
+            if limit2:
+                t2 = tmax2 if t2 > tmax2 else (-tmax2 if t2 < -tmax2 else t2)
             return t1, t2
 
         def acceleration(phi, gamma, phi_dot, gamma_dot):
-            geo = evaluate(phi, gamma)
-            m11, m12, m22, h1, h2 = plant_terms(geo, phi_dot, gamma_dot)
-            t1, t2 = torques(geo, phi, gamma, phi_dot, gamma_dot)
-            a_prime = geo[2]
+            m11, m12, m22, h1, h2, a1, n11, n12, n22, nh1, nh2 = terms(phi, gamma, phi_dot, gamma_dot)
+            if setpoint:  # τ = J⁻ᵀ (M̂ (Kp (X* − X) − Kd Ẋ) + ĥ)
+                acc1 = kp1 * (held[0] - phi) - kd1 * phi_dot
+                acc2 = kp2 * (held[1] - gamma) - kd2 * gamma_dot
+                force = n11 * acc1 + n12 * acc2 + nh1
+                ratio = (n12 * acc1 + n22 * acc2 + nh2) / a1
+                t1 = 0.5 * (force + ratio)
+                t2 = 0.5 * (force - ratio)
+            else:
+                t1 = held[2]
+                t2 = held[3]
+            if limit1:
+                t1 = tmax1 if t1 > tmax1 else (-tmax1 if t1 < -tmax1 else t1)
+            if limit2:
+                t2 = tmax2 if t2 > tmax2 else (-tmax2 if t2 < -tmax2 else t2)
             if friction:
-                rate1 = phi_dot + a_prime * gamma_dot
-                rate2 = phi_dot - a_prime * gamma_dot
+                rate1 = phi_dot + a1 * gamma_dot
+                rate2 = phi_dot - a1 * gamma_dot
                 t1 -= b1 * rate1 + (f1 if rate1 > 0.0 else (-f1 if rate1 < 0.0 else 0.0))
                 t2 -= b2 * rate2 + (f2 if rate2 > 0.0 else (-f2 if rate2 < 0.0 else 0.0))
             q1 = t1 + t2 - h1
-            q2 = a_prime * (t1 - t2) - h2
+            q2 = a1 * (t1 - t2) - h2
             det = m11 * m22 - m12 * m12
             return (m22 * q1 - m12 * q2) / det, (m11 * q2 - m12 * q1) / det
 
-        self._torques = torques
-        return acceleration
+        return acceleration, torques
 
     # -- stepping -----------------------------------------------------------------------------------
     def do_step(self, h: float, u1: float = 0.0, u2: float = 0.0, tau_cmd1: float = 0.0,
@@ -345,8 +363,12 @@ class Plant:
         for name, value in (("u1", u1), ("u2", u2), ("tau_cmd1", tau_cmd1), ("tau_cmd2", tau_cmd2)):
             if not math.isfinite(value):
                 raise StepError(f"do_step: input {name} = {value!r}; expected a finite number")
-        previous_inputs = self._inputs
-        self._inputs = [u1, u2, tau_cmd1, tau_cmd2]
+        held = self._held
+        previous_inputs = held[:]
+        held[0] = self.config.phi0 + u1
+        held[1] = self.config.gamma0 + u2
+        held[2] = tau_cmd1
+        held[3] = tau_cmd2
         substeps = self.config.substeps
         dt = h / substeps
         acceleration = self._acceleration
@@ -360,14 +382,14 @@ class Plant:
                     check_workspace(phi, gamma, self.datasheet.proximal_arc, self.datasheet.distal_arc,
                                     self.config.singularity_margin)
         except WorkspaceError:
-            self._inputs = previous_inputs
+            held[:] = previous_inputs
             raise
         except (ZeroDivisionError, OverflowError, ValueError) as error:
-            self._inputs = previous_inputs
+            held[:] = previous_inputs
             raise StepError(f"do_step failed from phi = {self.phi:.6g} rad, gamma = {self.gamma:.6g} rad "
                             f"with h = {h!r}: {error}") from error
         if not (math.isfinite(phi) and math.isfinite(phi_dot) and math.isfinite(gamma_dot)):
-            self._inputs = previous_inputs
+            held[:] = previous_inputs
             raise StepError(f"do_step from phi = {self.phi:.6g} rad, gamma = {self.gamma:.6g} rad with "
                             f"h = {h!r} gave a non-finite state (phi = {phi!r}, phi_dot = {phi_dot!r}, "
                             f"gamma_dot = {gamma_dot!r}); the state is unchanged")
@@ -382,20 +404,23 @@ class Plant:
     # -- outputs derived from the state (computed once per step, on first use) ---------------------
     def _derive(self) -> tuple:
         if self._derived is None:
-            geo = self.geometry.evaluate(self.phi, self.gamma)
-            opening = math.atan2(geo[11], geo[10])
-            tau1, tau2 = self._torques(geo, self.phi, self.gamma, self.phi_dot, self.gamma_dot)
-            tip = tool_tip(self.phi, self.gamma, self.config.insertion_depth)
-            self._derived = (self.phi + opening, self.phi - opening, tau1, tau2) + tip
+            phi, gamma = self.phi, self.gamma
+            opening = opening_angle(gamma, self.datasheet.proximal_arc, self.datasheet.distal_arc)
+            self._derived = (phi + opening, phi - opening) + tool_tip(phi, gamma, self.config.insertion_depth)
         return self._derived
+
+    def _applied(self) -> tuple[float, float]:
+        if self._applied_torques is None:
+            self._applied_torques = self._torques(self.phi, self.gamma, self.phi_dot, self.gamma_dot)
+        return self._applied_torques
 
     theta1 = property(lambda self: self._derive()[0], doc="actuated joint angle 1 [rad]")
     theta2 = property(lambda self: self._derive()[1], doc="actuated joint angle 2 [rad]")
-    tau1 = property(lambda self: self._derive()[2], doc="applied torque of actuator 1 [N m]")
-    tau2 = property(lambda self: self._derive()[3], doc="applied torque of actuator 2 [N m]")
-    tip_x = property(lambda self: self._derive()[4], doc="tool tip x [m]")
-    tip_y = property(lambda self: self._derive()[5], doc="tool tip y [m]")
-    tip_z = property(lambda self: self._derive()[6], doc="tool tip z [m]")
+    tip_x = property(lambda self: self._derive()[2], doc="tool tip x [m]")
+    tip_y = property(lambda self: self._derive()[3], doc="tool tip y [m]")
+    tip_z = property(lambda self: self._derive()[4], doc="tool tip z [m]")
+    tau1 = property(lambda self: self._applied()[0], doc="applied torque of actuator 1 [N m]")
+    tau2 = property(lambda self: self._applied()[1], doc="applied torque of actuator 2 [N m]")
 
     def outputs(self) -> dict[str, float]:
         """{output name: value} for every name in `OUTPUT_INFO`."""

@@ -11,6 +11,7 @@ import pytest
 from plant_fmu import taylor
 from plant_fmu.datasheet import LINK_NAMES, load_datasheet
 from plant_fmu.dynamics import (FastDynamics, LinkFactors, ReferenceDynamics, dynamics_coefficients,
+                                make_terms_evaluator,
                                 perturbed_links)
 from plant_fmu.kinematics import WorkspaceError, joint_jacobian
 
@@ -229,3 +230,23 @@ def test_dynamics_refuse_singular_poses(models, gamma):
                  lambda: reference.mass_matrix(0.2, gamma), lambda: reference.gravity_vector(0.2, gamma)):
         with pytest.raises(WorkspaceError, match=r"phi = 0.2 rad, gamma = "):
             call()
+
+
+@pytest.mark.parametrize("phi, gamma", GRID)
+def test_hot_path_evaluator_equals_the_fast_formulation(models, phi, gamma):
+    """`make_terms_evaluator` (one geometric evaluation for robot and model) = `FastDynamics.terms`."""
+    robot, model = models["perturbed"][1], models["nominal"][1]
+    evaluator = make_terms_evaluator(robot, model)
+    geo = robot.geometry.evaluate(phi, gamma)
+    for phi_dot, gamma_dot in VELOCITIES:
+        values = evaluator(phi, gamma, phi_dot, gamma_dot)
+        assert rel_close(values[:5], robot.terms(geo, phi_dot, gamma_dot), 1e-14)
+        assert rel_close(values[6:], model.terms(geo, phi_dot, gamma_dot), 1e-14)
+        assert values[5] == pytest.approx(joint_jacobian(phi, gamma, ALPHA, BETA)[0][1], rel=1e-13)
+
+
+def test_hot_path_evaluator_refuses_mismatched_models():
+    with pytest.raises(ValueError, match="same gravity setting"):
+        make_terms_evaluator(FastDynamics(SHEET), FastDynamics(SHEET, gravity_on=False))
+    with pytest.raises(WorkspaceError, match="gamma = 0 rad"):
+        make_terms_evaluator(FastDynamics(SHEET))(0.1, 0.0, 0.0, 0.0)

@@ -242,6 +242,39 @@ def test_torque_mode_applies_the_commanded_torque():
                                [0.01 - 0.02, a1 * 0.03], rtol=1e-10)
 
 
+@pytest.mark.parametrize("options", [{}, dict(tau_max1=0.35, tau_max2=0.5, viscous1=2e-3, coulomb2=1e-3),
+                                     dict(input_mode=1, gravity_on=False, viscous2=3e-3, coulomb1=2e-3)])
+def test_applied_torques_and_acceleration_satisfy_the_equations_of_motion(options):
+    """At every sample M Ẍ + C Ẋ + G = Jᵀ(τ + τ_f) with τ the tau1, tau2 outputs (perturbed robot)."""
+    cfg = PlantConfig(**options, **dict(plant_variants()[5][1]))
+    plant = Plant(cfg)
+    for k in range(300):
+        plant.do_step(H, 0.2, -0.1, 0.02 * math.sin(10 * k * H), -0.01)
+        if k % 50 == 49:
+            phi, gamma, phi_dot, gamma_dot = plant.state
+            (_, a1), _ = joint_jacobian(phi, gamma, SHEET.proximal_arc, SHEET.distal_arc)
+            rates = (phi_dot + a1 * gamma_dot, phi_dot - a1 * gamma_dot)
+            tau_f = [-viscous * r - coulomb * np.sign(r) for viscous, coulomb, r in
+                     ((cfg.viscous1, cfg.coulomb1, rates[0]), (cfg.viscous2, cfg.coulomb2, rates[1]))]
+            tau = np.array([plant.tau1, plant.tau2]) + tau_f
+            m = np.array(plant.dynamics.mass_matrix(phi, gamma))
+            lhs = (m @ plant.acceleration() + plant.dynamics.velocity_terms(*plant.state)
+                   + plant.dynamics.gravity_vector(phi, gamma))
+            rhs = np.array([[1.0, 1.0], [a1, -a1]]) @ tau
+            np.testing.assert_allclose(lhs, rhs, rtol=1e-10, atol=1e-13)
+            if cfg.tau_max1:
+                assert abs(plant.tau1) <= cfg.tau_max1
+
+
+def test_plant_torque_is_the_inner_loop_of_inner_loop_py():
+    cfg = PlantConfig(**dict(plant_variants()[2][1]))
+    plant = Plant(cfg)
+    simulate(plant, 120, inputs=lambda k: (0.1, -0.05, 0, 0))
+    geo = plant.geometry.evaluate(plant.phi, plant.gamma)
+    expected = plant.controller.torque(geo, *plant.state, cfg.phi0 + 0.1, cfg.gamma0 - 0.05)
+    assert (plant.tau1, plant.tau2) == pytest.approx(expected, rel=1e-13)
+
+
 # ------------------------------------------------------------------------------ outputs
 
 def test_outputs_follow_from_the_state():
