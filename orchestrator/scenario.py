@@ -301,6 +301,9 @@ class _LineFinder:
 
     def line_of(self, path: str) -> int | None:
         target = tuple(_path_parts(path))
+        for parts, number in self.entries:  # the field itself, or a dotted key inside it
+            if len(parts) >= len(target) and parts[:len(target)] == target:
+                return number
         best, best_len = None, -1
         for parts, number in self.entries:
             if len(parts) <= len(target) and target[:len(parts)] == parts and len(parts) > best_len:
@@ -398,7 +401,11 @@ def _walk(value: object, node: _Node, path: str, check: _Checker) -> None:
     spec = node.spec
     if spec is not None and not _type_ok(value, spec.types):
         expected = " or ".join(_TYPE_NAMES.get(t, t) for t in spec.types)
-        check.error(path, f"expected {expected}; got {value!r} ({_toml_type(value)})")
+        hint = ""
+        if isinstance(value, dict) and path.startswith("sweep."):
+            hint = (f" (an unquoted dotted key? write a parameter axis quoted: "
+                    f"\"{path.split('.')[1]}.{next(iter(value), 'name')}\" = [...])")
+        check.error(path, f"expected {expected}; got {value!r} ({_toml_type(value)}){hint}")
         return
     if spec is not None and spec.allowed and isinstance(value, str) and "string" in spec.types:
         if value not in spec.allowed:
@@ -425,11 +432,15 @@ def _walk(value: object, node: _Node, path: str, check: _Checker) -> None:
                 hint = _did_you_mean(key, choices)
                 if node.wildcard is not None and node.wildcard.spec is not None:
                     wild = node.wildcard.spec
+                    like = wild.path.rsplit(".", 1)[-1]
+                    dotted = (f" (an unquoted dotted key? quote it: \"{key}.{next(iter(item))}\")"
+                              if isinstance(item, dict) and item and "\\." in (wild.key_pattern or "")
+                              else "")
                     check.error(_join(path, key),
                                 f"unknown key {key!r}{hint}; expected one of {', '.join(choices)} "
-                                f"or a key like {wild.path.rsplit('.', 1)[-1]} "
-                                f"(pattern {wild.key_pattern})" if choices else
-                                f"invalid key {key!r}; expected a key matching {wild.key_pattern}")
+                                f"or a key {like} matching {wild.key_pattern}{dotted}" if choices else
+                                f"invalid key {key!r}; expected a key {like} matching "
+                                f"{wild.key_pattern}{dotted}")
                 else:
                     check.error(_join(path, key),
                                 f"unknown key {key!r}{hint}; expected one of {', '.join(choices)}")

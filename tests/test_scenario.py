@@ -174,7 +174,7 @@ BAD = [
      r"must list every instance once: plant, controller; got plant"),
     ("invalid TOML", "stop_time = 1.0", "stop_time = = 1.0", "", r"line 6: not valid TOML"),
     ("bad instance name", "[fmus.controller]", '[fmus."ctrl.1"]', 'fmus."ctrl.1"',
-     r"invalid key 'ctrl.1'; expected a key matching"),
+     r"invalid key 'ctrl.1'; expected a key <instance> matching"),
     ("swept controller slot missing", 'controller = ["Hinf", "PID"]',
      'controller = ["Hinf", "PID"]\ncontroller_instance = "ctrl"', "sweep.controller_instance",
      r"the controller axis fills instance 'ctrl', which is not in \[fmus\]"),
@@ -228,6 +228,21 @@ def test_all_problems_are_reported_together(workdir):
     with pytest.raises(ScenarioError, match=r"^2 problems in scenario") as info:
         _load(workdir, text)
     assert [p[0] for p in info.value.problems] == ["simulation.step_size", "simulation.algorithm"]
+
+
+def test_unquoted_dotted_keys_get_a_hint(workdir):
+    text = _mutate('"plant.Kp1" = [30.0, 32.32]', "plant.Kp1 = [30.0, 32.32]")
+    with pytest.raises(ScenarioError, match=r"field 'sweep.plant': expected a string or an array; "
+                                            r"got .* \(an unquoted dotted key\? write a parameter "
+                                            r"axis quoted: \"plant.Kp1\""):
+        _load(workdir, text)
+    text = _mutate('"controller.r1" = { kind', "controller.r1 = { kind")
+    with pytest.raises(ScenarioError) as info:
+        _load(workdir, text)
+    [(field, line, message)] = info.value.problems
+    assert field == "references.step_phi.controller"
+    assert text.splitlines()[line - 1].startswith("controller.r1 = ")
+    assert message.endswith('(an unquoted dotted key? quote it: "controller.r1")')
 
 
 def test_scenario_error_pickles():
