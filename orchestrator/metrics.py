@@ -324,12 +324,18 @@ def run_metrics(result: RunResult, config: RunConfig) -> list[dict[str, object]]
     return [{column: row[column] for column in COLUMNS} for row in rows]
 
 
+def _has_plant(config: RunConfig) -> bool:
+    return any(Path(f.path).stem == "DiamondRobot" or f.name == "plant" for f in config.fmus)
+
+
 def compute_metrics(results: Iterable[RunResult], configs: Iterable[RunConfig]) -> "MetricsTable":
-    """Metrics of every successful run (matched to its config by run id); failed runs are listed
-    in ``MetricsTable.failed`` and have no rows."""
+    """Metrics of every successful run (matched to its config by run id). Failed runs are listed
+    in ``MetricsTable.failed``, runs without a plant instance (no channels to measure) in
+    ``MetricsTable.skipped``; neither has rows."""
     by_id = {config.run_id: config for config in configs}
     rows: list[dict[str, object]] = []
     failed: list[str] = []
+    skipped: list[str] = []
     for result in results:
         if result.status != "ok":
             failed.append(result.run_id)
@@ -337,8 +343,11 @@ def compute_metrics(results: Iterable[RunResult], configs: Iterable[RunConfig]) 
         if result.run_id not in by_id:
             raise MetricsError(f"result '{result.run_id}' has no RunConfig among the "
                                f"{len(by_id)} given")
+        if not _has_plant(by_id[result.run_id]):
+            skipped.append(result.run_id)
+            continue
         rows.extend(run_metrics(result, by_id[result.run_id]))
-    return MetricsTable(rows, failed)
+    return MetricsTable(rows, failed, skipped)
 
 
 # --------------------------------------------------------------------------------------------
@@ -354,13 +363,15 @@ def _cell(value: object) -> str:
 class MetricsTable:
     """Rows of `COLUMNS` (labels as str, metrics as float, NaN = not defined)."""
 
-    def __init__(self, rows: Sequence[Mapping[str, object]], failed: Sequence[str] = ()):
+    def __init__(self, rows: Sequence[Mapping[str, object]], failed: Sequence[str] = (),
+                 skipped: Sequence[str] = ()):
         for index, row in enumerate(rows):
             missing = [c for c in COLUMNS if c not in row]
             if missing:
                 raise MetricsError(f"metrics row {index}: missing column(s) {', '.join(missing)}")
         self.rows = [dict(row) for row in rows]
         self.failed = list(failed)
+        self.skipped = list(skipped)
 
     def __len__(self) -> int:
         return len(self.rows)

@@ -251,3 +251,15 @@ def test_tip_error_defaults_to_the_plant_insertion_depth_and_uses_recorded_pose(
     actual = tip_positions(np.array([math.pi / 2]), np.array([gamma0 + 0.02]), depth)
     wanted = tip_positions(np.array([math.pi / 2 + AMP]), np.array([gamma0]), depth)
     assert rows[0]["tip_error_um"] == pytest.approx(1e6 * np.linalg.norm(actual - wanted), rel=1e-9)
+
+
+def test_runs_without_a_plant_are_skipped_not_failed():
+    config = RunConfig(run_id="toy", fmus=(FmuInstance("gain", "/x/Gain.fmu"),), connections=(),
+                       references=(), start_time=0.0, stop_time=1.0, step_size=0.5)
+    result = RunResult(run_id="toy", labels={}, status="ok", time=np.array([0.0, 0.5, 1.0]),
+                       signals={"gain.y": np.zeros(3)})
+    table = compute_metrics([result], [config])
+    assert (len(table), table.skipped, table.failed) == (0, ["toy"], [])
+    with pytest.raises(MetricsError, match=r"run 'toy': no plant instance \(a DiamondRobot FMU or "
+                                           r"an instance named 'plant'\); instances are gain"):
+        run_metrics(result, config)
