@@ -188,6 +188,25 @@ def test_expm_non_normal_stiff_matrix_matches_high_precision_reference():
     assert _rel(expm(a.tolist()), reference) < 1e-12
 
 
+def test_zoh_of_a_modal_controller_is_exact_entry_by_entry():
+    """Diagonal A (a modal realization with real poles 1e-3 .. 1e7 rad/s), h = 1 ms: the augmented
+    matrix is upper triangular, and the squaring phase keeps its diagonal and superdiagonal exact
+    (Code Fragment 2.1): Ad = diag(e^{λh}), Bd_i = b_i (e^{λ_i h} − 1)/λ_i to a few ulps each."""
+    poles = -np.logspace(-3, 7, 9)
+    b = np.linspace(1.0, 3.0, 9)
+    h = 1e-3
+    ad, bd, _, _ = zoh_discretize(np.diag(poles).tolist(), b[:, None].tolist(), [list(b)], [[0.0]], h)
+    assert np.allclose(np.diag(ad), np.exp(poles * h), rtol=1e-15, atol=0)  # numpy vs libm exp: ≤ 1 ulp
+    assert not (np.array(ad) - np.diag(np.diag(ad))).any()
+    assert np.allclose(np.array(bd)[:, 0], b * np.expm1(poles * h) / poles, rtol=1e-14, atol=0)
+
+
+def test_expm_upper_triangular_matches_high_precision():
+    rng = np.random.default_rng(RNG_SEED)
+    t = np.triu(rng.standard_normal((6, 6))) + np.diag(-np.logspace(-2, 3, 6))
+    assert _rel(expm(t.tolist()), _expm_decimal(t)) < 1e-13
+
+
 @pytest.mark.parametrize("n", [3, 8])
 @pytest.mark.parametrize("radius", [1.0, 40.0])
 def test_expm_badly_scaled_matrix_matches_high_precision(n, radius):

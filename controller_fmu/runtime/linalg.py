@@ -300,6 +300,48 @@ def _expm_unbalanced(mat: Matrix) -> Matrix:
     result = _pade_solve(
         matscale(mat, scale), 13,
         [identity(n), matscale(a2, scale ** 2), matscale(a4, scale ** 4), matscale(a6, scale ** 6)])
+    if _is_upper_triangular(mat):
+        return _squarings_triangular(result, mat, squarings)
     for _ in range(squarings):
         result = matmul(result, result)
+    return result
+
+
+def _is_upper_triangular(a: Matrix) -> bool:
+    return all(a[i][j] == 0.0 for i in range(len(a)) for j in range(i))
+
+
+def _exp_divided_difference(lam_1: float, lam_2: float) -> float:
+    """(e^λ₁ − e^λ₂)/(λ₁ − λ₂) (e^λ if equal), without cancellation or overflow of parts.
+
+    With hi ≥ lo: e^hi · (1 − e^(lo−hi))/(hi − lo) = e^hi · (−expm1(lo − hi))/(hi − lo).
+    """
+    hi, lo = (lam_1, lam_2) if lam_1 >= lam_2 else (lam_2, lam_1)
+    gap = hi - lo
+    if gap == 0.0:
+        return math.exp(hi)
+    return math.exp(hi) * (-math.expm1(-gap) / gap)
+
+
+def _squarings_triangular(result: Matrix, t: Matrix, squarings: int) -> Matrix:
+    """Squaring phase for upper triangular T: Al-Mohy & Higham (2009), Code Fragment 2.1.
+
+    After each squaring the diagonal is replaced by exp(2^-i t_jj) and the first superdiagonal by
+    the exact t_j,j+1 (e^λ₁ − e^λ₂)/(λ₁ − λ₂) of the 2×2 blocks (Higham 2008, Eq. 10.42), so the
+    stiff diagonal of a modal realization ([[Λh, Bh], [0, 0]] for a ZOH) stays exact.
+    """
+    n = len(t)
+
+    def correct(mat: Matrix, level: int) -> None:
+        factor = math.ldexp(1.0, -level)
+        for j in range(n):
+            mat[j][j] = math.exp(factor * t[j][j])
+        for j in range(n - 1):
+            mat[j][j + 1] = factor * t[j][j + 1] * _exp_divided_difference(factor * t[j][j],
+                                                                         factor * t[j + 1][j + 1])
+
+    correct(result, squarings)
+    for level in range(squarings - 1, -1, -1):
+        result = matmul(result, result)
+        correct(result, level)
     return result
