@@ -697,10 +697,10 @@ def _read_connections(doc, system, components, declared, variables_of) -> list[C
                 raise SspError(f"{doc.where(element)}: {side}Connector '{connector}' is not a variable of "
                                f"component '{component}'")
             ends.append((component, connector))
-        if element.find(_q("ssc", "LinearTransformation")) is not None or len(element):
-            child = element[0]
-            raise SspError(f"{doc.where(element)}: connection transformations ({child.tag.split('}')[-1]}) "
-                           f"are not supported")
+        for child in element:
+            if child.tag != _q("ssd", "Annotations"):
+                raise SspError(f"{doc.where(element)}: connection transformations (<{child.tag.split('}')[-1]}>) "
+                               f"are not supported")
         out.append(Connection(ends[0], ends[1]))
     return out
 

@@ -305,6 +305,10 @@ MALFORMED = [
      r"resources/plant\.ssv line \d+: <ssv:Parameter> 'a1': value 'three' is not a valid Real"),
     ("stop time not a number", {SSD_NAME: ('stopTime="1.0"', 'stopTime="soon"')},
      r"line \d+: <ssd:DefaultExperiment>: 'stopTime' = 'soon' is not a number"),
+    ("linear transformation", {SSD_NAME: ('endElement="plant" endConnector="u1" />',
+                                          'endElement="plant" endConnector="u1"><ssc:LinearTransformation '
+                                          'factor="2.0" offset="0.0" /></ssd:Connection>')},
+     r"line \d+: <ssd:Connection>: connection transformations \(<LinearTransformation>\) are not supported"),
     ("component without source", {SSD_NAME: ('source="resources/MuPaper.fmu"', "")},
      r"line \d+: <ssd:Component> 'controller' has no attribute 'source'"),
 ]
