@@ -171,3 +171,27 @@ def test_bad_job_count_is_an_argument_error(tmp_path, fmu_dir, capsys):
     with pytest.raises(SystemExit) as info:
         main(["sweep", str(path), "-j", "0", "--out", str(tmp_path / "out")])
     assert info.value.code == 2 and "-j/--jobs 0; expected an integer >= 1" in capsys.readouterr().err
+
+
+PAPER = Path(__file__).resolve().parent.parent / "scenarios" / "paper.toml"
+BUILT = Path(__file__).resolve().parent.parent / "fmus"
+
+
+@pytest.mark.skipif(not all((BUILT / f"{n}.fmu").is_file() for n in ("DiamondRobot", "PID", "Hinf", "MuFull", "MuReduced", "MuPaper")),
+                    reason="the FMUs are not built (eyecosim build)")
+def test_run_on_the_paper_scenario_with_the_built_fmus(tmp_path, capsys):
+    out = tmp_path / "paper"
+    assert main(["run", str(PAPER), "--out", str(out), "--no-plots"]) == 0
+    captured = capsys.readouterr()
+    assert "PID__nominal__satnone__step_phi" in captured.out  # the metrics table
+    with h5py.File(out / "results.h5") as h5:
+        group = h5["runs/PID__nominal__satnone__step_phi"]
+        y1, r1 = group["plant.y1"][()], group["controller.r1"][()]
+        assert group["plant.y1"].attrs["unit"] == "rad" and len(y1) == 3001
+    assert abs(y1[-1] - r1[-1]) < 0.01 * abs(r1[-1])  # the PID loop tracks the 0.1 rad step
+    manifest = json.loads((out / "manifest.json").read_text())
+    import hashlib
+
+    used = {str((BUILT / f"{n}.fmu").resolve()) for n in ("DiamondRobot", "PID", "Hinf", "MuFull", "MuReduced", "MuPaper")}
+    assert set(manifest["fmus"]) == used  # every FMU the scenario's runs use, fingerprinted
+    assert all(digest == hashlib.sha256(Path(path).read_bytes()).hexdigest() for path, digest in manifest["fmus"].items())
