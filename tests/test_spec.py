@@ -8,6 +8,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+from pathlib import Path
 
 import control
 import numpy as np
@@ -317,3 +318,26 @@ def test_write_spec_rejects_bad_designs(tmp_path, kind, channels, design, patter
     with pytest.raises(SpecError, match=pattern):
         write_spec(tmp_path / "Bad.json", "Bad", kind, channels, method="m", preset="p", design=design)
     assert not (tmp_path / "Bad.json").exists()
+
+
+DESIGN_SPECS = sorted(p for p in (Path(__file__).resolve().parents[1] / "designs").glob("*/*.json")
+                      if p.name != "summary.json")
+
+
+@pytest.mark.skipif(not DESIGN_SPECS, reason="no committed designs/<preset>/*.json yet")
+@pytest.mark.parametrize("path", DESIGN_SPECS, ids=[f"{p.parent.name}/{p.stem}" for p in DESIGN_SPECS])
+def test_committed_design_specs_load_and_discretize_like_scipy(path):
+    """Every shipped spec validates, and its 1 ms ZOH matches scipy (1e-12 relative, 1-norm)."""
+    import scipy.signal
+
+    spec = load_spec(str(path))
+    controller = controller_from_spec(spec)
+    controller.set_step(1e-3)
+    for channel, runtime in zip(spec.channels, controller.channels):
+        if channel.order == 0 or spec.kind == "pid":
+            continue
+        reference = scipy.signal.cont2discrete(
+            tuple(np.array(m, dtype=float) for m in (channel.a, channel.b, channel.c, channel.d)), 1e-3, "zoh")
+        ad, bd = runtime.discrete
+        assert np.linalg.norm(np.array(ad) - reference[0], 1) <= 1e-12 * np.linalg.norm(reference[0], 1)
+        assert np.linalg.norm(np.array(bd) - reference[1][:, 0], 1) <= 1e-12 * np.linalg.norm(reference[1], 1)

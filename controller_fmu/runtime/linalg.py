@@ -8,7 +8,9 @@ The matrix exponential is scaling and squaring with diagonal Padé approximants 
 or 13 (Higham 2005, "The scaling and squaring method for the matrix exponential revisited", SIAM J.
 Matrix Anal. Appl. 26(4)), with the degree and the number of squarings chosen as in Al-Mohy & Higham
 (2009), "A new scaling and squaring algorithm for the matrix exponential", SIAM J. Matrix Anal. Appl.
-31(3) — the algorithm of scipy.linalg.expm, here with exact 1-norms of the matrix powers.
+31(3) — the algorithm of scipy.linalg.expm, here with exact 1-norms of the matrix powers, the
+exact squaring phase for triangular matrices (their Code Fragment 2.1, as scipy), and a balancing
+step (diagonal similarity by powers of two) for badly scaled matrices, which scipy does not do.
 """
 from __future__ import annotations
 
@@ -253,7 +255,8 @@ def expm(a: Sequence[Sequence[float]]) -> Matrix:
     as in Al-Mohy & Higham (2009) and scipy.linalg.expm, so stiff or non-normal matrices (a
     controller with poles at 1e6 rad/s sampled at 1 ms has ‖A h‖ ~ 1e3) are not over-scaled. A
     badly scaled matrix is first balanced by a diagonal similarity of powers of two (when that at
-    least halves its 1-norm), which scipy does not do.
+    least halves its 1-norm), which scipy does not do; an upper triangular matrix (the ZOH matrix
+    of a modal realization) keeps an exact diagonal and superdiagonal through the squarings.
     Raises LinalgError for a non-square matrix or non-finite entries.
     """
     n, n2 = _shape(a, "expm argument")
