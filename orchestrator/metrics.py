@@ -61,6 +61,7 @@ __all__ = [
     "tip_positions",
     "tip_error_um",
     "channel_specs",
+    "has_plant",
     "run_metrics",
     "compute_metrics",
     "MetricsTable",
@@ -324,7 +325,8 @@ def run_metrics(result: RunResult, config: RunConfig) -> list[dict[str, object]]
     return [{column: row[column] for column in COLUMNS} for row in rows]
 
 
-def _has_plant(config: RunConfig) -> bool:
+def has_plant(config: RunConfig) -> bool:
+    """Whether the run has a plant instance (a DiamondRobot FMU or an instance named plant)."""
     return any(Path(f.path).stem == "DiamondRobot" or f.name == "plant" for f in config.fmus)
 
 
@@ -343,7 +345,7 @@ def compute_metrics(results: Iterable[RunResult], configs: Iterable[RunConfig]) 
         if result.run_id not in by_id:
             raise MetricsError(f"result '{result.run_id}' has no RunConfig among the "
                                f"{len(by_id)} given")
-        if not _has_plant(by_id[result.run_id]):
+        if not has_plant(by_id[result.run_id]):
             skipped.append(result.run_id)
             continue
         rows.extend(run_metrics(result, by_id[result.run_id]))

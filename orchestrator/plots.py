@@ -27,7 +27,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from .config import RunConfig, RunResult
-from .metrics import MetricsTable, channel_specs
+from .metrics import MetricsTable, has_plant, channel_specs
 from .references import make_signal, step_info
 
 __all__ = [
@@ -390,9 +390,11 @@ def plot_sweep(results: Iterable[RunResult], configs: Iterable[RunConfig] | None
     tracking plot per controller for the runs that are not single steps. Returns the files."""
     from .metrics import compute_metrics
 
-    results = [r for r in results if r.status == "ok"]
     configs = list(configs) if configs is not None else None
     by_id = _configs_by_id(configs)
+    # only runs with a plant have channels to draw (a sweep of other FMUs gives no figures)
+    results = [r for r in results if r.status == "ok" and (
+        has_plant(by_id[r.run_id]) if r.run_id in by_id else "plant.y1" in r.signals)]
     if metrics is None and configs is not None:
         metrics = compute_metrics(results, configs)
     out_dir = Path(out_dir)

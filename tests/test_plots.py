@@ -170,3 +170,11 @@ def test_plot_tracking_for_runs_that_are_not_steps(tmp_path):
     paths = plot_sweep(results[:2], cone, tmp_path)
     assert [p.name for p in paths] == ["tracking_PID.png", "tracking_PID.pdf"]
     assert paths[0].read_bytes()[:8] == PNG_MAGIC
+
+
+def test_plot_sweep_of_runs_without_a_plant_draws_nothing(tmp_path):
+    config = RunConfig(run_id="toy", fmus=(FmuInstance("gain", "/x/Gain.fmu"),), connections=(),
+                       references=(), start_time=0.0, stop_time=1.0, step_size=0.5)
+    result = RunResult(run_id="toy", labels={}, status="ok", time=np.array([0.0, 0.5, 1.0]),
+                       signals={"gain.y": np.zeros(3)})
+    assert plot_sweep([result], [config], tmp_path) == []
