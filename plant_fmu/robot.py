@@ -74,9 +74,10 @@ class OutputInfo(NamedTuple):
 _FACTOR_MIN, _FACTOR_MAX = 0.1, 10.0
 
 
-@dataclass
+@dataclass(frozen=True)
 class PlantConfig:
-    """Every FMU parameter of DiamondRobot.fmu with its default (docs/interfaces.md)."""
+    """Every FMU parameter of DiamondRobot.fmu with its default (docs/interfaces.md); frozen, so a
+    `Plant` built from it cannot drift from it (use `dataclasses.replace` for variations)."""
 
     input_mode: int = INPUT_MODE_SETPOINT
     phi0: float = math.radians(90.0)
