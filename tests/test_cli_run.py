@@ -177,6 +177,7 @@ PAPER = Path(__file__).resolve().parent.parent / "scenarios" / "paper.toml"
 BUILT = Path(__file__).resolve().parent.parent / "fmus"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not all((BUILT / f"{n}.fmu").is_file() for n in ("DiamondRobot", "PID", "Hinf", "MuFull", "MuReduced", "MuPaper")),
                     reason="the FMUs are not built (eyecosim build)")
 def test_run_on_the_paper_scenario_with_the_built_fmus(tmp_path, capsys):
