@@ -24,7 +24,7 @@ import os
 import pathlib
 import time as _time
 from dataclasses import dataclass
-from typing import Callable, Iterable, Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
@@ -182,8 +182,8 @@ class _Instance:
         self.in_vr = self.out_vr = None
         self.in_buf = self.out_buf = None
         self.n_in = self.n_out = 0
-        self.out_slice = slice(0, 0)
-        self.links: list = []  # (kind, ...) input assignments, see _Layout
+        self.out_slice = (0, 0)  # [lo, hi) of its read variables in the value array
+        self.links: list = []  # (kind, target index, source index, block or table) per driven input
 
     def messages(self) -> tuple[str, ...]:
         return tuple(_log_messages.get(self.name_bytes, ()))
@@ -468,7 +468,6 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
             inst.in_buf = (ctypes.c_double * max(inst.n_in, 1)).from_buffer(values, 8 * start_in) if inst.n_in else None
             inst.out_buf = (ctypes.c_double * max(inst.n_out, 1)).from_buffer(values, 8 * start_out) if inst.n_out else None
             inst.out_slice = (start_out, end)
-            inst.in_span = (start_in, start_out)
             inst.links = plan[inst_name]
             resources = pathlib.Path(unzip_dir, "resources").as_uri().encode("utf-8")
             instances.append(inst)
