@@ -270,8 +270,7 @@ class Plant:
         cfg = self.config
         self._held[:] = [float(cfg.phi0), float(cfg.gamma0), 0.0, 0.0]  # zero inputs
         self._set_state(float(cfg.phi0), float(cfg.gamma0), float(cfg.phi_dot0), float(cfg.gamma_dot0))
-        self.time = 0.0
-        self.steps = 0
+        self.steps = 0  # communication steps taken since the last reset (time is the host's: t0 + k h)
 
     def _set_state(self, phi: float, gamma: float, phi_dot: float, gamma_dot: float) -> None:
         self.phi = phi
@@ -382,8 +381,13 @@ class Plant:
                 if not low < gamma < high:
                     check_workspace(phi, gamma, self.datasheet.proximal_arc, self.datasheet.distal_arc,
                                     self.config.singularity_margin)
-        except WorkspaceError:
+        except WorkspaceError as error:
             held[:] = previous_inputs
+            if error.margin == self.config.singularity_margin:
+                raise
+            # an RK4 stage left the open workspace: report it against the plant's own margin
+            check_workspace(error.phi, error.gamma, self.datasheet.proximal_arc, self.datasheet.distal_arc,
+                            self.config.singularity_margin)
             raise
         except (ZeroDivisionError, OverflowError, ValueError) as error:
             held[:] = previous_inputs
@@ -396,7 +400,6 @@ class Plant:
                             f"gamma_dot = {gamma_dot!r}); the state is unchanged")
         self._set_state(phi, gamma, phi_dot, gamma_dot)
         self.steps += 1
-        self.time += h
 
     def acceleration(self) -> tuple[float, float]:
         """Ẍ at the current state with the last step's inputs [rad/s^2]."""

@@ -297,7 +297,7 @@ def test_reset_returns_to_the_initial_state():
     simulate(plant, 20, inputs=lambda k: (0.1, 0.1, 0, 0))
     assert plant.state != initial
     plant.reset()
-    assert plant.state == initial and plant.time == 0.0
+    assert plant.state == initial and plant.steps == 0
 
 
 def test_interface_tables_describe_every_name():
@@ -374,6 +374,17 @@ def test_approaching_a_singularity_raises_and_keeps_the_last_good_state():
     assert info.value.margin == pytest.approx(math.radians(5.0))
     assert all(math.isfinite(v) for v in plant.outputs().values())
     assert plant.gamma < math.pi / 2 - math.radians(5.0)
+
+
+def test_a_stage_beyond_the_singularity_is_reported_against_the_plant_margin():
+    """One long step whose RK4 stages leave the workspace: still a WorkspaceError with the margin."""
+    plant = Plant(PlantConfig(input_mode=1, gravity_on=False, gamma0=1.3, gamma_dot0=2.0))
+    before = plant.state
+    with pytest.raises(WorkspaceError, match=r"singularity margin is 0.0872665 rad") as info:
+        plant.do_step(0.5)  # the second RK4 stage is at gamma = 1.3 + 0.25 * 2 = 1.8 > alpha + beta
+    assert info.value.margin == plant.config.singularity_margin
+    assert isinstance(info.value.__context__, WorkspaceError) and info.value.__context__.gamma == 1.8
+    assert plant.state == before
 
 
 @pytest.mark.parametrize("gamma0, gamma_dot0", [(0.2, -3.0), (1.4, 3.0)])
