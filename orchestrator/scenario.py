@@ -493,8 +493,8 @@ def parse_scenario(text: str, path: str | Path, fmu_dir: str | Path | None = Non
         raise ScenarioError(path, [(where, line, f"not valid TOML: {message}")]) from None
     _walk(document, _TREE, "", check)
     check.raise_if_any()
-    scenario = _build(document, path, Path(fmu_dir) if fmu_dir else DEFAULT_FMU_DIR, check_files,
-                      check)
+    scenario = _Builder(document, path, Path(fmu_dir) if fmu_dir else DEFAULT_FMU_DIR, check_files,
+                        check).build()
     check.raise_if_any()
     assert scenario is not None
     return scenario
@@ -594,167 +594,189 @@ def _monte_carlo(n: int, seed: int) -> list[tuple[str, dict]]:
     return [(name, dict(params)) for name, params in generator(n, seed)]
 
 
-def _build(doc: dict, path: Path, fmu_dir: Path, check_files: bool, check: _Checker
-           ) -> Scenario | None:
-    base = path.resolve().parent
-    scenario_table = doc.get("scenario", {})
-    name = scenario_table.get("name", path.stem)
-    if not name:
-        check.error("scenario.name", "must not be empty")
+class _Builder:
+    """Checks the meaning of a structurally valid document, section by section, into a Scenario.
 
-    # -- time grid --------------------------------------------------------------------------
-    sim = doc["simulation"]
-    start = float(sim.get("start_time", 0.0))
-    stop = float(sim["stop_time"])
-    step = float(sim["step_size"])
-    for key, value in (("start_time", start), ("stop_time", stop)):
-        if not math.isfinite(value):
-            check.error(f"simulation.{key}", f"must be a finite number; got {value!r}")
-    if math.isfinite(start) and math.isfinite(stop) and not stop > start:
-        check.error("simulation.stop_time", f"must be > start_time ({start:g}); got {stop:g}")
-    elif math.isfinite(start) and math.isfinite(stop) and step > 0:
-        n = (stop - start) / step
-        if abs(n - round(n)) > _STEP_TOLERANCE * max(1.0, abs(n)):
-            check.error("simulation.step_size",
-                        f"(stop_time - start_time) / step_size must be an integer within 1e-9; got "
-                        f"({stop:g} - {start:g}) / {step:g} = {n!r}")
+    Every problem goes to the shared `_Checker`; `build` returns None when there was any.
+    """
 
-    # -- FMU instances ----------------------------------------------------------------------
-    fmus_table: dict = doc["fmus"]
-    if not fmus_table:
-        check.error("fmus", "needs at least one FMU instance")
-    instances: list[FmuInstance] = []
-    sweep = doc.get("sweep", {})
-    filled_slot = sweep.get("controller_instance", "controller") if "controller" in sweep else None
-    for instance, spec in fmus_table.items():
-        where = _join("fmus", instance)
-        # the controller axis replaces the slot's own FMU in every run: its file need not exist
-        resolved = _resolve_fmu(spec["fmu"], _join(where, "fmu"), base, fmu_dir,
-                                check_files and instance != filled_slot, check)
-        parameters = dict(spec.get("parameters", {}))
-        for pname, pvalue in parameters.items():
-            if isinstance(pvalue, float) and not math.isfinite(pvalue):
-                check.error(_join(_join(where, "parameters"), pname),
-                            f"must be a finite number; got {pvalue!r}")
-        instances.append(FmuInstance(instance, resolved or spec["fmu"], parameters))
-    names = [fmu.name for fmu in instances]
+    def __init__(self, doc: dict, path: Path, fmu_dir: Path, check_files: bool, check: _Checker):
+        self.doc, self.path, self.fmu_dir, self.check_files, self.check = (
+            doc, path, fmu_dir, check_files, check)
+        self.base = path.resolve().parent
+        self.sim: dict = doc["simulation"]
+        self.sweep: dict = doc.get("sweep", {})
+        self.names: list[str] = []
+        self.targets: dict[tuple[str, str], str] = {}  # driven input -> the field driving it
 
-    # -- connections ------------------------------------------------------------------------
-    connections: list[_ConnectionSpec] = []
-    targets: dict[tuple[str, str], str] = {}
-    for index, spec in enumerate(doc.get("connections", [])):
-        where = _join("connections", index)
-        source = _variable(spec["from"], _join(where, "from"), names, check)
-        target = _variable(spec["to"], _join(where, "to"), names, check)
-        saturation = spec.get("saturation", "none")
-        block, swept = None, False
-        if isinstance(saturation, dict):
-            block = _saturation_block(saturation, _join(where, "saturation"), check)
-        elif saturation == "sweep":
-            swept = True
-        if target is not None:
-            if target in targets:
-                check.error(_join(where, "to"), f"input {spec['to']!r} is already driven by "
-                                                f"{targets[target]}; an input takes one connection")
-            else:
-                targets[target] = where
-        if source is not None and target is not None:
-            connections.append(_ConnectionSpec(source, target, block, swept))
+    def fmu(self, value: str, where: str, check_file: bool = True) -> str | None:
+        return _resolve_fmu(value, where, self.base, self.fmu_dir,
+                            self.check_files and check_file, self.check)
 
-    # -- reference sets ---------------------------------------------------------------------
-    reference_sets: dict[str, tuple[Reference, ...]] = {}
-    for set_name, entries in doc.get("references", {}).items():
-        where_set = _join("references", set_name)
-        if not entries:
-            check.error(where_set, "a reference set needs at least one input")
-        items: list[Reference] = []
-        for target_text, spec in entries.items():
-            where = _join(where_set, target_text)
-            target = _variable(target_text, where, names, check)
-            if target is not None and target in targets:
-                check.error(where, f"input {target_text!r} is driven by {targets[target]} already; "
-                                   f"an input takes a connection or a reference, not both")
-                continue
-            kind = spec["kind"]
-            params = {k: v for k, v in spec.items() if k != "kind"}
-            try:
-                normalized = _references.validate_params(kind, params, base_dir=base)
-            except _references.SignalError as exc:
-                bad = re.search(r"parameter '([^']+)'", str(exc)) or \
-                      re.search(r"'([^']+)' must", str(exc))
-                field_path = _join(where, bad.group(1)) if bad and bad.group(1) in params else where
-                check.error(field_path, str(exc))
-                continue
-            if target is not None:
-                items.append(Reference(target, kind, normalized))
-        reference_sets[set_name] = tuple(items)
-
-    # -- recording and order ----------------------------------------------------------------
-    record: list[tuple[str, str]] = []
-    for index, item in enumerate(sim.get("record", [])):
-        variable = _variable(item, _join("simulation.record", index), names, check)
-        if variable is not None:
-            if variable in record:
-                check.error(_join("simulation.record", index), f"{item!r} is listed twice")
-            record.append(variable)
-    order = list(sim.get("order", names))
-    for index, item in enumerate(order):
-        if item not in names:
-            check.error(_join("simulation.order", index),
-                        f"unknown instance {item!r}{_did_you_mean(item, names)}; instances are "
-                        f"{', '.join(names)}")
-    if "order" in sim and sorted(order) != sorted(names) and all(i in names for i in order):
-        check.error("simulation.order", f"must list every instance once: {', '.join(names)}; got "
-                                        f"{', '.join(order)}")
-
-    # -- sweep axes -------------------------------------------------------------------------
-    axes: list[SweepAxis] = []
-    controller_instance = sweep.get("controller_instance", "controller")
-    plant_instance = sweep.get("plant_instance", "plant")
-    for key, inst in (("controller_instance", controller_instance), ("plant_instance", plant_instance)):
-        axis = key.split("_")[0]
-        if axis in sweep and inst not in names:
-            where = f"sweep.{key}" if key in sweep else f"sweep.{axis}"
-            check.error(where, f"the {axis} axis fills instance {inst!r}, which is not in [fmus]"
-                               f"{_did_you_mean(inst, names)}; instances are {', '.join(names)}")
-
-    def _unique(values: Sequence[str], where: str) -> bool:
-        seen: set[str] = set()
-        for index, value in enumerate(values):
-            if value in seen:
-                check.error(_join(where, index), f"value {value!r} appears twice in the axis")
-                return False
-            seen.add(value)
+    def unique(self, values: Sequence[str], where: str) -> bool:
+        """An axis has at least one value and no value twice."""
         if not values:
-            check.error(where, "an axis needs at least one value; got an empty array")
+            self.check.error(where, "an axis needs at least one value; got an empty array")
             return False
+        for index, value in enumerate(values):
+            if value in values[:index]:
+                self.check.error(_join(where, index), f"value {value!r} appears twice in the axis")
+                return False
         return True
 
-    if "controller" in sweep:
-        values = sweep["controller"]
-        if _unique(values, "sweep.controller"):
-            resolved = [_resolve_fmu(v, _join("sweep.controller", i), base, fmu_dir, check_files, check)
-                        for i, v in enumerate(values)]
-            labels = [Path(v).stem if v.endswith(".fmu") else v for v in values]
-            for index, label in enumerate(labels):
-                if labels.index(label) != index:
-                    check.error(_join("sweep.controller", index),
-                                f"{values[index]!r} has the same name {label!r} as "
-                                f"{values[labels.index(label)]!r}; run ids would collide")
-            axes.append(SweepAxis("controller", "sweep.controller",
-                                  tuple(r or v for r, v in zip(resolved, values)), tuple(labels),
-                                  tuple(_id_part(label) for label in labels)))
+    # -- sections -------------------------------------------------------------------------
 
-    if "plant" in sweep:
-        raw = sweep["plant"]
+    def time_grid(self) -> tuple[float, float, float]:
+        sim, check = self.sim, self.check
+        start = float(sim.get("start_time", 0.0))
+        stop = float(sim["stop_time"])
+        step = float(sim["step_size"])
+        for key, value in (("start_time", start), ("stop_time", stop)):
+            if not math.isfinite(value):
+                check.error(f"simulation.{key}", f"must be a finite number; got {value!r}")
+        if not (math.isfinite(start) and math.isfinite(stop)):
+            return start, stop, step
+        if not stop > start:
+            check.error("simulation.stop_time", f"must be > start_time ({start:g}); got {stop:g}")
+        elif step > 0:
+            n = (stop - start) / step
+            if abs(n - round(n)) > _STEP_TOLERANCE * max(1.0, abs(n)):
+                check.error("simulation.step_size",
+                            f"(stop_time - start_time) / step_size must be an integer within 1e-9; "
+                            f"got ({stop:g} - {start:g}) / {step:g} = {n!r}")
+        return start, stop, step
+
+    def instances(self) -> list[FmuInstance]:
+        table: dict = self.doc["fmus"]
+        if not table:
+            self.check.error("fmus", "needs at least one FMU instance")
+        # the controller axis replaces the slot's own FMU in every run: its file need not exist
+        filled_slot = self.sweep.get("controller_instance", "controller") \
+            if "controller" in self.sweep else None
+        instances = []
+        for instance, spec in table.items():
+            where = _join("fmus", instance)
+            resolved = self.fmu(spec["fmu"], _join(where, "fmu"), instance != filled_slot)
+            parameters = dict(spec.get("parameters", {}))
+            for name, value in parameters.items():
+                if isinstance(value, float) and not math.isfinite(value):
+                    self.check.error(_join(_join(where, "parameters"), name),
+                                     f"must be a finite number; got {value!r}")
+            instances.append(FmuInstance(instance, resolved or spec["fmu"], parameters))
+        self.names = [fmu.name for fmu in instances]
+        return instances
+
+    def connections(self) -> list[_ConnectionSpec]:
+        connections = []
+        for index, spec in enumerate(self.doc.get("connections", [])):
+            where = _join("connections", index)
+            source = _variable(spec["from"], _join(where, "from"), self.names, self.check)
+            target = _variable(spec["to"], _join(where, "to"), self.names, self.check)
+            saturation = spec.get("saturation", "none")
+            block = _saturation_block(saturation, _join(where, "saturation"), self.check) \
+                if isinstance(saturation, dict) else None
+            if target is not None:
+                if target in self.targets:
+                    self.check.error(_join(where, "to"),
+                                     f"input {spec['to']!r} is already driven by "
+                                     f"{self.targets[target]}; an input takes one connection")
+                else:
+                    self.targets[target] = where
+            if source is not None and target is not None:
+                connections.append(_ConnectionSpec(source, target, block, saturation == "sweep"))
+        return connections
+
+    def reference_sets(self) -> dict[str, tuple[Reference, ...]]:
+        sets: dict[str, tuple[Reference, ...]] = {}
+        for set_name, entries in self.doc.get("references", {}).items():
+            where_set = _join("references", set_name)
+            if not entries:
+                self.check.error(where_set, "a reference set needs at least one input")
+            items = []
+            for target_text, spec in entries.items():
+                item = self.reference(_join(where_set, target_text), target_text, spec)
+                if item is not None:
+                    items.append(item)
+            sets[set_name] = tuple(items)
+        return sets
+
+    def reference(self, where: str, target_text: str, spec: dict) -> Reference | None:
+        target = _variable(target_text, where, self.names, self.check)
+        if target is not None and target in self.targets:
+            self.check.error(where, f"input {target_text!r} is driven by {self.targets[target]} "
+                                    f"already; an input takes a connection or a reference, not both")
+            return None
+        params = {k: v for k, v in spec.items() if k != "kind"}
+        try:
+            normalized = _references.validate_params(spec["kind"], params, base_dir=self.base)
+        except _references.SignalError as exc:
+            bad = re.search(r"parameter '([^']+)'", str(exc)) or re.search(r"'([^']+)' must", str(exc))
+            self.check.error(_join(where, bad.group(1)) if bad and bad.group(1) in params else where,
+                             str(exc))
+            return None
+        return None if target is None else Reference(target, spec["kind"], normalized)
+
+    def record(self) -> list[tuple[str, str]]:
+        record: list[tuple[str, str]] = []
+        for index, item in enumerate(self.sim.get("record", [])):
+            variable = _variable(item, _join("simulation.record", index), self.names, self.check)
+            if variable is not None:
+                if variable in record:
+                    self.check.error(_join("simulation.record", index), f"{item!r} is listed twice")
+                record.append(variable)
+        return record
+
+    def order(self) -> list[str]:
+        names = self.names
+        order = list(self.sim.get("order", names))
+        for index, item in enumerate(order):
+            if item not in names:
+                self.check.error(_join("simulation.order", index),
+                                 f"unknown instance {item!r}{_did_you_mean(item, names)}; "
+                                 f"instances are {', '.join(names)}")
+        if "order" in self.sim and sorted(order) != sorted(names) and all(i in names for i in order):
+            self.check.error("simulation.order", f"must list every instance once: "
+                                                 f"{', '.join(names)}; got {', '.join(order)}")
+        return order
+
+    # -- sweep axes -----------------------------------------------------------------------
+
+    def slot(self, axis: str) -> str:
+        """The instance an axis (controller, plant) acts on, checked when the axis exists."""
+        key = f"{axis}_instance"
+        instance = self.sweep.get(key, axis)
+        if axis in self.sweep and instance not in self.names:
+            self.check.error(f"sweep.{key}" if key in self.sweep else f"sweep.{axis}",
+                             f"the {axis} axis fills instance {instance!r}, which is not in [fmus]"
+                             f"{_did_you_mean(instance, self.names)}; instances are "
+                             f"{', '.join(self.names)}")
+        return instance
+
+    def controller_axis(self) -> SweepAxis | None:
+        values = self.sweep["controller"]
+        if not self.unique(values, "sweep.controller"):
+            return None
+        resolved = [self.fmu(v, _join("sweep.controller", i)) for i, v in enumerate(values)]
+        labels = [Path(v).stem if v.endswith(".fmu") else v for v in values]
+        for index, label in enumerate(labels):
+            if labels.index(label) != index:
+                self.check.error(_join("sweep.controller", index),
+                                 f"{values[index]!r} has the same name {label!r} as "
+                                 f"{values[labels.index(label)]!r}; run ids would collide")
+        return SweepAxis("controller", "sweep.controller",
+                         tuple(r or v for r, v in zip(resolved, values)), tuple(labels),
+                         tuple(_id_part(label) for label in labels))
+
+    def plant_axis(self) -> SweepAxis | None:
+        raw = self.sweep["plant"]
         items = [raw] if isinstance(raw, str) else list(raw)
-        variants: list[tuple[str, dict]] = []
         try:
             known = _plant_variants()
         except ImportError as exc:
-            check.error("sweep.plant", f"plant_fmu.variants is not available: {exc}")
-            known = []
+            self.check.error("sweep.plant", f"plant_fmu.variants is not available: {exc}")
+            return None
         by_name = dict(known)
+        variants: list[tuple[str, dict]] = []
         for index, item in enumerate(items):
             where = "sweep.plant" if isinstance(raw, str) else _join("sweep.plant", index)
             if item == "all":
@@ -762,108 +784,136 @@ def _build(doc: dict, path: Path, fmu_dir: Path, check_files: bool, check: _Chec
             elif item.startswith("monte_carlo"):
                 match = re.fullmatch(r"monte_carlo:(\d+):(\d+)", item)
                 if not match or int(match.group(1)) < 1:
-                    check.error(where, f"expected \"monte_carlo:N:seed\" with integers N >= 1 and "
-                                       f"seed >= 0; got {item!r}")
+                    self.check.error(where, f"expected \"monte_carlo:N:seed\" with integers N >= 1 "
+                                            f"and seed >= 0; got {item!r}")
                     continue
                 try:
                     variants.extend(_monte_carlo(int(match.group(1)), int(match.group(2))))
                 except (ImportError, LookupError, ValueError) as exc:
-                    check.error(where, f"{item!r} cannot be expanded: {exc}")
+                    self.check.error(where, f"{item!r} cannot be expanded: {exc}")
             elif item in by_name:
                 variants.append((item, by_name[item]))
-            elif known:
-                check.error(where, f"unknown plant variant {item!r}{_did_you_mean(item, by_name)}; "
-                                   f"expected \"all\", \"monte_carlo:N:seed\" or one of "
-                                   f"{', '.join(by_name)}")
-        if known and _unique([v[0] for v in variants], "sweep.plant"):
-            axes.append(SweepAxis("plant", "sweep.plant", tuple(v[1] for v in variants),
-                                  tuple(v[0] for v in variants),
-                                  tuple(_id_part(v[0]) for v in variants)))
+            else:
+                self.check.error(where, f"unknown plant variant {item!r}"
+                                        f"{_did_you_mean(item, by_name)}; expected \"all\", "
+                                        f"\"monte_carlo:N:seed\" or one of {', '.join(by_name)}")
+        names = [name for name, _ in variants]
+        if not self.unique(names, "sweep.plant"):
+            return None
+        return SweepAxis("plant", "sweep.plant", tuple(params for _, params in variants),
+                         tuple(names), tuple(_id_part(name) for name in names))
 
-    swept_connections = [c for c in connections if c.swept]
-    if "saturation" in sweep:
+    def saturation_axis(self) -> SweepAxis | None:
         levels: list[SaturationLevel] = []
-        for index, item in enumerate(sweep["saturation"]):
+        for index, item in enumerate(self.sweep["saturation"]):
             where = _join("sweep.saturation", index)
-            if isinstance(item, str):
+            if isinstance(item, str):  # "none", the only word the schema lets through
                 levels.append(SaturationLevel("none", None))
             elif isinstance(item, dict):
-                block = _saturation_block(item, where, check)
+                block = _saturation_block(item, where, self.check)
                 if block is not None:
                     levels.append(SaturationLevel(_saturation_label(block), block))
+            elif not (item > 0 and math.isfinite(item)):
+                self.check.error(where, f"a level x means [-x, +x] and must be a finite number > 0; "
+                                        f"got {item!r}")
             else:
-                if not (item > 0 and math.isfinite(item)):
-                    check.error(where, f"a level x means [-x, +x] and must be a finite number > 0; "
-                                       f"got {item!r}")
-                    continue
                 block = Saturation(lower=-float(item), upper=float(item))
                 levels.append(SaturationLevel(_saturation_label(block), block))
-        if _unique([lvl.label for lvl in levels], "sweep.saturation"):
-            axes.append(SweepAxis("saturation", "sweep.saturation",
-                                  tuple(lvl.block for lvl in levels), tuple(lvl.label for lvl in levels),
-                                  tuple("sat" + _id_part(lvl.label) for lvl in levels)))
-        if not swept_connections:
-            check.error("sweep.saturation", "no connection has saturation = \"sweep\"; the axis "
-                                            "would change nothing")
-    elif swept_connections:
-        first = connections.index(swept_connections[0])
-        check.error(f"connections[{first}].saturation",
-                    "is \"sweep\" but [sweep] has no saturation axis")
+        labels = [level.label for level in levels]
+        if not self.unique(labels, "sweep.saturation"):
+            return None
+        return SweepAxis("saturation", "sweep.saturation", tuple(lv.block for lv in levels),
+                         tuple(labels), tuple("sat" + _id_part(label) for label in labels))
 
-    if "reference" in sweep:
-        values = sweep["reference"]
-        good = True
-        for index, value in enumerate(values):
-            if value not in reference_sets:
-                good = False
-                check.error(_join("sweep.reference", index),
-                            f"unknown reference set {value!r}{_did_you_mean(value, reference_sets)}; "
-                            f"[references] has {', '.join(reference_sets) or 'no sets'}")
-        if good and _unique(values, "sweep.reference"):
-            axes.append(SweepAxis("reference", "sweep.reference", tuple(values), tuple(values),
-                                  tuple(_id_part(v) for v in values)))
-    elif len(reference_sets) > 1:
-        check.error("sweep.reference", f"[references] has {len(reference_sets)} sets "
-                                       f"({', '.join(reference_sets)}); name the ones to run in "
-                                       f"sweep.reference")
+    def reference_axis(self, sets: Mapping[str, object]) -> SweepAxis | None:
+        values = self.sweep["reference"]
+        unknown = [(i, v) for i, v in enumerate(values) if v not in sets]
+        for index, value in unknown:
+            self.check.error(_join("sweep.reference", index),
+                             f"unknown reference set {value!r}{_did_you_mean(value, sets)}; "
+                             f"[references] has {', '.join(sets) or 'no sets'}")
+        if unknown or not self.unique(values, "sweep.reference"):
+            return None
+        return SweepAxis("reference", "sweep.reference", tuple(values), tuple(values),
+                         tuple(_id_part(v) for v in values))
 
-    parameter_axes = [k for k in sweep if _PARAMETER_AXIS.fullmatch(k)]
-    short_names = [k.split(".", 1)[1] for k in parameter_axes]
-    for key in parameter_axes:
-        where = _join("sweep", key)
-        instance, parameter = key.split(".", 1)
-        if instance not in names:
-            check.error(where, f"unknown instance {instance!r}{_did_you_mean(instance, names)}; "
-                               f"instances are {', '.join(names)}")
-            continue
-        values = sweep[key]
-        texts = [_format_number(v) if isinstance(v, float) else str(v).lower()
-                 if isinstance(v, bool) else str(v) for v in values]
-        for index, value in enumerate(values):
-            if isinstance(value, float) and not math.isfinite(value):
-                check.error(_join(where, index), f"must be a finite number; got {value!r}")
-        if not _unique(texts, where):
-            continue
-        if len({type(v) for v in values}) > 1 and not all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
-            check.error(where, f"all values of one parameter must have one type; got "
-                               f"{', '.join(type(v).__name__ for v in values)}")
-            continue
-        label_name = parameter if short_names.count(parameter) == 1 else key
-        axes.append(SweepAxis(key, where, tuple(values), tuple(texts),
-                              tuple(_id_part(f"{label_name}={t}") for t in texts)))
+    def parameter_axes(self) -> list[SweepAxis]:
+        keys = [k for k in self.sweep if _PARAMETER_AXIS.fullmatch(k)]
+        short_names = [k.split(".", 1)[1] for k in keys]
+        axes = []
+        for key in keys:
+            where = _join("sweep", key)
+            instance, parameter = key.split(".", 1)
+            if instance not in self.names:
+                self.check.error(where, f"unknown instance {instance!r}"
+                                        f"{_did_you_mean(instance, self.names)}; instances are "
+                                        f"{', '.join(self.names)}")
+                continue
+            values = self.sweep[key]
+            texts = [str(v).lower() if isinstance(v, bool) else
+                     _format_number(v) if isinstance(v, float) else str(v) for v in values]
+            for index, value in enumerate(values):
+                if isinstance(value, float) and not math.isfinite(value):
+                    self.check.error(_join(where, index), f"must be a finite number; got {value!r}")
+            if not self.unique(texts, where):
+                continue
+            numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+            if len({type(v) for v in values}) > 1 and not numeric:
+                self.check.error(where, f"all values of one parameter must have one type; got "
+                                        f"{', '.join(type(v).__name__ for v in values)}")
+                continue
+            label_name = parameter if short_names.count(parameter) == 1 else key
+            axes.append(SweepAxis(key, where, tuple(values), tuple(texts),
+                                  tuple(_id_part(f"{label_name}={t}") for t in texts)))
+        return axes
 
-    if check.problems:
-        return None
-    return Scenario(
-        path=str(path), name=name, description=scenario_table.get("description", ""),
-        start_time=start, stop_time=stop, step_size=step,
-        algorithm=sim.get("algorithm", "gauss-seidel"),
-        output_interval=int(sim.get("output_interval", 1)), record=tuple(record),
-        order=tuple(order), fmus=tuple(instances), connections=tuple(connections),
-        reference_sets=reference_sets, axes=tuple(axes),
-        controller_instance=controller_instance, plant_instance=plant_instance,
-        fmu_dir=str(fmu_dir))
+    def axes(self, connections: Sequence[_ConnectionSpec],
+             sets: Mapping[str, object]) -> list[SweepAxis]:
+        """The axes in their fixed order: controller, plant, saturation, reference, parameters."""
+        axes: list[SweepAxis | None] = []
+        if "controller" in self.sweep:
+            axes.append(self.controller_axis())
+        if "plant" in self.sweep:
+            axes.append(self.plant_axis())
+        swept = [index for index, c in enumerate(connections) if c.swept]
+        if "saturation" in self.sweep:
+            axes.append(self.saturation_axis())
+            if not swept:
+                self.check.error("sweep.saturation", "no connection has saturation = \"sweep\"; "
+                                                     "the axis would change nothing")
+        elif swept:
+            self.check.error(f"connections[{swept[0]}].saturation",
+                             "is \"sweep\" but [sweep] has no saturation axis")
+        if "reference" in self.sweep:
+            axes.append(self.reference_axis(sets))
+        elif len(sets) > 1:
+            self.check.error("sweep.reference", f"[references] has {len(sets)} sets "
+                                                f"({', '.join(sets)}); name the ones to run in "
+                                                f"sweep.reference")
+        return [axis for axis in axes if axis is not None] + self.parameter_axes()
+
+    def build(self) -> Scenario | None:
+        scenario_table = self.doc.get("scenario", {})
+        name = scenario_table.get("name", self.path.stem)
+        if not name:
+            self.check.error("scenario.name", "must not be empty")
+        start, stop, step = self.time_grid()
+        instances = self.instances()
+        connections = self.connections()
+        sets = self.reference_sets()
+        record, order = self.record(), self.order()
+        controller_instance, plant_instance = self.slot("controller"), self.slot("plant")
+        axes = self.axes(connections, sets)
+        if self.check.problems:
+            return None
+        return Scenario(
+            path=str(self.path), name=name, description=scenario_table.get("description", ""),
+            start_time=start, stop_time=stop, step_size=step,
+            algorithm=self.sim.get("algorithm", "gauss-seidel"),
+            output_interval=int(self.sim.get("output_interval", 1)), record=tuple(record),
+            order=tuple(order), fmus=tuple(instances), connections=tuple(connections),
+            reference_sets=sets, axes=tuple(axes), controller_instance=controller_instance,
+            plant_instance=plant_instance, fmu_dir=str(self.fmu_dir))
 
 
 # --------------------------------------------------------------------------------------------
