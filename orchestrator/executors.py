@@ -114,6 +114,7 @@ def _worker_main(connection) -> None:
     """
     from .master import fatal_count, run_safely
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops us
     while True:
         try:
             task = connection.recv()
@@ -231,18 +232,24 @@ class LocalExecutor:
                         replacement = self._start_worker()
                         workers.append(replacement)
                         give_task(replacement)
-        finally:
+        except BaseException:  # KeyboardInterrupt included: stop the workers now, report nothing
             for worker in workers:
-                try:
-                    worker.connection.send(None)
-                except (OSError, ValueError):
-                    pass
+                worker.process.kill()
             for worker in workers:
-                worker.process.join(timeout=5)
-                if worker.process.is_alive():
-                    worker.process.kill()
-                    worker.process.join()
+                worker.process.join()
                 worker.connection.close()
+            raise
+        for worker in workers:  # all idle: ask them to leave
+            try:
+                worker.connection.send(None)
+            except (OSError, ValueError):
+                pass
+        for worker in workers:
+            worker.process.join(timeout=5)
+            if worker.process.is_alive():
+                worker.process.kill()
+                worker.process.join()
+            worker.connection.close()
         return results  # type: ignore[return-value]
 
 

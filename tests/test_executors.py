@@ -93,3 +93,18 @@ def test_default_jobs_is_the_usable_core_count():
     import os
 
     assert default_jobs() == len(os.sched_getaffinity(0))
+
+
+def test_ctrl_c_stops_every_worker_at_once(fmus):
+    import multiprocessing
+
+    class Interrupting:
+        def update(self, result):
+            raise KeyboardInterrupt
+
+        def close(self):
+            pass
+
+    with pytest.raises(KeyboardInterrupt):
+        LocalExecutor(jobs=2).run(sweep(fmus), Interrupting())
+    assert multiprocessing.active_children() == []
