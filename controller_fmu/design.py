@@ -58,7 +58,7 @@ class DesignSettings:
     dscale_order: int = 4
     max_dk_iterations: int = 8
     reduced_order: int = 4
-    tune_evaluations: int = 4000
+    tune_evaluations: int = 1500
 
 
 @dataclass

@@ -6,6 +6,7 @@ space, because near-optimal controllers have poles from 1e-3 to 1e6 rad/s where 
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import control
@@ -43,10 +44,33 @@ class StateSpaceData:
         return control.ss(self.A, self.B, self.C, self.D)
 
 
+_AS_SS_CACHE: "OrderedDict[int, tuple[object, StateSpaceData]]" = OrderedDict()
+_AS_SS_CACHE_SIZE = 512
+
+
 def as_ss(sys) -> StateSpaceData:
-    """Any python-control LTI system (or a StateSpaceData) as plain arrays."""
+    """Any python-control LTI system (or a StateSpaceData) as plain arrays.
+
+    Transfer functions are realized by `control.ss` once and remembered (the same plant objects are
+    converted thousands of times in stability checks); the cache holds a reference to the system, so
+    its id cannot be reused while cached.
+    """
     if isinstance(sys, StateSpaceData):
         return sys
+    if isinstance(sys, control.TransferFunction):
+        hit = _AS_SS_CACHE.get(id(sys))
+        if hit is not None and hit[0] is sys:
+            _AS_SS_CACHE.move_to_end(id(sys))
+            return hit[1]
+        data = _as_ss_uncached(sys)
+        _AS_SS_CACHE[id(sys)] = (sys, data)
+        if len(_AS_SS_CACHE) > _AS_SS_CACHE_SIZE:
+            _AS_SS_CACHE.popitem(last=False)
+        return data
+    return _as_ss_uncached(sys)
+
+
+def _as_ss_uncached(sys) -> StateSpaceData:
     ss = control.ss(sys) if not isinstance(sys, control.StateSpace) else sys
     A = np.asarray(ss.A, dtype=float).reshape(ss.nstates, ss.nstates)
     B = np.asarray(ss.B, dtype=float).reshape(ss.nstates, ss.ninputs)
@@ -142,15 +166,13 @@ class StepMetrics:
 
 
 def step_metrics(plant, controller, t_final: float = 3.0, dt: float = 1e-4) -> StepMetrics:
-    """Step r = 1 into the loop u = K (r - y); exact ZOH discretization (a step is piecewise constant).
+    """Step r = 1 into the loop u = K (r - y), sampled every ``dt`` on [0, t_final], computed exactly
+    (modal closed form when the closed loop is diagonalizable, exact ZOH stepping otherwise).
 
     Settling time: the last time |y - y_final| exceeds 2 % of y_final, with y_final the DC gain of T.
     """
-    from scipy.linalg import expm
-
     A = feedback_matrix(plant, controller)
     G, K = as_ss(plant), as_ss(controller)
-    ng = G.order
     dg, dk = float(G.D[0, 0]), float(K.D[0, 0])
     denom = 1.0 + dk * dg
     # input r: u = (dk r - dk Cg xg + Ck xk)/denom ; xg' gets Bg u ; xk' gets Bk (r - y), y = Cg xg + dg u
@@ -160,25 +182,37 @@ def step_metrics(plant, controller, t_final: float = 3.0, dt: float = 1e-4) -> S
     y_r = dg * u_r
     B = np.vstack([G.B * u_r, K.B * (1.0 - y_r)])
     n = A.shape[0]
-    aug = np.zeros((n + 1, n + 1))
-    aug[:n, :n] = A * dt
-    aug[:n, n:] = B * dt
-    phi = expm(aug)
-    Ad, Bd = phi[:n, :n], phi[:n, n]
+    eigvals, vecs = np.linalg.eig(A)
+    if not np.all(eigvals.real < 0):
+        return StepMetrics(float("inf"), float("inf"), float("inf"), float("nan"))
     steps = int(round(t_final / dt))
-    x = np.zeros(n)
-    ys = np.empty(steps + 1)
-    us = np.empty(steps + 1)
-    for k in range(steps + 1):
-        ys[k] = float(y_x[0] @ x + y_r)
-        us[k] = float(u_x[0] @ x + u_r)
-        x = Ad @ x + Bd
+    t = np.arange(steps + 1) * dt
+    if np.linalg.cond(vecs) < 1e8:
+        # x(t) = V diag((e^{l t} - 1)/l) V^-1 B: the exact step response, no time stepping
+        coeff = np.linalg.solve(vecs, B)[:, 0]
+        small = np.abs(eigvals) < 1e-300
+        safe = np.where(small, 1.0, eigvals)
+        growth = np.where(small[None, :], t[:, None], np.expm1(np.outer(t, eigvals)) / safe[None, :])
+        states = np.real((growth * coeff[None, :]) @ vecs.T)  # (steps + 1, n)
+    else:
+        from scipy.linalg import expm
+
+        aug = np.zeros((n + 1, n + 1))
+        aug[:n, :n] = A * dt
+        aug[:n, n:] = B * dt
+        phi = expm(aug)
+        Ad, Bd = phi[:n, :n], phi[:n, n]
+        states = np.empty((steps + 1, n))
+        x = np.zeros(n)
+        for k in range(steps + 1):
+            states[k] = x
+            x = Ad @ x + Bd
+    ys = states @ y_x[0] + y_r
+    us = states @ u_x[0] + u_r
     try:
         final = float(-(y_x @ np.linalg.solve(A, B))[0, 0] + y_r)
     except np.linalg.LinAlgError:
         final = float(ys[-1])
-    if not np.all(np.linalg.eigvals(A).real < 0):
-        return StepMetrics(float("inf"), float("inf"), float(np.max(np.abs(us))), final)
     overshoot = max(0.0, (float(np.max(ys)) - final) / abs(final) * 100.0) if final != 0 else float("inf")
     outside = np.nonzero(np.abs(ys - final) > 0.02 * abs(final))[0]
     settling = float((outside[-1] + 1) * dt) if outside.size else 0.0

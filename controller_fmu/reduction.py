@@ -320,7 +320,8 @@ def tune_reduced(
     *,
     a: float | None = None,
     omega: np.ndarray | None = None,
-    max_evaluations: int = 4000,
+    max_evaluations: int = 1500,
+    rounds: int = 3,
 ) -> StateSpaceData:
     """Minimize peak RP mu over the gain, zeros and poles of ``K`` (order kept, poles stable).
 
@@ -385,30 +386,29 @@ def tune_reduced(
         return peak_mu(theta)
 
     best_theta, best_cost = theta0, cost(theta0)
-    theta = theta0
-    for _ in range(3):  # restarts re-open a collapsed simplex
-        res = minimize(cost, theta, method="Nelder-Mead",
-                       options={"maxfev": max_evaluations // 3, "xatol": 1e-7, "fatol": 1e-9, "adaptive": True})
+    # Rounds of Nelder-Mead (robust to the kinks of a peak) then SLSQP on the epigraph form
+    # (min t s.t. mu(w_k) <= t on the grid, smooth in theta), each from the best point so far.
+    for _ in range(rounds):
+        res = minimize(cost, best_theta, method="Nelder-Mead",
+                       options={"maxfev": max_evaluations // rounds, "xatol": 1e-7, "fatol": 1e-9,
+                                "adaptive": True})
         if res.fun < best_cost:
             best_theta, best_cost = res.x, float(res.fun)
-        theta = best_theta
-    # Polish: the minimax problem in epigraph form (min t s.t. mu(w_k) <= t), smooth in theta, by SLSQP.
-    x0 = np.append(best_theta, best_cost)
-    try:
-        res = minimize(
-            lambda x: x[-1],
-            x0,
-            jac=lambda x: np.append(np.zeros(x.size - 1), 1.0),
-            method="SLSQP",
-            constraints=[{"type": "ineq", "fun": lambda x: x[-1] - mu_curve(x[:-1])}],
-            bounds=[(lo_, hi_) for lo_, hi_ in zip(lower, upper)] + [(0.0, None)],
-            options={"maxiter": 200, "ftol": 1e-10},
-        )
-        polished = cost(res.x[:-1])
-        if polished < best_cost:
-            best_theta, best_cost = res.x[:-1], polished
-    except (ValueError, np.linalg.LinAlgError):
-        pass
+        try:
+            res = minimize(
+                lambda x: x[-1],
+                np.append(best_theta, best_cost),
+                jac=lambda x: np.append(np.zeros(x.size - 1), 1.0),
+                method="SLSQP",
+                constraints=[{"type": "ineq", "fun": lambda x: x[-1] - mu_curve(x[:-1])}],
+                bounds=[(lo_, hi_) for lo_, hi_ in zip(lower, upper)] + [(0.0, None)],
+                options={"maxiter": 100, "ftol": 1e-10},
+            )
+            polished = cost(res.x[:-1])
+            if polished < best_cost:
+                best_theta, best_cost = res.x[:-1], polished
+        except (ValueError, np.linalg.LinAlgError):
+            pass
     if best_cost >= 1e6:
         raise ReductionError(f"channel {channel.name!r}: the controller to tune has an unstable closed loop")
     tuned = controller(best_theta).state_space()
