@@ -5,7 +5,8 @@ runs everything on a local process pool, then writes into ``--out`` (default ``r
 ``runs/<run_id>.csv`` per successful run, ``results.h5``, ``results.mat``, ``metrics.csv``,
 ``manifest.json`` and ``plots/``; prints the metrics table. Exit code 0 when every run succeeded,
 1 when any run failed (each named on stderr with its error), 2 when the scenario or an FMU is
-invalid (nothing is run then).
+invalid (nothing is run then), 130 when interrupted (Ctrl-C) before the export (nothing written;
+every file is written atomically, so an interruption during the export leaves no partial file).
 """
 from __future__ import annotations
 
@@ -63,8 +64,12 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
         executor = InProcessExecutor() if len(runs) == 1 else LocalExecutor(jobs or default_jobs())
     out_dir = Path(args.out) if args.out else Path("results") / prepared.scenario.name
     print(f"eyecosim {args.command}: {len(runs)} run(s) of '{prepared.scenario_path}' -> {out_dir}", file=err)
-    sweep = execute(prepared, runs, executor, Progress(len(runs), stream=err),
-                    jobs=1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None))
+    try:
+        sweep = execute(prepared, runs, executor, Progress(len(runs), stream=err),
+                        jobs=1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None))
+    except KeyboardInterrupt:
+        print(f"\neyecosim {args.command}: interrupted; nothing was written", file=err)
+        return 130
     status = 0
     for failed in sweep.failed:
         print(f"FAILED {failed.error}", file=err)

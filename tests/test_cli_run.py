@@ -196,3 +196,15 @@ def test_run_on_the_paper_scenario_with_the_built_fmus(tmp_path, capsys):
     used = {str((BUILT / f"{n}.fmu").resolve()) for n in ("DiamondRobot", "PID", "Hinf", "MuFull", "MuReduced", "MuPaper")}
     assert set(manifest["fmus"]) == used  # every FMU the scenario's runs use, fingerprinted
     assert all(digest == hashlib.sha256(Path(path).read_bytes()).hexdigest() for path, digest in manifest["fmus"].items())
+
+
+def test_interrupted_sweep_writes_nothing(tmp_path, fmu_dir, capsys, monkeypatch):
+    from orchestrator import executors
+
+    def interrupted(self, configs, progress=None):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(executors.LocalExecutor, "run", interrupted)
+    path = scenario(tmp_path, fmu_dir)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "-j", "2", "--no-plots"]) == 130
+    assert "interrupted; nothing was written" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
