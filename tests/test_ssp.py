@@ -400,3 +400,38 @@ def test_eyecosim_run_of_a_malformed_file_exits_2_naming_it(exported, tmp_path, 
     assert re.search(r"<ssd:Component> 'plant': its FMU 'resources/EcsFixturePlant\.fmu' is not in the archive",
                      capsys.readouterr().err)
     assert not (tmp_path / "out").exists()
+
+
+def test_reference_fmu_outputs_the_master_signal_at_every_point(fmus):
+    """Reference.fmu stepped by our master gives r(t0 + k h) of `orchestrator.references` for every kind."""
+    import json
+
+    from orchestrator.config import FmuInstance
+    from orchestrator.references import validate_params
+
+    instances = []
+    for index, (kind, params) in enumerate(SIGNALS):
+        normalized = dict(validate_params(kind, params))
+        normalized.pop("file", None)
+        signal = json.dumps({"kind": kind, "params": {k: list(v) if isinstance(v, tuple) else v
+                                                      for k, v in normalized.items()}})
+        instances.append(FmuInstance(f"ref{index}", str(fmus["Reference"]), {"signal": signal}))
+    run = RunConfig(run_id="refs", fmus=tuple(instances), connections=(), references=(), start_time=0.0,
+                    stop_time=0.5, step_size=1e-3, algorithm="jacobi")
+    result = simulate(run)
+    for index, (kind, params) in enumerate(SIGNALS):
+        expected = make_signal(kind, params)(result.time)
+        assert np.max(np.abs(result.signals[f"ref{index}.r"] - expected)) <= 1e-12, kind
+
+
+def test_reference_fmu_with_a_bad_signal_fails_initialization_naming_it(fmus):
+    from orchestrator.config import FmuInstance
+    from orchestrator.master import FmiCallError
+
+    run = RunConfig(run_id="bad", fmus=(FmuInstance("ref", str(fmus["Reference"]),
+                                                    {"signal": '{"kind": "square", "params": {}}'}),),
+                    connections=(), references=(), start_time=0.0, stop_time=0.01, step_size=1e-3)
+    with pytest.raises(FmiCallError, match=r"FMU instance 'ref': fmi2\w+ returned Fatal; FMU log: \[Error\] FMU "
+                                           r"'Reference' instance 'ref': bad parameter 'signal' .*unknown "
+                                           r"reference kind 'square'"):
+        simulate(run)
