@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Mapping, Sequence
 
 from . import references as _references
-from .config import Connection, FmuInstance, ParameterValue, Reference, RunConfig, Saturation
+from .config import Connection, FmuInstance, Reference, RunConfig, Saturation
 
 __all__ = [
     "ScenarioError",
