@@ -4,7 +4,8 @@ K(s) = kp + ki/s + kd s/(tf s + 1) (parallel form, docs/interfaces.md). The rule
 
     minimize   IAE = int_0^T |e(t)| dt   of the nominal loop's unit-step tracking error e = S r
     subject to Ms = ||S||_inf <= ms_bound        (2 by default, or the mu controller's Ms)
-               ||W_u K S||_inf <= 1, W_u = alpha (the effort weight the H-inf / mu designs use)
+               ||W_u K S||_inf <= effort_bound, W_u = alpha (the effort weight the H-inf / mu designs
+                                                use; effort_bound 1 by default, or the mu controller's)
                the loop stable with the nominal plant and with every perturbed plant
                optionally ||W T||_inf <= 1 (robust stability for the uncertainty weight W, which the
                H-inf / mu designs also guarantee)
@@ -156,20 +157,32 @@ class _Stability:
         return float(np.max(np.linalg.eigvals(companion).real))
 
 
+def _roots(coeffs: np.ndarray) -> np.ndarray:
+    """Roots of a polynomial with a nonzero leading coefficient (companion eigenvalues, no trimming)."""
+    n = coeffs.size - 1
+    companion = np.zeros((n, n))
+    companion[0, :] = -coeffs[1:] / coeffs[0]
+    companion[np.arange(1, n), np.arange(n - 1)] = 1.0
+    return np.linalg.eigvals(companion)
+
+
 def _step_error(num: np.ndarray, den: np.ndarray, k_num: np.ndarray, k_den: np.ndarray, t: np.ndarray) -> np.ndarray:
     """e(t) for a unit step reference: the inverse Laplace transform of S(s)/s, by residues.
 
     S/s = den_G den_K / (s char); den_K = s (tf s + 1), so S/s = den_G (tf s + 1) / char, strictly
     proper. Distinct poles give e(t) = sum_i Q(l_i)/char'(l_i) e^{l_i t}; near-repeated poles fall back
-    to the exact (matrix-exponential) step response of scipy.
+    to the exact (matrix-exponential) impulse response of Q/char by scipy.
     """
-    char = np.polyadd(np.polymul(den, k_den), np.polymul(num, k_num))
-    q = np.polymul(den, k_den[:-1])  # den_G (tf s + 1)
-    roots = np.roots(char)
+    char = np.convolve(den, k_den)
+    kn = np.convolve(num, k_num)
+    char[char.size - kn.size :] += kn
+    q = np.convolve(den, k_den[:-1])  # den_G (tf s + 1)
+    roots = _roots(char)
     gaps = np.abs(roots[:, None] - roots[None, :])
     np.fill_diagonal(gaps, np.inf)
-    if roots.size and np.min(gaps) > 1e-6 * max(1.0, float(np.max(np.abs(roots)))):
-        residues = np.polyval(q, roots) / np.polyval(np.polyder(char), roots)
+    if np.min(gaps) > 1e-6 * max(1.0, float(np.max(np.abs(roots)))):
+        dchar = char[:-1] * np.arange(char.size - 1, 0, -1)
+        residues = np.polyval(q, roots) / np.polyval(dchar, roots)
         return np.real(np.exp(np.outer(t, roots)) @ residues)
     _, e = scipy.signal.impulse((q, char), T=t)
     return np.asarray(e, dtype=float)
@@ -266,16 +279,20 @@ def tune_pid(
     dt: float = 1e-3,
     tf_min: float = 1e-3,
     weight=None,
+    effort_bound: float = 1.0,
 ) -> PidGains:
     """PID gains minimizing the nominal step IAE under the Ms, effort and stability constraints.
 
     ``G`` and ``perturbed`` are SISO, strictly proper, continuous-time python-control systems;
     ``alpha`` is W_u; ``ms_bound`` the sensitivity peak allowed; the IAE is over [0, ``horizon``] s on a
-    grid of ``dt``; tf >= ``tf_min`` (default one communication step, 1 ms); with ``weight`` (the
+    grid of ``dt``; tf >= ``tf_min`` (default one communication step, 1 ms); ||alpha K S||_inf <=
+    ``effort_bound`` (1 = the synthesis' constraint; pass the mu controller's achieved value, and its
+    Ms as ``ms_bound``, to give the PID exactly the robust design's budget); with ``weight`` (the
     channel's multiplicative uncertainty weight W) also ||W T||_inf <= 1. Deterministic: fixed start
     points scaled by the plant's static gain, no randomness.
     """
-    for name, value in (("alpha", alpha), ("ms_bound", ms_bound), ("horizon", horizon), ("dt", dt), ("tf_min", tf_min)):
+    for name, value in (("alpha", alpha), ("ms_bound", ms_bound), ("horizon", horizon), ("dt", dt), ("tf_min", tf_min),
+                        ("effort_bound", effort_bound)):
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise PidTuningError(f"PID tuning: {name} must be a finite positive number; got {value!r}")
     if ms_bound <= 1.0:
@@ -308,7 +325,7 @@ def tune_pid(
         ms = max(float(np.max(s_mag)), 1.0)
         ks = max(float(np.max(ks_mag)), kp + kd / tf) * alpha
         wt = float(np.max(t_mag * weight_mag)) if weight_mag is not None else 0.0
-        return max(0.0, ms - margin * ms_bound) + max(0.0, ks - margin) + max(0.0, wt - margin)
+        return max(0.0, ms - margin * ms_bound) + max(0.0, ks - margin * effort_bound) + max(0.0, wt - margin)
 
     def objective(x: np.ndarray) -> float:
         if np.any(np.abs(x) > 50):
@@ -346,7 +363,7 @@ def tune_pid(
             best = res
     if best is None:
         raise PidTuningError(
-            f"PID tuning: no start point meets Ms <= {ms_bound}, ||alpha K S|| <= 1 (alpha = {alpha})"
+            f"PID tuning: no start point meets Ms <= {ms_bound}, ||alpha K S|| <= {effort_bound} (alpha = {alpha})"
             + (", ||W T|| <= 1" if weight is not None else "")
             + f" and stability with all {len(plants) - 1} perturbed plants"
         )

@@ -135,23 +135,33 @@ def test_tighter_sensitivity_bound_is_respected_and_costs_iae(tuned):
     assert tight.iae > loose.iae
 
 
-def test_robust_stability_weight_is_respected_when_given():
+def test_effort_bound_below_one_is_respected():
+    """The PID given the effort the mu controller actually uses (here 0.5) stays within it."""
+    gains = tune_pid(G1, ALPHA["phi"], effort_bound=0.5)
+    _, KS = _loop(G1, gains)
+    assert ALPHA["phi"] * _peak(KS) <= 0.5
+    assert gains.effort_norm == pytest.approx(0.5, rel=2e-3)  # binding: more effort always helps IAE
+
+
+def test_robust_stability_weight_is_respected_when_given(tuned):
     """With W = (2s + 1)/(s + 20) (|W| -> 2 at high frequency) ||W T||_inf <= 1 binds: checked on
     python-control's complementary sensitivity, and it costs IAE against the unweighted tuning."""
+    _, perturbed, unweighted = tuned["phi"]
     W = control.tf([2.0, 1.0], [1.0, 20.0])
-    gains = tune_pid(G1, ALPHA["phi"], weight=W)
+    gains = tune_pid(G1, ALPHA["phi"], perturbed, weight=W)
     K = control.ss(gains.transfer_function())
     T = control.feedback(control.ss(G1) * K, control.ss([], [], [], [[1.0]]))
     wt = float(np.max(np.abs((control.ss(W) * T).frequency_response(OMEGA_CHECK).complex)))
     assert wt <= 1.0
     assert gains.wt_norm == pytest.approx(wt, rel=1e-6)
     assert gains.wt_norm > 0.99  # binding
-    assert gains.iae > tune_pid(G1, ALPHA["phi"]).iae
+    assert gains.iae > unweighted.iae
 
 
 @pytest.mark.parametrize("args, kwargs, pattern", [
     ((G1, 0.0), {}, "alpha must be a finite positive number; got 0.0"),
     ((G1, 0.018), {"ms_bound": 1.0}, "ms_bound must exceed 1"),
+    ((G1, 0.018), {"effort_bound": 0.0}, "effort_bound must be a finite positive number"),
     ((G1, 0.018), {"horizon": -1.0}, "horizon must be a finite positive number"),
     ((G1, 0.018), {"dt": 5.0}, r"dt \(5.0\) must be smaller than horizon"),
     ((control.tf([1.0, 2.0], [1.0, 3.0]), 0.018), {}, "G must be strictly proper"),
