@@ -125,12 +125,25 @@ def _check_source(source: FmuSource) -> None:
 # pythonfmu 0.7.0 finds the slave class by re-executing this module's source in the module's own
 # dict and then Py_DECREFs that dict (a borrowed reference from PyModule_GetDict) at every
 # fmi2Instantiate; after the first instance the dict is freed and the next instantiation fails
-# ("module has no attribute ...") or crashes. Each execution therefore parks one extra reference to
-# the dict in the dict itself, which balances the stolen one.
+# ("module has no attribute ...") or crashes. Each execution therefore adds one reference to the dict
+# that nothing owns (Py_IncRef), which balances the stolen one exactly. Where ctypes cannot be
+# imported (a C host, which loads libpython privately so extension modules do not load) the
+# reference is parked in the dict itself instead, which is exact while the process runs; any
+# exception here would crash pythonfmu, hence the broad fallback.
 _ENTRY_TEMPLATE = '''"""Entry module of FMU {model} (named in resources/slavemodule.txt)."""
 from {package}.slave import {cls}
 
-globals().setdefault("_pythonfmu_dict_references", []).append(globals())
+
+def _balance_pythonfmu_dict_reference(namespace):
+    try:
+        import ctypes
+
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(namespace))
+    except Exception:
+        namespace.setdefault("_pythonfmu_dict_references", []).append(namespace)
+
+
+_balance_pythonfmu_dict_reference(globals())
 
 __all__ = ["{cls}"]
 '''

@@ -75,7 +75,10 @@ def _incref_function():
     except AttributeError:
         soname = sysconfig.get_config_var("INSTSONAME") or (
             f"libpython{sys.version_info.major}.{sys.version_info.minor}.so.1.0")
-        return ctypes.PyDLL(soname).Py_IncRef, ctypes.py_object
+        try:
+            return ctypes.PyDLL(soname).Py_IncRef, ctypes.py_object
+        except (OSError, AttributeError):
+            return None
 
 
 def _balance_pythonfmu_references(slave) -> None:
