@@ -8,7 +8,8 @@ another process. Kinds and their parameters (angles in rad unless the name ends 
 ========== ====================================================================================
 constant   ``value`` (default 0)
 step       ``amplitude`` (required), ``time`` (default 0), ``initial`` (default 0):
-           r = initial for t < time, initial + amplitude for t >= time
+           r = initial for t < time, initial + amplitude for t >= time (switching times count
+           as reached within 1e-9 relative, so a step on the grid t0 + k h fires at its sample)
 multistep  ``times`` (strictly increasing), ``values`` (same length), ``initial`` (default 0):
            r = initial before times[0], values[i] on [times[i], times[i+1])
 sine       ``amplitude`` (required), ``frequency_hz`` (> 0, required), ``phase_deg`` (0),
@@ -379,6 +380,12 @@ def cone_directions(t, half_angle, period, phi0, gamma0, phase=0.0, ramp_time=0.
 # signals
 
 
+def _reached(switch_time):
+    """A switching time counts as reached at a sample within 1e-9 (relative) of it, so a step
+    placed on the communication grid t0 + k h fires at that sample despite rounding."""
+    return switch_time - 1e-9 * np.maximum(1.0, np.abs(switch_time))
+
+
 def _out(t, values):
     return float(values) if np.ndim(t) == 0 else values
 
@@ -408,7 +415,7 @@ class _Step(_Signal):
     def __call__(self, t):
         p = self.params
         t = np.asarray(t, dtype=float)
-        return _out(t, np.where(t >= p["time"], p["initial"] + p["amplitude"], p["initial"]))
+        return _out(t, np.where(t >= _reached(p["time"]), p["initial"] + p["amplitude"], p["initial"]))
 
 
 class _MultiStep(_Signal):
@@ -418,7 +425,7 @@ class _MultiStep(_Signal):
         p = self.params
         t = np.asarray(t, dtype=float)
         levels = np.concatenate([[p["initial"]], p["values"]])
-        index = np.searchsorted(np.asarray(p["times"]), t, side="right")
+        index = np.searchsorted(_reached(np.asarray(p["times"])), t, side="right")
         return _out(t, levels[index])
 
 

@@ -26,10 +26,20 @@ def test_constant_and_scalar_vs_array():
 
 def test_step_switches_at_its_time_inclusive():
     signal = make_signal(Reference(("c", "r1"), "step", {"amplitude": 0.1, "time": 0.5, "initial": -0.2}))
-    assert signal(0.5 - 1e-12) == -0.2
+    assert signal(0.5 - 1e-6) == -0.2
+    assert signal(0.5 - 1e-12) == pytest.approx(-0.1)  # within 1e-9 of the switching time
     assert signal(0.5) == pytest.approx(-0.1, abs=1e-15)
     expected = np.where(T >= 0.5, -0.1, -0.2)
     np.testing.assert_allclose(signal(T), expected, atol=1e-15)
+
+
+def test_step_on_the_grid_fires_at_its_sample_despite_rounding():
+    """0.1 + 2 * 0.1 = 0.30000000000000004 and 3 * 0.1 = 0.30000000000000004, but 0.7 - 0.4 =
+    0.29999999999999993: the step at 0.3 must fire at that sample all the same."""
+    signal = make_signal("step", {"amplitude": 1.0, "time": 0.3})
+    assert signal(0.7 - 0.4) == 1.0 and signal(0.2999) == 0.0
+    steps = make_signal("multistep", {"times": [0.3], "values": [2.0]})
+    assert steps(0.7 - 0.4) == 2.0
 
 
 def test_multistep_is_piecewise_constant():
