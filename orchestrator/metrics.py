@@ -100,7 +100,7 @@ def _normalized(t, y, step_time, initial, final):
     if final == initial:
         raise MetricsError("a step of zero amplitude has no step-response metrics")
     t, y = _arrays(t, y)
-    keep = t >= step_time - 1e-12
+    keep = t >= step_time - 1e-9 * max(1.0, abs(step_time))  # as references.step fires
     return t[keep], (y[keep] - initial) / (final - initial)
 
 
