@@ -6,6 +6,7 @@ import math
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from orchestrator.config import RunConfig, Saturation
@@ -476,3 +477,71 @@ def test_monte_carlo_plant_axis(workdir):
     run = next(r for r in runs if r.labels["plant"] == drawn[1][0])
     plant = next(f for f in run.fmus if f.name == "plant")
     assert {k: plant.parameters[k] for k in drawn[1][1]} == drawn[1][1]
+
+
+# ------------------------------------------------------------------------------------------
+# end to end with real FMUs: scenario -> master -> metrics -> plots
+
+
+@pytest.fixture(scope="module")
+def built_fmus(tmp_path_factory):
+    """DiamondRobot.fmu and a PID.fmu (a hand-set PID spec) built into one folder."""
+    from controller_fmu.fmu_build import build_controller_fmu
+    from controller_fmu.spec import write_spec
+    from plant_fmu.build import build_plant_fmu
+
+    folder = tmp_path_factory.mktemp("fmus")
+    gains = {"kp": 1.5, "ki": 3.0, "kd": 0.05, "tf": 0.01}
+    spec = write_spec(folder / "PID.json", "PID", "pid", {"phi": gains, "gamma": gains},
+                      "hand-set PID for the scenario end-to-end test", "test")
+    build_controller_fmu(spec, folder)
+    build_plant_fmu(folder)
+    return folder
+
+
+@pytest.mark.slow
+def test_paper_scenario_end_to_end_on_real_fmus(built_fmus, tmp_path):
+    """A slice of paper.toml (PID, nominal, +-1.5 rad, both steps, 1 s) through the real master:
+    names and causalities check against the FMUs, the metrics see the physics (the nominal IDC
+    decouples the channels; the plant's own tip outputs match the metrics' tip kinematics)."""
+    from orchestrator.master import run_safely
+    from orchestrator.metrics import compute_metrics, tip_positions
+    from orchestrator.plots import plot_sweep
+    from orchestrator.sweep import prepare
+
+    text = (ROOT / "scenarios" / "paper.toml").read_text()
+    text = re.sub(r"(?m)^controller = \[.*\]$", 'controller = ["PID"]', text)
+    text = re.sub(r"(?m)^plant = .*$", 'plant = ["nominal"]', text)
+    text = re.sub(r"(?m)^saturation = \[.*\].*$", "saturation = [1.5]", text)
+    text = text.replace("stop_time = 3.0", "stop_time = 1.0")
+    text = text.replace('"plant.tau1", "plant.tau2",', '"plant.tau1", "plant.tau2", "plant.tip_x", '
+                                                      '"plant.tip_y", "plant.tip_z",')
+    path = tmp_path / "slice.toml"
+    path.write_text(text)
+    prepared = prepare(path, built_fmus)  # load + check_against_model_descriptions
+    runs = list(prepared.runs)
+    assert [r.run_id for r in runs] == ["PID__nominal__sat1.5__step_phi", "PID__nominal__sat1.5__step_gamma"]
+    results = [run_safely(run) for run in runs]
+    assert [r.status for r in results] == ["ok", "ok"], [r.error for r in results]
+    table = compute_metrics(results, runs)
+    rows = {(row["reference"], row["channel"]): row for row in table.rows}
+    for stepped, other in (("phi", "gamma"), ("gamma", "phi")):
+        moved, still = rows[(f"step_{stepped}", stepped)], rows[(f"step_{stepped}", other)]
+        assert moved["iae"] > 0 and math.isnan(still["overshoot_pct"])
+        assert still["iae"] < 1e-6 * moved["iae"]  # nominal IDC + PD: decoupled channels
+    for result in results:
+        s = result.signals
+        np.testing.assert_allclose(
+            tip_positions(s["plant.phi"], s["plant.gamma"], _depth()),
+            np.stack([s["plant.tip_x"], s["plant.tip_y"], s["plant.tip_z"]], axis=-1),
+            rtol=0, atol=1e-12)
+        assert np.max(np.abs(s["plant.u1"])) <= 1.5 and np.max(np.abs(s["plant.u2"])) <= 1.5
+    paths = plot_sweep(results, runs, tmp_path / "plots", metrics=table)
+    assert sorted(p.name for p in paths) == sorted(
+        f"step_PID_{ch}_sat1.5.{ext}" for ch in ("phi", "gamma") for ext in ("png", "pdf"))
+
+
+def _depth():
+    from plant_fmu.robot import PlantConfig
+
+    return PlantConfig().insertion_depth
