@@ -8,8 +8,8 @@ shipped; with ``plant_fmu_path=None`` it runs the pure model `plant_fmu.robot.Pl
 equations, no FMU; for development and as a cross-check).
 
 Incremental responses. The inner loop's IDC uses the nominal parameters, so a perturbed robot at rest
-at the operating point is not in equilibrium: its gravity is not exactly compensated and it sags by a
-few hundredths of a radian even with u = 0. Every robot therefore also gets a run with u = 0, and the
+at the operating point is not in equilibrium: its gravity is not exactly compensated and it drifts by
+0.03 to 0.2 rad with u = 0 (the standard variants, 3 s). Every robot therefore also gets a run with u = 0, and the
 identified step response is y(step) - y(u = 0), the response to the step alone, which is what the
 linear model G_p describes (without it, the sag would be read as a gain error of tens of percent).
 
