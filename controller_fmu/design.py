@@ -38,6 +38,9 @@ __all__ = [
     "ChannelDesign",
     "load_problem",
     "design_channel",
+    "PresetDesign",
+    "run_design",
+    "write_design",
     "design_preset",
 ]
 
@@ -287,13 +290,22 @@ METHODS = {
 }
 
 
-def design_preset(preset: str, out_dir: str | os.PathLike[str] = "designs",
-                  settings: DesignSettings | None = None, *,
-                  plant_fmu: str | os.PathLike[str] | None = None) -> dict[str, Any]:
-    """Design every controller of ``preset`` and write ``out_dir/<preset>/``; returns the summary."""
-    from .spec import write_spec
+@dataclass
+class PresetDesign:
+    """The computed (not yet written) design of a preset: problem, channel designs, summaries, times."""
 
-    total_start = time.perf_counter()
+    preset: str
+    problem: DesignProblem
+    channels: dict  # name -> ChannelDesign
+    summaries: dict  # name -> per-channel summary
+    stage_times: dict  # stage -> seconds
+    started: float  # perf_counter at the start (for the total time)
+
+
+def run_design(preset: str, settings: DesignSettings | None = None, *,
+               plant_fmu: str | os.PathLike[str] | None = None) -> PresetDesign:
+    """Every stage of ``preset`` for both channels, in memory (see `write_design`)."""
+    started = time.perf_counter()
     stage_times: dict[str, float] = {}
     problem = _timed(stage_times, "problem", lambda: load_problem(preset, plant_fmu))
     designs = {}
@@ -303,6 +315,15 @@ def design_preset(preset: str, out_dir: str | os.PathLike[str] = "designs",
             stage_times[f"{channel.name}.{stage}"] = seconds
     summaries = _timed(stage_times, "analysis", lambda: {
         ch.name: _channel_summary(ch, designs[ch.name]) for ch in problem.channels})
+    return PresetDesign(preset, problem, designs, summaries, stage_times, started)
+
+
+def write_design(result: PresetDesign, out_dir: str | os.PathLike[str] = "designs") -> dict[str, Any]:
+    """Write the specs and summary.json of ``result`` to ``out_dir/<preset>/`` as a whole; the summary."""
+    from . import spec
+
+    preset, problem, designs = result.preset, result.problem, result.channels
+    stage_times = dict(result.stage_times)
     created = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
     target = Path(out_dir) / preset
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -320,17 +341,17 @@ def design_preset(preset: str, out_dir: str | os.PathLike[str] = "designs",
             else:
                 channels = {ch.name: per_channel[ch.name][name].to_control() for ch in problem.channels}
                 kind = "lti"
-            write_spec(staging / f"{name}.json", name, kind, channels, METHODS[name], preset,
-                       {ch.name: _spec_design(name, ch, designs[ch.name]) for ch in problem.channels},
-                       created=created)
+            spec.write_spec(staging / f"{name}.json", name, kind, channels, METHODS[name], preset,
+                            {ch.name: _spec_design(name, ch, designs[ch.name]) for ch in problem.channels},
+                            created=created)
         stage_times["write"] = time.perf_counter() - write_start
-        stage_times["total"] = time.perf_counter() - total_start
+        stage_times["total"] = time.perf_counter() - result.started
         summary = {
             "format": "eyecosim-design-summary",
             "format_version": 1,
             "preset": preset,
             "source": _jsonable(problem.source),
-            "channels": summaries,
+            "channels": result.summaries,
             "controllers": [n for n in CONTROLLER_NAMES if (staging / f"{n}.json").exists()],
             "created": {"utc": created,
                         "stage_seconds": {k: round(v, 4) for k, v in sorted(stage_times.items())}},
@@ -345,6 +366,13 @@ def design_preset(preset: str, out_dir: str | os.PathLike[str] = "designs",
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return summary
+
+
+def design_preset(preset: str, out_dir: str | os.PathLike[str] = "designs",
+                  settings: DesignSettings | None = None, *,
+                  plant_fmu: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """Design every controller of ``preset`` and write ``out_dir/<preset>/``; returns the summary."""
+    return write_design(run_design(preset, settings, plant_fmu=plant_fmu), out_dir)
 
 
 def _jsonable(value: Any) -> Any:

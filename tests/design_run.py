@@ -20,12 +20,13 @@ class PaperDesign:
     """The summary, the output folder and the problem of one paper-preset run."""
 
     def __init__(self, out_root: Path):
-        from controller_fmu.design import design_preset, load_problem
+        from controller_fmu.design import run_design, write_design
 
         self.out_root = out_root
-        self.summary = design_preset("paper", out_root)
+        self.result = run_design("paper")  # what design_preset("paper", out_root) does, kept in memory
+        self.summary = write_design(self.result, out_root)
         self.folder = out_root / "paper"
-        self.problem = load_problem("paper")
+        self.problem = self.result.problem
 
 
 @functools.lru_cache(maxsize=1)

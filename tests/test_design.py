@@ -1,0 +1,170 @@
+"""The design pipeline: specs on disk, summary contents, determinism, atomic output, the command."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controller_fmu import design as design_module
+from controller_fmu.design import CONTROLLER_NAMES, design_preset, load_problem, write_design
+from controller_fmu.design_cmd import format_table, run as run_command
+from controller_fmu.loops import freqresp, is_stable
+from controller_fmu.mu import analyse_controller
+from controller_fmu.printed import printed_controller
+from controller_fmu.problem import SynthesisError
+from controller_fmu.spec import read_spec
+from design_run import paper_design
+
+pytestmark = pytest.mark.slow
+OMEGA = np.logspace(-4, 6, 200)
+
+
+@pytest.fixture(scope="module")
+def run():
+    return paper_design()
+
+
+def test_every_controller_written_and_listed(run):
+    assert sorted(p.name for p in run.folder.iterdir()) == sorted([f"{n}.json" for n in CONTROLLER_NAMES] + ["summary.json"])
+    assert run.summary["controllers"] == list(CONTROLLER_NAMES)
+    on_disk = json.loads((run.folder / "summary.json").read_text())
+    assert on_disk == run.summary
+
+
+@pytest.mark.parametrize("name", ["Hinf", "MuFull", "MuReduced", "MuPaper", "PID"])
+def test_spec_read_back_has_the_designed_frequency_response(run, name):
+    data, systems = read_spec(run.folder / f"{name}.json")
+    assert data["name"] == name and data["preset"] == "paper"
+    assert [c["name"] for c in data["channels"]] == ["phi", "gamma"]
+    for ch, K in zip(run.problem.channels, systems):
+        # the RP mu of the controller read back equals the one the summary recorded from memory
+        assert analyse_controller(ch, K).peak_mu == pytest.approx(
+            run.summary["channels"][ch.name]["rp_peak_mu"][name], rel=1e-9)
+
+
+def test_mu_paper_spec_is_the_printed_controller(run):
+    _, systems = read_spec(run.folder / "MuPaper.json")
+    for name, K in zip(("phi", "gamma"), systems):
+        printed = printed_controller(name)
+        expected = np.array([complex(printed(1j * w)) for w in OMEGA])
+        np.testing.assert_allclose(freqresp(K, OMEGA)[:, 0, 0], expected, rtol=1e-7)
+
+
+def test_pid_spec_matches_its_gains(run):
+    data, systems = read_spec(run.folder / "PID.json")
+    assert data["kind"] == "pid"
+    for channel, K in zip(data["channels"], systems):
+        s = 1j * OMEGA
+        expected = channel["kp"] + channel["ki"] / s + channel["kd"] * s / (channel["tf"] * s + 1)
+        np.testing.assert_allclose(freqresp(K, OMEGA)[:, 0, 0], expected, rtol=1e-8)
+
+
+@pytest.mark.parametrize("name", ["phi", "gamma"])
+def test_summary_numbers_consistent_with_paper_and_each_other(run, name):
+    ch = run.summary["channels"][name]
+    # Sec. V: gamma_opt 0.9987 / 0.9953
+    assert ch["hinf"]["gamma"] == pytest.approx(ch["paper"]["gamma"], abs=1e-3)
+    assert ch["mu"]["peak_full"] <= ch["paper"]["mu_final"]
+    assert ch["mu"]["peak_reduced"] < 1.0
+    assert ch["rp_peak_mu"]["Hinf"] > 1.0  # Fig. 12: the H-infinity controllers miss RP
+    assert ch["rp_peak_mu"]["MuReduced"] <= ch["mu"]["peak_reduced_before_tuning"] + 1e-12
+    assert all(ch["stable_with_all_models"].values())
+    assert ch["perturbed_models"] == 15
+    for key in ("gamma", "wt_peak"):
+        assert key in ch["hinf"]
+    for key in ("history", "order_full", "order_reduced", "peak_full", "peak_reduced"):
+        assert key in ch["mu"]
+    assert ch["mu"]["order_reduced"] == 4
+
+
+def test_printed_c_mu2_disagreement_is_stated(run):
+    notes = run.summary["channels"]["gamma"]["printed"]["notes"]
+    printed = run.summary["channels"]["gamma"]["printed"]
+    # our computation of the printed C_mu2 on the printed G2 contradicts Fig. 12 and Sec. V
+    assert printed["peak_mu"] > 1.0 and printed["overshoot_pct"] > 20.0
+    assert any("Fig. 12 claims mu < 1" in n for n in notes)
+    assert any("overshoot" in n for n in notes)
+
+
+def test_stage_times_are_recorded_in_created(run):
+    stages = run.summary["created"]["stage_seconds"]
+    for channel in ("phi", "gamma"):
+        for stage in ("hinf", "dk", "reduction", "printed", "pid"):
+            assert stages[f"{channel}.{stage}"] >= 0.0
+    assert stages["total"] >= max(v for k, v in stages.items() if k != "total")
+
+
+def _without_created(folder: Path) -> dict:
+    out = {}
+    for path in sorted(folder.iterdir()):
+        data = json.loads(path.read_text())
+        data.pop("created")
+        out[path.name] = data
+    return out
+
+
+def test_second_run_identical_except_created(run, tmp_path):
+    design_preset("paper", tmp_path)
+    first, second = _without_created(run.folder), _without_created(tmp_path / "paper")
+    assert first.keys() == second.keys()
+    for name in first:
+        assert first[name] == second[name], name
+    # the specs are byte-identical apart from their one "created" line
+    for name in CONTROLLER_NAMES:
+        a = [l for l in (run.folder / f"{name}.json").read_text().splitlines() if '"created"' not in l]
+        b = [l for l in (tmp_path / "paper" / f"{name}.json").read_text().splitlines() if '"created"' not in l]
+        assert a == b, name
+
+
+def test_failure_leaves_previous_output_untouched(run, tmp_path, monkeypatch):
+    import controller_fmu.spec as spec_module
+
+    write_design(run.result, tmp_path)
+    before = {p.name: p.read_bytes() for p in (tmp_path / "paper").iterdir()}
+    calls = {"n": 0}
+    real = spec_module.write_spec
+
+    def failing(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise OSError("disk full (simulated)")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(spec_module, "write_spec", failing)
+    with pytest.raises(OSError, match="simulated"):
+        write_design(run.result, tmp_path)
+    after = {p.name: p.read_bytes() for p in (tmp_path / "paper").iterdir()}
+    assert after == before
+    assert [p.name for p in tmp_path.iterdir()] == ["paper"]  # no staging folder left behind
+
+
+def test_unknown_preset():
+    with pytest.raises(SynthesisError, match=r"design preset 'robot' is unknown; expected one of \('paper', 'identified'\)"):
+        load_problem("robot")
+
+
+def test_missing_plant_fmu():
+    with pytest.raises(SynthesisError, match=r"plant FMU '/nonexistent/DiamondRobot.fmu' does not exist"):
+        load_problem("paper", "/nonexistent/DiamondRobot.fmu")
+
+
+def test_command_prints_a_table(run, monkeypatch, capsys):
+    import argparse
+
+    monkeypatch.setattr(design_module, "design_preset", lambda preset, out: run.summary)
+    assert run_command(argparse.Namespace(preset="paper", out=str(run.out_root))) == 0
+    text = capsys.readouterr().out
+    assert text.startswith(format_table(run.summary))
+    for line in ("channel phi:", "channel gamma:", "H-inf gamma", "D-K peak mu", "RP peak mu"):
+        assert line in text
+
+
+def test_command_reports_synthesis_error(monkeypatch, capsys):
+    import argparse
+
+    def broken(preset, out):
+        raise SynthesisError("channel 'phi': weight W_s is unstable")
+
+    monkeypatch.setattr(design_module, "design_preset", broken)
+    assert run_command(argparse.Namespace(preset="paper", out="x")) == 1
+    assert "weight W_s is unstable" in capsys.readouterr().err
