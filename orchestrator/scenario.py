@@ -34,6 +34,7 @@ __all__ = [
     "DEFAULT_FMU_DIR",
     "SaturationLevel",
     "SweepAxis",
+    "ScenarioConnection",
     "Scenario",
     "load_scenario",
     "parse_scenario",
@@ -346,7 +347,9 @@ class SweepAxis:
 
 
 @dataclass(frozen=True)
-class _ConnectionSpec:
+class ScenarioConnection:
+    """A connection as written: its fixed block, or ``swept`` for the saturation axis' level."""
+
     source: tuple[str, str]
     target: tuple[str, str]
     block: Saturation | None
@@ -368,7 +371,7 @@ class Scenario:
     record: tuple[tuple[str, str], ...]
     order: tuple[str, ...]
     fmus: tuple[FmuInstance, ...]
-    connections: tuple[_ConnectionSpec, ...]
+    connections: tuple[ScenarioConnection, ...]
     reference_sets: Mapping[str, tuple[Reference, ...]]
     axes: tuple[SweepAxis, ...]
     controller_instance: str
@@ -666,7 +669,7 @@ class _Builder:
         self.names = [fmu.name for fmu in instances]
         return instances
 
-    def connections(self) -> list[_ConnectionSpec]:
+    def connections(self) -> list[ScenarioConnection]:
         connections = []
         for index, spec in enumerate(self.doc.get("connections", [])):
             where = _join("connections", index)
@@ -683,7 +686,7 @@ class _Builder:
                 else:
                     self.targets[target] = where
             if source is not None and target is not None:
-                connections.append(_ConnectionSpec(source, target, block, saturation == "sweep"))
+                connections.append(ScenarioConnection(source, target, block, saturation == "sweep"))
         return connections
 
     def reference_sets(self) -> dict[str, tuple[Reference, ...]]:
@@ -867,7 +870,7 @@ class _Builder:
                                   tuple(_id_part(f"{label_name}={t}") for t in texts)))
         return axes
 
-    def axes(self, connections: Sequence[_ConnectionSpec],
+    def axes(self, connections: Sequence[ScenarioConnection],
              sets: Mapping[str, object]) -> list[SweepAxis]:
         """The axes in their fixed order: controller, plant, saturation, reference, parameters."""
         axes: list[SweepAxis | None] = []
