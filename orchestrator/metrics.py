@@ -390,6 +390,27 @@ class MetricsTable:
         values = [row[name] for row in self.rows]
         return np.asarray(values, dtype=float) if name in METRICS else [str(v) for v in values]
 
+    def worst(self, by: Sequence[str] = ("controller", "saturation", "reference", "channel"),
+              metrics: Sequence[str] = METRICS) -> dict[tuple[str, ...], dict[str, float]]:
+        """The largest value of each metric over the rows of each group (e.g. over the plant
+        variants), ignoring NaN (NaN when a group has only NaN); |x| for steady_state_error."""
+        unknown = [c for c in (*by, *metrics) if c not in COLUMNS]
+        if unknown:
+            raise MetricsError(f"unknown column(s) {', '.join(unknown)}; columns are {', '.join(COLUMNS)}")
+        groups: dict[tuple[str, ...], list[Mapping[str, object]]] = {}
+        for row in self.rows:
+            groups.setdefault(tuple(str(row[c]) for c in by), []).append(row)
+        out: dict[tuple[str, ...], dict[str, float]] = {}
+        for key, rows in groups.items():
+            out[key] = {}
+            for metric in metrics:
+                values = np.asarray([float(r[metric]) for r in rows], dtype=float)
+                if metric == "steady_state_error":
+                    values = np.abs(values)
+                finite = values[~np.isnan(values)]
+                out[key][metric] = float(np.max(finite)) if finite.size else math.nan
+        return out
+
     def to_csv_text(self) -> str:
         """The table as CSV text: header `COLUMNS`, NaN as an empty cell."""
         buffer = io.StringIO()

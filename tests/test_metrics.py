@@ -263,3 +263,21 @@ def test_runs_without_a_plant_are_skipped_not_failed():
     with pytest.raises(MetricsError, match=r"run 'toy': no plant instance \(a DiamondRobot FMU or "
                                            r"an instance named 'plant'\); instances are gain"):
         run_metrics(result, config)
+
+
+def test_worst_over_plants():
+    def row(plant, channel, overshoot, sse):
+        base = {c: 0.0 for c in METRICS}
+        base.update(run=f"r_{plant}_{channel}", controller="Hinf", plant=plant, saturation="none",
+                    reference="step_phi", channel=channel, overshoot_pct=overshoot,
+                    steady_state_error=sse)
+        return base
+
+    table = MetricsTable([row("nominal", "phi", 10.0, 0.01), row("pert01", "phi", 14.0, -0.03),
+                          row("nominal", "gamma", math.nan, 0.0), row("pert01", "gamma", math.nan, 0.002)])
+    worst = table.worst(metrics=("overshoot_pct", "steady_state_error"))
+    assert worst[("Hinf", "none", "step_phi", "phi")] == {"overshoot_pct": 14.0, "steady_state_error": 0.03}
+    gamma = worst[("Hinf", "none", "step_phi", "gamma")]
+    assert math.isnan(gamma["overshoot_pct"]) and gamma["steady_state_error"] == 0.002
+    with pytest.raises(MetricsError, match=r"unknown column\(s\) plnt"):
+        table.worst(by=("plnt",))
