@@ -31,6 +31,7 @@ import os
 import shutil
 import tempfile
 import zipfile
+import zlib
 from dataclasses import replace
 from pathlib import Path, PurePosixPath
 from typing import Iterable, Mapping
@@ -336,10 +337,11 @@ def _ssd_document(run: RunConfig, structural: RunConfig, roles: Mapping[str, str
             type_tag = "Integer" if variable.type == "Enumeration" else variable.type
             type_attributes = {}
             unit = _variable_unit(variable)
-            if unit and type_tag == "Real":
+            definitions = {u.name: u for u in description.unitDefinitions}
+            if unit and type_tag == "Real" and definitions.get(unit) is not None:
+                # a unit is named only with its definition (base-unit exponents) in ssd:Units
                 type_attributes["unit"] = unit
-                definitions = {u.name: u for u in description.unitDefinitions}
-                used_units.setdefault(unit, definitions.get(unit))
+                used_units.setdefault(unit, definitions[unit])
             ET.SubElement(connector, _q("ssc", type_tag), type_attributes)
         if fmu.parameters:
             bindings = ET.SubElement(component, _q("ssd", "ParameterBindings"))
@@ -617,7 +619,7 @@ def _read_components(doc, system, archive, members, target_dir):
             raise SspError(f"{doc.where(element)}: its FMU '{source}' is not in the archive")
         if member not in extracted:
             destination = target_dir / member
-            if not destination.is_file():
+            if not destination.is_file() or zlib.crc32(destination.read_bytes()) != archive.getinfo(member).CRC:
                 destination.parent.mkdir(parents=True, exist_ok=True)
                 temporary = destination.with_name(f".{destination.name}.{os.getpid()}.tmp")
                 with archive.open(member) as src, open(temporary, "wb") as dst:

@@ -435,3 +435,21 @@ def test_reference_fmu_with_a_bad_signal_fails_initialization_naming_it(fmus):
                                            r"'Reference' instance 'ref': bad parameter 'signal' .*unknown "
                                            r"reference kind 'square'"):
         simulate(run)
+
+
+def test_a_reused_extract_folder_gets_the_archive_s_own_fmus(fmus, tmp_path):
+    """Two archives whose controllers share a file name (resources/MuPaper.fmu) but not their content,
+    loaded into one folder: each run gets its own FMU."""
+    impostor = tmp_path / "other" / "MuPaper.fmu"
+    impostor.parent.mkdir()
+    impostor.write_bytes(Path(fmus["pi"]).read_bytes())
+    fmus_b = {**fmus, "MuPaper": impostor}
+    first = export_ssp(closed_loop_run(fmus, "MuPaper", stop_time=0.1), tmp_path / "a.ssp",
+                       saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
+    second = export_ssp(closed_loop_run(fmus_b, "MuPaper", stop_time=0.1), tmp_path / "b.ssp",
+                        saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
+    run_a = load_ssp(first, extract_dir=tmp_path / "x")
+    assert Path(run_a.fmus[1].path).read_bytes() == Path(fmus["MuPaper"]).read_bytes()
+    run_b = load_ssp(second, extract_dir=tmp_path / "x")
+    assert Path(run_b.fmus[1].path).name == "MuPaper.fmu"
+    assert Path(run_b.fmus[1].path).read_bytes() == impostor.read_bytes()
