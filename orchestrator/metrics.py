@@ -28,6 +28,12 @@ of the instance driving plant.u<i>, i.e. the controller's output *before* the sa
   |p(phi, gamma) - p(phi0 + r1, gamma0 + r2)| in micrometres, p the tool-tip position at the plant's
   insertion depth (plant_fmu.kinematics conventions). phi, gamma are the plant's outputs when
   recorded, else phi0 + y1, gamma0 + y2.
+
+The reference is the recorded input (e.g. controller.r1) when recorded, else the run's `Reference`
+evaluated on the recorded time grid (0 when the channel has none). ``peak_u``,
+``u_total_variation`` and ``saturated_fraction`` are NaN when the command was not recorded.
+Failed runs have no rows (`MetricsTable.failed`), nor do runs without a plant instance
+(`MetricsTable.skipped`).
 """
 from __future__ import annotations
 
