@@ -18,7 +18,7 @@ def prepare_ssp(path: str | os.PathLike):
     """Load and check an SSP archive as a one-run scenario; `SspError` becomes `ScenarioError`."""
     from .fmu_files import check_fmu
     from .master import check_run_config
-    from .scenario import Scenario, ScenarioError, _ConnectionSpec
+    from .scenario import Scenario, ScenarioConnection, ScenarioError
     from .ssp import SSD_NAME, SspError, load_ssp
     from .sweep import Prepared
 
@@ -36,7 +36,7 @@ def prepare_ssp(path: str | os.PathLike):
         start_time=run.start_time, stop_time=run.stop_time, step_size=run.step_size,
         algorithm=run.algorithm, output_interval=run.output_interval, record=run.record, order=run.order,
         fmus=run.fmus,
-        connections=tuple(_ConnectionSpec(c.source, c.target, c.block, False) for c in run.connections),
+        connections=tuple(ScenarioConnection(c.source, c.target, c.block, False) for c in run.connections),
         reference_sets={run.labels.get("reference", "ssp"): run.references} if run.references else {},
         axes=(), controller_instance=controller, plant_instance=plant,
         fmu_dir=str(Path(run.fmus[0].path).parent) if run.fmus else "")
