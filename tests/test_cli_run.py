@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from orchestrator.cli import main
-from toy_fmus import build_toy_controller, build_toy_robot
+from toy_fmus import isolated_fmu_cache, build_toy_controller, build_toy_robot
 
 SCENARIO = """
 [scenario]
@@ -57,6 +57,8 @@ saturation = ["none", 0.1]
 {extra_axis}
 """
 
+
+_fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 
 @pytest.fixture(scope="module")
 def fmu_dir(tmp_path_factory):

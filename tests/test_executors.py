@@ -7,8 +7,10 @@ import pytest
 
 from orchestrator.config import Connection, FmuInstance, RunConfig, RunResult, Saturation
 from orchestrator.executors import InProcessExecutor, LocalExecutor, Progress, default_jobs
-from toy_fmus import build_toy_gain, build_toy_plant
+from toy_fmus import isolated_fmu_cache, build_toy_gain, build_toy_plant
 
+
+_fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):

@@ -13,10 +13,12 @@ from orchestrator.config import Connection, FmuInstance, Reference, RunConfig, S
 from orchestrator.master import (
     FmiCallError, NonFiniteValueError, RunConfigError, run_safely, simulate, time_grid,
 )
-from toy_fmus import build_c_toy, build_toy_gain, build_toy_plant, have_c_compiler
+from toy_fmus import isolated_fmu_cache, build_c_toy, build_toy_gain, build_toy_plant, have_c_compiler
 
 A, B, G, R, X0 = 0.9, 0.2, 0.5, 1.0, 0.3
 
+
+_fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
@@ -60,11 +62,13 @@ def test_time_grid_is_exact_integer_multiples(fmus):
 
 
 def test_output_interval_records_every_nth_point(fmus):
-    full = simulate(loop(fmus, stop=0.3))
-    sparse = simulate(loop(fmus, stop=0.3, output_interval=5))
-    assert np.array_equal(sparse.time, full.time[::5])
-    assert np.array_equal(sparse.signals["plant.y"], full.signals["plant.y"][::5])
-    assert np.array_equal(sparse.signals["ctrl.u"], full.signals["ctrl.u"][::5])
+    for algorithm in ("gauss-seidel", "jacobi"):
+        record = [("plant", "y"), ("ctrl", "u"), ("plant", "u"), ("ctrl", "y")]  # outputs and inputs
+        full = simulate(loop(fmus, algorithm, stop=0.3, record=record, block=Saturation(-0.1, 0.1, 4.0)))
+        sparse = simulate(loop(fmus, algorithm, stop=0.3, output_interval=5, record=record, block=Saturation(-0.1, 0.1, 4.0)))
+        assert np.array_equal(sparse.time, full.time[::5])
+        for name in full.signals:
+            assert np.array_equal(sparse.signals[name], full.signals[name][::5]), (algorithm, name)
 
 
 @pytest.mark.parametrize("start, stop, step, message", [

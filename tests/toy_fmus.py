@@ -22,7 +22,7 @@ import subprocess
 import zipfile
 from pathlib import Path
 
-__all__ = ["build_toy_plant", "build_toy_gain", "build_toy_robot", "build_toy_controller", "build_c_toy", "add_units", "have_c_compiler", "rewrite_archive"]
+__all__ = ["isolated_fmu_cache", "build_toy_plant", "build_toy_gain", "build_toy_robot", "build_toy_controller", "build_c_toy", "add_units", "have_c_compiler", "rewrite_archive"]
 
 _PLANT = '''
 import math
@@ -153,6 +153,17 @@ class {cls}(Fmi2Slave):
         self.u2 = self.g * (self.r2 - self.y2)
         return True
 '''
+
+
+def isolated_fmu_cache(tmp_path_factory):
+    """Generator for a module-scoped autouse fixture: extract FMUs into a pytest temp folder, so
+    the FMUs built by every test session do not pile up in the shared cache."""
+    import pytest
+
+    patch = pytest.MonkeyPatch()
+    patch.setenv("EYECOSIM_FMU_CACHE", str(tmp_path_factory.mktemp("fmu-cache")))
+    yield
+    patch.undo()
 
 
 def rewrite_archive(src: Path, dest: Path, edit) -> Path:
