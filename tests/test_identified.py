@@ -17,6 +17,7 @@ from controller_fmu.identification import IdentificationError, median_response_i
 from controller_fmu.identified import (
     CHANNELS,
     cross_coupling_response,
+    default_plant_fmu,
     identified_problem,
     identify_robot,
 )
@@ -154,6 +155,26 @@ def test_identified_problem_is_the_design_contract(robot_identification):
     for key, value in (("h", 1e-3), ("step", 0.1), ("variants_seed", 2021)):
         assert problem.source[key] == value
     assert "pure model" in problem.source["backend"]
+
+
+@pytest.mark.slow
+def test_identified_problem_without_a_result_identifies_the_default_robot_once():
+    """What `controller_fmu.design.load_problem` calls: the checkout's FMU when built, else the model."""
+    from controller_fmu import identified
+
+    first = identified_problem()
+    hits = identified._default_identification.cache_info().hits
+    again = identified_problem()
+    fmu = default_plant_fmu()
+    if fmu is None:
+        assert "pure model" in first.source["backend"]
+    else:
+        from orchestrator.fmu_files import sha256_of
+
+        assert first.source["fmu_sha256"] == sha256_of(fmu)
+    assert len(first.channels) == 2 and all(len(ch.perturbed) == 15 for ch in first.channels)
+    assert identified._default_identification.cache_info().hits == hits + 1
+    assert again.source == first.source
 
 
 def test_cross_coupling_of_the_nominal_robot_is_zero_and_y1_is_the_sine_through_g():
