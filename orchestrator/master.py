@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from collections import deque
 import os
 import pathlib
 import time as _time
@@ -96,7 +97,7 @@ class FmiCallError(RuntimeError):
 
 # ---- logger: collects each instance's messages -----------------------------------------------------
 
-_log_messages: dict[bytes, list[str]] = {}
+_log_messages: dict[bytes, deque] = {}
 
 
 def _collect_log(env, instance_name, status, category, message):
@@ -104,9 +105,10 @@ def _collect_log(env, instance_name, status, category, message):
     try:
         text = (message or b"").decode("utf-8", "replace")
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-        bucket = _log_messages.setdefault(instance_name or b"", [])
-        if len(bucket) < _MAX_LOG_MESSAGES:
-            bucket.append(f"[{label}] {text}")
+        bucket = _log_messages.get(instance_name or b"")
+        if bucket is None:
+            bucket = _log_messages[instance_name or b""] = deque(maxlen=_MAX_LOG_MESSAGES)
+        bucket.append(f"[{label}] {text}")  # the last messages are kept: the error comes last
     except Exception:  # a logger must never raise into C
         pass
 
@@ -538,6 +540,9 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
                                 _non_finite(values, names, inst.out_slice[0], inst.out_slice[1], t_next)
                     except FmiCallError as exc:
                         failures.extend(exc.failures)
+                        if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
+                            fmu_time += perf() - tic
+                            break
                     fmu_time += perf() - tic
                 if failures:
                     raise FmiCallError(failures, t)
@@ -565,6 +570,8 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
                         _call(inst, "fmi2DoStep", inst.component, t, h, 1)
                     except FmiCallError as exc:
                         failures.extend(exc.failures)
+                        if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
+                            break
                 if failures:
                     raise FmiCallError(failures, t)
                 for inst in instances:

@@ -315,3 +315,13 @@ def test_the_real_plant_leaving_its_workspace_fails_the_run_naming_fmu_and_time(
     assert 0.1 < info.value.time < 2.0  # it got going, then left
     result = run_safely(config)
     assert result.status == "failed" and f"at t = {info.value.time!r} s" in result.error
+
+
+def test_the_last_log_messages_are_kept_when_an_fmu_logs_a_lot(fmus, monkeypatch):
+    """The error an FMU logs last is the one that explains the failure; earlier chatter is dropped."""
+    monkeypatch.setattr(master, "_MAX_LOG_MESSAGES", 3)
+    master._log_messages.clear()
+    for i in range(10):
+        master._collect_log(None, b"plant", 1, b"logAll", f"chatter {i}".encode())
+    master._collect_log(None, b"plant", 3, b"logStatusError", b"the real reason")
+    assert list(master._log_messages[b"plant"]) == ["[Warning] chatter 8", "[Warning] chatter 9", "[Error] the real reason"]
