@@ -184,6 +184,25 @@ def test_proximal_links_turn_about_the_base_axis_with_the_joint_rates(models):
     np.testing.assert_allclose(omegas["proximal_2"], (0, 0, phi_dot - a1 * gamma_dot), atol=1e-13)
 
 
+@pytest.mark.parametrize("phi, gamma", GRID[::4])
+def test_link_angular_velocities_move_the_axes_each_link_carries(models, phi, gamma):
+    """Rigid bodies: every axis fixed in a link moves as ω × axis (ȧ = 0 for the proximal links;
+    distal_1 carries c and d, distal_2 carries b and d); axis rates by central differences."""
+    from plant_fmu.kinematics import axes
+    reference = models["nominal"][0]
+    phi_dot, gamma_dot = 0.7, -0.4
+    omegas = reference.angular_velocities(phi, gamma, phi_dot, gamma_dot)
+    h = 1e-6
+    plus = axes(phi + h * phi_dot, gamma + h * gamma_dot, ALPHA, BETA)
+    minus = axes(phi - h * phi_dot, gamma - h * gamma_dot, ALPHA, BETA)
+    rate = {name: (np.array(getattr(plus, name)) - np.array(getattr(minus, name))) / (2 * h) for name in "abcd"}
+    now = axes(phi, gamma, ALPHA, BETA)
+    carried = {"proximal_1": "ac", "proximal_2": "ab", "distal_1": "cd", "distal_2": "bd"}
+    for link, names in carried.items():
+        for name in names:
+            np.testing.assert_allclose(np.cross(omegas[link], getattr(now, name)), rate[name], atol=1e-8)
+
+
 def test_parameters_enter_linearly():
     """Scaling every mass by k scales G and the m L² parts of M by k; inertia factors leave G alone."""
     phi, gamma = 0.7, 0.9
