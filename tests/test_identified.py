@@ -26,7 +26,7 @@ from plant_fmu.variants import plant_variants
 
 
 @pytest.fixture(scope="session")
-def plant_fmu(tmp_path_factory):
+def robot_fmu(tmp_path_factory):
     """DiamondRobot.fmu built from this checkout."""
     from plant_fmu.build import build_plant_fmu
 
@@ -114,27 +114,27 @@ def test_incremental_models_depend_on_the_step_to_first_order_only():
 
 
 @pytest.mark.slow
-def test_fmu_identification_is_the_pure_model_identification(plant_fmu):
+def test_fmu_identification_is_the_pure_model_identification(robot_fmu):
     """The shipped FMU, stepped by the orchestrator's master, gives the same responses as the pure
     model (same equations, same RK4 grid, inputs held over each step), and records its SHA-256."""
     from orchestrator.fmu_files import sha256_of
 
     variants = plant_variants()[:3]
-    on_fmu = identify_robot(plant_fmu, variants=variants)
+    on_fmu = identify_robot(robot_fmu, variants=variants)
     on_model = identify_robot(None, variants=variants)
     for a, b in zip(on_fmu.channels, on_model.channels):
         np.testing.assert_allclose(a.responses, b.responses, rtol=0, atol=1e-12)
         assert a.nominal_index == b.nominal_index
-    assert on_fmu.source["fmu_sha256"] == sha256_of(plant_fmu)
+    assert on_fmu.source["fmu_sha256"] == sha256_of(robot_fmu)
     assert on_fmu.source["backend"] == "FMU via orchestrator.master"
     nominal = on_fmu.channel("phi").models[0]
     assert nominal.wn == pytest.approx(math.sqrt(DEFAULT_KP[0]), abs=1e-3)
     assert nominal.zeta == pytest.approx(DEFAULT_KD[0] / (2 * math.sqrt(DEFAULT_KP[0])), abs=1e-3)
 
 
-def test_fmu_cross_coupling_matches_the_pure_model(plant_fmu):
+def test_fmu_cross_coupling_matches_the_pure_model(robot_fmu):
     name, params = plant_variants()[2]
-    a = cross_coupling_response(plant_fmu, variant=(name, params), t_end=1.0)
+    a = cross_coupling_response(robot_fmu, variant=(name, params), t_end=1.0)
     b = cross_coupling_response(None, variant=(name, params), t_end=1.0)
     np.testing.assert_allclose(a.y2, b.y2, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(a.t, b.t)
