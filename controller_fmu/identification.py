@@ -226,7 +226,8 @@ def second_order_from_step(
     The response is taken relative to y[0]. Its final value is the mean over the last ``settle_window``
     fraction of the record, and the record must have settled: every sample of that window within
     ``settle_tolerance`` (relative) of the final value, else `IdentificationError`. The peak is the
-    largest sample refined by a parabola through it and its two neighbours; M_p = 100 (peak/final - 1)
+    largest sample refined between samples (parabola through it and its two neighbours, then the
+    quartic through five, `_parabolic_peak`); M_p = 100 (peak/final - 1)
     and P = peak time - t[0] then give zeta and wn by Eq. 2.
 
     A response with no overshoot (its peak is not above the final value, or is at the record's end)
