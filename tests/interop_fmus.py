@@ -6,7 +6,7 @@
 * ``pi``: `fixtures/interop/ecs_fixture_controller.py`, two PI controllers (r, y -> u);
 * ``MuPaper``: our LTI controller FMU (controller_fmu) with the paper's printed reduced mu
   controllers C_mu1, C_mu2 (Eq. 15-16), the spec written here;
-* ``Hinf`` / ``MuReduced``: built from ``designs/paper/<Name>.json`` when a design was committed;
+* ``Hinf``, ``MuFull``, ``MuReduced``, ``PID``: built from ``designs/paper/<Name>.json`` when a design was committed;
 * ``Saturation``: controller_fmu's Saturation.fmu; ``Reference``: orchestrator.reference_fmu.
 """
 from __future__ import annotations
@@ -48,7 +48,7 @@ def build_interop_fmus(dest: Path) -> dict[str, Path]:
                       method="the paper's printed reduced mu controllers (Eq. 15-16)", preset="paper",
                       created="2026-01-01T00:00:00Z")
     fmus["MuPaper"] = build_controller_fmu(spec, dest)
-    for name in ("Hinf", "MuReduced"):
+    for name in ("Hinf", "MuFull", "MuReduced", "PID"):
         if (DESIGNS / f"{name}.json").is_file():
             fmus[name] = build_controller_fmu(DESIGNS / f"{name}.json", dest)
     return fmus

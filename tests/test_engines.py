@@ -35,7 +35,7 @@ def _engine(name):
 
 def _controllers():
     params = [pytest.param("MuPaper", id="MuPaper"), pytest.param("pi", id="PI-fixture")]
-    for name in ("Hinf", "MuReduced"):
+    for name in ("Hinf", "MuFull", "MuReduced", "PID"):
         reason = f"no committed design {DESIGNS / (name + '.json')} to build {name}.fmu from"
         params.append(pytest.param(name, id=name, marks=pytest.mark.skipif(
             not (DESIGNS / f"{name}.json").is_file(), reason=reason)))
@@ -45,6 +45,21 @@ def _controllers():
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
     return build_interop_fmus(tmp_path_factory.mktemp("engine_fmus"))
+
+
+def _feedthrough_outputs(run) -> set[str]:
+    """``instance.output`` of every output whose model description lists an input it depends on
+    directly (or lists no dependencies at all, which FMI reads as "depends on every input")."""
+    from fmpy import read_model_description
+
+    names = set()
+    for fmu in run.fmus:
+        description = read_model_description(fmu.path)
+        for unknown in description.outputs:
+            dependencies = unknown.dependencies
+            if dependencies is None or any(v.causality == "input" for v in dependencies):
+                names.add(f"{fmu.name}.{unknown.variable.name}")
+    return names
 
 
 def _assert_close(ours, theirs, keys, tolerance=1e-9):
@@ -57,10 +72,15 @@ def _assert_close(ours, theirs, keys, tolerance=1e-9):
 @pytest.mark.parametrize("controller", _controllers())
 def test_engine_equals_our_jacobi_master(fmus, engine, controller):
     run = closed_loop_run(fmus, controller, plant="robot", stop_time=1.0, record=PAPER_RECORD)
-    ours = simulate(as_components(run, fmus["Saturation"], fmus["Reference"]))
+    system = as_components(run, fmus["Saturation"], fmus["Reference"])
+    ours = simulate(system)
     theirs = _engine(engine)(run, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
     assert list(theirs.signals) == [f"{i}.{v}" for i, v in PAPER_RECORD]
-    _assert_close(ours, theirs, theirs.signals)
+    # ecos reads outputs after the transfer: a direct-feedthrough output (the PID's u) already
+    # answers the new inputs there (see test_ecos_reads_feedthrough_outputs_after_the_transfer)
+    skipped = _feedthrough_outputs(system) if engine == "ecos" else set()
+    _assert_close(ours, theirs, [k for k in theirs.signals if k not in skipped])
+    assert {"plant.y1", "plant.y2", "plant.u1", "plant.u2"} <= set(theirs.signals) - skipped
     # a loop that does something: both references switched, the plant answered
     assert theirs.signals["controller.r1"][-1] == 0.1 and theirs.signals["controller.r2"][-1] == -0.05
     assert np.max(np.abs(theirs.signals["plant.y1"])) > 1e-3
