@@ -247,7 +247,7 @@ def _figure(height: float):
 
     # Fixed margins: a layout engine would redo the layout on every save (twice its cost here).
     figure = Figure(figsize=(7.0, height))
-    figure.subplots_adjust(left=0.12, right=0.97, top=0.94, bottom=0.08, hspace=0.18)
+    figure.subplots_adjust(left=0.12, right=0.97, top=0.91, bottom=0.08, hspace=0.22)
     FigureCanvasAgg(figure)
     return figure
 
@@ -295,13 +295,13 @@ def _draw_step_family(family: StepFamily, path_stem: str | Path) -> list[Path]:
     if perturbed:
         top.plot([], [], color="0.5", linewidth=0.8, label=f"perturbed ({perturbed}, in colour)")
     top.set_ylabel(f"y{index} = {symbol} − {symbol}0 [rad]")
-    top.set_title(f"{family.controller}: step on {symbol}, saturation {family.saturation}")
+    title = f"{family.controller}: step on {symbol}, saturation {family.saturation}"
+    worst = [f"{k} = {v:.3g}" for k, v in family.summary.items() if not math.isnan(v)]
+    if worst:
+        title += "\nworst over the plants: " + ", ".join(worst)
+    top.set_title(title, fontsize=10)
     top.grid(True, alpha=0.3)
     top.legend(loc="lower right", fontsize=8)
-    if family.summary:
-        text = "worst over plants: " + ", ".join(
-            f"{k} = {v:.3g}" for k, v in family.summary.items() if not math.isnan(v))
-        top.text(0.01, 0.02, text, transform=top.transAxes, fontsize=7, va="bottom")
     bottom.set_ylabel(f"u{index} (controller output) [rad]")
     bottom.set_xlabel("t [s]")
     bottom.grid(True, alpha=0.3)
