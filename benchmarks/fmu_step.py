@@ -11,6 +11,8 @@ Run: .venv/bin/python benchmarks/fmu_step.py [--steps N] [--repeats N]
                (pythonfmu's C++ -> Python call: GIL, argument building, log-queue check)
    ctypes      a bare ctypes call into the FMU (fmi2GetTypesPlatform, no Python inside)
    FMPy        `FMU2Slave.doStep` minus the raw ctypes `fmi2DoStep` (FMPy's checked `_call`)
+   get/set     `FMU2Slave.getReal/setReal` of 2 values, the raw ctypes fmi2GetReal (pythonfmu's
+               list building + our table-driven `get_real`) and `get_real` called from Python
 3. Controller FMUs of order 4 and 14 (2 channels, seeded random stable specs): median cost of one
    communication step = setReal(r1, r2, y1, y2) + doStep + getReal(u1, u2) (goal <= 15 us for 4).
 """
@@ -49,11 +51,12 @@ def _median_ns(function, count: int) -> float:
 
 
 def _open(fmu: Path, work: Path, name: str = "bench"):
+    """A fresh extraction (never over a loaded binary) instantiated and initialized by FMPy."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
     description = read_model_description(str(fmu))
-    directory = extract(str(fmu), unzipdir=str(work / f"{fmu.stem}_{name}"))
+    directory = extract(str(fmu), unzipdir=tempfile.mkdtemp(prefix=f"{fmu.stem}_{name}_", dir=work))
     slave = FMU2Slave(guid=description.guid, unzipDirectory=directory,
                       modelIdentifier=description.coSimulation.modelIdentifier, instanceName=name)
     slave.instantiate()
@@ -87,24 +90,26 @@ def bench_plant(work: Path, steps: int, repeats: int) -> dict[str, float]:
     h = 1e-3
     results: dict[str, float] = {}
 
-    def loop(with_io: bool) -> float:
+    def loop(with_io: bool) -> tuple[float, float]:
         slave, refs, _ = _open(fmu, work, f"loop{int(with_io)}")
         in_vrs, out_vrs = [refs["u1"], refs["u2"]], [refs["y1"], refs["y2"]]
         do_step, set_real, get_real = slave.doStep, slave.setReal, slave.getReal
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         for k in range(steps):
             if with_io:
                 set_real(in_vrs, [0.05, 0.05 * math.sin(2.0 * k * h)])
             do_step(currentCommunicationPoint=k * h, communicationStepSize=h)
             if with_io:
                 get_real(out_vrs)
-        elapsed = time.perf_counter() - start
+        elapsed, cpu = time.perf_counter() - start, time.process_time() - cpu_start
         slave.terminate()
         slave.freeInstance()
-        return elapsed
+        return elapsed, cpu
 
-    results["wall doStep only [ms]"] = 1e3 * statistics.median(loop(False) for _ in range(repeats))
-    results["wall doStep + set 2 + get 2 [ms]"] = 1e3 * statistics.median(loop(True) for _ in range(repeats))
+    for label, with_io in (("doStep only", False), ("doStep + set 2 + get 2", True)):
+        runs = [loop(with_io) for _ in range(repeats)]
+        results[f"wall {label} [ms]"] = 1e3 * statistics.median(r[0] for r in runs)
+        results[f"cpu  {label} [ms]"] = 1e3 * statistics.median(r[1] for r in runs)
 
     # per-layer medians, each on a fresh state, same inputs (u1 = 0.05 held)
     plant = Plant(PlantConfig())
@@ -129,6 +134,11 @@ def bench_plant(work: Path, steps: int, repeats: int) -> dict[str, float]:
     vrs = [refs["y1"], refs["y2"]]
     results["FMU2Slave.getReal(2) [us]"] = _median_ns(lambda: fmpy_slave.getReal(vrs), steps) / 1e3
     results["slave get_real(2) from Python [us]"] = _median_ns(lambda: python_slave.get_real(vrs), steps) / 1e3
+    raw_get = fmpy_slave.dll.fmi2GetReal
+    c_vrs = (ctypes.c_uint * 2)(*vrs)
+    c_values = (ctypes.c_double * 2)()
+    results["raw ctypes fmi2GetReal(2) [us]"] = _median_ns(
+        lambda: raw_get(component, c_vrs, 2, c_values), steps) / 1e3
     in_vrs = [refs["u1"], refs["u2"]]
     results["FMU2Slave.setReal(2) [us]"] = _median_ns(lambda: fmpy_slave.setReal(in_vrs, [0.05, 0.0]), steps) / 1e3
     fmpy_slave.terminate()
