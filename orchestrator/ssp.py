@@ -220,14 +220,6 @@ def _variable_unit(variable) -> str | None:
 # export
 
 
-def _fmt(value: object) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
 def _ssv_value(instance: str, name: str, value: object, variable) -> tuple[str, str]:
     """(ssv type tag, text) of a parameter value, checked against the FMU variable's type."""
     kind = variable.type

@@ -3,7 +3,6 @@ against our Jacobi master, exact round trip, the ``export-ssp`` command, and eve
 error by table."""
 from __future__ import annotations
 
-import math
 import re
 import zipfile
 from pathlib import Path
