@@ -210,3 +210,15 @@ def test_interrupted_sweep_writes_nothing(tmp_path, fmu_dir, capsys, monkeypatch
     assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "-j", "2", "--no-plots"]) == 130
     assert "interrupted; nothing was written" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_manifest_seeds_come_from_the_variants_and_the_scenario():
+    import inspect
+
+    from orchestrator.sweep import scenario_seeds
+    from plant_fmu.variants import plant_variants
+
+    default = inspect.signature(plant_variants).parameters["seed"].default
+    assert scenario_seeds('[sweep]\nplant = ["nominal", "monte_carlo:20:7", "monte_carlo:5:99"]\n') == {
+        "plant_variants": default, "monte_carlo": [7, 99]}
+    assert scenario_seeds('[sweep]\nplant = "all"\n') == {"plant_variants": default}
