@@ -27,7 +27,15 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
-__all__ = ["PidTuningError", "PidGains", "pid_transfer_function", "tune_pid", "evaluate_pid"]
+__all__ = [
+    "PidTuningError",
+    "PidGains",
+    "LoopBudget",
+    "pid_transfer_function",
+    "tune_pid",
+    "evaluate_pid",
+    "controller_budget",
+]
 
 
 class PidTuningError(ValueError):
@@ -69,6 +77,42 @@ class PidGains:
             [[self.ki, -self.kd / self.tf]],
             [[self.kp + self.kd / self.tf]],
         )
+
+
+@dataclass(frozen=True)
+class LoopBudget:
+    """What a controller spends on a plant: Ms = ||S||_inf and ||alpha K S||_inf (``effort_norm``)."""
+
+    ms: float
+    effort_norm: float
+
+
+def controller_budget(G, K, alpha: float) -> LoopBudget:
+    """Ms and ||alpha K S||_inf of any SISO controller K on G (e.g. the reduced mu controller), so the
+    PID can be given the same budget: ``tune_pid(G, alpha, ..., ms_bound=b.ms, effort_bound=b.effort_norm)``.
+
+    Evaluated in state space (`controller_fmu.loops`, exact for controllers with poles up to 1e6 rad/s)
+    on 12001 points from 1e-4 to 1e8 rad/s, each peak refined on a 401-point grid between the
+    neighbours of its grid maximum, and the limits at infinity (S -> 1, K S -> K(inf)) included.
+    """
+    from .loops import as_ss, loop_response
+
+    if not (isinstance(alpha, (int, float)) and math.isfinite(alpha) and alpha > 0):
+        raise PidTuningError(f"controller budget: alpha must be a finite positive number; got {alpha!r}")
+    _plant_polynomials(G, "controller budget: G")
+    if not isinstance(K, control.LTI):
+        raise PidTuningError(f"controller budget: K must be a python-control LTI system; got {type(K).__name__}")
+    omega = np.logspace(-4, 8, 12001)
+    response = loop_response(G, K, omega)
+
+    def peak(pick, limit: float) -> float:
+        values = np.abs(pick(response))
+        k = int(np.argmax(values))
+        local = np.logspace(math.log10(omega[max(k - 1, 0)]), math.log10(omega[min(k + 1, omega.size - 1)]), 401)
+        return max(float(values[k]), float(np.max(np.abs(pick(loop_response(G, K, local))))), limit)
+
+    peaks = (peak(lambda r: r.S, 1.0), peak(lambda r: r.KS, abs(float(as_ss(K).D[0, 0]))))
+    return LoopBudget(ms=peaks[0], effort_norm=alpha * peaks[1])
 
 
 def _pid_polynomials(kp: float, ki: float, kd: float, tf: float) -> tuple[np.ndarray, np.ndarray]:

@@ -10,7 +10,14 @@ import numpy as np
 import pytest
 
 from controller_fmu.identification import SecondOrderModel
-from controller_fmu.pid_tuning import PidGains, PidTuningError, evaluate_pid, pid_transfer_function, tune_pid
+from controller_fmu.pid_tuning import (
+    PidGains,
+    PidTuningError,
+    controller_budget,
+    evaluate_pid,
+    pid_transfer_function,
+    tune_pid,
+)
 
 # The paper's nominal plants (Eq. 3) and its effort weights alpha (Sec. III).
 G1 = control.tf([25.86], [1.0, 9.058, 32.32])
@@ -143,6 +150,28 @@ def test_effort_bound_below_one_is_respected():
     assert gains.effort_norm == pytest.approx(0.5, rel=2e-3)  # binding: more effort always helps IAE
 
 
+@pytest.mark.parametrize("name", ["phi", "gamma"])
+def test_controller_budget_of_the_pid_is_what_the_tuner_reports(tuned, name):
+    """State-space budget (controller_fmu.loops) against the tuner's polynomial one, same controller."""
+    G, _, gains = tuned[name]
+    budget = controller_budget(G, gains.transfer_function(), ALPHA[name])
+    assert budget.ms == pytest.approx(gains.ms, rel=1e-6)
+    assert budget.effort_norm == pytest.approx(gains.effort_norm, rel=1e-6)
+
+
+def test_pid_given_a_controllers_budget_stays_within_it():
+    """The fair comparison in one line: the paper's printed C_mu1 (Eq. 15) on G1 sets Ms and effort."""
+    s = control.tf("s")
+    c_mu1 = 33730 * (s + 0.03857) * (s**2 + 12.95 * s + 43.93) / ((s + 1153) * (s + 116.3) * (s + 0.0406) * (s + 0.001))
+    budget = controller_budget(G1, c_mu1, ALPHA["phi"])
+    S = control.feedback(control.ss([], [], [], [[1.0]]), control.ss(G1) * control.ss(c_mu1))
+    assert budget.ms == pytest.approx(_peak(S), rel=1e-6)
+    gains = tune_pid(G1, ALPHA["phi"], ms_bound=budget.ms, effort_bound=budget.effort_norm)
+    S_pid, KS_pid = _loop(G1, gains)
+    assert _peak(S_pid) <= budget.ms
+    assert ALPHA["phi"] * _peak(KS_pid) <= budget.effort_norm
+
+
 def test_robust_stability_weight_is_respected_when_given(tuned):
     """With W = (2s + 1)/(s + 20) (|W| -> 2 at high frequency) ||W T||_inf <= 1 binds: checked on
     python-control's complementary sensitivity, and it costs IAE against the unweighted tuning."""
@@ -174,6 +203,16 @@ def test_robust_stability_weight_is_respected_when_given(tuned):
 def test_bad_input_raises(args, kwargs, pattern):
     with pytest.raises(PidTuningError, match=pattern):
         tune_pid(*args, **kwargs)
+
+
+@pytest.mark.parametrize("G, K, alpha, pattern", [
+    (G1, G1, 0.0, "alpha must be a finite positive number"),
+    (G1, "PID", 0.018, "K must be a python-control LTI system; got str"),
+    (control.tf([1.0, 0.0], [1.0, 1.0]), G1, 0.018, "G must be strictly proper"),
+])
+def test_controller_budget_bad_input(G, K, alpha, pattern):
+    with pytest.raises(PidTuningError, match=pattern):
+        controller_budget(G, K, alpha)
 
 
 def test_unattainable_constraints_raise():
