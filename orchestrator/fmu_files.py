@@ -197,7 +197,7 @@ def _parse_model_description(path: str, xml_bytes: bytes) -> tuple[ET.Element, t
     return root, tuple(variables)
 
 
-_info_memo: dict[tuple[str, str, int, int], FmuInfo] = {}
+_info_memo: dict[tuple[str, int, int, int], FmuInfo] = {}
 
 
 def check_fmu(path: str | os.PathLike) -> FmuInfo:
@@ -210,7 +210,7 @@ def check_fmu(path: str | os.PathLike) -> FmuInfo:
     if not os.path.isfile(path_str):
         raise FmuFileError(f"FMU '{path_str}': no such file")
     st = os.stat(path_str)
-    key = (path_str, os.path.realpath(path_str), st.st_size, st.st_mtime_ns)
+    key = (path_str, st.st_ino, st.st_size, st.st_mtime_ns)
     with _memo_lock:
         known = _info_memo.get(key)
     if known is not None:
