@@ -24,7 +24,7 @@ import numpy as np
 
 from .dk import DKResult, dk_iteration
 from .hinf import MixedSensitivityDesign, design_hinf
-from .loops import StateSpaceData, is_stable, step_metrics
+from .loops import StateSpaceData, step_metrics
 from .mu import analyse_controller
 from .printed import PAPER_CLAIMS, PrintedAnalysis, analyse_printed
 from .problem import DesignProblem, SynthesisError, paper_problem
@@ -81,8 +81,8 @@ class ChannelDesign:
     times: dict = field(default_factory=dict)
 
 
-#: Where `eyecosim build` puts the robot FMU; identification runs it when it exists.
-DEFAULT_PLANT_FMU = Path("fmus") / "DiamondRobot.fmu"
+#: Where `eyecosim build` puts the robot FMU (project root); identification runs it when it exists.
+DEFAULT_PLANT_FMU = Path(__file__).resolve().parent.parent / "fmus" / "DiamondRobot.fmu"
 
 
 @functools.lru_cache(maxsize=4)
@@ -131,10 +131,8 @@ def _timed(times: dict, stage: str, fn: Callable[[], Any]) -> Any:
 
 
 def _pid(channel) -> Any:
-    try:
-        from .pid_tuning import tune_pid
-    except ImportError:
-        return None
+    from .pid_tuning import tune_pid
+
     return tune_pid(channel.G, channel.alpha, channel.perturbed)
 
 
@@ -177,8 +175,6 @@ def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDe
 
 
 def _controllers(design: ChannelDesign) -> dict[str, Any]:
-    from .pid_tuning import pid_transfer_function  # noqa: F401  (only when PID exists)
-
     out = {
         "Hinf": modal_realization(design.hinf.K),
         "MuFull": design.mu_full,

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .hinf import augmented_plant, hinf_bisection
-from .loops import StateSpaceData, as_ss, default_grid, loop_response
+from .loops import StateSpaceData, default_grid, loop_response
 from .mu import rp_dscale, rp_mu
 from .problem import ChannelProblem, SynthesisError
 from .weights import effort_weight, performance_weight

@@ -129,7 +129,6 @@ def augmented_plant(G, Ws, Wu, W, *, uncertainty_input: bool = False, channel: s
 
 def lower_lft(P: StateSpaceData, K: StateSpaceData, nmeas: int = 1, ncon: int = 1) -> StateSpaceData:
     """F_l(P, K): the closed loop from the exogenous inputs to the error outputs (needs D22 = 0)."""
-    n = P.order
     m1 = P.B.shape[1] - ncon
     p1 = P.C.shape[0] - nmeas
     B1, B2 = P.B[:, :m1], P.B[:, m1:]
@@ -143,7 +142,6 @@ def lower_lft(P: StateSpaceData, K: StateSpaceData, nmeas: int = 1, ncon: int = 
     Bc = np.vstack([B1 + B2 @ Dk @ D21, Bk @ D21]) if K.order else B1 + B2 @ Dk @ D21
     Cc = np.hstack([C1 + D12 @ Dk @ C2, D12 @ Ck]) if K.order else C1 + D12 @ Dk @ C2
     Dc = D11 + D12 @ Dk @ D21
-    del n
     return StateSpaceData(A, Bc, Cc, Dc)
 
 

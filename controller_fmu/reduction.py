@@ -19,7 +19,7 @@ import control
 import numpy as np
 from scipy.optimize import minimize
 
-from .loops import StateSpaceData, as_ss, default_grid, freqresp, is_stable
+from .loops import StateSpaceData, as_ss, default_grid, freqresp
 from .mu import analyse_controller
 from .problem import ChannelProblem, SynthesisError
 from .weights import effort_weight, performance_weight

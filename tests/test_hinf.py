@@ -61,6 +61,7 @@ def test_bisection_is_optimal_no_controller_one_permille_below(designs, name):
     assert _try_gamma(P, designs[name].gamma * (1 + 1e-3), 1, 1) is not None
 
 
+@pytest.mark.filterwarnings("ignore:connect\\(\\) is deprecated:FutureWarning")
 @pytest.mark.parametrize("name", ["phi", "gamma"])
 def test_agrees_with_control_mixsyn(designs, name):
     ch = PAPER.channel(name)
