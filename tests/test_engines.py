@@ -163,3 +163,53 @@ def test_ecos_program_without_python_runs_the_exported_file(fmus, tmp_path):
     theirs = simulate_ecos_cli(path, record)
     _assert_close(ours, theirs, ours.signals, tolerance=5e-7 + 1e-12)
     assert np.max(np.abs(theirs.signals["controller.u1"])) > 0.05
+
+
+@pytest.fixture(scope="module")
+def failing_plant(tmp_path_factory):
+    from toy_fmus import build_toy_plant
+
+    return build_toy_plant(tmp_path_factory.mktemp("failing"), "Interop")
+
+
+def _toy_run(plant, parameters, stop_time=0.02):
+    from orchestrator.config import FmuInstance, RunConfig
+
+    return RunConfig(run_id="toy", fmus=(FmuInstance("plant", str(plant), parameters),), connections=(),
+                     references=(), start_time=0.0, stop_time=stop_time, step_size=1e-3)
+
+
+@pytest.mark.parametrize("engine", ["libcosim", "ecos"])
+def test_engine_reports_a_non_finite_value_naming_variable_and_time(failing_plant, engine):
+    from orchestrator.engines.common import EngineError
+
+    with pytest.raises(EngineError, match=rf"{engine}: plant\.y = nan at t = 0\.00[56] s \(non-finite value\)"):
+        _engine(engine)(_toy_run(failing_plant, {"nan_time": 0.005}))
+
+
+def test_libcosim_names_the_instance_whose_step_failed(failing_plant):
+    from orchestrator.engines.common import EngineError
+    from orchestrator.engines.libcosim import simulate_libcosim
+
+    with pytest.raises(EngineError, match=r"libcosim: the simulation failed at t = 0\.005 s: .*plant: Model error"):
+        simulate_libcosim(_toy_run(failing_plant, {"fail_time": 0.005}))
+
+
+def test_ecos_crash_on_a_fatal_fmu_becomes_an_error_when_isolated(failing_plant):
+    """ecos 0.7.2 dies with SIGSEGV when an FMU's doStep returns fmi2Fatal; isolated, we report it."""
+    from orchestrator.engines.common import EngineError
+    from orchestrator.engines.ecos import simulate_ecos
+
+    with pytest.raises(EngineError, match=r"ecos: the engine process died \(SIGSEGV\)"):
+        simulate_ecos(_toy_run(failing_plant, {"fail_time": 0.005}), isolated=True)
+
+
+def test_isolated_run_returns_the_same_result(fmus):
+    from orchestrator.engines.libcosim import simulate_libcosim
+
+    run = closed_loop_run(fmus, "pi", stop_time=0.1)
+    here = simulate_libcosim(run, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
+    there = simulate_libcosim(run, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"],
+                              isolated=True)
+    assert sorted(here.signals) == sorted(there.signals)
+    assert all(np.array_equal(here.signals[k], there.signals[k]) for k in here.signals)

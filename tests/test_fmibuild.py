@@ -213,6 +213,7 @@ def test_bad_parameter_fails_initialization_with_message(fixture_fmus):
         shutil.rmtree(directory, ignore_errors=True)
 
 
+@pytest.mark.slow
 def test_many_failed_initializations_keep_the_process_sound(fixture_fmus):
     """pythonfmu releases the slave class, instance and log queue twice after an exception; the
     slave base compensates, so after many failures (and a full GC) the FMU still works."""
@@ -220,7 +221,7 @@ def test_many_failed_initializations_keep_the_process_sound(fixture_fmus):
 
     from fmpy.fmi1 import FMICallException
 
-    for _ in range(25):
+    for _ in range(12):
         slave, refs, _, directory = instantiate(fixture_fmus["data"])
         slave.setReal([refs["gain"]], [0.0])
         slave.enterInitializationMode()

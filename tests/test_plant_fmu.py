@@ -122,6 +122,27 @@ def test_hand_loop_equals_the_pure_plant(plant_fmu):
     np.testing.assert_allclose(got, _pure_run(PlantConfig(), inputs, h), rtol=0, atol=1e-12)
 
 
+def test_fmu_never_imports_the_hosts_plant_fmu(plant_fmu):
+    """This process has plant_fmu importable; the FMU's model is its own copy in its archive."""
+    import sys
+
+    import plant_fmu.robot as host_robot
+
+    with zipfile.ZipFile(plant_fmu) as archive:
+        package = archive.read("resources/slavemodule.txt").decode()[: -len("_slave")]
+    runner = FmuRunner(plant_fmu)
+    try:
+        # the first instance in this process imported it from its extraction (later ones reuse it)
+        shipped = sys.modules[f"{package}.model.robot"]
+        assert Path(shipped.__file__).as_posix().endswith(f"/resources/{package}/model/robot.py")
+        assert not Path(shipped.__file__).resolve().is_relative_to(Path(host_robot.__file__).parent)
+        assert shipped is not host_robot and shipped.Plant is not host_robot.Plant
+        slave_module = sys.modules[f"{package}.slave"]
+        assert slave_module.Plant is shipped.Plant
+    finally:
+        runner.close()
+
+
 def test_two_instances_with_different_parameters(plant_fmu):
     """Side by side, stepped interleaved: each instance equals its own pure Plant."""
     h, steps = 0.001, 200
@@ -278,6 +299,7 @@ def test_singular_state_discards_the_step_with_pose_and_margin(plant_fmu):
         runner.close()
 
 
+@pytest.mark.slow
 def test_plant_and_two_controller_fmus_in_one_process(plant_fmu, tmp_path):
     """A closed loop plant + controller A while controller B runs alongside: every FMU equals its
     reference (pure Plant; scipy ZOH of each controller's spec)."""

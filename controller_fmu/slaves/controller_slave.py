@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 import os
 
+from pythonfmu.default_experiment import DefaultExperiment
+
 from .fmi.slave_base import EyecosimSlave
 from .model.channels import ControllerError
 from .model.lti import LtiChannel, LtiController
@@ -32,6 +34,7 @@ class ControllerSlave(EyecosimSlave):
     """Two SISO channels from the spec; subclasses fix the accepted ``KIND``."""
 
     KIND = ""
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=3.0, step_size=0.001)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
