@@ -6,7 +6,7 @@ import numpy as np
 from ..config import RunConfig, RunResult
 from ..fmu_files import FmuFileError, FmuInfo, check_fmu
 
-__all__ = ["EngineError", "checked_fmus", "recorded_variables", "nanoseconds", "make_result"]
+__all__ = ["EngineError", "checked_fmus", "recorded_variables", "nanoseconds", "make_result", "run_isolated"]
 
 
 class EngineError(RuntimeError):
@@ -62,10 +62,66 @@ def nanoseconds(seconds: float, what: str, engine: str) -> int:
 
 
 def make_result(run: RunConfig, n_steps: int, columns: dict[str, list[float]], units: dict[str, str],
-                wall_time_s: float) -> RunResult:
-    """A `RunResult` on the grid t_k = t0 + k h, every output_interval-th point."""
+                wall_time_s: float, engine: str) -> RunResult:
+    """A `RunResult` on the grid t_k = t0 + k h, every output_interval-th point.
+
+    The engines do not stop on NaN or inf as our master does, so a recorded non-finite value is an
+    `EngineError` naming the variable and the first time it appeared.
+    """
     interval = run.output_interval
-    time = float(run.start_time) + np.arange(0, n_steps + 1, interval, dtype=np.float64) * float(run.step_size)
+    grid = float(run.start_time) + np.arange(0, n_steps + 1, dtype=np.float64) * float(run.step_size)
+    time = grid[::interval]
+    for key, values in columns.items():
+        bad = np.flatnonzero(~np.isfinite(np.asarray(values, dtype=np.float64)))
+        if bad.size:
+            raise EngineError(f"{engine}: {key} = {values[bad[0]]} at t = {float(grid[bad[0]])!r} s (non-finite value)")
     signals = {key: np.asarray(values, dtype=np.float64)[::interval] for key, values in columns.items()}
     return RunResult(run_id=run.run_id, labels=dict(run.labels), status="ok", time=time, signals=signals,
                      units=dict(units), wall_time_s=wall_time_s, fmu_time_s=0.0)
+
+
+def _child(queue, function, args, kwargs) -> None:
+    try:
+        queue.put(("ok", function(*args, **kwargs)))
+    except BaseException as exc:  # sent back to the parent, which re-raises it
+        queue.put(("error", exc))
+
+
+def run_isolated(engine: str, function, *args, **kwargs):
+    """``function(*args, **kwargs)`` in a fresh child process; an `EngineError` if the child dies.
+
+    Both engines kill their host process on some FMU failures (libcosim: std::terminate on an error
+    during initialization; ecos: a segmentation fault when an FMU returns fmi2Fatal), which no
+    Python code can catch. In a child process such a failure becomes an error naming the signal.
+    """
+    import multiprocessing
+    import queue as _queue
+    import signal
+
+    context = multiprocessing.get_context("spawn")
+    results = context.Queue()
+    process = context.Process(target=_child, args=(results, function, args, kwargs), daemon=True)
+    process.start()
+    try:
+        while True:
+            try:
+                status, value = results.get(timeout=0.5)
+                break
+            except _queue.Empty:
+                if not process.is_alive():
+                    try:
+                        status, value = results.get(timeout=1.0)
+                        break
+                    except _queue.Empty:
+                        code = process.exitcode
+                        name = signal.Signals(-code).name if code is not None and code < 0 else f"exit code {code}"
+                        raise EngineError(f"{engine}: the engine process died ({name}) before returning a "
+                                          f"result; an FMU most likely failed in a way the engine does not "
+                                          f"survive (see docs/interop.md)") from None
+    finally:
+        process.join(timeout=10)
+        if process.is_alive():
+            process.kill()
+    if status == "error":
+        raise value
+    return value

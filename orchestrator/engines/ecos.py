@@ -50,11 +50,18 @@ def _typed(value, kind: str):
 
 
 def simulate_ecos(run: RunConfig | str | os.PathLike, *, saturation_fmu: str | os.PathLike | None = None,
-                  reference_fmu: str | os.PathLike | None = None) -> RunResult:
+                  reference_fmu: str | os.PathLike | None = None,
+                  isolated: bool = False) -> RunResult:
     """Run ``run`` (a `RunConfig`, or the path of an ``.ssp``) in ecos; `EngineError` on failure.
 
-    Columns as in `orchestrator.engines.libcosim.simulate_libcosim`.
+    Columns as in `orchestrator.engines.libcosim.simulate_libcosim`. With ``isolated`` the run
+    happens in a child process, so an FMU returning fmi2Fatal (which makes ecos crash with a
+    segmentation fault) becomes an `EngineError` instead.
     """
+    if isolated:
+        from .common import run_isolated
+
+        return run_isolated(ENGINE, simulate_ecos, run, saturation_fmu=saturation_fmu, reference_fmu=reference_fmu)
     from ..ssp import PARAMETER_SET, as_components, load_ssp, parameter_set_names
 
     wall_start = _time.perf_counter()
@@ -146,7 +153,7 @@ def simulate_ecos(run: RunConfig | str | os.PathLike, *, saturation_fmu: str | o
             structure.free()
     units = {f"{i}.{v}": infos[i].variable(v).unit for i, v in wanted}
     return make_result(system, n_steps, {f"{i}.{v}": column for (i, v), column in zip(wanted, columns)},
-                       units, _time.perf_counter() - wall_start)
+                       units, _time.perf_counter() - wall_start, ENGINE)
 
 
 def ecos_executable() -> Path:
@@ -230,4 +237,4 @@ def simulate_ecos_cli(ssp_path: str | os.PathLike, record, *, clean_environment:
         index = header.index(title)
         columns[f"{instance}.{variable}"] = [float(row[index]) for row in body]
     units = {f"{i}.{v}": infos[i].variable(v).unit for i, v in record}
-    return make_result(system, n_steps, columns, units, _time.perf_counter() - wall_start)
+    return make_result(system, n_steps, columns, units, _time.perf_counter() - wall_start, ENGINE)

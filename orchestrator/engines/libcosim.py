@@ -66,12 +66,19 @@ def _slave_variables(execution, index: int) -> dict[str, tuple[int, int]]:
 
 
 def simulate_libcosim(run: RunConfig | str | os.PathLike, *, saturation_fmu: str | os.PathLike | None = None,
-                      reference_fmu: str | os.PathLike | None = None) -> RunResult:
+                      reference_fmu: str | os.PathLike | None = None,
+                      isolated: bool = False) -> RunResult:
     """Run ``run`` (a `RunConfig`, or the path of an ``.ssp``) in libcosim; `EngineError` on failure.
 
     The result has the master's columns: ``run.record``, or every Real output of every instance of
-    the component system (including the Saturation / Reference instances).
+    the component system (including the Saturation / Reference instances). With ``isolated`` the
+    run happens in a child process, so an FMU failure that kills libcosim's host (an error during
+    initialization ends in std::terminate) becomes an `EngineError` instead.
     """
+    if isolated:
+        from .common import run_isolated
+
+        return run_isolated(ENGINE, simulate_libcosim, run, saturation_fmu=saturation_fmu, reference_fmu=reference_fmu)
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
@@ -172,6 +179,6 @@ def simulate_libcosim(run: RunConfig | str | os.PathLike, *, saturation_fmu: str
                               f"the {n_steps + 1} points of the grid t0 + k h")
         samples[(instance, variable)] = values
     columns = {f"{i}.{v}": samples[observed[(i, v)]] for i, v in wanted}
-    result = make_result(system, n_steps, columns, units, _time.perf_counter() - wall_start)
+    result = make_result(system, n_steps, columns, units, _time.perf_counter() - wall_start, ENGINE)
     del observer, execution
     return result
