@@ -436,13 +436,14 @@ def identified_problem(result: IdentificationResult | None = None, alpha=(0.018,
 
 def cross_coupling_response(
     plant_fmu_path,
-    variant: tuple[str, Mapping[str, object]] = ("nominal", {}),
+    variant: tuple[str, Mapping[str, object]] | None = None,
     amplitude: float = 0.1,
     frequency_hz: float = 0.5,
     h: float = 1e-3,
     t_end: float = 6.0,
 ) -> CrossCoupling:
-    """Paper Fig. 3: u1 = amplitude sin(2 pi f t), u2 = 0, on one robot; returns t, u1, y1, y2.
+    """Paper Fig. 3: u1 = amplitude sin(2 pi f t), u2 = 0, on one robot (``variant`` = (name,
+    {parameter: value}); None = the nominal robot); returns t, u1, y1, y2.
 
     For a perturbed robot the free response (u = 0) is subtracted, as in `identify_robot`, so y2 shows
     the coupling and not the sag of the imperfect gravity compensation.
@@ -452,7 +453,7 @@ def cross_coupling_response(
     if not (isinstance(frequency_hz, (int, float)) and math.isfinite(frequency_hz) and frequency_hz > 0):
         raise IdentificationError(f"cross coupling: frequency_hz must be a finite positive number; got {frequency_hz!r}")
     runner, _ = _backend(plant_fmu_path)
-    name, params = _check_variant(variant, "variant")
+    name, params = ("nominal", {}) if variant is None else _check_variant(variant, "variant")
     sine = {"u1": ("sine", {"amplitude": float(amplitude), "frequency_hz": float(frequency_hz)})}
     t, y1, y2 = runner(name, params, sine, h, t_end)
     _, f1, f2 = runner(name, params, {}, h, t_end)
