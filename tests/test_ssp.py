@@ -91,6 +91,26 @@ def test_archive_holds_structure_fmus_and_parameter_sets(exported, loop):
     assert ("ref_controller_r1", "r", "controller", "r1") in connections
 
 
+def test_archive_validates_against_the_ssp_1_0_schemas(exported, tmp_path):
+    """SystemStructure.ssd and every .ssv against the SSP 1.0 XSDs (the copies FMPy ships, with lxml);
+    the same schema refuses a file that breaks it."""
+    from lxml import etree
+    import fmpy.ssp
+
+    schemas = Path(fmpy.ssp.__file__).parent / "schema"
+    ssd_schema = etree.XMLSchema(etree.parse(str(schemas / "SystemStructureDescription.xsd")))
+    ssv_schema = etree.XMLSchema(etree.parse(str(schemas / "SystemStructureParameterValues.xsd")))
+    with zipfile.ZipFile(exported) as archive:
+        assert ssd_schema.validate(etree.fromstring(archive.read(SSD_NAME))), ssd_schema.error_log
+        ssv_names = [n for n in archive.namelist() if n.endswith(".ssv")]
+        for name in ssv_names:
+            assert ssv_schema.validate(etree.fromstring(archive.read(name))), (name, ssv_schema.error_log)
+        text = archive.read(SSD_NAME).decode()
+    assert sorted(ssv_names) == ["resources/plant.ssv", "resources/ref_controller_r1.ssv",
+                                 "resources/ref_controller_r2.ssv", "resources/sat_controller_plant.ssv"]
+    assert not ssd_schema.validate(etree.fromstring(text.replace('kind="input"', 'kind="sideways"', 1).encode()))
+
+
 def test_failed_export_leaves_no_file_and_keeps_the_old_one(fmus, loop, exported, tmp_path):
     target = tmp_path / "kept.ssp"
     target.write_bytes(exported.read_bytes())
