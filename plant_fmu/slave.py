@@ -83,8 +83,8 @@ class DiamondRobot(EyecosimSlave):
         try:
             self.plant = Plant(config, self.datasheet)
         except ParameterError as exc:
-            self.report_error(f"FMU 'DiamondRobot' instance '{self.instance_name}': bad parameter: {exc}")
-            raise
+            self.fail_initialization(
+                f"FMU 'DiamondRobot' instance '{self.instance_name}': bad parameter: {exc}")
 
     def do_step(self, current_time, step_size):
         """One communication step of the plant with the inputs held (zero-order hold)."""

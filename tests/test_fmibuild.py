@@ -5,8 +5,10 @@ not depend on the robot or the controllers.
 """
 from __future__ import annotations
 
+import csv
 import json
 import shutil
+import subprocess
 import sys
 import zipfile
 from pathlib import Path
@@ -16,7 +18,8 @@ import pytest
 
 from fmibuild import FmuBuildError, FmuSource, build_fmu, check_fmu, our_rules, unique_package_name
 from fmibuild.libpython import libpython_soname, needed_libraries
-from fmu_harness import ECOS_CSV_RESOLUTION, FmuRunner, instantiate, run_ecos, run_fmpy
+from fmu_harness import (ECOS_CSV_RESOLUTION, FmuRunner, ecos_binary, instantiate, run_ecos,
+                         run_fmpy)
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
@@ -211,6 +214,46 @@ def test_bad_parameter_fails_initialization_with_message(fixture_fmus):
     finally:
         slave.freeInstance()
         shutil.rmtree(directory, ignore_errors=True)
+
+
+def test_steps_after_a_failed_initialization_are_refused(fixture_fmus):
+    """A host that ignores the failed fmi2ExitInitializationMode (ecos does) gets fmi2Discard."""
+    from fmpy.fmi1 import FMICallException
+
+    slave, refs, _, directory = instantiate(fixture_fmus["old"])
+    try:
+        slave.setReal([refs["gain"]], [-3.0])
+        slave.enterInitializationMode()
+        with pytest.raises(FMICallException):
+            slave.exitInitializationMode()
+        with pytest.raises(FMICallException) as refused:
+            slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.1)
+        assert refused.value.status == 2
+        (message,) = slave.getString([refs["last_error"]])
+        assert b"parameter 'gain' = -3.0" in message
+    finally:
+        slave.freeInstance()
+        shutil.rmtree(directory, ignore_errors=True)
+
+
+@pytest.mark.slow
+@pytest.mark.interop
+def test_ecos_shows_the_initialization_error(tmp_path):
+    """In the Python-free host the message of a failed initialization is in the CSV's last_error."""
+    fmu = build_fmu(_source(name="Bad", gain=-1.0), tmp_path / "fmu")
+    work = tmp_path / "run"
+    work.mkdir()
+    shutil.copy2(fmu, work / "Bad.fmu")
+    result = subprocess.run(["env", "-i", str(ecos_binary(work)), "simulate", "--path", "Bad.fmu",
+                             "--stopTime", "0.02", "--stepSize", "0.001"], cwd=work,
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    with open(work / "Bad.csv", newline="") as handle:
+        rows = list(csv.reader(handle, skipinitialspace=True))
+    column = rows[0].index("instance::last_error[STR]")
+    assert all("parameter 'gain' = -1.0; expected > 0" in row[column] for row in rows[1:])
+    y = rows[0].index("instance::y[REAL]")
+    assert {row[y] for row in rows[1:]} == {"0.000000"}  # refused steps: the state never moved
 
 
 @pytest.mark.slow

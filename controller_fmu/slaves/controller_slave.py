@@ -110,9 +110,8 @@ class ControllerSlave(EyecosimSlave):
         try:
             self._controller = self._make_controller(limited=bool(self.limits_on))
         except ControllerError as exc:
-            self.report_error(f"FMU '{self.modelName}' instance '{self.instance_name}': bad "
-                              f"parameter: {exc}")
-            raise
+            self.fail_initialization(f"FMU '{self.modelName}' instance '{self.instance_name}': bad "
+                                     f"parameter: {exc}")
         self._h = None
 
     def do_step(self, current_time, step_size):

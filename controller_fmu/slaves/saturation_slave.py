@@ -56,9 +56,8 @@ class SaturationSlave(EyecosimSlave):
         try:
             self._blocks = self._make_blocks()
         except ControllerError as exc:
-            self.report_error(f"FMU 'Saturation' instance '{self.instance_name}': bad parameter: "
-                              f"{exc}")
-            raise
+            self.fail_initialization(f"FMU 'Saturation' instance '{self.instance_name}': bad "
+                                     f"parameter: {exc}")
 
     def do_step(self, current_time, step_size):
         """Stateless: nothing to advance."""

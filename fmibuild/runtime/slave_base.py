@@ -33,7 +33,7 @@ from pythonfmu.variables import Boolean, Integer, Real, ScalarVariable, String
 
 from .units import UNIT_EXPONENTS
 
-__all__ = ["EyecosimSlave", "SlaveDefinitionError", "GENERATION_TOOL"]
+__all__ = ["EyecosimSlave", "SlaveDefinitionError", "SlaveInitializationError", "GENERATION_TOOL"]
 
 GENERATION_TOOL = "eyecosim fmibuild"
 
@@ -94,10 +94,20 @@ def _balance_pythonfmu_references(slave) -> None:
 
 
 def _guarded(method):
-    """Wrap an FMI entry point so an escaping exception first balances pythonfmu's references."""
+    """Wrap an FMI entry point so an escaping exception first balances pythonfmu's references.
+
+    ``do_step`` additionally refuses (returns False: fmi2Discard) after a failed initialization,
+    for hosts that ignore the failed fmi2ExitInitializationMode and step anyway.
+    """
+    refuse_after_failed_init = method.__name__ == "do_step"
+
     @functools.wraps(method)
     def entry_point(self, *args, **kwargs):
         try:
+            if refuse_after_failed_init and self.initialization_failure is not None:
+                self.log(f"do_step refused: initialization failed: {self.initialization_failure}",
+                         status=Fmi2Status.error)
+                return False
             return method(self, *args, **kwargs)
         except BaseException:
             _balance_pythonfmu_references(self)
@@ -108,6 +118,10 @@ def _guarded(method):
 
 class SlaveDefinitionError(ValueError):
     """A slave declared a variable inconsistently (unknown unit, missing dependencies, ...)."""
+
+
+class SlaveInitializationError(ValueError):
+    """fmi2ExitInitializationMode failed (a bad parameter); the message names it."""
 
 
 class _Meta:
@@ -149,6 +163,7 @@ class EyecosimSlave(Fmi2Slave):
             Real: {}, Integer: {}, Boolean: {}, String: {}
         }
         self.last_error = ""
+        self.initialization_failure: Optional[str] = None
 
     # ----------------------------------------------------------------------------- declaration
     def add_real(self, name: str, *, causality: str, description: str, unit: str,
@@ -247,6 +262,12 @@ class EyecosimSlave(Fmi2Slave):
         """Remember `message` in ``last_error`` and send it to the FMI logger as an error."""
         self.last_error = message
         self.log(message, status=Fmi2Status.error)
+
+    def fail_initialization(self, message: str):
+        """Report `message`, refuse every later step, and raise (pythonfmu: fmi2Fatal)."""
+        self.report_error(message)
+        self.initialization_failure = message
+        raise SlaveInitializationError(message)
 
     # ----------------------------------------------------------------------------- get / set
     def _lookup(self, table, kind, vr):
