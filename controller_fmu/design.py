@@ -194,6 +194,8 @@ def _round(value: float, digits: int = 12) -> float:
 def _channel_summary(channel, design: ChannelDesign) -> dict[str, Any]:
     controllers = _controllers(design)
     rp: dict[str, float] = {}
+    rs: dict[str, float] = {}
+    nominal: dict[str, float] = {}
     stable: dict[str, bool] = {}
     step: dict[str, dict[str, float]] = {}
     for name in CONTROLLER_NAMES:
@@ -202,6 +204,8 @@ def _channel_summary(channel, design: ChannelDesign) -> dict[str, Any]:
         K = controllers[name]
         analysis = analyse_controller(channel, K)
         rp[name] = _round(analysis.peak_mu)
+        rs[name] = _round(analysis.robust_stability)
+        nominal[name] = _round(analysis.nominal_performance)
         stable[name] = bool(analysis.all_stable)
         metrics = step_metrics(channel.G, K)
         step[name] = {"overshoot_pct": _round(metrics.overshoot_pct, 6),
@@ -237,6 +241,8 @@ def _channel_summary(channel, design: ChannelDesign) -> dict[str, Any]:
             "dscale_order": int(design.dk.iterates[-1].dscale.order) if design.dk.iterates[-1].dscale else 0,
         },
         "rp_peak_mu": rp,
+        "rs_peak_wt": rs,
+        "np_peak": nominal,
         "stable_with_all_models": stable,
         "perturbed_models": len(channel.perturbed),
         "step_nominal": step,

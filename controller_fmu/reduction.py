@@ -65,7 +65,10 @@ def modal_realization(K) -> StateSpaceData:
     K = as_ss(K)
     if K.order == 0:
         return K
-    eigvals, b, c = _complex_modal(K)
+    try:
+        eigvals, b, c = _complex_modal(K)
+    except ReductionError:
+        return _diagonally_balanced(K)  # defective A: no modal form; balance the given realization
     order = np.lexsort((eigvals.imag, np.abs(eigvals)))
     eigvals, b, c = eigvals[order], b[order], c[order]
     A = np.zeros((K.order, K.order))
@@ -108,6 +111,25 @@ def modal_realization(K) -> StateSpaceData:
     return StateSpaceData(A, B, C, K.D.copy())
 
 
+def _diagonally_balanced(K: StateSpaceData) -> StateSpaceData:
+    """(A, B, C) under the diagonal similarity that balances A's row and column norms (LAPACK gebal)."""
+    from scipy.linalg import matrix_balance
+
+    _, (scale, _) = matrix_balance(K.A, permute=False, separate=True)
+    A = K.A * scale[None, :] / scale[:, None]
+    return StateSpaceData(A, K.B / scale[:, None], K.C * scale[None, :], K.D.copy())
+
+
+def _hsv_from_lyapunov(K: StateSpaceData) -> np.ndarray:
+    """Fallback for a defective A: Gramians by Bartels-Stewart on the diagonally balanced realization."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    bal = _diagonally_balanced(K)
+    P = solve_continuous_lyapunov(bal.A, -bal.B @ bal.B.T)
+    Q = solve_continuous_lyapunov(bal.A.T, -bal.C.T @ bal.C)
+    return np.linalg.svd(_psd_factor(Q).T @ _psd_factor(P), compute_uv=False)
+
+
 def hankel_singular_values(K) -> np.ndarray:
     """Hankel singular values of a stable SISO controller, largest first (Fig. 10).
 
@@ -118,7 +140,16 @@ def hankel_singular_values(K) -> np.ndarray:
     K = as_ss(K)
     if K.order == 0:
         return np.zeros(0)
-    eigvals, b, c = _complex_modal(K)
+    if np.any(np.linalg.eigvals(K.A).real >= 0):
+        eigvals = np.linalg.eigvals(K.A)
+        raise ReductionError(
+            f"Hankel singular values need a stable controller; poles with Re >= 0: "
+            f"{[complex(v) for v in eigvals[eigvals.real >= 0]]}"
+        )
+    try:
+        eigvals, b, c = _complex_modal(K)
+    except ReductionError:
+        return _hsv_from_lyapunov(K)
     if np.any(eigvals.real >= 0):
         raise ReductionError(
             f"Hankel singular values need a stable controller; poles with Re >= 0: "

@@ -138,6 +138,18 @@ def test_failure_leaves_previous_output_untouched(run, tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["paper"]  # no staging folder left behind
 
 
+def test_identified_preset_problem_and_hinf(run):
+    from controller_fmu.hinf import design_hinf
+
+    problem = load_problem("identified")  # identification is cached from the paper preset's run
+    assert problem.preset == "identified"
+    for ch in problem.channels:
+        assert len(ch.perturbed) == 15
+        design = design_hinf(ch)
+        assert design.gamma < 1.0 + 1e-9  # the identified problem is feasible with gamma <= 1
+        assert all(is_stable(Gp, design.K) for Gp in (ch.G,) + ch.perturbed)
+
+
 def test_unknown_preset():
     with pytest.raises(SynthesisError, match=r"design preset 'robot' is unknown; expected one of \('paper', 'identified'\)"):
         load_problem("robot")

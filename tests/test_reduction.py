@@ -83,6 +83,16 @@ def test_reduced_controllers_order_4_robust_performance_and_stable(run, name):
     assert np.all(np.linalg.eigvals(np.asarray(Kr.A)).real < 0)
 
 
+def test_defective_controller_falls_back_to_lyapunov_hsv():
+    # A Jordan block (double pole at -1) has no modal form; the fallback must still be exact:
+    # G = 1/(s+1)^2: the Lyapunov equations give P = [[1/4, 1/4], [1/4, 1/2]], Q = [[1/2, 1/4], [1/4, 1/4]],
+    # eig(PQ) = (3 +- 2 sqrt 2)/16, so the Hankel singular values are (sqrt 2 +- 1)/4.
+    K = control.ss([[-1.0, 1.0], [0.0, -1.0]], [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]])
+    np.testing.assert_allclose(hankel_singular_values(K), [(np.sqrt(2) + 1) / 4, (np.sqrt(2) - 1) / 4], rtol=1e-9)
+    ref = np.array([complex(control.tf(K)(1j * w)) for w in OMEGA[::40]])
+    np.testing.assert_allclose(freqresp(modal_realization(K), OMEGA[::40])[:, 0, 0], ref, rtol=1e-9)
+
+
 def test_modal_realization_same_frequency_response():
     sys = control.tf([1e5, 3e6, 1.0], [1.0, 1e5 + 2.001, 2.001e5 + 0.002, 0.2])
     modal = modal_realization(sys)
