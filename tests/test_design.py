@@ -37,6 +37,10 @@ def test_spec_read_back_has_the_designed_frequency_response(run, name):
     assert data["name"] == name and data["preset"] == "paper"
     assert [c["name"] for c in data["channels"]] == ["phi", "gamma"]
     for ch, K in zip(run.problem.channels, systems):
+        designed = run.result.channels[ch.name]
+        in_memory = {"Hinf": designed.hinf.K, "MuFull": designed.mu_full, "MuReduced": designed.mu_reduced,
+                     "MuPaper": designed.printed.K, "PID": designed.pid.transfer_function()}[name]
+        np.testing.assert_allclose(freqresp(K, OMEGA), freqresp(in_memory, OMEGA), rtol=1e-9, atol=0)
         # the RP mu of the controller read back equals the one the summary recorded from memory
         assert analyse_controller(ch, K).peak_mu == pytest.approx(
             run.summary["channels"][ch.name]["rp_peak_mu"][name], rel=1e-9)
