@@ -346,3 +346,19 @@ def test_ecos_runs_a_controller_without_python(fmus, tmp_path):
     for name in ("u1", "u2", "r1", "r2", "y1", "y2"):
         np.testing.assert_allclose(ecos[name], fmpy[name], rtol=0, atol=ECOS_CSV_RESOLUTION)
     assert np.ptp(fmpy["u1"]) > 0.1 and np.ptp(fmpy["u2"]) > 0.1
+
+
+def test_one_sided_spec_limit_leaves_the_other_side_open(tmp_path):
+    """A spec with only u_max: the FMU clamps above and never below (no invented ∓π bound)."""
+    from fmpy import read_model_description
+
+    channels = [{"name": ch, "A": [], "B": [], "C": [], "D": [[10.0]], "kp": 10.0, "ki": 0.0,
+                 "kd": 0.0, "tf": 1.0, "u_max": 0.2} for ch in ("phi", "gamma")]
+    spec = _write(tmp_path / "one_sided.json", _spec("OneSided", channels, "pid"))
+    fmu = build_controller_fmu(spec, tmp_path / "out")
+    starts = {v.name: v.start for v in read_model_description(str(fmu)).modelVariables}
+    assert starts["limits_on"] == "true" and float(starts["u_max1"]) == 0.2
+    assert float(starts["u_min1"]) == -1e300
+    inputs = np.array([[1.0, -1.0, 0.0, 0.0], [-1.0, 1.0, 0.0, 0.0]])
+    outputs = _run_controller(fmu, inputs, [0.01, 0.01])
+    np.testing.assert_array_equal(outputs, [[0.2, -10.0], [-10.0, 0.2]])

@@ -22,12 +22,14 @@ from .model.lti import LtiChannel, LtiController
 from .model.pid import PidChannel, PidController
 from .model.spec import SpecError, load_spec
 
-__all__ = ["ControllerSlave", "SPEC_FILE", "MODEL_NAME_FILE", "DEFAULT_LIMIT"]
+__all__ = ["ControllerSlave", "SPEC_FILE", "MODEL_NAME_FILE", "DEFAULT_LIMIT", "ONE_SIDED_OPEN"]
 
 SPEC_FILE = "controller.json"
 MODEL_NAME_FILE = "model_name.txt"
 # Output limit start values when the spec gives none (only used if limits_on is set) [rad].
 DEFAULT_LIMIT = math.pi
+# Start value of the side a one-sided spec limit leaves open (XML has no infinity) [rad].
+ONE_SIDED_OPEN = 1e300
 
 
 class ControllerSlave(EyecosimSlave):
@@ -50,8 +52,10 @@ class ControllerSlave(EyecosimSlave):
         channels = self.spec.channels
         self.limits_on = any(ch.u_min is not None or ch.u_max is not None for ch in channels)
         for i, ch in enumerate(channels, start=1):
-            setattr(self, f"u_min{i}", -DEFAULT_LIMIT if ch.u_min is None else ch.u_min)
-            setattr(self, f"u_max{i}", DEFAULT_LIMIT if ch.u_max is None else ch.u_max)
+            # a side the spec leaves open stays open in practice when the other side is given
+            open_side = DEFAULT_LIMIT if ch.u_min is None and ch.u_max is None else ONE_SIDED_OPEN
+            setattr(self, f"u_min{i}", -open_side if ch.u_min is None else ch.u_min)
+            setattr(self, f"u_max{i}", open_side if ch.u_max is None else ch.u_max)
         self._h = None
         self._controller = self._make_controller(limited=False)
         for i, ch in enumerate(channels, start=1):
