@@ -114,11 +114,17 @@ def _collect_log(env, instance_name, status, category, message):
 
 
 _callbacks = None
+_logger_function = None
 
 
 def _get_callbacks():
-    """One process-wide fmi2CallbackFunctions struct with our collecting logger (kept alive here)."""
-    global _callbacks
+    """One process-wide fmi2CallbackFunctions struct with our collecting logger (kept alive here).
+
+    FMPy's C logger proxy (which formats the variadic message) forwards to one process-wide target,
+    which anyone calling ``addLoggerProxy`` replaces (FMPy's own ``simulate_fmu`` does, with a
+    callback it later frees). So the proxy is pointed back at our logger before every run.
+    """
+    global _callbacks, _logger_function
     if _callbacks is None:
         from fmpy import calloc, free
         from fmpy.fmi2 import (
@@ -129,16 +135,17 @@ def _get_callbacks():
         )
 
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(_collect_log)
+        _logger_function = fmi2CallbackLoggerTYPE(_collect_log)
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(callbacks))
-        except (ImportError, OSError, AttributeError):  # messages then arrive unformatted
-            pass
         _callbacks = callbacks
+    _callbacks.logger = _logger_function  # the proxy only installs itself over a non-proxy logger
+    try:
+        from fmpy.logging import addLoggerProxy
+
+        addLoggerProxy(ctypes.byref(_callbacks))
+    except (ImportError, OSError, AttributeError):  # messages then arrive unformatted
+        pass
     return _callbacks
 
 

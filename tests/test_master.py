@@ -325,3 +325,20 @@ def test_the_last_log_messages_are_kept_when_an_fmu_logs_a_lot(fmus, monkeypatch
         master._collect_log(None, b"plant", 1, b"logAll", f"chatter {i}".encode())
     master._collect_log(None, b"plant", 3, b"logStatusError", b"the real reason")
     assert list(master._log_messages[b"plant"]) == ["[Warning] chatter 8", "[Warning] chatter 9", "[Error] the real reason"]
+
+
+def test_fmu_logs_still_arrive_after_fmpy_simulate_fmu_took_over_its_logger_proxy(fmus):
+    """fmpy.simulate_fmu(logger=...) points FMPy's process-wide C logger proxy at a callback of its
+    own, freed afterwards; without re-pointing it our FMUs' messages would go there (or crash)."""
+    import fmpy
+
+    simulate(loop(fmus))  # our callbacks exist
+    seen = []
+    fmpy.simulate_fmu(fmus["plant"], stop_time=0.01, output_interval=0.01, validate=False,
+                      logger=lambda *args: seen.append(args))
+    import gc
+
+    gc.collect()  # FMPy's callback object is gone now
+    with pytest.raises(FmiCallError, match=r"FMU log: .*cannot step at t=0\.1"):
+        simulate(loop(fmus, plant_params={"discard_time": 0.1}))
+    assert seen == []  # and none went to FMPy's logger
