@@ -186,7 +186,20 @@ class LocalExecutor:
 
         def give_task(worker: _Worker) -> None:
             worker.task = pending.popleft()
-            worker.connection.send(worker.task)
+            try:
+                worker.connection.send(worker.task)
+            except OSError:  # the worker has just died: its sentinel reports the run as failed
+                pass
+
+        def retire(worker: _Worker) -> None:
+            """Drop a finished or dead worker; start a fresh one if runs are waiting."""
+            worker.process.join(timeout=5)
+            worker.connection.close()
+            workers.remove(worker)
+            if pending:
+                replacement = self._start_worker()
+                workers.append(replacement)
+                give_task(replacement)
 
         try:
             for _ in range(min(self.jobs, len(configs))):
@@ -204,17 +217,11 @@ class LocalExecutor:
                     except (EOFError, OSError):
                         answer = None
                     if answer is not None:
-                        index, result, retire = answer
+                        index, result, leaves = answer
                         finish(index, result)
                         worker.task = None
-                        if retire:  # the worker exits by itself; a fresh one takes its place
-                            worker.process.join(timeout=5)
-                            worker.connection.close()
-                            workers.remove(worker)
-                            if pending:
-                                replacement = self._start_worker()
-                                workers.append(replacement)
-                                give_task(replacement)
+                        if leaves:  # the worker exits by itself; a fresh one takes its place
+                            retire(worker)
                         elif pending:
                             give_task(worker)
                         continue
@@ -226,12 +233,7 @@ class LocalExecutor:
                         run_id=config.run_id, labels=dict(config.labels), status="failed",
                         error=f"run '{config.run_id}': {_death_reason(worker.process.exitcode)} during the run"))
                     worker.task = None
-                    worker.connection.close()
-                    workers.remove(worker)
-                    if pending:
-                        replacement = self._start_worker()
-                        workers.append(replacement)
-                        give_task(replacement)
+                    retire(worker)
         except BaseException:  # KeyboardInterrupt included: stop the workers now, report nothing
             for worker in workers:
                 worker.process.kill()
