@@ -342,3 +342,35 @@ def test_fmu_logs_still_arrive_after_fmpy_simulate_fmu_took_over_its_logger_prox
     with pytest.raises(FmiCallError, match=r"FMU log: .*cannot step at t=0\.1"):
         simulate(loop(fmus, plant_params={"discard_time": 0.1}))
     assert seen == []  # and none went to FMPy's logger
+
+
+def test_an_observer_sees_the_documented_lifecycle_and_the_recorded_values(fmus):
+    class Watcher:
+        def __init__(self):
+            self.calls, self.y, self.u = [], {}, {}
+
+        def start(self, view, n_rows):
+            self.calls.append(("start", n_rows))
+
+        def outputs_at(self, row, view):
+            self.calls.append(("outputs", row))
+            self.y[row] = view.value("plant.y")
+
+        def inputs_at(self, row, view):
+            self.calls.append(("inputs", row))
+            self.u[row] = view.value("plant.u")
+            with pytest.raises(ValueError, match="read-only"):
+                view.values[0] = 0.0  # an observer cannot change the run
+
+        def finish(self):
+            self.calls.append(("finish", None))
+
+    watcher = Watcher()
+    result = simulate(loop(fmus, stop=0.05, h=0.01, record=[("plant", "y"), ("plant", "u")]), observers=[watcher])
+    # Gauss-Seidel: start, outputs at t0, then per step k the inputs applied from t_k and the outputs at t_k+1
+    expected = [("start", 6), ("outputs", 0)]
+    for k in range(5):
+        expected += [("inputs", k), ("outputs", k + 1)]
+    assert watcher.calls == expected + [("inputs", 5), ("finish", None)]
+    assert [watcher.y[r] for r in range(6)] == result.signals["plant.y"].tolist()
+    assert [watcher.u[r] for r in range(6)] == result.signals["plant.u"].tolist()
