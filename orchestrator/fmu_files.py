@@ -222,6 +222,7 @@ def check_fmu(path: str | os.PathLike) -> FmuInfo:
 
 
 def _check_fmu(path_str: str) -> FmuInfo:
+    """The checks of `check_fmu`, in order: zip, safe entries, modelDescription.xml, FMI 2.0, CoSimulation, binary."""
     if not zipfile.is_zipfile(path_str):
         raise FmuFileError(f"FMU '{path_str}': not a zip archive (an FMU is a zip file)")
     try:
