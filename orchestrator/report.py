@@ -1,0 +1,332 @@
+"""The reproduction report: the paper's claims beside our computed numbers, and the figures.
+
+`design_claims(preset, summary)` and `sweep_claims(preset, rows)` turn a design summary
+(`designs/<preset>/summary.json`) and a sweep's metrics (`metrics.csv` rows) into `Claim`s: one row per
+claim of the paper, with the paper's value (a reference only), ours (computed, with the numbers it
+rests on in ``values``), and a status — ``reproduced``, ``better`` or ``differs`` — with the reason.
+`write_report` writes ``report.md``, ``index.html`` and ``claims.json`` into a report folder whose
+figures live in ``figures/``. The numbers are read from the files the report is built from, so the report
+and those files cannot disagree (a test checks it).
+"""
+from __future__ import annotations
+
+import html
+import json
+import math
+import statistics
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+from .export import atomic_open
+
+__all__ = [
+    "STATUSES",
+    "CLAIM_KINDS",
+    "Claim",
+    "Figure",
+    "design_claims",
+    "sweep_claims",
+    "write_report",
+]
+
+STATUSES = ("reproduced", "better", "differs")
+#: Every kind of claim the report must carry (the report tests check each has a row per preset).
+CLAIM_KINDS = ("hinf_gamma", "wt_peak", "mu_history", "mu_order", "mu_reduced_rp", "printed_rp",
+               "hinf_rp", "step_specs", "effort_hf", "pid_vs_mu")
+_SYMBOL = {"phi": "φ", "gamma": "γ"}
+
+# The paper's statements, as references only (Sec. V, Figs. 8-14; Eq. 15-16).
+_PAPER = {
+    "phi": {"gamma": 0.9987, "mu_initial": 1.197, "mu_final": 0.892, "mu_iterations": 3, "order_full": 27},
+    "gamma": {"gamma": 0.9953, "mu_initial": 1.072, "mu_final": 0.833, "mu_iterations": 4, "order_full": 24},
+}
+_GAMMA_TOL = 1e-3
+_MU_TOL = 1e-3
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One row of the report's table."""
+
+    preset: str
+    kind: str
+    claim: str
+    paper: str
+    ours: str
+    status: str
+    reason: str
+    values: Mapping[str, object] = field(default_factory=dict)  # the numbers ``ours`` shows, unrounded
+    source: str = ""  # the file the numbers come from
+
+    def __post_init__(self) -> None:
+        if self.status not in STATUSES:
+            raise ValueError(f"claim {self.claim!r}: status {self.status!r}; expected one of {STATUSES}")
+
+
+@dataclass(frozen=True)
+class Figure:
+    """A figure of the report: its title, what the paper's figure is, and the file stem under figures/."""
+
+    title: str
+    paper_figure: str
+    stem: str  # relative to the report folder, without extension (e.g. "figures/fig12_mu_paper")
+
+
+def _g(x: float, digits: int = 4) -> str:
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}g}"
+
+
+def _compare(ours: float, paper: float, tol: float, lower_is_better: bool = True) -> str:
+    if abs(ours - paper) <= tol:
+        return "reproduced"
+    if (ours < paper) == lower_is_better:
+        return "better"
+    return "differs"
+
+
+def design_claims(preset: str, summary: Mapping, source: str = "") -> list[Claim]:
+    """The design-side claims (γ, ‖WT‖∞, μ history and order, RP μ of the reduced, printed and H∞
+    controllers) of one preset's summary."""
+    claims: list[Claim] = []
+    other = "" if preset == "paper" else (" Our identified models and weights are not the paper's "
+                                          "(Eq. 3, 6), so equality is not expected.")
+    for name in [n for n in _PAPER if n in summary["channels"]]:
+        ch = summary["channels"][name]
+        sym = _SYMBOL.get(name, name)
+        ref = _PAPER[name]
+        hinf, mu = ch["hinf"], ch["mu"]
+        gamma = float(hinf["gamma"])
+        status = _compare(gamma, ref["gamma"], _GAMMA_TOL)
+        claims.append(Claim(
+            preset, "hinf_gamma", f"H∞ optimal γ, channel {sym} (Sec. V)", f"{ref['gamma']}", _g(gamma, 5),
+            status, (f"|Δ| = {abs(gamma - ref['gamma']):.1e} (tolerance {_GAMMA_TOL:g})" + other),
+            {"gamma": gamma}, source))
+        wt = float(hinf["wt_peak"])
+        if name == "phi":
+            status = "reproduced" if abs(wt - 0.45) <= 0.05 else "differs"
+            claims.append(Claim(
+                preset, "wt_peak", f"‖W T‖∞ of the H∞ loop, channel {sym} (Fig. 8)", "about 0.45", _g(wt),
+                status, "robust stability margin 1/‖WT‖∞ = " + _g(1 / wt, 3) + other, {"wt_peak": wt}, source))
+        else:
+            claims.append(Claim(
+                preset, "wt_peak", f"‖W T‖∞ of the H∞ loop, channel {sym} (Fig. 8)",
+                "not given (\"very similar\" to channel φ)", _g(wt),
+                "reproduced" if wt < 1 else "differs", "robust stability needs ‖WT‖∞ < 1" + other,
+                {"wt_peak": wt}, source))
+        history = [float(v) for v in mu["history"]]
+        final = history[-1]
+        status = _compare(final, ref["mu_final"], _MU_TOL)
+        reason = (f"peak μ {history[0]:.3f} → {final:.3f} over {len(history) - 1} D-K steps "
+                  f"(paper {ref['mu_initial']} → {ref['mu_final']} in {ref['mu_iterations']} iterations); "
+                  "the first value is the H∞ design at a = 0.75, which the paper's MATLAB musyn may start "
+                  "differently")
+        claims.append(Claim(
+            preset, "mu_history", f"μ-synthesis peak μ (D-K), channel {sym} (Sec. V)",
+            f"{ref['mu_initial']} → {ref['mu_final']}", " → ".join(f"{v:.3f}" for v in history), status,
+            reason + other, {"history": history, "final": final}, source))
+        order_full, order_reduced = int(mu["order_full"]), int(mu["order_reduced"])
+        claims.append(Claim(
+            preset, "mu_order", f"order of the full / reduced μ controller, channel {sym} (Sec. V)",
+            f"{ref['order_full']} / 4", f"{order_full} / {order_reduced}",
+            "reproduced" if order_full == ref["order_full"] and order_reduced == 4 else "differs",
+            ("our D-scales are fitted by order-4 rational functions (plant 2 + weights 4 + 2 × 4 = 14 states); "
+             "the paper's higher order comes from MATLAB musyn's D fits. Ours reaches a lower μ with fewer "
+             "states" if order_full < ref["order_full"] else "order of the D-scale fits differs"),
+            {"order_full": order_full, "order_reduced": order_reduced}, source))
+        peak_reduced = float(mu["peak_reduced"])
+        claims.append(Claim(
+            preset, "mu_reduced_rp", f"RP μ of the order-4 μ controller, channel {sym} (Fig. 12)", "< 1",
+            _g(peak_reduced), "reproduced" if peak_reduced < 1 else "differs",
+            f"full-order controller {float(mu['peak_full']):.3f}; the reduction costs "
+            f"{peak_reduced - float(mu['peak_full']):+.3f}", {"peak_reduced": peak_reduced}, source))
+        printed = ch["printed"]
+        peak_printed = float(printed["peak_mu"])
+        eq = "15" if name == "phi" else "16"
+        claims.append(Claim(
+            preset, "printed_rp", f"the printed Cμ (Eq. {eq}): RP μ, overshoot, settling, channel {sym}",
+            "μ < 1, overshoot < 20 %, settling < 1 s",
+            f"μ {_g(peak_printed)}, {_g(float(printed['overshoot_pct']), 3)} %, "
+            f"{_g(float(printed['settling_time_s']), 3)} s",
+            "reproduced" if (peak_printed < 1 and float(printed["overshoot_pct"]) < 20
+                             and float(printed["settling_time_s"]) < 1) else "differs",
+            "; ".join(printed["notes"]) + " (linear loop with the preset's nominal model)",
+            {"peak_mu": peak_printed, "overshoot_pct": float(printed["overshoot_pct"]),
+             "settling_time_s": float(printed["settling_time_s"])}, source))
+        hinf_rp = float(ch["rp_peak_mu"]["Hinf"])
+        claims.append(Claim(
+            preset, "hinf_rp", f"H∞ controller misses robust performance (μ > 1 somewhere), channel {sym} (Fig. 12)",
+            "μ > 1 at some frequencies", _g(hinf_rp), "reproduced" if hinf_rp > 1 else "differs",
+            "RP μ with W_s(0.75), the μ design's performance weight", {"peak_mu": hinf_rp}, source))
+    return claims
+
+
+def _f(row: Mapping, key: str) -> float:
+    text = row.get(key, "")
+    return float(text) if text not in ("", None) else math.nan
+
+
+def _stepped(rows: Iterable[Mapping]) -> list[Mapping]:
+    """Rows of the channel that the run steps (reference ``step_<channel>``)."""
+    return [r for r in rows if r["reference"] == f"step_{r['channel']}"]
+
+
+def _worst(rows: Sequence[Mapping], key: str) -> tuple[float, str]:
+    """The largest value of ``key`` (NaN, i.e. never settled, counts as the worst) and its plant."""
+    best_value, best_plant = -math.inf, ""
+    for r in rows:
+        v = _f(r, key)
+        v = math.inf if math.isnan(v) else v
+        if v > best_value:
+            best_value, best_plant = v, r["plant"]
+    return best_value, best_plant
+
+
+def sweep_claims(preset: str, rows: Sequence[Mapping], source: str = "") -> list[Claim]:
+    """The time-domain claims (Sec. V, Figs. 9, 11, 14) from a paper-scenario sweep's metrics rows."""
+    claims: list[Claim] = []
+    rows = _stepped(rows)
+    controllers = sorted({r["controller"] for r in rows})
+    saturations = sorted({r["saturation"] for r in rows}, key=lambda s: (s != "none", s))
+    for controller in controllers:
+        for saturation in saturations:
+            group = [r for r in rows if r["controller"] == controller and r["saturation"] == saturation]
+            if not group:
+                continue
+            os_worst, os_plant = _worst(group, "overshoot_pct")
+            ts_worst, ts_plant = _worst(group, "settling_time_s")
+            nominal = [r for r in group if r["plant"] == "nominal"]
+            os_nom = max(_f(r, "overshoot_pct") for r in nominal) if nominal else math.nan
+            ts_nom = max(_f(r, "settling_time_s") for r in nominal) if nominal else math.nan
+            ok = os_worst < 20 and ts_worst < 1
+            nominal_ok = os_nom < 20 and ts_nom < 1
+            if ok:
+                reason = "every plant meets both"
+            elif nominal_ok:
+                reason = (f"the nominal robot meets both (overshoot {os_nom:.1f} %, settling {ts_nom:.2f} s); "
+                          f"the perturbed robots do not: their IDC uses nominal parameters, so the gravity "
+                          f"residual pulls the pose away from the operating point from t = 0 and the "
+                          f"outer loop has to remove that sag while it tracks the step")
+            else:
+                reason = (f"the nominal robot gives overshoot {os_nom:.1f} %, settling {ts_nom:.2f} s "
+                          f"on the nonlinear robot under this saturation")
+            claims.append(Claim(
+                preset, "step_specs",
+                f"{controller}, saturation {saturation}: overshoot and 2 % settling over all 16 robots, both channels",
+                "< 20 %, < 1 s (claimed for H∞ and reduced μ)",
+                f"worst {os_worst:.1f} % ({os_plant}), {ts_worst:.2f} s ({ts_plant}); nominal {os_nom:.1f} %, {ts_nom:.2f} s",
+                "reproduced" if ok else "differs", reason,
+                {"overshoot_worst": os_worst, "settling_worst": ts_worst, "overshoot_nominal": os_nom,
+                 "settling_nominal": ts_nom}, source))
+    for channel in ("phi", "gamma"):
+        sym = _SYMBOL[channel]
+        tv = {}
+        for controller in ("Hinf", "MuReduced"):
+            values = [_f(r, "u_total_variation") for r in rows
+                      if r["controller"] == controller and r["saturation"] == "none" and r["channel"] == channel]
+            tv[controller] = statistics.median(values) if values else math.nan
+        if not any(math.isnan(v) for v in tv.values()):
+            claims.append(Claim(
+                preset, "effort_hf", f"control effort: μ without the H∞ high-frequency oscillation, channel {sym} (Figs. 9, 11)",
+                "μ smoother than H∞",
+                f"total variation of u (median of 16): H∞ {tv['Hinf']:.3g}, μ {tv['MuReduced']:.3g} rad",
+                "reproduced" if tv["MuReduced"] < tv["Hinf"] else "differs",
+                ("the reduced μ command varies less than the H∞ command" if tv["MuReduced"] < tv["Hinf"] else
+                 "our H∞ command varies less than our reduced μ command on the robot: the H∞ design's "
+                 "oscillatory control effort that the paper reports is not seen with our controllers"),
+                {"tv_hinf": tv["Hinf"], "tv_mu": tv["MuReduced"]}, source))
+        stats = {}
+        for controller in ("PID", "MuReduced"):
+            group = [r for r in rows if r["controller"] == controller and r["saturation"] == "none"
+                     and r["channel"] == channel]
+            if group:
+                stats[controller] = {
+                    "iae": statistics.median(_f(r, "iae") for r in group),
+                    "overshoot": _worst(group, "overshoot_pct")[0],
+                    "settling": _worst(group, "settling_time_s")[0],
+                }
+        if len(stats) == 2:
+            p, m = stats["PID"], stats["MuReduced"]
+            mu_wins = [k for k in ("iae", "overshoot", "settling") if m[k] < p[k]]
+            claims.append(Claim(
+                preset, "pid_vs_mu", f"reduced μ against PID: tracking error, overshoot, settling, channel {sym} (Fig. 14)",
+                "μ much better in all three",
+                (f"median IAE PID {p['iae']:.3g} / μ {m['iae']:.3g} rad·s; worst overshoot {p['overshoot']:.1f} / "
+                 f"{m['overshoot']:.1f} %; worst settling {p['settling']:.2f} / {m['settling']:.2f} s"),
+                "reproduced" if len(mu_wins) == 3 else "differs",
+                ("μ better in all three" if len(mu_wins) == 3 else
+                 (f"μ better in {', '.join(mu_wins)} only. " if mu_wins else "PID better in all three. ") +
+                 "The paper does not say how its PID was tuned; "
+                 "ours minimizes the nominal IAE under the same effort weight (‖W_u K S‖∞ ≤ 1) and a sensitivity "
+                 "bound, which makes it a strong baseline; its robust-performance μ is still above 1 "
+                 "(see the design summary)"),
+                {"pid": p, "mu": m}, source))
+    return claims
+
+
+def _finite(value):
+    """JSON has no inf/NaN: write them as null (a metric that never settled, or is undefined)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, Mapping):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+def _markdown_table(claims: Sequence[Claim]) -> str:
+    lines = ["| preset | claim | paper | ours | status | why |", "|---|---|---|---|---|---|"]
+    for c in claims:
+        cells = [c.preset, c.claim, c.paper, c.ours, f"**{c.status}**", c.reason]
+        lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
+    return "\n".join(lines)
+
+
+def _html_table(claims: Sequence[Claim]) -> str:
+    head = "".join(f"<th>{h}</th>" for h in ("preset", "claim", "paper", "ours", "status", "why"))
+    rows = []
+    for c in claims:
+        cells = [c.preset, c.claim, c.paper, c.ours, c.status, c.reason]
+        tds = "".join(f"<td class='{c.status}'>{html.escape(x)}</td>" if i == 4 else f"<td>{html.escape(x)}</td>"
+                      for i, x in enumerate(cells))
+        rows.append(f"<tr>{tds}</tr>")
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
+
+
+_CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;font-size:0.85em}td,th{border:1px solid #ccc;padding:4px 6px;vertical-align:top}
+th{background:#eee}td.reproduced{background:#dfd}td.better{background:#dff}td.differs{background:#fdd}
+figure{margin:1.5em 0}img{max-width:100%}figcaption{font-size:0.9em;color:#555}"""
+
+
+def write_report(report_dir: str | Path, claims: Sequence[Claim], figures: Sequence[Figure], *,
+                 title: str, intro: Sequence[str], details: Sequence[str] = ()) -> list[Path]:
+    """Write report.md, index.html and claims.json into ``report_dir`` (each atomically)."""
+    report_dir = Path(report_dir)
+    report_dir.mkdir(parents=True, exist_ok=True)
+    md = [f"# {title}", "", *intro, "", "## Claims: the paper against ours", "", _markdown_table(claims), ""]
+    if details:
+        md += ["## Notes", "", *details, ""]
+    md += ["## Figures", ""]
+    for fig in figures:
+        md += [f"### {fig.title} ({fig.paper_figure})", "", f"![{fig.title}]({fig.stem}.png)",
+               f"[PDF]({fig.stem}.pdf)", ""]
+    body = [f"<h1>{html.escape(title)}</h1>", *(f"<p>{html.escape(p)}</p>" for p in intro),
+            "<h2>Claims: the paper against ours</h2>", _html_table(claims)]
+    if details:
+        body += ["<h2>Notes</h2>", *(f"<p>{html.escape(p)}</p>" for p in details)]
+    body.append("<h2>Figures</h2>")
+    for fig in figures:
+        body.append(f"<figure><img src='{fig.stem}.png' alt='{html.escape(fig.title)}'>"
+                    f"<figcaption>{html.escape(fig.title)} ({html.escape(fig.paper_figure)}) — "
+                    f"<a href='{fig.stem}.pdf'>PDF</a></figcaption></figure>")
+    page = (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+            f"<style>{_CSS}</style></head><body>{''.join(body)}</body></html>\n")
+    written = []
+    for name, text in (("report.md", "\n".join(md) + "\n"), ("index.html", page),
+                       ("claims.json", json.dumps([_finite(asdict(c)) for c in claims], indent=1, allow_nan=False) + "\n")):
+        with atomic_open(report_dir / name, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        written.append(report_dir / name)
+    return written

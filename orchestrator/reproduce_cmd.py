@@ -1,0 +1,309 @@
+"""``eyecosim reproduce [--out DIR]``: the paper end to end, and its report.
+
+Stages (each printed with its time): build the robot and saturation FMUs; design both presets
+(`paper`: the printed models; `identified`: ours, identified on the robot FMU); build each preset's
+controller FMUs; run the paper's sweep (`scenarios/paper.toml`) with each preset's controllers; draw
+the figures; write ``DIR/report/`` (index.html, report.md, claims.json, figures/*.png|pdf).
+
+Everything goes under DIR (fmus/, designs/, sweep/<preset>/, report/), nothing elsewhere: the folder
+is checked for writing before any work starts, and a failed stage leaves the stages before it intact
+and no partial file (every writer is atomic).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+__all__ = ["add_arguments", "run", "reproduce", "ReproduceError", "PRESETS", "PAPER_SCENARIO"]
+
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
+PAPER_SCENARIO = PROJECT_ROOT / "scenarios" / "paper.toml"
+PRESETS = ("paper", "identified")
+_CONTROLLERS = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
+
+
+class ReproduceError(RuntimeError):
+    """A stage of the reproduction failed; the message names the stage and the cause."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the `reproduce` subcommand."""
+    parser.add_argument("--out", default="results", metavar="DIR",
+                        help="where everything goes: DIR/fmus, DIR/designs, DIR/sweep, DIR/report (default: results)")
+    parser.add_argument("-j", "--jobs", type=int, default=None, metavar="N",
+                        help="worker processes for the sweeps (default: one per core)")
+    parser.add_argument("--presets", nargs="+", choices=PRESETS, default=list(PRESETS),
+                        help="design presets to reproduce (default: both)")
+    parser.add_argument("--scenario", default=str(PAPER_SCENARIO), metavar="TOML",
+                        help="the sweep scenario (default: scenarios/paper.toml)")
+
+
+class _Stages:
+    """Prints each stage with its wall time and keeps the times for the report."""
+
+    def __init__(self, stream=None):
+        self.stream = stream or sys.stderr
+        self.times: dict[str, float] = {}
+        self.start = time.perf_counter()
+
+    def run(self, name: str, fn):
+        print(f"[reproduce] {name} ...", file=self.stream, flush=True)
+        started = time.perf_counter()
+        try:
+            value = fn()
+        except ReproduceError:
+            raise
+        except Exception as exc:  # every stage's own error, wrapped with the stage's name
+            raise ReproduceError(f"stage '{name}' failed: {type(exc).__name__}: {exc}") from exc
+        self.times[name] = time.perf_counter() - started
+        print(f"[reproduce] {name}: done in {self.times[name]:.1f} s", file=self.stream, flush=True)
+        return value
+
+
+def _check_writable(out: Path) -> None:
+    """Create ``out`` and prove it is writable, before any work starts."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".eyecosim-write-test"
+        probe.write_text("ok", encoding="utf-8")
+        probe.unlink()
+    except OSError as exc:
+        raise ReproduceError(f"output folder {str(out)!r} is not writable: {exc.strerror or exc}") from exc
+
+
+def _build_plant(fmu_dir: Path) -> dict[str, Path]:
+    from controller_fmu.fmu_build import build_saturation_fmu
+    from plant_fmu.build import build_plant_fmu
+
+    return {"DiamondRobot": build_plant_fmu(fmu_dir), "Saturation": build_saturation_fmu(fmu_dir)}
+
+
+def _gravity_drift(t_end: float = 3.0, h: float = 1e-3) -> tuple[float, str]:
+    """The largest |y| after ``t_end`` with u = 0 over the plant variants, and which variant: the sag
+    that the nominal-parameter IDC leaves on a perturbed robot (pure model, equal to the FMU)."""
+    import dataclasses
+
+    from plant_fmu.robot import Plant, PlantConfig
+    from plant_fmu.variants import plant_variants
+
+    worst, which = 0.0, "nominal"
+    for name, parameters in plant_variants():
+        plant = Plant(dataclasses.replace(PlantConfig(), **parameters))
+        plant.reset()
+        for _ in range(round(t_end / h)):
+            plant.do_step(h, 0.0, 0.0, 0.0, 0.0)
+        drift = max(abs(plant.y1), abs(plant.y2))
+        if drift > worst:
+            worst, which = drift, name
+    return worst, which
+
+
+def _design(preset: str, designs: Path, plant_fmu: Path):
+    from controller_fmu.design import run_design, write_design
+
+    result = run_design(preset, plant_fmu=plant_fmu)
+    write_design(result, designs)
+    return result
+
+
+def _build_controllers(preset: str, designs: Path, fmu_dir: Path, shared: dict[str, Path]) -> Path:
+    """The preset's controller FMUs in fmu_dir/<preset>/, next to links to the robot and saturation."""
+    from controller_fmu.fmu_build import build_controller_fmu
+
+    target = fmu_dir / preset
+    target.mkdir(parents=True, exist_ok=True)
+    for name, path in shared.items():
+        link = target / path.name
+        if link.exists() or link.is_symlink():
+            link.unlink()
+        try:
+            os.link(path, link)
+        except OSError:
+            shutil.copy2(path, link)
+    for name in _CONTROLLERS:
+        build_controller_fmu(designs / preset / f"{name}.json", target, name)
+    return target
+
+
+def _sweep(scenario: Path, fmu_dir: Path, out: Path, jobs: int | None):
+    from .executors import LocalExecutor, Progress, default_jobs
+    from .sweep import execute, prepare
+
+    prepared = prepare(str(scenario), str(fmu_dir))
+    runs = list(prepared.runs)
+    executor = LocalExecutor(jobs or default_jobs())
+    sweep = execute(prepared, runs, executor, Progress(len(runs), stream=sys.stderr), jobs=executor.jobs)
+    if sweep.failed:
+        names = ", ".join(r.run_id for r in sweep.failed[:5])
+        raise ReproduceError(f"{len(sweep.failed)} of {len(runs)} runs failed ({names}…): "
+                             f"{sweep.failed[0].error}")
+    out.mkdir(parents=True, exist_ok=True)
+    sweep.to_hdf5(out / "results.h5")
+    sweep.to_mat(out / "results.mat")
+    table = sweep.metrics()
+    table.to_csv(out / "metrics.csv")
+    sweep.write_manifest(out / "manifest.json")
+    return sweep, table
+
+
+def _design_figures(preset: str, design, designs: Path, figures: Path) -> list:
+    """Figs. 4, 6, 8, 10, 12, 13 of one preset (from its problem, summary and written specs)."""
+    import numpy as np
+
+    from controller_fmu.loops import default_grid
+    from controller_fmu.loops import freqresp
+    from controller_fmu.spec import read_spec
+
+    from . import design_figures as df
+    from .report import Figure
+
+    problem = design.problem
+    summary = json.loads((designs / preset / "summary.json").read_text(encoding="utf-8"))
+    specs = {name: read_spec(designs / preset / f"{name}.json")[1] for name in _CONTROLLERS}
+    omega = default_grid(400, 1e-3, 1e5)
+    out: list = []
+    label = "paper's models (Eq. 3, 6)" if preset == "paper" else "our identified models"
+    for channel in problem.channels:
+        stem = f"fig4_uncertainty_{preset}_{channel.name}"
+        g0 = freqresp(channel.G, omega)[:, 0, 0]
+        profiles = np.array([np.abs(freqresp(gp, omega)[:, 0, 0] / g0 - 1.0) for gp in channel.perturbed])
+        df.fig_uncertainty(omega, profiles, np.abs(freqresp(channel.W, omega)[:, 0, 0]), channel.name,
+                           figures / stem, title=f"Uncertainty profiles, {label}",
+                           weight_label="|W| (" + ("Eq. 6" if preset == "paper" else "fitted") + ")")
+        out.append(Figure(f"Multiplicative uncertainty profiles and weight, {preset} preset, channel {channel.name}",
+                          "Fig. 4", f"figures/{stem}"))
+    df.fig_controller_bode({"Hinf": specs["Hinf"]}, omega, figures / f"fig6_hinf_bode_{preset}",
+                           title=f"H∞ controllers ({preset})")
+    out.append(Figure(f"Bode plot of the H∞ controllers, {preset} preset", "Fig. 6", f"figures/fig6_hinf_bode_{preset}"))
+    first = problem.channels[0]
+    df.fig_closed_loop_gains(first, specs["Hinf"][0], omega, figures / f"fig8_singular_values_{preset}",
+                             a=first.a_hinf, title=f"H∞ closed loop, channel φ ({preset}), a = {first.a_hinf:g}, "
+                                                   f"W_u = {first.alpha:g}")
+    out.append(Figure(f"Closed-loop singular values of the H∞ design, {preset} preset, channel φ", "Fig. 8",
+                      f"figures/fig8_singular_values_{preset}"))
+    hsv = {name: ch["mu"]["hankel_singular_values"] for name, ch in summary["channels"].items()}
+    df.fig_hankel(hsv, figures / f"fig10_hankel_{preset}", reduced_order=4,
+                  title=f"Hankel singular values of the full μ controllers ({preset})")
+    out.append(Figure(f"Hankel singular values of the μ controllers, {preset} preset", "Fig. 10",
+                      f"figures/fig10_hankel_{preset}"))
+    df.fig_rp_mu(problem, {"Hinf": specs["Hinf"], "MuReduced": specs["MuReduced"], "MuPaper": specs["MuPaper"]},
+                 omega, figures / f"fig12_mu_{preset}", title=f"RP μ ({preset})")
+    out.append(Figure(f"Robust-performance μ of the H∞, reduced μ and printed μ controllers, {preset} preset",
+                      "Fig. 12", f"figures/fig12_mu_{preset}"))
+    df.fig_controller_bode({"Hinf": specs["Hinf"], "MuReduced": specs["MuReduced"]}, omega,
+                           figures / f"fig13_controllers_{preset}", title=f"H∞ and reduced μ ({preset})")
+    out.append(Figure(f"Frequency responses of the H∞ and reduced μ controllers, {preset} preset", "Fig. 13",
+                      f"figures/fig13_controllers_{preset}"))
+    return out
+
+
+def _sweep_figures(preset: str, sweep, table, figures: Path) -> list:
+    """Figs. 9, 11 (steps and efforts of all 16 robots, saturation ±1.5 rad and none) and Fig. 14."""
+    from . import plots
+    from .report import Figure
+
+    out = []
+    for saturation in ("1.5", "none"):
+        for controller, number in (("Hinf", 9), ("MuReduced", 11)):
+            for channel in ("phi", "gamma"):
+                fig = f"Fig. {number}"
+                stem = f"fig{number}_{controller}_{channel}_sat{saturation}_{preset}"
+                plots.plot_step_family(sweep.results, controller, channel, figures / stem, saturation=saturation,
+                                       configs=sweep.configs, metrics=table)
+                out.append(Figure(f"{controller}: step on {channel}, all 16 robots, saturation {saturation}, "
+                                  f"{preset} preset", fig, f"figures/{stem}"))
+    stem = f"fig14_pid_vs_mu_{preset}"
+    plots.plot_tracking_error_comparison(sweep.results, figures / stem, controllers=("PID", "MuReduced"),
+                                         saturation="1.5", configs=sweep.configs, metrics=table)
+    out.append(Figure(f"Tracking error of PID against reduced μ, saturation 1.5, {preset} preset", "Fig. 14",
+                      f"figures/{stem}"))
+    return out
+
+
+def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: Path = PAPER_SCENARIO,
+              stream=None) -> Path:
+    """Run the whole chain into ``out``; returns the report's index.html."""
+    from . import design_figures as df
+    from .report import Figure, design_claims, sweep_claims, write_report
+
+    _check_writable(out)
+    stages = _Stages(stream)
+    fmu_dir, designs, sweeps = out / "fmus", out / "designs", out / "sweep"
+    report_dir = out / "report"
+    figures = report_dir / "figures"
+    shared = stages.run("build robot and saturation FMUs", lambda: _build_plant(fmu_dir))
+    claims, figure_list, details = [], [], []
+
+    def _cross():
+        from controller_fmu.identified import cross_coupling_response
+
+        cross = cross_coupling_response(str(shared["DiamondRobot"]))
+        df.fig_decoupling(cross, figures / "fig3_decoupling")
+        return cross
+
+    cross = stages.run("Fig. 3: IDC decoupling on the robot FMU", _cross)
+    figure_list.append(Figure("Decoupling of the IDC + PD inner loop (nominal robot FMU)", "Fig. 3",
+                              "figures/fig3_decoupling"))
+    details.append(f"Fig. 3: with a sinusoid on channel 1 of the nominal robot, max|y2| / max|y1| = "
+                   f"{cross.coupling_ratio:.2e} (the paper: \"totally decoupled\").")
+    drift, drift_variant = stages.run("gravity drift of the perturbed robots", _gravity_drift)
+    details.append(f"With u = 0 the perturbed robots do not stay at the operating point: the IDC uses the "
+                   f"nominal parameters, so the gravity residual moves the pose by up to {drift:.3f} rad "
+                   f"({drift_variant}, after 3 s with the PD inner loop alone). A 0.1 rad step is small against "
+                   f"that, which is why the worst overshoot over the 16 robots exceeds the nominal robot's.")
+    for preset in presets:
+        design = stages.run(f"design ({preset})", lambda p=preset: _design(p, designs, shared["DiamondRobot"]))
+        summary_path = designs / preset / "summary.json"
+        summary = json.loads(summary_path.read_text(encoding="utf-8"))
+        claims += design_claims(preset, summary, source=str(summary_path.relative_to(out)))
+        preset_fmus = stages.run(f"build controller FMUs ({preset})",
+                                 lambda p=preset: _build_controllers(p, designs, fmu_dir, shared))
+        figure_list += stages.run(f"design figures ({preset})",
+                                  lambda p=preset, d=design: _design_figures(p, d, designs, figures))
+        sweep, table = stages.run(f"paper sweep ({preset})",
+                                  lambda p=preset, f=preset_fmus: _sweep(Path(scenario), f, sweeps / p, jobs))
+        axes = {key: sorted({c.labels.get(key, "") for c in sweep.configs})
+                for key in ("controller", "plant", "saturation", "reference")}
+        sweep_size = (f"{len(sweep.configs)} runs: {len(axes['controller'])} controllers × {len(axes['plant'])} "
+                      f"robots × {len(axes['saturation'])} saturation levels × {len(axes['reference'])} references")
+        metrics_path = sweeps / preset / "metrics.csv"
+        with metrics_path.open(newline="", encoding="utf-8") as handle:
+            rows = list(csv.DictReader(handle))
+        claims += sweep_claims(preset, rows, source=str(metrics_path.relative_to(out)))
+        figure_list += stages.run(f"sweep figures ({preset})",
+                                  lambda p=preset, s=sweep, t=table: _sweep_figures(p, s, t, figures))
+    stage_lines = [f"{name}: {seconds:.1f} s" for name, seconds in stages.times.items()]
+    total = time.perf_counter() - stages.start
+    intro = [
+        "Bataleblu, Motaharifar, Abedlu, Taghirad: Robust H∞ Control of a 2RT Parallel Robot For Eye Surgery — "
+        "reproduced by eyecosim. Every number of ours is computed in this run; the paper's appear only as "
+        "references. Status: reproduced (within tolerance), better (ours is better by the paper's own "
+        "measure), differs (with the reason).",
+        f"Presets: {', '.join(presets)}. Sweep: {Path(scenario).name} ({sweep_size}). Results: sweep/<preset>/ (metrics.csv, results.h5, results.mat, manifest.json); "
+        f"designs: designs/<preset>/; FMUs: fmus/.",
+    ]
+    details += ["Stage times: " + "; ".join(stage_lines) + f"; total {total:.1f} s."]
+    written = write_report(report_dir, claims, figure_list, title="eyecosim: reproduction of the paper",
+                           intro=intro, details=details)
+    print(f"[reproduce] report: {report_dir / 'index.html'} ({len(claims)} claims, {len(figure_list)} figures, "
+          f"{total:.0f} s)", file=stream or sys.stderr)
+    return written[1]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``eyecosim reproduce``."""
+    if args.jobs is not None and args.jobs < 1:
+        args.parser.error(f"-j/--jobs {args.jobs}; expected an integer >= 1")
+    try:
+        index = reproduce(Path(args.out), presets=tuple(args.presets), jobs=args.jobs, scenario=Path(args.scenario))
+    except ReproduceError as exc:
+        print(f"eyecosim reproduce: {exc}", file=sys.stderr)
+        return 1
+    print(index)
+    return 0

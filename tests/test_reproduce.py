@@ -1,0 +1,138 @@
+"""`eyecosim reproduce` and its report (issue: one command reproduces the paper).
+
+The full reproduction takes minutes (benchmarks/reproduce.py measures it); here it runs on a reduced
+sweep (two robots, 1 s) of the paper scenario with the paper preset, which exercises every stage, and
+the report is checked against the files it was built from.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import re
+from pathlib import Path
+
+import pytest
+
+from orchestrator import report as report_mod
+from orchestrator.cli import main
+from orchestrator.report import CLAIM_KINDS, STATUSES, design_claims, sweep_claims
+
+ROOT = Path(__file__).resolve().parent.parent
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _small_scenario(tmp: Path) -> Path:
+    text = (ROOT / "scenarios" / "paper.toml").read_text(encoding="utf-8")
+    text = text.replace('plant = "all"', 'plant = ["nominal", "pert03"]')
+    text = re.sub(r"stop_time = 3\.0", "stop_time = 1.0", text)
+    path = tmp / "paper_small.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("reproduce")
+    out = tmp / "out"
+    code = main(["reproduce", "--out", str(out), "--presets", "paper", "-j", "2",
+                 "--scenario", str(_small_scenario(tmp))])
+    assert code == 0
+    return out
+
+
+pytestmark = pytest.mark.slow
+
+
+def test_report_files_exist(reproduced):
+    report = reproduced / "report"
+    for name in ("index.html", "report.md", "claims.json"):
+        assert (report / name).stat().st_size > 0
+    html = (report / "index.html").read_text(encoding="utf-8")
+    for src in re.findall(r"src='([^']+)'", html):
+        assert (report / src).is_file(), src
+
+
+def test_every_claim_kind_has_a_row_with_a_status(reproduced):
+    claims = json.loads((reproduced / "report" / "claims.json").read_text(encoding="utf-8"))
+    kinds = {c["kind"] for c in claims}
+    assert set(CLAIM_KINDS) <= kinds
+    assert all(c["status"] in STATUSES and c["reason"] for c in claims)
+    md = (reproduced / "report" / "report.md").read_text(encoding="utf-8")
+    for c in claims:  # every row is in the markdown table with its status
+        assert f"| **{c['status']}** |" in md
+        assert c["claim"] in md
+
+
+def test_every_paper_figure_is_a_valid_png_and_pdf(reproduced):
+    figures = reproduced / "report" / "figures"
+    wanted = ["fig3_", "fig4_", "fig6_", "fig8_", "fig9_", "fig10_", "fig11_", "fig12_", "fig13_", "fig14_"]
+    names = [p.name for p in figures.iterdir()]
+    for prefix in wanted:
+        stems = {n.rsplit(".", 1)[0] for n in names if n.startswith(prefix)}
+        assert stems, f"no figure {prefix}*"
+        for stem in stems:
+            assert (figures / f"{stem}.png").read_bytes()[:8] == PNG_MAGIC
+            assert (figures / f"{stem}.pdf").read_bytes()[:5] == b"%PDF-"
+
+
+def test_report_numbers_equal_the_summary_and_metrics(reproduced):
+    """The claims are recomputed from the written files; the report's values equal them exactly."""
+    summary_path = reproduced / "designs" / "paper" / "summary.json"
+    summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    with (reproduced / "sweep" / "paper" / "metrics.csv").open(newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    claims = json.loads((reproduced / "report" / "claims.json").read_text(encoding="utf-8"))
+    by_key = {(c["kind"], c["claim"]): c for c in claims}
+    for c in design_claims("paper", summary):
+        assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
+    for c in sweep_claims("paper", rows):
+        assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
+    gamma = {c["claim"]: c["values"]["gamma"] for c in claims if c["kind"] == "hinf_gamma"}
+    assert gamma["H∞ optimal γ, channel φ (Sec. V)"] == summary["channels"]["phi"]["hinf"]["gamma"]
+    # a metrics number, traced by hand: the worst overshoot of MuReduced without saturation
+    stepped = [r for r in rows if r["controller"] == "MuReduced" and r["saturation"] == "none"
+               and r["reference"] == f"step_{r['channel']}"]
+    worst = max(float(r["overshoot_pct"]) for r in stepped)
+    claim = next(c for c in claims if c["kind"] == "step_specs" and c["claim"].startswith("MuReduced, saturation none"))
+    assert claim["values"]["overshoot_worst"] == worst
+
+
+def test_unwritable_out_fails_clearly_and_writes_nothing(tmp_path, capsys):
+    if os.geteuid() == 0:
+        # root ignores permission bits: use a path below a regular file instead
+        blocker = tmp_path / "file"
+        blocker.write_text("x")
+        out = blocker / "out"
+    else:
+        locked = tmp_path / "locked"
+        locked.mkdir(mode=0o500)
+        out = locked / "out"
+    before = sorted(p.name for p in ROOT.iterdir())
+    code = main(["reproduce", "--out", str(out), "--presets", "paper"])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "not writable" in err and str(out) in err
+    assert sorted(p.name for p in ROOT.iterdir()) == before
+    expected = ["file"] if os.geteuid() == 0 else ["locked"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == expected
+
+
+def test_claim_rejects_an_unknown_status():
+    with pytest.raises(ValueError, match="status 'maybe'"):
+        report_mod.Claim("paper", "hinf_gamma", "c", "p", "o", "maybe", "r")
+
+
+@pytest.mark.parametrize("final, status", [(0.8925, "reproduced"), (0.85, "better"), (0.95, "differs")])
+def test_mu_status_against_the_paper(final, status):
+    summary = {"channels": {"phi": {
+        "hinf": {"gamma": 0.9987, "wt_peak": 0.45},
+        "mu": {"history": [1.1, final], "order_full": 14, "order_reduced": 4, "peak_reduced": 0.9,
+               "peak_full": final},
+        "printed": {"peak_mu": 0.9, "overshoot_pct": 2.0, "settling_time_s": 0.3, "notes": []},
+        "rp_peak_mu": {"Hinf": 1.1},
+    }}}
+    claim = next(c for c in design_claims("paper", summary) if c.kind == "mu_history")
+    assert claim.status == status
+    assert math.isclose(claim.values["final"], final)
