@@ -77,8 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     from orchestrator.sweep import Prepared, SweepResult, execute, prepare
 
     if args.toy:
-        tmp = Path(tempfile.mkdtemp(prefix="eyecosim-bench-"))
-        runs = toy_runs(tmp)
+        scratch = tempfile.TemporaryDirectory(prefix="eyecosim-bench-")  # removed at exit
+        runs = toy_runs(Path(scratch.name))
         prepared = Prepared(None, "toy", "", tuple(runs), {})
         what = "toy fixture sweep"
     else:
