@@ -16,7 +16,6 @@ imported from the source tree.
 """
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import fields
 

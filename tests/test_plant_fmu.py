@@ -6,7 +6,6 @@ decimals) through ecos, a host process without Python.
 """
 from __future__ import annotations
 
-import math
 import re
 import shutil
 import zipfile

@@ -29,7 +29,7 @@ from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
-from pythonfmu.variables import Boolean, Integer, Real, ScalarVariable, String
+from pythonfmu.variables import Boolean, Integer, Real, String
 
 from .units import UNIT_EXPONENTS
 
