@@ -77,6 +77,7 @@ class ChannelDesign:
     peak_reduced_untuned: float
     printed: PrintedAnalysis
     pid: Any
+    pid_rule: dict
     hsv: np.ndarray
     times: dict = field(default_factory=dict)
 
@@ -130,10 +131,23 @@ def _timed(times: dict, stage: str, fn: Callable[[], Any]) -> Any:
     return value
 
 
-def _pid(channel) -> Any:
-    from .pid_tuning import tune_pid
+def _pid(channel, reference: StateSpaceData) -> tuple[Any, dict]:
+    """PID with the budget of ``reference`` (the reduced mu controller, which Fig. 14 compares it with):
+    its Ms and ||alpha K S||_inf as bounds, and ||W T||_inf <= 1. Falls back to the default budget
+    (Ms <= 2, ||alpha K S|| <= 1) if no PID meets that one, and says so."""
+    from .pid_tuning import PidTuningError, controller_budget, tune_pid
 
-    return tune_pid(channel.G, channel.alpha, channel.perturbed)
+    budget = controller_budget(channel.G, reference.to_control(), channel.alpha)
+    try:
+        gains = tune_pid(channel.G, channel.alpha, channel.perturbed, ms_bound=budget.ms,
+                         effort_bound=budget.effort_norm, weight=channel.W)
+        rule = {"budget": "MuReduced", "ms_bound": budget.ms, "effort_bound": budget.effort_norm,
+                "wt_bound": 1.0}
+    except PidTuningError as exc:
+        gains = tune_pid(channel.G, channel.alpha, channel.perturbed)
+        rule = {"budget": "default", "ms_bound": 2.0, "effort_bound": 1.0,
+                "note": f"no PID within the MuReduced budget: {exc}"}
+    return gains, rule
 
 
 def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDesign:
@@ -158,7 +172,7 @@ def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDe
 
     reduced, reduced_from, untuned_peak, hsv = _timed(times, "reduction", reduce)
     printed = _timed(times, "printed", lambda: analyse_printed(channel))
-    pid = _timed(times, "pid", lambda: _pid(channel))
+    pid, pid_rule = _timed(times, "pid", lambda: _pid(channel, reduced))
     return ChannelDesign(
         name=channel.name,
         hinf=hinf,
@@ -169,6 +183,7 @@ def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDe
         peak_reduced_untuned=untuned_peak,
         printed=printed,
         pid=pid,
+        pid_rule=pid_rule,
         hsv=hsv,
         times=times,
     )
@@ -258,6 +273,7 @@ def _channel_summary(channel, design: ChannelDesign) -> dict[str, Any]:
     }
     if design.pid is not None:
         summary["pid"] = {k: _round(getattr(design.pid, k)) for k in ("kp", "ki", "kd", "tf", "iae", "ms", "effort_norm")}
+        summary["pid"]["rule"] = {k: (_round(v) if isinstance(v, float) else v) for k, v in design.pid_rule.items()}
     return summary
 
 
@@ -288,7 +304,8 @@ METHODS = {
     "MuFull": "mu-synthesis by D-K iteration (full order)",
     "MuReduced": "mu-synthesis D-K, balanced reduction to order 4, order-4 parameters tuned for peak mu",
     "MuPaper": "the paper's printed reduced mu controllers (Eq. 15-16)",
-    "PID": "PID tuned for step IAE under Ms and effort constraints (controller_fmu.pid_tuning)",
+    "PID": "PID tuned for step IAE within the reduced mu controller's Ms and effort budget and ||WT|| <= 1 "
+           "(controller_fmu.pid_tuning)",
 }
 
 
