@@ -472,3 +472,24 @@ def test_a_reused_extract_folder_gets_the_archive_s_own_fmus(fmus, tmp_path):
     run_b = load_ssp(second, extract_dir=tmp_path / "x")
     assert Path(run_b.fmus[1].path).name == "MuPaper.fmu"
     assert Path(run_b.fmus[1].path).read_bytes() == impostor.read_bytes()
+
+
+def test_a_file_without_our_annotations_loads_as_plain_fmus_and_runs_as_in_libcosim(exported, tmp_path):
+    """What another tool would write: no org.eyecosim annotations. It loads as its FMUs and
+    connections with a Jacobi master, and our master then agrees with libcosim on it."""
+    from orchestrator.engines.libcosim import simulate_libcosim
+
+    with zipfile.ZipFile(exported) as archive:
+        text = archive.read(SSD_NAME).decode()
+    foreign = re.sub(r"\s*<ssc:Annotation type=\"org\.eyecosim\">.*?</ssc:Annotation>", "", text, flags=re.S)
+    foreign = re.sub(r"\s*<ssd:Annotations>\s*</ssd:Annotations>", "", foreign)
+    assert "org.eyecosim" not in foreign and "osp:FixedStepAlgorithm" in foreign
+    path = _rewrite(exported, tmp_path / "foreign.ssp", {SSD_NAME: foreign.encode()})
+    loaded = load_ssp(path, extract_dir=tmp_path / "x")
+    assert loaded.algorithm == "jacobi" and loaded.references == () and loaded.record == ()
+    assert all(c.block is None for c in loaded.connections)
+    assert sorted(f.name for f in loaded.fmus) == ["controller", "plant", "ref_controller_r1",
+                                                   "ref_controller_r2", "sat_controller_plant"]
+    ours, theirs = simulate(loaded), simulate_libcosim(path)
+    assert sorted(ours.signals) == sorted(theirs.signals)
+    assert _max_difference(ours, theirs, ours.signals) <= 1e-9

@@ -4,7 +4,7 @@ libcosim's fixed-step algorithm steps every FMU from t_k to t_{k+1}, then copies
 connected inputs: every connection is one communication step late, as in our ``jacobi`` master.
 A `RunConfig` runs as `orchestrator.ssp.as_components(run)` (saturation blocks and references as
 Saturation / Reference FMU instances); an ``.ssp`` runs as libcosim loads it
-(``CosimExecution.from_ssp_file``, step size from its ``osp:FixedStepAlgorithm`` annotation).
+(``CosimExecution.from_ssp_file`` with the step size `orchestrator.ssp.load_ssp` finds in it).
 Time is integer nanoseconds in libcosim, so the step size and start time must be whole nanoseconds.
 """
 from __future__ import annotations
@@ -91,8 +91,9 @@ def simulate_libcosim(run: RunConfig | str | os.PathLike, *, saturation_fmu: str
         ssp_path = Path(run)
         system = load_ssp(ssp_path, restore_blocks=False)
         from libcosimpy.CosimExecution import CosimExecution
-        try:
-            execution = CosimExecution.from_ssp_file(str(ssp_path.resolve()))
+        try:  # the step size load_ssp found (libcosim's annotation, or ours) is given explicitly
+            execution = CosimExecution.from_ssp_file(
+                str(ssp_path.resolve()), step_size=nanoseconds(system.step_size, "step size", ENGINE))
         except AssertionError:
             raise EngineError(f"{ENGINE}: cannot load SSP '{ssp_path}': {last_error()}") from None
         infos = checked_fmus(system, ENGINE)
