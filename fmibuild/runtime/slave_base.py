@@ -60,8 +60,25 @@ _ENTRY_POINTS = (
 
 # References parked for pythonfmu when ctypes is unavailable (a C host cannot load extension
 # modules such as _ctypes, because it loads libpython privately): two per exception, so that the
-# stolen one never makes a parked object's count reach zero while the list still holds it.
+# stolen one never makes a parked object's count reach zero while the list still holds it. A daemon
+# thread that never returns holds the list too, so interpreter finalization (which clears module
+# globals but leaves daemon threads' frames alone) never releases the parked references.
 _PARKED_REFERENCES: list = []
+_KEEPER: list = []
+
+
+def _park(objects) -> None:
+    _PARKED_REFERENCES.extend(tuple(objects) * 2)
+    if not _KEEPER:
+        import threading
+
+        def hold_forever(parked, never=threading.Event()):
+            never.wait()
+
+        keeper = threading.Thread(target=hold_forever, args=(_PARKED_REFERENCES,), daemon=True,
+                                  name="eyecosim-pythonfmu-references")
+        keeper.start()
+        _KEEPER.append(keeper)
 
 
 def _incref_function():
@@ -86,7 +103,7 @@ def _balance_pythonfmu_references(slave) -> None:
     objects = (type(slave), slave, slave.log_queue)
     found = _incref_function()
     if found is None:
-        _PARKED_REFERENCES.extend(objects + objects)
+        _park(objects)
         return
     incref, py_object = found
     for obj in objects:
