@@ -6,7 +6,9 @@ folder and every later call returns the same result.
 """
 from __future__ import annotations
 
+import atexit
 import functools
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -31,7 +33,9 @@ class PaperDesign:
 
 @functools.lru_cache(maxsize=1)
 def paper_design() -> PaperDesign:
-    return PaperDesign(Path(tempfile.mkdtemp(prefix="eyecosim-design-test-")))
+    root = Path(tempfile.mkdtemp(prefix="eyecosim-design-test-"))
+    atexit.register(shutil.rmtree, root, ignore_errors=True)
+    return PaperDesign(root)
 
 
 def uncertainty_set_members(G, W) -> list:
