@@ -3,6 +3,7 @@ against our Jacobi master, exact round trip, the ``export-ssp`` command, and eve
 error by table."""
 from __future__ import annotations
 
+import math
 import re
 import zipfile
 from pathlib import Path
@@ -493,3 +494,24 @@ def test_a_file_without_our_annotations_loads_as_plain_fmus_and_runs_as_in_libco
     ours, theirs = simulate(loaded), simulate_libcosim(path)
     assert sorted(ours.signals) == sorted(theirs.signals)
     assert _max_difference(ours, theirs, ours.signals) <= 1e-9
+
+
+def test_an_infinite_limit_travels_as_the_largest_double_and_comes_back_infinite(fmus, tmp_path):
+    from dataclasses import replace
+
+    from orchestrator.engines.libcosim import simulate_libcosim
+
+    run = closed_loop_run(fmus, "pi", stop_time=0.3, limit=0.3)
+    one_sided = replace(run, connections=(
+        Connection(("controller", "u1"), ("plant", "u1"), Saturation(lower=-math.inf, upper=0.3)),
+        *run.connections[1:]))
+    path = export_ssp(one_sided, tmp_path / "one_sided.ssp", saturation_fmu=fmus["Saturation"],
+                      reference_fmu=fmus["Reference"])
+    with zipfile.ZipFile(path) as archive:
+        ssv = archive.read("resources/sat_controller_plant.ssv").decode()
+    assert 'name="lower1"' in ssv and 'value="-1.7976931348623157e+308"' in ssv
+    assert load_ssp(path, extract_dir=tmp_path / "x").connections[0].block == Saturation(-math.inf, 0.3)
+    ours = simulate(load_ssp(path, extract_dir=tmp_path / "x", restore_blocks=False))
+    theirs = simulate_libcosim(path)
+    assert _max_difference(ours, theirs, ours.signals) <= 1e-9
+    assert np.max(ours.signals["controller.u1"]) > 0.3 and np.max(ours.signals["sat_controller_plant.out1"]) == 0.3
