@@ -55,6 +55,9 @@ class FmuVariable:
     unit: str
     start: float | int | bool | str | None
     description: str = ""
+    # An output whose value depends directly on inputs (ModelStructure/Outputs ``dependencies``: absent
+    # means "may depend on every input", FMI 2.0 sec. 2.2.8); False for every non-output.
+    feedthrough: bool = False
 
 
 @dataclass(frozen=True)
@@ -165,9 +168,27 @@ def _parse_model_description(path: str, xml_bytes: bytes) -> tuple[ET.Element, t
             if child.get("unit"):
                 declared_units[simple.get("name", "")] = child.get("unit", "")
 
-    variables = []
+    # ModelStructure/Outputs: index (1-based) -> does the output depend directly on an input?
+    inputs_by_index: set[int] = set()
     model_variables = root.find("ModelVariables")
-    for scalar in (model_variables if model_variables is not None else ()):
+    for i, scalar in enumerate(model_variables if model_variables is not None else (), start=1):
+        if scalar.get("causality") == "input":
+            inputs_by_index.add(i)
+    feedthrough_by_index: dict[int, bool] = {}
+    outputs = root.find("ModelStructure/Outputs")
+    for unknown in (outputs if outputs is not None else ()):
+        try:
+            index = int(unknown.get("index", ""))
+        except ValueError:
+            continue
+        deps = unknown.get("dependencies")
+        if deps is None:
+            feedthrough_by_index[index] = bool(inputs_by_index)
+        else:
+            feedthrough_by_index[index] = any(int(d) in inputs_by_index for d in deps.split() if d.isdigit())
+
+    variables = []
+    for position, scalar in enumerate(model_variables if model_variables is not None else (), start=1):
         if scalar.tag != "ScalarVariable":
             continue
         typed = next((child for child in scalar if child.tag in _TYPES), None)
@@ -192,6 +213,7 @@ def _parse_model_description(path: str, xml_bytes: bytes) -> tuple[ET.Element, t
                 unit=unit,
                 start=start,
                 description=scalar.get("description", ""),
+                feedthrough=causality == "output" and feedthrough_by_index.get(position, bool(inputs_by_index)),
             )
         )
     return root, tuple(variables)

@@ -4,7 +4,12 @@ Per run every FMU is instantiated once, its parameters set, initialized, then st
 grid t_k = t0 + k·h (k an integer counter). Gauss-Seidel (default) steps the instances in
 ``RunConfig.order``, each reading the latest outputs (those stepped before it already at t_{k+1});
 Jacobi lets every instance read the outputs of the previous communication point, so a loop of two
-FMUs sees one extra step of delay. Saturation / rate limits on connections are master blocks
+FMUs sees one extra step of delay (libcosim's and ecos' master). Sampled ("sampled") is the exact
+sampled-data loop of a digital controller: at each t_k the inputs are set in ``order`` and the
+outputs that depend directly on inputs (ModelStructure ``dependencies``, e.g. a PID's u or a
+saturation) are read right after, so they carry the values at t_k; then every instance steps from t_k
+and the other outputs are read at t_{k+1}. With it a ZOH-discretized controller FMU and the plant
+form exactly the discrete-time loop u_k = K(e_k), whatever the controller's D. Saturation / rate limits on connections are master blocks
 (`orchestrator.blocks`), references are evaluated at t_k.
 
 Every FMI call goes through `_call`, which raises `FmiCallError` naming instance, function, status and
@@ -46,7 +51,7 @@ __all__ = [
     "ALGORITHMS",
 ]
 
-ALGORITHMS = ("gauss-seidel", "jacobi")
+ALGORITHMS = ("gauss-seidel", "jacobi", "sampled")
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _OK, _WARNING, _DISCARD, _ERROR, _FATAL = 0, 1, 2, 3, 4
 _MAX_LOG_MESSAGES = 40
@@ -192,6 +197,10 @@ class _Instance:
         self.in_buf = self.out_buf = None
         self.n_in = self.n_out = 0
         self.out_slice = (0, 0)  # [lo, hi) of its read variables in the value array
+        # the read outputs split: without direct feedthrough [lo, mid), with it [mid, hi)
+        self.ft_vr = self.ft_buf = self.nft_vr = self.nft_buf = None
+        self.n_ft = self.n_nft = 0
+        self.ft_slice = self.nft_slice = (0, 0)
         self.links: list = []  # (kind, target index, source index, block or table) per driven input
 
     def messages(self) -> tuple[str, ...]:
@@ -435,6 +444,7 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
             names.append(f"{key[0]}.{key[1]}")
             units.append(infos[inst_name].variable(key[1]).unit)
         start_out = len(names)
+        read[inst_name].sort(key=lambda v: infos[inst_name].variable(v).feedthrough)  # stable: direct ones last
         for var_name in read[inst_name]:
             index[(inst_name, var_name)] = len(names)
             names.append(f"{inst_name}.{var_name}")
@@ -477,6 +487,16 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
             inst.in_buf = (ctypes.c_double * max(inst.n_in, 1)).from_buffer(values, 8 * start_in) if inst.n_in else None
             inst.out_buf = (ctypes.c_double * max(inst.n_out, 1)).from_buffer(values, 8 * start_out) if inst.n_out else None
             inst.out_slice = (start_out, end)
+            direct = [v for v in read[inst_name] if info.variable(v).feedthrough]
+            inst.n_ft = len(direct)
+            inst.n_nft = inst.n_out - inst.n_ft
+            mid = end - inst.n_ft
+            inst.ft_vr = (ctypes.c_uint * max(inst.n_ft, 1))(*[info.variable(v).value_reference for v in direct])
+            inst.ft_buf = (ctypes.c_double * inst.n_ft).from_buffer(values, 8 * mid) if inst.n_ft else None
+            inst.nft_vr = (ctypes.c_uint * max(inst.n_nft, 1))(*[info.variable(v).value_reference
+                                                                   for v in read[inst_name] if v not in direct])
+            inst.nft_buf = (ctypes.c_double * inst.n_nft).from_buffer(values, 8 * start_out) if inst.n_nft else None
+            inst.ft_slice, inst.nft_slice = (mid, end), (start_out, mid)
             inst.links = plan[inst_name]
             resources = pathlib.Path(unzip_dir, "resources").as_uri().encode("utf-8")
             instances.append(inst)
@@ -529,7 +549,53 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
                 obs.inputs_at(0, view)
 
         perf = _time.perf_counter
-        if config.algorithm == "gauss-seidel":
+
+        def resolve_point(k: int, t: float) -> None:
+            """Set every instance's inputs at t_k in order; read its direct-feedthrough outputs."""
+            for inst in instances:
+                exchange(inst, k, t)
+                if inst.n_in:
+                    _call(inst, "fmi2SetReal", inst.component, inst.in_vr, inst.n_in, inst.in_buf)
+                if inst.n_ft:
+                    _call(inst, "fmi2GetReal", inst.component, inst.ft_vr, inst.n_ft, inst.ft_buf)
+                    if not math.isfinite(sum(inst.ft_buf)):
+                        _non_finite(values, names, inst.ft_slice[0], inst.ft_slice[1], t)
+
+        if config.algorithm == "sampled":
+            for k in range(n_steps):
+                t = t0 + k * h
+                t_next = t0 + (k + 1) * h
+                tic = perf()
+                resolve_point(k, t)
+                if k % interval == 0:
+                    for obs in all_observers:
+                        obs.inputs_at(k // interval, view)
+                failures = []
+                for inst in instances:
+                    try:
+                        _call(inst, "fmi2DoStep", inst.component, t, h, 1)
+                    except FmiCallError as exc:
+                        failures.extend(exc.failures)
+                        if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
+                            break
+                if failures:
+                    fmu_time += perf() - tic
+                    raise FmiCallError(failures, t)
+                for inst in instances:
+                    if inst.n_nft:
+                        _call(inst, "fmi2GetReal", inst.component, inst.nft_vr, inst.n_nft, inst.nft_buf)
+                        if not math.isfinite(sum(inst.nft_buf)):
+                            _non_finite(values, names, inst.nft_slice[0], inst.nft_slice[1], t_next)
+                fmu_time += perf() - tic
+                if (k + 1) % interval == 0:
+                    for obs in all_observers:
+                        obs.outputs_at((k + 1) // interval, view)
+            t_end = t0 + n_steps * h
+            resolve_point(n_steps, t_end)  # the values at t_N (recorded, not stepped)
+            if n_steps % interval == 0:
+                for obs in all_observers:
+                    obs.inputs_at(n_steps // interval, view)
+        elif config.algorithm == "gauss-seidel":
             for k in range(n_steps):
                 t = t0 + k * h
                 t_next = t0 + (k + 1) * h
@@ -611,7 +677,10 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
     out_units: dict[str, str] = {}
     for inst_name, var_name in wanted:
         j = index[(inst_name, var_name)]
-        column = recorder.inputs[:, j] if (inst_name, var_name) in driven else recorder.outputs[:, j]
+        # inputs, and under "sampled" the direct-feedthrough outputs, hold the value applied from t_k on
+        at_point = (inst_name, var_name) in driven or (
+            config.algorithm == "sampled" and infos[inst_name].variable(var_name).feedthrough)
+        column = recorder.inputs[:, j] if at_point else recorder.outputs[:, j]
         key = f"{inst_name}.{var_name}"
         signals[key] = column.copy()
         out_units[key] = units[j]

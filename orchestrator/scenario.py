@@ -45,7 +45,7 @@ __all__ = [
 
 BUILTIN_FMUS: tuple[str, ...] = (
     "DiamondRobot", "Hinf", "MuFull", "MuReduced", "MuPaper", "PID", "Saturation")
-ALGORITHMS: tuple[str, ...] = ("gauss-seidel", "jacobi")
+ALGORITHMS: tuple[str, ...] = ("gauss-seidel", "jacobi", "sampled")
 DEFAULT_FMU_DIR = Path(__file__).resolve().parent.parent / "fmus"
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _VARIABLE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.\[\]]*)$")

@@ -105,7 +105,7 @@ BAD = [
     ("non-integer number of steps", "step_size = 0.001", "step_size = 0.0003",
      "simulation.step_size", r"must be an integer within 1e-9; got \(1 - 0\) / 0.0003 = 3333.33"),
     ("unknown algorithm", 'algorithm = "gauss-seidel"', 'algorithm = "gauss"', "simulation.algorithm",
-     r"expected one of gauss-seidel, jacobi; got 'gauss' \(did you mean 'gauss-seidel'\?\)"),
+     r"expected one of gauss-seidel, jacobi, sampled; got 'gauss' \(did you mean 'gauss-seidel'\?\)"),
     ("output interval 0", "algorithm = ", "output_interval = 0\nalgorithm = ",
      "simulation.output_interval", r"must be >= 1; got 0"),
     ("sweep saturation lower > upper", "{ lower = -1.5, upper = 1.5 }", "{ lower = 2.0, upper = 1.0 }",
