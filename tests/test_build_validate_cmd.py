@@ -104,3 +104,28 @@ def test_validate_reports_each_problem(tmp_path, capsys):
     assert "InitialUnknowns" in captured.out  # FMPy's own complaint about pythonfmu's output
     assert f"no such file {tmp_path / 'absent.fmu'}" in captured.out
     assert "2 of 2 FMU(s) failed validation" in captured.err
+
+
+def test_missing_designs_run_the_design_pipeline_once(tmp_path, monkeypatch, capsys):
+    """Without --no-design, missing specs are produced by `design_preset` (here a stand-in that
+    writes hand-made specs, so the test does not run the minute-long synthesis) called once with the
+    freshly built robot FMU."""
+    import controller_fmu.design as design
+
+    calls = []
+
+    def fake_design_preset(preset, out_dir, settings=None, *, plant_fmu=None):
+        calls.append((preset, Path(out_dir), Path(plant_fmu)))
+        target = Path(out_dir) / preset
+        target.mkdir(parents=True, exist_ok=True)
+        for name in ("Hinf", "MuFull", "MuReduced", "MuPaper"):
+            (target / f"{name}.json").write_text(json.dumps(_lti_spec(name)))
+        (target / "PID.json").write_text(json.dumps(_pid_spec()))
+        return {}
+
+    monkeypatch.setattr(design, "design_preset", fake_design_preset)
+    out, designs_root = tmp_path / "fmus", tmp_path / "designs"
+    assert main(["build", "--designs", str(designs_root), "--out", str(out), "--only", "Hinf"]) == 0
+    assert calls == [("paper", designs_root, out / "DiamondRobot.fmu")]
+    assert (out / "DiamondRobot.fmu").is_file() and (out / "Hinf.fmu").is_file()
+    assert "running the 'paper' design pipeline" in capsys.readouterr().out
