@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import re
 import zipfile
+from dataclasses import replace
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
@@ -115,9 +116,9 @@ def test_archive_validates_against_the_ssp_1_0_schemas(exported, tmp_path):
 def test_failed_export_leaves_no_file_and_keeps_the_old_one(fmus, loop, exported, tmp_path):
     target = tmp_path / "kept.ssp"
     target.write_bytes(exported.read_bytes())
-    limited = RunConfig(**{**loop.__dict__, "connections": (
+    limited = replace(loop, connections=(
         Connection(("controller", "u1"), ("plant", "u1"), Saturation(-1.0, 1.0, rate_limit=5.0)),
-        *loop.connections[1:])})
+        *loop.connections[1:]))
     with pytest.raises(SspError, match=r"connection 0 controller\.u1 -> plant\.u1: a rate limit \(5\.0/s\) "
                                        r"cannot be exported"):
         export_ssp(limited, target, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
@@ -126,8 +127,7 @@ def test_failed_export_leaves_no_file_and_keeps_the_old_one(fmus, loop, exported
 
 
 def test_export_rejects_a_parameter_its_fmu_lacks(fmus, loop, tmp_path):
-    bad = RunConfig(**{**loop.__dict__, "fmus": (
-        type(loop.fmus[0])("plant", loop.fmus[0].path, {"mass": 1.0}), loop.fmus[1])})
+    bad = replace(loop, fmus=(replace(loop.fmus[0], parameters={"mass": 1.0}), loop.fmus[1]))
     with pytest.raises(SspError, match=r"FMU instance 'plant': parameter 'mass' is not a variable of its FMU"):
         export_ssp(bad, tmp_path / "bad.ssp", saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
     assert not (tmp_path / "bad.ssp").exists()
@@ -146,7 +146,7 @@ def test_exported_file_in_libcosim_equals_our_jacobi_master(fmus, tmp_path, plan
                           saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
 
     system = load_ssp(exported, restore_blocks=False)  # what libcosim sees: Saturation, Reference FMUs
-    ours = simulate(RunConfig(**{**system.__dict__, "algorithm": "jacobi"}))
+    ours = simulate(replace(system, algorithm="jacobi"))
     theirs = simulate_libcosim(exported)
     assert np.array_equal(ours.time, theirs.time)
     assert sorted(theirs.signals) == sorted(ours.signals)
@@ -497,8 +497,6 @@ def test_a_file_without_our_annotations_loads_as_plain_fmus_and_runs_as_in_libco
 
 
 def test_an_infinite_limit_travels_as_the_largest_double_and_comes_back_infinite(fmus, tmp_path):
-    from dataclasses import replace
-
     from orchestrator.engines.libcosim import simulate_libcosim
 
     run = closed_loop_run(fmus, "pi", stop_time=0.3, limit=0.3)
@@ -515,3 +513,50 @@ def test_an_infinite_limit_travels_as_the_largest_double_and_comes_back_infinite
     theirs = simulate_libcosim(path)
     assert _max_difference(ours, theirs, ours.signals) <= 1e-9
     assert np.max(ours.signals["controller.u1"]) > 0.3 and np.max(ours.signals["sat_controller_plant.out1"]) == 0.3
+
+
+# ------------------------------------------------------------------------------------------------
+# the paper's own scenario (scenarios/paper.toml), when the designs to build its controllers exist
+
+PAPER_DESIGNS = Path(__file__).resolve().parent.parent / "designs" / "paper"
+PAPER_CONTROLLERS = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
+
+
+@pytest.fixture(scope="module")
+def paper_fmu_dir(tmp_path_factory):
+    missing = [n for n in PAPER_CONTROLLERS if not (PAPER_DESIGNS / f"{n}.json").is_file()]
+    if missing:
+        pytest.skip(f"no committed designs {', '.join(missing)} in {PAPER_DESIGNS} to build the paper's FMUs")
+    from controller_fmu.fmu_build import build_controller_fmu, build_saturation_fmu
+    from plant_fmu.build import build_plant_fmu
+
+    directory = tmp_path_factory.mktemp("paper_fmus")
+    build_plant_fmu(directory)
+    build_saturation_fmu(directory)
+    for name in PAPER_CONTROLLERS:
+        build_controller_fmu(PAPER_DESIGNS / f"{name}.json", directory)
+    return directory
+
+
+def test_paper_scenario_exported_runs_in_libcosim_and_back_in_eyecosim(paper_fmu_dir, tmp_path):
+    """scenarios/paper.toml, run MuReduced / nominal robot / +-1.5 rad / 0.1 rad step on phi (3 s):
+    libcosim on the .ssp equals our Jacobi master on it within 1e-9; `eyecosim run` of the .ssp
+    writes the same CSV as `eyecosim run` of the scenario."""
+    from orchestrator.cli import main
+    from orchestrator.engines.libcosim import simulate_libcosim
+
+    scenario = Path(__file__).resolve().parent.parent / "scenarios" / "paper.toml"
+    run_id = "MuReduced__nominal__sat1.5__step_phi"
+    ssp = tmp_path / "paper.ssp"
+    assert main(["export-ssp", str(scenario), "--fmu-dir", str(paper_fmu_dir), "--run", run_id,
+                 "--out", str(ssp)]) == 0
+    system = load_ssp(ssp, extract_dir=tmp_path / "x", restore_blocks=False)
+    assert {"sat_controller_plant", "ref_controller_r1", "ref_controller_r2"} <= {f.name for f in system.fmus}
+    ours = simulate(replace(system, algorithm="jacobi"))
+    theirs = simulate_libcosim(ssp)
+    assert ours.time[-1] == 3.0 and _max_difference(ours, theirs, ours.signals) <= 1e-9
+    assert main(["run", str(scenario), "--fmu-dir", str(paper_fmu_dir), "--run", run_id,
+                 "--out", str(tmp_path / "toml"), "--no-plots"]) == 0
+    assert main(["run", str(ssp), "--out", str(tmp_path / "ssp"), "--no-plots"]) == 0
+    assert (tmp_path / "toml" / "runs" / f"{run_id}.csv").read_text() == \
+        (tmp_path / "ssp" / "runs" / f"{run_id}.csv").read_text()
