@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Set up (scripts/setup.sh) and run the whole test suite.
+# Set up (scripts/setup.sh), build the FMUs the tests run (fmus/, designing the paper preset first if
+# designs/paper/ is missing), and run the whole test suite.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+.venv/bin/eyecosim build
 exec .venv/bin/python -m pytest "$@"
