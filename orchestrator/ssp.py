@@ -91,6 +91,7 @@ def default_saturation_fmu() -> Path:
 
 
 def _unique(name: str, taken: set[str]) -> str:
+    """``name``, or ``name_2``, ``name_3``, ... if taken; marks the result taken."""
     candidate, index = name, 2
     while candidate in taken:
         candidate, index = f"{name}_{index}", index + 1
@@ -99,6 +100,7 @@ def _unique(name: str, taken: set[str]) -> str:
 
 
 def _limit(value: float) -> float:
+    """A saturation limit as a finite double (an infinite one becomes the largest double)."""
     if math.isinf(value):
         return _DBL_MAX if value > 0 else -_DBL_MAX
     return float(value)
@@ -199,7 +201,8 @@ def as_components(run: RunConfig, saturation_fmu: str | os.PathLike | None = Non
 # model descriptions
 
 
-def _model_variables(path: str | os.PathLike, who: str) -> dict[str, object]:
+def _model_variables(path: str | os.PathLike, who: str) -> tuple[dict[str, object], object]:
+    """(variables by name, model description) of an FMU; `SspError` naming ``who`` if unreadable."""
     from fmpy import read_model_description
 
     try:
@@ -210,6 +213,7 @@ def _model_variables(path: str | os.PathLike, who: str) -> dict[str, object]:
 
 
 def _variable_unit(variable) -> str | None:
+    """The variable's unit, its own or its declared type's."""
     if getattr(variable, "unit", None):
         return variable.unit
     declared = getattr(variable, "declaredType", None)
@@ -286,6 +290,7 @@ def _archive_names(fmus: Iterable[FmuInstance]) -> dict[str, str]:
 
 
 def _annotation(parent: ET.Element, annotation_type: str) -> ET.Element:
+    """A new ``ssc:Annotation`` of ``annotation_type`` under the element's ``ssd:Annotations``."""
     annotations = parent.find(_q("ssd", "Annotations"))
     if annotations is None:
         annotations = ET.SubElement(parent, _q("ssd", "Annotations"))
@@ -293,6 +298,7 @@ def _annotation(parent: ET.Element, annotation_type: str) -> ET.Element:
 
 
 def _unit_element(units_el: ET.Element, unit, name: str) -> None:
+    """``ssc:Unit`` with the SI base-unit exponents of the FMU's unit definition."""
     unit_el = ET.SubElement(units_el, _q("ssc", "Unit"), {"name": name})
     base = {}
     if unit is not None and unit.baseUnit is not None:
@@ -308,6 +314,7 @@ def _unit_element(units_el: ET.Element, unit, name: str) -> None:
 
 def _ssd_document(run: RunConfig, structural: RunConfig, roles: Mapping[str, str],
                   archive_names: Mapping[str, str], descriptions: Mapping[str, tuple]) -> bytes:
+    """SystemStructure.ssd of the component system, with ``run`` itself in our annotation."""
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": run.run_id})
     system = ET.SubElement(root, _q("ssd", "System"), {"name": run.run_id})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
@@ -461,10 +468,12 @@ class _Document:
 
 
 def _expat_tag(tag: str) -> str:
+    """expat's ``uri}local`` as ElementTree's ``{uri}local``."""
     return f"{{{tag}" if "}" in tag else tag
 
 
 def _parse_ssv_value(doc: _Document, element: ET.Element) -> tuple[str, object]:
+    """(type, value) of an ``ssv:Parameter``; `SspError` naming it for a missing or bad value."""
     for child in element:
         kind = child.tag.split("}", 1)[-1]
         if child.tag.startswith(f"{{{_NS['ssv']}}}") and kind in ("Real", "Integer", "Boolean", "String", "Enumeration"):
@@ -485,6 +494,7 @@ def _parse_ssv_value(doc: _Document, element: ET.Element) -> tuple[str, object]:
 
 
 def _parameter_set(doc: _Document, parameter_set: ET.Element, prefix: str) -> dict[str, tuple[ET.Element, object]]:
+    """Parameter name (binding prefix removed) -> (its element, its value)."""
     if parameter_set.tag != _q("ssv", "ParameterSet"):
         raise SspError(f"{doc.where(parameter_set)}: expected <ssv:ParameterSet>")
     out: dict[str, tuple[ET.Element, object]] = {}
@@ -498,13 +508,23 @@ def _parameter_set(doc: _Document, parameter_set: ET.Element, prefix: str) -> di
 
 
 def _archive_path(base: PurePosixPath, source: str) -> str:
+    """The archive member a ``source`` attribute names (relative to the archive root)."""
     if source.startswith("file:"):
         source = source[5:]
     path = PurePosixPath(os.path.normpath(str(base / source))).as_posix()
     return path[2:] if path.startswith("./") else path
 
 
+def _safe_member(doc: "_Document", element: ET.Element, member: str) -> str:
+    """Refuse a member that would be extracted outside the extraction folder."""
+    parts = PurePosixPath(member).parts
+    if member.startswith("/") or ".." in parts or (parts and ":" in parts[0]):
+        raise SspError(f"{doc.where(element)}: source '{member}' leaves the archive")
+    return member
+
+
 def _extract_dir(path: Path, extract_dir: str | os.PathLike | None) -> Path:
+    """``extract_dir``, or a temp folder named by the archive's SHA-256 (reused by later loads)."""
     if extract_dir is not None:
         return Path(extract_dir)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
@@ -586,6 +606,7 @@ def load_ssp(path: str | os.PathLike, *, extract_dir: str | os.PathLike | None =
 
 
 def _read_components(doc, system, archive, members, target_dir):
+    """Components (name -> extracted FMU path), their parameters, variables, roles and connectors."""
     elements = system.find(_q("ssd", "Elements"))
     if elements is None:
         raise SspError(f"{doc.where(system)} has no <ssd:Elements>")
@@ -606,7 +627,7 @@ def _read_components(doc, system, archive, members, target_dir):
         if mime != _FMU_MIME:
             raise SspError(f"{doc.where(element)}: component type {mime!r} is not supported; expected {_FMU_MIME!r}")
         source = doc.required(element, "source")
-        member = _archive_path(base, source)
+        member = _safe_member(doc, element, _archive_path(base, source))
         if member not in members:
             raise SspError(f"{doc.where(element)}: its FMU '{source}' is not in the archive")
         if member not in extracted:
@@ -646,6 +667,7 @@ def _read_components(doc, system, archive, members, target_dir):
 
 
 def _read_bindings(doc, element, name, archive, members, base, variables) -> dict[str, object]:
+    """A component's parameter values from its ``.ssv`` files and inline ``ssd:ParameterValues``."""
     values: dict[str, object] = {}
     bindings = element.find(_q("ssd", "ParameterBindings"))
     for binding in (bindings if bindings is not None else ()):
@@ -674,6 +696,7 @@ def _read_bindings(doc, element, name, archive, members, base, variables) -> dic
 
 
 def _read_connections(doc, system, components, declared, variables_of) -> list[Connection]:
+    """The connections, each end checked against the components, their connectors and FMUs."""
     out: list[Connection] = []
     connections = system.find(_q("ssd", "Connections"))
     for element in (connections if connections is not None else ()):
@@ -700,6 +723,7 @@ def _read_connections(doc, system, components, declared, variables_of) -> list[C
 
 
 def _run_annotation(root: ET.Element) -> ET.Element | None:
+    """Our ``ecs:Run`` annotation, if the file has one."""
     annotations = root.find(_q("ssd", "Annotations"))
     for annotation in (annotations if annotations is not None else ()):
         if annotation.get("type") == ANNOTATION_TYPE:
@@ -708,6 +732,7 @@ def _run_annotation(root: ET.Element) -> ET.Element | None:
 
 
 def _read_experiment(doc, root) -> tuple[float, float, float | None]:
+    """(start, stop, step from libcosim's annotation or None) of ``ssd:DefaultExperiment``."""
     experiment = root.find(_q("ssd", "DefaultExperiment"))
     if experiment is None:
         raise SspError(f"{doc.where(root)} has no <ssd:DefaultExperiment> (start and stop time)")
@@ -732,6 +757,7 @@ def _read_experiment(doc, root) -> tuple[float, float, float | None]:
 
 
 def _componentized_order(run: RunConfig, roles: Mapping[str, str]) -> tuple[str, ...]:
+    """The original order with the added instances placed as `as_components` places them."""
     feeds = {conn.target[0]: [] for conn in run.connections}
     for conn in run.connections:
         if roles.get(conn.source[0]) == "saturation" and conn.source[0] not in feeds[conn.target[0]]:

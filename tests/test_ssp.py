@@ -329,6 +329,8 @@ MALFORMED = [
                                           'endElement="plant" endConnector="u1"><ssc:LinearTransformation '
                                           'factor="2.0" offset="0.0" /></ssd:Connection>')},
      r"line \d+: <ssd:Connection>: connection transformations \(<LinearTransformation>\) are not supported"),
+    ("source outside the archive", {SSD_NAME: ('source="resources/MuPaper.fmu"', 'source="../../MuPaper.fmu"')},
+     r"line \d+: <ssd:Component> 'controller': source '\.\./\.\./MuPaper\.fmu' leaves the archive"),
     ("component without source", {SSD_NAME: ('source="resources/MuPaper.fmu"', "")},
      r"line \d+: <ssd:Component> 'controller' has no attribute 'source'"),
 ]
