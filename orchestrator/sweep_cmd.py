@@ -3,7 +3,12 @@
 Loads and validates the scenario, checks its connections against the FMUs' model descriptions,
 runs everything on a local process pool, then writes into ``--out`` (default ``results/<name>``):
 ``runs/<run_id>.csv`` per successful run, ``results.h5``, ``results.mat``, ``metrics.csv``,
-``manifest.json`` and ``plots/``; prints the metrics table. Exit code 0 when every run succeeded,
+``manifest.json`` and ``plots/``; prints the metrics table. With more than one plant it also writes
+``aggregate.csv`` (worst / mean / p50 / p95 / p99 of each metric over the plants, per controller,
+saturation, reference and channel; `orchestrator.aggregate`) and prints it. ``sweep`` stores each
+finished run in ``OUT/store/`` and a rerun of the same command skips the stored runs
+(`orchestrator.resume`; ``--fresh`` ignores them); ``--scheduler ADDRESS`` runs on a Dask cluster
+(`orchestrator.dask_executor`). Exit code 0 when every run succeeded,
 1 when any run failed (each named on stderr with its error), 2 when the scenario or an FMU is
 invalid (nothing is run then), 130 when interrupted (Ctrl-C) before the export (nothing written;
 every file is written atomically, so an interruption during the export leaves no partial file).
@@ -33,6 +38,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser)
     parser.add_argument("-j", "--jobs", type=int, default=None, metavar="N",
                         help="worker processes (default: the number of cores)")
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="run on a Dask cluster (distributed scheduler address, e.g. tcp://host:8786)")
+    parser.add_argument("--fresh", action="store_true",
+                        help="ignore the finished runs stored in OUT/store (default: resume from them)")
 
 
 def _plots(sweep, out_dir: Path, table) -> list[Path]:
@@ -40,6 +49,22 @@ def _plots(sweep, out_dir: Path, table) -> list[Path]:
     from . import plots
 
     return list(plots.plot_sweep(sweep.results, sweep.configs, out_dir / "plots", metrics=table) or [])
+
+
+def _aggregate(sweep, table, out_dir: Path, err, command: str) -> int:
+    """With more than one plant: worst / mean / percentiles per controller -> aggregate.csv, printed."""
+    from .aggregate import aggregate_metrics, plant_count
+
+    if plant_count(c.labels for c in sweep.configs) <= 1:
+        return 0
+    try:
+        aggregate = aggregate_metrics(table, failed_labels=[r.labels for r in sweep.failed])
+    except ValueError as exc:
+        print(f"eyecosim {command}: aggregate: {exc}", file=err)
+        return 1
+    aggregate.to_csv(out_dir / "aggregate.csv")
+    print(aggregate.format_table())
+    return 0
 
 
 def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
@@ -60,16 +85,28 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
         print(f"eyecosim {args.command}: {exc}", file=err)
         return 2
     runs = list(prepared.runs) if select is None else select(list(prepared.runs), args.parser)
+    if executor is None and getattr(args, "scheduler", None):
+        from .dask_executor import DaskExecutor
+
+        executor = DaskExecutor(args.scheduler)
     if executor is None:
         executor = InProcessExecutor() if len(runs) == 1 else LocalExecutor(jobs or default_jobs())
+    jobs_used = 1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None)
     out_dir = Path(args.out) if args.out else Path("results") / prepared.scenario.name
+    resuming = hasattr(args, "fresh") and not args.fresh  # only commands that offer --fresh
+    if resuming:
+        from .resume import ResumingExecutor, RunStore
+
+        executor = ResumingExecutor(executor, RunStore(out_dir / "store", prepared.fmu_hashes), stream=err)
     print(f"eyecosim {args.command}: {len(runs)} run(s) of '{prepared.scenario_path}' -> {out_dir}", file=err)
     try:
-        sweep = execute(prepared, runs, executor, Progress(len(runs), stream=err),
-                        jobs=1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None))
+        sweep = execute(prepared, runs, executor, Progress(len(runs), stream=err), jobs=jobs_used)
     except KeyboardInterrupt:
-        print(f"\neyecosim {args.command}: interrupted; nothing was written", file=err)
+        kept = f"; the finished runs are kept in '{out_dir / 'store'}': rerun to resume" if resuming else ""
+        print(f"\neyecosim {args.command}: interrupted; nothing was written{kept}", file=err)
         return 130
+    if getattr(executor, "jobs", None) is not None and sweep.jobs is None:
+        sweep.jobs = executor.jobs  # a Dask cluster's thread count is known once connected
     status = 0
     for failed in sweep.failed:
         print(f"FAILED {failed.error}", file=err)
@@ -87,6 +124,7 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
     else:
         table.to_csv(out_dir / "metrics.csv")
         print(table.format_table())
+        status = max(status, _aggregate(sweep, table, out_dir, err, args.command))
     if not args.no_plots and len(sweep.failed) < len(sweep.results):
         try:
             _plots(sweep, out_dir, table)

@@ -1,0 +1,219 @@
+"""A Dask distributed executor: the runs of a sweep as tasks on a Dask cluster.
+
+``DaskExecutor(address_or_client).run(configs, progress)`` has the interface of
+`orchestrator.executors.LocalExecutor`: results in the order of ``configs``, bit-identical to the
+local executor (the master is deterministic and a `RunResult` is pickled back unchanged), the same
+`Progress` updates (done / failed / ETA) as each task completes.
+
+Crash isolation (our choice): every run executes in a **child process of the Dask worker** (one per
+worker thread, reused from run to run, started with `subprocess` so it works inside Dask's daemonic
+worker processes), running the same worker loop as the local pool (`executors._worker_main`). When an
+FMU kills that child (segfault, ``os._exit``, SIGKILL / the OOM killer), the Dask task itself returns
+``RunResult(status="failed")`` with the exit code or signal, the next run gets a fresh child, and the
+Dask worker never dies, so no KilledWorker, no worker restarts and no rescheduling of a crashing run
+onto the other workers. A child also retires after a run in which an FMU returned fmi2Fatal.
+``isolate=False`` runs in the worker process itself; a crash then kills the worker, and the run
+(submitted with ``retries=0``) is reported failed with Dask's KilledWorker / CommClosedError as the
+reason (after the scheduler's ``distributed.scheduler.allowed-failures`` worker deaths).
+
+FMU files: a `RunConfig` names local paths. On a LocalCluster (or a cluster on a shared filesystem)
+the workers read them directly (``ship_fmus=False``). With ``ship_fmus=True`` (the default) each
+distinct FMU is read once here, scattered to every worker (``client.scatter(..., broadcast=True)``)
+and written by the worker to ``<tempdir>/eyecosim-shipped-fmus/<sha256>/<file name>`` (atomically,
+once per worker machine), and the task runs on that copy: the FMU's content is what its SHA-256 in
+the manifest says, wherever the worker is. The workers need the same Python environment (eyecosim,
+FMPy, pythonfmu) as this process.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import uuid
+from pathlib import Path
+from typing import Mapping, Sequence
+
+from .config import RunConfig, RunResult
+from .executors import Progress, _death_reason
+
+__all__ = ["DaskExecutorError", "DaskExecutor", "run_isolated", "shipped_fmu_path"]
+
+_CHILD_CODE = ("import sys\n"
+               "from multiprocessing.connection import Connection\n"
+               "from orchestrator.executors import _worker_main\n"
+               "_worker_main(Connection(int(sys.argv[1])))\n")
+
+
+class DaskExecutorError(RuntimeError):
+    """The Dask cluster cannot be reached or used; the message names the scheduler address."""
+
+
+class _Child:
+    """One isolated run process: a socket to `executors._worker_main` in a fresh interpreter."""
+
+    def __init__(self):
+        parent_end, child_end = socket.socketpair()
+        from multiprocessing.connection import Connection
+
+        env = dict(os.environ)
+        package_root = str(Path(__file__).resolve().parent.parent)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
+        self.process = subprocess.Popen([sys.executable, "-c", _CHILD_CODE, str(child_end.fileno())],
+                                        pass_fds=(child_end.fileno(),), env=env,
+                                        stdin=subprocess.DEVNULL)
+        child_end.close()
+        self.connection = Connection(parent_end.detach())
+
+    def run(self, config: RunConfig) -> tuple[RunResult, bool]:
+        """(result, whether this child is gone or retiring)."""
+        try:
+            self.connection.send((0, config))
+            _, result, retire = self.connection.recv()
+            if retire:
+                self.close()
+            return result, retire
+        except (EOFError, OSError):  # the child died during the run
+            try:
+                exitcode = self.process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                exitcode = None
+            self.connection.close()
+            return RunResult(run_id=config.run_id, labels=dict(config.labels), status="failed",
+                             error=f"run '{config.run_id}': {_death_reason(exitcode)} during the run"), True
+
+    def close(self) -> None:
+        try:
+            self.connection.send(None)
+        except (OSError, ValueError):
+            pass
+        try:
+            self.process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+        self.connection.close()
+
+
+_children = threading.local()
+
+
+def run_isolated(config: RunConfig) -> RunResult:
+    """Run one configuration in this thread's child process (started or replaced as needed)."""
+    child = getattr(_children, "child", None)
+    if child is None or child.process.poll() is not None:
+        child = _children.child = _Child()
+    result, gone = child.run(config)
+    if gone:
+        _children.child = None
+    return result
+
+
+def shipped_fmu_path(digest: str, name: str, data: bytes, root: str | os.PathLike | None = None) -> Path:
+    """The worker-local copy of a shipped FMU, written once (atomically) and checked by SHA-256."""
+    if hashlib.sha256(data).hexdigest() != digest:
+        raise DaskExecutorError(f"shipped FMU '{name}': SHA-256 {hashlib.sha256(data).hexdigest()}; "
+                                f"expected {digest}")
+    folder = Path(root or tempfile.gettempdir()) / "eyecosim-shipped-fmus" / digest
+    target = folder / name
+    if not target.is_file():
+        folder.mkdir(parents=True, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
+        with os.fdopen(handle, "wb") as stream:
+            stream.write(data)
+        os.replace(temporary, target)
+    return target
+
+
+def _task(config: RunConfig, isolate: bool, shipped: Mapping[str, tuple[str, bytes]] | None) -> RunResult:
+    """The Dask task: localize the FMU paths if they were shipped, then run (isolated or not)."""
+    if shipped:
+        def local(fmu):
+            if fmu.path not in shipped:
+                return fmu
+            digest, data = shipped[fmu.path]
+            return dataclasses.replace(fmu, path=str(shipped_fmu_path(digest, Path(fmu.path).name, data)))
+
+        run_config = dataclasses.replace(config, fmus=tuple(local(f) for f in config.fmus))
+    else:
+        run_config = config
+    if isolate:
+        result = run_isolated(run_config)
+    else:
+        from .master import run_safely
+
+        result = run_safely(run_config)
+    return result
+
+
+class DaskExecutor:
+    """Runs configurations on a Dask cluster; results in the order of ``configs``.
+
+    ``scheduler`` is an address (``tcp://host:8786``) or a ``distributed.Client``; a client made
+    from an address is closed after each `run`.
+    """
+
+    def __init__(self, scheduler, *, isolate: bool = True, ship_fmus: bool = True):
+        self.scheduler = scheduler
+        self.isolate = isolate
+        self.ship_fmus = ship_fmus
+        self.jobs: int | None = None  # the cluster's thread count, known once connected
+
+    def _client(self):
+        from distributed import Client
+
+        if not isinstance(self.scheduler, str):
+            return self.scheduler, False
+        try:
+            return Client(self.scheduler, timeout="20s"), True
+        except (OSError, TimeoutError) as exc:
+            raise DaskExecutorError(f"dask executor: cannot connect to the scheduler "
+                                    f"'{self.scheduler}' ({type(exc).__name__}: {exc})") from exc
+
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+        from distributed import as_completed
+
+        if not configs:
+            return []
+        client, owned = self._client()
+        futures = []
+        try:
+            self.jobs = sum(client.nthreads().values()) or None
+            shipped = None
+            if self.ship_fmus:
+                payload = {}
+                for path in sorted({f.path for c in configs for f in c.fmus}):
+                    data = Path(path).read_bytes()
+                    payload[path] = (hashlib.sha256(data).hexdigest(), data)
+                [shipped] = client.scatter([payload], broadcast=True)
+            batch = uuid.uuid4().hex
+            futures = [client.submit(_task, config, self.isolate, shipped, pure=False, retries=0,
+                                     key=f"eyecosim-run-{index}-{batch}")
+                       for index, config in enumerate(configs)]
+            index_of = {future.key: index for index, future in enumerate(futures)}
+            results: list[RunResult | None] = [None] * len(configs)
+            for future in as_completed(futures):
+                index = index_of[future.key]
+                config = configs[index]
+                try:
+                    result = future.result()
+                except Exception as exc:  # KilledWorker, CommClosedError, a task that could not run
+                    result = RunResult(run_id=config.run_id, labels=dict(config.labels), status="failed",
+                                       error=f"run '{config.run_id}': the Dask task failed "
+                                             f"({type(exc).__name__}: {exc})")
+                results[index] = result
+                if progress is not None:
+                    progress.update(result)
+            return results  # type: ignore[return-value]
+        except BaseException:
+            if futures:
+                client.cancel(futures)
+            raise
+        finally:
+            if owned:
+                client.close()

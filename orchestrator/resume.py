@@ -1,0 +1,166 @@
+"""Resumable sweeps: a per-run result store in the output folder, and an executor that uses it.
+
+A sweep stopped mid-way (Ctrl-C, SIGKILL, a power cut) keeps every run that had finished: each
+successful `RunResult` is pickled into ``OUT/store/<run_id>.pkl`` the moment it comes back, written
+atomically (temporary file + ``os.replace``), so the store never holds a partial entry. Each entry
+carries the key of its run: the SHA-256 of the `RunConfig` (all fields, floats by ``repr``) and of
+the SHA-256 of every FMU archive the run uses. Rerunning the same command loads the entries whose
+key matches and runs only the others; a changed scenario, parameter or rebuilt FMU changes the key,
+so a stale entry is never reused (it is overwritten by the new run).
+
+Only successful runs are stored: a failed run is run again on resume (a crash may have been an
+out-of-memory kill that does not recur). The final files (metrics.csv, results.h5, results.mat,
+per-run CSVs) are assembled from the results as before, so a resumed sweep writes the same files as
+an uninterrupted one; only the timing fields (``wall_time_s``, ``fmu_time_s`` and the manifest's
+timings) differ, a resumed run keeping the timings of the process that ran it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import pickle
+import re
+import sys
+from pathlib import Path
+from typing import IO, Mapping, Sequence
+
+from .config import RunConfig, RunResult
+from .executors import Executor, Progress
+from .export import atomic_open
+
+__all__ = ["STORE_FORMAT", "RunStoreError", "run_key", "RunStore", "ResumingExecutor"]
+
+STORE_FORMAT = "eyecosim-run-store-1"
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_.=+,\-]+")
+
+
+class RunStoreError(ValueError):
+    """A run that cannot be stored (its id is not a safe file name) or a store folder that is not one."""
+
+
+def _canonical(value: object) -> object:
+    """Floats as repr (bit-exact, inf/nan included), tuples as lists, mappings sorted."""
+    if isinstance(value, float):
+        return {"float": repr(value)}
+    if isinstance(value, Mapping):
+        return {str(k): _canonical(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    return value
+
+
+def run_key(config: RunConfig, fmu_hashes: Mapping[str, str]) -> str:
+    """SHA-256 of a run: its whole configuration plus the SHA-256 of each FMU archive it uses.
+
+    Raises `RunStoreError` when an FMU of the run has no hash in ``fmu_hashes``.
+    """
+    digests = []
+    for fmu in config.fmus:
+        if fmu.path not in fmu_hashes:
+            raise RunStoreError(f"run '{config.run_id}': FMU '{fmu.path}' of instance '{fmu.name}' "
+                                f"has no SHA-256 among the {len(fmu_hashes)} given")
+        digests.append([fmu.name, fmu_hashes[fmu.path]])
+    payload = {"format": STORE_FORMAT, "config": _canonical(dataclasses.asdict(config)), "fmus": digests}
+    text = json.dumps(payload, sort_keys=True, default=repr, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+class RunStore:
+    """The folder of finished runs: ``<folder>/<run_id>.pkl`` = pickled {format, key, result}."""
+
+    def __init__(self, folder: str | os.PathLike, fmu_hashes: Mapping[str, str]):
+        self.folder = Path(folder)
+        if self.folder.exists() and not self.folder.is_dir():
+            raise RunStoreError(f"run store '{self.folder}': exists and is not a folder")
+        self.fmu_hashes = dict(fmu_hashes)
+
+    def path(self, config: RunConfig) -> Path:
+        """Where the entry of ``config`` lives."""
+        if not _SAFE_NAME.fullmatch(config.run_id) or config.run_id in (".", ".."):
+            raise RunStoreError(f"run store: run id {config.run_id!r} is not a safe file name; "
+                                f"expected letters, digits and _ . = + , -")
+        return self.folder / f"{config.run_id}.pkl"
+
+    def load(self, config: RunConfig) -> RunResult | None:
+        """The stored result of ``config``, or None when absent, unreadable or made for another key."""
+        path = self.path(config)
+        try:
+            with open(path, "rb") as handle:
+                entry = pickle.load(handle)
+        except FileNotFoundError:
+            return None
+        except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError):
+            return None  # damaged or from another version: run it again
+        if (not isinstance(entry, dict) or entry.get("format") != STORE_FORMAT
+                or entry.get("key") != run_key(config, self.fmu_hashes)):
+            return None
+        result = entry.get("result")
+        if not isinstance(result, RunResult) or result.run_id != config.run_id or result.status != "ok":
+            return None
+        return result
+
+    def save(self, config: RunConfig, result: RunResult) -> Path | None:
+        """Store a successful result atomically; a failed one is not stored (returns None)."""
+        if result.status != "ok":
+            return None
+        if result.run_id != config.run_id:
+            raise RunStoreError(f"run store: result '{result.run_id}' given for run '{config.run_id}'")
+        path = self.path(config)
+        entry = {"format": STORE_FORMAT, "key": run_key(config, self.fmu_hashes), "result": result}
+        with atomic_open(path, "wb") as handle:
+            pickle.dump(entry, handle, protocol=pickle.HIGHEST_PROTOCOL)
+        return path
+
+
+class _StoringProgress:
+    """Stores each result as it arrives, then hands it to the real progress display."""
+
+    def __init__(self, store: RunStore, configs: Sequence[RunConfig], progress: Progress | None):
+        self.store = store
+        self.by_id = {c.run_id: c for c in configs}
+        self.progress = progress
+
+    def update(self, result: RunResult) -> None:
+        config = self.by_id.get(result.run_id)
+        if config is not None:
+            self.store.save(config, result)
+        if self.progress is not None:
+            self.progress.update(result)
+
+
+class ResumingExecutor:
+    """Wraps any executor: runs found in the store are loaded, the others run and are stored.
+
+    Results come back in the order of ``configs`` and are those of the wrapped executor (a stored
+    result is the pickled result of an earlier run of the same configuration on the same FMUs).
+    The progress display counts only the runs that actually run; the number resumed is printed.
+    """
+
+    def __init__(self, executor: Executor, store: RunStore, stream: IO[str] | None = None):
+        self.executor = executor
+        self.store = store
+        self.stream = stream if stream is not None else sys.stderr
+        self.resumed = 0
+
+    @property
+    def jobs(self) -> int | None:
+        """The wrapped executor's worker count."""
+        return getattr(self.executor, "jobs", None)
+
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+        results: list[RunResult | None] = [self.store.load(config) for config in configs]
+        todo = [(i, c) for i, (c, r) in enumerate(zip(configs, results)) if r is None]
+        self.resumed = len(configs) - len(todo)
+        if self.resumed:
+            print(f"resumed {self.resumed} of {len(configs)} run(s) from '{self.store.folder}'",
+                  file=self.stream)
+        if progress is not None:
+            progress.total = len(todo)
+        if todo:
+            todo_configs = [c for _, c in todo]
+            fresh = self.executor.run(todo_configs, _StoringProgress(self.store, todo_configs, progress))
+            for (index, _), result in zip(todo, fresh):
+                results[index] = result
+        return results  # type: ignore[return-value]
