@@ -158,8 +158,10 @@ class DaskExecutor:
     from an address is closed after each `run`.
     """
 
-    def __init__(self, scheduler, *, isolate: bool = True, ship_fmus: bool = True):
+    def __init__(self, scheduler, *, isolate: bool = True, ship_fmus: bool = True,
+                 connect_timeout_s: float = 20.0):
         self.scheduler = scheduler
+        self.connect_timeout_s = connect_timeout_s
         self.isolate = isolate
         self.ship_fmus = ship_fmus
         self.jobs: int | None = None  # the cluster's thread count, known once connected
@@ -170,7 +172,7 @@ class DaskExecutor:
         if not isinstance(self.scheduler, str):
             return self.scheduler, False
         try:
-            return Client(self.scheduler, timeout="20s"), True
+            return Client(self.scheduler, timeout=f"{self.connect_timeout_s}s"), True
         except (OSError, TimeoutError) as exc:
             raise DaskExecutorError(f"dask executor: cannot connect to the scheduler "
                                     f"'{self.scheduler}' ({type(exc).__name__}: {exc})") from exc

@@ -1,0 +1,148 @@
+"""The Dask executor (orchestrator.dask_executor) on a LocalCluster: bit-identical to the local
+executor, with or without shipping the FMU bytes, through `eyecosim sweep --scheduler` too."""
+from __future__ import annotations
+
+import io
+
+import h5py
+import pytest
+
+from dask_cluster import local_cluster
+from orchestrator.cli import main
+from orchestrator.config import Connection, FmuInstance, RunConfig, Saturation
+from orchestrator.executors import LocalExecutor, Progress
+from toy_fmus import build_toy_controller, build_toy_gain, build_toy_plant, build_toy_robot, isolated_fmu_cache
+
+pytestmark = pytest.mark.interop
+
+_fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
+client = pytest.fixture(scope="module")(local_cluster)
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dask-fmus")
+    return str(build_toy_plant(out, "D")), str(build_toy_gain(out, "D"))
+
+
+def loops(fmus) -> list[RunConfig]:
+    """Six saturated loops with different gains (the runs differ, so an identity check can fail)."""
+    plant, gain = fmus
+    return [RunConfig(
+        run_id=f"g{i}", labels={"gain": str(g)},
+        fmus=(FmuInstance("ctrl", gain, {"g": g, "r": 1.0}), FmuInstance("plant", plant, {"a": 0.9, "b": 0.2, "x0": 0.1 * i})),
+        connections=(Connection(("plant", "y"), ("ctrl", "y")),
+                     Connection(("ctrl", "u"), ("plant", "u"), Saturation(-0.15, 0.15, 3.0))),
+        references=(), start_time=0.0, stop_time=0.5, step_size=0.005, order=("ctrl", "plant"))
+        for i, g in enumerate((0.1, 0.3, 0.5, 0.7, 0.9, 1.1))]
+
+
+def _identical(a, b) -> None:
+    assert [r.run_id for r in a] == [r.run_id for r in b]
+    for x, y in zip(a, b):
+        assert (x.status, x.error, x.units) == (y.status, y.error, y.units)
+        assert x.time.tobytes() == y.time.tobytes() and list(x.signals) == list(y.signals)
+        for name in x.signals:
+            assert x.signals[name].tobytes() == y.signals[name].tobytes(), (x.run_id, name)
+
+
+@pytest.mark.parametrize("ship_fmus", [True, False])
+def test_dask_results_are_bit_identical_to_the_local_executor(fmus, client, ship_fmus):
+    from orchestrator.dask_executor import DaskExecutor
+
+    configs = loops(fmus)
+    local = LocalExecutor(jobs=2).run(configs)
+    stream = io.StringIO()
+    progress = Progress(len(configs), stream=stream, interactive=False)
+    executor = DaskExecutor(client, ship_fmus=ship_fmus)
+    remote = executor.run(configs, progress)
+    _identical(local, remote)
+    assert local[0].signals["plant.y"].tobytes() != local[1].signals["plant.y"].tobytes()
+    assert stream.getvalue().splitlines()[-1].startswith("runs 6/6 done, 0 failed, ")
+    assert executor.jobs == 2  # 2 workers x 1 thread
+
+
+def test_a_shipped_fmu_is_checked_against_its_sha256(tmp_path):
+    from orchestrator.dask_executor import DaskExecutorError, shipped_fmu_path
+
+    data = b"not really an FMU"
+    import hashlib
+
+    digest = hashlib.sha256(data).hexdigest()
+    path = shipped_fmu_path(digest, "X.fmu", data, root=tmp_path)
+    assert path.read_bytes() == data and path.parent.name == digest
+    with pytest.raises(DaskExecutorError, match=r"shipped FMU 'X.fmu': SHA-256 [0-9a-f]{64}; expected 0{64}"):
+        shipped_fmu_path("0" * 64, "X.fmu", data, root=tmp_path)
+
+
+def test_an_unreachable_scheduler_is_named():
+    from orchestrator.dask_executor import DaskExecutor, DaskExecutorError
+
+    configs = [RunConfig(run_id="x", fmus=(), connections=(), references=(), start_time=0.0,
+                         stop_time=0.1, step_size=0.1)]
+    with pytest.raises(DaskExecutorError, match=r"cannot connect to the scheduler 'tcp://127.0.0.1:9'"):
+        DaskExecutor("tcp://127.0.0.1:9", connect_timeout_s=1.0).run(configs)
+
+
+SCENARIO = """
+[scenario]
+name = "toy"
+
+[simulation]
+stop_time = 0.3
+step_size = 0.01
+order = ["plant", "controller"]
+record = ["plant.y1", "plant.y2", "controller.u1", "controller.r1"]
+
+[fmus.plant]
+fmu = "ToyRobotDS.fmu"
+
+[fmus.controller]
+fmu = "ToyControllerDS.fmu"
+
+[[connections]]
+from = "controller.u1"
+to = "plant.u1"
+saturation = "sweep"
+
+[[connections]]
+from = "controller.u2"
+to = "plant.u2"
+
+[[connections]]
+from = "plant.y1"
+to = "controller.y1"
+
+[[connections]]
+from = "plant.y2"
+to = "controller.y2"
+
+[references.step_phi]
+"controller.r1" = { kind = "step", amplitude = 0.1 }
+"controller.r2" = { kind = "constant", value = 0.0 }
+
+[sweep]
+saturation = ["none", 0.1]
+"controller.g" = [1.0, 3.0]
+"""
+
+
+def test_eyecosim_sweep_with_scheduler_writes_the_same_files_as_the_local_pool(tmp_path, client, capsys):
+    build_toy_robot(tmp_path, "DS")
+    build_toy_controller(tmp_path, "DS")
+    scenario = tmp_path / "toy.toml"
+    scenario.write_text(SCENARIO)
+    address = client.scheduler.address
+    assert main(["sweep", str(scenario), "--out", str(tmp_path / "local"), "-j", "2", "--no-plots"]) == 0
+    assert main(["sweep", str(scenario), "--out", str(tmp_path / "dask"), "--scheduler", address, "--no-plots"]) == 0
+    assert "4 ok, 0 failed" in capsys.readouterr().err
+    assert (tmp_path / "local/metrics.csv").read_bytes() == (tmp_path / "dask/metrics.csv").read_bytes()
+    local_csvs = sorted(p.name for p in (tmp_path / "local/runs").glob("*.csv"))
+    assert len(local_csvs) == 4
+    for name in local_csvs:
+        assert (tmp_path / "local/runs" / name).read_bytes() == (tmp_path / "dask/runs" / name).read_bytes()
+    with h5py.File(tmp_path / "local/results.h5") as a, h5py.File(tmp_path / "dask/results.h5") as b:
+        assert sorted(a["runs"]) == sorted(b["runs"])
+        for run in a["runs"]:
+            for name in a["runs"][run]:
+                assert a["runs"][run][name][()].tobytes() == b["runs"][run][name][()].tobytes()
