@@ -33,7 +33,7 @@ __all__ = [
 STATUSES = ("reproduced", "better", "differs")
 #: Every kind of claim the report must carry (the report tests check each has a row per preset).
 CLAIM_KINDS = ("hinf_gamma", "wt_peak", "mu_history", "mu_order", "mu_reduced_rp", "printed_rp",
-               "hinf_rp", "step_specs", "effort_hf", "pid_vs_mu")
+               "hinf_rp", "step_specs", "saturation_active", "effort_hf", "pid_vs_mu")
 _SYMBOL = {"phi": "φ", "gamma": "γ"}
 
 # The paper's statements, as references only (Sec. V, Figs. 8-14; Eq. 15-16).
@@ -218,6 +218,20 @@ def sweep_claims(preset: str, rows: Sequence[Mapping], source: str = "") -> list
                 "reproduced" if ok else "differs", reason,
                 {"overshoot_worst": os_worst, "settling_worst": ts_worst, "overshoot_nominal": os_nom,
                  "settling_nominal": ts_nom}, source))
+    tightest = min((s for s in saturations if s != "none"), key=float, default=None)
+    for controller in controllers if tightest else ():
+        group = [r for r in rows if r["controller"] == controller and r["saturation"] == tightest]
+        fractions = [_f(r, "saturated_fraction") for r in group]
+        least = min(fractions)
+        least_plant = group[fractions.index(least)]["plant"]
+        peak = max(_f(r, "peak_u") for r in group)
+        claims.append(Claim(
+            preset, "saturation_active", f"{controller}: the ±{tightest} rad saturation is active (Sec. V)",
+            "the saturation limits the control effort",
+            f"saturated in {100 * least:.2g} % of the samples at least ({least_plant}); peak |u| {peak:.3g} rad",
+            "reproduced" if least > 0 else "differs",
+            "active in every run" if least > 0 else f"never active for {least_plant}: |u| stays within ±{tightest}",
+            {"saturated_fraction_min": least, "peak_u_max": peak}, source))
     for channel in ("phi", "gamma"):
         sym = _SYMBOL[channel]
         tv = {}
