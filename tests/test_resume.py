@@ -1,0 +1,234 @@
+"""Resumable sweeps (orchestrator.resume): `eyecosim sweep` killed (SIGKILL) or interrupted
+(SIGINT) mid-way keeps its finished runs; rerunning it skips them and writes the same files as an
+uninterrupted sweep (timing fields aside). Stale entries (another configuration) are not reused."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import scipy.io
+
+from orchestrator.config import FmuInstance, RunConfig, RunResult
+from orchestrator.resume import ResumingExecutor, RunStore, RunStoreError, run_key
+from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache
+
+_fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
+
+ROOT = Path(__file__).resolve().parent.parent
+TIMING = {"wall_time_s", "fmu_time_s"}
+
+SCENARIO = """
+[scenario]
+name = "toy"
+
+[simulation]
+stop_time = 20.0
+step_size = 0.001
+output_interval = 50
+order = ["plant", "controller"]
+record = ["plant.y1", "plant.y2", "controller.u1", "controller.r1"]
+
+[fmus.plant]
+fmu = "ToyRobotRS.fmu"
+
+[fmus.controller]
+fmu = "ToyControllerRS.fmu"
+
+[[connections]]
+from = "controller.u1"
+to = "plant.u1"
+saturation = "sweep"
+
+[[connections]]
+from = "controller.u2"
+to = "plant.u2"
+
+[[connections]]
+from = "plant.y1"
+to = "controller.y1"
+
+[[connections]]
+from = "plant.y2"
+to = "controller.y2"
+
+[references.step_phi]
+"controller.r1" = { kind = "step", amplitude = 0.1 }
+"controller.r2" = { kind = "constant", value = 0.0 }
+
+[sweep]
+saturation = ["none", 0.1]
+"controller.g" = [1.0, 2.0, 3.0, 4.0]
+"""
+N_RUNS = 8
+
+
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("resume")
+    build_toy_robot(folder, "RS")
+    build_toy_controller(folder, "RS")
+    path = folder / "toy.toml"
+    path.write_text(SCENARIO)
+    return path
+
+
+def _command(scenario: Path, out: Path) -> list[str]:
+    return [sys.executable, "-m", "orchestrator", "sweep", str(scenario), "--out", str(out), "-j", "1", "--no-plots"]
+
+
+def _sweep(scenario: Path, out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(_command(scenario, out), capture_output=True, text=True, timeout=120, cwd=ROOT)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(scenario) -> Path:
+    out = scenario.parent / "uninterrupted"
+    done = _sweep(scenario, out)
+    assert done.returncode == 0, done.stderr
+    assert "resumed" not in done.stderr
+    return out
+
+
+def _stop_midway(scenario: Path, out: Path, how: signal.Signals, log: Path) -> subprocess.Popen:
+    """Start the sweep, wait until 2 runs are stored, send ``how``; return the stopped process.
+
+    The sweep runs in its own session; afterwards whatever is left of that process group (a
+    worker orphaned by SIGKILL of its parent, blocked on its pipe) is killed.
+    """
+    with open(log, "w") as stream:
+        process = subprocess.Popen(_command(scenario, out), cwd=ROOT, stdout=stream, stderr=stream,
+                                   text=True, start_new_session=True)
+    deadline = time.monotonic() + 90
+    try:
+        while len(list((out / "store").glob("*.pkl"))) < 2:
+            assert process.poll() is None, f"the sweep ended before it could be stopped: {log.read_text()}"
+            assert time.monotonic() < deadline, "no run was stored within 90 s"
+            time.sleep(0.01)
+        process.send_signal(how)
+        process.wait(timeout=60)
+    finally:
+        try:
+            os.killpg(process.pid, signal.SIGKILL)  # our sweep's own process group only
+        except ProcessLookupError:
+            pass
+        process.wait()
+    return process
+
+
+def _h5(path: Path) -> dict:
+    content = {}
+    with h5py.File(path) as h5:
+        content["attrs"] = dict(h5.attrs)
+        for run in h5["runs"]:
+            group = h5["runs"][run]
+            content[run] = {k: v for k, v in group.attrs.items() if k not in TIMING}
+            content[run]["data"] = {name: (group[name][()].tobytes(), dict(group[name].attrs)) for name in group}
+    return content
+
+
+def _mat(path: Path) -> dict:
+    data = scipy.io.loadmat(path, simplify_cells=True)
+    out = {}
+    for key, value in data.items():
+        if key.startswith("__"):
+            continue
+        if isinstance(value, dict):
+            value = {k: v for k, v in value.items() if k not in TIMING}
+        out[key] = repr(value) if not isinstance(value, dict) else {
+            k: (v.tobytes() if isinstance(v, np.ndarray) and v.dtype != object else repr(v)) for k, v in value.items()}
+    return out
+
+
+def _manifest(path: Path) -> dict:
+    manifest = json.loads(path.read_text())
+    for key in ("created", "wall_time_s", "fmu_time_s", "master_time_s", "git"):  # git: others commit meanwhile
+        manifest.pop(key, None)
+    for run in manifest["runs"]:
+        for key in TIMING:
+            run.pop(key)
+    return manifest
+
+
+def _same_outputs(a: Path, b: Path) -> None:
+    assert (a / "metrics.csv").read_bytes() == (b / "metrics.csv").read_bytes()
+    names = sorted(p.name for p in (a / "runs").glob("*.csv"))
+    assert len(names) == N_RUNS and names == sorted(p.name for p in (b / "runs").glob("*.csv"))
+    for name in names:
+        assert (a / "runs" / name).read_bytes() == (b / "runs" / name).read_bytes(), name
+    assert _h5(a / "results.h5") == _h5(b / "results.h5")
+    assert _mat(a / "results.mat") == _mat(b / "results.mat")
+    assert _manifest(a / "manifest.json") == _manifest(b / "manifest.json")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how, exit_code", [(signal.SIGKILL, -signal.SIGKILL), (signal.SIGINT, 130)], ids=["SIGKILL", "SIGINT"])
+def test_a_stopped_sweep_resumes_to_the_files_of_an_uninterrupted_one(scenario, uninterrupted, tmp_path, how, exit_code):
+    out = tmp_path / "out"
+    stopped = _stop_midway(scenario, out, how, tmp_path / "stopped.log")
+    assert stopped.returncode == exit_code
+    if how == signal.SIGINT:
+        assert "interrupted; nothing was written; the finished runs are kept in" in (tmp_path / "stopped.log").read_text()
+    stored = len(list((out / "store").glob("*.pkl")))
+    assert 2 <= stored < N_RUNS
+    assert not (out / "metrics.csv").exists()  # nothing was exported by the stopped sweep
+    rerun = _sweep(scenario, out)
+    assert rerun.returncode == 0, rerun.stderr
+    resumed = int(rerun.stderr.split("resumed ")[1].split(" of ")[0])
+    assert stored <= resumed < N_RUNS and f"resumed {resumed} of {N_RUNS} run(s)" in rerun.stderr
+    assert f"runs {N_RUNS - resumed}/{N_RUNS - resumed} done, 0 failed" in rerun.stderr
+    _same_outputs(uninterrupted, out)
+
+
+def _config(run_id: str, fmu: str, gain: float) -> RunConfig:
+    return RunConfig(run_id=run_id, fmus=(FmuInstance("controller", fmu, {"g": gain}),), connections=(),
+                     references=(), start_time=0.0, stop_time=1.0, step_size=0.1)
+
+
+class _Counting:
+    """An executor that records what it was asked to run and returns marked results."""
+
+    def __init__(self):
+        self.asked: list[str] = []
+
+    def run(self, configs, progress=None):
+        self.asked.extend(c.run_id for c in configs)
+        results = [RunResult(run_id=c.run_id, labels={}, status="ok", time=np.array([0.0, 0.1]),
+                             signals={"x.y": np.array([1.0, float(c.fmus[0].parameters["g"])])}) for c in configs]
+        for result in results:
+            if progress is not None:
+                progress.update(result)
+        return results
+
+
+def test_only_entries_of_the_same_configuration_and_fmu_bytes_are_reused(tmp_path):
+    hashes = {"A.fmu": "a" * 64}
+    store = RunStore(tmp_path / "store", hashes)
+    first = _Counting()
+    ResumingExecutor(first, store).run([_config("r1", "A.fmu", 1.0), _config("r2", "A.fmu", 2.0)])
+    assert first.asked == ["r1", "r2"] and len(list((tmp_path / "store").glob("*.pkl"))) == 2
+    again = _Counting()
+    results = ResumingExecutor(again, store).run([_config("r1", "A.fmu", 1.0), _config("r2", "A.fmu", 2.5)])
+    assert again.asked == ["r2"]  # r2's gain changed: its entry is stale
+    assert results[1].signals["x.y"][1] == 2.5
+    rebuilt = _Counting()
+    ResumingExecutor(rebuilt, RunStore(tmp_path / "store", {"A.fmu": "b" * 64})).run([_config("r1", "A.fmu", 1.0)])
+    assert rebuilt.asked == ["r1"]  # same configuration, another FMU archive
+    assert run_key(_config("r1", "A.fmu", 1.0), hashes) != run_key(_config("r1", "A.fmu", 1.0 + 2**-52), hashes)
+
+
+def test_failed_runs_are_not_stored_and_bad_ids_are_named(tmp_path):
+    store = RunStore(tmp_path / "store", {"A.fmu": "a" * 64})
+    assert store.save(_config("r1", "A.fmu", 1.0), RunResult(run_id="r1", labels={}, status="failed", error="x")) is None
+    assert store.load(_config("r1", "A.fmu", 1.0)) is None
+    with pytest.raises(RunStoreError, match=r"run id 'a/b' is not a safe file name"):
+        store.path(_config("a/b", "A.fmu", 1.0))
+    with pytest.raises(RunStoreError, match=r"FMU 'B.fmu' of instance 'controller' has no SHA-256"):
+        run_key(_config("r1", "B.fmu", 1.0), {"A.fmu": "a" * 64})
