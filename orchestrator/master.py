@@ -550,6 +550,19 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
 
         perf = _time.perf_counter
 
+        def step_all(t: float) -> None:
+            """fmi2DoStep on every instance from t; one FmiCallError naming every instance that failed."""
+            failures: list[FmiFailure] = []
+            for inst in instances:
+                try:
+                    _call(inst, "fmi2DoStep", inst.component, t, h, 1)
+                except FmiCallError as exc:
+                    failures.extend(exc.failures)
+                    if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
+                        break
+            if failures:
+                raise FmiCallError(failures, t)
+
         def resolve_point(k: int, t: float) -> None:
             """Set every instance's inputs at t_k in order; read its direct-feedthrough outputs."""
             for inst in instances:
@@ -570,17 +583,11 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
                 if k % interval == 0:
                     for obs in all_observers:
                         obs.inputs_at(k // interval, view)
-                failures = []
-                for inst in instances:
-                    try:
-                        _call(inst, "fmi2DoStep", inst.component, t, h, 1)
-                    except FmiCallError as exc:
-                        failures.extend(exc.failures)
-                        if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
-                            break
-                if failures:
+                try:
+                    step_all(t)
+                except FmiCallError:
                     fmu_time += perf() - tic
-                    raise FmiCallError(failures, t)
+                    raise
                 for inst in instances:
                     if inst.n_nft:
                         _call(inst, "fmi2GetReal", inst.component, inst.nft_vr, inst.n_nft, inst.nft_buf)
@@ -636,17 +643,8 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
             for k in range(n_steps):
                 t = t0 + k * h
                 t_next = t0 + (k + 1) * h
-                failures = []
                 tic = perf()
-                for inst in instances:
-                    try:
-                        _call(inst, "fmi2DoStep", inst.component, t, h, 1)
-                    except FmiCallError as exc:
-                        failures.extend(exc.failures)
-                        if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
-                            break
-                if failures:
-                    raise FmiCallError(failures, t)
+                step_all(t)
                 for inst in instances:
                     get_outputs(inst, t_next)
                 fmu_time += perf() - tic
