@@ -12,9 +12,10 @@ FMU kills that child (segfault, ``os._exit``, SIGKILL / the OOM killer), the Das
 ``RunResult(status="failed")`` with the exit code or signal, the next run gets a fresh child, and the
 Dask worker never dies, so no KilledWorker, no worker restarts and no rescheduling of a crashing run
 onto the other workers. A child also retires after a run in which an FMU returned fmi2Fatal.
-``isolate=False`` runs in the worker process itself; a crash then kills the worker, and the run
-(submitted with ``retries=0``) is reported failed with Dask's KilledWorker / CommClosedError as the
-reason (after the scheduler's ``distributed.scheduler.allowed-failures`` worker deaths).
+``isolate=False`` runs in the worker process itself (no child process: less overhead per run, for
+trusted FMUs); a crash then kills the worker, the nanny restarts it, the scheduler reschedules the
+run (a task's ``retries=0`` does not cover worker deaths) until ``distributed.scheduler.allowed-failures``
+deaths, then the run is reported failed with Dask's KilledWorker as the reason.
 
 FMU files: a `RunConfig` names local paths. On a LocalCluster (or a cluster on a shared filesystem)
 the workers read them directly (``ship_fmus=False``). With ``ship_fmus=True`` (the default) each
@@ -151,6 +152,10 @@ def _task(config: RunConfig, isolate: bool, shipped: Mapping[str, tuple[str, byt
     return result
 
 
+def _identity(value):
+    return value
+
+
 class DaskExecutor:
     """Runs configurations on a Dask cluster; results in the order of ``configs``.
 
@@ -192,7 +197,10 @@ class DaskExecutor:
                 for path in sorted({f.path for c in configs for f in c.fmus}):
                     data = Path(path).read_bytes()
                     payload[path] = (hashlib.sha256(data).hexdigest(), data)
-                [shipped] = client.scatter([payload], broadcast=True)
+                if self.isolate:  # workers do not die: one copy per worker, sent once
+                    [shipped] = client.scatter([payload], broadcast=True)
+                else:  # a task, so the scheduler can recompute it when a crash takes a worker down
+                    shipped = client.submit(_identity, payload, pure=False)
             batch = uuid.uuid4().hex
             futures = [client.submit(_task, config, self.isolate, shipped, pure=False, retries=0,
                                      key=f"eyecosim-run-{index}-{batch}")

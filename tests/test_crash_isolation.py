@@ -68,3 +68,19 @@ def test_dask_executor_records_each_crash_with_its_reason_and_finishes_the_other
     _check(DaskExecutor(client).run(runs), runs, healthy_reference)
     # the crashes happened in the per-run child processes: no Dask worker died or was replaced
     assert set(client.scheduler_info()["workers"]) == workers_before
+
+
+@pytest.mark.interop
+def test_without_isolation_a_crash_kills_dask_workers_and_is_reported_as_killed_worker(fmus, healthy_reference, client):
+    """The alternative design (isolate=False): Dask restarts the dead workers and, after its
+    allowed failures, reports KilledWorker for the crashing run; the healthy runs still finish."""
+    from orchestrator.dask_executor import DaskExecutor
+
+    modes = (0, 1, 0)
+    runs = crash_loop_runs(*fmus, modes)
+    results = DaskExecutor(client, isolate=False).run(runs)
+    assert [r.status for r in results] == ["ok", "failed", "ok"]
+    assert results[1].error.startswith("run 'r1_exit': the Dask task failed (KilledWorker: ")
+    for result in (results[0], results[2]):
+        expected = healthy_reference[result.run_id]
+        assert all(result.signals[n].tobytes() == expected.signals[n].tobytes() for n in expected.signals)
