@@ -136,11 +136,14 @@ class ResumingExecutor:
     Results come back in the order of ``configs`` and are those of the wrapped executor (a stored
     result is the pickled result of an earlier run of the same configuration on the same FMUs).
     The progress display counts only the runs that actually run; the number resumed is printed.
+    ``reuse=False`` runs everything (and stores it anew), so a fresh sweep is resumable too.
     """
 
-    def __init__(self, executor: Executor, store: RunStore, stream: IO[str] | None = None):
+    def __init__(self, executor: Executor, store: RunStore, stream: IO[str] | None = None,
+                 reuse: bool = True):
         self.executor = executor
         self.store = store
+        self.reuse = reuse
         self.stream = stream if stream is not None else sys.stderr
         self.resumed = 0
 
@@ -150,7 +153,8 @@ class ResumingExecutor:
         return getattr(self.executor, "jobs", None)
 
     def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
-        results: list[RunResult | None] = [self.store.load(config) for config in configs]
+        results: list[RunResult | None] = [self.store.load(config) if self.reuse else None
+                                           for config in configs]
         todo = [(i, c) for i, (c, r) in enumerate(zip(configs, results)) if r is None]
         self.resumed = len(configs) - len(todo)
         if self.resumed:

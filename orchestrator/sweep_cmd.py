@@ -41,7 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
                         help="run on a Dask cluster (distributed scheduler address, e.g. tcp://host:8786)")
     parser.add_argument("--fresh", action="store_true",
-                        help="ignore the finished runs stored in OUT/store (default: resume from them)")
+                        help="run everything again, ignoring (and replacing) the runs stored in OUT/store (default: resume from them)")
 
 
 def _plots(sweep, out_dir: Path, table) -> list[Path]:
@@ -93,11 +93,12 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
         executor = InProcessExecutor() if len(runs) == 1 else LocalExecutor(jobs or default_jobs())
     jobs_used = 1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None)
     out_dir = Path(args.out) if args.out else Path("results") / prepared.scenario.name
-    resuming = hasattr(args, "fresh") and not args.fresh  # only commands that offer --fresh
+    resuming = hasattr(args, "fresh")  # only commands that offer --fresh keep a run store
     if resuming:
         from .resume import ResumingExecutor, RunStore
 
-        executor = ResumingExecutor(executor, RunStore(out_dir / "store", prepared.fmu_hashes), stream=err)
+        executor = ResumingExecutor(executor, RunStore(out_dir / "store", prepared.fmu_hashes), stream=err,
+                                    reuse=not args.fresh)
     print(f"eyecosim {args.command}: {len(runs)} run(s) of '{prepared.scenario_path}' -> {out_dir}", file=err)
     try:
         sweep = execute(prepared, runs, executor, Progress(len(runs), stream=err), jobs=jobs_used)

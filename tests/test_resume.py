@@ -221,6 +221,10 @@ def test_only_entries_of_the_same_configuration_and_fmu_bytes_are_reused(tmp_pat
     rebuilt = _Counting()
     ResumingExecutor(rebuilt, RunStore(tmp_path / "store", {"A.fmu": "b" * 64})).run([_config("r1", "A.fmu", 1.0)])
     assert rebuilt.asked == ["r1"]  # same configuration, another FMU archive
+    fresh = _Counting()
+    ResumingExecutor(fresh, store, reuse=False).run([_config("r1", "A.fmu", 1.0), _config("r2", "A.fmu", 2.5)])
+    assert fresh.asked == ["r1", "r2"]  # --fresh: everything runs again ...
+    assert store.load(_config("r1", "A.fmu", 1.0)) is not None  # ... and is stored again
     assert run_key(_config("r1", "A.fmu", 1.0), hashes) != run_key(_config("r1", "A.fmu", 1.0 + 2**-52), hashes)
 
 
