@@ -8,7 +8,9 @@ time it prints, the workers' CPU time, and the worst / p95 of the overshoot and 
 ``aggregate.csv``.
 
 Run: .venv/bin/python benchmarks/monte_carlo.py [-n 1000] [--seed 2021] [-j 2] [--fmu-dir fmus]
-     [--out DIR] [--csv] [--scheduler ADDRESS]
+     [--out DIR] [--csv] [--scheduler ADDRESS | --local-cluster]
+``--local-cluster`` starts a Dask LocalCluster of -j worker processes (1 thread each) and runs the
+sweep on it through ``--scheduler``.
 """
 from __future__ import annotations
 
@@ -50,7 +52,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=None, help="output folder (default: a temporary one, removed)")
     parser.add_argument("--csv", action="store_true", help="also write a CSV per run")
     parser.add_argument("--scheduler", default=None, help="a Dask scheduler address instead of -j")
+    parser.add_argument("--local-cluster", action="store_true",
+                        help="start a Dask LocalCluster of -j workers and run on it")
     args = parser.parse_args(argv)
+    if args.local_cluster:
+        from distributed import LocalCluster
+
+        with LocalCluster(n_workers=args.jobs, threads_per_worker=1, processes=True,
+                          dashboard_address=None, silence_logs=40) as cluster:
+            rest = [a for a in (argv if argv is not None else sys.argv[1:]) if a != "--local-cluster"]
+            return main([*rest, "--scheduler", cluster.scheduler_address])
 
     from orchestrator.cli import main as eyecosim
 
@@ -71,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
         worker_cpu = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
         print(f"\nmonte carlo: {args.n} robots, eyecosim {' '.join(command[2:])}", file=sys.stderr)
         print(f"exit status {status}; total wall time {wall:.1f} s (execution, export, metrics, aggregate); "
-              f"worker CPU {worker_cpu:.1f} s", file=sys.stderr)
+              f"worker CPU {'not measured (Dask workers)' if args.scheduler else f'{worker_cpu:.1f} s'}",
+              file=sys.stderr)
         aggregate = out / "aggregate.csv"
         if aggregate.is_file():
             with open(aggregate, newline="") as handle:
