@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import csv
 import math
+import re
+from pathlib import Path
 
 import pytest
 
@@ -75,3 +77,54 @@ def test_plant_count_decides_whether_a_sweep_is_a_monte_carlo():
 def test_bad_arguments_are_named(kwargs, message):
     with pytest.raises(AggregateError, match=message):
         aggregate_metrics(_table(), **kwargs)
+
+
+# ------------------------------------------------------------------------------------------
+# written by `eyecosim sweep` for a Monte Carlo over plants (the real robot FMU, a hand-set PID)
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def built_fmus(tmp_path_factory):
+    from controller_fmu.fmu_build import build_controller_fmu
+    from controller_fmu.spec import write_spec
+    from plant_fmu.build import build_plant_fmu
+
+    folder = tmp_path_factory.mktemp("mc-fmus")
+    gains = {"kp": 1.5, "ki": 3.0, "kd": 0.05, "tf": 0.01}
+    spec = write_spec(folder / "PID.json", "PID", "pid", {"phi": gains, "gamma": gains},
+                      "hand-set PID for the Monte Carlo aggregation test", "test")
+    build_controller_fmu(spec, folder)
+    build_plant_fmu(folder)
+    return folder
+
+
+def test_eyecosim_sweep_over_monte_carlo_plants_writes_the_aggregate_of_its_metrics(built_fmus, tmp_path, capsys):
+    from orchestrator.cli import main
+
+    text = (ROOT / "scenarios" / "paper.toml").read_text()
+    text = re.sub(r"(?m)^controller = \[.*\]$", 'controller = ["PID"]', text)
+    text = re.sub(r"(?m)^plant = .*$", 'plant = "monte_carlo:3:7"', text)
+    text = re.sub(r"(?m)^saturation = \[.*\].*$", 'saturation = ["none"]', text)
+    text = re.sub(r"(?m)^reference = \[.*\].*$", 'reference = ["step_phi"]', text)
+    text = text.replace("stop_time = 3.0", "stop_time = 0.3")
+    scenario = tmp_path / "mc.toml"
+    scenario.write_text(text)
+    out = tmp_path / "out"
+    assert main(["sweep", str(scenario), "--out", str(out), "--fmu-dir", str(built_fmus), "-j", "2",
+                 "--no-plots", "--no-csv"]) == 0
+    assert "p95" in capsys.readouterr().out  # the aggregate table is printed
+    metrics = MetricsTable.from_csv(out / "metrics.csv")
+    assert sorted(set(metrics.column("plant"))) == ["mc0001", "mc0002", "mc0003"]
+    with open(out / "aggregate.csv", newline="") as handle:
+        rows = {(r["channel"], r["metric"]): r for r in csv.DictReader(handle)}
+    assert len(rows) == 2 * len(METRICS)
+    for channel in ("phi", "gamma"):
+        iae = sorted(metrics.select(channel=channel).column("iae"))
+        assert len(iae) == 3 and iae[0] < iae[2]  # the robots differ
+        row = rows[(channel, "iae")]
+        assert (row["controller"], row["n"], row["failed"]) == ("PID", "3", "0")
+        assert float(row["worst"]) == iae[2] and float(row["p50"]) == iae[1]  # median of 3: the middle one
+        assert float(row["mean"]) == pytest.approx(sum(iae) / 3, rel=1e-15)
+        assert float(row["p95"]) == pytest.approx(iae[1] + 0.9 * (iae[2] - iae[1]), rel=1e-14)  # position 1.9

@@ -137,6 +137,7 @@ def test_eyecosim_sweep_with_scheduler_writes_the_same_files_as_the_local_pool(t
     assert main(["sweep", str(scenario), "--out", str(tmp_path / "dask"), "--scheduler", address, "--no-plots"]) == 0
     assert "4 ok, 0 failed" in capsys.readouterr().err
     assert (tmp_path / "local/metrics.csv").read_bytes() == (tmp_path / "dask/metrics.csv").read_bytes()
+    assert not (tmp_path / "dask/aggregate.csv").exists()  # one plant: nothing to aggregate over
     local_csvs = sorted(p.name for p in (tmp_path / "local/runs").glob("*.csv"))
     assert len(local_csvs) == 4
     for name in local_csvs:
