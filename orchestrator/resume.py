@@ -37,7 +37,7 @@ _SAFE_NAME = re.compile(r"[A-Za-z0-9_.=+,\-]+")
 
 
 class RunStoreError(ValueError):
-    """A run that cannot be stored (its id is not a safe file name) or a store folder that is not one."""
+    """A store folder that is not a folder, an FMU without a hash, a result given for another run."""
 
 
 def _canonical(value: object) -> object:
@@ -77,11 +77,11 @@ class RunStore:
         self.fmu_hashes = dict(fmu_hashes)
 
     def path(self, config: RunConfig) -> Path:
-        """Where the entry of ``config`` lives."""
-        if not _SAFE_NAME.fullmatch(config.run_id) or config.run_id in (".", ".."):
-            raise RunStoreError(f"run store: run id {config.run_id!r} is not a safe file name; "
-                                f"expected letters, digits and _ . = + , -")
-        return self.folder / f"{config.run_id}.pkl"
+        """Where the entry of ``config`` lives: ``<run_id>.pkl``, or ``_<sha256 of the id>.pkl`` for
+        an id that is not a plain file name (a slash, a space, a leading dot, ...)."""
+        if _SAFE_NAME.fullmatch(config.run_id) and not config.run_id.startswith("."):
+            return self.folder / f"{config.run_id}.pkl"
+        return self.folder / f"_{hashlib.sha256(config.run_id.encode('utf-8')).hexdigest()[:32]}.pkl"
 
     def load(self, config: RunConfig) -> RunResult | None:
         """The stored result of ``config``, or None when absent, unreadable or made for another key."""
@@ -117,15 +117,23 @@ class RunStore:
 class _StoringProgress:
     """Stores each result as it arrives, then hands it to the real progress display."""
 
-    def __init__(self, store: RunStore, configs: Sequence[RunConfig], progress: Progress | None):
+    def __init__(self, store: RunStore, configs: Sequence[RunConfig], progress: Progress | None,
+                 stream: IO[str]):
         self.store = store
         self.by_id = {c.run_id: c for c in configs}
         self.progress = progress
+        self.stream = stream
+        self.broken: OSError | None = None
 
     def update(self, result: RunResult) -> None:
         config = self.by_id.get(result.run_id)
-        if config is not None:
-            self.store.save(config, result)
+        if config is not None and self.broken is None:
+            try:
+                self.store.save(config, result)
+            except OSError as exc:  # e.g. a full disk: the sweep goes on, only resuming is lost
+                self.broken = exc
+                print(f"run store '{self.store.folder}': cannot write ({exc}); the sweep goes on "
+                      f"without storing its runs", file=self.stream)
         if self.progress is not None:
             self.progress.update(result)
 
@@ -164,7 +172,7 @@ class ResumingExecutor:
             progress.total = len(todo)
         if todo:
             todo_configs = [c for _, c in todo]
-            fresh = self.executor.run(todo_configs, _StoringProgress(self.store, todo_configs, progress))
+            fresh = self.executor.run(todo_configs, _StoringProgress(self.store, todo_configs, progress, self.stream))
             for (index, _), result in zip(todo, fresh):
                 results[index] = result
         return results  # type: ignore[return-value]

@@ -228,11 +228,29 @@ def test_only_entries_of_the_same_configuration_and_fmu_bytes_are_reused(tmp_pat
     assert run_key(_config("r1", "A.fmu", 1.0), hashes) != run_key(_config("r1", "A.fmu", 1.0 + 2**-52), hashes)
 
 
-def test_failed_runs_are_not_stored_and_bad_ids_are_named(tmp_path):
+def test_failed_runs_are_not_stored_odd_ids_are_hashed_and_bad_input_is_named(tmp_path):
     store = RunStore(tmp_path / "store", {"A.fmu": "a" * 64})
     assert store.save(_config("r1", "A.fmu", 1.0), RunResult(run_id="r1", labels={}, status="failed", error="x")) is None
     assert store.load(_config("r1", "A.fmu", 1.0)) is None
-    with pytest.raises(RunStoreError, match=r"run id 'a/b' is not a safe file name"):
-        store.path(_config("a/b", "A.fmu", 1.0))
+    odd = _config("../a b", "A.fmu", 1.0)  # not a plain file name: stored under a hash of the id
+    assert store.path(odd).parent == store.folder and store.path(odd).name.startswith("_")
+    ResumingExecutor(_Counting(), store).run([odd])
+    assert store.load(odd).run_id == "../a b"
+    with pytest.raises(RunStoreError, match=r"result 'r2' given for run 'r1'"):
+        store.save(_config("r1", "A.fmu", 1.0), RunResult(run_id="r2", labels={}, status="ok"))
     with pytest.raises(RunStoreError, match=r"FMU 'B.fmu' of instance 'controller' has no SHA-256"):
         run_key(_config("r1", "B.fmu", 1.0), {"A.fmu": "a" * 64})
+
+
+def test_a_store_that_cannot_be_written_does_not_stop_the_sweep(tmp_path):
+    import io
+
+    (tmp_path / "file").write_text("a file where the store's parent folder should be")
+    stream = io.StringIO()
+    executor = ResumingExecutor(_Counting(), RunStore(tmp_path / "file" / "store", {"A.fmu": "a" * 64}), stream=stream)
+    results = executor.run([_config("r1", "A.fmu", 1.0), _config("r2", "A.fmu", 2.0)])
+    assert [r.status for r in results] == ["ok", "ok"] and results[1].signals["x.y"][1] == 2.0
+    assert f"run store '{tmp_path / 'file' / 'store'}': cannot write" in stream.getvalue()
+    assert stream.getvalue().count("cannot write") == 1  # said once, not per run
+    with pytest.raises(RunStoreError, match=r"run store '.*file': exists and is not a folder"):
+        RunStore(tmp_path / "file", {})
