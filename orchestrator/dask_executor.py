@@ -15,7 +15,8 @@ onto the other workers. A child also retires after a run in which an FMU returne
 ``isolate=False`` runs in the worker process itself (no child process: less overhead per run, for
 trusted FMUs); a crash then kills the worker, the nanny restarts it, the scheduler reschedules the
 run (a task's ``retries=0`` does not cover worker deaths) until ``distributed.scheduler.allowed-failures``
-deaths, then the run is reported failed with Dask's KilledWorker as the reason.
+deaths, then the run is reported failed with Dask's KilledWorker as the reason. Runs queued on
+the same worker count those deaths too and can be lost with it (reported as KilledWorker as well).
 
 FMU files: a `RunConfig` names local paths. On a LocalCluster (or a cluster on a shared filesystem)
 the workers read them directly (``ship_fmus=False``). With ``ship_fmus=True`` (the default) each

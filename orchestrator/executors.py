@@ -106,6 +106,24 @@ class InProcessExecutor:
         return results
 
 
+def _die_with_parent() -> None:
+    """On Linux, have the kernel SIGKILL this worker when its parent dies (a SIGKILLed sweep):
+    a forked worker holds a copy of the parent's end of its pipe, so it would never see EOF and
+    would wait (or block sending its result) forever as an orphan."""
+    if not sys.platform.startswith("linux"):
+        return
+    parent = os.getppid()
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:  # the parent died before the call
+        os._exit(1)
+
+
 def _worker_main(connection) -> None:
     """Worker loop: receive (index, config), send back (index, result, retire); ``None`` ends it.
 
@@ -115,6 +133,7 @@ def _worker_main(connection) -> None:
     from .master import fatal_count, run_safely
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops us
+    _die_with_parent()
     while True:
         try:
             task = connection.recv()

@@ -73,14 +73,20 @@ def test_dask_executor_records_each_crash_with_its_reason_and_finishes_the_other
 @pytest.mark.interop
 def test_without_isolation_a_crash_kills_dask_workers_and_is_reported_as_killed_worker(fmus, healthy_reference, client):
     """The alternative design (isolate=False): Dask restarts the dead workers and, after its
-    allowed failures, reports KilledWorker for the crashing run; the healthy runs still finish."""
+    allowed failures, reports KilledWorker for the crashing run. Runs the scheduler had queued on
+    the same worker count those deaths too and may be lost with it (why isolation is the default);
+    whatever does come back is right."""
     from orchestrator.dask_executor import DaskExecutor
 
     modes = (0, 1, 0)
     runs = crash_loop_runs(*fmus, modes)
     results = DaskExecutor(client, isolate=False).run(runs)
-    assert [r.status for r in results] == ["ok", "failed", "ok"]
+    assert [r.run_id for r in results] == [c.run_id for c in runs]
+    assert results[1].status == "failed"
     assert results[1].error.startswith("run 'r1_exit': the Dask task failed (KilledWorker: ")
     for result in (results[0], results[2]):
-        expected = healthy_reference[result.run_id]
-        assert all(result.signals[n].tobytes() == expected.signals[n].tobytes() for n in expected.signals)
+        if result.status == "ok":
+            expected = healthy_reference[result.run_id]
+            assert all(result.signals[n].tobytes() == expected.signals[n].tobytes() for n in expected.signals)
+        else:  # collateral: queued on a worker that the crash took down
+            assert "KilledWorker" in result.error

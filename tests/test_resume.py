@@ -97,6 +97,19 @@ def uninterrupted(scenario) -> Path:
     return out
 
 
+def _live_group_members(group: int) -> list[int]:
+    """Processes of a process group that are still running (not zombies), from /proc."""
+    members = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == group and fields[0] != "Z":
+            members.append(int(stat.parent.name))
+    return members
+
+
 def _stop_midway(scenario: Path, out: Path, how: signal.Signals, log: Path) -> subprocess.Popen:
     """Start the sweep, wait until 2 runs are stored, send ``how``; return the stopped process.
 
@@ -114,6 +127,10 @@ def _stop_midway(scenario: Path, out: Path, how: signal.Signals, log: Path) -> s
             time.sleep(0.01)
         process.send_signal(how)
         process.wait(timeout=60)
+        deadline = time.monotonic() + 10
+        while _live_group_members(process.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        process.survivors = _live_group_members(process.pid)
     finally:
         try:
             os.killpg(process.pid, signal.SIGKILL)  # our sweep's own process group only
@@ -174,6 +191,7 @@ def test_a_stopped_sweep_resumes_to_the_files_of_an_uninterrupted_one(scenario, 
     out = tmp_path / "out"
     stopped = _stop_midway(scenario, out, how, tmp_path / "stopped.log")
     assert stopped.returncode == exit_code
+    assert stopped.survivors == []  # no worker outlives the sweep, even a SIGKILLed one
     if how == signal.SIGINT:
         assert "interrupted; nothing was written; the finished runs are kept in" in (tmp_path / "stopped.log").read_text()
     stored = len(list((out / "store").glob("*.pkl")))
