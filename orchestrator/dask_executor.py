@@ -161,11 +161,12 @@ class DaskExecutor:
     """Runs configurations on a Dask cluster; results in the order of ``configs``.
 
     ``scheduler`` is an address (``tcp://host:8786``) or a ``distributed.Client``; a client made
-    from an address is closed after each `run`.
+    from an address is closed after each `run`. ``connect_timeout_s`` defaults to Dask's
+    ``distributed.comm.timeouts.connect``.
     """
 
     def __init__(self, scheduler, *, isolate: bool = True, ship_fmus: bool = True,
-                 connect_timeout_s: float = 20.0):
+                 connect_timeout_s: float | None = None):
         self.scheduler = scheduler
         self.connect_timeout_s = connect_timeout_s
         self.isolate = isolate
@@ -173,12 +174,15 @@ class DaskExecutor:
         self.jobs: int | None = None  # the cluster's thread count, known once connected
 
     def _client(self):
+        import dask
         from distributed import Client
 
         if not isinstance(self.scheduler, str):
             return self.scheduler, False
         try:
-            return Client(self.scheduler, timeout=f"{self.connect_timeout_s}s"), True
+            timeout = (f"{self.connect_timeout_s}s" if self.connect_timeout_s is not None
+                       else dask.config.get("distributed.comm.timeouts.connect"))
+            return Client(self.scheduler, timeout=timeout), True
         except (OSError, TimeoutError) as exc:
             raise DaskExecutorError(f"dask executor: cannot connect to the scheduler "
                                     f"'{self.scheduler}' ({type(exc).__name__}: {exc})") from exc

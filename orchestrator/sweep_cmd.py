@@ -10,7 +10,7 @@ finished run in ``OUT/store/`` and a rerun of the same command skips the stored 
 (`orchestrator.resume`; ``--fresh`` ignores them); ``--scheduler ADDRESS`` runs on a Dask cluster
 (`orchestrator.dask_executor`). Exit code 0 when every run succeeded,
 1 when any run failed (each named on stderr with its error), 2 when the scenario or an FMU is
-invalid (nothing is run then), 130 when interrupted (Ctrl-C) before the export (nothing written;
+invalid or the Dask scheduler cannot be reached (nothing is run then), 130 when interrupted (Ctrl-C) before the export (nothing written;
 every file is written atomically, so an interruption during the export leaves no partial file).
 """
 from __future__ import annotations
@@ -85,10 +85,12 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
         print(f"eyecosim {args.command}: {exc}", file=err)
         return 2
     runs = list(prepared.runs) if select is None else select(list(prepared.runs), args.parser)
+    cluster_errors: tuple[type[Exception], ...] = ()
     if executor is None and getattr(args, "scheduler", None):
-        from .dask_executor import DaskExecutor
+        from .dask_executor import DaskExecutor, DaskExecutorError
 
         executor = DaskExecutor(args.scheduler)
+        cluster_errors = (DaskExecutorError,)
     if executor is None:
         executor = InProcessExecutor() if len(runs) == 1 else LocalExecutor(jobs or default_jobs())
     jobs_used = 1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None)
@@ -102,6 +104,9 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
     print(f"eyecosim {args.command}: {len(runs)} run(s) of '{prepared.scenario_path}' -> {out_dir}", file=err)
     try:
         sweep = execute(prepared, runs, executor, Progress(len(runs), stream=err), jobs=jobs_used)
+    except cluster_errors as exc:
+        print(f"eyecosim {args.command}: {exc}", file=err)
+        return 2
     except KeyboardInterrupt:
         kept = f"; the finished runs are kept in '{out_dir / 'store'}': rerun to resume" if resuming else ""
         print(f"\neyecosim {args.command}: interrupted; nothing was written{kept}", file=err)

@@ -75,6 +75,20 @@ def test_a_shipped_fmu_is_checked_against_its_sha256(tmp_path):
         shipped_fmu_path("0" * 64, "X.fmu", data, root=tmp_path)
 
 
+def test_an_unreachable_scheduler_is_named_by_the_sweep_command(tmp_path, capsys):
+    import dask
+
+    build_toy_robot(tmp_path, "DS")
+    build_toy_controller(tmp_path, "DS")
+    scenario = tmp_path / "toy.toml"
+    scenario.write_text(SCENARIO)
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        status = main(["sweep", str(scenario), "--out", str(tmp_path / "out"), "--scheduler", "tcp://127.0.0.1:9"])
+    assert status == 2
+    assert "eyecosim sweep: dask executor: cannot connect to the scheduler 'tcp://127.0.0.1:9'" in capsys.readouterr().err
+    assert not (tmp_path / "out" / "metrics.csv").exists()
+
+
 def test_an_unreachable_scheduler_is_named():
     from orchestrator.dask_executor import DaskExecutor, DaskExecutorError
 
