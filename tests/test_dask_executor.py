@@ -3,6 +3,7 @@ executor, with or without shipping the FMU bytes, through `eyecosim sweep --sche
 from __future__ import annotations
 
 import io
+import json
 
 import h5py
 import pytest
@@ -152,6 +153,7 @@ def test_eyecosim_sweep_with_scheduler_writes_the_same_files_as_the_local_pool(t
     assert "4 ok, 0 failed" in capsys.readouterr().err
     assert (tmp_path / "local/metrics.csv").read_bytes() == (tmp_path / "dask/metrics.csv").read_bytes()
     assert not (tmp_path / "dask/aggregate.csv").exists()  # one plant: nothing to aggregate over
+    assert json.loads((tmp_path / "dask/manifest.json").read_text())["jobs"] == 2  # the cluster's threads
     local_csvs = sorted(p.name for p in (tmp_path / "local/runs").glob("*.csv"))
     assert len(local_csvs) == 4
     for name in local_csvs:
