@@ -3,8 +3,9 @@
 Every executor has one method, ``run(configs, progress=None) -> list[RunResult]``. Results depend
 only on each configuration (the master is deterministic), never on how many workers ran them or in
 which order they finished, so ``-j 1`` and ``-j 2`` give bit-identical results. Run failures come
-back as ``RunResult(status="failed")``; they never stop the other runs. A Dask executor can be added
-behind the same method (submit `orchestrator.master.run_safely` per configuration, gather in order).
+back as ``RunResult(status="failed")``; they never stop the other runs. `orchestrator.dask_executor`
+offers the same method on a Dask cluster, and `orchestrator.resume.ResumingExecutor` wraps any of
+them with a per-run result store.
 
 `LocalExecutor` (the default) keeps a pool of worker processes with one task in flight each. When a
 worker dies (a segfault in an FMU, ``os._exit``, the OOM killer), only its current run is lost: it is
