@@ -182,8 +182,10 @@ def _worst(rows: Sequence[Mapping], key: str) -> tuple[float, str]:
     return best_value, best_plant
 
 
-def sweep_claims(preset: str, rows: Sequence[Mapping], source: str = "") -> list[Claim]:
-    """The time-domain claims (Sec. V, Figs. 9, 11, 14) from a paper-scenario sweep's metrics rows."""
+def sweep_claims(preset: str, rows: Sequence[Mapping], source: str = "",
+                 summary: Mapping | None = None) -> list[Claim]:
+    """The time-domain claims (Sec. V, Figs. 9, 11, 14) from a paper-scenario sweep's metrics rows
+    (``summary``, the preset's design summary, adds the controllers' RP μ to the PID comparison)."""
     claims: list[Claim] = []
     rows = _stepped(rows)
     controllers = sorted({r["controller"] for r in rows})
@@ -270,12 +272,20 @@ def sweep_claims(preset: str, rows: Sequence[Mapping], source: str = "") -> list
                 "reproduced" if len(mu_wins) == 3 else "differs",
                 ("μ better in all three" if len(mu_wins) == 3 else
                  (f"μ better in {', '.join(mu_wins)} only. " if mu_wins else "PID better in all three. ") +
-                 "The paper does not say how its PID was tuned; "
-                 "ours minimizes the nominal IAE under the same effort weight (‖W_u K S‖∞ ≤ 1) and a sensitivity "
-                 "bound, which makes it a strong baseline; its robust-performance μ is still above 1 "
-                 "(see the design summary)"),
+                 "The paper does not say how its PID was tuned; ours minimizes the nominal step IAE "
+                 "within the reduced μ controller's own budget (its sensitivity peak and ‖W_u K S‖∞) with "
+                 "‖W T‖∞ ≤ 1, which makes it a strong baseline" + _rp_note(summary, channel)),
                 {"pid": p, "mu": m}, source))
     return claims
+
+
+def _rp_note(summary: Mapping | None, channel: str) -> str:
+    """'; RP μ: PID x, reduced μ y' from a design summary, or nothing without one."""
+    try:
+        peaks = summary["channels"][channel]["rp_peak_mu"]
+        return f"; robust-performance μ: PID {float(peaks['PID']):.3f}, reduced μ {float(peaks['MuReduced']):.3f}"
+    except (TypeError, KeyError):
+        return ""
 
 
 def _finite(value):

@@ -104,6 +104,34 @@ def _gravity_drift(t_end: float = 3.0, h: float = 1e-3) -> tuple[float, str]:
     return worst, which
 
 
+def _sampling_note(preset: str, designs: Path, rows: list[dict]) -> str:
+    """How much the 1 kHz sampled-data loop changes each controller's overshoot on the nominal robot:
+    the continuous loop with the robot's exact nominal channel Kp/(s² + Kd s + Kp) against the sweep's
+    nominal, unsaturated run."""
+    import control
+
+    from controller_fmu.loops import step_metrics
+    from controller_fmu.spec import read_spec
+    from plant_fmu.robot import PlantConfig
+
+    cfg = PlantConfig()
+    plants = {"phi": control.tf([cfg.Kp1], [1.0, cfg.Kd1, cfg.Kp1]),
+              "gamma": control.tf([cfg.Kp2], [1.0, cfg.Kd2, cfg.Kp2])}
+    parts = []
+    for name in _CONTROLLERS:
+        systems = read_spec(designs / preset / f"{name}.json")[1]
+        for (channel, G), K in zip(plants.items(), systems):
+            continuous = step_metrics(G, K).overshoot_pct
+            sampled = [float(r["overshoot_pct"]) for r in rows
+                       if r["controller"] == name and r["plant"] == "nominal" and r["saturation"] == "none"
+                       and r["channel"] == channel and r["reference"] == f"step_{channel}"]
+            if sampled:
+                parts.append(f"{name} {channel} {continuous:.1f} → {sampled[0]:.1f} %")
+    return (f"Sampling ({preset} preset): overshoot of the continuous loop with the robot's exact nominal "
+            f"channel Kp/(s² + Kd s + Kp) → the 1 kHz sampled-data loop on the nominal robot FMU (no "
+            f"saturation): " + "; ".join(parts) + ".")
+
+
 def _design(preset: str, designs: Path, plant_fmu: Path):
     from controller_fmu.design import run_design, write_design
 
@@ -275,7 +303,8 @@ def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: 
         metrics_path = sweeps / preset / "metrics.csv"
         with metrics_path.open(newline="", encoding="utf-8") as handle:
             rows = list(csv.DictReader(handle))
-        claims += sweep_claims(preset, rows, source=str(metrics_path.relative_to(out)))
+        claims += sweep_claims(preset, rows, source=str(metrics_path.relative_to(out)), summary=summary)
+        details.append(_sampling_note(preset, designs, rows))
         figure_list += stages.run(f"sweep figures ({preset})",
                                   lambda p=preset, s=sweep, t=table: _sweep_figures(p, s, t, figures))
     stage_lines = [f"{name}: {seconds:.1f} s" for name, seconds in stages.times.items()]

@@ -87,7 +87,7 @@ def test_report_numbers_equal_the_summary_and_metrics(reproduced):
     by_key = {(c["kind"], c["claim"]): c for c in claims}
     for c in design_claims("paper", summary):
         assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
-    for c in sweep_claims("paper", rows):
+    for c in sweep_claims("paper", rows, summary=summary):
         assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
     gamma = {c["claim"]: c["values"]["gamma"] for c in claims if c["kind"] == "hinf_gamma"}
     assert gamma["H∞ optimal γ, channel φ (Sec. V)"] == summary["channels"]["phi"]["hinf"]["gamma"]
