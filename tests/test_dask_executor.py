@@ -12,7 +12,7 @@ from dask_cluster import local_cluster
 from orchestrator.cli import main
 from orchestrator.config import Connection, FmuInstance, RunConfig, Saturation
 from orchestrator.executors import LocalExecutor, Progress
-from toy_fmus import build_toy_controller, build_toy_gain, build_toy_plant, build_toy_robot, isolated_fmu_cache
+from toy_fmus import build_toy_controller, build_toy_gain, build_toy_plant, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
 pytestmark = pytest.mark.interop
 
@@ -99,47 +99,7 @@ def test_an_unreachable_scheduler_is_named():
         DaskExecutor("tcp://127.0.0.1:9", connect_timeout_s=1.0).run(configs)
 
 
-SCENARIO = """
-[scenario]
-name = "toy"
-
-[simulation]
-stop_time = 0.3
-step_size = 0.01
-order = ["plant", "controller"]
-record = ["plant.y1", "plant.y2", "controller.u1", "controller.r1"]
-
-[fmus.plant]
-fmu = "ToyRobotDS.fmu"
-
-[fmus.controller]
-fmu = "ToyControllerDS.fmu"
-
-[[connections]]
-from = "controller.u1"
-to = "plant.u1"
-saturation = "sweep"
-
-[[connections]]
-from = "controller.u2"
-to = "plant.u2"
-
-[[connections]]
-from = "plant.y1"
-to = "controller.y1"
-
-[[connections]]
-from = "plant.y2"
-to = "controller.y2"
-
-[references.step_phi]
-"controller.r1" = { kind = "step", amplitude = 0.1 }
-"controller.r2" = { kind = "constant", value = 0.0 }
-
-[sweep]
-saturation = ["none", 0.1]
-"controller.g" = [1.0, 3.0]
-"""
+SCENARIO = toy_loop_scenario("DS", stop_time=0.3, step_size=0.01, gains=(1.0, 3.0))
 
 
 def test_eyecosim_sweep_with_scheduler_writes_the_same_files_as_the_local_pool(tmp_path, client, capsys):

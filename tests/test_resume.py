@@ -18,55 +18,14 @@ import scipy.io
 
 from orchestrator.config import FmuInstance, RunConfig, RunResult
 from orchestrator.resume import ResumingExecutor, RunStore, RunStoreError, run_key
-from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache
+from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 
 ROOT = Path(__file__).resolve().parent.parent
 TIMING = {"wall_time_s", "fmu_time_s"}
 
-SCENARIO = """
-[scenario]
-name = "toy"
-
-[simulation]
-stop_time = 20.0
-step_size = 0.001
-output_interval = 50
-order = ["plant", "controller"]
-record = ["plant.y1", "plant.y2", "controller.u1", "controller.r1"]
-
-[fmus.plant]
-fmu = "ToyRobotRS.fmu"
-
-[fmus.controller]
-fmu = "ToyControllerRS.fmu"
-
-[[connections]]
-from = "controller.u1"
-to = "plant.u1"
-saturation = "sweep"
-
-[[connections]]
-from = "controller.u2"
-to = "plant.u2"
-
-[[connections]]
-from = "plant.y1"
-to = "controller.y1"
-
-[[connections]]
-from = "plant.y2"
-to = "controller.y2"
-
-[references.step_phi]
-"controller.r1" = { kind = "step", amplitude = 0.1 }
-"controller.r2" = { kind = "constant", value = 0.0 }
-
-[sweep]
-saturation = ["none", 0.1]
-"controller.g" = [1.0, 2.0, 3.0, 4.0]
-"""
+SCENARIO = toy_loop_scenario("RS", stop_time=20.0, step_size=0.001, gains=(1.0, 2.0, 3.0, 4.0), output_interval=50)
 N_RUNS = 8
 
 

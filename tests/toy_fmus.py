@@ -22,7 +22,7 @@ import subprocess
 import zipfile
 from pathlib import Path
 
-__all__ = ["isolated_fmu_cache", "build_toy_plant", "build_toy_gain", "build_toy_robot", "build_toy_controller", "build_c_toy", "add_units", "have_c_compiler", "rewrite_archive"]
+__all__ = ["isolated_fmu_cache", "toy_loop_scenario", "build_toy_plant", "build_toy_gain", "build_toy_robot", "build_toy_controller", "build_c_toy", "add_units", "have_c_compiler", "rewrite_archive"]
 
 _PLANT = '''
 import math
@@ -153,6 +153,54 @@ class {cls}(Fmi2Slave):
         self.u2 = self.g * (self.r2 - self.y2)
         return True
 '''
+
+
+def toy_loop_scenario(tag: str, *, stop_time: float, step_size: float, gains, output_interval: int = 1) -> str:
+    """The toy robot + controller loop (build_toy_robot / build_toy_controller with ``tag``) as a
+    scenario: the command u1 saturated by the swept level (none, 0.1), a step on r1, the controller
+    gain g swept over ``gains``."""
+    return f"""
+[scenario]
+name = "toy"
+
+[simulation]
+stop_time = {stop_time!r}
+step_size = {step_size!r}
+output_interval = {output_interval}
+order = ["plant", "controller"]
+record = ["plant.y1", "plant.y2", "controller.u1", "controller.r1"]
+
+[fmus.plant]
+fmu = "ToyRobot{tag}.fmu"
+
+[fmus.controller]
+fmu = "ToyController{tag}.fmu"
+
+[[connections]]
+from = "controller.u1"
+to = "plant.u1"
+saturation = "sweep"
+
+[[connections]]
+from = "controller.u2"
+to = "plant.u2"
+
+[[connections]]
+from = "plant.y1"
+to = "controller.y1"
+
+[[connections]]
+from = "plant.y2"
+to = "controller.y2"
+
+[references.step_phi]
+"controller.r1" = {{ kind = "step", amplitude = 0.1 }}
+"controller.r2" = {{ kind = "constant", value = 0.0 }}
+
+[sweep]
+saturation = ["none", 0.1]
+"controller.g" = [{", ".join(repr(float(g)) for g in gains)}]
+"""
 
 
 def isolated_fmu_cache(tmp_path_factory):
