@@ -74,7 +74,7 @@ class RunConfig:
     start_time: float
     stop_time: float
     step_size: float
-    algorithm: str = "gauss-seidel"  # or "jacobi"
+    algorithm: str = "gauss-seidel"  # or "jacobi", "sampled" (see orchestrator.master)
     record: tuple[tuple[str, str], ...] = ()  # (instance, variable); empty = every output
     output_interval: int = 1  # record every n-th communication point
     labels: Mapping[str, str] = field(default_factory=dict)
