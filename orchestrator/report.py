@@ -329,6 +329,11 @@ def write_report(report_dir: str | Path, claims: Sequence[Claim], figures: Seque
     """Write report.md, index.html and claims.json into ``report_dir`` (each atomically)."""
     report_dir = Path(report_dir)
     report_dir.mkdir(parents=True, exist_ok=True)
+    counts = "; ".join(
+        f"{preset}: " + ", ".join(f"{sum(1 for c in claims if c.preset == preset and c.status == st)} {st}"
+                                  for st in STATUSES)
+        for preset in dict.fromkeys(c.preset for c in claims))
+    intro = [*intro, f"Claims by status — {counts}."]
     md = [f"# {title}", "", *intro, "", "## Claims: the paper against ours", "", _markdown_table(claims), ""]
     if details:
         md += ["## Notes", "", *details, ""]
