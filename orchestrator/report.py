@@ -26,6 +26,7 @@ __all__ = [
     "Claim",
     "Figure",
     "design_claims",
+    "step_spec_claims",
     "sweep_claims",
     "write_report",
 ]
@@ -33,7 +34,7 @@ __all__ = [
 STATUSES = ("reproduced", "better", "differs")
 #: Every kind of claim the report must carry (the report tests check each has a row per preset).
 CLAIM_KINDS = ("hinf_gamma", "wt_peak", "mu_history", "mu_order", "mu_reduced_rp", "printed_rp",
-               "hinf_rp", "step_specs", "saturation_active", "effort_hf", "pid_vs_mu")
+               "hinf_rp", "step_specs", "step_specs_settled", "saturation_active", "effort_hf", "pid_vs_mu")
 _SYMBOL = {"phi": "φ", "gamma": "γ"}
 
 # The paper's statements, as references only (Sec. V, Figs. 8-14; Eq. 15-16).
@@ -182,14 +183,23 @@ def _worst(rows: Sequence[Mapping], key: str) -> tuple[float, str]:
     return best_value, best_plant
 
 
-def sweep_claims(preset: str, rows: Sequence[Mapping], source: str = "",
-                 summary: Mapping | None = None) -> list[Claim]:
-    """The time-domain claims (Sec. V, Figs. 9, 11, 14) from a paper-scenario sweep's metrics rows
-    (``summary``, the preset's design summary, adds the controllers' RP μ to the PID comparison)."""
-    claims: list[Claim] = []
-    rows = _stepped(rows)
+def _sorted_labels(rows: Sequence[Mapping]) -> tuple[list[str], list[str]]:
     controllers = sorted({r["controller"] for r in rows})
     saturations = sorted({r["saturation"] for r in rows}, key=lambda s: (s != "none", s))
+    return controllers, saturations
+
+
+def step_spec_claims(preset: str, rows: Sequence[Mapping], source: str = "", *, settled: bool = False
+                     ) -> list[Claim]:
+    """Overshoot < 20 % and 2 % settling < 1 s over all robots, per controller and saturation (Sec. V).
+
+    ``settled``: the rows come from `scenarios/paper_settled.toml`, where each robot first comes to
+    rest at its own equilibrium (the gravity residual of a perturbed robot already taken up by the
+    loop) and the step follows; kind ``step_specs_settled``.
+    """
+    claims: list[Claim] = []
+    rows = _stepped(rows)
+    controllers, saturations = _sorted_labels(rows)
     for controller in controllers:
         for saturation in saturations:
             group = [r for r in rows if r["controller"] == controller and r["saturation"] == saturation]
@@ -203,23 +213,38 @@ def sweep_claims(preset: str, rows: Sequence[Mapping], source: str = "",
             ok = os_worst < 20 and ts_worst < 1
             nominal_ok = os_nom < 20 and ts_nom < 1
             if ok:
-                reason = "every plant meets both"
-            elif nominal_ok:
+                reason = "every robot meets both"
+            elif nominal_ok and not settled:
                 reason = (f"the nominal robot meets both (overshoot {os_nom:.1f} %, settling {ts_nom:.2f} s); "
                           f"the perturbed robots do not: their IDC uses nominal parameters, so the gravity "
                           f"residual pulls the pose away from the operating point from t = 0 and the "
-                          f"outer loop has to remove that sag while it tracks the step")
+                          f"outer loop has to remove that sag while it tracks the step (see the settled rows)")
+            elif nominal_ok:
+                reason = (f"the nominal robot meets both (overshoot {os_nom:.1f} %, settling {ts_nom:.2f} s); "
+                          f"the perturbed robots do not, even from rest: robustness, not the start")
             else:
                 reason = (f"the nominal robot gives overshoot {os_nom:.1f} %, settling {ts_nom:.2f} s "
                           f"on the nonlinear robot under this saturation")
+            start = "from rest at its equilibrium, " if settled else ""
             claims.append(Claim(
-                preset, "step_specs",
-                f"{controller}, saturation {saturation}: overshoot and 2 % settling over all 16 robots, both channels",
+                preset, "step_specs_settled" if settled else "step_specs",
+                f"{controller}, saturation {saturation}: overshoot and 2 % settling over all 16 robots "
+                f"({start}both channels)",
                 "< 20 %, < 1 s (claimed for H∞ and reduced μ)",
                 f"worst {os_worst:.1f} % ({os_plant}), {ts_worst:.2f} s ({ts_plant}); nominal {os_nom:.1f} %, {ts_nom:.2f} s",
                 "reproduced" if ok else "differs", reason,
                 {"overshoot_worst": os_worst, "settling_worst": ts_worst, "overshoot_nominal": os_nom,
                  "settling_nominal": ts_nom}, source))
+    return claims
+
+
+def sweep_claims(preset: str, rows: Sequence[Mapping], source: str = "",
+                 summary: Mapping | None = None) -> list[Claim]:
+    """The time-domain claims (Sec. V, Figs. 9, 11, 14) from a paper-scenario sweep's metrics rows
+    (``summary``, the preset's design summary, adds the controllers' RP μ to the PID comparison)."""
+    claims = step_spec_claims(preset, rows, source)
+    rows = _stepped(rows)
+    controllers, saturations = _sorted_labels(rows)
     tightest = min((s for s in saturations if s != "none"), key=float, default=None)
     for controller in controllers if tightest else ():
         group = [r for r in rows if r["controller"] == controller and r["saturation"] == tightest]

@@ -20,10 +20,12 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["add_arguments", "run", "reproduce", "ReproduceError", "PRESETS", "PAPER_SCENARIO"]
+__all__ = ["add_arguments", "run", "reproduce", "ReproduceError", "PRESETS", "PAPER_SCENARIO",
+           "SETTLED_SCENARIO"]
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 PAPER_SCENARIO = PROJECT_ROOT / "scenarios" / "paper.toml"
+SETTLED_SCENARIO = PROJECT_ROOT / "scenarios" / "paper_settled.toml"
 PRESETS = ("paper", "identified")
 _CONTROLLERS = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
 
@@ -42,6 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="design presets to reproduce (default: both)")
     parser.add_argument("--scenario", default=str(PAPER_SCENARIO), metavar="TOML",
                         help="the sweep scenario (default: scenarios/paper.toml)")
+    parser.add_argument("--settled-scenario", default=str(SETTLED_SCENARIO), metavar="TOML",
+                        help="the same study with every robot first at rest, run with the first preset's "
+                             "controllers (default: scenarios/paper_settled.toml)")
 
 
 class _Stages:
@@ -254,11 +259,26 @@ def _sweep_figures(preset: str, sweep, table, figures: Path) -> list:
     return out
 
 
+def _settled_figures(preset: str, sweep, table, figures: Path) -> list:
+    """Fig. 11 again for the settled study: reduced μ and H∞ on φ, saturation ±1.5 rad."""
+    from . import plots
+    from .report import Figure
+
+    out = []
+    for controller, number in (("Hinf", 9), ("MuReduced", 11)):
+        stem = f"fig{number}_{controller}_phi_sat1.5_{preset}_settled"
+        plots.plot_step_family(sweep.results, controller, "phi", figures / stem, saturation="1.5",
+                               configs=sweep.configs, metrics=table)
+        out.append(Figure(f"{controller}: step on phi at 1.5 s from rest, all 16 robots, saturation 1.5, "
+                          f"{preset} preset", f"Fig. {number}, settled start", f"figures/{stem}"))
+    return out
+
+
 def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: Path = PAPER_SCENARIO,
-              stream=None) -> Path:
+              settled_scenario: Path | None = SETTLED_SCENARIO, stream=None) -> Path:
     """Run the whole chain into ``out``; returns the report's index.html."""
     from . import design_figures as df
-    from .report import Figure, design_claims, sweep_claims, write_report
+    from .report import Figure, design_claims, step_spec_claims, sweep_claims, write_report
 
     _check_writable(out)
     stages = _Stages(stream)
@@ -307,6 +327,16 @@ def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: 
         details.append(_sampling_note(preset, designs, rows))
         figure_list += stages.run(f"sweep figures ({preset})",
                                   lambda p=preset, s=sweep, t=table: _sweep_figures(p, s, t, figures))
+        if settled_scenario is not None and preset == presets[0]:
+            settled, settled_table = stages.run(
+                f"settled sweep ({preset})",
+                lambda f=preset_fmus: _sweep(Path(settled_scenario), f, sweeps / f"{preset}_settled", jobs))
+            settled_path = sweeps / f"{preset}_settled" / "metrics.csv"
+            with settled_path.open(newline="", encoding="utf-8") as handle:
+                claims += step_spec_claims(preset, list(csv.DictReader(handle)),
+                                           source=str(settled_path.relative_to(out)), settled=True)
+            figure_list += stages.run(f"settled sweep figures ({preset})",
+                                      lambda p=preset, s=settled, t=settled_table: _settled_figures(p, s, t, figures))
     stage_lines = [f"{name}: {seconds:.1f} s" for name, seconds in stages.times.items()]
     total = time.perf_counter() - stages.start
     intro = [
@@ -330,7 +360,8 @@ def run(args: argparse.Namespace) -> int:
     if args.jobs is not None and args.jobs < 1:
         args.parser.error(f"-j/--jobs {args.jobs}; expected an integer >= 1")
     try:
-        index = reproduce(Path(args.out), presets=tuple(args.presets), jobs=args.jobs, scenario=Path(args.scenario))
+        index = reproduce(Path(args.out), presets=tuple(args.presets), jobs=args.jobs, scenario=Path(args.scenario),
+                          settled_scenario=Path(args.settled_scenario))
     except ReproduceError as exc:
         print(f"eyecosim reproduce: {exc}", file=sys.stderr)
         return 1

@@ -17,17 +17,19 @@ import pytest
 
 from orchestrator import report as report_mod
 from orchestrator.cli import main
-from orchestrator.report import CLAIM_KINDS, STATUSES, design_claims, sweep_claims
+from orchestrator.report import CLAIM_KINDS, STATUSES, design_claims, step_spec_claims, sweep_claims
 
 ROOT = Path(__file__).resolve().parent.parent
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-def _small_scenario(tmp: Path) -> Path:
-    text = (ROOT / "scenarios" / "paper.toml").read_text(encoding="utf-8")
+def _small_scenario(tmp: Path, name: str = "paper") -> Path:
+    """``scenarios/<name>.toml`` on two robots, cut to 1 s after the step."""
+    text = (ROOT / "scenarios" / f"{name}.toml").read_text(encoding="utf-8")
     text = text.replace('plant = "all"', 'plant = ["nominal", "pert03"]')
     text = re.sub(r"stop_time = 3\.0", "stop_time = 1.0", text)
-    path = tmp / "paper_small.toml"
+    text = re.sub(r"stop_time = 4\.5", "stop_time = 2.5", text)
+    path = tmp / f"{name}_small.toml"
     path.write_text(text, encoding="utf-8")
     return path
 
@@ -37,7 +39,8 @@ def reproduced(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("reproduce")
     out = tmp / "out"
     code = main(["reproduce", "--out", str(out), "--presets", "paper", "-j", "2",
-                 "--scenario", str(_small_scenario(tmp))])
+                 "--scenario", str(_small_scenario(tmp)),
+                 "--settled-scenario", str(_small_scenario(tmp, "paper_settled"))])
     assert code == 0
     return out
 
@@ -88,6 +91,10 @@ def test_report_numbers_equal_the_summary_and_metrics(reproduced):
     for c in design_claims("paper", summary):
         assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
     for c in sweep_claims("paper", rows, summary=summary):
+        assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
+    with (reproduced / "sweep" / "paper_settled" / "metrics.csv").open(newline="", encoding="utf-8") as handle:
+        settled = list(csv.DictReader(handle))
+    for c in step_spec_claims("paper", settled, settled=True):
         assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
     gamma = {c["claim"]: c["values"]["gamma"] for c in claims if c["kind"] == "hinf_gamma"}
     assert gamma["H∞ optimal γ, channel φ (Sec. V)"] == summary["channels"]["phi"]["hinf"]["gamma"]
