@@ -3,3 +3,5 @@
 Design modules use numpy/scipy/control; ``controller_fmu.runtime`` is standard-library only, because it
 runs inside the FMUs.
 """
+
+__all__: list[str] = []

@@ -3,3 +3,5 @@
 The model modules import only the standard library and each other (relative imports), so they can be
 shipped inside an FMU under any package name.
 """
+
+__all__: list[str] = []
