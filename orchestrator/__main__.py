@@ -1,8 +1,9 @@
 """``python -m orchestrator`` is the same as the ``eyecosim`` command."""
 import sys
 
-__all__: list[str] = []
-
 from .cli import main
 
-sys.exit(main())
+__all__: list[str] = []
+
+if __name__ == "__main__":  # guarded, so that spawn-started worker processes can import it
+    sys.exit(main())
