@@ -514,8 +514,9 @@ def test_paper_scenario_end_to_end_on_real_fmus(built_fmus, tmp_path):
     text = re.sub(r"(?m)^plant = .*$", 'plant = ["nominal"]', text)
     text = re.sub(r"(?m)^saturation = \[.*\].*$", "saturation = [1.5]", text)
     text = text.replace("stop_time = 3.0", "stop_time = 1.0")
-    text = text.replace('"plant.tau1", "plant.tau2",', '"plant.tau1", "plant.tau2", "plant.tip_x", '
-                                                      '"plant.tip_y", "plant.tip_z",')
+    assert '"plant.u1", "plant.u2",' in text
+    text = text.replace('"plant.u1", "plant.u2",', '"plant.u1", "plant.u2", "plant.tip_x", '
+                                                  '"plant.tip_y", "plant.tip_z",')
     path = tmp_path / "slice.toml"
     path.write_text(text)
     prepared = prepare(path, built_fmus)  # load + check_against_model_descriptions
