@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from typing import Protocol, Sequence
 
-__all__ = ["ControllerError", "Channel", "ChannelBank", "check_step", "check_limits"]
+__all__ = ["ControllerError", "Channel", "ChannelBank", "check_step", "check_limits", "SteppingChannel"]
 
 
 class ControllerError(ValueError):
@@ -44,6 +44,16 @@ class Channel(Protocol):
     def advance(self, e: float) -> None: ...
 
     def step(self, e: float) -> float: ...
+
+
+class SteppingChannel:
+    """Base of the concrete channels: ``step`` is output then advance, the same for every kind."""
+
+    def step(self, e: float) -> float:
+        """output(e), then advance(e); returns u_k."""
+        u = self.output(e)
+        self.advance(e)
+        return u
 
 
 def check_step(h: float, owner: str) -> float:

@@ -26,7 +26,7 @@ import math
 from operator import mul
 from typing import Callable, Sequence
 
-from .channels import ChannelBank, ControllerError, check_limits, check_step
+from .channels import ChannelBank, ControllerError, SteppingChannel, check_limits, check_step
 from .spec import ControllerSpec
 from .zoh import zoh_discretize
 
@@ -68,7 +68,7 @@ def _as_matrix(value: Sequence[Sequence[float]], label: str, owner: str) -> tupl
     return tuple(rows)
 
 
-class LtiChannel:
+class LtiChannel(SteppingChannel):
     """One SISO channel u = K(s) e given by continuous-time (A, B, C, D); see the module docstring.
 
     A is n×n, B n×1, C 1×n, D 1×1 (n = 0 for a static gain, with A = B = [] and C = [] or [[]]).
@@ -187,13 +187,6 @@ class LtiChannel:
                 if (unclamped > self._upper and moved > 0) or (unclamped < self._lower and moved < 0):
                     return
         self._x = candidate
-
-    def step(self, e: float) -> float:
-        """output(e), then advance(e); returns u_k."""
-        u = self.output(e)
-        self.advance(e)
-        return u
-
 
 class LtiController(ChannelBank):
     """Independent LTI channels (channel 1 φ, channel 2 γ), built from a validated kind-lti spec."""

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 
-from .channels import ChannelBank, ControllerError, check_limits, check_step
+from .channels import ChannelBank, ControllerError, SteppingChannel, check_limits, check_step
 from .spec import ControllerSpec
 
 __all__ = ["pid_state_space", "PidChannel", "PidController"]
@@ -55,7 +55,7 @@ def pid_state_space(kp: float, ki: float, kd: float, tf: float
     return a, b, c, d
 
 
-class PidChannel:
+class PidChannel(SteppingChannel):
     """One SISO parallel PID channel (see the module docstring for the discretization and anti-windup)."""
 
     def __init__(self, kp: float, ki: float, kd: float, tf: float, *,
@@ -129,13 +129,6 @@ class PidChannel:
         if integrate:
             self.integral += self._h * e
         self.filtered = self._filter_decay * self.filtered + self._filter_gain * e
-
-    def step(self, e: float) -> float:
-        """output(e), then advance(e); returns u_k."""
-        u = self.output(e)
-        self.advance(e)
-        return u
-
 
 class PidController(ChannelBank):
     """Independent PID channels (channel 1 φ, channel 2 γ), built from a validated kind-pid spec."""
