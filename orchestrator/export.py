@@ -1,8 +1,9 @@
 """Write results: a CSV per run, one HDF5 and one MATLAB file per sweep, and ``manifest.json``.
 
-Every file is written atomically: into a temporary file in the same directory, then moved into place
-with ``os.replace``. A failure or a KeyboardInterrupt while writing removes the temporary file and
-leaves any previous version untouched, so a reader never sees a partial file.
+Every file is written atomically by `fmibuild.atomic` (a temporary file in the same directory with
+the user's umask, then moved into place with ``os.replace``): a failure or a KeyboardInterrupt while
+writing removes the temporary file and leaves any previous version untouched, so a reader never sees
+a partial file. (`atomic_path`/`atomic_open` are re-exported here for the orchestrator's writers.)
 
 * CSV: ``time [s]`` then one column per recorded variable, ``plant.y1 [rad]`` (the unit in brackets
   when the FMU declares one); values written with ``repr`` so they read back bit-exactly.
@@ -13,11 +14,11 @@ leaves any previous version untouched, so a reader never sees a partial file.
   id; fields ``run_id``, ``status``, ``error``, ``time``, ``labels``, ``signals``, ``units`` and
   ``variables`` (the original ``instance.variable`` names, in the order of ``signals``' fields).
 * ``manifest.json``: scenario text, SHA-256 of every FMU, package and dependency versions, git
-  revision, per-run status and timing, seed.
+  revision, per-run status and timing (and its CSV), seed, and ``files``: every file of the result
+  set (relative paths; the resumable run store ``store/`` aside), written last.
 """
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import datetime as _dt
 import hashlib
@@ -27,11 +28,12 @@ import platform
 import re
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
-from typing import Iterator, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
+
+from fmibuild.atomic import atomic_open, atomic_path
 
 from .config import RunConfig, RunResult
 
@@ -47,6 +49,7 @@ __all__ = [
     "package_versions",
     "git_revision",
     "build_manifest",
+    "run_csv_name",
     "write_manifest",
     "MANIFEST_FORMAT",
 ]
@@ -58,36 +61,6 @@ _MATLAB_MAX = 63  # namelengthmax
 
 class ExportError(ValueError):
     """A result that cannot be exported as asked (e.g. a CSV for a failed run)."""
-
-
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """A temporary path next to ``path``; moved onto ``path`` only if the block finishes."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(handle)
-    temporary_path = Path(temporary)
-    try:
-        yield temporary_path
-        os.replace(temporary_path, target)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            temporary_path.unlink()
-        raise
-
-
-@contextlib.contextmanager
-def atomic_open(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator:
-    """``open`` on a temporary file that replaces ``path`` when the block finishes without error."""
-    if "b" not in mode:
-        kwargs.setdefault("encoding", "utf-8")
-        kwargs.setdefault("newline", "")
-    with atomic_path(path) as temporary:
-        with open(temporary, mode, **kwargs) as handle:
-            yield handle
-            handle.flush()
-            os.fsync(handle.fileno())
 
 
 def _column_title(name: str, unit: str) -> str:
@@ -243,10 +216,27 @@ def git_revision(directory: str | os.PathLike | None = None) -> dict[str, object
     return {"revision": revision, "dirty": bool(status.strip())}
 
 
+def run_csv_name(run_id: str) -> str:
+    """The file name of a run's CSV: ``<run_id>.csv``; an id that is not a plain file name (a slash,
+    a space, a leading dot) or is too long for one gets a sanitized, shortened name tagged with a hash
+    of the id (`orchestrator.output_folder.file_name`), so no id writes outside ``runs/``."""
+    from .output_folder import file_name
+
+    plain = re.sub(r"[^A-Za-z0-9_.=+,-]", "_", run_id)
+    if plain != run_id or plain.startswith(".") or not plain:
+        plain = f"{plain.lstrip('.')}~{hashlib.sha256(run_id.encode('utf-8')).hexdigest()[:16]}"
+    return file_name(plain, ".csv")
+
+
 def build_manifest(*, scenario_text: str, scenario_path: str, fmu_hashes: Mapping[str, str],
                    results: Sequence[RunResult], seed: int | None = None, jobs: int | None = None,
-                   wall_time_s: float | None = None, extra: Mapping[str, object] | None = None) -> dict:
-    """The manifest of a sweep as a plain dict (see the module docstring for its content)."""
+                   wall_time_s: float | None = None, extra: Mapping[str, object] | None = None,
+                   files: Sequence[str] | None = None, csv_files: Mapping[str, str] | None = None) -> dict:
+    """The manifest of a sweep as a plain dict (see the module docstring for its content).
+
+    ``files``: every file of the result set (relative paths, the manifest included), so a reader can
+    tell the set is complete; ``csv_files``: run id -> its CSV's relative path."""
+    csv_files = dict(csv_files or {})
     return {
         "format": MANIFEST_FORMAT,
         "format_version": 1,
@@ -272,6 +262,7 @@ def build_manifest(*, scenario_text: str, scenario_path: str, fmu_hashes: Mappin
                 "error": r.error,
                 "wall_time_s": r.wall_time_s,
                 "fmu_time_s": r.fmu_time_s,
+                **({"csv": csv_files[r.run_id]} if r.run_id in csv_files else {}),
             }
             for r in results
         ],
@@ -279,6 +270,7 @@ def build_manifest(*, scenario_text: str, scenario_path: str, fmu_hashes: Mappin
             "runs": len(results),
             "failed": sum(1 for r in results if r.status != "ok"),
         },
+        **({"files": sorted(files)} if files is not None else {}),
         **dict(extra or {}),
     }
 

@@ -20,7 +20,7 @@ from typing import Sequence
 from .config import RunConfig, RunResult
 from .executors import Executor, Progress
 from .export import (
-    build_manifest, write_hdf5, write_manifest, write_mat, write_run_csv,
+    build_manifest, run_csv_name, write_hdf5, write_manifest, write_mat, write_run_csv,
 )
 from .fmu_files import check_fmu
 from .master import check_run_config
@@ -101,6 +101,7 @@ class SweepResult:
     jobs: int | None = None
     wall_time_s: float = 0.0
     files: list[Path] = field(default_factory=list)
+    csv_files: dict[str, str] = field(default_factory=dict)
 
     @property
     def failed(self) -> list[RunResult]:
@@ -116,11 +117,13 @@ class SweepResult:
         return sum(r.wall_time_s - r.fmu_time_s for r in self.results if r.status == "ok")
 
     def to_csv_dir(self, directory: str | os.PathLike) -> list[Path]:
-        """One CSV per successful run, ``<directory>/<run_id>.csv``."""
+        """One CSV per successful run, ``<directory>/<run_id>.csv`` (`export.run_csv_name`)."""
         written = []
         for result in self.results:
             if result.status == "ok":
-                written.append(write_run_csv(result, Path(directory) / f"{result.run_id}.csv"))
+                name = run_csv_name(result.run_id)
+                written.append(write_run_csv(result, Path(directory) / name))
+                self.csv_files[result.run_id] = f"{Path(directory).name}/{name}"
         self.files.extend(written)
         return written
 
@@ -137,18 +140,19 @@ class SweepResult:
         self.files.append(Path(path))
         return Path(path)
 
-    def manifest(self) -> dict:
-        """The manifest of this sweep (scenario, FMU hashes, versions, git, seeds, per-run status)."""
+    def manifest(self, files: Sequence[str] | None = None) -> dict:
+        """The manifest of this sweep (scenario, FMU hashes, versions, git, seeds, per-run status);
+        ``files``: every file of the result set, listed in it."""
         return build_manifest(
             scenario_text=self.prepared.scenario_text, scenario_path=self.prepared.scenario_path,
             fmu_hashes=self.prepared.fmu_hashes, results=self.results,
             seed=scenario_seeds(self.prepared.scenario_text), jobs=self.jobs,
-            wall_time_s=self.wall_time_s,
+            wall_time_s=self.wall_time_s, files=files, csv_files=self.csv_files,
             extra={"fmu_time_s": self.fmu_time_s(), "master_time_s": self.master_time_s()})
 
-    def write_manifest(self, path: str | os.PathLike) -> Path:
-        """Write `manifest` as JSON."""
-        written = write_manifest(path, self.manifest())
+    def write_manifest(self, path: str | os.PathLike, files: Sequence[str] | None = None) -> Path:
+        """Write `manifest` as JSON (``files``: the result set's files, the manifest included)."""
+        written = write_manifest(path, self.manifest(files))
         self.files.append(written)
         return written
 

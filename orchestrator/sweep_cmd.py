@@ -10,8 +10,11 @@ finished run in ``OUT/store/`` and a rerun of the same command skips the stored 
 (`orchestrator.resume`; ``--fresh`` ignores them); ``--scheduler ADDRESS`` runs on a Dask cluster
 (`orchestrator.dask_executor`). Exit code 0 when every run succeeded,
 1 when any run failed (each named on stderr with its error), 2 when the scenario or an FMU is
-invalid or the Dask scheduler cannot be reached (nothing is run then), 130 when interrupted (Ctrl-C) before the export (nothing written;
-every file is written atomically, so an interruption during the export leaves no partial file).
+invalid, ``--out`` cannot be used (an existing file, not writable, a folder of other files, in use by
+another command) or the Dask scheduler cannot be reached (nothing is run then), 130 when interrupted
+(Ctrl-C; nothing written). Every output goes into a staging folder beside ``--out`` that replaces it
+in one rename at the end (`orchestrator.output_folder`), so ``--out`` always holds one complete
+result set, the previous or the new one, whose ``manifest.json`` lists every file of it.
 """
 from __future__ import annotations
 
@@ -19,7 +22,7 @@ import argparse
 import sys
 from pathlib import Path
 
-__all__ = ["add_arguments", "run", "add_common_arguments", "run_pipeline"]
+__all__ = ["add_arguments", "run", "add_common_arguments", "run_pipeline", "default_out", "SWEEP_OUTPUTS"]
 
 
 def add_common_arguments(parser: argparse.ArgumentParser) -> None:
@@ -67,24 +70,67 @@ def _aggregate(sweep, table, out_dir: Path, err, command: str) -> int:
     return 0
 
 
+SWEEP_OUTPUTS = ("runs", "plots", "results.h5", "results.mat", "metrics.csv", "aggregate.csv", "manifest.json",
+                 "store")
+
+
+def default_out(scenario_name: str) -> Path:
+    """``results/<scenario name>``, the name made a plain, short file name."""
+    import re
+
+    from .output_folder import file_name
+
+    return Path("results") / file_name(re.sub(r"[^A-Za-z0-9_.=+,-]", "_", scenario_name).lstrip(".") or "scenario")
+
+
 def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
-    """Prepare, execute, export, metrics, plots; ``select(runs, parser)`` picks the runs to execute."""
-    from .executors import InProcessExecutor, LocalExecutor, Progress, default_jobs
+    """Prepare, execute, export, metrics, plots; ``select(runs, parser)`` picks the runs to execute.
+
+    Everything is written into a staging folder that replaces ``--out`` in one rename at the end
+    (`orchestrator.output_folder`): ``--out`` holds the previous result set or the new one, never a
+    mix, whatever stops the command; a second command on the same ``--out`` is refused at once.
+    """
     from .fmu_files import FmuFileError
     from .master import RunConfigError
+    from .output_folder import OutputFolder, OutputFolderError, check_output_folder
     from .scenario import ScenarioError
-    from .sweep import execute, prepare
+    from .sweep import prepare
 
     err = sys.stderr
     jobs = getattr(args, "jobs", None)
     if jobs is not None and jobs < 1:
         args.parser.error(f"-j/--jobs {jobs}; expected an integer >= 1")
+    resuming = hasattr(args, "fresh")  # only commands that offer --fresh keep a run store
     try:
+        if args.out:
+            check_output_folder(args.out, SWEEP_OUTPUTS)  # before any work
         prepared = prepare(args.scenario, args.fmu_dir)
-    except (ScenarioError, FmuFileError, RunConfigError) as exc:
+    except (ScenarioError, FmuFileError, RunConfigError, OutputFolderError) as exc:
         print(f"eyecosim {args.command}: {exc}", file=err)
         return 2
     runs = list(prepared.runs) if select is None else select(list(prepared.runs), args.parser)
+    out_dir = Path(args.out) if args.out else default_out(prepared.scenario.name)
+    try:
+        with OutputFolder(out_dir, args.command, SWEEP_OUTPUTS, store=resuming) as folder:
+            return _execute_and_write(args, prepared, runs, executor, folder, resuming)
+    except OutputFolderError as exc:
+        print(f"eyecosim {args.command}: {exc}", file=err)
+        return 2
+    except KeyboardInterrupt:
+        kept = f"; the finished runs are kept in '{out_dir / 'store'}': rerun to resume" if resuming else ""
+        print(f"\neyecosim {args.command}: interrupted; nothing was written{kept}", file=err)
+        return 130
+
+
+def _execute_and_write(args, prepared, runs, executor, folder, resuming: bool) -> int:
+    """Run ``runs`` (stored in ``--out``/store when resuming), write every output into the stage,
+    the manifest last, and swap the stage in."""
+    from .executors import InProcessExecutor, LocalExecutor, Progress, default_jobs
+    from .sweep import execute
+
+    err = sys.stderr
+    jobs = getattr(args, "jobs", None)
+    out_dir, stage = folder.out, folder.stage
     cluster_errors: tuple[type[Exception], ...] = ()
     if executor is None and getattr(args, "scheduler", None):
         from .dask_executor import DaskExecutor, DaskExecutorError
@@ -94,8 +140,6 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
     if executor is None:
         executor = InProcessExecutor() if len(runs) == 1 else LocalExecutor(jobs or default_jobs())
     jobs_used = 1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None)
-    out_dir = Path(args.out) if args.out else Path("results") / prepared.scenario.name
-    resuming = hasattr(args, "fresh")  # only commands that offer --fresh keep a run store
     if resuming:
         from .resume import ResumingExecutor, RunStore
 
@@ -107,10 +151,6 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
     except cluster_errors as exc:
         print(f"eyecosim {args.command}: {exc}", file=err)
         return 2
-    except KeyboardInterrupt:
-        kept = f"; the finished runs are kept in '{out_dir / 'store'}': rerun to resume" if resuming else ""
-        print(f"\neyecosim {args.command}: interrupted; nothing was written{kept}", file=err)
-        return 130
     if getattr(executor, "jobs", None) is not None and sweep.jobs is None:
         sweep.jobs = executor.jobs  # a Dask cluster's thread count is known once connected
     status = 0
@@ -118,9 +158,9 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
         print(f"FAILED {failed.error}", file=err)
         status = 1
     if not args.no_csv:
-        sweep.to_csv_dir(out_dir / "runs")
-    sweep.to_hdf5(out_dir / "results.h5")
-    sweep.to_mat(out_dir / "results.mat")
+        sweep.to_csv_dir(stage / "runs")
+    sweep.to_hdf5(stage / "results.h5")
+    sweep.to_mat(stage / "results.mat")
     table = None
     try:
         table = sweep.metrics()
@@ -128,18 +168,19 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
         print(f"eyecosim {args.command}: metrics: {exc}", file=err)
         status = 1
     else:
-        table.to_csv(out_dir / "metrics.csv")
+        table.to_csv(stage / "metrics.csv")
         print(table.format_table())
-        status = max(status, _aggregate(sweep, table, out_dir, err, args.command))
+        status = max(status, _aggregate(sweep, table, stage, err, args.command))
     if not args.no_plots and len(sweep.failed) < len(sweep.results):
         try:
-            _plots(sweep, out_dir, table)
+            _plots(sweep, stage, table)
         except ImportError as exc:
             print(f"eyecosim {args.command}: plots skipped: {exc}", file=err)
         except (ValueError, KeyError) as exc:
             print(f"eyecosim {args.command}: plots: {exc}", file=err)
             status = 1
-    sweep.write_manifest(out_dir / "manifest.json")
+    sweep.write_manifest(stage / "manifest.json", files=[*folder.files(), "manifest.json"])
+    folder.commit()
     ok = len(sweep.results) - len(sweep.failed)
     print(f"eyecosim {args.command}: {ok} ok, {len(sweep.failed)} failed, {sweep.wall_time_s:.1f} s "
           f"(FMU {sweep.fmu_time_s():.1f} s, master {sweep.master_time_s():.1f} s summed over runs)", file=err)
