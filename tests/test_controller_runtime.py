@@ -29,6 +29,7 @@ from controller_fmu.runtime.lti import LtiChannel, LtiController
 from controller_fmu.runtime.pid import PidChannel, PidController, pid_state_space
 from controller_fmu.runtime.saturation import Saturation, saturate
 from controller_fmu.runtime.zoh import DiscretizationError, zoh_discretize
+from tolerances import balance, expm_bound, rel_fro
 
 RNG_SEED = 20261213
 
@@ -237,10 +238,17 @@ def test_zoh_of_the_paper_s_hinf_controller_matches_high_precision():
     m[:n, :n], m[:n, n:] = k.A * h, k.B * h
     exact = _expm_decimal(m, digits=80)
     ad, bd, _, _ = zoh_discretize(k.A.tolist(), k.B.tolist(), k.C.tolist(), k.D.tolist(), h)
-    # Measured: 3e-12 and 8e-12 (scipy.linalg.expm: 4e-12 and 2e-12; without balancing ours 2e-11, 8e-11).
-    assert _rel(ad, exact[:n, :n]) < 1e-11
-    assert _rel(bd, exact[:n, n:]) < 2e-11
-    assert _rel(ad, scipy.linalg.expm(m)[:n, :n]) < 2e-11
+    ours = np.eye(n + 1)
+    ours[:n, :n], ours[:n, n:] = ad, bd
+    # Derived bound (k comes from LAPACK, so its entries and any measured error differ per machine):
+    # a power-of-two diagonal similarity is exact, and an exp that is backward stable after balancing
+    # is accurate to n·ε·κ_exp of the balanced matrix (~1e-7 here; κ_exp of m itself is ~1e9).
+    # Measured in those coordinates, so a graded 1e10-entry realization is not penalized.
+    balanced, scale = balance(m)
+    in_balanced = lambda x: x * scale[None, :] / scale[:, None]  # noqa: E731  D⁻¹ X D
+    assert rel_fro(in_balanced(ours), in_balanced(exact)) < expm_bound(balanced)
+    # scipy does not balance: its own error is bounded by the condition of m (a gross check only).
+    assert rel_fro(ours, scipy.linalg.expm(m)) < expm_bound(balanced) + expm_bound(m)
 
 
 @pytest.mark.parametrize("wt", [1e-6, 0.3, 2.0, 50.0, 700.0])

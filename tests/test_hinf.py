@@ -15,6 +15,7 @@ from controller_fmu.hinf import (
 from controller_fmu.loops import StateSpaceData, as_ss, freqresp, loop_response
 from controller_fmu.problem import SynthesisError, paper_problem
 from controller_fmu.weights import effort_weight, performance_weight
+from tolerances import freqresp_error
 
 PAPER = paper_problem()
 # Sec. V: "gamma_opt = 0.9987 and gamma_opt = 0.9953, respectively for two channels"
@@ -74,11 +75,23 @@ def test_augmented_plant_closed_loop_is_the_mixed_sensitivity_stack(designs):
     ch = PAPER.channel("phi")
     Ws, Wu = performance_weight(1.0), effort_weight(ch.alpha)
     K = designs["phi"].K
-    cl = freqresp(lower_lft(augmented_plant(ch.G, Ws, Wu, ch.W), K), OMEGA[::10])[:, :, 0]
-    loop = loop_response(ch.G, K, OMEGA[::10])
-    expected = np.stack([freqresp(Ws, OMEGA[::10])[:, 0, 0] * loop.S, ch.alpha * loop.KS,
-                         freqresp(ch.W, OMEGA[::10])[:, 0, 0] * loop.T], axis=1)
-    np.testing.assert_allclose(cl, expected, rtol=1e-7, atol=1e-12)
+    omega = OMEGA[::10]
+    closed = lower_lft(augmented_plant(ch.G, Ws, Wu, ch.W), K)
+    cl = freqresp(closed, omega)[:, :, 0]
+    loop = loop_response(ch.G, K, omega)
+    ws, w = freqresp(Ws, omega)[:, 0, 0], freqresp(ch.W, omega)[:, 0, 0]
+    expected = np.stack([ws * loop.S, ch.alpha * loop.KS, w * loop.T], axis=1)
+    # Derived bound, not measured (K has a pole near 6e8 rad/s, so plain rtol is machine-dependent):
+    # each response is known to freqresp_error (its componentwise condition·ε), and S = 1/(1 + GK)
+    # carries δS = |S|²(|K| δG + |G| δK) into KS and T = GKS to first order; add the closed loop's own.
+    dg, dk, dws, dw = (freqresp_error(sys, omega)[:, 0, 0] for sys in (ch.G, K, Ws, ch.W))
+    g, k, s, t = (np.abs(x) for x in (loop.G, loop.K, loop.S, loop.T))
+    ds = s ** 2 * (k * dg + g * dk)
+    bound = np.stack([np.abs(ws) * ds + s * dws, ch.alpha * (s * dk + k * ds),
+                      np.abs(w) * (k * s * dg + g * s * dk + g * k * ds) + t * dw], axis=1)
+    bound += freqresp_error(closed, omega)[:, :, 0]
+    assert np.all(np.abs(cl - expected) <= bound)
+    assert np.median(bound / np.abs(expected)) < 1e-5  # still a sharp test: a wrong term is O(1)
 
 
 def test_hinf_norm_of_first_order_lag():

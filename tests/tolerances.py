@@ -1,0 +1,128 @@
+"""Error bounds for the numerical tests, derived from the conditioning of each problem.
+
+A tolerance measured on one machine fails on another CPU or BLAS kernel (issue 11 item 1): the
+inputs themselves (a controller from LAPACK, a balanced realization) differ by round-off between
+machines, and so does every library result computed from them. Each helper here returns a
+first-order bound of the form  (number of operations) · ε · (condition of the problem)  for a
+backward-stable computation, so it holds on any IEEE machine, while a real regression (a wrong
+formula, a missing term, a truncated series) is off by many orders of magnitude more.
+
+References: Higham, "Accuracy and Stability of Numerical Algorithms" (2002), §2-§3 (sums and
+products), §7 (linear systems); Higham, "Functions of Matrices" (2008), §3.1 and §10.2 (the
+condition number of the matrix exponential).
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+__all__ = [
+    "EPS",
+    "SAFETY",
+    "rel_fro",
+    "balance",
+    "expm_bound",
+    "solve_bound",
+    "sum_bound",
+    "freqresp_error",
+]
+
+EPS = float(np.finfo(float).eps)  # 2.2e-16, the spacing of doubles at 1 (twice the unit round-off)
+
+# The first-order bounds drop constants of order 1 (norm equivalences √n, the 2 in γ_n ≈ n·u/(1-n·u),
+# second-order terms); one decimal order of safety covers them. Not a fudge factor for a machine:
+# every bound below is already a worst case over rounding errors.
+SAFETY = 10.0
+
+
+def rel_fro(actual, expected) -> float:
+    """‖actual − expected‖_F / ‖expected‖_F (the norm the condition numbers below are stated in)."""
+    actual, expected = np.asarray(actual), np.asarray(expected)
+    return float(np.linalg.norm(actual - expected) / np.linalg.norm(expected))
+
+
+def balance(a) -> tuple[np.ndarray, np.ndarray]:
+    """(D⁻¹ A D, diag D) with D a diagonal of powers of two (LAPACK gebal, no permutations).
+
+    Exact in floating point, so exp(A) = D exp(D⁻¹ A D) D⁻¹ exactly: an algorithm that balances
+    (ours does) makes its round-off in the balanced coordinates, where the problem is better
+    conditioned; compare there.
+    """
+    balanced, (scale, _) = scipy.linalg.matrix_balance(np.asarray(a, dtype=float), permute=False,
+                                                       separate=True)
+    return balanced, scale
+
+
+def expm_bound(a) -> float:
+    """Relative (Frobenius) forward error bound of exp(A) computed by a backward-stable method.
+
+    n·ε·κ_exp(A), with κ_exp(A) = ‖L(A, ·)‖ ‖A‖ / ‖exp(A)‖ the relative condition number of the
+    exponential (Higham 2008, Eq. 3.2 and Thm. 10.13; scipy.linalg.expm_cond computes it exactly
+    from the Kronecker form of the Fréchet derivative). The Padé stage of scaling and squaring has
+    a backward error below the unit round-off by construction (Al-Mohy & Higham 2009); the n
+    accounts for the matrix products of the squaring phase.
+    """
+    a = np.asarray(a, dtype=float)
+    return SAFETY * a.shape[0] * EPS * max(float(scipy.linalg.expm_cond(a)), 1.0)
+
+
+def solve_bound(a) -> float:
+    """Relative forward error bound of x = A⁻¹ b by Gaussian elimination with partial pivoting.
+
+    n·ε·κ₂(A) (Higham 2002, Thm. 7.2 with the backward error of Thm. 9.5, growth factor ~1 in
+    practice for the small systems here).
+    """
+    a = np.asarray(a)
+    return SAFETY * a.shape[0] * EPS * float(np.linalg.cond(a))
+
+
+def sum_bound(terms, axis=None) -> np.ndarray:
+    """Absolute error bound of a floating-point sum (or dot product) of `terms`: n·ε·Σ|term|.
+
+    Recursive summation (Higham 2002, Eq. 4.4); the order of the additions (pairwise in numpy,
+    blocked in a BLAS) only makes it smaller.
+    """
+    terms = np.abs(np.asarray(terms))
+    n = terms.size if axis is None else terms.shape[axis]
+    return SAFETY * max(n, 1) * EPS * np.sum(terms, axis=axis)
+
+
+def freqresp_error(sys, omega) -> np.ndarray:
+    """Absolute error bound of G(jω) = C (jωI − A)⁻¹ B + D in floating point, per ω and entry.
+
+    Shape (len(omega), outputs, inputs). The componentwise condition of the evaluation: with
+    R = (jωI − A)⁻¹, ∂G/∂A_ij = (C R)_{·i} (R B)_{j·}, so relative changes of ε in every entry of
+    A, B, C, D move G by at most ε·(|CR| |A| |RB| + |CR| |B| + |C| |RB| + |D|). Invariant under a
+    diagonal change of state coordinates (balancing), so a stiff, badly scaled realization is not
+    penalized for its scaling. The n covers the round-off of the evaluation itself (a balanced
+    solve or eigendecomposition, then n-term dot products), and the fact that a realization from
+    LAPACK is only known to round-off anyway (another machine computes a slightly different one).
+    """
+    from controller_fmu.loops import as_ss  # the data class only; the evaluation is done here
+
+    data = as_ss(sys)
+    omega = np.asarray(omega, dtype=float)
+    n = data.order
+    abs_d = np.abs(data.D)[None]
+    if n == 0:
+        return SAFETY * EPS * np.broadcast_to(abs_d, (omega.size,) + data.D.shape).copy()
+    shifted = 1j * omega[:, None, None] * np.eye(n)[None] - data.A[None]
+    rb = np.abs(np.linalg.solve(shifted, np.broadcast_to(data.B, (omega.size,) + data.B.shape)))
+    cr = np.abs(np.linalg.solve(np.swapaxes(shifted, 1, 2),
+                                np.broadcast_to(data.C.T, (omega.size,) + data.C.T.shape)))
+    cr = np.swapaxes(cr, 1, 2)  # |C R|, (N, p, n)
+    sensitivity = (cr @ np.abs(data.A)[None] @ rb + cr @ np.abs(data.B)[None]
+                   + np.abs(data.C)[None] @ rb + abs_d)
+    # The modal route (controller_fmu.loops.freqresp diagonalizes A = V Λ V⁻¹ when κ(V) < 1e8) sums
+    # the partial fractions (C V)_i (V⁻¹ B)_i / (jω − λ_i), whose sizes can far exceed |G| (they
+    # cancel), each known to ~κ(V)·ε (Bauer-Fike: eigenvalues and eigenvectors to κ(V)·ε).
+    eigvals, vecs = np.linalg.eig(data.A)
+    cm = np.abs(data.C @ vecs)  # (p, n)
+    bm = np.abs(np.linalg.solve(vecs, data.B))  # (n, m)
+    # An eigenvalue moves by ~κ(V)·ε·‖A‖ (‖A‖ of the balanced A: LAPACK's geev balances first), which
+    # changes its fraction by the relative amount κ(V)·ε·‖A‖ / |jω − λ_i|.
+    distance = np.abs(1j * omega[:, None] - eigvals[None, :])  # (N, n)
+    shift = float(np.linalg.norm(balance(data.A)[0], 2)) / distance
+    fractions = np.einsum("pn,kn,nm->kpm", cm, (1.0 + shift) / distance, bm)
+    sensitivity = sensitivity + float(np.linalg.cond(vecs)) * fractions
+    return SAFETY * n * EPS * sensitivity
