@@ -1,41 +1,42 @@
-"""The co-simulation master: one `RunConfig` in, one `RunResult` out, on FMPy's low-level FMI 2.0 API.
+"""The co-simulation master: one `RunConfig` in, one `RunResult` out, on the FMI 2.0 C API through cffi.
 
 Per run every FMU is instantiated once, its parameters set, initialized, then stepped on the exact
-grid t_k = t0 + k·h (k an integer counter). Gauss-Seidel (default) steps the instances in
-``RunConfig.order``, each reading the latest outputs (those stepped before it already at t_{k+1});
-Jacobi lets every instance read the outputs of the previous communication point, so a loop of two
-FMUs sees one extra step of delay (libcosim's and ecos' master). Sampled ("sampled") is the exact
-sampled-data loop of a digital controller: at each t_k the inputs are set in ``order`` and the
-outputs that depend directly on inputs (ModelStructure ``dependencies``, e.g. a PID's u or a
-saturation) are read right after, so they carry the values at t_k; then every instance steps from t_k
-and the other outputs are read at t_{k+1}. With it a ZOH-discretized controller FMU and the plant
-form exactly the discrete-time loop u_k = K(e_k), whatever the controller's D. Saturation / rate limits on connections are master blocks
-(`orchestrator.blocks`), references are evaluated at t_k.
+grid t_k = t0 + k·h (k an integer counter). The algorithms are one class each behind `Algorithm`:
+Gauss-Seidel (default) steps the instances in ``RunConfig.order``, each reading the latest outputs
+(those stepped before it already at t_{k+1}); Jacobi lets every instance read the outputs of the
+previous communication point, so a loop of two FMUs sees one extra step of delay (libcosim's and ecos'
+master). Sampled ("sampled") is the exact sampled-data loop of a digital controller: at each t_k the
+inputs are set in ``order`` and the outputs that depend directly on inputs (ModelStructure
+``dependencies``, e.g. a PID's u or a saturation) are read right after, so they carry the values at
+t_k; then every instance steps from t_k and the other outputs are read at t_{k+1}. With it a
+ZOH-discretized controller FMU and the plant form exactly the discrete-time loop u_k = K(e_k), whatever
+the controller's D. Saturation / rate limits on connections are master blocks (`orchestrator.blocks`),
+references are evaluated at t_k.
 
-Every FMI call goes through `_call`, which raises `FmiCallError` naming instance, function, status and
-the FMU's own log messages; when several FMUs fail in one step a single error names all of them.
-A NaN or inf in an exchanged value raises `NonFiniteValueError` naming variable and time.
-`run_safely` turns any of these into ``RunResult(status="failed")``.
+Every FMI call is a method of `orchestrator.fmi2_cffi.Fmi2Instance`, whose one status check raises
+`FmiCallError` naming instance, function, status and the FMU's own log messages; when several FMUs
+fail in one step a single error names all of them. A NaN or inf in an exchanged value raises
+`NonFiniteValueError` naming variable and time. `run_safely` turns any of these into
+``RunResult(status="failed")``.
 
 Speed: value references are resolved once, all exchanged values live in one float64 array that the
-ctypes buffers of fmi2SetReal / fmi2GetReal point into (one call of each per FMU per step), and only
-every output_interval-th point is copied into preallocated arrays.
+cffi buffers of fmi2SetReal / fmi2GetReal point into (one call of each per FMU per step; cffi in ABI
+mode costs a fraction of a ctypes call), and only every output_interval-th point is copied into
+preallocated arrays (`benchmarks/master_step.py` measures the step).
 """
 from __future__ import annotations
 
-import ctypes
 import math
-from collections import deque
 import os
-import pathlib
 import time as _time
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Iterable, Protocol, Sequence
 
 import numpy as np
 
 from .blocks import Observer, SaturationBlock, ValueView, make_block, BlockError
 from .config import RunConfig, RunResult
+from .fmi2_cffi import FmiCallError, FmiFailure, Fmi2Instance, RealBuffer, callback_functions, clear_log, fatal_count, ffi
 from .fmu_files import FmuFileError, FmuInfo, check_fmu, extract_fmu
 
 __all__ = [
@@ -43,6 +44,10 @@ __all__ = [
     "FmiFailure",
     "NonFiniteValueError",
     "RunConfigError",
+    "Algorithm",
+    "GaussSeidel",
+    "Jacobi",
+    "Sampled",
     "check_run_config",
     "simulate",
     "run_safely",
@@ -52,9 +57,6 @@ __all__ = [
 ]
 
 ALGORITHMS = ("gauss-seidel", "jacobi", "sampled")
-_STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
-_OK, _WARNING, _DISCARD, _ERROR, _FATAL = 0, 1, 2, 3, 4
-_MAX_LOG_MESSAGES = 40
 
 
 class RunConfigError(ValueError):
@@ -70,166 +72,6 @@ class NonFiniteValueError(FloatingPointError):
         self.value = value
         self.time = time
 
-
-@dataclass(frozen=True)
-class FmiFailure:
-    """One failed FMI call: which instance, which function, which status, what the FMU logged."""
-
-    instance: str
-    function: str
-    status: int
-    messages: tuple[str, ...] = ()
-
-    def describe(self) -> str:
-        label = _STATUS[self.status] if 0 <= self.status < len(_STATUS) else f"illegal status {self.status}"
-        text = f"FMU instance '{self.instance}': {self.function} returned {label}"
-        if self.messages:
-            text += "; FMU log: " + " | ".join(self.messages)
-        return text
-
-
-class FmiCallError(RuntimeError):
-    """One or more FMI calls failed in one step; names every failing instance, function and status."""
-
-    def __init__(self, failures: Sequence[FmiFailure], time: float | None = None):
-        self.failures = tuple(failures)
-        self.time = time
-        where = "" if time is None else f" at t = {time!r} s"
-        names = ", ".join(f"'{f.instance}'" for f in self.failures)
-        head = f"{len(self.failures)} FMU call(s) failed{where} ({names}): "
-        super().__init__(head + "; ".join(f.describe() for f in self.failures))
-
-
-# ---- logger: collects each instance's messages -----------------------------------------------------
-
-_log_messages: dict[bytes, deque] = {}
-
-
-def _collect_log(env, instance_name, status, category, message):
-    """fmi2CallbackLogger target (behind FMPy's C proxy that formats the variadic message)."""
-    try:
-        text = (message or b"").decode("utf-8", "replace")
-        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-        bucket = _log_messages.get(instance_name or b"")
-        if bucket is None:
-            bucket = _log_messages[instance_name or b""] = deque(maxlen=_MAX_LOG_MESSAGES)
-        bucket.append(f"[{label}] {text}")  # the last messages are kept: the error comes last
-    except Exception:  # a logger must never raise into C
-        pass
-
-
-_callbacks = None
-_logger_function = None
-
-
-def _get_callbacks():
-    """One process-wide fmi2CallbackFunctions struct with our collecting logger (kept alive here).
-
-    FMPy's C logger proxy (which formats the variadic message) forwards to one process-wide target,
-    which anyone calling ``addLoggerProxy`` replaces (FMPy's own ``simulate_fmu`` does, with a
-    callback it later frees). So the proxy is pointed back at our logger before every run.
-    """
-    global _callbacks, _logger_function
-    if _callbacks is None:
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (
-            fmi2CallbackAllocateMemoryTYPE,
-            fmi2CallbackFreeMemoryTYPE,
-            fmi2CallbackFunctions,
-            fmi2CallbackLoggerTYPE,
-        )
-
-        callbacks = fmi2CallbackFunctions()
-        _logger_function = fmi2CallbackLoggerTYPE(_collect_log)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        _callbacks = callbacks
-    _callbacks.logger = _logger_function  # the proxy only installs itself over a non-proxy logger
-    try:
-        from fmpy.logging import addLoggerProxy
-
-        addLoggerProxy(ctypes.byref(_callbacks))
-    except (ImportError, OSError, AttributeError):  # messages then arrive unformatted
-        pass
-    return _callbacks
-
-
-# ---- libraries and instances ------------------------------------------------------------------------
-
-_libraries: dict[str, object] = {}
-
-_FUNCTIONS = (
-    "fmi2Instantiate", "fmi2SetupExperiment", "fmi2EnterInitializationMode",
-    "fmi2ExitInitializationMode", "fmi2Terminate", "fmi2FreeInstance", "fmi2DoStep",
-    "fmi2SetReal", "fmi2GetReal", "fmi2SetInteger", "fmi2SetBoolean", "fmi2SetString",
-)
-
-
-def _library(info: FmuInfo, unzip_dir: str):
-    """The FMU's shared library, loaded once per process (FMPy's FMU2Slave sets the ctypes signatures)."""
-    lib = _libraries.get(unzip_dir)
-    if lib is None:
-        from fmpy.fmi2 import FMU2Slave
-
-        try:
-            lib = FMU2Slave(guid=info.guid, unzipDirectory=unzip_dir, modelIdentifier=info.model_identifier)
-        except Exception as exc:  # FMPy raises a bare Exception when the library cannot be loaded
-            raise FmuFileError(f"FMU '{info.path}': cannot load its binary ({exc})") from None
-        _libraries[unzip_dir] = lib
-    return lib
-
-
-class _Instance:
-    """One FMU instance of a run: its functions, component pointer and exchange layout."""
-
-    def __init__(self, name: str, info: FmuInfo, unzip_dir: str):
-        self.name = name
-        self.name_bytes = name.encode("utf-8")
-        self.info = info
-        self.unzip_dir = unzip_dir
-        lib = _library(info, unzip_dir)
-        self.functions = {fn: getattr(lib.dll, fn) for fn in _FUNCTIONS}
-        self.component = None
-        self.initialized = False
-        self.fatal = False
-        # filled by the layout
-        self.in_vr = self.out_vr = None
-        self.in_buf = self.out_buf = None
-        self.n_in = self.n_out = 0
-        self.out_slice = (0, 0)  # [lo, hi) of its read variables in the value array
-        # the read outputs split: without direct feedthrough [lo, mid), with it [mid, hi)
-        self.ft_vr = self.ft_buf = self.nft_vr = self.nft_buf = None
-        self.n_ft = self.n_nft = 0
-        self.ft_slice = self.nft_slice = (0, 0)
-        self.links: list = []  # (kind, target index, source index, block or table) per driven input
-
-    def messages(self) -> tuple[str, ...]:
-        return tuple(_log_messages.get(self.name_bytes, ()))
-
-
-def _call(instance: _Instance, function: str, *args):
-    """The one checked FMI call site: call, then raise `FmiCallError` on Discard/Error/Fatal/NULL."""
-    result = instance.functions[function](*args)
-    if function == "fmi2Instantiate":
-        if not result:
-            raise FmiCallError([FmiFailure(instance.name, function, _ERROR, instance.messages() or ("returned NULL",))])
-        return result
-    if result is not None and result > _WARNING:  # void functions (fmi2FreeInstance) return None
-        if result >= _FATAL:
-            instance.fatal = True
-            global _fatal_count
-            _fatal_count += 1
-        raise FmiCallError([FmiFailure(instance.name, function, int(result), instance.messages())])
-    return result
-
-
-_fatal_count = 0
-
-
-def fatal_count() -> int:
-    """How many FMI calls in this process returned fmi2Fatal (FMI 2.0: every instance is then
-    suspect; a worker process retires after a run that raised this count)."""
-    return _fatal_count
 
 
 # ---- configuration checks ---------------------------------------------------------------------------
@@ -347,8 +189,6 @@ def check_run_config(config: RunConfig) -> dict[str, FmuInfo]:
     return infos
 
 
-# ---- the run -----------------------------------------------------------------------------------------
-
 class _Recorder:
     """The built-in observer: copies every exchanged value at recorded points into preallocated arrays."""
 
@@ -364,27 +204,6 @@ class _Recorder:
 
     def finish(self) -> None:
         pass
-
-
-def _non_finite(values: np.ndarray, names: Sequence[str], lo: int, hi: int, t: float):
-    for j in range(lo, hi):
-        v = float(values[j])
-        if not math.isfinite(v):
-            raise NonFiniteValueError(names[j], v, t)
-
-
-def _set_parameters(inst: _Instance, parameters) -> None:
-    for name, value in parameters.items():
-        var = inst.info.variable(name)
-        vr = (ctypes.c_uint * 1)(var.value_reference)
-        if var.type == "Real":
-            _call(inst, "fmi2SetReal", inst.component, vr, 1, (ctypes.c_double * 1)(float(value)))
-        elif var.type in ("Integer", "Enumeration"):
-            _call(inst, "fmi2SetInteger", inst.component, vr, 1, (ctypes.c_int * 1)(int(value)))
-        elif var.type == "Boolean":
-            _call(inst, "fmi2SetBoolean", inst.component, vr, 1, (ctypes.c_int * 1)(1 if value else 0))
-        else:
-            _call(inst, "fmi2SetString", inst.component, vr, 1, (ctypes.c_char_p * 1)(str(value).encode("utf-8")))
 
 
 def _reference_tables(config: RunConfig, n_steps: int) -> list[list[float]]:
@@ -411,18 +230,26 @@ def _reference_tables(config: RunConfig, n_steps: int) -> list[list[float]]:
     return tables
 
 
-def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult:
-    """Run one configuration; raises `RunConfigError`, `FmiCallError`, `NonFiniteValueError`, `FmuFileError`."""
-    wall_start = _time.perf_counter()
-    infos = check_run_config(config)
-    n_steps = time_grid(config.start_time, config.stop_time, config.step_size)
-    t0, h = float(config.start_time), float(config.step_size)
-    interval = config.output_interval
-    order = list(config.order) if config.order else [f.name for f in config.fmus]
-    fmu_by_name = {f.name: f for f in config.fmus}
-    reference_tables = _reference_tables(config, n_steps)
 
-    # -- layout: per instance [driven inputs][read variables], all in one array
+# ---- the layout: every exchanged value in one array ---------------------------------------------------
+
+_REFERENCE, _COPY, _BLOCK = 0, 1, 2  # how a driven input gets its value (one link per driven input)
+
+
+@dataclass
+class _Layout:
+    """Where each exchanged value lives: per instance [driven inputs][read outputs, direct ones last]."""
+
+    names: list[str]
+    units: list[str]
+    index: dict[tuple[str, str], int]
+    spans: dict[str, tuple[int, int, int, list]]  # instance -> (start_in, start_out, end, driven keys)
+    read: dict[str, list[str]]  # instance -> the outputs read, in the order of the array
+    wanted: list[tuple[str, str]]  # the recorded (instance, variable)
+    driven: dict[tuple[str, str], tuple]
+
+
+def _layout(config: RunConfig, infos: dict[str, FmuInfo], order: list[str]) -> _Layout:
     driven = {c.target: ("conn", c) for c in config.connections}
     driven.update({r.target: ("ref", i) for i, r in enumerate(config.references)})
     read: dict[str, list[str]] = {name: [] for name in order}
@@ -450,216 +277,332 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
             names.append(f"{inst_name}.{var_name}")
             units.append(infos[inst_name].variable(var_name).unit)
         spans[inst_name] = (start_in, start_out, len(names), ins)
-    values = np.zeros(len(names))
-    view = ValueView(names, units, values)
-    flat = (ctypes.c_double * max(len(names), 1)).from_buffer(values) if names else None
+    return _Layout(names, units, index, spans, read, wanted, driven)
 
-    # blocks and exchange plan per instance: list of (kind, target_index, source_index | signal | block)
-    blocks: list[SaturationBlock] = []
-    plan: dict[str, list[tuple]] = {name: [] for name in order}
+
+def _links(config: RunConfig, layout: _Layout, reference_tables, flat, h: float) -> dict[str, list[tuple]]:
+    """Per instance the (kind, target index, source index, block | table) of each driven input."""
+    plan: dict[str, list[tuple]] = {name: [] for name in layout.read}
+    index = layout.index
     for conn in config.connections:
         tgt, src = index[conn.target], index[conn.source]
         if conn.block is not None:
-            block = make_block(conn.block)
+            block: SaturationBlock = make_block(conn.block)
             block.attach(lambda v, _i=tgt: flat.__setitem__(_i, v), h)
-            blocks.append(block)
-            plan[conn.target[0]].append((2, tgt, src, block))
+            plan[conn.target[0]].append((_BLOCK, tgt, src, block))
         else:
-            plan[conn.target[0]].append((1, tgt, src, None))
+            plan[conn.target[0]].append((_COPY, tgt, src, None))
     for ref, table in zip(config.references, reference_tables):
-        plan[ref.target[0]].append((0, index[ref.target], -1, table))
+        plan[ref.target[0]].append((_REFERENCE, index[ref.target], -1, table))
+    return plan
 
-    n_rows = n_steps // interval + 1
-    recorder = _Recorder()
-    all_observers = [recorder, *observers]
-    instances: list[_Instance] = []
-    fmu_time = 0.0
-    _log_messages.clear()
-    callbacks = _get_callbacks()
-    try:
-        for inst_name in order:
-            info, unzip_dir = extract_fmu(fmu_by_name[inst_name].path)
-            inst = _Instance(inst_name, info, unzip_dir)
-            start_in, start_out, end, ins = spans[inst_name]
-            inst.n_in, inst.n_out = start_out - start_in, end - start_out
-            inst.in_vr = (ctypes.c_uint * max(inst.n_in, 1))(*[info.variable(k[1]).value_reference for k in ins])
-            inst.out_vr = (ctypes.c_uint * max(inst.n_out, 1))(*[info.variable(v).value_reference for v in read[inst_name]])
-            inst.in_buf = (ctypes.c_double * max(inst.n_in, 1)).from_buffer(values, 8 * start_in) if inst.n_in else None
-            inst.out_buf = (ctypes.c_double * max(inst.n_out, 1)).from_buffer(values, 8 * start_out) if inst.n_out else None
-            inst.out_slice = (start_out, end)
-            direct = [v for v in read[inst_name] if info.variable(v).feedthrough]
-            inst.n_ft = len(direct)
-            inst.n_nft = inst.n_out - inst.n_ft
-            mid = end - inst.n_ft
-            inst.ft_vr = (ctypes.c_uint * max(inst.n_ft, 1))(*[info.variable(v).value_reference for v in direct])
-            inst.ft_buf = (ctypes.c_double * inst.n_ft).from_buffer(values, 8 * mid) if inst.n_ft else None
-            inst.nft_vr = (ctypes.c_uint * max(inst.n_nft, 1))(*[info.variable(v).value_reference
-                                                                   for v in read[inst_name] if v not in direct])
-            inst.nft_buf = (ctypes.c_double * inst.n_nft).from_buffer(values, 8 * start_out) if inst.n_nft else None
-            inst.ft_slice, inst.nft_slice = (mid, end), (start_out, mid)
-            inst.links = plan[inst_name]
-            resources = pathlib.Path(unzip_dir, "resources").as_uri().encode("utf-8")
-            instances.append(inst)
-            tic = _time.perf_counter()
-            inst.component = _call(inst, "fmi2Instantiate", inst.name_bytes, 1, info.guid.encode("utf-8"),
-                                   resources, ctypes.byref(callbacks), 0, 1)
-            _set_parameters(inst, fmu_by_name[inst_name].parameters)
-            _call(inst, "fmi2SetupExperiment", inst.component, 0, 0.0, t0, 1, float(config.stop_time))
-            _call(inst, "fmi2EnterInitializationMode", inst.component)
-            fmu_time += _time.perf_counter() - tic
-        for obs in all_observers:
-            obs.start(view, n_rows)
 
-        def exchange(inst: _Instance, k: int, t: float) -> None:
-            for kind, tgt, src, extra in inst.links:  # flat: a ctypes view of values (faster items)
-                if kind == 1:
-                    flat[tgt] = flat[src]
-                elif kind == 2:
-                    extra.apply(k, flat[src])
-                else:
-                    flat[tgt] = extra[k]
+class _Instance(Fmi2Instance):
+    """An FMU instance of a run with its exchange layout: buffers into the value array and its links."""
 
-        def set_inputs(inst: _Instance) -> None:
-            if inst.n_in:
-                _call(inst, "fmi2SetReal", inst.component, inst.in_vr, inst.n_in, inst.in_buf)
+    def __init__(self, name: str, info: FmuInfo, unzip_dir: str, layout: _Layout, values: np.ndarray, links):
+        super().__init__(name, info, unzip_dir)
+        start_in, start_out, end, ins = layout.spans[name]
+        read = layout.read[name]
+        direct = [v for v in read if info.variable(v).feedthrough]
 
-        def get_outputs(inst: _Instance, t: float) -> None:
-            if inst.n_out:
-                _call(inst, "fmi2GetReal", inst.component, inst.out_vr, inst.n_out, inst.out_buf)
-                lo, hi = inst.out_slice
-                if not math.isfinite(sum(inst.out_buf)):
-                    _non_finite(values, names, lo, hi, t)
+        def refs(variables):
+            return [info.variable(v).value_reference for v in variables]
 
-        # -- initialization exchange at t0, in order (feedthrough propagates along the order)
+        self.inputs = RealBuffer(refs(k[1] for k in ins), values, start_in)
+        self.outputs = RealBuffer(refs(read), values, start_out)
+        # the read outputs split: without direct feedthrough first, then those with it
+        self.other = RealBuffer(refs(v for v in read if v not in direct), values, start_out)
+        self.direct = RealBuffer(refs(direct), values, end - len(direct))
+        self.n_in, self.n_out, self.n_other, self.n_direct = self.inputs.n, self.outputs.n, self.other.n, self.direct.n
+        self.links = links
+
+
+def _non_finite(values: np.ndarray, names: Sequence[str], lo: int, hi: int, t: float):
+    for j in range(lo, hi):
+        v = float(values[j])
+        if not math.isfinite(v):
+            raise NonFiniteValueError(names[j], v, t)
+
+
+class _Run:
+    """One run's state that the algorithms share: instances in order, the values, observers, the grid."""
+
+    def __init__(self, instances: list[_Instance], values: np.ndarray, names: list[str], flat, view: ValueView,
+                 observers: list, t0: float, h: float, n_steps: int, interval: int):
+        self.instances, self.values, self.names, self.flat, self.view = instances, values, names, flat, view
+        self.observers = observers
+        self.t0, self.h, self.n_steps, self.interval = t0, h, n_steps, interval
+        self.fmu_time = 0.0
+
+    def exchange(self, inst: _Instance, k: int) -> None:
+        """Compute the instance's driven inputs for step index k (references, connections, blocks)."""
+        flat = self.flat  # a cffi view of values (faster items)
+        for kind, tgt, src, extra in inst.links:
+            if kind == _COPY:
+                flat[tgt] = flat[src]
+            elif kind == _BLOCK:
+                extra.apply(k, flat[src])
+            else:
+                flat[tgt] = extra[k]
+
+    def read(self, inst: _Instance, buffer: RealBuffer, t: float) -> None:
+        """fmi2GetReal into the buffer, then `NonFiniteValueError` for a NaN / inf among its values."""
+        inst.get_real(buffer)
+        if not math.isfinite(sum(buffer.values)):
+            _non_finite(self.values, self.names, buffer.lo, buffer.hi, t)
+
+    def step_all(self, t: float) -> None:
+        """fmi2DoStep on every instance from t; one FmiCallError naming every instance that failed."""
+        failures: list[FmiFailure] = []
+        h = self.h
+        for inst in self.instances:
+            try:
+                inst.do_step(t, h)
+            except FmiCallError as exc:
+                failures.extend(exc.failures)
+                if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
+                    break
+        if failures:
+            raise FmiCallError(failures, t)
+
+    def outputs_at(self, row: int) -> None:
+        for obs in self.observers:
+            obs.outputs_at(row, self.view)
+
+    def inputs_at(self, row: int) -> None:
+        for obs in self.observers:
+            obs.inputs_at(row, self.view)
+
+    def initial_exchange(self) -> None:
+        """At t0 in initialization mode: every instance's initial outputs, then inputs and outputs in order
+        (feedthrough propagates along the order); then leave initialization mode."""
         tic = _time.perf_counter()
-        for inst in instances:  # first every instance's initial outputs, so no input reads a blank
-            get_outputs(inst, t0)
-        for inst in instances:
-            exchange(inst, 0, t0)
-            set_inputs(inst)
-            get_outputs(inst, t0)
-        for inst in instances:
-            _call(inst, "fmi2ExitInitializationMode", inst.component)
+        t0 = self.t0
+        for inst in self.instances:  # first every instance's initial outputs, so no input reads a blank
+            if inst.n_out:
+                self.read(inst, inst.outputs, t0)
+        for inst in self.instances:
+            self.exchange(inst, 0)
+            if inst.n_in:
+                inst.set_real(inst.inputs)
+            if inst.n_out:
+                self.read(inst, inst.outputs, t0)
+        for inst in self.instances:
+            inst.call("fmi2ExitInitializationMode")
             inst.initialized = True
-        fmu_time += _time.perf_counter() - tic
-        for obs in all_observers:
-            obs.outputs_at(0, view)
-        if config.algorithm == "jacobi":
-            for obs in all_observers:
-                obs.inputs_at(0, view)
+        self.fmu_time += _time.perf_counter() - tic
 
-        perf = _time.perf_counter
 
-        def step_all(t: float) -> None:
-            """fmi2DoStep on every instance from t; one FmiCallError naming every instance that failed."""
+# ---- the algorithms -------------------------------------------------------------------------------------
+
+class Algorithm(Protocol):
+    """How a run steps its instances from t_0 to t_N and when the observers see the values."""
+
+    name: str
+    # direct-feedthrough outputs are recorded with the inputs (the value applied from t_k on)
+    feedthrough_at_point: bool
+
+    def after_initialization(self, run: _Run) -> None:
+        """Observer calls right after the initial exchange (its outputs are already given)."""
+
+    def run(self, run: _Run) -> None:
+        """Steps k = 0 … N-1 with the observer calls, then the final exchange of the inputs at t_N."""
+
+
+class GaussSeidel:
+    """In order, each instance gets its inputs from the latest outputs, steps, and is read at t_{k+1}."""
+
+    name = "gauss-seidel"
+    feedthrough_at_point = False
+
+    def after_initialization(self, run: _Run) -> None:
+        pass
+
+    def run(self, run: _Run) -> None:
+        instances, values, names, exchange = run.instances, run.values, run.names, run.exchange
+        t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
+        perf, isfinite = _time.perf_counter, math.isfinite
+        fmu_time = 0.0
+        for k in range(n_steps):
+            t = t0 + k * h
+            t_next = t0 + (k + 1) * h
             failures: list[FmiFailure] = []
             for inst in instances:
+                exchange(inst, k)
+                tic = perf()
                 try:
-                    _call(inst, "fmi2DoStep", inst.component, t, h, 1)
+                    if inst.n_in:
+                        inst.set_real(inst.inputs)
+                    inst.do_step(t, h)
+                    if inst.n_out:
+                        out = inst.outputs
+                        inst.get_real(out)
+                        if not isfinite(sum(out.values)):
+                            _non_finite(values, names, out.lo, out.hi, t_next)
                 except FmiCallError as exc:
                     failures.extend(exc.failures)
                     if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
+                        fmu_time += perf() - tic
                         break
+                fmu_time += perf() - tic
             if failures:
                 raise FmiCallError(failures, t)
+            if k % interval == 0:
+                run.inputs_at(k // interval)
+            if (k + 1) % interval == 0:
+                run.outputs_at((k + 1) // interval)
+        # final exchange: the inputs at t_N (recorded, not stepped)
+        for inst in instances:
+            exchange(inst, n_steps)
+        if n_steps % interval == 0:
+            run.inputs_at(n_steps // interval)
+        run.fmu_time += fmu_time
 
-        def resolve_point(k: int, t: float) -> None:
-            """Set every instance's inputs at t_k in order; read its direct-feedthrough outputs."""
-            for inst in instances:
-                exchange(inst, k, t)
-                if inst.n_in:
-                    _call(inst, "fmi2SetReal", inst.component, inst.in_vr, inst.n_in, inst.in_buf)
-                if inst.n_ft:
-                    _call(inst, "fmi2GetReal", inst.component, inst.ft_vr, inst.n_ft, inst.ft_buf)
-                    if not math.isfinite(sum(inst.ft_buf)):
-                        _non_finite(values, names, inst.ft_slice[0], inst.ft_slice[1], t)
 
-        if config.algorithm == "sampled":
-            for k in range(n_steps):
-                t = t0 + k * h
-                t_next = t0 + (k + 1) * h
-                tic = perf()
-                resolve_point(k, t)
-                if k % interval == 0:
-                    for obs in all_observers:
-                        obs.inputs_at(k // interval, view)
-                try:
-                    step_all(t)
-                except FmiCallError:
-                    fmu_time += perf() - tic
-                    raise
-                for inst in instances:
-                    if inst.n_nft:
-                        _call(inst, "fmi2GetReal", inst.component, inst.nft_vr, inst.n_nft, inst.nft_buf)
-                        if not math.isfinite(sum(inst.nft_buf)):
-                            _non_finite(values, names, inst.nft_slice[0], inst.nft_slice[1], t_next)
-                fmu_time += perf() - tic
-                if (k + 1) % interval == 0:
-                    for obs in all_observers:
-                        obs.outputs_at((k + 1) // interval, view)
-            t_end = t0 + n_steps * h
-            resolve_point(n_steps, t_end)  # the values at t_N (recorded, not stepped)
-            if n_steps % interval == 0:
-                for obs in all_observers:
-                    obs.inputs_at(n_steps // interval, view)
-        elif config.algorithm == "gauss-seidel":
-            for k in range(n_steps):
-                t = t0 + k * h
-                t_next = t0 + (k + 1) * h
-                failures: list[FmiFailure] = []
-                for inst in instances:
-                    exchange(inst, k, t)
-                    tic = perf()
-                    try:
-                        if inst.n_in:
-                            _call(inst, "fmi2SetReal", inst.component, inst.in_vr, inst.n_in, inst.in_buf)
-                        _call(inst, "fmi2DoStep", inst.component, t, h, 1)
-                        if inst.n_out:
-                            _call(inst, "fmi2GetReal", inst.component, inst.out_vr, inst.n_out, inst.out_buf)
-                            if not math.isfinite(sum(inst.out_buf)):
-                                _non_finite(values, names, inst.out_slice[0], inst.out_slice[1], t_next)
-                    except FmiCallError as exc:
-                        failures.extend(exc.failures)
-                        if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
-                            fmu_time += perf() - tic
-                            break
-                    fmu_time += perf() - tic
-                if failures:
-                    raise FmiCallError(failures, t)
-                if k % interval == 0:
-                    for obs in all_observers:
-                        obs.inputs_at(k // interval, view)
-                if (k + 1) % interval == 0:
-                    for obs in all_observers:
-                        obs.outputs_at((k + 1) // interval, view)
-            # final exchange: the inputs at t_N (recorded, not stepped)
-            t_end = t0 + n_steps * h
+class Jacobi:
+    """Every instance steps on the outputs of the previous point; then all are read, then all set."""
+
+    name = "jacobi"
+    feedthrough_at_point = False
+
+    def after_initialization(self, run: _Run) -> None:
+        run.inputs_at(0)
+
+    def run(self, run: _Run) -> None:
+        instances, exchange, read, step_all = run.instances, run.exchange, run.read, run.step_all
+        t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
+        perf = _time.perf_counter
+        fmu_time = 0.0
+        for k in range(n_steps):
+            t = t0 + k * h
+            t_next = t0 + (k + 1) * h
+            tic = perf()
+            step_all(t)
             for inst in instances:
-                exchange(inst, n_steps, t_end)
-            if n_steps % interval == 0:
-                for obs in all_observers:
-                    obs.inputs_at(n_steps // interval, view)
-        else:
-            for k in range(n_steps):
-                t = t0 + k * h
-                t_next = t0 + (k + 1) * h
-                tic = perf()
+                if inst.n_out:
+                    read(inst, inst.outputs, t_next)
+            fmu_time += perf() - tic
+            for inst in instances:
+                exchange(inst, k + 1)
+            tic = perf()
+            if k + 1 < n_steps:
+                for inst in instances:
+                    if inst.n_in:
+                        inst.set_real(inst.inputs)
+            fmu_time += perf() - tic
+            if (k + 1) % interval == 0:
+                row = (k + 1) // interval
+                for obs in run.observers:
+                    obs.outputs_at(row, run.view)
+                    obs.inputs_at(row, run.view)
+        run.fmu_time += fmu_time
+
+
+class Sampled:
+    """At t_k: inputs set in order, direct-feedthrough outputs read; all step; the others read at t_{k+1}."""
+
+    name = "sampled"
+    feedthrough_at_point = True
+
+    def after_initialization(self, run: _Run) -> None:
+        pass
+
+    @staticmethod
+    def _resolve_point(run: _Run, k: int, t: float) -> None:
+        """Set every instance's inputs at t_k in order; read its direct-feedthrough outputs."""
+        for inst in run.instances:
+            run.exchange(inst, k)
+            if inst.n_in:
+                inst.set_real(inst.inputs)
+            if inst.n_direct:
+                run.read(inst, inst.direct, t)
+
+    def run(self, run: _Run) -> None:
+        instances, read, step_all, resolve = run.instances, run.read, run.step_all, self._resolve_point
+        t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
+        perf = _time.perf_counter
+        fmu_time = 0.0
+        for k in range(n_steps):
+            t = t0 + k * h
+            t_next = t0 + (k + 1) * h
+            tic = perf()
+            resolve(run, k, t)
+            if k % interval == 0:
+                run.inputs_at(k // interval)
+            try:
                 step_all(t)
-                for inst in instances:
-                    get_outputs(inst, t_next)
-                fmu_time += perf() - tic
-                for inst in instances:
-                    exchange(inst, k + 1, t_next)
-                tic = perf()
-                if k + 1 < n_steps:
-                    for inst in instances:
-                        set_inputs(inst)
-                fmu_time += perf() - tic
-                if (k + 1) % interval == 0:
-                    row = (k + 1) // interval
-                    for obs in all_observers:
-                        obs.outputs_at(row, view)
-                        obs.inputs_at(row, view)
+            except FmiCallError:
+                run.fmu_time += fmu_time + perf() - tic
+                raise
+            for inst in instances:
+                if inst.n_other:
+                    read(inst, inst.other, t_next)
+            fmu_time += perf() - tic
+            if (k + 1) % interval == 0:
+                run.outputs_at((k + 1) // interval)
+        resolve(run, n_steps, t0 + n_steps * h)  # the values at t_N (recorded, not stepped)
+        if n_steps % interval == 0:
+            run.inputs_at(n_steps // interval)
+        run.fmu_time += fmu_time
+
+
+_ALGORITHM_CLASSES = {cls.name: cls for cls in (GaussSeidel, Jacobi, Sampled)}
+
+
+# ---- the run ------------------------------------------------------------------------------------------
+
+def _open_instances(config: RunConfig, order: list[str], layout: _Layout, values: np.ndarray, plan,
+                    instances: list[_Instance]) -> float:
+    """Instantiate, set parameters, set up and enter initialization, in order; appends to ``instances``
+    as it goes (so a failure leaves the opened ones to be released). Returns the time inside FMI calls."""
+    fmu_by_name = {f.name: f for f in config.fmus}
+    callbacks = callback_functions()
+    fmu_time = 0.0
+    for inst_name in order:
+        info, unzip_dir = extract_fmu(fmu_by_name[inst_name].path)
+        inst = _Instance(inst_name, info, unzip_dir, layout, values, plan[inst_name])
+        instances.append(inst)
+        tic = _time.perf_counter()
+        inst.instantiate(callbacks)
+        for name, value in fmu_by_name[inst_name].parameters.items():
+            inst.set_parameter(info.variable(name), value)
+        inst.call("fmi2SetupExperiment", 0, 0.0, float(config.start_time), 1, float(config.stop_time))
+        inst.call("fmi2EnterInitializationMode")
+        fmu_time += _time.perf_counter() - tic
+    return fmu_time
+
+
+def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult:
+    """Run one configuration; raises `RunConfigError`, `FmiCallError`, `NonFiniteValueError`, `FmuFileError`."""
+    wall_start = _time.perf_counter()
+    infos = check_run_config(config)
+    algorithm: Algorithm = _ALGORITHM_CLASSES[config.algorithm]()
+    n_steps = time_grid(config.start_time, config.stop_time, config.step_size)
+    t0, h = float(config.start_time), float(config.step_size)
+    interval = config.output_interval
+    order = list(config.order) if config.order else [f.name for f in config.fmus]
+    reference_tables = _reference_tables(config, n_steps)
+
+    layout = _layout(config, infos, order)
+    values = np.zeros(len(layout.names))
+    view = ValueView(layout.names, layout.units, values)
+    flat = ffi.from_buffer("double[]", values) if layout.names else None
+    plan = _links(config, layout, reference_tables, flat, h)
+
+    recorder = _Recorder()
+    all_observers = [recorder, *observers]
+    instances: list[_Instance] = []
+    run = _Run(instances, values, layout.names, flat, view, all_observers, t0, h, n_steps, interval)
+    clear_log()
+    try:
+        run.fmu_time += _open_instances(config, order, layout, values, plan, instances)
+        for obs in all_observers:
+            obs.start(view, n_steps // interval + 1)
+        run.initial_exchange()
+        run.outputs_at(0)
+        algorithm.after_initialization(run)
+        algorithm.run(run)
         for obs in all_observers:
             obs.finish()
     except BaseException:
@@ -668,20 +611,20 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
         except FmiCallError:  # the first error is the one to report
             pass
         raise
-    fmu_time += _release(instances)
+    fmu_time = run.fmu_time + _release(instances)
 
     time_axis = t0 + np.arange(0, n_steps + 1, interval, dtype=np.float64) * h
     signals: dict[str, np.ndarray] = {}
     out_units: dict[str, str] = {}
-    for inst_name, var_name in wanted:
-        j = index[(inst_name, var_name)]
+    for inst_name, var_name in layout.wanted:
+        j = layout.index[(inst_name, var_name)]
         # inputs, and under "sampled" the direct-feedthrough outputs, hold the value applied from t_k on
-        at_point = (inst_name, var_name) in driven or (
-            config.algorithm == "sampled" and infos[inst_name].variable(var_name).feedthrough)
+        at_point = (inst_name, var_name) in layout.driven or (
+            algorithm.feedthrough_at_point and infos[inst_name].variable(var_name).feedthrough)
         column = recorder.inputs[:, j] if at_point else recorder.outputs[:, j]
         key = f"{inst_name}.{var_name}"
         signals[key] = column.copy()
-        out_units[key] = units[j]
+        out_units[key] = layout.units[j]
     return RunResult(
         run_id=config.run_id,
         labels=dict(config.labels),
@@ -699,20 +642,10 @@ def _release(instances: list[_Instance]) -> float:
     tic = _time.perf_counter()
     errors: list[FmiFailure] = []
     for inst in instances:
-        if inst.component is None:
-            continue
-        if inst.fatal:
-            # FMI 2.0: after fmi2Fatal no function may be called on the instance, not even
-            # fmi2FreeInstance (pythonfmu then corrupts the interpreter's heap); it is leaked.
-            inst.component = None
-            continue
-        if inst.initialized:
-            try:
-                _call(inst, "fmi2Terminate", inst.component)
-            except FmiCallError as exc:
-                errors.extend(exc.failures)
-        _call(inst, "fmi2FreeInstance", inst.component)  # void: nothing to check
-        inst.component = None
+        try:
+            inst.release()
+        except FmiCallError as exc:
+            errors.extend(exc.failures)
     if errors:
         raise FmiCallError(errors)
     return _time.perf_counter() - tic

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import master
+from orchestrator import fmi2_cffi, master
 from orchestrator.blocks import SaturationBlock, ValueView, BlockError
 from orchestrator.config import Connection, FmuInstance, Reference, RunConfig, Saturation
 from orchestrator.master import (
@@ -235,13 +235,17 @@ def test_several_failures_in_one_step_are_one_error_naming_all(fmus, algorithm):
 
 def test_instances_are_terminated_and_freed_also_on_failure(fmus, monkeypatch):
     calls = []
-    checked = master._call
+    resolve = fmi2_cffi.Fmi2Instance._function
 
-    def spy(instance, function, *args):
-        calls.append((instance.name, function))
-        return checked(instance, function, *args)
+    def traced(instance, lib, function):
+        c_function = resolve(instance, lib, function)
 
-    monkeypatch.setattr(master, "_call", spy)
+        def call(*args):
+            calls.append((instance.name, function))
+            return c_function(*args)
+        return call
+
+    monkeypatch.setattr(fmi2_cffi.Fmi2Instance, "_function", traced)  # every C function an instance calls
     run_safely(loop(fmus, plant_params={"nan_time": 0.05}))
     assert calls[-4:] == [("ctrl", "fmi2Terminate"), ("ctrl", "fmi2FreeInstance"),
                           ("plant", "fmi2Terminate"), ("plant", "fmi2FreeInstance")]
@@ -319,12 +323,12 @@ def test_the_real_plant_leaving_its_workspace_fails_the_run_naming_fmu_and_time(
 
 def test_the_last_log_messages_are_kept_when_an_fmu_logs_a_lot(fmus, monkeypatch):
     """The error an FMU logs last is the one that explains the failure; earlier chatter is dropped."""
-    monkeypatch.setattr(master, "_MAX_LOG_MESSAGES", 3)
-    master._log_messages.clear()
+    monkeypatch.setattr(fmi2_cffi, "_MAX_LOG_MESSAGES", 3)
+    fmi2_cffi.clear_log()
     for i in range(10):
-        master._collect_log(None, b"plant", 1, b"logAll", f"chatter {i}".encode())
-    master._collect_log(None, b"plant", 3, b"logStatusError", b"the real reason")
-    assert list(master._log_messages[b"plant"]) == ["[Warning] chatter 8", "[Warning] chatter 9", "[Error] the real reason"]
+        fmi2_cffi._collect_log(None, b"plant", 1, b"logAll", f"chatter {i}".encode())
+    fmi2_cffi._collect_log(None, b"plant", 3, b"logStatusError", b"the real reason")
+    assert list(fmi2_cffi._log_messages[b"plant"]) == ["[Warning] chatter 8", "[Warning] chatter 9", "[Error] the real reason"]
 
 
 def test_fmu_logs_still_arrive_after_fmpy_simulate_fmu_took_over_its_logger_proxy(fmus):
