@@ -12,7 +12,10 @@ J = dθ/dX = [[1, A'], [1, −A']], so Jᵀ τ = F is solved in closed form:
 """
 from __future__ import annotations
 
-from .dynamics import FastDynamics
+import math
+from typing import Mapping
+
+from .dynamics import FastDynamics, LinkFactors
 
 __all__ = [
     "DEFAULT_KP",
@@ -20,6 +23,12 @@ __all__ = [
     "pd_acceleration",
     "task_to_joint_torque",
     "InverseDynamicsController",
+    "GRAVITY_RATE",
+    "CORIOLIS_RATE_MARGIN",
+    "VISCOUS_RATE",
+    "TORQUE_RATE",
+    "inertia_scales",
+    "closed_loop_rate",
 ]
 
 #: Default PD gains per channel (φ, γ): the denominators of the paper's Eq. (3).
@@ -58,3 +67,59 @@ class InverseDynamicsController:
         m11, m12, m22, h1, h2 = self.nominal.terms(geo, phi_dot, gamma_dot)
         return task_to_joint_torque(m11 * acc_phi + m12 * acc_gamma + h1,
                                     m12 * acc_phi + m22 * acc_gamma + h2, geo[2])
+
+
+# -- the rate bound of the substep rule (docs/model.md, "Substep rule") ----------------------------
+# Bounds on the fastest |λ| of the linearised dynamics (x = (X, Ẋ), x' = (Ẋ, Ẍ)) of the NOMINAL robot
+# over its workspace, from the data sheet (diamond.toml); tests/test_plant_model.py checks that
+# `closed_loop_rate` bounds the Jacobian's spectral radius on a workspace grid, for the paper's robots
+# and for factors, gains, margins, speeds, torques and friction at the ends of their ranges.
+
+#: [1/s] sup of sqrt|eig(M⁻¹ ∂G/∂X)| at rest, down to a singularity margin of 0.001 rad (16.6 1/s).
+GRAVITY_RATE = 20.0
+#: [rad] Coriolis rate <= CORIOLIS_RATE_MARGIN / singularity_margin · (|φ̇| + |γ̇|): M'/M grows as
+#: 1/(distance to γ = α + β); the sampled coefficient is 0.36–0.7 rad.
+CORIOLIS_RATE_MARGIN = 1.0
+#: [1/s per N m s/rad] sup of |eig(M⁻¹ Jᵀ diag(b) J)| / max(b) (392 on the workspace grid).
+VISCOUS_RATE = 450.0
+#: [1/s per sqrt(N m)] torque-mode rate <= TORQUE_RATE · sqrt(max|τ| / margin): the pose dependence
+#: of M⁻¹ Jᵀ τ, which grows as 1/(distance to γ = α + β).
+TORQUE_RATE = 10.0
+
+
+def inertia_scales(factors: Mapping[str, LinkFactors] | None) -> tuple[float, float, float]:
+    """(low, high, gravity) with low·M̂ ⪯ M ⪯ high·M̂ and |G| <= gravity·|Ĝ| in the sense of each link's
+    share: a link's inertia about O is f_I·I_com + f_m·f_L²·(point mass part), both positive
+    semi-definite, and its gravity moment scales with f_m·f_L. None (or {}) is the nominal robot."""
+    low, high, gravity = 1.0, 1.0, 1.0
+    if factors:
+        low = min(min(f.inertia, f.mass * f.com * f.com) for f in factors.values())
+        high = max(max(f.inertia, f.mass * f.com * f.com) for f in factors.values())
+        gravity = max(f.mass * f.com for f in factors.values())
+        low, high, gravity = min(low, 1.0), max(high, 1.0), max(gravity, 1.0)
+    return low, high, gravity
+
+
+def closed_loop_rate(kp: tuple[float, float], kd: tuple[float, float], setpoint: bool, gravity_on: bool,
+                     scales: tuple[float, float, float], viscous: float, margin: float, speed: float,
+                     torque: float) -> float:
+    """A bound [1/s] on the fastest |λ| of the linearised robot + inner loop, for the substep rule.
+
+    Sum of: the PD loop μ·max(Kd) + sqrt(μ·max(Kp)) with μ = 1/low >= |eig(M⁻¹M̂)| (setpoint mode;
+    |s|² <= μ·Kp + |s|·μ·Kd for s² + s·μKd + μKp), gravity GRAVITY_RATE·sqrt(gravity/low),
+    Coriolis CORIOLIS_RATE_MARGIN/margin·(high/low)·speed, viscous friction VISCOUS_RATE·viscous/low
+    and the torque term TORQUE_RATE·sqrt(torque/(low·margin)). `scales` from `inertia_scales`,
+    `viscous` the largest viscous coefficient, `speed` = |φ̇| + |γ̇|, `torque` the largest |τ|
+    commanded in torque mode (0 in setpoint mode).
+    """
+    low, high, gravity = scales
+    mu = 1.0 / low
+    rate = 0.0
+    if setpoint:
+        rate += mu * max(kd[0], kd[1], 0.0) + math.sqrt(mu * max(kp[0], kp[1], 0.0))
+    if gravity_on:
+        rate += GRAVITY_RATE * math.sqrt(gravity * mu)
+    rate += CORIOLIS_RATE_MARGIN / margin * high * mu * speed
+    rate += VISCOUS_RATE * viscous * mu
+    rate += TORQUE_RATE * math.sqrt(torque * mu / margin)
+    return rate

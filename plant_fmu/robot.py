@@ -23,8 +23,9 @@ from typing import Mapping, NamedTuple
 
 from .datasheet import LINK_NAMES, Datasheet, load_datasheet
 from .dynamics import FastDynamics, FastGeometry, LinkFactors, make_terms_evaluator
-from .inner_loop import DEFAULT_KD, DEFAULT_KP, InverseDynamicsController
-from .integrator import rk4_second_order
+from .inner_loop import (DEFAULT_KD, DEFAULT_KP, InverseDynamicsController, closed_loop_rate,
+                         inertia_scales)
+from .integrator import IntegratorError, rk4_second_order, substeps_for
 from .kinematics import WorkspaceError, check_workspace, opening_angle, tool_tip, workspace_limits
 
 __all__ = [
@@ -262,6 +263,8 @@ class Plant:
         self._gamma_high = high - cfg.singularity_margin
         self._held = [float(cfg.phi0), float(cfg.gamma0), 0.0, 0.0]
         self._acceleration, self._torques = self._make_model()
+        self._scales = inertia_scales(cfg.link_factors())
+        self._rest_rate = self.rate_bound(0.0, 0.0)
         self.reset()
 
     # -- state ------------------------------------------------------------------------------------
@@ -271,6 +274,7 @@ class Plant:
         self._held[:] = [float(cfg.phi0), float(cfg.gamma0), 0.0, 0.0]  # zero inputs
         self._set_state(float(cfg.phi0), float(cfg.gamma0), float(cfg.phi_dot0), float(cfg.gamma_dot0))
         self.steps = 0  # communication steps taken since the last reset (time is the host's: t0 + k h)
+        self.last_substeps = 0  # RK4 substeps the last do_step took (the substep rule's choice)
 
     def _set_state(self, phi: float, gamma: float, phi_dot: float, gamma_dot: float) -> None:
         self.phi = phi
@@ -351,9 +355,34 @@ class Plant:
         return acceleration, torques
 
     # -- stepping -----------------------------------------------------------------------------------
+    def rate_bound(self, speed: float, torque: float) -> float:
+        """`inner_loop.closed_loop_rate` for this robot at task speed |φ̇| + |γ̇| = `speed` with the
+        largest commanded |τ| = `torque` (torque mode) [1/s]: the substep rule's ρ."""
+        cfg = self.config
+        return closed_loop_rate((cfg.Kp1, cfg.Kp2), (cfg.Kd1, cfg.Kd2), cfg.input_mode == INPUT_MODE_SETPOINT,
+                                cfg.gravity_on, self._scales, max(cfg.viscous1, cfg.viscous2),
+                                cfg.singularity_margin, speed, torque)
+
+    def substeps_for(self, h: float) -> int:
+        """RK4 substeps `do_step(h)` takes from the current state and held inputs: the substep rule
+        (`integrator.substeps_for`) with `substeps` as the minimum. The speed is the current one plus,
+        in setpoint mode, the peak speed sqrt(μ·max Kp)·|X* − X|₁ of the loop's response to its
+        error; raises `IntegratorError` when h needs more than `MAX_SUBSTEPS`."""
+        cfg = self.config
+        held = self._held
+        speed = abs(self.phi_dot) + abs(self.gamma_dot)
+        if cfg.input_mode == INPUT_MODE_SETPOINT:
+            speed += math.sqrt(max(cfg.Kp1, cfg.Kp2) / self._scales[0]) * (
+                abs(held[0] - self.phi) + abs(held[1] - self.gamma))
+            torque = 0.0
+        else:
+            torque = max(abs(held[2]), abs(held[3]))
+        return substeps_for(h, cfg.substeps, self.rate_bound(speed, torque))
+
     def do_step(self, h: float, u1: float = 0.0, u2: float = 0.0, tau_cmd1: float = 0.0,
                 tau_cmd2: float = 0.0) -> None:
-        """Advance by the communication step h [s] with inputs held, in `substeps` RK4 substeps.
+        """Advance by the communication step h [s] with inputs held, in `substeps_for(h)` RK4 substeps
+        (at least `substeps`, more when h is large for the dynamics' fastest rate).
 
         Raises `StepError` for a non-finite argument or h <= 0 and `WorkspaceError` when the pose
         comes within the singularity margin; in both cases the state stays as it was.
@@ -369,7 +398,12 @@ class Plant:
         held[1] = self.config.gamma0 + u2
         held[2] = tau_cmd1
         held[3] = tau_cmd2
-        substeps = self.config.substeps
+        try:
+            substeps = self.substeps_for(h)
+        except IntegratorError as error:
+            held[:] = previous_inputs
+            raise StepError(f"do_step from phi = {self.phi:.6g} rad, gamma = {self.gamma:.6g} rad: {error}; "
+                            f"the state is unchanged") from error
         dt = h / substeps
         acceleration = self._acceleration
         low, high = self._gamma_low, self._gamma_high
@@ -400,6 +434,7 @@ class Plant:
                             f"gamma_dot = {gamma_dot!r}); the state is unchanged")
         self._set_state(phi, gamma, phi_dot, gamma_dot)
         self.steps += 1
+        self.last_substeps = substeps
 
     def acceleration(self) -> tuple[float, float]:
         """Ẍ at the current state with the last step's inputs [rad/s^2]."""

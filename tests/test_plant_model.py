@@ -376,9 +376,11 @@ def test_approaching_a_singularity_raises_and_keeps_the_last_good_state():
     assert plant.gamma < math.pi / 2 - math.radians(5.0)
 
 
-def test_a_stage_beyond_the_singularity_is_reported_against_the_plant_margin():
-    """One long step whose RK4 stages leave the workspace: still a WorkspaceError with the margin."""
+def test_a_stage_beyond_the_singularity_is_reported_against_the_plant_margin(monkeypatch):
+    """One long RK4 step whose stages leave the workspace: still a WorkspaceError with the margin.
+    (The substep rule would split h = 0.5 s; one substep is forced to reach that path.)"""
     plant = Plant(PlantConfig(input_mode=1, gravity_on=False, gamma0=1.3, gamma_dot0=2.0))
+    monkeypatch.setattr(plant, "substeps_for", lambda h: 1)
     before = plant.state
     with pytest.raises(WorkspaceError, match=r"singularity margin is 0.0872665 rad") as info:
         plant.do_step(0.5)  # the second RK4 stage is at gamma = 1.3 + 0.25 * 2 = 1.8 > alpha + beta
