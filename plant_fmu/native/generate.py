@@ -1,0 +1,256 @@
+"""Generate the DiamondRobot model in C99 (``diamond_robot.h``, ``diamond_robot.c``) from plant_fmu.
+
+Nothing numeric is typed twice: the data sheet (`plant_fmu.datasheet`, in SI units), the
+`PlantConfig` fields (their order, FMI types, defaults, ranges and range texts from
+`robot.PARAMETER_INFO`), the inputs and outputs (`INPUT_INFO`, `OUTPUT_INFO`) and Python's own
+error texts are read from the package here and written into the C templates beside this module
+(``diamond_robot.h.tmpl``, ``diamond_robot.c.tmpl``, `string.Template` placeholders). The templates
+hold the formulas of `dynamics.make_terms_evaluator`, `robot.Plant` and `integrator.rk4_second_order`
+in the same order of operations, so the C agrees with the Python flavour bit for bit when compiled
+with ``-ffp-contract=off`` against the same libm.
+
+    python -m plant_fmu.native OUT_DIR    # writes OUT_DIR/diamond_robot.{h,c}
+"""
+from __future__ import annotations
+
+import inspect
+import math
+import string
+import sys
+from dataclasses import fields
+from pathlib import Path
+
+from ..datasheet import LINK_NAMES, Datasheet, load_datasheet
+from ..robot import (INPUT_INFO, INPUT_MODE_SETPOINT, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig,
+                     _range_text)
+
+__all__ = ["GenerationError", "HEADER_NAME", "SOURCE_NAME", "robot_sources", "write_robot_sources", "main"]
+
+HEADER_NAME = "diamond_robot.h"
+SOURCE_NAME = "diamond_robot.c"
+_HERE = Path(__file__).resolve().parent
+_TEMPLATES = {HEADER_NAME: _HERE / "diamond_robot.h.tmpl", SOURCE_NAME: _HERE / "diamond_robot.c.tmpl"}
+
+#: How each output is computed in ``robot_outputs`` (locals of that function; `Plant` attributes).
+_OUTPUT_EXPRESSIONS = {
+    "phi": "phi",
+    "gamma": "gamma",
+    "y1": "phi - m->phi0",
+    "y2": "gamma - m->gamma0",
+    "phi_dot": "m->phi_dot",
+    "gamma_dot": "m->gamma_dot",
+    "theta1": "theta1",
+    "theta2": "theta2",
+    "tau1": "tau1",
+    "tau2": "tau2",
+    "tip_x": "tip_x",
+    "tip_y": "tip_y",
+    "tip_z": "tip_z",
+}
+
+_FMI_TYPES = ("Real", "Integer", "Boolean")
+_TYPE_PREFIX = {"Real": "REAL", "Integer": "INT", "Boolean": "BOOL"}
+
+
+class GenerationError(ValueError):
+    """The Python model has something the C templates cannot express (a new output, a bad name)."""
+
+
+def _c_double(value: float) -> str:
+    """An exact C double literal (repr round-trips; C compilers round decimal literals correctly)."""
+    value = float(value)
+    if not math.isfinite(value):
+        raise GenerationError(f"cannot write the non-finite number {value!r} as a C literal")
+    text = repr(value)
+    return text if any(c in text for c in ".en") else text + ".0"
+
+
+def _c_string(text: str) -> str:
+    if not text.isascii() or not text.isprintable():
+        raise GenerationError(f"string {text!r} is not printable ASCII; the C messages are ASCII")
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _identifier(prefix: str, name: str) -> str:
+    ident = f"{prefix}_{name}".upper()
+    if not ident.replace("_", "").isalnum() or not ident.isascii():
+        raise GenerationError(f"name {name!r} does not make a C identifier ({ident!r})")
+    return ident
+
+
+def _python_error_text(action) -> str:
+    try:
+        action()
+    except (ArithmeticError, ValueError) as error:
+        return str(error)
+    raise GenerationError(f"{action!r} did not raise")  # pragma: no cover
+
+
+def _parameters_by_type() -> dict[str, list[str]]:
+    names = [f.name for f in fields(PlantConfig)]
+    if list(PARAMETER_INFO) != names:
+        raise GenerationError("PARAMETER_INFO and the PlantConfig fields differ in names or order")
+    by_type = {kind: [] for kind in _FMI_TYPES}
+    for name in names:
+        kind = PARAMETER_INFO[name].type
+        if kind not in by_type:
+            raise GenerationError(f"parameter {name}: FMI type {kind!r}; expected one of {_FMI_TYPES}")
+        by_type[kind].append(name)
+    return by_type
+
+
+def _array(items: list[str]) -> tuple[str, int]:
+    """(initializer text, dimension): C99 has no zero-length arrays, so an empty list is {0}."""
+    return (", ".join(items), len(items)) if items else ("0", 1)
+
+
+def _enum(prefix: str, names: list[str], comment: str) -> str:
+    if not names:
+        return f"/* no {comment} */"
+    entries = ",\n".join(f"    {_identifier(prefix, name)} = {index}" for index, name in enumerate(names))
+    return f"enum {{  /* {comment} */\n{entries}\n}};"
+
+
+def _check_interface() -> None:
+    if list(_OUTPUT_EXPRESSIONS) != list(OUTPUT_INFO):
+        raise GenerationError(f"OUTPUT_INFO is {list(OUTPUT_INFO)}; the C template computes "
+                              f"{list(_OUTPUT_EXPRESSIONS)} (update _OUTPUT_EXPRESSIONS and the template)")
+    step_inputs = [p for p in inspect.signature(Plant.do_step).parameters if p not in ("self", "h")]
+    if step_inputs != list(INPUT_INFO):
+        raise GenerationError(f"Plant.do_step takes the inputs {step_inputs}, INPUT_INFO lists "
+                              f"{list(INPUT_INFO)}; the C checks them in INPUT_INFO order")
+
+
+def _header_values(sheet: Datasheet) -> dict[str, str]:
+    by_type = _parameters_by_type()
+    defaults = PlantConfig()
+    values: dict[str, str] = {"datasheet_name": Path(sheet.source).name}
+    enums = [_enum("ROBOT_" + _TYPE_PREFIX[kind], by_type[kind], f"{kind} parameters")
+             for kind in _FMI_TYPES]
+    enums.append(_enum("ROBOT_INPUT", list(INPUT_INFO), "inputs"))
+    enums.append(_enum("ROBOT_OUTPUT", list(OUTPUT_INFO), "outputs"))
+    values["index_enums"] = "\n".join(enums)
+    for key, kind in (("real", "Real"), ("int", "Integer"), ("bool", "Boolean")):
+        names = by_type[kind]
+        values[f"n_{key}"] = str(len(names))
+        values[f"{key}_names"], values[f"{key}_dim"] = _array([_c_string(n) for n in names])
+        if kind == "Real":
+            items = [_c_double(getattr(defaults, n)) for n in names]
+        elif kind == "Integer":
+            items = [str(int(getattr(defaults, n))) for n in names]
+        else:
+            items = ["1" if getattr(defaults, n) else "0" for n in names]
+        values[f"{key}_defaults"] = _array(items)[0]
+    for key, table in (("input", INPUT_INFO), ("output", OUTPUT_INFO)):
+        values[f"n_{key}s"] = str(len(table))
+        values[f"{key}_names"], values[f"{key}_dim"] = _array([_c_string(n) for n in table])
+    return values
+
+
+def _bound(value) -> tuple[str, str]:
+    if value is None:
+        return "0", "0.0"
+    if float(value) != value:
+        raise GenerationError(f"range bound {value!r} is not exactly a double")
+    return "1", _c_double(value)
+
+
+def _source_values(sheet: Datasheet) -> dict[str, str]:
+    by_type = _parameters_by_type()
+    _check_interface()
+    if tuple(link.name for link in sheet.links) != LINK_NAMES:
+        raise GenerationError(f"{sheet.source}: links {[l.name for l in sheet.links]}; expected {LINK_NAMES}")
+    links = []
+    for link in sheet.links:
+        inertia = ", ".join(_c_double(x) for x in link.inertia_com)
+        links.append(f"    {{{_c_string(link.name)}, {_c_double(link.mass)}, {_c_double(link.com_distance)}, "
+                     f"{_c_double(link.com_arc)}, {{{inertia}}}}}")
+    link_enum = ",\n".join(f"    {_identifier('ROBOT_LINK', name)} = {i}" for i, name in enumerate(LINK_NAMES))
+    datasheet_block = "\n".join([
+        f"/* The data sheet {Path(sheet.source).name} (plant_fmu.datasheet.load_datasheet, SI units). */",
+        f"#define ROBOT_N_LINKS {len(LINK_NAMES)}",
+        f"enum {{  /* datasheet.LINK_NAMES */\n{link_enum}\n}};",
+        f"static const double robot_proximal_arc = {_c_double(sheet.proximal_arc)};  /* alpha [rad] */",
+        f"static const double robot_distal_arc = {_c_double(sheet.distal_arc)};  /* beta [rad] */",
+        "static const double robot_gravity[3] = {" + ", ".join(_c_double(g) for g in sheet.gravity)
+        + "};  /* m/s^2 */",
+        "static const RobotLinkData robot_links[ROBOT_N_LINKS] = {  /* name, mass, com_distance, "
+        "com_arc, inertia_com */",
+        ",\n".join(links),
+        "};",
+    ])
+    index = {kind: {name: i for i, name in enumerate(names)} for kind, names in by_type.items()}
+    type_code = {"Real": "ROBOT_TYPE_REAL", "Integer": "ROBOT_TYPE_INTEGER", "Boolean": "ROBOT_TYPE_BOOLEAN"}
+    checks = []
+    for name, info in PARAMETER_INFO.items():
+        has_min, low = _bound(info.min)
+        has_max, high = _bound(info.max)
+        checks.append(f"    {{{type_code[info.type]}, {index[info.type][name]}, {_c_string(name)}, {has_min}, "
+                      f"{has_max}, {low}, {high}, {_c_string(_range_text(info))}}}")
+    factor_rows = []
+    for link in LINK_NAMES:
+        names = [f"{kind}_factor_{link}" for kind in ("mass", "com", "inertia")]
+        for n in names:
+            if n not in index["Real"]:
+                raise GenerationError(f"PlantConfig has no Real parameter {n} (PlantConfig.link_factors)")
+        factor_rows.append("    {" + ", ".join(_identifier("ROBOT_REAL", n) for n in names) + "}")
+    constants_block = "\n".join([
+        "/* Python's constants and error texts. */",
+        f"#define ROBOT_INPUT_MODE_SETPOINT {int(INPUT_MODE_SETPOINT)}  /* robot.INPUT_MODE_SETPOINT */",
+        f"#define ROBOT_RAD_TO_DEG {_c_double(math.degrees(1.0))}  /* math.degrees(x) = x * this */",
+        f"#define ROBOT_ZERO_DIVISION_MESSAGE {_c_string(_python_error_text(lambda: 1.0 / 0.0))}",
+        f"#define ROBOT_DOMAIN_MESSAGE {_c_string(_python_error_text(lambda: math.sqrt(-1.0)))}",
+    ])
+    substeps_block = "\n".join([
+        "/* RK4 substeps per communication step (Plant.do_step): the parameter substeps. */",
+        "static long robot_substeps(const RobotModel *m, double h)",
+        "{",
+        "    (void)h;",
+        "    return (long)m->substeps;",
+        "}",
+    ])
+    outputs = "\n".join(f"    outputs[{_identifier('ROBOT_OUTPUT', name)}] = {expression};"
+                        for name, expression in _OUTPUT_EXPRESSIONS.items())
+    return {
+        "datasheet_block": datasheet_block,
+        "n_params": str(len(checks)),
+        "param_checks": ",\n".join(checks),
+        "factor_index": ",\n".join(factor_rows),
+        "constants_block": constants_block,
+        "substeps_block": substeps_block,
+        "output_assignments": outputs,
+    }
+
+
+def robot_sources(datasheet: Datasheet | None = None) -> dict[str, str]:
+    """{file name: C text} of ``diamond_robot.h`` and ``diamond_robot.c`` for `datasheet`
+    (default: the shipped data sheet, the one the FMU ships). Pure: writes nothing."""
+    sheet = datasheet if datasheet is not None else load_datasheet()
+    values = {HEADER_NAME: _header_values(sheet), SOURCE_NAME: _source_values(sheet)}
+    return {name: string.Template(path.read_text(encoding="utf-8")).substitute(values[name])
+            for name, path in _TEMPLATES.items()}
+
+
+def write_robot_sources(out_dir: str | Path, datasheet: Datasheet | None = None) -> tuple[Path, Path]:
+    """Write ``diamond_robot.h`` and ``diamond_robot.c`` into `out_dir` (created if missing);
+    returns (header path, source path)."""
+    out = Path(out_dir)
+    sources = robot_sources(datasheet)  # everything generated before anything is written
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, text in sources.items():
+        path = out / name
+        path.write_text(text, encoding="utf-8")
+        paths.append(path)
+    return paths[0], paths[1]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m plant_fmu.native OUT_DIR``."""
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1:
+        print("usage: python -m plant_fmu.native OUT_DIR", file=sys.stderr)
+        return 2
+    for path in write_robot_sources(args[0]):
+        print(path)
+    return 0
