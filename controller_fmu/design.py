@@ -377,9 +377,9 @@ def write_design(result: PresetDesign, out_dir: str | os.PathLike[str] = "design
         }
         text = json.dumps(summary, indent=2, sort_keys=True, allow_nan=False) + "\n"
         (staging / "summary.json").write_text(text, encoding="utf-8")
-        staging.chmod(0o755)
-        for path in staging.iterdir():
-            path.chmod(0o644)
+        from fmibuild.atomic import current_umask
+
+        staging.chmod(0o777 & ~current_umask())  # mkdtemp makes 0700; its files have the umask already
         _replace_dir(staging, target)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)

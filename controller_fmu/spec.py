@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from importlib import metadata
@@ -234,20 +233,9 @@ def write_spec(path: str | os.PathLike[str], name: str, kind: str, channels: Any
     target = Path(path)
     text = spec_to_json(name, kind, channels, method, preset, design, created=created, limits=limits,
                         channel_names=channel_names, path=str(target))
-    target.parent.mkdir(parents=True, exist_ok=True)
-    handle = tempfile.NamedTemporaryFile("w", encoding="utf-8", dir=target.parent, prefix=f".{target.name}.",
-                                         suffix=".tmp", delete=False)
-    try:
-        with handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(handle.name, 0o644)  # mkstemp makes 0600; a spec is an ordinary readable file
-        os.replace(handle.name, target)
-    except BaseException:
-        Path(handle.name).unlink(missing_ok=True)
-        raise
-    return target
+    from fmibuild.atomic import write_text
+
+    return write_text(target, text)  # atomically, with the user's umask
 
 
 def read_spec(path: str | os.PathLike[str], channel_names: Sequence[str] | None = CHANNEL_NAMES

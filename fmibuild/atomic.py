@@ -21,9 +21,24 @@ import secrets
 from pathlib import Path
 from typing import IO, Iterator
 
-__all__ = ["atomic_path", "atomic_open", "write_bytes", "write_text", "temporary_sibling", "fsync_dir"]
+__all__ = ["atomic_path", "atomic_open", "write_bytes", "write_text", "temporary_sibling", "fsync_dir",
+           "current_umask"]
 
 _FILE_MODE = 0o666  # minus the umask, as for open(); no file we write is executable
+
+
+def current_umask() -> int:
+    """The process's umask (from /proc where it is shown, else set and restored at once)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def temporary_sibling(target: str | os.PathLike, suffix: str = ".tmp") -> Path:

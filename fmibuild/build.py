@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import hashlib
 import html
-import os
 import re
 import shutil
 import sys
@@ -275,19 +274,13 @@ def build_fmu(source: FmuSource, out_dir: Path | str) -> Path:
         finally:
             sys.dont_write_bytecode = dont_write
             _forget_modules(package, stage)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{source.model_name}.", suffix=".fmu.tmp",
-                                        dir=out_dir)
-        os.close(fd)
-        target_tmp = Path(tmp_name)
-        try:
+        from .atomic import atomic_path
+
+        with atomic_path(final, suffix=".fmu.tmp") as target_tmp:  # the user's umask, not 0600
             _postprocess(source, package, built, target_tmp, work)
             problems = check_fmu(target_tmp)
             if problems:
                 raise FmuBuildError(
                     f"FMU '{source.model_name}': the built archive has problems:\n  "
                     + "\n  ".join(problems))
-            os.replace(target_tmp, final)
-        finally:
-            if target_tmp.exists():
-                target_tmp.unlink()
     return final

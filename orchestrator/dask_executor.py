@@ -124,11 +124,9 @@ def shipped_fmu_path(digest: str, name: str, data: bytes, root: str | os.PathLik
     folder = Path(root or tempfile.gettempdir()) / "eyecosim-shipped-fmus" / digest
     target = folder / name
     if not target.is_file():
-        folder.mkdir(parents=True, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(data)
-        os.replace(temporary, target)
+        from fmibuild.atomic import write_bytes
+
+        write_bytes(target, data)
     return target
 
 

@@ -40,8 +40,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
@@ -428,17 +426,9 @@ class MetricsTable:
 
     def to_csv(self, path: str | Path) -> Path:
         """Write the CSV atomically (a temporary file in the same folder, then renamed)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-        try:
-            with os.fdopen(handle, "w", encoding="utf-8", newline="") as stream:
-                stream.write(self.to_csv_text())
-            os.replace(temporary, path)
-        except BaseException:
-            Path(temporary).unlink(missing_ok=True)
-            raise
-        return path
+        from fmibuild.atomic import write_text
+
+        return write_text(Path(path), self.to_csv_text())
 
     @classmethod
     def from_csv(cls, path: str | Path) -> "MetricsTable":

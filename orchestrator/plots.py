@@ -18,8 +18,6 @@ one call. Figures are drawn on matplotlib's Agg canvas without pyplot, so nothin
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
@@ -255,20 +253,15 @@ def _figure(height: float):
 def save_figure(figure, path_stem: str | Path, formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
     """Write ``figure`` as path_stem.<format> for each format, each atomically (temporary file
     in the same folder, then renamed)."""
+    from fmibuild.atomic import atomic_path
+
     stem = Path(path_stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
     written = []
     for fmt in formats:
         target = stem.parent / f"{stem.name}.{fmt}"
-        handle, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".{fmt}",
-                                             dir=target.parent)
-        os.close(handle)
-        try:
+        with atomic_path(target, suffix=f".{fmt}") as temporary:  # the user's umask, not mkstemp's 0600
             figure.savefig(temporary, format=fmt, dpi=150)
-            os.replace(temporary, target)
-        except BaseException:
-            Path(temporary).unlink(missing_ok=True)
-            raise
         written.append(target)
     return written
 
@@ -379,7 +372,9 @@ def plot_tracking(results: Iterable[RunResult], path_stem: str | Path,
 
 
 def _file_part(text: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "._=+-" else "_" for ch in text)
+    from .output_folder import file_name  # shortened (with a hash) when too long for a file name
+
+    return file_name("".join(ch if ch.isalnum() or ch in "._=+-" else "_" for ch in text), ".png")[:-4]
 
 
 def plot_sweep(results: Iterable[RunResult], configs: Iterable[RunConfig] | None,

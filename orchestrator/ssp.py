@@ -404,9 +404,9 @@ def export_ssp(run: RunConfig, out: str | os.PathLike, *, saturation_fmu: str | 
                                f"FMU instance '{instance}' ({Path(dict((f.name, f.path) for f in structural.fmus)[instance]).name})")
     archive_names = _archive_names(structural.fmus)
     ssd = _ssd_document(run, structural, roles, archive_names, descriptions)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    temporary = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    try:
+    from fmibuild.atomic import atomic_path
+
+    with atomic_path(out) as temporary:
         with zipfile.ZipFile(temporary, "w", compression=zipfile.ZIP_DEFLATED) as archive:
             archive.writestr(SSD_NAME, ssd)
             for fmu in structural.fmus:
@@ -416,10 +416,6 @@ def export_ssp(run: RunConfig, out: str | os.PathLike, *, saturation_fmu: str | 
             for path, name in sorted(set(archive_names.items()), key=lambda item: item[1]):
                 if name not in archive.namelist():
                     archive.write(path, name)
-        os.replace(temporary, out)
-    finally:
-        if temporary.exists():
-            temporary.unlink()
     return out
 
 
@@ -633,11 +629,10 @@ def _read_components(doc, system, archive, members, target_dir):
         if member not in extracted:
             destination = target_dir / member
             if not destination.is_file() or zlib.crc32(destination.read_bytes()) != archive.getinfo(member).CRC:
-                destination.parent.mkdir(parents=True, exist_ok=True)
-                temporary = destination.with_name(f".{destination.name}.{os.getpid()}.tmp")
-                with archive.open(member) as src, open(temporary, "wb") as dst:
+                from fmibuild.atomic import atomic_open
+
+                with archive.open(member) as src, atomic_open(destination, "wb") as dst:
                     shutil.copyfileobj(src, dst)
-                os.replace(temporary, destination)
             extracted[member] = destination
         fmu_path = extracted[member]
         variables, _description = _model_variables(fmu_path, doc.where(element))
