@@ -1,0 +1,39 @@
+/* Saturation.fmu: out_i = clamp(in_i, lower_i, upper_i), no state; NaN passes through (as in Python). */
+#include "ec_limits.h"
+#include "ec_model.h"
+
+/* New limits only if both pairs are valid (Python keeps its old blocks otherwise). */
+static int make_blocks(EcModel *m, const EcVars *v, char *msg, size_t n) {
+    EcModel fresh;
+    if (ec_check_limits(v->real[EC_REAL_lower1], v->real[EC_REAL_upper1], "channel 1 (lower1, upper1)",
+                        "lower", "upper", &fresh.lower[0], &fresh.upper[0], msg, n) != 0 ||
+        ec_check_limits(v->real[EC_REAL_lower2], v->real[EC_REAL_upper2], "channel 2 (lower2, upper2)",
+                        "lower", "upper", &fresh.lower[1], &fresh.upper[1], msg, n) != 0)
+        return -1;
+    *m = fresh;
+    return 0;
+}
+
+void ec_model_reset(struct EcModel *m, EcVars *v) {
+    char ignored[EC_MESSAGE_SIZE];
+    make_blocks(m, v, ignored, sizeof ignored);   /* the start values are valid limits */
+}
+
+int ec_model_exit_init(struct EcModel *m, EcVars *v, char *msg, size_t n) {
+    char inner[EC_MESSAGE_SIZE];
+    if (make_blocks(m, v, inner, sizeof inner) != 0) {
+        ec_format(msg, n, "FMU 'Saturation' instance '%s': bad parameter: %s", v->instance_name, inner);
+        return EC_ERROR;
+    }
+    return EC_OK;
+}
+
+int ec_model_do_step(struct EcModel *m, EcVars *v, double t, double h, char *msg, size_t n) {
+    (void)m; (void)v; (void)t; (void)h; (void)msg; (void)n;
+    return EC_OK;   /* stateless */
+}
+
+void ec_model_outputs(struct EcModel *m, EcVars *v) {
+    v->real[EC_REAL_out1] = ec_saturate(v->real[EC_REAL_in1], m->lower[0], m->upper[0]);
+    v->real[EC_REAL_out2] = ec_saturate(v->real[EC_REAL_in2], m->lower[1], m->upper[1]);
+}

@@ -1,0 +1,538 @@
+/* eyecosim native FMU: generic FMI 2.0 co-simulation glue (C99, libc and libm only).
+ *
+ * Nothing from the host is trusted: every pointer is checked for NULL, every value reference
+ * against the generated tables (ec_variables.h), every call against the FMI state machine
+ * (instantiated -> initialization -> step complete -> terminated; fmi2Reset goes back to
+ * instantiated). Fixed parameters can be set only before fmi2ExitInitializationMode; outputs
+ * never. Errors and discards are sent to functions->logger (if the host gave one) with the
+ * category logStatusError / logStatusDiscard, and kept in the String output last_error (if the
+ * model has one). Strings the host passes are copied; everything is freed in fmi2FreeInstance,
+ * which accepts a partly built instance. Built with -fvisibility=hidden, only the fmi2 functions
+ * are exported (FMI2_Export in fmi2Functions.h).
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#define EC_GLUE_TABLES
+#include "ec_model.h"
+
+enum EcState { EC_INSTANTIATED, EC_INITIALIZATION, EC_STEP_COMPLETE, EC_TERMINATED, EC_INIT_FAILED };
+
+typedef struct EcInstance {
+    EcVars vars;
+    EcModel model;
+    enum EcState state;
+    int outputs_dirty;
+    int logging_on;
+    char *instance_name;
+    fmi2CallbackLogger logger;
+    fmi2ComponentEnvironment environment;
+    char message[EC_MESSAGE_SIZE];
+    char init_failure[EC_MESSAGE_SIZE];
+} EcInstance;
+
+static const char *const STATE_NAME[] = {"instantiated", "initialization mode", "step complete",
+                                         "terminated", "failed initialization"};
+
+/* ------------------------------------------------------------------------------ helpers */
+void ec_format(char *buf, size_t n, const char *format, ...) {
+    va_list args;
+    if (buf == NULL || n == 0) return;
+    va_start(args, format);
+    vsnprintf(buf, n, format, args);
+    va_end(args);
+    buf[n - 1] = '\0';
+}
+
+void ec_repr_double(double x, char *buf, size_t n) {
+    char digits[40], mantissa[24];
+    int precision, exponent = 0, count = 0, i, pos = 0;
+    const char *p;
+    if (buf == NULL || n == 0) return;
+    if (isnan(x)) { ec_format(buf, n, "nan"); return; }
+    if (isinf(x)) { ec_format(buf, n, x > 0 ? "inf" : "-inf"); return; }
+    if (x == 0.0) { ec_format(buf, n, signbit(x) ? "-0.0" : "0.0"); return; }
+    for (precision = 1; precision <= 17; precision++) {
+        snprintf(digits, sizeof digits, "%.*e", precision - 1, x);
+        if (strtod(digits, NULL) == x) break;
+    }
+    /* digits = [-]d[.ddd]e[+-]XX: collect the significant digits and the exponent */
+    for (p = digits; *p && *p != 'e'; p++)
+        if (*p >= '0' && *p <= '9' && count < (int)sizeof mantissa - 1) mantissa[count++] = *p;
+    mantissa[count] = '\0';
+    if (*p == 'e') exponent = atoi(p + 1);
+    while (count > 1 && mantissa[count - 1] == '0') mantissa[--count] = '\0';
+    {
+        char out[64];
+        if (x < 0) out[pos++] = '-';
+        if (exponent >= -5 + 1 && exponent < 16) {   /* Python: fixed notation for -4 <= exp < 16 */
+            if (exponent < 0) {
+                out[pos++] = '0'; out[pos++] = '.';
+                for (i = 0; i < -exponent - 1; i++) out[pos++] = '0';
+                for (i = 0; i < count; i++) out[pos++] = mantissa[i];
+            } else {
+                for (i = 0; i <= exponent; i++) out[pos++] = i < count ? mantissa[i] : '0';
+                out[pos++] = '.';
+                if (count > exponent + 1) {
+                    for (i = exponent + 1; i < count; i++) out[pos++] = mantissa[i];
+                } else {
+                    out[pos++] = '0';
+                }
+            }
+            out[pos] = '\0';
+        } else {
+            out[pos++] = mantissa[0];
+            if (count > 1) {
+                out[pos++] = '.';
+                for (i = 1; i < count; i++) out[pos++] = mantissa[i];
+            }
+            snprintf(out + pos, sizeof out - (size_t)pos, "e%c%02d", exponent < 0 ? '-' : '+',
+                     exponent < 0 ? -exponent : exponent);
+        }
+        ec_format(buf, n, "%s", out);
+    }
+}
+
+static char *copy_string(const char *text) {
+    size_t length = strlen(text);
+    char *copy = (char *)malloc(length + 1);
+    if (copy != NULL) memcpy(copy, text, length + 1);
+    return copy;
+}
+
+int ec_set_string(EcVars *v, int index, const char *value) {
+    char *copy;
+    if (v == NULL || index < 0 || index >= EC_N_STRING || value == NULL) return -1;
+    copy = copy_string(value);
+    if (copy == NULL) return -1;
+    free(v->string[index]);
+    v->string[index] = copy;
+    return 0;
+}
+
+static void log_message(EcInstance *inst, fmi2Status status, const char *message) {
+    const char *category = status == fmi2Discard ? "logStatusDiscard"
+                         : status == fmi2Warning ? "logStatusWarning"
+                         : status == fmi2Fatal ? "logStatusFatal"
+                         : status == fmi2OK ? "logAll" : "logStatusError";
+    if (inst == NULL || inst->logger == NULL) return;
+    /* the message is data, never a format */
+    inst->logger(inst->environment, inst->instance_name ? inst->instance_name : "", status, category,
+                 "%s", message);
+}
+
+/* Report a failure: the message goes to the logger and to last_error; returns status. */
+static fmi2Status fail(EcInstance *inst, fmi2Status status, const char *message) {
+#if EC_LAST_ERROR_INDEX >= 0
+    ec_set_string(&inst->vars, EC_LAST_ERROR_INDEX, message);
+#endif
+    log_message(inst, status, message);
+    return status;
+}
+
+static fmi2Status fail_call(EcInstance *inst, const char *function, const char *what) {
+    ec_format(inst->message, sizeof inst->message, "FMU '%s' instance '%s': %s: %s", EC_MODEL_NAME,
+              inst->instance_name, function, what);
+    return fail(inst, fmi2Error, inst->message);
+}
+
+static fmi2Status from_model(EcInstance *inst, int code) {
+    if (code == EC_OK) return fmi2OK;
+    return fail(inst, code == EC_DISCARD ? fmi2Discard : fmi2Error, inst->message);
+}
+
+static void load_start_values(EcInstance *inst) {
+    int i;
+    for (i = 0; i < EC_N_REAL; i++) inst->vars.real[i] = EC_REAL_START[i];
+    for (i = 0; i < EC_N_INTEGER; i++) inst->vars.integer[i] = EC_INTEGER_START[i];
+    for (i = 0; i < EC_N_BOOLEAN; i++) inst->vars.boolean[i] = EC_BOOLEAN_START[i];
+    inst->vars.start_time = 0.0;
+}
+
+/* fmi2OK if (vr, n, values) is a valid request; else the error is reported. */
+static fmi2Status check_request(EcInstance *inst, const char *function, const fmi2ValueReference vr[],
+                                size_t nvr, const void *values, int type, int setting) {
+    size_t k;
+    char what[256];
+    if (nvr == 0) return fmi2OK;
+    if (vr == NULL || values == NULL) {
+        ec_format(what, sizeof what, "%s is NULL with nvr = %lu; expected arrays of nvr entries",
+                  vr == NULL ? "the value reference array" : "the value array", (unsigned long)nvr);
+        return fail_call(inst, function, what);
+    }
+    if (nvr > (size_t)EC_N_VR * 64u + 1024u) {
+        ec_format(what, sizeof what, "nvr = %lu; expected at most the number of variables",
+                  (unsigned long)nvr);
+        return fail_call(inst, function, what);
+    }
+    for (k = 0; k < nvr; k++) {
+        fmi2ValueReference r = vr[k];
+        if (r >= (fmi2ValueReference)EC_N_VR || EC_VR_TYPE[r] != type) {
+            ec_format(what, sizeof what, "valueReference %lu (entry %lu) is not a %s variable of this FMU",
+                      (unsigned long)r, (unsigned long)k, EC_TYPE_NAME[type]);
+            return fail_call(inst, function, what);
+        }
+        if (setting) {
+            int causality = EC_VR_CAUSALITY[r];
+            if (causality == EC_OUTPUT || causality == EC_LOCAL) {
+                ec_format(what, sizeof what, "variable '%s' (valueReference %lu) is an output; it cannot be set",
+                          EC_VR_NAME[r], (unsigned long)r);
+                return fail_call(inst, function, what);
+            }
+            if (causality == EC_FIXED && inst->state != EC_INSTANTIATED && inst->state != EC_INITIALIZATION) {
+                ec_format(what, sizeof what, "variable '%s' (valueReference %lu) is a fixed parameter; it "
+                          "cannot be set after initialization (state: %s)", EC_VR_NAME[r],
+                          (unsigned long)r, STATE_NAME[inst->state]);
+                return fail_call(inst, function, what);
+            }
+        }
+    }
+    return fmi2OK;
+}
+
+static void refresh_outputs(EcInstance *inst) {
+    if (inst->outputs_dirty) {
+        ec_model_outputs(&inst->model, &inst->vars);
+        inst->outputs_dirty = 0;
+    }
+}
+
+#define INSTANCE_OR_ERROR(c) EcInstance *inst = (EcInstance *)(c); if (inst == NULL) return fmi2Error
+
+/* ------------------------------------------------------------------------------ common */
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    size_t k;
+    INSTANCE_OR_ERROR(c);
+    if (nCategories > 0 && categories == NULL)
+        return fail_call(inst, "fmi2SetDebugLogging", "categories is NULL with nCategories > 0");
+    for (k = 0; k < nCategories; k++) {
+        if (categories[k] == NULL)
+            return fail_call(inst, "fmi2SetDebugLogging", "a category is NULL");
+    }
+    inst->logging_on = loggingOn ? 1 : 0;
+    return fmi2OK;
+}
+
+static void free_instance(EcInstance *inst) {
+    int i;
+    if (inst == NULL) return;
+    for (i = 0; i < EC_N_STRING; i++) free(inst->vars.string[i]);
+    free(inst->instance_name);
+    free(inst);
+}
+
+static int load_strings(EcInstance *inst) {
+    int i;
+    for (i = 0; i < EC_N_STRING; i++)
+        if (ec_set_string(&inst->vars, i, EC_STRING_START[i]) != 0) return -1;
+    return 0;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    EcInstance *inst;
+    fmi2CallbackLogger logger = functions != NULL ? functions->logger : NULL;
+    fmi2ComponentEnvironment environment = functions != NULL ? functions->componentEnvironment : NULL;
+    const char *name = instanceName != NULL ? instanceName : "";
+    char what[EC_MESSAGE_SIZE];
+    (void)fmuResourceLocation;
+    (void)visible;
+    what[0] = '\0';
+    if (instanceName == NULL || instanceName[0] == '\0')
+        ec_format(what, sizeof what, "FMU '%s': fmi2Instantiate: instanceName is NULL or empty", EC_MODEL_NAME);
+    else if (fmuType != fmi2CoSimulation)
+        ec_format(what, sizeof what, "FMU '%s' instance '%s': fmi2Instantiate: fmuType is %d; this FMU "
+                  "supports co-simulation (fmi2CoSimulation) only", EC_MODEL_NAME, name, (int)fmuType);
+    else if (fmuGUID == NULL || strcmp(fmuGUID, EC_GUID) != 0)
+        ec_format(what, sizeof what, "FMU '%s' instance '%s': fmi2Instantiate: GUID %s%s%s does not match "
+                  "this binary's %s", EC_MODEL_NAME, name, fmuGUID ? "'" : "", fmuGUID ? fmuGUID : "NULL",
+                  fmuGUID ? "'" : "", EC_GUID);
+    else if (functions == NULL)
+        ec_format(what, sizeof what, "FMU '%s' instance '%s': fmi2Instantiate: functions is NULL",
+                  EC_MODEL_NAME, name);
+    if (what[0] != '\0') {
+        if (logger != NULL) logger(environment, name, fmi2Error, "logStatusError", "%s", what);
+        return NULL;
+    }
+    inst = (EcInstance *)calloc(1, sizeof *inst);
+    if (inst == NULL) return NULL;
+    inst->logger = logger;
+    inst->environment = environment;
+    inst->logging_on = loggingOn ? 1 : 0;
+    inst->instance_name = copy_string(instanceName);
+    if (inst->instance_name == NULL || load_strings(inst) != 0) {
+        if (logger != NULL) logger(environment, name, fmi2Error, "logStatusError", "%s", "out of memory");
+        free_instance(inst);
+        return NULL;
+    }
+    inst->vars.instance_name = inst->instance_name;
+    load_start_values(inst);
+    ec_model_reset(&inst->model, &inst->vars);
+    inst->outputs_dirty = 1;
+    inst->state = EC_INSTANTIATED;
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c) { free_instance((EcInstance *)c); }
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    char what[256], start[40];
+    INSTANCE_OR_ERROR(c);
+    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    if (inst->state != EC_INSTANTIATED) {
+        ec_format(what, sizeof what, "called in state %s; expected instantiated", STATE_NAME[inst->state]);
+        return fail_call(inst, "fmi2SetupExperiment", what);
+    }
+    if (!isfinite(startTime)) {
+        ec_repr_double(startTime, start, sizeof start);
+        ec_format(what, sizeof what, "startTime is %s; expected a finite number", start);
+        return fail_call(inst, "fmi2SetupExperiment", what);
+    }
+    inst->vars.start_time = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    char what[256];
+    INSTANCE_OR_ERROR(c);
+    if (inst->state != EC_INSTANTIATED) {
+        ec_format(what, sizeof what, "called in state %s; expected instantiated", STATE_NAME[inst->state]);
+        return fail_call(inst, "fmi2EnterInitializationMode", what);
+    }
+    inst->state = EC_INITIALIZATION;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    char what[256];
+    int code;
+    INSTANCE_OR_ERROR(c);
+    if (inst->state != EC_INITIALIZATION) {
+        ec_format(what, sizeof what, "called in state %s; expected initialization mode",
+                  STATE_NAME[inst->state]);
+        return fail_call(inst, "fmi2ExitInitializationMode", what);
+    }
+    inst->message[0] = '\0';
+    code = ec_model_exit_init(&inst->model, &inst->vars, inst->message, sizeof inst->message);
+    inst->outputs_dirty = 1;
+    if (code != EC_OK) {
+        inst->state = EC_INIT_FAILED;
+        ec_format(inst->init_failure, sizeof inst->init_failure, "%s", inst->message);
+        return fail(inst, fmi2Error, inst->message);
+    }
+    inst->state = EC_STEP_COMPLETE;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    char what[256];
+    INSTANCE_OR_ERROR(c);
+    if (inst->state != EC_STEP_COMPLETE && inst->state != EC_INIT_FAILED) {
+        ec_format(what, sizeof what, "called in state %s; expected step complete", STATE_NAME[inst->state]);
+        return fail_call(inst, "fmi2Terminate", what);
+    }
+    inst->state = EC_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    INSTANCE_OR_ERROR(c);
+    if (load_strings(inst) != 0) return fail_call(inst, "fmi2Reset", "out of memory");
+    load_start_values(inst);
+    ec_model_reset(&inst->model, &inst->vars);
+    inst->outputs_dirty = 1;
+    inst->init_failure[0] = '\0';
+    inst->state = EC_INSTANTIATED;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------------------ get / set */
+#define GET_BODY(TYPE_CODE, FIELD, FUNCTION)                                                      \
+    size_t k;                                                                                     \
+    fmi2Status status;                                                                            \
+    INSTANCE_OR_ERROR(c);                                                                         \
+    status = check_request(inst, FUNCTION, vr, nvr, value, TYPE_CODE, 0);                         \
+    if (status != fmi2OK) return status;                                                          \
+    if (nvr == 0) return fmi2OK;                                                                  \
+    refresh_outputs(inst);                                                                        \
+    for (k = 0; k < nvr; k++) value[k] = inst->vars.FIELD[EC_VR_INDEX[vr[k]]];                    \
+    return fmi2OK
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    GET_BODY(EC_TYPE_REAL, real, "fmi2GetReal");
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    GET_BODY(EC_TYPE_INTEGER, integer, "fmi2GetInteger");
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    GET_BODY(EC_TYPE_BOOLEAN, boolean, "fmi2GetBoolean");
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    GET_BODY(EC_TYPE_STRING, string, "fmi2GetString");
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    size_t k;
+    fmi2Status status;
+    INSTANCE_OR_ERROR(c);
+    status = check_request(inst, "fmi2SetReal", vr, nvr, value, EC_TYPE_REAL, 1);
+    if (status != fmi2OK) return status;
+    for (k = 0; k < nvr; k++) inst->vars.real[EC_VR_INDEX[vr[k]]] = value[k];
+    inst->outputs_dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
+    size_t k;
+    fmi2Status status;
+    INSTANCE_OR_ERROR(c);
+    status = check_request(inst, "fmi2SetInteger", vr, nvr, value, EC_TYPE_INTEGER, 1);
+    if (status != fmi2OK) return status;
+    for (k = 0; k < nvr; k++) inst->vars.integer[EC_VR_INDEX[vr[k]]] = value[k];
+    inst->outputs_dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
+    size_t k;
+    fmi2Status status;
+    INSTANCE_OR_ERROR(c);
+    status = check_request(inst, "fmi2SetBoolean", vr, nvr, value, EC_TYPE_BOOLEAN, 1);
+    if (status != fmi2OK) return status;
+    for (k = 0; k < nvr; k++) inst->vars.boolean[EC_VR_INDEX[vr[k]]] = value[k] ? 1 : 0;
+    inst->outputs_dirty = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    size_t k;
+    fmi2Status status;
+    INSTANCE_OR_ERROR(c);
+    status = check_request(inst, "fmi2SetString", vr, nvr, value, EC_TYPE_STRING, 1);
+    if (status != fmi2OK) return status;
+    for (k = 0; k < nvr; k++) {
+        if (value[k] == NULL) {
+            char what[128];
+            ec_format(what, sizeof what, "value %lu is NULL; expected a string", (unsigned long)k);
+            return fail_call(inst, "fmi2SetString", what);
+        }
+    }
+    for (k = 0; k < nvr; k++)
+        if (ec_set_string(&inst->vars, EC_VR_INDEX[vr[k]], value[k]) != 0)
+            return fail_call(inst, "fmi2SetString", "out of memory");
+    inst->outputs_dirty = 1;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------------------ stepping */
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    char what[EC_MESSAGE_SIZE];
+    int code;
+    INSTANCE_OR_ERROR(c);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (inst->state == EC_INIT_FAILED) {
+        ec_format(what, sizeof what, "refused: initialization failed: %s", inst->init_failure);
+        return fail_call(inst, "fmi2DoStep", what);
+    }
+    if (inst->state != EC_STEP_COMPLETE) {
+        ec_format(what, sizeof what, "called in state %s; expected step complete (after "
+                  "fmi2ExitInitializationMode)", STATE_NAME[inst->state]);
+        return fail_call(inst, "fmi2DoStep", what);
+    }
+    inst->message[0] = '\0';
+    code = ec_model_do_step(&inst->model, &inst->vars, currentCommunicationPoint, communicationStepSize,
+                            inst->message, sizeof inst->message);
+    inst->outputs_dirty = 1;
+    return from_model(inst, code);
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    INSTANCE_OR_ERROR(c);
+    return fail_call(inst, "fmi2CancelStep", "not supported (fmi2DoStep never runs asynchronously)");
+}
+
+/* ------------------------------------------------------------------------------ not supported */
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    INSTANCE_OR_ERROR(c);
+    (void)state;
+    return fail_call(inst, "fmi2GetFMUstate", "not supported (canGetAndSetFMUstate is false)");
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
+    INSTANCE_OR_ERROR(c);
+    (void)state;
+    return fail_call(inst, "fmi2SetFMUstate", "not supported (canGetAndSetFMUstate is false)");
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
+    INSTANCE_OR_ERROR(c);
+    (void)state;
+    return fail_call(inst, "fmi2FreeFMUstate", "not supported (canGetAndSetFMUstate is false)");
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
+    INSTANCE_OR_ERROR(c);
+    (void)state; (void)size;
+    return fail_call(inst, "fmi2SerializedFMUstateSize", "not supported (canSerializeFMUstate is false)");
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
+    INSTANCE_OR_ERROR(c);
+    (void)state; (void)bytes; (void)size;
+    return fail_call(inst, "fmi2SerializeFMUstate", "not supported (canSerializeFMUstate is false)");
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
+    INSTANCE_OR_ERROR(c);
+    (void)bytes; (void)size; (void)state;
+    return fail_call(inst, "fmi2DeSerializeFMUstate", "not supported (canSerializeFMUstate is false)");
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                        size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    INSTANCE_OR_ERROR(c);
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    return fail_call(inst, "fmi2GetDirectionalDerivative", "not supported (providesDirectionalDerivative is false)");
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    INSTANCE_OR_ERROR(c);
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return fail_call(inst, "fmi2SetRealInputDerivatives", "not supported (canInterpolateInputs is false)");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    INSTANCE_OR_ERROR(c);
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return fail_call(inst, "fmi2GetRealOutputDerivatives", "not supported (maxOutputDerivativeOrder is 0)");
+}
+
+#define STATUS_QUERY(NAME, TYPE)                                                                  \
+    fmi2Status NAME(fmi2Component c, const fmi2StatusKind s, TYPE *value) {                       \
+        INSTANCE_OR_ERROR(c);                                                                     \
+        (void)s; (void)value;                                                                     \
+        return fmi2Discard; /* no asynchronous step: no status to report */                      \
+    }
+
+STATUS_QUERY(fmi2GetStatus, fmi2Status)
+STATUS_QUERY(fmi2GetRealStatus, fmi2Real)
+STATUS_QUERY(fmi2GetIntegerStatus, fmi2Integer)
+STATUS_QUERY(fmi2GetBooleanStatus, fmi2Boolean)
+STATUS_QUERY(fmi2GetStringStatus, fmi2String)
