@@ -1,10 +1,16 @@
-"""`check_fmu`: FMPy's `validate_fmu` plus the rules every eyecosim FMU must follow.
+"""`check_fmu`: the archive checker the orchestrator refuses on, FMPy's `validate_fmu`, and our own rules.
 
-Our rules, on the raw modelDescription.xml (FMPy fills in defaults, so it cannot tell an explicit
-attribute from a missing one): explicit causality and variability on every variable and explicit
-initial on every non-input; a description on every variable; a unit on every Real and a
+First `fmibuild.archive.inspect_fmu` (everything `eyecosim run` refuses: unsafe members, size limit,
+DTDs/entities, FMI version, co-simulation, binary, GUID). When the archive or its model description
+cannot be read at all that one finding is the whole answer; otherwise FMPy's validation and our rules
+follow. Our rules, on the raw modelDescription.xml (FMPy fills in defaults, so it cannot tell an
+explicit attribute from a missing one): explicit causality and variability on every variable and
+explicit initial on every non-input; a description on every variable; a unit on every Real and a
 UnitDefinitions entry for it; a dependencies attribute on every output Unknown; the Linux binary
 declares libpython as needed; documentation/index.html present; the slave module name unique.
+
+Member names and the modelName are data, never paths: the binary is copied to a fixed name inside
+a private temporary folder to be read by patchelf.
 """
 from __future__ import annotations
 
@@ -14,6 +20,9 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
+from .archive import (MODEL_DESCRIPTION, UnsafeArchive, inspect_fmu, max_fmu_bytes, read_member,
+                      safe_xml)
+from .errors import FmuBuildError
 from .libpython import needed_libraries
 
 __all__ = ["check_fmu", "our_rules"]
@@ -21,68 +30,104 @@ __all__ = ["check_fmu", "our_rules"]
 _UNIQUE_MODULE = re.compile(r"^eyecosim_(?P<model>[A-Za-z_][A-Za-z0-9_]*)_[0-9a-f]{12}_slave$")
 
 
-def our_rules(fmu: Path | str) -> list[str]:
-    """Problems with our own rules (empty list = all hold)."""
-    fmu = Path(fmu)
+def _variable_rules(root: ElementTree.Element) -> list[str]:
     problems: list[str] = []
+    units = {u.get("name") for u in root.iter("Unit")}
+    model_variables = root.find("ModelVariables")
+    variables = list(model_variables) if model_variables is not None else []
+    for variable in variables:
+        name = variable.get("name")
+        causality = variable.get("causality")
+        for attribute in ("causality", "variability"):
+            if variable.get(attribute) is None:
+                problems.append(f"variable '{name}': no explicit {attribute}")
+        if causality != "input" and variable.get("initial") is None:
+            problems.append(f"variable '{name}': no explicit initial")
+        if not variable.get("description"):
+            problems.append(f"variable '{name}': no description")
+        real = variable.find("Real")
+        if real is not None:
+            unit = real.get("unit")
+            if unit is None:
+                problems.append(f"Real variable '{name}': no unit")
+            elif unit not in units:
+                problems.append(f"Real variable '{name}': unit '{unit}' not in UnitDefinitions")
+    structure = root.find("ModelStructure")
+    outputs = structure.find("Outputs") if structure is not None else None
+    for unknown in (outputs if outputs is not None else []):
+        if unknown.get("dependencies") is None:
+            index = unknown.get("index", "")
+            named = variables[int(index) - 1].get("name") if index.isdigit() and 0 < int(index) <= len(variables) \
+                else f"index {index}"
+            problems.append(f"output '{named}': no dependencies")
+    return problems
+
+
+def _declares_libpython(binary: bytes) -> bool:
+    """Whether an ELF binary lists libpython as needed (read by patchelf from a fixed file name)."""
+    with tempfile.TemporaryDirectory(prefix="eyecosim-validate-") as tmp:
+        path = Path(tmp) / "binary.so"  # never a name from the archive
+        path.write_bytes(binary)
+        return any(lib.startswith("libpython") for lib in needed_libraries(path))
+
+
+def our_rules(fmu: Path | str, *, max_bytes: int | None = None) -> list[str]:
+    """Problems with our own rules (empty list = all hold); members are read up to the size limit."""
+    fmu = Path(fmu)
+    limit = max_fmu_bytes() if max_bytes is None else max_bytes
     try:
         archive = zipfile.ZipFile(fmu)
     except (OSError, zipfile.BadZipFile) as exc:
         return [f"{fmu}: not a readable FMU archive ({exc})"]
     with archive:
         names = set(archive.namelist())
-        if "modelDescription.xml" not in names:
-            return [f"{fmu}: no modelDescription.xml"]
-        root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+        if MODEL_DESCRIPTION not in names:
+            return [f"{fmu}: no {MODEL_DESCRIPTION}"]
+        try:
+            root = safe_xml(read_member(archive, archive.getinfo(MODEL_DESCRIPTION), limit))
+        except UnsafeArchive as exc:
+            return [f"{MODEL_DESCRIPTION} {exc}"]
         model = root.get("modelName", "")
-        units = {u.get("name") for u in root.iter("Unit")}
-        model_variables = root.find("ModelVariables")
-        variables = list(model_variables) if model_variables is not None else []
-        for variable in variables:
-            name = variable.get("name")
-            causality = variable.get("causality")
-            for attribute in ("causality", "variability"):
-                if variable.get(attribute) is None:
-                    problems.append(f"variable '{name}': no explicit {attribute}")
-            if causality != "input" and variable.get("initial") is None:
-                problems.append(f"variable '{name}': no explicit initial")
-            if not variable.get("description"):
-                problems.append(f"variable '{name}': no description")
-            real = variable.find("Real")
-            if real is not None:
-                unit = real.get("unit")
-                if unit is None:
-                    problems.append(f"Real variable '{name}': no unit")
-                elif unit not in units:
-                    problems.append(f"Real variable '{name}': unit '{unit}' not in UnitDefinitions")
-        structure = root.find("ModelStructure")
-        outputs = structure.find("Outputs") if structure is not None else None
-        for unknown in (outputs if outputs is not None else []):
-            if unknown.get("dependencies") is None:
-                index = int(unknown.get("index"))
-                problems.append(f"output '{variables[index - 1].get('name')}': no dependencies")
+        problems = _variable_rules(root)
         if "documentation/index.html" not in names:
             problems.append("no documentation/index.html")
         module = ""
-        if "resources/slavemodule.txt" in names:
-            module = archive.read("resources/slavemodule.txt").decode().strip()
-        match = _UNIQUE_MODULE.match(module)
-        if match is None or match.group("model") != model:
-            problems.append(f"slave module {module!r} is not eyecosim_{model}_<sha12>_slave")
-        binary = f"binaries/linux64/{model}.so"
-        if binary not in names:
-            problems.append(f"no {binary}")
-        else:
-            with tempfile.TemporaryDirectory() as tmp:
-                path = Path(tmp) / f"{model}.so"
-                path.write_bytes(archive.read(binary))
-                if not any(lib.startswith("libpython") for lib in needed_libraries(path)):
-                    problems.append(f"{binary} does not declare libpython as needed")
+        try:
+            if "resources/slavemodule.txt" in names:
+                module = read_member(archive, archive.getinfo("resources/slavemodule.txt"), limit) \
+                    .decode("utf-8", "replace").strip()
+            match = _UNIQUE_MODULE.match(module)
+            if match is None or match.group("model") != model:
+                problems.append(f"slave module {module!r} is not eyecosim_{model}_<sha12>_slave")
+            binary = f"binaries/linux64/{model}.so"  # a key looked up among the members, never a path
+            if binary not in names:
+                problems.append(f"no {binary}")
+            elif not _declares_libpython(read_member(archive, archive.getinfo(binary), limit)):
+                problems.append(f"{binary} does not declare libpython as needed")
+        except UnsafeArchive as exc:
+            problems.append(str(exc))
+        except FmuBuildError as exc:  # patchelf cannot read the binary
+            problems.append(f"binaries/linux64/{model}.so cannot be read as ELF ({exc})")
     return problems
 
 
-def check_fmu(fmu: Path | str) -> list[str]:
-    """FMPy's `validate_fmu` problems followed by `our_rules` problems."""
+def _fmpy_problems(fmu: Path | str) -> list[str]:
     from fmpy.validation import validate_fmu
 
-    return list(validate_fmu(str(fmu))) + our_rules(fmu)
+    try:
+        return list(validate_fmu(str(fmu)))
+    except Exception as exc:  # FMPy's own failure on a hostile archive is one more finding, not a crash
+        return [f"FMPy's validate_fmu failed: {type(exc).__name__}: {exc}"]
+
+
+def check_fmu(fmu: Path | str, *, max_bytes: int | None = None) -> list[str]:
+    """Every problem of an FMU: `inspect_fmu`'s findings, then FMPy's `validate_fmu`, then `our_rules`.
+
+    When the archive or its model description cannot be read (not a zip, no model description,
+    DTD/entities, ill-formed XML) the list is that one finding. `ValueError` for a bad
+    ``$EYECOSIM_FMU_MAX_BYTES``.
+    """
+    report = inspect_fmu(fmu, max_bytes=max_bytes)
+    if report.fatal:
+        return list(report.findings)
+    return [*report.findings, *_fmpy_problems(fmu), *our_rules(fmu, max_bytes=max_bytes)]

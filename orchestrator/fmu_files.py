@@ -1,30 +1,44 @@
-"""Open and check an FMU archive before anything runs it, and extract it once into a SHA-256 keyed cache.
+"""Open and check an FMU archive before anything runs it, and extract it once into a private, verified cache.
 
-An archive is refused (``FmuFileError`` naming the file and the problem) when it is not a zip, has no
-``modelDescription.xml``, is FMI 1.0 or 3.0 (we run FMI 2.0), is model exchange only, has no binary for
-this platform, or holds an entry whose path would escape the extraction folder (``../``, absolute
-paths, drive letters, symlinks). Such an entry is never extracted: every entry is checked before the
-first byte is written.
+`check_fmu` refuses (``FmuFileError`` naming the file and the first problem) an archive for which
+`fmibuild.archive.inspect_fmu` has any finding: the same checker `eyecosim validate` reports, so
+validate flags everything run refuses (zip slip, absolute members, symlinks, duplicate members, size
+limit, DTDs/entities, FMI version, model exchange only, binary, GUID mismatch).
 
 The SHA-256 of the archive is both the cache key and the fingerprint written to the run manifest.
-Extraction goes to a temporary folder next to the cache entry and is renamed into place, so two
-processes extracting the same FMU at once never see a half-written folder.
+The cache lives in the user's own cache folder (``$EYECOSIM_FMU_CACHE``, else
+``$XDG_CACHE_HOME/eyecosim/fmu``, else ``~/.cache/eyecosim/fmu``), created 0700; a cache folder that
+is a symbolic link, owned by another user or writable by group or others is refused
+(`FmuCacheError`). Each entry ``<sha256>/`` holds the extracted FMU in ``fmu/`` and
+``content.json``, the SHA-256 of every extracted file, written by us at extraction and checked before
+a cached copy is reused: a copy that differs (a file changed, added, removed or replaced by a link)
+is discarded with a warning and extracted again. Extraction streams each member with a byte count
+(the size limit holds whatever the zip headers claim), builds the path from the member name's
+parts (never from modelName), goes to a staging folder and is renamed into place, so two processes
+extracting the same FMU at once never see a half-written folder.
 """
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shutil
 import stat
 import tempfile
 import threading
-import xml.etree.ElementTree as ET
+import warnings
 import zipfile
+import zlib
 from dataclasses import dataclass
-from pathlib import Path, PurePosixPath
+from pathlib import Path
+
+from fmibuild.archive import (MAX_BYTES_ENV, FmuVariable, binary_platform, inspect_fmu, max_fmu_bytes,
+                              member_path, unsafe_member_reason)
 
 __all__ = [
     "FmuFileError",
+    "FmuCacheError",
+    "FmuCacheWarning",
     "FmuVariable",
     "FmuInfo",
     "sha256_of",
@@ -32,32 +46,25 @@ __all__ = [
     "describe",
     "extract_fmu",
     "cache_root",
+    "secure_cache_root",
     "binary_platform",
 ]
 
-_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 _CACHE_ENV = "EYECOSIM_FMU_CACHE"
+_CONTENT = "content.json"
+_CONTENT_FORMAT = "eyecosim-fmu-cache-content"
 
 
 class FmuFileError(ValueError):
     """An FMU archive that cannot be used; the message names the file and what is wrong with it."""
 
 
-@dataclass(frozen=True)
-class FmuVariable:
-    """One scalar variable of a model description, with what a master needs to exchange it."""
+class FmuCacheError(FmuFileError):
+    """The extraction cache folder cannot be trusted or used; the message names the folder."""
 
-    name: str
-    value_reference: int
-    causality: str
-    variability: str
-    type: str  # Real, Integer, Boolean, String, Enumeration
-    unit: str
-    start: float | int | bool | str | None
-    description: str = ""
-    # An output whose value depends directly on inputs (ModelStructure/Outputs ``dependencies``: absent
-    # means "may depend on every input", FMI 2.0 sec. 2.2.8); False for every non-output.
-    feedthrough: bool = False
+
+class FmuCacheWarning(UserWarning):
+    """A cached copy of an FMU differed from what we extracted; it was discarded and extracted again."""
 
 
 @dataclass(frozen=True)
@@ -84,13 +91,6 @@ class FmuInfo:
         return tuple(v for v in self.variables if v.causality == causality)
 
 
-def binary_platform() -> tuple[str, str]:
-    """The FMI 2.0 binary folder name and shared-library suffix of this machine (e.g. linux64, .so)."""
-    import fmpy
-
-    return fmpy.platform, fmpy.sharedLibraryExtension
-
-
 # ---- fingerprints -------------------------------------------------------------------------------
 
 _sha_memo: dict[tuple[str, int, int], str] = {}
@@ -108,188 +108,66 @@ def sha256_of(path: str | os.PathLike) -> str:
     with _memo_lock:
         if key in _sha_memo:
             return _sha_memo[key]
-    digest = hashlib.sha256()
-    with open(real, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    value = digest.hexdigest()
+    value = _file_sha256(real)
     with _memo_lock:
         _sha_memo[key] = value
     return value
 
 
+def _file_sha256(path: str | os.PathLike) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
 # ---- checks ---------------------------------------------------------------------------------------
 
-def _unsafe_entry_reason(info: zipfile.ZipInfo) -> str | None:
-    """Why extracting this archive entry could write outside the extraction folder, or None."""
-    name = info.filename
-    if "\\" in name:
-        return "contains a backslash"
-    if name.startswith("/"):
-        return "is an absolute path"
-    if len(name) >= 2 and name[1] == ":":
-        return "starts with a drive letter"
-    if ".." in PurePosixPath(name).parts:
-        return "contains '..'"
-    mode = info.external_attr >> 16
-    if stat.S_ISLNK(mode):
-        return "is a symbolic link"
-    return None
+_info_memo: dict[tuple[str, int, int, int, int], FmuInfo] = {}
 
 
-def _parse_start(type_name: str, text: str | None):
-    if text is None:
-        return None
-    if type_name == "Real":
-        return float(text)
-    if type_name in ("Integer", "Enumeration"):
-        return int(text)
-    if type_name == "Boolean":
-        return text.strip().lower() in ("true", "1")
-    return text
-
-
-def _parse_model_description(path: str, xml_bytes: bytes) -> tuple[ET.Element, tuple[FmuVariable, ...]]:
+def _max_bytes() -> int:
     try:
-        root = ET.fromstring(xml_bytes)
-    except ET.ParseError as exc:
-        raise FmuFileError(f"FMU '{path}': modelDescription.xml is not well-formed XML ({exc})") from None
-    version = root.get("fmiVersion", "")
-    if version.startswith("1."):
-        raise FmuFileError(f"FMU '{path}': FMI version {version}; expected 2.0 (FMI 1.0 is not supported)")
-    if version.startswith("3."):
-        raise FmuFileError(f"FMU '{path}': FMI version {version}; expected 2.0 (FMI 3.0 is not supported)")
-    if version != "2.0":
-        raise FmuFileError(f"FMU '{path}': FMI version '{version}'; expected 2.0")
-
-    declared_units: dict[str, str] = {}
-    for simple in root.iter("SimpleType"):
-        for child in simple:
-            if child.get("unit"):
-                declared_units[simple.get("name", "")] = child.get("unit", "")
-
-    # ModelStructure/Outputs: index (1-based) -> does the output depend directly on an input?
-    inputs_by_index: set[int] = set()
-    model_variables = root.find("ModelVariables")
-    for i, scalar in enumerate(model_variables if model_variables is not None else (), start=1):
-        if scalar.get("causality") == "input":
-            inputs_by_index.add(i)
-    feedthrough_by_index: dict[int, bool] = {}
-    outputs = root.find("ModelStructure/Outputs")
-    for unknown in (outputs if outputs is not None else ()):
-        try:
-            index = int(unknown.get("index", ""))
-        except ValueError:
-            continue
-        deps = unknown.get("dependencies")
-        if deps is None:
-            feedthrough_by_index[index] = bool(inputs_by_index)
-        else:
-            feedthrough_by_index[index] = any(int(d) in inputs_by_index for d in deps.split() if d.isdigit())
-
-    variables = []
-    for position, scalar in enumerate(model_variables if model_variables is not None else (), start=1):
-        if scalar.tag != "ScalarVariable":
-            continue
-        typed = next((child for child in scalar if child.tag in _TYPES), None)
-        if typed is None:
-            raise FmuFileError(f"FMU '{path}': variable '{scalar.get('name')}' has no type element")
-        name = scalar.get("name", "")
-        try:
-            value_reference = int(scalar.get("valueReference", ""))
-            start = _parse_start(typed.tag, typed.get("start"))
-        except ValueError as exc:
-            raise FmuFileError(f"FMU '{path}': variable '{name}': {exc}") from None
-        unit = typed.get("unit") or declared_units.get(typed.get("declaredType", ""), "")
-        causality = scalar.get("causality", "local")
-        default_variability = "continuous" if typed.tag == "Real" else "discrete"
-        variables.append(
-            FmuVariable(
-                name=name,
-                value_reference=value_reference,
-                causality=causality,
-                variability=scalar.get("variability", default_variability),
-                type=typed.tag,
-                unit=unit,
-                start=start,
-                description=scalar.get("description", ""),
-                feedthrough=causality == "output" and feedthrough_by_index.get(position, bool(inputs_by_index)),
-            )
-        )
-    return root, tuple(variables)
-
-
-_info_memo: dict[tuple[str, int, int, int], FmuInfo] = {}
+        return max_fmu_bytes()
+    except ValueError as exc:
+        raise FmuFileError(str(exc)) from None
 
 
 def check_fmu(path: str | os.PathLike) -> FmuInfo:
     """Check an FMU archive without extracting it; return its identity and variables.
 
-    Raises `FmuFileError` naming the file and the first problem found. A file already checked in
-    this process (same path, size and modification time) is not read again.
+    Raises `FmuFileError` naming the file and the first problem `inspect_fmu` found (the count of
+    the others; `eyecosim validate` lists them all). A file already checked in this process (same
+    path, size, modification time and size limit) is not read again.
     """
     path_str = os.fspath(path)
     if not os.path.isfile(path_str):
         raise FmuFileError(f"FMU '{path_str}': no such file")
+    limit = _max_bytes()
     st = os.stat(path_str)
-    key = (path_str, st.st_ino, st.st_size, st.st_mtime_ns)
+    key = (path_str, st.st_ino, st.st_size, st.st_mtime_ns, limit)
     with _memo_lock:
         known = _info_memo.get(key)
     if known is not None:
         return known
-    info = _check_fmu(path_str)
-    with _memo_lock:
-        _info_memo[key] = info
-    return info
-
-
-def _check_fmu(path_str: str) -> FmuInfo:
-    """The checks of `check_fmu`, in order: zip, safe entries, modelDescription.xml, FMI 2.0, CoSimulation, binary."""
-    if not zipfile.is_zipfile(path_str):
-        raise FmuFileError(f"FMU '{path_str}': not a zip archive (an FMU is a zip file)")
-    try:
-        with zipfile.ZipFile(path_str) as archive:
-            entries = archive.infolist()
-            for entry in entries:
-                reason = _unsafe_entry_reason(entry)
-                if reason:
-                    raise FmuFileError(
-                        f"FMU '{path_str}': archive entry '{entry.filename}' {reason}; it would escape "
-                        "the extraction folder, so the archive is refused"
-                    )
-            names = {entry.filename for entry in entries}
-            if "modelDescription.xml" not in names:
-                raise FmuFileError(f"FMU '{path_str}': no modelDescription.xml at the top of the archive")
-            xml_bytes = archive.read("modelDescription.xml")
-    except zipfile.BadZipFile as exc:
-        raise FmuFileError(f"FMU '{path_str}': damaged zip archive ({exc})") from None
-
-    root, variables = _parse_model_description(path_str, xml_bytes)
-    co_simulation = root.find("CoSimulation")
-    if co_simulation is None:
-        kind = "model exchange only" if root.find("ModelExchange") is not None else "neither interface"
-        raise FmuFileError(
-            f"FMU '{path_str}': {kind}; expected a CoSimulation interface (the master runs co-simulation FMUs)"
-        )
-    identifier = co_simulation.get("modelIdentifier", "")
-    if not identifier:
-        raise FmuFileError(f"FMU '{path_str}': CoSimulation element has no modelIdentifier")
-    platform, suffix = binary_platform()
-    binary = f"binaries/{platform}/{identifier}{suffix}"
-    if binary not in names:
-        present = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
-        raise FmuFileError(
-            f"FMU '{path_str}': no binary for this platform: expected '{binary}'; "
-            f"binaries present for: {', '.join(present) or 'none'}"
-        )
-    return FmuInfo(
+    report = inspect_fmu(path_str, max_bytes=limit)
+    if report.findings:
+        more = len(report.findings) - 1
+        tail = f" (and {more} more problem(s); `eyecosim validate` lists them)" if more else ""
+        raise FmuFileError(f"FMU '{path_str}': {report.findings[0]}{tail}")
+    root = report.root
+    info = FmuInfo(
         path=path_str,
         sha256=sha256_of(path_str),
         model_name=root.get("modelName", ""),
         guid=root.get("guid", ""),
-        model_identifier=identifier,
-        variables=variables,
+        model_identifier=report.model_identifier,
+        variables=report.variables,
     )
+    with _memo_lock:
+        _info_memo[key] = info
+    return info
 
 
 def describe(path: str | os.PathLike) -> tuple[FmuVariable, ...]:
@@ -297,42 +175,212 @@ def describe(path: str | os.PathLike) -> tuple[FmuVariable, ...]:
     return check_fmu(path).variables
 
 
-# ---- extraction cache -----------------------------------------------------------------------------
+# ---- the cache folder -----------------------------------------------------------------------------
+
+def cache_root() -> Path:
+    """Where extracted FMUs live: ``$EYECOSIM_FMU_CACHE``, ``$XDG_CACHE_HOME/eyecosim/fmu`` or ``~/.cache/eyecosim/fmu``."""
+    configured = os.environ.get(_CACHE_ENV)
+    if configured:
+        return Path(os.path.abspath(configured))
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    base = Path(xdg) if os.path.isabs(xdg) else Path.home() / ".cache"  # XDG: a relative value is ignored
+    return base / "eyecosim" / "fmu"
+
+
+def _uid() -> int:
+    return os.getuid() if hasattr(os, "getuid") else 0
+
+
+def _refuse(root: Path, problem: str) -> FmuCacheError:
+    return FmuCacheError(
+        f"FMU cache folder '{root}' {problem}; it could hold code another user put there, so it is not "
+        f"used (remove it, or set {_CACHE_ENV} to a folder of your own)")
+
+
+def _trusted_folder_problem(folder: Path) -> str | None:
+    """Why ``folder`` is not a private folder of ours (a link, not a folder, another owner, writable by others)."""
+    st = os.lstat(folder)
+    if stat.S_ISLNK(st.st_mode):
+        return "is a symbolic link"
+    if not stat.S_ISDIR(st.st_mode):
+        return "is not a folder"
+    if st.st_uid != _uid():
+        return f"is owned by uid {st.st_uid}, not by you (uid {_uid()})"
+    if st.st_mode & 0o022:
+        return f"is writable by group or others (mode {stat.S_IMODE(st.st_mode):04o}; expected 0700)"
+    return None
+
+
+def _ancestor_problem(folder: Path) -> str | None:
+    """An ancestor another user could use to swap the folder: not owned by root or us, or world-writable without sticky bit."""
+    real_parent = Path(os.path.realpath(folder.parent))
+    for ancestor in (real_parent, *real_parent.parents):
+        st = os.stat(ancestor)
+        if st.st_uid not in (0, _uid()):
+            return f"lies in '{ancestor}', owned by uid {st.st_uid}"
+        if st.st_mode & stat.S_IWOTH and not st.st_mode & stat.S_ISVTX:
+            return f"lies in '{ancestor}', writable by everyone without the sticky bit"
+    return None
+
+
+def secure_cache_root() -> Path:
+    """The cache folder, created 0700 (and its missing parents, as XDG asks); `FmuCacheError` when it cannot be trusted.
+
+    The parents are checked before the folder is created, so nothing is written into a folder
+    another user could swap.
+    """
+    root = cache_root()
+    try:
+        for missing in reversed([p for p in root.parents if not os.path.lexists(p)]):
+            try:
+                os.mkdir(missing, 0o700)
+            except FileExistsError:  # another process made it meanwhile
+                pass
+        problem = _ancestor_problem(root)
+        if problem is None:
+            try:
+                os.mkdir(root, 0o700)
+            except FileExistsError:
+                pass
+            else:
+                os.chmod(root, 0o700)  # the umask could have taken the owner's bits too
+            problem = _trusted_folder_problem(root)
+    except OSError as exc:
+        raise FmuCacheError(f"FMU cache folder '{root}' cannot be created or read ({exc.strerror}); set "
+                            f"{_CACHE_ENV} to a folder of your own") from None
+    if problem:
+        raise _refuse(root, problem)
+    return root
+
+
+# ---- verified entries ----------------------------------------------------------------------------
+
+def _content_problem(entry: Path, sha256: str) -> str | None:
+    """Why the cache entry ``entry`` is not exactly what we extracted from the FMU ``sha256``, or None."""
+    problem = _trusted_folder_problem(entry)
+    if problem:
+        return f"the entry {problem}"
+    content = entry / _CONTENT
+    if not content.is_file() or content.is_symlink():
+        return f"no {_CONTENT}"
+    try:
+        recorded = json.loads(content.read_text(encoding="utf-8"))
+        files = dict(recorded["files"])
+        if recorded.get("format") != _CONTENT_FORMAT or recorded.get("fmu_sha256") != sha256:
+            return f"{_CONTENT} is not ours or is for another archive"
+    except (OSError, ValueError, KeyError, TypeError):
+        return f"{_CONTENT} is unreadable"
+    folder = entry / "fmu"
+    if not folder.is_dir() or folder.is_symlink():
+        return "no fmu/ folder"
+    found: set[str] = set()
+    for current, dirs, names in os.walk(folder):
+        for name in (*dirs, *names):
+            path = os.path.join(current, name)
+            if os.path.islink(path):
+                return f"'{os.path.relpath(path, folder)}' is a symbolic link"
+        found.update(Path(os.path.relpath(os.path.join(current, n), folder)).as_posix() for n in names)
+    if found != set(files):
+        changed = sorted(found.symmetric_difference(files))
+        return f"files added or removed: {', '.join(changed[:3])}"
+    for name, digest in files.items():
+        if _file_sha256(folder / name) != digest:
+            return f"'{name}' differs from the extracted file's SHA-256"
+    return None
+
+
+def _extract_members(fmu_path: str, folder: Path, limit: int) -> dict[str, str]:
+    """Stream every member into ``folder`` (paths from the members' name parts); the SHA-256 of each file."""
+    hashes: dict[str, str] = {}
+    total = 0
+    with zipfile.ZipFile(fmu_path) as archive:
+        for info in archive.infolist():
+            if unsafe_member_reason(info):  # check_fmu refused these already; never write one
+                raise FmuFileError(f"FMU '{fmu_path}': archive member '{info.filename}' is not safe to extract")
+            relative = member_path(info.filename)
+            if not relative:
+                continue
+            target = folder.joinpath(*relative.split("/"))
+            if info.is_dir():
+                target.mkdir(parents=True, exist_ok=True)
+                continue
+            target.parent.mkdir(parents=True, exist_ok=True)
+            flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+            digest = hashlib.sha256()
+            with os.fdopen(os.open(target, flags, 0o666), "wb") as out, archive.open(info) as source:
+                for chunk in iter(lambda: source.read(1 << 20), b""):
+                    total += len(chunk)
+                    if total > limit:
+                        raise FmuFileError(f"FMU '{fmu_path}': members expand past the limit of {limit} bytes "
+                                           f"(set {MAX_BYTES_ENV} or --max-fmu-bytes to allow more)")
+                    digest.update(chunk)
+                    out.write(chunk)
+            hashes[relative] = digest.hexdigest()
+    return hashes
+
+
+def _extract_entry(info: FmuInfo, root: Path, entry: Path) -> None:
+    """Extract ``info`` into a staging folder with its content hashes and rename it to ``entry``."""
+    staging = Path(tempfile.mkdtemp(prefix=f".{info.sha256[:12]}-", dir=root))
+    try:
+        folder = staging / "fmu"
+        folder.mkdir()
+        try:
+            hashes = _extract_members(info.path, folder, _max_bytes())
+        except (OSError, zipfile.BadZipFile, zlib.error, EOFError) as exc:
+            raise FmuFileError(f"FMU '{info.path}': cannot be extracted ({exc})") from None
+        record = {"format": _CONTENT_FORMAT, "fmu_sha256": info.sha256, "files": hashes}
+        (staging / _CONTENT).write_text(json.dumps(record, indent=1, sort_keys=True), encoding="utf-8")
+        try:
+            os.rename(staging, entry)
+        except OSError:  # another process got there first; its copy is verified by the caller
+            if not os.path.lexists(entry):
+                raise
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging, ignore_errors=True)
+
+
+def _discard(entry: Path, root: Path) -> None:
+    """Move a bad cache entry out of the way atomically, then delete it."""
+    trash = Path(tempfile.mkdtemp(prefix=".discarded-", dir=root))
+    try:
+        os.rename(entry, trash / "entry")
+    except FileNotFoundError:  # another process discarded it already
+        pass
+    shutil.rmtree(trash, ignore_errors=True)
+
 
 _extracted: dict[str, str] = {}
 
 
-def cache_root() -> Path:
-    """Where extracted FMUs live: ``$EYECOSIM_FMU_CACHE`` or a per-user folder in the temp directory."""
-    configured = os.environ.get(_CACHE_ENV)
-    if configured:
-        return Path(configured)
-    return Path(tempfile.gettempdir()) / f"eyecosim-fmu-cache-{os.getuid() if hasattr(os, 'getuid') else 0}"
-
-
 def extract_fmu(path: str | os.PathLike) -> tuple[FmuInfo, str]:
-    """Check an FMU and return it with the folder it is extracted to (once per process and archive)."""
+    """Check an FMU and return it with the verified folder it is extracted to (once per process and archive).
+
+    `FmuFileError` for a refused archive, `FmuCacheError` for a cache folder that cannot be trusted.
+    """
     info = check_fmu(path)
     with _memo_lock:
         if info.sha256 in _extracted and os.path.isdir(_extracted[info.sha256]):
             return info, _extracted[info.sha256]
-    root = cache_root()
-    root.mkdir(parents=True, exist_ok=True)
-    target = root / info.sha256
-    if not (target / "modelDescription.xml").is_file():
-        staging = Path(tempfile.mkdtemp(prefix=f".{info.sha256[:12]}-", dir=root))
-        try:
-            with zipfile.ZipFile(info.path) as archive:
-                for entry in archive.infolist():  # every entry was checked by check_fmu
-                    archive.extract(entry, staging)
-            try:
-                os.rename(staging, target)
-            except OSError:  # another process got there first; its copy is identical
-                if not (target / "modelDescription.xml").is_file():
-                    raise
-        finally:
-            if staging.exists():
-                shutil.rmtree(staging, ignore_errors=True)
+    root = secure_cache_root()
+    entry = root / info.sha256
+    if os.path.lexists(entry):
+        problem = _content_problem(entry, info.sha256)
+        if problem is None:
+            return info, _remember(info, entry)
+        warnings.warn(f"FMU cache entry '{entry}' of '{info.path}' was changed ({problem}); "
+                      "discarded and extracted again", FmuCacheWarning, stacklevel=2)
+        _discard(entry, root)
+    _extract_entry(info, root, entry)
+    problem = _content_problem(entry, info.sha256)
+    if problem is not None:
+        raise _refuse(root, f"holds an entry for '{info.path}' that differs from the archive ({problem})")
+    return info, _remember(info, entry)
+
+
+def _remember(info: FmuInfo, entry: Path) -> str:
+    folder = str(entry / "fmu")
     with _memo_lock:
-        _extracted[info.sha256] = str(target)
-    return info, str(target)
+        _extracted[info.sha256] = folder
+    return folder

@@ -1,8 +1,10 @@
-"""``eyecosim validate [FMU ...]``: FMPy's `validate_fmu` plus our rules (`fmibuild.checks`).
+"""``eyecosim validate [FMU ...]``: the checks `run` refuses on, FMPy's `validate_fmu` and our rules (`fmibuild.checks`).
 
 Without arguments every ``*.fmu`` in ``fmus/`` at the project root is checked. Prints each FMU with
-"ok" or its problems; the exit code is 0 only if every FMU passed (1 otherwise, also when there is
-no FMU to check).
+"ok" or its problems; an FMU that cannot be read at all (no such file, not a zip, ill-formed XML, a
+DTD or entity bomb) is one line, and the next FMU is checked. Nothing is extracted and nothing is
+written outside a private temporary folder, whatever the archive holds. The exit code is 0 only if
+every FMU passed (1 otherwise, also when there is no FMU to check; 2 for a bad size limit).
 """
 from __future__ import annotations
 
@@ -18,14 +20,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of the `validate` subcommand."""
     parser.add_argument("fmus", nargs="*", metavar="FMU",
                         help="FMU archives to check (default: every *.fmu in fmus/)")
+    parser.add_argument("--max-fmu-bytes", metavar="SIZE", default=None,
+                        help="refuse an FMU whose members expand to more than SIZE bytes (e.g. 300M, 1G; "
+                             "default $EYECOSIM_FMU_MAX_BYTES or 256M)")
+
+
+def _problems(path: Path, max_bytes: int) -> list[str]:
+    from fmibuild import check_fmu
+
+    try:
+        return check_fmu(path, max_bytes=max_bytes)
+    except Exception as exc:  # one FMU's unexpected failure is its finding; the next FMU is still checked
+        return [f"cannot be checked: {type(exc).__name__}: {exc}"]
 
 
 def run(args: argparse.Namespace) -> int:
     """Check each FMU; returns 0 if all pass, 1 otherwise."""
     import sys
 
-    from fmibuild import check_fmu
+    from fmibuild.archive import max_fmu_bytes, parse_byte_size
 
+    try:
+        max_bytes = (parse_byte_size(args.max_fmu_bytes, "--max-fmu-bytes") if args.max_fmu_bytes
+                     else max_fmu_bytes())
+    except ValueError as exc:
+        print(f"eyecosim validate: {exc}", file=sys.stderr)
+        return 2
     paths = [Path(p) for p in args.fmus] or sorted(DEFAULT_FMU_DIR.glob("*.fmu"))
     if not paths:
         print(f"eyecosim validate: no FMU given and none in {DEFAULT_FMU_DIR}; run `eyecosim build`",
@@ -33,8 +53,11 @@ def run(args: argparse.Namespace) -> int:
         return 1
     failed = 0
     for path in paths:
-        problems = [f"no such file {path}"] if not path.is_file() else check_fmu(path)
-        if problems:
+        problems = [f"no such file {path}"] if not path.is_file() else _problems(path, max_bytes)
+        if len(problems) == 1:
+            failed += 1
+            print(f"{path}: {problems[0]}")
+        elif problems:
             failed += 1
             print(f"{path}: {len(problems)} problem(s)")
             for problem in problems:

@@ -61,9 +61,9 @@ BAD_ARCHIVES = [
     ("model_exchange_only", _edited(_md_edit("<CoSimulation", "<ModelExchange")), r"model exchange only; expected a CoSimulation"),
     ("missing_binary", _edited(_drop(lambda n: n.startswith("binaries/linux64/"))),
      r"no binary for this platform: expected 'binaries/linux64/ToyPlantFiles\.so'; binaries present for: win64"),
-    ("dotdot_entry", _add_entry("resources/../../escaped.txt"), r"entry 'resources/\.\./\.\./escaped\.txt' contains '\.\.'"),
-    ("absolute_entry", _add_entry("/tmp/eyecosim-absolute.txt"), r"entry '/tmp/eyecosim-absolute\.txt' is an absolute path"),
-    ("symlink_entry", _add_entry("resources/link", symlink=True), r"entry 'resources/link' is a symbolic link"),
+    ("dotdot_entry", _add_entry("resources/../../escaped.txt"), r"member 'resources/\.\./\.\./escaped\.txt' contains '\.\.'"),
+    ("absolute_entry", _add_entry("/tmp/eyecosim-absolute.txt"), r"member '/tmp/eyecosim-absolute\.txt' is an absolute path"),
+    ("symlink_entry", _add_entry("resources/link", symlink=True), r"member 'resources/link' is a symbolic link"),
 ]
 
 
@@ -112,12 +112,12 @@ def test_extraction_happens_once_into_a_folder_keyed_by_sha256(good_fmu, tmp_pat
     monkeypatch.setenv("EYECOSIM_FMU_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(fmu_files, "_extracted", {})
     info, folder = extract_fmu(good_fmu)
-    assert Path(folder) == tmp_path / "cache" / info.sha256
+    assert Path(folder) == tmp_path / "cache" / info.sha256 / "fmu"
     assert (Path(folder) / "binaries" / "linux64" / "ToyPlantFiles.so").is_file()
     marker = Path(folder) / "modelDescription.xml"
     before = marker.stat().st_mtime_ns
     calls = []
-    monkeypatch.setattr(zipfile.ZipFile, "extract", lambda *a, **k: calls.append(a))
+    monkeypatch.setattr(fmu_files, "_extract_members", lambda *a, **k: calls.append(a))
     monkeypatch.setattr(fmu_files, "_extracted", {})  # a new process: the folder on disk is reused
     assert extract_fmu(good_fmu)[1] == folder
     assert calls == [] and marker.stat().st_mtime_ns == before
