@@ -25,7 +25,7 @@ from .datasheet import LINK_NAMES, Datasheet, load_datasheet
 from .dynamics import FastDynamics, FastGeometry, LinkFactors, make_terms_evaluator
 from .inner_loop import (DEFAULT_KD, DEFAULT_KP, InverseDynamicsController, closed_loop_rate,
                          inertia_scales)
-from .integrator import IntegratorError, rk4_second_order, substeps_for
+from .integrator import MAX_RATE_TIMES_STEP, IntegratorError, rk4_second_order, substeps_for
 from .kinematics import WorkspaceError, check_workspace, opening_angle, tool_tip, workspace_limits
 
 __all__ = [
@@ -264,7 +264,11 @@ class Plant:
         self._held = [float(cfg.phi0), float(cfg.gamma0), 0.0, 0.0]
         self._acceleration, self._torques = self._make_model()
         self._scales = inertia_scales(cfg.link_factors())
+        self._setpoint = cfg.input_mode == INPUT_MODE_SETPOINT
         self._rest_rate = self.rate_bound(0.0, 0.0)
+        self._speed_rate = self.rate_bound(1.0, 0.0) - self._rest_rate
+        self._torque_rate = self.rate_bound(0.0, 1.0) - self._rest_rate
+        self._error_speed = math.sqrt(max(cfg.Kp1, cfg.Kp2, 0.0) / self._scales[0])
         self.reset()
 
     # -- state ------------------------------------------------------------------------------------
@@ -366,18 +370,23 @@ class Plant:
     def substeps_for(self, h: float) -> int:
         """RK4 substeps `do_step(h)` takes from the current state and held inputs: the substep rule
         (`integrator.substeps_for`) with `substeps` as the minimum. The speed is the current one plus,
-        in setpoint mode, the peak speed sqrt(μ·max Kp)·|X* − X|₁ of the loop's response to its
-        error; raises `IntegratorError` when h needs more than `MAX_SUBSTEPS`."""
-        cfg = self.config
+        in setpoint mode, the peak speed sqrt(max Kp / low)·|X* − X|₁ of the loop's response to its
+        error; raises `IntegratorError` when h needs more than `MAX_SUBSTEPS`.
+
+        `rate_bound(speed, torque)` written as rest rate + per-speed rate · speed + torque term (equal
+        up to rounding; on the hot path, once per communication step)."""
         held = self._held
         speed = abs(self.phi_dot) + abs(self.gamma_dot)
-        if cfg.input_mode == INPUT_MODE_SETPOINT:
-            speed += math.sqrt(max(cfg.Kp1, cfg.Kp2) / self._scales[0]) * (
-                abs(held[0] - self.phi) + abs(held[1] - self.gamma))
-            torque = 0.0
+        if self._setpoint:
+            speed += self._error_speed * (abs(held[0] - self.phi) + abs(held[1] - self.gamma))
+            rate = self._rest_rate + self._speed_rate * speed
         else:
             torque = max(abs(held[2]), abs(held[3]))
-        return substeps_for(h, cfg.substeps, self.rate_bound(speed, torque))
+            rate = self._rest_rate + self._speed_rate * speed + self._torque_rate * math.sqrt(torque)
+        need = h * rate / MAX_RATE_TIMES_STEP
+        if need <= self.config.substeps:  # the common case: the user's substeps suffice
+            return self.config.substeps
+        return substeps_for(h, self.config.substeps, rate)
 
     def do_step(self, h: float, u1: float = 0.0, u2: float = 0.0, tau_cmd1: float = 0.0,
                 tau_cmd2: float = 0.0) -> None:
