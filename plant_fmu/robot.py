@@ -207,7 +207,9 @@ def _parameter_info() -> dict[str, ParameterInfo]:
         "tau_max2": ParameterInfo("Real", "N.m", 0.0, None, "torque limit of actuator 2 (0 = no limit)"),
         "gravity_on": ParameterInfo("Boolean", "", None, None,
                                     "gravity acts on the robot (and the nominal IDC compensates it)"),
-        "substeps": ParameterInfo("Integer", "", 1, 1000, "RK4 substeps per communication step"),
+        "substeps": ParameterInfo("Integer", "", 1, 1000,
+                                  "minimum RK4 substeps per communication step (more when the step "
+                                  "size needs them: docs/model.md, substep rule)"),
         "insertion_depth": ParameterInfo("Real", "m", 0.0, 0.1,
                                          "distance of the tool tip from the remote centre of motion "
                                          "O, along the tool axis into the eye (-d)"),

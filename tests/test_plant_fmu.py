@@ -382,3 +382,38 @@ def test_ecos_runs_the_plant_without_python(plant_fmu, tmp_path):
     plain = run_ecos(plant_fmu, tmp_path / "plain", 0.5, 0.001)
     np.testing.assert_allclose(plain["gamma"], run_fmpy(plant_fmu, 0.5, 0.001)["gamma"], rtol=0,
                                atol=ECOS_CSV_RESOLUTION)
+
+
+@pytest.mark.parametrize("h", [10.0, 0.5])
+def test_a_large_communication_step_equals_the_plant_in_one_millisecond_steps(plant_fmu, h):
+    """Issue 11 item 6: h = 10 s returned fmi2OK with φ = 31 126 rad. Now the FMU takes the substeps
+    the rule asks for; it must equal the pure Plant stepped by 1 ms to the RK4 error bound of
+    tests/test_substep_rule.py (there: ≤ 1e-4 of the excursion; asserted here with 1e-6 rad, since
+    both runs are far inside it, |λ| dt ≤ 0.02)."""
+    runner = FmuRunner(plant_fmu)
+    fine = Plant(PlantConfig(), load_datasheet())
+    try:
+        runner.slave.setReal([runner.refs["u1"], runner.refs["u2"]], [0.1, -0.05])
+        runner.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=h)
+        for _ in range(round(h / 1e-3)):
+            fine.do_step(1e-3, 0.1, -0.05)
+        np.testing.assert_allclose(runner.real(["phi", "gamma"]), [fine.phi, fine.gamma], rtol=0, atol=1e-6)
+    finally:
+        runner.close()
+
+
+def test_a_step_too_large_for_the_rule_is_discarded_naming_the_limit(plant_fmu):
+    from fmpy.fmi1 import FMICallException
+
+    runner = FmuRunner(plant_fmu)
+    try:
+        before = runner.real(OUTPUTS)
+        with pytest.raises(FMICallException) as failure:
+            runner.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e6)
+        assert failure.value.status == 2  # fmi2Discard
+        (error,) = runner.slave.getString([runner.refs["last_error"]])
+        assert re.search(r"h = 1000000.0 s needs \d+ RK4 substeps .*expected at most 1000000 substeps, "
+                         r"i.e. h <= [0-9.]+ s; the state is unchanged", error.decode()), error
+        assert runner.real(OUTPUTS) == before
+    finally:
+        runner.close()
