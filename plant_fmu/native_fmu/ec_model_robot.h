@@ -1,0 +1,13 @@
+/* ec_model.h of DiamondRobot.fmu: the FMI glue's view of the generated robot model
+ * (diamond_robot.h by plant_fmu.native) and the generated variable map ec_robot_map.h. */
+#ifndef EC_MODEL_H
+#define EC_MODEL_H
+
+#include "diamond_robot.h"
+#include "eyecosim_fmi.h"
+
+typedef struct EcModel {
+    RobotModel robot;
+} EcModel;
+
+#endif
