@@ -469,7 +469,7 @@ def load_scenario(path: str | Path, fmu_dir: str | Path | None = None,
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a UTF-8 BOM (Windows editors) is accepted
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(path, [("", None, f"cannot be read: {exc}")]) from exc
     return parse_scenario(text, path, fmu_dir=fmu_dir, check_files=check_files)
@@ -479,6 +479,7 @@ def parse_scenario(text: str, path: str | Path, fmu_dir: str | Path | None = Non
                    check_files: bool = True) -> Scenario:
     """Validate scenario ``text`` as if read from ``path`` (relative paths resolve beside it)."""
     path = Path(path)
+    text = text.removeprefix("\ufeff")  # a UTF-8 byte-order mark, as load_scenario
     check = _Checker(str(path), text)
     try:
         document = tomllib.loads(text)
@@ -1008,8 +1009,8 @@ def check_against_model_descriptions(
     finder = None
     if scenario_file is not None:
         try:
-            finder = _LineFinder(Path(scenario_file).read_text(encoding="utf-8"))
-        except OSError:
+            finder = _LineFinder(Path(scenario_file).read_text(encoding="utf-8-sig"))
+        except (OSError, UnicodeDecodeError):
             finder = None
 
     def add(path: str, message: str) -> None:
@@ -1036,9 +1037,9 @@ def check_against_model_descriptions(
             known = variables(fmu.path)
             fmu_text = f"instance '{instance}' (FMU '{Path(fmu.path).name}', run '{run.run_id}')"
             if variable not in known:
+                listed = sorted(v for v, (c, _) in known.items() if not causalities or c in causalities)
                 add(where, f"{fmu_text} has no variable {variable!r}"
-                           f"{_did_you_mean(variable, known)}; its {role}s are "
-                           f"{', '.join(sorted(v for v, (c, _) in known.items() if c in causalities))}")
+                           f"{_did_you_mean(variable, known)}; its {role}s are {', '.join(listed)}")
                 return None
             causality, kind = known[variable]
             if causalities and causality not in causalities:

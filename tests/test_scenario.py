@@ -223,6 +223,21 @@ def test_error_gives_the_line_of_the_field(workdir):
     assert "lower = 2.0" in text.splitlines()[line - 1]
 
 
+def test_utf8_bom_is_accepted_as_crlf_is(workdir):
+    """Windows editors save UTF-8 with a byte-order mark (and CRLF): same scenario, same line numbers."""
+    plain = _load(workdir, BASE)
+    path = workdir / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + BASE.replace("\n", "\r\n").encode("utf-8"))
+    assert [r.run_id for r in expand_runs(load_scenario(path, fmu_dir=workdir / "fmus"))] == \
+        [r.run_id for r in expand_runs(plain)]
+    text = _mutate("step_size = 0.001", "step_size = -1.0")
+    path.write_bytes(b"\xef\xbb\xbf" + text.encode("utf-8"))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path, fmu_dir=workdir / "fmus")
+    assert info.value.problems == [("simulation.step_size", text.splitlines().index("step_size = -1.0") + 1,
+                                    "must be > 0; got -1.0")]
+
+
 def test_all_problems_are_reported_together(workdir):
     text = _mutate("step_size = 0.001", "step_size = 0.0").replace('algorithm = "gauss-seidel"',
                                                                    'algorithm = "nope"')
@@ -427,7 +442,7 @@ def test_model_description_check_passes_on_a_good_scenario(workdir):
     ('"controller.r1" = { kind', '"controller.u2" = { kind', 'references.step_phi."controller.u2"',
      r"causality 'output'; expected input"),
     ('record = ["plant.y1", "controller.u1"]', 'record = ["plant.y1", "controller.u7"]',
-     "simulation.record[1]", r"has no variable 'u7'"),
+     "simulation.record[1]", r"has no variable 'u7'.*; its variables are r1, r2, u1, u2, y1, y2$"),
     ("phi0 = 1.5,", "phi0 = 1.5, input_mode = 0.5,", "fmus.plant.parameters.input_mode",
      r"parameter 'input_mode' is of type Integer; got 0.5 \(float\)"),
     ("phi0 = 1.5,", 'phi0 = "high",', "fmus.plant.parameters.phi0",
