@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 __all__ = ["add_arguments", "run", "format_table"]
 
@@ -37,11 +38,19 @@ def run(args: argparse.Namespace) -> int:
     """Design the preset and print its table; returns the exit code (1 on a synthesis error)."""
     import sys
 
+    from orchestrator.output_folder import OutputFolder, OutputFolderError
+
     from .design import design_preset
     from .problem import SynthesisError
 
     try:
-        summary = design_preset(args.preset, args.out)
+        # --out checked and DIR/<preset> locked before the design starts; the design swaps in the
+        # finished folder itself (controller_fmu.design.write_design)
+        with OutputFolder(Path(args.out) / args.preset, "design", names=("*.json",)):
+            summary = design_preset(args.preset, args.out)
+    except OutputFolderError as exc:
+        print(f"eyecosim design: {exc}", file=sys.stderr)
+        return 1
     except SynthesisError as exc:
         print(f"eyecosim design: {exc}", file=sys.stderr)
         return 1

@@ -4,19 +4,23 @@ Builds DiamondRobot.fmu and Saturation.fmu, and the controller FMUs (Hinf, MuFul
 PID) from the specs in ``designs/<preset>/``. Missing specs are first produced by the design pipeline
 (`controller_fmu.design.design_preset`, once, with the freshly built robot FMU), unless
 ``--no-design`` is given, in which case the command fails naming the missing files. Every FMU is
-validated and written atomically by `fmibuild`; the default output folder is ``fmus/`` at the
-project root.
+validated by `fmibuild`; the default output folder is ``fmus/`` at the project root. The FMUs are
+built into a staging folder beside ``--out`` (holding hard links of what ``--out`` has and this
+build does not remake) that replaces ``--out`` in one rename when every FMU is built
+(`orchestrator.output_folder`): a failed or killed build leaves ``--out`` as it was; a second
+command on the same ``--out`` is refused at once.
 """
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-__all__ = ["add_arguments", "run", "ALL_FMUS", "CONTROLLER_FMUS", "PROJECT_ROOT", "missing_specs"]
+__all__ = ["add_arguments", "run", "ALL_FMUS", "CONTROLLER_FMUS", "PROJECT_ROOT", "missing_specs", "FLAVOURS",
+           "PYTHON_SUBDIR"]
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 CONTROLLER_FMUS: tuple[str, ...] = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
-ALL_FMUS: tuple[str, ...] = ("DiamondRobot", "Saturation") + CONTROLLER_FMUS
+ALL_FMUS: tuple[str, ...] = ("DiamondRobot", "Saturation", "Reference") + CONTROLLER_FMUS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"build only these FMUs (of {', '.join(ALL_FMUS)})")
     parser.add_argument("--designs", default=str(PROJECT_ROOT / "designs"), metavar="DIR",
                         help="root of the controller specs, DIR/<preset>/<Name>.json (default: designs/)")
+    parser.add_argument("--flavour", choices=("native", "python", "both"), default="both",
+                        help="native: C FMUs into DIR/; python: the pythonfmu reference into DIR/python/; "
+                             "both (default). Without a C compiler only the python flavour is built")
     parser.add_argument("--no-design", action="store_true",
                         help="fail instead of running the design pipeline when specs are missing")
 
@@ -41,45 +48,135 @@ def missing_specs(designs_dir: Path, names) -> list[Path]:
 def run(args: argparse.Namespace) -> int:
     """Build the selected FMUs; 0 on success, 1 on a build or design error (printed to stderr)."""
     import sys
-    import time
 
-    from controller_fmu.fmu_build import build_controller_fmu, build_saturation_fmu
-    from fmibuild import FmuBuildError
-    from plant_fmu.build import build_plant_fmu
+    from .output_folder import OutputFolder, OutputFolderError
 
     selected = list(ALL_FMUS if not args.only else dict.fromkeys(args.only))
-    out = Path(args.out)
     designs_dir = Path(args.designs) / args.preset
+    try:
+        with OutputFolder(args.out, "build") as folder:
+            _carry_over(folder.out, folder.stage, {f"{name}.fmu" for name in selected})
+            status = _build(args, selected, folder.stage, designs_dir, folder.out)
+            if status == 0:
+                folder.commit()
+            return status
+    except OutputFolderError as exc:
+        print(f"eyecosim build: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"\neyecosim build: interrupted; '{args.out}' is unchanged", file=sys.stderr)
+        return 130
+
+
+def _carry_over(out: Path, stage: Path, rebuilt: set[str]) -> None:
+    """Hard links (copies across file systems) of what ``out`` holds and this build does not make."""
+    import os
+    import shutil
+
+    if not out.is_dir():
+        return
+    for entry in out.iterdir():
+        if entry.name in rebuilt:
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.copytree(entry, stage / entry.name, symlinks=True, copy_function=_link_or_copy)
+        elif entry.is_symlink():
+            os.symlink(os.readlink(entry), stage / entry.name)
+        else:
+            _link_or_copy(entry, stage / entry.name)
+
+
+def _link_or_copy(source, target) -> None:
+    import os
+    import shutil
+
+    try:
+        os.link(source, target)
+    except OSError:
+        shutil.copy2(source, target)
+
+
+FLAVOURS: tuple[str, ...] = ("native", "python")
+#: Where each flavour goes inside --out: native FMUs at the top, the pythonfmu reference in python/.
+PYTHON_SUBDIR = "python"
+
+
+def _flavours(args: argparse.Namespace) -> tuple[str, ...]:
+    """The flavours to build: --flavour, minus native (said in one line) without a C compiler."""
+    import sys
+
+    from fmibuild.native import c_compiler
+
+    wanted = FLAVOURS if args.flavour == "both" else (args.flavour,)
+    if "native" in wanted and c_compiler() is None:
+        print("eyecosim build: no C compiler found (cc, gcc, clang or $CC): building the python flavour "
+              f"only (into {Path(args.out) / PYTHON_SUBDIR}); scripts/setup.sh installs gcc", file=sys.stderr)
+        return ("python",)
+    return wanted
+
+
+def _build(args: argparse.Namespace, selected: list[str], out: Path, designs_dir: Path, final: Path) -> int:
+    """Build ``selected`` into ``out`` (the staging folder of ``final``): native FMUs in ``out``,
+    the pythonfmu flavour in ``out/python`` (or a scratch folder if only native is wanted: the
+    native flavour reuses the python flavour's model description)."""
+    import sys
+    import tempfile
+    import time
+
+    from controller_fmu.fmu_build import (build_controller_fmu, build_native_controller_fmu,
+                                          build_native_saturation_fmu, build_saturation_fmu)
+    from fmibuild import FmuBuildError
+    from orchestrator.reference_fmu.build import build_native_reference_fmu, build_reference_fmu
+    from plant_fmu.build import build_native_plant_fmu, build_plant_fmu
+
+    flavours = _flavours(args)
     controllers = [name for name in selected if name in CONTROLLER_FMUS]
 
     def report(path: Path, started: float) -> None:
-        print(f"built {path} ({path.stat().st_size / 1024:.0f} KiB, {time.perf_counter() - started:.2f} s)")
+        print(f"built {final / path.relative_to(out)} ({path.stat().st_size / 1024:.0f} KiB, "
+              f"{time.perf_counter() - started:.2f} s)")
 
-    try:
-        if "DiamondRobot" in selected or (controllers and missing_specs(designs_dir, controllers)):
-            started = time.perf_counter()
-            plant = build_plant_fmu(out)
-            report(plant, started)
-        if "Saturation" in selected:
-            started = time.perf_counter()
-            report(build_saturation_fmu(out), started)
-        missing = missing_specs(designs_dir, controllers)
-        if missing and not args.no_design:
-            from controller_fmu.design import design_preset
+    with tempfile.TemporaryDirectory(prefix="eyecosim-build-python-") as scratch:
+        python_dir = out / PYTHON_SUBDIR if "python" in flavours else Path(scratch)
 
-            print(f"designs missing ({', '.join(p.name for p in missing)}): running the "
-                  f"{args.preset!r} design pipeline into {designs_dir}")
-            design_preset(args.preset, Path(args.designs), plant_fmu=out / "DiamondRobot.fmu")
+        def both(python_builder, native_builder) -> Path:
+            started = time.perf_counter()
+            python_fmu = python_builder(python_dir)
+            if "python" in flavours:
+                report(python_fmu, started)
+            if "native" in flavours:
+                started = time.perf_counter()
+                report(native_builder(python_fmu, out), started)
+            return python_fmu
+
+        try:
+            plant = None
+            if "DiamondRobot" in selected:
+                plant = both(build_plant_fmu, build_native_plant_fmu)
+            elif controllers and missing_specs(designs_dir, controllers):
+                plant = build_plant_fmu(python_dir)  # for the design pipeline only
+            if "Saturation" in selected:
+                both(build_saturation_fmu, build_native_saturation_fmu)
+            if "Reference" in selected:
+                both(build_reference_fmu, build_native_reference_fmu)
             missing = missing_specs(designs_dir, controllers)
-        if missing:
-            print(f"eyecosim build: missing controller design file(s) "
-                  f"{', '.join(str(p) for p in missing)}; run `eyecosim design --preset "
-                  f"{args.preset}` first", file=sys.stderr)
+            if missing and not args.no_design:
+                from controller_fmu.design import design_preset
+
+                print(f"designs missing ({', '.join(p.name for p in missing)}): running the "
+                      f"{args.preset!r} design pipeline into {designs_dir}")
+                design_preset(args.preset, Path(args.designs), plant_fmu=plant)
+                missing = missing_specs(designs_dir, controllers)
+            if missing:
+                print(f"eyecosim build: missing controller design file(s) "
+                      f"{', '.join(str(p) for p in missing)}; run `eyecosim design --preset "
+                      f"{args.preset}` first", file=sys.stderr)
+                return 1
+            for name in controllers:
+                spec = designs_dir / f"{name}.json"
+                both(lambda folder: build_controller_fmu(spec, folder, name),
+                     lambda python_fmu, folder: build_native_controller_fmu(spec, python_fmu, folder, name))
+        except (FmuBuildError, ValueError) as exc:
+            print(f"eyecosim build: {exc}", file=sys.stderr)
             return 1
-        for name in controllers:
-            started = time.perf_counter()
-            report(build_controller_fmu(designs_dir / f"{name}.json", out, name), started)
-    except (FmuBuildError, ValueError) as exc:
-        print(f"eyecosim build: {exc}", file=sys.stderr)
-        return 1
     return 0

@@ -46,6 +46,25 @@ def _describe(option: str, out: Path) -> str:
     return f"{option} '{out}'"
 
 
+def _ours(name: str, names: Sequence[str]) -> bool:
+    """An entry the command writes, or the lock or staging folder of an output folder inside."""
+    if name.startswith(".") and (name.endswith(".eyecosim-lock") or ".staging-" in name or ".old-" in name):
+        return True
+    return any(fnmatch.fnmatchcase(name, pattern) for pattern in names)
+
+
+def _probe(folder: Path, where: str) -> None:
+    """Prove ``folder`` writable by making and removing a folder in it (os.access lies for root,
+    ACLs and read-only mounts)."""
+    probe = folder / f".eyecosim-probe-{os.getpid()}-{secrets.token_hex(4)}"
+    try:
+        os.mkdir(probe)
+        os.rmdir(probe)
+    except OSError as exc:
+        raise OutputFolderError(f"{where} is not writable: cannot create files in '{folder}': "
+                                f"{exc.strerror or exc}") from None
+
+
 def check_output_folder(out: str | os.PathLike, names: Sequence[str] | None = None,
                         option: str = "--out") -> Path:
     """Refuse an output folder that cannot hold our results; returns it as a Path.
@@ -63,15 +82,13 @@ def check_output_folder(out: str | os.PathLike, names: Sequence[str] | None = No
     while not ancestor.exists():
         ancestor = ancestor.parent
     if not ancestor.is_dir():
-        raise OutputFolderError(f"{where}: '{ancestor}' is a file, so the folder cannot be created")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise OutputFolderError(f"{where} is not writable: no write permission on '{ancestor}'")
+        raise OutputFolderError(f"{where} is not writable: '{ancestor}' is a file, so the folder "
+                                f"cannot be created")
+    _probe(ancestor, where)
     if out.is_dir():
-        if not os.access(out, os.W_OK | os.X_OK | os.R_OK):
-            raise OutputFolderError(f"{where} is not writable: no write permission on '{out}'")
+        _probe(out, where)
         if names is not None:
-            foreign = sorted(entry.name for entry in out.iterdir()
-                             if not any(fnmatch.fnmatchcase(entry.name, p) for p in names))
+            foreign = sorted(entry.name for entry in out.iterdir() if not _ours(entry.name, names))
             if foreign:
                 shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
                 raise OutputFolderError(

@@ -5,9 +5,10 @@ Stages (each printed with its time): build the robot and saturation FMUs; design
 controller FMUs; run the paper's sweep (`scenarios/paper.toml`) with each preset's controllers; draw
 the figures; write ``DIR/report/`` (index.html, report.md, claims.json, figures/*.png|pdf).
 
-Everything goes under DIR (fmus/, designs/, sweep/<preset>/, report/), nothing elsewhere: the folder
-is checked for writing before any work starts, and a failed stage leaves the stages before it intact
-and no partial file (every writer is atomic).
+Everything goes under DIR (fmus/, designs/, sweep/<preset>/, report/, and manifest.json listing every
+file), nothing elsewhere: DIR is checked and locked before any work starts (a second command on it
+is refused at once), everything is written into a staging folder beside it that replaces DIR in one
+rename at the end, so a failed, interrupted or killed reproduction leaves DIR as it was.
 """
 from __future__ import annotations
 
@@ -71,15 +72,26 @@ class _Stages:
         return value
 
 
-def _check_writable(out: Path) -> None:
-    """Create ``out`` and prove it is writable, before any work starts."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".eyecosim-write-test"
-        probe.write_text("ok", encoding="utf-8")
-        probe.unlink()
-    except OSError as exc:
-        raise ReproduceError(f"output folder {str(out)!r} is not writable: {exc.strerror or exc}") from exc
+REPRODUCE_OUTPUTS = ("fmus", "designs", "sweep", "report", "manifest.json")
+
+
+def _write_manifest(stage: Path, presets, started: float) -> None:
+    """``manifest.json`` of the whole reproduction: versions, git, and every file of the set (last)."""
+    import datetime
+
+    from fmibuild.atomic import write_text
+
+    from .export import git_revision, package_versions
+    from .output_folder import list_files
+
+    manifest = {
+        "format": "eyecosim-reproduce-manifest", "format_version": 1,
+        "created": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "presets": list(presets), "versions": package_versions(), "git": git_revision(),
+        "wall_time_s": time.perf_counter() - started,
+        "files": sorted([*list_files(stage), "manifest.json"]),
+    }
+    write_text(stage / "manifest.json", json.dumps(manifest, indent=2) + "\n")
 
 
 def _build_plant(fmu_dir: Path) -> dict[str, Path]:
@@ -181,7 +193,9 @@ def _sweep(scenario: Path, fmu_dir: Path, out: Path, jobs: int | None):
     sweep.to_mat(out / "results.mat")
     table = sweep.metrics()
     table.to_csv(out / "metrics.csv")
-    sweep.write_manifest(out / "manifest.json")
+    from .output_folder import list_files
+
+    sweep.write_manifest(out / "manifest.json", files=[*list_files(out), "manifest.json"])
     return sweep, table
 
 
@@ -276,11 +290,31 @@ def _settled_figures(preset: str, sweep, table, figures: Path) -> list:
 
 def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: Path = PAPER_SCENARIO,
               settled_scenario: Path | None = SETTLED_SCENARIO, stream=None) -> Path:
-    """Run the whole chain into ``out``; returns the report's index.html."""
+    """Run the whole chain into ``out``; returns the report's index.html.
+
+    ``out`` is checked and locked before any work starts; everything is written into a staging
+    folder beside it that replaces it in one rename at the end (`orchestrator.output_folder`), so a
+    failed, interrupted or killed reproduction leaves ``out`` as it was."""
+    from .output_folder import OutputFolder, OutputFolderError
+
+    started = time.perf_counter()
+    try:
+        with OutputFolder(out, "reproduce", REPRODUCE_OUTPUTS) as folder:
+            index = _reproduce_into(folder.stage, presets=presets, jobs=jobs, scenario=scenario,
+                                    settled_scenario=settled_scenario, stream=stream)
+            _write_manifest(folder.stage, presets, started)
+            relative = index.relative_to(folder.stage)
+            folder.commit()
+    except OutputFolderError as exc:
+        raise ReproduceError(str(exc)) from exc
+    return Path(out) / relative
+
+
+def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, stream) -> Path:
+    """The whole chain into the (staging) folder ``out``; returns the report's index.html."""
     from . import design_figures as df
     from .report import Figure, design_claims, step_spec_claims, sweep_claims, write_report
 
-    _check_writable(out)
     stages = _Stages(stream)
     fmu_dir, designs, sweeps = out / "fmus", out / "designs", out / "sweep"
     report_dir = out / "report"
@@ -350,7 +384,7 @@ def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: 
     details += ["Stage times: " + "; ".join(stage_lines) + f"; total {total:.1f} s."]
     written = write_report(report_dir, claims, figure_list, title="eyecosim: reproduction of the paper",
                            intro=intro, details=details)
-    print(f"[reproduce] report: {report_dir / 'index.html'} ({len(claims)} claims, {len(figure_list)} figures, "
+    print(f"[reproduce] report: report/index.html ({len(claims)} claims, {len(figure_list)} figures, "
           f"{total:.0f} s)", file=stream or sys.stderr)
     return written[1]
 
@@ -365,5 +399,8 @@ def run(args: argparse.Namespace) -> int:
     except ReproduceError as exc:
         print(f"eyecosim reproduce: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"\neyecosim reproduce: interrupted; '{args.out}' is unchanged", file=sys.stderr)
+        return 130
     print(index)
     return 0

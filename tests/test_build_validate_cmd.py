@@ -126,6 +126,7 @@ def test_missing_designs_run_the_design_pipeline_once(tmp_path, monkeypatch, cap
     monkeypatch.setattr(design, "design_preset", fake_design_preset)
     out, designs_root = tmp_path / "fmus", tmp_path / "designs"
     assert main(["build", "--designs", str(designs_root), "--out", str(out), "--only", "Hinf"]) == 0
-    assert calls == [("paper", designs_root, out / "DiamondRobot.fmu")]
+    # the robot FMU built a moment before, in the staging folder that becomes --out (orchestrator.output_folder)
+    assert [(p, d, f.name, f.parent.parent) for p, d, f in calls] == [("paper", designs_root, "DiamondRobot.fmu", tmp_path)]
     assert (out / "DiamondRobot.fmu").is_file() and (out / "Hinf.fmu").is_file()
     assert "running the 'paper' design pipeline" in capsys.readouterr().out
