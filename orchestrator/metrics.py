@@ -155,7 +155,11 @@ def steady_state_error(t, e, fraction: float = 0.1) -> float:
     """Mean of the error over the last ``fraction`` of the time span (at least the last sample)."""
     t, e = _arrays(t, e)
     keep = t >= t[-1] - fraction * (t[-1] - t[0])
-    return float(np.mean(e[keep]))
+    tail = e[keep]
+    scale = float(np.max(np.abs(tail))) if np.all(np.isfinite(tail)) else 0.0
+    if scale > 0:  # the sum of huge values must not overflow where their mean does not
+        return float(np.mean(tail / scale)) * scale
+    return float(np.mean(tail))
 
 
 def error_integrals(t, e, t0: float | None = None) -> tuple[float, float, float]:
@@ -164,8 +168,19 @@ def error_integrals(t, e, t0: float | None = None) -> tuple[float, float, float]
     t, e = _arrays(t, e)
     t0 = float(t[0]) if t0 is None else float(t0)
     weight = np.clip(t - t0, 0.0, None)
-    return (float(_trapezoid(np.abs(e), t)), float(_trapezoid(e * e, t)),
-            float(_trapezoid(weight * np.abs(e), t)))
+    # Scaled by the largest |e|, so e² cannot overflow (|e| > 1.3e154, e.g. a CSV reference of 1e200)
+    # while the integral itself is representable; one that is not is an error, not inf.
+    finite = np.abs(e[np.isfinite(e)])
+    scale = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
+    unit = e / scale
+    integrals = (scale * float(_trapezoid(np.abs(unit), t)),
+                 scale * (scale * float(_trapezoid(unit * unit, t))),
+                 scale * float(_trapezoid(weight * np.abs(unit), t)))
+    for name, value in zip(("IAE", "ISE", "ITAE"), integrals):
+        if math.isinf(value):
+            peak = "inf" if not np.all(np.isfinite(e) | np.isnan(e)) else f"{scale:.3g}"
+            raise MetricsError(f"{name} overflows a double: the error reaches |e| = {peak}")
+    return integrals
 
 
 def total_variation(u) -> float:
@@ -286,7 +301,8 @@ def run_metrics(result: RunResult, config: RunConfig) -> list[dict[str, object]]
             target = ".".join(spec.reference.target)
             r = np.asarray(signals[target], dtype=float) if target in signals else \
                 np.asarray(make_signal(spec.reference)(t), dtype=float)
-        e = r - y
+        with np.errstate(over="ignore"):  # an overflowing error is reported by error_integrals
+            e = r - y
         references.append(r)
         outputs.append(y)
         stepped = step_info(spec.reference) if spec.reference is not None else None
@@ -306,7 +322,11 @@ def run_metrics(result: RunResult, config: RunConfig) -> list[dict[str, object]]
             row["overshoot_pct"] = row["rise_time_s"] = row["settling_time_s"] = math.nan
             t0 = float(t[0])
         row["steady_state_error"] = steady_state_error(t, e)
-        row["iae"], row["ise"], row["itae"] = error_integrals(t, e, t0)
+        try:
+            row["iae"], row["ise"], row["itae"] = error_integrals(t, e, t0)
+        except MetricsError as exc:
+            raise MetricsError(f"run '{result.run_id}', channel {spec.name} (output '{spec.output}'): "
+                               f"{exc}") from None
         if spec.command is not None and spec.command in signals:
             u = np.asarray(signals[spec.command], dtype=float)
             applied = signals.get(spec.applied)

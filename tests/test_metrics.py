@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 
 import numpy as np
 import pytest
@@ -281,3 +282,27 @@ def test_worst_over_plants():
     assert math.isnan(gamma["overshoot_pct"]) and gamma["steady_state_error"] == 0.002
     with pytest.raises(MetricsError, match=r"unknown column\(s\) plnt"):
         table.worst(by=("plnt",))
+
+
+def test_error_integrals_do_not_overflow_where_the_integral_is_finite():
+    """|e| = 2e154 for 0.1 s: e² overflows a double (4e308) but ISE = 4e307 does not."""
+    with np.errstate(all="raise"):
+        iae, ise, itae = error_integrals(np.array([0.0, 0.1]), np.array([2e154, -2e154]))
+    # Scaling by max|e| = 2e154 is exact (the scaled samples are ±1), so only the final products round.
+    assert ise == pytest.approx(4e307, rel=4 * np.finfo(float).eps)
+    assert iae == pytest.approx(2e153, rel=4 * np.finfo(float).eps)
+    assert steady_state_error(np.array([0.0, 1.0]), np.array([1.5e308, 1.5e308])) == 1.5e308
+
+
+@pytest.mark.parametrize(("reference", "pattern"), [
+    (1e200, r"ISE overflows a double: the error reaches \|e\| = 1e\+200"),
+    (1.7e308, r"IAE overflows a double"),  # r - y itself is still finite
+])
+def test_overflowing_error_is_a_metrics_error_naming_run_and_channel(reference, pattern):
+    """A CSV reference whose square overflows: a clear error, not a RuntimeWarning and ISE = inf."""
+    config = _config()
+    result = _result(config)
+    result.signals["controller.r2"] = np.full_like(T, reference)  # recorded reference of channel gamma
+    with np.errstate(all="raise"), pytest.raises(MetricsError) as info:
+        run_metrics(result, config)
+    assert re.search(rf"run '{config.run_id}', channel gamma \(output 'plant.y2'\): {pattern}", str(info.value))
