@@ -7,7 +7,8 @@ follow. Our rules, on the raw modelDescription.xml (FMPy fills in defaults, so i
 explicit attribute from a missing one): explicit causality and variability on every variable and
 explicit initial on every non-input; a description on every variable; a unit on every Real and a
 UnitDefinitions entry for it; a dependencies attribute on every output Unknown; the Linux binary
-declares libpython as needed; documentation/index.html present; the slave module name unique.
+declares libpython as needed and the slave module name is unique (pythonfmu flavour) or it needs
+libc and libm only (native C flavour, `fmibuild.native`); documentation/index.html present.
 
 Member names and the modelName are data, never paths: the binary is copied to a fixed name inside
 a private temporary folder to be read by patchelf.
@@ -63,12 +64,25 @@ def _variable_rules(root: ElementTree.Element) -> list[str]:
     return problems
 
 
-def _declares_libpython(binary: bytes) -> bool:
-    """Whether an ELF binary lists libpython as needed (read by patchelf from a fixed file name)."""
+def _needed(binary: bytes) -> list[str]:
+    """The libraries an ELF binary lists as needed (read by patchelf from a fixed file name)."""
     with tempfile.TemporaryDirectory(prefix="eyecosim-validate-") as tmp:
         path = Path(tmp) / "binary.so"  # never a name from the archive
         path.write_bytes(binary)
-        return any(lib.startswith("libpython") for lib in needed_libraries(path))
+        return needed_libraries(path)
+
+
+def _binary_rule(binary_name: str, binary: bytes, native: bool) -> list[str]:
+    """pythonfmu flavour: the binary declares libpython; native flavour: it needs libc and libm only."""
+    needed = _needed(binary)
+    if native:
+        from .native.build import ALLOWED_LIBRARIES
+
+        return [f"{binary_name} needs {lib}; expected only {', '.join(ALLOWED_LIBRARIES)}"
+                for lib in needed if lib not in ALLOWED_LIBRARIES]
+    if not any(lib.startswith("libpython") for lib in needed):
+        return [f"{binary_name} does not declare libpython as needed"]
+    return []
 
 
 def our_rules(fmu: Path | str, *, max_bytes: int | None = None) -> list[str]:
@@ -88,6 +102,9 @@ def our_rules(fmu: Path | str, *, max_bytes: int | None = None) -> list[str]:
         except UnsafeArchive as exc:
             return [f"{MODEL_DESCRIPTION} {exc}"]
         model = root.get("modelName", "")
+        from .native.build import GENERATION_TOOL as NATIVE_TOOL
+
+        native = root.get("generationTool") == NATIVE_TOOL  # C, no Python: no slave module, no libpython
         problems = _variable_rules(root)
         if "documentation/index.html" not in names:
             problems.append("no documentation/index.html")
@@ -97,13 +114,13 @@ def our_rules(fmu: Path | str, *, max_bytes: int | None = None) -> list[str]:
                 module = read_member(archive, archive.getinfo("resources/slavemodule.txt"), limit) \
                     .decode("utf-8", "replace").strip()
             match = _UNIQUE_MODULE.match(module)
-            if match is None or match.group("model") != model:
+            if not native and (match is None or match.group("model") != model):
                 problems.append(f"slave module {module!r} is not eyecosim_{model}_<sha12>_slave")
             binary = f"binaries/linux64/{model}.so"  # a key looked up among the members, never a path
             if binary not in names:
                 problems.append(f"no {binary}")
-            elif not _declares_libpython(read_member(archive, archive.getinfo(binary), limit)):
-                problems.append(f"{binary} does not declare libpython as needed")
+            else:
+                problems += _binary_rule(binary, read_member(archive, archive.getinfo(binary), limit), native)
         except UnsafeArchive as exc:
             problems.append(str(exc))
         except FmuBuildError as exc:  # patchelf cannot read the binary

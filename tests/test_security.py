@@ -468,3 +468,38 @@ def test_nothing_of_a_zip_slip_archive_reaches_the_disk(tmp_path, monkeypatch, f
     with pytest.raises(FmuFileError, match=r"contains '\.\.'"):
         extract_fmu(fmu)
     assert not list(tmp_path.rglob("slipped.txt"))
+
+
+# ---- the GUID check on a real compiled binary -------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def native_saturation(tmp_path_factory) -> Path:
+    """The native C Saturation.fmu, whose fmi2Instantiate checks the GUID compiled in as EC_GUID."""
+    from controller_fmu.fmu_build import build_native_saturation_fmu, build_saturation_fmu
+    from fmibuild.native import c_compiler
+
+    if c_compiler() is None:
+        pytest.skip("no C compiler")
+    python_flavour = build_saturation_fmu(tmp_path_factory.mktemp("python-flavour"))
+    return build_native_saturation_fmu(python_flavour, tmp_path_factory.mktemp("native"))
+
+
+@pytest.mark.slow
+def test_a_native_fmu_whose_model_description_has_another_guid_is_refused(native_saturation, tmp_path, capsys):
+    with zipfile.ZipFile(native_saturation) as archive:
+        md = archive.read("modelDescription.xml")
+    guid = re.search(rb'guid="([^"]+)"', md).group(1).decode()
+    assert main(["validate", str(native_saturation)]) == 0  # the native flavour meets its own rules
+    assert inspect_fmu(native_saturation).findings == ()
+    edited = tmp_path / "Saturation.fmu"
+    with zipfile.ZipFile(native_saturation) as src, zipfile.ZipFile(edited, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            dst.writestr(info.filename, data.replace(guid.encode(), OTHER_GUID.encode())
+                         if info.filename == "modelDescription.xml" else data)
+    message = rf"GUID mismatch: modelDescription\.xml declares '{OTHER_GUID}' but the binary '.*Saturation\.so' holds {guid}"
+    with pytest.raises(FmuFileError, match=message):
+        check_fmu(edited)
+    capsys.readouterr()
+    assert main(["validate", str(edited)]) == 1
+    assert re.search(message, capsys.readouterr().out)
