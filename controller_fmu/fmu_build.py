@@ -16,7 +16,8 @@ from fmibuild import FmuBuildError, FmuSource, build_fmu
 
 from .runtime.spec import ControllerSpec, SpecError, load_spec
 
-__all__ = ["build_controller_fmu", "build_saturation_fmu", "controller_documentation"]
+__all__ = ["build_controller_fmu", "build_saturation_fmu", "controller_documentation",
+           "build_native_controller_fmu", "build_native_saturation_fmu", "SATURATION_DOCUMENTATION"]
 
 _HERE = Path(__file__).resolve().parent
 _RUNTIME = _HERE / "runtime"
@@ -93,14 +94,19 @@ def controller_documentation(spec: ControllerSpec) -> str:
         f"{html.escape(spec.created)}.</p>")
 
 
-def build_controller_fmu(spec_path: Path | str, out_dir: Path | str,
-                         name: str | None = None) -> Path:
-    """Build ``<out_dir>/<name>.fmu`` (name defaults to the spec's name) from a controller spec."""
-    spec_path = Path(spec_path)
+def _load(spec_path: Path, name: str | None) -> ControllerSpec:
     try:
-        spec = load_spec(str(spec_path))
+        return load_spec(str(spec_path))
     except SpecError as exc:
         raise FmuBuildError(f"FMU '{name or spec_path.stem}': {exc}") from exc
+
+
+def build_controller_fmu(spec_path: Path | str, out_dir: Path | str,
+                         name: str | None = None) -> Path:
+    """Build ``<out_dir>/<name>.fmu`` (name defaults to the spec's name) from a controller spec:
+    the pythonfmu flavour (the reference)."""
+    spec_path = Path(spec_path)
+    spec = _load(spec_path, name)
     name = name or spec.name
     script, class_name = _SLAVE_OF_KIND[spec.kind]
     source = FmuSource(
@@ -118,6 +124,13 @@ def build_controller_fmu(spec_path: Path | str, out_dir: Path | str,
     return build_fmu(source, out_dir)
 
 
+SATURATION_DOCUMENTATION = (
+    "<p>Two independent saturations: out_i = min(max(in_i, lower_i), upper_i) [rad], with "
+    "direct feedthrough and no state. Parameters lower1, upper1, lower2, upper2 (default "
+    "∓π rad); initialization fails, naming the channel and both values, unless "
+    "lower_i ≤ upper_i.</p>")
+
+
 def build_saturation_fmu(out_dir: Path | str) -> Path:
     """Build ``<out_dir>/Saturation.fmu`` (in1, in2 -> out1, out2 clamped to the parameters)."""
     source = FmuSource(
@@ -126,11 +139,33 @@ def build_saturation_fmu(out_dir: Path | str) -> Path:
         slave_class="SaturationSlave",
         model_package=_RUNTIME,
         model_files=("*.py",),
-        documentation_html=(
-            "<p>Two independent saturations: out_i = min(max(in_i, lower_i), upper_i) [rad], with "
-            "direct feedthrough and no state. Parameters lower1, upper1, lower2, upper2 (default "
-            "∓π rad); initialization fails, naming the channel and both values, unless "
-            "lower_i ≤ upper_i.</p>"),
+        documentation_html=SATURATION_DOCUMENTATION,
         title="Saturation",
     )
     return build_fmu(source, out_dir)
+
+
+def build_native_controller_fmu(spec_path: Path | str, python_fmu: Path | str, out_dir: Path | str,
+                                name: str | None = None) -> Path:
+    """Build the native flavour ``<out_dir>/<name>.fmu`` of a controller spec; ``python_fmu`` is the
+    pythonfmu flavour built from the same spec (its model description is reused)."""
+    from fmibuild.native import build_native_fmu
+
+    from .native import controller_native_source
+
+    spec_path = Path(spec_path)
+    spec = _load(spec_path, name)
+    name = name or spec.name
+    source = controller_native_source(spec, name, controller_documentation(spec),
+                                      f"{name}: {spec.method}")
+    return build_native_fmu(python_fmu, source, out_dir)
+
+
+def build_native_saturation_fmu(python_fmu: Path | str, out_dir: Path | str) -> Path:
+    """Build the native ``<out_dir>/Saturation.fmu`` (model description from ``python_fmu``)."""
+    from fmibuild.native import build_native_fmu
+
+    from .native import saturation_native_source
+
+    return build_native_fmu(python_fmu, saturation_native_source(SATURATION_DOCUMENTATION, "Saturation"),
+                            out_dir)

@@ -1,7 +1,10 @@
-"""``eyecosim build [--preset paper|identified] [--out DIR] [--only NAME ...]``: build the FMUs.
+"""``eyecosim build [--preset paper|identified] [--out DIR] [--only NAME ...] [--flavour F]``: build the FMUs.
 
 Builds DiamondRobot.fmu and Saturation.fmu, and the controller FMUs (Hinf, MuFull, MuReduced, MuPaper,
-PID) from the specs in ``designs/<preset>/``. Missing specs are first produced by the design pipeline
+PID) from the specs in ``designs/<preset>/``, in two flavours (``--flavour native|python|both``,
+default both): the native C FMUs (`fmibuild.native`) into ``DIR/<Name>.fmu`` and the pythonfmu
+reference into ``DIR/python/<Name>.fmu``, with the same model description. Without a C compiler
+the command says so in one line and builds the python flavour only. Missing specs are first produced by the design pipeline
 (`controller_fmu.design.design_preset`, once, with the freshly built robot FMU), unless
 ``--no-design`` is given, in which case the command fails naming the missing files. Every FMU is
 validated by `fmibuild`; the default output folder is ``fmus/`` at the project root. The FMUs are
@@ -20,7 +23,7 @@ __all__ = ["add_arguments", "run", "ALL_FMUS", "CONTROLLER_FMUS", "PROJECT_ROOT"
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 CONTROLLER_FMUS: tuple[str, ...] = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
-ALL_FMUS: tuple[str, ...] = ("DiamondRobot", "Saturation", "Reference") + CONTROLLER_FMUS
+ALL_FMUS: tuple[str, ...] = ("DiamondRobot", "Saturation") + CONTROLLER_FMUS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -126,7 +129,6 @@ def _build(args: argparse.Namespace, selected: list[str], out: Path, designs_dir
     from controller_fmu.fmu_build import (build_controller_fmu, build_native_controller_fmu,
                                           build_native_saturation_fmu, build_saturation_fmu)
     from fmibuild import FmuBuildError
-    from orchestrator.reference_fmu.build import build_native_reference_fmu, build_reference_fmu
     from plant_fmu.build import build_native_plant_fmu, build_plant_fmu
 
     flavours = _flavours(args)
@@ -157,8 +159,6 @@ def _build(args: argparse.Namespace, selected: list[str], out: Path, designs_dir
                 plant = build_plant_fmu(python_dir)  # for the design pipeline only
             if "Saturation" in selected:
                 both(build_saturation_fmu, build_native_saturation_fmu)
-            if "Reference" in selected:
-                both(build_reference_fmu, build_native_reference_fmu)
             missing = missing_specs(designs_dir, controllers)
             if missing and not args.no_design:
                 from controller_fmu.design import design_preset

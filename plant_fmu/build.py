@@ -7,10 +7,11 @@ from pathlib import Path
 
 from fmibuild import FmuSource, build_fmu
 
-__all__ = ["build_plant_fmu", "MODEL_FILES"]
+__all__ = ["build_plant_fmu", "build_native_plant_fmu", "MODEL_FILES", "TITLE"]
 
 _HERE = Path(__file__).resolve().parent
 #: The runtime modules shipped in the FMU (stdlib only); the data sheet goes to resources/.
+TITLE = "DiamondRobot: ARAS-Diamond eye-surgery robot"
 MODEL_FILES = ("datasheet.py", "kinematics.py", "taylor.py", "dynamics.py", "inner_loop.py",
                "integrator.py", "robot.py")
 
@@ -60,6 +61,16 @@ def build_plant_fmu(out_dir: Path | str) -> Path:
         model_files=MODEL_FILES,
         resource_files={"diamond.toml": (_HERE / "data" / "diamond.toml").read_bytes()},
         documentation_html=_documentation(),
-        title="DiamondRobot: ARAS-Diamond eye-surgery robot",
+        title=TITLE,
     )
     return build_fmu(source, out_dir)
+
+
+def build_native_plant_fmu(python_fmu: Path | str, out_dir: Path | str) -> Path:
+    """Build the native ``<out_dir>/DiamondRobot.fmu`` (the generated C model, `plant_fmu.native`)
+    with the model description of the pythonfmu flavour ``python_fmu``."""
+    from fmibuild.native import build_native_fmu
+
+    from .native_fmu import robot_native_source
+
+    return build_native_fmu(python_fmu, robot_native_source(_documentation(), TITLE), out_dir)
