@@ -47,6 +47,8 @@ __all__ = [
     "extract_fmu",
     "cache_root",
     "secure_cache_root",
+    "user_cache_dir",
+    "private_folder",
     "binary_platform",
 ]
 
@@ -177,24 +179,29 @@ def describe(path: str | os.PathLike) -> tuple[FmuVariable, ...]:
 
 # ---- the cache folder -----------------------------------------------------------------------------
 
+def user_cache_dir(kind: str) -> Path:
+    """``$XDG_CACHE_HOME/eyecosim/<kind>``, else ``~/.cache/eyecosim/<kind>`` (a relative XDG value is ignored)."""
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    base = Path(xdg) if os.path.isabs(xdg) else Path.home() / ".cache"
+    return base / "eyecosim" / kind
+
+
 def cache_root() -> Path:
     """Where extracted FMUs live: ``$EYECOSIM_FMU_CACHE``, ``$XDG_CACHE_HOME/eyecosim/fmu`` or ``~/.cache/eyecosim/fmu``."""
     configured = os.environ.get(_CACHE_ENV)
     if configured:
         return Path(os.path.abspath(configured))
-    xdg = os.environ.get("XDG_CACHE_HOME", "")
-    base = Path(xdg) if os.path.isabs(xdg) else Path.home() / ".cache"  # XDG: a relative value is ignored
-    return base / "eyecosim" / "fmu"
+    return user_cache_dir("fmu")
 
 
 def _uid() -> int:
     return os.getuid() if hasattr(os, "getuid") else 0
 
 
-def _refuse(root: Path, problem: str) -> FmuCacheError:
-    return FmuCacheError(
-        f"FMU cache folder '{root}' {problem}; it could hold code another user put there, so it is not "
-        f"used (remove it, or set {_CACHE_ENV} to a folder of your own)")
+def _refuse(root: Path, problem: str, what: str = "FMU cache folder", override: str | None = _CACHE_ENV) -> FmuCacheError:
+    fix = f"remove it, or set {override} to a folder of your own" if override else "remove it"
+    return FmuCacheError(f"{what} '{root}' {problem}; it could hold code another user put there, so it is "
+                         f"not used ({fix})")
 
 
 def _trusted_folder_problem(folder: Path) -> str | None:
@@ -223,34 +230,41 @@ def _ancestor_problem(folder: Path) -> str | None:
     return None
 
 
-def secure_cache_root() -> Path:
-    """The cache folder, created 0700 (and its missing parents, as XDG asks); `FmuCacheError` when it cannot be trusted.
+def private_folder(folder: Path, what: str = "cache folder", override: str | None = None) -> Path:
+    """``folder``, created 0700 with its missing parents (as XDG asks); `FmuCacheError` when it cannot be trusted.
 
-    The parents are checked before the folder is created, so nothing is written into a folder
-    another user could swap.
+    Refused: a symbolic link, not a folder, not owned by us, writable by group or others, or inside
+    a folder another user could swap it in. The parents are checked before the folder is created,
+    so nothing is written into such a place. ``what`` and ``override`` (an environment variable
+    that chooses another folder) go into the message.
     """
-    root = cache_root()
+    folder = Path(os.path.abspath(folder))
     try:
-        for missing in reversed([p for p in root.parents if not os.path.lexists(p)]):
+        for missing in reversed([p for p in folder.parents if not os.path.lexists(p)]):
             try:
                 os.mkdir(missing, 0o700)
             except FileExistsError:  # another process made it meanwhile
                 pass
-        problem = _ancestor_problem(root)
+        problem = _ancestor_problem(folder)
         if problem is None:
             try:
-                os.mkdir(root, 0o700)
+                os.mkdir(folder, 0o700)
             except FileExistsError:
                 pass
             else:
-                os.chmod(root, 0o700)  # the umask could have taken the owner's bits too
-            problem = _trusted_folder_problem(root)
+                os.chmod(folder, 0o700)  # the umask could have taken the owner's bits too
+            problem = _trusted_folder_problem(folder)
     except OSError as exc:
-        raise FmuCacheError(f"FMU cache folder '{root}' cannot be created or read ({exc.strerror}); set "
-                            f"{_CACHE_ENV} to a folder of your own") from None
+        hint = f"; set {override} to a folder of your own" if override else ""
+        raise FmuCacheError(f"{what} '{folder}' cannot be created or read ({exc.strerror}){hint}") from None
     if problem:
-        raise _refuse(root, problem)
-    return root
+        raise _refuse(folder, problem, what, override)
+    return folder
+
+
+def secure_cache_root() -> Path:
+    """The FMU cache folder (`cache_root`) as a trusted `private_folder`."""
+    return private_folder(cache_root(), "FMU cache folder", _CACHE_ENV)
 
 
 # ---- verified entries ----------------------------------------------------------------------------
