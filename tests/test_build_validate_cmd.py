@@ -41,13 +41,19 @@ def test_build_then_validate(designs, tmp_path, capsys):
     code = main(["build", "--designs", str(designs), "--out", str(out),
                  "--only", "Saturation", "MuReduced", "PID"])
     assert code == 0
-    assert sorted(p.name for p in out.iterdir()) == ["MuReduced.fmu", "PID.fmu", "Saturation.fmu"]
-    with zipfile.ZipFile(out / "MuReduced.fmu") as archive:
+    names = ["MuReduced.fmu", "PID.fmu", "Saturation.fmu"]
+    assert sorted(p.name for p in out.iterdir()) == names + ["python"]  # native at the top
+    assert sorted(p.name for p in (out / "python").iterdir()) == names  # the pythonfmu reference
+    with zipfile.ZipFile(out / "python" / "MuReduced.fmu") as archive:
         assert json.loads(archive.read("resources/controller.json"))["name"] == "MuReduced"
+    with zipfile.ZipFile(out / "MuReduced.fmu") as archive:
+        assert "sources/ec_controller_spec.h" in archive.namelist()
+        assert "resources/controller.json" not in archive.namelist()
     capsys.readouterr()
-    assert main(["validate", *map(str, sorted(out.iterdir()))]) == 0
+    built = sorted(out.glob("*.fmu")) + sorted((out / "python").glob("*.fmu"))
+    assert main(["validate", *map(str, built)]) == 0
     printed = capsys.readouterr().out
-    assert printed.count(": ok") == 3
+    assert printed.count(": ok") == 6
 
 
 def test_missing_designs_are_named(designs, tmp_path, capsys):
@@ -126,7 +132,10 @@ def test_missing_designs_run_the_design_pipeline_once(tmp_path, monkeypatch, cap
     monkeypatch.setattr(design, "design_preset", fake_design_preset)
     out, designs_root = tmp_path / "fmus", tmp_path / "designs"
     assert main(["build", "--designs", str(designs_root), "--out", str(out), "--only", "Hinf"]) == 0
-    # the robot FMU built a moment before, in the staging folder that becomes --out (orchestrator.output_folder)
-    assert [(p, d, f.name, f.parent.parent) for p, d, f in calls] == [("paper", designs_root, "DiamondRobot.fmu", tmp_path)]
-    assert (out / "DiamondRobot.fmu").is_file() and (out / "Hinf.fmu").is_file()
+    # the robot FMU (pythonfmu flavour) built a moment before, in the staging folder that becomes
+    # --out (orchestrator.output_folder)
+    assert [(p, d, f.name, f.parent.name, f.parent.parent.parent) for p, d, f in calls] == [
+        ("paper", designs_root, "DiamondRobot.fmu", "python", tmp_path)]
+    assert (out / "python" / "DiamondRobot.fmu").is_file() and (out / "Hinf.fmu").is_file()
+    assert (out / "python" / "Hinf.fmu").is_file()
     assert "running the 'paper' design pipeline" in capsys.readouterr().out
