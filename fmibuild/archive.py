@@ -76,6 +76,9 @@ class FmuVariable:
     # An output whose value depends directly on inputs (ModelStructure/Outputs ``dependencies``: absent
     # means "may depend on every input", FMI 2.0 sec. 2.2.8); False for every non-output.
     feedthrough: bool = False
+    # The declared range (Real/Integer ``min``/``max`` attributes; None when not declared).
+    minimum: float | int | None = None
+    maximum: float | int | None = None
 
 
 @dataclass(frozen=True)
@@ -240,6 +243,8 @@ def _variables(root: ET.Element, findings: list[str]) -> tuple[FmuVariable, ...]
         try:
             value_reference = int(scalar.get("valueReference", ""))
             start = _parse_start(typed.tag, typed.get("start"))
+            bounds = [_parse_start(typed.tag, typed.get(key)) if typed.tag in ("Real", "Integer") else None
+                      for key in ("min", "max")]
         except ValueError as exc:
             findings.append(f"variable '{name}': {exc}")
             continue
@@ -254,6 +259,8 @@ def _variables(root: ET.Element, findings: list[str]) -> tuple[FmuVariable, ...]
             start=start,
             description=scalar.get("description", ""),
             feedthrough=causality == "output" and feedthrough_by_index.get(position, bool(inputs)),
+            minimum=bounds[0],
+            maximum=bounds[1],
         ))
     return tuple(variables)
 

@@ -992,11 +992,36 @@ _FMI_TYPES = {"Real": (float, int), "Integer": (int,), "Boolean": (bool,), "Stri
               "Enumeration": (int,)}
 
 
+_FMI_INTEGER_RANGE = (-2 ** 31, 2 ** 31 - 1)  # fmi2Integer is a C int (32 bits)
+
+
+def _range_problem(kind: str, value: object, declared: tuple[object, object]) -> str | None:
+    """Why a type-correct parameter value is out of range ("outside ..."), or None."""
+    if isinstance(value, bool) or kind not in ("Real", "Integer", "Enumeration"):
+        return None
+    if kind == "Real" and not math.isfinite(value):
+        return "not finite; expected a finite Real"
+    if kind in ("Integer", "Enumeration") and not _FMI_INTEGER_RANGE[0] <= value <= _FMI_INTEGER_RANGE[1]:
+        return (f"outside the FMI Integer range [{_FMI_INTEGER_RANGE[0]}, {_FMI_INTEGER_RANGE[1]}] "
+                f"(it would wrap at 32 bits)")
+    low, high = declared
+    if (low is not None and value < low) or (high is not None and value > high):
+        low_text = "-inf" if low is None else f"{low:g}"
+        high_text = "inf" if high is None else f"{high:g}"
+        return f"outside its declared range [{low_text}, {high_text}] (the model description's min/max)"
+    return None
+
+
 def check_against_model_descriptions(
         runs: Sequence[RunConfig],
         describe: Callable[[str], Mapping[str, tuple[str, str]]],
-        scenario_file: str | Path | None = None) -> None:
+        scenario_file: str | Path | None = None,
+        ranges: Callable[[str], Mapping[str, tuple[object, object]]] | None = None) -> None:
     """Check variable names, causalities and start-value types of ``runs`` against the FMUs.
+
+    Parameter values must also fit their type: an Integer within the FMI range [-2³¹, 2³¹ − 1] (a
+    larger one would wrap at 32 bits), a Real finite; and ``ranges(fmu_path)`` ({variable: (min,
+    max)}, None where not declared), when given, bounds them by the model description's min/max.
 
     ``describe(fmu_path)`` returns {variable: (causality, type)} (causality as in FMI 2.0:
     parameter, calculatedParameter, input, output, local, independent; type Real, Integer,
@@ -1064,6 +1089,12 @@ def check_against_model_descriptions(
                                     (isinstance(value, bool) and bool not in allowed)):
                         add(where, f"instance '{fmu.name}': parameter {parameter!r} is of type "
                                    f"{found[1]}; got {value!r} ({type(value).__name__})")
+                    else:
+                        problem = _range_problem(found[1], value, ranges(fmu.path).get(parameter, (None, None))
+                                                 if ranges is not None else (None, None))
+                        if problem:
+                            add(where, f"instance '{fmu.name}' (FMU '{Path(fmu.path).name}'): parameter "
+                                       f"{parameter!r} = {value!r} is {problem}")
         for index, connection in enumerate(run.connections):
             where = _join("connections", index)
             lookup(*connection.source, _join(where, "from"), ("output",), "output")

@@ -66,6 +66,10 @@ def _describe_for_scenario(path: str) -> dict[str, tuple[str, str]]:
     return {v.name: (v.causality, v.type) for v in check_fmu(path).variables}
 
 
+def _ranges_for_scenario(path: str) -> dict[str, tuple[object, object]]:
+    return {v.name: (v.minimum, v.maximum) for v in check_fmu(path).variables}
+
+
 def prepare(scenario_path: str | os.PathLike, fmu_dir: str | os.PathLike | None = None) -> Prepared:
     """Load, validate and expand a scenario; check every run against its FMUs.
 
@@ -85,7 +89,7 @@ def prepare(scenario_path: str | os.PathLike, fmu_dir: str | os.PathLike | None 
         for fmu in run.fmus:
             if fmu.path not in hashes:
                 hashes[fmu.path] = check_fmu(fmu.path).sha256  # FmuFileError names the archive
-    check_against_model_descriptions(runs, _describe_for_scenario, scenario_path)
+    check_against_model_descriptions(runs, _describe_for_scenario, scenario_path, ranges=_ranges_for_scenario)
     for run in runs:
         check_run_config(run)  # the master's own rules (grid, blocks, driven twice, ...)
     return Prepared(scenario, str(scenario_path), text, tuple(runs), hashes)

@@ -73,6 +73,15 @@ class OutputInfo(NamedTuple):
 
 
 _FACTOR_MIN, _FACTOR_MAX = 0.1, 10.0
+# Ranges of the other Real parameters (docs/interfaces.md): wide enough for any study of this robot,
+# narrow enough that no value is lost in rounding (phi0 = 1e17 froze the response: φ* = φ0 + u
+# rounds to φ0) or asks for more substeps than a run can take.
+_PHI0_MAX = 2.0 * math.pi    # [rad] one turn either way covers every azimuth
+_RATE_MAX = 50.0             # [rad/s] initial rates (the robot moves at ~1 rad/s)
+_KP_MAX = 1e6                # [1/s²] |λ| up to 1000 1/s
+_KD_MAX = 1e4                # [1/s]
+_VISCOUS_MAX = 10.0          # [N m s/rad] (time constant M/b ~ 0.2 ms at the maximum)
+_TORQUE_MAX = 100.0          # [N m] friction and torque limits (gravity needs ~0.5 N m)
 
 
 @dataclass(frozen=True)
@@ -176,17 +185,17 @@ def _parameter_info() -> dict[str, ParameterInfo]:
         "input_mode": ParameterInfo("Integer", "", 0, 1,
                                     "0 = setpoint: u1, u2 drive the nominal IDC + PD inner loop; "
                                     "1 = torque: tau_cmd1, tau_cmd2 are the actuator torques"),
-        "phi0": ParameterInfo("Real", "rad", None, None,
+        "phi0": ParameterInfo("Real", "rad", -_PHI0_MAX, _PHI0_MAX,
                               "operating point and initial azimuth of the tool axis (y1 = phi - phi0)"),
         "gamma0": ParameterInfo("Real", "rad", 0.0, math.pi,
                                 "operating point and initial polar angle of the tool axis "
                                 "(y2 = gamma - gamma0); must lie inside the singularity margins"),
-        "phi_dot0": ParameterInfo("Real", "rad/s", None, None, "initial azimuth rate"),
-        "gamma_dot0": ParameterInfo("Real", "rad/s", None, None, "initial polar-angle rate"),
-        "Kp1": ParameterInfo("Real", "1/s2", 0.0, None, "inner-loop proportional gain, channel 1 (phi)"),
-        "Kp2": ParameterInfo("Real", "1/s2", 0.0, None, "inner-loop proportional gain, channel 2 (gamma)"),
-        "Kd1": ParameterInfo("Real", "1/s", 0.0, None, "inner-loop derivative gain, channel 1 (phi)"),
-        "Kd2": ParameterInfo("Real", "1/s", 0.0, None, "inner-loop derivative gain, channel 2 (gamma)"),
+        "phi_dot0": ParameterInfo("Real", "rad/s", -_RATE_MAX, _RATE_MAX, "initial azimuth rate"),
+        "gamma_dot0": ParameterInfo("Real", "rad/s", -_RATE_MAX, _RATE_MAX, "initial polar-angle rate"),
+        "Kp1": ParameterInfo("Real", "1/s2", 0.0, _KP_MAX, "inner-loop proportional gain, channel 1 (phi)"),
+        "Kp2": ParameterInfo("Real", "1/s2", 0.0, _KP_MAX, "inner-loop proportional gain, channel 2 (gamma)"),
+        "Kd1": ParameterInfo("Real", "1/s", 0.0, _KD_MAX, "inner-loop derivative gain, channel 1 (phi)"),
+        "Kd2": ParameterInfo("Real", "1/s", 0.0, _KD_MAX, "inner-loop derivative gain, channel 2 (gamma)"),
     }
     for link in LINK_NAMES:
         words = link.replace("_", " link ")
@@ -199,12 +208,12 @@ def _parameter_info() -> dict[str, ParameterInfo]:
             "Real", "", _FACTOR_MIN, _FACTOR_MAX,
             f"factor on the inertia about the centre of mass of the {words} (1 = data sheet)")
     info.update({
-        "viscous1": ParameterInfo("Real", "N.m.s/rad", 0.0, None, "viscous friction on joint theta1"),
-        "viscous2": ParameterInfo("Real", "N.m.s/rad", 0.0, None, "viscous friction on joint theta2"),
-        "coulomb1": ParameterInfo("Real", "N.m", 0.0, None, "Coulomb friction torque on joint theta1"),
-        "coulomb2": ParameterInfo("Real", "N.m", 0.0, None, "Coulomb friction torque on joint theta2"),
-        "tau_max1": ParameterInfo("Real", "N.m", 0.0, None, "torque limit of actuator 1 (0 = no limit)"),
-        "tau_max2": ParameterInfo("Real", "N.m", 0.0, None, "torque limit of actuator 2 (0 = no limit)"),
+        "viscous1": ParameterInfo("Real", "N.m.s/rad", 0.0, _VISCOUS_MAX, "viscous friction on joint theta1"),
+        "viscous2": ParameterInfo("Real", "N.m.s/rad", 0.0, _VISCOUS_MAX, "viscous friction on joint theta2"),
+        "coulomb1": ParameterInfo("Real", "N.m", 0.0, _TORQUE_MAX, "Coulomb friction torque on joint theta1"),
+        "coulomb2": ParameterInfo("Real", "N.m", 0.0, _TORQUE_MAX, "Coulomb friction torque on joint theta2"),
+        "tau_max1": ParameterInfo("Real", "N.m", 0.0, _TORQUE_MAX, "torque limit of actuator 1 (0 = no limit)"),
+        "tau_max2": ParameterInfo("Real", "N.m", 0.0, _TORQUE_MAX, "torque limit of actuator 2 (0 = no limit)"),
         "gravity_on": ParameterInfo("Boolean", "", None, None,
                                     "gravity acts on the robot (and the nominal IDC compensates it)"),
         "substeps": ParameterInfo("Integer", "", 1, 1000,

@@ -311,6 +311,8 @@ def test_interface_tables_describe_every_name():
         info, value = PARAMETER_INFO[name], getattr(defaults, name)
         assert info.min is None or value >= info.min
         assert info.max is None or value <= info.max
+        if info.type == "Real":  # issue 11 item 8: every Real parameter has a declared range
+            assert info.min is not None and info.max is not None, name
 
 
 # ------------------------------------------------------------------------------ bad input
@@ -323,17 +325,23 @@ def test_interface_tables_describe_every_name():
     ("mass_factor_distal_1", -0.1, r"mass_factor_distal_1 = -0.1; expected a value in \[0.1, 10\]"),
     ("com_factor_proximal_2", 0.0, r"com_factor_proximal_2 = 0.0; expected a value in \[0.1, 10\]"),
     ("inertia_factor_distal_2", math.nan, r"inertia_factor_distal_2 = nan; expected a finite Real"),
-    ("Kp1", -1.0, r"Kp1 = -1.0; expected a value in \[0, inf\] 1/s2"),
+    ("Kp1", -1.0, r"Kp1 = -1.0; expected a value in \[0, 1e\+06\] 1/s2"),
+    ("Kd1", 2e4, r"Kd1 = 20000.0; expected a value in \[0, 10000\] 1/s"),
     ("Kd2", "8", r"Kd2 = '8'; expected a finite Real"),
-    ("viscous1", -1e-3, r"viscous1 = -0.001; expected a value in \[0, inf\] N.m.s/rad"),
+    ("viscous1", -1e-3, r"viscous1 = -0.001; expected a value in \[0, 10\] N.m.s/rad"),
+    ("viscous2", 11.0, r"viscous2 = 11.0; expected a value in \[0, 10\] N.m.s/rad"),
     ("coulomb2", -1.0, r"coulomb2 = -1.0"),
-    ("tau_max1", -0.5, r"tau_max1 = -0.5; expected a value in \[0, inf\] N.m"),
+    ("tau_max1", -0.5, r"tau_max1 = -0.5; expected a value in \[0, 100\] N.m"),
+    ("coulomb1", 1e3, r"coulomb1 = 1000.0; expected a value in \[0, 100\] N.m"),
     ("gravity_on", 1, r"gravity_on = 1; expected a Boolean"),
     ("insertion_depth", 0.5, r"insertion_depth = 0.5; expected a value in \[0, 0.1\] m"),
     ("singularity_margin", 0.0, r"singularity_margin = 0.0; expected a value in \[0.001, 0.5\] rad"),
     ("gamma0", 0.05, r"gamma0 = 0.05 rad is within the singularity margin 0.0872665.*expected 0.0872665 < gamma0 < 1.48353"),
     ("gamma0", 1.5, r"gamma0 = 1.5 rad is within the singularity margin"),
     ("phi0", math.inf, r"phi0 = inf; expected a finite Real"),
+    ("phi0", 1e17, r"phi0 = 1e\+17; expected a value in \[-6.28319, 6.28319\] rad"),  # issue 11 item 8
+    ("phi_dot0", -60.0, r"phi_dot0 = -60.0; expected a value in \[-50, 50\] rad/s"),
+    ("gamma_dot0", 1e300, r"gamma_dot0 = 1e\+300; expected a value in \[-50, 50\] rad/s"),
 ])
 def test_bad_parameters_are_rejected_with_their_name_value_and_range(field, value, pattern):
     with pytest.raises(ParameterError, match=pattern):
