@@ -106,6 +106,11 @@ BAD_SPECS = [
      PHI + r"matrix A entry \[1\]\[0\] is nan; expected a finite number$"),
     ("inf entry", _valid_lti, _set(["channels", 0, "C", 0, 1], -math.inf),
      PHI + r"matrix C entry \[0\]\[1\] is -inf; expected a finite number$"),
+    ("huge entry", _valid_lti, _set(["channels", 0, "A", 0, 1], 1e300),
+     PHI + r"matrix A entry \[0\]\[1\] is 1e\+300; expected a magnitude ≤ 1e\+100 \(products of entries would "
+           r"overflow\)$"),
+    ("huge PID gain", _valid_pid, _set(["channels", 0, "kd"], 1e300),
+     PID_PHI + r"PID gain kd is 1e\+300; expected a magnitude ≤ 1e\+100$"),
     ("text entry", _valid_lti, _set(["channels", 0, "B", 0, 0], "1.0"),
      PHI + r"matrix B entry \[0\]\[0\] is a string '1\.0'; expected a number$"),
     ("missing field", _valid_lti, _delete(["method"]), PREFIX + r": missing field 'method'$"),

@@ -18,6 +18,7 @@ from .linalg import LinalgError, solve
 __all__ = [
     "FORMAT",
     "FORMAT_VERSION",
+    "MAX_MAGNITUDE",
     "KINDS",
     "CHANNEL_NAMES",
     "SpecError",
@@ -45,6 +46,11 @@ _LIMITS = ("u_min", "u_max")
 # Frequencies [rad/s] at which a PID channel's A, B, C, D must reproduce its gains, and the tolerance.
 _PID_CHECK_FREQUENCIES = (1e-3, 0.37, 3.7, 37.0, 370.0, 3.7e3, 3.7e4, 1e6)
 _PID_CHECK_RTOL = 1e-8
+
+# The largest magnitude of a spec number: 1e90 above the largest entry a synthesis gives here (~1e10, a
+# balanced realization with a pole near 6e8 rad/s), and small enough that the runtime's products of two
+# or three entries (matrix powers in the exponential, C (jωI − A)⁻¹ B) cannot overflow a double (1.8e308).
+MAX_MAGNITUDE = 1e100
 
 Matrix = tuple[tuple[float, ...], ...]
 
@@ -130,6 +136,8 @@ def _number(value: Any, what: str, ctx: _Context) -> float:
     number = float(value)
     if not math.isfinite(number):
         raise ctx.error(f"{what} is {number}; expected a finite number")
+    if abs(number) > MAX_MAGNITUDE:
+        raise ctx.error(f"{what} is {number:g}; expected a magnitude ≤ {MAX_MAGNITUDE:g}")
     return number
 
 
@@ -151,6 +159,9 @@ def _matrix(value: Any, label: str, ctx: _Context) -> Matrix:
             number = float(entry)
             if not math.isfinite(number):
                 raise ctx.error(f"matrix {label} entry [{i}][{j}] is {number}; expected a finite number")
+            if abs(number) > MAX_MAGNITUDE:
+                raise ctx.error(f"matrix {label} entry [{i}][{j}] is {number:g}; expected a magnitude ≤ "
+                                f"{MAX_MAGNITUDE:g} (products of entries would overflow)")
             entries.append(number)
         rows.append(tuple(entries))
     return tuple(rows)
