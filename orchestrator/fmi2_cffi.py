@@ -7,8 +7,10 @@ cffi functions declared once in `FMI2_CDEF` (no compiler needed: ABI mode).
 
 Every FMI call of a run is a method of `Fmi2Instance`; every returned status goes through its one
 check (`Fmi2Instance.raise_for`), which raises `FmiCallError` naming instance, function, status and the
-FMU's own log messages. The hot calls (`set_real`, `do_step`, `get_real`) take pre-allocated
-value-reference arrays and buffers (`RealBuffer`) that point into the caller's float64 array.
+FMU's own log messages. The hot calls (`set_real`, `do_step`, `get_real`, or bound once per run with
+`bound_set_real` / `bound_get_real` / `bound_do_step`, whose status the caller hands to `raise_for`)
+take pre-allocated value-reference arrays and buffers (`RealBuffer`) that point into the caller's
+float64 array.
 
 Lifetimes (see also docs/interfaces.md): the callback struct and its logger are created once per
 process and never freed (`callback_functions`), since an instance may outlive any run (an instance
@@ -18,10 +20,11 @@ libraries are never unloaded (FMPy's ctypes handle is kept, cffi's is a second r
 from __future__ import annotations
 
 import ctypes
+import functools
 import pathlib
 from collections import deque
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import cffi
 import numpy as np
@@ -309,6 +312,19 @@ class Fmi2Instance:
             self.call("fmi2SetString", vr, 1, ffi.new("fmi2String[1]", [text]))
 
     # -- the hot loop: pre-allocated buffers, one C call and one comparison each
+
+    def bound_set_real(self, buffer: RealBuffer) -> Callable[[], int]:
+        """fmi2SetReal of the buffer as a call without arguments that returns the status (a
+        ``functools.partial`` of the C function: no Python frame). A non-zero status goes to `raise_for`."""
+        return functools.partial(self._set_real, self.component, buffer.vr, buffer.n, buffer.values)
+
+    def bound_get_real(self, buffer: RealBuffer) -> Callable[[], int]:
+        """fmi2GetReal into the buffer, as `bound_set_real`."""
+        return functools.partial(self._get_real, self.component, buffer.vr, buffer.n, buffer.values)
+
+    def bound_do_step(self) -> Callable[[float, float, int], int]:
+        """fmi2DoStep as ``step(t, h, 1) -> status``, as `bound_set_real`."""
+        return functools.partial(self._do_step, self.component)
 
     def set_real(self, buffer: RealBuffer) -> None:
         status = self._set_real(self.component, buffer.vr, buffer.n, buffer.values)

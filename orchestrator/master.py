@@ -316,6 +316,18 @@ class _Instance(Fmi2Instance):
         self.direct = RealBuffer(refs(direct), values, end - len(direct))
         self.n_in, self.n_out, self.n_other, self.n_direct = self.inputs.n, self.outputs.n, self.other.n, self.direct.n
         self.links = links
+        # the hot loop's exchange: plain copies (target, source) apart from blocks and references; the
+        # order between them is moot (targets are this instance's inputs, sources are outputs)
+        self.copies = tuple((tgt, src) for kind, tgt, src, _ in links if kind == _COPY)
+        self.actions = tuple(link for link in links if link[0] != _COPY)
+
+    def bind(self) -> None:
+        """After fmi2Instantiate: the hot loop's calls bound to component and buffers (see fmi2_cffi)."""
+        self.set_inputs = self.bound_set_real(self.inputs)
+        self.get_outputs = self.bound_get_real(self.outputs)
+        self.get_other = self.bound_get_real(self.other)
+        self.get_direct = self.bound_get_real(self.direct)
+        self.step = self.bound_do_step()
 
 
 def _non_finite(values: np.ndarray, names: Sequence[str], lo: int, hi: int, t: float):
@@ -336,35 +348,59 @@ class _Run:
         self.fmu_time = 0.0
 
     def exchange(self, inst: _Instance, k: int) -> None:
-        """Compute the instance's driven inputs for step index k (references, connections, blocks)."""
+        """Compute the instance's driven inputs for step index k (connections, blocks, references)."""
         flat = self.flat  # a cffi view of values (faster items)
-        for kind, tgt, src, extra in inst.links:
-            if kind == _COPY:
-                flat[tgt] = flat[src]
-            elif kind == _BLOCK:
+        for tgt, src in inst.copies:
+            flat[tgt] = flat[src]
+        if inst.actions:
+            self.act(inst, k)
+
+    def act(self, inst: _Instance, k: int) -> None:
+        """The blocks and references among the instance's driven inputs, for step index k."""
+        flat = self.flat
+        for kind, tgt, src, extra in inst.actions:
+            if kind == _BLOCK:
                 extra.apply(k, flat[src])
             else:
                 flat[tgt] = extra[k]
 
-    def read(self, inst: _Instance, buffer: RealBuffer, t: float) -> None:
-        """fmi2GetReal into the buffer, then `NonFiniteValueError` for a NaN / inf among its values."""
-        inst.get_real(buffer)
-        if not math.isfinite(sum(buffer.values)):
+    def read(self, inst: _Instance, buffer: RealBuffer, get, t: float) -> None:
+        """``get()`` (a bound fmi2GetReal into ``buffer``), then `NonFiniteValueError` for a NaN / inf."""
+        status = get()
+        if status:
+            inst.raise_for("fmi2GetReal", status)
+        if not math.isfinite(buffer.values[0] if buffer.n == 1 else sum(buffer.values)):
             _non_finite(self.values, self.names, buffer.lo, buffer.hi, t)
+
+    def set_inputs(self, inst: _Instance) -> None:
+        if inst.n_in:
+            status = inst.set_inputs()
+            if status:
+                inst.raise_for("fmi2SetReal", status)
 
     def step_all(self, t: float) -> None:
         """fmi2DoStep on every instance from t; one FmiCallError naming every instance that failed."""
         failures: list[FmiFailure] = []
         h = self.h
         for inst in self.instances:
-            try:
-                inst.do_step(t, h)
-            except FmiCallError as exc:
-                failures.extend(exc.failures)
-                if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
-                    break
+            status = inst.step(t, h, 1)
+            if status:
+                try:
+                    inst.raise_for("fmi2DoStep", status)
+                except FmiCallError as exc:
+                    failures.extend(exc.failures)
+                    if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
+                        break
         if failures:
             raise FmiCallError(failures, t)
+
+    def resolve_point(self, k: int, t: float) -> None:
+        """Set every instance's inputs at t_k in order; read its direct-feedthrough outputs (sampled)."""
+        for inst in self.instances:
+            self.exchange(inst, k)
+            self.set_inputs(inst)
+            if inst.n_direct:
+                self.read(inst, inst.direct, inst.get_direct, t)
 
     def outputs_at(self, row: int) -> None:
         for obs in self.observers:
@@ -381,13 +417,12 @@ class _Run:
         t0 = self.t0
         for inst in self.instances:  # first every instance's initial outputs, so no input reads a blank
             if inst.n_out:
-                self.read(inst, inst.outputs, t0)
+                self.read(inst, inst.outputs, inst.get_outputs, t0)
         for inst in self.instances:
             self.exchange(inst, 0)
-            if inst.n_in:
-                inst.set_real(inst.inputs)
+            self.set_inputs(inst)
             if inst.n_out:
-                self.read(inst, inst.outputs, t0)
+                self.read(inst, inst.outputs, inst.get_outputs, t0)
         for inst in self.instances:
             inst.call("fmi2ExitInitializationMode")
             inst.initialized = True
@@ -420,7 +455,7 @@ class GaussSeidel:
         pass
 
     def run(self, run: _Run) -> None:
-        instances, values, names, exchange = run.instances, run.values, run.names, run.exchange
+        instances, values, names, flat, act = run.instances, run.values, run.names, run.flat, run.act
         t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
         perf, isfinite = _time.perf_counter, math.isfinite
         fmu_time = 0.0
@@ -429,16 +464,25 @@ class GaussSeidel:
             t_next = t0 + (k + 1) * h
             failures: list[FmiFailure] = []
             for inst in instances:
-                exchange(inst, k)
+                for tgt, src in inst.copies:  # the exchange (run.exchange), inline
+                    flat[tgt] = flat[src]
+                if inst.actions:
+                    act(inst, k)
                 tic = perf()
                 try:
                     if inst.n_in:
-                        inst.set_real(inst.inputs)
-                    inst.do_step(t, h)
+                        status = inst.set_inputs()
+                        if status:
+                            inst.raise_for("fmi2SetReal", status)
+                    status = inst.step(t, h, 1)
+                    if status:
+                        inst.raise_for("fmi2DoStep", status)
                     if inst.n_out:
+                        status = inst.get_outputs()
+                        if status:
+                            inst.raise_for("fmi2GetReal", status)
                         out = inst.outputs
-                        inst.get_real(out)
-                        if not isfinite(sum(out.values)):
+                        if not isfinite(out.values[0] if out.n == 1 else sum(out.values)):
                             _non_finite(values, names, out.lo, out.hi, t_next)
                 except FmiCallError as exc:
                     failures.extend(exc.failures)
@@ -454,7 +498,7 @@ class GaussSeidel:
                 run.outputs_at((k + 1) // interval)
         # final exchange: the inputs at t_N (recorded, not stepped)
         for inst in instances:
-            exchange(inst, n_steps)
+            run.exchange(inst, n_steps)
         if n_steps % interval == 0:
             run.inputs_at(n_steps // interval)
         run.fmu_time += fmu_time
@@ -470,7 +514,7 @@ class Jacobi:
         run.inputs_at(0)
 
     def run(self, run: _Run) -> None:
-        instances, exchange, read, step_all = run.instances, run.exchange, run.read, run.step_all
+        instances, exchange, read, step_all, set_inputs = run.instances, run.exchange, run.read, run.step_all, run.set_inputs
         t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
         perf = _time.perf_counter
         fmu_time = 0.0
@@ -481,15 +525,14 @@ class Jacobi:
             step_all(t)
             for inst in instances:
                 if inst.n_out:
-                    read(inst, inst.outputs, t_next)
+                    read(inst, inst.outputs, inst.get_outputs, t_next)
             fmu_time += perf() - tic
             for inst in instances:
                 exchange(inst, k + 1)
             tic = perf()
             if k + 1 < n_steps:
                 for inst in instances:
-                    if inst.n_in:
-                        inst.set_real(inst.inputs)
+                    set_inputs(inst)
             fmu_time += perf() - tic
             if (k + 1) % interval == 0:
                 row = (k + 1) // interval
@@ -508,18 +551,8 @@ class Sampled:
     def after_initialization(self, run: _Run) -> None:
         pass
 
-    @staticmethod
-    def _resolve_point(run: _Run, k: int, t: float) -> None:
-        """Set every instance's inputs at t_k in order; read its direct-feedthrough outputs."""
-        for inst in run.instances:
-            run.exchange(inst, k)
-            if inst.n_in:
-                inst.set_real(inst.inputs)
-            if inst.n_direct:
-                run.read(inst, inst.direct, t)
-
     def run(self, run: _Run) -> None:
-        instances, read, step_all, resolve = run.instances, run.read, run.step_all, self._resolve_point
+        instances, read, step_all, resolve = run.instances, run.read, run.step_all, run.resolve_point
         t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
         perf = _time.perf_counter
         fmu_time = 0.0
@@ -527,7 +560,7 @@ class Sampled:
             t = t0 + k * h
             t_next = t0 + (k + 1) * h
             tic = perf()
-            resolve(run, k, t)
+            resolve(k, t)
             if k % interval == 0:
                 run.inputs_at(k // interval)
             try:
@@ -537,11 +570,11 @@ class Sampled:
                 raise
             for inst in instances:
                 if inst.n_other:
-                    read(inst, inst.other, t_next)
+                    read(inst, inst.other, inst.get_other, t_next)
             fmu_time += perf() - tic
             if (k + 1) % interval == 0:
                 run.outputs_at((k + 1) // interval)
-        resolve(run, n_steps, t0 + n_steps * h)  # the values at t_N (recorded, not stepped)
+        resolve(n_steps, t0 + n_steps * h)  # the values at t_N (recorded, not stepped)
         if n_steps % interval == 0:
             run.inputs_at(n_steps // interval)
         run.fmu_time += fmu_time
@@ -565,6 +598,7 @@ def _open_instances(config: RunConfig, order: list[str], layout: _Layout, values
         instances.append(inst)
         tic = _time.perf_counter()
         inst.instantiate(callbacks)
+        inst.bind()
         for name, value in fmu_by_name[inst_name].parameters.items():
             inst.set_parameter(info.variable(name), value)
         inst.call("fmi2SetupExperiment", 0, 0.0, float(config.start_time), 1, float(config.stop_time))
