@@ -11,7 +11,8 @@ validated by `fmibuild`; the default output folder is ``fmus/`` at the project r
 built into a staging folder beside ``--out`` (holding hard links of what ``--out`` has and this
 build does not remake) that replaces ``--out`` in one rename when every FMU is built
 (`orchestrator.output_folder`): a failed or killed build leaves ``--out`` as it was; a second
-command on the same ``--out`` is refused at once.
+command on the same ``--out`` is refused at once. A controller spec with a pole in the open right
+half-plane is refused (naming spec, channel and poles) unless ``--allow-unstable`` is given.
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import argparse
 from pathlib import Path
 
 __all__ = ["add_arguments", "run", "ALL_FMUS", "CONTROLLER_FMUS", "PROJECT_ROOT", "missing_specs", "FLAVOURS",
-           "PYTHON_SUBDIR"]
+           "PYTHON_SUBDIR", "unstable_poles"]
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 CONTROLLER_FMUS: tuple[str, ...] = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
@@ -41,11 +42,37 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "both (default). Without a C compiler only the python flavour is built")
     parser.add_argument("--no-design", action="store_true",
                         help="fail instead of running the design pipeline when specs are missing")
+    parser.add_argument("--allow-unstable", action="store_true",
+                        help="build a controller with a pole in the open right half-plane (refused otherwise)")
 
 
 def missing_specs(designs_dir: Path, names) -> list[Path]:
     """The spec files ``designs_dir/<Name>.json`` that do not exist."""
     return [designs_dir / f"{name}.json" for name in names if not (designs_dir / f"{name}.json").is_file()]
+
+
+def unstable_poles(spec_path: Path) -> str | None:
+    """Why the controller of ``spec_path`` is unstable (its right half-plane poles), or None.
+
+    A pole counts as unstable when its real part exceeds 10·n·ε·‖A‖_F, the round-off to which an
+    eigenvalue solver computes the poles (an integrator, Re = 0, stays marginal, as PID's is).
+    """
+    import numpy as np
+
+    from controller_fmu.runtime.spec import load_spec
+
+    spec = load_spec(str(spec_path))
+    for index, channel in enumerate(spec.channels, start=1):
+        if not channel.order:
+            continue
+        a = np.array(channel.a, dtype=float)
+        poles = np.linalg.eigvals(a)
+        bad = poles[poles.real > 10 * a.shape[0] * np.finfo(float).eps * np.linalg.norm(a)]
+        if bad.size:
+            listed = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in sorted(bad, key=lambda p: -p.real))
+            return (f"controller spec {spec.name!r} ({spec_path}), channel {index} {channel.name!r}: unstable, "
+                    f"pole(s) {listed} rad/s in the right half-plane; pass --allow-unstable to build it anyway")
+    return None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -171,6 +198,12 @@ def _build(args: argparse.Namespace, selected: list[str], out: Path, designs_dir
                 print(f"eyecosim build: missing controller design file(s) "
                       f"{', '.join(str(p) for p in missing)}; run `eyecosim design --preset "
                       f"{args.preset}` first", file=sys.stderr)
+                return 1
+            unstable = [] if getattr(args, "allow_unstable", False) else \
+                [why for why in (unstable_poles(designs_dir / f"{name}.json") for name in controllers) if why]
+            if unstable:
+                for why in unstable:
+                    print(f"eyecosim build: {why}", file=sys.stderr)
                 return 1
             for name in controllers:
                 spec = designs_dir / f"{name}.json"

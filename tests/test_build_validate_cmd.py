@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sys
 import zipfile
 from pathlib import Path
@@ -78,6 +79,41 @@ def test_bad_spec_fails_the_build_naming_it(designs, tmp_path, capsys):
     assert code == 1
     assert "controller spec 'Hinf'" in capsys.readouterr().err
     assert not (tmp_path / "fmus" / "Hinf.fmu").exists()
+
+
+def test_huge_spec_entry_fails_the_build_naming_spec_and_field(designs, tmp_path, capsys):
+    spec = _lti_spec("Hinf")
+    spec["channels"][1]["C"] = [[1e300]]
+    (designs / "paper" / "Hinf.json").write_text(json.dumps(spec))
+    code = main(["build", "--designs", str(designs), "--out", str(tmp_path / "fmus"), "--only", "Hinf"])
+    assert code == 1
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1, error  # one line
+    assert re.search(r"controller spec 'Hinf' \(.*Hinf\.json\), channel 2 'gamma': matrix C entry \[0\]\[0\] "
+                     r"is 1e\+300; expected a magnitude ≤ 1e\+100", error), error
+    assert not (tmp_path / "fmus").exists()
+
+
+def test_unstable_controller_is_refused_unless_allowed(designs, tmp_path, capsys):
+    spec = _lti_spec("Hinf")
+    spec["channels"][0]["A"] = [[4.0]]  # K(s) = 3/(s − 4) + 0.5
+    (designs / "paper" / "Hinf.json").write_text(json.dumps(spec))
+    out = tmp_path / "fmus"
+    command = ["build", "--designs", str(designs), "--out", str(out), "--only", "Hinf", "--flavour", "python"]
+    assert main(command) == 1
+    error = capsys.readouterr().err
+    assert re.search(r"^eyecosim build: controller spec 'Hinf' \(.*Hinf\.json\), channel 1 'phi': unstable, "
+                     r"pole\(s\) 4\+0j rad/s in the right half-plane; pass --allow-unstable to build it anyway\n$",
+                     error), error
+    assert not out.exists()
+    assert main(command + ["--allow-unstable"]) == 0
+    assert (out / "python" / "Hinf.fmu").is_file()
+
+
+def test_integrator_is_not_unstable(designs):
+    from orchestrator.build_cmd import unstable_poles
+
+    assert unstable_poles(designs / "paper" / "PID.json") is None  # A = [[0]]: marginal, as every PID
 
 
 def test_unknown_fmu_name_is_a_usage_error(capsys):
