@@ -21,8 +21,9 @@ the same worker count those deaths too and can be lost with it (reported as Kill
 FMU files: a `RunConfig` names local paths. On a LocalCluster (or a cluster on a shared filesystem)
 the workers read them directly (``ship_fmus=False``). With ``ship_fmus=True`` (the default) each
 distinct FMU is read once here, scattered to every worker (``client.scatter(..., broadcast=True)``)
-and written by the worker to ``<tempdir>/eyecosim-shipped-fmus/<sha256>/<file name>`` (atomically,
-once per worker machine), and the task runs on that copy: the FMU's content is what its SHA-256 in
+and written by the worker to ``~/.cache/eyecosim/shipped-fmus/<sha256>/<file name>`` (the worker
+user's private cache, `fmu_files.private_folder`; atomically, once per worker machine, rewritten if it
+differs from its SHA-256), and the task runs on that copy: the FMU's content is what its SHA-256 in
 the manifest says, wherever the worker is. The workers need the same Python environment (eyecosim,
 FMPy, pythonfmu) as this process.
 """
@@ -34,7 +35,6 @@ import os
 import socket
 import subprocess
 import sys
-import tempfile
 import threading
 import uuid
 from pathlib import Path
@@ -121,9 +121,12 @@ def shipped_fmu_path(digest: str, name: str, data: bytes, root: str | os.PathLik
     if hashlib.sha256(data).hexdigest() != digest:
         raise DaskExecutorError(f"shipped FMU '{name}': SHA-256 {hashlib.sha256(data).hexdigest()}; "
                                 f"expected {digest}")
-    folder = Path(root or tempfile.gettempdir()) / "eyecosim-shipped-fmus" / digest
+    from .fmu_files import private_folder, user_cache_dir
+
+    # the worker user's own cache folder, not the shared temp folder; a copy that differs is rewritten
+    folder = (Path(root) if root else private_folder(user_cache_dir("shipped-fmus"), "shipped-FMU folder")) / digest
     target = folder / name
-    if not target.is_file():
+    if not target.is_file() or hashlib.sha256(target.read_bytes()).hexdigest() != digest:
         from fmibuild.atomic import write_bytes
 
         write_bytes(target, data)

@@ -29,7 +29,6 @@ import json
 import math
 import os
 import shutil
-import tempfile
 import zipfile
 import zlib
 from dataclasses import replace
@@ -520,11 +519,13 @@ def _safe_member(doc: "_Document", element: ET.Element, member: str) -> str:
 
 
 def _extract_dir(path: Path, extract_dir: str | os.PathLike | None) -> Path:
-    """``extract_dir``, or a temp folder named by the archive's SHA-256 (reused by later loads)."""
+    """``extract_dir``, or a folder of the user's private cache named by the archive's SHA-256 (reused by later loads)."""
     if extract_dir is not None:
         return Path(extract_dir)
+    from .fmu_files import private_folder, user_cache_dir
+
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
-    return Path(tempfile.gettempdir()) / f"eyecosim-ssp-{digest}"
+    return private_folder(user_cache_dir("ssp"), "SSP extraction folder") / digest
 
 
 def parameter_set_names(path: str | os.PathLike) -> set[str]:

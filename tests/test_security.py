@@ -503,3 +503,43 @@ def test_a_native_fmu_whose_model_description_has_another_guid_is_refused(native
     capsys.readouterr()
     assert main(["validate", str(edited)]) == 1
     assert re.search(message, capsys.readouterr().out)
+
+
+# ---- the other caches of ours: shipped FMUs (Dask workers), SSP extraction, Reference.fmu -----------
+
+def test_a_shipped_fmu_goes_to_the_private_cache_and_a_changed_copy_is_rewritten(tmp_path, monkeypatch):
+    import hashlib
+
+    from orchestrator.dask_executor import shipped_fmu_path
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    data = b"PK fmu bytes"
+    digest = hashlib.sha256(data).hexdigest()
+    path = shipped_fmu_path(digest, "X.fmu", data)
+    assert path == tmp_path / "xdg" / "eyecosim" / "shipped-fmus" / digest / "X.fmu"
+    assert stat.S_IMODE(path.parent.parent.stat().st_mode) == 0o700
+    path.write_bytes(b"someone else's code")
+    assert shipped_fmu_path(digest, "X.fmu", data).read_bytes() == data
+    (tmp_path / "xdg" / "eyecosim" / "shipped-fmus").chmod(0o777)
+    with pytest.raises(FmuCacheError, match=r"shipped-FMU folder '.*shipped-fmus' is writable by group or others"):
+        shipped_fmu_path(digest, "X.fmu", data)
+
+
+def test_ssp_extraction_and_reference_fmu_use_private_folders(tmp_path, monkeypatch):
+    from fmibuild import build as fmibuild_build
+    from orchestrator import ssp
+    from orchestrator.reference_fmu import build as reference_build
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    archive = tmp_path / "a.ssp"
+    archive.write_bytes(b"any bytes")
+    folder = ssp._extract_dir(archive, None)
+    assert folder.parent == tmp_path / "xdg" / "eyecosim" / "ssp"
+    assert stat.S_IMODE(folder.parent.stat().st_mode) == 0o700
+    built = []
+    monkeypatch.setattr(fmibuild_build, "build_fmu", lambda source, out_dir: built.append(Path(out_dir)) or Path(out_dir))
+    reference_build.build_reference_fmu()
+    assert built[0].parent == tmp_path / "xdg" / "eyecosim" / "reference-fmu"
+    (tmp_path / "xdg" / "eyecosim" / "ssp").chmod(0o757)
+    with pytest.raises(FmuCacheError, match=r"SSP extraction folder .* is writable by group or others \(mode 0757"):
+        ssp._extract_dir(archive, None)

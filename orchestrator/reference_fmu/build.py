@@ -7,7 +7,6 @@ C host such as the ``ecos`` program can load it) and documentation/index.html.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 __all__ = ["reference_fmu_source", "build_reference_fmu", "REFERENCE_FMU_NAME"]
@@ -39,13 +38,18 @@ def reference_fmu_source():
 def build_reference_fmu(dest_dir: str | os.PathLike | None = None) -> Path:
     """The path of a Reference.fmu built from the current sources (built once per content hash).
 
-    Without ``dest_dir`` it is kept in the system temp folder under its unique package name.
+    Without ``dest_dir`` it is kept in the user's private cache (``~/.cache/eyecosim/reference-fmu``,
+    never the shared temp folder, whose copy another user could have put there) under its unique
+    package name.
     """
     from fmibuild.build import build_fmu, unique_package_name
 
+    from ..fmu_files import private_folder, user_cache_dir
+
     source = reference_fmu_source()
     if dest_dir is None:
-        dest_dir = Path(tempfile.gettempdir()) / f"eyecosim-fmus-{unique_package_name(source)}"
+        dest_dir = private_folder(user_cache_dir("reference-fmu"), "Reference.fmu cache folder") \
+            / unique_package_name(source)
         cached = Path(dest_dir) / REFERENCE_FMU_NAME
         if cached.is_file():
             return cached
