@@ -14,5 +14,7 @@ PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
-.venv/bin/python -m pip install -q --upgrade pip >/dev/null
-.venv/bin/python -m pip install -q -e ".[test,interop]"
+# constraints.txt pins the exact version of every package installed here (the ones the tests were run
+# with); refresh it with scripts/refresh-constraints.sh after changing a dependency in pyproject.toml.
+.venv/bin/python -m pip install -q -c constraints.txt --upgrade pip >/dev/null
+.venv/bin/python -m pip install -q -c constraints.txt -e ".[test,interop]"
