@@ -1,6 +1,6 @@
 """``eyecosim build [--preset paper|identified] [--out DIR] [--only NAME ...] [--flavour F]``: build the FMUs.
 
-Builds DiamondRobot.fmu and Saturation.fmu, and the controller FMUs (Hinf, MuFull, MuReduced, MuPaper,
+Builds DiamondRobot.fmu, Saturation.fmu and Reference.fmu (the SSP export's reference signal), and the controller FMUs (Hinf, MuFull, MuReduced, MuPaper,
 PID) from the specs in ``designs/<preset>/``, in two flavours (``--flavour native|python|both``,
 default both): the native C FMUs (`fmibuild.native`) into ``DIR/<Name>.fmu`` and the pythonfmu
 reference into ``DIR/python/<Name>.fmu``, with the same model description. Without a C compiler
@@ -24,7 +24,7 @@ __all__ = ["add_arguments", "run", "ALL_FMUS", "CONTROLLER_FMUS", "PROJECT_ROOT"
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 CONTROLLER_FMUS: tuple[str, ...] = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
-ALL_FMUS: tuple[str, ...] = ("DiamondRobot", "Saturation") + CONTROLLER_FMUS
+ALL_FMUS: tuple[str, ...] = ("DiamondRobot", "Saturation", "Reference") + CONTROLLER_FMUS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -156,6 +156,7 @@ def _build(args: argparse.Namespace, selected: list[str], out: Path, designs_dir
     from controller_fmu.fmu_build import (build_controller_fmu, build_native_controller_fmu,
                                           build_native_saturation_fmu, build_saturation_fmu)
     from fmibuild import FmuBuildError
+    from orchestrator.reference_fmu.build import build_native_reference_fmu, build_reference_fmu
     from plant_fmu.build import build_native_plant_fmu, build_plant_fmu
 
     flavours = _flavours(args)
@@ -186,6 +187,8 @@ def _build(args: argparse.Namespace, selected: list[str], out: Path, designs_dir
                 plant = build_plant_fmu(python_dir)  # for the design pipeline only
             if "Saturation" in selected:
                 both(build_saturation_fmu, build_native_saturation_fmu)
+            if "Reference" in selected:  # the reference-signal FMU of the SSP export
+                both(build_reference_fmu, build_native_reference_fmu)
             missing = missing_specs(designs_dir, controllers)
             if missing and not args.no_design:
                 from controller_fmu.design import design_preset

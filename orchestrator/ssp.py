@@ -155,9 +155,9 @@ def _componentize(run: RunConfig, saturation_fmu: Path, reference_fmu: Path | No
     references: list[str] = []
     if run.references:
         if reference_fmu is None:
-            from .reference_fmu.build import build_reference_fmu
+            from .reference_fmu.build import default_reference_fmu
 
-            reference_fmu = build_reference_fmu()
+            reference_fmu = default_reference_fmu()
         for ref in run.references:
             name = _unique(f"ref_{ref.target[0]}_{ref.target[1]}", taken)
             roles[name] = "reference"

@@ -9,14 +9,23 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["reference_fmu_source", "build_reference_fmu", "REFERENCE_FMU_NAME"]
+__all__ = ["reference_fmu_source", "build_reference_fmu", "build_native_reference_fmu", "reference_native_source",
+           "default_reference_fmu", "REFERENCE_FMU_NAME"]
 
 REFERENCE_FMU_NAME = "Reference.fmu"
 _HERE = Path(__file__).resolve().parent
 
 
+_DOCUMENTATION = (
+    "<p>One reference signal of an eyecosim scenario: output r = signal(t_k) [rad] at every "
+    "communication point t_k = t0 + k h. The String parameter <code>signal</code> holds "
+    "JSON <code>{\"kind\": ..., \"params\": {...}}</code> with a kind of "
+    "orchestrator.references (constant, step, multistep, sine, ramp, cone, csv) and its "
+    "normalized parameters.</p>")
+
+
 def reference_fmu_source():
-    """The `fmibuild.build.FmuSource` of Reference.fmu."""
+    """The `fmibuild.build.FmuSource` of Reference.fmu (pythonfmu flavour)."""
     from fmibuild.build import FmuSource
 
     return FmuSource(
@@ -25,14 +34,29 @@ def reference_fmu_source():
         slave_class="EyecosimReference",
         model_package=_HERE,
         model_files=("signals.py",),
-        documentation_html=(
-            "<p>One reference signal of an eyecosim scenario: output r = signal(t_k) [rad] at every "
-            "communication point t_k = t0 + k h. The String parameter <code>signal</code> holds "
-            "JSON <code>{\"kind\": ..., \"params\": {...}}</code> with a kind of "
-            "orchestrator.references (constant, step, multistep, sine, ramp, cone, csv) and its "
-            "normalized parameters. Standard library only.</p>"),
+        documentation_html=_DOCUMENTATION + "\n<p>Standard library only.</p>",
         title="Reference signal",
     )
+
+
+def reference_native_source():
+    """The `fmibuild.native.NativeSource` of the native Reference.fmu (``native/``: signals.py in C
+    with a small JSON reader)."""
+    from fmibuild.native import NativeSource
+
+    folder = _HERE / "native"
+    files = {name: (folder / name).read_bytes() for name in
+             ("ec_json.c", "ec_json.h", "ec_signal.c", "ec_signal.h", "reference_model.c")}
+    files["ec_model.h"] = (folder / "ec_model_reference.h").read_bytes()
+    return NativeSource(model_name="Reference", files=files, documentation_html=_DOCUMENTATION,
+                        title="Reference signal")
+
+
+def build_native_reference_fmu(python_fmu: str | os.PathLike, dest_dir: str | os.PathLike) -> Path:
+    """Build the native ``<dest_dir>/Reference.fmu`` (model description from ``python_fmu``)."""
+    from fmibuild.native import build_native_fmu
+
+    return build_native_fmu(python_fmu, reference_native_source(), dest_dir)
 
 
 def build_reference_fmu(dest_dir: str | os.PathLike | None = None) -> Path:
@@ -54,3 +78,12 @@ def build_reference_fmu(dest_dir: str | os.PathLike | None = None) -> Path:
         if cached.is_file():
             return cached
     return build_fmu(source, dest_dir)
+
+
+def default_reference_fmu() -> Path:
+    """``fmus/Reference.fmu`` of this checkout (the native flavour, built by ``eyecosim build``) if it
+    is there, else the cached pythonfmu build of `build_reference_fmu`."""
+    from ..scenario import DEFAULT_FMU_DIR
+
+    built = DEFAULT_FMU_DIR / REFERENCE_FMU_NAME
+    return built if built.is_file() else build_reference_fmu()

@@ -60,3 +60,5 @@ void ec_model_outputs(struct EcModel *m, EcVars *v) {
     robot_outputs(&m->robot, outputs);
     for (i = 0; i < ROBOT_N_OUTPUTS; i++) v->real[OUTPUT_VARS[i]] = outputs[i];
 }
+
+void ec_model_free(struct EcModel *m) { (void)m; /* nothing allocated */ }

@@ -98,3 +98,5 @@ void ec_model_outputs(struct EcModel *m, EcVars *v) {
     v->real[EC_REAL_u2] = ec_lti_output(&m->lti[1], e2);
 #endif
 }
+
+void ec_model_free(struct EcModel *m) { (void)m; /* nothing allocated */ }

@@ -37,3 +37,5 @@ void ec_model_outputs(struct EcModel *m, EcVars *v) {
     v->real[EC_REAL_out1] = ec_saturate(v->real[EC_REAL_in1], m->lower[0], m->upper[0]);
     v->real[EC_REAL_out2] = ec_saturate(v->real[EC_REAL_in2], m->lower[1], m->upper[1]);
 }
+
+void ec_model_free(struct EcModel *m) { (void)m; /* nothing allocated */ }

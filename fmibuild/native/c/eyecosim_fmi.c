@@ -27,6 +27,7 @@ typedef struct EcInstance {
     EcModel model;
     enum EcState state;
     int outputs_dirty;
+    int model_ready;   /* ec_model_reset has run: ec_model_free is due */
     int logging_on;
     char *instance_name;
     fmi2CallbackLogger logger;
@@ -224,6 +225,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
 static void free_instance(EcInstance *inst) {
     int i;
     if (inst == NULL) return;
+    if (inst->model_ready) ec_model_free(&inst->model);
     for (i = 0; i < EC_N_STRING; i++) free(inst->vars.string[i]);
     free(inst->instance_name);
     free(inst);
@@ -277,6 +279,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     inst->vars.instance_name = inst->instance_name;
     load_start_values(inst);
     ec_model_reset(&inst->model, &inst->vars);
+    inst->model_ready = 1;
     inst->outputs_dirty = 1;
     inst->state = EC_INSTANTIATED;
     return inst;
@@ -349,6 +352,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     INSTANCE_OR_ERROR(c);
     if (load_strings(inst) != 0) return fail_call(inst, "fmi2Reset", "out of memory");
     load_start_values(inst);
+    ec_model_free(&inst->model);
     ec_model_reset(&inst->model, &inst->vars);
     inst->outputs_dirty = 1;
     inst->init_failure[0] = '\0';

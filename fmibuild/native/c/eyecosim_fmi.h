@@ -7,6 +7,8 @@
  *   ec_model_exit_init  at fmi2ExitInitializationMode (parameters are final)
  *   ec_model_do_step    at fmi2DoStep
  *   ec_model_outputs    before any output is read after a set or a step (outputs are computed lazily)
+ *   ec_model_free       before fmi2Reset re-runs ec_model_reset and at fmi2FreeInstance: release
+ *                       what the model allocated (the model struct itself is the glue's)
  * Each returns EC_OK, EC_DISCARD or EC_ERROR and writes the complete message (already prefixed
  * with the FMU and instance names, as the Python flavour words it) into msg.
  */
@@ -46,5 +48,6 @@ void ec_model_reset(struct EcModel *m, EcVars *v);
 int ec_model_exit_init(struct EcModel *m, EcVars *v, char *msg, size_t n);
 int ec_model_do_step(struct EcModel *m, EcVars *v, double t, double h, char *msg, size_t n);
 void ec_model_outputs(struct EcModel *m, EcVars *v);
+void ec_model_free(struct EcModel *m);
 
 #endif

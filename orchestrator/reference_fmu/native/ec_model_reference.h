@@ -1,0 +1,17 @@
+/* ec_model.h of Reference.fmu: the compiled signal and the time grid t_k = t0 + k h. */
+#ifndef EC_MODEL_H
+#define EC_MODEL_H
+
+#include "ec_signal.h"
+#include "eyecosim_fmi.h"
+
+typedef struct EcModel {
+    EcSignal signal;
+    int compiled;          /* signal holds compiled_text's signal */
+    int failed;            /* compiled_text failed to compile */
+    char *compiled_text;
+    double t0, h;
+    long long k;
+} EcModel;
+
+#endif
