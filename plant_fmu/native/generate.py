@@ -21,6 +21,8 @@ from dataclasses import fields
 from pathlib import Path
 
 from ..datasheet import LINK_NAMES, Datasheet, load_datasheet
+from ..inner_loop import CORIOLIS_RATE_MARGIN, GRAVITY_RATE, TORQUE_RATE, VISCOUS_RATE
+from ..integrator import MAX_RATE_TIMES_STEP, MAX_SUBSTEPS
 from ..robot import (INPUT_INFO, INPUT_MODE_SETPOINT, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig,
                      _range_text)
 
@@ -200,14 +202,15 @@ def _source_values(sheet: Datasheet) -> dict[str, str]:
         f"#define ROBOT_RAD_TO_DEG {_c_double(math.degrees(1.0))}  /* math.degrees(x) = x * this */",
         f"#define ROBOT_ZERO_DIVISION_MESSAGE {_c_string(_python_error_text(lambda: 1.0 / 0.0))}",
         f"#define ROBOT_DOMAIN_MESSAGE {_c_string(_python_error_text(lambda: math.sqrt(-1.0)))}",
-    ])
-    substeps_block = "\n".join([
-        "/* RK4 substeps per communication step (Plant.do_step): the parameter substeps. */",
-        "static long robot_substeps(const RobotModel *m, double h)",
-        "{",
-        "    (void)h;",
-        "    return (long)m->substeps;",
-        "}",
+        "/* The substep rule's constants (integrator, inner_loop). */",
+        f"#define ROBOT_MAX_RATE_TIMES_STEP ({_c_double(MAX_RATE_TIMES_STEP)})",
+        f"#define ROBOT_MAX_RATE_TIMES_STEP_TEXT {_c_string(format(MAX_RATE_TIMES_STEP, 'g'))}",
+        f"#define ROBOT_MAX_SUBSTEPS ({_c_double(MAX_SUBSTEPS)})",
+        f"#define ROBOT_MAX_SUBSTEPS_TEXT {_c_string(str(MAX_SUBSTEPS))}",
+        f"#define ROBOT_GRAVITY_RATE ({_c_double(GRAVITY_RATE)})",
+        f"#define ROBOT_CORIOLIS_RATE_MARGIN ({_c_double(CORIOLIS_RATE_MARGIN)})",
+        f"#define ROBOT_VISCOUS_RATE ({_c_double(VISCOUS_RATE)})",
+        f"#define ROBOT_TORQUE_RATE ({_c_double(TORQUE_RATE)})",
     ])
     outputs = "\n".join(f"    outputs[{_identifier('ROBOT_OUTPUT', name)}] = {expression};"
                         for name, expression in _OUTPUT_EXPRESSIONS.items())
@@ -217,7 +220,6 @@ def _source_values(sheet: Datasheet) -> dict[str, str]:
         "param_checks": ",\n".join(checks),
         "factor_index": ",\n".join(factor_rows),
         "constants_block": constants_block,
-        "substeps_block": substeps_block,
         "output_assignments": outputs,
     }
 
