@@ -40,6 +40,7 @@ __all__ = [
     "UnsafeArchive",
     "inspect_fmu",
     "max_fmu_bytes",
+    "set_max_fmu_bytes",
     "parse_byte_size",
     "safe_xml",
     "read_member",
@@ -120,6 +121,16 @@ def max_fmu_bytes() -> int:
     configured = os.environ.get(MAX_BYTES_ENV, "").strip()
     return parse_byte_size(configured, f"environment variable {MAX_BYTES_ENV}") if configured \
         else DEFAULT_MAX_FMU_BYTES
+
+
+def set_max_fmu_bytes(text: str, what: str = "--max-fmu-bytes") -> int:
+    """Set the size limit for this process and its children (``$EYECOSIM_FMU_MAX_BYTES``) from a CLI value.
+
+    `ValueError` naming ``what`` when the text is not a positive size; returns the limit in bytes.
+    """
+    limit = parse_byte_size(text, what)
+    os.environ[MAX_BYTES_ENV] = str(limit)
+    return limit
 
 
 # ---- members and XML as data ---------------------------------------------------------------------

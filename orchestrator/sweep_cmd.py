@@ -34,6 +34,9 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder with the built FMUs (default: the project's fmus/)")
     parser.add_argument("--no-csv", action="store_true", help="do not write a CSV per run")
     parser.add_argument("--no-plots", action="store_true", help="do not draw plots")
+    parser.add_argument("--max-fmu-bytes", metavar="SIZE", default=None,
+                        help="refuse an FMU whose members expand to more than SIZE bytes (e.g. 300M, 1G; "
+                             "default $EYECOSIM_FMU_MAX_BYTES or 256M)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -100,6 +103,13 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
     jobs = getattr(args, "jobs", None)
     if jobs is not None and jobs < 1:
         args.parser.error(f"-j/--jobs {jobs}; expected an integer >= 1")
+    if getattr(args, "max_fmu_bytes", None):
+        from fmibuild.archive import set_max_fmu_bytes
+
+        try:
+            set_max_fmu_bytes(args.max_fmu_bytes)  # through the environment: worker processes see it too
+        except ValueError as exc:
+            args.parser.error(str(exc))
     resuming = hasattr(args, "fresh")  # only commands that offer --fresh keep a run store
     try:
         if args.out:

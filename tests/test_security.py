@@ -543,3 +543,24 @@ def test_ssp_extraction_and_reference_fmu_use_private_folders(tmp_path, monkeypa
     (tmp_path / "xdg" / "eyecosim" / "ssp").chmod(0o757)
     with pytest.raises(FmuCacheError, match=r"SSP extraction folder .* is writable by group or others \(mode 0757"):
         ssp._extract_dir(archive, None)
+
+
+def test_run_and_sweep_take_the_size_limit_as_a_flag(tmp_path, monkeypatch, capsys):
+    from toy_fmus import build_toy_controller, build_toy_robot, toy_loop_scenario
+
+    build_toy_robot(tmp_path, "Lim")
+    build_toy_controller(tmp_path, "Lim")
+    scenario = tmp_path / "toy.toml"
+    scenario.write_text(toy_loop_scenario("Lim", stop_time=0.02, step_size=0.01, gains=[1.0]))
+    monkeypatch.delenv("EYECOSIM_FMU_MAX_BYTES", raising=False)  # restored after the test: main sets it
+    monkeypatch.setenv("EYECOSIM_FMU_CACHE", str(tmp_path / "cache"))
+    for command in ("run", "sweep"):
+        code = main([command, str(scenario), "--out", str(tmp_path / "out"), "--no-plots", "--max-fmu-bytes", "64K"])
+        assert code == 2
+        assert "over the limit of 65536 bytes" in capsys.readouterr().err  # toy FMUs expand to ~0.8 MB
+        assert not (tmp_path / "out").exists()
+    with pytest.raises(SystemExit) as usage:
+        main(["run", str(scenario), "--out", str(tmp_path / "out"), "--max-fmu-bytes", "huge"])
+    assert usage.value.code == 2 and "--max-fmu-bytes: 'huge' is not a positive size" in capsys.readouterr().err
+    monkeypatch.delenv("EYECOSIM_FMU_MAX_BYTES", raising=False)
+    assert main(["run", str(scenario), "--out", str(tmp_path / "out"), "--no-plots"]) == 0  # the default limit
