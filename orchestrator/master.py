@@ -51,6 +51,7 @@ __all__ = [
     "check_run_config",
     "simulate",
     "run_safely",
+    "failure_reason",
     "time_grid",
     "fatal_count",
     "ALGORITHMS",
@@ -685,15 +686,30 @@ def _release(instances: list[_Instance]) -> float:
     return _time.perf_counter() - tic
 
 
+_OUT_OF_MEMORY = ("memoryerror", "out of memory", "cannot allocate memory", "bad_alloc")
+
+
+def failure_reason(exc: Exception) -> str:
+    """'Type: message' on one line (an FMU's log may hold a traceback); a memory error says so first,
+    naming the FMU instance whose log reports it (a Python MemoryError, a C "out of memory")."""
+    text = " ".join(part.strip() for part in f"{type(exc).__name__}: {exc}".splitlines() if part.strip())
+    if isinstance(exc, MemoryError):
+        return f"out of memory: {text}"
+    for failure in getattr(exc, "failures", ()):
+        if any(word in message.lower() for message in failure.messages for word in _OUT_OF_MEMORY):
+            return f"FMU instance '{failure.instance}' ran out of memory in {failure.function}: {text}"
+    return text
+
+
 def run_safely(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult:
     """`simulate`, but any failure becomes ``RunResult(status="failed", error=...)`` naming the culprit."""
     wall_start = _time.perf_counter()
     try:
         return simulate(config, observers)
     except (RunConfigError, FmiCallError, NonFiniteValueError, FmuFileError) as exc:
-        error = f"{type(exc).__name__}: {exc}"
+        error = failure_reason(exc)
     except Exception as exc:  # anything else (e.g. a reference that raises) must not stop a sweep
-        error = f"{type(exc).__name__}: {exc}"
+        error = failure_reason(exc)
     return RunResult(
         run_id=config.run_id,
         labels=dict(config.labels),
