@@ -24,7 +24,8 @@ cone       ``channel`` ("phi" or "gamma"), ``half_angle_deg`` (> 0), ``period`` 
            of the tool axis, minus phi0/gamma0 when ``deviation`` (the plant's u/y convention).
 csv        ``file`` (path), ``column`` (name), ``time_column`` ("time"); linear interpolation
            between rows, the first/last value held outside the table's time range. The table is
-           read once at validation and kept in ``times``/``values``.
+           read once at validation (streamed: only the two columns are kept, as float64) and kept
+           in ``times``/``values`` as `FloatTable` columns.
 ========== ====================================================================================
 
 Tool axis convention (plant_fmu.kinematics, shared/robot/README.md):
@@ -37,7 +38,7 @@ import difflib
 import math
 import tomllib
 from pathlib import Path
-from typing import Callable, Mapping
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -50,6 +51,7 @@ __all__ = [
     "validate_params",
     "make_signal",
     "read_csv_table",
+    "FloatTable",
     "step_info",
     "tool_axis",
     "task_from_axis",
@@ -258,6 +260,17 @@ def _validate_csv(p: Mapping[str, object], base_dir: str | Path | None) -> dict[
         raise SignalError(f"reference kind 'csv': parameter 'time_column' must be a non-empty "
                           f"string; got {time_column!r}")
     if "times" in p and "values" in p:  # already read (a RunConfig carries its table)
+        if isinstance(p["times"], FloatTable) and isinstance(p["values"], FloatTable):  # checked vectorized
+            times, values = p["times"], p["values"]
+            _finite_increasing("csv", "times", times)
+            _finite_increasing("csv", "values", values)
+            if len(times) != len(values):
+                raise SignalError(f"reference kind 'csv': 'values' has {len(values)} entries; "
+                                  f"expected {len(times)} (the length of 'times')")
+            out = {"column": column, "time_column": time_column, "times": times, "values": values}
+            if isinstance(p.get("file"), str):
+                out["file"] = p["file"]
+            return out
         times, values = _numbers("csv", p, "times"), _numbers("csv", p, "values")
         if len(times) != len(values):
             raise SignalError(f"reference kind 'csv': 'values' has {len(values)} entries; "
@@ -277,63 +290,201 @@ def _validate_csv(p: Mapping[str, object], base_dir: str | Path | None) -> dict[
     path = Path(file)
     if not path.is_absolute() and base_dir is not None:
         path = Path(base_dir) / path
-    table = read_csv_table(path)
-    if time_column not in table:
+    header = _csv_header(path)
+    if header is not None and time_column not in header:
         raise CsvTableError(f"CSV file '{path}': no time column '{time_column}'; "
-                            f"columns are {', '.join(table)}")
-    if column not in table:
-        raise CsvTableError(f"CSV file '{path}': no column '{column}'; columns are {', '.join(table)}")
-    times = table[time_column]
-    for index in range(1, len(times)):
-        if not times[index] > times[index - 1]:
-            raise CsvTableError(
-                f"CSV file '{path}', row {index + 2}, column '{time_column}': time must be strictly "
-                f"increasing; got {times[index]!r} after {times[index - 1]!r}")
+                            f"columns are {', '.join(header)}")
+    if header is not None and column not in header:
+        raise CsvTableError(f"CSV file '{path}': no column '{column}'; columns are {', '.join(header)}")
+    table = read_csv_table(path, columns=(time_column, column), increasing=time_column)
     return {"file": str(path.resolve()), "column": column, "time_column": time_column,
-            "times": tuple(times), "values": tuple(table[column])}
+            "times": table[time_column], "values": table[column]}
 
 
-def read_csv_table(path: str | Path) -> dict[str, list[float]]:
-    """Read a CSV table with one header row and numeric cells into {column: values}.
+def _csv_header(path: Path) -> list[str] | None:
+    """The column names of a CSV file's header row (None when the file has none or cannot be read:
+    `read_csv_table` then names the problem)."""
+    try:
+        with open(path, encoding="utf-8", newline="") as handle:
+            for row in csv.reader(handle):
+                if row and any(cell.strip() for cell in row) and not row[0].lstrip().startswith("#"):
+                    return [cell.strip() for cell in row]
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return None
+    return None
+
+
+class FloatTable(Sequence):
+    """A read-only column of float64 numbers (a CSV reference's ``times`` or ``values``).
+
+    8 bytes a number (a tuple of Python floats takes 32), pickled as one buffer; compares equal to
+    any sequence of the same numbers; its repr is short and unique (length and SHA-256 of the
+    bytes), so a run's configuration prints, hashes (`orchestrator.resume.run_key`) and goes into
+    JSON without spelling out millions of numbers."""
+
+    __slots__ = ("_array", "_digest")
+
+    def __init__(self, values, *, copy: bool = True):
+        """``copy=False`` adopts a float64 array as it is (the caller gives it up)."""
+        array = np.array(values, dtype=np.float64) if copy else np.asarray(values, dtype=np.float64).view()
+        if array.ndim != 1:
+            raise SignalError(f"a table column must be one-dimensional; got shape {array.shape}")
+        array.setflags(write=False)
+        self._array = array
+        self._digest: str | None = None
+
+    @property
+    def array(self) -> np.ndarray:
+        """The numbers as a read-only float64 array (no copy)."""
+        return self._array
+
+    @property
+    def sha256(self) -> str:
+        """SHA-256 of the numbers' little-endian float64 bytes."""
+        if self._digest is None:
+            import hashlib
+
+            self._digest = hashlib.sha256(self._array.astype("<f8", copy=False).tobytes()).hexdigest()
+        return self._digest
+
+    def __len__(self) -> int:
+        return len(self._array)
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return FloatTable(self._array[index], copy=False)
+        return float(self._array[index])
+
+    def __iter__(self):
+        return (float(value) for value in self._array)
+
+    def __array__(self, dtype=None, copy=None):
+        if dtype is not None and np.dtype(dtype) != self._array.dtype:
+            return self._array.astype(dtype)
+        return self._array.copy() if copy else self._array
+
+    def tolist(self) -> list[float]:
+        """The numbers as a list (for JSON)."""
+        return self._array.tolist()
+
+    def __eq__(self, other) -> bool:
+        if isinstance(other, FloatTable):
+            return self is other or bool(np.array_equal(self._array, other._array))
+        if isinstance(other, (list, tuple, np.ndarray)):
+            return len(other) == len(self) and bool(np.array_equal(self._array, np.asarray(other, dtype=float)))
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self.sha256)
+
+    def __repr__(self) -> str:
+        return f"FloatTable(n={len(self)}, sha256={self.sha256})"
+
+    def __reduce__(self):
+        return (_adopt, (self._array,))
+
+    def __copy__(self) -> "FloatTable":
+        return self  # immutable: dataclasses.asdict and copy.deepcopy need not copy the numbers
+
+    def __deepcopy__(self, memo) -> "FloatTable":
+        return self
+
+
+def _adopt(array) -> FloatTable:
+    return FloatTable(array, copy=False)
+
+
+def _finite_increasing(kind: str, name: str, table: FloatTable) -> None:
+    values = table.array
+    if not len(values):
+        raise SignalError(f"reference kind '{kind}': parameter '{name}' must be a non-empty list of numbers")
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        raise SignalError(f"reference kind '{kind}': parameter '{name}[{bad[0]}]' must be a finite number; "
+                          f"got {values[bad[0]]!r}")
+    if name == "times":
+        steps = np.flatnonzero(np.diff(values) <= 0)
+        if steps.size:
+            index = int(steps[0]) + 1
+            raise SignalError(f"reference kind '{kind}': 'times' must be strictly increasing; "
+                              f"times[{index}] = {values[index]!r} after {values[index - 1]!r}")
+
+
+def read_csv_table(path: str | Path, columns: Sequence[str] | None = None,
+                   increasing: str | None = None) -> dict[str, FloatTable]:
+    """Read a CSV table with one header row and numeric cells into {column: FloatTable}.
 
     Rows are numbered as a spreadsheet shows them (the header is row 1). Blank lines and lines
-    starting with ``#`` are skipped.
+    starting with ``#`` are skipped. The file is streamed: memory holds only the kept columns as
+    float64 (``columns``: the ones to keep, default all; every cell is checked either way).
+    ``increasing``: a column whose values must be strictly increasing (checked row by row, so the
+    error names the row).
     """
+    from array import array
+
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
+        handle = open(path, encoding="utf-8", newline="")
+    except OSError as exc:
         raise CsvTableError(f"CSV file '{path}' cannot be read: {exc}") from exc
-    rows = [(number, row) for number, row in enumerate(csv.reader(text.splitlines()), start=1)
-            if row and any(cell.strip() for cell in row) and not row[0].lstrip().startswith("#")]
-    if not rows:
+    with handle:
+        reader = csv.reader(handle)
+        names: list[str] | None = None
+        header_row = 0
+        kept: dict[str, array] = {}
+        slots: list[tuple[int, str, array | None]] = []
+        previous = -math.inf
+        watch = None
+        rows = 0
+        try:
+            for row in reader:
+                if not row or not any(cell.strip() for cell in row) or row[0].lstrip().startswith("#"):
+                    continue
+                number = reader.line_num
+                if names is None:
+                    header_row, names = number, [cell.strip() for cell in row]
+                    for index, name in enumerate(names):
+                        if not name:
+                            raise CsvTableError(f"CSV file '{path}', row {header_row}, column {index + 1}: "
+                                                f"empty column name in the header")
+                        if names.index(name) != index:
+                            raise CsvTableError(f"CSV file '{path}', row {header_row}: duplicate column '{name}'")
+                    wanted = set(names if columns is None else columns)
+                    kept = {name: array("d") for name in names if name in wanted}
+                    slots = [(index, name, kept.get(name)) for index, name in enumerate(names)]
+                    watch = names.index(increasing) if increasing in names else None
+                    continue
+                rows += 1
+                if len(row) != len(names):
+                    raise CsvTableError(f"CSV file '{path}', row {number}: {len(row)} cells; expected "
+                                        f"{len(names)} (the header's columns)")
+                for index, name, column in slots:
+                    cell = row[index]
+                    try:
+                        value = float(cell)
+                    except ValueError:
+                        raise CsvTableError(f"CSV file '{path}', row {number}, column '{name}': "
+                                            f"not a number: {cell.strip()!r}") from None
+                    if not math.isfinite(value):
+                        raise CsvTableError(f"CSV file '{path}', row {number}, column '{name}': "
+                                            f"not a finite number: {cell.strip()!r}")
+                    if index == watch:
+                        if not value > previous:
+                            raise CsvTableError(
+                                f"CSV file '{path}', row {number}, column '{name}': time must be strictly "
+                                f"increasing; got {value!r} after {previous!r}")
+                        previous = value
+                    if column is not None:
+                        column.append(value)
+        except UnicodeDecodeError as exc:
+            raise CsvTableError(f"CSV file '{path}' cannot be read: {exc}") from exc
+        except csv.Error as exc:
+            raise CsvTableError(f"CSV file '{path}', row {reader.line_num}: {exc}") from exc
+    if names is None:
         raise CsvTableError(f"CSV file '{path}' is empty; expected a header row and data rows")
-    header_row, header = rows[0]
-    names = [cell.strip() for cell in header]
-    for index, name in enumerate(names):
-        if not name:
-            raise CsvTableError(f"CSV file '{path}', row {header_row}, column {index + 1}: "
-                                f"empty column name in the header")
-        if names.index(name) != index:
-            raise CsvTableError(f"CSV file '{path}', row {header_row}: duplicate column '{name}'")
-    if len(rows) < 2:
+    if not rows:
         raise CsvTableError(f"CSV file '{path}' has a header but no data rows")
-    table: dict[str, list[float]] = {name: [] for name in names}
-    for number, row in rows[1:]:
-        if len(row) != len(names):
-            raise CsvTableError(f"CSV file '{path}', row {number}: {len(row)} cells; expected "
-                                f"{len(names)} (the header's columns)")
-        for name, cell in zip(names, row):
-            try:
-                value = float(cell)
-            except ValueError:
-                raise CsvTableError(f"CSV file '{path}', row {number}, column '{name}': "
-                                    f"not a number: {cell.strip()!r}") from None
-            if not math.isfinite(value):
-                raise CsvTableError(f"CSV file '{path}', row {number}, column '{name}': "
-                                    f"not a finite number: {cell.strip()!r}")
-            table[name].append(value)
-    return table
+    return {name: FloatTable(np.frombuffer(column, dtype=np.float64), copy=False) for name, column in kept.items()}
 
 
 # --------------------------------------------------------------------------------------------

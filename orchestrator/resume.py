@@ -29,6 +29,7 @@ from typing import IO, Mapping, Sequence
 from .config import RunConfig, RunResult
 from .executors import Executor, Progress
 from .export import atomic_open
+from .references import FloatTable
 
 __all__ = ["STORE_FORMAT", "RunStoreError", "run_key", "RunStore", "ResumingExecutor"]
 
@@ -44,6 +45,8 @@ def _canonical(value: object) -> object:
     """Floats as repr (bit-exact, inf/nan included), tuples as lists, mappings sorted."""
     if isinstance(value, float):
         return {"float": repr(value)}
+    if isinstance(value, FloatTable):  # a CSV reference's column: its SHA-256, not millions of numbers
+        return {"float64": value.sha256, "n": len(value)}
     if isinstance(value, Mapping):
         return {str(k): _canonical(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
     if isinstance(value, (list, tuple)):

@@ -111,7 +111,7 @@ def _signal_json(reference: Reference) -> str:
 
     params = dict(validate_params(reference.kind, reference.params))
     params.pop("file", None)  # a csv table travels as its times/values, not as a path
-    params = {k: list(v) if isinstance(v, tuple) else v for k, v in params.items()}
+    params = {k: v.tolist() if hasattr(v, "tolist") else list(v) if isinstance(v, tuple) else v for k, v in params.items()}
     return json.dumps({"kind": reference.kind, "params": params}, sort_keys=True)
 
 
