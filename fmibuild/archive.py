@@ -9,8 +9,9 @@ findings, one line each (the caller adds the file name), cover everything the or
   `MAX_MEMBERS` members, or members expanding to more than the size limit (`max_fmu_bytes`);
 * ``modelDescription.xml``: missing, over the size limit, with a DOCTYPE (DTDs and entities are
   refused before expansion, so an entity bomb costs nothing), not well-formed, FMI version not 2.0,
-  model exchange only, no modelIdentifier, a variable without type or with a bad value reference or
-  start value;
+  model exchange only, no modelIdentifier or one that is not a C identifier (it becomes the binary's
+  file name: ``/tmp/x`` would load ``/tmp/x.so``), a variable without type or with a bad value
+  reference or start value;
 * the binary: none for this platform; a GUID compiled into it that differs from the model
   description's (readable when the binary holds GUID-shaped strings, as C FMUs that check the token
   in fmi2Instantiate do; a pythonfmu binary holds none, so nothing is found).
@@ -55,6 +56,7 @@ MAX_BYTES_ENV = "EYECOSIM_FMU_MAX_BYTES"
 MAX_MEMBERS = 10_000
 _TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 _UUID = re.compile(rb"[0-9A-Fa-f]{8}-[0-9A-Fa-f]{4}-[0-9A-Fa-f]{4}-[0-9A-Fa-f]{4}-[0-9A-Fa-f]{12}")
+_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
 _SIZE = re.compile(r"^\s*(\d+)\s*([KMG]i?B?|B)?\s*$", re.IGNORECASE)
 
 
@@ -351,6 +353,10 @@ def _inspect(archive: zipfile.ZipFile, limit: int) -> ArchiveReport:
     identifier = co_simulation.get("modelIdentifier", "")
     if not identifier:
         findings.append("CoSimulation element has no modelIdentifier")
+        return ArchiveReport(tuple(findings), variables=variables, **report)
+    if not _IDENTIFIER.match(identifier):  # it becomes a file name and a C prefix: '/tmp/x' would load /tmp/x.so
+        findings.append(f"modelIdentifier {identifier!r} is not a C identifier (it names the binary and its "
+                        "functions, so it must not be a path)")
         return ArchiveReport(tuple(findings), variables=variables, **report)
     platform, suffix = binary_platform()
     binary = f"binaries/{platform}/{identifier}{suffix}"

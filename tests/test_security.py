@@ -121,6 +121,10 @@ REFUSED = [
     ("model_exchange_only", dict(md=model_description(interface="ModelExchange")),
      r"model exchange only; expected a CoSimulation interface"),
     ("fmi3", dict(md=model_description(version="3.0")), r"FMI version 3\.0; expected 2\.0"),
+    ("path_as_model_identifier", dict(md=model_description().replace(b'modelIdentifier="Crafted"',
+                                                                    b'modelIdentifier="/tmp/evil"'),
+                                      binary_name="binaries/linux64//tmp/evil.so"),
+     r"modelIdentifier '/tmp/evil' is not a C identifier"),
     ("no_binary", dict(binary=None), r"no binary for this platform: expected 'binaries/linux64/Crafted\.so'"),
     ("untyped_variable", dict(md=model_description(typed="")), r"variable 'y' has no type element"),
     ("bad_start", dict(md=model_description(typed='<Real start="fast" unit="rad"/>')),
@@ -552,7 +556,8 @@ def test_run_and_sweep_take_the_size_limit_as_a_flag(tmp_path, monkeypatch, caps
     build_toy_controller(tmp_path, "Lim")
     scenario = tmp_path / "toy.toml"
     scenario.write_text(toy_loop_scenario("Lim", stop_time=0.02, step_size=0.01, gains=[1.0]))
-    monkeypatch.delenv("EYECOSIM_FMU_MAX_BYTES", raising=False)  # restored after the test: main sets it
+    # main sets the variable (for worker processes); set it here first so that monkeypatch removes it after
+    monkeypatch.setenv("EYECOSIM_FMU_MAX_BYTES", str(DEFAULT_MAX_FMU_BYTES))
     monkeypatch.setenv("EYECOSIM_FMU_CACHE", str(tmp_path / "cache"))
     for command in ("run", "sweep"):
         code = main([command, str(scenario), "--out", str(tmp_path / "out"), "--no-plots", "--max-fmu-bytes", "64K"])
@@ -562,5 +567,5 @@ def test_run_and_sweep_take_the_size_limit_as_a_flag(tmp_path, monkeypatch, caps
     with pytest.raises(SystemExit) as usage:
         main(["run", str(scenario), "--out", str(tmp_path / "out"), "--max-fmu-bytes", "huge"])
     assert usage.value.code == 2 and "--max-fmu-bytes: 'huge' is not a positive size" in capsys.readouterr().err
-    monkeypatch.delenv("EYECOSIM_FMU_MAX_BYTES", raising=False)
+    monkeypatch.setenv("EYECOSIM_FMU_MAX_BYTES", str(DEFAULT_MAX_FMU_BYTES))
     assert main(["run", str(scenario), "--out", str(tmp_path / "out"), "--no-plots"]) == 0  # the default limit
