@@ -48,7 +48,8 @@ _OK, _WARNING, _DISCARD, _ERROR, _FATAL = 0, 1, 2, 3, 4
 _CO_SIMULATION = 1  # fmi2Type fmi2CoSimulation
 _MAX_LOG_MESSAGES = 40
 
-# The FMI 2.0.1 declarations the master uses (fmi2TypesPlatform.h / fmi2FunctionTypes.h, written once).
+# The FMI 2.0.1 declarations the master uses, written once (as fmi2TypesPlatform.h / fmi2FunctionTypes.h;
+# tests/test_fmi2_cffi.py checks them against the headers FMPy ships).
 FMI2_CDEF = """
 typedef void*               fmi2Component;
 typedef void*               fmi2ComponentEnvironment;
@@ -65,11 +66,11 @@ typedef void* (*fmi2CallbackAllocateMemory)(size_t, size_t);
 typedef void  (*fmi2CallbackFreeMemory)    (void*);
 typedef void  (*fmi2StepFinished)          (fmi2ComponentEnvironment, fmi2Status);
 typedef struct {
-    const fmi2CallbackLogger         logger;
-    const fmi2CallbackAllocateMemory allocateMemory;
-    const fmi2CallbackFreeMemory     freeMemory;
-    const fmi2StepFinished           stepFinished;
-    const fmi2ComponentEnvironment   componentEnvironment;
+    fmi2CallbackLogger         logger;
+    fmi2CallbackAllocateMemory allocateMemory;
+    fmi2CallbackFreeMemory     freeMemory;
+    fmi2StepFinished           stepFinished;
+    fmi2ComponentEnvironment   componentEnvironment;
 } fmi2CallbackFunctions;
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -276,6 +277,8 @@ class Fmi2Instance:
     def raise_for(self, function: str, status: int) -> None:
         """The one status check: raise `FmiCallError` for Discard/Error/Fatal (and illegal statuses)."""
         if status > _WARNING or status < _OK:
+            if status >= 1 << 31:  # cffi reads the (non-negative) enum as unsigned: the FMU returned < 0
+                status -= 1 << 32
             if status >= _FATAL:
                 self.fatal = True
                 global _fatal_count
