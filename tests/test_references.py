@@ -210,3 +210,62 @@ def test_bad_csv_tables(tmp_path, text, pattern):
 def test_unreadable_csv(tmp_path):
     with pytest.raises(CsvTableError, match=r"CSV file '.*nothere\.csv' cannot be read"):
         read_csv_table(tmp_path / "nothere.csv")
+
+
+_PEAK_SCRIPT = """
+import resource, sys
+from orchestrator.references import validate_params
+validate_params("csv", {"file": sys.argv[2], "column": "phi"})  # warm: every import and code path
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+params = validate_params("csv", {"file": sys.argv[1], "column": "phi"})
+after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(len(params["times"]), (after - before) * 1024)  # ru_maxrss is in KiB on Linux
+"""
+
+
+@pytest.mark.slow
+def test_a_large_csv_reference_is_streamed_in_bounded_memory(tmp_path):
+    """Peak memory while reading a ~60 MB CSV stays below 3x the float64 data it yields (two
+    columns of 8 bytes a row): the file is streamed, never held whole. The text takes ~40 bytes a
+    row here (plus an unused column), so reading it whole, or into Python floats (32 bytes each),
+    exceeds the bound several times over."""
+    import subprocess
+    import sys
+
+    rows = 1_200_000
+    rng = np.random.default_rng(7)
+    times = np.cumsum(rng.uniform(1e-4, 2e-4, rows))
+    path = tmp_path / "big.csv"
+    with open(path, "w") as handle:
+        handle.write("time,phi,unused\n")
+        for start in range(0, rows, 100_000):
+            block = np.column_stack([times[start:start + 100_000], rng.standard_normal(min(100_000, rows - start)),
+                                     rng.standard_normal(min(100_000, rows - start))])
+            np.savetxt(handle, block, fmt="%.17g", delimiter=",")
+    (tmp_path / "small.csv").write_text("time,phi\n0,0\n1,1\n")
+    data_bytes = rows * 2 * 8
+    assert path.stat().st_size > 3 * data_bytes  # the text alone would break the bound
+    done = subprocess.run([sys.executable, "-c", _PEAK_SCRIPT, str(path), str(tmp_path / "small.csv")],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    count, growth = map(int, done.stdout.split())
+    assert count == rows
+    assert growth <= 3 * data_bytes, f"peak grew by {growth / 1e6:.0f} MB for {data_bytes / 1e6:.0f} MB of data"
+
+
+def test_a_csv_table_is_float64_compact_picklable_and_compares_as_a_sequence(tmp_path):
+    from orchestrator.references import FloatTable
+    from orchestrator.resume import run_key  # noqa: F401  (the key hashes a table by its SHA-256)
+
+    (tmp_path / "t.csv").write_text("time,x,y\n0,1,5\n1,2,6\n2,4,7\n")
+    params = validate_params("csv", {"file": "t.csv", "column": "x"}, base_dir=tmp_path)
+    times, values = params["times"], params["values"]
+    assert isinstance(times, FloatTable) and np.asarray(times).dtype == np.float64
+    assert times == (0.0, 1.0, 2.0) and values == [1.0, 2.0, 4.0] and values != (1.0, 2.0, 5.0)
+    assert "sha256=" in repr(values) and len(repr(values)) < 120  # never the numbers themselves
+    again = pickle.loads(pickle.dumps(values))
+    assert again == values and hash(again) == hash(values) and again.sha256 == values.sha256
+    assert np.shares_memory(np.asarray(values), np.asarray(values))  # no copy to evaluate
+    with pytest.raises(ValueError, match="read-only"):
+        np.asarray(values)[0] = 9.0
+    assert make_signal("csv", params)(1.5) == pytest.approx(3.0)
