@@ -436,9 +436,13 @@ class _Document:
             element = builder.start(_expat_tag(tag), {_expat_tag(k): v for k, v in attributes.items()})
             stack_lines[id(element)] = parser.CurrentLineNumber
 
+        def refuse_doctype(*_args):  # no DTD: no entity expansion (billion laughs) nor external entities
+            raise SspError(f"{filename}: has a DOCTYPE declaration (DTDs and entities are refused)")
+
         parser.StartElementHandler = start
         parser.EndElementHandler = lambda tag: builder.end(_expat_tag(tag))
         parser.CharacterDataHandler = builder.data
+        parser.StartDoctypeDeclHandler = refuse_doctype
         try:
             parser.Parse(data, True)
             self.root = builder.close()
@@ -628,6 +632,11 @@ def _read_components(doc, system, archive, members, target_dir):
         if member not in members:
             raise SspError(f"{doc.where(element)}: its FMU '{source}' is not in the archive")
         if member not in extracted:
+            from fmibuild.archive import max_fmu_bytes
+
+            if archive.getinfo(member).file_size > max_fmu_bytes():  # the FMU size limit, before writing it
+                raise SspError(f"{doc.where(element)}: its FMU '{source}' expands to {archive.getinfo(member).file_size} "
+                               f"bytes, over the limit of {max_fmu_bytes()} bytes (EYECOSIM_FMU_MAX_BYTES)")
             destination = target_dir / member
             if not destination.is_file() or zlib.crc32(destination.read_bytes()) != archive.getinfo(member).CRC:
                 from fmibuild.atomic import atomic_open

@@ -569,3 +569,31 @@ def test_run_and_sweep_take_the_size_limit_as_a_flag(tmp_path, monkeypatch, caps
     assert usage.value.code == 2 and "--max-fmu-bytes: 'huge' is not a positive size" in capsys.readouterr().err
     monkeypatch.setenv("EYECOSIM_FMU_MAX_BYTES", str(DEFAULT_MAX_FMU_BYTES))
     assert main(["run", str(scenario), "--out", str(tmp_path / "out"), "--no-plots"]) == 0  # the default limit
+
+
+_SSD = """<?xml version="1.0" encoding="UTF-8"?>{doctype}
+<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" version="1.0" name="s">
+  <ssd:System name="s"><ssd:Elements>
+    <ssd:Component name="plant" source="resources/Big.fmu" type="application/x-fmu-sharedlibrary"/>
+  </ssd:Elements></ssd:System>
+</ssd:SystemStructureDescription>
+"""
+
+
+def test_an_ssp_with_a_dtd_or_an_oversized_fmu_is_refused(tmp_path, monkeypatch):
+    from orchestrator.ssp import SspError, load_ssp
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    bomb = tmp_path / "bomb.ssp"
+    with zipfile.ZipFile(bomb, "w") as archive:
+        archive.writestr("SystemStructure.ssd", _SSD.format(doctype='\n<!DOCTYPE x [<!ENTITY a "aaaa">]>'))
+    with pytest.raises(SspError, match=r"bomb\.ssp:SystemStructure\.ssd: has a DOCTYPE declaration"):
+        load_ssp(bomb)
+    big = tmp_path / "big.ssp"
+    with zipfile.ZipFile(big, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("SystemStructure.ssd", _SSD.format(doctype=""))
+        archive.writestr("resources/Big.fmu", bytes(64 << 10))
+    monkeypatch.setenv("EYECOSIM_FMU_MAX_BYTES", "32K")
+    with pytest.raises(SspError, match=rf"its FMU 'resources/Big\.fmu' expands to {64 << 10} bytes, over the limit of {32 << 10}"):
+        load_ssp(big)
+    assert not list((tmp_path / "xdg").rglob("Big.fmu"))  # nothing written
