@@ -6,10 +6,14 @@ ctypes beside `plant_fmu.robot.Plant` with the same parameters and inputs.
 
 Tolerance: issue 10 item 5 asks for every output within 1e-12 (rad, rad/s, N m) over 3 s at 1 ms.
 The C evaluates the same IEEE operations in the same order as the Python (no contraction, the same
-libm), so the two agree bit for bit on this machine; 1e-12 leaves room only for a libm or compiler
-that rounds one transcendental differently (≈ 1e-16 relative, amplified by at most the step count
-3000 through the contracting closed loop: ~1e-13 on outputs of order 1). A wrong or reordered
-formula moves the outputs by far more (the perturbations alone change them by 1e-2).
+libm), so the two agree bit for bit (measured: every one of the 1 248 416 values of the 32 runs).
+They must: a tolerance cannot be derived for anything less, because the substep rule is
+discontinuous — one rounding difference in its rate near an integer h·rate/0.1 changes the number
+of RK4 substeps and the outputs by the RK4 truncation error (~1e-6 seen with fused multiply-adds,
+hence the source's no-contraction pragma, tested below with the host-like flags -std=gnu99
+-march=native). Between flavours that make the same operations, rounding cannot differ, and 1e-12
+is the issue's bar; a wrong or reordered formula moves the outputs far more (the perturbations
+alone change them by 1e-2).
 Messages and return codes are compared exactly: the C gives the Python flavour's message (the
 slave's text without its "FMU 'DiamondRobot' instance '<name>': " prefix) and ROBOT_DISCARD /
 ROBOT_ERROR where the Python FMU returns fmi2Discard / fails initialization.
@@ -82,13 +86,13 @@ double shim_default(int kind, int i)
 """
 
 
-def compile_library(directory, datasheet=None):
+def compile_library(directory, datasheet=None, flags=CFLAGS):
     """Generate the sources into `directory` and build them (+ the shim) as a shared library."""
     header, source = write_robot_sources(directory, datasheet)
     shim = directory / "shim.c"
     shim.write_text(SHIM)
     library = directory / "libdiamond_robot.so"
-    subprocess.run(["gcc", *CFLAGS, "-shared", "-o", str(library), str(source), str(shim), "-lm"],
+    subprocess.run(["gcc", *flags, "-shared", "-o", str(library), str(source), str(shim), "-lm"],
                    check=True, capture_output=True, text=True, timeout=120)
     return library
 
@@ -122,9 +126,9 @@ class NativeRobot:
         return list(self._outputs)
 
 
-@pytest.fixture(scope="module")
-def lib(tmp_path_factory):
-    library = ctypes.CDLL(str(compile_library(tmp_path_factory.mktemp("native_robot"))))
+def load_library(path):
+    """The compiled library with the argument types of its functions."""
+    library = ctypes.CDLL(str(path))
     double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
     library.shim_model_size.restype = ctypes.c_size_t
     library.shim_name.restype = ctypes.c_char_p
@@ -138,6 +142,11 @@ def lib(tmp_path_factory):
     library.robot_repr.argtypes = [ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
     library.robot_repr.restype = ctypes.c_size_t
     return library
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    return load_library(compile_library(tmp_path_factory.mktemp("native_robot")))
 
 
 def python_outputs(plant: Plant) -> list[float]:
@@ -306,6 +315,19 @@ def test_friction_limits_gravity_and_substeps_give_the_same_outputs(lib, changes
     assert failures == 0 and worst <= TOLERANCE
 
 
+@pytest.mark.slow
+def test_host_flags_with_fused_multiply_add_give_the_same_numbers(tmp_path):
+    """A host compiling the sources in GNU C mode for its own CPU (FMA where it has it, which GNU C
+    modes contract into by default) still gets the Python numbers: the source turns contraction off
+    itself."""
+    flags = ["-std=gnu99", "-O2", "-march=native", "-fPIC", "-Wall", "-Wextra", "-Werror"]
+    host = load_library(compile_library(tmp_path, flags=flags))
+    for name, factors in plant_variants()[:2]:
+        for input_mode in (0, 1):
+            expected, actual = run_3_seconds(host, PlantConfig(input_mode=input_mode, **factors))
+            assert np.array_equal(expected, actual), (name, input_mode, np.max(np.abs(expected - actual)))
+
+
 def test_initialize_again_resets_to_the_initial_state(lib):
     native, config = NativeRobot(lib), PlantConfig(phi_dot0=0.1)
     assert native.initialize(config) == (0, "")
@@ -355,11 +377,7 @@ def test_every_bad_parameter_gives_the_python_message_and_an_error(lib, field, v
 def test_a_margin_that_leaves_no_workspace_gives_the_python_message(tmp_path):
     """With alpha = beta = 20 deg the workspace is 0.698 rad wide: a margin of 0.4 rad leaves none."""
     sheet = replace(SHEET, proximal_arc=math.radians(20.0), distal_arc=math.radians(20.0))
-    narrow = ctypes.CDLL(str(compile_library(tmp_path, sheet)))
-    narrow.shim_model_size.restype = ctypes.c_size_t
-    double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
-    narrow.robot_initialize.argtypes = [ctypes.c_void_p, double_p, int_p, int_p, ctypes.c_char_p,
-                                        ctypes.c_size_t]
+    narrow = load_library(compile_library(tmp_path, sheet))
     config = PlantConfig(gamma0=0.3, singularity_margin=0.4)
     plant, status, message = python_initialize(config, sheet)
     assert status == 2 and "leaves no workspace" in message
