@@ -13,7 +13,6 @@ from __future__ import annotations
 import os
 import re
 import stat
-import struct
 import tempfile
 import time
 import warnings
@@ -549,6 +548,7 @@ def test_ssp_extraction_and_reference_fmu_use_private_folders(tmp_path, monkeypa
         ssp._extract_dir(archive, None)
 
 
+@pytest.mark.slow
 def test_run_and_sweep_take_the_size_limit_as_a_flag(tmp_path, monkeypatch, capsys):
     from toy_fmus import build_toy_controller, build_toy_robot, toy_loop_scenario
 
