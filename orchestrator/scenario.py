@@ -39,6 +39,7 @@ __all__ = [
     "load_scenario",
     "parse_scenario",
     "expand_runs",
+    "run_of",
     "check_against_model_descriptions",
     "schema_markdown",
 ]
@@ -924,6 +925,45 @@ class _Builder:
 # sweeps
 
 
+def run_of(scenario: Scenario, combination: Sequence[int], base_labels: Mapping[str, str] | None = None) -> RunConfig:
+    """The run at ``combination`` (one value index per axis of ``scenario.axes``); `expand_runs`
+    and the lazy `orchestrator.run_space.RunSpace` build every run with it."""
+    axes = scenario.axes
+    base_labels = _base_labels(scenario) if base_labels is None else base_labels
+    fmus = {fmu.name: (fmu.path, dict(fmu.parameters)) for fmu in scenario.fmus}
+    block_level: Saturation | None = None
+    reference_set = next(iter(scenario.reference_sets), None)
+    labels = dict(base_labels)
+    id_parts: list[str] = []
+    for axis, index in zip(axes, combination):
+        value = axis.values[index]
+        labels[axis.name] = axis.labels[index]
+        id_parts.append(axis.id_parts[index])
+        if axis.name == "controller":
+            fmus[scenario.controller_instance] = (str(value), fmus[scenario.controller_instance][1])
+        elif axis.name == "plant":
+            fmus[scenario.plant_instance][1].update(value)  # type: ignore[arg-type]
+        elif axis.name == "saturation":
+            block_level = value  # type: ignore[assignment]
+        elif axis.name == "reference":
+            reference_set = str(value)
+    for axis, index in zip(axes, combination):  # parameter axes override variants
+        if "." in axis.name:
+            instance, parameter = axis.name.split(".", 1)
+            fmus[instance][1][parameter] = axis.values[index]  # type: ignore[assignment]
+    connections = tuple(
+        Connection(c.source, c.target, block_level if c.swept else c.block)
+        for c in scenario.connections)
+    references = scenario.reference_sets.get(reference_set, ()) if reference_set else ()
+    return RunConfig(
+        run_id="__".join(id_parts) if id_parts else _id_part(scenario.name),
+        fmus=tuple(FmuInstance(name, path, params) for name, (path, params) in fmus.items()),
+        connections=connections, references=tuple(references),
+        start_time=scenario.start_time, stop_time=scenario.stop_time,
+        step_size=scenario.step_size, algorithm=scenario.algorithm, record=scenario.record,
+        output_interval=scenario.output_interval, labels=labels, order=scenario.order)
+
+
 def expand_runs(scenario: Scenario) -> list[RunConfig]:
     """Every run of the scenario: the cartesian product of its axes, in the axes' order
     (controller, plant, saturation, reference, then parameter axes in file order), the last axis
@@ -931,40 +971,8 @@ def expand_runs(scenario: Scenario) -> list[RunConfig]:
     plant, saturation and reference (the fixed value where that axis is not swept)."""
     axes = scenario.axes
     base_labels = _base_labels(scenario)
-    runs: list[RunConfig] = []
-    for combination in itertools.product(*(range(len(axis.values)) for axis in axes)):
-        fmus = {fmu.name: (fmu.path, dict(fmu.parameters)) for fmu in scenario.fmus}
-        block_level: Saturation | None = None
-        reference_set = next(iter(scenario.reference_sets), None)
-        labels = dict(base_labels)
-        id_parts: list[str] = []
-        for axis, index in zip(axes, combination):
-            value = axis.values[index]
-            labels[axis.name] = axis.labels[index]
-            id_parts.append(axis.id_parts[index])
-            if axis.name == "controller":
-                fmus[scenario.controller_instance] = (str(value), fmus[scenario.controller_instance][1])
-            elif axis.name == "plant":
-                fmus[scenario.plant_instance][1].update(value)  # type: ignore[arg-type]
-            elif axis.name == "saturation":
-                block_level = value  # type: ignore[assignment]
-            elif axis.name == "reference":
-                reference_set = str(value)
-        for axis, index in zip(axes, combination):  # parameter axes override variants
-            if "." in axis.name:
-                instance, parameter = axis.name.split(".", 1)
-                fmus[instance][1][parameter] = axis.values[index]  # type: ignore[assignment]
-        connections = tuple(
-            Connection(c.source, c.target, block_level if c.swept else c.block)
-            for c in scenario.connections)
-        references = scenario.reference_sets.get(reference_set, ()) if reference_set else ()
-        runs.append(RunConfig(
-            run_id="__".join(id_parts) if id_parts else _id_part(scenario.name),
-            fmus=tuple(FmuInstance(name, path, params) for name, (path, params) in fmus.items()),
-            connections=connections, references=tuple(references),
-            start_time=scenario.start_time, stop_time=scenario.stop_time,
-            step_size=scenario.step_size, algorithm=scenario.algorithm, record=scenario.record,
-            output_interval=scenario.output_interval, labels=labels, order=scenario.order))
+    runs: list[RunConfig] = [run_of(scenario, combination, base_labels)
+                             for combination in itertools.product(*(range(len(axis.values)) for axis in axes))]
     ids = [run.run_id for run in runs]
     if len(set(ids)) != len(ids):
         duplicate = next(i for i in ids if ids.count(i) > 1)
