@@ -204,6 +204,11 @@ def _model_variables(path: str | os.PathLike, who: str) -> tuple[dict[str, objec
     """(variables by name, model description) of an FMU; `SspError` naming ``who`` if unreadable."""
     from fmpy import read_model_description
 
+    from fmibuild.archive import inspect_fmu
+
+    findings = inspect_fmu(path).findings  # the checker `run` uses, before FMPy parses anything
+    if findings:
+        raise SspError(f"{who}: FMU '{path}': {findings[0]}")
     try:
         description = read_model_description(str(path))
     except Exception as exc:  # fmpy raises bare exceptions for broken archives and XML

@@ -597,3 +597,16 @@ def test_an_ssp_with_a_dtd_or_an_oversized_fmu_is_refused(tmp_path, monkeypatch)
     with pytest.raises(SspError, match=rf"its FMU 'resources/Big\.fmu' expands to {64 << 10} bytes, over the limit of {32 << 10}"):
         load_ssp(big)
     assert not list((tmp_path / "xdg").rglob("Big.fmu"))  # nothing written
+
+
+def test_an_ssp_whose_fmu_has_a_dtd_is_refused_before_fmpy_reads_it(tmp_path, monkeypatch):
+    from orchestrator.ssp import SspError, load_ssp
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    inner = make_fmu(tmp_path / "Big.fmu", md=_BILLION_LAUGHS)
+    path = tmp_path / "laughs.ssp"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("SystemStructure.ssd", _SSD.format(doctype=""))
+        archive.write(inner, "resources/Big.fmu")
+    with pytest.raises(SspError, match=r"<ssd:Component> 'plant': FMU '.*Big\.fmu': modelDescription\.xml has a DOCTYPE declaration"):
+        load_ssp(path)
