@@ -26,6 +26,9 @@ __all__ = [
     "hinf_bisection",
     "mixed_sensitivity",
     "design_hinf",
+    "GAMMA_LADDER",
+    "DigitalController",
+    "digital_controller",
 ]
 
 
@@ -278,4 +281,74 @@ def design_hinf(channel: ChannelProblem, a: float | None = None, *, rtol: float 
         channel.W,
         channel=channel.name,
         rtol=rtol,
+    )
+
+
+#: Relative steps above the optimal gamma tried, in order, by `digital_controller` (a 1-2-5 ladder).
+GAMMA_LADDER: tuple[float, ...] = (0.0, 1e-4, 2e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 0.1)
+#: Largest relative change of the ZOH controller's frequency response (grid up to pi/h) that
+#: residualizing the modes above pi/h may cause for the controller to be shipped that way.
+RESIDUAL_RTOL = 1e-2
+
+
+@dataclass(frozen=True)
+class DigitalController:
+    """A controller fit for a loop sampled every ``sample_time``: every mode below pi/h.
+
+    ``gamma`` is the gamma it was synthesized for (gamma_opt * (1 + ``ladder_step``)), ``norm`` the
+    closed-loop H-infinity norm of the shipped controller, ``residualized`` the poles [rad/s] that were
+    replaced by their DC gain (singular perturbation) because they lie above pi/h.
+    """
+
+    K: StateSpaceData
+    gamma: float
+    ladder_step: float
+    norm: float
+    residualized: tuple
+    sample_time: float
+
+
+def digital_controller(P: StateSpaceData, gamma_opt: float, sample_time: float, *, nmeas: int = 1,
+                       ncon: int = 1, channel: str | None = None) -> DigitalController:
+    """The controller of the smallest gamma = gamma_opt (1 + d), d on `GAMMA_LADDER`, that fits the loop.
+
+    At the optimum the controller carries a mode far above the Nyquist frequency pi/h (its
+    high-frequency gain ~ 1/alpha is what the optimum needs); in a loop sampled every h, ZOH turns such
+    a mode into a one-sample-delayed gain. A little above the optimum that mode comes down. A candidate
+    fits when it has no mode above pi/h, or when the ones left (e.g. poles of a D-scale, nearly
+    cancelled) can be residualized with the ZOH controller's response up to pi/h changing by at most
+    `RESIDUAL_RTOL` (relative): then they carry no meaning in the sampled loop and are removed.
+    """
+    from .reduction import fast_modes, residualize_fast_modes
+    from .sampled import discrete_freqresp, nyquist_frequency, sampled_grid, zoh
+
+    where = _channel_label(channel)
+    limit = nyquist_frequency(sample_time)
+    grid = sampled_grid(sample_time, 300)
+    for step in GAMMA_LADDER:
+        gamma = gamma_opt * (1.0 + step)
+        trial = _try_gamma(P, gamma, nmeas, ncon)
+        if trial is None:
+            continue
+        K = trial[0]
+        fast = fast_modes(K, limit)
+        if fast.size:
+            try:
+                Kr = residualize_fast_modes(K, limit)
+            except (SynthesisError, np.linalg.LinAlgError, ValueError):
+                continue
+            full = discrete_freqresp(zoh(K, sample_time), grid, sample_time)
+            reduced = discrete_freqresp(zoh(Kr, sample_time), grid, sample_time)
+            if np.max(np.abs(reduced - full) / np.abs(full)) > RESIDUAL_RTOL:
+                continue
+            K = Kr
+        closed = lower_lft(P, K, nmeas, ncon)
+        if not np.all(np.linalg.eigvals(closed.A).real < 0):
+            continue
+        return DigitalController(K=K, gamma=float(gamma), ladder_step=float(step), norm=hinf_norm(closed),
+                                 residualized=tuple(sorted(float(abs(p)) for p in fast)),
+                                 sample_time=float(sample_time))
+    raise SynthesisError(
+        f"{where}: no controller within {100 * GAMMA_LADDER[-1]:g} % of gamma_opt = {gamma_opt:.6g} has all its "
+        f"modes below pi/h = {limit:.6g} rad/s (sample time {sample_time:g} s)"
     )

@@ -174,7 +174,8 @@ def _package_version() -> str:
 def spec_to_json(name: str, kind: str, channels: Any, method: str, preset: str,
                  design: Mapping[str, Any] | None = None, *, created: str | None = None,
                  limits: Mapping[str, tuple[float | None, float | None]] | None = None,
-                 channel_names: Sequence[str] | None = CHANNEL_NAMES, path: str | None = None) -> str:
+                 channel_names: Sequence[str] | None = CHANNEL_NAMES, path: str | None = None,
+                 sample_time: float | None = None) -> str:
     """The JSON text write_spec would write (validated by the runtime validator); see write_spec."""
     if kind not in KINDS:
         raise SpecError(f"{_prefix(name, path)}: kind is {kind!r}; expected one of {', '.join(map(repr, KINDS))}")
@@ -210,6 +211,8 @@ def spec_to_json(name: str, kind: str, channels: Any, method: str, preset: str,
         "package_version": _package_version(),
         "created": created,
     }
+    if sample_time is not None:
+        data["sample_time"] = _float(sample_time)
     text = _dumps(data) + "\n"
     # Validate exactly what will be on disk, with the code the FMUs run.
     validate_spec(json.loads(text), source=path, channel_names=channel_names)
@@ -219,7 +222,7 @@ def spec_to_json(name: str, kind: str, channels: Any, method: str, preset: str,
 def write_spec(path: str | os.PathLike[str], name: str, kind: str, channels: Any, method: str, preset: str,
                design: Mapping[str, Any] | None = None, *, created: str | None = None,
                limits: Mapping[str, tuple[float | None, float | None]] | None = None,
-               channel_names: Sequence[str] | None = CHANNEL_NAMES) -> Path:
+               channel_names: Sequence[str] | None = CHANNEL_NAMES, sample_time: float | None = None) -> Path:
     """Validate and atomically write a controller spec; returns the path written.
 
     ``channels``: a mapping (or sequence of pairs) channel name -> SISO continuous-time
@@ -228,11 +231,13 @@ def write_spec(path: str | os.PathLike[str], name: str, kind: str, channels: Any
     (kind ``pid``; A, B, C, D are then its minimal state space). ``limits`` optionally maps a
     channel name to (u_min, u_max) output limits (anti-windup). ``design`` is free JSON metadata
     (numpy values are converted; non-finite numbers are refused). ``created`` defaults to now (UTC,
-    to the second); it is the only field that changes between identical runs.
+    to the second); it is the only field that changes between identical runs. ``sample_time`` [s], if
+    given, is written as the top-level field ``sample_time``: the sample time the controller was
+    designed for (its modes all below pi/sample_time).
     """
     target = Path(path)
     text = spec_to_json(name, kind, channels, method, preset, design, created=created, limits=limits,
-                        channel_names=channel_names, path=str(target))
+                        channel_names=channel_names, path=str(target), sample_time=sample_time)
     from fmibuild.atomic import write_text
 
     return write_text(target, text)  # atomically, with the user's umask

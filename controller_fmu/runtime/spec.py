@@ -40,6 +40,9 @@ CHANNEL_NAMES = ("phi", "gamma")
 _TOP_FIELDS = ("format", "format_version", "name", "kind", "method", "preset", "channels", "design",
                "package_version", "created")
 _TEXT_FIELDS = ("method", "preset", "package_version", "created")
+# Optional top-level fields: the sample time [s] the controller was designed for (every mode of an
+# LTI channel below the Nyquist frequency pi/sample_time; the FMU still runs at the host's step).
+_OPTIONAL_FIELDS = ("sample_time",)
 _MATRICES = ("A", "B", "C", "D")
 _PID_GAINS = ("kp", "ki", "kd", "tf")
 _LIMITS = ("u_min", "u_max")
@@ -97,6 +100,7 @@ class ControllerSpec:
     package_version: str = ""
     created: str = ""
     source: str | None = None
+    sample_time: float | None = None
 
 
 class _Context:
@@ -274,6 +278,16 @@ def _channel(value: Any, index: int, kind: str, ctx: _Context) -> ChannelSpec:
     return ChannelSpec(name, *abcd, u_min=u_min, u_max=u_max, **gains)
 
 
+def _sample_time(data: Mapping[str, Any], ctx: _Context) -> float | None:
+    """The optional design sample time [s]: a finite number > 0, or None when the field is absent."""
+    if "sample_time" not in data:
+        return None
+    value = _number(data["sample_time"], "field 'sample_time'", ctx)
+    if value <= 0:
+        raise ctx.error(f"field 'sample_time' is {value!r}; expected a finite number > 0 (seconds)")
+    return value
+
+
 def _channel_list(names: Sequence[str]) -> str:
     return ", ".join(repr(name) for name in names) if names else "none"
 
@@ -299,8 +313,8 @@ def validate_spec(data: Any, source: str | None = None,
         raise ctx.error(f"unsupported format_version {version!r}; expected {FORMAT_VERSION} "
                         f"(this reader knows version {FORMAT_VERSION} only)")
     for key in data:
-        if key not in _TOP_FIELDS:
-            raise ctx.error(f"unknown field {key!r}; expected fields {', '.join(_TOP_FIELDS)}")
+        if key not in _TOP_FIELDS + _OPTIONAL_FIELDS:
+            raise ctx.error(f"unknown field {key!r}; expected fields {', '.join(_TOP_FIELDS + _OPTIONAL_FIELDS)}")
     for key in _TOP_FIELDS:
         if key not in data:
             raise ctx.error(f"missing field {key!r}")
@@ -332,7 +346,7 @@ def validate_spec(data: Any, source: str | None = None,
                         f"in this order")
     return ControllerSpec(name=name, kind=kind, method=data["method"], preset=data["preset"],
                           channels=channels, design=data["design"], package_version=data["package_version"],
-                          created=data["created"], source=source)
+                          created=data["created"], source=source, sample_time=_sample_time(data, ctx))
 
 
 def parse_spec(text: str, source: str | None = None,
