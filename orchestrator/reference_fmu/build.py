@@ -34,7 +34,7 @@ def reference_fmu_source():
         slave_class="EyecosimReference",
         model_package=_HERE,
         model_files=("signals.py",),
-        documentation_html=_DOCUMENTATION + "\n<p>Standard library only.</p>",
+        documentation_html=_DOCUMENTATION,
         title="Reference signal",
     )
 

@@ -448,9 +448,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     int code;
     INSTANCE_OR_ERROR(c);
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (inst->state == EC_INIT_FAILED) {
-        ec_format(what, sizeof what, "refused: initialization failed: %s", inst->init_failure);
-        return fail_call(inst, "fmi2DoStep", what);
+    if (inst->state == EC_INIT_FAILED) {   /* logged; last_error keeps the failure itself */
+        ec_format(inst->message, sizeof inst->message, "FMU '%s' instance '%s': fmi2DoStep: refused: "
+                  "initialization failed: %s", EC_MODEL_NAME, inst->instance_name, inst->init_failure);
+        log_message(inst, fmi2Error, inst->message);
+        return fmi2Error;
     }
     if (inst->state != EC_STEP_COMPLETE) {
         ec_format(what, sizeof what, "called in state %s; expected step complete (after "
