@@ -176,6 +176,22 @@ def _death_reason(exitcode: int | None) -> str:
     return f"the worker process exited with code {exitcode}"
 
 
+class _LazyQueue:
+    """The runs still to start, drawn from an iterator only when a worker takes one (`popleft`);
+    true while any is left. A lazy `orchestrator.run_space.RunSpace` is never expanded."""
+
+    def __init__(self, items):
+        self._items = iter(items)
+        self._next = next(self._items, None)
+
+    def __bool__(self) -> bool:
+        return self._next is not None
+
+    def popleft(self):
+        item, self._next = self._next, next(self._items, None)
+        return item
+
+
 class LocalExecutor:
     """A pool of local worker processes (default: one per core), crash-tolerant and order-preserving."""
 
@@ -196,7 +212,7 @@ class LocalExecutor:
 
     def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
         results: list[RunResult | None] = [None] * len(configs)
-        pending = deque(enumerate(configs))
+        pending = _LazyQueue(enumerate(configs))  # configs taken one at a time: a huge sweep starts at once
         workers: list[_Worker] = []
 
         def finish(index: int, result: RunResult) -> None:

@@ -24,7 +24,8 @@ import pickle
 import re
 import sys
 from pathlib import Path
-from typing import IO, Mapping, Sequence
+from collections.abc import Sequence
+from typing import IO, Mapping
 
 from .config import RunConfig, RunResult
 from .executors import Executor, Progress
@@ -86,6 +87,14 @@ class RunStore:
             return self.folder / f"{config.run_id}.pkl"
         return self.folder / f"_{hashlib.sha256(config.run_id.encode('utf-8')).hexdigest()[:32]}.pkl"
 
+    def has_entries(self) -> bool:
+        """Whether the store holds any entry at all (a fresh sweep skips looking up each run)."""
+        try:
+            with os.scandir(self.folder) as entries:
+                return any(entry.name.endswith(".pkl") for entry in entries)
+        except OSError:
+            return False
+
     def load(self, config: RunConfig) -> RunResult | None:
         """The stored result of ``config``, or None when absent, unreadable or made for another key."""
         path = self.path(config)
@@ -117,19 +126,44 @@ class RunStore:
         return path
 
 
+class _Tracked(Sequence):
+    """``configs`` as the executor sees them, remembering each one it has taken until its result
+    comes back (so a lazy sweep is never expanded into a dict of every run)."""
+
+    def __init__(self, configs: Sequence[RunConfig]):
+        self.configs = configs
+        self.in_flight: dict[str, RunConfig] = {}
+
+    def __len__(self) -> int:
+        return len(self.configs)
+
+    def __getitem__(self, index):
+        config = self.configs[index]
+        if isinstance(config, RunConfig):
+            self.in_flight[config.run_id] = config
+        return config
+
+    def __iter__(self):
+        for config in self.configs:
+            self.in_flight[config.run_id] = config
+            yield config
+
+    def take(self, run_id: str) -> RunConfig | None:
+        return self.in_flight.pop(run_id, None)
+
+
 class _StoringProgress:
     """Stores each result as it arrives, then hands it to the real progress display."""
 
-    def __init__(self, store: RunStore, configs: Sequence[RunConfig], progress: Progress | None,
-                 stream: IO[str]):
+    def __init__(self, store: RunStore, configs: _Tracked, progress: Progress | None, stream: IO[str]):
         self.store = store
-        self.by_id = {c.run_id: c for c in configs}
+        self.configs = configs
         self.progress = progress
         self.stream = stream
         self.broken: OSError | None = None
 
     def update(self, result: RunResult) -> None:
-        config = self.by_id.get(result.run_id)
+        config = self.configs.take(result.run_id)
         if config is not None and self.broken is None:
             try:
                 self.store.save(config, result)
@@ -164,8 +198,11 @@ class ResumingExecutor:
         return getattr(self.executor, "jobs", None)
 
     def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
-        results: list[RunResult | None] = [self.store.load(config) if self.reuse else None
-                                           for config in configs]
+        if not self.reuse or not self.store.has_entries():  # nothing to resume: run lazily, at once
+            self.resumed = 0
+            tracked = _Tracked(configs)
+            return self.executor.run(tracked, _StoringProgress(self.store, tracked, progress, self.stream))
+        results: list[RunResult | None] = [self.store.load(config) for config in configs]
         todo = [(i, c) for i, (c, r) in enumerate(zip(configs, results)) if r is None]
         self.resumed = len(configs) - len(todo)
         if self.resumed:
@@ -174,7 +211,7 @@ class ResumingExecutor:
         if progress is not None:
             progress.total = len(todo)
         if todo:
-            todo_configs = [c for _, c in todo]
+            todo_configs = _Tracked([c for _, c in todo])
             fresh = self.executor.run(todo_configs, _StoringProgress(self.store, todo_configs, progress, self.stream))
             for (index, _), result in zip(todo, fresh):
                 results[index] = result

@@ -2,7 +2,9 @@
 
 `prepare(scenario_path, fmu_dir)` loads and validates a scenario, expands its runs and checks every
 connection, reference, record entry and parameter against the FMUs' model descriptions before
-anything runs (errors name the scenario field, the FMU and the variable). `execute(prepared, runs,
+anything runs (errors name the scenario field, the FMU and the variable). A sweep of more than
+`run_space.CHECK_EVERY_RUN_UP_TO` runs is not expanded: its runs are a lazy `RunSpace` and the
+checks run on a sample that uses every value of every axis, so the first run starts at once. `execute(prepared, runs,
 executor)` runs them and returns a `SweepResult`, whose methods write the results (``to_csv_dir``,
 ``to_hdf5``, ``to_mat``, ``manifest``, ``metrics``), so analysis returns data and writing/plotting are
 methods on it.
@@ -35,7 +37,7 @@ class Prepared:
     scenario: object  # orchestrator.scenario.Scenario
     scenario_path: str
     scenario_text: str
-    runs: tuple[RunConfig, ...]
+    runs: Sequence[RunConfig]  # a tuple, or a lazy orchestrator.run_space.RunSpace for a huge sweep
     fmu_hashes: dict[str, str]
 
 
@@ -81,18 +83,31 @@ def prepare(scenario_path: str | os.PathLike, fmu_dir: str | os.PathLike | None 
         from .ssp_run import prepare_ssp
 
         return prepare_ssp(scenario_path)
+    from .run_space import CHECK_EVERY_RUN_UP_TO, RunSpace
+    from .scenario import ScenarioError
+
     scenario = load_scenario(scenario_path, fmu_dir=fmu_dir)
     text = Path(scenario_path).read_text(encoding="utf-8")
-    runs = expand_runs(scenario)
+    space = RunSpace(scenario)
+    if len(space) <= CHECK_EVERY_RUN_UP_TO:
+        runs: Sequence[RunConfig] = tuple(expand_runs(scenario))
+        checked: Sequence[RunConfig] = runs
+    else:  # lazy: never expanded; every value of every axis is checked in the sample
+        problem = space.id_problem()
+        if problem is not None:
+            reason = ("an axis value holds '__', so two of its runs could get one id" if problem == "ambiguous"
+                      else problem)
+            raise ScenarioError(scenario_path, [("sweep", None, f"{reason}; make the axis values distinct")])
+        runs, checked = space, space.sample()
     hashes: dict[str, str] = {}
-    for run in runs:
+    for run in checked:
         for fmu in run.fmus:
             if fmu.path not in hashes:
                 hashes[fmu.path] = check_fmu(fmu.path).sha256  # FmuFileError names the archive
-    check_against_model_descriptions(runs, _describe_for_scenario, scenario_path, ranges=_ranges_for_scenario)
-    for run in runs:
+    check_against_model_descriptions(checked, _describe_for_scenario, scenario_path, ranges=_ranges_for_scenario)
+    for run in checked:
         check_run_config(run)  # the master's own rules (grid, blocks, driven twice, ...)
-    return Prepared(scenario, str(scenario_path), text, tuple(runs), hashes)
+    return Prepared(scenario, str(scenario_path), text, runs, hashes)
 
 
 @dataclass
@@ -100,7 +115,7 @@ class SweepResult:
     """The runs of a scenario with their results, and the ways to write them."""
 
     prepared: Prepared
-    configs: list[RunConfig]
+    configs: Sequence[RunConfig]
     results: list[RunResult]
     jobs: int | None = None
     wall_time_s: float = 0.0
@@ -171,9 +186,10 @@ def execute(prepared: Prepared, runs: Sequence[RunConfig], executor: Executor,
             progress: Progress | None = None, jobs: int | None = None) -> SweepResult:
     """Run ``runs`` (a selection of ``prepared.runs``) on ``executor``."""
     start = time.perf_counter()
+    configs = runs if isinstance(runs, (list, tuple)) or hasattr(runs, "sample") else list(runs)
     try:
-        results = executor.run(list(runs), progress)
+        results = executor.run(configs, progress)  # a lazy RunSpace stays lazy: runs start at once
     finally:
         if progress is not None:
             progress.close()
-    return SweepResult(prepared, list(runs), results, jobs=jobs, wall_time_s=time.perf_counter() - start)
+    return SweepResult(prepared, configs, results, jobs=jobs, wall_time_s=time.perf_counter() - start)
