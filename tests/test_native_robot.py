@@ -485,6 +485,10 @@ def _doubles(rng: random.Random, n: int):
     special = [0.0, -0.0, 1.0, -1.0, 0.1, 0.5, 1e16, 1e15, 9999999999999998.0, 1e-4, 1e-5, 0.0001234,
                123456789012345678.0, 1e22, 1e23, 5e-324, 2.2250738585072014e-308, 1.7976931348623157e308,
                math.pi, 0.0872664625997165, 1 / 3, 2.0 ** 53, 2.0 ** -20, 100.0, 1.5e-7, 12345.678]
+    # powers of two and their neighbours: there the rounding interval is lopsided and the nearest
+    # short decimal string may not read back while its neighbour does (7.120236347223045e-307)
+    powers = [math.ldexp(1.0, e) for e in range(-1074, 1024)]
+    special += powers + [math.nextafter(p, math.inf) for p in powers] + [math.nextafter(p, 0.0) for p in powers]
     values = special + [-x for x in special]
     values += [struct.unpack("<d", struct.pack("<Q", rng.getrandbits(64)))[0] for _ in range(n)]
     values += [rng.uniform(-10, 10) for _ in range(n)]
@@ -493,6 +497,7 @@ def _doubles(rng: random.Random, n: int):
 
 
 def test_repr_of_doubles_is_python_s(lib):
+    """robot_repr = Python's repr: shortest round trip, nearest of that length, Python's layout."""
     buffer = ctypes.create_string_buffer(64)
     for x in _doubles(random.Random(5), 3000) + [math.nan, math.inf, -math.inf]:
         lib.robot_repr(x, buffer, 64)
