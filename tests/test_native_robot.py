@@ -605,3 +605,25 @@ def test_a_fuzz_loop_under_address_and_undefined_behaviour_sanitizers_finds_noth
     assert run.returncode == 0 and run.stderr == "", run.stderr[-4000:]
     ok, discard, error = (int(x) for x in run.stdout.split())
     assert ok + discard + error == 12000 and min(ok, discard, error) > 0  # every path was taken
+
+
+def test_format_g_of_doubles_is_python_s(tmp_path):
+    """The messages' format(x, '.6g') and '.4g' (a static function: reached by including the C)."""
+    header, source = write_robot_sources(tmp_path)
+    shim = tmp_path / "shim_g.c"
+    shim.write_text('#include "diamond_robot.c"\n'
+                    'void shim_format_g(double x, int prec, char *buf, size_t len) { format_g(x, prec, buf, len); }\n')
+    library = tmp_path / "libshim_g.so"
+    subprocess.run(["gcc", *CFLAGS, "-shared", "-o", str(library), str(shim), "-lm"], check=True,
+                   capture_output=True, text=True, timeout=120)
+    shim_lib = ctypes.CDLL(str(library))
+    shim_lib.shim_format_g.argtypes = [ctypes.c_double, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t]
+    shim_lib.shim_format_g.restype = None
+    buffer = ctypes.create_string_buffer(64)
+    rng = random.Random(7)
+    values = _doubles(rng, 2000) + [math.nan, -math.nan, math.inf, -math.inf, 0.5, 0.00001, 999999.5,
+                                    9999995.0, 0.0001, 123456.5, 1234565.0]
+    for x in values:
+        for prec in (4, 6):
+            shim_lib.shim_format_g(x, prec, buffer, 64)
+            assert buffer.value.decode() == format(x, f".{prec}g"), (x, prec)
