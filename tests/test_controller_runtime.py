@@ -29,7 +29,8 @@ from controller_fmu.runtime.lti import LtiChannel, LtiController
 from controller_fmu.runtime.pid import PidChannel, PidController, pid_state_space
 from controller_fmu.runtime.saturation import Saturation, saturate
 from controller_fmu.runtime.zoh import DiscretizationError, zoh_discretize
-from tolerances import balance, expm_bound, rel_fro
+from tolerances import (EPS, SAFETY, balance, expm_bound, recursion_bound, rel_fro, solve_bound, sum_bound,
+                        zoh_bounds)
 
 RNG_SEED = 20261213
 
@@ -104,10 +105,13 @@ def test_matmul_and_solve_match_numpy(n):
     rng = np.random.default_rng(RNG_SEED + n)
     a = rng.standard_normal((n, n)) + n * np.eye(n)
     b = rng.standard_normal((n, 2))
-    assert np.allclose(matmul(a.tolist(), b.tolist()), a @ b, rtol=1e-14, atol=1e-14)
+    # Each product (ours, the BLAS's) is within n·ε·|A||B| entrywise; a backward-stable solve leaves a
+    # residual within n·ε·(|A||x| + |b|), and x within n·ε·κ(A) (both ours and LAPACK's).
+    assert np.all(np.abs(np.array(matmul(a.tolist(), b.tolist())) - a @ b) <= 2 * sum_bound(
+        np.abs(a)[:, :, None] * np.abs(b)[None, :, :], axis=1))
     x = np.array(solve(a.tolist(), b.tolist()))
-    assert np.allclose(a @ x, b, rtol=1e-12, atol=1e-12)
-    assert _rel(x, np.linalg.solve(a, b)) < 1e-13
+    assert np.all(np.abs(a @ x - b) <= 2 * SAFETY * (n + 1) * EPS * (np.abs(a) @ np.abs(x) + np.abs(b)))
+    assert rel_fro(x, np.linalg.solve(a, b)) < 2 * solve_bound(a)
 
 
 def test_solve_pivots_on_a_zero_leading_entry():
@@ -119,7 +123,7 @@ def test_solve_pivots_on_a_zero_leading_entry():
 def test_solve_complex_system():
     a = np.array([[1 + 2j, 0.5], [0.25j, 3 - 1j]])
     b = np.array([[1.0], [1j]])
-    assert np.allclose(np.array(solve(a.tolist(), b.tolist())), np.linalg.solve(a, b), rtol=1e-14)
+    assert rel_fro(np.array(solve(a.tolist(), b.tolist())), np.linalg.solve(a, b)) < 2 * solve_bound(a)
 
 
 @pytest.mark.parametrize(
@@ -146,16 +150,16 @@ def test_expm_random_matches_high_precision_and_scipy(n, radius):
     rng = np.random.default_rng(RNG_SEED + n)
     a = rng.standard_normal((n, n)) * radius / math.sqrt(n)  # spectral radius ≈ radius
     ours = expm(a.tolist())
-    assert _rel(ours, _expm_decimal(a)) < 1e-13
-    # scipy itself is off by up to ~6e-13 on some of these (n = 5, radius 40).
-    assert _rel(ours, scipy.linalg.expm(a)) < 1e-12
+    # n·ε·κ_exp(A) for a backward-stable exp (tests/tolerances.py); scipy is within the same bound.
+    assert rel_fro(ours, _expm_decimal(a)) < expm_bound(a)
+    assert rel_fro(ours, scipy.linalg.expm(a)) < 2 * expm_bound(a)
 
 
 @pytest.mark.parametrize("radius", [0.05, 1.0, 5.0])
 def test_expm_random_order_30_matches_scipy(radius):
     rng = np.random.default_rng(RNG_SEED)
     a = rng.standard_normal((30, 30)) * radius / math.sqrt(30)
-    assert _rel(expm(a.tolist()), scipy.linalg.expm(a)) < 1e-13
+    assert rel_fro(expm(a.tolist()), scipy.linalg.expm(a)) < 2 * expm_bound(a)  # both within n·ε·κ_exp
 
 
 @pytest.mark.parametrize("order", [4, 14, 30])
@@ -170,12 +174,14 @@ def test_expm_stiff_zoh_matrix_matches_scipy_and_exact_modal_form(order):
     m = np.zeros((order + 1, order + 1))
     m[:order, :order], m[:order, order:] = a * h, b * h
     ours = np.array(expm(m.tolist()))
-    assert _rel(ours, scipy.linalg.expm(m)) < 1e-12
-    # Exact in the eigenbasis: Ad = Q e^{Λh} Qᵀ, Bd = Q diag(expm1(λh)/λ) Qᵀ B.
+    assert rel_fro(ours, scipy.linalg.expm(m)) < 2 * expm_bound(m)
+    # Exact in the eigenbasis: Ad = Q e^{Λh} Qᵀ, Bd = Q diag(expm1(λh)/λ) Qᵀ B (Q orthogonal to
+    # n·ε, so the reference is itself within a few n·ε: counted once more in the bound).
     ad = q @ np.diag(np.exp(poles * h)) @ q.T
     bd = q @ np.diag(np.expm1(poles * h) / poles) @ q.T @ b
-    assert _rel(ours[:order, :order], ad) < 1e-12
-    assert _rel(ours[:order, order:], bd) < 1e-12
+    bound_ad, bound_bd = zoh_bounds(a, b, h)
+    assert rel_fro(ours[:order, :order], ad) < 2 * bound_ad
+    assert rel_fro(ours[:order, order:], bd) < 2 * bound_bd
     assert not ours[order, :order].any() and ours[order, order] == 1.0
 
 
@@ -186,7 +192,7 @@ def test_expm_non_normal_stiff_matrix_matches_high_precision_reference():
     t = rng.standard_normal((n, n)) + 2 * np.eye(n)
     a = t @ np.diag(-np.logspace(-3, 2.5, n)) @ np.linalg.inv(t)
     reference = _expm_decimal(a)
-    assert _rel(expm(a.tolist()), reference) < 1e-12
+    assert rel_fro(expm(a.tolist()), reference) < expm_bound(a)  # κ_exp counts the non-normality
 
 
 def test_zoh_of_a_modal_controller_is_exact_entry_by_entry():
@@ -205,7 +211,7 @@ def test_zoh_of_a_modal_controller_is_exact_entry_by_entry():
 def test_expm_upper_triangular_matches_high_precision():
     rng = np.random.default_rng(RNG_SEED)
     t = np.triu(rng.standard_normal((6, 6))) + np.diag(-np.logspace(-2, 3, 6))
-    assert _rel(expm(t.tolist()), _expm_decimal(t)) < 1e-13
+    assert rel_fro(expm(t.tolist()), _expm_decimal(t)) < expm_bound(t)
 
 
 @pytest.mark.parametrize("n", [3, 8])
@@ -215,7 +221,11 @@ def test_expm_badly_scaled_matrix_matches_high_precision(n, radius):
     rng = np.random.default_rng(RNG_SEED + n)
     scaling = np.diag(10.0 ** rng.uniform(-4, 4, n))
     a = np.linalg.solve(scaling, rng.standard_normal((n, n)) * radius / math.sqrt(n) @ scaling)
-    assert _rel(expm(a.tolist()), _expm_decimal(a)) < 1e-13
+    # Compared in balanced coordinates (an exact power-of-two similarity), with the balanced matrix's
+    # condition: the bound the balancing step promises; κ_exp of a itself is up to ~1e8 times larger.
+    balanced, scale = balance(a)
+    in_balanced = lambda x: np.asarray(x) * scale[None, :] / scale[:, None]  # noqa: E731  D⁻¹ X D
+    assert rel_fro(in_balanced(expm(a.tolist())), in_balanced(_expm_decimal(a))) < expm_bound(balanced)
 
 
 def _paper_hinf_controller() -> control.StateSpace:
@@ -280,8 +290,11 @@ def test_expm_upper_triangular_closed_form(p, q, r):
 def test_expm_of_minus_a_is_the_inverse_and_diagonal_is_elementwise():
     rng = np.random.default_rng(RNG_SEED)
     a = rng.standard_normal((7, 7))
-    product = np.array(expm(a.tolist())) @ np.array(expm((-a).tolist()))
-    assert np.abs(product - np.eye(7)).max() < 1e-13
+    forward, backward = np.array(expm(a.tolist())), np.array(expm((-a).tolist()))
+    # Each factor within expm_bound of exp(±A), and the product rounds within n·ε, all relative to
+    # ‖e^A‖‖e^-A‖ (≥ 1: the condition of the identity e^A e^-A = I).
+    scale = np.linalg.norm(forward) * np.linalg.norm(backward)
+    assert np.linalg.norm(forward @ backward - np.eye(7)) < (expm_bound(a) + expm_bound(-a) + SAFETY * 7 * EPS) * scale
     assert expm([[2.0, 0.0], [0.0, -700.0]]) == [[math.exp(2.0), 0.0], [0.0, math.exp(-700.0)]]
     assert expm([]) == []
 
@@ -295,8 +308,9 @@ def test_zoh_matches_cont2discrete(order):
     for h in (1e-3, 0.1, 2.0):
         ad, bd, c, d = zoh_discretize(sys.A.tolist(), sys.B.tolist(), sys.C.tolist(), sys.D.tolist(), h)
         ref = scipy.signal.cont2discrete((sys.A, sys.B, sys.C, sys.D), h, method="zoh")
-        assert _rel(ad, ref[0]) < 1e-12
-        assert _rel(bd, ref[1]) < 1e-12
+        bound_ad, bound_bd = zoh_bounds(sys.A, sys.B, h)  # both are exp of the same matrix
+        assert rel_fro(ad, ref[0]) < 2 * bound_ad
+        assert rel_fro(bd, ref[1]) < 2 * bound_bd
         assert np.array_equal(c, sys.C) and np.array_equal(d, sys.D)
 
 
@@ -359,17 +373,21 @@ def test_lti_stiff_controller_matches_scipy_discretization(order):
     controller.set_step(h)
     ad_ref, bd_ref, _, _, _ = scipy.signal.cont2discrete((a, b, c, d), h, method="zoh")
     ad, bd = channel.discrete
-    assert _rel(ad, ad_ref) < 1e-12
-    assert _rel(bd, bd_ref[:, 0]) < 1e-12
+    bound_ad, bound_bd = zoh_bounds(a, b, h)
+    assert rel_fro(ad, ad_ref) < 2 * bound_ad
+    assert rel_fro(bd, bd_ref[:, 0]) < 2 * bound_bd
     errors = rng.uniform(-1.0, 1.0, 300)
     ours = np.array([controller.step([e, 0.0])[0] for e in errors])
-    # The hot path is u_k = C x_k + D e_k, x_{k+1} = Ad x_k + Bd e_k with its own matrices ...
+    # The hot path is u_k = C x_k + D e_k, x_{k+1} = Ad x_k + Bd e_k with its own matrices: both
+    # recursions round within recursion_bound (per-step n·ε carried by max ‖Ad^j‖) ...
     _, same_matrices, _ = scipy.signal.dlsim((np.array(ad), np.array(bd)[:, None], c, d, h), errors)
-    assert _rel(ours, same_matrices[:, 0]) < 1e-13
-    # ... and with scipy's matrices the response differs only by their ~1e-13 differences, summed
-    # over 300 steps by the slow modes (|λ(Ad)| ≈ 1 − 1e-6).
+    same_bound = recursion_bound(ad, bd, c, d, errors)
+    assert np.all(np.abs(ours - same_matrices[:, 0]) <= 2 * same_bound)
+    # ... and with scipy's matrices the response also carries their differences (2·zoh_bounds),
+    # summed over 300 steps by the slow modes (|λ(Ad)| ≈ 1 − 1e-6).
     _, reference, _ = scipy.signal.dlsim((ad_ref, bd_ref, c, d, h), errors)
-    assert _rel(ours, reference[:, 0]) < 1e-10
+    assert np.all(np.abs(ours - reference[:, 0]) <= same_bound + recursion_bound(
+        ad_ref, bd_ref, c, d, errors, rel_ad=2 * bound_ad, rel_bd=2 * bound_bd))
 
 
 def test_lti_output_is_pure_and_feeds_through():
@@ -555,7 +573,11 @@ def test_pid_matches_zoh_of_its_state_space_for_random_input():
     errors = np.random.default_rng(RNG_SEED).uniform(-1.0, 1.0, 400)
     _, reference, _ = scipy.signal.dlsim((*discrete[:4], h), errors)
     ours = [channel.step(e) for e in errors]
-    assert _rel(ours, reference[:, 0]) < 1e-12
+    # Two discretizations of the same system (to zoh_bounds each), each recursion rounding within
+    # recursion_bound; the integrator (|λ| = 1) carries every step's error to the end.
+    bound_ad, bound_bd = zoh_bounds(a, b, h)
+    bound = recursion_bound(*discrete[:4], errors, rel_ad=2 * bound_ad, rel_bd=2 * bound_bd)
+    assert np.all(np.abs(np.array(ours) - reference[:, 0]) <= 2 * bound)
 
 
 def test_pid_anti_windup_bounds_the_integrator():

@@ -22,6 +22,9 @@ __all__ = [
     "rel_fro",
     "balance",
     "expm_bound",
+    "expm_condition",
+    "zoh_bounds",
+    "recursion_bound",
     "solve_bound",
     "sum_bound",
     "freqresp_error",
@@ -63,7 +66,69 @@ def expm_bound(a) -> float:
     accounts for the matrix products of the squaring phase.
     """
     a = np.asarray(a, dtype=float)
-    return SAFETY * a.shape[0] * EPS * max(float(scipy.linalg.expm_cond(a)), 1.0)
+    return SAFETY * a.shape[0] * EPS * max(expm_condition(a), 1.0)
+
+
+def expm_condition(a) -> float:
+    """κ_exp(A) = ‖L(A)‖ ‖A‖_F / ‖exp(A)‖_F, the relative condition number of the exponential.
+
+    Exact (scipy.linalg.expm_cond, O(n⁵)) up to order 8; above, the upper bound from
+    L(A, E) = ∫₀¹ exp(A(1−s)) E exp(A s) ds, so ‖L(A)‖ ≤ ∫₀¹ ‖exp(A(1−s))‖₂ ‖exp(A s)‖₂ ds
+    (Higham 2008, Eq. 10.15), integrated on 65 points (a few exponentials instead of n² of them).
+    """
+    a = np.asarray(a, dtype=float)
+    if a.shape[0] <= 8:
+        return float(scipy.linalg.expm_cond(a))
+    s = np.linspace(0.0, 1.0, 65)
+    norms = np.array([np.linalg.norm(scipy.linalg.expm(a * t), 2) for t in s])
+    frechet = float(np.trapezoid(norms * norms[::-1], s)) if hasattr(np, "trapezoid") else \
+        float(np.trapz(norms * norms[::-1], s))
+    return frechet * float(np.linalg.norm(a)) / float(np.linalg.norm(scipy.linalg.expm(a)))
+
+
+def zoh_bounds(a, b, h) -> tuple[float, float]:
+    """Relative (Frobenius) error bounds of Ad and Bd of the ZOH discretization at step h.
+
+    Both come from one exponential exp([[A h, B h], [0, 0]]) (expm_bound); a block's relative error
+    is at most the whole matrix's times ‖exp‖ / ‖block‖ (a small block, such as Bd = O(h), inherits
+    the absolute error of the large ones).
+    """
+    a, b = np.atleast_2d(np.asarray(a, dtype=float)), np.asarray(b, dtype=float).reshape(len(a), -1)
+    n, m = a.shape[0], b.shape[1]
+    augmented = np.zeros((n + m, n + m))
+    augmented[:n, :n], augmented[:n, n:] = a * h, b * h
+    exponential = scipy.linalg.expm(augmented)
+    whole = expm_bound(augmented) * np.linalg.norm(exponential)
+    return (whole / np.linalg.norm(exponential[:n, :n]), whole / np.linalg.norm(exponential[:n, n:]))
+
+
+def recursion_bound(ad, bd, c, d, inputs, rel_ad: float = 0.0, rel_bd: float = 0.0) -> np.ndarray:
+    """Absolute error bound, per step, of y_k from x_{k+1} = Ad x_k + Bd e_k, y_k = C x_k + D e_k, x_0 = 0.
+
+    Each step rounds to n·ε(‖Ad‖‖x_k‖ + ‖Bd‖|e_k|) (plus rel_ad, rel_bd: Ad and Bd themselves only
+    known to that relative accuracy, e.g. another discretization's); an error made at step j reaches
+    step k through Ad^(k−j), bounded by G = max_j ‖Ad^j‖ (computed, so non-normal growth counts), then C.
+    Uses the exact-arithmetic states (float64 here; first order) for ‖x_k‖.
+    """
+    ad, c = np.atleast_2d(np.asarray(ad, dtype=float)), np.atleast_2d(np.asarray(c, dtype=float))
+    bd, d = np.asarray(bd, dtype=float).reshape(len(ad), -1), np.atleast_2d(np.asarray(d, dtype=float))
+    e = np.asarray(inputs, dtype=float).reshape(len(inputs), -1)
+    n, steps = ad.shape[0], len(e)
+    x = np.zeros(n)
+    states = np.empty((steps, n))
+    for k in range(steps):
+        states[k] = x
+        x = ad @ x + bd @ e[k]
+    growth, power = 1.0, np.eye(n)
+    for _ in range(steps):
+        power = power @ ad
+        growth = max(growth, float(np.linalg.norm(power, 2)))
+    round_off = SAFETY * max(n, 1) * EPS
+    norm_x, norm_e = np.linalg.norm(states, axis=1), np.linalg.norm(e, axis=1)
+    per_step = (round_off + rel_ad) * np.linalg.norm(ad) * norm_x + (round_off + rel_bd) * np.linalg.norm(bd) * norm_e
+    carried = growth * np.concatenate([[0.0], np.cumsum(per_step)[:-1]])  # errors of steps j < k
+    norm_c, norm_d = np.linalg.norm(c), np.linalg.norm(d)
+    return norm_c * carried + round_off * (norm_c * norm_x + norm_d * norm_e)
 
 
 def solve_bound(a) -> float:
