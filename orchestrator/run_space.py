@@ -69,11 +69,14 @@ class RunSpace(Sequence):
             yield self._run(combination)
 
     def sample(self) -> list[RunConfig]:
-        """Runs that together use every value of every axis (each axis varied alone)."""
+        """Runs that together use every value of every axis (each axis varied alone); of a
+        homogeneous axis (a large Monte Carlo plant axis: every value sets the same parameters from
+        the same range) its first two values (the later ones are drawn only as the sweep reaches them)."""
         first = [0] * len(self.sizes)
         runs = [self._run(tuple(first))]
         for axis, size in enumerate(self.sizes):
-            for value in range(1, size):
+            homogeneous = getattr(self.scenario.axes[axis].values, "homogeneous", False)
+            for value in ((1,) if homogeneous and size > 1 else range(1, size)):
                 combination = list(first)
                 combination[axis] = value
                 runs.append(self._run(tuple(combination)))
@@ -84,6 +87,8 @@ class RunSpace(Sequence):
         they are distinct when each axis's parts are and no part holds ``__``."""
         for axis in self.scenario.axes:
             parts = axis.id_parts
+            if getattr(parts, "distinct", False):  # Monte Carlo names: distinct, no "__", by construction
+                continue
             if len(set(parts)) != len(parts):
                 seen: set[str] = set()
                 duplicate = next(p for p in parts if p in seen or seen.add(p))

@@ -599,6 +599,84 @@ def _monte_carlo(n: int, seed: int) -> list[tuple[str, dict]]:
     return [(name, dict(params)) for name, params in generator(n, seed)]
 
 
+class _MonteCarloAxis(Sequence):
+    """The robots of ``monte_carlo:n:seed`` drawn on demand (plant_fmu.variants.iter_monte_carlo_variants):
+    index i is reached by drawing forward from the last one asked for (from the start when going
+    back), so a sweep iterating its runs in order draws each robot once per pass; ``part`` picks
+    the names (``"names"``) or the parameters (``"values"``). Its names are distinct by construction
+    and its values all set the same parameters from the same range (`homogeneous`)."""
+
+    distinct = True
+    homogeneous = True
+
+    def __init__(self, n: int, seed: int, part: str):
+        from plant_fmu.variants import iter_monte_carlo_variants
+
+        self.n, self.seed, self.part = n, seed, part
+        self.width = max(4, len(str(n)))
+        self._generator = iter_monte_carlo_variants
+        self._restart()
+
+    def _restart(self) -> None:
+        self._draws = self._generator(self.n, self.seed)
+        self._position, self._current = -1, None
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(self.n))]
+        if index < 0:
+            index += self.n
+        if not 0 <= index < self.n:
+            raise IndexError(f"robot {index} of monte_carlo:{self.n}:{self.seed}")
+        if self.part == "names":
+            return f"mc{index + 1:0{self.width}d}"
+        if index < self._position:
+            self._restart()
+        while self._position < index:
+            self._current = next(self._draws)
+            self._position += 1
+        return dict(self._current[1])
+
+    def __getstate__(self):
+        return {"n": self.n, "seed": self.seed, "part": self.part}
+
+    def __setstate__(self, state):
+        self.__init__(state["n"], state["seed"], state["part"])
+
+
+class _Chain(Sequence):
+    """Sequences one after the other, indexed without copying them (a lazy Monte Carlo part stays lazy)."""
+
+    def __init__(self, parts):
+        self.parts = [part for part in parts if len(part)]
+        self.distinct = all(getattr(part, "distinct", False) for part in self.parts)
+        self.homogeneous = len(self.parts) == 1 and getattr(self.parts[0], "homogeneous", False)
+
+    def __len__(self) -> int:
+        return sum(len(part) for part in self.parts)
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        if index < 0:
+            index += len(self)
+        for part in self.parts:
+            if index < len(part):
+                return part[index]
+            index -= len(part)
+        raise IndexError("index out of range")
+
+    def __iter__(self):
+        for part in self.parts:
+            yield from part
+
+
+LAZY_MONTE_CARLO_FROM = 10_000  # robots; a larger monte_carlo:N:seed is drawn on demand
+
+
 class _Builder:
     """Checks the meaning of a structurally valid document, section by section, into a Scenario.
 
@@ -782,6 +860,7 @@ class _Builder:
             return None
         by_name = dict(known)
         variants: list[tuple[str, dict]] = []
+        lazy: list[tuple[str, int, int]] = []  # (where, n, seed) of large monte_carlo items
         for index, item in enumerate(items):
             where = "sweep.plant" if isinstance(raw, str) else _join("sweep.plant", index)
             if item == "all":
@@ -791,6 +870,9 @@ class _Builder:
                 if not match or int(match.group(1)) < 1:
                     self.check.error(where, f"expected \"monte_carlo:N:seed\" with integers N >= 1 "
                                             f"and seed >= 0; got {item!r}")
+                    continue
+                if int(match.group(1)) >= LAZY_MONTE_CARLO_FROM:
+                    lazy.append((where, int(match.group(1)), int(match.group(2))))
                     continue
                 try:
                     variants.extend(_monte_carlo(int(match.group(1)), int(match.group(2))))
@@ -803,10 +885,40 @@ class _Builder:
                                         f"{_did_you_mean(item, by_name)}; expected \"all\", "
                                         f"\"monte_carlo:N:seed\" or one of {', '.join(by_name)}")
         names = [name for name, _ in variants]
+        if lazy:
+            return self._lazy_plant_axis(variants, lazy)
         if not self.unique(names, "sweep.plant"):
             return None
         return SweepAxis("plant", "sweep.plant", tuple(params for _, params in variants),
                          tuple(names), tuple(_id_part(name) for name in names))
+
+    def _lazy_plant_axis(self, variants: list[tuple[str, dict]], lazy: list[tuple[str, int, int]]
+                         ) -> SweepAxis | None:
+        """The plant axis with large Monte Carlo parts drawn on demand; names checked without
+        listing them (Monte Carlo names are mc + the index padded to the width of N)."""
+        try:
+            import plant_fmu.variants as module
+
+            getattr(module, "iter_monte_carlo_variants")
+        except (ImportError, AttributeError) as exc:
+            self.check.error(lazy[0][0], f"monte_carlo cannot be expanded: {exc}")
+            return None
+        widths = [max(4, len(str(n))) for _, n, _ in lazy]
+        for (where, n, _), width in zip(lazy, widths):
+            clash = next((name for name, _ in variants if re.fullmatch(rf"mc\d{{{width}}}", name)
+                          and 1 <= int(name[2:]) <= n), None)
+            if clash is not None or widths.count(width) > 1:
+                self.check.error(where, f"value {clash or 'mc' + '1'.zfill(width)!r} appears twice in the axis")
+                return None
+        names = [name for name, _ in variants]
+        if names and not self.unique(names, "sweep.plant"):
+            return None
+        values = _Chain([tuple(params for _, params in variants),
+                         *(_MonteCarloAxis(n, seed, "values") for _, n, seed in lazy)])
+        labels = _Chain([tuple(names), *(_MonteCarloAxis(n, seed, "names") for _, n, seed in lazy)])
+        id_parts = _Chain([tuple(_id_part(name) for name in names),
+                           *(_MonteCarloAxis(n, seed, "names") for _, n, seed in lazy)])
+        return SweepAxis("plant", "sweep.plant", values, labels, id_parts)
 
     def saturation_axis(self) -> SweepAxis | None:
         levels: list[SaturationLevel] = []

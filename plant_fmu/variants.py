@@ -92,7 +92,16 @@ def monte_carlo_variants(n: int, seed: int = 2021) -> list[tuple[str, dict[str, 
         raise VariantError(f"monte_carlo_variants: n = {n!r}; expected an integer >= 1")
     if not isinstance(seed, int) or isinstance(seed, bool):
         raise VariantError(f"monte_carlo_variants: seed = {seed!r}; expected an integer")
+    return list(iter_monte_carlo_variants(n, seed))
+
+
+def iter_monte_carlo_variants(n: int, seed: int = 2021):
+    """`monte_carlo_variants` one robot at a time (a sweep of 10⁷ robots never holds them all)."""
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise VariantError(f"monte_carlo_variants: n = {n!r}; expected an integer >= 1")
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise VariantError(f"monte_carlo_variants: seed = {seed!r}; expected an integer")
     rng = random.Random(seed)
     width = max(4, len(str(n)))
-    return [(f"mc{index:0{width}d}", _to_factors([rng.random() for _ in PERTURBATION_FACTORS]))
-            for index in range(1, n + 1)]
+    for index in range(1, n + 1):
+        yield f"mc{index:0{width}d}", _to_factors([rng.random() for _ in PERTURBATION_FACTORS])

@@ -106,3 +106,42 @@ def test_the_first_run_of_a_ten_million_run_sweep_starts_about_as_soon_as_a_smal
     small = _seconds_to_first_stored_run(folder / "small.toml", tmp_path / "small")
     huge = _seconds_to_first_stored_run(folder / "huge.toml", tmp_path / "huge")
     assert huge < 3 * small + 15, f"first run after {huge:.1f} s (a 2-run sweep: {small:.1f} s)"
+
+
+def test_a_lazy_monte_carlo_axis_draws_the_same_robots_as_the_eager_one(monkeypatch):
+    import orchestrator.scenario as scenario_module
+    from plant_fmu.variants import monte_carlo_variants
+
+    text = (ROOT / "scenarios" / "paper.toml").read_text(encoding="utf-8").replace(
+        'plant = "all"', 'plant = ["nominal", "monte_carlo:5:7"]')
+    eager = expand_runs(parse_scenario(text, ROOT / "scenarios" / "paper.toml"))
+    monkeypatch.setattr(scenario_module, "LAZY_MONTE_CARLO_FROM", 3)
+    scenario = parse_scenario(text, ROOT / "scenarios" / "paper.toml")
+    plant_axis = next(axis for axis in scenario.axes if axis.name == "plant")
+    assert not isinstance(plant_axis.values, tuple)  # drawn on demand
+    assert list(RunSpace(scenario)) == eager == expand_runs(scenario)
+    drawn = dict(monte_carlo_variants(5, 7))
+    assert [plant_axis.values[i] for i in (5, 2, 3)] == [drawn["mc0005"], drawn["mc0002"], drawn["mc0003"]]  # back and forth
+    assert list(plant_axis.labels) == ["nominal", "mc0001", "mc0002", "mc0003", "mc0004", "mc0005"]
+
+
+@pytest.mark.slow
+def test_a_ten_million_robot_monte_carlo_sweep_is_prepared_at_once(tmp_path):
+    """plant = "monte_carlo:10000000:1" (x 2 controllers x 3 saturations x 2 references): the
+    robots are drawn as the sweep reaches them; preparing grows the memory by less than the
+    pointers of a list of the runs (8 bytes each) and draws only the robots the checks use."""
+    text = (ROOT / "scenarios" / "paper.toml").read_text(encoding="utf-8").replace(
+        'plant = "all"', 'plant = "monte_carlo:10000000:1"').replace(
+        'controller = ["PID", "Hinf", "MuFull", "MuReduced", "MuPaper"]', 'controller = ["PID", "Hinf"]')
+    path = ROOT / "scenarios" / "paper.toml"
+    script = _PREPARE.replace("prepare(sys.argv[1])", "prepare(sys.argv[1], sys.argv[2])").replace(
+        "last = prepared.runs[-1]", "last = prepared.runs[12]")
+    (tmp_path / "mc.toml").write_text(text, encoding="utf-8")
+    done = subprocess.run([sys.executable, "-c", script, str(tmp_path / "mc.toml"), str(ROOT / "fmus")],
+                          capture_output=True, text=True, timeout=600, cwd=path.parent)
+    assert done.returncode == 0, done.stderr
+    kind, count, growth, run_id = done.stdout.split()
+    n = 2 * 10_000_000 * 3 * 2
+    assert kind == "RunSpace" and int(count) == n
+    assert run_id == "PID__mc00000003__satnone__step_phi"  # 6 runs a robot (the last axes vary fastest)
+    assert int(growth) < 8 * n, f"prepare grew the memory by {int(growth) / 1e6:.0f} MB"
