@@ -553,7 +553,7 @@ class Sampled:
         pass
 
     def run(self, run: _Run) -> None:
-        instances, read, step_all, resolve = run.instances, run.read, run.step_all, run.resolve_point
+        instances, read, step_all, flat, act = run.instances, run.read, run.step_all, run.flat, run.act
         t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
         perf = _time.perf_counter
         fmu_time = 0.0
@@ -561,7 +561,17 @@ class Sampled:
             t = t0 + k * h
             t_next = t0 + (k + 1) * h
             tic = perf()
-            resolve(k, t)
+            for inst in instances:  # run.resolve_point(k, t), inline
+                for tgt, src in inst.copies:
+                    flat[tgt] = flat[src]
+                if inst.actions:
+                    act(inst, k)
+                if inst.n_in:
+                    status = inst.set_inputs()
+                    if status:
+                        inst.raise_for("fmi2SetReal", status)
+                if inst.n_direct:
+                    read(inst, inst.direct, inst.get_direct, t)
             if k % interval == 0:
                 run.inputs_at(k // interval)
             try:
@@ -575,7 +585,7 @@ class Sampled:
             fmu_time += perf() - tic
             if (k + 1) % interval == 0:
                 run.outputs_at((k + 1) // interval)
-        resolve(n_steps, t0 + n_steps * h)  # the values at t_N (recorded, not stepped)
+        run.resolve_point(n_steps, t0 + n_steps * h)  # the values at t_N (recorded, not stepped)
         if n_steps % interval == 0:
             run.inputs_at(n_steps // interval)
         run.fmu_time += fmu_time
