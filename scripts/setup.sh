@@ -9,6 +9,11 @@ if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libtbb12 >/dev/null
   fi
+  # a C compiler: eyecosim build compiles the native FMUs (without one it builds the python flavour only)
+  if ! command -v cc >/dev/null; then
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq build-essential >/dev/null
+  fi
 fi
 PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
