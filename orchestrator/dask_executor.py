@@ -11,7 +11,10 @@ worker processes), running the same worker loop as the local pool (`executors._w
 FMU kills that child (segfault, ``os._exit``, SIGKILL / the OOM killer), the Dask task itself returns
 ``RunResult(status="failed")`` with the exit code or signal, the next run gets a fresh child, and the
 Dask worker never dies, so no KilledWorker, no worker restarts and no rescheduling of a crashing run
-onto the other workers. A child also retires after a run in which an FMU returned fmi2Fatal.
+onto the other workers. A child also retires after a run in which an FMU returned fmi2Fatal. A run over
+its time limit (`executors.run_time_limit`: ``run_timeout``, else the default from the run's length)
+is failed with that reason and its child killed, as in the local pool (isolated runs only: a thread
+of the worker process cannot be stopped, so ``isolate=False`` has no time limit).
 ``isolate=False`` runs in the worker process itself (no child process: less overhead per run, for
 trusted FMUs); a crash then kills the worker, the nanny restarts it, the scheduler reschedules the
 run (a task's ``retries=0`` does not cover worker deaths) until ``distributed.scheduler.allowed-failures``
@@ -41,7 +44,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from .config import RunConfig, RunResult
-from .executors import Progress, _death_reason
+from .executors import Progress, _death_reason, check_run_timeout, run_time_limit, time_limit_error
 
 __all__ = ["DaskExecutorError", "DaskExecutor", "run_isolated", "shipped_fmu_path"]
 
@@ -71,10 +74,18 @@ class _Child:
         child_end.close()
         self.connection = Connection(parent_end.detach())
 
-    def run(self, config: RunConfig) -> tuple[RunResult, bool]:
-        """(result, whether this child is gone or retiring)."""
+    def run(self, config: RunConfig, run_timeout: float | None = None) -> tuple[RunResult, bool]:
+        """(result, whether this child is gone or retiring); killed at the run's time limit."""
+        limit = run_time_limit(config, run_timeout)
         try:
             self.connection.send((0, config))
+            if not self.connection.poll(limit):
+                self.process.kill()
+                self.process.wait()
+                self.connection.close()
+                return RunResult(run_id=config.run_id, labels=dict(config.labels), status="failed",
+                                 error=time_limit_error(config, limit, run_timeout is not None),
+                                 wall_time_s=limit), True
             _, result, retire = self.connection.recv()
             if retire:
                 self.close()
@@ -105,12 +116,12 @@ class _Child:
 _children = threading.local()
 
 
-def run_isolated(config: RunConfig) -> RunResult:
+def run_isolated(config: RunConfig, run_timeout: float | None = None) -> RunResult:
     """Run one configuration in this thread's child process (started or replaced as needed)."""
     child = getattr(_children, "child", None)
     if child is None or child.process.poll() is not None:
         child = _children.child = _Child()
-    result, gone = child.run(config)
+    result, gone = child.run(config, run_timeout)
     if gone:
         _children.child = None
     return result
@@ -133,7 +144,8 @@ def shipped_fmu_path(digest: str, name: str, data: bytes, root: str | os.PathLik
     return target
 
 
-def _task(config: RunConfig, isolate: bool, shipped: Mapping[str, tuple[str, bytes]] | None) -> RunResult:
+def _task(config: RunConfig, isolate: bool, shipped: Mapping[str, tuple[str, bytes]] | None,
+          run_timeout: float | None = None) -> RunResult:
     """The Dask task: localize the FMU paths if they were shipped, then run (isolated or not)."""
     if shipped:
         def local(fmu):
@@ -146,7 +158,7 @@ def _task(config: RunConfig, isolate: bool, shipped: Mapping[str, tuple[str, byt
     else:
         run_config = config
     if isolate:
-        result = run_isolated(run_config)
+        result = run_isolated(run_config, run_timeout)
     else:
         from .master import run_safely
 
@@ -167,8 +179,9 @@ class DaskExecutor:
     """
 
     def __init__(self, scheduler, *, isolate: bool = True, ship_fmus: bool = True,
-                 connect_timeout_s: float | None = None):
+                 connect_timeout_s: float | None = None, run_timeout: float | None = None):
         self.scheduler = scheduler
+        self.run_timeout = check_run_timeout(run_timeout, "dask executor: run_timeout")
         self.connect_timeout_s = connect_timeout_s
         self.isolate = isolate
         self.ship_fmus = ship_fmus
@@ -208,7 +221,8 @@ class DaskExecutor:
                 else:  # a task, so the scheduler can recompute it when a crash takes a worker down
                     shipped = client.submit(_identity, payload, pure=False)
             batch = uuid.uuid4().hex
-            futures = [client.submit(_task, config, self.isolate, shipped, pure=False, retries=0,
+            futures = [client.submit(_task, config, self.isolate, shipped, self.run_timeout, pure=False,
+                                     retries=0,
                                      key=f"eyecosim-run-{index}-{batch}")
                        for index, config in enumerate(configs)]
             index_of = {future.key: index for index, future in enumerate(futures)}

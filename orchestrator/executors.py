@@ -11,6 +11,14 @@ them with a per-run result store.
 worker dies (a segfault in an FMU, ``os._exit``, the OOM killer), only its current run is lost: it is
 reported as failed with the exit code or signal, a fresh worker takes its place and the sweep goes on.
 A worker also retires after a run in which an FMU returned fmi2Fatal (see `_worker_main`).
+
+Every run has a time limit (`run_time_limit`): the executor's ``run_timeout`` (``--run-timeout``,
+the scenario's ``simulation.run_timeout``) or, by default, `DEFAULT_TIMEOUT_BASE_S` plus
+`DEFAULT_TIMEOUT_PER_STEP_S` per communication step (60 s + 50 ms a step: 210 s for the paper's
+3 000 steps, which take ~2 s). A run over its limit (an FMU hanging in fmi2DoStep) is failed with that
+reason, its worker is killed (SIGKILL) and replaced, and the sweep goes on. `eyecosim run` and a
+one-run sweep use this pool too (one worker), so a crashing or hanging FMU is a failed record there
+as well; `InProcessExecutor` (no isolation, no time limit) is for debugging and profiling.
 """
 from __future__ import annotations
 
@@ -26,7 +34,43 @@ from typing import IO, Protocol, Sequence
 
 from .config import RunConfig, RunResult
 
-__all__ = ["Executor", "LocalExecutor", "InProcessExecutor", "Progress", "default_jobs", "make_executor"]
+__all__ = ["Executor", "LocalExecutor", "InProcessExecutor", "Progress", "default_jobs", "make_executor",
+           "run_time_limit", "check_run_timeout", "time_limit_error", "DEFAULT_TIMEOUT_BASE_S",
+           "DEFAULT_TIMEOUT_PER_STEP_S"]
+
+#: Default per-run time limit: this many seconds ...
+DEFAULT_TIMEOUT_BASE_S = 60.0
+#: ... plus this many per communication step (~1000 times what a step of our FMUs costs).
+DEFAULT_TIMEOUT_PER_STEP_S = 0.05
+
+
+def check_run_timeout(value: object, where: str) -> float | None:
+    """``value`` as a time limit in seconds (None = the default); `ValueError` naming ``where``
+    for anything but a finite number > 0."""
+    if value is None:
+        return None
+    import math
+
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{where} {value!r}; expected a finite number of seconds > 0")
+    return float(value)
+
+
+def run_time_limit(config: RunConfig, run_timeout: float | None = None) -> float:
+    """The time limit [s] of one run: ``run_timeout`` when given, else the default from its length."""
+    if run_timeout is not None:
+        return float(run_timeout)
+    steps = max(0.0, (config.stop_time - config.start_time) / config.step_size)
+    return DEFAULT_TIMEOUT_BASE_S + DEFAULT_TIMEOUT_PER_STEP_S * steps
+
+
+def time_limit_error(config: RunConfig, limit: float, given: bool) -> str:
+    """The error of a run stopped at its time limit (names the limit and where it comes from)."""
+    source = ("--run-timeout / simulation.run_timeout" if given else
+              f"the default, {DEFAULT_TIMEOUT_BASE_S:g} s + {DEFAULT_TIMEOUT_PER_STEP_S:g} s per "
+              f"communication step; set simulation.run_timeout or --run-timeout")
+    return (f"run '{config.run_id}': exceeded its time limit of {limit:g} s ({source}); an FMU did not "
+            f"return (hanging in a call?), its worker process was killed")
 
 
 def default_jobs() -> int:
@@ -162,6 +206,7 @@ class _Worker:
     process: multiprocessing.process.BaseProcess
     connection: object
     task: tuple[int, RunConfig] | None = None
+    deadline: float = float("inf")  # time.monotonic() when the current task's time limit expires
 
 
 def _death_reason(exitcode: int | None) -> str:
@@ -195,10 +240,12 @@ class _LazyQueue:
 class LocalExecutor:
     """A pool of local worker processes (default: one per core), crash-tolerant and order-preserving."""
 
-    def __init__(self, jobs: int | None = None, start_method: str | None = None):
+    def __init__(self, jobs: int | None = None, start_method: str | None = None,
+                 run_timeout: float | None = None):
         if jobs is not None and (not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1):
             raise ValueError(f"executor: jobs {jobs!r}; expected an integer >= 1")
         self.jobs = jobs or default_jobs()
+        self.run_timeout = check_run_timeout(run_timeout, "executor: run_timeout")
         # fork is cheap and does not re-import __main__; elsewhere spawn is the only safe choice
         default_method = "fork" if sys.platform.startswith("linux") else "spawn"
         self.context = multiprocessing.get_context(start_method or default_method)
@@ -222,6 +269,7 @@ class LocalExecutor:
 
         def give_task(worker: _Worker) -> None:
             worker.task = pending.popleft()
+            worker.deadline = time.monotonic() + run_time_limit(worker.task[1], self.run_timeout)
             try:
                 worker.connection.send(worker.task)
             except OSError:  # the worker has just died: its sentinel reports the run as failed
@@ -244,8 +292,23 @@ class LocalExecutor:
                 give_task(worker)
             while any(w.task is not None for w in workers):
                 busy = [w for w in workers if w.task is not None]
-                ready = wait([w.connection for w in busy] + [w.process.sentinel for w in busy])
+                timeout = max(0.0, min(w.deadline for w in busy) - time.monotonic())
+                ready = wait([w.connection for w in busy] + [w.process.sentinel for w in busy], timeout)
+                now = time.monotonic()
                 for worker in busy:
+                    if (worker.connection not in ready and worker.process.sentinel not in ready
+                            and now >= worker.deadline and not worker.connection.poll()):
+                        worker.process.kill()  # over its time limit: SIGKILL, a fresh worker follows
+                        worker.process.join(timeout=5)
+                        index, config = worker.task
+                        limit = run_time_limit(config, self.run_timeout)
+                        finish(index, RunResult(
+                            run_id=config.run_id, labels=dict(config.labels), status="failed",
+                            error=time_limit_error(config, limit, self.run_timeout is not None),
+                            wall_time_s=limit))
+                        worker.task = None
+                        retire(worker)
+                        continue
                     if worker.connection not in ready and worker.process.sentinel not in ready:
                         continue
                     try:
@@ -291,6 +354,6 @@ class LocalExecutor:
         return results  # type: ignore[return-value]
 
 
-def make_executor(jobs: int | None = None) -> Executor:
+def make_executor(jobs: int | None = None, run_timeout: float | None = None) -> Executor:
     """The default executor for ``-j N``: a local process pool (N = number of cores when not given)."""
-    return LocalExecutor(jobs)
+    return LocalExecutor(jobs, run_timeout=run_timeout)

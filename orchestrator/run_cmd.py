@@ -2,7 +2,8 @@
 
 Without ``--run`` it is the run with every sweep axis at its first value; with it, the run of that
 id (``eyecosim sweep`` prints and writes the ids). Same outputs and exit codes as ``eyecosim sweep``
-(`orchestrator.sweep_cmd`), for this one run, executed in this process.
+(`orchestrator.sweep_cmd`), for this one run, executed in a worker process with a time limit
+(``--run-timeout``), like every run of a sweep.
 """
 from __future__ import annotations
 
@@ -38,8 +39,8 @@ def select_run(run_id: str | None):
 
 
 def run(args: argparse.Namespace) -> int:
-    """Execute ``eyecosim run``."""
-    from .executors import InProcessExecutor
+    """Execute ``eyecosim run``: the run goes to one worker process (`executors.LocalExecutor`), as in
+    a sweep, so an FMU that crashes or hangs gives a failed record and exit 1, not a dead command."""
     from .sweep_cmd import run_pipeline
 
-    return run_pipeline(args, select=select_run(args.run), executor=InProcessExecutor())
+    return run_pipeline(args, select=select_run(args.run))

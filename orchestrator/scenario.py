@@ -111,6 +111,10 @@ SCHEMA: tuple[Field, ...] = (
           allowed=ALGORITHMS),
     Field("simulation.output_interval", ("integer",), "Record every n-th communication point.",
           default=1, minimum=1),
+    Field("simulation.run_timeout", ("number",),
+          "Time limit of each run [s] of wall time: a run over it (an FMU hanging) fails with that reason "
+          "and the sweep goes on; --run-timeout overrides it.",
+          default="60 s + 0.05 s per communication step", minimum=0.0, exclusive_minimum=True),
     Field("simulation.record", ("array",),
           "Variables to record as \"instance.variable\"; empty = every output.", default=[]),
     Field("simulation.record[]", ("string",), "One variable \"instance.variable\"."),
@@ -378,6 +382,7 @@ class Scenario:
     controller_instance: str
     plant_instance: str
     fmu_dir: str
+    run_timeout: float | None = None  # [s] per run; None = the executor's default from the run's length
 
     @property
     def n_steps(self) -> int:
@@ -1030,7 +1035,8 @@ class _Builder:
             output_interval=int(self.sim.get("output_interval", 1)), record=tuple(record),
             order=tuple(order), fmus=tuple(instances), connections=tuple(connections),
             reference_sets=sets, axes=tuple(axes), controller_instance=controller_instance,
-            plant_instance=plant_instance, fmu_dir=str(self.fmu_dir))
+            plant_instance=plant_instance, fmu_dir=str(self.fmu_dir),
+            run_timeout=float(self.sim["run_timeout"]) if "run_timeout" in self.sim else None)
 
 
 # --------------------------------------------------------------------------------------------

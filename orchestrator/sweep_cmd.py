@@ -37,6 +37,9 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-fmu-bytes", metavar="SIZE", default=None,
                         help="refuse an FMU whose members expand to more than SIZE bytes (e.g. 300M, 1G; "
                              "default $EYECOSIM_FMU_MAX_BYTES or 256M)")
+    parser.add_argument("--run-timeout", metavar="SECONDS", type=float, default=None,
+                        help="time limit of each run; a run over it fails and the others go on (default: "
+                             "the scenario's simulation.run_timeout, else 60 s + 0.05 s per step)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -103,6 +106,13 @@ def run_pipeline(args: argparse.Namespace, select=None, executor=None) -> int:
     jobs = getattr(args, "jobs", None)
     if jobs is not None and jobs < 1:
         args.parser.error(f"-j/--jobs {jobs}; expected an integer >= 1")
+    if getattr(args, "run_timeout", None) is not None:
+        from .executors import check_run_timeout
+
+        try:
+            check_run_timeout(args.run_timeout, "--run-timeout")
+        except ValueError as exc:
+            args.parser.error(str(exc))
     if getattr(args, "max_fmu_bytes", None):
         from fmibuild.archive import set_max_fmu_bytes
 
@@ -142,13 +152,15 @@ def _execute_and_write(args, prepared, runs, executor, folder, resuming: bool) -
     jobs = getattr(args, "jobs", None)
     out_dir, stage = folder.out, folder.stage
     cluster_errors: tuple[type[Exception], ...] = ()
+    run_timeout = args.run_timeout if getattr(args, "run_timeout", None) is not None else \
+        prepared.scenario.run_timeout
     if executor is None and getattr(args, "scheduler", None):
         from .dask_executor import DaskExecutor, DaskExecutorError
 
-        executor = DaskExecutor(args.scheduler)
+        executor = DaskExecutor(args.scheduler, run_timeout=run_timeout)
         cluster_errors = (DaskExecutorError,)
-    if executor is None:
-        executor = InProcessExecutor() if len(runs) == 1 else LocalExecutor(jobs or default_jobs())
+    if executor is None:  # even one run goes to a worker process: a crash or hang is a failed record
+        executor = LocalExecutor(min(jobs or default_jobs(), max(1, len(runs))), run_timeout=run_timeout)
     jobs_used = 1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None)
     if resuming:
         from .resume import ResumingExecutor, RunStore

@@ -7,6 +7,8 @@
 * ``ToyGain`` (pythonfmu): u = g·(r - y), computed in do_step from the inputs set before it.
 * ``ToyRobot`` / ``ToyController`` (pythonfmu): the same two, per channel i = 1, 2 with the variable
   names of DiamondRobot.fmu and the controller FMUs (``u<i>``, ``y<i>``, ``r<i>``), for scenarios.
+  ToyRobot's fault switches: raise (Fatal) from ``fail_time``, NaN from ``nan_time``, SIGSEGV from
+  ``crash_time`` and hang in fmi2DoStep forever (sleeping) from ``hang_time`` on.
 * ``CToy`` (C, gcc): the same plant as ToyPlant in C, whose doStep returns the status in parameter
   ``fail_status`` (2 = Discard, 3 = Error) with a logged message from ``fail_time`` on. It exists
   because a pythonfmu slave cannot return fmi2Error (an exception becomes fmi2Fatal).
@@ -100,7 +102,9 @@ class {cls}(Fmi2Slave):
 
 
 _ROBOT = '''
+import ctypes
 import math
+import time
 from pythonfmu.fmi2slave import Fmi2Slave, Fmi2Causality, Fmi2Variability, Real
 
 
@@ -113,8 +117,10 @@ class {cls}(Fmi2Slave):
         self.b = 0.1
         self.nan_time = 1e300
         self.fail_time = 1e300
+        self.crash_time = 1e300
+        self.hang_time = 1e300
         self.u1 = self.u2 = self.y1 = self.y2 = 0.0
-        for name in ("a", "b", "nan_time", "fail_time"):
+        for name in ("a", "b", "nan_time", "fail_time", "crash_time", "hang_time"):
             self.register_variable(Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
         for name in ("u1", "u2"):
             self.register_variable(Real(name, causality=Fmi2Causality.input))
@@ -122,6 +128,11 @@ class {cls}(Fmi2Slave):
             self.register_variable(Real(name, causality=Fmi2Causality.output))
 
     def do_step(self, current_time, step_size):
+        if current_time >= self.crash_time:
+            ctypes.string_at(0)  # SIGSEGV: a crashing FMU takes its host process down
+        if current_time >= self.hang_time:
+            while True:  # an FMU that never returns from fmi2DoStep
+                time.sleep(3600)
         if current_time >= self.fail_time:
             raise RuntimeError("toy robot failed")
         self.y1 = self.a * self.y1 + self.b * self.u1
