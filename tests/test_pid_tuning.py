@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from controller_fmu.identification import SecondOrderModel
+from tolerances import EPS, SAFETY, freqresp_error
 from controller_fmu.pid_tuning import (
     PidGains,
     PidTuningError,
@@ -121,8 +122,12 @@ def test_pid_state_space_is_the_transfer_function(tuned):
     A, B, C, D = gains.state_space()
     ss_resp = control.ss(A, B, C, D).frequency_response(OMEGA_CHECK[::100]).complex.ravel()
     w = OMEGA_CHECK[::100]
-    closed = gains.kp + gains.ki / (1j * w) + gains.kd * 1j * w / (gains.tf * 1j * w + 1)
-    np.testing.assert_allclose(ss_resp, closed, rtol=1e-10)
+    terms = (gains.kp, gains.ki / (1j * w), gains.kd * 1j * w / (gains.tf * 1j * w + 1))
+    closed = sum(terms)
+    # Derived: the state space's evaluation is known to freqresp_error, the closed form to a few
+    # roundings of each of its terms (it cancels where they do, so bound by their sizes, not |K|).
+    bound = freqresp_error(control.ss(A, B, C, D), w)[:, 0, 0] + SAFETY * 8 * EPS * sum(np.abs(t) for t in terms)
+    assert np.all(np.abs(ss_resp - closed) <= bound)
 
 
 def test_pid_tuning_is_reproducible(tuned):

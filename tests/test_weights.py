@@ -5,6 +5,7 @@ import pytest
 
 from controller_fmu.problem import ChannelProblem, SynthesisError, paper_problem
 from controller_fmu.weights import check_weight, effort_weight, paper_uncertainty_weight, performance_weight
+from tolerances import EPS, SAFETY, tf_error
 
 OMEGA = np.logspace(-4, 5, 200)
 
@@ -19,7 +20,12 @@ def test_performance_weight_is_inverse_ideal_sensitivity_with_moved_poles(a):
     s = 1j * OMEGA
     Ws = _at(performance_weight(a), OMEGA)
     s_id = s * (s + 10) / (s**2 + 10 * s + 100)
-    np.testing.assert_allclose(Ws * (s + 0.001) * (0.001 * s + 1) / s, a / s_id, rtol=1e-10)
+    # Derived: Ws(jω) (Horner on its polynomials) is known to tf_error, and each side adds a handful
+    # of complex operations (≤ 10 roundings of ε each).
+    factor = (s + 0.001) * (0.001 * s + 1) / s
+    bound = tf_error(performance_weight(a), OMEGA) * np.abs(factor) + \
+        SAFETY * 10 * EPS * np.abs(a / s_id)
+    assert np.all(np.abs(Ws * factor - a / s_id) <= bound)
 
 
 def test_performance_weight_stable_strictly_proper_dc_gain():

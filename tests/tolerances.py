@@ -28,6 +28,7 @@ __all__ = [
     "solve_bound",
     "sum_bound",
     "freqresp_error",
+    "tf_error",
 ]
 
 EPS = float(np.finfo(float).eps)  # 2.2e-16, the spacing of doubles at 1 (twice the unit round-off)
@@ -191,3 +192,21 @@ def freqresp_error(sys, omega) -> np.ndarray:
     fractions = np.einsum("pn,kn,nm->kpm", cm, (1.0 + shift) / distance, bm)
     sensitivity = sensitivity + float(np.linalg.cond(vecs)) * fractions
     return SAFETY * n * EPS * sensitivity
+
+
+def tf_error(sys, omega) -> np.ndarray:
+    """Absolute error bound of a SISO transfer function N(jω)/D(jω) evaluated by Horner's rule, per ω.
+
+    Horner's rule on a degree-k polynomial errs by at most 2k·ε·Σ|c_i||s|^i (Higham 2002, Eq. 5.3),
+    relative to the value that is |N|, |D|; the quotient adds both relative errors (and one rounding).
+    What python-control's TransferFunction.__call__ does (numpy.polyval).
+    """
+    s = 1j * np.asarray(omega, dtype=float)
+    num, den = (np.asarray(p, dtype=float) for p in (sys.num[0][0], sys.den[0][0]))
+
+    def relative(coefficients):
+        degree = len(coefficients) - 1
+        size = sum(abs(c) * np.abs(s) ** (degree - i) for i, c in enumerate(coefficients))
+        return 2 * max(degree, 1) * EPS * size / np.abs(np.polyval(coefficients, s))
+
+    return SAFETY * (relative(num) + relative(den) + EPS) * np.abs(np.polyval(num, s) / np.polyval(den, s))
