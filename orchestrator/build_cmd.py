@@ -131,6 +131,19 @@ FLAVOURS: tuple[str, ...] = ("native", "python")
 PYTHON_SUBDIR = "python"
 
 
+def build_default_flavour(python_builder, native_builder, out_dir: Path) -> Path:
+    """One FMU as `eyecosim build` makes it: the pythonfmu flavour into ``out_dir/python``, then
+    (with a C compiler) the native flavour into ``out_dir``; returns the path runs use by default
+    (the native one, or the python one without a compiler). For commands that build their own FMUs
+    (`eyecosim reproduce`)."""
+    from fmibuild.native import c_compiler
+
+    python_fmu = python_builder(Path(out_dir) / PYTHON_SUBDIR)
+    if c_compiler() is None:
+        return python_fmu
+    return native_builder(python_fmu, Path(out_dir))
+
+
 def _flavours(args: argparse.Namespace) -> tuple[str, ...]:
     """The flavours to build: --flavour, minus native (said in one line) without a C compiler."""
     import sys

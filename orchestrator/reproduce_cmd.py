@@ -95,10 +95,14 @@ def _write_manifest(stage: Path, presets, started: float) -> None:
 
 
 def _build_plant(fmu_dir: Path) -> dict[str, Path]:
-    from controller_fmu.fmu_build import build_saturation_fmu
-    from plant_fmu.build import build_plant_fmu
+    """The robot and saturation FMUs: native in fmu_dir (pythonfmu flavour in fmu_dir/python)."""
+    from controller_fmu.fmu_build import build_native_saturation_fmu, build_saturation_fmu
+    from plant_fmu.build import build_native_plant_fmu, build_plant_fmu
 
-    return {"DiamondRobot": build_plant_fmu(fmu_dir), "Saturation": build_saturation_fmu(fmu_dir)}
+    from .build_cmd import build_default_flavour
+
+    return {"DiamondRobot": build_default_flavour(build_plant_fmu, build_native_plant_fmu, fmu_dir),
+            "Saturation": build_default_flavour(build_saturation_fmu, build_native_saturation_fmu, fmu_dir)}
 
 
 def _gravity_drift(t_end: float = 3.0, h: float = 1e-3) -> tuple[float, str]:
@@ -159,7 +163,9 @@ def _design(preset: str, designs: Path, plant_fmu: Path):
 
 def _build_controllers(preset: str, designs: Path, fmu_dir: Path, shared: dict[str, Path]) -> Path:
     """The preset's controller FMUs in fmu_dir/<preset>/, next to links to the robot and saturation."""
-    from controller_fmu.fmu_build import build_controller_fmu
+    from controller_fmu.fmu_build import build_controller_fmu, build_native_controller_fmu
+
+    from .build_cmd import build_default_flavour
 
     target = fmu_dir / preset
     target.mkdir(parents=True, exist_ok=True)
@@ -172,7 +178,10 @@ def _build_controllers(preset: str, designs: Path, fmu_dir: Path, shared: dict[s
         except OSError:
             shutil.copy2(path, link)
     for name in _CONTROLLERS:
-        build_controller_fmu(designs / preset / f"{name}.json", target, name)
+        spec = designs / preset / f"{name}.json"
+        build_default_flavour(lambda folder: build_controller_fmu(spec, folder, name),
+                              lambda python_fmu, folder: build_native_controller_fmu(spec, python_fmu, folder, name),
+                              target)
     return target
 
 
