@@ -20,7 +20,6 @@ import hashlib
 import html
 import os
 import re
-import secrets
 import shutil
 import subprocess
 import tempfile
@@ -197,27 +196,6 @@ def _canonical(node) -> str:
     return "".join(f"<{n.tag} {sorted(n.attrib.items())}>" for n in node.iter())
 
 
-def _atomic_write_zip(final: Path, members: list[tuple[str, bytes]]) -> Path:
-    """Write the zip next to ``final`` (mode 0666 minus the umask) and return the temporary path."""
-    for _ in range(100):
-        tmp = final.with_name(f".{final.name}.{secrets.token_hex(6)}.tmp")
-        try:
-            handle = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        except FileExistsError:
-            continue
-        break
-    else:
-        raise FmuBuildError(f"no free temporary name next to {final}")
-    try:
-        with os.fdopen(handle, "wb") as stream, zipfile.ZipFile(stream, "w", zipfile.ZIP_DEFLATED) as zout:
-            for name, data in members:
-                zout.writestr(name, data)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return tmp
-
-
 def build_native_fmu(python_fmu: Path | str, source: NativeSource, out_dir: Path | str,
                      compiler: str | None = None) -> Path:
     """Build ``<out_dir>/<model_name>.fmu`` from the model C files and the pythonfmu flavour's model
@@ -260,13 +238,14 @@ def build_native_fmu(python_fmu: Path | str, source: NativeSource, out_dir: Path
         members += [(f"sources/{f}", files[f]) for f in sorted(files)]
         members += [(f"binaries/linux64/{name}.so", binary.read_bytes()),
                     ("documentation/index.html", documentation(source).encode())]
-        target_tmp = _atomic_write_zip(final, members)
-        try:
+        from ..atomic import atomic_path
+
+        with atomic_path(final, suffix=".fmu.tmp") as target_tmp:  # the umask; moved onto final if valid
+            with zipfile.ZipFile(target_tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+                for member, data in members:
+                    zout.writestr(member, data)
             problems = native_problems(target_tmp, python_xml)
             if problems:
                 raise FmuBuildError(f"FMU '{name}' (native): the built archive has problems:\n  "
                                     + "\n  ".join(problems))
-            os.replace(target_tmp, final)
-        finally:
-            target_tmp.unlink(missing_ok=True)
     return final
