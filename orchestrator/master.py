@@ -196,12 +196,13 @@ class _Recorder:
     def start(self, view: ValueView, n_rows: int) -> None:
         self.outputs = np.full((n_rows, len(view.names)), np.nan)
         self.inputs = np.full((n_rows, len(view.names)), np.nan)
+        self._values = view.values  # the run's one view (read once: a row copy per point is the hot part)
 
     def outputs_at(self, row: int, view: ValueView) -> None:
-        self.outputs[row] = view.values
+        self.outputs[row] = self._values
 
     def inputs_at(self, row: int, view: ValueView) -> None:
-        self.inputs[row] = view.values
+        self.inputs[row] = self._values
 
     def finish(self) -> None:
         pass
