@@ -30,8 +30,8 @@ import shutil
 from pathlib import Path
 from typing import Iterable, Sequence
 
-__all__ = ["OutputFolderError", "OutputFolder", "check_output_folder", "list_files", "file_name", "STORE",
-           "NAME_LIMIT"]
+__all__ = ["OutputFolderError", "OutputFolder", "check_output_folder", "list_files", "file_name", "swap_in",
+           "STORE", "NAME_LIMIT"]
 
 STORE = "store"
 NAME_LIMIT = 200  # bytes of a file name we write (NAME_MAX is 255; room for our temporary prefixes)
@@ -152,6 +152,26 @@ def _exchange(a: Path, b: Path) -> bool:
     raise OSError(code, os.strerror(code), str(a))
 
 
+def swap_in(stage: str | os.PathLike, target: str | os.PathLike) -> None:
+    """Put the finished folder ``stage`` in place of ``target`` (a sibling of it) and remove the old
+    one: one atomic exchange where the system offers it, else two renames (the old folder waits as
+    ``.<name>.old-*`` between them, which `OutputFolder` puts back after a kill)."""
+    from fmibuild.atomic import fsync_dir
+
+    stage, target = Path(stage), Path(target)
+    fsync_dir(stage)
+    if not target.exists():
+        os.rename(stage, target)
+    elif _exchange(stage, target):
+        shutil.rmtree(stage, ignore_errors=True)  # stage now names the old folder
+    else:
+        old = target.parent / f".{target.name}.old-{secrets.token_hex(4)}"
+        os.rename(target, old)
+        os.rename(stage, target)
+        shutil.rmtree(old, ignore_errors=True)
+    fsync_dir(target.parent)
+
+
 class OutputFolder:
     """The staging, lock and swap of one command's ``--out`` (see the module docstring).
 
@@ -266,21 +286,9 @@ class OutputFolder:
     def commit(self) -> Path:
         """Swap the staged set in for ``--out`` (the store moves along); returns ``--out``."""
         assert self.stage is not None, "commit() outside the with block"
-        from fmibuild.atomic import fsync_dir
-
         stage = self.stage
         if self.store and (self.out / STORE).is_dir() and not (stage / STORE).exists():
             os.rename(self.out / STORE, stage / STORE)
-        fsync_dir(stage)
-        if not self.out.exists():
-            os.rename(stage, self.out)
-        elif _exchange(stage, self.out):
-            shutil.rmtree(stage, ignore_errors=True)  # stage now names the old set
-        else:
-            old = self.out.parent / f"{self._prefix('old')}{secrets.token_hex(4)}"
-            os.rename(self.out, old)
-            os.rename(stage, self.out)
-            shutil.rmtree(old, ignore_errors=True)
-        fsync_dir(self.out.parent)
+        swap_in(stage, self.out)
         self.stage = None
         return self.out
