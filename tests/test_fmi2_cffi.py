@@ -124,3 +124,18 @@ def test_each_step_is_one_set_one_step_one_get_per_instance(ctoy, algorithm, mon
         assert per_step[(name, "fmi2SetReal")] == 1
         assert per_step[(name, "fmi2GetReal")] == 1
         assert per_step[(name, "fmi2Instantiate")] == 0 and per_step[(name, "fmi2FreeInstance")] == 0
+
+
+@needs_gcc
+def test_a_binary_that_cannot_be_loaded_is_a_file_error_naming_the_fmu(ctoy, tmp_path):
+    from orchestrator.fmu_files import FmuFileError
+    from orchestrator.master import run_safely
+    from toy_fmus import rewrite_archive
+
+    broken = rewrite_archive(Path(ctoy), tmp_path / "Broken.fmu",
+                             lambda name, data: (name, b"not a shared library" if name.endswith(".so") else data))
+    config = _pair(str(broken))
+    with pytest.raises(FmuFileError, match=r"FMU '.*Broken\.fmu': cannot load its binary"):
+        simulate(config)
+    failed = run_safely(config)
+    assert failed.status == "failed" and "cannot load its binary" in failed.error
