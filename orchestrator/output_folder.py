@@ -182,6 +182,8 @@ class OutputFolder:
     def __init__(self, out: str | os.PathLike, command: str, names: Sequence[str] | None = None,
                  store: bool = False, option: str = "--out"):
         self.out = Path(out)
+        if self.out.is_symlink() and self.out.is_dir():  # swap the folder it points to, keep the link
+            self.out = self.out.resolve()
         self.command = command
         self.names = names
         self.store = store

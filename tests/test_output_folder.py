@@ -259,3 +259,13 @@ def test_with_umask_022_every_file_of_a_sweep_a_report_and_a_build_is_0644(studi
         assert stat.S_IMODE(folder.stat().st_mode) == 0o755
     assert any(k.endswith(".png") for k in _modes(report)) and any(k.endswith(".fmu") for k in _modes(tmp_path / "fmus"))
     assert any(k.startswith("store/") for k in _modes(out)) and "results.h5" in _modes(out)
+
+
+def test_an_out_that_is_a_link_to_a_folder_keeps_the_link(tmp_path):
+    (tmp_path / "real").mkdir()
+    (tmp_path / "real" / "manifest.json").write_text("{}")
+    (tmp_path / "link").symlink_to(tmp_path / "real")
+    with OutputFolder(tmp_path / "link", "test", names=("manifest.json", "new.txt")) as folder:
+        (folder.stage / "new.txt").write_text("new")
+        folder.commit()
+    assert (tmp_path / "link").is_symlink() and list_files(tmp_path / "real") == ["new.txt"]
