@@ -95,10 +95,21 @@ def write_run_csv(result: RunResult, path: str | os.PathLike) -> Path:
     return Path(path)
 
 
+_TABLE_IN_FULL = 1000  # numbers of a CSV reference column written out in the HDF5 config; longer: its repr
+
+
+def _json_default(value: object) -> object:
+    """A CSV reference's column as its numbers when short, else ``FloatTable(n=..., sha256=...)``
+    (an HDF5 attribute should stay small; the file and its hash identify the data)."""
+    if hasattr(value, "tolist") and hasattr(value, "sha256") and len(value) <= _TABLE_IN_FULL:
+        return value.tolist()
+    return str(value)
+
+
 def _config_json(config: RunConfig | None) -> str:
     if config is None:
         return "null"
-    return json.dumps(dataclasses.asdict(config), sort_keys=True, default=str)
+    return json.dumps(dataclasses.asdict(config), sort_keys=True, default=_json_default)
 
 
 def write_hdf5(results: Sequence[RunResult], path: str | os.PathLike,

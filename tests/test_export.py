@@ -196,3 +196,19 @@ def test_atomic_open_on_error_removes_the_temporary_file(tmp_path):
     with atomic_open(tmp_path / "a.txt") as handle:
         handle.write("whole")
     assert (tmp_path / "a.txt").read_text() == "whole" and len(list(tmp_path.iterdir())) == 1
+
+
+def test_a_csv_reference_in_the_hdf5_config_is_its_numbers_when_short_its_hash_when_long(tmp_path):
+    from orchestrator.config import Reference
+    from orchestrator.references import FloatTable
+
+    def config(n):
+        table = FloatTable(np.arange(n, dtype=float))
+        reference = Reference(("c", "r"), "csv", {"file": "t.csv", "column": "x", "times": table, "values": table})
+        return RunConfig(run_id=f"r{n}", fmus=(), connections=(), references=(reference,), start_time=0.0,
+                         stop_time=1.0, step_size=0.1)
+
+    short, long = config(3), config(export._TABLE_IN_FULL + 1)
+    assert json.loads(export._config_json(short))["references"][0]["params"]["times"] == [0.0, 1.0, 2.0]
+    text = export._config_json(long)
+    assert f"FloatTable(n={export._TABLE_IN_FULL + 1}, sha256=" in text and len(text) < 2000
