@@ -269,3 +269,26 @@ def test_an_out_that_is_a_link_to_a_folder_keeps_the_link(tmp_path):
         (folder.stage / "new.txt").write_text("new")
         folder.commit()
     assert (tmp_path / "link").is_symlink() and list_files(tmp_path / "real") == ["new.txt"]
+
+
+@pytest.mark.slow
+def test_a_failed_build_leaves_out_as_it_was_and_a_partial_build_keeps_the_rest(tmp_path, capsys):
+    """`eyecosim build` stages: a bad spec after a good FMU leaves --out untouched (no new FMU, the
+    old bytes); building one FMU keeps every other entry of --out (hard links in the stage)."""
+    from orchestrator.cli import main
+
+    out = tmp_path / "fmus"
+    out.mkdir()
+    (out / "Saturation.fmu").write_bytes(b"old")
+    (out / "notes.txt").write_text("mine")
+    designs = tmp_path / "designs"
+    (designs / "paper").mkdir(parents=True)
+    (designs / "paper" / "Hinf.json").write_text('{"format": "eyecosim-controller", "name": "Hinf"}')
+    assert main(["build", "--designs", str(designs), "--out", str(out), "--no-design",
+                 "--only", "Saturation", "Hinf"]) == 1
+    assert "Hinf" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["Saturation.fmu", "notes.txt"]
+    assert (out / "Saturation.fmu").read_bytes() == b"old"  # the Saturation built before the failure is not in
+    assert main(["build", "--out", str(out), "--only", "Saturation"]) == 0
+    assert (out / "notes.txt").read_text() == "mine" and (out / "Saturation.fmu").read_bytes()[:2] == b"PK"
+    assert [p.name for p in tmp_path.iterdir() if ".staging-" in p.name] == []
