@@ -82,8 +82,9 @@ class RunStore:
 
     def path(self, config: RunConfig) -> Path:
         """Where the entry of ``config`` lives: ``<run_id>.pkl``, or ``_<sha256 of the id>.pkl`` for
-        an id that is not a plain file name (a slash, a space, a leading dot, ...)."""
-        if _SAFE_NAME.fullmatch(config.run_id) and not config.run_id.startswith("."):
+        an id that is not a plain file name (a slash, a space, a leading dot, over 200 characters)."""
+        if (_SAFE_NAME.fullmatch(config.run_id) and not config.run_id.startswith(".")
+                and len(config.run_id) <= 200):  # a longer name than the file system takes: hashed
             return self.folder / f"{config.run_id}.pkl"
         return self.folder / f"_{hashlib.sha256(config.run_id.encode('utf-8')).hexdigest()[:32]}.pkl"
 
