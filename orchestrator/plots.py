@@ -6,8 +6,8 @@ pick and arrange the data (plain arrays, testable without drawing) and return ob
 one call. Figures are drawn on matplotlib's Agg canvas without pyplot, so nothing global changes.
 
 - `plot_step_family`: one controller, one stepped channel, every plant variant: responses on top,
-  control efforts (the command before saturation) below — the paper's Figs. 9 (H-infinity) and 11
-  (reduced mu).
+  control efforts below — the command the robot receives (after the saturation, `plant.u<i>` when
+  recorded, with the limit drawn) — the paper's Figs. 9 (H-infinity) and 11 (reduced mu).
 - `plot_tracking_error_comparison`: |e| = |r - y| of two controllers (PID against the reduced mu
   controller by default) on both channels, every plant variant — the paper's Fig. 14.
 - `plot_tracking`: reference and output of both channels for runs that are not single steps
@@ -69,6 +69,7 @@ class Curve:
     output: np.ndarray
     reference: np.ndarray
     command: np.ndarray | None
+    received: np.ndarray | None = None  # the command after the saturation (plant.u<i>), if recorded
 
     @property
     def error(self) -> np.ndarray:
@@ -97,9 +98,11 @@ def _curve(result: RunResult, config: RunConfig | None, index: int) -> Curve:
         raise PlotError(f"run '{result.run_id}': no reference for channel {index}: record "
                         f"'{reference_key}' or pass the run's RunConfig")
     u = result.signals.get(command_key) if command_key else None
+    received = result.signals.get(f"plant.u{index}")
     return Curve(result.run_id, str(result.labels.get("plant", "")), t,
                  np.asarray(result.signals[output_key], dtype=float), r,
-                 None if u is None else np.asarray(u, dtype=float))
+                 None if u is None else np.asarray(u, dtype=float),
+                 None if received is None else np.asarray(received, dtype=float))
 
 
 def _steps_channel(result: RunResult, config: RunConfig | None, index: int) -> bool:
@@ -155,7 +158,7 @@ class TrackingErrors:
     controllers: tuple[str, ...]
     saturation: str
     curves: Mapping[str, Mapping[str, tuple[Curve, ...]]]
-    summary: Mapping[str, Mapping[str, float]] = field(default_factory=dict)  # max IAE by ch/ctrl
+    summary: Mapping[str, Mapping[str, float]] = field(default_factory=dict)  # median IAE by ch/ctrl
 
     def plot(self, path_stem: str | Path) -> list[Path]:
         """Draw one panel per channel to ``path_stem``.png and .pdf."""
@@ -231,7 +234,8 @@ def select_tracking_errors(results: Iterable[RunResult],
                 ids = {c.run_id for c in family}
                 values = [float(row["iae"]) for row in metrics.rows
                           if row["run"] in ids and row["channel"] == name]
-                summary[name][controller] = max(values) if values else math.nan
+                # the median over the robots: the statistic the report's Fig. 14 claim rows use
+                summary[name][controller] = float(np.median(values)) if values else math.nan
     return TrackingErrors(tuple(controllers), level, curves, summary)
 
 
@@ -272,54 +276,78 @@ def _style(curve: Curve) -> dict:
     return {"linewidth": 0.8, "alpha": 0.75}
 
 
+_SUMMARY_WORDS = {"overshoot_pct": ("overshoot", "{:.1f} %"), "settling_time_s": ("2 % settling time", "{:.2f} s"),
+                  "peak_u": ("peak |u|", "{:.2f} rad")}
+
+
 def _draw_step_family(family: StepFamily, path_stem: str | Path) -> list[Path]:
     figure = _figure(6.0)
     top, bottom = figure.subplots(2, 1, sharex=True)
     symbol = _SYMBOLS[family.channel]
     index = _CHANNELS.index(family.channel) + 1
+    received = all(c.received is not None for c in family.curves)
     for curve in family.curves:
         label = "nominal" if curve.plant == "nominal" else None
         top.plot(curve.time, curve.output, label=label, **_style(curve))
-        if curve.command is not None:
-            bottom.plot(curve.time, curve.command, **_style(curve))
+        effort = curve.received if received else curve.command
+        if effort is not None:
+            bottom.plot(curve.time, effort, **_style(curve))
     reference = family.curves[0]
     top.plot(reference.time, reference.reference, "k--", linewidth=1.0, label="reference")
     perturbed = sum(c.plant != "nominal" for c in family.curves)
     if perturbed:
         top.plot([], [], color="0.5", linewidth=0.8, label=f"perturbed ({perturbed}, in colour)")
-    top.set_ylabel(f"y{index} = {symbol} − {symbol}0 [rad]")
-    title = f"{family.controller}: step on {symbol}, saturation {family.saturation}"
-    worst = [f"{k} = {v:.3g}" for k, v in family.summary.items() if not math.isnan(v)]
-    if worst:
-        title += "\nworst over the plants: " + ", ".join(worst)
+    top.set_ylabel(f"{symbol} − {symbol}0 [rad]")
+    saturation = "no saturation" if family.saturation == "none" else f"saturation ±{family.saturation} rad"
+    title = f"{family.controller}: step on {symbol}, {saturation}"
+    words = [f"{_SUMMARY_WORDS[k][0]} {_SUMMARY_WORDS[k][1].format(v)}" if k in _SUMMARY_WORDS else f"{k} {v:.3g}"
+             for k, v in family.summary.items() if not math.isnan(v)]
+    if words:
+        where = f"worst over the {len(family.curves)} robots" if len(family.curves) > 1 else "the robot"
+        title += f"\n{where}: " + ", ".join(words)
     top.set_title(title, fontsize=10)
     top.grid(True, alpha=0.3)
     top.legend(loc="lower right", fontsize=8)
-    bottom.set_ylabel(f"u{index} (controller output) [rad]")
-    bottom.set_xlabel("t [s]")
+    if family.saturation != "none":
+        try:
+            limit = float(family.saturation)
+        except ValueError:
+            limit = None
+        if limit is not None:
+            for sign in (1, -1):
+                bottom.axhline(sign * limit, color="red", linestyle=":", linewidth=1.0,
+                               label="saturation limit" if sign > 0 else None)
+            bottom.legend(loc="upper right", fontsize=8)
+    bottom.set_ylabel(f"command on {symbol}, " + ("received by the robot" if received else "controller output")
+                      + " [rad]")
+    bottom.set_xlabel("time [s]")
     bottom.grid(True, alpha=0.3)
     return save_figure(figure, path_stem)
+
+
+_LINESTYLES = ("--", "-", ":", "-.")
 
 
 def _draw_tracking_errors(errors: TrackingErrors, path_stem: str | Path) -> list[Path]:
     figure = _figure(6.0)
     axes = figure.subplots(len(_CHANNELS), 1, sharex=True)
     for ax, name in zip(axes, _CHANNELS):
-        for color, controller in zip(_COLORS, errors.controllers):
-            for curve in errors.curves[name][controller]:
+        for color, style, controller in zip(_COLORS, _LINESTYLES, errors.controllers):
+            family = errors.curves[name][controller]
+            for curve in family:
                 nominal = curve.plant == "nominal"
-                ax.plot(curve.time, np.abs(curve.error), color=color,
-                        linewidth=1.6 if nominal else 0.6, alpha=1.0 if nominal else 0.4,
-                        label=controller if nominal or len(errors.curves[name][controller]) == 1
-                        else None)
-            worst = errors.summary.get(name, {}).get(controller)
-            if worst is not None and not math.isnan(worst):
-                ax.plot([], [], " ", label=f"{controller}: max IAE {worst:.3g} rad·s")
-        ax.set_ylabel(f"|e| on {_SYMBOLS[name]} [rad]")
-        ax.set_title(f"step on {_SYMBOLS[name]}, saturation {errors.saturation}", fontsize=10)
+                ax.plot(curve.time, np.abs(curve.error), color=color, linestyle=style,
+                        linewidth=1.8 if nominal else 0.7, alpha=1.0 if nominal else 0.35)
+            median = errors.summary.get(name, {}).get(controller)
+            label = controller + (f" (median IAE over {len(family)} robots {median:.3g} rad·s)"
+                                  if median is not None and not math.isnan(median) else "")
+            ax.plot([], [], color=color, linestyle=style, linewidth=1.8, label=label)
+        saturation = "no saturation" if errors.saturation == "none" else f"saturation ±{errors.saturation} rad"
+        ax.set_ylabel(f"tracking error |r − y| on {_SYMBOLS[name]} [rad]", fontsize=8)
+        ax.set_title(f"step on {_SYMBOLS[name]}, {saturation}; thick: nominal robot, thin: perturbed", fontsize=10)
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
-    axes[-1].set_xlabel("t [s]")
+    axes[-1].set_xlabel("time [s]")
     return save_figure(figure, path_stem)
 
 

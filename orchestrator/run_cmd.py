@@ -18,7 +18,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     add_common_arguments(parser)
     parser.add_argument("--run", metavar="RUN_ID", default=None,
-                        help="the run to execute (default: every sweep axis at its first value)")
+                        help="the run to execute (default: every sweep axis at its first value); ids are "
+                             "the sweep axes' values joined by '__', e.g. MuReduced__nominal__sat1.5__step_phi: "
+                             "`eyecosim sweep` prints them, its metrics.csv (column run_id) and manifest.json "
+                             "list every one, and an unknown id prints the closest ones")
 
 
 def select_run(run_id: str | None):

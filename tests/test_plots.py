@@ -178,3 +178,24 @@ def test_plot_sweep_of_runs_without_a_plant_draws_nothing(tmp_path):
     result = RunResult(run_id="toy", labels={}, status="ok", time=np.array([0.0, 0.5, 1.0]),
                        signals={"gain.y": np.zeros(3)})
     assert plot_sweep([result], [config], tmp_path) == []
+
+
+def test_tracking_error_summary_is_the_median_iae_as_in_the_claims():
+    results, configs = _runs()
+    metrics = compute_metrics(results, configs)
+    errors = select_tracking_errors(results, configs=configs, metrics=metrics)
+    rows = metrics.select(controller="PID", channel="phi", reference="step_phi")
+    assert errors.summary["phi"]["PID"] == pytest.approx(float(np.median(rows.column("iae"))))
+
+
+def test_effort_panel_shows_the_command_after_the_saturation(tmp_path):
+    """With plant.u<i> recorded the curve carries the received command, clipped at the limit."""
+    results, configs = _runs(saturations=("1.5",))
+    for result in results:
+        for i in (1, 2):
+            result.signals[f"plant.u{i}"] = np.clip(result.signals[f"controller.u{i}"] * 10, -1.5, 1.5)
+    family = select_step_family(results, "PID", "phi", saturation="1.5", configs=configs)
+    nominal = family.curves[0]
+    assert np.max(nominal.command) > 1.5 >= np.max(nominal.received)
+    np.testing.assert_array_equal(nominal.received, np.clip(nominal.command * 10, -1.5, 1.5))
+    _assert_files(family.plot(tmp_path / "fig9_sat"), tmp_path)
