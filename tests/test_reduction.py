@@ -14,6 +14,7 @@ from controller_fmu.reduction import (
 )
 from controller_fmu.spec import read_spec
 from design_run import paper_design, uncertainty_set_members
+from tolerances import freqresp_error, tf_error
 
 OMEGA = np.logspace(-4, 7, 800)
 
@@ -90,14 +91,18 @@ def test_defective_controller_falls_back_to_lyapunov_hsv():
     K = control.ss([[-1.0, 1.0], [0.0, -1.0]], [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]])
     np.testing.assert_allclose(hankel_singular_values(K), [(np.sqrt(2) + 1) / 4, (np.sqrt(2) - 1) / 4], rtol=1e-9)
     ref = np.array([complex(control.tf(K)(1j * w)) for w in OMEGA[::40]])
-    np.testing.assert_allclose(freqresp(modal_realization(K), OMEGA[::40])[:, 0, 0], ref, rtol=1e-9)
+    modal = modal_realization(K)  # derived: each evaluation within its own bound (tests/tolerances.py)
+    bound = freqresp_error(modal, OMEGA[::40])[:, 0, 0] + tf_error(control.tf(K), OMEGA[::40])
+    assert np.all(np.abs(freqresp(modal, OMEGA[::40])[:, 0, 0] - ref) <= bound)
 
 
 def test_modal_realization_same_frequency_response():
     sys = control.tf([1e5, 3e6, 1.0], [1.0, 1e5 + 2.001, 2.001e5 + 0.002, 0.2])
     modal = modal_realization(sys)
     ref = np.array([complex(sys(1j * w)) for w in OMEGA[::20]])
-    np.testing.assert_allclose(freqresp(modal, OMEGA[::20])[:, 0, 0], ref, rtol=1e-7)
+    # Derived: poles 1e-6 .. 1e5 apart, so the polynomial form is ill-conditioned (tf_error says how).
+    bound = freqresp_error(modal, OMEGA[::20])[:, 0, 0] + tf_error(sys, OMEGA[::20])
+    assert np.all(np.abs(freqresp(modal, OMEGA[::20])[:, 0, 0] - ref) <= bound)
 
 
 def test_tune_reduced_never_worse(run):

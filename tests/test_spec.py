@@ -19,6 +19,7 @@ from controller_fmu.runtime.lti import LtiController
 from controller_fmu.runtime.pid import PidController
 from controller_fmu.runtime.spec import SpecError, load_spec, parse_spec, validate_spec
 from controller_fmu.spec import PidGains, read_spec, spec_to_json, write_spec
+from tolerances import EPS, SAFETY, evalfr_error, recursion_bound, rel_fro, zoh_bounds
 
 SOURCE = "designs/paper/MuReduced.json"
 CREATED = "2026-12-13T06:00:00Z"
@@ -216,8 +217,10 @@ def test_lti_round_trip_has_the_same_frequency_response(tmp_path):
     assert systems[0].nstates == 4 and systems[1].nstates == 14
     for original, restored in zip((c_mu1, stiff), systems):
         expected = _frequency_response(original)
-        # repr of a float round-trips exactly; the tf → ss realization is the only rounding.
-        assert np.abs(_frequency_response(restored) - expected).max() <= 1e-9 * np.abs(expected).max()
+        # repr of a float round-trips exactly; the tf → ss realization (one similarity, balanced) and
+        # the two evaluations round: derived bound of each evaluation, the realization's counted like one.
+        bound = 2 * evalfr_error(restored, OMEGA) + evalfr_error(original, OMEGA)
+        assert np.all(np.abs(_frequency_response(restored) - expected) <= bound)
     assert np.array_equal(systems[1].A, stiff.A) and np.array_equal(systems[1].B, stiff.B)
 
 
@@ -238,8 +241,12 @@ def test_pid_round_trip_is_the_parallel_pid(tmp_path):
     data, systems = read_spec(path)
     assert data["channels"][0]["u_max"] == 0.5 and "u_max" not in data["channels"][1]
     s = 1j * OMEGA
-    assert np.allclose(_frequency_response(systems[0]), 2.0 + 3.0 / s + 0.1 * s / (0.01 * s + 1), rtol=1e-13)
-    assert np.allclose(_frequency_response(systems[1]), 1.0 + 0.5 / s, rtol=1e-13)
+    # Derived: the state space's evaluation bound plus a few roundings of each term of the gains' form.
+    terms = (2.0, 3.0 / s, 0.1 * s / (0.01 * s + 1))
+    assert np.all(np.abs(_frequency_response(systems[0]) - sum(terms)) <=
+                  evalfr_error(systems[0], OMEGA) + SAFETY * 8 * EPS * sum(np.abs(t) for t in terms))
+    assert np.all(np.abs(_frequency_response(systems[1]) - (1.0 + 0.5 / s)) <=
+                  evalfr_error(systems[1], OMEGA) + SAFETY * 4 * EPS * (1.0 + np.abs(0.5 / s)))
     controller = load_controller(str(path), 1e-3)
     assert isinstance(controller, PidController)
     assert controller.step([1.0, 1.0]) == [0.5, 1.0]  # φ clamped at u_max; γ: kp e at t = 0
@@ -257,7 +264,10 @@ def test_written_spec_steps_like_its_zoh_discretization(tmp_path):
     ours = np.array([controller.step([e, -e]) for e in errors])
     discrete = scipy.signal.cont2discrete((c_mu1.A, c_mu1.B, c_mu1.C, c_mu1.D), 1e-3, method="zoh")
     _, reference, _ = scipy.signal.dlsim((*discrete[:4], 1e-3), errors)
-    assert np.allclose(ours[:, 0], reference[:, 0], rtol=1e-10, atol=1e-10 * np.abs(reference).max())
+    # Derived: both discretizations within 2·zoh_bounds, both recursions within recursion_bound.
+    bound_ad, bound_bd = zoh_bounds(c_mu1.A, c_mu1.B, 1e-3)
+    bound = 2 * recursion_bound(*discrete[:4], errors, rel_ad=2 * bound_ad, rel_bd=2 * bound_bd)
+    assert np.all(np.abs(ours[:, 0] - reference[:, 0]) <= bound)
     assert np.array_equal(ours[:, 1], -ours[:, 0])
 
 
@@ -332,7 +342,7 @@ DESIGN_SPECS = sorted(p for p in (Path(__file__).resolve().parents[1] / "designs
 @pytest.mark.skipif(not DESIGN_SPECS, reason="no committed designs/<preset>/*.json yet")
 @pytest.mark.parametrize("path", DESIGN_SPECS, ids=[f"{p.parent.name}/{p.stem}" for p in DESIGN_SPECS])
 def test_committed_design_specs_load_and_discretize_like_scipy(path):
-    """Every shipped spec validates, and its 1 ms ZOH matches scipy (1e-12 relative, 1-norm)."""
+    """Every shipped spec validates, and its 1 ms ZOH matches scipy (within both ZOH error bounds)."""
     import scipy.signal
 
     spec = load_spec(str(path))
@@ -344,5 +354,8 @@ def test_committed_design_specs_load_and_discretize_like_scipy(path):
         reference = scipy.signal.cont2discrete(
             tuple(np.array(m, dtype=float) for m in (channel.a, channel.b, channel.c, channel.d)), 1e-3, "zoh")
         ad, bd = runtime.discrete
-        assert np.linalg.norm(np.array(ad) - reference[0], 1) <= 1e-12 * np.linalg.norm(reference[0], 1)
-        assert np.linalg.norm(np.array(bd) - reference[1][:, 0], 1) <= 1e-12 * np.linalg.norm(reference[1], 1)
+        # Derived: ours and scipy's are each within zoh_bounds (n·ε·κ_exp of the augmented matrix;
+        # scipy does not balance, so for the stiff H-infinity realization that is the looser one).
+        bound_ad, bound_bd = zoh_bounds(channel.a, channel.b, 1e-3)
+        assert rel_fro(ad, reference[0]) <= 2 * bound_ad
+        assert rel_fro(np.array(bd), reference[1][:, 0]) <= 2 * bound_bd

@@ -29,6 +29,7 @@ __all__ = [
     "sum_bound",
     "freqresp_error",
     "tf_error",
+    "evalfr_error",
 ]
 
 EPS = float(np.finfo(float).eps)  # 2.2e-16, the spacing of doubles at 1 (twice the unit round-off)
@@ -181,16 +182,20 @@ def freqresp_error(sys, omega) -> np.ndarray:
                    + np.abs(data.C)[None] @ rb + abs_d)
     # The modal route (controller_fmu.loops.freqresp diagonalizes A = V Λ V⁻¹ when κ(V) < 1e8) sums
     # the partial fractions (C V)_i (V⁻¹ B)_i / (jω − λ_i), whose sizes can far exceed |G| (they
-    # cancel), each known to ~κ(V)·ε (Bauer-Fike: eigenvalues and eigenvectors to κ(V)·ε).
+    # cancel). C V rounds to n·ε·|C||V| entrywise, the solve V⁻¹ B to n·ε·κ(V)·‖(V⁻¹ B)_j‖ normwise per
+    # column (first order: each error times the other factor), and an eigenvalue moves by
+    # ~κ(V)·ε·‖A‖ (Bauer-Fike; ‖A‖ of the balanced A: LAPACK's geev balances first), changing its
+    # fraction by κ(V)·ε·‖A‖ / |jω − λ_i| relative.
     eigvals, vecs = np.linalg.eig(data.A)
-    cm = np.abs(data.C @ vecs)  # (p, n)
-    bm = np.abs(np.linalg.solve(vecs, data.B))  # (n, m)
-    # An eigenvalue moves by ~κ(V)·ε·‖A‖ (‖A‖ of the balanced A: LAPACK's geev balances first), which
-    # changes its fraction by the relative amount κ(V)·ε·‖A‖ / |jω − λ_i|.
+    cm, bm = np.abs(data.C @ vecs), np.abs(np.linalg.solve(vecs, data.B))  # (p, n), (n, m)
+    cm_abs = np.abs(data.C) @ np.abs(vecs)
+    bm_abs = float(np.linalg.cond(vecs)) * np.broadcast_to(np.linalg.norm(bm, axis=0)[None, :], bm.shape)
     distance = np.abs(1j * omega[:, None] - eigvals[None, :])  # (N, n)
-    shift = float(np.linalg.norm(balance(data.A)[0], 2)) / distance
-    fractions = np.einsum("pn,kn,nm->kpm", cm, (1.0 + shift) / distance, bm)
-    sensitivity = sensitivity + float(np.linalg.cond(vecs)) * fractions
+    shift = float(np.linalg.cond(vecs)) * float(np.linalg.norm(balance(data.A)[0], 2)) / distance
+    products = (np.einsum("pn,kn,nm->kpm", cm_abs, 1.0 / distance, bm)
+                + np.einsum("pn,kn,nm->kpm", cm, 1.0 / distance, bm_abs))
+    moved = float(np.linalg.cond(vecs)) * np.einsum("pn,kn,nm->kpm", cm, (1.0 + shift) / distance, bm)
+    sensitivity = sensitivity + products + moved
     return SAFETY * n * EPS * sensitivity
 
 
@@ -210,3 +215,25 @@ def tf_error(sys, omega) -> np.ndarray:
         return 2 * max(degree, 1) * EPS * size / np.abs(np.polyval(coefficients, s))
 
     return SAFETY * (relative(num) + relative(den) + EPS) * np.abs(np.polyval(num, s) / np.polyval(den, s))
+
+
+def evalfr_error(sys, omega) -> np.ndarray:
+    """Absolute error bound of python-control's own evaluation sys(jω) (SISO), per ω.
+
+    A TransferFunction is Horner's rule (tf_error). A StateSpace is solved at each frequency (LAPACK
+    or slycot's Hessenberg tb05ad), normwise backward stable: the resolvent is known to n·ε·κ(jωI − A)
+    relative, so G to n·ε·(κ + 1)·‖C‖‖(jωI − A)⁻¹‖‖B‖ + ε|D| (2-norms).
+    """
+    import control
+
+    if isinstance(sys, control.TransferFunction):
+        return tf_error(sys, omega)
+    a, b, c, d = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (sys.A, sys.B, sys.C, sys.D))
+    omega = np.asarray(omega, dtype=float)
+    n = a.shape[0]
+    if n == 0:
+        return SAFETY * EPS * np.abs(d[0, 0]) * np.ones(omega.size)
+    singular = np.linalg.svd(1j * omega[:, None, None] * np.eye(n)[None] - a[None], compute_uv=False)
+    norm_r, kappa = 1.0 / singular[:, -1], singular[:, 0] / singular[:, -1]
+    gain = np.linalg.norm(c, 2) * norm_r * np.linalg.norm(b, 2)
+    return SAFETY * EPS * (n * (kappa + 1.0) * gain + abs(d[0, 0]))
