@@ -1,6 +1,7 @@
 """``eyecosim validate [FMU ...]``: the checks `run` refuses on, FMPy's `validate_fmu` and our rules (`fmibuild.checks`).
 
-Without arguments every ``*.fmu`` in ``fmus/`` at the project root is checked. Prints each FMU with
+Without arguments every ``*.fmu`` in ``fmus/`` (the native flavour) and ``fmus/python/`` (the pythonfmu
+flavour) at the project root is checked. Prints each FMU with
 "ok" or its problems; an FMU that cannot be read at all (no such file, not a zip, ill-formed XML, a
 DTD or entity bomb) is one line, and the next FMU is checked. Nothing is extracted and nothing is
 written outside a private temporary folder, whatever the archive holds. The exit code is 0 only if
@@ -19,7 +20,7 @@ DEFAULT_FMU_DIR = Path(__file__).resolve().parent.parent / "fmus"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of the `validate` subcommand."""
     parser.add_argument("fmus", nargs="*", metavar="FMU",
-                        help="FMU archives to check (default: every *.fmu in fmus/)")
+                        help="FMU archives to check (default: every *.fmu in fmus/ and fmus/python/)")
     parser.add_argument("--max-fmu-bytes", metavar="SIZE", default=None,
                         help="refuse an FMU whose members expand to more than SIZE bytes (e.g. 300M, 1G; "
                              "default $EYECOSIM_FMU_MAX_BYTES or 256M)")
@@ -46,7 +47,8 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"eyecosim validate: {exc}", file=sys.stderr)
         return 2
-    paths = [Path(p) for p in args.fmus] or sorted(DEFAULT_FMU_DIR.glob("*.fmu"))
+    paths = [Path(p) for p in args.fmus] or [*sorted(DEFAULT_FMU_DIR.glob("*.fmu")),
+                                              *sorted((DEFAULT_FMU_DIR / "python").glob("*.fmu"))]
     if not paths:
         print(f"eyecosim validate: no FMU given and none in {DEFAULT_FMU_DIR}; run `eyecosim build`",
               file=sys.stderr)
