@@ -22,13 +22,16 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .dk import DKResult, dk_iteration
-from .hinf import MixedSensitivityDesign, design_hinf
+from .dk import DKResult, dk_iteration, scaled_plant
+from .hinf import DigitalController, MixedSensitivityDesign, augmented_plant, design_hinf, digital_controller
 from .loops import StateSpaceData, step_metrics
 from .mu import analyse_controller
 from .printed import PAPER_CLAIMS, PrintedAnalysis, analyse_printed
 from .problem import DesignProblem, SynthesisError, paper_problem
-from .reduction import best_reduction, hankel_singular_values, modal_realization, tune_reduced
+from .reduction import (best_tuned_reduction, fast_modes, hankel_singular_values, modal_realization,
+                        residualize_fast_modes)
+from .sampled import DESIGN_SAMPLE_TIME, nyquist_frequency, sampled_rp_mu
+from .weights import effort_weight, performance_weight
 
 __all__ = [
     "PRESETS",
@@ -62,6 +65,8 @@ class DesignSettings:
     max_dk_iterations: int = 8
     reduced_order: int = 4
     tune_evaluations: int = 1500
+    #: the sample time [s] of the loop the controllers run in: no shipped mode above pi/sample_time
+    sample_time: float = DESIGN_SAMPLE_TIME
 
 
 @dataclass
@@ -69,8 +74,10 @@ class ChannelDesign:
     """Everything designed for one channel, plus per-stage wall times [s]."""
 
     name: str
-    hinf: MixedSensitivityDesign
+    hinf: MixedSensitivityDesign  # the optimal design (gamma_opt, the paper's Sec. V numbers)
+    hinf_digital: DigitalController  # the shipped H-infinity controller (every mode below pi/h)
     dk: DKResult
+    mu_full_digital: DigitalController  # the best D-K iterate's K step, fit for the sampled loop
     mu_full: StateSpaceData
     mu_reduced: StateSpaceData
     reduced_from: dict
@@ -150,25 +157,75 @@ def _pid(channel, reference: StateSpaceData) -> tuple[Any, dict]:
     return gains, rule
 
 
+#: Magnitude band [rad/s] of the order-4 controller's zeros and poles; the upper end is pi/h at design time.
+REDUCED_ROOT_BAND_LOW: float = 1e-4
+#: The D-scale fit's corners stay below this fraction of pi/h: a D-scale pole becomes a mode of the mu
+#: controller (at the band's edge it would sit at the Nyquist frequency), and the scales matter near
+#: the mu peak (10-20 rad/s), far below.
+DSCALE_BAND_TOP: float = 0.5
+
+
+def _digital_iterates(channel, dk: DKResult, sample_time: float) -> list[DigitalController | None]:
+    """Every D-K iterate's K step solved again with `hinf.digital_controller` (no mode above pi/h);
+    None for an iterate that has no such controller within the gamma ladder."""
+    P = augmented_plant(channel.G, performance_weight(dk.a), effort_weight(channel.alpha), channel.W,
+                        uncertainty_input=True, channel=channel.name)
+    out: list[DigitalController | None] = []
+    for it in dk.iterates:
+        Pd = P if it.dscale is None else scaled_plant(P, it.dscale)
+        try:
+            out.append(digital_controller(Pd, it.gamma, sample_time, channel=channel.name))
+        except SynthesisError:
+            out.append(None)  # this iterate has no controller fit for the loop; the others may
+    if all(d is None for d in out):
+        raise SynthesisError(f"channel {channel.name!r}: no D-K iterate has a controller with every mode "
+                             f"below pi/h = {nyquist_frequency(sample_time):.6g} rad/s")
+    return out
+
+
 def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDesign:
-    """All controllers of one channel (stages timed: hinf, dk, reduction, printed, pid)."""
+    """All controllers of one channel (stages timed: hinf, dk, reduction, printed, pid).
+
+    Every LTI controller shipped has all its modes below pi/h (h = ``settings.sample_time``): the H-inf
+    and full mu controllers are the K steps a little above the optimal gamma (`hinf.digital_controller`),
+    the order-4 mu controller is reduced from those and tuned for the continuous RP mu with its poles and
+    zeros below pi/h (docs/design.md).
+    """
     settings = settings or DesignSettings()
+    h = settings.sample_time
+    nyquist = nyquist_frequency(h)
     times: dict[str, float] = {}
     hinf = _timed(times, "hinf", lambda: design_hinf(channel))
+    hinf_digital = _timed(times, "hinf", lambda: digital_controller(
+        augmented_plant(channel.G, performance_weight(channel.a_hinf), effort_weight(channel.alpha), channel.W,
+                        channel=channel.name), hinf.gamma, h, channel=channel.name))
     dk = _timed(times, "dk", lambda: dk_iteration(
-        channel, dscale_order=settings.dscale_order, max_iterations=settings.max_dk_iterations))
+        channel, dscale_order=settings.dscale_order, max_iterations=settings.max_dk_iterations,
+        dscale_band=(1e-3, DSCALE_BAND_TOP * nyquist)))
+    digital = _timed(times, "dk", lambda: _digital_iterates(channel, dk, h))
+    # the shipped full-order mu controller: the best iterate's digital K step (or the best one that has one)
+    fit = [(analyse_controller(channel, d.K).peak_mu, i) for i, d in enumerate(digital) if d is not None]
+    best_digital = digital[dk.best_index] if digital[dk.best_index] is not None else digital[min(fit)[1]]
 
     def reduce() -> tuple:
-        stable = [it.K for it in dk.iterates]
-        best = best_reduction(channel, stable, order=settings.reduced_order)
-        tuned = tune_reduced(channel, best.K, max_evaluations=settings.tune_evaluations)
+        band = (REDUCED_ROOT_BAND_LOW, nyquist * (1 - 1e-6))
+        candidate, tuned, tuned_peak = best_tuned_reduction(
+            channel, [d.K if d is not None else None for d in digital], order=settings.reduced_order,
+            max_evaluations=settings.tune_evaluations, root_band=band)
+        # the untuned candidate may carry a mode above pi/h (truncation keeps what it keeps): remove it
+        untuned = residualize_fast_modes(candidate.K, nyquist)
+        untuned_analysis = analyse_controller(channel, untuned)
         # keep the tuned controller only if it is better and stable with every model
         tuned_analysis = analyse_controller(channel, tuned)
-        chosen = tuned if (tuned_analysis.all_stable and tuned_analysis.peak_mu < best.peak_mu) else best.K
-        hsv = hankel_singular_values(dk.best.K)
-        source = {"iterate": best.source_iterate, "method": best.method,
-                  "tuned": chosen is tuned}
-        return chosen, source, best.peak_mu, hsv
+        better = tuned_analysis.all_stable and (tuned_peak < untuned_analysis.peak_mu
+                                                or not untuned_analysis.all_stable)
+        chosen = tuned if better else untuned
+        if fast_modes(chosen, nyquist).size:
+            raise SynthesisError(f"channel {channel.name!r}: the order-{settings.reduced_order} mu controller has "
+                                 f"modes above pi/h = {nyquist:.6g} rad/s")
+        hsv = hankel_singular_values(best_digital.K)
+        source = {"iterate": candidate.source_iterate, "method": candidate.method, "tuned": chosen is tuned}
+        return chosen, source, untuned_analysis.peak_mu, hsv
 
     reduced, reduced_from, untuned_peak, hsv = _timed(times, "reduction", reduce)
     printed = _timed(times, "printed", lambda: analyse_printed(channel))
@@ -176,8 +233,10 @@ def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDe
     return ChannelDesign(
         name=channel.name,
         hinf=hinf,
+        hinf_digital=hinf_digital,
         dk=dk,
-        mu_full=modal_realization(dk.best.K),
+        mu_full_digital=best_digital,
+        mu_full=modal_realization(best_digital.K),
         mu_reduced=reduced,
         reduced_from=reduced_from,
         peak_reduced_untuned=untuned_peak,
@@ -191,7 +250,7 @@ def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDe
 
 def _controllers(design: ChannelDesign) -> dict[str, Any]:
     out = {
-        "Hinf": modal_realization(design.hinf.K),
+        "Hinf": modal_realization(design.hinf_digital.K),
         "MuFull": design.mu_full,
         "MuReduced": design.mu_reduced,
         "MuPaper": design.printed.K,
@@ -206,8 +265,11 @@ def _round(value: float, digits: int = 12) -> float:
     return float(f"{float(value):.{digits}g}")
 
 
-def _channel_summary(channel, design: ChannelDesign) -> dict[str, Any]:
+def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN_SAMPLE_TIME) -> dict[str, Any]:
     controllers = _controllers(design)
+    rp_sampled: dict[str, float] = {}
+    stable_sampled: dict[str, bool] = {}
+    pole_max: dict[str, float] = {}
     rp: dict[str, float] = {}
     rs: dict[str, float] = {}
     nominal: dict[str, float] = {}
@@ -222,11 +284,16 @@ def _channel_summary(channel, design: ChannelDesign) -> dict[str, Any]:
         rs[name] = _round(analysis.robust_stability)
         nominal[name] = _round(analysis.nominal_performance)
         stable[name] = bool(analysis.all_stable)
+        sampled = sampled_rp_mu(channel, K, sample_time)
+        rp_sampled[name] = _round(sampled.peak_mu)
+        stable_sampled[name] = bool(sampled.all_stable)
+        poles = np.linalg.eigvals(K.A) if K.order else np.zeros(0)
+        pole_max[name] = _round(float(np.max(np.abs(poles))) if poles.size else 0.0)
         metrics = step_metrics(channel.G, K)
         step[name] = {"overshoot_pct": _round(metrics.overshoot_pct, 6),
                       "settling_time_s": _round(metrics.settling_time, 6),
                       "peak_effort": _round(metrics.peak_effort, 6)}
-    hinf_at_1 = analyse_controller(channel, design.hinf.K, a=channel.a_hinf)
+    hinf_at_1 = analyse_controller(channel, controllers["Hinf"], a=channel.a_hinf)
     paper = PAPER_REFERENCE[channel.name]
     summary = {
         "hinf": {
@@ -238,6 +305,7 @@ def _channel_summary(channel, design: ChannelDesign) -> dict[str, Any]:
             "rp_mu_at_a_hinf": _round(hinf_at_1.peak_mu),
             "a": channel.a_hinf,
             "alpha": channel.alpha,
+            "shipped": _digital_summary(design.hinf_digital),
         },
         "mu": {
             "history": [_round(v) for v in design.dk.history],
@@ -254,8 +322,13 @@ def _channel_summary(channel, design: ChannelDesign) -> dict[str, Any]:
             "a": channel.a_mu,
             "alpha": channel.alpha,
             "dscale_order": int(design.dk.iterates[-1].dscale.order) if design.dk.iterates[-1].dscale else 0,
+            "full_shipped": _digital_summary(design.mu_full_digital),
         },
         "rp_peak_mu": rp,
+        "rp_peak_mu_sampled": rp_sampled,
+        "stable_with_all_models_sampled": stable_sampled,
+        "max_pole_magnitude": pole_max,
+        "nyquist_frequency": _round(nyquist_frequency(sample_time)),
         "rs_peak_wt": rs,
         "np_peak": nominal,
         "stable_with_all_models": stable,
@@ -277,12 +350,22 @@ def _channel_summary(channel, design: ChannelDesign) -> dict[str, Any]:
     return summary
 
 
+def _digital_summary(digital: DigitalController) -> dict[str, Any]:
+    """How a shipped K step was made fit for the sampled loop (gamma above the optimum, modes removed)."""
+    return {"gamma": _round(digital.gamma), "gamma_above_optimum": _round(digital.ladder_step),
+            "closed_loop_norm": _round(digital.norm),
+            "residualized_poles": [_round(v) for v in digital.residualized],
+            "order": int(digital.K.order)}
+
+
 def _spec_design(name: str, channel, design: ChannelDesign) -> dict[str, Any]:
     base = {"a": channel.a_mu, "alpha": channel.alpha, "W": _tf_json(channel.W), "G": _tf_json(channel.G)}
     if name == "Hinf":
-        return {**base, "a": channel.a_hinf, "gamma": _round(design.hinf.gamma), "wt_peak": _round(design.hinf.wt_peak)}
+        return {**base, "a": channel.a_hinf, "gamma": _round(design.hinf.gamma), "wt_peak": _round(design.hinf.wt_peak),
+                "gamma_shipped": _round(design.hinf_digital.gamma)}
     if name == "MuFull":
-        return {**base, "mu_history": [_round(v) for v in design.dk.history], "order": int(design.mu_full.order)}
+        return {**base, "mu_history": [_round(v) for v in design.dk.history], "order": int(design.mu_full.order),
+                "gamma_above_optimum": _round(design.mu_full_digital.ladder_step)}
     if name == "MuReduced":
         return {**base, "order": int(design.mu_reduced.order), "order_full": int(design.mu_full.order),
                 "reduced_from": design.reduced_from}
@@ -300,9 +383,12 @@ def _tf_json(sys) -> dict[str, list[float]]:
 
 
 METHODS = {
-    "Hinf": "H-infinity mixed sensitivity (Eq. 7), gamma bisection over sb10fd",
-    "MuFull": "mu-synthesis by D-K iteration (full order)",
-    "MuReduced": "mu-synthesis D-K, balanced reduction to order 4, order-4 parameters tuned for peak mu",
+    "Hinf": "H-infinity mixed sensitivity (Eq. 7), gamma bisection over sb10fd; shipped at the smallest gamma "
+            "just above the optimum whose controller has every mode below pi/h",
+    "MuFull": "mu-synthesis by D-K iteration (full order), last K step just above its optimal gamma so that "
+              "every mode is below pi/h",
+    "MuReduced": "mu-synthesis D-K, balanced reduction to order 4, order-4 parameters tuned for peak mu with "
+                 "poles and zeros below pi/h",
     "MuPaper": "the paper's printed reduced mu controllers (Eq. 15-16)",
     "PID": "PID tuned for step IAE within the reduced mu controller's Ms and effort budget and ||WT|| <= 1 "
            "(controller_fmu.pid_tuning)",
@@ -319,6 +405,7 @@ class PresetDesign:
     summaries: dict  # name -> per-channel summary
     stage_times: dict  # stage -> seconds
     started: float  # perf_counter at the start (for the total time)
+    sample_time: float = DESIGN_SAMPLE_TIME  # [s], stated in every spec
 
 
 def run_design(preset: str, settings: DesignSettings | None = None, *,
@@ -332,9 +419,10 @@ def run_design(preset: str, settings: DesignSettings | None = None, *,
         designs[channel.name] = design_channel(channel, settings)
         for stage, seconds in designs[channel.name].times.items():
             stage_times[f"{channel.name}.{stage}"] = seconds
+    h = (settings or DesignSettings()).sample_time
     summaries = _timed(stage_times, "analysis", lambda: {
-        ch.name: _channel_summary(ch, designs[ch.name]) for ch in problem.channels})
-    return PresetDesign(preset, problem, designs, summaries, stage_times, started)
+        ch.name: _channel_summary(ch, designs[ch.name], h) for ch in problem.channels})
+    return PresetDesign(preset, problem, designs, summaries, stage_times, started, h)
 
 
 def write_design(result: PresetDesign, out_dir: str | os.PathLike[str] = "designs") -> dict[str, Any]:
@@ -362,13 +450,14 @@ def write_design(result: PresetDesign, out_dir: str | os.PathLike[str] = "design
                 kind = "lti"
             spec.write_spec(staging / f"{name}.json", name, kind, channels, METHODS[name], preset,
                             {ch.name: _spec_design(name, ch, designs[ch.name]) for ch in problem.channels},
-                            created=created)
+                            created=created, sample_time=result.sample_time)
         stage_times["write"] = time.perf_counter() - write_start
         stage_times["total"] = time.perf_counter() - result.started
         summary = {
             "format": "eyecosim-design-summary",
             "format_version": 1,
             "preset": preset,
+            "sample_time": result.sample_time,
             "source": _jsonable(problem.source),
             "channels": result.summaries,
             "controllers": [n for n in CONTROLLER_NAMES if (staging / f"{n}.json").exists()],

@@ -191,8 +191,13 @@ def dk_iteration(
     weight_power: float = 8.0,
     omega: np.ndarray | None = None,
     gamma_rtol: float = 1e-4,
+    dscale_band: tuple[float, float] = (1e-3, 1e5),
 ) -> DKResult:
-    """D-K iteration from D = 1; stops when the peak mu improves by less than ``improvement_rtol``."""
+    """D-K iteration from D = 1; stops when the peak mu improves by less than ``improvement_rtol``.
+
+    ``dscale_band`` [rad/s] bounds the D-scale fit's zeros and poles (the design passes pi/(2h) as the upper
+    end: a D-scale pole becomes a controller mode, and none may lie above the Nyquist frequency).
+    """
     a_value = channel.a_mu if a is None else float(a)
     grid = default_grid(400, 1e-3, 1e5) if omega is None else np.asarray(omega, dtype=float)
     Ws, Wu = performance_weight(a_value), effort_weight(channel.alpha)
@@ -216,7 +221,7 @@ def dk_iteration(
             break
         d = rp_dscale(loop, channel.W, Ws, Wu)
         weight = (mu / peak) ** weight_power
-        dscale = fit_dscale(grid, d, weight, dscale_order)
+        dscale = fit_dscale(grid, d, weight, dscale_order, band=dscale_band)
     return DKResult(
         channel=channel.name,
         a=a_value,

@@ -30,8 +30,12 @@ __all__ = [
     "modal_realization",
     "hankel_singular_values",
     "balanced_reduction",
+    "fast_modes",
+    "residualize_fast_modes",
     "ReducedController",
     "best_reduction",
+    "reduction_candidates",
+    "best_tuned_reduction",
     "ZpkController",
     "tune_reduced",
 ]
@@ -184,6 +188,47 @@ def balanced_reduction(K, order: int, method: str = "truncate") -> StateSpaceDat
     return as_ss(reduced)
 
 
+def fast_modes(K, omega_max: float) -> np.ndarray:
+    """The poles of ``K`` with magnitude >= ``omega_max`` [rad/s] (e.g. the Nyquist frequency pi/h)."""
+    K = as_ss(K)
+    poles = np.linalg.eigvals(K.A) if K.order else np.zeros(0, dtype=complex)
+    return poles[np.abs(poles) >= omega_max]
+
+
+def residualize_fast_modes(K, omega_max: float) -> StateSpaceData:
+    """``K`` with every mode of magnitude >= ``omega_max`` replaced by its DC gain (singular perturbation).
+
+    An ordered real Schur form puts the slow modes first; a Sylvester solve decouples the fast block
+    (A = diag(A_s, A_f)); the fast part C_f (sI - A_f)^-1 B_f is then replaced by its value at s = 0,
+    -C_f A_f^-1 B_f, added to D. The result matches ``K`` exactly at DC and differs from it by at most
+    about |C_f (jw - A_f)^-1 B_f - C_f (-A_f)^-1 B_f| ~ (w/|p_f|) |C_f A_f^-1 B_f| well below the fast
+    poles p_f. Returned in the balanced modal realization; ``K`` itself if it has no such mode. The
+    fast modes must be stable (a fast unstable mode has no residual to keep).
+    """
+    from scipy.linalg import schur, solve_sylvester
+
+    K = as_ss(K)
+    fast = fast_modes(K, omega_max)
+    if fast.size == 0:
+        return K
+    if np.any(fast.real >= 0):
+        raise ReductionError(f"cannot residualize unstable fast modes {[complex(v) for v in fast]}")
+    n = K.order
+    T, Z, slow_count = schur(K.A, output="real", sort=lambda re, im: np.hypot(re, im) < omega_max)
+    B, C = Z.T @ K.B, K.C @ Z
+    k = slow_count
+    A11, A12, A22 = T[:k, :k], T[:k, k:], T[k:, k:]
+    # x1 = w1 + X w2 decouples the blocks when A11 X - X A22 = -A12
+    X = solve_sylvester(A11, -A22, -A12) if k else np.zeros((0, n - k))
+    B1 = B[:k] - X @ B[k:]
+    B2 = B[k:]
+    C1 = C[:, :k]
+    C2 = C[:, k:] + C1 @ X
+    D = K.D - C2 @ np.linalg.solve(A22, B2)
+    reduced = StateSpaceData(A11, B1, C1, D)
+    return modal_realization(reduced) if k else reduced
+
+
 @dataclass(frozen=True)
 class ReducedController:
     """A reduced controller, where it came from and its RP mu on the nominal model."""
@@ -215,6 +260,56 @@ def best_reduction(channel: ChannelProblem, controllers, order: int = 4, a: floa
     if not candidates:
         raise ReductionError(f"channel {channel.name!r}: no stable controller of order >= {order} to reduce")
     return min(candidates, key=lambda c: (not c.stable_all, c.peak_mu, c.source_iterate, c.method))
+
+
+def reduction_candidates(channel: ChannelProblem, controllers, order: int = 4,
+                         a: float | None = None) -> list[ReducedController]:
+    """Truncation and singular perturbation to ``order`` of every stable controller (None entries are
+    skipped, keeping the others' indices), stable closed loops only."""
+    out: list[ReducedController] = []
+    for index, K in enumerate(controllers):
+        if K is None:  # a placeholder keeps the iterate numbering
+            continue
+        K = as_ss(K)
+        if K.order < order or np.any(np.linalg.eigvals(K.A).real >= 0):
+            continue
+        for method in ("truncate", "matchdc"):
+            try:
+                Kr = balanced_reduction(K, order, method)
+            except (ReductionError, ValueError, np.linalg.LinAlgError):
+                continue
+            analysis = analyse_controller(channel, Kr, a=a)
+            if analysis.all_stable:
+                out.append(ReducedController(Kr, index, method, analysis.peak_mu, True))
+    if not out:
+        raise ReductionError(f"channel {channel.name!r}: no stable reduction to order {order}")
+    return out
+
+
+def best_tuned_reduction(channel: ChannelProblem, controllers, order: int = 4, *, max_evaluations: int = 1500,
+                         root_band: tuple[float, float] = ROOT_MAGNITUDE_BAND, biproper: bool = True
+                         ) -> tuple[ReducedController, StateSpaceData, float]:
+    """Tune every reduction candidate briefly, then the best one fully: (its candidate, K, peak mu).
+
+    Which start the order-4 tuning ends best from is not predicted by the untuned peak mu (a start at
+    1.08 can end at 0.824 while one at 0.857 ends at 0.831), so every candidate gets a short tuning
+    (a fifth of the budget, one round) and the best result is tuned again with the whole budget.
+    """
+    results = []
+    for candidate in reduction_candidates(channel, controllers, order):
+        try:
+            K = tune_reduced(channel, candidate.K, max_evaluations=max(max_evaluations // 5, 50), rounds=1,
+                             root_band=root_band, biproper=biproper)
+        except ReductionError:
+            continue
+        analysis = analyse_controller(channel, K)
+        if analysis.all_stable:
+            results.append((analysis.peak_mu, candidate.source_iterate, candidate.method, candidate, K))
+    if not results:
+        raise ReductionError(f"channel {channel.name!r}: no reduction candidate could be tuned")
+    _, _, _, candidate, K = min(results, key=lambda r: r[:3])
+    tuned = tune_reduced(channel, K, max_evaluations=max_evaluations, root_band=root_band, biproper=biproper)
+    return candidate, tuned, analyse_controller(channel, tuned).peak_mu
 
 
 @dataclass(frozen=True)
@@ -353,11 +448,18 @@ def tune_reduced(
     omega: np.ndarray | None = None,
     max_evaluations: int = 1500,
     rounds: int = 3,
+    root_band: tuple[float, float] = ROOT_MAGNITUDE_BAND,
+    biproper: bool = False,
 ) -> StateSpaceData:
     """Minimize peak RP mu over the gain, zeros and poles of ``K`` (order kept, poles stable).
 
     Nelder-Mead on the log-parametrized roots, from ``K``; any candidate whose closed loop with the
     nominal or a perturbed model is unstable is rejected. Returns ``K`` itself if nothing improves.
+    Every zero and pole magnitude stays within ``root_band`` [rad/s] (the design passes pi/h as its
+    upper end: no mode above the Nyquist frequency of the 1 kHz loop).
+    With ``biproper`` a strictly proper ``K`` first gets one more zero, at half the band's upper end
+    (its gain rescaled so that K is unchanged well below it): the tuning may then give K a direct
+    feedthrough instead of pushing a pole to the band's edge to mimic one.
     """
     a_value = channel.a_mu if a is None else float(a)
     grid = default_grid() if omega is None else np.asarray(omega, dtype=float)
@@ -365,6 +467,15 @@ def tune_reduced(
     start = _zpk_of(K)
     if any(p.real >= 0 for p in start.poles):
         raise ReductionError(f"channel {channel.name!r}: tune_reduced needs a stable controller")
+    # a zero beyond the band (e.g. at 1e12 rad/s from a D that is zero up to rounding) acts as the
+    # constant -z over the whole band: fold it into the gain instead of clipping it onto the band's edge
+    far = [z for z in start.zeros if abs(z) > root_band[1]]
+    if far:
+        kept = tuple(z for z in start.zeros if abs(z) <= root_band[1])
+        start = ZpkController(float(np.real(start.gain * np.prod([-z for z in far]))), kept, start.poles)
+    if biproper and len(start.zeros) < len(start.poles) and np.isfinite(root_band[1]):
+        corner = 0.5 * root_band[1]
+        start = ZpkController(start.gain / corner, tuple(start.zeros) + (complex(-corner),), start.poles)
     pole_codec = _RootCodec(start.poles, stable=True)
     zero_codec = _RootCodec(start.zeros, stable=False)
     gain_sign = np.sign(start.gain) or 1.0
@@ -384,8 +495,8 @@ def tune_reduced(
     for offset, codec in ((1, zero_codec), (1 + nz, pole_codec)):
         mags = [offset + k for k in range(len(codec.real_signs))]
         mags += [offset + len(codec.real_signs) + 2 * k for k in range(codec.n_pairs)]
-        lower[mags] = np.log(ROOT_MAGNITUDE_BAND[0])
-        upper[mags] = np.log(ROOT_MAGNITUDE_BAND[1])
+        lower[mags] = np.log(root_band[0])
+        upper[mags] = np.log(root_band[1])
     theta0 = np.clip(theta0, lower + 1e-9, upper - 1e-9)
 
     def controller(theta):
@@ -402,7 +513,8 @@ def tune_reduced(
         for p in c.poles:
             k /= s - p
         sens = 1.0 / (1.0 + g * k)
-        return np.abs(w * g * k * sens) + np.sqrt(np.abs(ws * sens) ** 2 + np.abs(wu * k * sens) ** 2)
+        mu = np.abs(w * g * k * sens) + np.sqrt(np.abs(ws * sens) ** 2 + np.abs(wu * k * sens) ** 2)
+        return mu
 
     def peak_mu(theta) -> float:
         return float(np.max(mu_curve(theta)))
@@ -443,4 +555,8 @@ def tune_reduced(
     if best_cost >= 1e6:
         raise ReductionError(f"channel {channel.name!r}: the controller to tune has an unstable closed loop")
     tuned = controller(best_theta).state_space()
+    # never worse than the controller given (the folded start differs from it by rounding only)
+    given = analyse_controller(channel, K, a=a_value, omega=grid)
+    if given.all_stable and given.peak_mu <= analyse_controller(channel, tuned, a=a_value, omega=grid).peak_mu:
+        return K
     return tuned

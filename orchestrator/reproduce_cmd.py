@@ -22,11 +22,12 @@ import time
 from pathlib import Path
 
 __all__ = ["add_arguments", "run", "reproduce", "ReproduceError", "PRESETS", "PAPER_SCENARIO",
-           "SETTLED_SCENARIO"]
+           "SETTLED_SCENARIO", "LARGE_STEP_SCENARIO"]
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 PAPER_SCENARIO = PROJECT_ROOT / "scenarios" / "paper.toml"
 SETTLED_SCENARIO = PROJECT_ROOT / "scenarios" / "paper_settled.toml"
+LARGE_STEP_SCENARIO = PROJECT_ROOT / "scenarios" / "paper_large_step.toml"
 PRESETS = ("paper", "identified")
 _CONTROLLERS = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
 
@@ -48,6 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--settled-scenario", default=str(SETTLED_SCENARIO), metavar="TOML",
                         help="the same study with every robot first at rest, run with the first preset's "
                              "controllers (default: scenarios/paper_settled.toml)")
+    parser.add_argument("--large-step-scenario", default=str(LARGE_STEP_SCENARIO), metavar="TOML",
+                        help="the study from rest with the largest steps the workspace allows, run with the first "
+                             "preset's controllers (default: scenarios/paper_large_step.toml)")
 
 
 class _Stages:
@@ -297,8 +301,50 @@ def _settled_figures(preset: str, sweep, table, figures: Path) -> list:
     return out
 
 
+def _large_step_figures(preset: str, sweep, table, figures: Path) -> list:
+    """Figs. 9 and 11 for the large-step study: H∞ and reduced μ, both channels, saturation ±1.5 rad."""
+    from . import plots
+    from .report import Figure
+
+    out = []
+    for controller, number in (("Hinf", 9), ("MuReduced", 11)):
+        for channel in ("phi", "gamma"):
+            stem = f"fig{number}_{controller}_{channel}_sat1.5_{preset}_large_step"
+            plots.plot_step_family(sweep.results, controller, channel, figures / stem, saturation="1.5",
+                                   configs=sweep.configs, metrics=table)
+            out.append(Figure(f"{controller}: large step on {channel} at 1.5 s from rest, all 16 robots, "
+                              f"saturation ±1.5 rad, {preset} preset", f"Fig. {number}, large step",
+                              f"figures/{stem}"))
+    return out
+
+
+def _large_step_note(small_rows: list[dict], large_rows: list[dict]) -> str:
+    """Which steps the paper's Figs. 9 and 11 most likely show: how much the ±1.5 rad limit acts, with the
+    0.1 rad step and with the large steps (H∞ and reduced μ, all robots)."""
+    def stats(rows: list[dict]) -> tuple[float, float]:
+        stepped = [r for r in rows if r["reference"] == f"step_{r['channel']}" and r["saturation"] == "1.5"
+                   and r["controller"] in ("Hinf", "MuReduced")]
+        clipped = max((float(r["saturated_fraction"]) for r in stepped), default=float("nan"))
+        worst = max((float(r["overshoot_pct"]) for r in stepped if r["overshoot_pct"] not in ("", None)),
+                    default=float("nan"))
+        return 100 * clipped, worst
+
+    small_clip, small_os = stats(small_rows)
+    large_clip, large_os = stats(large_rows)
+    return (f"Step size. The paper's Sec. V and the captions of Figs. 9, 11 and 14 say unit step; "
+            f"scenarios/paper.toml steps by 0.1 rad, so the ±1.5 rad limit clips at most {small_clip:.2g} % of the "
+            f"H∞ and reduced-μ samples (worst overshoot {small_os:.1f} %), while with the largest steps the "
+            f"workspace allows (1 rad on φ, −0.5 rad on γ, scenarios/paper_large_step.toml) it clips up to "
+            f"{large_clip:.2g} % (worst overshoot {large_os:.1f} %). The paper adds a saturation block to its "
+            f"step experiment and tuned α in closed-loop simulations \"to avoid reaching the saturation "
+            f"limit\": a limit that matters at all points to steps of the order of a radian, i.e. most likely "
+            f"the unit step as written on φ (a unit step on γ from 50° would pass the singularity at 90°, so "
+            f"the paper's γ figures can only show a smaller one), not 0.1 rad.")
+
+
 def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: Path = PAPER_SCENARIO,
-              settled_scenario: Path | None = SETTLED_SCENARIO, stream=None) -> Path:
+              settled_scenario: Path | None = SETTLED_SCENARIO,
+              large_step_scenario: Path | None = LARGE_STEP_SCENARIO, stream=None) -> Path:
     """Run the whole chain into ``out``; returns the report's index.html.
 
     ``out`` is checked and locked before any work starts; everything is written into a staging
@@ -310,7 +356,8 @@ def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: 
     try:
         with OutputFolder(out, "reproduce", REPRODUCE_OUTPUTS) as folder:
             index = _reproduce_into(folder.stage, presets=presets, jobs=jobs, scenario=scenario,
-                                    settled_scenario=settled_scenario, stream=stream)
+                                    settled_scenario=settled_scenario, large_step_scenario=large_step_scenario,
+                                    stream=stream)
             _write_manifest(folder.stage, presets, started)
             relative = index.relative_to(folder.stage)
             folder.commit()
@@ -319,10 +366,11 @@ def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: 
     return Path(out) / relative
 
 
-def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, stream) -> Path:
+def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, stream,
+                    large_step_scenario=None) -> Path:
     """The whole chain into the (staging) folder ``out``; returns the report's index.html."""
     from . import design_figures as df
-    from .report import Figure, design_claims, step_spec_claims, sweep_claims, write_report
+    from .report import Figure, design_claims, saturation_claims, step_spec_claims, sweep_claims, write_report
 
     stages = _Stages(stream)
     fmu_dir, designs, sweeps = out / "fmus", out / "designs", out / "sweep"
@@ -330,6 +378,7 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
     figures = report_dir / "figures"
     shared = stages.run("build robot and saturation FMUs", lambda: _build_plant(fmu_dir))
     claims, figure_list, details = [], [], []
+    sweep_names: list[str] = []
 
     def _cross():
         from controller_fmu.identified import cross_coupling_response
@@ -346,8 +395,9 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
     drift, drift_variant = stages.run("gravity drift of the perturbed robots", _gravity_drift)
     details.append(f"With u = 0 the perturbed robots do not stay at the operating point: the IDC uses the "
                    f"nominal parameters, so the gravity residual moves the pose by up to {drift:.3f} rad "
-                   f"({drift_variant}, after 3 s with the PD inner loop alone). A 0.1 rad step is small against "
-                   f"that, which is why the worst overshoot over the 16 robots exceeds the nominal robot's.")
+                   f"({drift_variant}, after 3 s with the PD inner loop alone). The 0.1 rad step of "
+                   f"scenarios/paper.toml is small against that, which is why its worst overshoot over the 16 "
+                   f"robots exceeds the nominal robot's; the from-rest and large-step studies remove that start.")
     for preset in presets:
         design = stages.run(f"design ({preset})", lambda p=preset: _design(p, designs, shared["DiamondRobot"]))
         summary_path = designs / preset / "summary.json"
@@ -363,6 +413,7 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
                 for key in ("controller", "plant", "saturation", "reference")}
         sweep_size = (f"{len(sweep.configs)} runs: {len(axes['controller'])} controllers × {len(axes['plant'])} "
                       f"robots × {len(axes['saturation'])} saturation levels × {len(axes['reference'])} references")
+        sweep_names.append(f"{Path(scenario).name} with the {preset} controllers (sweep/{preset}/; {sweep_size})")
         metrics_path = sweeps / preset / "metrics.csv"
         with metrics_path.open(newline="", encoding="utf-8") as handle:
             rows = list(csv.DictReader(handle))
@@ -377,9 +428,28 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
             settled_path = sweeps / f"{preset}_settled" / "metrics.csv"
             with settled_path.open(newline="", encoding="utf-8") as handle:
                 claims += step_spec_claims(preset, list(csv.DictReader(handle)),
-                                           source=str(settled_path.relative_to(out)), settled=True)
+                                           source=str(settled_path.relative_to(out)), settled=True,
+                                           summary=summary)
             figure_list += stages.run(f"settled sweep figures ({preset})",
                                       lambda p=preset, s=settled, t=settled_table: _settled_figures(p, s, t, figures))
+            sweep_names.append(f"{Path(settled_scenario).name}, from rest, with the {preset} controllers "
+                               f"(sweep/{preset}_settled/; {len(settled.configs)} runs)")
+        if large_step_scenario is not None and preset == presets[0]:
+            large, large_table = stages.run(
+                f"large-step sweep ({preset})",
+                lambda f=preset_fmus: _sweep(Path(large_step_scenario), f, sweeps / f"{preset}_large_step", jobs))
+            large_path = sweeps / f"{preset}_large_step" / "metrics.csv"
+            with large_path.open(newline="", encoding="utf-8") as handle:
+                large_rows = list(csv.DictReader(handle))
+            claims += step_spec_claims(preset, large_rows, source=str(large_path.relative_to(out)), settled=True,
+                                       large=True, summary=summary)
+            claims += saturation_claims(preset, large_rows, source=str(large_path.relative_to(out)),
+                                        study="large steps from rest")
+            details.append(_large_step_note(rows, large_rows))
+            figure_list += stages.run(f"large-step sweep figures ({preset})",
+                                      lambda p=preset, s=large, t=large_table: _large_step_figures(p, s, t, figures))
+            sweep_names.append(f"{Path(large_step_scenario).name}, from rest with the largest steps, with the "
+                               f"{preset} controllers (sweep/{preset}_large_step/; {len(large.configs)} runs)")
     stage_lines = [f"{name}: {seconds:.1f} s" for name, seconds in stages.times.items()]
     total = time.perf_counter() - stages.start
     intro = [
@@ -387,8 +457,8 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
         "reproduced by eyecosim. Every number of ours is computed in this run; the paper's appear only as "
         "references. Status: reproduced (within tolerance), better (ours is better by the paper's own "
         "measure), differs (with the reason).",
-        f"Presets: {', '.join(presets)}. Sweep: {Path(scenario).name} ({sweep_size}). Results: sweep/<preset>/ (metrics.csv, results.h5, results.mat, manifest.json); "
-        f"designs: designs/<preset>/; FMUs: fmus/.",
+        f"Presets: {', '.join(presets)}. Sweeps: " + "; ".join(sweep_names) + ". Each sweep folder holds "
+        f"metrics.csv, results.h5, results.mat and manifest.json; designs: designs/<preset>/; FMUs: fmus/.",
     ]
     details += ["Stage times: " + "; ".join(stage_lines) + f"; total {total:.1f} s."]
     written = write_report(report_dir, claims, figure_list, title="eyecosim: reproduction of the paper",
@@ -404,7 +474,8 @@ def run(args: argparse.Namespace) -> int:
         args.parser.error(f"-j/--jobs {args.jobs}; expected an integer >= 1")
     try:
         index = reproduce(Path(args.out), presets=tuple(args.presets), jobs=args.jobs, scenario=Path(args.scenario),
-                          settled_scenario=Path(args.settled_scenario))
+                          settled_scenario=Path(args.settled_scenario),
+                          large_step_scenario=Path(args.large_step_scenario))
     except ReproduceError as exc:
         print(f"eyecosim reproduce: {exc}", file=sys.stderr)
         return 1

@@ -14,6 +14,7 @@ from controller_fmu.printed import printed_controller
 from controller_fmu.problem import SynthesisError
 from controller_fmu.spec import read_spec
 from design_run import paper_design
+from tolerances import EPS, SAFETY, freqresp_error, tf_error
 
 pytestmark = pytest.mark.slow
 OMEGA = np.logspace(-4, 6, 200)
@@ -38,12 +39,56 @@ def test_spec_read_back_has_the_designed_frequency_response(run, name):
     assert [c["name"] for c in data["channels"]] == ["phi", "gamma"]
     for ch, K in zip(run.problem.channels, systems):
         designed = run.result.channels[ch.name]
-        in_memory = {"Hinf": designed.hinf.K, "MuFull": designed.mu_full, "MuReduced": designed.mu_reduced,
+        in_memory = {"Hinf": designed.hinf_digital.K, "MuFull": designed.mu_full, "MuReduced": designed.mu_reduced,
                      "MuPaper": designed.printed.K, "PID": designed.pid.transfer_function()}[name]
-        np.testing.assert_allclose(freqresp(K, OMEGA), freqresp(in_memory, OMEGA), rtol=1e-9, atol=0)
+        # Two realizations of one controller (the spec's and memory's): each within freqresp_error.
+        bound = freqresp_error(K, OMEGA) + freqresp_error(in_memory, OMEGA)
+        assert np.all(np.abs(freqresp(K, OMEGA) - freqresp(in_memory, OMEGA)) <= bound)
         # the RP mu of the controller read back equals the one the summary recorded from memory
         assert analyse_controller(ch, K).peak_mu == pytest.approx(
             run.summary["channels"][ch.name]["rp_peak_mu"][name], rel=1e-9)
+
+
+NYQUIST = np.pi / 1e-3  # the 1 kHz loop of the paper scenarios
+
+
+@pytest.mark.parametrize("name", ["Hinf", "MuFull", "MuReduced", "MuPaper", "PID"])
+def test_every_shipped_controller_has_its_modes_below_nyquist_and_states_the_sample_time(run, name):
+    data, systems = read_spec(run.folder / f"{name}.json")
+    assert data["sample_time"] == 1e-3
+    for ch, K in zip(run.problem.channels, systems):
+        poles = np.linalg.eigvals(K.A) if K.nstates else np.zeros(0)
+        assert np.all(np.abs(poles) < NYQUIST), (name, ch.name, poles)
+        assert run.summary["channels"][ch.name]["max_pole_magnitude"][name] == pytest.approx(
+            float(np.max(np.abs(poles))) if poles.size else 0.0, rel=1e-9)
+
+
+@pytest.mark.parametrize("name", ["Hinf", "MuFull", "MuReduced", "MuPaper", "PID"])
+def test_summary_sampled_mu_is_that_of_the_spec_read_back(run, name):
+    from controller_fmu.sampled import sampled_rp_mu
+
+    _, systems = read_spec(run.folder / f"{name}.json")
+    for ch, K in zip(run.problem.channels, systems):
+        sampled = sampled_rp_mu(ch, K, 1e-3)
+        assert sampled.omega[-1] == pytest.approx(NYQUIST, rel=1e-12)  # the grid reaches pi/h
+        assert sampled.peak_mu == pytest.approx(run.summary["channels"][ch.name]["rp_peak_mu_sampled"][name], rel=1e-9)
+        assert sampled.all_stable == run.summary["channels"][ch.name]["stable_with_all_models_sampled"][name]
+
+
+def test_order_4_mu_controllers_keep_their_robust_performance(run):
+    # issue 13: at most 0.892 (phi) / 0.830 (gamma), continuous time, with every mode below pi/h
+    bounds = {"phi": 0.892, "gamma": 0.830}
+    for name, bound in bounds.items():
+        assert run.summary["channels"][name]["rp_peak_mu"]["MuReduced"] <= bound
+        assert run.summary["channels"][name]["mu"]["order_reduced"] == 4
+
+
+def test_shipped_hinf_is_just_above_the_optimum(run):
+    for ch in run.problem.channels:
+        shipped = run.summary["channels"][ch.name]["hinf"]["shipped"]
+        gamma_opt = run.summary["channels"][ch.name]["hinf"]["gamma"]
+        assert gamma_opt <= shipped["gamma"] <= 1.01 * gamma_opt
+        assert shipped["closed_loop_norm"] <= shipped["gamma"] * (1 + 1e-6)
 
 
 def test_mu_paper_spec_is_the_printed_controller(run):
@@ -51,7 +96,8 @@ def test_mu_paper_spec_is_the_printed_controller(run):
     for name, K in zip(("phi", "gamma"), systems):
         printed = printed_controller(name)
         expected = np.array([complex(printed(1j * w)) for w in OMEGA])
-        np.testing.assert_allclose(freqresp(K, OMEGA)[:, 0, 0], expected, rtol=1e-7)
+        bound = freqresp_error(K, OMEGA)[:, 0, 0] + tf_error(printed, OMEGA)  # derived, both evaluations
+        assert np.all(np.abs(freqresp(K, OMEGA)[:, 0, 0] - expected) <= bound)
 
 
 def test_pid_spec_matches_its_gains(run):
@@ -59,8 +105,11 @@ def test_pid_spec_matches_its_gains(run):
     assert data["kind"] == "pid"
     for channel, K in zip(data["channels"], systems):
         s = 1j * OMEGA
-        expected = channel["kp"] + channel["ki"] / s + channel["kd"] * s / (channel["tf"] * s + 1)
-        np.testing.assert_allclose(freqresp(K, OMEGA)[:, 0, 0], expected, rtol=1e-8)
+        terms = (channel["kp"], channel["ki"] / s, channel["kd"] * s / (channel["tf"] * s + 1))
+        expected = sum(terms)
+        # Derived: the state space within freqresp_error, the gains' form within a few roundings per term.
+        bound = freqresp_error(K, OMEGA)[:, 0, 0] + SAFETY * 8 * EPS * sum(np.abs(t) for t in terms)
+        assert np.all(np.abs(freqresp(K, OMEGA)[:, 0, 0] - expected) <= bound)
 
 
 @pytest.mark.parametrize("name", ["phi", "gamma"])

@@ -40,7 +40,8 @@ def reproduced(tmp_path_factory):
     out = tmp / "out"
     code = main(["reproduce", "--out", str(out), "--presets", "paper", "-j", "2",
                  "--scenario", str(_small_scenario(tmp)),
-                 "--settled-scenario", str(_small_scenario(tmp, "paper_settled"))])
+                 "--settled-scenario", str(_small_scenario(tmp, "paper_settled")),
+                 "--large-step-scenario", str(_small_scenario(tmp, "paper_large_step"))])
     assert code == 0
     return out
 
@@ -96,6 +97,16 @@ def test_report_numbers_equal_the_summary_and_metrics(reproduced):
         settled = list(csv.DictReader(handle))
     for c in step_spec_claims("paper", settled, settled=True):
         assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
+    with (reproduced / "sweep" / "paper_large_step" / "metrics.csv").open(newline="", encoding="utf-8") as handle:
+        large = list(csv.DictReader(handle))
+    for c in step_spec_claims("paper", large, settled=True, large=True):
+        assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
+    # the sampled-loop RP mu rows carry the summary's numbers
+    for c in claims:
+        if c["kind"] == "rp_sampled":
+            channel = "phi" if c["claim"].endswith("φ") else "gamma"
+            assert c["values"]["sampled"] == summary["channels"][channel]["rp_peak_mu_sampled"]
+            assert c["values"]["continuous"] == summary["channels"][channel]["rp_peak_mu"]
     gamma = {c["claim"]: c["values"]["gamma"] for c in claims if c["kind"] == "hinf_gamma"}
     assert gamma["H∞ optimal γ, channel φ (Sec. V)"] == summary["channels"]["phi"]["hinf"]["gamma"]
     # a metrics number, traced by hand: the worst overshoot of MuReduced without saturation
@@ -143,3 +154,49 @@ def test_mu_status_against_the_paper(final, status):
     claim = next(c for c in design_claims("paper", summary) if c.kind == "mu_history")
     assert claim.status == status
     assert math.isclose(claim.values["final"], final)
+
+
+def _summary(wt: float, sampled: bool = False) -> dict:
+    channel = {
+        "hinf": {"gamma": 0.9987, "wt_peak": wt},
+        "mu": {"history": [1.1, 0.85], "order_full": 14, "order_reduced": 4, "peak_reduced": 0.9, "peak_full": 0.85},
+        "printed": {"peak_mu": 0.9, "overshoot_pct": 2.0, "settling_time_s": 0.3, "notes": []},
+        "rp_peak_mu": {"Hinf": 1.1, "MuReduced": 0.9},
+    }
+    if sampled:
+        channel.update({"rp_peak_mu_sampled": {"Hinf": 1.2, "MuReduced": 1.05},
+                        "max_pole_magnitude": {"Hinf": 1971.0, "MuReduced": 970.0}, "nyquist_frequency": 3141.59})
+    return {"channels": {"phi": channel, "gamma": dict(channel, hinf={"gamma": 0.9953, "wt_peak": wt})}}
+
+
+@pytest.mark.parametrize("wt, status", [(0.458, "reproduced"), (0.308, "differs"), (0.55, "differs")])
+def test_wt_peak_one_rule_for_both_channels(wt, status):
+    rows = [c for c in design_claims("paper", _summary(wt)) if c.kind == "wt_peak"]
+    assert [c.status for c in rows] == [status, status]
+
+
+def test_identified_preset_rows_against_paper_numbers_are_ours():
+    claims = design_claims("identified", _summary(0.458))
+    for c in claims:
+        if c.kind in ("hinf_gamma", "wt_peak", "mu_history", "mu_order"):
+            assert c.status == "ours", c.claim
+            assert "not compared" in c.reason
+    # absolute criteria (mu < 1, mu > 1) keep their verdicts
+    assert {c.status for c in claims if c.kind in ("mu_reduced_rp", "hinf_rp")} == {"reproduced"}
+
+
+def test_sampled_rows_carry_both_numbers_and_the_largest_poles():
+    rows = [c for c in design_claims("paper", _summary(0.458, sampled=True)) if c.kind == "rp_sampled"]
+    assert len(rows) == 2 and all(c.status == "ours" for c in rows)
+    assert "Hinf 1.100 → 1.200" in rows[0].ours and "1000 Hz" in rows[0].claim
+    assert rows[0].values["max_pole"] == {"Hinf": 1971.0, "MuReduced": 970.0}
+
+
+def test_saturation_row_is_ours_and_folds_every_controller():
+    rows = [{"controller": c, "plant": p, "saturation": sat, "channel": "phi", "reference": "step_phi",
+             "saturated_fraction": str(f), "peak_u": "1.5"}
+            for c, f in (("Hinf", 0.01), ("MuReduced", 0.0)) for p in ("nominal", "pert01") for sat in ("none", "1.5")]
+    claims = report_mod.saturation_claims("paper", rows, study="large steps")
+    assert len(claims) == 1 and claims[0].status == "ours"
+    assert "Hinf 1–1 %" in claims[0].ours and "MuReduced 0–0 %" in claims[0].ours
+    assert claims[0].values["Hinf"]["saturated_fraction_max"] == 0.01
