@@ -20,6 +20,7 @@ from scipy.integrate import solve_ivp
 from controller_fmu.fmu_build import build_controller_fmu, build_saturation_fmu
 from fmibuild import FmuBuildError, check_fmu
 from fmu_harness import ECOS_CSV_RESOLUTION, FmuRunner, instantiate, run_ecos, run_fmpy
+from tolerances import EPS, SAFETY, recursion_bound, zoh_bounds
 
 LTI_CHANNELS = [
     {"name": "phi", "A": [[-2.0, 1.0], [0.0, -3.0]], "B": [[0.0], [1.0]], "C": [[1.0, 0.5]],
@@ -151,7 +152,13 @@ def test_step_equals_exact_zoh_of_the_spec(fmus, name, channels):
             e = row[i] - row[2 + i]
             expected.append((cd @ x + dd * e).item())
             x = ad @ x + bd * e
-        np.testing.assert_allclose(outputs[:, i], expected, rtol=0, atol=1e-12)
+        # Derived: the FMU's and scipy's ZOH each within zoh_bounds, both recursions within recursion_bound.
+        a, b = (np.array(channel[m], dtype=float).reshape(s) for m, s in zip("AB", _shapes(channel)[:2]))
+        bound_ad, bound_bd = zoh_bounds(a, b, h) if a.size else (0.0, 0.0)
+        errors = inputs[:, i] - inputs[:, 2 + i]
+        bound = 2 * recursion_bound(ad, bd, cd, dd, errors, rel_ad=2 * bound_ad, rel_bd=2 * bound_bd) \
+            if a.size else SAFETY * EPS * np.abs(dd.item() * errors)
+        assert np.all(np.abs(outputs[:, i] - np.array(expected)) <= bound)
 
 
 def _continuous_samples(channel: dict, errors: np.ndarray, steps_h) -> np.ndarray:
