@@ -13,6 +13,7 @@ from controller_fmu.problem import SynthesisError
 from controller_fmu.spec import read_spec
 from controller_fmu.weights import effort_weight, performance_weight
 from design_run import paper_design, uncertainty_set_members
+from tolerances import EPS, SAFETY, freqresp_error, tf_error
 
 # Sec. V: "the initial structured singular value of 1.197 is reduced to 0.892 for the first channel
 # ... through four iterations the structure singular value of 1.072 is reduced to 0.833"
@@ -78,11 +79,17 @@ def test_dscale_fit_is_stable_minimum_phase_for_rough_data():
 def test_dscale_state_space_matches_its_transfer_function():
     d = DScaleFit(gain=0.3, zeros=(0.01, 5.0, 1e4), poles=(0.2, 50.0, 3e3))
     omega = np.logspace(-4, 6, 50)
+    # Derived: the product of 3 first-order factors rounds within 4·3 + 1 roundings of ε (times
+    # SAFETY), the state space is known to freqresp_error, the polynomial form to tf_error.
+    product_error = SAFETY * 13 * EPS
     for inverse, expected in ((False, d.magnitude(omega)), (True, 1.0 / d.magnitude(omega))):
-        response = freqresp(d.state_space(inverse=inverse), omega)[:, 0, 0]
-        np.testing.assert_allclose(np.abs(response), expected, rtol=1e-9)
+        system = d.state_space(inverse=inverse)
+        response = freqresp(system, omega)[:, 0, 0]
+        bound = freqresp_error(system, omega)[:, 0, 0] + product_error * expected
+        assert np.all(np.abs(np.abs(response) - expected) <= bound)
     tf = d.transfer_function()
-    np.testing.assert_allclose(np.abs([complex(tf(1j * w)) for w in omega]), d.magnitude(omega), rtol=1e-9)
+    values = np.abs([complex(tf(1j * w)) for w in omega])
+    assert np.all(np.abs(values - d.magnitude(omega)) <= tf_error(tf, omega) + product_error * d.magnitude(omega))
 
 
 def test_scaled_plant_is_d_p_d_inverse(run):
@@ -96,7 +103,15 @@ def test_scaled_plant_is_d_p_d_inverse(run):
     expected = plain.copy()
     expected[:, 0, :] *= dj[:, None]
     expected[:, :, 0] /= dj[:, None]
-    np.testing.assert_allclose(scaled, expected, rtol=1e-8, atol=1e-12)
+    # Derived: each response within freqresp_error; P's entries are scaled by |d|, 1/|d| or 1, and
+    # carry d's relative error (tf_error / |d|) once per scaling.
+    factor = np.ones(plain.shape)
+    factor[:, 0, :] *= np.abs(dj)[:, None]
+    factor[:, :, 0] /= np.abs(dj)[:, None]
+    rel_d = tf_error(d.transfer_function(), omega) / np.abs(dj)
+    bound = (freqresp_error(scaled_plant(P, d), omega) + freqresp_error(P, omega) * factor
+             + 2 * np.abs(expected) * rel_d[:, None, None])
+    assert np.all(np.abs(scaled - expected) <= bound)
 
 
 def test_negative_dscale_order_rejected():
