@@ -251,3 +251,22 @@ def test_c_messages_are_the_python_messages(harness):
             channel.set_step(h[0])
             channel.step(e[0])
         assert status == -1 and message.value.decode() == str(python.value)
+
+
+def test_c_float_repr_is_pythons(harness):
+    """Messages word numbers as Python's repr() does (ec_repr_double): random bit patterns, powers of
+    ten at the fixed/exponent switch, specials."""
+    import struct
+
+    repr_double = harness.ec_repr_double
+    repr_double.argtypes = [ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
+    rng = np.random.default_rng(5)
+    values = [struct.unpack("<d", struct.pack("<Q", int(bits)))[0]
+              for bits in rng.integers(0, 2 ** 63, size=3000, dtype=np.uint64)]
+    values += [float(x) for x in rng.normal(size=500) * 10.0 ** rng.integers(-8, 20, size=500)]
+    values += [10.0 ** k for k in range(-7, 18)] + [-(10.0 ** k) * 1.5 for k in range(-7, 18)]
+    values += [0.0, -0.0, math.inf, -math.inf, math.nan, 5e-324, 1.7976931348623157e308, 0.1, 1e-3, 2.5e-4]
+    buffer = ctypes.create_string_buffer(64)
+    for value in values:  # (random bit patterns include NaNs with payloads: repr says "nan")
+        repr_double(value, buffer, 64)
+        assert buffer.value.decode() == repr(value), value
