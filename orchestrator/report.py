@@ -29,6 +29,7 @@ __all__ = [
     "design_claims",
     "step_spec_claims",
     "saturation_claims",
+    "uncertainty_claims",
     "sweep_claims",
     "SECTIONS",
     "write_report",
@@ -45,7 +46,7 @@ STATUS_MEANING = {
 }
 #: Every kind of claim the report must carry (the report tests check each has a row per preset).
 CLAIM_KINDS = ("hinf_gamma", "wt_peak", "mu_history", "mu_order", "mu_reduced_rp", "printed_rp",
-               "hinf_rp", "rp_sampled", "step_specs", "step_specs_settled", "step_specs_large", "saturation_active", "effort_hf",
+               "hinf_rp", "uncertainty_bound", "rp_sampled", "step_specs", "step_specs_settled", "step_specs_large", "saturation_active", "effort_hf",
                "pid_vs_mu")
 _SYMBOL = {"phi": "φ", "gamma": "γ"}
 
@@ -199,6 +200,41 @@ def design_claims(preset: str, summary: Mapping, source: str = "") -> list[Claim
                  + ", ".join(f"{k} {poles[k]:.0f}" for k in poles) + " rad/s)"),
                 {"continuous": continuous, "sampled": sampled, "max_pole": poles, "nyquist": nyquist}, source))
     return claims
+
+
+def uncertainty_claims(preset: str, channel: str, omega: Sequence[float], profiles: Sequence[Sequence[float]],
+                       weight: Sequence[float], source: str = "") -> list[Claim]:
+    """Does |W(jω)| bound the perturbed models' profiles |G_p/G_o − 1| at every frequency (Eq. 5, Fig. 4)?
+
+    ``profiles`` has one row per perturbed model on ``omega``; ``weight`` is |W| there.
+    """
+    import numpy as np
+
+    omega = np.asarray(omega, dtype=float)
+    ratio = np.max(np.asarray(profiles, dtype=float), axis=0) / np.asarray(weight, dtype=float)
+    above = omega[ratio > 1.0]
+    sym = _SYMBOL.get(channel, channel)
+    label = "the printed W (Eq. 6)" if preset == "paper" else "our fitted W"
+    if above.size == 0:
+        ours, status = f"bounded at every frequency (largest profile / |W| = {np.max(ratio):.3g})", "reproduced"
+        reason = "Eq. 5 holds for every perturbed model on the grid"
+    else:
+        low = float(np.max(above))
+        profile_low = float(np.max(np.asarray(profiles)[:, 0]))
+        ours = (f"exceeded below {low:.3g} rad/s (largest profile / |W| = {np.max(ratio):.3g}; at "
+                f"{omega[0]:.0e} rad/s profiles up to {profile_low:.2g}, |W| {float(weight[0]):.2g})")
+        status = "differs" if preset == "paper" else "ours"
+        cause = ("the printed G1 has DC gain 0.800 where an exact nominal IDC gives 1 (our robots: "
+                 "Kp/(s² + Kd s + Kp)), and " if preset == "paper" and channel == "phi" else "")
+        reason = (cause + "the gravity residual changes each perturbed robot's DC gain, so the profiles stay "
+                  "flat at low frequency while |W| falls towards its zero: W was fitted to other perturbed "
+                  "models (the paper's), and with ours μ < 1 does not guarantee robust stability and "
+                  "performance at low frequency — every closed loop with them is still stable (stability checks)")
+    return [Claim(preset, "uncertainty_bound", f"{label} bounds the perturbed models' uncertainty profiles, "
+                  f"channel {sym} (Eq. 5, Fig. 4)", "|W| ≥ every profile at all ω (\"least upper bound\")",
+                  ours, status, reason,
+                  {"max_ratio": float(np.max(ratio)), "exceeded_below": float(np.max(above)) if above.size else None},
+                  source)]
 
 
 def _f(row: Mapping, key: str) -> float:
@@ -404,6 +440,7 @@ def _finite(value):
 
 #: The report's sections of claims, in the paper's order: (anchor, title, claim kinds).
 SECTIONS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
+    ("uncertainty", "Sec. II: models and uncertainty", ("uncertainty_bound",)),
     ("hinf-design", "Sec. III and V: the H∞ design", ("hinf_gamma", "wt_peak", "hinf_rp")),
     ("mu-design", "Sec. IV and V: μ-synthesis, reduction, the printed controllers",
      ("mu_history", "mu_order", "mu_reduced_rp", "printed_rp")),

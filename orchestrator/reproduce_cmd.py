@@ -301,6 +301,24 @@ def _settled_figures(preset: str, sweep, table, figures: Path) -> list:
     return out
 
 
+def _uncertainty_claims(preset: str, design) -> list:
+    """Eq. 5 against the preset's W: the perturbed models' profiles |G_p/G_o − 1| on the Fig. 4 grid."""
+    import numpy as np
+
+    from controller_fmu.loops import default_grid, freqresp
+
+    from .report import uncertainty_claims
+
+    omega = default_grid(400, 1e-3, 1e5)
+    out = []
+    for channel in design.problem.channels:
+        g0 = freqresp(channel.G, omega)[:, 0, 0]
+        profiles = np.array([np.abs(freqresp(gp, omega)[:, 0, 0] / g0 - 1.0) for gp in channel.perturbed])
+        out += uncertainty_claims(preset, channel.name, omega, profiles, np.abs(freqresp(channel.W, omega)[:, 0, 0]),
+                                  source=f"designs/{preset} (problem)")
+    return out
+
+
 def _large_step_figures(preset: str, sweep, table, figures: Path) -> list:
     """Figs. 9 and 11 for the large-step study: H∞ and reduced μ, both channels, saturation ±1.5 rad."""
     from . import plots
@@ -407,6 +425,7 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
                                  lambda p=preset: _build_controllers(p, designs, fmu_dir, shared))
         figure_list += stages.run(f"design figures ({preset})",
                                   lambda p=preset, d=design: _design_figures(p, d, designs, figures))
+        claims += _uncertainty_claims(preset, design)
         sweep, table = stages.run(f"paper sweep ({preset})",
                                   lambda p=preset, f=preset_fmus: _sweep(Path(scenario), f, sweeps / p, jobs))
         axes = {key: sorted({c.labels.get(key, "") for c in sweep.configs})

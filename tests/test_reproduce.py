@@ -200,3 +200,19 @@ def test_saturation_row_is_ours_and_folds_every_controller():
     assert len(claims) == 1 and claims[0].status == "ours"
     assert "Hinf 1–1 %" in claims[0].ours and "MuReduced 0–0 %" in claims[0].ours
     assert claims[0].values["Hinf"]["saturated_fraction_max"] == 0.01
+
+
+def test_uncertainty_bound_row_finds_where_the_weight_is_exceeded():
+    import numpy as np
+
+    omega = np.logspace(-3, 3, 61)
+    weight = 0.5 * omega / (omega + 1.0)  # falls to 0 at low frequency
+    profiles = np.vstack([np.full(omega.size, 0.2), np.full(omega.size, 0.1)])
+    (row,) = report_mod.uncertainty_claims("paper", "phi", omega, profiles, weight)
+    # 0.5 w / (w + 1) = 0.2 at w = 2/3: exceeded below, bounded above
+    assert row.status == "differs" and row.values["exceeded_below"] == pytest.approx(
+        max(w for w in omega if w < 2 / 3), rel=1e-12)
+    (ok,) = report_mod.uncertainty_claims("paper", "gamma", omega, profiles, np.full(omega.size, 0.3))
+    assert ok.status == "reproduced" and ok.values["exceeded_below"] is None
+    (ours,) = report_mod.uncertainty_claims("identified", "phi", omega, profiles, weight)
+    assert ours.status == "ours"
