@@ -234,6 +234,15 @@ def test_data_sheet_numbers_are_generated_not_typed():
     assert "${" not in base and "${" not in robot_sources()[HEADER_NAME]
 
 
+def test_the_command_line_writes_both_files(tmp_path, capsys):
+    from plant_fmu.native.generate import main
+
+    assert main([]) == 2 and "usage: python -m plant_fmu.native OUT_DIR" in capsys.readouterr().err
+    assert main([str(tmp_path / "out")]) == 0
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [SOURCE_NAME, HEADER_NAME]
+    assert (tmp_path / "out" / SOURCE_NAME).read_text() == robot_sources()[SOURCE_NAME]
+
+
 def test_a_data_sheet_with_a_non_finite_number_is_refused():
     bad = replace(SHEET, gravity=(0.0, math.inf, 0.0))
     with pytest.raises(GenerationError, match=r"non-finite number inf"):

@@ -5,9 +5,11 @@ Nothing numeric is typed twice: the data sheet (`plant_fmu.datasheet`, in SI uni
 `robot.PARAMETER_INFO`), the inputs and outputs (`INPUT_INFO`, `OUTPUT_INFO`) and Python's own
 error texts are read from the package here and written into the C templates beside this module
 (``diamond_robot.h.tmpl``, ``diamond_robot.c.tmpl``, `string.Template` placeholders). The templates
-hold the formulas of `dynamics.make_terms_evaluator`, `robot.Plant` and `integrator.rk4_second_order`
-in the same order of operations, so the C agrees with the Python flavour bit for bit when compiled
-with ``-ffp-contract=off`` against the same libm.
+hold the formulas of `dynamics.make_terms_evaluator`, `dynamics.dynamics_coefficients`, `robot.Plant`
+(with its substep rule: `inner_loop.closed_loop_rate` and the constants of `integrator` and
+`inner_loop`, imported here) and `integrator.rk4_second_order` in the same order of operations, and
+switch floating-point contraction off themselves, so the C agrees with the Python flavour bit for
+bit against the same libm (docs/model.md, "The model in C").
 
     python -m plant_fmu.native OUT_DIR    # writes OUT_DIR/diamond_robot.{h,c}
 """
@@ -236,15 +238,12 @@ def robot_sources(datasheet: Datasheet | None = None) -> dict[str, str]:
 def write_robot_sources(out_dir: str | Path, datasheet: Datasheet | None = None) -> tuple[Path, Path]:
     """Write ``diamond_robot.h`` and ``diamond_robot.c`` into `out_dir` (created if missing);
     returns (header path, source path)."""
+    from fmibuild.atomic import write_text  # each file whole or not at all, with the user's umask
+
     out = Path(out_dir)
     sources = robot_sources(datasheet)  # everything generated before anything is written
     out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, text in sources.items():
-        path = out / name
-        path.write_text(text, encoding="utf-8")
-        paths.append(path)
-    return paths[0], paths[1]
+    return write_text(out / HEADER_NAME, sources[HEADER_NAME]), write_text(out / SOURCE_NAME, sources[SOURCE_NAME])
 
 
 def main(argv: list[str] | None = None) -> int:
