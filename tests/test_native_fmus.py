@@ -219,6 +219,11 @@ BAD_PARAMETERS = [
     ("Reference", {"signal": '{"kind": "square", "params": {}}'},
      "FMU 'Reference' instance 'instance': bad parameter 'signal' '{\"kind\": \"square\", \"params\": {}}': "
      "unknown reference kind 'square'; expected one of constant, step, multistep, sine, ramp, cone, csv"),
+    *[("Reference", {"signal": text}, None) for text in (
+        "", "{", '{"kind":', "nul", '{"kind": "step"} x', '{"kind": "ste', '[1, 2]', '{"kind": "sine", "params": 3}',
+        '{"kind": "constant", "params": {"value": "abc"}}', '{"kind": "constant", "params": {"value": null}}',
+        '{"kind": "csv", "params": {"times": [0.0, 1.0], "values": [1.0]}}', '{"params": {}}',
+        '{"kind": "constant",\n "params": {"value": ]}}')],
     ("DiamondRobot", {"substeps": 0}, None),
     ("DiamondRobot", {"gamma0": 3.0}, None),
 ]

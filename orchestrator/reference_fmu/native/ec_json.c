@@ -15,11 +15,21 @@ typedef struct Parser {
     int failed;
 } Parser;
 
-static void error(Parser *ps, const char *what) {
-    if (!ps->failed)
-        ec_format(ps->msg, ps->msg_len, "%s at char %ld", what, (long)(ps->p - ps->start));
+/* Python's json.JSONDecodeError text: "<what>: line L column C (char N)" (N counts characters). */
+static void error_at(Parser *ps, const char *what, const char *where) {
+    long line = 1, column = 1, chars = 0;
+    const char *q;
+    if (ps->failed) return;
+    for (q = ps->start; q < where && *q; q++) {
+        if (((unsigned char)*q & 0xC0) == 0x80) continue;   /* a UTF-8 continuation byte */
+        chars++;
+        if (*q == '\n') { line++; column = 1; } else { column++; }
+    }
+    ec_format(ps->msg, ps->msg_len, "%s: line %ld column %ld (char %ld)", what, line, column, chars);
     ps->failed = 1;
 }
+
+static void error(Parser *ps, const char *what) { error_at(ps, what, ps->p); }
 
 static void skip(Parser *ps) {
     while (*ps->p == ' ' || *ps->p == '\t' || *ps->p == '\n' || *ps->p == '\r') ps->p++;
@@ -58,17 +68,19 @@ static char *parse_string(Parser *ps) {
     const char *p = ps->p + 1;
     size_t capacity = 0, length = 0;
     char *out;
+    const char *opening;
     for (; *p && *p != '"'; p++) {   /* an upper bound of the decoded length */
         if (*p == '\\' && p[1]) p++;
         capacity++;
     }
+    opening = ps->p;
     out = (char *)malloc(capacity * 4 + 1);
     if (out == NULL) { error(ps, "out of memory"); return NULL; }
     ps->p++;
     while (*ps->p != '"') {
         unsigned char c = (unsigned char)*ps->p;
-        if (c == '\0') { free(out); error(ps, "Unterminated string starting"); return NULL; }
-        if (c < 0x20) { free(out); error(ps, "Invalid control character"); return NULL; }
+        if (c == '\0') { free(out); error_at(ps, "Unterminated string starting at", opening); return NULL; }
+        if (c < 0x20) { free(out); error(ps, "Invalid control character at"); return NULL; }
         if (c == '\\') {
             char e = ps->p[1];
             unsigned code;
@@ -83,7 +95,7 @@ static char *parse_string(Parser *ps) {
             case 'r': out[length++] = '\r'; break;
             case 't': out[length++] = '\t'; break;
             case 'u':
-                if (hex4(ps->p, &code) != 0) { free(out); error(ps, "Invalid \\uXXXX escape"); return NULL; }
+                if (hex4(ps->p, &code) != 0) { free(out); error_at(ps, "Invalid \\uXXXX escape", ps->p - 1); return NULL; }
                 ps->p += 4;
                 if (code >= 0xD800 && code < 0xDC00 && ps->p[0] == '\\' && ps->p[1] == 'u') {
                     unsigned low;
@@ -95,7 +107,7 @@ static char *parse_string(Parser *ps) {
                 if (code == 0) code = 0xFFFD;   /* keep strings NUL-free */
                 length += put_utf8(out + length, code);
                 break;
-            default: free(out); ps->p -= 1; error(ps, "Invalid \\escape"); return NULL;
+            default: free(out); error_at(ps, "Invalid \\escape", ps->p - 2); return NULL;
             }
             continue;
         }

@@ -207,10 +207,10 @@ static int compile_kind(Ctx *c, int kind, const EcJson *params, EcSignal *s) {
         if (number_list(c, params, "times", 0, 0.0, &s->times, &s->n_times)) return -1;
         if (number_list(c, params, "values", 0, 0.0, &s->values, &s->n_values)) return -1;
         if (s->n_times != s->n_values || s->n_times == 0) {
+            /* Python raises RuntimeSignalError inside the kind, which runtime_signal wraps once more */
             ec_format(text, sizeof text, "reference kind 'csv': %lu times but %lu values",
                       (unsigned long)s->n_times, (unsigned long)s->n_values);
-            ec_format(c->msg, c->msg_len, "%s", text);
-            return -1;
+            return fail_kind(c, text);
         }
         return 0;
     }
