@@ -32,9 +32,10 @@ from .executors import Executor, Progress
 from .export import atomic_open
 from .references import FloatTable
 
-__all__ = ["STORE_FORMAT", "RunStoreError", "run_key", "RunStore", "ResumingExecutor"]
+__all__ = ["STORE_FORMAT", "RESUME_CHUNK", "RunStoreError", "run_key", "RunStore", "ResumingExecutor"]
 
 STORE_FORMAT = "eyecosim-run-store-1"
+RESUME_CHUNK = 20_000  # runs looked up at a time when resuming a larger sweep
 _SAFE_NAME = re.compile(r"[A-Za-z0-9_.=+,\-]+")
 
 
@@ -203,6 +204,8 @@ class ResumingExecutor:
             self.resumed = 0
             tracked = _Tracked(configs)
             return self.executor.run(tracked, _StoringProgress(self.store, tracked, progress, self.stream))
+        if len(configs) > RESUME_CHUNK:  # a huge sweep: look up and run a chunk at a time
+            return self._run_in_chunks(configs, progress)
         results: list[RunResult | None] = [self.store.load(config) for config in configs]
         todo = [(i, c) for i, (c, r) in enumerate(zip(configs, results)) if r is None]
         self.resumed = len(configs) - len(todo)
@@ -217,3 +220,30 @@ class ResumingExecutor:
             for (index, _), result in zip(todo, fresh):
                 results[index] = result
         return results  # type: ignore[return-value]
+
+    def _run_in_chunks(self, configs: Sequence[RunConfig], progress: Progress | None) -> list[RunResult]:
+        """Resume a sweep of more than `RESUME_CHUNK` runs without looking every run up first: each
+        chunk's stored runs are loaded and the others run before the next chunk is looked at, so
+        the first run starts at once. The progress counts resumed runs as done; the number resumed
+        is printed at the end."""
+        import itertools
+
+        results: list[RunResult] = []
+        self.resumed = 0
+        pending = iter(configs)
+        while True:
+            chunk = list(itertools.islice(pending, RESUME_CHUNK))
+            if not chunk:
+                break
+            loaded = [self.store.load(config) for config in chunk]
+            todo = _Tracked([c for c, r in zip(chunk, loaded) if r is None])
+            for result in loaded:
+                if result is not None and progress is not None:
+                    progress.update(result)
+            self.resumed += len(chunk) - len(todo)
+            fresh = iter(self.executor.run(todo, _StoringProgress(self.store, todo, progress, self.stream))
+                         if len(todo) else ())
+            results.extend(r if r is not None else next(fresh) for r in loaded)
+        if self.resumed:
+            print(f"resumed {self.resumed} of {len(configs)} run(s) from '{self.store.folder}'", file=self.stream)
+        return results

@@ -231,3 +231,41 @@ def test_a_store_that_cannot_be_written_does_not_stop_the_sweep(tmp_path):
     assert stream.getvalue().count("cannot write") == 1  # said once, not per run
     with pytest.raises(RunStoreError, match=r"run store '.*file': exists and is not a folder"):
         RunStore(tmp_path / "file", {})
+
+
+def test_a_huge_sweep_resumes_a_chunk_at_a_time(tmp_path, monkeypatch):
+    """Over RESUME_CHUNK runs the store is looked up chunk by chunk: the first runs start after the
+    first chunk was looked up, not after every run; results keep the order, stored runs are reused."""
+    import orchestrator.resume as resume
+
+    monkeypatch.setattr(resume, "RESUME_CHUNK", 3)
+    store = RunStore(tmp_path / "store", {"A.fmu": "a" * 64})
+    ResumingExecutor(_Counting(), store).run([_config("r1", "A.fmu", 1.0), _config("r5", "A.fmu", 5.0)])
+
+    class Lazy:
+        """Ten runs built on demand, counting how many were built."""
+        built = 0
+
+        def __len__(self):
+            return 10
+
+        def __iter__(self):
+            for i in range(10):
+                Lazy.built += 1
+                yield _config(f"r{i}", "A.fmu", float(i))
+
+    class Watching(_Counting):
+        def __init__(self):
+            super().__init__()
+            self.built_at_call = []
+
+        def run(self, configs, progress=None):
+            self.built_at_call.append(Lazy.built)
+            return super().run(configs, progress)
+
+    inner = Watching()
+    results = ResumingExecutor(inner, store, stream=__import__("io").StringIO()).run(Lazy())
+    assert [r.run_id for r in results] == [f"r{i}" for i in range(10)]
+    assert inner.built_at_call[0] == 3  # the first chunk only
+    assert sorted(inner.asked) == sorted(f"r{i}" for i in range(10) if i not in (1, 5))
+    assert [float(r.signals["x.y"][1]) for r in results] == [float(i) for i in range(10)]
