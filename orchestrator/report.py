@@ -268,12 +268,21 @@ def _rp_cause(summary: Mapping | None, controller: str) -> str:
     """' Its RP μ is ... > 1 ...' for a controller whose robust performance fails on a channel, else ''."""
     try:
         channels = summary["channels"]
-        peaks = {ch: float(channels[ch]["rp_peak_mu"][controller]) for ch in ("phi", "gamma")}
+        peaks = {ch: float(channels[ch]["rp_peak_mu"].get(controller, math.nan)) for ch in ("phi", "gamma")}
         sampled = {ch: float(channels[ch].get("rp_peak_mu_sampled", {}).get(controller, math.nan))
                    for ch in ("phi", "gamma")}
     except (TypeError, KeyError):
         return ""
     failing = [ch for ch in peaks if peaks[ch] >= 1]
+    printed = []
+    if controller == "MuPaper":
+        for ch in ("phi", "gamma"):
+            row = channels[ch].get("printed", {})
+            if float(row.get("overshoot_pct", 0.0)) >= 20:
+                printed.append(f"the printed Cμ on {_SYMBOL[ch]} overshoots {float(row['overshoot_pct']):.1f} % on "
+                               f"the linear nominal model already (the printed-controller row)")
+    if printed:
+        return "; the cause: " + "; ".join(printed)
     if not failing:
         return ""
     parts = ", ".join(f"{_SYMBOL[ch]} {peaks[ch]:.3f}" + ("" if math.isnan(sampled[ch]) else f" (1 kHz loop {sampled[ch]:.3f})")
@@ -321,7 +330,7 @@ def step_spec_claims(preset: str, rows: Sequence[Mapping], source: str = "", *, 
                           + _rp_cause(summary, controller))
             else:
                 reason = (f"the nominal robot gives overshoot {os_nom:.1f} %, settling {ts_nom:.2f} s "
-                          f"on the nonlinear robot under this saturation")
+                          f"on the nonlinear robot under this saturation" + _rp_cause(summary, controller))
             start = "large steps from rest, " if large else ("from rest, " if settled else "")
             claims.append(Claim(
                 preset, "step_specs_large" if large else ("step_specs_settled" if settled else "step_specs"),

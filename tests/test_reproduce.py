@@ -216,3 +216,18 @@ def test_uncertainty_bound_row_finds_where_the_weight_is_exceeded():
     assert ok.status == "reproduced" and ok.values["exceeded_below"] is None
     (ours,) = report_mod.uncertainty_claims("identified", "phi", omega, profiles, weight)
     assert ours.status == "ours"
+
+
+def test_a_missed_step_spec_names_its_cause():
+    summary = _summary(0.458, sampled=True)
+    summary["channels"]["gamma"]["printed"] = {"peak_mu": 1.6, "overshoot_pct": 28.6, "settling_time_s": 1.4,
+                                               "notes": []}
+    rows = []
+    for controller, overshoot in (("Hinf", 27.0), ("MuPaper", 30.0)):
+        for plant, value in (("nominal", 10.0), ("pert07", overshoot)):
+            rows.append({"controller": controller, "plant": plant, "saturation": "1.5", "channel": "phi",
+                         "reference": "step_phi", "overshoot_pct": str(value), "settling_time_s": "0.5"})
+    claims = {c.claim.split(",")[0]: c for c in step_spec_claims("paper", rows, settled=True, summary=summary)}
+    assert claims["Hinf"].status == "differs"
+    assert "robust-performance μ is above 1 (φ 1.100 (1 kHz loop 1.200)" in claims["Hinf"].reason
+    assert "the printed Cμ on γ overshoots 28.6 %" in claims["MuPaper"].reason
