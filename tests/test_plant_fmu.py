@@ -241,9 +241,11 @@ def _pure_run_with_sheet(sheet: Path, inputs: np.ndarray, h: float) -> np.ndarra
     ({"input_mode": 2}, r"parameter input_mode = 2; expected a value in \[0, 1\]"),
     ({"gamma0": 0.05}, r"parameter gamma0 = 0.05 rad is within the singularity margin"),
     ({"gamma0": 1.55}, r"parameter gamma0 = 1.55 rad is within the singularity margin"),
-    ({"viscous2": -0.1}, r"parameter viscous2 = -0.1; expected a value in \[0, inf\] N.m.s/rad"),
+    ({"viscous2": -0.1}, r"parameter viscous2 = -0.1; expected a value in \[0, 10\] N.m.s/rad"),
     ({"singularity_margin": 0.9}, r"parameter singularity_margin = 0.9; expected a value in \[0.001, 0.5\]"),
     ({"insertion_depth": 0.5}, r"parameter insertion_depth = 0.5; expected a value in \[0, 0.1\] m"),
+    ({"phi0": 1e17}, r"parameter phi0 = 1e\+17; expected a value in \[-6.28319, 6.28319\] rad"),
+    ({"Kd2": 1e5}, r"parameter Kd2 = 100000.0; expected a value in \[0, 10000\] 1/s"),
 ])
 def test_bad_parameters_fail_initialization(plant_fmu, parameters, message):
     """fmi2ExitInitializationMode fails; the message names parameter, value and allowed range."""
