@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Mapping, Sequence
 
+from fmibuild import paths as _paths
+
 from . import references as _references
 from .config import Connection, FmuInstance, Reference, RunConfig, Saturation
 
@@ -47,7 +49,7 @@ __all__ = [
 BUILTIN_FMUS: tuple[str, ...] = (
     "DiamondRobot", "Hinf", "MuFull", "MuReduced", "MuPaper", "PID", "Saturation")
 ALGORITHMS: tuple[str, ...] = ("gauss-seidel", "jacobi", "sampled")
-DEFAULT_FMU_DIR = Path(__file__).resolve().parent.parent / "fmus"
+DEFAULT_FMU_DIR = _paths.fmu_dir()  # at import; parse_scenario asks fmibuild.paths at each call
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _VARIABLE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.\[\]]*)$")
 _PARAMETER_AXIS = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_.\[\]]*$")
@@ -503,7 +505,7 @@ def parse_scenario(text: str, path: str | Path, fmu_dir: str | Path | None = Non
         raise ScenarioError(path, [(where, line, f"not valid TOML: {message}")]) from None
     _walk(document, _TREE, "", check)
     check.raise_if_any()
-    scenario = _Builder(document, path, Path(fmu_dir) if fmu_dir else DEFAULT_FMU_DIR, check_files,
+    scenario = _Builder(document, path, _paths.fmu_dir(fmu_dir), check_files,
                         check).build()
     check.raise_if_any()
     assert scenario is not None
