@@ -42,6 +42,8 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from fmibuild.paths import datasheet_file
+
 from .config import Reference
 
 __all__ = [
@@ -68,12 +70,12 @@ class CsvTableError(SignalError):
     """A CSV trajectory cannot be used; the message names the file, row and column."""
 
 
-_DATASHEET = Path(__file__).resolve().parent.parent / "plant_fmu" / "data" / "diamond.toml"
+_DATASHEET = datasheet_file()  # plant_fmu/data/diamond.toml as package data
 
 
 def workspace_gamma_limit_deg() -> float:
     """alpha + beta of the data sheet: the tool's polar angle must stay below it (singular there)."""
-    with open(_DATASHEET, "rb") as handle:
+    with _DATASHEET.open("rb") as handle:
         geometry = tomllib.load(handle)["geometry"]
     return float(geometry["proximal_arc_deg"]) + float(geometry["distal_arc_deg"])
 

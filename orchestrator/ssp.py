@@ -37,6 +37,8 @@ from typing import Iterable, Mapping
 from xml.etree import ElementTree as ET
 from xml.parsers import expat
 
+from fmibuild.paths import fmu_dir
+
 from .config import Connection, FmuInstance, Reference, RunConfig, Saturation
 
 __all__ = [
@@ -69,7 +71,6 @@ for _prefix, _uri in _NS.items():  # libcosim matches tags by their literal pref
 
 _DBL_MAX = 1.7976931348623157e308  # stands for an infinite limit (.ssv has no portable infinity)
 _SATURATION_CHANNELS = 2
-_REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 class SspError(ValueError):
@@ -81,8 +82,8 @@ def _q(prefix: str, tag: str) -> str:
 
 
 def default_saturation_fmu() -> Path:
-    """``fmus/Saturation.fmu`` of this checkout (built by ``eyecosim build``)."""
-    return _REPO_ROOT / "fmus" / "Saturation.fmu"
+    """``Saturation.fmu`` of the FMU folder (`fmibuild.paths.fmu_dir`; built by ``eyecosim build``)."""
+    return fmu_dir() / "Saturation.fmu"
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """``eyecosim validate [FMU ...]``: the checks `run` refuses on, FMPy's `validate_fmu` and our rules (`fmibuild.checks`).
 
-Without arguments every ``*.fmu`` in ``fmus/`` (the native flavour) and ``fmus/python/`` (the pythonfmu
-flavour) at the project root is checked. Prints each FMU with
+Without arguments every ``*.fmu`` in the FMU folder (`fmibuild.paths.fmu_dir`: $EYECOSIM_FMU_DIR, ./fmus or the
+checkout's fmus/; the native flavour) and its ``python/`` (the pythonfmu flavour) is checked. Prints each FMU with
 "ok" or its problems; an FMU that cannot be read at all (no such file, not a zip, ill-formed XML, a
 DTD or entity bomb) is one line, and the next FMU is checked. Nothing is extracted and nothing is
 written outside a private temporary folder, whatever the archive holds. The exit code is 0 only if
@@ -12,9 +12,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from fmibuild.paths import fmu_dir
+
 __all__ = ["add_arguments", "run", "DEFAULT_FMU_DIR"]
 
-DEFAULT_FMU_DIR = Path(__file__).resolve().parent.parent / "fmus"
+DEFAULT_FMU_DIR = fmu_dir()  # the FMU folder of fmibuild.paths: $EYECOSIM_FMU_DIR, ./fmus, the checkout's fmus/
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
