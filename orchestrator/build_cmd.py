@@ -7,7 +7,8 @@ reference into ``DIR/python/<Name>.fmu``, with the same model description. Witho
 the command says so in one line and builds the python flavour only. Missing specs are first produced by the design pipeline
 (`controller_fmu.design.design_preset`, once, with the freshly built robot FMU), unless
 ``--no-design`` is given, in which case the command fails naming the missing files. Every FMU is
-validated by `fmibuild`; the default output folder is ``fmus/`` at the project root. The FMUs are
+validated by `fmibuild`; the default output folder is the FMU folder of `fmibuild.paths`
+($EYECOSIM_FMU_DIR, ./fmus or the checkout's fmus/). The FMUs are
 built into a staging folder beside ``--out`` (holding hard links of what ``--out`` has and this
 build does not remake) that replaces ``--out`` in one rename when every FMU is built
 (`orchestrator.output_folder`): a failed or killed build leaves ``--out`` as it was; a second
@@ -19,10 +20,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-__all__ = ["add_arguments", "run", "ALL_FMUS", "CONTROLLER_FMUS", "PROJECT_ROOT", "missing_specs", "FLAVOURS",
+from fmibuild.paths import designs_dir, fmu_dir
+
+__all__ = ["add_arguments", "run", "ALL_FMUS", "CONTROLLER_FMUS", "missing_specs", "FLAVOURS",
            "PYTHON_SUBDIR", "unstable_poles"]
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
 CONTROLLER_FMUS: tuple[str, ...] = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
 ALL_FMUS: tuple[str, ...] = ("DiamondRobot", "Saturation", "Reference") + CONTROLLER_FMUS
 
@@ -31,12 +33,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the `build` subcommand."""
     parser.add_argument("--preset", choices=("paper", "identified"), default="paper",
                         help="which designs/<preset>/ the controller FMUs come from (default: paper)")
-    parser.add_argument("--out", default=str(PROJECT_ROOT / "fmus"), metavar="DIR",
-                        help="output folder (default: fmus/ at the project root)")
+    parser.add_argument("--out", default=str(fmu_dir()), metavar="DIR",
+                        help="output folder (default: $EYECOSIM_FMU_DIR, else ./fmus, else the checkout's fmus/; "
+                             "now %(default)s)")
     parser.add_argument("--only", nargs="+", metavar="NAME", choices=ALL_FMUS, default=None,
                         help=f"build only these FMUs (of {', '.join(ALL_FMUS)})")
-    parser.add_argument("--designs", default=str(PROJECT_ROOT / "designs"), metavar="DIR",
-                        help="root of the controller specs, DIR/<preset>/<Name>.json (default: designs/)")
+    parser.add_argument("--designs", default=str(designs_dir()), metavar="DIR",
+                        help="root of the controller specs, DIR/<preset>/<Name>.json (default: $EYECOSIM_DESIGNS_DIR, "
+                             "else ./designs, else the checkout's designs/; now %(default)s)")
     parser.add_argument("--flavour", choices=("native", "python", "both"), default="both",
                         help="native: C FMUs into DIR/; python: the pythonfmu reference into DIR/python/; "
                              "both (default). Without a C compiler only the python flavour is built")
