@@ -22,6 +22,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from fmibuild.paths import fmu_dir
+
 from .dk import DKResult, dk_iteration, scaled_plant
 from .hinf import DigitalController, MixedSensitivityDesign, augmented_plant, design_hinf, digital_controller
 from .loops import StateSpaceData, step_metrics
@@ -89,8 +91,9 @@ class ChannelDesign:
     times: dict = field(default_factory=dict)
 
 
-#: Where `eyecosim build` puts the robot FMU (project root); identification runs it when it exists.
-DEFAULT_PLANT_FMU = Path(__file__).resolve().parent.parent / "fmus" / "DiamondRobot.fmu"
+#: Where `eyecosim build` puts the robot FMU (the FMU folder of `fmibuild.paths`, at import); identification
+#: runs it when it exists.
+DEFAULT_PLANT_FMU = fmu_dir() / "DiamondRobot.fmu"
 
 
 @functools.lru_cache(maxsize=4)

@@ -31,6 +31,8 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from fmibuild.paths import fmu_dir
+
 from .identification import (
     IdentificationError,
     SecondOrderModel,
@@ -58,13 +60,12 @@ __all__ = [
 CHANNELS: tuple[tuple[str, str, str], ...] = (("phi", "u1", "y1"), ("gamma", "u2", "y2"))
 
 _INSTANCE = "robot"
-_REPO_FMUS = Path(__file__).resolve().parent.parent / "fmus"
 _FINE_FACTOR = 25
 
 
 def default_plant_fmu() -> Path | None:
-    """``fmus/DiamondRobot.fmu`` of this checkout if it has been built (`eyecosim build`), else None."""
-    path = _REPO_FMUS / "DiamondRobot.fmu"
+    """``DiamondRobot.fmu`` of the FMU folder (`fmibuild.paths.fmu_dir`) if it has been built, else None."""
+    path = fmu_dir() / "DiamondRobot.fmu"
     return path if path.is_file() else None
 
 
