@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from fmibuild.paths import designs_dir
+
 __all__ = ["add_arguments", "run", "format_table"]
 
 
@@ -11,8 +13,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the `design` subcommand."""
     parser.add_argument("--preset", choices=("paper", "identified"), default="paper",
                         help="design problem: the paper's printed models or ours identified from the robot FMU")
-    parser.add_argument("--out", default="designs", metavar="DIR",
-                        help="root folder; specs go to DIR/<preset>/ (default: designs)")
+    parser.add_argument("--out", default=str(designs_dir()), metavar="DIR",
+                        help="root folder; specs go to DIR/<preset>/ (default: $EYECOSIM_DESIGNS_DIR, else ./designs, "
+                             "else the checkout's designs/, where `eyecosim build` reads them; now %(default)s)")
 
 
 def format_table(summary: dict) -> str:
