@@ -8,7 +8,10 @@ the figures; write ``DIR/report/`` (index.html, report.md, claims.json, figures/
 Everything goes under DIR (fmus/, designs/, sweep/<preset>/, report/, and manifest.json listing every
 file), nothing elsewhere: DIR is checked and locked before any work starts (a second command on it
 is refused at once), everything is written into a staging folder beside it that replaces DIR in one
-rename at the end, so a failed, interrupted or killed reproduction leaves DIR as it was.
+rename at the end, so a failed, interrupted or killed reproduction leaves DIR as it was. Then, only
+if the default FMU folder (`fmibuild.paths.fmu_dir`) holds no FMU yet, the first preset's FMUs
+(DIR/fmus/<preset>/) are linked there (`fmibuild.paths.adopt_fmus`), so that `run`, `validate` and
+`export-ssp` find them without --fmu-dir; an existing build is never replaced.
 """
 from __future__ import annotations
 
@@ -21,13 +24,14 @@ import sys
 import time
 from pathlib import Path
 
+from fmibuild.paths import adopt_fmus, scenario_file
+
 __all__ = ["add_arguments", "run", "reproduce", "ReproduceError", "PRESETS", "PAPER_SCENARIO",
            "SETTLED_SCENARIO", "LARGE_STEP_SCENARIO"]
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
-PAPER_SCENARIO = PROJECT_ROOT / "scenarios" / "paper.toml"
-SETTLED_SCENARIO = PROJECT_ROOT / "scenarios" / "paper_settled.toml"
-LARGE_STEP_SCENARIO = PROJECT_ROOT / "scenarios" / "paper_large_step.toml"
+PAPER_SCENARIO = scenario_file("paper.toml")  # the checkout's scenarios/, or the wheel's copy
+SETTLED_SCENARIO = scenario_file("paper_settled.toml")
+LARGE_STEP_SCENARIO = scenario_file("paper_large_step.toml")
 PRESETS = ("paper", "identified")
 _CONTROLLERS = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
 
@@ -501,5 +505,9 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print(f"\neyecosim reproduce: interrupted; '{args.out}' is unchanged", file=sys.stderr)
         return 130
+    adopted = adopt_fmus(Path(args.out) / "fmus" / args.presets[0])
+    if adopted is not None:
+        print(f"eyecosim reproduce: the {args.presets[0]} FMUs are now the default ones, linked into {adopted}/",
+              file=sys.stderr)
     print(index)
     return 0
