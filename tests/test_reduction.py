@@ -14,7 +14,7 @@ from controller_fmu.reduction import (
 )
 from controller_fmu.spec import read_spec
 from design_run import paper_design, uncertainty_set_members
-from tolerances import freqresp_error, tf_error
+from tolerances import freqresp_error, hsv_error, tf_error
 
 OMEGA = np.logspace(-4, 7, 800)
 
@@ -50,8 +50,11 @@ def test_hsv_of_stiff_dk_controller_finite_and_realization_invariant(run, name):
     T = np.diag(np.logspace(-3, 3, K.order)) @ (np.eye(K.order) + 0.1 * np.triu(np.ones((K.order, K.order)), 1))
     Ti = np.linalg.inv(T)
     other = StateSpaceData(Ti @ K.A @ T, Ti @ K.B, K.C @ T, K.D)
-    np.testing.assert_allclose(hankel_singular_values(other), hsv, rtol=1e-6)
-    assert run.summary["channels"][name]["mu"]["hankel_singular_values"] == pytest.approx(list(hsv), rel=1e-6)
+    # Derived: each realization's HSVs are known to hsv_error (absolute, ∝ σ_1: a stiff realization
+    # determines its small HSVs only that far, and another BLAS computes them differently).
+    bound = hsv_error(K, hsv[0])
+    assert np.all(np.abs(hankel_singular_values(other) - hsv) <= bound + hsv_error(other, hsv[0]))
+    assert np.all(np.abs(np.array(run.summary["channels"][name]["mu"]["hankel_singular_values"]) - hsv) <= 2 * bound)
 
 
 @pytest.mark.slow

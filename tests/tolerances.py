@@ -7,6 +7,20 @@ first-order bound of the form  (number of operations) · ε · (condition of the
 backward-stable computation, so it holds on any IEEE machine, while a real regression (a wrong
 formula, a missing term, a truncated series) is off by many orders of magnitude more.
 
+Tolerances elsewhere in the suite that stay numbers, and why they may:
+- method tolerances: they bound a truncation or approximation error (an ODE solver at rtol 1e-13
+  compared at 1e-9, RK4 against an exact solution, a least-squares fit, an optimizer's xatol, a
+  frequency grid), orders of magnitude above round-off, so no CPU or BLAS moves them;
+- exact by construction: both sides are the same floating-point computation (a spec read back from
+  JSON, whose repr round-trips exactly, analysed again; mu of one full block against the same
+  LAPACK norm), or a few roundings on inputs exact in binary (closed forms in small integers,
+  statistics of integers, a clamp): there tolerances of 1e-12 .. 1e-15 are ≥ 10 × those roundings,
+  and pure-Python or element-wise numpy arithmetic is IEEE-reproducible on every machine.
+Whatever goes through BLAS/LAPACK (products, solves, eigen- and Schur decompositions, python-control,
+slycot) or compares two algorithms uses a bound from here. Checked by running the numeric test files
+with the OpenBLAS kernel another CPU would pick: OPENBLAS_CORETYPE=Haswell (or Zen) reproduces the AMD
+EPYC numbers of issue 11 exactly (1.2360363612820149e-11); also Sandybridge and Prescott.
+
 References: Higham, "Accuracy and Stability of Numerical Algorithms" (2002), §2-§3 (sums and
 products), §7 (linear systems); Higham, "Functions of Matrices" (2008), §3.1 and §10.2 (the
 condition number of the matrix exponential).
@@ -30,6 +44,7 @@ __all__ = [
     "freqresp_error",
     "tf_error",
     "evalfr_error",
+    "hsv_error",
 ]
 
 EPS = float(np.finfo(float).eps)  # 2.2e-16, the spacing of doubles at 1 (twice the unit round-off)
@@ -237,3 +252,22 @@ def evalfr_error(sys, omega) -> np.ndarray:
     norm_r, kappa = 1.0 / singular[:, -1], singular[:, 0] / singular[:, -1]
     gain = np.linalg.norm(c, 2) * norm_r * np.linalg.norm(b, 2)
     return SAFETY * EPS * (n * (kappa + 1.0) * gain + abs(d[0, 0]))
+
+
+def hsv_error(sys, largest: float) -> float:
+    """Absolute error bound of every Hankel singular value computed from modal Gramians.
+
+    P_ij = −b_i b̄_j / (λ_i + λ̄_j) (and Q alike) with b = V⁻¹B, c = CV: the modal data are known to
+    κ(V)·ε, and an eigenvalue to κ(V)·ε·‖A‖ (‖A‖ balanced), which moves a Gramian entry by that over
+    |λ_i + λ̄_j| ≥ 2 min|Re λ|. The singular values of the Gramians' factor product are perfectly
+    conditioned in absolute terms (Weyl), so every σ_i is known to that relative Gramian error times
+    the largest, σ_1 (``largest``): small Hankel singular values of a stiff realization are
+    determined only that far.
+    """
+    from controller_fmu.loops import as_ss
+
+    data = as_ss(sys)
+    eigvals, vecs = np.linalg.eig(data.A)
+    kappa = float(np.linalg.cond(vecs))
+    spread = float(np.linalg.norm(balance(data.A)[0], 2)) / (2.0 * float(np.min(np.abs(eigvals.real))))
+    return SAFETY * data.order * EPS * kappa * (1.0 + spread) * float(largest)
