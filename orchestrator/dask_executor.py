@@ -43,6 +43,8 @@ import uuid
 from pathlib import Path
 from typing import Mapping, Sequence
 
+from fmibuild.paths import import_root
+
 from .config import RunConfig, RunResult
 from .executors import Progress, _death_reason, check_run_timeout, run_time_limit, time_limit_error
 
@@ -51,7 +53,13 @@ __all__ = ["DaskExecutorError", "DaskExecutor", "run_isolated", "shipped_fmu_pat
 _CHILD_CODE = ("import sys\n"
                "from multiprocessing.connection import Connection\n"
                "from orchestrator.executors import _worker_main\n"
-               "_worker_main(Connection(int(sys.argv[1])))\n")
+               "import orchestrator.master\n"
+               "connection = Connection(int(sys.argv[1]))\n"
+               "connection.send('ready')\n"
+               "_worker_main(connection)\n")
+#: How long a fresh child may take to import the orchestrator before its first run [s] (not part of
+#: the run's time limit).
+CHILD_START_TIMEOUT_S = 300.0
 
 
 class DaskExecutorError(RuntimeError):
@@ -66,18 +74,23 @@ class _Child:
         from multiprocessing.connection import Connection
 
         env = dict(os.environ)
-        package_root = str(Path(__file__).resolve().parent.parent)
+        package_root = str(import_root())  # where our packages are: site-packages or the checkout
         env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
         self.process = subprocess.Popen([sys.executable, "-c", _CHILD_CODE, str(child_end.fileno())],
                                         pass_fds=(child_end.fileno(),), env=env,
                                         stdin=subprocess.DEVNULL)
         child_end.close()
         self.connection = Connection(parent_end.detach())
+        self.ready = False
 
     def run(self, config: RunConfig, run_timeout: float | None = None) -> tuple[RunResult, bool]:
         """(result, whether this child is gone or retiring); killed at the run's time limit."""
         limit = run_time_limit(config, run_timeout)
         try:
+            if not self.ready:  # the time limit counts from a child that has started
+                if not self.connection.poll(CHILD_START_TIMEOUT_S) or self.connection.recv() != "ready":
+                    raise EOFError("the child did not start")
+                self.ready = True
             self.connection.send((0, config))
             if not self.connection.poll(limit):
                 self.process.kill()

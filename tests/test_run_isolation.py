@@ -31,7 +31,7 @@ name = "isolation"
 stop_time = 0.2
 step_size = 0.01
 order = ["plant", "controller"]
-record = ["plant.y1", "controller.u1"]
+record = ["plant.y1", "plant.y2", "plant.u1", "controller.u1", "controller.r1"]
 {simulation_extra}
 
 [fmus.plant]
@@ -46,11 +46,20 @@ from = "controller.u1"
 to = "plant.u1"
 
 [[connections]]
+from = "controller.u2"
+to = "plant.u2"
+
+[[connections]]
 from = "plant.y1"
 to = "controller.y1"
 
+[[connections]]
+from = "plant.y2"
+to = "controller.y2"
+
 [references.step_phi]
 "controller.r1" = {{ kind = "step", amplitude = 0.1 }}
+"controller.r2" = {{ kind = "constant", value = 0.0 }}
 {sweep}
 """
 
@@ -116,14 +125,14 @@ def test_a_hanging_fmu_fails_at_the_run_timeout_with_the_reason(tmp_path, fmu_di
 
 def test_the_scenario_s_run_timeout_applies_and_the_other_runs_go_on(tmp_path, fmu_dir, capsys):
     """Two runs: the one whose plant hangs fails at simulation.run_timeout, the other is ok."""
-    path = _scenario(tmp_path, fmu_dir, simulation_extra="run_timeout = 2.0",
+    path = _scenario(tmp_path, fmu_dir, simulation_extra="run_timeout = 10.0",
                      sweep='[sweep]\n"plant.hang_time" = [1e300, 0.05]\n')
     out = tmp_path / "out"
     assert main(["sweep", str(path), "--out", str(out), "--no-plots", "-j", "2"]) == 1
     err = capsys.readouterr().err
     runs = _manifest_runs(out)
     assert [r["status"] for r in runs.values()] == ["ok", "failed"], runs
-    assert "exceeded its time limit of 2 s" in err
+    assert "exceeded its time limit of 10 s" in err
 
 
 @pytest.mark.parametrize("argument, message", [
@@ -181,14 +190,15 @@ def _robot_loop(fmu_dir: Path, index: int, **faults) -> RunConfig:
 
 
 def test_local_executor_kills_a_run_over_its_limit_and_finishes_the_others(fmu_dir):
-    """Four runs on two workers, the second hangs in fmi2DoStep: it fails at the 2 s limit with the
+    """Four runs on two workers, the second hangs in fmi2DoStep: it fails at the 10 s limit (far above
+    a healthy run's ~0.1 s, so a slow machine passes too) with the
     reason, its worker is replaced, the three others are ok and equal to runs without the hang."""
     configs = [_robot_loop(fmu_dir, i, **({"hang_time": 0.05} if i == 1 else {})) for i in range(4)]
     start = time.monotonic()
-    results = LocalExecutor(jobs=2, run_timeout=2.0).run(configs)
+    results = LocalExecutor(jobs=2, run_timeout=10.0).run(configs)
     assert time.monotonic() - start < 60
     assert [r.status for r in results] == ["ok", "failed", "ok", "ok"], [r.error for r in results]
-    assert results[1].error.startswith("run 'robot1': exceeded its time limit of 2 s (--run-timeout")
+    assert results[1].error.startswith("run 'robot1': exceeded its time limit of 10 s (--run-timeout")
     healthy = LocalExecutor(jobs=1).run([configs[i] for i in (0, 2, 3)])
     for result, expected in zip([results[i] for i in (0, 2, 3)], healthy):
         assert result.signals.keys() == expected.signals.keys()
@@ -201,3 +211,50 @@ def test_local_executor_records_a_crash_among_healthy_runs(fmu_dir):
     results = LocalExecutor(jobs=1).run(configs)
     assert [r.status for r in results] == ["ok", "failed", "ok"], [r.error for r in results]
     assert results[1].error == "run 'r1': the worker process was killed by SIGKILL during the run"
+
+
+# ------------------------------------------------------------------------------ exit codes (item 12)
+
+@pytest.mark.slow
+def test_thirty_consecutive_run_processes_all_exit_zero(tmp_path, fmu_dir):
+    """About 11 % of `eyecosim run` processes exited 134 (`corrupted double-linked list`) after
+    writing their results, more often with plots drawn. 30 processes of `python -m orchestrator run`
+    on the toy loop with plots (two at a time) must all exit 0 with nothing on stderr about the heap.
+    At an 11 % failure rate, 30 clean runs happen with probability 0.89^30 = 3 %."""
+    import subprocess
+    import sys
+
+    path = _scenario(tmp_path, fmu_dir)
+    root = Path(__file__).resolve().parent.parent
+    codes, problems = [], []
+    for batch in range(15):
+        processes = [subprocess.Popen([sys.executable, "-m", "orchestrator", "run", str(path), "--out",
+                                       str(tmp_path / f"out{batch}_{k}")], cwd=root,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                     for k in range(2)]
+        for process in processes:
+            _, err = process.communicate(timeout=300)
+            codes.append(process.returncode)
+            if process.returncode != 0 or "corrupted" in err or "double free" in err:
+                problems.append(err[-500:])
+    assert codes == [0] * 30 and not problems, (codes, problems[:1])
+
+
+@pytest.mark.interop
+def test_dask_executor_kills_a_run_over_its_limit_and_finishes_the_others(fmu_dir):
+    """The same on a Dask cluster: the hanging run's child process is killed at the limit; the Dask
+    workers survive and run the rest."""
+    from dask_cluster import local_cluster
+    from orchestrator.dask_executor import DaskExecutor
+
+    configs = [_robot_loop(fmu_dir, i, **({"hang_time": 0.05} if i == 1 else {})) for i in range(3)]
+    cluster = local_cluster()
+    client = next(cluster)
+    try:
+        workers_before = set(client.scheduler_info()["workers"])
+        results = DaskExecutor(client, run_timeout=10.0, ship_fmus=False).run(configs)
+        assert [r.status for r in results] == ["ok", "failed", "ok"], [r.error for r in results]
+        assert results[1].error.startswith("run 'robot1': exceeded its time limit of 10 s")
+        assert set(client.scheduler_info()["workers"]) == workers_before
+    finally:
+        cluster.close()
