@@ -81,9 +81,9 @@ def build_reference_fmu(dest_dir: str | os.PathLike | None = None) -> Path:
 
 
 def default_reference_fmu() -> Path:
-    """``fmus/Reference.fmu`` of this checkout (the native flavour, built by ``eyecosim build``) if it
-    is there, else the cached pythonfmu build of `build_reference_fmu`."""
-    from ..scenario import DEFAULT_FMU_DIR
+    """``Reference.fmu`` of the FMU folder (`fmibuild.paths.fmu_dir`; the native flavour, built by
+    ``eyecosim build``) if it is there, else the cached pythonfmu build of `build_reference_fmu`."""
+    from fmibuild.paths import fmu_dir
 
-    built = DEFAULT_FMU_DIR / REFERENCE_FMU_NAME
+    built = fmu_dir() / REFERENCE_FMU_NAME
     return built if built.is_file() else build_reference_fmu()
