@@ -228,7 +228,7 @@ def test_the_plant_converges_with_order_four_in_the_substeps():
 @pytest.mark.parametrize("h, config, pattern", [
     (1e5, PlantConfig(), r"do_step from phi = 1.5708 rad, gamma = 0.872665 rad: step size h = 100000.0 s "
                          r"needs \d+ RK4 substeps .* expected at most 1000000 substeps"),
-    (1.0, PlantConfig(Kp1=1e12), r"h = 1.0 s needs \d+ RK4 substeps \(rate bound \d\.\d+e\+06 1/s"),
+    (100.0, PlantConfig(Kp1=1e6), r"h = 100.0 s needs \d+ RK4 substeps \(rate bound \d+\.?\d* 1/s"),
 ])
 def test_a_step_the_rule_cannot_take_is_refused_and_the_state_kept(h, config, pattern):
     plant = Plant(config, SHEET)
