@@ -29,7 +29,7 @@ __all__ = ["ENV_FMU_DIR", "ENV_DESIGNS_DIR", "checkout_root", "import_root", "fm
 
 ENV_FMU_DIR = "EYECOSIM_FMU_DIR"
 ENV_DESIGNS_DIR = "EYECOSIM_DESIGNS_DIR"
-_SCENARIOS_PACKAGE = "orchestrator.scenarios"  # the wheel's copy of scenarios/ (pyproject package-dir)
+_SCENARIOS = ("orchestrator", "scenarios")  # the wheel's copy of scenarios/ (pyproject package-dir)
 
 
 def import_root() -> Path:
@@ -91,11 +91,11 @@ def scenario_file(name: str) -> Path:
     checkout = checkout_root()
     if checkout is not None and (checkout / "scenarios" / name).is_file():
         return checkout / "scenarios" / name
-    try:
-        folder = resources.files(_SCENARIOS_PACKAGE)
+    package, folder = _SCENARIOS
+    try:  # a regular package, so a real folder (a namespace package would give a MultiplexedPath)
+        return Path(str(resources.files(package))) / folder / name
     except ModuleNotFoundError:
         return Path("scenarios") / name
-    return Path(str(folder)) / name
 
 
 def has_fmus(folder: str | os.PathLike[str]) -> bool:
