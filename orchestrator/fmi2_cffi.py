@@ -15,7 +15,7 @@ float64 array.
 Lifetimes (see also docs/interfaces.md): the callback struct and its logger are created once per
 process and never freed (`callback_functions`), since an instance may outlive any run (an instance
 that returned fmi2Fatal is never freed, FMI 2.0) and an FMU may log until the process ends; the
-libraries are never unloaded (FMPy's ctypes handle is kept, cffi's is a second reference to it).
+libraries are never unloaded (FMPy's ctypes handle is kept, cffi's is made immortal).
 """
 from __future__ import annotations
 
@@ -214,8 +214,9 @@ def _library(info: FmuInfo, unzip_dir: str):
     """The FMU's shared library as a cffi library, loaded once per process and never unloaded.
 
     FMPy's ``FMU2Slave`` loads it first (finding the binary for this platform, checking that every
-    FMI function is there) and is kept: its ctypes handle is never closed, so the library stays
-    mapped even when cffi's second reference is released at interpreter exit.
+    FMI function is there) and is kept: its ctypes handle is never closed. cffi's handle (a second
+    reference to the same library) is made immortal, as cffi would dlclose it when its object is
+    deallocated at interpreter exit, while instances (a Fatal one is never freed) may still exist.
     """
     entry = _libraries.get(unzip_dir)
     if entry is None:
@@ -224,6 +225,7 @@ def _library(info: FmuInfo, unzip_dir: str):
         try:
             slave = FMU2Slave(guid=info.guid, unzipDirectory=unzip_dir, modelIdentifier=info.model_identifier)
             lib = ffi.dlopen(slave.dll._name)
+            ctypes.pythonapi.Py_IncRef(ctypes.py_object(lib))  # never deallocated: cffi would dlclose it
             for name in FUNCTIONS:
                 getattr(lib, name)
         except Exception as exc:  # FMPy raises a bare Exception when the library cannot be loaded
