@@ -56,7 +56,9 @@ _CHILD_CODE = ("import sys\n"
                "import orchestrator.master\n"
                "connection = Connection(int(sys.argv[1]))\n"
                "connection.send('ready')\n"
-               "_worker_main(connection)\n")
+               "_worker_main(connection)\n"
+               "import os\n"
+               "os._exit(0)  # no interpreter finalization in a process that loaded FMUs (see executors)\n")
 #: How long a fresh child may take to import the orchestrator before its first run [s] (not part of
 #: the run's time limit).
 CHILD_START_TIMEOUT_S = 300.0
