@@ -35,8 +35,9 @@ def _documentation() -> str:
     return (
         "<p>The ARAS-Diamond eye-surgery robot, a 2RT spherical parallel mechanism, in task "
         "coordinates X = (φ, γ): M(X) Ẍ + C(X, Ẋ) Ẋ + G(X) = Jᵀ(τ + τ_friction), integrated by "
-        "fixed-step RK4 (<code>substeps</code> per communication step) with the inputs held over "
-        "the step. In setpoint mode (input_mode 0) τ comes from the nominal inverse-dynamics "
+        "fixed-step RK4 (at least <code>substeps</code> per communication step, more when the step "
+        "size needs them: every RK4 step keeps rate·dt ≤ 0.1) with the inputs held over the step. "
+        "In setpoint mode (input_mode 0) τ comes from the nominal inverse-dynamics "
         "controller with PD gains Kp, Kd tracking (phi0 + u1, gamma0 + u2); in torque mode (1) "
         "τ = (tau_cmd1, tau_cmd2). Outputs have no direct feedthrough from the inputs.</p>\n"
         "<p>Errors: a parameter outside its range fails fmi2ExitInitializationMode; a step that "
