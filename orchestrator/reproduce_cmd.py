@@ -341,27 +341,34 @@ def _large_step_figures(preset: str, sweep, table, figures: Path) -> list:
 
 
 def _large_step_note(small_rows: list[dict], large_rows: list[dict]) -> str:
-    """Which steps the paper's Figs. 9 and 11 most likely show: how much the ±1.5 rad limit acts, with the
-    0.1 rad step and with the large steps (H∞ and reduced μ, all robots)."""
-    def stats(rows: list[dict]) -> tuple[float, float]:
-        stepped = [r for r in rows if r["reference"] == f"step_{r['channel']}" and r["saturation"] == "1.5"
-                   and r["controller"] in ("Hinf", "MuReduced")]
-        clipped = max((float(r["saturated_fraction"]) for r in stepped), default=float("nan"))
-        worst = max((float(r["overshoot_pct"]) for r in stepped if r["overshoot_pct"] not in ("", None)),
-                    default=float("nan"))
-        return 100 * clipped, worst
+    """Which steps the paper's Figs. 9 and 11 most likely show, from the numbers: how much the ±1.5 rad
+    limit acts and what it does to the overshoot, with the 0.1 rad step and with the large steps (H∞ and
+    reduced μ, all robots), and how large |u| gets without a limit."""
+    def pick(rows, saturation):
+        return [r for r in rows if r["reference"] == f"step_{r['channel']}" and r["saturation"] == saturation
+                and r["controller"] in ("Hinf", "MuReduced")]
 
-    small_clip, small_os = stats(small_rows)
-    large_clip, large_os = stats(large_rows)
+    def worst(rows, key, scale=1.0):
+        values = [float(r[key]) for r in rows if r.get(key) not in ("", None)]
+        return scale * max(values) if values else float("nan")
+
+    small_clip = worst(pick(small_rows, "1.5"), "saturated_fraction", 100)
+    small_os = worst(pick(small_rows, "1.5"), "overshoot_pct")
+    large_clip = worst(pick(large_rows, "1.5"), "saturated_fraction", 100)
+    large_os = worst(pick(large_rows, "1.5"), "overshoot_pct")
+    free_os = worst(pick(large_rows, "none"), "overshoot_pct")
+    free_peak = worst(pick(large_rows, "none"), "peak_u")
     return (f"Step size. The paper's Sec. V and the captions of Figs. 9, 11 and 14 say unit step; "
-            f"scenarios/paper.toml steps by 0.1 rad, so the ±1.5 rad limit clips at most {small_clip:.2g} % of the "
-            f"H∞ and reduced-μ samples (worst overshoot {small_os:.1f} %), while with the largest steps the "
-            f"workspace allows (1 rad on φ, −0.5 rad on γ, scenarios/paper_large_step.toml) it clips up to "
-            f"{large_clip:.2g} % (worst overshoot {large_os:.1f} %). The paper adds a saturation block to its "
-            f"step experiment and tuned α in closed-loop simulations \"to avoid reaching the saturation "
-            f"limit\": a limit that matters at all points to steps of the order of a radian, i.e. most likely "
-            f"the unit step as written on φ (a unit step on γ from 50° would pass the singularity at 90°, so "
-            f"the paper's γ figures can only show a smaller one), not 0.1 rad.")
+            f"scenarios/paper.toml steps by 0.1 rad, and the ±1.5 rad limit then clips at most {small_clip:.2g} % "
+            f"of the H∞ and reduced-μ samples (worst overshoot {small_os:.1f} %). With the largest steps the "
+            f"workspace allows (1 rad on φ, −0.5 rad on γ; scenarios/paper_large_step.toml) it clips up to "
+            f"{large_clip:.2g} % and the worst overshoot is {large_os:.1f} % (the controllers' slow, integrating modes "
+            f"wind up while the command is clipped), against {free_os:.1f} % without a limit, where |u| reaches {free_peak:.3g} rad. "
+            f"The paper claims < 20 % with its saturation block in place and says α was chosen \"to avoid "
+            f"reaching the saturation limit\"; so its figures most likely show the unit step on φ as written "
+            f"(on γ a unit step from 50° would pass the singularity at 90°) with a limit that the command "
+            f"hardly reaches — a limit as tight as our ±1.5 rad with that step would show the windup "
+            f"overshoot above.")
 
 
 def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: Path = PAPER_SCENARIO,
