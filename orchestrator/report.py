@@ -341,7 +341,34 @@ def step_spec_claims(preset: str, rows: Sequence[Mapping], source: str = "", *, 
                 "reproduced" if ok else "differs", reason,
                 {"overshoot_worst": os_worst, "settling_worst": ts_worst, "overshoot_nominal": os_nom,
                  "settling_nominal": ts_nom}, source))
-    return claims
+    return _fold_saturations(claims)
+
+
+def _fold_saturations(claims: list[Claim]) -> list[Claim]:
+    """One row for the saturation levels of a controller that give the same result (status and reason):
+    claim "X, saturation none / 2.5: ...", ours per level, values {level: values}."""
+    out: list[Claim] = []
+    groups: dict[tuple, list[Claim]] = {}
+    order: list[tuple] = []
+    for c in claims:
+        controller, rest = c.claim.split(", saturation ", 1)
+        key = (controller, c.status, c.reason)
+        if key not in groups:
+            groups[key] = []
+            order.append(key)
+        groups[key].append(c)
+    for key in order:
+        group = groups[key]
+        if len(group) == 1:
+            out.append(group[0])
+            continue
+        levels = [c.claim.split(", saturation ", 1)[1].split(":", 1)[0] for c in group]
+        tail = group[0].claim.split(":", 1)[1]
+        first = group[0]
+        out.append(Claim(first.preset, first.kind, f"{key[0]}, saturation {' / '.join(levels)}:{tail}", first.paper,
+                         "; ".join(f"{level}: {c.ours}" for level, c in zip(levels, group)), first.status,
+                         first.reason, {level: dict(c.values) for level, c in zip(levels, group)}, first.source))
+    return out
 
 
 def saturation_claims(preset: str, rows: Sequence[Mapping], source: str = "", *, study: str = "") -> list[Claim]:

@@ -114,7 +114,8 @@ def test_report_numbers_equal_the_summary_and_metrics(reproduced):
                and r["reference"] == f"step_{r['channel']}"]
     worst = max(float(r["overshoot_pct"]) for r in stepped)
     claim = next(c for c in claims if c["kind"] == "step_specs" and c["claim"].startswith("MuReduced, saturation none"))
-    assert claim["values"]["overshoot_worst"] == worst
+    values = claim["values"].get("none", claim["values"])  # levels with the same result share one row
+    assert values["overshoot_worst"] == worst
 
 
 def test_unwritable_out_fails_clearly_and_writes_nothing(tmp_path, capsys):
@@ -231,3 +232,13 @@ def test_a_missed_step_spec_names_its_cause():
     assert claims["Hinf"].status == "differs"
     assert "robust-performance μ is above 1 (φ 1.100 (1 kHz loop 1.200)" in claims["Hinf"].reason
     assert "the printed Cμ on γ overshoots 28.6 %" in claims["MuPaper"].reason
+
+
+def test_saturation_levels_with_the_same_result_share_one_row():
+    rows = [{"controller": "MuReduced", "plant": p, "saturation": sat, "channel": "phi", "reference": "step_phi",
+             "overshoot_pct": str(v), "settling_time_s": "0.5"}
+            for sat, v in (("none", 5.0), ("2.5", 6.0), ("1.5", 30.0)) for p in ("nominal", "pert01")]
+    claims = step_spec_claims("paper", rows, settled=True)
+    assert [c.claim.split(":")[0] for c in claims] == ["MuReduced, saturation none / 2.5", "MuReduced, saturation 1.5"]
+    assert claims[0].status == "reproduced" and claims[0].values["2.5"]["overshoot_worst"] == 6.0
+    assert claims[1].status == "differs" and claims[1].values["overshoot_worst"] == 30.0
