@@ -7,9 +7,9 @@ cffi functions declared once in `FMI2_CDEF` (no compiler needed: ABI mode).
 
 Every FMI call of a run is a method of `Fmi2Instance`; every returned status goes through its one
 check (`Fmi2Instance.raise_for`), which raises `FmiCallError` naming instance, function, status and the
-FMU's own log messages. The hot calls (`set_real`, `do_step`, `get_real`, or bound once per run with
-`bound_set_real` / `bound_get_real` / `bound_do_step`, whose status the caller hands to `raise_for`)
-take pre-allocated value-reference arrays and buffers (`RealBuffer`) that point into the caller's
+FMU's own log messages. The hot calls are bound once per run (`bound_set_real` / `bound_get_real` /
+`bound_do_step`: partials of the C functions, whose non-zero status the caller hands to `raise_for`)
+to pre-allocated value-reference arrays and buffers (`RealBuffer`) that point into the caller's
 float64 array.
 
 Lifetimes (see also docs/interfaces.md): the callback struct and its logger are created once per
@@ -330,21 +330,6 @@ class Fmi2Instance:
     def bound_do_step(self) -> Callable[[float, float, int], int]:
         """fmi2DoStep as ``step(t, h, 1) -> status``, as `bound_set_real`."""
         return functools.partial(self._do_step, self.component)
-
-    def set_real(self, buffer: RealBuffer) -> None:
-        status = self._set_real(self.component, buffer.vr, buffer.n, buffer.values)
-        if status:
-            self.raise_for("fmi2SetReal", status)
-
-    def get_real(self, buffer: RealBuffer) -> None:
-        status = self._get_real(self.component, buffer.vr, buffer.n, buffer.values)
-        if status:
-            self.raise_for("fmi2GetReal", status)
-
-    def do_step(self, t: float, h: float) -> None:
-        status = self._do_step(self.component, t, h, 1)
-        if status:
-            self.raise_for("fmi2DoStep", status)
 
     def release(self) -> None:
         """fmi2Terminate (when initialized) and fmi2FreeInstance, except after fmi2Fatal.
