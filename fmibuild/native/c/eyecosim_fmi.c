@@ -6,7 +6,8 @@
  * instantiated). Fixed parameters can be set only before fmi2ExitInitializationMode; outputs
  * never. Errors and discards are sent to functions->logger (if the host gave one) with the
  * category logStatusError / logStatusDiscard, and kept in the String output last_error (if the
- * model has one). Strings the host passes are copied; everything is freed in fmi2FreeInstance,
+ * model has one; the fmi2Get*Status queries only log, so last_error keeps the failure they are
+ * asked about). Strings the host passes are copied; everything is freed in fmi2FreeInstance,
  * which accepts a partly built instance. Built with -fvisibility=hidden, only the fmi2 functions
  * are exported (FMI2_Export in fmi2Functions.h).
  */
@@ -29,6 +30,7 @@ typedef struct EcInstance {
     int outputs_dirty;
     int model_ready;   /* ec_model_reset has run: ec_model_free is due */
     int logging_on;
+    double last_successful_time;   /* start time after initialization, t + h after each fmi2OK step */
     char *instance_name;
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment environment;
@@ -333,6 +335,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         ec_format(inst->init_failure, sizeof inst->init_failure, "%s", inst->message);
         return fail(inst, fmi2Error, inst->message);
     }
+    inst->last_successful_time = inst->vars.start_time;
     inst->state = EC_STEP_COMPLETE;
     return fmi2OK;
 }
@@ -356,6 +359,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     ec_model_reset(&inst->model, &inst->vars);
     inst->outputs_dirty = 1;
     inst->init_failure[0] = '\0';
+    inst->last_successful_time = 0.0;
     inst->state = EC_INSTANTIATED;
     return fmi2OK;
 }
@@ -463,6 +467,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     code = ec_model_do_step(&inst->model, &inst->vars, currentCommunicationPoint, communicationStepSize,
                             inst->message, sizeof inst->message);
     inst->outputs_dirty = 1;
+    if (code == EC_OK) inst->last_successful_time = currentCommunicationPoint + communicationStepSize;
     return from_model(inst, code);
 }
 
@@ -530,15 +535,107 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return fail_call(inst, "fmi2GetRealOutputDerivatives", "not supported (maxOutputDerivativeOrder is 0)");
 }
 
-#define STATUS_QUERY(NAME, TYPE)                                                                  \
-    fmi2Status NAME(fmi2Component c, const fmi2StatusKind s, TYPE *value) {                       \
-        INSTANCE_OR_ERROR(c);                                                                     \
-        (void)s; (void)value;                                                                     \
-        return fmi2Discard; /* no asynchronous step: no status to report */                      \
+/* ------------------------------------------------------------------------------ status queries */
+/* FMI 2.0 sec. 4.2.3. fmi2DoStep runs synchronously (never fmi2Pending), so the two kinds a slave
+ * with synchronous steps can answer are fmi2LastSuccessfulTime (fmi2GetRealStatus) and
+ * fmi2Terminated (fmi2GetBooleanStatus; always fmi2False: the FMU never asks to end the simulation,
+ * a discarded step leaves it able to retry). Every other kind, or a kind asked of the wrong
+ * function, "cannot be retrieved by the slave": fmi2Discard. A NULL value or a query outside step
+ * complete / terminated is fmi2Error. Either is logged only: last_error keeps the failure of the
+ * step (or initialization) the host is asking about. */
+static const char *status_kind_name(fmi2StatusKind s) {
+    switch (s) {
+    case fmi2DoStepStatus: return "fmi2DoStepStatus";
+    case fmi2PendingStatus: return "fmi2PendingStatus";
+    case fmi2LastSuccessfulTime: return "fmi2LastSuccessfulTime";
+    case fmi2Terminated: return "fmi2Terminated";
+    default: return NULL;
     }
+}
 
-STATUS_QUERY(fmi2GetStatus, fmi2Status)
-STATUS_QUERY(fmi2GetRealStatus, fmi2Real)
-STATUS_QUERY(fmi2GetIntegerStatus, fmi2Integer)
-STATUS_QUERY(fmi2GetBooleanStatus, fmi2Boolean)
-STATUS_QUERY(fmi2GetStringStatus, fmi2String)
+/* A refused status query: logged only (last_error keeps the step's or initialization's failure). */
+static fmi2Status query_error(EcInstance *inst, const char *function, const char *what) {
+    char message[EC_MESSAGE_SIZE];
+    ec_format(message, sizeof message, "FMU '%s' instance '%s': %s: %s", EC_MODEL_NAME, inst->instance_name,
+              function, what);
+    log_message(inst, fmi2Error, message);
+    return fmi2Error;
+}
+
+/* fmi2OK if the query may be answered (value not NULL, state step complete or terminated). */
+static fmi2Status check_status_query(EcInstance *inst, const char *function, const void *value) {
+    char what[256];
+    if (value == NULL)
+        return query_error(inst, function, "value is NULL; expected a pointer to receive the status");
+    if (inst->state != EC_STEP_COMPLETE && inst->state != EC_TERMINATED) {
+        ec_format(what, sizeof what, "called in state %s; expected step complete or terminated (after "
+                  "fmi2ExitInitializationMode)", STATE_NAME[inst->state]);
+        return query_error(inst, function, what);
+    }
+    return fmi2OK;
+}
+
+static fmi2Status status_unavailable(EcInstance *inst, const char *function, fmi2StatusKind s,
+                                     const char *answered_by) {
+    char message[EC_MESSAGE_SIZE];
+    const char *kind = status_kind_name(s);
+    if (kind == NULL)
+        ec_format(message, sizeof message, "FMU '%s' instance '%s': %s: status kind %d is not an "
+                  "fmi2StatusKind", EC_MODEL_NAME, inst->instance_name, function, (int)s);
+    else if (s == fmi2DoStepStatus || s == fmi2PendingStatus)
+        ec_format(message, sizeof message, "FMU '%s' instance '%s': %s: status kind %s is not available "
+                  "(fmi2DoStep runs synchronously and never returns fmi2Pending)", EC_MODEL_NAME,
+                  inst->instance_name, function, kind);
+    else
+        ec_format(message, sizeof message, "FMU '%s' instance '%s': %s: status kind %s is not available "
+                  "here; ask %s", EC_MODEL_NAME, inst->instance_name, function, kind, answered_by);
+    log_message(inst, fmi2Discard, message);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    fmi2Status status;
+    INSTANCE_OR_ERROR(c);
+    status = check_status_query(inst, "fmi2GetStatus", value);
+    if (status != fmi2OK) return status;
+    return status_unavailable(inst, "fmi2GetStatus", s,
+                              s == fmi2LastSuccessfulTime ? "fmi2GetRealStatus" : "fmi2GetBooleanStatus");
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    fmi2Status status;
+    INSTANCE_OR_ERROR(c);
+    status = check_status_query(inst, "fmi2GetRealStatus", value);
+    if (status != fmi2OK) return status;
+    if (s != fmi2LastSuccessfulTime) return status_unavailable(inst, "fmi2GetRealStatus", s, "fmi2GetBooleanStatus");
+    *value = inst->last_successful_time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    fmi2Status status;
+    INSTANCE_OR_ERROR(c);
+    status = check_status_query(inst, "fmi2GetIntegerStatus", value);
+    if (status != fmi2OK) return status;
+    return status_unavailable(inst, "fmi2GetIntegerStatus", s,
+                              s == fmi2LastSuccessfulTime ? "fmi2GetRealStatus" : "fmi2GetBooleanStatus");
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    fmi2Status status;
+    INSTANCE_OR_ERROR(c);
+    status = check_status_query(inst, "fmi2GetBooleanStatus", value);
+    if (status != fmi2OK) return status;
+    if (s != fmi2Terminated) return status_unavailable(inst, "fmi2GetBooleanStatus", s, "fmi2GetRealStatus");
+    *value = fmi2False;   /* never asks the master to stop: a discarded step can be retried */
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    fmi2Status status;
+    INSTANCE_OR_ERROR(c);
+    status = check_status_query(inst, "fmi2GetStringStatus", value);
+    if (status != fmi2OK) return status;
+    return status_unavailable(inst, "fmi2GetStringStatus", s,
+                              s == fmi2LastSuccessfulTime ? "fmi2GetRealStatus" : "fmi2GetBooleanStatus");
+}
