@@ -426,6 +426,25 @@ def test_singularities_are_discarded_with_the_python_message_and_the_last_good_s
     assert failures >= 1  # every later step is refused too, from the same last good state
 
 
+def test_a_step_whose_substep_count_overflows_is_discarded_naming_the_limit(lib):
+    """h = 1e300 s with a 1e200 N m command: h * rate / 0.1 overflows to inf. The C discards the step
+    (state and outputs unchanged) with the substep rule's message."""
+    native = NativeRobot(lib)
+    assert native.initialize(PlantConfig(input_mode=1)) == (0, "")
+    before = native.outputs()
+    status, message = native.step(0.0, 1e300, (0.0, 0.0, 1e200, 0.0))
+    assert status == 1 and message.startswith("step from t = 0.0 s with h = 1e+300 s failed: do_step from phi = ")
+    assert "needs inf RK4 substeps" in message and "expected at most 1000000 substeps" in message
+    assert native.outputs() == before
+
+
+@pytest.mark.xfail(raises=OverflowError, strict=False,
+                   reason="the Python plant lets math.ceil(inf) raise OverflowError out of do_step "
+                          "(integrator.substeps_for; reported to plant-faults) instead of a StepError")
+def test_the_python_plant_discards_an_overflowing_substep_count_as_the_c_does(lib):
+    assert_same_run(lib, PlantConfig(input_mode=1), [(0.0, 1e300, (0.0, 0.0, 1e200, 0.0))])
+
+
 def test_random_parameters_and_steps_agree_in_numbers_messages_and_codes(lib):
     """Seeded fuzz: random parameters (sometimes out of range) and steps (sometimes with a bad size,
     a non-finite input or a huge command); both flavours must agree on every status, message and
