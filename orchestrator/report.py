@@ -330,7 +330,9 @@ def step_spec_claims(preset: str, rows: Sequence[Mapping], source: str = "", *, 
                           + _rp_cause(summary, controller))
             else:
                 reason = (f"the nominal robot gives overshoot {os_nom:.1f} %, settling {ts_nom:.2f} s "
-                          f"on the nonlinear robot under this saturation" + _rp_cause(summary, controller))
+                          f"on the nonlinear robot under this saturation"
+                          + (_rp_cause(summary, controller) or "; the nominal loop itself misses, and the "
+                             "Sampling note shows how much the 1 kHz loop adds to the continuous loop's overshoot"))
             start = "large steps from rest, " if large else ("from rest, " if settled else "")
             claims.append(Claim(
                 preset, "step_specs_large" if large else ("step_specs_settled" if settled else "step_specs"),
