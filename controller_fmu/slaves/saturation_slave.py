@@ -28,6 +28,7 @@ class SaturationSlave(EyecosimSlave):
         self.lower1 = self.lower2 = -DEFAULT_LIMIT
         self.upper1 = self.upper2 = DEFAULT_LIMIT
         self._blocks = self._make_blocks()
+        self._limits = (self.lower1, self.upper1, self.lower2, self.upper2)
         for i in (1, 2):
             self.add_real(f"in{i}", causality="input", unit="rad",
                           description=f"signal {i} to clamp [rad]")
@@ -48,13 +49,26 @@ class SaturationSlave(EyecosimSlave):
 
     def _output_getter(self, i):
         def output():
-            return self._blocks[i - 1].output(self.in1 if i == 1 else self.in2)
+            return self._current_blocks()[i - 1].output(self.in1 if i == 1 else self.in2)
         return output
+
+    def _current_blocks(self):
+        """The blocks for the current limits: in initialization mode the host may read out_i after
+        setting lower_i/upper_i (FMI 2.0 3.2.3); a bad pair keeps the old blocks (exit reports it)."""
+        limits = (self.lower1, self.upper1, self.lower2, self.upper2)
+        if limits != self._limits:
+            try:
+                self._blocks = self._make_blocks()
+            except ControllerError:
+                return self._blocks
+            self._limits = limits
+        return self._blocks
 
     def exit_initialization_mode(self):
         """Validate lower_i ≤ upper_i (a bad pair fails initialization with its values)."""
         try:
             self._blocks = self._make_blocks()
+            self._limits = (self.lower1, self.upper1, self.lower2, self.upper2)
         except ControllerError as exc:
             self.fail_initialization(f"FMU 'Saturation' instance '{self.instance_name}': bad "
                                      f"parameter: {exc}")

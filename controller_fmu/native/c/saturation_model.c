@@ -34,6 +34,11 @@ int ec_model_do_step(struct EcModel *m, EcVars *v, double t, double h, char *msg
 }
 
 void ec_model_outputs(struct EcModel *m, EcVars *v) {
+    /* In initialization mode the host may read out_i after setting lower_i/upper_i (FMI 2.0 3.2.3:
+     * outputs answer the current parameters); a bad pair keeps the old limits (exit_init reports
+     * it). After initialization the parameters are fixed, so this rebuilds the same limits. */
+    char ignored[EC_MESSAGE_SIZE];
+    make_blocks(m, v, ignored, sizeof ignored);
     v->real[EC_REAL_out1] = ec_saturate(v->real[EC_REAL_in1], m->lower[0], m->upper[0]);
     v->real[EC_REAL_out2] = ec_saturate(v->real[EC_REAL_in2], m->lower[1], m->upper[1]);
 }
