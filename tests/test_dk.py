@@ -43,8 +43,12 @@ def test_full_controller_mu_recomputed_from_its_spec(run, name):
     K = systems[0 if name == "phi" else 1]
     analysis = analyse_controller(ch, K)
     mu = run.summary["channels"][name]["mu"]
-    assert analysis.peak_mu == pytest.approx(mu["history"][-1], rel=1e-6)
     assert analysis.peak_mu == pytest.approx(mu["peak_full"], rel=1e-9)
+    # the shipped MuFull is the K step at gamma a little above the D-K optimum (every mode below pi/h,
+    # docs/design.md): its peak mu lies between the best iterate's and that gamma
+    shipped = mu["full_shipped"]
+    assert mu["history"][-1] * (1 - 1e-9) <= analysis.peak_mu
+    assert analysis.peak_mu <= mu["history"][-1] * (1 + shipped["gamma_above_optimum"]) * (1 + 1e-9)
     assert analysis.all_stable
     # order = plant (2) + W_s (3) + W (1) + D and D^-1 (2 x dscale order)
     assert K.nstates == mu["order_full"] == 6 + 2 * mu["dscale_order"]
