@@ -29,6 +29,7 @@ __all__ = [
     "ROOT_MAGNITUDE_BAND",
     "modal_realization",
     "hankel_singular_values",
+    "balanced_realization",
     "balanced_reduction",
     "fast_modes",
     "residualize_fast_modes",
@@ -64,8 +65,19 @@ def _complex_modal(K: StateSpaceData) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return eigvals, b * scale, c / scale
 
 
+#: Largest rounding amplification `modal_realization` accepts from the modal form: the sum of the
+#: modes' DC-gain magnitudes sum |b_i c_i / Re l_i| over the balanced bound 2 sum(sigma_i) (which
+#: bounds the states' weighted sum in a balanced realization). Rounding in the state update reaches
+#: u amplified by about this ratio, so 1e3 keeps it within 1e3 eps ~ 2e-13 relative; nearly coincident
+#: poles with large cancelling residues (a tuned order-4 controller had 2.2e9 residues, ratio ~1e6,
+#: making u depend on ulp-level changes of h at 1e-8) get a Gramian-balanced realization instead.
+MAX_MODAL_AMPLIFICATION = 1e3
+
+
 def modal_realization(K) -> StateSpaceData:
-    """A real block-diagonal realization of SISO ``K`` with each mode's input/output gains equalized."""
+    """A real block-diagonal realization of SISO ``K`` with each mode's input/output gains equalized,
+    or `balanced_realization(K)` when the modal form would amplify rounding by more than
+    `MAX_MODAL_AMPLIFICATION` (nearly coincident poles with cancelling residues)."""
     K = as_ss(K)
     if K.order == 0:
         return K
@@ -73,6 +85,11 @@ def modal_realization(K) -> StateSpaceData:
         eigvals, b, c = _complex_modal(K)
     except ReductionError:
         return _diagonally_balanced(K)  # defective A: no modal form; balance the given realization
+    if np.all(eigvals.real < 0):
+        hsv = hankel_singular_values(K)
+        amplification = float(np.sum(np.abs(b * c) / np.abs(eigvals.real))) / max(2.0 * float(np.sum(hsv)), 1e-300)
+        if amplification > MAX_MODAL_AMPLIFICATION:
+            return balanced_realization(K)
     order = np.lexsort((eigvals.imag, np.abs(eigvals)))
     eigvals, b, c = eigvals[order], b[order], c[order]
     A = np.zeros((K.order, K.order))
@@ -170,6 +187,26 @@ def _psd_factor(X: np.ndarray) -> np.ndarray:
     X = 0.5 * (X + X.conj().T)
     w, V = np.linalg.eigh(X)
     return V * np.sqrt(np.clip(w, 0.0, None))[None, :]
+
+
+def balanced_realization(K) -> StateSpaceData:
+    """The square-root balanced realization of stable SISO ``K`` (equal, diagonal Gramians), from
+    Lyapunov Gramians of its diagonally balanced form: every state carries its Hankel singular value,
+    so no pair of states cancels in the output."""
+    from scipy.linalg import solve_continuous_lyapunov
+
+    bal = _diagonally_balanced(as_ss(K))
+    P = solve_continuous_lyapunov(bal.A, -bal.B @ bal.B.T)
+    Q = solve_continuous_lyapunov(bal.A.T, -bal.C.T @ bal.C)
+    LP, LQ = _psd_factor(P), _psd_factor(Q)
+    U, sigma, Vt = np.linalg.svd(LQ.T @ LP)
+    if not np.all(sigma > 1e-14 * sigma[0]):
+        raise ReductionError(f"controller of order {bal.order} is not minimal (Hankel singular values "
+                             f"{sigma.tolist()}); expected a minimal realization to balance")
+    root = 1.0 / np.sqrt(sigma)
+    T = LP @ Vt.T * root[None, :]
+    T_inv = (root[:, None] * U.T) @ LQ.T
+    return StateSpaceData(T_inv @ bal.A @ T, T_inv @ bal.B, bal.C @ T, bal.D.copy())
 
 
 def balanced_reduction(K, order: int, method: str = "truncate") -> StateSpaceData:
