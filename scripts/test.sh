@@ -5,4 +5,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 .venv/bin/eyecosim build
-exec .venv/bin/python -m pytest "$@"
+# Two worker processes (the machine has 2 cores), one test file per worker at a time (module fixtures
+# such as a design run are then built once).
+exec .venv/bin/python -m pytest -n auto --dist loadfile "$@"
