@@ -560,7 +560,7 @@ def _verdict(claims: Sequence[Claim]) -> list[str]:
         controllers = list(dict.fromkeys(c.claim.split(",")[0] for c in rows))
         ok = [name for name in controllers
               if all(c.status == "reproduced" for c in rows if c.claim.split(",")[0] == name)]
-        return (", ".join(ok) if ok else "none") + f" of {', '.join(controllers)}"
+        return (", ".join(ok) if ok else "none") + f" (of {', '.join(controllers)})"
 
     sampled = of("rp_sampled")
     worst_sampled = []
@@ -579,10 +579,19 @@ def _verdict(claims: Sequence[Claim]) -> list[str]:
         f"at the operating point as the experiment is written: {meeting('step_specs')}.",
         ("In the 1 kHz sampled loop, controllers whose RP μ exceeds 1 — " + "; ".join(worst_sampled) + "."
          if sampled else "The sampled loop was not analysed."),
-        ("Reduced μ against PID (Fig. 14): " + "; ".join(f"{c.claim.rsplit(' ', 1)[-1]} {c.status}" for c in pid)
+        ("Reduced μ against PID (Fig. 14): " + "; ".join(f"{_channel_of(c.claim)} {c.status}" for c in pid)
          + "." if pid else "No PID comparison."),
         f"Claims by status — {_counts(claims)}.",
     ]
+
+
+def _channel_of(claim: str) -> str:
+    """'channel φ' out of a claim's text (the claim names its channel), else the whole claim."""
+    words = claim.replace("(", " ").split()
+    for word, following in zip(words, words[1:]):
+        if word == "channel":
+            return f"channel {following.rstrip(',;:')}"
+    return claim
 
 
 def _anchor(text: str) -> str:
