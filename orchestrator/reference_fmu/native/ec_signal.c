@@ -26,8 +26,8 @@ static const char *type_name(const EcJson *v) {
     }
 }
 
-/* Python's repr of a str (single quotes unless it holds ' and no "). */
-static void repr_string(const char *s, char *out, size_t n) {
+/* Python's repr of a str (single quotes unless it holds ' and no "); declared in ec_signal.h. */
+void ec_repr_string(const char *s, char *out, size_t n) {
     size_t k = 0;
     char quote = (strchr(s, '\'') && !strchr(s, '"')) ? '"' : '\'';
     if (n < 8) { if (n) out[0] = '\0'; return; }
@@ -53,7 +53,7 @@ typedef struct Ctx {
 
 static int fail_kind(Ctx *c, const char *text) {
     char kind[80];
-    repr_string(c->kind, kind, sizeof kind);
+    ec_repr_string(c->kind, kind, sizeof kind);
     ec_format(c->msg, c->msg_len, "reference kind %s: %s", kind, text);
     return -1;
 }
@@ -74,7 +74,7 @@ static int to_float(Ctx *c, const EcJson *v, double *out) {
         if (end != s && *end == '\0' && !(s[0] == '0' && (s[1] == 'x' || s[1] == 'X'))) return 0;
         {
             char quoted[500];
-            repr_string(v->string, quoted, sizeof quoted);
+            ec_repr_string(v->string, quoted, sizeof quoted);
             ec_format(text, sizeof text, "could not convert string to float: %s", quoted);
         }
         return fail_kind(c, text);
@@ -99,7 +99,7 @@ static const EcJson *param(Ctx *c, const EcJson *params, const char *name) {
     const EcJson *v = ec_json_get(params, name);
     if (v == NULL) {
         char text[200], quoted[100];
-        repr_string(name, quoted, sizeof quoted);
+        ec_repr_string(name, quoted, sizeof quoted);
         ec_format(text, sizeof text, "parameter %s is missing", quoted);
         fail_kind(c, text);
     }
@@ -250,7 +250,7 @@ int ec_signal_compile(const char *text, EcSignal *out, char *msg, size_t msg_len
         if (kind->type == EC_JSON_STRING && strcmp(kind->string, KIND_NAMES[k]) == 0) break;
     if (k == N_KINDS) {
         char shown[200];
-        if (kind->type == EC_JSON_STRING) repr_string(kind->string, shown, sizeof shown);
+        if (kind->type == EC_JSON_STRING) ec_repr_string(kind->string, shown, sizeof shown);
         else ec_format(shown, sizeof shown, "(a JSON %s)", type_name(kind));
         ec_format(msg, msg_len, "unknown reference kind %s; expected one of constant, step, multistep, sine, "
                   "ramp, cone, csv", shown);

@@ -17,5 +17,7 @@ typedef struct EcSignal {
 int ec_signal_compile(const char *text, EcSignal *out, char *msg, size_t msg_len);
 double ec_signal_value(const EcSignal *s, double t);
 void ec_signal_free(EcSignal *s);
+/* Python's repr of the NUL-terminated string s into out[n] (truncated, always NUL-terminated). */
+void ec_repr_string(const char *s, char *out, size_t n);
 
 #endif

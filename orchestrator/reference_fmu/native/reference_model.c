@@ -13,25 +13,6 @@ static char *copy_text(const char *text) {
     return copy;
 }
 
-/* Python's repr of the signal text (for the message). */
-static void repr_text(const char *s, char *out, size_t n) {
-    size_t k = 0;
-    char quote = (strchr(s, '\'') && !strchr(s, '"')) ? '"' : '\'';
-    if (n < 8) { if (n) out[0] = '\0'; return; }
-    out[k++] = quote;
-    for (; *s && k + 6 < n; s++) {
-        unsigned char c = (unsigned char)*s;
-        if (c == '\\' || c == (unsigned char)quote) { out[k++] = '\\'; out[k++] = (char)c; }
-        else if (c == '\n') { out[k++] = '\\'; out[k++] = 'n'; }
-        else if (c == '\r') { out[k++] = '\\'; out[k++] = 'r'; }
-        else if (c == '\t') { out[k++] = '\\'; out[k++] = 't'; }
-        else if (c < 0x20 || c == 0x7f) { ec_format(out + k, n - k, "\\x%02x", c); k += 4; }
-        else out[k++] = (char)c;
-    }
-    out[k++] = quote;
-    out[k] = '\0';
-}
-
 /* 0 if the current `signal` is compiled; else -1 with the slave's message. */
 static int compile_signal(EcModel *m, const EcVars *v, char *msg, size_t n) {
     const char *text = v->string[EC_STRING_signal];
@@ -47,7 +28,7 @@ static int compile_signal(EcModel *m, const EcVars *v, char *msg, size_t n) {
         return -1;
     }
     if (ec_signal_compile(text, &m->signal, inner, sizeof inner) != 0) {
-        repr_text(text, shown, sizeof shown);
+        ec_repr_string(text, shown, sizeof shown);
         ec_format(msg, n, "FMU 'Reference' instance '%s': bad parameter 'signal' %s: %s", v->instance_name,
                   shown, inner);
         return -1;
