@@ -277,33 +277,9 @@ class ReducedController:
     stable_all: bool
 
 
-def best_reduction(channel: ChannelProblem, controllers, order: int = 4, a: float | None = None) -> ReducedController:
-    """Best of truncation and singular perturbation of every stable controller in ``controllers``.
-
-    Ranked by: closed loops stable with the nominal and all perturbed models, then peak RP mu.
-    """
-    candidates: list[ReducedController] = []
-    for index, K in enumerate(controllers):
-        K = as_ss(K)
-        if K.order < order or np.any(np.linalg.eigvals(K.A).real >= 0):
-            continue
-        for method in ("truncate", "matchdc"):
-            try:
-                Kr = balanced_reduction(K, order, method)
-            except (ReductionError, ValueError, np.linalg.LinAlgError):
-                continue
-            analysis = analyse_controller(channel, Kr, a=a)
-            candidates.append(ReducedController(Kr, index, method, analysis.peak_mu, analysis.all_stable))
-    if not candidates:
-        raise ReductionError(f"channel {channel.name!r}: no stable controller of order >= {order} to reduce")
-    return min(candidates, key=lambda c: (not c.stable_all, c.peak_mu, c.source_iterate, c.method))
-
-
-def reduction_candidates(channel: ChannelProblem, controllers, order: int = 4,
-                         a: float | None = None) -> list[ReducedController]:
-    """Truncation and singular perturbation to ``order`` of every stable controller (None entries are
-    skipped, keeping the others' indices), stable closed loops only."""
-    out: list[ReducedController] = []
+def _reductions(channel: ChannelProblem, controllers, order: int, a: float | None):
+    """Truncation and singular perturbation to ``order`` of every stable controller of ``controllers``
+    (None entries are skipped, keeping the others' indices), each with its RP mu analysis."""
     for index, K in enumerate(controllers):
         if K is None:  # a placeholder keeps the iterate numbering
             continue
@@ -316,8 +292,25 @@ def reduction_candidates(channel: ChannelProblem, controllers, order: int = 4,
             except (ReductionError, ValueError, np.linalg.LinAlgError):
                 continue
             analysis = analyse_controller(channel, Kr, a=a)
-            if analysis.all_stable:
-                out.append(ReducedController(Kr, index, method, analysis.peak_mu, True))
+            yield ReducedController(Kr, index, method, analysis.peak_mu, analysis.all_stable)
+
+
+def best_reduction(channel: ChannelProblem, controllers, order: int = 4, a: float | None = None) -> ReducedController:
+    """Best of truncation and singular perturbation of every stable controller in ``controllers``.
+
+    Ranked by: closed loops stable with the nominal and all perturbed models, then peak RP mu.
+    """
+    candidates = list(_reductions(channel, controllers, order, a))
+    if not candidates:
+        raise ReductionError(f"channel {channel.name!r}: no stable controller of order >= {order} to reduce")
+    return min(candidates, key=lambda c: (not c.stable_all, c.peak_mu, c.source_iterate, c.method))
+
+
+def reduction_candidates(channel: ChannelProblem, controllers, order: int = 4,
+                         a: float | None = None) -> list[ReducedController]:
+    """Truncation and singular perturbation to ``order`` of every stable controller (None entries are
+    skipped, keeping the others' indices), stable closed loops only."""
+    out = [c for c in _reductions(channel, controllers, order, a) if c.stable_all]
     if not out:
         raise ReductionError(f"channel {channel.name!r}: no stable reduction to order {order}")
     return out
