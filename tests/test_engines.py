@@ -184,15 +184,17 @@ def test_engine_reports_a_non_finite_value_naming_variable_and_time(failing_plan
     from orchestrator.engines.common import EngineError
 
     with pytest.raises(EngineError, match=rf"{engine}: plant\.y = nan at t = 0\.00[56] s \(non-finite value\)"):
-        _engine(engine)(_toy_run(failing_plant, {"nan_time": 0.005}))
+        _engine(engine)(_toy_run(failing_plant, {"nan_time": 0.005}), isolated=True)
 
 
 def test_libcosim_names_the_instance_whose_step_failed(failing_plant):
+    """Isolated: a pythonfmu FMU failing inside libcosim can corrupt the heap at teardown (it killed a
+    CI test worker), so the failing runs of this file go to a child process, as the product's do."""
     from orchestrator.engines.common import EngineError
     from orchestrator.engines.libcosim import simulate_libcosim
 
     with pytest.raises(EngineError, match=r"libcosim: the simulation failed at t = 0\.005 s: .*plant: Model error"):
-        simulate_libcosim(_toy_run(failing_plant, {"fail_time": 0.005}))
+        simulate_libcosim(_toy_run(failing_plant, {"fail_time": 0.005}), isolated=True)
 
 
 def test_ecos_crash_on_a_fatal_fmu_becomes_an_error_when_isolated(failing_plant):
