@@ -23,6 +23,12 @@ int ec_check_limits(double lower, double upper, const char *owner, const char *l
                   isnan(lower) ? lower_name : upper_name, a);
         return -1;
     }
+    if (lower <= upper && lower != INFINITY && upper != -INFINITY) {
+        *lower_out = lower;
+        *upper_out = upper;
+        return 0;
+    }
+    /* only an error formats the limits: ec_repr_double costs microseconds, and this runs every step */
     ec_repr_double(lower, a, sizeof a);
     ec_repr_double(upper, b, sizeof b);
     if (!(lower <= upper)) {
@@ -33,11 +39,8 @@ int ec_check_limits(double lower, double upper, const char *owner, const char *l
     if (lower == INFINITY || upper == -INFINITY) {
         ec_format(msg, msg_len, "%s: limits [%s, %s] admit no value; expected %s < +inf and %s > -inf",
                   owner, a, b, lower_name, upper_name);
-        return -1;
     }
-    *lower_out = lower;
-    *upper_out = upper;
-    return 0;
+    return -1;
 }
 
 double ec_saturate(double value, double lower, double upper) {
