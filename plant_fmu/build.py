@@ -12,7 +12,7 @@ __all__ = ["build_plant_fmu", "build_native_plant_fmu", "MODEL_FILES", "TITLE"]
 _HERE = Path(__file__).resolve().parent
 #: The runtime modules shipped in the FMU (stdlib only); the data sheet goes to resources/.
 TITLE = "DiamondRobot: ARAS-Diamond eye-surgery robot"
-MODEL_FILES = ("datasheet.py", "kinematics.py", "taylor.py", "dynamics.py", "inner_loop.py",
+MODEL_FILES = ("datasheet.py", "kinematics.py", "taylor.py", "dynamics.py", "factors.py", "inner_loop.py",
                "integrator.py", "robot.py")
 
 

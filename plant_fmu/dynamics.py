@@ -161,11 +161,6 @@ class ReferenceDynamics:
         named = {"a": a, "b": b, "c": c, "d": d}
         return [_link_frame(named[link.axis], named[link.toward]) for link in self.links]
 
-    def link_rotations(self, phi: float, gamma: float) -> dict[str, tuple]:
-        """{link name: its rotation matrix R (rows)} at the pose (φ, γ)."""
-        check_workspace(phi, gamma, self.alpha, self.beta)
-        return {link.name: frame for link, frame in zip(self.links, self._frames(phi, gamma))}
-
     def _motion(self, phi, gamma, phi_dot, gamma_dot):
         """Per link (R, ω, ω̇ at Ẍ = 0) along the straight path X + Ẋ t."""
         check_workspace(phi, gamma, self.alpha, self.beta)

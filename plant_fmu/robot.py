@@ -18,11 +18,12 @@ at the current state with the last step's inputs; tip_x, tip_y, tip_z the tool t
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, make_dataclass
 from typing import Mapping, NamedTuple
 
-from .datasheet import LINK_NAMES, Datasheet, load_datasheet
+from .datasheet import Datasheet, load_datasheet
 from .dynamics import FastDynamics, FastGeometry, LinkFactors, make_terms_evaluator
+from .factors import FACTORS, link_factors
 from .inner_loop import (DEFAULT_KD, DEFAULT_KP, InverseDynamicsController, closed_loop_rate,
                          inertia_scales)
 from .integrator import MAX_RATE_TIMES_STEP, IntegratorError, rk4_second_order, substeps_for
@@ -85,9 +86,9 @@ _TORQUE_MAX = 100.0          # [N m] friction and torque limits (gravity needs ~
 
 
 @dataclass(frozen=True)
-class PlantConfig:
-    """Every FMU parameter of DiamondRobot.fmu with its default (docs/interfaces.md); frozen, so a
-    `Plant` built from it cannot drift from it (use `dataclasses.replace` for variations)."""
+class _OperatingPoint:
+    """`PlantConfig`'s fields before the perturbation factors (the field order is the FMU's
+    value-reference order): input mode, operating point, initial rates, inner-loop gains."""
 
     input_mode: int = INPUT_MODE_SETPOINT
     phi0: float = math.radians(90.0)
@@ -98,18 +99,20 @@ class PlantConfig:
     Kp2: float = DEFAULT_KP[1]
     Kd1: float = DEFAULT_KD[0]
     Kd2: float = DEFAULT_KD[1]
-    mass_factor_proximal_1: float = 1.0
-    com_factor_proximal_1: float = 1.0
-    inertia_factor_proximal_1: float = 1.0
-    mass_factor_proximal_2: float = 1.0
-    com_factor_proximal_2: float = 1.0
-    inertia_factor_proximal_2: float = 1.0
-    mass_factor_distal_1: float = 1.0
-    com_factor_distal_1: float = 1.0
-    inertia_factor_distal_1: float = 1.0
-    mass_factor_distal_2: float = 1.0
-    com_factor_distal_2: float = 1.0
-    inertia_factor_distal_2: float = 1.0
+
+
+# The 12 perturbation factors as fields (default 1), generated from `factors.FACTORS`.
+_PerturbationFactors = make_dataclass(
+    "_PerturbationFactors", [(factor.name, float, 1.0) for factor in FACTORS], bases=(_OperatingPoint,),
+    frozen=True, namespace={"__module__": __name__})
+
+
+@dataclass(frozen=True)
+class PlantConfig(_PerturbationFactors):
+    """Every FMU parameter of DiamondRobot.fmu with its default (docs/interfaces.md); frozen, so a
+    `Plant` built from it cannot drift from it (use `dataclasses.replace` for variations). Fields in
+    order: those of `_OperatingPoint`, the factors of `factors.FACTORS`, then the ones below."""
+
     viscous1: float = 0.0
     viscous2: float = 0.0
     coulomb1: float = 0.0
@@ -134,8 +137,7 @@ class PlantConfig:
 
     def link_factors(self) -> dict[str, LinkFactors]:
         """{link: LinkFactors(mass, com, inertia)} from the 12 perturbation factors."""
-        return {link: LinkFactors(getattr(self, f"mass_factor_{link}"), getattr(self, f"com_factor_{link}"),
-                                  getattr(self, f"inertia_factor_{link}")) for link in LINK_NAMES}
+        return link_factors({factor.name: getattr(self, factor.name) for factor in FACTORS})
 
     def validate(self, datasheet: Datasheet | None = None) -> "PlantConfig":
         """Check every field's type and range (`PARAMETER_INFO`) and that (phi0, gamma0) lies inside
@@ -197,16 +199,8 @@ def _parameter_info() -> dict[str, ParameterInfo]:
         "Kd1": ParameterInfo("Real", "1/s", 0.0, _KD_MAX, "inner-loop derivative gain, channel 1 (phi)"),
         "Kd2": ParameterInfo("Real", "1/s", 0.0, _KD_MAX, "inner-loop derivative gain, channel 2 (gamma)"),
     }
-    for link in LINK_NAMES:
-        words = link.replace("_", " link ")
-        info[f"mass_factor_{link}"] = ParameterInfo(
-            "Real", "", _FACTOR_MIN, _FACTOR_MAX, f"factor on the mass of the {words} (1 = data sheet)")
-        info[f"com_factor_{link}"] = ParameterInfo(
-            "Real", "", _FACTOR_MIN, _FACTOR_MAX,
-            f"factor on the distance from O to the centre of mass of the {words} (1 = data sheet)")
-        info[f"inertia_factor_{link}"] = ParameterInfo(
-            "Real", "", _FACTOR_MIN, _FACTOR_MAX,
-            f"factor on the inertia about the centre of mass of the {words} (1 = data sheet)")
+    for factor in FACTORS:
+        info[factor.name] = ParameterInfo("Real", "", _FACTOR_MIN, _FACTOR_MAX, factor.description)
     info.update({
         "viscous1": ParameterInfo("Real", "N.m.s/rad", 0.0, _VISCOUS_MAX, "viscous friction on joint theta1"),
         "viscous2": ParameterInfo("Real", "N.m.s/rad", 0.0, _VISCOUS_MAX, "viscous friction on joint theta2"),

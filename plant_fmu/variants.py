@@ -1,8 +1,8 @@
 """The perturbed robots: the paper's "fifteen different models" as a seeded design of experiments.
 
 The paper perturbs "all the parameters of the robot by 10 %" (Sec. II) and identifies 15 perturbed
-models. Our parameters are the 12 factors of `PERTURBATION_FACTORS` (mass, CoM distance and inertia
-about the CoM of each of the four links), each in [0.9, 1.1].
+models. Our parameters are the 12 factors of `PERTURBATION_FACTORS` (listed once in `factors.py`:
+mass, CoM distance and inertia about the CoM of each of the four links), each in [0.9, 1.1].
 
 `plant_variants` is a maximin Latin hypercube: for each factor the 15 robots take one value in each
 of 15 equal slices of [0.9, 1.1] (so every factor's whole ±10 % range is covered evenly, both ends
@@ -16,24 +16,25 @@ from __future__ import annotations
 import math
 import random
 
-from .datasheet import LINK_NAMES
+from .factors import PERTURBATION_FACTORS
 
 __all__ = [
     "VariantError",
     "PERTURBATION_FACTORS",
     "PERTURBATION_RANGE",
+    "VARIANT_SEED",
     "N_VARIANTS",
     "CANDIDATES",
     "plant_variants",
     "monte_carlo_variants",
 ]
 
-#: The 12 perturbation factors (FMU parameter names), in a fixed order.
-PERTURBATION_FACTORS = tuple(f"{kind}_factor_{link}" for link in LINK_NAMES
-                             for kind in ("mass", "com", "inertia"))
-
 #: Every factor lies in this closed interval (±10 %, the paper's Sec. II).
 PERTURBATION_RANGE = (0.9, 1.1)
+
+#: The default seed of `plant_variants` and `monte_carlo_variants` (the sweeps record it with their
+#: results, so a study names the robots it ran).
+VARIANT_SEED = 2021
 
 #: Perturbed robots in `plant_variants` (the paper's fifteen).
 N_VARIANTS = 15
@@ -69,7 +70,7 @@ def _to_factors(unit_point: list[float]) -> dict[str, float]:
     return {name: round(low + (high - low) * x, 6) for name, x in zip(PERTURBATION_FACTORS, unit_point)}
 
 
-def plant_variants(seed: int = 2021) -> list[tuple[str, dict[str, float]]]:
+def plant_variants(seed: int = VARIANT_SEED) -> list[tuple[str, dict[str, float]]]:
     """[("nominal", {}), ("pert01", {factor: value}), ..., ("pert15", {...})] (maximin LHS)."""
     if not isinstance(seed, int) or isinstance(seed, bool):
         raise VariantError(f"plant_variants: seed = {seed!r}; expected an integer")
@@ -85,7 +86,7 @@ def plant_variants(seed: int = 2021) -> list[tuple[str, dict[str, float]]]:
     return variants
 
 
-def monte_carlo_variants(n: int, seed: int = 2021) -> list[tuple[str, dict[str, float]]]:
+def monte_carlo_variants(n: int, seed: int = VARIANT_SEED) -> list[tuple[str, dict[str, float]]]:
     """n robots with every factor drawn independently and uniformly from [0.9, 1.1]: names
     "mc0001", ... (zero-padded to the width of n, at least 4), for large robustness sweeps."""
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
@@ -95,7 +96,7 @@ def monte_carlo_variants(n: int, seed: int = 2021) -> list[tuple[str, dict[str, 
     return list(iter_monte_carlo_variants(n, seed))
 
 
-def iter_monte_carlo_variants(n: int, seed: int = 2021):
+def iter_monte_carlo_variants(n: int, seed: int = VARIANT_SEED):
     """`monte_carlo_variants` one robot at a time (a sweep of 10⁷ robots never holds them all)."""
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise VariantError(f"monte_carlo_variants: n = {n!r}; expected an integer >= 1")
