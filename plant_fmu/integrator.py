@@ -91,7 +91,8 @@ def substeps_for(h: float, minimum: int, rate: float) -> int:
     rate · h / n <= `MAX_RATE_TIMES_STEP`, `rate` [1/s] bounding the fastest |λ| of the dynamics.
 
     Raises `IntegratorError` for h <= 0 or not finite, a bad `minimum` or `rate`, and when n would
-    exceed `MAX_SUBSTEPS` (naming h, the rate and the largest step that is allowed).
+    exceed `MAX_SUBSTEPS` (naming h, the rate and the largest step that is allowed; "needs inf RK4
+    substeps" when h · rate overflows, as the C flavour words it).
     """
     if not isinstance(minimum, int) or isinstance(minimum, bool) or minimum < 1:
         raise IntegratorError(f"substeps = {minimum!r}; expected an integer >= 1")
@@ -99,7 +100,8 @@ def substeps_for(h: float, minimum: int, rate: float) -> int:
         raise IntegratorError(f"step size h = {h!r}; expected a finite positive number of seconds")
     if not (rate >= 0.0 and math.isfinite(rate)):
         raise IntegratorError(f"rate = {rate!r}; expected a finite rate >= 0 [1/s]")
-    need = math.ceil(h * rate / MAX_RATE_TIMES_STEP)
+    need = h * rate / MAX_RATE_TIMES_STEP  # inf when h · rate overflows (math.ceil(inf) would raise)
+    need = math.ceil(need) if math.isfinite(need) else need
     if need > MAX_SUBSTEPS:
         raise IntegratorError(
             f"step size h = {h!r} s needs {need} RK4 substeps (rate bound {rate:.6g} 1/s, at most "

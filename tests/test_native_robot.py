@@ -438,11 +438,12 @@ def test_a_step_whose_substep_count_overflows_is_discarded_naming_the_limit(lib)
     assert native.outputs() == before
 
 
-@pytest.mark.xfail(raises=OverflowError, strict=False,
-                   reason="the Python plant lets math.ceil(inf) raise OverflowError out of do_step "
-                          "(integrator.substeps_for; reported to plant-faults) instead of a StepError")
 def test_the_python_plant_discards_an_overflowing_substep_count_as_the_c_does(lib):
-    assert_same_run(lib, PlantConfig(input_mode=1), [(0.0, 1e300, (0.0, 0.0, 1e200, 0.0))])
+    """h · rate overflows to inf: both refuse the step ("needs inf RK4 substeps"), keep the state."""
+    assert assert_same_run(lib, PlantConfig(input_mode=1), [(0.0, 1e300, (0.0, 0.0, 1e200, 0.0))])[1] == 1
+    plant, _, _ = python_initialize(PlantConfig(input_mode=1), None)
+    status, message = python_step(plant, 0.0, 1e300, (0.0, 0.0, 1e200, 0.0))
+    assert status != 0 and "needs inf RK4 substeps" in message, message
 
 
 def test_random_parameters_and_steps_agree_in_numbers_messages_and_codes(lib):
