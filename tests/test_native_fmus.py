@@ -249,21 +249,28 @@ def test_bad_parameters_fail_initialization_with_the_python_message(both_flavour
     assert native_status[-1] == ERROR  # a step after a failed initialization is refused
 
 
-@pytest.mark.parametrize("name", CONTROLLERS)
+@pytest.mark.parametrize("name", CONTROLLERS + ("Saturation",))
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_non_finite_input_discards_the_step_with_the_python_message(both_flavours, name, bad):
+    port = "in2" if name == "Saturation" else "y2"
+
     def actions(slave, refs):
         yield lambda: slave.setupExperiment(startTime=0.0)
         yield slave.enterInitializationMode
         yield slave.exitInitializationMode
         yield lambda: slave.doStep(0.0, 1e-3)
-        yield lambda: slave.setReal([refs["y2"]], [bad])
+        yield lambda: slave.setReal([refs[port]], [bad])
         yield lambda: slave.doStep(1e-3, 1e-3)
+        yield lambda: slave.setReal([refs[port]], [0.5])
+        yield lambda: slave.doStep(1e-3, 1e-3)   # a finite input again: the step is taken
 
     python = _messages(both_flavours["python"][name], actions)
     native = _messages(both_flavours["native"][name], actions)
     assert native == python
-    assert native[0][-1] == DISCARD and "expected a finite number" in native[1]
+    assert native[0][-3:] == [DISCARD, 0, 0] and "expected a finite number" in native[1]
+    if name == "Saturation":
+        assert native[1] == (f"FMU 'Saturation' instance 'instance' at t = 0.001: channel 2 (lower2, upper2): "
+                             f"input in2 = {bad!r}; expected a finite number")
 
 
 @pytest.mark.parametrize("step", [0.0, -1e-3, math.nan, math.inf])

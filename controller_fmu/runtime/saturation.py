@@ -67,6 +67,13 @@ class Saturation:
         self._h = h
         self._max_change = math.inf if self.rate_limit is None else self.rate_limit * h
 
+    def check_input(self, value: float, label: str = "v") -> float:
+        """value, or ControllerError naming the block and `label` when it is NaN or ±inf (the FMU
+        discards such a step, as the controllers and the robot do)."""
+        if not math.isfinite(value):
+            raise ControllerError(f"{self.name}: input {label} = {value!r}; expected a finite number")
+        return value
+
     def output(self, value: float) -> float:
         """y_k from v_k and the previous output; does not change the state. NaN stays NaN."""
         y = saturate(value, self.lower, self.upper)

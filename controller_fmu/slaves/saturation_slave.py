@@ -1,4 +1,5 @@
-"""Slave of Saturation.fmu: out_i = clamp(in_i, lower_i, upper_i), validated lower_i ≤ upper_i."""
+"""Slave of Saturation.fmu: out_i = clamp(in_i, lower_i, upper_i), validated lower_i ≤ upper_i; a step
+with a NaN or ±inf input is discarded (fmi2Discard, named in last_error)."""
 from __future__ import annotations
 
 import math
@@ -74,5 +75,11 @@ class SaturationSlave(EyecosimSlave):
                                      f"parameter: {exc}")
 
     def do_step(self, current_time, step_size):
-        """Stateless: nothing to advance."""
+        """Stateless: nothing to advance; a NaN or ±inf input discards the step with its name."""
+        try:
+            for i, block in enumerate(self._current_blocks(), start=1):
+                block.check_input(self.in1 if i == 1 else self.in2, f"in{i}")
+        except ControllerError as exc:
+            self.report_error(f"FMU 'Saturation' instance '{self.instance_name}' at t = {current_time!r}: {exc}")
+            return False
         return True

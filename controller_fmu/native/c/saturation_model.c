@@ -1,4 +1,7 @@
-/* Saturation.fmu: out_i = clamp(in_i, lower_i, upper_i), no state; NaN passes through (as in Python). */
+/* Saturation.fmu: out_i = clamp(in_i, lower_i, upper_i), no state; a NaN input reads as NaN, and a
+ * step with a NaN or +-inf input is discarded (as in Python). */
+#include <math.h>
+
 #include "ec_limits.h"
 #include "ec_model.h"
 
@@ -28,9 +31,21 @@ int ec_model_exit_init(struct EcModel *m, EcVars *v, char *msg, size_t n) {
     return EC_OK;
 }
 
+/* Stateless: nothing to advance; a NaN or +-inf input discards the step, named as in Python. */
 int ec_model_do_step(struct EcModel *m, EcVars *v, double t, double h, char *msg, size_t n) {
-    (void)m; (void)v; (void)t; (void)h; (void)msg; (void)n;
-    return EC_OK;   /* stateless */
+    static const int INPUT[2] = {EC_REAL_in1, EC_REAL_in2};
+    char time[40], value[40];
+    int i;
+    (void)m; (void)h;
+    for (i = 0; i < 2; i++) {
+        if (isfinite(v->real[INPUT[i]])) continue;
+        ec_repr_double(t, time, sizeof time);
+        ec_repr_double(v->real[INPUT[i]], value, sizeof value);
+        ec_format(msg, n, "FMU 'Saturation' instance '%s' at t = %s: channel %d (lower%d, upper%d): input in%d = "
+                  "%s; expected a finite number", v->instance_name, time, i + 1, i + 1, i + 1, i + 1, value);
+        return EC_DISCARD;
+    }
+    return EC_OK;
 }
 
 void ec_model_outputs(struct EcModel *m, EcVars *v) {
