@@ -4,7 +4,7 @@ Run: .venv/bin/python benchmarks/engines.py [--controller MuReduced] [--fmu-dir 
 
 The loop is the paper's: DiamondRobot.fmu at (90 deg, 50 deg) in setpoint mode, a controller FMU,
 the command saturated at +-1.5 rad, a 0.1 rad step on r1 at t = 0 (Sec. V), h = 1 ms. All engines
-run the same component system (`orchestrator.ssp.as_components`: Saturation.fmu and Reference.fmu
+run the same component system (`orchestrator.interop.ssp.as_components`: Saturation.fmu and Reference.fmu
 instances, so every engine runs exactly the same FMUs) with a Jacobi master; our master also runs
 the original run (saturation as a master block, references evaluated by the master) for reference.
 FMUs come from --fmu-dir when built there (``eyecosim build``); otherwise they are built into a
@@ -60,7 +60,7 @@ def _fmus(fmu_dir: Path, controller: str, scratch: Path) -> dict[str, Path]:
 
 def paper_loop(fmus: dict[str, Path], stop_time: float):
     """The RunConfig of the benchmark loop (Jacobi)."""
-    from orchestrator.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+    from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
 
     return RunConfig(
         run_id="bench", fmus=(FmuInstance("plant", str(fmus["robot"]), dict(_ROBOT)),
@@ -92,10 +92,10 @@ def main(argv: list[str] | None = None) -> int:
 
     import numpy as np
 
-    from orchestrator.engines.ecos import simulate_ecos
-    from orchestrator.engines.libcosim import simulate_libcosim
-    from orchestrator.master import simulate
-    from orchestrator.ssp import as_components
+    from orchestrator.interop.engines.ecos import simulate_ecos
+    from orchestrator.interop.engines.libcosim import simulate_libcosim
+    from orchestrator.cosim.master import simulate
+    from orchestrator.interop.ssp import as_components
 
     with tempfile.TemporaryDirectory(prefix="eyecosim_bench_engines_") as scratch:
         controller = args.controller

@@ -1,4 +1,4 @@
-"""Cost of one communication step of our master (`orchestrator.master`) on a two-FMU loop.
+"""Cost of one communication step of our master (`orchestrator.cosim.master`) on a two-FMU loop.
 
 Run: .venv/bin/python benchmarks/master_step.py [--fmu A.fmu [B.fmu]] [--steps N] [--repeats N]
      .venv/bin/python benchmarks/master_step.py --scenario scenarios/paper.toml [--run 0]
@@ -69,8 +69,8 @@ def _first_real(info, causality: str) -> str:
 
 def pair_config(fmu_a: str, fmu_b: str, steps: int, algorithm: str, output_interval: int, h: float = 1e-3):
     """Two FMUs in a loop: a's first Real output drives b's first Real input and back."""
-    from orchestrator.config import Connection, FmuInstance, RunConfig
-    from orchestrator.fmu_files import check_fmu
+    from orchestrator.cosim.config import Connection, FmuInstance, RunConfig
+    from orchestrator.cosim.fmu_files import check_fmu
 
     ia, ib = check_fmu(fmu_a), check_fmu(fmu_b)
     out_a, in_a, out_b, in_b = _first_real(ia, "output"), _first_real(ia, "input"), _first_real(ib, "output"), _first_real(ib, "input")
@@ -83,7 +83,7 @@ def pair_config(fmu_a: str, fmu_b: str, steps: int, algorithm: str, output_inter
 
 def master_step_us(config, steps: int, repeats: int) -> tuple[float, float]:
     """(per-step wall time [us], its share inside FMI calls [us]) of `simulate`, by differencing."""
-    from orchestrator.master import simulate
+    from orchestrator.cosim.master import simulate
 
     h = config.step_size
     short = max(steps // 10, 1)
@@ -116,8 +116,8 @@ def baselines_us(fmu_a: str, fmu_b: str, steps: int, repeats: int) -> dict[str, 
     """The 6 calls per step with nothing else: bare cffi, FMPy's ctypes functions, FMU2Slave wrappers."""
     from fmpy.fmi2 import FMU2Slave
 
-    from orchestrator import fmi2_cffi
-    from orchestrator.fmu_files import extract_fmu
+    from orchestrator.cosim import fmi2_cffi
+    from orchestrator.cosim.fmu_files import extract_fmu
 
     h = 1e-3
     results: dict[str, float] = {}
@@ -220,7 +220,7 @@ def main(argv=None) -> int:
     os.environ.setdefault("EYECOSIM_FMU_CACHE", tempfile.mkdtemp(prefix="eyecosim-bench-cache-"))
     report = {"machine_before": machine(), "steps": args.steps, "repeats": args.repeats, "master_us": {}}
     if args.scenario:
-        from orchestrator.sweep import prepare
+        from orchestrator.sweep.pipeline import prepare
 
         config = prepare(args.scenario, args.fmu_dir).runs[args.run]
         config = dataclasses.replace(config, stop_time=config.start_time + args.steps * config.step_size)

@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
             rest = [a for a in (argv if argv is not None else sys.argv[1:]) if a != "--local-cluster"]
             return main([*rest, "--scheduler", cluster.scheduler_address])
 
-    from orchestrator.cli import main as eyecosim
+    from orchestrator.cli.main import main as eyecosim
 
     work = Path(tempfile.mkdtemp(prefix="eyecosim-mc-"))
     try:

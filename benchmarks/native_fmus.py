@@ -3,8 +3,12 @@
 Run: .venv/bin/python benchmarks/native_fmus.py [--repeats N] [--sweep]
 (after `eyecosim build`: fmus/ holds the native flavour, fmus/python/ the pythonfmu one)
 
-1. DiamondRobot.fmu, 3 s at 1 ms through FMPy's `FMU2Slave`: per step doStep + setReal(u1, u2) +
-   getReal(y1, y2); median wall time of the whole loop per flavour (issue 10 goal: native <= 15 ms).
+1. DiamondRobot.fmu, 3 s at 1 ms: per step setReal(u1, u2) + doStep + getReal(y1, y2); median wall
+   time of the whole loop (issue 10 goal: native <= 15 ms through FMPy's `FMU2Slave`), through three
+   bindings: FMPy's `FMU2Slave` wrappers, bare cffi calls (the master's binding, orchestrator.cosim.fmi2_cffi,
+   bound as functools.partial) and a C driver (dlopen, no Python). The same loop on the native
+   Saturation.fmu (in1, in2 -> out1, out2: a clamp, next to no work) is the binding's floor; robot -
+   floor is what the robot model itself costs through that binding.
 2. A controller's fmi2DoStep inside the FMU (MuReduced, order 4, and MuFull, order 14): a C driver
    (dlopen, no Python in the loop) times 10^5 doSteps with clock_gettime (goal <= 1 us).
 3. --sweep: the paper sweep (scenarios/paper.toml, 480 runs) with each flavour; every value of
@@ -14,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import platform
 import shutil
 import statistics
@@ -61,28 +66,81 @@ int main(int argc, char **argv) {
 """
 
 
-def robot_loop_ms(fmu: Path, repeats: int) -> float:
-    """Median wall time [ms] of 3 s at 1 ms: doStep + setReal(2) + getReal(2) per step."""
+# Each loop: (FMU file name, model identifier, inputs set to LOOP_VALUES, outputs read) per step.
+LOOPS = {"DiamondRobot": (("u1", "u2"), ("y1", "y2")), "Saturation": (("in1", "in2"), ("out1", "out2"))}
+LOOP_VALUES = (0.05, 0.02)
+LOOP_STEPS, LOOP_H = 3000, 1e-3
+
+LOOP_DRIVER = r"""
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "fmi2Functions.h"
+static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c, fmi2String m, ...) {
+    (void)e; (void)n; (void)s; (void)c; (void)m; }
+/* argv: library guid steps h repeats in0 in1 out0 out1; prints the wall time [ms] of each repeat */
+int main(int argc, char **argv) {
+    void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    long steps = atol(argv[3]), k; int repeats = atoi(argv[5]), r;
+    double h = atof(argv[4]);
+    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    fmi2ValueReference in[2], out[2];
+    fmi2Real u[2] = {""" + ", ".join(map(repr, LOOP_VALUES)) + r"""}, y[2];
+    struct timespec a, b;
+    if (!lib || argc != 10) { fprintf(stderr, "%s\n", lib ? "usage" : dlerror()); return 1; }
+    in[0] = (fmi2ValueReference)atol(argv[6]); in[1] = (fmi2ValueReference)atol(argv[7]);
+    out[0] = (fmi2ValueReference)atol(argv[8]); out[1] = (fmi2ValueReference)atol(argv[9]);
+    for (r = 0; r < repeats; r++) {
+        fmi2InstantiateTYPE *inst = (fmi2InstantiateTYPE *)dlsym(lib, "fmi2Instantiate");
+        fmi2SetRealTYPE *set = (fmi2SetRealTYPE *)dlsym(lib, "fmi2SetReal");
+        fmi2GetRealTYPE *get = (fmi2GetRealTYPE *)dlsym(lib, "fmi2GetReal");
+        fmi2DoStepTYPE *step = (fmi2DoStepTYPE *)dlsym(lib, "fmi2DoStep");
+        fmi2Component c = inst("bench", fmi2CoSimulation, argv[2], "", &cb, 0, 0);
+        ((fmi2SetupExperimentTYPE *)dlsym(lib, "fmi2SetupExperiment"))(c, 0, 0.0, 0.0, 0, 0.0);
+        ((fmi2EnterInitializationModeTYPE *)dlsym(lib, "fmi2EnterInitializationMode"))(c);
+        ((fmi2ExitInitializationModeTYPE *)dlsym(lib, "fmi2ExitInitializationMode"))(c);
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        for (k = 0; k < steps; k++) {
+            if (set(c, in, 2, u) || step(c, (double)k * h, h, fmi2True) || get(c, out, 2, y)) return 2;
+        }
+        clock_gettime(CLOCK_MONOTONIC, &b);
+        printf("%.6f\n", ((b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec)) / 1e6);
+        ((fmi2FreeInstanceTYPE *)dlsym(lib, "fmi2FreeInstance"))(c);
+    }
+    return 0;
+}
+"""
+
+
+def _loop_fmu(fmu: Path):
+    """(model description, [input refs], [output refs], unzip directory) of a LOOPS FMU."""
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
 
     description = read_model_description(str(fmu))
     refs = {v.name: v.valueReference for v in description.modelVariables}
-    directory = extract(str(fmu))
-    times = []
+    inputs, outputs = LOOPS[fmu.stem]
+    return description, [refs[n] for n in inputs], [refs[n] for n in outputs], extract(str(fmu))
+
+
+def fmu2slave_loop_ms(fmu: Path, repeats: int) -> float:
+    """Median wall time [ms] of the loop through FMPy's FMU2Slave (setReal, doStep, getReal)."""
+    from fmpy.fmi2 import FMU2Slave
+
+    description, inputs, outputs, directory = _loop_fmu(fmu)
+    times, values = [], list(LOOP_VALUES)
     try:
         for _ in range(repeats):
-            slave = FMU2Slave(guid=description.guid, unzipDirectory=directory, modelIdentifier="DiamondRobot",
+            slave = FMU2Slave(guid=description.guid, unzipDirectory=directory, modelIdentifier=fmu.stem,
                               instanceName="bench")
             slave.instantiate()
             slave.setupExperiment(startTime=0.0)
             slave.enterInitializationMode()
             slave.exitInitializationMode()
-            inputs, outputs = [refs["u1"], refs["u2"]], [refs["y1"], refs["y2"]]
             started = time.perf_counter()
-            for k in range(3000):
-                slave.setReal(inputs, [0.05, 0.02])
-                slave.doStep(k * 1e-3, 1e-3)
+            for k in range(LOOP_STEPS):
+                slave.setReal(inputs, values)
+                slave.doStep(k * LOOP_H, LOOP_H)
                 slave.getReal(outputs)
             times.append((time.perf_counter() - started) * 1e3)
             slave.terminate()
@@ -90,6 +148,76 @@ def robot_loop_ms(fmu: Path, repeats: int) -> float:
     finally:
         shutil.rmtree(directory, ignore_errors=True)
     return statistics.median(times)
+
+
+def cffi_loop_ms(fmu: Path, repeats: int) -> float:
+    """Median wall time [ms] of the loop through bare cffi calls bound as the master binds them
+    (functools.partial of the C function on fixed arrays; a non-zero status stops the loop)."""
+    import functools
+
+    from fmpy.fmi2 import FMU2Slave
+
+    from orchestrator.cosim.fmi2_cffi import callback_functions, ffi
+
+    description, inputs, outputs, directory = _loop_fmu(fmu)
+    times = []
+    try:
+        loader = FMU2Slave(guid=description.guid, unzipDirectory=directory, modelIdentifier=fmu.stem)
+        lib = ffi.dlopen(loader.dll._name)
+        callbacks = callback_functions()  # the master's (FMPy's logger proxy)
+        vr_in, vr_out = ffi.new("fmi2ValueReference[]", inputs), ffi.new("fmi2ValueReference[]", outputs)
+        u, y = ffi.new("fmi2Real[]", list(LOOP_VALUES)), ffi.new("fmi2Real[2]")
+        resources = Path(directory, "resources").as_uri().encode()  # pythonfmu finds its slave there
+        for _ in range(repeats):
+            c = lib.fmi2Instantiate(b"bench", 1, description.guid.encode(), resources, callbacks, 0, 0)
+            assert c != ffi.NULL and not (lib.fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0)
+                                          or lib.fmi2EnterInitializationMode(c) or lib.fmi2ExitInitializationMode(c))
+            set_u = functools.partial(lib.fmi2SetReal, c, vr_in, 2, u)
+            get_y = functools.partial(lib.fmi2GetReal, c, vr_out, 2, y)
+            step = functools.partial(lib.fmi2DoStep, c)
+            started = time.perf_counter()
+            for k in range(LOOP_STEPS):
+                if set_u() or step(k * LOOP_H, LOOP_H, 1) or get_y():
+                    raise SystemExit(f"{fmu}: a call of the cffi loop failed at step {k}")
+            times.append((time.perf_counter() - started) * 1e3)
+            lib.fmi2FreeInstance(c)
+    finally:
+        shutil.rmtree(directory, ignore_errors=True)
+    return statistics.median(times)
+
+
+def c_loop_ms(fmu: Path, repeats: int) -> float:
+    """Median wall time [ms] of the loop in a C driver (dlopen, no Python); native FMUs only."""
+    import zipfile
+
+    from fmibuild.native import c_compiler
+
+    description, inputs, outputs, directory = _loop_fmu(fmu)
+    try:
+        with tempfile.TemporaryDirectory() as tmp, zipfile.ZipFile(fmu) as archive:
+            archive.extractall(tmp)
+            (Path(tmp) / "loop.c").write_text(LOOP_DRIVER)
+            subprocess.run([c_compiler(), "-O2", "-I", f"{tmp}/sources", "-o", f"{tmp}/loop", f"{tmp}/loop.c",
+                            "-ldl"], check=True)
+            out = subprocess.run([f"{tmp}/loop", f"{tmp}/binaries/linux64/{fmu.stem}.so", description.guid,
+                                  str(LOOP_STEPS), repr(LOOP_H), str(repeats), *map(str, inputs + outputs)],
+                                 check=True, capture_output=True, text=True)
+    finally:
+        shutil.rmtree(directory, ignore_errors=True)
+    return statistics.median(float(line) for line in out.stdout.split())
+
+
+def report_loops(repeats: int) -> None:
+    """The robot loop and its floor (native Saturation) per binding; the python flavour's robot."""
+    robot, floor = FMUS / "DiamondRobot.fmu", FMUS / "Saturation.fmu"
+    print(f"DiamondRobot {LOOP_STEPS * LOOP_H:g} s at {LOOP_H * 1e3:g} ms, setReal 2 + doStep + getReal 2 per step "
+          f"[ms, median of {repeats}]; floor = the same loop on the native Saturation.fmu")
+    print(f"{'binding':<12}{'robot native':>14}{'floor':>9}{'robot - floor':>15}{'robot python':>14}")
+    for binding, loop in (("FMU2Slave", fmu2slave_loop_ms), ("cffi", cffi_loop_ms), ("C driver", c_loop_ms)):
+        native, base = loop(robot, repeats), loop(floor, repeats)
+        python = f"{loop(FMUS / 'python' / 'DiamondRobot.fmu', repeats):14.1f}" if binding != "C driver" else f"{'-':>14}"
+        print(f"{binding:<12}{native:14.2f}{base:9.2f}{native - base:15.2f}{python}")
+    print("(issue 10 goal: native robot through FMU2Slave <= 15 ms)")
 
 
 def controller_step_us(fmu: Path, steps: int) -> float:
@@ -111,7 +239,7 @@ def controller_step_us(fmu: Path, steps: int) -> float:
 
 
 def sweep_comparison() -> None:
-    from orchestrator.cli import main as cli
+    from orchestrator.cli.main import main as cli
 
     with tempfile.TemporaryDirectory() as tmp:
         walls, rows = {}, {}
@@ -144,13 +272,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sweep", action="store_true", help="also run the full paper sweep with both flavours")
     args = parser.parse_args(argv)
     print(f"{platform.processor() or platform.machine()}, Python {sys.version.split()[0]}")
-    for flavour, folder in (("native", FMUS), ("python", FMUS / "python")):
-        print(f"DiamondRobot 3 s at 1 ms, FMU2Slave doStep + set 2 + get 2 ({flavour}): "
-              f"{robot_loop_ms(folder / 'DiamondRobot.fmu', args.repeats):.1f} ms")
+    print(f"load average {os.getloadavg()[0]:.2f} before")
+    report_loops(args.repeats)
     for name in ("MuReduced", "MuFull"):
         print(f"{name} fmi2DoStep inside the native FMU: {controller_step_us(FMUS / f'{name}.fmu', args.steps):.3f} us")
     if args.sweep:
         sweep_comparison()
+    print(f"load average {os.getloadavg()[0]:.2f} after")
     return 0
 
 

@@ -29,7 +29,7 @@ __all__ = ["toy_runs", "main"]
 
 def toy_runs(fmu_dir: Path, stop_time: float = 3.0, step_size: float = 1e-3):
     """480 RunConfigs of the paper's shape on the toy FMUs."""
-    from orchestrator.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+    from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
     from toy_fmus import build_toy_controller, build_toy_robot
 
     plant = str(build_toy_robot(fmu_dir, "Bench"))
@@ -73,8 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--csv", action="store_true", help="with --export: also one CSV per run")
     args = parser.parse_args(argv)
 
-    from orchestrator.executors import LocalExecutor, Progress
-    from orchestrator.sweep import Prepared, SweepResult, execute, prepare
+    from orchestrator.sweep.executors import LocalExecutor, Progress
+    from orchestrator.sweep.pipeline import Prepared, SweepResult, execute, prepare
 
     if args.toy:
         scratch = tempfile.TemporaryDirectory(prefix="eyecosim-bench-")  # removed at exit

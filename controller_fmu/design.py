@@ -98,7 +98,7 @@ DEFAULT_PLANT_FMU = fmu_dir() / "DiamondRobot.fmu"
 
 @functools.lru_cache(maxsize=4)
 def _identification(plant_fmu: str | None):
-    from .identified import identify_robot
+    from orchestrator.study.identified import identify_robot
 
     return identify_robot(plant_fmu)
 
@@ -115,13 +115,13 @@ def _plant_fmu_path(plant_fmu: str | os.PathLike[str] | None) -> str | None:
 def load_problem(preset: str, plant_fmu: str | os.PathLike[str] | None = None) -> DesignProblem:
     """The DesignProblem of ``preset``: the paper's printed one, or the one identified from our robot.
 
-    Identification (`controller_fmu.identified`) runs ``plant_fmu`` (default fmus/DiamondRobot.fmu if
+    Identification (`orchestrator.study.identified`) runs ``plant_fmu`` (default fmus/DiamondRobot.fmu if
     built, else the pure robot model). For "paper" the 15 perturbed models, which the paper does not
     print, are the ones identified from our perturbed robots; they serve the stability checks.
     """
     if preset not in PRESETS:
         raise SynthesisError(f"design preset {preset!r} is unknown; expected one of {PRESETS}")
-    from .identified import identified_problem
+    from orchestrator.study.identified import identified_problem
 
     ident = identified_problem(_identification(_plant_fmu_path(plant_fmu)))
     if preset == "identified":
@@ -129,7 +129,7 @@ def load_problem(preset: str, plant_fmu: str | os.PathLike[str] | None = None) -
     perturbed = {ch.name: ch.perturbed for ch in ident.channels}
     base = paper_problem(perturbed)
     source = dict(base.source)
-    source["perturbed"] = "identified from our 15 perturbed robots (controller_fmu.identified)"
+    source["perturbed"] = "identified from our 15 perturbed robots (orchestrator.study.identified)"
     source["identification"] = ident.source
     return DesignProblem(preset="paper", channels=base.channels, source=source)
 

@@ -1,6 +1,6 @@
 """Second-order identification from step responses and multiplicative uncertainty weights (paper Sec. II).
 
-Pure functions on arrays, no robot and no FMU: the robot-facing driver is `controller_fmu.identified`.
+Pure functions on arrays, no robot and no FMU: the robot-facing driver is `orchestrator.study.identified`.
 
 * `second_order_from_step` reads the overshoot M_p and the peak time P of a step response (the peak
   located between samples by parabolic interpolation) and turns them into zeta and omega_n by the

@@ -1,7 +1,7 @@
 """``python -m orchestrator`` is the same as the ``eyecosim`` command."""
 import sys
 
-from .cli import main
+from orchestrator.cli.main import main
 
 __all__: list[str] = []
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from orchestrator.config import Connection, FmuInstance, RunConfig
+from orchestrator.cosim.config import Connection, FmuInstance, RunConfig
 
 __all__ = ["CRASH_MODES", "build_crash_plant", "crash_loop_runs"]
 

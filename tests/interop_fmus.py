@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from orchestrator.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
 
 __all__ = ["build_interop_fmus", "closed_loop_run", "FIXTURES", "DESIGNS", "ROBOT_PARAMETERS"]
 

@@ -1,4 +1,4 @@
-"""Monte Carlo aggregation (orchestrator.aggregate) on tables with hand-computable statistics."""
+"""Monte Carlo aggregation (orchestrator.results.aggregate) on tables with hand-computable statistics."""
 from __future__ import annotations
 
 import csv
@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.aggregate import (
+from orchestrator.results.aggregate import (
     AGGREGATE_COLUMNS, AggregateError, aggregate_metrics, plant_count,
 )
-from orchestrator.metrics import METRICS, MetricsTable
+from orchestrator.results.metrics import METRICS, MetricsTable
 
 
 def _row(controller: str, plant: str, channel: str, **metrics: float) -> dict:
@@ -101,7 +101,7 @@ def built_fmus(tmp_path_factory):
 
 
 def test_eyecosim_sweep_over_monte_carlo_plants_writes_the_aggregate_of_its_metrics(built_fmus, tmp_path, capsys):
-    from orchestrator.cli import main
+    from orchestrator.cli.main import main
 
     text = (ROOT / "scenarios" / "paper.toml").read_text()
     text = re.sub(r"(?m)^controller = \[.*\]$", 'controller = ["PID"]', text)

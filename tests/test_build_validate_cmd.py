@@ -1,4 +1,4 @@
-"""`eyecosim build` and `eyecosim validate`, called in process through `orchestrator.cli.main`."""
+"""`eyecosim build` and `eyecosim validate`, called in process through `orchestrator.cli.main.main`."""
 from __future__ import annotations
 
 import json
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.cli import main
+from orchestrator.cli.main import main
 
 
 def _lti_spec(name: str) -> dict:
@@ -111,7 +111,7 @@ def test_unstable_controller_is_refused_unless_allowed(designs, tmp_path, capsys
 
 
 def test_integrator_is_not_unstable(designs):
-    from orchestrator.build_cmd import unstable_poles
+    from orchestrator.cli.build import unstable_poles
 
     assert unstable_poles(designs / "paper" / "PID.json") is None  # A = [[0]]: marginal, as every PID
 
@@ -169,7 +169,7 @@ def test_missing_designs_run_the_design_pipeline_once(tmp_path, monkeypatch, cap
     out, designs_root = tmp_path / "fmus", tmp_path / "designs"
     assert main(["build", "--designs", str(designs_root), "--out", str(out), "--only", "Hinf"]) == 0
     # the robot FMU (pythonfmu flavour) built a moment before, in the staging folder that becomes
-    # --out (orchestrator.output_folder)
+    # --out (orchestrator.results.output_folder)
     assert [(p, d, f.name, f.parent.name, f.parent.parent.parent) for p, d, f in calls] == [
         ("paper", designs_root, "DiamondRobot.fmu", "python", tmp_path)]
     assert (out / "python" / "DiamondRobot.fmu").is_file() and (out / "Hinf.fmu").is_file()

@@ -1,4 +1,4 @@
-"""``eyecosim run`` and ``eyecosim sweep`` in process (orchestrator.cli.main), on toy two-channel FMUs."""
+"""``eyecosim run`` and ``eyecosim sweep`` in process (orchestrator.cli.main.main), on toy two-channel FMUs."""
 from __future__ import annotations
 
 import csv
@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 import pytest
 
-from orchestrator.cli import main
+from orchestrator.cli.main import main
 from toy_fmus import isolated_fmu_cache, build_toy_controller, build_toy_robot
 
 SCENARIO = """
@@ -201,7 +201,7 @@ def test_run_on_the_paper_scenario_with_the_built_fmus(tmp_path, capsys):
 
 
 def test_interrupted_sweep_writes_nothing(tmp_path, fmu_dir, capsys, monkeypatch):
-    from orchestrator import executors
+    from orchestrator.sweep import executors
 
     def interrupted(self, configs, progress=None):
         raise KeyboardInterrupt
@@ -215,7 +215,7 @@ def test_interrupted_sweep_writes_nothing(tmp_path, fmu_dir, capsys, monkeypatch
 def test_manifest_seeds_come_from_the_variants_and_the_scenario():
     import inspect
 
-    from orchestrator.sweep import scenario_seeds
+    from orchestrator.sweep.pipeline import scenario_seeds
     from plant_fmu.variants import plant_variants
 
     default = inspect.signature(plant_variants).parameters["seed"].default

@@ -8,7 +8,7 @@ import pytest
 
 from crash_fmus import CRASH_MODES, build_crash_plant, crash_loop_runs
 from dask_cluster import local_cluster
-from orchestrator.executors import InProcessExecutor, LocalExecutor
+from orchestrator.sweep.executors import InProcessExecutor, LocalExecutor
 from toy_fmus import build_toy_gain, isolated_fmu_cache
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
@@ -61,7 +61,7 @@ def test_local_executor_records_each_crash_with_its_reason_and_finishes_the_othe
 
 @pytest.mark.interop
 def test_dask_executor_records_each_crash_with_its_reason_and_finishes_the_others(fmus, healthy_reference, client):
-    from orchestrator.dask_executor import DaskExecutor
+    from orchestrator.sweep.dask_executor import DaskExecutor
 
     runs = crash_loop_runs(*fmus, MODES)
     workers_before = set(client.scheduler_info()["workers"])
@@ -76,7 +76,7 @@ def test_without_isolation_a_crash_kills_dask_workers_and_is_reported_as_killed_
     allowed failures, reports KilledWorker for the crashing run. Runs the scheduler had queued on
     the same worker count those deaths too and may be lost with it (why isolation is the default);
     whatever does come back is right."""
-    from orchestrator.dask_executor import DaskExecutor
+    from orchestrator.sweep.dask_executor import DaskExecutor
 
     modes = (0, 1, 0)
     runs = crash_loop_runs(*fmus, modes)

@@ -1,4 +1,4 @@
-"""The Dask executor (orchestrator.dask_executor) on a LocalCluster: bit-identical to the local
+"""The Dask executor (orchestrator.sweep.dask_executor) on a LocalCluster: bit-identical to the local
 executor, with or without shipping the FMU bytes, through `eyecosim sweep --scheduler` too."""
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import h5py
 import pytest
 
 from dask_cluster import local_cluster
-from orchestrator.cli import main
-from orchestrator.config import Connection, FmuInstance, RunConfig, Saturation
-from orchestrator.executors import LocalExecutor, Progress
+from orchestrator.cli.main import main
+from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, Saturation
+from orchestrator.sweep.executors import LocalExecutor, Progress
 from toy_fmus import build_toy_controller, build_toy_gain, build_toy_plant, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
 pytestmark = pytest.mark.interop
@@ -49,7 +49,7 @@ def _identical(a, b) -> None:
 
 @pytest.mark.parametrize("ship_fmus", [True, False])
 def test_dask_results_are_bit_identical_to_the_local_executor(fmus, client, ship_fmus):
-    from orchestrator.dask_executor import DaskExecutor
+    from orchestrator.sweep.dask_executor import DaskExecutor
 
     configs = loops(fmus)
     local = LocalExecutor(jobs=2).run(configs)
@@ -64,7 +64,7 @@ def test_dask_results_are_bit_identical_to_the_local_executor(fmus, client, ship
 
 
 def test_a_shipped_fmu_is_checked_against_its_sha256(tmp_path):
-    from orchestrator.dask_executor import DaskExecutorError, shipped_fmu_path
+    from orchestrator.sweep.dask_executor import DaskExecutorError, shipped_fmu_path
 
     data = b"not really an FMU"
     import hashlib
@@ -91,7 +91,7 @@ def test_an_unreachable_scheduler_is_named_by_the_sweep_command(tmp_path, capsys
 
 
 def test_an_unreachable_scheduler_is_named():
-    from orchestrator.dask_executor import DaskExecutor, DaskExecutorError
+    from orchestrator.sweep.dask_executor import DaskExecutor, DaskExecutorError
 
     configs = [RunConfig(run_id="x", fmus=(), connections=(), references=(), start_time=0.0,
                          stop_time=0.1, step_size=0.1)]

@@ -7,7 +7,7 @@ import pytest
 
 from controller_fmu import design as design_module
 from controller_fmu.design import CONTROLLER_NAMES, design_preset, load_problem, write_design
-from controller_fmu.design_cmd import format_table, run as run_command
+from orchestrator.cli.design import format_table, run as run_command
 from controller_fmu.loops import freqresp, is_stable
 from controller_fmu.mu import analyse_controller
 from controller_fmu.printed import printed_controller

@@ -1,6 +1,6 @@
-"""libcosim and ecos (`orchestrator.engines`) against our Jacobi master on the same closed loop.
+"""libcosim and ecos (`orchestrator.interop.engines`) against our Jacobi master on the same closed loop.
 
-The system both engines run is `orchestrator.ssp.as_components(run)`: the robot (DiamondRobot.fmu
+The system both engines run is `orchestrator.interop.ssp.as_components(run)`: the robot (DiamondRobot.fmu
 at the paper's operating point) or a fixture plant, a controller,
 a two-channel Saturation.fmu on the command and a Reference.fmu per step reference. Our master runs
 the same system with ``algorithm = "jacobi"``; every recorded value must agree within 1e-9 at every
@@ -14,8 +14,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from orchestrator.master import simulate
-from orchestrator.ssp import as_components, export_ssp
+from orchestrator.cosim.master import simulate
+from orchestrator.interop.ssp import as_components, export_ssp
 
 from interop_fmus import DESIGNS, build_interop_fmus, closed_loop_run
 
@@ -27,9 +27,9 @@ PAPER_RECORD = (("plant", "y1"), ("plant", "y2"), ("plant", "u1"), ("plant", "u2
 
 def _engine(name):
     if name == "libcosim":
-        from orchestrator.engines.libcosim import simulate_libcosim
+        from orchestrator.interop.engines.libcosim import simulate_libcosim
         return simulate_libcosim
-    from orchestrator.engines.ecos import simulate_ecos
+    from orchestrator.interop.engines.ecos import simulate_ecos
     return simulate_ecos
 
 
@@ -99,7 +99,7 @@ def test_engine_runs_the_exported_file(fmus, tmp_path, engine):
 
 
 def test_libcosim_records_every_output_as_our_master(fmus):
-    from orchestrator.engines.libcosim import simulate_libcosim
+    from orchestrator.interop.engines.libcosim import simulate_libcosim
 
     run = closed_loop_run(fmus, "pi", stop_time=0.5, limit=0.3)
     ours = simulate(as_components(run, fmus["Saturation"], fmus["Reference"]))
@@ -111,7 +111,7 @@ def test_libcosim_records_every_output_as_our_master(fmus):
 def test_ecos_reads_feedthrough_outputs_after_the_transfer(fmus):
     """ecos's post-step listener runs after the connections are transferred, so the Saturation's
     direct-feedthrough output it reads at t_k is already clamp(u(t_k)): our master's value at t_{k+1}."""
-    from orchestrator.engines.ecos import simulate_ecos
+    from orchestrator.interop.engines.ecos import simulate_ecos
 
     run = closed_loop_run(fmus, "pi", stop_time=0.5, limit=0.3)
     ours = simulate(as_components(run, fmus["Saturation"], fmus["Reference"]))
@@ -134,7 +134,7 @@ def test_ecos_reads_feedthrough_outputs_after_the_transfer(fmus):
      r"'torque'"),
 ], ids=["missing FMU", "unknown parameter", "unknown recorded variable"])
 def test_engine_errors_name_the_instance_and_variable(fmus, engine, change, message):
-    from orchestrator.engines.common import EngineError
+    from orchestrator.interop.engines.common import EngineError
 
     run = change(closed_loop_run(fmus, "pi", stop_time=0.01))
     with pytest.raises(EngineError, match=message.format(engine=engine)):
@@ -142,8 +142,8 @@ def test_engine_errors_name_the_instance_and_variable(fmus, engine, change, mess
 
 
 def test_libcosim_refuses_a_step_off_the_nanosecond_grid(fmus):
-    from orchestrator.engines.common import EngineError
-    from orchestrator.engines.libcosim import simulate_libcosim
+    from orchestrator.interop.engines.common import EngineError
+    from orchestrator.interop.engines.libcosim import simulate_libcosim
 
     run = replace(closed_loop_run(fmus, "pi", stop_time=0.01), step_size=1e-3 / 3, stop_time=1e-3)
     with pytest.raises(EngineError, match=r"libcosim: step size 0\.000333\d+ s is not a whole number of nanoseconds"):
@@ -153,7 +153,7 @@ def test_libcosim_refuses_a_step_off_the_nanosecond_grid(fmus):
 def test_ecos_program_without_python_runs_the_exported_file(fmus, tmp_path):
     """The ``ecos`` program is a C++ host with no Python loaded and a bare environment: our FMUs load
     only because their binaries declare libpython. Its CSV has 6 decimals, hence the tolerance."""
-    from orchestrator.engines.ecos import simulate_ecos_cli
+    from orchestrator.interop.engines.ecos import simulate_ecos_cli
 
     run = closed_loop_run(fmus, "MuPaper", plant="robot", stop_time=0.3)
     record = [("plant", "y1"), ("plant", "y2"), ("plant", "tau1"), ("controller", "u1"), ("controller", "u2")]
@@ -173,7 +173,7 @@ def failing_plant(tmp_path_factory):
 
 
 def _toy_run(plant, parameters, stop_time=0.02):
-    from orchestrator.config import FmuInstance, RunConfig
+    from orchestrator.cosim.config import FmuInstance, RunConfig
 
     return RunConfig(run_id="toy", fmus=(FmuInstance("plant", str(plant), parameters),), connections=(),
                      references=(), start_time=0.0, stop_time=stop_time, step_size=1e-3)
@@ -181,7 +181,7 @@ def _toy_run(plant, parameters, stop_time=0.02):
 
 @pytest.mark.parametrize("engine", ["libcosim", "ecos"])
 def test_engine_reports_a_non_finite_value_naming_variable_and_time(failing_plant, engine):
-    from orchestrator.engines.common import EngineError
+    from orchestrator.interop.engines.common import EngineError
 
     with pytest.raises(EngineError, match=rf"{engine}: plant\.y = nan at t = 0\.00[56] s \(non-finite value\)"):
         _engine(engine)(_toy_run(failing_plant, {"nan_time": 0.005}), isolated=True)
@@ -190,8 +190,8 @@ def test_engine_reports_a_non_finite_value_naming_variable_and_time(failing_plan
 def test_libcosim_names_the_instance_whose_step_failed(failing_plant):
     """Isolated: a pythonfmu FMU failing inside libcosim can corrupt the heap at teardown (it killed a
     CI test worker), so the failing runs of this file go to a child process, as the product's do."""
-    from orchestrator.engines.common import EngineError
-    from orchestrator.engines.libcosim import simulate_libcosim
+    from orchestrator.interop.engines.common import EngineError
+    from orchestrator.interop.engines.libcosim import simulate_libcosim
 
     with pytest.raises(EngineError, match=r"libcosim: the simulation failed at t = 0\.005 s: .*plant: Model error"):
         simulate_libcosim(_toy_run(failing_plant, {"fail_time": 0.005}), isolated=True)
@@ -199,15 +199,15 @@ def test_libcosim_names_the_instance_whose_step_failed(failing_plant):
 
 def test_ecos_crash_on_a_fatal_fmu_becomes_an_error_when_isolated(failing_plant):
     """ecos 0.7.2 dies with SIGSEGV when an FMU's doStep returns fmi2Fatal; isolated, we report it."""
-    from orchestrator.engines.common import EngineError
-    from orchestrator.engines.ecos import simulate_ecos
+    from orchestrator.interop.engines.common import EngineError
+    from orchestrator.interop.engines.ecos import simulate_ecos
 
     with pytest.raises(EngineError, match=r"ecos: the engine process died \(SIGSEGV\)"):
         simulate_ecos(_toy_run(failing_plant, {"fail_time": 0.005}), isolated=True)
 
 
 def test_isolated_run_returns_the_same_result(fmus):
-    from orchestrator.engines.libcosim import simulate_libcosim
+    from orchestrator.interop.engines.libcosim import simulate_libcosim
 
     run = closed_loop_run(fmus, "pi", stop_time=0.1)
     here = simulate_libcosim(run, saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])

@@ -1,12 +1,12 @@
-"""Executors (orchestrator.executors): order, determinism across -j, failures and crashes isolated, progress."""
+"""Executors (orchestrator.sweep.executors): order, determinism across -j, failures and crashes isolated, progress."""
 from __future__ import annotations
 
 import io
 
 import pytest
 
-from orchestrator.config import Connection, FmuInstance, RunConfig, RunResult, Saturation
-from orchestrator.executors import InProcessExecutor, LocalExecutor, Progress, default_jobs
+from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, RunResult, Saturation
+from orchestrator.sweep.executors import InProcessExecutor, LocalExecutor, Progress, default_jobs
 from toy_fmus import isolated_fmu_cache, build_toy_gain, build_toy_plant
 
 

@@ -1,4 +1,4 @@
-"""Export (orchestrator.export): CSV / HDF5 / MAT round trips, manifest content, atomic writes."""
+"""Export (orchestrator.results.export): CSV / HDF5 / MAT round trips, manifest content, atomic writes."""
 from __future__ import annotations
 
 import csv
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import scipy.io
 
-from orchestrator import export
-from orchestrator.config import Connection, FmuInstance, RunConfig, RunResult
-from orchestrator.export import (
+from orchestrator.results import export
+from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, RunResult
+from orchestrator.results.export import (
     ExportError, atomic_open, build_manifest, matlab_name, write_hdf5, write_manifest, write_mat, write_run_csv,
 )
 
@@ -199,8 +199,8 @@ def test_atomic_open_on_error_removes_the_temporary_file(tmp_path):
 
 
 def test_a_csv_reference_in_the_hdf5_config_is_its_numbers_when_short_its_hash_when_long(tmp_path):
-    from orchestrator.config import Reference
-    from orchestrator.references import FloatTable
+    from orchestrator.cosim.config import Reference
+    from orchestrator.cosim.references import FloatTable
 
     def config(n):
         table = FloatTable(np.arange(n, dtype=float))

@@ -1,4 +1,4 @@
-"""The cffi FMI 2.0 binding (orchestrator.fmi2_cffi): declarations as the standard's headers, the one
+"""The cffi FMI 2.0 binding (orchestrator.cosim.fmi2_cffi): declarations as the standard's headers, the one
 status check, and what the master calls per step."""
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ from pathlib import Path
 import cffi
 import pytest
 
-from orchestrator import fmi2_cffi
-from orchestrator.config import Connection, FmuInstance, RunConfig
-from orchestrator.master import FmiCallError, simulate
+from orchestrator.cosim import fmi2_cffi
+from orchestrator.cosim.config import Connection, FmuInstance, RunConfig
+from orchestrator.cosim.master import FmiCallError, simulate
 from toy_fmus import build_c_toy, have_c_compiler, isolated_fmu_cache
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
@@ -128,8 +128,8 @@ def test_each_step_is_one_set_one_step_one_get_per_instance(ctoy, algorithm, mon
 
 @needs_gcc
 def test_a_binary_that_cannot_be_loaded_is_a_file_error_naming_the_fmu(ctoy, tmp_path):
-    from orchestrator.fmu_files import FmuFileError
-    from orchestrator.master import run_safely
+    from orchestrator.cosim.fmu_files import FmuFileError
+    from orchestrator.cosim.master import run_safely
     from toy_fmus import rewrite_archive
 
     broken = rewrite_archive(Path(ctoy), tmp_path / "Broken.fmu",

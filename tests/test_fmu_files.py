@@ -1,4 +1,4 @@
-"""FMU archive checks (orchestrator.fmu_files): every way an archive is refused, by table; describe; cache."""
+"""FMU archive checks (orchestrator.cosim.fmu_files): every way an archive is refused, by table; describe; cache."""
 from __future__ import annotations
 
 import hashlib
@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import fmu_files
-from orchestrator.fmu_files import FmuFileError, check_fmu, describe, extract_fmu, sha256_of
+from orchestrator.cosim import fmu_files
+from orchestrator.cosim.fmu_files import FmuFileError, check_fmu, describe, extract_fmu, sha256_of
 from toy_fmus import build_toy_plant, rewrite_archive
 
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from controller_fmu.identification import IdentificationError, median_response_index, weight_bound_margin
-from controller_fmu.identified import (
+from orchestrator.study.identified import (
     CHANNELS,
     cross_coupling_response,
     default_plant_fmu,
@@ -117,7 +117,7 @@ def test_incremental_models_depend_on_the_step_to_first_order_only():
 def test_fmu_identification_is_the_pure_model_identification(robot_fmu):
     """The shipped FMU, stepped by the orchestrator's master, gives the same responses as the pure
     model (same equations, same RK4 grid, inputs held over each step), and records its SHA-256."""
-    from orchestrator.fmu_files import sha256_of
+    from orchestrator.cosim.fmu_files import sha256_of
 
     variants = plant_variants()[:3]
     on_fmu = identify_robot(robot_fmu, variants=variants)
@@ -126,7 +126,7 @@ def test_fmu_identification_is_the_pure_model_identification(robot_fmu):
         np.testing.assert_allclose(a.responses, b.responses, rtol=0, atol=1e-12)
         assert a.nominal_index == b.nominal_index
     assert on_fmu.source["fmu_sha256"] == sha256_of(robot_fmu)
-    assert on_fmu.source["backend"] == "FMU via orchestrator.master"
+    assert on_fmu.source["backend"] == "FMU via orchestrator.cosim.master"
     nominal = on_fmu.channel("phi").models[0]
     assert nominal.wn == pytest.approx(math.sqrt(DEFAULT_KP[0]), abs=1e-3)
     assert nominal.zeta == pytest.approx(DEFAULT_KD[0] / (2 * math.sqrt(DEFAULT_KP[0])), abs=1e-3)
@@ -160,7 +160,7 @@ def test_identified_problem_is_the_design_contract(robot_identification):
 @pytest.mark.slow
 def test_identified_problem_without_a_result_identifies_the_default_robot_once():
     """What `controller_fmu.design.load_problem` calls: the checkout's FMU when built, else the model."""
-    from controller_fmu import identified
+    from orchestrator.study import identified
 
     first = identified_problem()
     hits = identified._default_identification.cache_info().hits
@@ -169,7 +169,7 @@ def test_identified_problem_without_a_result_identifies_the_default_robot_once()
     if fmu is None:
         assert "pure model" in first.source["backend"]
     else:
-        from orchestrator.fmu_files import sha256_of
+        from orchestrator.cosim.fmu_files import sha256_of
 
         assert first.source["fmu_sha256"] == sha256_of(fmu)
     assert len(first.channels) == 2 and all(len(ch.perturbed) == 15 for ch in first.channels)

@@ -1,4 +1,4 @@
-"""The co-simulation master (orchestrator.master): grid, algorithms by closed form, blocks, failures."""
+"""The co-simulation master (orchestrator.cosim.master): grid, algorithms by closed form, blocks, failures."""
 from __future__ import annotations
 
 import math
@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import fmi2_cffi, master
-from orchestrator.blocks import SaturationBlock, ValueView, BlockError
-from orchestrator.config import Connection, FmuInstance, Reference, RunConfig, Saturation
-from orchestrator.master import (
+from orchestrator.cosim import fmi2_cffi, master
+from orchestrator.cosim.blocks import SaturationBlock, ValueView, BlockError
+from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+from orchestrator.cosim.master import (
     FmiCallError, NonFiniteValueError, RunConfigError, run_safely, simulate, time_grid,
 )
 from toy_fmus import isolated_fmu_cache, build_c_toy, build_toy_gain, build_toy_plant, have_c_compiler
@@ -183,7 +183,7 @@ def test_observers_get_a_read_only_view():
 def test_references_are_evaluated_on_the_grid(fmus):
     step = Reference(("ctrl", "r"), "step", {"amplitude": 1.0, "time": 0.05})
     result = simulate(loop(fmus, references=[step], gain_params={"r": 0.0}, record=[("ctrl", "r"), ("plant", "y")]))
-    from orchestrator.references import make_signal
+    from orchestrator.cosim.references import make_signal
 
     expected = [make_signal(step)(t) for t in result.time]
     np.testing.assert_array_equal(result.signals["ctrl.r"], expected)
@@ -296,7 +296,7 @@ def test_bad_run_config_names_the_culprit(fmus, case, change, message):
 
 
 def test_non_finite_reference_is_named_before_the_run(fmus, monkeypatch):
-    from orchestrator import references
+    from orchestrator.cosim import references
 
     monkeypatch.setattr(references, "make_signal", lambda ref: (lambda t: np.where(np.asarray(t) >= 0.05, np.inf, 0.0)))
     step = Reference(("ctrl", "r"), "step", {"amplitude": 1.0})

@@ -9,8 +9,8 @@ import re
 import numpy as np
 import pytest
 
-from orchestrator.config import Connection, FmuInstance, Reference, RunConfig, RunResult, Saturation
-from orchestrator.metrics import (COLUMNS, METRICS, MetricsError, MetricsTable, channel_specs,
+from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, RunResult, Saturation
+from orchestrator.results.metrics import (COLUMNS, METRICS, MetricsError, MetricsTable, channel_specs,
                                   compute_metrics, error_integrals, overshoot_pct, rise_time_s,
                                   run_metrics, saturated_fraction, settling_time_s,
                                   steady_state_error, tip_error_um, tip_positions, total_variation)

@@ -173,7 +173,7 @@ SIGNALS = [
 
 @pytest.mark.parametrize("kind, params", SIGNALS, ids=[f"{k}-{i}" for i, (k, _) in enumerate(SIGNALS)])
 def test_reference_gives_the_python_signal(both_flavours, kind, params):
-    from orchestrator.references import validate_params
+    from orchestrator.cosim.references import validate_params
 
     normalized = dict(validate_params(kind, params))
     normalized.pop("file", None)
@@ -418,10 +418,10 @@ def test_native_closed_loop_in_libcosim_and_ecos_equals_our_master(both_flavours
     in libcosim and ecos (both C++ hosts) gives our master's numbers; and our master gives the same
     numbers with the pythonfmu flavour of every FMU (swapping flavours changes nothing else)."""
     from interop_fmus import closed_loop_run
-    from orchestrator.engines.ecos import simulate_ecos
-    from orchestrator.engines.libcosim import simulate_libcosim
-    from orchestrator.master import simulate
-    from orchestrator.ssp import as_components
+    from orchestrator.interop.engines.ecos import simulate_ecos
+    from orchestrator.interop.engines.libcosim import simulate_libcosim
+    from orchestrator.cosim.master import simulate
+    from orchestrator.interop.ssp import as_components
 
     native, python = ({"robot": f["DiamondRobot"], **f} for f in (both_flavours["native"], both_flavours["python"]))
     record = (("plant", "y1"), ("plant", "y2"), ("controller", "u1"), ("controller", "u2"))

@@ -1,4 +1,4 @@
-"""--out holds one complete result set (orchestrator.output_folder): staging + swap, lock, checks.
+"""--out holds one complete result set (orchestrator.results.output_folder): staging + swap, lock, checks.
 
 A signal at any moment of the write phase (SIGKILL, SIGTERM, SIGINT) leaves --out with either the
 previous result set or the new one, each with a manifest listing exactly its files; a second,
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.output_folder import (
+from orchestrator.results.output_folder import (
     NAME_LIMIT, OutputFolder, OutputFolderError, check_output_folder, file_name, list_files,
 )
 from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
@@ -245,7 +245,7 @@ def test_with_umask_022_every_file_of_a_sweep_a_report_and_a_build_is_0644(studi
                            preexec_fn=lambda: os.umask(0o022))
     assert built.returncode == 0, built.stderr
     report = tmp_path / "report"
-    script = ("import sys; from pathlib import Path; from orchestrator import report, plots; import matplotlib.figure;"
+    script = ("import sys; from pathlib import Path; from orchestrator.study import report; from orchestrator.results import plots; import matplotlib.figure;"
               "report.write_report(Path(sys.argv[1]), [], [], title='t', intro=['i']);"
               "f = matplotlib.figure.Figure(); f.add_subplot().plot([0, 1]);"
               "plots.save_figure(f, Path(sys.argv[1]) / 'figures' / 'fig')")
@@ -277,7 +277,7 @@ def test_an_out_that_is_a_link_to_a_folder_keeps_the_link(tmp_path):
 def test_a_failed_build_leaves_out_as_it_was_and_a_partial_build_keeps_the_rest(tmp_path, capsys):
     """`eyecosim build` stages: a bad spec after a good FMU leaves --out untouched (no new FMU, the
     old bytes); building one FMU keeps every other entry of --out (hard links in the stage)."""
-    from orchestrator.cli import main
+    from orchestrator.cli.main import main
 
     out = tmp_path / "fmus"
     out.mkdir()

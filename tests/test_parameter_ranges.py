@@ -11,7 +11,7 @@ import pytest
 
 from fmibuild.archive import inspect_fmu
 from orchestrator.scenario import ScenarioError
-from orchestrator.sweep import prepare
+from orchestrator.sweep.pipeline import prepare
 from plant_fmu.build import build_plant_fmu
 from plant_fmu.robot import PARAMETER_INFO
 

@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.config import Connection, FmuInstance, Reference, RunConfig, RunResult, Saturation
-from orchestrator.metrics import compute_metrics
-from orchestrator.plots import (PlotError, plot_step_family, plot_sweep,
+from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, RunResult, Saturation
+from orchestrator.results.metrics import compute_metrics
+from orchestrator.results.plots import (PlotError, plot_step_family, plot_sweep,
                                 plot_tracking_error_comparison, select_step_family,
                                 select_tracking_errors)
 

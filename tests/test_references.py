@@ -7,8 +7,8 @@ import pickle
 import numpy as np
 import pytest
 
-from orchestrator.config import Reference
-from orchestrator.references import (CsvTableError, SignalError, cone_directions, make_signal,
+from orchestrator.cosim.config import Reference
+from orchestrator.cosim.references import (CsvTableError, SignalError, cone_directions, make_signal,
                                      read_csv_table, step_info, task_from_axis, tool_axis,
                                      validate_params, workspace_gamma_limit_deg)
 from plant_fmu import kinematics
@@ -214,7 +214,7 @@ def test_unreadable_csv(tmp_path):
 
 _PEAK_SCRIPT = """
 import resource, sys
-from orchestrator.references import validate_params
+from orchestrator.cosim.references import validate_params
 validate_params("csv", {"file": sys.argv[2], "column": "phi"})  # warm: every import and code path
 before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 params = validate_params("csv", {"file": sys.argv[1], "column": "phi"})
@@ -254,8 +254,8 @@ def test_a_large_csv_reference_is_streamed_in_bounded_memory(tmp_path):
 
 
 def test_a_csv_table_is_float64_compact_picklable_and_compares_as_a_sequence(tmp_path):
-    from orchestrator.references import FloatTable
-    from orchestrator.resume import run_key  # noqa: F401  (the key hashes a table by its SHA-256)
+    from orchestrator.cosim.references import FloatTable
+    from orchestrator.sweep.resume import run_key  # noqa: F401  (the key hashes a table by its SHA-256)
 
     (tmp_path / "t.csv").write_text("time,x,y\n0,1,5\n1,2,6\n2,4,7\n")
     params = validate_params("csv", {"file": "t.csv", "column": "x"}, base_dir=tmp_path)

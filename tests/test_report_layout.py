@@ -3,7 +3,7 @@ sections, a shared explanation printed once as a numbered note, paragraphs separ
 import json
 import re
 
-from orchestrator.report import SECTIONS, Claim, Figure, write_report
+from orchestrator.study.report import SECTIONS, Claim, Figure, write_report
 
 SHARED = "the perturbed robots do not, even from rest: robustness, not the start, which a long reason explains"
 

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import report as report_mod
-from orchestrator.cli import main
-from orchestrator.report import CLAIM_KINDS, STATUSES, design_claims, step_spec_claims, sweep_claims
+from orchestrator.study import report as report_mod
+from orchestrator.cli.main import main
+from orchestrator.study.report import CLAIM_KINDS, STATUSES, design_claims, step_spec_claims, sweep_claims
 
 ROOT = Path(__file__).resolve().parent.parent
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -1,4 +1,4 @@
-"""Resumable sweeps (orchestrator.resume): `eyecosim sweep` killed (SIGKILL) or interrupted
+"""Resumable sweeps (orchestrator.sweep.resume): `eyecosim sweep` killed (SIGKILL) or interrupted
 (SIGINT) mid-way keeps its finished runs; rerunning it skips them and writes the same files as an
 uninterrupted sweep (timing fields aside). Stale entries (another configuration) are not reused."""
 from __future__ import annotations
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 import scipy.io
 
-from orchestrator.config import FmuInstance, RunConfig, RunResult
-from orchestrator.resume import ResumingExecutor, RunStore, RunStoreError, run_key
+from orchestrator.cosim.config import FmuInstance, RunConfig, RunResult
+from orchestrator.sweep.resume import ResumingExecutor, RunStore, RunStoreError, run_key
 from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
@@ -236,7 +236,7 @@ def test_a_store_that_cannot_be_written_does_not_stop_the_sweep(tmp_path):
 def test_a_huge_sweep_resumes_a_chunk_at_a_time(tmp_path, monkeypatch):
     """Over RESUME_CHUNK runs the store is looked up chunk by chunk: the first runs start after the
     first chunk was looked up, not after every run; results keep the order, stored runs are reused."""
-    import orchestrator.resume as resume
+    import orchestrator.sweep.resume as resume
 
     monkeypatch.setattr(resume, "RESUME_CHUNK", 3)
     store = RunStore(tmp_path / "store", {"A.fmu": "a" * 64})

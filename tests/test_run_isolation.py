@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.cli import main
-from orchestrator.config import Connection, FmuInstance, RunConfig
-from orchestrator.executors import (DEFAULT_TIMEOUT_BASE_S, DEFAULT_TIMEOUT_PER_STEP_S, LocalExecutor,
+from orchestrator.cli.main import main
+from orchestrator.cosim.config import Connection, FmuInstance, RunConfig
+from orchestrator.sweep.executors import (DEFAULT_TIMEOUT_BASE_S, DEFAULT_TIMEOUT_PER_STEP_S, LocalExecutor,
                                     check_run_timeout, run_time_limit)
 from toy_fmus import build_toy_controller, build_toy_plant, build_toy_gain, build_toy_robot, \
     isolated_fmu_cache
@@ -245,7 +245,7 @@ def test_dask_executor_kills_a_run_over_its_limit_and_finishes_the_others(fmu_di
     """The same on a Dask cluster: the hanging run's child process is killed at the limit; the Dask
     workers survive and run the rest."""
     from dask_cluster import local_cluster
-    from orchestrator.dask_executor import DaskExecutor
+    from orchestrator.sweep.dask_executor import DaskExecutor
 
     configs = [_robot_loop(fmu_dir, i, **({"hang_time": 0.05} if i == 1 else {})) for i in range(3)]
     cluster = local_cluster()

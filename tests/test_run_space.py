@@ -1,4 +1,4 @@
-"""Sweeps are never expanded up-front (orchestrator.run_space): a lazy RunSpace equals expand_runs
+"""Sweeps are never expanded up-front (orchestrator.scenario.run_space): a lazy RunSpace equals expand_runs
 run for run; a 10⁷-run sweep is prepared in the memory of its axes and its first run starts about
 as soon as a 2-run sweep's."""
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.run_space import RunSpace
+from orchestrator.scenario.run_space import RunSpace
 from orchestrator.scenario import expand_runs, parse_scenario
 from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
@@ -53,7 +53,7 @@ def test_the_lazy_space_is_expand_runs_run_for_run(folder):
 
 _PREPARE = """
 import resource, sys
-from orchestrator.sweep import prepare
+from orchestrator.sweep.pipeline import prepare
 before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 prepared = prepare(sys.argv[1])
 after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -109,7 +109,7 @@ def test_the_first_run_of_a_ten_million_run_sweep_starts_about_as_soon_as_a_smal
 
 
 def test_a_lazy_monte_carlo_axis_draws_the_same_robots_as_the_eager_one(monkeypatch):
-    import orchestrator.scenario as scenario_module
+    import orchestrator.scenario.parse as scenario_module
     from plant_fmu.variants import monte_carlo_variants
 
     text = (ROOT / "scenarios" / "paper.toml").read_text(encoding="utf-8").replace(

@@ -18,8 +18,8 @@ from scipy.signal import cont2discrete
 
 from controller_fmu.fmu_build import build_controller_fmu
 from controller_fmu.spec import write_spec
-from orchestrator.config import Connection, FmuInstance, Reference, RunConfig, Saturation
-from orchestrator.master import simulate
+from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+from orchestrator.cosim.master import simulate
 from plant_fmu.build import build_plant_fmu
 from plant_fmu.robot import PlantConfig
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.config import RunConfig, Saturation
+from orchestrator.cosim.config import RunConfig, Saturation
 from orchestrator.scenario import (BUILTIN_FMUS, SCHEMA, ScenarioError,
                                    check_against_model_descriptions, expand_runs, load_scenario,
                                    parse_scenario, schema_markdown)
@@ -519,10 +519,10 @@ def test_paper_scenario_end_to_end_on_real_fmus(built_fmus, tmp_path):
     """A slice of paper.toml (PID, nominal, +-1.5 rad, both steps, 1 s) through the real master:
     names and causalities check against the FMUs, the metrics see the physics (the nominal IDC
     decouples the channels; the plant's own tip outputs match the metrics' tip kinematics)."""
-    from orchestrator.master import run_safely
-    from orchestrator.metrics import compute_metrics, tip_positions
-    from orchestrator.plots import plot_sweep
-    from orchestrator.sweep import prepare
+    from orchestrator.cosim.master import run_safely
+    from orchestrator.results.metrics import compute_metrics, tip_positions
+    from orchestrator.results.plots import plot_sweep
+    from orchestrator.sweep.pipeline import prepare
 
     text = (ROOT / "scenarios" / "paper.toml").read_text()
     text = re.sub(r"(?m)^controller = \[.*\]$", 'controller = ["PID"]', text)

@@ -24,9 +24,9 @@ import pytest
 
 from fmibuild import check_fmu as validate_findings
 from fmibuild.archive import DEFAULT_MAX_FMU_BYTES, inspect_fmu, parse_byte_size
-from orchestrator import fmu_files
-from orchestrator.cli import main
-from orchestrator.fmu_files import FmuCacheError, FmuCacheWarning, FmuFileError, check_fmu, extract_fmu
+from orchestrator.cosim import fmu_files
+from orchestrator.cli.main import main
+from orchestrator.cosim.fmu_files import FmuCacheError, FmuCacheWarning, FmuFileError, check_fmu, extract_fmu
 
 GUID = "1b4e28ba-2fa1-11d2-883f-0016d3cca427"
 OTHER_GUID = "6fa459ea-ee8a-3ca4-894e-db77e160355e"
@@ -513,7 +513,7 @@ def test_a_native_fmu_whose_model_description_has_another_guid_is_refused(native
 def test_a_shipped_fmu_goes_to_the_private_cache_and_a_changed_copy_is_rewritten(tmp_path, monkeypatch):
     import hashlib
 
-    from orchestrator.dask_executor import shipped_fmu_path
+    from orchestrator.sweep.dask_executor import shipped_fmu_path
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     data = b"PK fmu bytes"
@@ -530,7 +530,7 @@ def test_a_shipped_fmu_goes_to_the_private_cache_and_a_changed_copy_is_rewritten
 
 def test_ssp_extraction_and_reference_fmu_use_private_folders(tmp_path, monkeypatch):
     from fmibuild import build as fmibuild_build
-    from orchestrator import ssp
+    from orchestrator.interop import ssp
     from orchestrator.reference_fmu import build as reference_build
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
@@ -581,7 +581,7 @@ _SSD = """<?xml version="1.0" encoding="UTF-8"?>{doctype}
 
 
 def test_an_ssp_with_a_dtd_or_an_oversized_fmu_is_refused(tmp_path, monkeypatch):
-    from orchestrator.ssp import SspError, load_ssp
+    from orchestrator.interop.ssp import SspError, load_ssp
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     bomb = tmp_path / "bomb.ssp"
@@ -600,7 +600,7 @@ def test_an_ssp_with_a_dtd_or_an_oversized_fmu_is_refused(tmp_path, monkeypatch)
 
 
 def test_an_ssp_whose_fmu_has_a_dtd_is_refused_before_fmpy_reads_it(tmp_path, monkeypatch):
-    from orchestrator.ssp import SspError, load_ssp
+    from orchestrator.interop.ssp import SspError, load_ssp
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     inner = make_fmu(tmp_path / "Big.fmu", md=_BILLION_LAUGHS)

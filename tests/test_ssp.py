@@ -1,4 +1,4 @@
-"""SSP export/import (`orchestrator.ssp`): structure of the archive, libcosim on the exported file
+"""SSP export/import (`orchestrator.interop.ssp`): structure of the archive, libcosim on the exported file
 against our Jacobi master, exact round trip, the ``export-ssp`` command, and every malformed-file
 error by table."""
 from __future__ import annotations
@@ -13,11 +13,11 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from orchestrator.config import Connection, RunConfig, Saturation
-from orchestrator.master import simulate
-from orchestrator.references import make_signal
+from orchestrator.cosim.config import Connection, RunConfig, Saturation
+from orchestrator.cosim.master import simulate
+from orchestrator.cosim.references import make_signal
 from orchestrator.reference_fmu.signals import RUNTIME_KINDS, RuntimeSignalError, runtime_signal
-from orchestrator.ssp import PARAMETER_SET, SSD_NAME, SspError, as_components, export_ssp, load_ssp
+from orchestrator.interop.ssp import PARAMETER_SET, SSD_NAME, SspError, as_components, export_ssp, load_ssp
 
 from interop_fmus import build_interop_fmus, closed_loop_run
 
@@ -140,7 +140,7 @@ def test_export_rejects_a_parameter_its_fmu_lacks(fmus, loop, tmp_path):
 @pytest.mark.parametrize("plant", ["robot", "plant"], ids=["DiamondRobot", "fixture-plant"])
 def test_exported_file_in_libcosim_equals_our_jacobi_master(fmus, tmp_path, plant):
     """The paper's closed loop (robot + MuPaper + saturation + step references) from the .ssp."""
-    from orchestrator.engines.libcosim import simulate_libcosim
+    from orchestrator.interop.engines.libcosim import simulate_libcosim
 
     exported = export_ssp(closed_loop_run(fmus, "MuPaper", plant=plant, stop_time=1.0), tmp_path / "loop.ssp",
                           saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
@@ -249,7 +249,7 @@ to = "controller.y2"
 
 
 def test_export_ssp_command_writes_a_file_that_runs_as_the_scenario(fmus, tmp_path, capsys):
-    from orchestrator.cli import main
+    from orchestrator.cli.main import main
     from orchestrator.scenario import expand_runs, load_scenario
 
     scenario = _scenario(tmp_path, fmus)
@@ -264,7 +264,7 @@ def test_export_ssp_command_writes_a_file_that_runs_as_the_scenario(fmus, tmp_pa
 
 
 def test_export_ssp_command_names_an_unknown_run(fmus, tmp_path, capsys):
-    from orchestrator.cli import main
+    from orchestrator.cli.main import main
 
     scenario = _scenario(tmp_path, fmus)
     with pytest.raises(SystemExit) as exit_info:
@@ -379,7 +379,7 @@ SIGNALS = [
 
 @pytest.mark.parametrize("kind, params", SIGNALS, ids=[f"{k}-{i}" for i, (k, _) in enumerate(SIGNALS)])
 def test_runtime_signal_equals_the_master_signal(kind, params):
-    from orchestrator.references import validate_params
+    from orchestrator.cosim.references import validate_params
 
     grid = np.arange(0, 501) * 1e-3  # includes every switching time as a grid point
     expected = make_signal(kind, params)(grid)
@@ -400,7 +400,7 @@ def test_runtime_signal_errors(kind, params, message):
 
 
 def test_eyecosim_run_of_the_exported_file_reproduces_the_scenario(fmus, tmp_path):
-    from orchestrator.cli import main
+    from orchestrator.cli.main import main
 
     scenario = _scenario(tmp_path, fmus)
     ssp = tmp_path / "exported.ssp"
@@ -415,7 +415,7 @@ def test_eyecosim_run_of_the_exported_file_reproduces_the_scenario(fmus, tmp_pat
 
 
 def test_eyecosim_run_of_a_malformed_file_exits_2_naming_it(exported, tmp_path, capsys):
-    from orchestrator.cli import main
+    from orchestrator.cli.main import main
 
     bad = _rewrite(exported, tmp_path / "loop.ssp", {"resources/EcsFixturePlant.fmu": None})
     assert main(["run", str(bad), "--out", str(tmp_path / "out"), "--no-plots"]) == 2
@@ -425,11 +425,11 @@ def test_eyecosim_run_of_a_malformed_file_exits_2_naming_it(exported, tmp_path, 
 
 
 def test_reference_fmu_outputs_the_master_signal_at_every_point(fmus):
-    """Reference.fmu stepped by our master gives r(t0 + k h) of `orchestrator.references` for every kind."""
+    """Reference.fmu stepped by our master gives r(t0 + k h) of `orchestrator.cosim.references` for every kind."""
     import json
 
-    from orchestrator.config import FmuInstance
-    from orchestrator.references import validate_params
+    from orchestrator.cosim.config import FmuInstance
+    from orchestrator.cosim.references import validate_params
 
     instances = []
     for index, (kind, params) in enumerate(SIGNALS):
@@ -447,8 +447,8 @@ def test_reference_fmu_outputs_the_master_signal_at_every_point(fmus):
 
 
 def test_reference_fmu_with_a_bad_signal_fails_initialization_naming_it(fmus):
-    from orchestrator.config import FmuInstance
-    from orchestrator.master import FmiCallError
+    from orchestrator.cosim.config import FmuInstance
+    from orchestrator.cosim.master import FmiCallError
 
     run = RunConfig(run_id="bad", fmus=(FmuInstance("ref", str(fmus["Reference"]),
                                                     {"signal": '{"kind": "square", "params": {}}'}),),
@@ -480,7 +480,7 @@ def test_a_reused_extract_folder_gets_the_archive_s_own_fmus(fmus, tmp_path):
 def test_a_file_without_our_annotations_loads_as_plain_fmus_and_runs_as_in_libcosim(exported, tmp_path):
     """What another tool would write: no org.eyecosim annotations. It loads as its FMUs and
     connections with a Jacobi master, and our master then agrees with libcosim on it."""
-    from orchestrator.engines.libcosim import simulate_libcosim
+    from orchestrator.interop.engines.libcosim import simulate_libcosim
 
     with zipfile.ZipFile(exported) as archive:
         text = archive.read(SSD_NAME).decode()
@@ -499,7 +499,7 @@ def test_a_file_without_our_annotations_loads_as_plain_fmus_and_runs_as_in_libco
 
 
 def test_an_infinite_limit_travels_as_the_largest_double_and_comes_back_infinite(fmus, tmp_path):
-    from orchestrator.engines.libcosim import simulate_libcosim
+    from orchestrator.interop.engines.libcosim import simulate_libcosim
 
     run = closed_loop_run(fmus, "pi", stop_time=0.3, limit=0.3)
     one_sided = replace(run, connections=(
@@ -544,8 +544,8 @@ def test_paper_scenario_exported_runs_in_libcosim_and_back_in_eyecosim(paper_fmu
     """scenarios/paper.toml, run MuReduced / nominal robot / +-1.5 rad / 0.1 rad step on phi (3 s):
     libcosim on the .ssp equals our Jacobi master on it within 1e-9; `eyecosim run` of the .ssp
     writes the same CSV as `eyecosim run` of the scenario."""
-    from orchestrator.cli import main
-    from orchestrator.engines.libcosim import simulate_libcosim
+    from orchestrator.cli.main import main
+    from orchestrator.interop.engines.libcosim import simulate_libcosim
 
     scenario = Path(__file__).resolve().parent.parent / "scenarios" / "paper.toml"
     run_id = "MuReduced__nominal__sat1.5__step_phi"

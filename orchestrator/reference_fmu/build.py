@@ -20,7 +20,7 @@ _DOCUMENTATION = (
     "<p>One reference signal of an eyecosim scenario: output r = signal(t_k) [rad] at every "
     "communication point t_k = t0 + k h. The String parameter <code>signal</code> holds "
     "JSON <code>{\"kind\": ..., \"params\": {...}}</code> with a kind of "
-    "orchestrator.references (constant, step, multistep, sine, ramp, cone, csv) and its "
+    "orchestrator.cosim.references (constant, step, multistep, sine, ramp, cone, csv) and its "
     "normalized parameters.</p>")
 
 
@@ -68,7 +68,7 @@ def build_reference_fmu(dest_dir: str | os.PathLike | None = None) -> Path:
     """
     from fmibuild.build import build_fmu, unique_package_name
 
-    from ..fmu_files import private_folder, user_cache_dir
+    from orchestrator.cosim.fmu_files import private_folder, user_cache_dir
 
     source = reference_fmu_source()
     if dest_dir is None:

@@ -1,8 +1,8 @@
-"""Stdlib-only evaluation of the reference kinds of `orchestrator.references` (shipped in Reference.fmu).
+"""Stdlib-only evaluation of the reference kinds of `orchestrator.cosim.references` (shipped in Reference.fmu).
 
-Takes the *normalized* parameters (`orchestrator.references.validate_params` output: defaults filled
+Takes the *normalized* parameters (`orchestrator.cosim.references.validate_params` output: defaults filled
 in, csv tables read into ``times``/``values``) and returns ``signal(t) -> float`` computing the same
-formula as `orchestrator.references.make_signal` with `math` instead of numpy. Runs inside the FMU,
+formula as `orchestrator.cosim.references.make_signal` with `math` instead of numpy. Runs inside the FMU,
 so it imports nothing but the standard library.
 """
 import bisect

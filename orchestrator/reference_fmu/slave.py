@@ -3,7 +3,7 @@
 Built by `orchestrator.reference_fmu.build` with `fmibuild` (staged as ``<unique package>/slave.py``,
 `signals.py` as ``<unique package>/model/signals.py``), so it imports only relatively. The signal
 is the String parameter ``signal``: JSON ``{"kind": ..., "params": {...}}`` with the normalized
-parameters of `orchestrator.references`. Time is a step counter, t_k = t0 + k h, as in our master,
+parameters of `orchestrator.cosim.references`. Time is a step counter, t_k = t0 + k h, as in our master,
 so a step at a grid point switches at the same k.
 """
 from __future__ import annotations
@@ -34,7 +34,7 @@ class EyecosimReference(EyecosimSlave):
         self._h = 0.0
         self._k = 0
         self.add_string("signal", causality="parameter", variability="fixed",
-                        description="JSON {kind, params}: an orchestrator.references kind with its "
+                        description="JSON {kind, params}: an orchestrator.cosim.references kind with its "
                                     "normalized parameters")
         self.add_real("r", causality="output", unit="rad", depends_on=(), getter=self._value,
                       description="reference value r(t_k) at the current communication point [rad]")

@@ -1,0 +1,62 @@
+"""`eyecosim design --preset paper|identified [--out DIR]`: run the design pipeline, print a table."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from fmibuild.paths import designs_dir
+
+__all__ = ["add_arguments", "run", "format_table"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of the `design` subcommand."""
+    parser.add_argument("--preset", choices=("paper", "identified"), default="paper",
+                        help="design problem: the paper's printed models or ours identified from the robot FMU")
+    parser.add_argument("--out", default=str(designs_dir()), metavar="DIR",
+                        help="root folder; specs go to DIR/<preset>/ (default: $EYECOSIM_DESIGNS_DIR, else ./designs, "
+                             "else the checkout's designs/, where `eyecosim build` reads them; now %(default)s)")
+
+
+def format_table(summary: dict) -> str:
+    """A short per-channel table of the summary: gamma, mu history, orders, RP mu of each controller."""
+    lines = [f"design preset {summary['preset']!r}"]
+    for name, ch in summary["channels"].items():
+        paper = ch["paper"]
+        history = " -> ".join(f"{v:.4f}" for v in ch["mu"]["history"])
+        lines.append(f"channel {name}:")
+        lines.append(f"  H-inf gamma        {ch['hinf']['gamma']:.4f}   (paper {paper['gamma']})   ||WT|| {ch['hinf']['wt_peak']:.3f}")
+        lines.append(f"  D-K peak mu        {history}   (paper -> {paper['mu_final']})")
+        lines.append(f"  orders             full {ch['mu']['order_full']} (paper {paper['order_full']}), reduced {ch['mu']['order_reduced']}")
+        lines.append("  RP peak mu (a=%.2f) " % ch["mu"]["a"] + "  ".join(
+            f"{k} {v:.3f}{'' if ch['stable_with_all_models'][k] else ' (unstable!)'}" for k, v in ch["rp_peak_mu"].items()))
+        for note in ch["printed"]["notes"]:
+            lines.append(f"  note: {note}")
+    seconds = summary["created"]["stage_seconds"]
+    lines.append(f"total {seconds.get('total', 0.0):.1f} s")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Design the preset and print its table; returns the exit code (1 on a synthesis error)."""
+    import sys
+
+    from orchestrator.results.output_folder import OutputFolder, OutputFolderError
+
+    from controller_fmu.design import design_preset
+    from controller_fmu.problem import SynthesisError
+
+    try:
+        # --out checked and DIR/<preset> locked before the design starts; the design swaps in the
+        # finished folder itself (controller_fmu.design.write_design)
+        with OutputFolder(Path(args.out) / args.preset, "design", names=("*.json",)):
+            summary = design_preset(args.preset, args.out)
+    except OutputFolderError as exc:
+        print(f"eyecosim design: {exc}", file=sys.stderr)
+        return 1
+    except SynthesisError as exc:
+        print(f"eyecosim design: {exc}", file=sys.stderr)
+        return 1
+    print(format_table(summary))
+    print(f"wrote {args.out}/{args.preset}/ ({', '.join(summary['controllers'])}, summary.json)")
+    return 0

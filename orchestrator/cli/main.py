@@ -1,0 +1,56 @@
+"""The `eyecosim` command line: one subcommand per job, each in its own module.
+
+Every subcommand module exposes ``add_arguments(parser)`` and ``run(args) -> int`` and keeps its
+heavy imports inside ``run`` so that ``eyecosim --help`` stays fast.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+__all__ = ["main", "COMMANDS"]
+
+# (name, module, one-line help). The order is the order of ``eyecosim --help``.
+COMMANDS: tuple[tuple[str, str, str], ...] = (
+    ("build", "orchestrator.cli.build", "build the FMUs (robot, controllers, saturation) into fmus/"),
+    ("design", "orchestrator.cli.design", "design the controllers of a preset into designs/<preset>/"),
+    ("run", "orchestrator.cli.run", "co-simulate one scenario (every sweep axis at its first value)"),
+    ("sweep", "orchestrator.cli.sweep", "co-simulate every run of a scenario's sweep"),
+    ("reproduce", "orchestrator.study.reproduce", "reproduce the paper end to end and write the report"),
+    ("validate", "orchestrator.cli.validate", "check FMUs (FMPy's validate_fmu plus our own rules)"),
+    ("export-ssp", "orchestrator.cli.export_ssp", "write a scenario as an SSP 1.0 archive"),
+)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="eyecosim",
+        description="Robust control of the ARAS-Diamond eye-surgery robot as FMI co-simulation.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, module_name, help_text in COMMANDS:
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:  # a command whose module is not part of this checkout
+            if exc.name != module_name:
+                raise
+            continue
+        cmd = sub.add_parser(name, help=help_text, description=help_text)
+        module.add_arguments(cmd)
+        cmd.set_defaults(execute=module.run, parser=cmd)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the process exit code."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "execute", None):
+        parser.print_help()
+        return 2
+    return int(args.execute(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,739 @@
+"""The co-simulation master: one `RunConfig` in, one `RunResult` out, on the FMI 2.0 C API through cffi.
+
+Per run every FMU is instantiated once, its parameters set, initialized, then stepped on the exact
+grid t_k = t0 + k·h (k an integer counter). The algorithms are one class each behind `Algorithm`:
+Gauss-Seidel (default) steps the instances in ``RunConfig.order``, each reading the latest outputs
+(those stepped before it already at t_{k+1}); Jacobi lets every instance read the outputs of the
+previous communication point, so a loop of two FMUs sees one extra step of delay (libcosim's and ecos'
+master). Sampled ("sampled") is the exact sampled-data loop of a digital controller: at each t_k the
+inputs are set in ``order`` and the outputs that depend directly on inputs (ModelStructure
+``dependencies``, e.g. a PID's u or a saturation) are read right after, so they carry the values at
+t_k; then every instance steps from t_k and the other outputs are read at t_{k+1}. With it a
+ZOH-discretized controller FMU and the plant form exactly the discrete-time loop u_k = K(e_k), whatever
+the controller's D. Saturation / rate limits on connections are master blocks (`orchestrator.cosim.blocks`),
+references are evaluated at t_k.
+
+Every FMI call is a method of `orchestrator.cosim.fmi2_cffi.Fmi2Instance`, whose one status check raises
+`FmiCallError` naming instance, function, status and the FMU's own log messages; when several FMUs
+fail in one step a single error names all of them. A NaN or inf in an exchanged value raises
+`NonFiniteValueError` naming variable and time. `run_safely` turns any of these into
+``RunResult(status="failed")``.
+
+Speed: value references are resolved once, all exchanged values live in one float64 array that the
+cffi buffers of fmi2SetReal / fmi2GetReal point into (one call of each per FMU per step; cffi in ABI
+mode costs a fraction of a ctypes call), and only every output_interval-th point is copied into
+preallocated arrays (`benchmarks/master_step.py` measures the step).
+"""
+from __future__ import annotations
+
+import math
+import os
+import time as _time
+from dataclasses import dataclass
+from typing import Iterable, Protocol, Sequence
+
+import numpy as np
+
+from .blocks import Observer, SaturationBlock, ValueView, make_block, BlockError
+from .config import RunConfig, RunResult
+from .fmi2_cffi import FmiCallError, FmiFailure, Fmi2Instance, RealBuffer, callback_functions, clear_log, fatal_count, ffi
+from .fmu_files import FmuFileError, FmuInfo, check_fmu, extract_fmu
+
+__all__ = [
+    "FmiCallError",
+    "FmiFailure",
+    "NonFiniteValueError",
+    "RunConfigError",
+    "Algorithm",
+    "GaussSeidel",
+    "Jacobi",
+    "Sampled",
+    "check_run_config",
+    "simulate",
+    "run_safely",
+    "failure_reason",
+    "time_grid",
+    "fatal_count",
+    "ALGORITHMS",
+]
+
+ALGORITHMS = ("gauss-seidel", "jacobi", "sampled")
+
+
+class RunConfigError(ValueError):
+    """A RunConfig that does not fit its FMUs (unknown variable, wrong causality, bad grid, ...)."""
+
+
+class NonFiniteValueError(FloatingPointError):
+    """An exchanged value became NaN or inf; the message names the variable and the time."""
+
+    def __init__(self, variable: str, value: float, time: float):
+        super().__init__(f"{variable} = {value} at t = {time!r} s (non-finite value; the run is stopped)")
+        self.variable = variable
+        self.value = value
+        self.time = time
+
+
+
+# ---- configuration checks ---------------------------------------------------------------------------
+
+def time_grid(start_time: float, stop_time: float, step_size: float) -> int:
+    """The number of steps N with t0 + N·h == stop (to 1e-9 relative); `RunConfigError` otherwise."""
+    if not (math.isfinite(start_time) and math.isfinite(stop_time) and math.isfinite(step_size)):
+        raise RunConfigError(f"time grid: start {start_time}, stop {stop_time}, step {step_size}; expected finite numbers")
+    if step_size <= 0:
+        raise RunConfigError(f"time grid: step_size {step_size}; expected > 0")
+    if stop_time <= start_time:
+        raise RunConfigError(f"time grid: stop_time {stop_time} must be > start_time {start_time}")
+    ratio = (stop_time - start_time) / step_size
+    steps = round(ratio)
+    if abs(ratio - steps) > 1e-9 * max(1.0, ratio):
+        raise RunConfigError(
+            f"time grid: (stop - start)/step = {ratio!r} is not an integer; stop_time {stop_time} "
+            f"is not on the grid {start_time} + k*{step_size}"
+        )
+    return int(steps)
+
+
+def _param_ok(var, value) -> bool:
+    if var.type == "Real":
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if var.type in ("Integer", "Enumeration"):
+        return isinstance(value, int) and not isinstance(value, bool)
+    if var.type == "Boolean":
+        return isinstance(value, bool)
+    return isinstance(value, str)
+
+
+def check_run_config(config: RunConfig) -> dict[str, FmuInfo]:
+    """Check a RunConfig against its FMUs' model descriptions; the checked FMUs by instance name.
+
+    Raises `RunConfigError` (or `FmuFileError` for a bad archive) naming the run, instance and
+    variable at fault with what was expected.
+    """
+    run = f"run '{config.run_id}'"
+    if config.algorithm not in ALGORITHMS:
+        raise RunConfigError(f"{run}: algorithm '{config.algorithm}'; expected one of {', '.join(ALGORITHMS)}")
+    time_grid(config.start_time, config.stop_time, config.step_size)
+    if not isinstance(config.output_interval, int) or isinstance(config.output_interval, bool) or config.output_interval < 1:
+        raise RunConfigError(f"{run}: output_interval {config.output_interval!r}; expected an integer >= 1")
+    infos: dict[str, FmuInfo] = {}
+    for fmu in config.fmus:
+        if fmu.name in infos:
+            raise RunConfigError(f"{run}: FMU instance name '{fmu.name}' used twice")
+        if not fmu.name or "." in fmu.name:
+            raise RunConfigError(f"{run}: FMU instance name {fmu.name!r}; expected a non-empty name without '.'")
+        infos[fmu.name] = check_fmu(fmu.path)
+    if not infos:
+        raise RunConfigError(f"{run}: no FMUs")
+    if config.order:
+        if sorted(config.order) != sorted(infos):
+            raise RunConfigError(
+                f"{run}: order {list(config.order)} must list every FMU instance exactly once: {sorted(infos)}"
+            )
+
+    def variable(where: str, instance: str, name: str):
+        if instance not in infos:
+            raise RunConfigError(f"{run}: {where} names instance '{instance}'; instances are: {', '.join(infos)}")
+        try:
+            return infos[instance].variable(name)
+        except FmuFileError:
+            raise RunConfigError(
+                f"{run}: {where}: FMU instance '{instance}' ({os.path.basename(infos[instance].path)}) has no "
+                f"variable '{name}'; its inputs: {', '.join(v.name for v in infos[instance].by_causality('input')) or 'none'}; "
+                f"outputs: {', '.join(v.name for v in infos[instance].by_causality('output')) or 'none'}"
+            ) from None
+
+    for fmu in config.fmus:
+        for name, value in fmu.parameters.items():
+            var = variable("parameters", fmu.name, name)
+            if var.causality not in ("parameter", "input") or var.variability == "constant":
+                raise RunConfigError(
+                    f"{run}: parameter '{fmu.name}.{name}' has causality '{var.causality}', variability "
+                    f"'{var.variability}'; expected a settable parameter or input"
+                )
+            if not _param_ok(var, value):
+                raise RunConfigError(
+                    f"{run}: parameter '{fmu.name}.{name}' is {var.type}; got {type(value).__name__} {value!r}"
+                )
+    driven: dict[tuple[str, str], str] = {}
+    for conn in config.connections:
+        src = variable("connection source", *conn.source)
+        tgt = variable("connection target", *conn.target)
+        label = f"connection {'.'.join(conn.source)} -> {'.'.join(conn.target)}"
+        if src.causality != "output":
+            raise RunConfigError(f"{run}: {label}: source has causality '{src.causality}'; expected output")
+        if tgt.causality != "input":
+            raise RunConfigError(f"{run}: {label}: target has causality '{tgt.causality}'; expected input")
+        if src.type != "Real" or tgt.type != "Real":
+            raise RunConfigError(f"{run}: {label}: types {src.type} -> {tgt.type}; expected Real -> Real")
+        if conn.target in driven:
+            raise RunConfigError(f"{run}: input '{'.'.join(conn.target)}' is driven twice ({driven[conn.target]} and {label})")
+        driven[conn.target] = label
+        if conn.block is not None:
+            try:
+                make_block(conn.block)
+            except BlockError as exc:
+                raise RunConfigError(f"{run}: {label}: {exc}") from None
+    for ref in config.references:
+        tgt = variable("reference target", *ref.target)
+        label = f"reference '{ref.kind}' -> {'.'.join(ref.target)}"
+        if tgt.causality != "input" or tgt.type != "Real":
+            raise RunConfigError(f"{run}: {label}: target is {tgt.type} {tgt.causality}; expected a Real input")
+        if ref.target in driven:
+            raise RunConfigError(f"{run}: input '{'.'.join(ref.target)}' is driven twice ({driven[ref.target]} and {label})")
+        driven[ref.target] = label
+    for instance, name in config.record:
+        var = variable("record", instance, name)
+        if var.type != "Real":
+            raise RunConfigError(f"{run}: record '{instance}.{name}' is {var.type}; only Real variables are recorded")
+    return infos
+
+
+class _Recorder:
+    """The built-in observer: copies every exchanged value at recorded points into preallocated arrays."""
+
+    def start(self, view: ValueView, n_rows: int) -> None:
+        n = self._width = len(view.names)
+        self.outputs = np.full((n_rows, n), np.nan)
+        self.inputs = np.full((n_rows, n), np.nan)
+        # a row copy per recorded point is the hot part: cffi slice assignment (a memcpy) into
+        # double[] views of the arrays, ~25 % cheaper than numpy's row assignment
+        self._values = ffi.from_buffer("double[]", view.values) if n else None
+        self._outputs = ffi.from_buffer("double[]", self.outputs) if n else None
+        self._inputs = ffi.from_buffer("double[]", self.inputs) if n else None
+
+    def outputs_at(self, row: int, view: ValueView) -> None:
+        if self._width:
+            lo = row * self._width
+            self._outputs[lo:lo + self._width] = self._values
+
+    def inputs_at(self, row: int, view: ValueView) -> None:
+        if self._width:
+            lo = row * self._width
+            self._inputs[lo:lo + self._width] = self._values
+
+    def finish(self) -> None:
+        pass
+
+
+def _reference_tables(config: RunConfig, n_steps: int) -> list[list[float]]:
+    """Each reference evaluated once on the whole grid t_k = t0 + k·h (vectorized where it can be)."""
+    if not config.references:
+        return []
+    from .references import make_signal
+
+    grid = float(config.start_time) + np.arange(n_steps + 1, dtype=np.float64) * float(config.step_size)
+    tables = []
+    for ref in config.references:
+        signal = make_signal(ref)
+        try:
+            table = np.asarray(signal(grid), dtype=np.float64)
+        except (TypeError, ValueError):
+            table = None
+        if table is None or table.shape != grid.shape:
+            table = np.array([float(signal(float(t))) for t in grid])
+        bad = np.flatnonzero(~np.isfinite(table))
+        if bad.size:
+            k = int(bad[0])
+            raise NonFiniteValueError(f"reference '{ref.kind}' -> {'.'.join(ref.target)}", float(table[k]), float(grid[k]))
+        tables.append(table.tolist())
+    return tables
+
+
+
+# ---- the layout: every exchanged value in one array ---------------------------------------------------
+
+_REFERENCE, _COPY, _BLOCK = 0, 1, 2  # how a driven input gets its value (one link per driven input)
+
+
+@dataclass
+class _Layout:
+    """Where each exchanged value lives: per instance [driven inputs][read outputs, direct ones last]."""
+
+    names: list[str]
+    units: list[str]
+    index: dict[tuple[str, str], int]
+    spans: dict[str, tuple[int, int, int, list]]  # instance -> (start_in, start_out, end, driven keys)
+    read: dict[str, list[str]]  # instance -> the outputs read, in the order of the array
+    wanted: list[tuple[str, str]]  # the recorded (instance, variable)
+    driven: dict[tuple[str, str], tuple]
+
+
+def _layout(config: RunConfig, infos: dict[str, FmuInfo], order: list[str]) -> _Layout:
+    driven = {c.target: ("conn", c) for c in config.connections}
+    driven.update({r.target: ("ref", i) for i, r in enumerate(config.references)})
+    read: dict[str, list[str]] = {name: [] for name in order}
+    wanted = list(config.record) if config.record else [
+        (name, v.name) for name in order for v in infos[name].by_causality("output") if v.type == "Real"
+    ]
+    for inst_name, var_name in [c.source for c in config.connections] + wanted:
+        if (inst_name, var_name) not in driven and var_name not in read[inst_name]:
+            read[inst_name].append(var_name)
+    names: list[str] = []
+    units: list[str] = []
+    index: dict[tuple[str, str], int] = {}
+    spans = {}
+    for inst_name in order:
+        ins = sorted((key for key in driven if key[0] == inst_name), key=lambda key: infos[inst_name].variable(key[1]).value_reference)
+        start_in = len(names)
+        for key in ins:
+            index[key] = len(names)
+            names.append(f"{key[0]}.{key[1]}")
+            units.append(infos[inst_name].variable(key[1]).unit)
+        start_out = len(names)
+        read[inst_name].sort(key=lambda v: infos[inst_name].variable(v).feedthrough)  # stable: direct ones last
+        for var_name in read[inst_name]:
+            index[(inst_name, var_name)] = len(names)
+            names.append(f"{inst_name}.{var_name}")
+            units.append(infos[inst_name].variable(var_name).unit)
+        spans[inst_name] = (start_in, start_out, len(names), ins)
+    return _Layout(names, units, index, spans, read, wanted, driven)
+
+
+def _links(config: RunConfig, layout: _Layout, reference_tables, flat, h: float) -> dict[str, list[tuple]]:
+    """Per instance the (kind, target index, source index, block | table) of each driven input."""
+    plan: dict[str, list[tuple]] = {name: [] for name in layout.read}
+    index = layout.index
+    for conn in config.connections:
+        tgt, src = index[conn.target], index[conn.source]
+        if conn.block is not None:
+            block: SaturationBlock = make_block(conn.block)
+            block.attach(lambda v, _i=tgt: flat.__setitem__(_i, v), h)
+            plan[conn.target[0]].append((_BLOCK, tgt, src, block))
+        else:
+            plan[conn.target[0]].append((_COPY, tgt, src, None))
+    for ref, table in zip(config.references, reference_tables):
+        plan[ref.target[0]].append((_REFERENCE, index[ref.target], -1, table))
+    return plan
+
+
+class _Instance(Fmi2Instance):
+    """An FMU instance of a run with its exchange layout: buffers into the value array and its links."""
+
+    def __init__(self, name: str, info: FmuInfo, unzip_dir: str, layout: _Layout, values: np.ndarray, links):
+        super().__init__(name, info, unzip_dir)
+        start_in, start_out, end, ins = layout.spans[name]
+        read = layout.read[name]
+        direct = [v for v in read if info.variable(v).feedthrough]
+
+        def refs(variables):
+            return [info.variable(v).value_reference for v in variables]
+
+        self.inputs = RealBuffer(refs(k[1] for k in ins), values, start_in)
+        self.outputs = RealBuffer(refs(read), values, start_out)
+        # the read outputs split: without direct feedthrough first, then those with it
+        self.other = RealBuffer(refs(v for v in read if v not in direct), values, start_out)
+        self.direct = RealBuffer(refs(direct), values, end - len(direct))
+        self.n_in, self.n_out, self.n_other, self.n_direct = self.inputs.n, self.outputs.n, self.other.n, self.direct.n
+        self.links = links
+        # the hot loop's exchange: plain copies (target, source) apart from blocks and references; the
+        # order between them is moot (targets are this instance's inputs, sources are outputs)
+        self.copies = tuple((tgt, src) for kind, tgt, src, _ in links if kind == _COPY)
+        self.actions = tuple(link for link in links if link[0] != _COPY)
+
+    def bind(self) -> None:
+        """After fmi2Instantiate: the hot loop's calls bound to component and buffers (see fmi2_cffi)."""
+        self.set_inputs = self.bound_set_real(self.inputs)
+        self.get_outputs = self.bound_get_real(self.outputs)
+        self.get_other = self.bound_get_real(self.other)
+        self.get_direct = self.bound_get_real(self.direct)
+        self.step = self.bound_do_step()
+
+
+def _non_finite(values: np.ndarray, names: Sequence[str], lo: int, hi: int, t: float):
+    for j in range(lo, hi):
+        v = float(values[j])
+        if not math.isfinite(v):
+            raise NonFiniteValueError(names[j], v, t)
+
+
+class _Run:
+    """One run's state that the algorithms share: instances in order, the values, observers, the grid."""
+
+    def __init__(self, instances: list[_Instance], values: np.ndarray, names: list[str], flat, view: ValueView,
+                 observers: list, t0: float, h: float, n_steps: int, interval: int):
+        self.instances, self.values, self.names, self.flat, self.view = instances, values, names, flat, view
+        self.observers = observers
+        self.t0, self.h, self.n_steps, self.interval = t0, h, n_steps, interval
+        self.fmu_time = 0.0
+
+    def exchange(self, inst: _Instance, k: int) -> None:
+        """Compute the instance's driven inputs for step index k (connections, blocks, references)."""
+        flat = self.flat  # a cffi view of values (faster items)
+        for tgt, src in inst.copies:
+            flat[tgt] = flat[src]
+        if inst.actions:
+            self.act(inst, k)
+
+    def act(self, inst: _Instance, k: int) -> None:
+        """The blocks and references among the instance's driven inputs, for step index k."""
+        flat = self.flat
+        for kind, tgt, src, extra in inst.actions:
+            if kind == _BLOCK:
+                extra.apply(k, flat[src])
+            else:
+                flat[tgt] = extra[k]
+
+    def read(self, inst: _Instance, buffer: RealBuffer, get, t: float) -> None:
+        """``get()`` (a bound fmi2GetReal into ``buffer``), then `NonFiniteValueError` for a NaN / inf."""
+        status = get()
+        if status:
+            inst.raise_for("fmi2GetReal", status)
+        if not math.isfinite(buffer.values[0] if buffer.n == 1 else sum(buffer.values)):
+            _non_finite(self.values, self.names, buffer.lo, buffer.hi, t)
+
+    def set_inputs(self, inst: _Instance) -> None:
+        if inst.n_in:
+            status = inst.set_inputs()
+            if status:
+                inst.raise_for("fmi2SetReal", status)
+
+    def step_all(self, t: float) -> None:
+        """fmi2DoStep on every instance from t; one FmiCallError naming every instance that failed."""
+        failures: list[FmiFailure] = []
+        h = self.h
+        for inst in self.instances:
+            status = inst.step(t, h, 1)
+            if status:
+                try:
+                    inst.raise_for("fmi2DoStep", status)
+                except FmiCallError as exc:
+                    failures.extend(exc.failures)
+                    if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
+                        break
+        if failures:
+            raise FmiCallError(failures, t)
+
+    def resolve_point(self, k: int, t: float) -> None:
+        """Set every instance's inputs at t_k in order; read its direct-feedthrough outputs (sampled)."""
+        for inst in self.instances:
+            self.exchange(inst, k)
+            self.set_inputs(inst)
+            if inst.n_direct:
+                self.read(inst, inst.direct, inst.get_direct, t)
+
+    def outputs_at(self, row: int) -> None:
+        for obs in self.observers:
+            obs.outputs_at(row, self.view)
+
+    def inputs_at(self, row: int) -> None:
+        for obs in self.observers:
+            obs.inputs_at(row, self.view)
+
+    def initial_exchange(self) -> None:
+        """At t0 in initialization mode: every instance's initial outputs, then inputs and outputs in order
+        (feedthrough propagates along the order); then leave initialization mode."""
+        tic = _time.perf_counter()
+        t0 = self.t0
+        for inst in self.instances:  # first every instance's initial outputs, so no input reads a blank
+            if inst.n_out:
+                self.read(inst, inst.outputs, inst.get_outputs, t0)
+        for inst in self.instances:
+            self.exchange(inst, 0)
+            self.set_inputs(inst)
+            if inst.n_out:
+                self.read(inst, inst.outputs, inst.get_outputs, t0)
+        for inst in self.instances:
+            inst.call("fmi2ExitInitializationMode")
+            inst.initialized = True
+        self.fmu_time += _time.perf_counter() - tic
+
+
+# ---- the algorithms -------------------------------------------------------------------------------------
+
+class Algorithm(Protocol):
+    """How a run steps its instances from t_0 to t_N and when the observers see the values."""
+
+    name: str
+    # direct-feedthrough outputs are recorded with the inputs (the value applied from t_k on)
+    feedthrough_at_point: bool
+
+    def after_initialization(self, run: _Run) -> None:
+        """Observer calls right after the initial exchange (its outputs are already given)."""
+
+    def run(self, run: _Run) -> None:
+        """Steps k = 0 … N-1 with the observer calls, then the final exchange of the inputs at t_N."""
+
+
+class GaussSeidel:
+    """In order, each instance gets its inputs from the latest outputs, steps, and is read at t_{k+1}."""
+
+    name = "gauss-seidel"
+    feedthrough_at_point = False
+
+    def after_initialization(self, run: _Run) -> None:
+        pass
+
+    def run(self, run: _Run) -> None:
+        instances, values, names, flat, act = run.instances, run.values, run.names, run.flat, run.act
+        t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
+        perf, isfinite = _time.perf_counter, math.isfinite
+        fmu_time = 0.0
+        for k in range(n_steps):
+            t = t0 + k * h
+            t_next = t0 + (k + 1) * h
+            failures: list[FmiFailure] = []
+            for inst in instances:
+                for tgt, src in inst.copies:  # the exchange (run.exchange), inline
+                    flat[tgt] = flat[src]
+                if inst.actions:
+                    act(inst, k)
+                tic = perf()
+                try:
+                    if inst.n_in:
+                        status = inst.set_inputs()
+                        if status:
+                            inst.raise_for("fmi2SetReal", status)
+                    status = inst.step(t, h, 1)
+                    if status:
+                        inst.raise_for("fmi2DoStep", status)
+                    if inst.n_out:
+                        status = inst.get_outputs()
+                        if status:
+                            inst.raise_for("fmi2GetReal", status)
+                        out = inst.outputs
+                        if not isfinite(out.values[0] if out.n == 1 else sum(out.values)):
+                            _non_finite(values, names, out.lo, out.hi, t_next)
+                except FmiCallError as exc:
+                    failures.extend(exc.failures)
+                    if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
+                        fmu_time += perf() - tic
+                        break
+                fmu_time += perf() - tic
+            if failures:
+                raise FmiCallError(failures, t)
+            if k % interval == 0:
+                run.inputs_at(k // interval)
+            if (k + 1) % interval == 0:
+                run.outputs_at((k + 1) // interval)
+        # final exchange: the inputs at t_N (recorded, not stepped)
+        for inst in instances:
+            run.exchange(inst, n_steps)
+        if n_steps % interval == 0:
+            run.inputs_at(n_steps // interval)
+        run.fmu_time += fmu_time
+
+
+class Jacobi:
+    """Every instance steps on the outputs of the previous point; then all are read, then all set."""
+
+    name = "jacobi"
+    feedthrough_at_point = False
+
+    def after_initialization(self, run: _Run) -> None:
+        run.inputs_at(0)
+
+    def run(self, run: _Run) -> None:
+        instances, exchange, read, step_all, set_inputs = run.instances, run.exchange, run.read, run.step_all, run.set_inputs
+        t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
+        perf = _time.perf_counter
+        fmu_time = 0.0
+        for k in range(n_steps):
+            t = t0 + k * h
+            t_next = t0 + (k + 1) * h
+            tic = perf()
+            step_all(t)
+            for inst in instances:
+                if inst.n_out:
+                    read(inst, inst.outputs, inst.get_outputs, t_next)
+            fmu_time += perf() - tic
+            for inst in instances:
+                exchange(inst, k + 1)
+            tic = perf()
+            if k + 1 < n_steps:
+                for inst in instances:
+                    set_inputs(inst)
+            fmu_time += perf() - tic
+            if (k + 1) % interval == 0:
+                row = (k + 1) // interval
+                for obs in run.observers:
+                    obs.outputs_at(row, run.view)
+                    obs.inputs_at(row, run.view)
+        run.fmu_time += fmu_time
+
+
+class Sampled:
+    """At t_k: inputs set in order, direct-feedthrough outputs read; all step; the others read at t_{k+1}."""
+
+    name = "sampled"
+    feedthrough_at_point = True
+
+    def after_initialization(self, run: _Run) -> None:
+        pass
+
+    def run(self, run: _Run) -> None:
+        instances, read, step_all, flat, act = run.instances, run.read, run.step_all, run.flat, run.act
+        t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
+        perf = _time.perf_counter
+        fmu_time = 0.0
+        for k in range(n_steps):
+            t = t0 + k * h
+            t_next = t0 + (k + 1) * h
+            tic = perf()
+            for inst in instances:  # run.resolve_point(k, t), inline
+                for tgt, src in inst.copies:
+                    flat[tgt] = flat[src]
+                if inst.actions:
+                    act(inst, k)
+                if inst.n_in:
+                    status = inst.set_inputs()
+                    if status:
+                        inst.raise_for("fmi2SetReal", status)
+                if inst.n_direct:
+                    read(inst, inst.direct, inst.get_direct, t)
+            if k % interval == 0:
+                run.inputs_at(k // interval)
+            try:
+                step_all(t)
+            except FmiCallError:
+                run.fmu_time += fmu_time + perf() - tic
+                raise
+            for inst in instances:
+                if inst.n_other:
+                    read(inst, inst.other, inst.get_other, t_next)
+            fmu_time += perf() - tic
+            if (k + 1) % interval == 0:
+                run.outputs_at((k + 1) // interval)
+        run.resolve_point(n_steps, t0 + n_steps * h)  # the values at t_N (recorded, not stepped)
+        if n_steps % interval == 0:
+            run.inputs_at(n_steps // interval)
+        run.fmu_time += fmu_time
+
+
+_ALGORITHM_CLASSES = {cls.name: cls for cls in (GaussSeidel, Jacobi, Sampled)}
+
+
+# ---- the run ------------------------------------------------------------------------------------------
+
+def _open_instances(config: RunConfig, order: list[str], layout: _Layout, values: np.ndarray, plan,
+                    instances: list[_Instance]) -> float:
+    """Instantiate, set parameters, set up and enter initialization, in order; appends to ``instances``
+    as it goes (so a failure leaves the opened ones to be released). Returns the time inside FMI calls."""
+    fmu_by_name = {f.name: f for f in config.fmus}
+    callbacks = callback_functions()
+    fmu_time = 0.0
+    for inst_name in order:
+        info, unzip_dir = extract_fmu(fmu_by_name[inst_name].path)
+        inst = _Instance(inst_name, info, unzip_dir, layout, values, plan[inst_name])
+        instances.append(inst)
+        tic = _time.perf_counter()
+        inst.instantiate(callbacks)
+        inst.bind()
+        for name, value in fmu_by_name[inst_name].parameters.items():
+            inst.set_parameter(info.variable(name), value)
+        inst.call("fmi2SetupExperiment", 0, 0.0, float(config.start_time), 1, float(config.stop_time))
+        inst.call("fmi2EnterInitializationMode")
+        fmu_time += _time.perf_counter() - tic
+    return fmu_time
+
+
+def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult:
+    """Run one configuration; raises `RunConfigError`, `FmiCallError`, `NonFiniteValueError`, `FmuFileError`."""
+    wall_start = _time.perf_counter()
+    infos = check_run_config(config)
+    algorithm: Algorithm = _ALGORITHM_CLASSES[config.algorithm]()
+    n_steps = time_grid(config.start_time, config.stop_time, config.step_size)
+    t0, h = float(config.start_time), float(config.step_size)
+    interval = config.output_interval
+    order = list(config.order) if config.order else [f.name for f in config.fmus]
+    reference_tables = _reference_tables(config, n_steps)
+
+    layout = _layout(config, infos, order)
+    values = np.zeros(len(layout.names))
+    view = ValueView(layout.names, layout.units, values)
+    flat = ffi.from_buffer("double[]", values) if layout.names else None
+    plan = _links(config, layout, reference_tables, flat, h)
+
+    recorder = _Recorder()
+    all_observers = [recorder, *observers]
+    instances: list[_Instance] = []
+    run = _Run(instances, values, layout.names, flat, view, all_observers, t0, h, n_steps, interval)
+    clear_log()
+    try:
+        run.fmu_time += _open_instances(config, order, layout, values, plan, instances)
+        for obs in all_observers:
+            obs.start(view, n_steps // interval + 1)
+        run.initial_exchange()
+        run.outputs_at(0)
+        algorithm.after_initialization(run)
+        algorithm.run(run)
+        for obs in all_observers:
+            obs.finish()
+    except BaseException:
+        try:
+            _release(instances)
+        except FmiCallError:  # the first error is the one to report
+            pass
+        raise
+    fmu_time = run.fmu_time + _release(instances)
+
+    time_axis = t0 + np.arange(0, n_steps + 1, interval, dtype=np.float64) * h
+    signals: dict[str, np.ndarray] = {}
+    out_units: dict[str, str] = {}
+    for inst_name, var_name in layout.wanted:
+        j = layout.index[(inst_name, var_name)]
+        # inputs, and under "sampled" the direct-feedthrough outputs, hold the value applied from t_k on
+        at_point = (inst_name, var_name) in layout.driven or (
+            algorithm.feedthrough_at_point and infos[inst_name].variable(var_name).feedthrough)
+        column = recorder.inputs[:, j] if at_point else recorder.outputs[:, j]
+        key = f"{inst_name}.{var_name}"
+        signals[key] = column.copy()
+        out_units[key] = layout.units[j]
+    return RunResult(
+        run_id=config.run_id,
+        labels=dict(config.labels),
+        status="ok",
+        time=time_axis,
+        signals=signals,
+        units=out_units,
+        wall_time_s=_time.perf_counter() - wall_start,
+        fmu_time_s=fmu_time,
+    )
+
+
+def _release(instances: list[_Instance]) -> float:
+    """Terminate (when initialized) and free every instance except a fatal one; the time it took."""
+    tic = _time.perf_counter()
+    errors: list[FmiFailure] = []
+    for inst in instances:
+        try:
+            inst.release()
+        except FmiCallError as exc:
+            errors.extend(exc.failures)
+    if errors:
+        raise FmiCallError(errors)
+    return _time.perf_counter() - tic
+
+
+_OUT_OF_MEMORY = ("memoryerror", "out of memory", "cannot allocate memory", "bad_alloc")
+
+
+def failure_reason(exc: Exception) -> str:
+    """'Type: message' on one line (an FMU's log may hold a traceback); a memory error says so first,
+    naming the FMU instance whose log reports it (a Python MemoryError, a C "out of memory")."""
+    text = " ".join(part.strip() for part in f"{type(exc).__name__}: {exc}".splitlines() if part.strip())
+    if isinstance(exc, MemoryError):
+        return f"out of memory: {text}"
+    for failure in getattr(exc, "failures", ()):
+        if any(word in message.lower() for message in failure.messages for word in _OUT_OF_MEMORY):
+            return f"FMU instance '{failure.instance}' ran out of memory in {failure.function}: {text}"
+    return text
+
+
+def run_safely(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult:
+    """`simulate`, but any failure becomes ``RunResult(status="failed", error=...)`` naming the culprit."""
+    wall_start = _time.perf_counter()
+    try:
+        return simulate(config, observers)
+    except (RunConfigError, FmiCallError, NonFiniteValueError, FmuFileError) as exc:
+        error = failure_reason(exc)
+    except Exception as exc:  # anything else (e.g. a reference that raises) must not stop a sweep
+        error = failure_reason(exc)
+    return RunResult(
+        run_id=config.run_id,
+        labels=dict(config.labels),
+        status="failed",
+        error=f"run '{config.run_id}': {error}",
+        wall_time_s=_time.perf_counter() - wall_start,
+    )

@@ -1,0 +1,294 @@
+"""Write results: a CSV per run, one HDF5 and one MATLAB file per sweep, and ``manifest.json``.
+
+Every file is written atomically by `fmibuild.atomic` (a temporary file in the same directory with
+the user's umask, then moved into place with ``os.replace``): a failure or a KeyboardInterrupt while
+writing removes the temporary file and leaves any previous version untouched, so a reader never sees
+a partial file. (`atomic_path`/`atomic_open` are re-exported here for the orchestrator's writers.)
+
+* CSV: ``time [s]`` then one column per recorded variable, ``plant.y1 [rad]`` (the unit in brackets
+  when the FMU declares one); values written with ``repr`` so they read back bit-exactly.
+* HDF5 (h5py): group ``/runs/<run_id>`` per run; its attributes are status, error, timings, labels
+  (``label.<axis>``) and the run configuration as JSON; one dataset per variable with a ``unit``
+  attribute, plus ``time``.
+* MAT (scipy.io.savemat): one struct per run, named by a valid MATLAB identifier derived from the run
+  id; fields ``run_id``, ``status``, ``error``, ``time``, ``labels``, ``signals``, ``units`` and
+  ``variables`` (the original ``instance.variable`` names, in the order of ``signals``' fields).
+* ``manifest.json``: scenario text, SHA-256 of every FMU, package and dependency versions, git
+  revision, per-run status and timing (and its CSV), seed, and ``files``: every file of the result
+  set (relative paths; the resumable run store ``store/`` aside), written last.
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import hashlib
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from fmibuild.atomic import atomic_open, atomic_path
+
+from orchestrator.cosim.config import RunConfig, RunResult
+
+__all__ = [
+    "ExportError",
+    "atomic_path",
+    "atomic_open",
+    "csv_header",
+    "write_run_csv",
+    "write_hdf5",
+    "write_mat",
+    "matlab_name",
+    "package_versions",
+    "git_revision",
+    "build_manifest",
+    "run_csv_name",
+    "write_manifest",
+    "MANIFEST_FORMAT",
+]
+
+MANIFEST_FORMAT = "eyecosim-manifest"
+_DEPENDENCIES = ("numpy", "scipy", "control", "slycot", "fmpy", "pythonfmu", "h5py", "matplotlib")
+_MATLAB_MAX = 63  # namelengthmax
+
+
+class ExportError(ValueError):
+    """A result that cannot be exported as asked (e.g. a CSV for a failed run)."""
+
+
+def _column_title(name: str, unit: str) -> str:
+    return f"{name} [{unit}]" if unit else name
+
+
+def csv_header(result: RunResult) -> list[str]:
+    """The CSV column titles of a run: ``time [s]`` then ``name [unit]`` per recorded variable."""
+    return ["time [s]"] + [_column_title(name, result.units.get(name, "")) for name in result.signals]
+
+
+def _format_row(row: Sequence[float]) -> str:
+    return ",".join(repr(value) for value in row)
+
+
+def write_run_csv(result: RunResult, path: str | os.PathLike) -> Path:
+    """One run as CSV (time plus recorded variables, units in the header); atomically."""
+    if result.status != "ok" or result.time is None:
+        raise ExportError(f"run '{result.run_id}': status '{result.status}'; only successful runs have a CSV")
+    for name, column in result.signals.items():
+        if len(column) != len(result.time):
+            raise ExportError(f"run '{result.run_id}': signal '{name}' has {len(column)} samples; "
+                              f"expected {len(result.time)} (the length of time)")
+    for name in result.signals:
+        if "," in name or "\n" in name:
+            raise ExportError(f"run '{result.run_id}': variable name {name!r} cannot be a CSV column title")
+    table = np.column_stack([result.time, *result.signals.values()]) if result.signals else result.time[:, None]
+    with atomic_open(path, "w") as handle:
+        handle.write(",".join(csv_header(result)) + "\n")
+        for row in table.tolist():
+            handle.write(_format_row(row) + "\n")
+    return Path(path)
+
+
+_TABLE_IN_FULL = 1000  # numbers of a CSV reference column written out in the HDF5 config; longer: its repr
+
+
+def _json_default(value: object) -> object:
+    """A CSV reference's column as its numbers when short, else ``FloatTable(n=..., sha256=...)``
+    (an HDF5 attribute should stay small; the file and its hash identify the data)."""
+    if hasattr(value, "tolist") and hasattr(value, "sha256") and len(value) <= _TABLE_IN_FULL:
+        return value.tolist()
+    return str(value)
+
+
+def _config_json(config: RunConfig | None) -> str:
+    if config is None:
+        return "null"
+    return json.dumps(dataclasses.asdict(config), sort_keys=True, default=_json_default)
+
+
+def write_hdf5(results: Sequence[RunResult], path: str | os.PathLike,
+               configs: Sequence[RunConfig] | None = None,
+               attributes: Mapping[str, str] | None = None) -> Path:
+    """All runs of a sweep in one HDF5 file (a group per run); atomically."""
+    import h5py
+
+    by_id = {c.run_id: c for c in (configs or ())}
+    with atomic_path(path) as temporary:
+        with h5py.File(temporary, "w") as h5:
+            for key, value in (attributes or {}).items():
+                h5.attrs[key] = value
+            runs = h5.create_group("runs")
+            for result in results:
+                if "/" in result.run_id or result.run_id in (".", ""):
+                    raise ExportError(f"run id {result.run_id!r} cannot be an HDF5 group name")
+                group = runs.create_group(result.run_id)
+                group.attrs["run_id"] = result.run_id
+                group.attrs["status"] = result.status
+                group.attrs["error"] = result.error or ""
+                group.attrs["wall_time_s"] = result.wall_time_s
+                group.attrs["fmu_time_s"] = result.fmu_time_s
+                group.attrs["labels"] = json.dumps(dict(result.labels), sort_keys=True)
+                for axis, label in result.labels.items():
+                    group.attrs[f"label.{axis}"] = label
+                group.attrs["config"] = _config_json(by_id.get(result.run_id))
+                if result.time is None:
+                    continue
+                group.create_dataset("time", data=result.time).attrs["unit"] = "s"
+                for name, column in result.signals.items():
+                    if "/" in name or name == "time":
+                        raise ExportError(f"run '{result.run_id}': variable {name!r} cannot be an HDF5 dataset name")
+                    dataset = group.create_dataset(name, data=column)
+                    dataset.attrs["unit"] = result.units.get(name, "")
+    return Path(path)
+
+
+def matlab_name(text: str, taken: set[str] | None = None, prefix: str = "r") -> str:
+    """A valid MATLAB identifier for ``text`` (letters, digits, _; starts with a letter; <= 63 chars),
+    made unique against ``taken`` (which it updates)."""
+    name = re.sub(r"[^A-Za-z0-9_]", "_", text)
+    if not name or not name[0].isalpha():
+        name = f"{prefix}_{name}"
+    name = name[:_MATLAB_MAX]
+    if taken is not None:
+        base, counter = name, 2
+        while name in taken:
+            suffix = f"_{counter}"
+            name = base[: _MATLAB_MAX - len(suffix)] + suffix
+            counter += 1
+        taken.add(name)
+    return name
+
+
+def _mat_struct(result: RunResult) -> dict:
+    field_names: set[str] = set()
+    signals, units, variables = {}, {}, []
+    for name, column in result.signals.items():
+        field = matlab_name(name, field_names, prefix="v")
+        signals[field] = np.asarray(column, dtype=np.float64).reshape(-1, 1)
+        units[field] = result.units.get(name, "")
+        variables.append(name)
+    label_names: set[str] = set()
+    return {
+        "run_id": result.run_id,
+        "status": result.status,
+        "error": result.error or "",
+        "time": np.zeros((0, 1)) if result.time is None else np.asarray(result.time).reshape(-1, 1),
+        "labels": {matlab_name(k, label_names, prefix="l"): v for k, v in result.labels.items()},
+        "signals": signals,
+        "units": units,
+        "variables": np.array(variables, dtype=object).reshape(-1, 1),
+        "wall_time_s": result.wall_time_s,
+        "fmu_time_s": result.fmu_time_s,
+    }
+
+
+def write_mat(results: Sequence[RunResult], path: str | os.PathLike) -> dict[str, str]:
+    """All runs as MATLAB structs in one .mat file; returns {run_id: struct name}. Atomically."""
+    import scipy.io
+
+    taken: set[str] = set()
+    names = {result.run_id: matlab_name(result.run_id, taken) for result in results}
+    content = {names[r.run_id]: _mat_struct(r) for r in results}
+    content["run_names"] = np.array([names[r.run_id] for r in results], dtype=object).reshape(-1, 1)
+    with atomic_open(path, "wb") as handle:
+        scipy.io.savemat(handle, content, long_field_names=True, do_compression=True, oned_as="column")
+    return names
+
+
+def package_versions() -> dict[str, str]:
+    """Installed versions of eyecosim and its dependencies (``not installed`` where missing)."""
+    from importlib import metadata
+
+    versions = {}
+    for name in ("eyecosim", *_DEPENDENCIES):
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def git_revision(directory: str | os.PathLike | None = None) -> dict[str, object] | None:
+    """The git commit of the source tree and whether it has uncommitted changes (None outside git)."""
+    where = Path(directory) if directory else Path(__file__).resolve().parent
+    try:
+        revision = subprocess.run(["git", "rev-parse", "HEAD"], cwd=where, capture_output=True,
+                                  text=True, timeout=10, check=True).stdout.strip()
+        status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=where,
+                                capture_output=True, text=True, timeout=10, check=True).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"revision": revision, "dirty": bool(status.strip())}
+
+
+def run_csv_name(run_id: str) -> str:
+    """The file name of a run's CSV: ``<run_id>.csv``; an id that is not a plain file name (a slash,
+    a space, a leading dot) or is too long for one gets a sanitized, shortened name tagged with a hash
+    of the id (`orchestrator.results.output_folder.file_name`), so no id writes outside ``runs/``."""
+    from .output_folder import file_name
+
+    plain = re.sub(r"[^A-Za-z0-9_.=+,-]", "_", run_id)
+    if plain != run_id or plain.startswith(".") or not plain:
+        plain = f"{plain.lstrip('.')}~{hashlib.sha256(run_id.encode('utf-8')).hexdigest()[:16]}"
+    return file_name(plain, ".csv")
+
+
+def build_manifest(*, scenario_text: str, scenario_path: str, fmu_hashes: Mapping[str, str],
+                   results: Sequence[RunResult], seed: int | None = None, jobs: int | None = None,
+                   wall_time_s: float | None = None, extra: Mapping[str, object] | None = None,
+                   files: Sequence[str] | None = None, csv_files: Mapping[str, str] | None = None) -> dict:
+    """The manifest of a sweep as a plain dict (see the module docstring for its content).
+
+    ``files``: every file of the result set (relative paths, the manifest included), so a reader can
+    tell the set is complete; ``csv_files``: run id -> its CSV's relative path."""
+    csv_files = dict(csv_files or {})
+    return {
+        "format": MANIFEST_FORMAT,
+        "format_version": 1,
+        "created": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "scenario": {
+            "path": scenario_path,
+            "sha256": hashlib.sha256(scenario_text.encode("utf-8")).hexdigest(),
+            "text": scenario_text,
+        },
+        "fmus": {path: digest for path, digest in sorted(fmu_hashes.items())},
+        "versions": package_versions(),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "git": git_revision(),
+        "seed": seed,
+        "jobs": jobs,
+        "wall_time_s": wall_time_s,
+        "runs": [
+            {
+                "run_id": r.run_id,
+                "labels": dict(r.labels),
+                "status": r.status,
+                "error": r.error,
+                "wall_time_s": r.wall_time_s,
+                "fmu_time_s": r.fmu_time_s,
+                **({"csv": csv_files[r.run_id]} if r.run_id in csv_files else {}),
+            }
+            for r in results
+        ],
+        "summary": {
+            "runs": len(results),
+            "failed": sum(1 for r in results if r.status != "ok"),
+        },
+        **({"files": sorted(files)} if files is not None else {}),
+        **dict(extra or {}),
+    }
+
+
+def write_manifest(path: str | os.PathLike, manifest: Mapping[str, object]) -> Path:
+    """Write a manifest dict as JSON; atomically."""
+    with atomic_open(path, "w") as handle:
+        json.dump(manifest, handle, indent=2, sort_keys=False)
+        handle.write("\n")
+    return Path(path)

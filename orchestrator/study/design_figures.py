@@ -1,0 +1,170 @@
+"""The paper's design-side figures (Figs. 3, 4, 6, 8, 10, 12, 13): data in, PNG + PDF files out.
+
+Each ``fig_*`` function takes computed data (identification results, design problems, controllers as
+`control.StateSpace`) and writes ``path_stem.png`` and ``path_stem.pdf`` atomically through
+`orchestrator.results.plots.save_figure`; it returns the written paths. Nothing here computes a design: the
+analysis numbers come from `controller_fmu.loops` and `controller_fmu.mu`, the same functions the
+design summary uses, so a figure and the summary cannot disagree.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from orchestrator.results.plots import save_figure
+
+__all__ = [
+    "fig_decoupling",
+    "fig_uncertainty",
+    "fig_controller_bode",
+    "fig_closed_loop_gains",
+    "fig_hankel",
+    "fig_rp_mu",
+]
+
+_SYMBOL = {"phi": "φ", "gamma": "γ"}
+_COLORS = {"Hinf": "tab:red", "MuFull": "tab:green", "MuReduced": "tab:blue", "MuPaper": "tab:purple",
+           "PID": "tab:orange"}
+
+
+def _figure(rows: int, cols: int = 1, height: float | None = None):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(7.0 if cols == 1 else 10.0, height or 3.0 * rows))
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(rows, cols, squeeze=False)
+    return figure, axes
+
+
+def _finish(figure, path_stem) -> list[Path]:
+    figure.tight_layout()
+    return save_figure(figure, path_stem)
+
+
+def fig_decoupling(cross, path_stem) -> list[Path]:
+    """Fig. 3: a sinusoid on channel 1 (u2 = 0) through the IDC inner loop; both outputs."""
+    figure, axes = _figure(2, height=5.0)
+    top, bottom = axes[0, 0], axes[1, 0]
+    top.plot(cross.t, cross.u1, "k--", linewidth=1.0, label="u1 (command)")
+    top.plot(cross.t, cross.y1, color="tab:blue", label="y1 = φ − φ0")
+    top.set_ylabel("channel 1 [rad]")
+    top.legend(loc="upper right")
+    top.set_title(f"IDC + PD inner loop, {cross.variant} robot: sinusoid on channel 1")
+    bottom.plot(cross.t, cross.y2, color="tab:red", label="y2 = γ − γ0")
+    bottom.set_ylabel("channel 2 [rad]")
+    bottom.set_xlabel("t [s]")
+    bottom.legend(loc="upper right")
+    bottom.text(0.01, 0.04, f"max|y2| / max|y1| = {cross.coupling_ratio:.2e}", transform=bottom.transAxes)
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+    return _finish(figure, path_stem)
+
+
+def fig_uncertainty(omega: np.ndarray, profiles: np.ndarray, weight_magnitude: np.ndarray, channel: str,
+                    path_stem, *, title: str, weight_label: str) -> list[Path]:
+    """Fig. 4: the multiplicative uncertainty profiles |G_p/G_o − 1| (Eq. 5) and the weight |W|."""
+    figure, axes = _figure(1, height=4.0)
+    ax = axes[0, 0]
+    for row in np.atleast_2d(profiles):
+        if np.all(row == 0):  # the nominal against itself
+            continue
+        ax.loglog(omega, row, color="0.5", linewidth=0.8)
+    ax.loglog(omega, weight_magnitude, color="tab:red", linewidth=2.0, label=weight_label)
+    ax.plot([], [], color="0.5", linewidth=0.8, label="|G_p/G_o − 1| of the perturbed robots")
+    ax.set_xlabel("ω [rad/s]")
+    ax.set_ylabel("magnitude")
+    ax.set_title(f"{title}, channel {_SYMBOL.get(channel, channel)}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="lower right")
+    return _finish(figure, path_stem)
+
+
+def fig_controller_bode(controllers: Mapping[str, Sequence], omega: np.ndarray, path_stem, *,
+                        title: str, channels: Sequence[str] = ("phi", "gamma")) -> list[Path]:
+    """Figs. 6 and 13: Bode magnitude and phase of controllers (name -> one system per channel)."""
+    from controller_fmu.loops import freqresp
+
+    figure, axes = _figure(2, len(channels), height=6.0)
+    for j, channel in enumerate(channels):
+        mag_ax, phase_ax = axes[0, j], axes[1, j]
+        for name, systems in controllers.items():
+            response = freqresp(systems[j], omega)[:, 0, 0]
+            color = _COLORS.get(name)
+            mag_ax.semilogx(omega, 20 * np.log10(np.abs(response)), color=color, label=name)
+            phase_ax.semilogx(omega, np.degrees(np.unwrap(np.angle(response))), color=color, label=name)
+        mag_ax.set_title(f"{title}, channel {_SYMBOL.get(channel, channel)}")
+        mag_ax.set_ylabel("|K| [dB]")
+        phase_ax.set_ylabel("∠K [deg]")
+        phase_ax.set_xlabel("ω [rad/s]")
+        for ax in (mag_ax, phase_ax):
+            ax.grid(True, which="both", alpha=0.3)
+        mag_ax.legend(loc="best")
+    return _finish(figure, path_stem)
+
+
+def fig_closed_loop_gains(channel_problem, controller, omega: np.ndarray, path_stem, *, a: float,
+                          title: str) -> list[Path]:
+    """Fig. 8: σ̄ of the mixed-sensitivity closed loop and its parts |W_s S|, |W_u K S|, |W T|."""
+    from controller_fmu.loops import freqresp, loop_response
+    from controller_fmu.weights import effort_weight, performance_weight
+
+    loop = loop_response(channel_problem.G, controller, omega)
+    ws = np.abs(freqresp(performance_weight(a), omega)[:, 0, 0] * loop.S)
+    wu = np.abs(freqresp(effort_weight(channel_problem.alpha), omega)[:, 0, 0] * loop.KS)
+    wt = np.abs(freqresp(channel_problem.W, omega)[:, 0, 0] * loop.T)
+    sigma = np.sqrt(ws**2 + wu**2 + wt**2)  # the stacked column [W_s S; W_u K S; W T] is one column
+    figure, axes = _figure(1, height=4.0)
+    ax = axes[0, 0]
+    ax.semilogx(omega, sigma, color="tab:blue", linewidth=2.0, label="σ̄ of the closed loop (Eq. 7)")
+    ax.semilogx(omega, ws, "--", color="tab:red", label="|W_s S|")
+    ax.semilogx(omega, wu, "-.", color="black", label="|W_u K S|")
+    ax.semilogx(omega, wt, color="tab:green", label="|W T|")
+    ax.set_xlabel("ω [rad/s]")
+    ax.set_ylabel("magnitude")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="best")
+    return _finish(figure, path_stem)
+
+
+def fig_hankel(hsv: Mapping[str, Sequence[float]], path_stem, *, reduced_order: int, title: str) -> list[Path]:
+    """Fig. 10: Hankel singular values of the full-order μ controller per channel."""
+    figure, axes = _figure(1, height=4.0)
+    ax = axes[0, 0]
+    width = 0.4
+    for j, (channel, values) in enumerate(hsv.items()):
+        index = np.arange(1, len(values) + 1) + (j - 0.5) * width
+        ax.bar(index, values, width=width, label=f"channel {_SYMBOL.get(channel, channel)}")
+    ax.axvline(reduced_order + 0.5, color="black", linestyle="--", linewidth=1.0,
+               label=f"kept: order {reduced_order}")
+    ax.set_yscale("log")
+    ax.set_xlabel("state")
+    ax.set_ylabel("Hankel singular value")
+    ax.set_title(title)
+    ax.grid(True, axis="y", which="both", alpha=0.3)
+    ax.legend(loc="upper right")
+    return _finish(figure, path_stem)
+
+
+def fig_rp_mu(problem, controllers: Mapping[str, Sequence], omega: np.ndarray, path_stem, *,
+              title: str) -> list[Path]:
+    """Fig. 12: robust-performance μ over frequency (W_s(a_mu)) for each controller and channel."""
+    from controller_fmu.mu import analyse_controller
+
+    figure, axes = _figure(1, len(problem.channels), height=4.0)
+    for j, channel in enumerate(problem.channels):
+        ax = axes[0, j]
+        for name, systems in controllers.items():
+            analysis = analyse_controller(channel, systems[j], omega=omega)
+            ax.semilogx(omega, analysis.mu, color=_COLORS.get(name),
+                        label=f"{name} (peak {analysis.peak_mu:.3f})")
+        ax.axhline(1.0, color="black", linewidth=0.8, linestyle=":")
+        ax.set_title(f"{title}, channel {_SYMBOL.get(channel.name, channel.name)}")
+        ax.set_xlabel("ω [rad/s]")
+        ax.set_ylabel("RP μ")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(loc="best")
+    return _finish(figure, path_stem)

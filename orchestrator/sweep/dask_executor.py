@@ -1,0 +1,264 @@
+"""A Dask distributed executor: the runs of a sweep as tasks on a Dask cluster.
+
+``DaskExecutor(address_or_client).run(configs, progress)`` has the interface of
+`orchestrator.sweep.executors.LocalExecutor`: results in the order of ``configs``, bit-identical to the
+local executor (the master is deterministic and a `RunResult` is pickled back unchanged), the same
+`Progress` updates (done / failed / ETA) as each task completes.
+
+Crash isolation (our choice): every run executes in a **child process of the Dask worker** (one per
+worker thread, reused from run to run, started with `subprocess` so it works inside Dask's daemonic
+worker processes), running the same worker loop as the local pool (`executors._worker_main`). When an
+FMU kills that child (segfault, ``os._exit``, SIGKILL / the OOM killer), the Dask task itself returns
+``RunResult(status="failed")`` with the exit code or signal, the next run gets a fresh child, and the
+Dask worker never dies, so no KilledWorker, no worker restarts and no rescheduling of a crashing run
+onto the other workers. A child also retires after a run in which an FMU returned fmi2Fatal. A run over
+its time limit (`executors.run_time_limit`: ``run_timeout``, else the default from the run's length)
+is failed with that reason and its child killed, as in the local pool (isolated runs only: a thread
+of the worker process cannot be stopped, so ``isolate=False`` has no time limit).
+``isolate=False`` runs in the worker process itself (no child process: less overhead per run, for
+trusted FMUs); a crash then kills the worker, the nanny restarts it, the scheduler reschedules the
+run (a task's ``retries=0`` does not cover worker deaths) until ``distributed.scheduler.allowed-failures``
+deaths, then the run is reported failed with Dask's KilledWorker as the reason. Runs queued on
+the same worker count those deaths too and can be lost with it (reported as KilledWorker as well).
+
+FMU files: a `RunConfig` names local paths. On a LocalCluster (or a cluster on a shared filesystem)
+the workers read them directly (``ship_fmus=False``). With ``ship_fmus=True`` (the default) each
+distinct FMU is read once here, scattered to every worker (``client.scatter(..., broadcast=True)``)
+and written by the worker to ``~/.cache/eyecosim/shipped-fmus/<sha256>/<file name>`` (the worker
+user's private cache, `fmu_files.private_folder`; atomically, once per worker machine, rewritten if it
+differs from its SHA-256), and the task runs on that copy: the FMU's content is what its SHA-256 in
+the manifest says, wherever the worker is. The workers need the same Python environment (eyecosim,
+FMPy, pythonfmu) as this process.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import socket
+import subprocess
+import sys
+import threading
+import uuid
+from pathlib import Path
+from typing import Mapping, Sequence
+
+from fmibuild.paths import import_root
+
+from orchestrator.cosim.config import RunConfig, RunResult
+from .executors import Progress, _death_reason, check_run_timeout, run_time_limit, time_limit_error
+
+__all__ = ["DaskExecutorError", "DaskExecutor", "run_isolated", "shipped_fmu_path"]
+
+_CHILD_CODE = ("import sys\n"
+               "from multiprocessing.connection import Connection\n"
+               "from orchestrator.sweep.executors import _worker_main\n"
+               "import orchestrator.cosim.master\n"
+               "connection = Connection(int(sys.argv[1]))\n"
+               "connection.send('ready')\n"
+               "_worker_main(connection)\n"
+               "import os\n"
+               "os._exit(0)  # no interpreter finalization in a process that loaded FMUs (see executors)\n")
+#: How long a fresh child may take to import the orchestrator before its first run [s] (not part of
+#: the run's time limit).
+CHILD_START_TIMEOUT_S = 300.0
+
+
+class DaskExecutorError(RuntimeError):
+    """The Dask cluster cannot be reached or used; the message names the scheduler address."""
+
+
+class _Child:
+    """One isolated run process: a socket to `executors._worker_main` in a fresh interpreter."""
+
+    def __init__(self):
+        parent_end, child_end = socket.socketpair()
+        from multiprocessing.connection import Connection
+
+        env = dict(os.environ)
+        package_root = str(import_root())  # where our packages are: site-packages or the checkout
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (package_root, env.get("PYTHONPATH")) if p)
+        self.process = subprocess.Popen([sys.executable, "-c", _CHILD_CODE, str(child_end.fileno())],
+                                        pass_fds=(child_end.fileno(),), env=env,
+                                        stdin=subprocess.DEVNULL)
+        child_end.close()
+        self.connection = Connection(parent_end.detach())
+        self.ready = False
+
+    def run(self, config: RunConfig, run_timeout: float | None = None) -> tuple[RunResult, bool]:
+        """(result, whether this child is gone or retiring); killed at the run's time limit."""
+        limit = run_time_limit(config, run_timeout)
+        try:
+            if not self.ready:  # the time limit counts from a child that has started
+                if not self.connection.poll(CHILD_START_TIMEOUT_S) or self.connection.recv() != "ready":
+                    raise EOFError("the child did not start")
+                self.ready = True
+            self.connection.send((0, config))
+            if not self.connection.poll(limit):
+                self.process.kill()
+                self.process.wait()
+                self.connection.close()
+                return RunResult(run_id=config.run_id, labels=dict(config.labels), status="failed",
+                                 error=time_limit_error(config, limit, run_timeout is not None),
+                                 wall_time_s=limit), True
+            _, result, retire = self.connection.recv()
+            if retire:
+                self.close()
+            return result, retire
+        except (EOFError, OSError):  # the child died during the run
+            try:
+                exitcode = self.process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                exitcode = None
+            self.connection.close()
+            return RunResult(run_id=config.run_id, labels=dict(config.labels), status="failed",
+                             error=f"run '{config.run_id}': {_death_reason(exitcode)} during the run"), True
+
+    def close(self) -> None:
+        try:
+            self.connection.send(None)
+        except (OSError, ValueError):
+            pass
+        try:
+            self.process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+        self.connection.close()
+
+
+_children = threading.local()
+
+
+def run_isolated(config: RunConfig, run_timeout: float | None = None) -> RunResult:
+    """Run one configuration in this thread's child process (started or replaced as needed)."""
+    child = getattr(_children, "child", None)
+    if child is None or child.process.poll() is not None:
+        child = _children.child = _Child()
+    result, gone = child.run(config, run_timeout)
+    if gone:
+        _children.child = None
+    return result
+
+
+def shipped_fmu_path(digest: str, name: str, data: bytes, root: str | os.PathLike | None = None) -> Path:
+    """The worker-local copy of a shipped FMU, written once (atomically) and checked by SHA-256."""
+    if hashlib.sha256(data).hexdigest() != digest:
+        raise DaskExecutorError(f"shipped FMU '{name}': SHA-256 {hashlib.sha256(data).hexdigest()}; "
+                                f"expected {digest}")
+    from orchestrator.cosim.fmu_files import private_folder, user_cache_dir
+
+    # the worker user's own cache folder, not the shared temp folder; a copy that differs is rewritten
+    folder = (Path(root) if root else private_folder(user_cache_dir("shipped-fmus"), "shipped-FMU folder")) / digest
+    target = folder / name
+    if not target.is_file() or hashlib.sha256(target.read_bytes()).hexdigest() != digest:
+        from fmibuild.atomic import write_bytes
+
+        write_bytes(target, data)
+    return target
+
+
+def _task(config: RunConfig, isolate: bool, shipped: Mapping[str, tuple[str, bytes]] | None,
+          run_timeout: float | None = None) -> RunResult:
+    """The Dask task: localize the FMU paths if they were shipped, then run (isolated or not)."""
+    if shipped:
+        def local(fmu):
+            if fmu.path not in shipped:
+                return fmu
+            digest, data = shipped[fmu.path]
+            return dataclasses.replace(fmu, path=str(shipped_fmu_path(digest, Path(fmu.path).name, data)))
+
+        run_config = dataclasses.replace(config, fmus=tuple(local(f) for f in config.fmus))
+    else:
+        run_config = config
+    if isolate:
+        result = run_isolated(run_config, run_timeout)
+    else:
+        from orchestrator.cosim.master import run_safely
+
+        result = run_safely(run_config)
+    return result
+
+
+def _identity(value):
+    return value
+
+
+class DaskExecutor:
+    """Runs configurations on a Dask cluster; results in the order of ``configs``.
+
+    ``scheduler`` is an address (``tcp://host:8786``) or a ``distributed.Client``; a client made
+    from an address is closed after each `run`. ``connect_timeout_s`` defaults to Dask's
+    ``distributed.comm.timeouts.connect``.
+    """
+
+    def __init__(self, scheduler, *, isolate: bool = True, ship_fmus: bool = True,
+                 connect_timeout_s: float | None = None, run_timeout: float | None = None):
+        self.scheduler = scheduler
+        self.run_timeout = check_run_timeout(run_timeout, "dask executor: run_timeout")
+        self.connect_timeout_s = connect_timeout_s
+        self.isolate = isolate
+        self.ship_fmus = ship_fmus
+        self.jobs: int | None = None  # the cluster's thread count, known once connected
+
+    def _client(self):
+        import dask
+        from distributed import Client
+
+        if not isinstance(self.scheduler, str):
+            return self.scheduler, False
+        try:
+            timeout = (f"{self.connect_timeout_s}s" if self.connect_timeout_s is not None
+                       else dask.config.get("distributed.comm.timeouts.connect"))
+            return Client(self.scheduler, timeout=timeout), True
+        except (OSError, TimeoutError) as exc:
+            raise DaskExecutorError(f"dask executor: cannot connect to the scheduler "
+                                    f"'{self.scheduler}' ({type(exc).__name__}: {exc})") from exc
+
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+        from distributed import as_completed
+
+        if not configs:
+            return []
+        client, owned = self._client()
+        futures = []
+        try:
+            self.jobs = sum(client.nthreads().values()) or None
+            shipped = None
+            if self.ship_fmus:
+                payload = {}
+                for path in sorted({f.path for c in configs for f in c.fmus}):
+                    data = Path(path).read_bytes()
+                    payload[path] = (hashlib.sha256(data).hexdigest(), data)
+                if self.isolate:  # workers do not die: one copy per worker, sent once
+                    [shipped] = client.scatter([payload], broadcast=True)
+                else:  # a task, so the scheduler can recompute it when a crash takes a worker down
+                    shipped = client.submit(_identity, payload, pure=False)
+            batch = uuid.uuid4().hex
+            futures = [client.submit(_task, config, self.isolate, shipped, self.run_timeout, pure=False,
+                                     retries=0,
+                                     key=f"eyecosim-run-{index}-{batch}")
+                       for index, config in enumerate(configs)]
+            index_of = {future.key: index for index, future in enumerate(futures)}
+            results: list[RunResult | None] = [None] * len(configs)
+            for future in as_completed(futures):
+                index = index_of[future.key]
+                config = configs[index]
+                try:
+                    result = future.result()
+                except Exception as exc:  # KilledWorker, CommClosedError, a task that could not run
+                    result = RunResult(run_id=config.run_id, labels=dict(config.labels), status="failed",
+                                       error=f"run '{config.run_id}': the Dask task failed "
+                                             f"({type(exc).__name__}: {exc})")
+                results[index] = result
+                if progress is not None:
+                    progress.update(result)
+            return results  # type: ignore[return-value]
+        except BaseException:
+            if futures:
+                client.cancel(futures)
+            raise
+        finally:
+            if owned:
+                client.close()

@@ -1,0 +1,195 @@
+"""A scenario's runs, executed: load + validate, check against the FMUs, execute, and the result object.
+
+`prepare(scenario_path, fmu_dir)` loads and validates a scenario, expands its runs and checks every
+connection, reference, record entry and parameter against the FMUs' model descriptions before
+anything runs (errors name the scenario field, the FMU and the variable). A sweep of more than
+`run_space.CHECK_EVERY_RUN_UP_TO` runs is not expanded: its runs are a lazy `RunSpace` and the
+checks run on a sample that uses every value of every axis, so the first run starts at once. `execute(prepared, runs,
+executor)` runs them and returns a `SweepResult`, whose methods write the results (``to_csv_dir``,
+``to_hdf5``, ``to_mat``, ``manifest``, ``metrics``), so analysis returns data and writing/plotting are
+methods on it.
+"""
+from __future__ import annotations
+
+import os
+import re
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+from orchestrator.cosim.config import RunConfig, RunResult
+from .executors import Executor, Progress
+from orchestrator.results.export import (
+    build_manifest, run_csv_name, write_hdf5, write_manifest, write_mat, write_run_csv,
+)
+from orchestrator.cosim.fmu_files import check_fmu
+from orchestrator.cosim.master import check_run_config
+
+__all__ = ["Prepared", "SweepResult", "prepare", "execute", "scenario_seeds"]
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A validated scenario with its runs and the SHA-256 of every FMU they use."""
+
+    scenario: object  # orchestrator.scenario.Scenario
+    scenario_path: str
+    scenario_text: str
+    runs: Sequence[RunConfig]  # a tuple, or a lazy orchestrator.scenario.run_space.RunSpace for a huge sweep
+    fmu_hashes: dict[str, str]
+
+
+def scenario_seeds(text: str) -> dict[str, object]:
+    """The seeds a scenario depends on: plant_fmu.variants' default and any monte_carlo:N:seed axis."""
+    seeds: dict[str, object] = {}
+    try:
+        import inspect
+
+        from plant_fmu.variants import plant_variants
+
+        seeds["plant_variants"] = inspect.signature(plant_variants).parameters["seed"].default
+    except (ImportError, KeyError, ValueError):
+        seeds["plant_variants"] = None
+    try:
+        plant_axis = tomllib.loads(text).get("sweep", {}).get("plant", [])
+    except tomllib.TOMLDecodeError:
+        plant_axis = []
+    entries = [plant_axis] if isinstance(plant_axis, str) else list(plant_axis)
+    monte_carlo = [int(m.group(2)) for e in entries if isinstance(e, str)
+                   for m in [re.fullmatch(r"monte_carlo:(\d+):(\d+)", e)] if m]
+    if monte_carlo:
+        seeds["monte_carlo"] = monte_carlo
+    return seeds
+
+
+def _describe_for_scenario(path: str) -> dict[str, tuple[str, str]]:
+    return {v.name: (v.causality, v.type) for v in check_fmu(path).variables}
+
+
+def _ranges_for_scenario(path: str) -> dict[str, tuple[object, object]]:
+    return {v.name: (v.minimum, v.maximum) for v in check_fmu(path).variables}
+
+
+def prepare(scenario_path: str | os.PathLike, fmu_dir: str | os.PathLike | None = None) -> Prepared:
+    """Load, validate and expand a scenario; check every run against its FMUs.
+
+    Raises `orchestrator.scenario.ScenarioError`, `FmuFileError` or `master.RunConfigError`.
+    """
+    from orchestrator.scenario import check_against_model_descriptions, expand_runs, load_scenario
+
+    if Path(scenario_path).suffix.lower() == ".ssp":  # an SSP archive (orchestrator.interop.ssp_run)
+        from orchestrator.interop.ssp_run import prepare_ssp
+
+        return prepare_ssp(scenario_path)
+    from orchestrator.scenario.run_space import CHECK_EVERY_RUN_UP_TO, RunSpace
+    from orchestrator.scenario import ScenarioError
+
+    scenario = load_scenario(scenario_path, fmu_dir=fmu_dir)
+    text = Path(scenario_path).read_text(encoding="utf-8")
+    space = RunSpace(scenario)
+    if len(space) <= CHECK_EVERY_RUN_UP_TO:
+        runs: Sequence[RunConfig] = tuple(expand_runs(scenario))
+        checked: Sequence[RunConfig] = runs
+    else:  # lazy: never expanded; every value of every axis is checked in the sample
+        problem = space.id_problem()
+        if problem is not None:
+            reason = ("an axis value holds '__', so two of its runs could get one id" if problem == "ambiguous"
+                      else problem)
+            raise ScenarioError(scenario_path, [("sweep", None, f"{reason}; make the axis values distinct")])
+        runs, checked = space, space.sample()
+    hashes: dict[str, str] = {}
+    for run in checked:
+        for fmu in run.fmus:
+            if fmu.path not in hashes:
+                hashes[fmu.path] = check_fmu(fmu.path).sha256  # FmuFileError names the archive
+    check_against_model_descriptions(checked, _describe_for_scenario, scenario_path, ranges=_ranges_for_scenario)
+    for run in checked:
+        check_run_config(run)  # the master's own rules (grid, blocks, driven twice, ...)
+    return Prepared(scenario, str(scenario_path), text, runs, hashes)
+
+
+@dataclass
+class SweepResult:
+    """The runs of a scenario with their results, and the ways to write them."""
+
+    prepared: Prepared
+    configs: Sequence[RunConfig]
+    results: list[RunResult]
+    jobs: int | None = None
+    wall_time_s: float = 0.0
+    files: list[Path] = field(default_factory=list)
+    csv_files: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def failed(self) -> list[RunResult]:
+        """The runs that did not finish."""
+        return [r for r in self.results if r.status != "ok"]
+
+    def fmu_time_s(self) -> float:
+        """Time spent inside FMU calls, summed over runs."""
+        return sum(r.fmu_time_s for r in self.results)
+
+    def master_time_s(self) -> float:
+        """Run wall time outside FMU calls (the master's own overhead), summed over runs."""
+        return sum(r.wall_time_s - r.fmu_time_s for r in self.results if r.status == "ok")
+
+    def to_csv_dir(self, directory: str | os.PathLike) -> list[Path]:
+        """One CSV per successful run, ``<directory>/<run_id>.csv`` (`export.run_csv_name`)."""
+        written = []
+        for result in self.results:
+            if result.status == "ok":
+                name = run_csv_name(result.run_id)
+                written.append(write_run_csv(result, Path(directory) / name))
+                self.csv_files[result.run_id] = f"{Path(directory).name}/{name}"
+        self.files.extend(written)
+        return written
+
+    def to_hdf5(self, path: str | os.PathLike) -> Path:
+        """Every run in one HDF5 file."""
+        written = write_hdf5(self.results, path, configs=self.configs,
+                             attributes={"scenario": self.prepared.scenario_path})
+        self.files.append(written)
+        return written
+
+    def to_mat(self, path: str | os.PathLike) -> Path:
+        """Every run as a MATLAB struct in one .mat file."""
+        write_mat(self.results, path)
+        self.files.append(Path(path))
+        return Path(path)
+
+    def manifest(self, files: Sequence[str] | None = None) -> dict:
+        """The manifest of this sweep (scenario, FMU hashes, versions, git, seeds, per-run status);
+        ``files``: every file of the result set, listed in it."""
+        return build_manifest(
+            scenario_text=self.prepared.scenario_text, scenario_path=self.prepared.scenario_path,
+            fmu_hashes=self.prepared.fmu_hashes, results=self.results,
+            seed=scenario_seeds(self.prepared.scenario_text), jobs=self.jobs,
+            wall_time_s=self.wall_time_s, files=files, csv_files=self.csv_files,
+            extra={"fmu_time_s": self.fmu_time_s(), "master_time_s": self.master_time_s()})
+
+    def write_manifest(self, path: str | os.PathLike, files: Sequence[str] | None = None) -> Path:
+        """Write `manifest` as JSON (``files``: the result set's files, the manifest included)."""
+        written = write_manifest(path, self.manifest(files))
+        self.files.append(written)
+        return written
+
+    def metrics(self):
+        """The metrics table of the successful runs (`orchestrator.results.metrics.compute_metrics`)."""
+        from orchestrator.results.metrics import compute_metrics
+
+        return compute_metrics(self.results, self.configs)
+
+
+def execute(prepared: Prepared, runs: Sequence[RunConfig], executor: Executor,
+            progress: Progress | None = None, jobs: int | None = None) -> SweepResult:
+    """Run ``runs`` (a selection of ``prepared.runs``) on ``executor``."""
+    start = time.perf_counter()
+    configs = runs if isinstance(runs, (list, tuple)) or hasattr(runs, "sample") else list(runs)
+    try:
+        results = executor.run(configs, progress)  # a lazy RunSpace stays lazy: runs start at once
+    finally:
+        if progress is not None:
+            progress.close()
+    return SweepResult(prepared, configs, results, jobs=jobs, wall_time_s=time.perf_counter() - start)

@@ -1,0 +1,249 @@
+"""Resumable sweeps: a per-run result store in the output folder, and an executor that uses it.
+
+A sweep stopped mid-way (Ctrl-C, SIGKILL, a power cut) keeps every run that had finished: each
+successful `RunResult` is pickled into ``OUT/store/<run_id>.pkl`` the moment it comes back, written
+atomically (temporary file + ``os.replace``), so the store never holds a partial entry. Each entry
+carries the key of its run: the SHA-256 of the `RunConfig` (all fields, floats by ``repr``) and of
+the SHA-256 of every FMU archive the run uses. Rerunning the same command loads the entries whose
+key matches and runs only the others; a changed scenario, parameter or rebuilt FMU changes the key,
+so a stale entry is never reused (it is overwritten by the new run).
+
+Only successful runs are stored: a failed run is run again on resume (a crash may have been an
+out-of-memory kill that does not recur). The final files (metrics.csv, results.h5, results.mat,
+per-run CSVs) are assembled from the results as before, so a resumed sweep writes the same files as
+an uninterrupted one; only the timing fields (``wall_time_s``, ``fmu_time_s`` and the manifest's
+timings) differ, a resumed run keeping the timings of the process that ran it.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import pickle
+import re
+import sys
+from pathlib import Path
+from collections.abc import Sequence
+from typing import IO, Mapping
+
+from orchestrator.cosim.config import RunConfig, RunResult
+from .executors import Executor, Progress
+from orchestrator.results.export import atomic_open
+from orchestrator.cosim.references import FloatTable
+
+__all__ = ["STORE_FORMAT", "RESUME_CHUNK", "RunStoreError", "run_key", "RunStore", "ResumingExecutor"]
+
+STORE_FORMAT = "eyecosim-run-store-1"
+RESUME_CHUNK = 20_000  # runs looked up at a time when resuming a larger sweep
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_.=+,\-]+")
+
+
+class RunStoreError(ValueError):
+    """A store folder that is not a folder, an FMU without a hash, a result given for another run."""
+
+
+def _canonical(value: object) -> object:
+    """Floats as repr (bit-exact, inf/nan included), tuples as lists, mappings sorted."""
+    if isinstance(value, float):
+        return {"float": repr(value)}
+    if isinstance(value, FloatTable):  # a CSV reference's column: its SHA-256, not millions of numbers
+        return {"float64": value.sha256, "n": len(value)}
+    if isinstance(value, Mapping):
+        return {str(k): _canonical(v) for k, v in sorted(value.items(), key=lambda kv: str(kv[0]))}
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    return value
+
+
+def run_key(config: RunConfig, fmu_hashes: Mapping[str, str]) -> str:
+    """SHA-256 of a run: its whole configuration plus the SHA-256 of each FMU archive it uses.
+
+    Raises `RunStoreError` when an FMU of the run has no hash in ``fmu_hashes``.
+    """
+    digests = []
+    for fmu in config.fmus:
+        if fmu.path not in fmu_hashes:
+            raise RunStoreError(f"run '{config.run_id}': FMU '{fmu.path}' of instance '{fmu.name}' "
+                                f"has no SHA-256 among the {len(fmu_hashes)} given")
+        digests.append([fmu.name, fmu_hashes[fmu.path]])
+    payload = {"format": STORE_FORMAT, "config": _canonical(dataclasses.asdict(config)), "fmus": digests}
+    text = json.dumps(payload, sort_keys=True, default=repr, separators=(",", ":"))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+class RunStore:
+    """The folder of finished runs: ``<folder>/<run_id>.pkl`` = pickled {format, key, result}."""
+
+    def __init__(self, folder: str | os.PathLike, fmu_hashes: Mapping[str, str]):
+        self.folder = Path(folder)
+        if self.folder.exists() and not self.folder.is_dir():
+            raise RunStoreError(f"run store '{self.folder}': exists and is not a folder")
+        self.fmu_hashes = dict(fmu_hashes)
+
+    def path(self, config: RunConfig) -> Path:
+        """Where the entry of ``config`` lives: ``<run_id>.pkl``, or ``_<sha256 of the id>.pkl`` for
+        an id that is not a plain file name (a slash, a space, a leading dot, over 200 characters)."""
+        if (_SAFE_NAME.fullmatch(config.run_id) and not config.run_id.startswith(".")
+                and len(config.run_id) <= 200):  # a longer name than the file system takes: hashed
+            return self.folder / f"{config.run_id}.pkl"
+        return self.folder / f"_{hashlib.sha256(config.run_id.encode('utf-8')).hexdigest()[:32]}.pkl"
+
+    def has_entries(self) -> bool:
+        """Whether the store holds any entry at all (a fresh sweep skips looking up each run)."""
+        try:
+            with os.scandir(self.folder) as entries:
+                return any(entry.name.endswith(".pkl") for entry in entries)
+        except OSError:
+            return False
+
+    def load(self, config: RunConfig) -> RunResult | None:
+        """The stored result of ``config``, or None when absent, unreadable or made for another key."""
+        path = self.path(config)
+        try:
+            with open(path, "rb") as handle:
+                entry = pickle.load(handle)
+        except FileNotFoundError:
+            return None
+        except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError):
+            return None  # damaged or from another version: run it again
+        if (not isinstance(entry, dict) or entry.get("format") != STORE_FORMAT
+                or entry.get("key") != run_key(config, self.fmu_hashes)):
+            return None
+        result = entry.get("result")
+        if not isinstance(result, RunResult) or result.run_id != config.run_id or result.status != "ok":
+            return None
+        return result
+
+    def save(self, config: RunConfig, result: RunResult) -> Path | None:
+        """Store a successful result atomically; a failed one is not stored (returns None)."""
+        if result.status != "ok":
+            return None
+        if result.run_id != config.run_id:
+            raise RunStoreError(f"run store: result '{result.run_id}' given for run '{config.run_id}'")
+        path = self.path(config)
+        entry = {"format": STORE_FORMAT, "key": run_key(config, self.fmu_hashes), "result": result}
+        with atomic_open(path, "wb") as handle:
+            pickle.dump(entry, handle, protocol=pickle.HIGHEST_PROTOCOL)
+        return path
+
+
+class _Tracked(Sequence):
+    """``configs`` as the executor sees them, remembering each one it has taken until its result
+    comes back (so a lazy sweep is never expanded into a dict of every run)."""
+
+    def __init__(self, configs: Sequence[RunConfig]):
+        self.configs = configs
+        self.in_flight: dict[str, RunConfig] = {}
+
+    def __len__(self) -> int:
+        return len(self.configs)
+
+    def __getitem__(self, index):
+        config = self.configs[index]
+        if isinstance(config, RunConfig):
+            self.in_flight[config.run_id] = config
+        return config
+
+    def __iter__(self):
+        for config in self.configs:
+            self.in_flight[config.run_id] = config
+            yield config
+
+    def take(self, run_id: str) -> RunConfig | None:
+        return self.in_flight.pop(run_id, None)
+
+
+class _StoringProgress:
+    """Stores each result as it arrives, then hands it to the real progress display."""
+
+    def __init__(self, store: RunStore, configs: _Tracked, progress: Progress | None, stream: IO[str]):
+        self.store = store
+        self.configs = configs
+        self.progress = progress
+        self.stream = stream
+        self.broken: OSError | None = None
+
+    def update(self, result: RunResult) -> None:
+        config = self.configs.take(result.run_id)
+        if config is not None and self.broken is None:
+            try:
+                self.store.save(config, result)
+            except OSError as exc:  # e.g. a full disk: the sweep goes on, only resuming is lost
+                self.broken = exc
+                print(f"run store '{self.store.folder}': cannot write ({exc}); the sweep goes on "
+                      f"without storing its runs", file=self.stream)
+        if self.progress is not None:
+            self.progress.update(result)
+
+
+class ResumingExecutor:
+    """Wraps any executor: runs found in the store are loaded, the others run and are stored.
+
+    Results come back in the order of ``configs`` and are those of the wrapped executor (a stored
+    result is the pickled result of an earlier run of the same configuration on the same FMUs).
+    The progress display counts only the runs that actually run; the number resumed is printed.
+    ``reuse=False`` runs everything (and stores it anew), so a fresh sweep is resumable too.
+    """
+
+    def __init__(self, executor: Executor, store: RunStore, stream: IO[str] | None = None,
+                 reuse: bool = True):
+        self.executor = executor
+        self.store = store
+        self.reuse = reuse
+        self.stream = stream if stream is not None else sys.stderr
+        self.resumed = 0
+
+    @property
+    def jobs(self) -> int | None:
+        """The wrapped executor's worker count."""
+        return getattr(self.executor, "jobs", None)
+
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+        if not self.reuse or not self.store.has_entries():  # nothing to resume: run lazily, at once
+            self.resumed = 0
+            tracked = _Tracked(configs)
+            return self.executor.run(tracked, _StoringProgress(self.store, tracked, progress, self.stream))
+        if len(configs) > RESUME_CHUNK:  # a huge sweep: look up and run a chunk at a time
+            return self._run_in_chunks(configs, progress)
+        results: list[RunResult | None] = [self.store.load(config) for config in configs]
+        todo = [(i, c) for i, (c, r) in enumerate(zip(configs, results)) if r is None]
+        self.resumed = len(configs) - len(todo)
+        if self.resumed:
+            print(f"resumed {self.resumed} of {len(configs)} run(s) from '{self.store.folder}'",
+                  file=self.stream)
+        if progress is not None:
+            progress.total = len(todo)
+        if todo:
+            todo_configs = _Tracked([c for _, c in todo])
+            fresh = self.executor.run(todo_configs, _StoringProgress(self.store, todo_configs, progress, self.stream))
+            for (index, _), result in zip(todo, fresh):
+                results[index] = result
+        return results  # type: ignore[return-value]
+
+    def _run_in_chunks(self, configs: Sequence[RunConfig], progress: Progress | None) -> list[RunResult]:
+        """Resume a sweep of more than `RESUME_CHUNK` runs without looking every run up first: each
+        chunk's stored runs are loaded and the others run before the next chunk is looked at, so
+        the first run starts at once. The progress counts resumed runs as done; the number resumed
+        is printed at the end."""
+        import itertools
+
+        results: list[RunResult] = []
+        self.resumed = 0
+        pending = iter(configs)
+        while True:
+            chunk = list(itertools.islice(pending, RESUME_CHUNK))
+            if not chunk:
+                break
+            loaded = [self.store.load(config) for config in chunk]
+            todo = _Tracked([c for c, r in zip(chunk, loaded) if r is None])
+            for result in loaded:
+                if result is not None and progress is not None:
+                    progress.update(result)
+            self.resumed += len(chunk) - len(todo)
+            fresh = iter(self.executor.run(todo, _StoringProgress(self.store, todo, progress, self.stream))
+                         if len(todo) else ())
+            results.extend(r if r is not None else next(fresh) for r in loaded)
+        if self.resumed:
+            print(f"resumed {self.resumed} of {len(configs)} run(s) from '{self.store.folder}'", file=self.stream)
+        return results
