@@ -14,7 +14,13 @@
 # The same binary gets the same calls, so the numbers must agree to the CSV's printing precision (fmusim
 # prints 16 significant digits: a relative error <= 5e-16; fmuCheck prints 17, which round-trips; the
 # bound is 1e-15 for both). A controller recomputes its ZOH whenever h changes, so an ulp in h shows.
-# Prints one line per FMU and host; exits 1 if any check fails. Scratch files go to a temp folder.
+# Then the discard path: the FMU's first input NaN, every doStep is refused (fmi2Discard, a message naming
+# the input); each host must end by itself after exactly one refused step (neither host changes the step
+# size or the inputs on a retry, so a second refusal is a retry that cannot succeed; fmusim retries while
+# the FMU answers fmi2Terminated = fmi2False) and show the FMU's message.
+# Every host run is bounded (time, virtual memory, log size): a host retrying forever must not fill the
+# machine. Prints one line per FMU, host and check; exits 1 if any check fails. Scratch files go to a temp
+# folder.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ $# -lt 2 ] || [ $# -gt 3 ]; then
@@ -26,6 +32,18 @@ for exe in "$fmusim" "$fmucheck"; do
 done
 work=$(mktemp -d "${TMPDIR:-/tmp}/eyecosim-hosts.XXXXXX")
 trap 'rm -rf "$work"' EXIT
+
+# Bounds of every host run: a normal run takes 0.1 s (native) to 20 s (pythonfmu flavour, loaded machine);
+# fmusim's retry loop grows by ~100 MB/s and logs ~3 MB/s, so the log cap ends it within a second.
+LIMIT_S=120; LIMIT_KB=4000000; LOG_BYTES=1000000
+bounded() {  # bounded LOG CMD...: CMD under env -i (no Python in the environment), output's head to LOG
+  local log=$1; shift
+  ( ulimit -v "$LIMIT_KB"; timeout "$LIMIT_S" env -i "$@" 2>&1 | head -c "$LOG_BYTES" > "$log"
+    exit "${PIPESTATUS[0]}" )
+}
+killed() {  # killed RC: the exit status of a run ended by the bounds (timeout, SIGKILL, SIGPIPE of the cap)
+  [ "$1" -eq 124 ] || [ "$1" -eq 137 ] || [ "$1" -eq 141 ]
+}
 
 # Constant inputs per FMU (name=value); the same for both hosts and FMPy.
 declare -A inputs=(
@@ -40,23 +58,25 @@ for name in DiamondRobot Hinf MuFull MuReduced MuPaper PID Saturation Reference;
   fmu="$fmudir/$name.fmu"
   [ -f "$fmu" ] || { echo "FAIL $name: $fmu does not exist"; fail=1; continue; }
   fmu=$(readlink -f "$fmu")
-  starts=(); header="time"; row0="0"; row1="3"
+  starts=(); header="time"; row0="0"; row1="3"; nan_starts=(); nan_row=""
   for kv in ${inputs[$name]}; do
     starts+=(--start-value "${kv%%=*}" "${kv#*=}")
     header+=",${kv%%=*}"; row0+=",${kv#*=}"; row1+=",${kv#*=}"
+    value=${kv#*=}; [ ${#nan_starts[@]} -eq 0 ] && value=nan   # the first input NaN
+    nan_starts+=(--start-value "${kv%%=*}" "$value"); nan_row+=",$value"
   done
   printf '%s\n%s\n%s\n' "$header" "$row0" "$row1" > "$work/$name.in.csv"
+  printf '%s\n0%s\n3%s\n' "$header" "$nan_row" "$nan_row" > "$work/$name.nan.csv"
 
   # fmusim: FMU log messages go to stdout; FMU status != OK makes it exit non-zero.
   set +e
-  env -i "$fmusim" --interface-type cs --stop-time 3 --output-interval 0.001 "${starts[@]}" \
-    --logging-on --log-level warning --output-file "$work/$name.fmusim.csv" "$fmu" \
-    > "$work/$name.fmusim.log" 2>&1
+  bounded "$work/$name.fmusim.log" "$fmusim" --interface-type cs --stop-time 3 --output-interval 0.001 \
+    "${starts[@]}" --logging-on --log-level warning --output-file "$work/$name.fmusim.csv" "$fmu"
   rc_sim=$?
   # fmuCheck: log level 3 (warnings); -n 0: a row at every step; the input file only if inputs.
   in_opt=(); [ -n "${inputs[$name]}" ] && in_opt=(-i "$work/$name.in.csv")
-  env -i "$fmucheck" -k cs -h 0.001 -s 3 -n 0 -l 3 "${in_opt[@]}" -o "$work/$name.fmucheck.csv" \
-    -e "$work/$name.fmucheck.log" -t "$work" "$fmu" > "$work/$name.fmucheck.out" 2>&1
+  bounded "$work/$name.fmucheck.out" "$fmucheck" -k cs -h 0.001 -s 3 -n 0 -l 3 "${in_opt[@]}" \
+    -o "$work/$name.fmucheck.csv" -e "$work/$name.fmucheck.log" -t "$work" "$fmu"
   rc_chk=$?
   set -e
   if [ $rc_sim -ne 0 ] || [ -s "$work/$name.fmusim.log" ]; then
@@ -159,5 +179,27 @@ for host, path in (("fmusim", sim_csv), ("fmuCheck", chk_csv)):
           f"max rel. diff to FMPy {worst:.1e}{where}")
 sys.exit(1 if failed else 0)
 EOF
+  [ -n "${inputs[$name]}" ] || continue   # Reference has no input to make NaN
+  set +e
+  bounded "$work/$name.nan.fmusim.log" "$fmusim" --interface-type cs --stop-time 3 --output-interval 0.001 \
+    "${nan_starts[@]}" --logging-on --log-level warning --output-file "$work/$name.nan.fmusim.csv" "$fmu"
+  rc_sim=$?
+  bounded "$work/$name.nan.fmucheck.out" "$fmucheck" -k cs -h 0.001 -s 3 -n 0 -l 3 -i "$work/$name.nan.csv" \
+    -o "$work/$name.nan.fmucheck.csv" -e "$work/$name.nan.fmucheck.log" -t "$work" "$fmu"
+  rc_chk=$?
+  set -e
+  for host in fmusim fmuCheck; do
+    if [ $host = fmusim ]; then rc=$rc_sim; log="$work/$name.nan.fmusim.log"
+    else rc=$rc_chk; log="$work/$name.nan.fmucheck.log"; fi
+    refused=$(grep -c "expected a finite number" "$log" || true)
+    if killed "$rc" || [ "$refused" -ne 1 ]; then
+      how="exit $rc"; killed "$rc" && how="stopped by the bounds (exit $rc: ${LIMIT_S} s, ${LIMIT_KB} kB, ${LOG_BYTES} B log)"
+      echo "FAIL $name.fmu $host discard: $how after $refused refused steps (FMU messages); first:" \
+        "$(grep -m1 "expected a finite number" "$log" | head -c 300)"; fail=1
+    else
+      echo "ok   $name.fmu $host discard: ended by itself (exit $rc) after 1 refused step:" \
+        "$(grep -m1 -o "input [^ ]* = nan; expected a finite number" "$log")"
+    fi
+  done
 done
 exit $fail
