@@ -66,7 +66,7 @@ int main(int argc, char **argv) {
 """
 
 
-# Each loop: (FMU file name, model identifier, inputs set to LOOP_VALUES, outputs read) per step.
+# Each loop by FMU (file stem = model identifier): the inputs set to LOOP_VALUES and the outputs read per step.
 LOOPS = {"DiamondRobot": (("u1", "u2"), ("y1", "y2")), "Saturation": (("in1", "in2"), ("out1", "out2"))}
 LOOP_VALUES = (0.05, 0.02)
 LOOP_STEPS, LOOP_H = 3000, 1e-3
