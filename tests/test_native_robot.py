@@ -426,6 +426,33 @@ def test_singularities_are_discarded_with_the_python_message_and_the_last_good_s
     assert failures >= 1  # every later step is refused too, from the same last good state
 
 
+def test_reading_the_outputs_between_steps_changes_no_number(lib):
+    """robot_outputs keeps the dynamics terms at the state for the next step's first RK4 stage: a run
+    read after every step, one never read, and one re-initialized with other parameters at the same
+    state (the kept terms must be dropped) give exactly (bit for bit) the numbers of a fresh model."""
+    steps = [(k * H, H, (0.05 * math.sin(k / 7.0), -0.03, 0.02, -0.01)) for k in range(120)]
+
+    def run(config, read_every_step, before=None):
+        native = NativeRobot(lib)
+        if before is not None:  # the same state, other terms: the kept ones are stale
+            assert native.initialize(before)[0] == 0
+            native.outputs()
+        assert native.initialize(config)[0] == 0
+        for t, h, inputs in steps:
+            assert native.step(t, h, inputs)[0] == 0
+            if read_every_step:
+                native.outputs()
+        return native.outputs()
+
+    for mode in (0, 1):
+        config = PlantConfig(input_mode=mode)
+        heavier = replace(config, mass_factor_distal_1=1.3, Kp1=config.Kp1 * 0.7)
+        reference = run(config, False)
+        assert run(config, True) == reference
+        assert run(config, True, before=heavier) == reference
+        assert run(heavier, True) != reference
+
+
 def test_a_step_whose_substep_count_overflows_is_discarded_naming_the_limit(lib):
     """h = 1e300 s with a 1e200 N m command: h * rate / 0.1 overflows to inf. The C discards the step
     (state and outputs unchanged) with the substep rule's message."""
