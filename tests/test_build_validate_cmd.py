@@ -111,7 +111,7 @@ def test_unstable_controller_is_refused_unless_allowed(designs, tmp_path, capsys
 
 
 def test_integrator_is_not_unstable(designs):
-    from orchestrator.cli.build import unstable_poles
+    from orchestrator.fmu_build import unstable_poles
 
     assert unstable_poles(designs / "paper" / "PID.json") is None  # A = [[0]]: marginal, as every PID
 

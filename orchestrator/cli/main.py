@@ -17,7 +17,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("design", "orchestrator.cli.design", "design the controllers of a preset into designs/<preset>/"),
     ("run", "orchestrator.cli.run", "co-simulate one scenario (every sweep axis at its first value)"),
     ("sweep", "orchestrator.cli.sweep", "co-simulate every run of a scenario's sweep"),
-    ("reproduce", "orchestrator.study.reproduce", "reproduce the paper end to end and write the report"),
+    ("reproduce", "orchestrator.cli.reproduce", "reproduce the paper end to end and write the report"),
     ("validate", "orchestrator.cli.validate", "check FMUs (FMPy's validate_fmu plus our own rules)"),
     ("export-ssp", "orchestrator.cli.export_ssp", "write a scenario as an SSP 1.0 archive"),
 )

@@ -1,4 +1,4 @@
-"""``eyecosim reproduce [--out DIR]``: the paper end to end, and its report.
+"""The paper end to end, and its report (`reproduce(out)`, the library behind ``eyecosim reproduce``).
 
 Stages (each printed with its time): build the robot and saturation FMUs; design both presets
 (`paper`: the printed models; `identified`: ours, identified on the robot FMU); build each preset's
@@ -8,14 +8,10 @@ the figures; write ``DIR/report/`` (index.html, report.md, claims.json, figures/
 Everything goes under DIR (fmus/, designs/, sweep/<preset>/, report/, and manifest.json listing every
 file), nothing elsewhere: DIR is checked and locked before any work starts (a second command on it
 is refused at once), everything is written into a staging folder beside it that replaces DIR in one
-rename at the end, so a failed, interrupted or killed reproduction leaves DIR as it was. Then, only
-if the default FMU folder (`fmibuild.paths.fmu_dir`) holds no FMU yet, the first preset's FMUs
-(DIR/fmus/<preset>/) are linked there (`fmibuild.paths.adopt_fmus`), so that `run`, `validate` and
-`export-ssp` find them without --fmu-dir; an existing build is never replaced.
+rename at the end, so a failed, interrupted or killed reproduction leaves DIR as it was.
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import os
@@ -24,9 +20,9 @@ import sys
 import time
 from pathlib import Path
 
-from fmibuild.paths import adopt_fmus, scenario_file
+from fmibuild.paths import scenario_file
 
-__all__ = ["add_arguments", "run", "reproduce", "ReproduceError", "PRESETS", "PAPER_SCENARIO",
+__all__ = ["reproduce", "ReproduceError", "PRESETS", "PAPER_SCENARIO",
            "SETTLED_SCENARIO", "LARGE_STEP_SCENARIO"]
 
 PAPER_SCENARIO = scenario_file("paper.toml")  # the checkout's scenarios/, or the wheel's copy
@@ -38,24 +34,6 @@ _CONTROLLERS = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
 
 class ReproduceError(RuntimeError):
     """A stage of the reproduction failed; the message names the stage and the cause."""
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of the `reproduce` subcommand."""
-    parser.add_argument("--out", default="results", metavar="DIR",
-                        help="where everything goes: DIR/fmus, DIR/designs, DIR/sweep, DIR/report (default: results)")
-    parser.add_argument("-j", "--jobs", type=int, default=None, metavar="N",
-                        help="worker processes for the sweeps (default: one per core)")
-    parser.add_argument("--presets", nargs="+", choices=PRESETS, default=list(PRESETS),
-                        help="design presets to reproduce (default: both)")
-    parser.add_argument("--scenario", default=str(PAPER_SCENARIO), metavar="TOML",
-                        help="the sweep scenario (default: scenarios/paper.toml)")
-    parser.add_argument("--settled-scenario", default=str(SETTLED_SCENARIO), metavar="TOML",
-                        help="the same study with every robot first at rest, run with the first preset's "
-                             "controllers (default: scenarios/paper_settled.toml)")
-    parser.add_argument("--large-step-scenario", default=str(LARGE_STEP_SCENARIO), metavar="TOML",
-                        help="the study from rest with the largest steps the workspace allows, run with the first "
-                             "preset's controllers (default: scenarios/paper_large_step.toml)")
 
 
 class _Stages:
@@ -107,7 +85,7 @@ def _build_plant(fmu_dir: Path) -> dict[str, Path]:
     from controller_fmu.fmu_build import build_native_saturation_fmu, build_saturation_fmu
     from plant_fmu.build import build_native_plant_fmu, build_plant_fmu
 
-    from orchestrator.cli.build import build_default_flavour
+    from orchestrator.fmu_build import build_default_flavour
 
     return {"DiamondRobot": build_default_flavour(build_plant_fmu, build_native_plant_fmu, fmu_dir),
             "Saturation": build_default_flavour(build_saturation_fmu, build_native_saturation_fmu, fmu_dir)}
@@ -173,7 +151,7 @@ def _build_controllers(preset: str, designs: Path, fmu_dir: Path, shared: dict[s
     """The preset's controller FMUs in fmu_dir/<preset>/, next to links to the robot and saturation."""
     from controller_fmu.fmu_build import build_controller_fmu, build_native_controller_fmu
 
-    from orchestrator.cli.build import build_default_flavour
+    from orchestrator.fmu_build import build_default_flavour
 
     target = fmu_dir / preset
     target.mkdir(parents=True, exist_ok=True)
@@ -496,25 +474,3 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
     print(f"[reproduce] report: report/index.html ({len(claims)} claims, {len(figure_list)} figures, "
           f"{total:.0f} s)", file=stream or sys.stderr)
     return written[1]
-
-
-def run(args: argparse.Namespace) -> int:
-    """Execute ``eyecosim reproduce``."""
-    if args.jobs is not None and args.jobs < 1:
-        args.parser.error(f"-j/--jobs {args.jobs}; expected an integer >= 1")
-    try:
-        index = reproduce(Path(args.out), presets=tuple(args.presets), jobs=args.jobs, scenario=Path(args.scenario),
-                          settled_scenario=Path(args.settled_scenario),
-                          large_step_scenario=Path(args.large_step_scenario))
-    except ReproduceError as exc:
-        print(f"eyecosim reproduce: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(f"\neyecosim reproduce: interrupted; '{args.out}' is unchanged", file=sys.stderr)
-        return 130
-    adopted = adopt_fmus(Path(args.out) / "fmus" / args.presets[0])
-    if adopted is not None:
-        print(f"eyecosim reproduce: the {args.presets[0]} FMUs are now the default ones, linked into {adopted}/",
-              file=sys.stderr)
-    print(index)
-    return 0
