@@ -18,6 +18,7 @@ __all__ = [
     "Reference",
     "RunConfig",
     "RunResult",
+    "ALGORITHMS",
 ]
 
 ParameterValue = Union[float, int, bool, str]
@@ -63,6 +64,10 @@ class Reference:
     params: Mapping[str, object] = field(default_factory=dict)
 
 
+#: The master algorithms a run may ask for (`orchestrator.cosim.algorithms`, one class each).
+ALGORITHMS: tuple[str, ...] = ("gauss-seidel", "jacobi", "sampled")
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """Everything one run needs. ``labels`` carries the sweep coordinates (controller, plant, ...)."""
@@ -74,7 +79,7 @@ class RunConfig:
     start_time: float
     stop_time: float
     step_size: float
-    algorithm: str = "gauss-seidel"  # or "jacobi", "sampled" (see orchestrator.cosim.master)
+    algorithm: str = "gauss-seidel"  # one of ALGORITHMS
     record: tuple[tuple[str, str], ...] = ()  # (instance, variable); empty = every output
     output_interval: int = 1  # record every n-th communication point
     labels: Mapping[str, str] = field(default_factory=dict)

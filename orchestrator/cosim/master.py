@@ -1,7 +1,7 @@
 """The co-simulation master: one `RunConfig` in, one `RunResult` out, on the FMI 2.0 C API through cffi.
 
 Per run every FMU is instantiated once, its parameters set, initialized, then stepped on the exact
-grid t_k = t0 + k·h (k an integer counter). The algorithms are one class each behind `Algorithm`:
+grid t_k = t0 + k·h (k an integer counter). The algorithms are one class each (`orchestrator.cosim.algorithms`):
 Gauss-Seidel (default) steps the instances in ``RunConfig.order``, each reading the latest outputs
 (those stepped before it already at t_{k+1}); Jacobi lets every instance read the outputs of the
 previous communication point, so a loop of two FMUs sees one extra step of delay (libcosim's and ecos'
@@ -30,12 +30,13 @@ import math
 import os
 import time as _time
 from dataclasses import dataclass
-from typing import Iterable, Protocol, Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
+from .algorithms import ALGORITHM_CLASSES, Algorithm
 from .blocks import Observer, SaturationBlock, ValueView, make_block, BlockError
-from .config import RunConfig, RunResult
+from .config import ALGORITHMS, RunConfig, RunResult
 from .fmi2_cffi import FmiCallError, FmiFailure, Fmi2Instance, RealBuffer, callback_functions, clear_log, fatal_count, ffi
 from .fmu_files import FmuFileError, FmuInfo, check_fmu, extract_fmu
 
@@ -44,20 +45,14 @@ __all__ = [
     "FmiFailure",
     "NonFiniteValueError",
     "RunConfigError",
-    "Algorithm",
-    "GaussSeidel",
-    "Jacobi",
-    "Sampled",
     "check_run_config",
     "simulate",
     "run_safely",
     "failure_reason",
     "time_grid",
     "fatal_count",
-    "ALGORITHMS",
 ]
 
-ALGORITHMS = ("gauss-seidel", "jacobi", "sampled")
 
 
 class RunConfigError(ValueError):
@@ -375,6 +370,10 @@ class _Run:
             else:
                 flat[tgt] = extra[k]
 
+    def non_finite(self, lo: int, hi: int, t: float) -> None:
+        """`NonFiniteValueError` for the first NaN / inf among ``values[lo:hi]`` (read at ``t``)."""
+        _non_finite(self.values, self.names, lo, hi, t)
+
     def read(self, inst: _Instance, buffer: RealBuffer, get, t: float) -> None:
         """``get()`` (a bound fmi2GetReal into ``buffer``), then `NonFiniteValueError` for a NaN / inf."""
         status = get()
@@ -440,170 +439,6 @@ class _Run:
         self.fmu_time += _time.perf_counter() - tic
 
 
-# ---- the algorithms -------------------------------------------------------------------------------------
-
-class Algorithm(Protocol):
-    """How a run steps its instances from t_0 to t_N and when the observers see the values."""
-
-    name: str
-    # direct-feedthrough outputs are recorded with the inputs (the value applied from t_k on)
-    feedthrough_at_point: bool
-
-    def after_initialization(self, run: _Run) -> None:
-        """Observer calls right after the initial exchange (its outputs are already given)."""
-
-    def run(self, run: _Run) -> None:
-        """Steps k = 0 … N-1 with the observer calls, then the final exchange of the inputs at t_N."""
-
-
-class GaussSeidel:
-    """In order, each instance gets its inputs from the latest outputs, steps, and is read at t_{k+1}."""
-
-    name = "gauss-seidel"
-    feedthrough_at_point = False
-
-    def after_initialization(self, run: _Run) -> None:
-        pass
-
-    def run(self, run: _Run) -> None:
-        instances, values, names, flat, act = run.instances, run.values, run.names, run.flat, run.act
-        t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
-        perf, isfinite = _time.perf_counter, math.isfinite
-        fmu_time = 0.0
-        for k in range(n_steps):
-            t = t0 + k * h
-            t_next = t0 + (k + 1) * h
-            failures: list[FmiFailure] = []
-            for inst in instances:
-                for tgt, src in inst.copies:  # the exchange (run.exchange), inline
-                    flat[tgt] = flat[src]
-                if inst.actions:
-                    act(inst, k)
-                tic = perf()
-                try:
-                    if inst.n_in:
-                        status = inst.set_inputs()
-                        if status:
-                            inst.raise_for("fmi2SetReal", status)
-                    status = inst.step(t, h, 1)
-                    if status:
-                        inst.raise_for("fmi2DoStep", status)
-                    if inst.n_out:
-                        status = inst.get_outputs()
-                        if status:
-                            inst.raise_for("fmi2GetReal", status)
-                        out = inst.outputs
-                        if not isfinite(out.values[0] if out.n == 1 else sum(out.values)):
-                            _non_finite(values, names, out.lo, out.hi, t_next)
-                except FmiCallError as exc:
-                    failures.extend(exc.failures)
-                    if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
-                        fmu_time += perf() - tic
-                        break
-                fmu_time += perf() - tic
-            if failures:
-                raise FmiCallError(failures, t)
-            if k % interval == 0:
-                run.inputs_at(k // interval)
-            if (k + 1) % interval == 0:
-                run.outputs_at((k + 1) // interval)
-        # final exchange: the inputs at t_N (recorded, not stepped)
-        for inst in instances:
-            run.exchange(inst, n_steps)
-        if n_steps % interval == 0:
-            run.inputs_at(n_steps // interval)
-        run.fmu_time += fmu_time
-
-
-class Jacobi:
-    """Every instance steps on the outputs of the previous point; then all are read, then all set."""
-
-    name = "jacobi"
-    feedthrough_at_point = False
-
-    def after_initialization(self, run: _Run) -> None:
-        run.inputs_at(0)
-
-    def run(self, run: _Run) -> None:
-        instances, exchange, read, step_all, set_inputs = run.instances, run.exchange, run.read, run.step_all, run.set_inputs
-        t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
-        perf = _time.perf_counter
-        fmu_time = 0.0
-        for k in range(n_steps):
-            t = t0 + k * h
-            t_next = t0 + (k + 1) * h
-            tic = perf()
-            step_all(t)
-            for inst in instances:
-                if inst.n_out:
-                    read(inst, inst.outputs, inst.get_outputs, t_next)
-            fmu_time += perf() - tic
-            for inst in instances:
-                exchange(inst, k + 1)
-            tic = perf()
-            if k + 1 < n_steps:
-                for inst in instances:
-                    set_inputs(inst)
-            fmu_time += perf() - tic
-            if (k + 1) % interval == 0:
-                row = (k + 1) // interval
-                for obs in run.observers:
-                    obs.outputs_at(row, run.view)
-                    obs.inputs_at(row, run.view)
-        run.fmu_time += fmu_time
-
-
-class Sampled:
-    """At t_k: inputs set in order, direct-feedthrough outputs read; all step; the others read at t_{k+1}."""
-
-    name = "sampled"
-    feedthrough_at_point = True
-
-    def after_initialization(self, run: _Run) -> None:
-        pass
-
-    def run(self, run: _Run) -> None:
-        instances, read, step_all, flat, act = run.instances, run.read, run.step_all, run.flat, run.act
-        t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
-        perf = _time.perf_counter
-        fmu_time = 0.0
-        for k in range(n_steps):
-            t = t0 + k * h
-            t_next = t0 + (k + 1) * h
-            tic = perf()
-            for inst in instances:  # run.resolve_point(k, t), inline
-                for tgt, src in inst.copies:
-                    flat[tgt] = flat[src]
-                if inst.actions:
-                    act(inst, k)
-                if inst.n_in:
-                    status = inst.set_inputs()
-                    if status:
-                        inst.raise_for("fmi2SetReal", status)
-                if inst.n_direct:
-                    read(inst, inst.direct, inst.get_direct, t)
-            if k % interval == 0:
-                run.inputs_at(k // interval)
-            try:
-                step_all(t)
-            except FmiCallError:
-                run.fmu_time += fmu_time + perf() - tic
-                raise
-            for inst in instances:
-                if inst.n_other:
-                    read(inst, inst.other, inst.get_other, t_next)
-            fmu_time += perf() - tic
-            if (k + 1) % interval == 0:
-                run.outputs_at((k + 1) // interval)
-        run.resolve_point(n_steps, t0 + n_steps * h)  # the values at t_N (recorded, not stepped)
-        if n_steps % interval == 0:
-            run.inputs_at(n_steps // interval)
-        run.fmu_time += fmu_time
-
-
-_ALGORITHM_CLASSES = {cls.name: cls for cls in (GaussSeidel, Jacobi, Sampled)}
-
-
 # ---- the run ------------------------------------------------------------------------------------------
 
 def _open_instances(config: RunConfig, order: list[str], layout: _Layout, values: np.ndarray, plan,
@@ -632,7 +467,7 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
     """Run one configuration; raises `RunConfigError`, `FmiCallError`, `NonFiniteValueError`, `FmuFileError`."""
     wall_start = _time.perf_counter()
     infos = check_run_config(config)
-    algorithm: Algorithm = _ALGORITHM_CLASSES[config.algorithm]()
+    algorithm: Algorithm = ALGORITHM_CLASSES[config.algorithm]()
     n_steps = time_grid(config.start_time, config.stop_time, config.step_size)
     t0, h = float(config.start_time), float(config.step_size)
     interval = config.output_interval
