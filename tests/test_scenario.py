@@ -13,6 +13,7 @@ from orchestrator.cosim.config import RunConfig, Saturation
 from orchestrator.scenario import (BUILTIN_FMUS, SCHEMA, ScenarioError,
                                    check_against_model_descriptions, expand_runs, load_scenario,
                                    parse_scenario, schema_markdown)
+from plant_fmu import variants
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -78,10 +79,6 @@ def _load(workdir, text, name="s.toml"):
 def _mutate(old, new):
     assert old in BASE, old
     return BASE.replace(old, new, 1)
-
-
-def _variants_or_skip():
-    return pytest.importorskip("plant_fmu.variants")
 
 
 # (case, replaced text, replacement, field named in the message, more of the message)
@@ -345,7 +342,6 @@ def test_step_count_tolerance(workdir):
 
 
 def test_plant_axis_uses_the_seeded_variants(workdir):
-    variants = _variants_or_skip()
     text = _mutate('"plant.Kp1" = [30.0, 32.32]', 'plant = ["nominal", "pert03"]')
     runs = expand_runs(_load(workdir, text))
     expected = dict(variants.plant_variants())
@@ -356,7 +352,6 @@ def test_plant_axis_uses_the_seeded_variants(workdir):
 
 
 def test_unknown_plant_variant(workdir):
-    _variants_or_skip()
     text = _mutate('"plant.Kp1" = [30.0, 32.32]', 'plant = ["nominal", "pert99"]')
     with pytest.raises(ScenarioError, match=r"field 'sweep.plant\[1\]': unknown plant variant 'pert99'"):
         _load(workdir, text)
@@ -366,7 +361,6 @@ def test_unknown_plant_variant(workdir):
 
 
 def test_paper_scenario_expands_to_480_runs(workdir):
-    variants = _variants_or_skip()
     scenario = load_scenario(ROOT / "scenarios" / "paper.toml", fmu_dir=workdir / "fmus")
     runs = expand_runs(scenario)
     assert len(runs) == 5 * 16 * 3 * 2
@@ -398,7 +392,6 @@ def test_example_scenarios_load(workdir, name):
 
 
 def test_csv_example_scenario_loads(workdir):
-    _variants_or_skip()
     runs = expand_runs(load_scenario(ROOT / "scenarios" / "csv_trajectory.toml",
                                      fmu_dir=workdir / "fmus"))
     assert len(runs) == 6
@@ -483,7 +476,6 @@ def test_swept_controller_slot_needs_no_own_file(workdir):
 
 
 def test_monte_carlo_plant_axis(workdir):
-    variants = _variants_or_skip()
     text = _mutate('"plant.Kp1" = [30.0, 32.32]', 'plant = ["nominal", "monte_carlo:3:7"]')
     runs = expand_runs(_load(workdir, text))
     drawn = variants.monte_carlo_variants(3, 7)

@@ -1,13 +1,16 @@
-"""Scenario files (TOML) and their runs: `load_scenario`, `expand_runs`, the lazy `run_space.RunSpace`.
+"""Scenario files (TOML) and their runs, the package's API (the names below).
 
-The names below are the package's API; the submodules hold them (`parse`).
+`schema` (the format as data, `ScenarioError`), `parse` (`load_scenario`, `parse_scenario` -> `Scenario`),
+`variants` (the robots of the plant axis, lazily drawn), `expand` (`run_of`, `expand_runs`), `checks`
+(against the FMUs' model descriptions), `run_space` (the lazy sequence of a huge sweep's runs).
 """
-from .parse import (ALGORITHMS, BUILTIN_FMUS, DEFAULT_FMU_DIR, SCHEMA, Field, SaturationLevel, Scenario,
-                    ScenarioConnection, ScenarioError, SweepAxis, check_against_model_descriptions, expand_runs,
-                    load_scenario, parse_scenario, run_of, schema_markdown)
+from .checks import check_against_model_descriptions
+from .expand import expand_runs, run_of
+from .parse import SaturationLevel, Scenario, ScenarioConnection, SweepAxis, load_scenario, parse_scenario
+from .schema import ALGORITHMS, BUILTIN_FMUS, SCHEMA, Field, ScenarioError, schema_markdown
 
 __all__ = [
-    "ScenarioError", "Field", "SCHEMA", "BUILTIN_FMUS", "ALGORITHMS", "DEFAULT_FMU_DIR", "SaturationLevel",
+    "ScenarioError", "Field", "SCHEMA", "BUILTIN_FMUS", "ALGORITHMS", "SaturationLevel",
     "SweepAxis", "ScenarioConnection", "Scenario", "load_scenario", "parse_scenario", "expand_runs", "run_of",
     "check_against_model_descriptions", "schema_markdown",
 ]

@@ -27,7 +27,7 @@ class RunSpace(Sequence):
     """Every run of ``scenario``'s sweep, built on demand (see the module docstring)."""
 
     def __init__(self, scenario):
-        from .parse import _base_labels
+        from .expand import _base_labels
 
         self.scenario = scenario
         self.sizes = tuple(len(axis.values) for axis in scenario.axes)
@@ -49,7 +49,7 @@ class RunSpace(Sequence):
         return tuple(reversed(digits))
 
     def _run(self, combination) -> RunConfig:
-        from .parse import run_of
+        from .expand import run_of
 
         return run_of(self.scenario, combination, self._base_labels)
 
