@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from orchestrator.cosim.master import simulate
-from orchestrator.interop.ssp import as_components, export_ssp
+from orchestrator.interop.ssp import as_components
+from orchestrator.interop.ssp_export import export_ssp
 
 from interop_fmus import DESIGNS, build_interop_fmus, closed_loop_run
 

@@ -530,7 +530,7 @@ def test_a_shipped_fmu_goes_to_the_private_cache_and_a_changed_copy_is_rewritten
 
 def test_ssp_extraction_and_reference_fmu_use_private_folders(tmp_path, monkeypatch):
     from fmibuild import build as fmibuild_build
-    from orchestrator.interop import ssp
+    from orchestrator.interop import ssp_load as ssp
     from orchestrator.reference_fmu import build as reference_build
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
@@ -581,7 +581,8 @@ _SSD = """<?xml version="1.0" encoding="UTF-8"?>{doctype}
 
 
 def test_an_ssp_with_a_dtd_or_an_oversized_fmu_is_refused(tmp_path, monkeypatch):
-    from orchestrator.interop.ssp import SspError, load_ssp
+    from orchestrator.interop.ssp import SspError
+    from orchestrator.interop.ssp_load import load_ssp
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     bomb = tmp_path / "bomb.ssp"
@@ -600,7 +601,8 @@ def test_an_ssp_with_a_dtd_or_an_oversized_fmu_is_refused(tmp_path, monkeypatch)
 
 
 def test_an_ssp_whose_fmu_has_a_dtd_is_refused_before_fmpy_reads_it(tmp_path, monkeypatch):
-    from orchestrator.interop.ssp import SspError, load_ssp
+    from orchestrator.interop.ssp import SspError
+    from orchestrator.interop.ssp_load import load_ssp
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     inner = make_fmu(tmp_path / "Big.fmu", md=_BILLION_LAUGHS)

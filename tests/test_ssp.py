@@ -17,7 +17,9 @@ from orchestrator.cosim.config import Connection, RunConfig, Saturation
 from orchestrator.cosim.master import simulate
 from orchestrator.cosim.references import make_signal
 from orchestrator.reference_fmu.signals import RUNTIME_KINDS, RuntimeSignalError, runtime_signal
-from orchestrator.interop.ssp import PARAMETER_SET, SSD_NAME, SspError, as_components, export_ssp, load_ssp
+from orchestrator.interop.ssp import PARAMETER_SET, SSD_NAME, SspError, as_components
+from orchestrator.interop.ssp_export import export_ssp
+from orchestrator.interop.ssp_load import load_ssp
 
 from interop_fmus import build_interop_fmus, closed_loop_run
 

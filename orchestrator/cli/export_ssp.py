@@ -2,7 +2,7 @@
 
 The archive holds the FMUs, a Saturation.fmu instance per pair of saturated connections, a
 Reference.fmu instance per reference signal, one .ssv per component and the default experiment
-(see `orchestrator.interop.ssp`). ``eyecosim run F.ssp`` reads it back (`orchestrator.interop.ssp.load_ssp`).
+(see `orchestrator.interop.ssp`). ``eyecosim run F.ssp`` reads it back (`orchestrator.interop.ssp_load.load_ssp`).
 """
 from __future__ import annotations
 
@@ -28,7 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Export the chosen run; errors go through the parser (exit code 2) with the file named."""
     from orchestrator.scenario import ScenarioError, expand_runs, load_scenario
-    from orchestrator.interop.ssp import SspError, default_saturation_fmu, export_ssp
+    from orchestrator.interop.ssp import SspError, default_saturation_fmu
+    from orchestrator.interop.ssp_export import export_ssp
 
     parser = getattr(args, "parser", None)
 

@@ -1,7 +1,7 @@
 """An ``.ssp`` as the input of ``eyecosim run`` / ``eyecosim sweep``: `prepare_ssp` -> `sweep.Prepared`.
 
 `orchestrator.sweep.pipeline.prepare` hands a path ending in ``.ssp`` here. The archive becomes one run
-(`orchestrator.interop.ssp.load_ssp`: a file we exported runs exactly as the run it came from) wrapped in a
+(`orchestrator.interop.ssp_load.load_ssp`: a file we exported runs exactly as the run it came from) wrapped in a
 one-run `Scenario`, so the pipeline writes the same results, metrics and manifest as for a TOML
 scenario (the manifest's scenario text is the archive's SystemStructure.ssd).
 """
@@ -19,7 +19,8 @@ def prepare_ssp(path: str | os.PathLike):
     from orchestrator.cosim.fmu_files import check_fmu
     from orchestrator.cosim.master import check_run_config
     from orchestrator.scenario import Scenario, ScenarioConnection, ScenarioError
-    from .ssp import SSD_NAME, SspError, load_ssp
+    from .ssp import SSD_NAME, SspError
+    from .ssp_load import load_ssp
     from orchestrator.sweep.pipeline import Prepared
 
     try:

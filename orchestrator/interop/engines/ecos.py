@@ -3,7 +3,7 @@
 ecos's fixed-step master steps every model from t_k to t_{k+1} and then transfers the connections,
 so, like libcosim, every connection is one communication step late (our ``jacobi``). A `RunConfig`
 runs as `orchestrator.interop.ssp.as_components(run)`; an ``.ssp`` as ecos loads it (``step_size`` taken from
-the file's own annotation through `orchestrator.interop.ssp.load_ssp`). Values are read by a post-step
+the file's own annotation through `orchestrator.interop.ssp_load.load_ssp`). Values are read by a post-step
 listener, so every communication point is recorded.
 
 The ``ecos`` command-line program shipped in ``ecospy/binaries`` is a process without Python: it can
@@ -62,7 +62,8 @@ def simulate_ecos(run: RunConfig | str | os.PathLike, *, saturation_fmu: str | o
         from .common import run_isolated
 
         return run_isolated(ENGINE, simulate_ecos, run, saturation_fmu=saturation_fmu, reference_fmu=reference_fmu)
-    from orchestrator.interop.ssp import PARAMETER_SET, as_components, load_ssp, parameter_set_names
+    from orchestrator.interop.ssp import PARAMETER_SET, as_components
+    from orchestrator.interop.ssp_load import load_ssp, parameter_set_names
 
     wall_start = _time.perf_counter()
     ecos_lib = _ecos()
@@ -191,7 +192,8 @@ def simulate_ecos_cli(ssp_path: str | os.PathLike, record, *, clean_environment:
     CSV holds reals with 6 decimals (``std::to_string``), and it writes no row for the stop time
     itself (so we ask for half a step more); values are read after the connections are transferred.
     """
-    from orchestrator.interop.ssp import PARAMETER_SET, load_ssp, parameter_set_names
+    from orchestrator.interop.ssp import PARAMETER_SET
+    from orchestrator.interop.ssp_load import load_ssp, parameter_set_names
 
     wall_start = _time.perf_counter()
     ssp_path = Path(ssp_path).resolve()

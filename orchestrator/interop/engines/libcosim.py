@@ -4,7 +4,7 @@ libcosim's fixed-step algorithm steps every FMU from t_k to t_{k+1}, then copies
 connected inputs: every connection is one communication step late, as in our ``jacobi`` master.
 A `RunConfig` runs as `orchestrator.interop.ssp.as_components(run)` (saturation blocks and references as
 Saturation / Reference FMU instances); an ``.ssp`` runs as libcosim loads it
-(``CosimExecution.from_ssp_file`` with the step size `orchestrator.interop.ssp.load_ssp` finds in it).
+(``CosimExecution.from_ssp_file`` with the step size `orchestrator.interop.ssp_load.load_ssp` finds in it).
 Time is integer nanoseconds in libcosim, so the step size and start time must be whole nanoseconds.
 """
 from __future__ import annotations
@@ -83,7 +83,8 @@ def simulate_libcosim(run: RunConfig | str | os.PathLike, *, saturation_fmu: str
     from libcosimpy.CosimObserver import CosimObserver
     from libcosimpy.CosimSlave import CosimLocalSlave
 
-    from orchestrator.interop.ssp import as_components, load_ssp
+    from orchestrator.interop.ssp import as_components
+    from orchestrator.interop.ssp_load import load_ssp
 
     wall_start = _time.perf_counter()
     lib, last_error = _lib()
