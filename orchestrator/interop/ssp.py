@@ -210,5 +210,3 @@ def _variable_unit(variable) -> str | None:
         return variable.unit
     declared = getattr(variable, "declaredType", None)
     return getattr(declared, "unit", None) if declared is not None else None
-
-

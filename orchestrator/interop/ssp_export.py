@@ -212,5 +212,3 @@ def export_ssp(run: RunConfig, out: str | os.PathLike, *, saturation_fmu: str | 
                 if name not in archive.namelist():
                     archive.write(path, name)
     return out
-
-

@@ -129,5 +129,3 @@ def check_against_model_descriptions(
             lookup(*variable, _join("simulation.record", index), (), "variable")
     if problems:
         raise ScenarioError(scenario_file, problems)
-
-

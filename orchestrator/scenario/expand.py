@@ -80,5 +80,3 @@ def _base_labels(scenario: Scenario) -> dict[str, str]:
         "saturation": ",".join(sorted(fixed_blocks)) if fixed_blocks else "none",
         "reference": next(iter(scenario.reference_sets), ""),
     }
-
-

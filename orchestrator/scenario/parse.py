@@ -554,5 +554,3 @@ class _Builder:
             reference_sets=sets, axes=tuple(axes), controller_instance=controller_instance,
             plant_instance=plant_instance, fmu_dir=str(self.fmu_dir),
             run_timeout=float(self.sim["run_timeout"]) if "run_timeout" in self.sim else None)
-
-

@@ -388,4 +388,3 @@ def schema_markdown() -> str:
         for pname, meaning in params.items():
             rows.append(f"| `{kind}` | `{pname}` | {meaning} |")
     return "\n".join(rows) + "\n"
-

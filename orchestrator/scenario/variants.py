@@ -93,5 +93,3 @@ class _Chain(Sequence):
 
 
 LAZY_MONTE_CARLO_FROM = 10_000  # robots; a larger monte_carlo:N:seed is drawn on demand
-
-
