@@ -101,6 +101,33 @@ def test_mat_round_trip_structs_with_valid_matlab_names(tmp_path):
     assert data[names["PID__pert03__sat_none"]]["error"] == "run 'x': FmiCallError: boom"
 
 
+def _same(a, b) -> bool:
+    """Two loadmat values equal bit for bit (structs field by field, object arrays item by item)."""
+    if not isinstance(a, np.ndarray):
+        return type(a) is type(b) and a == b
+    if a.dtype != b.dtype or a.shape != b.shape:
+        return False
+    if a.dtype.names:
+        return all(_same(a[n][i], b[n][i]) for n in a.dtype.names for i in np.ndindex(a.shape))
+    if a.dtype == object:
+        return all(_same(a[i], b[i]) for i in np.ndindex(a.shape))
+    return a.tobytes() == b.tobytes()
+
+
+def test_mat_file_reads_back_as_scipy_savemat_s(tmp_path, monkeypatch):
+    """The threaded writer's file holds what savemat's holds (only zlib's level differs)."""
+    results = [_result("Hinf__nominal__sat_0.5", n=5000), _result("9lives-run", seed=2), _failed()]
+    write_mat(results, tmp_path / "ours.mat")
+
+    def unavailable(handle):
+        raise ImportError("scipy's writer moved")
+    monkeypatch.setattr(export, "_CompressedMatWriter", unavailable)
+    write_mat(results, tmp_path / "savemat.mat")
+    ours, reference = (scipy.io.loadmat(tmp_path / name) for name in ("ours.mat", "savemat.mat"))
+    assert ours.keys() == reference.keys()
+    assert all(_same(ours[k], reference[k]) for k in ours if not k.startswith("__"))
+
+
 @pytest.mark.parametrize("text, expected", [
     ("plant.y1", "plant_y1"), ("1st", "r_1st"), ("_x", "r__x"), ("a" * 80, "a" * 63), ("é-ß", "r____"),
 ])
@@ -156,10 +183,10 @@ def _hdf5_interrupted(tmp_path, monkeypatch):
 
 
 def _mat_interrupted(tmp_path, monkeypatch):
-    def partial_then_interrupt(handle, *args, **kwargs):
-        handle.write(b"MATLAB 5.0 MAT-file, partial")
+    def partial_then_interrupt(self, content):
+        self.handle.write(b"MATLAB 5.0 MAT-file, partial")
         raise KeyboardInterrupt
-    monkeypatch.setattr(scipy.io, "savemat", partial_then_interrupt)
+    monkeypatch.setattr(export._CompressedMatWriter, "write", partial_then_interrupt)
     write_mat([_result()], tmp_path / "out")
 
 
