@@ -30,7 +30,7 @@ from .factors import FACTORS, PERTURBATION_FACTORS, link_factors
 from .robot import INPUT_MODE_SETPOINT, Plant, PlantConfig
 from .variants import PERTURBATION_RANGE
 
-__all__ = ["Sag", "Corner", "FreeResponseError", "free_response", "gravity_sag", "static_sag", "gravity_sensitivities",
+__all__ = ["Sag", "Corner", "FreeResponseError", "inner_loop_channels", "free_response", "gravity_sag", "static_sag", "gravity_sensitivities",
            "worst_corner", "SAG_TIME", "SAG_STEP"]
 
 #: The free run's length [s] and communication step [s]: the paper's 3 s runs at 1 kHz.
@@ -71,6 +71,15 @@ def _from_rest(config: PlantConfig) -> PlantConfig:
             raise FreeResponseError(f"free response from rest: PlantConfig.{name} = "
                                     f"{getattr(config, name)!r}; expected {expected!r}")
     return config
+
+
+def inner_loop_channels(config: PlantConfig | None = None) -> tuple[tuple[tuple[float, ...], tuple[float, ...]], ...]:
+    """Per channel (φ, γ) the transfer function u → y of the nominal robot under its IDC + PD, as
+    (numerator, denominator) coefficients in descending powers of s: Kp/(s² + Kd s + Kp). The IDC
+    cancels the nominal dynamics exactly, so this is the nominal robot, not a linearization."""
+    cfg = config if config is not None else PlantConfig()
+    return (((float(cfg.Kp1),), (1.0, float(cfg.Kd1), float(cfg.Kp1))),
+            ((float(cfg.Kp2),), (1.0, float(cfg.Kd2), float(cfg.Kp2))))
 
 
 def free_response(config: PlantConfig | None = None, t_end: float = SAG_TIME, h: float = SAG_STEP,

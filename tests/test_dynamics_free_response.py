@@ -14,8 +14,8 @@ from plant_fmu.datasheet import load_datasheet
 from plant_fmu.dynamics import ReferenceDynamics
 from plant_fmu.factors import FACTORS, PERTURBATION_FACTORS
 from plant_fmu.free_response import (FreeResponseError, Sag, free_response, gravity_sag, gravity_sensitivities,
-                                     static_sag, worst_corner)
-from plant_fmu.robot import PlantConfig
+                                     inner_loop_channels, static_sag, worst_corner)
+from plant_fmu.robot import Plant, PlantConfig
 from plant_fmu.variants import PERTURBATION_RANGE, plant_variants
 
 SHEET = load_datasheet()
@@ -28,7 +28,7 @@ def _config(name: str) -> PlantConfig:
 
 
 def _reference_equilibrium(config: PlantConfig) -> tuple[float, float]:
-    """X − X0 solving M̂(X) Kp (X0 − X) = G(X) − Ĝ(X) with the general formulation, by bisection-free
+    """X − X0 solving M̂(X) Kp (X0 − X) = G(X) − Ĝ(X) with the general formulation, by the
     fixed-point iteration X ← X0 − (M̂ Kp)⁻¹ (G − Ĝ)(X) (a contraction: |G − Ĝ|' ≪ M̂ Kp)."""
     robot = ReferenceDynamics(SHEET, config.link_factors())
     nominal = ReferenceDynamics(SHEET)
@@ -137,3 +137,26 @@ def test_a_configuration_that_is_not_a_free_response_from_rest_is_named():
         gravity_sag(t_end=0.0)
     with pytest.raises(FreeResponseError, match=r"channel = 3"):
         gravity_sensitivities(3)
+
+
+def _second_order_step(kp: float, kd: float, t: float) -> float:
+    """Unit-step response of Kp/(s² + Kd s + Kp) (underdamped: Kd² < 4 Kp), closed form."""
+    sigma, omega = kd / 2.0, math.sqrt(kp - kd * kd / 4.0)
+    return 1.0 - math.exp(-sigma * t) * (math.cos(omega * t) + sigma / omega * math.sin(omega * t))
+
+
+@pytest.mark.parametrize("channel", [1, 2])
+def test_the_nominal_robot_is_its_inner_loop_transfer_function(channel):
+    (num, den), other = inner_loop_channels()[channel - 1], inner_loop_channels()[2 - channel]
+    kp, kd = num[0], den[1]
+    assert den == (1.0, kd, kp) and other[1][0] == 1.0
+    plant = Plant(PlantConfig())
+    step, h = 0.05, 1e-3
+    for k in range(1, 1501):
+        plant.do_step(h, step if channel == 1 else 0.0, step if channel == 2 else 0.0)
+        expected = step * _second_order_step(kp, kd, k * h)
+        y, cross = (plant.y1, plant.y2) if channel == 1 else (plant.y2, plant.y1)
+        # RK4 at ρ·dt ≪ 0.1 errs by < 1e-10 relative over 1.5 s (docs/model.md, substep rule); the
+        # exact IDC leaves the other channel at rounding level (Ẍ_other = 0 up to a few ulps of G).
+        assert y == pytest.approx(expected, abs=1e-10)
+        assert abs(cross) < 1e-13
