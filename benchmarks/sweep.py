@@ -74,7 +74,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     from orchestrator.sweep.executors import LocalExecutor, Progress
-    from orchestrator.sweep.pipeline import Prepared, SweepResult, execute, prepare
+    from orchestrator.scenario.prepared import Prepared
+    from orchestrator.sweep.pipeline import SweepResult, execute, prepare
 
     if args.toy:
         scratch = tempfile.TemporaryDirectory(prefix="eyecosim-bench-")  # removed at exit

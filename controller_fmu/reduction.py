@@ -67,11 +67,15 @@ def _complex_modal(K: StateSpaceData) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 #: Largest rounding amplification `modal_realization` accepts from the modal form: the sum of the
 #: modes' DC-gain magnitudes sum |b_i c_i / Re l_i| over the balanced bound 2 sum(sigma_i) (which
-#: bounds the states' weighted sum in a balanced realization). Rounding in the state update reaches
-#: u amplified by about this ratio, so 1e3 keeps it within 1e3 eps ~ 2e-13 relative; nearly coincident
-#: poles with large cancelling residues (a tuned order-4 controller had 2.2e9 residues, ratio ~1e6,
-#: making u depend on ulp-level changes of h at 1e-8) get a Gramian-balanced realization instead.
-MAX_MODAL_AMPLIFICATION = 1e3
+#: bounds the states' weighted sum in a balanced realization, where the ratio is ~1). Any relative
+#: perturbation of the state update reaches u amplified by about this ratio: rounding (eps), and the
+#: step size a host hands over, which hosts that take h as a difference of two double time points
+#: (libcosim) perturb by up to ulp(t)/h (5.6e-14 at t = 0.4 s, h = 1 ms). With nearly coincident
+#: poles and large cancelling residues the ratio grows: a tuned order-4 controller (poles -161.805 and
+#: -161.808, residues +-9.4e7) had 111, and its u differed by 8e-11 between libcosim and our master;
+#: balanced, by 1e-14. So the modal form is kept only when it is about as well conditioned as the
+#: balanced one; otherwise the Gramian-balanced realization is shipped.
+MAX_MODAL_AMPLIFICATION = 2.0
 
 
 def modal_realization(K) -> StateSpaceData:

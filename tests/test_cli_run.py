@@ -213,12 +213,9 @@ def test_interrupted_sweep_writes_nothing(tmp_path, fmu_dir, capsys, monkeypatch
 
 
 def test_manifest_seeds_come_from_the_variants_and_the_scenario():
-    import inspect
-
     from orchestrator.sweep.pipeline import scenario_seeds
-    from plant_fmu.variants import plant_variants
+    from plant_fmu.variants import VARIANT_SEED as default
 
-    default = inspect.signature(plant_variants).parameters["seed"].default
     assert scenario_seeds('[sweep]\nplant = ["nominal", "monte_carlo:20:7", "monte_carlo:5:99"]\n') == {
         "plant_variants": default, "monte_carlo": [7, 99]}
     assert scenario_seeds('[sweep]\nplant = "all"\n') == {"plant_variants": default}

@@ -1,4 +1,4 @@
-"""An ``.ssp`` as the input of ``eyecosim run`` / ``eyecosim sweep``: `prepare_ssp` -> `sweep.Prepared`.
+"""An ``.ssp`` as the input of ``eyecosim run`` / ``eyecosim sweep``: `prepare_ssp` -> `scenario.prepared.Prepared`.
 
 `orchestrator.sweep.pipeline.prepare` hands a path ending in ``.ssp`` here. The archive becomes one run
 (`orchestrator.interop.ssp_load.load_ssp`: a file we exported runs exactly as the run it came from) wrapped in a
@@ -11,18 +11,19 @@ import os
 import zipfile
 from pathlib import Path
 
+from orchestrator.cosim.fmu_files import check_fmu
+from orchestrator.cosim.master import check_run_config
+from orchestrator.scenario import Scenario, ScenarioConnection, ScenarioError
+from orchestrator.scenario.prepared import Prepared
+
+from .ssp import SSD_NAME, SspError
+from .ssp_load import load_ssp
+
 __all__ = ["prepare_ssp"]
 
 
-def prepare_ssp(path: str | os.PathLike):
+def prepare_ssp(path: str | os.PathLike) -> Prepared:
     """Load and check an SSP archive as a one-run scenario; `SspError` becomes `ScenarioError`."""
-    from orchestrator.cosim.fmu_files import check_fmu
-    from orchestrator.cosim.master import check_run_config
-    from orchestrator.scenario import Scenario, ScenarioConnection, ScenarioError
-    from .ssp import SSD_NAME, SspError
-    from .ssp_load import load_ssp
-    from orchestrator.sweep.pipeline import Prepared
-
     try:
         run = load_ssp(path)
         with zipfile.ZipFile(path) as archive:

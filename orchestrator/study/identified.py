@@ -22,7 +22,6 @@ consumes; `cross_coupling_response` gives the data of the paper's Fig. 3.
 from __future__ import annotations
 
 import functools
-import inspect
 import math
 import os
 from pathlib import Path
@@ -30,8 +29,6 @@ from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
-
-from fmibuild.paths import fmu_dir
 
 from controller_fmu.identification import (
     IdentificationError,
@@ -43,6 +40,13 @@ from controller_fmu.identification import (
     second_order_from_step,
     weight_bound_margin,
 )
+from controller_fmu.problem import ChannelProblem, DesignProblem
+from fmibuild.paths import fmu_dir
+from orchestrator.cosim.config import FmuInstance, Reference, RunConfig
+from orchestrator.cosim.fmu_files import sha256_of
+from orchestrator.cosim.master import simulate
+from plant_fmu.robot import Plant, PlantConfig
+from plant_fmu.variants import VARIANT_SEED, plant_variants
 
 __all__ = [
     "CHANNELS",
@@ -170,8 +174,6 @@ def _eval_signal(kind: str, params: dict, t: np.ndarray) -> np.ndarray:
 
 
 def _pure_model_runner() -> _Runner:
-    from plant_fmu.robot import Plant, PlantConfig
-
     def run(name, parameters, inputs, h, t_end):
         n = _check_grid(h, t_end)
         plant = Plant(PlantConfig.from_parameters(dict(parameters)))
@@ -190,9 +192,6 @@ def _pure_model_runner() -> _Runner:
 
 
 def _fmu_runner(path: str) -> _Runner:
-    from orchestrator.cosim.config import FmuInstance, Reference, RunConfig
-    from orchestrator.cosim.master import simulate
-
     def run(name, parameters, inputs, h, t_end):
         _check_grid(h, t_end)
         config = RunConfig(
@@ -218,8 +217,6 @@ def _backend(plant_fmu_path) -> tuple[_Runner, dict]:
     path = os.fspath(plant_fmu_path)
     if not os.path.isfile(path):
         raise IdentificationError(f"robot identification: plant FMU {path!r} does not exist (build it with `eyecosim build`)")
-    from orchestrator.cosim.fmu_files import sha256_of
-
     return _fmu_runner(path), {
         "backend": "FMU via orchestrator.cosim.master",
         "fmu": os.path.basename(path),
@@ -229,11 +226,8 @@ def _backend(plant_fmu_path) -> tuple[_Runner, dict]:
 
 def _variants(variants) -> tuple[list[tuple[str, dict]], dict]:
     if variants is None:
-        from plant_fmu import variants as variants_module
-
-        chosen = list(variants_module.plant_variants())
-        seed = inspect.signature(variants_module.plant_variants).parameters["seed"].default
-        info = {"variants": "plant_fmu.variants.plant_variants()", "variants_seed": seed}
+        chosen = list(plant_variants())
+        info = {"variants": "plant_fmu.variants.plant_variants()", "variants_seed": VARIANT_SEED}
     else:
         chosen = list(variants)
         info = {"variants": "given", "variants_seed": None}
@@ -391,15 +385,11 @@ def identified_problem(result: IdentificationResult | None = None, alpha=(0.018,
     `default_plant_fmu()` when it is built, else on the pure model (``source["backend"]`` says which);
     that identification is cached per process.
     """
-    from controller_fmu.problem import ChannelProblem, DesignProblem
-
     if result is None:
         fmu = default_plant_fmu()
         if fmu is None:
             result = _default_identification(None, None)
         else:
-            from orchestrator.cosim.fmu_files import sha256_of
-
             result = _default_identification(str(fmu), sha256_of(fmu))
 
     alphas, a_h, a_m = _pair(alpha, "alpha"), _pair(a_hinf, "a_hinf"), _pair(a_mu, "a_mu")

@@ -20,38 +20,26 @@ from pathlib import Path
 from typing import Sequence
 
 from orchestrator.cosim.config import RunConfig, RunResult
-from .executors import Executor, Progress
+from orchestrator.cosim.fmu_files import check_fmu
+from orchestrator.cosim.master import check_run_config
+from orchestrator.interop.ssp_run import prepare_ssp
 from orchestrator.results.export import (
     build_manifest, run_csv_name, write_hdf5, write_manifest, write_mat, write_run_csv,
 )
-from orchestrator.cosim.fmu_files import check_fmu
-from orchestrator.cosim.master import check_run_config
+from orchestrator.results.metrics import compute_metrics
+from orchestrator.scenario import ScenarioError, check_against_model_descriptions, expand_runs, load_scenario
+from orchestrator.scenario.prepared import Prepared
+from orchestrator.scenario.run_space import CHECK_EVERY_RUN_UP_TO, RunSpace
+from plant_fmu.variants import VARIANT_SEED
 
-__all__ = ["Prepared", "SweepResult", "prepare", "execute", "scenario_seeds"]
+from .executors import Executor, Progress
 
-
-@dataclass(frozen=True)
-class Prepared:
-    """A validated scenario with its runs and the SHA-256 of every FMU they use."""
-
-    scenario: object  # orchestrator.scenario.Scenario
-    scenario_path: str
-    scenario_text: str
-    runs: Sequence[RunConfig]  # a tuple, or a lazy orchestrator.scenario.run_space.RunSpace for a huge sweep
-    fmu_hashes: dict[str, str]
+__all__ = ["SweepResult", "prepare", "execute", "scenario_seeds"]
 
 
 def scenario_seeds(text: str) -> dict[str, object]:
     """The seeds a scenario depends on: plant_fmu.variants' default and any monte_carlo:N:seed axis."""
-    seeds: dict[str, object] = {}
-    try:
-        import inspect
-
-        from plant_fmu.variants import plant_variants
-
-        seeds["plant_variants"] = inspect.signature(plant_variants).parameters["seed"].default
-    except (ImportError, KeyError, ValueError):
-        seeds["plant_variants"] = None
+    seeds: dict[str, object] = {"plant_variants": VARIANT_SEED}
     try:
         plant_axis = tomllib.loads(text).get("sweep", {}).get("plant", [])
     except tomllib.TOMLDecodeError:
@@ -77,15 +65,8 @@ def prepare(scenario_path: str | os.PathLike, fmu_dir: str | os.PathLike | None 
 
     Raises `orchestrator.scenario.ScenarioError`, `FmuFileError` or `master.RunConfigError`.
     """
-    from orchestrator.scenario import check_against_model_descriptions, expand_runs, load_scenario
-
     if Path(scenario_path).suffix.lower() == ".ssp":  # an SSP archive (orchestrator.interop.ssp_run)
-        from orchestrator.interop.ssp_run import prepare_ssp
-
         return prepare_ssp(scenario_path)
-    from orchestrator.scenario.run_space import CHECK_EVERY_RUN_UP_TO, RunSpace
-    from orchestrator.scenario import ScenarioError
-
     scenario = load_scenario(scenario_path, fmu_dir=fmu_dir)
     text = Path(scenario_path).read_text(encoding="utf-8")
     space = RunSpace(scenario)
@@ -177,8 +158,6 @@ class SweepResult:
 
     def metrics(self):
         """The metrics table of the successful runs (`orchestrator.results.metrics.compute_metrics`)."""
-        from orchestrator.results.metrics import compute_metrics
-
         return compute_metrics(self.results, self.configs)
 
 
