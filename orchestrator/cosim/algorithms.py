@@ -132,11 +132,21 @@ class Sampled:
 
     name = "sampled"
     feedthrough_at_point = True
+    #: run the steps in C when `orchestrator.cosim.kernel` can (same calls, same numbers); False: in Python
+    use_kernel = True
 
     def after_initialization(self, run: _Run) -> None:
         pass
 
     def run(self, run: _Run) -> None:
+        if self.use_kernel:
+            from .kernel import run_sampled
+
+            if run_sampled(run):  # steps k = 0 ... N-1 done in C; the values at t_N as below
+                run.resolve_point(run.n_steps, run.t0 + run.n_steps * run.h)
+                if run.n_steps % run.interval == 0:
+                    run.inputs_at(run.n_steps // run.interval)
+                return
         instances, read, step_all, flat, act = run.instances, run.read, run.step_all, run.flat, run.act
         t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
         perf = _time.perf_counter

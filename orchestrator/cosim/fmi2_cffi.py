@@ -273,6 +273,11 @@ class Fmi2Instance:
         """The C function ``name`` of the library (a seam for tests that trace the calls)."""
         return getattr(lib, name)
 
+    def calls_direct(self) -> bool:
+        """Whether the instance's functions are the library's own C functions (no `_function` seam in
+        between), so C code may call them in its place (`orchestrator.cosim.kernel`)."""
+        return type(self)._function is _LIBRARY_FUNCTION
+
     def messages(self) -> tuple[str, ...]:
         return tuple(_log_messages.get(self.name_bytes, ()))
 
@@ -353,3 +358,6 @@ class Fmi2Instance:
         self.component = None
         if failure is not None:
             raise failure
+
+
+_LIBRARY_FUNCTION = Fmi2Instance._function

@@ -1,0 +1,196 @@
+"""The sampled loop in C (``step_kernel.c``): one cffi call per run instead of ~7 FMI calls a step.
+
+Why: a cffi ABI-mode call costs ~0.6 µs and a paper-loop step makes 7 of them plus the Python master's
+own work, ~7 µs a step, while the two native FMUs need 0.85 µs (issue 10 item 8). The kernel makes the
+same calls in the same order on the same value array as `orchestrator.cosim.algorithms.Sampled`, so
+results are bit-identical; the Python loop stays the reference and the fallback.
+
+`Sampled` uses the kernel (`run_sampled`) when all of these hold, else its Python loop:
+* the kernel is available (`kernel_library`): a C compiler built it once into the user's cache folder
+  (``$XDG_CACHE_HOME/eyecosim/kernel``, created 0700 like the FMU cache), named by the SHA-256 of its
+  source and flags; ``EYECOSIM_KERNEL=python`` turns it off;
+* the only observer is the master's recorder;
+* every connection block is a saturation without a rate limit;
+* every instance calls the FMU's own C functions (no test seam in between, `Fmi2Instance.calls_direct`).
+A failed call or a non-finite value stops the C loop; the same `FmiCallError` / `NonFiniteValueError`
+as the Python loop's is raised from where it stopped.
+"""
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import subprocess
+import time as _time
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .fmi2_cffi import FmiCallError, ffi
+
+if TYPE_CHECKING:
+    from .master import _Run
+
+__all__ = ["KERNEL_ENV", "SOURCE", "kernel_library", "kernel_problem", "run_sampled"]
+
+KERNEL_ENV = "EYECOSIM_KERNEL"
+SOURCE = Path(__file__).with_name("step_kernel.c")
+_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off")
+_STOP_DONE, _STOP_SET, _STOP_DIRECT, _STOP_DIRECT_VALUE, _STOP_STEP, _STOP_OTHER, _STOP_OTHER_VALUE = range(7)
+
+
+def _cdef(source: str) -> str:
+    start, end = source.index("/* cdef-begin */"), source.index("/* cdef-end */")
+    return source[start + len("/* cdef-begin */"):end]
+
+
+def _compile(source: bytes, folder: Path) -> Path:
+    """The kernel's shared library in ``folder``, compiled unless it is there (written atomically)."""
+    from fmibuild.atomic import temporary_sibling
+    from fmibuild.native.build import c_compiler
+
+    compiler = c_compiler()
+    if compiler is None:
+        raise OSError("no C compiler found (cc, gcc, clang or $CC)")
+    digest = hashlib.sha256(source + "\0".join((compiler, *_FLAGS)).encode()).hexdigest()[:24]
+    target = folder / f"step_kernel-{digest}.so"
+    if target.is_file():
+        return target
+    temporary = temporary_sibling(target, ".so")
+    try:
+        done = subprocess.run([compiler, *_FLAGS, "-o", str(temporary), str(SOURCE), "-lm"],
+                              capture_output=True, text=True, timeout=120)
+        if done.returncode != 0:
+            raise OSError(f"{compiler} failed on {SOURCE}: {done.stderr.strip()[:2000]}")
+        os.replace(temporary, target)
+    finally:
+        temporary.unlink(missing_ok=True)
+    return target
+
+
+@functools.lru_cache(maxsize=None)
+def _load() -> tuple[object | None, str | None]:
+    """Compile (once per source and flags, in the cache folder) and load the kernel, once per process."""
+    try:
+        from .fmu_files import private_folder, user_cache_dir
+
+        source = SOURCE.read_bytes()
+        ffi.cdef(_cdef(source.decode("utf-8")))
+        folder = private_folder(user_cache_dir("kernel"), "kernel cache folder")
+        library = ffi.dlopen(str(_compile(source, folder)))
+        library.ec_run_sampled  # noqa: B018 - the symbol must be there
+    except (OSError, ValueError, subprocess.SubprocessError, AttributeError) as exc:
+        return None, f"{type(exc).__name__}: {exc}"
+    return library, None
+
+
+def _switched_off() -> bool:
+    return os.environ.get(KERNEL_ENV, "").strip().lower() in ("python", "0", "off", "no")
+
+
+def kernel_library():
+    """The compiled kernel (a cffi library, loaded once per process), or None (`kernel_problem` says why)."""
+    return None if _switched_off() else _load()[0]
+
+
+def kernel_problem() -> str | None:
+    """Why the kernel is not used (None when it is)."""
+    return f"{KERNEL_ENV}={os.environ[KERNEL_ENV]}" if _switched_off() else _load()[1]
+
+
+def _longs(values) -> object:
+    return ffi.new("long[]", [int(v) for v in values]) if values else ffi.NULL
+
+
+def _doubles(values) -> object:
+    return ffi.new("double[]", [float(v) for v in values]) if values else ffi.NULL
+
+
+def _instance_struct(inst, entry, keep: list) -> bool:
+    """Fill one ``ec_instance`` from a master instance; False when the kernel cannot run it."""
+    from .master import _BLOCK
+
+    if not inst.calls_direct():
+        return False
+    clamps, references = [], []
+    for kind, tgt, src, extra in inst.actions:
+        if kind == _BLOCK:
+            if extra.rate_limit is not None:
+                return False
+            clamps.append((tgt, src, extra.lower, extra.upper))
+        else:
+            table = np.ascontiguousarray(extra, dtype=np.float64)
+            keep.append(table)
+            references.append((tgt, ffi.from_buffer("double[]", table)))
+    functions = inst.functions
+    entry.component = inst.component
+    entry.set_real = ffi.cast("ec_set_real", functions["fmi2SetReal"])
+    entry.get_real = ffi.cast("ec_get_real", functions["fmi2GetReal"])
+    entry.do_step = ffi.cast("ec_do_step", functions["fmi2DoStep"])
+    for prefix, buffer in (("in", inst.inputs), ("direct", inst.direct), ("other", inst.other)):
+        setattr(entry, f"{prefix}_vr", buffer.vr)
+        setattr(entry, f"n_{prefix}", buffer.n)
+        setattr(entry, f"{prefix}_values", buffer.values)
+    arrays = {
+        "copies": _longs([i for pair in inst.copies for i in pair]),
+        "reference_targets": _longs([tgt for tgt, _ in references]),
+        "reference_tables": ffi.new("double *[]", [t for _, t in references]) if references else ffi.NULL,
+        "clamp_targets": _longs([c[0] for c in clamps]), "clamp_sources": _longs([c[1] for c in clamps]),
+        "clamp_lower": _doubles([c[2] for c in clamps]), "clamp_upper": _doubles([c[3] for c in clamps]),
+    }
+    keep.extend(arrays.values())
+    keep.extend(t for _, t in references)
+    for name, array in arrays.items():
+        setattr(entry, name, array)
+    entry.n_copies, entry.n_references, entry.n_clamps = len(inst.copies), len(references), len(clamps)
+    return True
+
+
+def _raise_stop(run: _Run, stop, failed) -> None:
+    """Raise what the Python loop raises at the point where the C loop stopped."""
+    from .master import _non_finite
+
+    k = int(stop.k)
+    t, t_next = run.t0 + k * run.h, run.t0 + (k + 1) * run.h
+    if stop.what == _STOP_STEP:
+        failures = []
+        for j in range(stop.n_failed):
+            try:
+                run.instances[failed[2 * j]].raise_for("fmi2DoStep", failed[2 * j + 1])
+            except FmiCallError as exc:
+                failures.extend(exc.failures)
+        raise FmiCallError(failures, t)
+    inst = run.instances[stop.instance]
+    if stop.what in (_STOP_SET, _STOP_DIRECT, _STOP_OTHER):
+        inst.raise_for("fmi2SetReal" if stop.what == _STOP_SET else "fmi2GetReal", stop.status)
+    buffer, at = (inst.direct, t) if stop.what == _STOP_DIRECT_VALUE else (inst.other, t_next)
+    _non_finite(run.values, run.names, buffer.lo, buffer.hi, at)
+    raise AssertionError(f"step kernel stopped at k = {k} ({stop.what}) without a Python error")
+
+
+def run_sampled(run: _Run) -> bool:
+    """Steps k = 0 … N-1 of `Sampled` in C, recording as the Python loop does; False (nothing done)
+    when the kernel cannot run this run. Raises the Python loop's errors."""
+    from .master import _Recorder
+
+    library = kernel_library()
+    if library is None or len(run.observers) != 1 or not isinstance(run.observers[0], _Recorder):
+        return False
+    recorder = run.observers[0]
+    keep: list = []
+    entries = ffi.new("ec_instance[]", len(run.instances))
+    if not all(_instance_struct(inst, entries[i], keep) for i, inst in enumerate(run.instances)):
+        return False
+    n_values = len(run.names)
+    pointers = [ffi.from_buffer("double[]", a) if n_values else ffi.NULL
+                for a in (run.values, recorder.inputs, recorder.outputs)]
+    stop = ffi.new("ec_stop *")
+    failed = ffi.new("int[]", 2 * len(run.instances))
+    tic = _time.perf_counter()
+    library.ec_run_sampled(entries, len(run.instances), pointers[0], n_values, run.t0, run.h, run.n_steps,
+                           run.interval, pointers[1], pointers[2], failed, stop)
+    run.fmu_time += _time.perf_counter() - tic
+    if stop.what != _STOP_DONE:
+        _raise_stop(run, stop, failed)
+    return True

@@ -1,0 +1,183 @@
+/* The sampled-data master loop (orchestrator.cosim.algorithms.Sampled) in C: the same FMI calls, in the
+ * same order, on the same float64 value array, so a run gives bit-identical results to the Python loop.
+ *
+ * Why: through cffi's ABI mode one FMI call costs ~0.6 us, a paper-loop step makes 7 of them plus the
+ * Python master's own work (~7 us a step, 0.85 us of it inside the FMUs). Here the whole run is one call.
+ *
+ * Per step k (t = t0 + k*h; the Python loop's arithmetic, -ffp-contract=off):
+ *   for every instance, in order: copies, references (table[k]), clamps (Python's min(max(v, lo), hi)),
+ *     fmi2SetReal of its driven inputs, fmi2GetReal of its direct-feedthrough outputs (checked finite);
+ *   at every interval-th k the value array is copied into the recorder's input row;
+ *   fmi2DoStep(t, h, fmi2True) on every instance (the failures collected; after fmi2Fatal none follows);
+ *   fmi2GetReal of every instance's other outputs at t_{k+1} (checked finite);
+ *   at every interval-th k+1 the value array is copied into the recorder's output row.
+ * The first failed call (status not OK/Warning) or non-finite value stops the loop; `ec_stop` says
+ * where, and the Python side raises the error the Python loop would have raised. C99, libc only.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <string.h>
+
+/* ---- shared with cffi (orchestrator/cosim/kernel.py reads the text between the markers) ---- */
+/* cdef-begin */
+typedef int (*ec_set_real)(void *, const unsigned int *, size_t, const double *);
+typedef int (*ec_get_real)(void *, const unsigned int *, size_t, double *);
+typedef int (*ec_do_step)(void *, double, double, int);
+
+typedef struct {
+    void *component;
+    ec_set_real set_real;
+    ec_get_real get_real;
+    ec_do_step do_step;
+    const unsigned int *in_vr;     size_t n_in;     double *in_values;
+    const unsigned int *direct_vr; size_t n_direct; double *direct_values;
+    const unsigned int *other_vr;  size_t n_other;  double *other_values;
+    size_t n_copies; const long *copies;                      /* (target, source) index pairs */
+    size_t n_references; const long *reference_targets; const double *const *reference_tables;
+    size_t n_clamps; const long *clamp_targets; const long *clamp_sources;
+    const double *clamp_lower; const double *clamp_upper;
+} ec_instance;
+
+typedef struct {
+    long k;          /* the step index the loop stopped in (n_steps when done) */
+    int what;        /* one of the EC_STOP_* below */
+    int instance;    /* the instance at fault (EC_STOP_SET, _DIRECT*, _OTHER*) */
+    int status;      /* the status it returned */
+    int n_failed;    /* EC_STOP_STEP: the failed instances, (index, status) pairs in `failed` */
+} ec_stop;
+
+enum { EC_STOP_DONE = 0, EC_STOP_SET = 1, EC_STOP_DIRECT = 2, EC_STOP_DIRECT_VALUE = 3, EC_STOP_STEP = 4,
+       EC_STOP_OTHER = 5, EC_STOP_OTHER_VALUE = 6 };
+
+void ec_run_sampled(const ec_instance *instances, size_t n_instances, double *values, size_t n_values,
+                    double t0, double h, long n_steps, long interval,
+                    double *recorded_inputs, double *recorded_outputs, int *failed, ec_stop *stop);
+/* cdef-end */
+
+#define EC_FAILED(status) ((status) > 1 || (status) < 0)  /* not fmi2OK / fmi2Warning */
+#define EC_FATAL 4
+
+static int all_finite(const double *x, size_t n)
+{
+    for (size_t i = 0; i < n; ++i) {
+        if (!isfinite(x[i])) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static void stop_at(ec_stop *stop, long k, int what, size_t instance, int status)
+{
+    stop->k = k;
+    stop->what = what;
+    stop->instance = (int)instance;
+    stop->status = status;
+}
+
+static void drive_inputs(const ec_instance *inst, double *values, long k)
+{
+    for (size_t j = 0; j < inst->n_copies; ++j) {
+        values[inst->copies[2 * j]] = values[inst->copies[2 * j + 1]];
+    }
+    for (size_t j = 0; j < inst->n_references; ++j) {
+        values[inst->reference_targets[j]] = inst->reference_tables[j][k];
+    }
+    for (size_t j = 0; j < inst->n_clamps; ++j) {
+        double v = values[inst->clamp_sources[j]];
+        double lower = inst->clamp_lower[j], upper = inst->clamp_upper[j];
+        double m = lower > v ? lower : v;          /* Python's max(v, lower): NaN stays NaN */
+        values[inst->clamp_targets[j]] = upper < m ? upper : m;  /* min(m, upper) */
+    }
+}
+
+/* The inputs at t_k set and the direct outputs read, instance by instance; 0 when stopped. */
+static int resolve_point(const ec_instance *instances, size_t n_instances, double *values, long k, ec_stop *stop)
+{
+    for (size_t i = 0; i < n_instances; ++i) {
+        const ec_instance *inst = &instances[i];
+        int status;
+        drive_inputs(inst, values, k);
+        if (inst->n_in) {
+            status = inst->set_real(inst->component, inst->in_vr, inst->n_in, inst->in_values);
+            if (EC_FAILED(status)) {
+                stop_at(stop, k, EC_STOP_SET, i, status);
+                return 0;
+            }
+        }
+        if (inst->n_direct) {
+            status = inst->get_real(inst->component, inst->direct_vr, inst->n_direct, inst->direct_values);
+            if (EC_FAILED(status)) {
+                stop_at(stop, k, EC_STOP_DIRECT, i, status);
+                return 0;
+            }
+            if (!all_finite(inst->direct_values, inst->n_direct)) {
+                stop_at(stop, k, EC_STOP_DIRECT_VALUE, i, 0);
+                return 0;
+            }
+        }
+    }
+    return 1;
+}
+
+/* fmi2DoStep on every instance from t, then the other outputs read at t_{k+1}; 0 when stopped. */
+static int step_and_read(const ec_instance *instances, size_t n_instances, double t, double h, long k,
+                         int *failed, ec_stop *stop)
+{
+    int n_failed = 0;
+    for (size_t i = 0; i < n_instances; ++i) {
+        int status = instances[i].do_step(instances[i].component, t, h, 1);
+        if (EC_FAILED(status)) {
+            failed[2 * n_failed] = (int)i;
+            failed[2 * n_failed + 1] = status;
+            ++n_failed;
+            if (status >= EC_FATAL) {  /* FMI 2.0: after fmi2Fatal no further call this step */
+                break;
+            }
+        }
+    }
+    if (n_failed) {
+        stop_at(stop, k, EC_STOP_STEP, 0, 0);
+        stop->n_failed = n_failed;
+        return 0;
+    }
+    for (size_t i = 0; i < n_instances; ++i) {
+        const ec_instance *inst = &instances[i];
+        if (inst->n_other) {
+            int status = inst->get_real(inst->component, inst->other_vr, inst->n_other, inst->other_values);
+            if (EC_FAILED(status)) {
+                stop_at(stop, k, EC_STOP_OTHER, i, status);
+                return 0;
+            }
+            if (!all_finite(inst->other_values, inst->n_other)) {
+                stop_at(stop, k, EC_STOP_OTHER_VALUE, i, 0);
+                return 0;
+            }
+        }
+    }
+    return 1;
+}
+
+void ec_run_sampled(const ec_instance *instances, size_t n_instances, double *values, size_t n_values,
+                    double t0, double h, long n_steps, long interval,
+                    double *recorded_inputs, double *recorded_outputs, int *failed, ec_stop *stop)
+{
+    size_t row_bytes = n_values * sizeof(double);
+    stop->n_failed = 0;
+    for (long k = 0; k < n_steps; ++k) {
+        double t = t0 + (double)k * h;
+        if (!resolve_point(instances, n_instances, values, k, stop)) {
+            return;
+        }
+        if (row_bytes && k % interval == 0) {
+            memcpy(recorded_inputs + (size_t)(k / interval) * n_values, values, row_bytes);
+        }
+        if (!step_and_read(instances, n_instances, t, h, k, failed, stop)) {
+            return;
+        }
+        if (row_bytes && (k + 1) % interval == 0) {
+            memcpy(recorded_outputs + (size_t)((k + 1) / interval) * n_values, values, row_bytes);
+        }
+    }
+    stop_at(stop, n_steps, EC_STOP_DONE, 0, 0);
+}

@@ -1,0 +1,133 @@
+"""The sampled loop's C kernel (orchestrator.cosim.kernel): the Python loop's numbers and errors, bit for bit."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from orchestrator.cosim import algorithms, kernel
+from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+from orchestrator.cosim.master import FmiCallError, NonFiniteValueError, simulate
+from toy_fmus import build_c_toy, build_toy_gain, build_toy_plant, have_c_compiler, isolated_fmu_cache
+
+pytestmark = pytest.mark.skipif(not have_c_compiler(), reason="the kernel is compiled with the system C compiler")
+
+_fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fmus")
+    return {"plant": str(build_toy_plant(out, "K")), "gain": str(build_toy_gain(out, "K")), "c": str(build_c_toy(out))}
+
+
+def loop(fmus, plant_params=None, block=None, stop=0.3, h=0.01, references=(), output_interval=1, plant="plant"):
+    """u = g (r - y) around x+ = a x + b u under "sampled" (ctrl has direct feedthrough)."""
+    return RunConfig(
+        run_id="kernel-loop", algorithm="sampled", start_time=0.0, stop_time=stop, step_size=h,
+        fmus=(FmuInstance("ctrl", fmus["gain"], {"g": 0.5, "r": 1.0}),
+              FmuInstance("plant", fmus[plant], {"a": 0.9, "b": 0.2, "x0": 0.3, **(plant_params or {})})),
+        connections=(Connection(("plant", "y"), ("ctrl", "y")), Connection(("ctrl", "u"), ("plant", "u"), block)),
+        references=tuple(references), order=("ctrl", "plant"), output_interval=output_interval,
+    )
+
+
+def both(config, monkeypatch):
+    """The run through the Python loop and through the kernel (which must have been used)."""
+    monkeypatch.setattr(algorithms.Sampled, "use_kernel", False)
+    python = simulate(config)
+    used = []
+    original = kernel.run_sampled
+    monkeypatch.setattr(kernel, "run_sampled", lambda run: used.append(original(run)) or used[-1])
+    monkeypatch.setattr(algorithms.Sampled, "use_kernel", True)
+    compiled = simulate(config)
+    return python, compiled, used
+
+
+def assert_same(python, compiled):
+    assert python.time.tobytes() == compiled.time.tobytes()
+    assert list(python.signals) == list(compiled.signals)
+    for name in python.signals:
+        assert python.signals[name].tobytes() == compiled.signals[name].tobytes(), name
+
+
+def test_the_kernel_is_built_when_a_compiler_is_there():
+    assert kernel.kernel_problem() is None and kernel.kernel_library() is not None
+
+
+@pytest.mark.parametrize("case", ["plain", "saturated", "references", "interval", "c-plant"])
+def test_kernel_results_are_the_python_loop_s_bit_for_bit(fmus, monkeypatch, case):
+    config = {
+        "plain": lambda: loop(fmus),
+        "saturated": lambda: loop(fmus, block=Saturation(-0.1, 0.05)),
+        "references": lambda: loop(fmus, references=(Reference(("ctrl", "r"), "sine", {"amplitude": 0.7, "frequency_hz": 3.0}),)),
+        "interval": lambda: loop(fmus, output_interval=3, stop=0.3),
+        "c-plant": lambda: loop(fmus, plant="c"),
+    }[case]()
+    python, compiled, used = both(config, monkeypatch)
+    assert used == [True]
+    assert_same(python, compiled)
+
+
+def test_the_paper_loop_on_the_native_fmus_is_bit_identical(monkeypatch):
+    from orchestrator.sweep.pipeline import prepare
+
+    if not (ROOT / "fmus" / "DiamondRobot.fmu").is_file() or not (ROOT / "fmus" / "MuReduced.fmu").is_file():
+        pytest.skip("the native FMUs are not built (eyecosim build)")
+    runs = [r for r in prepare(ROOT / "scenarios" / "paper.toml").runs
+            if r.labels.get("controller") in ("MuReduced", "PID") and r.labels.get("saturation") == "1.5"][:4]
+    for run in runs:
+        python, compiled, used = both(run, monkeypatch)
+        assert used[-1] is True
+        assert_same(python, compiled)
+
+
+@pytest.mark.parametrize("params, error, match", [
+    ({"nan_time": 0.05}, NonFiniteValueError, r"plant\.y = nan at t = 0\.06 s"),
+    ({"discard_time": 0.1}, FmiCallError, r"at t = 0\.1 s .*'plant': fmi2DoStep returned Discard; FMU log: .*cannot step"),
+    ({"fail_time": 0.1}, FmiCallError, r"'plant': fmi2DoStep returned Fatal; FMU log: .*left its workspace"),
+])
+def test_kernel_failures_are_the_python_loop_s_errors(fmus, monkeypatch, params, error, match):
+    messages = []
+    for use in (False, True):
+        monkeypatch.setattr(algorithms.Sampled, "use_kernel", use)
+        with pytest.raises(error, match=match) as info:
+            simulate(loop(fmus, plant_params=params))
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]
+
+
+def test_several_failures_in_one_step_are_one_error_in_the_kernel_too(fmus, monkeypatch):
+    config = RunConfig(
+        run_id="two", algorithm="sampled", start_time=0.0, stop_time=1.0, step_size=0.1,
+        fmus=(FmuInstance("left", fmus["c"], {"fail_time": 0.5}),
+              FmuInstance("right", fmus["c"], {"fail_time": 0.5, "fail_status": 2.0})),
+        connections=(Connection(("left", "y"), ("right", "u")),), references=(),
+    )
+    errors = []
+    for use in (False, True):
+        monkeypatch.setattr(algorithms.Sampled, "use_kernel", use)
+        with pytest.raises(FmiCallError, match=r"2 FMU call\(s\) failed at t = 0\.5 s \('left', 'right'\)") as info:
+            simulate(config)
+        errors.append((str(info.value), [(f.instance, f.status) for f in info.value.failures]))
+    assert errors[0] == errors[1] and errors[1][1] == [("left", 3), ("right", 2)]
+
+
+def test_a_rate_limit_or_an_observer_runs_the_python_loop(fmus, monkeypatch):
+    calls = []
+    monkeypatch.setattr(kernel, "run_sampled", lambda run, original=kernel.run_sampled: calls.append(original(run)) or calls[-1])
+    simulate(loop(fmus, block=Saturation(-1.0, 1.0, rate_limit=2.0)))
+
+    class Watcher:
+        def start(self, view, n_rows): pass
+        def outputs_at(self, row, view): pass
+        def inputs_at(self, row, view): pass
+        def finish(self): pass
+    simulate(loop(fmus), observers=[Watcher()])
+    assert calls == [False, False]
+
+
+def test_the_environment_switch_turns_the_kernel_off(monkeypatch):
+    monkeypatch.setenv(kernel.KERNEL_ENV, "python")
+    assert kernel.kernel_library() is None and kernel.kernel_problem() == f"{kernel.KERNEL_ENV}=python"
