@@ -11,7 +11,12 @@ Run: .venv/bin/python benchmarks/native_fmus.py [--repeats N] [--sweep]
    floor is what the robot model itself costs through that binding.
 2. A controller's fmi2DoStep inside the FMU (MuReduced, order 4, and MuFull, order 14): a C driver
    (dlopen, no Python in the loop) times 10^5 doSteps with clock_gettime (goal <= 1 us).
-3. --sweep: the paper sweep (scenarios/paper.toml, 480 runs) with each flavour; every value of
+3. The paper's closed loop (scenarios/paper.toml: its plant parameters, PID, the step_phi reference, no
+   saturation), the sampled algorithm's 7 FMI calls per step (controller setReal(r1, r2, y1, y2),
+   getReal(u1, u2); plant setReal(u1, u2); both doStep; plant getReal(y1, y2, phi, gamma)): per step
+   in a C driver (what the two native FMUs cost) and through the master's cffi binding (Fmi2Instance's
+   bound calls on RealBuffers, no master logic): the master's step minus these is its own Python work.
+4. --sweep: the paper sweep (scenarios/paper.toml, 480 runs) with each flavour; every value of
    metrics.csv compared (issue 10 item 5: within 1e-9) and the wall time of each sweep.
 """
 from __future__ import annotations
@@ -220,6 +225,151 @@ def report_loops(repeats: int) -> None:
     print("(issue 10 goal: native robot through FMU2Slave <= 15 ms)")
 
 
+PAPER_DRIVER = r"""
+#include <dlfcn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include "fmi2Functions.h"
+static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c, fmi2String m, ...) {
+    (void)e; (void)n; (void)s; (void)c; (void)m; }
+typedef struct { fmi2Component c; fmi2SetRealTYPE *set; fmi2GetRealTYPE *get; fmi2DoStepTYPE *step; } Fmu;
+/* Instantiate, set the parameters ("r<vr>=<value>" / "i<vr>=<value>", up to the token "--"), initialize. */
+static int open_fmu(Fmu *f, const char *path, const char *guid, char ***args) {
+    static fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib) { fprintf(stderr, "%s\n", dlerror()); return 1; }
+    f->set = (fmi2SetRealTYPE *)dlsym(lib, "fmi2SetReal"); f->get = (fmi2GetRealTYPE *)dlsym(lib, "fmi2GetReal");
+    f->step = (fmi2DoStepTYPE *)dlsym(lib, "fmi2DoStep");
+    f->c = ((fmi2InstantiateTYPE *)dlsym(lib, "fmi2Instantiate"))("bench", fmi2CoSimulation, guid, "", &cb, 0, 0);
+    if (f->c == NULL) return 1;
+    for (; **args && (*args)[0][0] != '-'; (*args)++) {
+        fmi2ValueReference vr = (fmi2ValueReference)atol(**args + 1);
+        double value = atof(strchr(**args, '=') + 1);
+        fmi2Integer integer = (fmi2Integer)value;
+        int status = (**args)[0] == 'i' ? ((fmi2SetIntegerTYPE *)dlsym(lib, "fmi2SetInteger"))(f->c, &vr, 1, &integer)
+                                        : f->set(f->c, &vr, 1, &value);
+        if (status) return 1;
+    }
+    if (**args) (*args)++;
+    return ((fmi2SetupExperimentTYPE *)dlsym(lib, "fmi2SetupExperiment"))(f->c, 0, 0.0, 0.0, 0, 0.0)
+        || ((fmi2EnterInitializationModeTYPE *)dlsym(lib, "fmi2EnterInitializationMode"))(f->c)
+        || ((fmi2ExitInitializationModeTYPE *)dlsym(lib, "fmi2ExitInitializationMode"))(f->c);
+}
+/* argv: steps h r1 r2 | ctrl.so guid vr(r1 r2 y1 y2 u1 u2) params -- | plant.so guid vr(u1 u2 y1 y2 phi gamma) params --
+ * prints the wall time per step [us] */
+int main(int argc, char **argv) {
+    long steps = atol(argv[1]), k; double h = atof(argv[2]);
+    fmi2ValueReference cin[4], cout[2], pin[2], pout[4];
+    fmi2Real cv[4] = {atof(argv[3]), atof(argv[4]), 0.0, 0.0}, u[2] = {0.0, 0.0}, y[4] = {0.0, 0.0, 0.0, 0.0};
+    Fmu ctrl, plant; char **args = argv + 13; int i; struct timespec a, b;
+    if (argc < 20) return 1;
+    for (i = 0; i < 4; i++) cin[i] = (fmi2ValueReference)atol(argv[7 + i]);
+    for (i = 0; i < 2; i++) cout[i] = (fmi2ValueReference)atol(argv[11 + i]);
+    if (open_fmu(&ctrl, argv[5], argv[6], &args)) return 2;
+    for (i = 0; i < 2; i++) pin[i] = (fmi2ValueReference)atol(args[2 + i]);
+    for (i = 0; i < 4; i++) pout[i] = (fmi2ValueReference)atol(args[4 + i]);
+    { char **pargs = args + 8; if (open_fmu(&plant, args[0], args[1], &pargs)) return 3; }
+    clock_gettime(CLOCK_MONOTONIC, &a);
+    for (k = 0; k < steps; k++) {
+        double t = (double)k * h;
+        cv[2] = y[0]; cv[3] = y[1];
+        if (ctrl.set(ctrl.c, cin, 4, cv) || ctrl.get(ctrl.c, cout, 2, u) || plant.set(plant.c, pin, 2, u)
+            || ctrl.step(ctrl.c, t, h, fmi2True) || plant.step(plant.c, t, h, fmi2True) || plant.get(plant.c, pout, 4, y))
+            return 4;
+    }
+    clock_gettime(CLOCK_MONOTONIC, &b);
+    printf("%.6f\n", ((b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec)) / 1e3 / (double)steps);
+    return 0;
+}
+"""
+PAPER_CONTROLLER = "PID"
+PAPER_PORTS = {"controller": ("r1", "r2", "y1", "y2", "u1", "u2"), "plant": ("u1", "u2", "y1", "y2", "phi", "gamma")}
+
+
+def paper_loop() -> dict:
+    """From scenarios/paper.toml: h, the step_phi reference values (r1, r2) and the plant's parameters."""
+    import tomllib
+
+    scenario = tomllib.loads((ROOT / "scenarios" / "paper.toml").read_text())
+    references = scenario["references"]["step_phi"]
+    r1, r2 = (references[f"controller.r{i}"] for i in (1, 2))
+    assert r1["kind"] == "step" and r1["time"] == 0.0 and r2["kind"] == "constant", "step_phi changed"
+    return {"h": scenario["simulation"]["step_size"], "r": (float(r1["amplitude"]), float(r2["value"])),
+            "parameters": scenario["fmus"]["plant"]["parameters"]}
+
+
+def paper_c_us(steps: int) -> float:
+    """The paper loop's 7 FMI calls per step in the C driver [us/step]."""
+    import zipfile
+
+    from fmibuild.native import c_compiler
+    from orchestrator.cosim.fmu_files import check_fmu
+
+    loop = paper_loop()
+    with tempfile.TemporaryDirectory() as tmp:
+        args = [str(steps), repr(loop["h"]), *map(repr, loop["r"])]
+        for role, name in (("controller", PAPER_CONTROLLER), ("plant", "DiamondRobot")):
+            info = check_fmu(FMUS / f"{name}.fmu")
+            with zipfile.ZipFile(FMUS / f"{name}.fmu") as archive:
+                archive.extractall(f"{tmp}/{name}")
+            args += [f"{tmp}/{name}/binaries/linux64/{name}.so", info.guid,
+                     *(str(info.variable(v).value_reference) for v in PAPER_PORTS[role])]
+            for key, value in (loop["parameters"] if role == "plant" else {}).items():
+                variable = info.variable(key)
+                args.append(f"{'r' if variable.type == 'Real' else 'i'}{variable.value_reference}={float(value)!r}")
+            args.append("--")
+        (Path(tmp) / "paper.c").write_text(PAPER_DRIVER)
+        subprocess.run([c_compiler(), "-O2", "-I", f"{tmp}/DiamondRobot/sources", "-o", f"{tmp}/paper", f"{tmp}/paper.c",
+                        "-ldl"], check=True)
+        out = subprocess.run([f"{tmp}/paper", *args], check=True, capture_output=True, text=True)
+    return float(out.stdout)
+
+
+def paper_cffi_us(steps: int) -> float:
+    """The same 7 calls per step through the master's binding (Fmi2Instance's bound calls) [us/step]."""
+    import numpy as np
+
+    from orchestrator.cosim.fmi2_cffi import Fmi2Instance, RealBuffer, callback_functions, ffi
+    from orchestrator.cosim.fmu_files import extract_fmu
+
+    loop, values, calls, opened = paper_loop(), np.zeros(12), {}, []
+    try:
+        for offset, (role, name) in zip((0, 6), (("controller", PAPER_CONTROLLER), ("plant", "DiamondRobot"))):
+            info, folder = extract_fmu(FMUS / f"{name}.fmu")
+            inst = Fmi2Instance(role, info, folder)
+            inst.instantiate(callback_functions())
+            opened.append(inst)
+            for key, value in (loop["parameters"] if role == "plant" else {}).items():
+                inst.set_parameter(info.variable(key), value)
+            inst.call("fmi2SetupExperiment", 0, 0.0, 0.0, 0, 0.0)
+            inst.call("fmi2EnterInitializationMode")
+            inst.call("fmi2ExitInitializationMode")
+            refs = [info.variable(v).value_reference for v in PAPER_PORTS[role]]
+            n_in = 4 if role == "controller" else 2
+            calls[role] = (inst.bound_set_real(RealBuffer(refs[:n_in], values, offset)),
+                           inst.bound_get_real(RealBuffer(refs[n_in:], values, offset + n_in)), inst.bound_do_step())
+        (cset, cget, cstep), (pset, pget, pstep) = calls["controller"], calls["plant"]
+        values[0:2] = loop["r"]
+        flat, h = ffi.from_buffer("double[]", values), loop["h"]  # element copies as the master makes them
+        started = time.perf_counter()
+        for k in range(steps):  # values: controller r1 r2 y1 y2 u1 u2 | plant u1 u2 y1 y2 phi gamma
+            t = k * h
+            flat[2] = flat[8]
+            flat[3] = flat[9]
+            if cset() or cget():
+                raise SystemExit("paper loop: a controller call failed")
+            flat[6] = flat[4]
+            flat[7] = flat[5]
+            if pset() or cstep(t, h, 1) or pstep(t, h, 1) or pget():
+                raise SystemExit("paper loop: a call failed")
+        return (time.perf_counter() - started) / steps * 1e6
+    finally:
+        for inst in opened:
+            inst.release()
+
+
 def controller_step_us(fmu: Path, steps: int) -> float:
     """fmi2DoStep inside the native FMU [us], timed by a C driver."""
     import zipfile
@@ -276,6 +426,10 @@ def main(argv: list[str] | None = None) -> int:
     report_loops(args.repeats)
     for name in ("MuReduced", "MuFull"):
         print(f"{name} fmi2DoStep inside the native FMU: {controller_step_us(FMUS / f'{name}.fmu', args.steps):.3f} us")
+    c_us = statistics.median(paper_c_us(args.steps) for _ in range(args.repeats))
+    cffi_us = statistics.median(paper_cffi_us(args.steps // 10) for _ in range(args.repeats))
+    print(f"paper loop ({PAPER_CONTROLLER} + DiamondRobot, 7 FMI calls per step), per step: C driver {c_us:.3f} us "
+          f"(the native FMUs), master's cffi binding {cffi_us:.3f} us (binding {cffi_us - c_us:.3f} us)")
     if args.sweep:
         sweep_comparison()
     print(f"load average {os.getloadavg()[0]:.2f} after")
