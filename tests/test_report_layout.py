@@ -3,16 +3,19 @@ sections, a shared explanation printed once as a numbered note, paragraphs separ
 import json
 import re
 
-from orchestrator.study.report import SECTIONS, Claim, Figure, write_report
+from orchestrator.study.claims import Claim
+from orchestrator.study.report import SECTIONS, Figure, write_report
 
-SHARED = "the perturbed robots do not, even from rest: robustness, not the start, which a long reason explains"
+SHARED = "A shared explanation: the perturbed robots do not meet it, even from rest, which a long note explains."
 
 
 def _claims():
     return [
         Claim("paper", "hinf_gamma", "H∞ optimal γ, channel φ (Sec. V)", "0.9987", "0.9987", "reproduced", "close"),
-        Claim("paper", "step_specs_settled", "Hinf, saturation none: overshoot", "< 20 %", "27 %", "differs", SHARED),
-        Claim("paper", "step_specs_settled", "Hinf, saturation 1.5: overshoot", "< 20 %", "27 %", "differs", SHARED),
+        Claim("paper", "step_specs_settled", "Hinf, saturation none: overshoot", "< 20 %", "27 %", "differs",
+              "nominal 17 %", notes=(SHARED,)),
+        Claim("paper", "step_specs_settled", "Hinf, saturation 1.5: overshoot", "< 20 %", "28 %", "differs",
+              "nominal 18 %", notes=(SHARED,)),
         Claim("paper", "rp_sampled", "RP μ of every controller, channel φ", "—", "1.1 → 1.2", "ours", "sampled",
               {"sampled": {"Hinf": 1.2}}),
         Claim("paper", "pid_vs_mu", "reduced μ against PID, channel φ (Fig. 14)", "μ better", "PID better",
@@ -46,7 +49,7 @@ def test_claims_are_grouped_by_section_and_a_shared_reason_is_one_note(tmp_path)
     order = [md.index(f"## {title}") for _, title, kinds in SECTIONS
              if any(c.kind in kinds for c in _claims())]
     assert order == sorted(order)
-    assert md.count(SHARED) == 1 and md.count("see note [1]") == 2
+    assert md.count(SHARED) == 1 and md.count("(note [1](#note-1))") == 2
     for c in _claims():
         assert c.claim in md and f"| **{c.status}** |" in md
 

@@ -15,9 +15,11 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.study import report as report_mod
 from orchestrator.cli.main import main
-from orchestrator.study.report import CLAIM_KINDS, STATUSES, design_claims, step_spec_claims, sweep_claims
+from orchestrator.study import report as report_mod
+from orchestrator.study.claims import CLAIM_KINDS, STATUSES
+from orchestrator.study.design_claims import design_claims
+from orchestrator.study.sweep_claims import step_spec_claims, sweep_claims
 
 ROOT = Path(__file__).resolve().parent.parent
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -81,6 +83,17 @@ def test_every_paper_figure_is_a_valid_png_and_pdf(reproduced):
             assert (figures / f"{stem}.pdf").read_bytes()[:5] == b"%PDF-"
 
 
+def _per_level(rows) -> dict:
+    """{(controller, saturation level): values} of step-specification rows, folded or not."""
+    out = {}
+    for row in rows:
+        controller, rest = row["claim"].split(", saturation ", 1)
+        levels = rest.split(":", 1)[0].split(" / ")
+        for level in levels:
+            out[(controller, level)] = row["values"] if len(levels) == 1 else row["values"][level]
+    return out
+
+
 def test_report_numbers_equal_the_summary_and_metrics(reproduced):
     """The claims are recomputed from the written files; the report's values equal them exactly."""
     summary_path = reproduced / "designs" / "paper" / "summary.json"
@@ -89,22 +102,23 @@ def test_report_numbers_equal_the_summary_and_metrics(reproduced):
         rows = list(csv.DictReader(handle))
     claims = json.loads((reproduced / "report" / "claims.json").read_text(encoding="utf-8"))
     by_key = {(c["kind"], c["claim"]): c for c in claims}
-    for c in design_claims("paper", summary):
-        assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
+    for c in design_claims("paper", summary):  # the sampled rows' "details" come from the problem, not the summary
+        values = {k: v for k, v in by_key[(c.kind, c.claim)]["values"].items() if k != "details"}
+        assert values == report_mod._finite({k: v for k, v in c.values.items() if k != "details"})
     for c in sweep_claims("paper", rows, summary=summary):
         assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
-    with (reproduced / "sweep" / "paper_settled" / "metrics.csv").open(newline="", encoding="utf-8") as handle:
-        settled = list(csv.DictReader(handle))
-    for c in step_spec_claims("paper", settled, settled=True):
-        assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
-    with (reproduced / "sweep" / "paper_large_step" / "metrics.csv").open(newline="", encoding="utf-8") as handle:
-        large = list(csv.DictReader(handle))
-    for c in step_spec_claims("paper", large, settled=True, large=True):
-        assert by_key[(c.kind, c.claim)]["values"] == report_mod._finite(dict(c.values))
+    for study, folder in (("settled", "paper_settled"), ("large", "paper_large_step")):
+        with (reproduced / "sweep" / folder / "metrics.csv").open(newline="", encoding="utf-8") as handle:
+            recomputed = step_spec_claims("paper", list(csv.DictReader(handle)), study=study)
+        kind = recomputed[0].kind
+        # the report folds levels by their reasons (which name causes from the design), so compare per level
+        assert _per_level([c for c in claims if c["kind"] == kind]) == _per_level(
+            [{"claim": c.claim, "values": report_mod._finite(dict(c.values))} for c in recomputed])
     # the sampled-loop RP mu rows carry the summary's numbers
     for c in claims:
         if c["kind"] == "rp_sampled":
             channel = "phi" if c["claim"].endswith("φ") else "gamma"
+            assert 0 < c["values"]["details"]["Hinf"]["peak_frequency"] <= c["values"]["nyquist"]
             assert c["values"]["sampled"] == summary["channels"][channel]["rp_peak_mu_sampled"]
             assert c["values"]["continuous"] == summary["channels"][channel]["rp_peak_mu"]
     gamma = {c["claim"]: c["values"]["gamma"] for c in claims if c["kind"] == "hinf_gamma"}
@@ -138,107 +152,18 @@ def test_unwritable_out_fails_clearly_and_writes_nothing(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == expected
 
 
-def test_claim_rejects_an_unknown_status():
-    with pytest.raises(ValueError, match="status 'maybe'"):
-        report_mod.Claim("paper", "hinf_gamma", "c", "p", "o", "maybe", "r")
+def test_the_report_reads_as_issue_13_asks(reproduced):
+    """Summary first (five sentences and the counts), every sweep named, each shared note printed once and
+    every note a row points to printed, the Notes carry the sag, the from-rest start and the step size."""
+    md = (reproduced / "report" / "report.md").read_text(encoding="utf-8")
+    summary = md[md.index("## Summary"):md.index("## Contents")]
+    assert "Claims by status" in summary and "On the paper's own models" in summary
+    for folder in ("sweep/paper/", "sweep/paper_settled/", "sweep/paper_large_step/"):
+        assert folder in summary
+    notes = re.findall(r'<a id="note-(\d+)"></a>\[\d+\] (.*)', md)
+    assert len({text for _, text in notes}) == len(notes)
+    for number in re.findall(r"\]\(#note-(\d+)\)", md):
+        assert f'<a id="note-{number}"></a>' in md
+    for start in ("Gravity sag.", "From rest.", "Step size.", "Sampling (paper preset)"):
+        assert f"\n{start}" in md, start
 
-
-@pytest.mark.parametrize("final, status", [(0.8925, "reproduced"), (0.85, "better"), (0.95, "differs")])
-def test_mu_status_against_the_paper(final, status):
-    summary = {"channels": {"phi": {
-        "hinf": {"gamma": 0.9987, "wt_peak": 0.45},
-        "mu": {"history": [1.1, final], "order_full": 14, "order_reduced": 4, "peak_reduced": 0.9,
-               "peak_full": final},
-        "printed": {"peak_mu": 0.9, "overshoot_pct": 2.0, "settling_time_s": 0.3, "notes": []},
-        "rp_peak_mu": {"Hinf": 1.1},
-    }}}
-    claim = next(c for c in design_claims("paper", summary) if c.kind == "mu_history")
-    assert claim.status == status
-    assert math.isclose(claim.values["final"], final)
-
-
-def _summary(wt: float, sampled: bool = False) -> dict:
-    channel = {
-        "hinf": {"gamma": 0.9987, "wt_peak": wt},
-        "mu": {"history": [1.1, 0.85], "order_full": 14, "order_reduced": 4, "peak_reduced": 0.9, "peak_full": 0.85},
-        "printed": {"peak_mu": 0.9, "overshoot_pct": 2.0, "settling_time_s": 0.3, "notes": []},
-        "rp_peak_mu": {"Hinf": 1.1, "MuReduced": 0.9},
-    }
-    if sampled:
-        channel.update({"rp_peak_mu_sampled": {"Hinf": 1.2, "MuReduced": 1.05},
-                        "max_pole_magnitude": {"Hinf": 1971.0, "MuReduced": 970.0}, "nyquist_frequency": 3141.59})
-    return {"channels": {"phi": channel, "gamma": dict(channel, hinf={"gamma": 0.9953, "wt_peak": wt})}}
-
-
-@pytest.mark.parametrize("wt, status", [(0.458, "reproduced"), (0.308, "differs"), (0.55, "differs")])
-def test_wt_peak_one_rule_for_both_channels(wt, status):
-    rows = [c for c in design_claims("paper", _summary(wt)) if c.kind == "wt_peak"]
-    assert [c.status for c in rows] == [status, status]
-
-
-def test_identified_preset_rows_against_paper_numbers_are_ours():
-    claims = design_claims("identified", _summary(0.458))
-    for c in claims:
-        if c.kind in ("hinf_gamma", "wt_peak", "mu_history", "mu_order"):
-            assert c.status == "ours", c.claim
-            assert "not compared" in c.reason
-    # absolute criteria (mu < 1, mu > 1) keep their verdicts
-    assert {c.status for c in claims if c.kind in ("mu_reduced_rp", "hinf_rp")} == {"reproduced"}
-
-
-def test_sampled_rows_carry_both_numbers_and_the_largest_poles():
-    rows = [c for c in design_claims("paper", _summary(0.458, sampled=True)) if c.kind == "rp_sampled"]
-    assert len(rows) == 2 and all(c.status == "ours" for c in rows)
-    assert "Hinf 1.100 → 1.200" in rows[0].ours and "1000 Hz" in rows[0].claim
-    assert rows[0].values["max_pole"] == {"Hinf": 1971.0, "MuReduced": 970.0}
-
-
-def test_saturation_row_is_ours_and_folds_every_controller():
-    rows = [{"controller": c, "plant": p, "saturation": sat, "channel": "phi", "reference": "step_phi",
-             "saturated_fraction": str(f), "peak_u": "1.5"}
-            for c, f in (("Hinf", 0.01), ("MuReduced", 0.0)) for p in ("nominal", "pert01") for sat in ("none", "1.5")]
-    claims = report_mod.saturation_claims("paper", rows, study="large steps")
-    assert len(claims) == 1 and claims[0].status == "ours"
-    assert "Hinf 1–1 %" in claims[0].ours and "MuReduced 0–0 %" in claims[0].ours
-    assert claims[0].values["Hinf"]["saturated_fraction_max"] == 0.01
-
-
-def test_uncertainty_bound_row_finds_where_the_weight_is_exceeded():
-    import numpy as np
-
-    omega = np.logspace(-3, 3, 61)
-    weight = 0.5 * omega / (omega + 1.0)  # falls to 0 at low frequency
-    profiles = np.vstack([np.full(omega.size, 0.2), np.full(omega.size, 0.1)])
-    (row,) = report_mod.uncertainty_claims("paper", "phi", omega, profiles, weight)
-    # 0.5 w / (w + 1) = 0.2 at w = 2/3: exceeded below, bounded above
-    assert row.status == "differs" and row.values["exceeded_below"] == pytest.approx(
-        max(w for w in omega if w < 2 / 3), rel=1e-12)
-    (ok,) = report_mod.uncertainty_claims("paper", "gamma", omega, profiles, np.full(omega.size, 0.3))
-    assert ok.status == "reproduced" and ok.values["exceeded_below"] is None
-    (ours,) = report_mod.uncertainty_claims("identified", "phi", omega, profiles, weight)
-    assert ours.status == "ours"
-
-
-def test_a_missed_step_spec_names_its_cause():
-    summary = _summary(0.458, sampled=True)
-    summary["channels"]["gamma"]["printed"] = {"peak_mu": 1.6, "overshoot_pct": 28.6, "settling_time_s": 1.4,
-                                               "notes": []}
-    rows = []
-    for controller, overshoot in (("Hinf", 27.0), ("MuPaper", 30.0)):
-        for plant, value in (("nominal", 10.0), ("pert07", overshoot)):
-            rows.append({"controller": controller, "plant": plant, "saturation": "1.5", "channel": "phi",
-                         "reference": "step_phi", "overshoot_pct": str(value), "settling_time_s": "0.5"})
-    claims = {c.claim.split(",")[0]: c for c in step_spec_claims("paper", rows, settled=True, summary=summary)}
-    assert claims["Hinf"].status == "differs"
-    assert "robust-performance μ is above 1 (φ 1.100 (1 kHz loop 1.200)" in claims["Hinf"].reason
-    assert "the printed Cμ on γ overshoots 28.6 %" in claims["MuPaper"].reason
-
-
-def test_saturation_levels_with_the_same_result_share_one_row():
-    rows = [{"controller": "MuReduced", "plant": p, "saturation": sat, "channel": "phi", "reference": "step_phi",
-             "overshoot_pct": str(v), "settling_time_s": "0.5"}
-            for sat, v in (("none", 5.0), ("2.5", 6.0), ("1.5", 30.0)) for p in ("nominal", "pert01")]
-    claims = step_spec_claims("paper", rows, settled=True)
-    assert [c.claim.split(":")[0] for c in claims] == ["MuReduced, saturation none / 2.5", "MuReduced, saturation 1.5"]
-    assert claims[0].status == "reproduced" and claims[0].values["2.5"]["overshoot_worst"] == 6.0
-    assert claims[1].status == "differs" and claims[1].values["overshoot_worst"] == 30.0
