@@ -2,8 +2,8 @@
 
 Without ``--run`` it is the run with every sweep axis at its first value; with it, the run of that
 id (``eyecosim sweep`` prints and writes the ids). Same outputs and exit codes as ``eyecosim sweep``
-(`orchestrator.cli.sweep`), for this one run, executed in a worker process with a time limit
-(``--run-timeout``), like every run of a sweep.
+(`orchestrator.cli.sweep`; `orchestrator.sweep.run.run_sweep` without a run store), for this one run,
+executed in a worker process with a time limit (``--run-timeout``), like every run of a sweep.
 """
 from __future__ import annotations
 
@@ -25,8 +25,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def select_run(run_id: str | None):
-    """A selector for `orchestrator.cli.sweep.run_pipeline`: the first run, or the one called ``run_id``."""
-    def select(runs, parser):
+    """A `SweepOptions.select`: the first run, or the one called ``run_id`` (`RunSelectionError` naming
+    the closest ids if there is none)."""
+    from orchestrator.sweep.run import RunSelectionError
+
+    def select(runs):
         if run_id is None:
             return runs[:1]
         chosen = [r for r in runs if r.run_id == run_id]
@@ -35,8 +38,8 @@ def select_run(run_id: str | None):
 
             close = difflib.get_close_matches(run_id, [r.run_id for r in runs], n=3)
             hint = f"; did you mean {', '.join(close)}?" if close else ""
-            parser.error(f"--run {run_id!r}: no such run among the scenario's {len(runs)} runs "
-                         f"(first: {runs[0].run_id}){hint}")
+            raise RunSelectionError(f"--run {run_id!r}: no such run among the scenario's {len(runs)} runs "
+                                    f"(first: {runs[0].run_id}){hint}")
         return chosen
     return select
 
@@ -44,6 +47,6 @@ def select_run(run_id: str | None):
 def run(args: argparse.Namespace) -> int:
     """Execute ``eyecosim run``: the run goes to one worker process (`executors.LocalExecutor`), as in
     a sweep, so an FMU that crashes or hangs gives a failed record and exit 1, not a dead command."""
-    from .sweep import run_pipeline
+    from .sweep import options_from, run_command
 
-    return run_pipeline(args, select=select_run(args.run))
+    return run_command(args, options_from(args, select=select_run(args.run), store=False))
