@@ -63,6 +63,37 @@ def test_dask_results_are_bit_identical_to_the_local_executor(fmus, client, ship
     assert executor.jobs == 2  # 2 workers x 1 thread
 
 
+def test_dask_keeps_a_bounded_number_of_runs_in_flight(fmus, client, monkeypatch):
+    """IN_FLIGHT_PER_THREAD per cluster thread are submitted, the next one as a result returns; configs
+    are drawn one at a time (a lazy sweep is never expanded)."""
+    from orchestrator.sweep import dask_executor
+
+    monkeypatch.setattr(dask_executor, "IN_FLIGHT_PER_THREAD", 1)  # 2 threads: at most 2 runs in flight
+    configs = loops(fmus) * 2
+    configs = [RunConfig(**{**c.__dict__, "run_id": f"{c.run_id}-{i}"}) for i, c in enumerate(configs)]
+    drawn, finished, most = [], [], [0]
+
+    class Lazy:
+        def __len__(self):
+            return len(configs)
+
+        def __iter__(self):
+            for config in configs:
+                drawn.append(config.run_id)
+                most[0] = max(most[0], len(drawn) - len(finished))
+                yield config
+
+    class Counting(Progress):
+        def update(self, result):
+            finished.append(result.run_id)
+            super().update(result)
+
+    results = dask_executor.DaskExecutor(client).run(Lazy(), Counting(len(configs), stream=io.StringIO()))
+    assert [r.run_id for r in results] == [c.run_id for c in configs] and all(r.status == "ok" for r in results)
+    assert most[0] <= 3  # the 2 in flight, plus the one drawn as a result comes back
+    _identical(results[:6], LocalExecutor(jobs=2).run(configs[:6]))
+
+
 def test_a_shipped_fmu_is_checked_against_its_sha256(tmp_path):
     from orchestrator.sweep.dask_executor import DaskExecutorError, shipped_fmu_path
 

@@ -3,7 +3,11 @@
 ``DaskExecutor(address_or_client).run(configs, progress)`` has the interface of
 `orchestrator.sweep.executors.LocalExecutor`: results in the order of ``configs``, bit-identical to the
 local executor (the master is deterministic and a `RunResult` is pickled back unchanged), the same
-`Progress` updates (done / failed / ETA) as each task completes.
+`Progress` updates (done / failed / ETA) as each task completes. At most `IN_FLIGHT_PER_THREAD` runs per
+cluster thread are submitted at a time, the next one as a result returns, so a sweep of millions of runs
+never sits on the scheduler as millions of tasks; memory here is then those in-flight configurations
+plus the results that came back (every result is kept until the sweep's files are written: ~265 KB a
+run for the paper's 3 000 steps x 11 signals; the sweep command's run store has each on disk already).
 
 Crash isolation (our choice): every run executes in a **child process of the Dask worker** (one per
 worker thread, reused from run to run, started with `subprocess` so it works inside Dask's daemonic
@@ -48,7 +52,7 @@ from fmibuild.paths import import_root
 from orchestrator.cosim.config import RunConfig, RunResult
 from .executors import Progress, _death_reason, check_run_timeout, run_time_limit, time_limit_error
 
-__all__ = ["DaskExecutorError", "DaskExecutor", "run_isolated", "shipped_fmu_path"]
+__all__ = ["DaskExecutorError", "DaskExecutor", "run_isolated", "shipped_fmu_path", "IN_FLIGHT_PER_THREAD"]
 
 _CHILD_CODE = ("import sys\n"
                "from multiprocessing.connection import Connection\n"
@@ -59,6 +63,9 @@ _CHILD_CODE = ("import sys\n"
                "_worker_main(connection)\n"
                "import os\n"
                "os._exit(0)  # no interpreter finalization in a process that loaded FMUs (see executors)\n")
+#: Runs submitted at a time per cluster thread: enough to keep every worker busy while results travel
+#: back, few enough that a huge sweep is never all on the scheduler at once.
+IN_FLIGHT_PER_THREAD = 3
 #: How long a fresh child may take to import the orchestrator before its first run [s] (not part of
 #: the run's time limit).
 CHILD_START_TIMEOUT_S = 300.0
@@ -216,49 +223,69 @@ class DaskExecutor:
             raise DaskExecutorError(f"dask executor: cannot connect to the scheduler "
                                     f"'{self.scheduler}' ({type(exc).__name__}: {exc})") from exc
 
+    def _shipped(self, client, config: RunConfig, shipped: dict) -> dict | None:
+        """{path: future of (sha256, bytes)} for the FMUs of ``config``, each read and sent on first sight."""
+        if not self.ship_fmus:
+            return None
+        for fmu in config.fmus:
+            if fmu.path not in shipped:
+                data = Path(fmu.path).read_bytes()
+                payload = (hashlib.sha256(data).hexdigest(), data)
+                if self.isolate:  # workers do not die: one copy per worker, sent once
+                    [shipped[fmu.path]] = client.scatter([payload], broadcast=True)
+                else:  # a task, so the scheduler can recompute it when a crash takes a worker down
+                    shipped[fmu.path] = client.submit(_identity, payload, pure=False)
+        return {fmu.path: shipped[fmu.path] for fmu in config.fmus}
+
     def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+        """Submit at most `IN_FLIGHT_PER_THREAD` runs per cluster thread, the next as each one returns
+        (configs are drawn from ``configs`` one at a time: a lazy sweep is never expanded)."""
         from distributed import as_completed
 
-        if not configs:
+        if not len(configs):
             return []
         client, owned = self._client()
-        futures = []
+        in_flight: dict[str, tuple[int, RunConfig, object]] = {}
         try:
+            futures = as_completed(loop=client.loop)
             self.jobs = sum(client.nthreads().values()) or None
-            shipped = None
-            if self.ship_fmus:
-                payload = {}
-                for path in sorted({f.path for c in configs for f in c.fmus}):
-                    data = Path(path).read_bytes()
-                    payload[path] = (hashlib.sha256(data).hexdigest(), data)
-                if self.isolate:  # workers do not die: one copy per worker, sent once
-                    [shipped] = client.scatter([payload], broadcast=True)
-                else:  # a task, so the scheduler can recompute it when a crash takes a worker down
-                    shipped = client.submit(_identity, payload, pure=False)
+            limit = max(2, IN_FLIGHT_PER_THREAD * (self.jobs or 1))
+            shipped: dict = {}
             batch = uuid.uuid4().hex
-            futures = [client.submit(_task, config, self.isolate, shipped, self.run_timeout, pure=False,
-                                     retries=0,
-                                     key=f"eyecosim-run-{index}-{batch}")
-                       for index, config in enumerate(configs)]
-            index_of = {future.key: index for index, future in enumerate(futures)}
+            pending = iter(enumerate(configs))
             results: list[RunResult | None] = [None] * len(configs)
-            for future in as_completed(futures):
-                index = index_of[future.key]
-                config = configs[index]
-                try:
-                    result = future.result()
-                except Exception as exc:  # KilledWorker, CommClosedError, a task that could not run
-                    result = RunResult(run_id=config.run_id, labels=dict(config.labels), status="failed",
-                                       error=f"run '{config.run_id}': the Dask task failed "
-                                             f"({type(exc).__name__}: {exc})")
-                results[index] = result
+
+            def submit_next() -> None:
+                item = next(pending, None)
+                if item is not None:
+                    index, config = item
+                    future = client.submit(_task, config, self.isolate, self._shipped(client, config, shipped),
+                                           self.run_timeout, pure=False, retries=0,
+                                           key=f"eyecosim-run-{index}-{batch}")
+                    in_flight[future.key] = (index, config, future)
+                    futures.add(future)
+
+            for _ in range(limit):
+                submit_next()
+            for future in futures:
+                index, config, _ = in_flight.pop(future.key)
+                results[index] = self._result(future, config)
+                submit_next()
                 if progress is not None:
-                    progress.update(result)
+                    progress.update(results[index])
             return results  # type: ignore[return-value]
         except BaseException:
-            if futures:
-                client.cancel(futures)
+            if in_flight:
+                client.cancel([future for _, _, future in in_flight.values()])
             raise
         finally:
             if owned:
                 client.close()
+
+    @staticmethod
+    def _result(future, config: RunConfig) -> RunResult:
+        try:
+            return future.result()
+        except Exception as exc:  # KilledWorker, CommClosedError, a task that could not run
+            return RunResult(run_id=config.run_id, labels=dict(config.labels), status="failed",
+                             error=f"run '{config.run_id}': the Dask task failed ({type(exc).__name__}: {exc})")
