@@ -15,6 +15,9 @@ import numpy as np
 
 from orchestrator.results.plots import save_figure
 
+from .paper import CHANNEL_SYMBOLS as _SYMBOL
+from .paper import CONTROLLER_TITLES
+
 __all__ = [
     "fig_decoupling",
     "fig_uncertainty",
@@ -24,7 +27,6 @@ __all__ = [
     "fig_rp_mu",
 ]
 
-_SYMBOL = {"phi": "φ", "gamma": "γ"}
 _COLORS = {"Hinf": "tab:red", "MuFull": "tab:green", "MuReduced": "tab:blue", "MuPaper": "tab:purple",
            "PID": "tab:orange"}
 
@@ -50,12 +52,12 @@ def fig_decoupling(cross, path_stem) -> list[Path]:
     top, bottom = axes[0, 0], axes[1, 0]
     top.plot(cross.t, cross.u1, "k--", linewidth=1.0, label="u1 (command)")
     top.plot(cross.t, cross.y1, color="tab:blue", label="y1 = φ − φ0")
-    top.set_ylabel("channel 1 [rad]")
+    top.set_ylabel("channel 1 (φ) [rad]")
     top.legend(loc="upper right")
     top.set_title(f"IDC + PD inner loop, {cross.variant} robot: sinusoid on channel 1")
     bottom.plot(cross.t, cross.y2, color="tab:red", label="y2 = γ − γ0")
-    bottom.set_ylabel("channel 2 [rad]")
-    bottom.set_xlabel("t [s]")
+    bottom.set_ylabel("channel 2 (γ) [rad]")
+    bottom.set_xlabel("time [s]")
     bottom.legend(loc="upper right")
     bottom.text(0.01, 0.04, f"max|y2| / max|y1| = {cross.coupling_ratio:.2e}", transform=bottom.transAxes)
     for ax in (top, bottom):
@@ -74,8 +76,8 @@ def fig_uncertainty(omega: np.ndarray, profiles: np.ndarray, weight_magnitude: n
         ax.loglog(omega, row, color="0.5", linewidth=0.8)
     ax.loglog(omega, weight_magnitude, color="tab:red", linewidth=2.0, label=weight_label)
     ax.plot([], [], color="0.5", linewidth=0.8, label="|G_p/G_o − 1| of the perturbed robots")
-    ax.set_xlabel("ω [rad/s]")
-    ax.set_ylabel("magnitude")
+    ax.set_xlabel("frequency ω [rad/s]")
+    ax.set_ylabel("relative model error (1 = 100 %)")
     ax.set_title(f"{title}, channel {_SYMBOL.get(channel, channel)}")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="lower right")
@@ -93,12 +95,13 @@ def fig_controller_bode(controllers: Mapping[str, Sequence], omega: np.ndarray, 
         for name, systems in controllers.items():
             response = freqresp(systems[j], omega)[:, 0, 0]
             color = _COLORS.get(name)
-            mag_ax.semilogx(omega, 20 * np.log10(np.abs(response)), color=color, label=name)
-            phase_ax.semilogx(omega, np.degrees(np.unwrap(np.angle(response))), color=color, label=name)
+            label = CONTROLLER_TITLES.get(name, name)
+            mag_ax.semilogx(omega, 20 * np.log10(np.abs(response)), color=color, label=label)
+            phase_ax.semilogx(omega, np.degrees(np.unwrap(np.angle(response))), color=color, label=label)
         mag_ax.set_title(f"{title}, channel {_SYMBOL.get(channel, channel)}")
-        mag_ax.set_ylabel("|K| [dB]")
-        phase_ax.set_ylabel("∠K [deg]")
-        phase_ax.set_xlabel("ω [rad/s]")
+        mag_ax.set_ylabel("controller gain |K| [dB]")
+        phase_ax.set_ylabel("controller phase ∠K [deg]")
+        phase_ax.set_xlabel("frequency ω [rad/s]")
         for ax in (mag_ax, phase_ax):
             ax.grid(True, which="both", alpha=0.3)
         mag_ax.legend(loc="best")
@@ -119,11 +122,11 @@ def fig_closed_loop_gains(channel_problem, controller, omega: np.ndarray, path_s
     figure, axes = _figure(1, height=4.0)
     ax = axes[0, 0]
     ax.semilogx(omega, sigma, color="tab:blue", linewidth=2.0, label="σ̄ of the closed loop (Eq. 7)")
-    ax.semilogx(omega, ws, "--", color="tab:red", label="|W_s S|")
-    ax.semilogx(omega, wu, "-.", color="black", label="|W_u K S|")
-    ax.semilogx(omega, wt, color="tab:green", label="|W T|")
-    ax.set_xlabel("ω [rad/s]")
-    ax.set_ylabel("magnitude")
+    ax.semilogx(omega, ws, "--", color="tab:red", label="|W_s S|: tracking performance")
+    ax.semilogx(omega, wu, "-.", color="black", label="|W_u K S|: control effort")
+    ax.semilogx(omega, wt, color="tab:green", label="|W T|: robust stability")
+    ax.set_xlabel("frequency ω [rad/s]")
+    ax.set_ylabel("weighted gain (H∞ bound γ ≈ 1)")
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="best")
@@ -141,7 +144,7 @@ def fig_hankel(hsv: Mapping[str, Sequence[float]], path_stem, *, reduced_order: 
     ax.axvline(reduced_order + 0.5, color="black", linestyle="--", linewidth=1.0,
                label=f"kept: order {reduced_order}")
     ax.set_yscale("log")
-    ax.set_xlabel("state")
+    ax.set_xlabel("state of the balanced full-order μ controller")
     ax.set_ylabel("Hankel singular value")
     ax.set_title(title)
     ax.grid(True, axis="y", which="both", alpha=0.3)
@@ -150,21 +153,31 @@ def fig_hankel(hsv: Mapping[str, Sequence[float]], path_stem, *, reduced_order: 
 
 
 def fig_rp_mu(problem, controllers: Mapping[str, Sequence], omega: np.ndarray, path_stem, *,
-              title: str) -> list[Path]:
-    """Fig. 12: robust-performance μ over frequency (W_s(a_mu)) for each controller and channel."""
+              title: str, sample_time: float | None = None) -> list[Path]:
+    """Fig. 12: robust-performance μ over frequency (W_s(a_mu)) for each controller and channel; with
+    ``sample_time`` also the sampled loop's μ (dashed, ZOH controller and plant, up to π/h)."""
     from controller_fmu.mu import analyse_controller
+    from controller_fmu.sampled import nyquist_frequency, sampled_grid, sampled_rp_mu
 
     figure, axes = _figure(1, len(problem.channels), height=4.0)
     for j, channel in enumerate(problem.channels):
         ax = axes[0, j]
         for name, systems in controllers.items():
             analysis = analyse_controller(channel, systems[j], omega=omega)
-            ax.semilogx(omega, analysis.mu, color=_COLORS.get(name),
-                        label=f"{name} (peak {analysis.peak_mu:.3f})")
+            label = CONTROLLER_TITLES.get(name, name)
+            ax.semilogx(omega, analysis.mu, color=_COLORS.get(name), label=f"{label} (peak {analysis.peak_mu:.3f})")
+            if sample_time:
+                sampled = sampled_rp_mu(channel, systems[j], sample_time,
+                                        omega=sampled_grid(sample_time, low=float(omega[0])))
+                ax.semilogx(sampled.omega, sampled.mu, "--", color=_COLORS.get(name), linewidth=1.0,
+                            label=f"{label}, 1 kHz loop (peak {sampled.peak_mu:.3f})")
+        if sample_time:
+            ax.axvline(nyquist_frequency(sample_time), color="0.4", linewidth=0.8, linestyle="-.",
+                       label="π/h (Nyquist frequency)")
         ax.axhline(1.0, color="black", linewidth=0.8, linestyle=":")
         ax.set_title(f"{title}, channel {_SYMBOL.get(channel.name, channel.name)}")
-        ax.set_xlabel("ω [rad/s]")
-        ax.set_ylabel("RP μ")
+        ax.set_xlabel("frequency ω [rad/s]")
+        ax.set_ylabel("robust-performance μ (< 1: guaranteed)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="best")
+        ax.legend(loc="best", fontsize=7)
     return _finish(figure, path_stem)

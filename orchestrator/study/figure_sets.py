@@ -60,8 +60,10 @@ def design_figure_set(preset: str, design, designs: Path, figures: Path) -> list
     out.append(Figure(f"Hankel singular values of the full μ controllers, {label}", "Fig. 10",
                       f"figures/fig10_hankel_{preset}"))
     df.fig_rp_mu(problem, {"Hinf": specs["Hinf"], "MuReduced": specs["MuReduced"], "MuPaper": specs["MuPaper"]},
-                 omega, figures / f"fig12_mu_{preset}", title=f"Robust-performance μ ({label})")
-    out.append(Figure(f"Robust-performance μ of the H∞, reduced μ and printed μ controllers, {label}",
+                 omega, figures / f"fig12_mu_{preset}", title=f"Robust-performance μ ({label})",
+                 sample_time=float(summary.get("sample_time") or 0.0) or None)
+    out.append(Figure(f"Robust-performance μ of the H∞, reduced μ and printed μ controllers, continuous and in the "
+                      f"1 kHz loop, {label}",
                       "Fig. 12", f"figures/fig12_mu_{preset}"))
     df.fig_controller_bode({"Hinf": specs["Hinf"], "MuReduced": specs["MuReduced"]}, omega,
                            figures / f"fig13_controllers_{preset}", title=f"H∞ and reduced μ controllers ({label})")
