@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, RunResult, Saturation
-from orchestrator.results.metrics import (COLUMNS, METRICS, MetricsError, MetricsTable, channel_specs,
+from orchestrator.results.metrics import (COLUMNS, METRICS, MetricsError, MetricsTable, channel_signals,
                                   compute_metrics, error_integrals, overshoot_pct, rise_time_s,
                                   run_metrics, saturated_fraction, settling_time_s,
                                   steady_state_error, tip_error_um, tip_positions, total_variation)
@@ -155,7 +155,7 @@ def _result(config, coupling=1e-3):
 
 
 def test_channel_specs_follow_the_connections():
-    phi, gamma = channel_specs(_config())
+    phi, gamma = channel_signals(_config())
     assert (phi.output, phi.command, phi.applied) == ("plant.y1", "controller.u1", "plant.u1")
     assert phi.reference.kind == "step" and gamma.reference.kind == "constant"
     assert (phi.lower, phi.upper) == (-0.5, 0.5)

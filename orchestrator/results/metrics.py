@@ -48,12 +48,13 @@ import numpy as np
 
 from orchestrator.cosim.config import Reference, RunConfig, RunResult
 from orchestrator.cosim.references import make_signal, step_info, tool_axis
+from plant_fmu.robot import PlantConfig
 
 __all__ = [
     "METRICS",
     "COLUMNS",
     "MetricsError",
-    "ChannelSpec",
+    "ChannelSignals",
     "overshoot_pct",
     "crossing_time",
     "rise_time_s",
@@ -64,7 +65,7 @@ __all__ = [
     "saturated_fraction",
     "tip_positions",
     "tip_error_um",
-    "channel_specs",
+    "channel_signals",
     "has_plant",
     "run_metrics",
     "compute_metrics",
@@ -222,8 +223,9 @@ def tip_error_um(phi, gamma, phi_ref, gamma_ref, depth: float) -> float:
 
 
 @dataclass(frozen=True)
-class ChannelSpec:
-    """Where one channel's signals are: output and command signal keys, its reference."""
+class ChannelSignals:
+    """Where one channel's signals are in a run: output and command signal keys, its reference, its limits
+    (the locations the metrics read; not a controller's `controller_fmu.runtime.spec.ChannelSpec`)."""
 
     name: str
     output: str  # e.g. "plant.y1"
@@ -245,7 +247,7 @@ def _plant_instance(config: RunConfig) -> str:
                        f"instance named 'plant'); instances are {', '.join(names)}")
 
 
-def channel_specs(config: RunConfig) -> tuple[ChannelSpec, ...]:
+def channel_signals(config: RunConfig) -> tuple[ChannelSignals, ...]:
     """The two channels (phi, gamma) of a run: plant.y<i>, the command into plant.u<i> and the
     reference driving the controller input r<i> (or plant.u<i> itself, open loop)."""
     plant = _plant_instance(config)
@@ -257,7 +259,7 @@ def channel_specs(config: RunConfig) -> tuple[ChannelSpec, ...]:
         candidates = [applied] + ([(connection.source[0], f"r{index}")] if connection else [])
         reference = next((r for r in config.references if r.target in candidates), None)
         block = connection.block if connection is not None else None
-        specs.append(ChannelSpec(
+        specs.append(ChannelSignals(
             name=name, output=f"{plant}.y{index}", command=command, applied=".".join(applied),
             reference=reference,
             lower=block.lower if block is not None else -math.inf,
@@ -271,11 +273,6 @@ def _parameter(config: RunConfig, instance: str, name: str, default: float) -> f
 
 
 def _default_insertion_depth() -> float:
-    try:
-        from plant_fmu.robot import PlantConfig
-    except ImportError as exc:
-        raise MetricsError("tip_error_um needs plant_fmu.robot.PlantConfig for the default "
-                           f"insertion depth: {exc}") from exc
     return float(PlantConfig().insertion_depth)
 
 
@@ -285,7 +282,7 @@ def run_metrics(result: RunResult, config: RunConfig) -> list[dict[str, object]]
         raise MetricsError(f"run '{result.run_id}' has status {result.status!r}; no metrics")
     t = np.asarray(result.time, dtype=float)
     signals = result.signals
-    specs = channel_specs(config)
+    specs = channel_signals(config)
     plant = _plant_instance(config)
     references: list[np.ndarray] = []
     outputs: list[np.ndarray] = []

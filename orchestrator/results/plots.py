@@ -25,7 +25,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from orchestrator.cosim.config import RunConfig, RunResult
-from .metrics import MetricsTable, has_plant, channel_specs
+from .metrics import MetricsTable, has_plant, channel_signals
 from orchestrator.cosim.references import make_signal, step_info
 
 __all__ = [
@@ -82,7 +82,7 @@ def _curve(result: RunResult, config: RunConfig | None, index: int) -> Curve:
         raise PlotError(f"run '{result.run_id}' has status {result.status!r}; nothing to plot")
     t = np.asarray(result.time, dtype=float)
     if config is not None:
-        spec = channel_specs(config)[index - 1]
+        spec = channel_signals(config)[index - 1]
         output_key, command_key, reference = spec.output, spec.command, spec.reference
     else:
         output_key, command_key, reference = f"plant.y{index}", f"controller.u{index}", None
@@ -109,7 +109,7 @@ def _steps_channel(result: RunResult, config: RunConfig | None, index: int) -> b
     """Whether the run steps channel ``index`` (and only it): from the config's references when
     given, else from the recorded references (one varies, the other is constant)."""
     if config is not None:
-        specs = channel_specs(config)
+        specs = channel_signals(config)
         stepped = [s.reference is not None and step_info(s.reference) is not None for s in specs]
         return stepped[index - 1] and sum(stepped) == 1
     varying = []
