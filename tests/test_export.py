@@ -75,6 +75,62 @@ def test_hdf5_round_trip_groups_attributes_and_units(tmp_path):
         assert "time" not in failed
 
 
+def _high_level_hdf5(results, path, configs):
+    """The HDF5 file as h5py's high-level API writes it (the layout `write_hdf5` must keep)."""
+    by_id = {c.run_id: c for c in configs}
+    with h5py.File(path, "w") as h5:
+        h5.attrs["scenario"] = "paper"
+        runs = h5.create_group("runs")
+        for result in results:
+            group = runs.create_group(result.run_id)
+            group.attrs["run_id"] = result.run_id
+            group.attrs["status"] = result.status
+            group.attrs["error"] = result.error or ""
+            group.attrs["wall_time_s"] = result.wall_time_s
+            group.attrs["fmu_time_s"] = result.fmu_time_s
+            group.attrs["labels"] = json.dumps(dict(result.labels), sort_keys=True)
+            for axis, label in result.labels.items():
+                group.attrs[f"label.{axis}"] = label
+            group.attrs["config"] = export._config_json(by_id.get(result.run_id))
+            if result.time is not None:
+                group.create_dataset("time", data=result.time).attrs["unit"] = "s"
+                for name, column in result.signals.items():
+                    group.create_dataset(name, data=column).attrs["unit"] = result.units.get(name, "")
+
+
+def _h5_objects(path):
+    """Every object of an HDF5 file: (path, kind, dtype, HDF5 type class/cset/vlen, shape, data, attributes)."""
+    found = []
+
+    def attribute_list(obj):
+        return [(name, obj.attrs.get_id(name).dtype, obj.attrs.get_id(name).get_type().get_class(),
+                 obj.attrs.get_id(name).shape, repr(obj.attrs[name])) for name in sorted(obj.attrs)]
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            plist = obj.id.get_create_plist()
+            found.append((name, "dataset", obj.dtype, obj.shape, obj[()].tobytes(), plist.get_layout(),
+                          plist.get_obj_track_times(), attribute_list(obj)))
+        else:
+            found.append((name, "group", attribute_list(obj)))
+    with h5py.File(path, "r") as h5:
+        found.append(("/", "root", attribute_list(h5)))
+        h5.visititems(visit)
+        strings = [h5py.check_string_dtype(h5["runs"][g].attrs.get_id("status").dtype) for g in h5["runs"]]
+    return found, strings
+
+
+def test_hdf5_objects_are_those_of_h5py_s_high_level_api(tmp_path):
+    results = [_result(), _result("MuFull__pert01__sat_0.5", seed=1), _failed()]
+    configs = [RunConfig(run_id="Hinf__nominal__sat_0.5", fmus=(FmuInstance("plant", "/x/D.fmu", {"g": 1.5}),),
+                         connections=(), references=(), start_time=0.0, stop_time=1.0, step_size=0.001)]
+    write_hdf5(results, tmp_path / "ours.h5", configs=configs, attributes={"scenario": "paper"})
+    _high_level_hdf5(results, tmp_path / "reference.h5", configs)
+    ours, reference = _h5_objects(tmp_path / "ours.h5"), _h5_objects(tmp_path / "reference.h5")
+    assert ours == reference
+    assert {s.encoding for s in ours[1]} == {"utf-8"} and {s.length for s in ours[1]} == {None}  # vlen UTF-8
+
+
 def _text(value):
     """MATLAB stores '' as a 0x0 char array; loadmat gives it back as an empty array."""
     return "" if isinstance(value, np.ndarray) and value.size == 0 else value
@@ -177,8 +233,8 @@ def _csv_interrupted(tmp_path, monkeypatch):
 
 def _hdf5_interrupted(tmp_path, monkeypatch):
     hook = _interrupt_after(2)
-    hook.original = h5py.Group.create_dataset
-    monkeypatch.setattr(h5py.Group, "create_dataset", lambda self, *a, **k: hook(self, *a, **k))
+    hook.original = export._H5Objects.column
+    monkeypatch.setattr(export._H5Objects, "column", lambda self, *a, **k: hook(self, *a, **k))
     write_hdf5([_result()], tmp_path / "out")
 
 
