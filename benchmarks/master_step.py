@@ -70,9 +70,9 @@ def _first_real(info, causality: str) -> str:
 def pair_config(fmu_a: str, fmu_b: str, steps: int, algorithm: str, output_interval: int, h: float = 1e-3):
     """Two FMUs in a loop: a's first Real output drives b's first Real input and back."""
     from orchestrator.cosim.config import Connection, FmuInstance, RunConfig
-    from orchestrator.cosim.fmu_files import check_fmu
+    from orchestrator.cosim.fmu_files import read_fmu_info
 
-    ia, ib = check_fmu(fmu_a), check_fmu(fmu_b)
+    ia, ib = read_fmu_info(fmu_a), read_fmu_info(fmu_b)
     out_a, in_a, out_b, in_b = _first_real(ia, "output"), _first_real(ia, "input"), _first_real(ib, "output"), _first_real(ib, "input")
     return RunConfig(
         run_id=f"bench-{algorithm}", fmus=(FmuInstance("a", fmu_a), FmuInstance("b", fmu_b)),

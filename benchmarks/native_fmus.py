@@ -305,13 +305,13 @@ def paper_c_us(steps: int) -> float:
     import zipfile
 
     from fmibuild.native import c_compiler
-    from orchestrator.cosim.fmu_files import check_fmu
+    from orchestrator.cosim.fmu_files import read_fmu_info
 
     loop = paper_loop()
     with tempfile.TemporaryDirectory() as tmp:
         args = [str(steps), repr(loop["h"]), *map(repr, loop["r"])]
         for role, name in (("controller", PAPER_CONTROLLER), ("plant", "DiamondRobot")):
-            info = check_fmu(FMUS / f"{name}.fmu")
+            info = read_fmu_info(FMUS / f"{name}.fmu")
             with zipfile.ZipFile(FMUS / f"{name}.fmu") as archive:
                 archive.extractall(f"{tmp}/{name}")
             args += [f"{tmp}/{name}/binaries/linux64/{name}.so", info.guid,

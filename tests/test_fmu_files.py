@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from orchestrator.cosim import fmu_files
-from orchestrator.cosim.fmu_files import FmuFileError, check_fmu, describe, extract_fmu, sha256_of
+from orchestrator.cosim.fmu_files import FmuFileError, read_fmu_info, describe, extract_fmu, sha256_of
 from toy_fmus import build_toy_plant, rewrite_archive
 
 
@@ -71,7 +71,7 @@ BAD_ARCHIVES = [
 def test_bad_archive_is_refused_with_its_reason(good_fmu, tmp_path, case, make, message):
     bad = make(good_fmu, tmp_path / f"{case}.fmu")
     with pytest.raises(FmuFileError, match=message) as info:
-        check_fmu(bad)
+        read_fmu_info(bad)
     assert str(bad) in str(info.value)  # the message names the file
 
 
@@ -89,7 +89,7 @@ def test_path_escaping_entry_is_never_extracted(good_fmu, tmp_path, monkeypatch,
 
 def test_missing_file_is_named(tmp_path):
     with pytest.raises(FmuFileError, match=r"nowhere\.fmu': no such file"):
-        check_fmu(tmp_path / "nowhere.fmu")
+        read_fmu_info(tmp_path / "nowhere.fmu")
 
 
 def test_describe_lists_value_references_causality_variability_type_unit_start(good_fmu):
@@ -105,7 +105,7 @@ def test_describe_lists_value_references_causality_variability_type_unit_start(g
 
 def test_sha256_is_that_of_the_bytes(good_fmu):
     assert sha256_of(good_fmu) == hashlib.sha256(good_fmu.read_bytes()).hexdigest()
-    assert check_fmu(good_fmu).sha256 == hashlib.sha256(good_fmu.read_bytes()).hexdigest()
+    assert read_fmu_info(good_fmu).sha256 == hashlib.sha256(good_fmu.read_bytes()).hexdigest()
 
 
 def test_extraction_happens_once_into_a_folder_keyed_by_sha256(good_fmu, tmp_path, monkeypatch):
@@ -126,4 +126,4 @@ def test_extraction_happens_once_into_a_folder_keyed_by_sha256(good_fmu, tmp_pat
 
 def test_variable_lookup_names_the_known_variables(good_fmu):
     with pytest.raises(FmuFileError, match=r"no variable 'nope'; it has: a, b, x0"):
-        check_fmu(good_fmu).variable("nope")
+        read_fmu_info(good_fmu).variable("nope")

@@ -26,7 +26,7 @@ from fmibuild import check_fmu as validate_findings
 from fmibuild.archive import DEFAULT_MAX_FMU_BYTES, inspect_fmu, parse_byte_size
 from orchestrator.cosim import fmu_files
 from orchestrator.cli.main import main
-from orchestrator.cosim.fmu_files import FmuCacheError, FmuCacheWarning, FmuFileError, check_fmu, extract_fmu
+from orchestrator.cosim.fmu_files import FmuCacheError, FmuCacheWarning, FmuFileError, read_fmu_info, extract_fmu
 
 GUID = "1b4e28ba-2fa1-11d2-883f-0016d3cca427"
 OTHER_GUID = "6fa459ea-ee8a-3ca4-894e-db77e160355e"
@@ -135,7 +135,7 @@ REFUSED = [
 def test_validate_flags_what_run_refuses(tmp_path, capsys, case, kwargs, message):
     fmu = make_fmu(tmp_path / f"{case}.fmu", **kwargs)
     with pytest.raises(FmuFileError, match=message) as refused:
-        check_fmu(fmu)  # what `run` calls before anything is extracted
+        read_fmu_info(fmu)  # what `run` calls before anything is extracted
     assert f"FMU '{fmu}'" in str(refused.value)
     assert any(re.search(message, finding) for finding in validate_findings(fmu)), validate_findings(fmu)
     assert main(["validate", str(fmu)]) == 1
@@ -207,7 +207,7 @@ def test_run_refuses_unreadable_fmus_with_the_same_reason(tmp_path, case, make, 
     path = tmp_path / f"{case}.fmu"
     make(path)
     with pytest.raises(FmuFileError, match=message):
-        check_fmu(path)
+        read_fmu_info(path)
 
 
 # ---- item 5: the size limit -----------------------------------------------------------------------
@@ -270,10 +270,10 @@ def test_the_size_limit_is_an_option(tmp_path, monkeypatch, capsys):
     assert f"over the limit of {2 << 20} bytes" in capsys.readouterr().out
     monkeypatch.setenv("EYECOSIM_FMU_MAX_BYTES", "2MiB")
     with pytest.raises(FmuFileError, match=rf"over the limit of {2 << 20} bytes \(set EYECOSIM_FMU_MAX_BYTES"):
-        check_fmu(fmu)
+        read_fmu_info(fmu)
     monkeypatch.setenv("EYECOSIM_FMU_MAX_BYTES", "lots")
     with pytest.raises(FmuFileError, match=r"environment variable EYECOSIM_FMU_MAX_BYTES: 'lots' is not a positive size"):
-        check_fmu(fmu)
+        read_fmu_info(fmu)
     assert main(["validate", "--max-fmu-bytes", "0", str(fmu)]) == 2
     assert "--max-fmu-bytes: '0' is not a positive size" in capsys.readouterr().err
 
@@ -296,7 +296,7 @@ def test_extraction_counts_bytes_whatever_the_headers_claim(tmp_path, monkeypatc
     monkeypatch.setenv("EYECOSIM_FMU_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(fmu_files, "_extracted", {})
     monkeypatch.setattr(fmu_files, "_max_bytes", lambda: 2048)  # as if the headers had claimed less
-    monkeypatch.setattr(fmu_files, "check_fmu", lambda p: fmu_files.FmuInfo(str(p), "0" * 64, "m", "g", "Crafted", ()))
+    monkeypatch.setattr(fmu_files, "read_fmu_info", lambda p: fmu_files.FmuInfo(str(p), "0" * 64, "m", "g", "Crafted", ()))
     with pytest.raises(FmuFileError, match=r"members expand past the limit of 2048 bytes"):
         extract_fmu(fmu)
     assert [p.name for p in (tmp_path / "cache").iterdir()] == []  # the staging folder is gone
@@ -502,7 +502,7 @@ def test_a_native_fmu_whose_model_description_has_another_guid_is_refused(native
                          if info.filename == "modelDescription.xml" else data)
     message = rf"GUID mismatch: modelDescription\.xml declares '{OTHER_GUID}' but the binary '.*Saturation\.so' holds {guid}"
     with pytest.raises(FmuFileError, match=message):
-        check_fmu(edited)
+        read_fmu_info(edited)
     capsys.readouterr()
     assert main(["validate", str(edited)]) == 1
     assert re.search(message, capsys.readouterr().out)

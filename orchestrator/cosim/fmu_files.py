@@ -1,6 +1,6 @@
 """Open and check an FMU archive before anything runs it, and extract it once into a private, verified cache.
 
-`check_fmu` refuses (``FmuFileError`` naming the file and the first problem) an archive for which
+`read_fmu_info` refuses (``FmuFileError`` naming the file and the first problem) an archive for which
 `fmibuild.archive.inspect_fmu` has any finding: the same checker `eyecosim validate` reports, so
 validate flags everything run refuses (zip slip, absolute members, symlinks, duplicate members, size
 limit, DTDs/entities, FMI version, model exchange only, binary, GUID mismatch).
@@ -42,7 +42,7 @@ __all__ = [
     "FmuVariable",
     "FmuInfo",
     "sha256_of",
-    "check_fmu",
+    "read_fmu_info",
     "describe",
     "extract_fmu",
     "cache_root",
@@ -136,7 +136,7 @@ def _max_bytes() -> int:
         raise FmuFileError(str(exc)) from None
 
 
-def check_fmu(path: str | os.PathLike) -> FmuInfo:
+def read_fmu_info(path: str | os.PathLike) -> FmuInfo:
     """Check an FMU archive without extracting it; return its identity and variables.
 
     Raises `FmuFileError` naming the file and the first problem `inspect_fmu` found (the count of
@@ -174,7 +174,7 @@ def check_fmu(path: str | os.PathLike) -> FmuInfo:
 
 def describe(path: str | os.PathLike) -> tuple[FmuVariable, ...]:
     """The variables of a checked FMU: name, value reference, causality, variability, type, unit, start."""
-    return check_fmu(path).variables
+    return read_fmu_info(path).variables
 
 
 # ---- the cache folder -----------------------------------------------------------------------------
@@ -309,7 +309,7 @@ def _extract_members(fmu_path: str, folder: Path, limit: int) -> dict[str, str]:
     total = 0
     with zipfile.ZipFile(fmu_path) as archive:
         for info in archive.infolist():
-            if unsafe_member_reason(info):  # check_fmu refused these already; never write one
+            if unsafe_member_reason(info):  # read_fmu_info refused these already; never write one
                 raise FmuFileError(f"FMU '{fmu_path}': archive member '{info.filename}' is not safe to extract")
             relative = member_path(info.filename)
             if not relative:
@@ -373,7 +373,7 @@ def extract_fmu(path: str | os.PathLike) -> tuple[FmuInfo, str]:
 
     `FmuFileError` for a refused archive, `FmuCacheError` for a cache folder that cannot be trusted.
     """
-    info = check_fmu(path)
+    info = read_fmu_info(path)
     with _memo_lock:
         if info.sha256 in _extracted and os.path.isdir(_extracted[info.sha256]):
             return info, _extracted[info.sha256]

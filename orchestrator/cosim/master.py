@@ -38,7 +38,7 @@ from .algorithms import ALGORITHM_CLASSES, Algorithm
 from .blocks import Observer, SaturationBlock, ValueView, make_block, BlockError
 from .config import ALGORITHMS, RunConfig, RunResult
 from .fmi2_cffi import FmiCallError, FmiFailure, Fmi2Instance, RealBuffer, callback_functions, clear_log, fatal_count, ffi
-from .fmu_files import FmuFileError, FmuInfo, check_fmu, extract_fmu
+from .fmu_files import FmuFileError, FmuInfo, read_fmu_info, extract_fmu
 
 __all__ = [
     "FmiCallError",
@@ -118,7 +118,7 @@ def check_run_config(config: RunConfig) -> dict[str, FmuInfo]:
             raise RunConfigError(f"{run}: FMU instance name '{fmu.name}' used twice")
         if not fmu.name or "." in fmu.name:
             raise RunConfigError(f"{run}: FMU instance name {fmu.name!r}; expected a non-empty name without '.'")
-        infos[fmu.name] = check_fmu(fmu.path)
+        infos[fmu.name] = read_fmu_info(fmu.path)
     if not infos:
         raise RunConfigError(f"{run}: no FMUs")
     if config.order:

@@ -11,7 +11,7 @@ import os
 import zipfile
 from pathlib import Path
 
-from orchestrator.cosim.fmu_files import check_fmu
+from orchestrator.cosim.fmu_files import read_fmu_info
 from orchestrator.cosim.master import check_run_config
 from orchestrator.scenario import Scenario, ScenarioConnection, ScenarioError
 from orchestrator.scenario.prepared import Prepared
@@ -42,6 +42,6 @@ def prepare_ssp(path: str | os.PathLike) -> Prepared:
         reference_sets={run.labels.get("reference", "ssp"): run.references} if run.references else {},
         axes=(), controller_instance=controller, plant_instance=plant,
         fmu_dir=str(Path(run.fmus[0].path).parent) if run.fmus else "")
-    hashes = {fmu.path: check_fmu(fmu.path).sha256 for fmu in run.fmus}
+    hashes = {fmu.path: read_fmu_info(fmu.path).sha256 for fmu in run.fmus}
     check_run_config(run)
     return Prepared(scenario, str(path), text, (run,), hashes)

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Sequence
 
 from orchestrator.cosim.config import RunConfig, RunResult
-from orchestrator.cosim.fmu_files import check_fmu
+from orchestrator.cosim.fmu_files import read_fmu_info
 from orchestrator.cosim.master import check_run_config
 from orchestrator.interop.ssp_run import prepare_ssp
 from orchestrator.results.export import (
@@ -53,11 +53,11 @@ def scenario_seeds(text: str) -> dict[str, object]:
 
 
 def _describe_for_scenario(path: str) -> dict[str, tuple[str, str]]:
-    return {v.name: (v.causality, v.type) for v in check_fmu(path).variables}
+    return {v.name: (v.causality, v.type) for v in read_fmu_info(path).variables}
 
 
 def _ranges_for_scenario(path: str) -> dict[str, tuple[object, object]]:
-    return {v.name: (v.minimum, v.maximum) for v in check_fmu(path).variables}
+    return {v.name: (v.minimum, v.maximum) for v in read_fmu_info(path).variables}
 
 
 def prepare(scenario_path: str | os.PathLike, fmu_dir: str | os.PathLike | None = None) -> Prepared:
@@ -84,7 +84,7 @@ def prepare(scenario_path: str | os.PathLike, fmu_dir: str | os.PathLike | None 
     for run in checked:
         for fmu in run.fmus:
             if fmu.path not in hashes:
-                hashes[fmu.path] = check_fmu(fmu.path).sha256  # FmuFileError names the archive
+                hashes[fmu.path] = read_fmu_info(fmu.path).sha256  # FmuFileError names the archive
     check_against_model_descriptions(checked, _describe_for_scenario, scenario_path, ranges=_ranges_for_scenario)
     for run in checked:
         check_run_config(run)  # the master's own rules (grid, blocks, driven twice, ...)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from orchestrator.cosim.config import RunConfig, RunResult
-from orchestrator.cosim.fmu_files import FmuFileError, FmuInfo, check_fmu
+from orchestrator.cosim.fmu_files import FmuFileError, FmuInfo, read_fmu_info
 
 __all__ = ["EngineError", "checked_fmus", "recorded_variables", "nanoseconds", "make_result", "run_isolated"]
 
@@ -18,7 +18,7 @@ def checked_fmus(run: RunConfig, engine: str) -> dict[str, FmuInfo]:
     infos: dict[str, FmuInfo] = {}
     for fmu in run.fmus:
         try:
-            infos[fmu.name] = check_fmu(fmu.path)
+            infos[fmu.name] = read_fmu_info(fmu.path)
         except FmuFileError as exc:
             raise EngineError(f"{engine}: FMU instance '{fmu.name}': {exc}") from exc
     known = {name: {v.name for v in info.variables} for name, info in infos.items()}
