@@ -28,7 +28,7 @@ csv        ``file`` (path), ``column`` (name), ``time_column`` ("time"); linear 
            in ``times``/``values`` as `FloatTable` columns.
 ========== ====================================================================================
 
-Tool axis convention (plant_fmu.kinematics, shared/robot/README.md):
+Tool axis convention (`plant_fmu.kinematics`):
 d(phi, gamma) = (sin gamma cos phi, sin gamma sin phi, cos gamma).
 """
 from __future__ import annotations

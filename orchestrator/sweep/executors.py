@@ -34,7 +34,7 @@ from typing import IO, Protocol, Sequence
 
 from orchestrator.cosim.config import RunConfig, RunResult
 
-__all__ = ["Executor", "LocalExecutor", "InProcessExecutor", "Progress", "default_jobs", "make_executor",
+__all__ = ["Executor", "LocalExecutor", "InProcessExecutor", "Progress", "default_jobs",
            "run_time_limit", "check_run_timeout", "time_limit_error", "DEFAULT_TIMEOUT_BASE_S",
            "DEFAULT_TIMEOUT_PER_STEP_S"]
 
@@ -352,8 +352,3 @@ class LocalExecutor:
                 worker.process.join()
             worker.connection.close()
         return results  # type: ignore[return-value]
-
-
-def make_executor(jobs: int | None = None, run_timeout: float | None = None) -> Executor:
-    """The default executor for ``-j N``: a local process pool (N = number of cores when not given)."""
-    return LocalExecutor(jobs, run_timeout=run_timeout)
