@@ -9,6 +9,8 @@ a temporary sibling folder that replaces the old one only when everything succee
 """
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import functools
 import json
 import os
@@ -45,6 +47,8 @@ __all__ = [
     "design_channel",
     "PresetDesign",
     "run_design",
+    "run_designs",
+    "single_threaded_blas",
     "write_design",
     "design_preset",
 ]
@@ -411,9 +415,80 @@ class PresetDesign:
     sample_time: float = DESIGN_SAMPLE_TIME  # [s], stated in every spec
 
 
+#: Names of OpenBLAS's thread-count (setter, getter) in the builds numpy, scipy and slycot bundle, and upstream's.
+_BLAS_THREAD_FUNCTIONS = (("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+                          ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
+                          ("openblas_set_num_threads", "openblas_get_num_threads"))
+
+
+def _loaded_openblas() -> list[tuple[Any, Any]]:
+    """(set, get) thread-count functions of every OpenBLAS library mapped into this process (Linux:
+    /proc/self/maps; elsewhere none are found and the BLAS keeps its own thread count)."""
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as maps:
+            paths = dict.fromkeys(line.split()[-1] for line in maps
+                                  if len(line.split()) >= 6 and "openblas" in os.path.basename(line.split()[-1]))
+    except OSError:
+        return []
+    found = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)  # already loaded: the same handle, nothing new is loaded
+        except OSError:
+            continue
+        for setter, getter in _BLAS_THREAD_FUNCTIONS:
+            if hasattr(lib, setter) and hasattr(lib, getter):
+                found.append((getattr(lib, setter), getattr(lib, getter)))
+                break
+    return found
+
+
+@contextlib.contextmanager
+def single_threaded_blas():
+    """Every loaded OpenBLAS limited to one thread inside the block, its thread count restored after.
+
+    The design's matrices are small (order <= 35), where OpenBLAS's extra threads only spin (the paper
+    preset took 31 s CPU for 16 s of work on 2 cores) and where the thread count changes the rounding
+    of LAPACK results (the paper MuFull's RP mu moved by 3e-4 between 1 and 2 threads); with one
+    thread a design's numbers do not depend on the machine's core count.
+    """
+    libraries = _loaded_openblas()
+    previous = [get() for _, get in libraries]
+    for set_threads, _ in libraries:
+        set_threads(1)
+    try:
+        yield
+    finally:
+        for (set_threads, _), count in zip(libraries, previous):
+            set_threads(count)
+
+
 def run_design(preset: str, settings: DesignSettings | None = None, *,
                plant_fmu: str | os.PathLike[str] | None = None) -> PresetDesign:
-    """Every stage of ``preset`` for both channels, in memory (see `write_design`)."""
+    """Every stage of ``preset`` for both channels, in memory (see `write_design`), on one BLAS thread."""
+    with single_threaded_blas():
+        return _run_design(preset, settings, plant_fmu)
+
+
+def run_designs(presets=PRESETS, settings: DesignSettings | None = None, *,
+                plant_fmu: str | os.PathLike[str] | None = None, jobs: int | None = None) -> dict[str, PresetDesign]:
+    """`run_design` of every preset, the presets in parallel processes (at most ``jobs``; default one per
+    preset, up to the core count); same results as one after the other (each design is deterministic
+    and single-threaded). A failure raises the first failing preset's error."""
+    from concurrent.futures import ProcessPoolExecutor
+    import multiprocessing
+
+    presets = tuple(presets)
+    jobs = max(1, min(len(presets), jobs or os.cpu_count() or 1))
+    if jobs == 1:
+        return {p: run_design(p, settings, plant_fmu=plant_fmu) for p in presets}
+    # spawn: a fresh interpreter per worker (forking a process whose BLAS or FMU threads run is unsafe)
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {p: pool.submit(run_design, p, settings, plant_fmu=plant_fmu) for p in presets}
+        return {p: futures[p].result() for p in presets}
+
+
+def _run_design(preset: str, settings: DesignSettings | None, plant_fmu) -> PresetDesign:
     started = time.perf_counter()
     stage_times: dict[str, float] = {}
     problem = _timed(stage_times, "problem", lambda: load_problem(preset, plant_fmu))

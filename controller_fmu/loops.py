@@ -19,6 +19,8 @@ __all__ = [
     "feedback_matrix",
     "closed_loop_poles",
     "is_stable",
+    "hurwitz_stable",
+    "LoopFamily",
     "default_grid",
     "LoopResponse",
     "loop_response",
@@ -128,6 +130,99 @@ def is_stable(plant, controller, margin: float = 0.0) -> bool:
     """True when every closed-loop pole has real part < -margin."""
     poles = closed_loop_poles(plant, controller)
     return bool(np.all(poles.real < -margin))
+
+
+def hurwitz_stable(coeffs: np.ndarray) -> np.ndarray:
+    """Per row of ``coeffs`` (polynomial coefficients, highest power first): True when every root has
+    Re s < 0, by Routh's array (every first-column entry of the leading coefficient's sign, none zero).
+
+    Exact arithmetic gives the same answer as the roots' real parts; with rounding the two can differ
+    only for a root within rounding of the imaginary axis. All rows at once, O(degree) array steps
+    (many small polynomials: faster than one batched eigenvalue call).
+    """
+    c = np.atleast_2d(np.asarray(coeffs, dtype=float))
+    c = c * np.sign(c[:, :1])  # leading coefficient > 0 (a zero one fails below: its pivots are nan)
+    degree = c.shape[1] - 1
+    routh = np.zeros((c.shape[0], max(degree, 1) + 1, degree // 2 + 2))  # [:, i]: Routh's row i
+    routh[:, 0, :(degree + 2) // 2] = c[:, 0::2]
+    routh[:, 1, :(degree + 1) // 2] = c[:, 1::2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for i in range(2, degree + 1):
+            above, pivot_row = routh[:, i - 2], routh[:, i - 1]
+            routh[:, i, :-2] = above[:, 1:-1] - (above[:, :1] / pivot_row[:, :1]) * pivot_row[:, 1:-1]
+        return np.all(routh[:, :degree + 1, 0] > 0, axis=1) & np.all(np.isfinite(c), axis=1)
+
+
+def _convolution_matrix(poly: np.ndarray, length: int) -> np.ndarray:
+    """Matrix M with M @ x = np.convolve(poly, x) for every x of ``length`` coefficients."""
+    out = np.zeros((poly.size + length - 1, length))
+    for j in range(length):
+        out[j:j + poly.size, j] = poly
+    return out
+
+
+class LoopFamily:
+    """Closed-loop characteristic polynomials den_G den_K + num_G num_K of many SISO plants with one
+    controller of degree <= ``controller_degree``, and their stability, all plants at once.
+
+    The coefficients are linear in the controller's, so they are one matrix product (convolution
+    matrices built once); stability is `hurwitz_stable` of them, optionally shifted by a margin.
+    """
+
+    def __init__(self, plant_polys, controller_degree: int):
+        length = controller_degree + 1
+        dens = [np.atleast_1d(np.asarray(d, dtype=float)) for _, d in plant_polys]
+        nums = [np.atleast_1d(np.asarray(n, dtype=float)) for n, _ in plant_polys]
+        self.rows = max(d.size for d in dens) + length - 1
+        self.length = length
+        self.den_maps = np.stack([self._padded(_convolution_matrix(d, length)) for d in dens])
+        self.num_maps = np.stack([self._padded(_convolution_matrix(n, length)) for n in nums])
+        self._shifts: dict[float, np.ndarray] = {}
+
+    @classmethod
+    def of_systems(cls, systems, controller_degree: int) -> "LoopFamily":
+        """The family of python-control SISO plants ``systems`` (their transfer functions' polynomials)."""
+        polys = [(np.asarray(tf.num[0][0], dtype=float), np.asarray(tf.den[0][0], dtype=float))
+                 for tf in (control.tf(G) for G in systems)]
+        return cls(polys, controller_degree)
+
+    def _padded(self, matrix: np.ndarray) -> np.ndarray:
+        return np.vstack([np.zeros((self.rows - matrix.shape[0], matrix.shape[1])), matrix])
+
+    def coefficients(self, num: np.ndarray, den: np.ndarray) -> np.ndarray:
+        """(plants, degree + 1) characteristic coefficients, highest power first."""
+        num = np.concatenate([np.zeros(self.length - num.size), num])
+        den = np.concatenate([np.zeros(self.length - den.size), den])
+        return self.den_maps @ den + self.num_maps @ num
+
+    def _shift(self, margin: float) -> np.ndarray:
+        """The matrix taking the coefficients of p(s) to those of p(s - margin) (roots moved by +margin)."""
+        if margin not in self._shifts:
+            degree = self.rows - 1
+            shift = np.zeros((self.rows, self.rows))
+            for k in range(degree + 1):  # column of s^k: (s - margin)^k, highest power first, right-aligned
+                shift[degree - k:, degree - k] = np.poly(np.full(k, margin)) if k else [1.0]
+            self._shifts[margin] = shift
+        return self._shifts[margin]
+
+    def stable(self, num: np.ndarray, den: np.ndarray, margin: float = 0.0) -> bool:
+        """True when every closed-loop pole of every plant has Re s < -margin."""
+        chars = self.coefficients(num, den)
+        if margin:
+            chars = chars @ self._shift(margin).T
+        return bool(np.all(hurwitz_stable(chars)))
+
+    def max_pole_real(self, num: np.ndarray, den: np.ndarray) -> float:
+        """The largest closed-loop pole real part over the plants (inf when a leading coefficient is 0)."""
+        chars = self.coefficients(num, den)
+        lead = chars[:, 0]
+        if np.any(lead == 0):
+            return float("inf")
+        degree = self.rows - 1
+        companions = np.zeros((chars.shape[0], degree, degree))
+        companions[:, 0, :] = -chars[:, 1:] / lead[:, None]
+        companions[:, 1:, :-1] = np.eye(degree - 1)
+        return float(np.max(np.linalg.eigvals(companions).real))
 
 
 def default_grid(points: int = 600, low: float = 1e-4, high: float = 1e5) -> np.ndarray:

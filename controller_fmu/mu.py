@@ -29,6 +29,7 @@ __all__ = [
     "mu_upper_bound",
     "MuAnalysis",
     "analyse_controller",
+    "RpMuGrid",
 ]
 
 #: Block structure of robust performance as (rows of M, columns of M) per block: the 1x1 uncertainty
@@ -165,3 +166,21 @@ def analyse_controller(channel: ChannelProblem, K, a: float | None = None, omega
         nominal_stable=is_stable(channel.G, K),
         perturbed_stable=tuple(is_stable(Gp, K) for Gp in channel.perturbed),
     )
+
+
+class RpMuGrid:
+    """The closed-form RP mu of one channel on a fixed grid for any K(jw) there, with G and the
+    weights evaluated once (the order-4 tuning evaluates it for thousands of controllers)."""
+
+    def __init__(self, channel: ChannelProblem, a: float, grid: np.ndarray):
+        self.s = 1j * grid
+        self.s_squared = -grid * grid  # s^2 at s = jw, exactly real
+        self.g = freqresp(channel.G, grid)[:, 0, 0]
+        self.w = freqresp(channel.W, grid)[:, 0, 0]
+        self.ws = freqresp(performance_weight(a), grid)[:, 0, 0]
+        self.wu = freqresp(effort_weight(channel.alpha), grid)[:, 0, 0]
+
+    def curve(self, k: np.ndarray) -> np.ndarray:
+        """mu(w) |W T| + sqrt(|W_s S|^2 + |W_u K S|^2) for K(jw) = ``k`` on the grid."""
+        sens = 1.0 / (1.0 + self.g * k)
+        return np.abs(self.w * self.g * k * sens) + np.sqrt(np.abs(self.ws * sens) ** 2 + np.abs(self.wu * k * sens) ** 2)

@@ -27,6 +27,8 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
+from .loops import LoopFamily
+
 __all__ = [
     "PidTuningError",
     "PidGains",
@@ -160,45 +162,15 @@ class _Loop:
         self.g_num = np.polyval(num, s)
         self.g_den = np.polyval(den, s)
         self.s = s
+        self.s_squared = -omega * omega  # s^2 at s = jw, exactly real
 
     def sensitivities(self, k_num, k_den) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """|S(jw)|, |K S(jw)| and |T(jw)| on the grid."""
-        kn = np.polyval(k_num, self.s)
-        kd = np.polyval(k_den, self.s)
-        char = self.g_den * kd + self.g_num * kn
-        return np.abs(self.g_den * kd / char), np.abs(self.g_den * kn / char), np.abs(self.g_num * kn / char)
-
-
-class _Stability:
-    """Closed-loop poles of many plants with one PID at once: char_i = den_i * K_den + num_i * K_num.
-
-    The characteristic coefficients are linear in K's (3 + 3) coefficients, so they are one matrix
-    product; the roots are the eigenvalues of the stacked companion matrices (one LAPACK call).
-    """
-
-    def __init__(self, plants: Sequence[tuple[np.ndarray, np.ndarray]]):
-        degree = max(den.size - 1 for _, den in plants) + 2
-        rows = []
-        for num, den in plants:
-            cols = []
-            for poly in (den, num):
-                for basis in np.eye(3):
-                    prod = np.convolve(poly, basis)  # no trimming of leading zeros, unlike polymul
-                    cols.append(np.pad(prod, (degree + 1 - prod.size, 0)))
-            rows.append(np.array(cols).T)  # (degree + 1, 6)
-        self.maps = np.array(rows)  # (n_plants, degree + 1, 6)
-        self.degree = degree
-
-    def max_pole_real(self, k_num: np.ndarray, k_den: np.ndarray) -> float:
-        coeffs = self.maps @ np.concatenate([k_den, k_num])  # (n_plants, degree + 1)
-        lead = coeffs[:, 0]
-        if np.any(lead == 0.0):
-            return math.inf
-        n = self.degree
-        companion = np.zeros((coeffs.shape[0], n, n))
-        companion[:, 0, :] = -coeffs[:, 1:] / lead[:, None]
-        companion[:, np.arange(1, n), np.arange(n - 1)] = 1.0
-        return float(np.max(np.linalg.eigvals(companion).real))
+        """|S(jw)|, |K S(jw)| and |T(jw)| on the grid (K's polynomials have 3 coefficients)."""
+        kn = (k_num[0] * self.s_squared + k_num[2]) + k_num[1] * self.s
+        kd = (k_den[0] * self.s_squared + k_den[2]) + k_den[1] * self.s
+        g_den_kd = self.g_den * kd
+        inverse = 1.0 / (g_den_kd + self.g_num * kn)
+        return np.abs(g_den_kd * inverse), np.abs(self.g_den * kn * inverse), np.abs(self.g_num * kn * inverse)
 
 
 def _roots(coeffs: np.ndarray) -> np.ndarray:
@@ -347,7 +319,7 @@ def tune_pid(
     plants = [(num, den)] + [_plant_polynomials(g, f"PID tuning: perturbed[{i}]") for i, g in enumerate(perturbed)]
     omega = _omega_grid()
     loop = _Loop(num, den, omega)
-    stability = _Stability(plants)
+    stability = LoopFamily(plants, controller_degree=2)
     w_num, w_den = _weight_polynomials(weight)
     weight_mag = np.abs(np.polyval(w_num, 1j * omega) / np.polyval(w_den, 1j * omega)) if weight is not None else None
     # the search integrates on a coarser grid (at most 600 intervals); the reported IAE uses dt
@@ -362,9 +334,8 @@ def tune_pid(
 
     def violation(kp, ki, kd, tf) -> float:
         k_num, k_den = _pid_polynomials(kp, ki, kd, tf)
-        worst = stability.max_pole_real(k_num, k_den)
-        if worst >= -1e-9:
-            return 1.0 + worst
+        if not stability.stable(k_num, k_den, margin=1e-9):  # Routh's test; the poles only when it fails
+            return 1.0 + stability.max_pole_real(k_num, k_den)
         s_mag, ks_mag, t_mag = loop.sensitivities(k_num, k_den)
         ms = max(float(np.max(s_mag)), 1.0)
         ks = max(float(np.max(ks_mag)), kp + kd / tf) * alpha

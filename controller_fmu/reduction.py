@@ -13,16 +13,16 @@ and closed-loop stability with the nominal and every perturbed model enforced.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import control
 import numpy as np
 from scipy.optimize import minimize
 
-from .loops import StateSpaceData, as_ss, default_grid, freqresp
-from .mu import analyse_controller
+from .loops import LoopFamily, StateSpaceData, as_ss, default_grid, freqresp
+from .mu import RpMuGrid, analyse_controller
 from .problem import ChannelProblem, SynthesisError
-from .weights import effort_weight, performance_weight
 
 __all__ = [
     "ReductionError",
@@ -376,13 +376,15 @@ def _zpk_of(K: StateSpaceData) -> ZpkController:
 
 
 class _RootCodec:
-    """Map roots to unconstrained parameters: real roots by log|r| (sign fixed), pairs by (log|l|, damping)."""
+    """Map roots to unconstrained parameters: real roots by log|r| (sign fixed), pairs by (log|l|, damping).
+
+    A pair with magnitude m and damping z is the real factor s^2 + 2 z m s + m^2; the damping is a
+    sigmoid of its parameter for stable roots (0 < z < 1) and a tanh otherwise (-1 < z < 1).
+    """
 
     def __init__(self, roots, stable: bool):
         roots = np.asarray(roots, dtype=complex)
         self.stable = stable
-        self.real_signs: list[float] = []
-        self.n_pairs = 0
         reals, pairs = [], []
         for r in roots:
             if abs(r.imag) <= 1e-9 * max(1.0, abs(r)):
@@ -392,6 +394,7 @@ class _RootCodec:
         self.real_signs = [(-1.0 if stable else float(np.sign(r) or -1.0)) for r in reals]
         self.reals0 = np.array(reals)
         self.pairs0 = np.array(pairs)
+        self.n_real = len(reals)
         self.n_pairs = len(pairs)
 
     def encode(self) -> np.ndarray:
@@ -407,71 +410,141 @@ class _RootCodec:
                 values += [np.log(mag), np.arctanh(zeta)]
         return np.array(values, dtype=float)
 
+    def _parts(self, theta) -> tuple[list[float], list[float], list[float]]:
+        """Real roots, pair magnitudes and pair dampings (plain floats: a handful per controller)."""
+        nr = self.n_real
+        reals = [sign * math.exp(t) for sign, t in zip(self.real_signs, theta[:nr])]
+        mags = [math.exp(t) for t in theta[nr::2]]
+        if self.stable:
+            zetas = [1.0 / (1.0 + math.exp(-t)) if t > -700 else 0.0 for t in theta[nr + 1::2]]
+        else:
+            zetas = [math.tanh(t) for t in theta[nr + 1::2]]
+        return reals, mags, zetas
+
+    def factors(self, theta) -> tuple[list[float], list[tuple[float, float]]]:
+        """The real roots r (factors s - r) and the pairs' (b, c) (factors s^2 + b s + c)."""
+        reals, mags, zetas = self._parts(theta)
+        return reals, [(2.0 * zeta * mag, mag * mag) for mag, zeta in zip(mags, zetas)]
+
     def decode(self, theta: np.ndarray) -> list[complex]:
-        roots: list[complex] = []
-        k = 0
-        for sign in self.real_signs:
-            roots.append(complex(sign * np.exp(theta[k])))
-            k += 1
-        for _ in range(self.n_pairs):
-            mag = np.exp(theta[k])
-            zeta = 1.0 / (1.0 + np.exp(-theta[k + 1])) if self.stable else np.tanh(theta[k + 1])
-            k += 2
-            re, im = -zeta * mag, mag * np.sqrt(max(1 - zeta * zeta, 0.0))
+        reals, mags, zetas = self._parts(theta)
+        roots = [complex(r) for r in reals]
+        for mag, zeta in zip(mags, zetas):
+            re, im = -zeta * mag, mag * math.sqrt(max(1 - zeta * zeta, 0.0))
             roots += [complex(re, im), complex(re, -im)]
         return roots
 
+    @staticmethod
+    def polynomial(factors) -> np.ndarray:
+        """prod (s - r) prod (s^2 + b s + c), real coefficients, highest power first."""
+        reals, quadratics = factors
+        poly = np.array([1.0])
+        for r in reals:
+            poly = np.convolve(poly, [1.0, -r])
+        for b, c in quadratics:
+            poly = np.convolve(poly, [1.0, b, c])
+        return poly
+
+    @staticmethod
+    def response(factors, s: np.ndarray, s_squared: np.ndarray) -> np.ndarray:
+        """The product of the factors at ``s`` (N,); ``s_squared`` = s**2 (real on the imaginary axis)."""
+        reals, quadratics = factors
+        value = np.ones(s.shape, dtype=complex)
+        for r in reals:
+            value *= s - r
+        for b, c in quadratics:
+            value *= (s_squared + c) + b * s
+        return value
+
     @property
     def size(self) -> int:
-        return len(self.real_signs) + 2 * self.n_pairs
+        return self.n_real + 2 * self.n_pairs
 
 
-def _plant_polys(G) -> tuple[np.ndarray, np.ndarray]:
-    tf = control.tf(G)
-    return np.asarray(tf.num[0][0], dtype=float), np.asarray(tf.den[0][0], dtype=float)
+def _tuning_start(channel: ChannelProblem, K: StateSpaceData, root_band, biproper: bool) -> ZpkController:
+    """``K`` in zero-pole-gain form, zeros beyond the band folded into the gain, optionally made biproper."""
+    start = _zpk_of(K)
+    if any(p.real >= 0 for p in start.poles):
+        raise ReductionError(f"channel {channel.name!r}: tune_reduced needs a stable controller")
+    # a zero beyond the band (e.g. at 1e12 rad/s from a D that is zero up to rounding) acts as the
+    # constant -z over the whole band: fold it into the gain instead of clipping it onto the band's edge
+    far = [z for z in start.zeros if abs(z) > root_band[1]]
+    if far:
+        kept = tuple(z for z in start.zeros if abs(z) <= root_band[1])
+        start = ZpkController(float(np.real(start.gain * np.prod([-z for z in far]))), kept, start.poles)
+    if biproper and len(start.zeros) < len(start.poles) and np.isfinite(root_band[1]):
+        corner = 0.5 * root_band[1]
+        start = ZpkController(start.gain / corner, tuple(start.zeros) + (complex(-corner),), start.poles)
+    return start
 
 
-def _convolution_matrix(poly: np.ndarray, length: int) -> np.ndarray:
-    """Matrix M with M @ x = np.convolve(poly, x) for every x of ``length`` coefficients."""
-    rows = poly.size + length - 1
-    out = np.zeros((rows, length))
-    for j in range(length):
-        out[j:j + poly.size, j] = poly
-    return out
+class _ZpkParameters:
+    """theta = (log|gain|, zero parameters, pole parameters) of a controller, with its bounds: root
+    magnitudes within ``root_band`` (a pole at the origin is not stable), damping and gain within +-40."""
+
+    def __init__(self, start: ZpkController, root_band: tuple[float, float]):
+        self.zeros = _RootCodec(start.zeros, stable=False)
+        self.poles = _RootCodec(start.poles, stable=True)
+        self.gain_sign = np.sign(start.gain) or 1.0
+        self.nz = self.zeros.size
+        theta0 = np.concatenate([[np.log(abs(start.gain))], self.zeros.encode(), self.poles.encode()])
+        self.lower = np.full(theta0.size, -40.0)
+        self.upper = np.full(theta0.size, 40.0)
+        for offset, codec in ((1, self.zeros), (1 + self.nz, self.poles)):
+            mags = [offset + k for k in range(codec.n_real)] + [offset + codec.n_real + 2 * k for k in range(codec.n_pairs)]
+            self.lower[mags] = np.log(root_band[0])
+            self.upper[mags] = np.log(root_band[1])
+        self.theta0 = np.clip(theta0, self.lower + 1e-9, self.upper - 1e-9)
+
+    def controller(self, theta: np.ndarray) -> ZpkController:
+        return ZpkController(float(self.gain_sign * np.exp(theta[0])), tuple(self.zeros.decode(theta[1:1 + self.nz])),
+                             tuple(self.poles.decode(theta[1 + self.nz:])))
+
+    def factors(self, theta: np.ndarray):
+        """(gain, the zeros' factors, the poles' factors) of ``theta`` (`_RootCodec.factors`)."""
+        return (self.gain_sign * math.exp(theta[0]), self.zeros.factors(theta[1:1 + self.nz]),
+                self.poles.factors(theta[1 + self.nz:]))
+
+    @staticmethod
+    def polynomials(factors) -> tuple[np.ndarray, np.ndarray]:
+        gain, zeros, poles = factors
+        return gain * _RootCodec.polynomial(zeros), _RootCodec.polynomial(poles)
+
+    @staticmethod
+    def response(factors, s: np.ndarray, s_squared: np.ndarray) -> np.ndarray:
+        """K(s) on ``s`` (``s_squared`` = s**2)."""
+        gain, zeros, poles = factors
+        return gain * (_RootCodec.response(zeros, s, s_squared) / _RootCodec.response(poles, s, s_squared))
 
 
-class _LoopStability:
-    """Closed-loop stability of one controller order with many plants at once.
+#: Cost of a parameter vector that leaves the bounds or destabilizes a loop (above every mu reached).
+_REJECTED = 1e6
 
-    The characteristic polynomials den_G den_K + num_G num_K of all plants are one matrix product
-    (convolution matrices built once) and their roots one batched companion-eigenvalue call.
-    """
 
-    def __init__(self, plant_polys, controller_degree: int):
-        length = controller_degree + 1
-        dens = [np.atleast_1d(d) for _, d in plant_polys]
-        nums = [np.atleast_1d(n) for n, _ in plant_polys]
-        size = max(d.size for d in dens)
-        self.rows = size + length - 1
-        self.den_maps = np.stack([self._padded(_convolution_matrix(d, length)) for d in dens])
-        self.num_maps = np.stack([self._padded(_convolution_matrix(n, length)) for n in nums])
-        self.length = length
-
-    def _padded(self, matrix: np.ndarray) -> np.ndarray:
-        return np.vstack([np.zeros((self.rows - matrix.shape[0], matrix.shape[1])), matrix])
-
-    def stable(self, num: np.ndarray, den: np.ndarray) -> bool:
-        num = np.concatenate([np.zeros(self.length - num.size), num])
-        den = np.concatenate([np.zeros(self.length - den.size), den])
-        chars = self.den_maps @ den + self.num_maps @ num  # (plants, rows)
-        lead = chars[:, 0]
-        if np.any(lead == 0):
-            return False
-        degree = self.rows - 1
-        companions = np.zeros((chars.shape[0], degree, degree))
-        companions[:, 0, :] = -chars[:, 1:] / lead[:, None]
-        companions[:, 1:, :-1] = np.eye(degree - 1)
-        return bool(np.all(np.linalg.eigvals(companions).real < 0))
+def _minimize_peak(cost, curve, theta0, lower, upper, max_evaluations: int, rounds: int) -> tuple[np.ndarray, float]:
+    """Rounds of Nelder-Mead on ``cost`` (robust to the kinks of a peak), each followed by SLSQP on the
+    epigraph form min t s.t. mu(w_k) = ``curve(theta)[k]`` <= t on the grid (smooth in theta), each from
+    the best point so far."""
+    best_theta, best_cost = theta0, cost(theta0)
+    bounds = [(lo_, hi_) for lo_, hi_ in zip(lower, upper)] + [(0.0, None)]
+    for _ in range(rounds):
+        res = minimize(cost, best_theta, method="Nelder-Mead",
+                       options={"maxfev": max_evaluations // rounds, "xatol": 1e-7, "fatol": 1e-9, "adaptive": True})
+        if res.fun < best_cost:
+            best_theta, best_cost = res.x, float(res.fun)
+        try:
+            # the constraints' Jacobian by finite differences: with the exact one SLSQP's longer steps
+            # end some starts far worse (one paper-gamma start: at 0.95 instead of 0.82 after the short tuning)
+            res = minimize(lambda x: x[-1], np.append(best_theta, best_cost),
+                           jac=lambda x: np.append(np.zeros(x.size - 1), 1.0), method="SLSQP",
+                           constraints=[{"type": "ineq", "fun": lambda x: x[-1] - curve(x[:-1])}],
+                           bounds=bounds, options={"maxiter": 100, "ftol": 1e-10})
+            polished = cost(res.x[:-1])
+            if polished < best_cost:
+                best_theta, best_cost = res.x[:-1], polished
+        except (ValueError, np.linalg.LinAlgError):
+            pass
+    return best_theta, best_cost
 
 
 def tune_reduced(
@@ -487,8 +560,9 @@ def tune_reduced(
 ) -> StateSpaceData:
     """Minimize peak RP mu over the gain, zeros and poles of ``K`` (order kept, poles stable).
 
-    Nelder-Mead on the log-parametrized roots, from ``K``; any candidate whose closed loop with the
-    nominal or a perturbed model is unstable is rejected. Returns ``K`` itself if nothing improves.
+    Nelder-Mead on the log-parametrized roots, from ``K``, then SLSQP (`_minimize_peak`); any
+    candidate whose closed loop with the nominal or a perturbed model is unstable is rejected
+    (Routh's test, `loops.LoopFamily`). Returns ``K`` itself if nothing improves.
     Every zero and pole magnitude stays within ``root_band`` [rad/s] (the design passes pi/h as its
     upper end: no mode above the Nyquist frequency of the 1 kHz loop).
     With ``biproper`` a strictly proper ``K`` first gets one more zero, at half the band's upper end
@@ -498,97 +572,27 @@ def tune_reduced(
     a_value = channel.a_mu if a is None else float(a)
     grid = default_grid() if omega is None else np.asarray(omega, dtype=float)
     K = as_ss(K)
-    start = _zpk_of(K)
-    if any(p.real >= 0 for p in start.poles):
-        raise ReductionError(f"channel {channel.name!r}: tune_reduced needs a stable controller")
-    # a zero beyond the band (e.g. at 1e12 rad/s from a D that is zero up to rounding) acts as the
-    # constant -z over the whole band: fold it into the gain instead of clipping it onto the band's edge
-    far = [z for z in start.zeros if abs(z) > root_band[1]]
-    if far:
-        kept = tuple(z for z in start.zeros if abs(z) <= root_band[1])
-        start = ZpkController(float(np.real(start.gain * np.prod([-z for z in far]))), kept, start.poles)
-    if biproper and len(start.zeros) < len(start.poles) and np.isfinite(root_band[1]):
-        corner = 0.5 * root_band[1]
-        start = ZpkController(start.gain / corner, tuple(start.zeros) + (complex(-corner),), start.poles)
-    pole_codec = _RootCodec(start.poles, stable=True)
-    zero_codec = _RootCodec(start.zeros, stable=False)
-    gain_sign = np.sign(start.gain) or 1.0
-    theta0 = np.concatenate([[np.log(abs(start.gain))], zero_codec.encode(), pole_codec.encode()])
-    s = 1j * grid
-    g = freqresp(channel.G, grid)[:, 0, 0]
-    w = freqresp(channel.W, grid)[:, 0, 0]
-    ws = freqresp(performance_weight(a_value), grid)[:, 0, 0]
-    wu = freqresp(effort_weight(channel.alpha), grid)[:, 0, 0]
-    stability = _LoopStability([_plant_polys(channel.G)] + [_plant_polys(Gp) for Gp in channel.perturbed],
-                               controller_degree=len(start.poles))
-    nz = zero_codec.size
-    # Root magnitudes stay within [1e-4, 1e7] rad/s (a pole at the origin is not stable; damping and
-    # gain parameters are free within +-40).
-    lower = np.full(theta0.size, -40.0)
-    upper = np.full(theta0.size, 40.0)
-    for offset, codec in ((1, zero_codec), (1 + nz, pole_codec)):
-        mags = [offset + k for k in range(len(codec.real_signs))]
-        mags += [offset + len(codec.real_signs) + 2 * k for k in range(codec.n_pairs)]
-        lower[mags] = np.log(root_band[0])
-        upper[mags] = np.log(root_band[1])
-    theta0 = np.clip(theta0, lower + 1e-9, upper - 1e-9)
+    start = _tuning_start(channel, K, root_band, biproper)
+    params = _ZpkParameters(start, root_band)
+    rp = RpMuGrid(channel, a_value, grid)
+    stability = LoopFamily.of_systems([channel.G, *channel.perturbed], controller_degree=len(start.poles))
 
-    def controller(theta):
-        gain = gain_sign * np.exp(theta[0])
-        zeros = zero_codec.decode(theta[1:1 + nz])
-        poles = pole_codec.decode(theta[1 + nz:])
-        return ZpkController(float(gain), tuple(zeros), tuple(poles))
-
-    def mu_curve(theta) -> np.ndarray:
-        c = controller(theta)
-        k = np.full(s.shape, c.gain, dtype=complex)
-        for z in c.zeros:
-            k *= s - z
-        for p in c.poles:
-            k /= s - p
-        sens = 1.0 / (1.0 + g * k)
-        mu = np.abs(w * g * k * sens) + np.sqrt(np.abs(ws * sens) ** 2 + np.abs(wu * k * sens) ** 2)
-        return mu
-
-    def peak_mu(theta) -> float:
-        return float(np.max(mu_curve(theta)))
+    def curve(theta) -> np.ndarray:
+        return rp.curve(params.response(params.factors(theta), rp.s, rp.s_squared))
 
     def cost(theta) -> float:
-        if not np.all(np.isfinite(theta)) or np.any(theta < lower) or np.any(theta > upper):
-            return 1e6
-        c = controller(theta)
-        num, den = c.polynomials()
-        if not stability.stable(num, den):
-            return 1e6
-        return peak_mu(theta)
+        if not np.all(np.isfinite(theta)) or np.any(theta < params.lower) or np.any(theta > params.upper):
+            return _REJECTED
+        factors = params.factors(theta)
+        if not stability.stable(*params.polynomials(factors)):
+            return _REJECTED
+        return float(np.max(rp.curve(params.response(factors, rp.s, rp.s_squared))))
 
-    best_theta, best_cost = theta0, cost(theta0)
-    # Rounds of Nelder-Mead (robust to the kinks of a peak) then SLSQP on the epigraph form
-    # (min t s.t. mu(w_k) <= t on the grid, smooth in theta), each from the best point so far.
-    for _ in range(rounds):
-        res = minimize(cost, best_theta, method="Nelder-Mead",
-                       options={"maxfev": max_evaluations // rounds, "xatol": 1e-7, "fatol": 1e-9,
-                                "adaptive": True})
-        if res.fun < best_cost:
-            best_theta, best_cost = res.x, float(res.fun)
-        try:
-            res = minimize(
-                lambda x: x[-1],
-                np.append(best_theta, best_cost),
-                jac=lambda x: np.append(np.zeros(x.size - 1), 1.0),
-                method="SLSQP",
-                constraints=[{"type": "ineq", "fun": lambda x: x[-1] - mu_curve(x[:-1])}],
-                bounds=[(lo_, hi_) for lo_, hi_ in zip(lower, upper)] + [(0.0, None)],
-                options={"maxiter": 100, "ftol": 1e-10},
-            )
-            polished = cost(res.x[:-1])
-            if polished < best_cost:
-                best_theta, best_cost = res.x[:-1], polished
-        except (ValueError, np.linalg.LinAlgError):
-            pass
-    if best_cost >= 1e6:
+    best_theta, best_cost = _minimize_peak(cost, curve, params.theta0, params.lower, params.upper,
+                                           max_evaluations, rounds)
+    if best_cost >= _REJECTED:
         raise ReductionError(f"channel {channel.name!r}: the controller to tune has an unstable closed loop")
-    tuned = controller(best_theta).state_space()
+    tuned = params.controller(best_theta).state_space()
     # never worse than the controller given (the folded start differs from it by rounding only)
     given = analyse_controller(channel, K, a=a_value, omega=grid)
     if given.all_stable and given.peak_mu <= analyse_controller(channel, tuned, a=a_value, omega=grid).peak_mu:

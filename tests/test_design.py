@@ -233,3 +233,22 @@ def test_command_reports_synthesis_error(monkeypatch, capsys):
     monkeypatch.setattr(design_module, "design_preset", broken)
     assert run_command(argparse.Namespace(preset="paper", out="x")) == 1
     assert "weight W_s is unstable" in capsys.readouterr().err
+
+
+def test_blas_runs_on_one_thread_inside_and_is_restored_after():
+    from controller_fmu.design import _loaded_openblas, single_threaded_blas
+
+    libraries = _loaded_openblas()
+    before = [get() for _, get in libraries]
+    with single_threaded_blas():
+        assert all(get() == 1 for _, get in libraries)
+    assert [get() for _, get in libraries] == before
+
+
+def test_a_design_crosses_process_boundaries_unchanged(run):
+    # run_designs returns each preset's PresetDesign from a worker process: it must pickle whole
+    import pickle
+
+    back = pickle.loads(pickle.dumps(run.result))
+    assert back.summaries == run.result.summaries
+    assert back.problem.preset == "paper" and set(back.channels) == {"phi", "gamma"}

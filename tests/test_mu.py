@@ -95,3 +95,14 @@ def test_analysis_of_printed_c_mu1():
 def test_mu_upper_bound_shape_error():
     with pytest.raises(SynthesisError, match=r"M has shape \(2, 2\).*expects \(3, 2\)"):
         mu_upper_bound(np.zeros((4, 2, 2)), RP_BLOCKS)
+
+
+@pytest.mark.parametrize("ch,kind,K", CASES, ids=[f"{c.name}-{k}" for c, k, _ in CASES])
+def test_rp_mu_grid_is_the_closed_form(ch, kind, K):
+    from controller_fmu.loops import freqresp
+    from controller_fmu.mu import RpMuGrid
+
+    grid = RpMuGrid(ch, ch.a_mu, GRID)
+    expected = analyse_controller(ch, K, omega=GRID).mu
+    # the same products in another order: each of the three terms within ~6 roundings, relative
+    np.testing.assert_allclose(grid.curve(freqresp(K, GRID)[:, 0, 0]), expected, rtol=16 * np.finfo(float).eps)

@@ -127,3 +127,65 @@ BAD = [
 def test_bad_reductions_raise(call, message):
     with pytest.raises(ReductionError, match=message):
         call()
+
+
+def _random_real_polynomial(rng, degree):
+    """Real roots and conjugate pairs of magnitudes 1e-3..1e3, either sign, times a signed gain."""
+    roots = []
+    while len(roots) < degree:
+        if degree - len(roots) >= 2 and rng.random() < 0.5:
+            z = complex(rng.normal() * 10 ** rng.uniform(-3, 3), abs(rng.normal()) * 10 ** rng.uniform(-3, 3))
+            roots += [z, z.conjugate()]
+        else:
+            roots.append(rng.normal() * 10 ** rng.uniform(-3, 3))
+    return np.real(np.poly(roots)) * rng.uniform(0.1, 10) * rng.choice([-1.0, 1.0])
+
+
+def test_routh_test_agrees_with_the_roots():
+    from controller_fmu.loops import hurwitz_stable
+
+    rng = np.random.default_rng(13)
+    for degree in range(1, 11):
+        polys = np.array([_random_real_polynomial(rng, degree) for _ in range(300)])
+        expected = [bool(np.all(np.roots(p).real < 0)) for p in polys]
+        assert hurwitz_stable(polys).tolist() == expected
+    assert hurwitz_stable(np.array([[2.0], [-3.0]])).tolist() == [True, True]  # no roots
+    # marginal (roots on the axis), zero leading coefficient, non-finite: not stable
+    assert hurwitz_stable(np.array([[1.0, 0.0, 1.0], [1.0, 1.0, 0.0], [0.0, 1.0, 1.0], [1.0, np.nan, 1.0]])).tolist() \
+        == [False] * 4
+
+
+def test_loop_family_stability_with_margin_and_pole_real_parts():
+    from controller_fmu.loops import LoopFamily
+
+    # G = 1/(s^2 + 2 s + 1) with K = k: char s^2 + 2 s + 1 + k, poles -1 +- j sqrt(k): real part -1
+    family = LoopFamily.of_systems([control.tf([1.0], [1.0, 2.0, 1.0])], controller_degree=0)
+    assert family.max_pole_real(np.array([3.0]), np.array([1.0])) == pytest.approx(-1.0, rel=1e-12)
+    assert family.stable(np.array([3.0]), np.array([1.0]), margin=0.999)
+    assert not family.stable(np.array([3.0]), np.array([1.0]), margin=1.001)
+
+
+def test_tuning_parametrization_gives_the_controller_it_decodes(run):
+    # the tuning evaluates K from real factors; the shipped K comes from the decoded roots: same K
+    from controller_fmu.reduction import _ZpkParameters, _zpk_of
+
+    ch = run.problem.channels[0]
+    K = as_ss(_channel_system(run.folder / "MuReduced.json", "phi"))
+    start = _zpk_of(K)
+    params = _ZpkParameters(start, (1e-4, 3e3))
+    theta = params.theta0 + np.random.default_rng(1).normal(scale=0.05, size=params.theta0.size)
+    factors = params.factors(theta)
+    decoded = params.controller(theta)
+    s = 1j * OMEGA
+    expected = decoded.gain * np.prod([s - z for z in decoded.zeros], axis=0) / np.prod([s - p for p in decoded.poles], axis=0)
+    got = params.response(factors, s, -OMEGA * OMEGA)
+    # each factor s - r (or its pair's quadratic) rounds its root and its value by a few eps relative to
+    # |s| + |r|: relative error of the factor <= 8 eps (|s| + |r|)/|s - r|, summed over the factors
+    roots = np.array(decoded.zeros + decoded.poles)
+    factor_error = 8 * np.finfo(float).eps * (np.abs(s)[:, None] + np.abs(roots)[None, :]) / np.abs(s[:, None] - roots[None, :])
+    assert np.all(np.abs(got - expected) <= np.abs(expected) * np.sum(factor_error, axis=1))
+    num, den = params.polynomials(factors)
+    ref_num, ref_den = decoded.polynomials()
+    np.testing.assert_allclose(num, ref_num, rtol=1e-12, atol=1e-12 * np.max(np.abs(ref_num)))
+    np.testing.assert_allclose(den, ref_den, rtol=1e-12, atol=1e-12 * np.max(np.abs(ref_den)))
+    assert ch.name == "phi"
