@@ -295,3 +295,39 @@ def test_a_csv_reference_in_the_hdf5_config_is_its_numbers_when_short_its_hash_w
     assert json.loads(export._config_json(short))["references"][0]["params"]["times"] == [0.0, 1.0, 2.0]
     text = export._config_json(long)
     assert f"FloatTable(n={export._TABLE_IN_FULL + 1}, sha256=" in text and len(text) < 2000
+
+
+# ---- writing in forked processes ---------------------------------------------------------------------
+
+def test_csvs_written_by_several_processes_are_those_of_one(tmp_path):
+    results = [_result(f"run{i}", n=50, seed=i) for i in range(20)]
+    serial = [write_run_csv(r, tmp_path / "one" / f"{r.run_id}.csv") for r in results]
+    written = export.write_run_csvs([(r, tmp_path / "many" / f"{r.run_id}.csv") for r in results], jobs=3)
+    assert [p.name for p in written] == [p.name for p in serial]
+    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(serial, written))
+    assert sorted(p.name for p in (tmp_path / "many").iterdir()) == sorted(p.name for p in serial)  # no temporaries
+
+
+def test_an_error_in_a_csv_writing_process_is_raised_here(tmp_path):
+    results = [_result(f"run{i}", n=5, seed=i) for i in range(20)]
+    results[7] = _failed("bad")  # written by the second process of three
+    with pytest.raises(ExportError, match=r"run 'bad': status 'failed'; only successful runs have a CSV"):
+        export.write_run_csvs([(r, tmp_path / f"{r.run_id}.csv") for r in results], jobs=3)
+
+
+def test_hdf5_and_mat_together_are_the_files_written_one_after_the_other(tmp_path):
+    results = [_result(), _result("MuFull__pert01__sat_0.5", seed=1), _failed()]
+    names = export.write_hdf5_and_mat(results, tmp_path / "a.h5", tmp_path / "a.mat", attributes={"scenario": "paper"})
+    write_hdf5(results, tmp_path / "b.h5", attributes={"scenario": "paper"})
+    assert names == write_mat(results, tmp_path / "b.mat")
+    assert _h5_objects(tmp_path / "a.h5") == _h5_objects(tmp_path / "b.h5")
+    ours, reference = scipy.io.loadmat(tmp_path / "a.mat"), scipy.io.loadmat(tmp_path / "b.mat")
+    assert all(_same(ours[k], reference[k]) for k in ours if not k.startswith("__"))
+
+
+def test_an_error_writing_the_mat_file_in_its_process_is_raised_here(tmp_path):
+    (tmp_path / "file").write_text("x")  # a file where the MAT file's folder should be
+    with pytest.raises(OSError) as serial:
+        write_mat([_result()], tmp_path / "file" / "a.mat")
+    with pytest.raises(type(serial.value), match=re.escape(str(serial.value))):
+        export.write_hdf5_and_mat([_result()], tmp_path / "a.h5", tmp_path / "file" / "a.mat")
