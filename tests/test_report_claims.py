@@ -129,7 +129,7 @@ def test_a_large_step_miss_under_the_limit_is_windup_when_the_linear_loop_says_s
     claims = step_spec_claims("paper", rows, study="large", summary=_summary(), windup=windup)
     limited = next(c for c in claims if "saturation 1.5" in c.claim)
     assert limited.status == "differs" and NOTE_WINDUP in limited.notes
-    assert "φ 25.5 % as shipped, 0.0 % with its slow modes held while clipped, 3.9 % without the limit" in limited.reason
+    assert "φ 25.5 % as shipped, 0.0 % with its slow modes held while clipped (3.9 % without a limit)" in limited.reason
     assert next(c for c in claims if "saturation none" in c.claim).status == "reproduced"
 
 
@@ -168,3 +168,13 @@ def test_the_summary_is_five_sentences_computed_from_the_rows():
     assert len(text) == 5 and all(s.endswith(".") for s in text)
     assert "started from rest, Hinf, MuFull, MuPaper, MuReduced and PID meet" in text[2]
     assert "only sampled" in text[3] and "MuReduced" in text[3]
+
+
+def test_the_pid_sentence_reads_the_iae_of_the_rows():
+    spec = {c: {("nominal", "1.5"): 5.0} for c in ("PID", "MuReduced")}
+    rows = _rows(spec) + _rows(spec, "gamma")
+    for row in rows:
+        row["iae"] = "0.01" if row["controller"] == "PID" else "0.02"
+    claims = sweep_claims("paper", rows) + design_claims("paper", _summary(sampled=True))
+    assert "less error (median IAE, Fig. 14) than the reduced μ controller on φ and γ" in sentences(claims)[4]
+

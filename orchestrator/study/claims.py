@@ -44,8 +44,8 @@ NOTE_ROBUSTNESS = ("From rest the start is gone, so what is left is robustness: 
                    "robust-performance μ above 1 means the design does not guarantee the performance over the "
                    "uncertainty set (the paper's Fig. 12 shows this for H∞).")
 NOTE_WINDUP = ("Windup: with a step larger than the limit allows, the command stays clipped for a few tenths of a "
-               "second; the controller's slow, nearly integrating modes (the performance weight's pole near "
-               "0.001 rad/s) keep integrating the unclipped error meanwhile and hold the command at the limit "
+               "second; the controller's slow, nearly integrating modes (from the performance weight's "
+               "near-integrator) keep integrating the unclipped error meanwhile and hold the command at the limit "
                "past the target. The row gives the linear nominal loop (exact nominal inner loop, 1 kHz, the "
                "same limit) as shipped and with those modes held while the command is clipped (conditional "
                "integration): the difference is the windup.")

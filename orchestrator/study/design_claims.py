@@ -108,7 +108,7 @@ def _sampled_reason(controller: str, continuous: float, sampled: float, detail: 
     where = ""
     if detail:
         where = (f" (peak at {detail['peak_frequency']:.3g} rad/s, in the "
-                 + ("effort/performance" if detail["nominal_performance"] >= detail["robust_stability"]
+                 + ("performance" if detail["nominal_performance"] >= detail["robust_stability"]
                     else "robust-stability") + " term"
                  + (f"; high-frequency gain {detail['hf_gain']:.3g}" if detail.get("hf_gain") else "") + ")")
     if continuous >= RP_MU_LIMIT:
@@ -173,7 +173,7 @@ def model_gain_claims(preset: str, channel: str, dc_gain: float, ideal_gain: flo
         status = "reproduced" if same else "differs"
         reason = ("Eq. 1 and the exact nominal IDC both give gain 1" if same else
                   f"Eq. 3's numerator is not ωn² although Eq. 1–2 fit ωn²/(s² + 2ζωn s + ωn²), whose gain is 1, and an "
-                  f"exact nominal IDC gives {ideal_gain:g}: a misprint ({dc_gain:.3f} × the denominator's constant) or "
+                  f"exact nominal IDC gives {ideal_gain:g}: a misprint (the numerator is {dc_gain:.3f} ωn²) or "
                   f"the static gain of the perturbed model the paper picked as the median; the paper preset designs "
                   f"for the model as printed")
         claim = f"DC gain of the printed nominal model G{1 if channel == 'phi' else 2}, channel {sym} (Eq. 3)"

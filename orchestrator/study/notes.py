@@ -7,6 +7,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from plant_fmu.factors import FACTORS
 from plant_fmu.free_response import Corner, Sag
 
 from .paper import OVERSHOOT_LIMIT_PCT, ROBOTS
@@ -17,13 +18,18 @@ _SYMBOL = ("φ", "γ")
 
 
 def _corner_text(corner: Corner) -> str:
-    """'every factor at 1.1' or 'mass and CoM of proximal_2 at 0.9, every other factor at 1.1'."""
+    """'every factor at 1.1' or 'the mass and CoM of proximal link 2 at 0.9, every other factor at 1.1'."""
     values = corner.factors
     common = max(set(values.values()), key=list(values.values()).count)
-    odd = [name for name, value in values.items() if value != common]
+    odd = [factor for factor in FACTORS if values.get(factor.name, common) != common]
     if not odd:
         return f"every factor at {common:g}"
-    return ", ".join(odd) + f" at {values[odd[0]]:g}, every other factor at {common:g}"
+    words = {"mass": "mass", "com": "CoM", "inertia": "inertia"}
+    by_link: dict[str, list[str]] = {}
+    for factor in odd:
+        by_link.setdefault(factor.link.replace("_", " link "), []).append(words[factor.kind])
+    parts = [f"the {' and '.join(kinds)} of {link}" for link, kinds in by_link.items()]
+    return "; ".join(parts) + f" at {values[odd[0].name]:g}, every other factor at {common:g}"
 
 
 def gravity_note(sags: Mapping[str, Sag], corners: Mapping[int, Corner], t_end: float) -> str:

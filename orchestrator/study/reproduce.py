@@ -124,26 +124,21 @@ def _build_controllers(preset: str, designs: Path, fmu_dir: Path, shared: dict[s
 
 
 def _sweep(scenario: Path, fmu_dir: Path, out: Path, jobs: int | None):
-    from orchestrator.sweep.executors import LocalExecutor, Progress, default_jobs
-    from orchestrator.sweep.pipeline import execute, prepare
+    """One sweep of the reproduction, straight into ``out`` (inside the reproduction's staging folder):
+    results.h5, results.mat, metrics.csv, manifest.json (`orchestrator.sweep.run.run_sweep`); a failed
+    run or metrics step fails the stage."""
+    from orchestrator.sweep.run import SweepOptions, run_sweep
 
-    prepared = prepare(str(scenario), str(fmu_dir))
-    runs = list(prepared.runs)
-    executor = LocalExecutor(jobs or default_jobs())
-    sweep = execute(prepared, runs, executor, Progress(len(runs), stream=sys.stderr), jobs=executor.jobs)
+    report = run_sweep(SweepOptions(scenario, out=out, fmu_dir=fmu_dir, jobs=jobs, store=False, csv=False,
+                                    plots=False, aggregate=False, atomic=False, command="reproduce"))
+    sweep = report.sweep
     if sweep.failed:
         names = ", ".join(r.run_id for r in sweep.failed[:5])
-        raise ReproduceError(f"{len(sweep.failed)} of {len(runs)} runs failed ({names}…): "
+        raise ReproduceError(f"{len(sweep.failed)} of {len(sweep.results)} runs failed ({names}…): "
                              f"{sweep.failed[0].error}")
-    out.mkdir(parents=True, exist_ok=True)
-    sweep.to_hdf5(out / "results.h5")
-    sweep.to_mat(out / "results.mat")
-    table = sweep.metrics()
-    table.to_csv(out / "metrics.csv")
-    from orchestrator.results.output_folder import list_files
-
-    sweep.write_manifest(out / "manifest.json", files=[*list_files(out), "manifest.json"])
-    return sweep, table
+    if report.problems:
+        raise ReproduceError("; ".join(report.problems))
+    return sweep, report.table
 
 
 def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: Path = PAPER_SCENARIO,

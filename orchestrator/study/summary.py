@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from .claims import STATUSES, Claim
+from .claims import NOTE_GRAVITY_START, NOTE_WINDUP, STATUSES, Claim
 from .paper import CONTROLLER_NAMES, OVERSHOOT_LIMIT_PCT, ROBOTS, RP_MU_LIMIT, SETTLING_LIMIT_S
 
 __all__ = ["verdict", "sentences", "counts"]
@@ -34,6 +34,11 @@ def counts(claims: Sequence[Claim]) -> str:
         for preset in dict.fromkeys(c.preset for c in claims))
 
 
+def _levels(claim: Claim) -> list[str]:
+    """The saturation levels a step-specification row covers ('X, saturation none / 2.5: ...')."""
+    return claim.claim.split(", saturation ", 1)[-1].split(":", 1)[0].split(" / ")
+
+
 def _meeting(rows: Sequence[Claim]) -> tuple[list[str], list[str]]:
     """(controllers meeting the specification at every saturation level, those that do not)."""
     controllers = list(dict.fromkeys(c.claim.split(",")[0] for c in rows))
@@ -44,9 +49,13 @@ def _meeting(rows: Sequence[Claim]) -> tuple[list[str], list[str]]:
 def _design_sentence(of) -> str:
     design = [c for kind in _DESIGN_NAMES for c in of(kind)]
     agree = [c for c in design if c.status in ("reproduced", "better")]
-    differ = [f"{_DESIGN_NAMES[c.kind]} on {_channel(c)}" for c in design if c.status == "differs"]
+    differ: dict[str, list[str]] = {}
+    for c in design:
+        if c.status == "differs":
+            differ.setdefault(_DESIGN_NAMES[c.kind], []).append(_channel(c))
+    named = [f"{name} ({', '.join(channels)})" for name, channels in differ.items()]
     return (f"On the paper's own models (Eq. 3, 6) our H∞ and μ designs agree with {len(agree)} of its "
-            f"{len(design)} design results or do better" + (f"; they differ in {_names(differ)}" if differ else "")
+            f"{len(design)} design results or do better" + (f"; they differ in {_names(named)}" if named else "")
             + ".")
 
 
@@ -62,14 +71,20 @@ def _printed_sentence(of) -> str:
 def _robot_sentence(of) -> str:
     spec = f"< {OVERSHOOT_LIMIT_PCT:g} % overshoot and < {SETTLING_LIMIT_S:g} s settling"
     rest_ok, rest_bad = _meeting(of("step_specs_settled"))
-    large_ok, _ = _meeting(of("step_specs_large"))
+    large = of("step_specs_large")
+    large_ok, _ = _meeting(large)
+    unlimited_ok, _ = _meeting([c for c in large if "none" in _levels(c)])
     paper_ok, _ = _meeting(of("step_specs"))
     if not of("step_specs_settled"):
         return f"The from-rest study was not run; started at the operating point, {_names(paper_ok)} meet {spec}."
+    windup = any(NOTE_WINDUP in c.notes for c in large)
+    gravity = any(NOTE_GRAVITY_START in c.notes for c in of("step_specs"))
     return (f"On the {ROBOTS} nonlinear robots started from rest, {_names(rest_ok)} meet {spec} at every "
             f"saturation level and {_names(rest_bad)} do not; with the largest steps the workspace allows "
-            f"{_names(large_ok)} do, and started at the operating point as the experiment is written "
-            f"{_names(paper_ok)} do (the rows give each cause).")
+            f"{_names(large_ok)} do at every level ({_names(unlimited_ok)} without a limit"
+            + ("; under the limits their slow modes wind up" if windup else "") + "), and started at the operating "
+            f"point as the experiment is written {_names(paper_ok)} do"
+            + (" (the gravity sag of the perturbed robots)" if gravity else "") + ".")
 
 
 def _sampled_sentence(of) -> str:
@@ -90,11 +105,11 @@ def _pid_sentence(of) -> str:
     rows = of("pid_vs_mu")
     if not rows:
         return "PID was not compared."
-    better = [_channel(c) for c in rows if c.reason.startswith("PID better")]
+    better = [_channel(c) for c in rows if "pid" in c.values and c.values["pid"]["iae"] < c.values["mu"]["iae"]]
     robust = [name for name in CONTROLLER_NAMES
               if of("rp_sampled") and all(c.values.get("continuous", {}).get(name, 2.0) < RP_MU_LIMIT for c in of("rp_sampled"))]
-    return (f"Our PID baseline tracks better than the reduced μ controller on "
-            f"{_names(better) if better else 'no channel'} of Fig. 14, but by robust-performance μ in continuous "
+    return (f"Our PID baseline tracks with less error (median IAE, Fig. 14) than the reduced μ controller on "
+            f"{_names(better) if better else 'no channel'}, but by robust-performance μ in continuous "
             f"time only {_names(robust)} stay below 1 on both channels.")
 
 

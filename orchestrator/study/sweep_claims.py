@@ -86,9 +86,9 @@ def _windup_cause(windup: Mapping | None, controller: str, saturation: str) -> s
     for ch in ("phi", "gamma"):
         w = windup.get((controller, ch, saturation))
         if w and w["clipped"] > w["free"]:
-            parts.append(f"{SYMBOL[ch]} {w['clipped']:.1f} % as shipped, {w['held']:.1f} % with its slow modes "
-                         f"held while clipped, {w['free']:.1f} % without the limit")
-    return f"windup — linear nominal loop with the ±{saturation} rad limit: " + "; ".join(parts) if parts else ""
+            parts.append(f"{SYMBOL[ch]} {w['clipped']:.1f} % as shipped, {w['held']:.1f} % with its slow modes held "
+                         f"while clipped ({w['free']:.1f} % without a limit)")
+    return f"windup — the linear nominal loop at ±{saturation} rad gives " + "; ".join(parts) if parts else ""
 
 
 def _reason(study: str, nominal_ok: bool, controller: str, saturation: str, summary, windup) -> tuple[str, tuple]:
