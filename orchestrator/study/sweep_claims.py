@@ -178,7 +178,8 @@ def _fold_saturations(claims: list[Claim]) -> list[Claim]:
 
 def saturation_claims(preset: str, rows: Sequence[Mapping], source: str = "", *, study: str = "") -> list[Claim]:
     """How much the tightest saturation clips each controller's command — ours, not the paper's claim
-    (one row for all controllers, status ``ours``)."""
+    (one row for all controllers, status ``ours``); ``study`` names a study other than the paper's sweep
+    (its row is of kind ``saturation_active_large``)."""
     rows = _stepped(rows)
     controllers, saturations = _labels(rows)
     tightest = min((s for s in saturations if s != "none"), key=float, default=None)
@@ -196,7 +197,8 @@ def saturation_claims(preset: str, rows: Sequence[Mapping], source: str = "", *,
         values[controller] = {"saturated_fraction_min": low, "saturated_fraction_max": high, "peak_u_max": peak}
     label = f" ({study})" if study else ""
     return [Claim(
-        preset, "saturation_active", f"how often our ±{tightest} rad saturation clips the command{label}",
+        preset, "saturation_active_large" if study else "saturation_active",
+        f"how often our ±{tightest} rad saturation clips the command{label}",
         "no limit given; α chosen \"to avoid reaching the saturation limit\" (Sec. III)",
         f"share of samples clipped, over the {ROBOTS} robots: " + "; ".join(parts), "ours",
         "what the limit does in this study, not a claim of the paper", values, source, (NOTE_LIMITS,))]
