@@ -183,7 +183,7 @@ def test_observers_get_a_read_only_view():
 def test_references_are_evaluated_on_the_grid(fmus):
     step = Reference(("ctrl", "r"), "step", {"amplitude": 1.0, "time": 0.05})
     result = simulate(loop(fmus, references=[step], gain_params={"r": 0.0}, record=[("ctrl", "r"), ("plant", "y")]))
-    from orchestrator.cosim.references import make_signal
+    from orchestrator.cosim.signals import make_signal
 
     expected = [make_signal(step)(t) for t in result.time]
     np.testing.assert_array_equal(result.signals["ctrl.r"], expected)
@@ -296,9 +296,9 @@ def test_bad_run_config_names_the_culprit(fmus, case, change, message):
 
 
 def test_non_finite_reference_is_named_before_the_run(fmus, monkeypatch):
-    from orchestrator.cosim import references
+    from orchestrator.cosim import signals
 
-    monkeypatch.setattr(references, "make_signal", lambda ref: (lambda t: np.where(np.asarray(t) >= 0.05, np.inf, 0.0)))
+    monkeypatch.setattr(signals, "make_signal", lambda ref: (lambda t: np.where(np.asarray(t) >= 0.05, np.inf, 0.0)))
     step = Reference(("ctrl", "r"), "step", {"amplitude": 1.0})
     with pytest.raises(NonFiniteValueError, match=r"reference 'step' -> ctrl\.r = inf at t = 0\.05 s"):
         simulate(loop(fmus, references=[step], gain_params={"r": 0.0}))

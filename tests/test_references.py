@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from orchestrator.cosim.config import Reference
-from orchestrator.cosim.references import (CsvTableError, SignalError, cone_directions, make_signal,
-                                     read_csv_table, step_info, task_from_axis, tool_axis,
-                                     validate_params, workspace_gamma_limit_deg)
+from orchestrator.cosim.references import (CsvTableError, SignalError, read_csv_table, validate_params,
+                                           workspace_gamma_limit_deg)
+from orchestrator.cosim.signals import cone_directions, make_signal, step_info, task_from_axis, tool_axis
 from plant_fmu import kinematics
 
 T = np.linspace(-1.0, 5.0, 6001)

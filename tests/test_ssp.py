@@ -15,7 +15,7 @@ import pytest
 
 from orchestrator.cosim.config import Connection, RunConfig, Saturation
 from orchestrator.cosim.master import simulate
-from orchestrator.cosim.references import make_signal
+from orchestrator.cosim.signals import make_signal
 from orchestrator.reference_fmu.signals import RUNTIME_KINDS, RuntimeSignalError, runtime_signal
 from orchestrator.interop.ssp import PARAMETER_SET, SSD_NAME, SspError, as_components
 from orchestrator.interop.ssp_export import export_ssp

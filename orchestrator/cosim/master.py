@@ -216,7 +216,7 @@ def _reference_tables(config: RunConfig, n_steps: int) -> list[list[float]]:
     """Each reference evaluated once on the whole grid t_k = t0 + k·h (vectorized where it can be)."""
     if not config.references:
         return []
-    from .references import make_signal
+    from .signals import make_signal
 
     grid = float(config.start_time) + np.arange(n_steps + 1, dtype=np.float64) * float(config.step_size)
     tables = []

@@ -1,9 +1,9 @@
-"""Reference signals that drive FMU inputs: each kind is validated once and is a pure function of t.
+"""Reference signals that drive FMU inputs, their kinds and parameters: each kind is validated once.
 
-`make_signal(reference)` turns an `orchestrator.cosim.config.Reference` (or a ``kind`` and its ``params``)
-into a callable ``signal(t)`` that accepts a float (returns a float) or a numpy array (returns an
-array of the same shape). The signal objects are plain picklable classes, so a run can be sent to
-another process. Kinds and their parameters (angles in rad unless the name ends in ``_deg``):
+`validate_params(kind, params)` checks and normalizes a reference's parameters (defaults filled, a CSV
+table read once into `FloatTable` columns); `orchestrator.cosim.signals.make_signal(reference)` turns
+the normalized reference into its signal r(t). Kinds and their parameters (angles in rad unless the
+name ends in ``_deg``):
 
 ========== ====================================================================================
 constant   ``value`` (default 0)
@@ -28,8 +28,6 @@ csv        ``file`` (path), ``column`` (name), ``time_column`` ("time"); linear 
            in ``times``/``values`` as `FloatTable` columns.
 ========== ====================================================================================
 
-Tool axis convention (`plant_fmu.kinematics`):
-d(phi, gamma) = (sin gamma cos phi, sin gamma sin phi, cos gamma).
 """
 from __future__ import annotations
 
@@ -38,7 +36,7 @@ import difflib
 import math
 import tomllib
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -51,13 +49,8 @@ __all__ = [
     "CsvTableError",
     "KINDS",
     "validate_params",
-    "make_signal",
     "read_csv_table",
     "FloatTable",
-    "step_info",
-    "tool_axis",
-    "task_from_axis",
-    "cone_directions",
     "workspace_gamma_limit_deg",
 ]
 
@@ -487,181 +480,3 @@ def read_csv_table(path: str | Path, columns: Sequence[str] | None = None,
     if not rows:
         raise CsvTableError(f"CSV file '{path}' has a header but no data rows")
     return {name: FloatTable(np.frombuffer(column, dtype=np.float64), copy=False) for name, column in kept.items()}
-
-
-# --------------------------------------------------------------------------------------------
-# geometry of the cone
-
-
-def tool_axis(phi, gamma):
-    """Unit tool axis d(phi, gamma) = (sin g cos p, sin g sin p, cos g); arrays broadcast."""
-    phi, gamma = np.asarray(phi, dtype=float), np.asarray(gamma, dtype=float)
-    return np.stack([np.sin(gamma) * np.cos(phi), np.sin(gamma) * np.sin(phi), np.cos(gamma)], axis=-1)
-
-
-def task_from_axis(direction, phi_near=0.0):
-    """(phi, gamma) of unit vectors ``direction[..., 3]``; phi is the branch nearest ``phi_near``."""
-    d = np.asarray(direction, dtype=float)
-    gamma = np.arccos(np.clip(d[..., 2], -1.0, 1.0))
-    phi = np.arctan2(d[..., 1], d[..., 0])
-    phi = phi_near + np.mod(phi - phi_near + np.pi, 2.0 * np.pi) - np.pi
-    return phi, gamma
-
-
-def cone_directions(t, half_angle, period, phi0, gamma0, phase=0.0, ramp_time=0.0):
-    """Tool axis directions on the cone about d(phi0, gamma0) at times ``t`` (angles in rad).
-
-    d(t) = cos(psi) d0 + sin(psi) (cos(th) e_gamma + sin(th) e_phi), th = 2 pi t / period + phase,
-    with e_gamma = dd/dgamma and e_phi = (dd/dphi)/sin(gamma0) the unit tangents at d0, and
-    psi = half_angle min(1, t / ramp_time) (psi = half_angle when ramp_time is 0).
-    """
-    t = np.asarray(t, dtype=float)
-    d0 = tool_axis(phi0, gamma0)
-    e_gamma = np.array([math.cos(gamma0) * math.cos(phi0), math.cos(gamma0) * math.sin(phi0),
-                        -math.sin(gamma0)])
-    e_phi = np.array([-math.sin(phi0), math.cos(phi0), 0.0])
-    if ramp_time > 0:
-        psi = half_angle * np.clip(t / ramp_time, 0.0, 1.0)
-    else:
-        psi = np.full_like(t, half_angle)
-    theta = 2.0 * np.pi * t / period + phase
-    radial = np.cos(theta)[..., None] * e_gamma + np.sin(theta)[..., None] * e_phi
-    return np.cos(psi)[..., None] * d0 + np.sin(psi)[..., None] * radial
-
-
-# --------------------------------------------------------------------------------------------
-# signals
-
-
-def _reached(switch_time):
-    """A switching time counts as reached at a sample within 1e-9 (relative) of it, so a step
-    placed on the communication grid t0 + k h fires at that sample despite rounding."""
-    return switch_time - 1e-9 * np.maximum(1.0, np.abs(switch_time))
-
-
-def _out(t, values):
-    return float(values) if np.ndim(t) == 0 else values
-
-
-class _Signal:
-    kind = ""
-
-    def __init__(self, params: Mapping[str, object]):
-        self.params = dict(params)
-
-    def __repr__(self) -> str:
-        shown = {k: v for k, v in self.params.items() if k not in ("times", "values") or
-                 self.kind == "multistep"}
-        return f"{type(self).__name__}({shown})"
-
-
-class _Constant(_Signal):
-    kind = "constant"
-
-    def __call__(self, t):
-        return _out(t, np.full(np.shape(t), self.params["value"], dtype=float))
-
-
-class _Step(_Signal):
-    kind = "step"
-
-    def __call__(self, t):
-        p = self.params
-        t = np.asarray(t, dtype=float)
-        return _out(t, np.where(t >= _reached(p["time"]), p["initial"] + p["amplitude"], p["initial"]))
-
-
-class _MultiStep(_Signal):
-    kind = "multistep"
-
-    def __call__(self, t):
-        p = self.params
-        t = np.asarray(t, dtype=float)
-        levels = np.concatenate([[p["initial"]], p["values"]])
-        index = np.searchsorted(_reached(np.asarray(p["times"])), t, side="right")
-        return _out(t, levels[index])
-
-
-class _Sine(_Signal):
-    kind = "sine"
-
-    def __call__(self, t):
-        p = self.params
-        t = np.asarray(t, dtype=float)
-        value = p["offset"] + p["amplitude"] * np.sin(
-            2.0 * np.pi * p["frequency_hz"] * t + math.radians(p["phase_deg"]))
-        return _out(t, value)
-
-
-class _Ramp(_Signal):
-    kind = "ramp"
-
-    def __call__(self, t):
-        p = self.params
-        t = np.asarray(t, dtype=float)
-        end = p.get("stop_time", math.inf)
-        elapsed = np.clip(t, p["start_time"], end) - p["start_time"]
-        return _out(t, p["initial"] + p["slope"] * elapsed)
-
-
-class _Cone(_Signal):
-    kind = "cone"
-
-    def __call__(self, t):
-        p = self.params
-        t = np.asarray(t, dtype=float)
-        phi0, gamma0 = math.radians(p["phi0_deg"]), math.radians(p["gamma0_deg"])
-        d = cone_directions(t, math.radians(p["half_angle_deg"]), p["period"], phi0, gamma0,
-                            math.radians(p["phase_deg"]), p["ramp_time"])
-        phi, gamma = task_from_axis(d, phi_near=phi0)
-        if p["channel"] == "phi":
-            value = phi - phi0 if p["deviation"] else phi
-        else:
-            value = gamma - gamma0 if p["deviation"] else gamma
-        return _out(t, np.asarray(value, dtype=float))
-
-
-class _Table(_Signal):
-    kind = "csv"
-
-    def __init__(self, params: Mapping[str, object]):
-        super().__init__(params)
-        self._times = np.asarray(self.params["times"], dtype=float)
-        self._values = np.asarray(self.params["values"], dtype=float)
-
-    def __call__(self, t):
-        t = np.asarray(t, dtype=float)
-        return _out(t, np.interp(t, self._times, self._values))
-
-
-_CLASSES: dict[str, type[_Signal]] = {
-    "constant": _Constant, "step": _Step, "multistep": _MultiStep, "sine": _Sine,
-    "ramp": _Ramp, "cone": _Cone, "csv": _Table,
-}
-
-
-def make_signal(reference: Reference | str, params: Mapping[str, object] | None = None,
-                base_dir: str | Path | None = None) -> Callable:
-    """The signal r(t) of a `Reference` (or of ``kind`` and ``params``), validated first.
-
-    The returned callable takes a float or a numpy array of times and returns a float or an array.
-    """
-    if isinstance(reference, Reference):
-        kind, params = reference.kind, reference.params
-    else:
-        kind, params = reference, (params if params is not None else {})
-    normalized = validate_params(kind, params, base_dir)
-    return _CLASSES[kind](normalized)
-
-
-def step_info(reference: Reference) -> tuple[float, float, float] | None:
-    """(step time, value before, value after) of a non-zero ``step`` reference, else None.
-
-    The metrics use it: a channel whose reference is such a step is "stepped".
-    """
-    if reference.kind != "step":
-        return None
-    p = validate_params("step", reference.params)
-    if p["amplitude"] == 0:
-        return None
-    return p["time"], p["initial"], p["initial"] + p["amplitude"]

@@ -2,7 +2,7 @@
 
 Takes the *normalized* parameters (`orchestrator.cosim.references.validate_params` output: defaults filled
 in, csv tables read into ``times``/``values``) and returns ``signal(t) -> float`` computing the same
-formula as `orchestrator.cosim.references.make_signal` with `math` instead of numpy. Runs inside the FMU,
+formula as `orchestrator.cosim.signals.make_signal` with `math` instead of numpy. Runs inside the FMU,
 so it imports nothing but the standard library.
 """
 import bisect

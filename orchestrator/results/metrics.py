@@ -47,7 +47,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from orchestrator.cosim.config import Reference, RunConfig, RunResult
-from orchestrator.cosim.references import make_signal, step_info, tool_axis
+from orchestrator.cosim.signals import make_signal, step_info, tool_axis
 from plant_fmu.robot import PlantConfig
 
 __all__ = [

@@ -26,7 +26,7 @@ import numpy as np
 
 from orchestrator.cosim.config import RunConfig, RunResult
 from .metrics import MetricsTable, has_plant, channel_signals
-from orchestrator.cosim.references import make_signal, step_info
+from orchestrator.cosim.signals import make_signal, step_info
 
 __all__ = [
     "PlotError",
