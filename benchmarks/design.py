@@ -6,6 +6,8 @@ Runs `run_design` + `write_design` for "paper" then "identified" in one process 
 `eyecosim design` calls would, except that the robot identification, which both presets use, is done
 once and shared) and prints a Markdown table of the stage times recorded in summary.json
 (`created.stage_seconds`), plus the total and the process CPU time. Budget: both presets <= 60 s.
+With --parallel it then times `run_designs` (both presets in parallel worker processes, what
+`eyecosim reproduce` uses) and checks that it gives the same summaries as the serial run.
 """
 from __future__ import annotations
 
@@ -21,8 +23,9 @@ STAGES = ("problem", "hinf", "dk", "reduction", "printed", "pid", "analysis", "w
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=None, help="output root (default: a temporary folder)")
+    parser.add_argument("--parallel", action="store_true", help="also time run_designs (presets in parallel)")
     args = parser.parse_args(argv)
-    from controller_fmu.design import run_design, write_design
+    from controller_fmu.design import run_design, run_designs, write_design
 
     out = args.out or tempfile.mkdtemp(prefix="eyecosim-design-bench-")
     table: dict[str, dict[str, float]] = {}
@@ -48,6 +51,15 @@ def main(argv: list[str] | None = None) -> int:
         for name, ch in summary["channels"].items():
             print(f"{preset} {name}: gamma {ch['hinf']['gamma']:.4f}, mu history "
                   f"{[round(v, 4) for v in ch['mu']['history']]}, reduced {ch['mu']['peak_reduced']:.4f}")
+    if args.parallel:
+        wall0 = time.perf_counter()
+        parallel = run_designs(("paper", "identified"))
+        wall = time.perf_counter() - wall0
+        same = all(parallel[p].summaries == results[p]["channels"] for p in parallel)
+        print(f"\nrun_designs (presets in parallel processes): {wall:.1f} s wall; "
+              f"{'same' if same else 'DIFFERENT'} summaries as the serial run")
+        if not same:
+            return 1
     return 0
 
 
