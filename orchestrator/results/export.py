@@ -37,6 +37,8 @@ from fmibuild.atomic import atomic_open, atomic_path
 
 from orchestrator.cosim.config import RunConfig, RunResult
 
+from .forked import Forked, can_fork, in_processes
+
 __all__ = [
     "ExportError",
     "atomic_path",
@@ -98,29 +100,13 @@ def write_run_csv(result: RunResult, path: str | os.PathLike) -> Path:
 
 
 def write_run_csvs(items: Sequence[tuple[RunResult, str | os.PathLike]], jobs: int | None = None) -> list[Path]:
-    """`write_run_csv` of each (result, path), spread over ``jobs`` processes (default: the cores).
-
-    Why: ``repr`` of a float64 costs ~1.7 µs, so the paper sweep's 480 CSVs (17 M numbers) take ~20 s
-    in one process. The other processes are forked (they inherit the results, nothing is pickled);
-    without fork, or for a few files, everything is written here."""
+    """`write_run_csv` of each (result, path), spread over ``jobs`` processes (default: the cores;
+    `orchestrator.results.forked`). Why: ``repr`` of a float64 costs ~1.7 µs, so the paper sweep's 480
+    CSVs (17 M numbers) take ~20 s in one process."""
     items = list(items)
-    jobs = min(jobs or _cores(), max(1, len(items) // 8))
-    if jobs < 2 or not _can_fork():
-        return [write_run_csv(result, path) for result, path in items]
-    children = [_Forked(_write_csv_share, items, share, jobs) for share in range(1, jobs)]
-    try:
-        _write_csv_share(items, 0, jobs)
-        for child in children:
-            child.join()
-    finally:
-        for child in children:
-            child.kill()
+    batches = [items[i:i + 8] for i in range(0, len(items), 8)]
+    in_processes([lambda b=batch: [write_run_csv(r, p) for r, p in b] for batch in batches], jobs)
     return [Path(path) for _, path in items]
-
-
-def _write_csv_share(items, share: int, jobs: int) -> None:
-    for result, path in items[share::jobs]:
-        write_run_csv(result, path)
 
 
 def write_hdf5_and_mat(results: Sequence[RunResult], hdf5_path: str | os.PathLike, mat_path: str | os.PathLike,
@@ -128,77 +114,15 @@ def write_hdf5_and_mat(results: Sequence[RunResult], hdf5_path: str | os.PathLik
                        attributes: Mapping[str, str] | None = None) -> dict[str, str]:
     """`write_hdf5` here while a forked process writes `write_mat` (the two are ~2.4 s and ~4 s of one
     core each for the paper sweep); returns `write_mat`'s names. Without fork: one after the other."""
-    if not _can_fork():
+    if not can_fork():
         write_hdf5(results, hdf5_path, configs=configs, attributes=attributes)
         return write_mat(results, mat_path)
-    child = _Forked(write_mat, results, mat_path)
+    child = Forked(write_mat, results, mat_path)
     try:
         write_hdf5(results, hdf5_path, configs=configs, attributes=attributes)
         return child.join()
     finally:
         child.kill()
-
-
-def _cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:
-        return max(1, os.cpu_count() or 1)
-
-
-def _can_fork() -> bool:
-    import multiprocessing
-
-    return "fork" in multiprocessing.get_all_start_methods()
-
-
-class _Forked:
-    """``function(*args)`` in a forked process; `join` returns its value or raises its exception."""
-
-    def __init__(self, function, *args):
-        import multiprocessing
-
-        context = multiprocessing.get_context("fork")
-        self._receive, send = context.Pipe(duplex=False)
-        self._process = context.Process(target=_forked_main, args=(send, function, args), daemon=True)
-        self._process.start()
-        send.close()
-        self._name = getattr(function, "__name__", "writer")
-
-    def join(self):
-        try:
-            outcome, value = self._receive.recv()
-        except EOFError:
-            self._process.join()
-            raise ExportError(f"{self._name}: its process ended without an answer "
-                              f"(exit code {self._process.exitcode})") from None
-        self._process.join()
-        if outcome == "error":
-            raise value
-        return value
-
-    def kill(self) -> None:
-        """Stop the process if it still runs (an error or Ctrl-C here); its files are atomic."""
-        if self._process.is_alive():
-            self._process.kill()
-        self._process.join()
-        self._receive.close()
-
-
-def _forked_main(send, function, args) -> None:
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it kills us
-    try:
-        answer = ("ok", function(*args))
-    except BaseException as exc:  # sent back and raised there
-        answer = ("error", exc)
-    try:
-        send.send(answer)
-    except Exception as exc:  # an exception that cannot be pickled
-        send.send(("error", ExportError(f"{type(answer[1]).__name__}: {answer[1]} ({exc})")))
-    send.close()
-    os._exit(0)  # no interpreter shutdown in a copy of a process that has loaded FMUs
 
 
 _TABLE_IN_FULL = 1000  # numbers of a CSV reference column written out in the HDF5 config; longer: its repr

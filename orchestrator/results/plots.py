@@ -13,7 +13,7 @@ one call. Figures are drawn on matplotlib's Agg canvas without pyplot, so nothin
 - `plot_tracking`: reference and output of both channels for runs that are not single steps
   (cones, CSV trajectories).
 - `plot_sweep`: all of the above that a sweep's results allow, into one folder (used by
-  ``eyecosim sweep``).
+  ``eyecosim sweep``), the figures drawn in parallel by forked processes (`orchestrator.results.forked`).
 """
 from __future__ import annotations
 
@@ -25,6 +25,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from orchestrator.cosim.config import RunConfig, RunResult
+from .forked import in_processes
 from .metrics import MetricsTable, has_plant, channel_signals
 from orchestrator.cosim.signals import make_signal, step_info
 
@@ -421,7 +422,7 @@ def plot_sweep(results: Iterable[RunResult], configs: Iterable[RunConfig] | None
     if metrics is None and configs is not None:
         metrics = compute_metrics(results, configs)
     out_dir = Path(out_dir)
-    written: list[Path] = []
+    tasks = []  # one figure each, drawn in parallel (orchestrator.results.forked)
     controllers = sorted({str(r.labels.get("controller", "")) for r in results})
     levels = sorted({str(r.labels.get("saturation", "none")) for r in results})
     for controller in controllers:
@@ -430,18 +431,19 @@ def plot_sweep(results: Iterable[RunResult], configs: Iterable[RunConfig] | None
                 if any(_steps_channel(r, by_id.get(r.run_id), index)
                        for r in _filter(results, controller=controller, saturation=level)):
                     stem = out_dir / _file_part(f"step_{controller}_{name}_sat{level}")
-                    written += plot_step_family(results, controller, name, stem, saturation=level,
-                                                configs=configs, metrics=metrics)
+                    tasks.append(lambda c=controller, n=name, s=stem, lv=level: plot_step_family(
+                        results, c, n, s, saturation=lv, configs=configs, metrics=metrics))
         others = [r for r in _filter(results, controller=controller)
                   if not any(_steps_channel(r, by_id.get(r.run_id), i) for i in (1, 2))]
         if others:
-            written += plot_tracking(others, out_dir / _file_part(f"tracking_{controller or 'runs'}"),
-                                     configs=configs)
+            stem = out_dir / _file_part(f"tracking_{controller or 'runs'}")
+            tasks.append(lambda o=others, s=stem: plot_tracking(o, s, configs=configs))
     if {"PID", "MuReduced"} <= set(controllers):
         for level in levels:
             try:
                 errors = select_tracking_errors(results, ("PID", "MuReduced"), level, configs, metrics)
             except PlotError:
                 continue  # not both channels stepped by both controllers at this level
-            written += errors.plot(out_dir / _file_part(f"tracking_error_PID_vs_MuReduced_sat{level}"))
-    return written
+            stem = out_dir / _file_part(f"tracking_error_PID_vs_MuReduced_sat{level}")
+            tasks.append(lambda e=errors, s=stem: e.plot(s))
+    return [path for paths in in_processes(tasks) for path in paths]
