@@ -317,12 +317,12 @@ class LocalExecutor:
                         answer = None
                     if answer is not None:
                         index, result, leaves = answer
-                        finish(index, result)
                         worker.task = None
                         if leaves:  # the worker exits by itself; a fresh one takes its place
                             retire(worker)
                         elif pending:
-                            give_task(worker)
+                            give_task(worker)  # before the progress / run store see the result
+                        finish(index, result)
                         continue
                     if worker.process.is_alive() and worker.process.sentinel not in ready:
                         continue

@@ -1,8 +1,10 @@
 """Resumable sweeps: a per-run result store in the output folder, and an executor that uses it.
 
-A sweep stopped mid-way (Ctrl-C, SIGKILL, a power cut) keeps every run that had finished: each
-successful `RunResult` is pickled into ``OUT/store/<run_id>.pkl`` the moment it comes back, written
-atomically (temporary file + ``os.replace``), so the store never holds a partial entry. Each entry
+A sweep stopped mid-way (Ctrl-C, SIGKILL, a power cut) keeps the runs that had finished: each
+successful `RunResult` is pickled into ``OUT/store/<run_id>.pkl`` as it comes back (by a writer
+thread, so the executor hands out the next run meanwhile; Ctrl-C waits for it, a SIGKILL or power cut
+loses at most the `STORE_BACKLOG` results not yet written), atomically (temporary file +
+``os.replace``), so the store never holds a partial entry. Each entry
 carries the key of its run: the SHA-256 of the `RunConfig` (all fields, floats by ``repr``) and of
 the SHA-256 of every FMU archive the run uses. Rerunning the same command loads the entries whose
 key matches and runs only the others; a changed scenario, parameter or rebuilt FMU changes the key,
@@ -21,8 +23,10 @@ import hashlib
 import json
 import os
 import pickle
+import queue
 import re
 import sys
+import threading
 from pathlib import Path
 from collections.abc import Sequence
 from typing import IO, Mapping
@@ -36,6 +40,7 @@ __all__ = ["STORE_FORMAT", "RESUME_CHUNK", "RunStoreError", "run_key", "RunStore
 
 STORE_FORMAT = "eyecosim-run-store-1"
 RESUME_CHUNK = 20_000  # runs looked up at a time when resuming a larger sweep
+STORE_BACKLOG = 32  # results at most waiting for the store's writer thread
 _SAFE_NAME = re.compile(r"[A-Za-z0-9_.=+,\-]+")
 
 
@@ -155,7 +160,13 @@ class _Tracked(Sequence):
 
 
 class _StoringProgress:
-    """Stores each result as it arrives, then hands it to the real progress display."""
+    """Hands each result to the real progress display and to a writer thread that stores it.
+
+    Why a thread: pickling and fsync-ing an entry takes ~9 ms (the paper sweep: 4.4 s for 480), which
+    the executor's loop would otherwise spend before it hands out the next run. The thread writes in
+    arrival order and is at most `STORE_BACKLOG` results behind; `close` (always called, also on
+    Ctrl-C) waits until every result handed over is stored. A SIGKILL loses at most that backlog.
+    """
 
     def __init__(self, store: RunStore, configs: _Tracked, progress: Progress | None, stream: IO[str]):
         self.store = store
@@ -163,18 +174,41 @@ class _StoringProgress:
         self.progress = progress
         self.stream = stream
         self.broken: OSError | None = None
+        self._failure: BaseException | None = None
+        self._queue: queue.Queue = queue.Queue(maxsize=STORE_BACKLOG)
+        self._writer: threading.Thread | None = None
 
     def update(self, result: RunResult) -> None:
         config = self.configs.take(result.run_id)
-        if config is not None and self.broken is None:
+        if config is not None and self.broken is None and result.status == "ok":
+            if self._writer is None:
+                self._writer = threading.Thread(target=self._write_all, name="run-store", daemon=True)
+                self._writer.start()
+            self._queue.put((config, result))
+        if self.progress is not None:
+            self.progress.update(result)
+
+    def _write_all(self) -> None:
+        while (item := self._queue.get()) is not None:
+            if self.broken is not None or self._failure is not None:
+                continue
             try:
-                self.store.save(config, result)
+                self.store.save(*item)
             except OSError as exc:  # e.g. a full disk: the sweep goes on, only resuming is lost
                 self.broken = exc
                 print(f"run store '{self.store.folder}': cannot write ({exc}); the sweep goes on "
                       f"without storing its runs", file=self.stream)
-        if self.progress is not None:
-            self.progress.update(result)
+            except BaseException as exc:  # raised by close(), in the caller's thread
+                self._failure = exc
+
+    def close(self) -> None:
+        """Wait until every result handed over is stored; raise what the writer could not handle."""
+        if self._writer is not None:
+            self._queue.put(None)
+            self._writer.join()
+            self._writer = None
+        if self._failure is not None:
+            raise self._failure
 
 
 class ResumingExecutor:
@@ -203,7 +237,7 @@ class ResumingExecutor:
         if not self.reuse or not self.store.has_entries():  # nothing to resume: run lazily, at once
             self.resumed = 0
             tracked = _Tracked(configs)
-            return self.executor.run(tracked, _StoringProgress(self.store, tracked, progress, self.stream))
+            return self._run_storing(tracked, progress)
         if len(configs) > RESUME_CHUNK:  # a huge sweep: look up and run a chunk at a time
             return self._run_in_chunks(configs, progress)
         results: list[RunResult | None] = [self.store.load(config) for config in configs]
@@ -216,10 +250,18 @@ class ResumingExecutor:
             progress.total = len(todo)
         if todo:
             todo_configs = _Tracked([c for _, c in todo])
-            fresh = self.executor.run(todo_configs, _StoringProgress(self.store, todo_configs, progress, self.stream))
+            fresh = self._run_storing(todo_configs, progress)
             for (index, _), result in zip(todo, fresh):
                 results[index] = result
         return results  # type: ignore[return-value]
+
+    def _run_storing(self, configs: _Tracked, progress: Progress | None) -> list[RunResult]:
+        """The wrapped executor's run, each result stored as it comes back (all of them by the return)."""
+        storing = _StoringProgress(self.store, configs, progress, self.stream)
+        try:
+            return self.executor.run(configs, storing)
+        finally:
+            storing.close()
 
     def _run_in_chunks(self, configs: Sequence[RunConfig], progress: Progress | None) -> list[RunResult]:
         """Resume a sweep of more than `RESUME_CHUNK` runs without looking every run up first: each
@@ -241,8 +283,7 @@ class ResumingExecutor:
                 if result is not None and progress is not None:
                     progress.update(result)
             self.resumed += len(chunk) - len(todo)
-            fresh = iter(self.executor.run(todo, _StoringProgress(self.store, todo, progress, self.stream))
-                         if len(todo) else ())
+            fresh = iter(self._run_storing(todo, progress) if len(todo) else ())
             results.extend(r if r is not None else next(fresh) for r in loaded)
         if self.resumed:
             print(f"resumed {self.resumed} of {len(configs)} run(s) from '{self.store.folder}'", file=self.stream)
