@@ -18,6 +18,8 @@ same process on the same FMUs:
 
 Scenario mode: the master's step on one run of a scenario (e.g. the paper's robot + controller with
 saturation blocks and references), and the share of it spent inside FMI calls (``fmu_time_s``).
+"sampled" is measured twice where the C kernel is built: in C (`orchestrator.cosim.kernel`, the whole
+loop one call; all of it counts as inside FMI calls) and in the Python loop (the reference).
 
 Method: time.perf_counter around whole loops. A master step is (T(N) - T(N/10)) / (0.9 N), T(n) =
 wall time of `simulate` for n steps, so instantiation, extraction and result building cancel; each
@@ -207,6 +209,32 @@ def _c_toy(work: Path) -> str:
     return str(build_c_toy(work))
 
 
+def _loops(algorithm: str) -> list[tuple[str, bool]]:
+    """The loops measured: "sampled" in C (`orchestrator.cosim.kernel`, when it is built) and in Python."""
+    from orchestrator.cosim.kernel import kernel_library
+
+    if algorithm != "sampled" or kernel_library() is None:
+        return [("", False)]
+    return [(" (C kernel)", True), (" (Python loop)", False)]
+
+
+class _kernel:
+    """``with _kernel(flag):`` the sampled loop in C (True) or in Python (False)."""
+
+    def __init__(self, use: bool):
+        self.use = use
+
+    def __enter__(self):
+        from orchestrator.cosim.algorithms import Sampled
+
+        self.before, Sampled.use_kernel = Sampled.use_kernel, self.use
+
+    def __exit__(self, *exc):
+        from orchestrator.cosim.algorithms import Sampled
+
+        Sampled.use_kernel = self.before
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--fmu", nargs="+", metavar="FMU", help="one or two native FMUs (default: the tests' C toy plant)")
@@ -224,10 +252,12 @@ def main(argv=None) -> int:
 
         config = prepare(args.scenario, args.fmu_dir).runs[args.run]
         config = dataclasses.replace(config, stop_time=config.start_time + args.steps * config.step_size)
-        step, inside = master_step_us(config, args.steps, args.repeats)
         report["scenario"] = {"path": args.scenario, "run": config.run_id, "algorithm": config.algorithm,
                               "fmus": [f.path for f in config.fmus]}
-        report["master_us"][config.algorithm] = {"step": step, "inside_fmi_calls": inside}
+        for label, use_kernel in _loops(config.algorithm):
+            with _kernel(use_kernel):
+                step, inside = master_step_us(config, args.steps, args.repeats)
+            report["master_us"][config.algorithm + label] = {"step": step, "inside_fmi_calls": inside}
     else:
         with tempfile.TemporaryDirectory(prefix="master-step-") as work:
             fmus = args.fmu or [_c_toy(Path(work))]
@@ -236,8 +266,11 @@ def main(argv=None) -> int:
             for algorithm in ("gauss-seidel", "jacobi", "sampled"):
                 for interval in (1, 100):
                     config = pair_config(fmu_a, fmu_b, args.steps, algorithm, interval)
-                    step, inside = master_step_us(config, args.steps, args.repeats)
-                    report["master_us"][f"{algorithm}, output_interval {interval}"] = {"step": step, "inside_fmi_calls": inside}
+                    for label, use_kernel in _loops(algorithm):
+                        with _kernel(use_kernel):
+                            step, inside = master_step_us(config, args.steps, args.repeats)
+                        report["master_us"][f"{algorithm}{label}, output_interval {interval}"] = {
+                            "step": step, "inside_fmi_calls": inside}
             report["baselines_us"] = baselines_us(fmu_a, fmu_b, args.steps, args.repeats)
     report["machine_after"] = {"load_average": os.getloadavg()}
     m = report["machine_before"]
