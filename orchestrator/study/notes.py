@@ -45,7 +45,7 @@ def gravity_note(sags: Mapping[str, Sag], corners: Mapping[int, Corner], t_end: 
     return (f"Gravity sag. With u = 0 from rest at the operating point the perturbed robots do not stay there: the "
             f"IDC uses the nominal parameters, so the gravity residual moves the pose (largest |y| within "
             f"{t_end:g} s, PD inner loop alone): over the {len(sags) - 1} sampled robots up to "
-            + " and ".join(parts) + "; over the whole ±10 % box up to " + " and ".join(corner_parts)
+            + " and ".join(parts) + "; over the whole ±10 % box up to " + "; and ".join(corner_parts)
             + f". The corners were found from the signs of each factor's gravity sensitivity and checked against "
             f"their 12 neighbours ({runs} free runs; docs/model.md). The 0.1 rad step of scenarios/paper.toml is small "
             f"against that sag, which is why the robots started at the operating point overshoot more than the "
