@@ -51,6 +51,7 @@ def test_the_step_size_note_says_the_windup_numbers():
     small = rows("1.5", 17.0, 0.002, 2.7)
     large = rows("1.5", 39.9, 0.1, 26.9) + rows("none", 23.7, 0.0, 49.2)
     windup = {("Hinf", "phi", "1.5"): {"free": 17.0, "clipped": 32.7, "held": 1.0}}
-    text = large_step_note(small, large, windup)
+    text = large_step_note(small, large, windup, {"phi": 1.0, "gamma": -0.5})
     assert "clips at most 0.2 %" in text and "worst overshoot over the 16 robots is 39.9 %" in text
     assert "32.7 % as shipped and 1.0 % with the controllers' slow modes held" in text
+    assert "(+1 rad on φ, -0.5 rad on γ;" in text and "from 50° would pass the singularity at 90°" in text

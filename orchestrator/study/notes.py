@@ -7,8 +7,11 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from plant_fmu.datasheet import load_datasheet
 from plant_fmu.factors import FACTORS
 from plant_fmu.free_response import Corner, Sag
+from plant_fmu.kinematics import workspace_limits
+from plant_fmu.robot import PlantConfig
 
 from .paper import OVERSHOOT_LIMIT_PCT, ROBOTS
 
@@ -98,36 +101,46 @@ def sampling_note(preset: str, continuous: Mapping[tuple[str, str], float], rows
             + "; ".join(parts) + ".")
 
 
-def large_step_note(small_rows: Sequence[Mapping], large_rows: Sequence[Mapping], windup: Mapping) -> str:
-    """Which steps the paper's Figs. 9 and 11 most likely show: how much the ±1.5 rad limit acts and what it
-    does to the overshoot with the 0.1 rad step and with the large steps (H∞ and reduced μ, all robots),
-    and what holding the slow modes while clipped does on the linear nominal loop (``windup``)."""
+def large_step_note(small_rows: Sequence[Mapping], large_rows: Sequence[Mapping], windup: Mapping,
+                    steps: Mapping[str, float]) -> str:
+    """Which steps the paper's Figs. 9 and 11 most likely show: how much the tightest limit acts and what it
+    does to the overshoot with the paper sweep's step and with the large ``steps`` {channel: rad} (H∞ and
+    reduced μ, all robots), and what holding the slow modes while clipped does on the linear nominal loop
+    (``windup``)."""
+    spec = ("Hinf", "MuReduced")
+
     def pick(rows, saturation):
         return [r for r in rows if r["reference"] == f"step_{r['channel']}" and r["saturation"] == saturation
-                and r["controller"] in ("Hinf", "MuReduced")]
+                and r["controller"] in spec]
 
     def worst(rows, key, scale=1.0):
         values = [float(r[key]) for r in rows if r.get(key) not in ("", None)]
         return scale * max(values) if values else math.nan
 
-    small_clip = worst(pick(small_rows, "1.5"), "saturated_fraction", 100)
-    small_os = worst(pick(small_rows, "1.5"), "overshoot_pct")
-    large_clip = worst(pick(large_rows, "1.5"), "saturated_fraction", 100)
-    large_os = worst(pick(large_rows, "1.5"), "overshoot_pct")
+    limit = min((r["saturation"] for r in large_rows if r["saturation"] != "none"), key=float)
+    small_clip = worst(pick(small_rows, limit), "saturated_fraction", 100)
+    small_os = worst(pick(small_rows, limit), "overshoot_pct")
+    large_clip = worst(pick(large_rows, limit), "saturated_fraction", 100)
+    large_os = worst(pick(large_rows, limit), "overshoot_pct")
     free_os = worst(pick(large_rows, "none"), "overshoot_pct")
     free_peak = worst(pick(large_rows, "none"), "peak_u")
-    held = [w["held"] for (name, _, label), w in windup.items() if label == "1.5" and name in ("Hinf", "MuReduced")]
-    clipped = [w["clipped"] for (name, _, label), w in windup.items() if label == "1.5" and name in ("Hinf", "MuReduced")]
+    held = [w["held"] for (name, _, label), w in windup.items() if label == limit and name in spec]
+    clipped = [w["clipped"] for (name, _, label), w in windup.items() if label == limit and name in spec]
     windup_text = (f"; on the linear nominal loop the same limit gives up to {max(clipped):.1f} % as shipped and "
                    f"{max(held):.1f} % with the controllers' slow modes held while the command is clipped"
                    if held else "")
+    sheet = load_datasheet()
+    gamma0 = math.degrees(PlantConfig().gamma0)
+    singular = math.degrees(workspace_limits(sheet.proximal_arc, sheet.distal_arc)[1])
+    taken = ", ".join(f"{value:+g} rad on {_SYMBOL[0] if ch == 'phi' else _SYMBOL[1]}" for ch, value in steps.items())
     return (f"Step size. The paper's Sec. V and the captions of Figs. 9, 11 and 14 say unit step; scenarios/paper.toml "
-            f"steps by 0.1 rad, and the ±1.5 rad limit then clips at most {small_clip:.2g} % of the H∞ and reduced-μ "
-            f"samples (worst overshoot {small_os:.1f} %). With the largest steps the workspace allows (1 rad on φ, "
-            f"−0.5 rad on γ; scenarios/paper_large_step.toml) it clips up to {large_clip:.2g} % and the worst "
-            f"overshoot over the {ROBOTS} robots is {large_os:.1f} %, against {free_os:.1f} % without a limit, where "
-            f"the command reaches {free_peak:.3g} rad{windup_text}: windup (the large-step rows). The paper claims "
+            f"steps by 0.1 rad, and the ±{limit} rad limit then clips at most {small_clip:.2g} % of the H∞ and "
+            f"reduced-μ samples (worst overshoot {small_os:.1f} %). With the largest steps the workspace allows "
+            f"({taken}; scenarios/paper_large_step.toml) it clips up to {large_clip:.2g} % and the worst overshoot "
+            f"over the {ROBOTS} robots is {large_os:.1f} %, against {free_os:.1f} % without a limit, where the command "
+            f"reaches {free_peak:.3g} rad{windup_text}: windup (the large-step rows). The paper claims "
             f"< {OVERSHOOT_LIMIT_PCT:g} % with its saturation block in place and says α was chosen \"to avoid "
             f"reaching the saturation limit\"; so its figures most likely show the unit step on φ as written (on γ "
-            f"a unit step from 50° would pass the singularity at 90°) with a limit that the command hardly "
-            f"reaches — a limit as tight as our ±1.5 rad with that step would show the windup overshoot above.")
+            f"a unit step from {gamma0:.0f}° would pass the singularity at {singular:.0f}°) with a limit that the "
+            f"command hardly reaches — a limit as tight as our ±{limit} rad with that step would show the windup "
+            f"overshoot above.")

@@ -305,11 +305,12 @@ def _large_step_stage(rep: _Report, preset: str, summary, fmus: Path, scenario: 
     sweep, table = rep.stages.run(f"large-step sweep ({preset})", lambda: _sweep(scenario, fmus, folder, jobs))
     rows, source = rep.rows(folder)
     limits = sorted({r["saturation"] for r in rows} - {"none"}, key=float)
+    steps = large_steps(sweep.results)
     windup = rep.stages.run(f"windup check, linear nominal loop ({preset})", lambda: large_step_windup(
-        rep.designs, preset, large_steps(sweep.results), limits, DESIGN_SAMPLE_TIME))
+        rep.designs, preset, steps, limits, DESIGN_SAMPLE_TIME))
     rep.claims += step_spec_claims(preset, rows, source=source, study="large", summary=summary, windup=windup)
     rep.claims += saturation_claims(preset, rows, source=source, study="large steps from rest")
-    rep.details.append(large_step_note(paper_rows, rows, windup))
+    rep.details.append(large_step_note(paper_rows, rows, windup, steps))
     rep.figure_list += rep.stages.run(f"large-step sweep figures ({preset})",
                                       lambda: large_step_figure_set(preset, sweep, table, rep.figures))
     rep.sweep_names.append(f"{scenario.name}, from rest with the largest steps, with the {preset} controllers "
