@@ -3,7 +3,8 @@ between time inside FMU calls and the master's own overhead.
 
 Run: .venv/bin/python benchmarks/sweep.py [--scenario scenarios/paper.toml] [--fmu-dir fmus] [-j N]
      .venv/bin/python benchmarks/sweep.py --toy      # the same size on the test fixtures' toy FMUs
-     add --export DIR to also time writing HDF5 + MAT (+ CSV with --csv) of the whole sweep.
+     add --export DIR to also time writing HDF5 + MAT (apart and together) and the metrics of the whole
+     sweep, and with --csv the run CSVs and the figures too (wall and CPU time of each, load after).
 
 With --toy (or when the scenario's FMUs are not built) each run is the toy two-channel robot and
 controller of tests/toy_fmus.py (pythonfmu, trivial models) with the paper's structure: two
@@ -15,6 +16,7 @@ Budget (issue): <= 60 s wall on 2 cores, goal 10 s.
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import sys
 import tempfile
@@ -63,6 +65,37 @@ def toy_runs(fmu_dir: Path, stop_time: float = 3.0, step_size: float = 1e-3):
     return runs
 
 
+def _cpu() -> float:
+    """CPU seconds of this process and its waited-for children (forked writers, workers)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def _timed(label: str, work) -> None:
+    wall, cpu = time.perf_counter(), _cpu()
+    work()
+    print(f"{label:<34} {time.perf_counter() - wall:7.2f} s wall, {_cpu() - cpu:7.2f} s CPU")
+
+
+def _time_export(sweep, out: Path, csv: bool) -> None:
+    """The files of a sweep stage: HDF5 and MAT one after the other and together (the MAT in a forked
+    process), metrics, and with ``csv`` the run CSVs and the figures (both over forked processes)."""
+    from orchestrator.results import export, plots
+
+    out.mkdir(parents=True, exist_ok=True)
+    _timed("HDF5", lambda: sweep.to_hdf5(out / "results.h5"))
+    _timed("MAT", lambda: sweep.to_mat(out / "results.mat"))
+    _timed("HDF5 + MAT together", lambda: export.write_hdf5_and_mat(
+        sweep.results, out / "results.h5", out / "results.mat", configs=sweep.configs))
+    table = []
+    _timed("metrics", lambda: table.append(sweep.metrics()))
+    if csv:
+        _timed("CSV per run", lambda: export.write_run_csvs(
+            [(r, out / "runs" / export.run_csv_name(r.run_id)) for r in sweep.results if r.status == "ok"]))
+        _timed("plots (plot_sweep)", lambda: plots.plot_sweep(sweep.results, sweep.configs, out / "plots",
+                                                             metrics=table[0]))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default=str(ROOT / "scenarios" / "paper.toml"))
@@ -90,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         runs = list(prepared.runs)
         what = f"scenario {args.scenario}"
+    print(f"load average before: {os.getloadavg()[0]:.2f}")
     executor = LocalExecutor(args.jobs)
     n_steps = round((runs[0].stop_time - runs[0].start_time) / runs[0].step_size)
     print(f"{what}: {len(runs)} runs x {n_steps} steps, {executor.jobs} worker(s)")
@@ -110,19 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     for failed in sweep.failed[:5]:
         print("FAILED", failed.error)
     if args.export:
-        out = Path(args.export)
-        tic = time.perf_counter()
-        sweep.to_hdf5(out / "results.h5")
-        t_h5 = time.perf_counter() - tic
-        tic = time.perf_counter()
-        sweep.to_mat(out / "results.mat")
-        t_mat = time.perf_counter() - tic
-        print(f"export HDF5 {t_h5:.2f} s, MAT {t_mat:.2f} s", end="")
-        if args.csv:
-            tic = time.perf_counter()
-            sweep.to_csv_dir(out / "runs")
-            print(f", CSV per run {time.perf_counter() - tic:.2f} s", end="")
-        print()
+        _time_export(sweep, Path(args.export), args.csv)
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0 if not sweep.failed else 1
 
 
