@@ -85,6 +85,13 @@ def _child(queue, function, args, kwargs) -> None:
         queue.put(("ok", function(*args, **kwargs)))
     except BaseException as exc:  # sent back to the parent, which re-raises it
         queue.put(("error", exc))
+        # flushed while the traceback still holds the engine's objects: their teardown after a failed
+        # FMU may crash the process, which must not lose the error already reported
+        queue.close()
+        queue.join_thread()
+        return
+    queue.close()
+    queue.join_thread()
 
 
 def run_isolated(engine: str, function, *args, **kwargs):

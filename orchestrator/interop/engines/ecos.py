@@ -62,59 +62,16 @@ def simulate_ecos(run: RunConfig | str | os.PathLike, *, saturation_fmu: str | o
         from .common import run_isolated
 
         return run_isolated(ENGINE, simulate_ecos, run, saturation_fmu=saturation_fmu, reference_fmu=reference_fmu)
-    from orchestrator.interop.ssp import PARAMETER_SET, as_components
-    from orchestrator.interop.ssp_load import load_ssp, parameter_set_names
-
     wall_start = _time.perf_counter()
     ecos_lib = _ecos()
-    from ecospy.EcosSimulation import EcosSimulation, SimulationListener
-    from ecospy.EcosSimulationStructure import EcosSimulationStructure
+    from ecospy.EcosSimulation import SimulationListener
 
-    structure = None
     if isinstance(run, (str, os.PathLike)):
-        ssp_path = Path(run)
-        system = load_ssp(ssp_path, restore_blocks=False)
-        infos = checked_fmus(system, ENGINE)
-        try:
-            simulation = EcosSimulation(step_size=float(system.step_size), ssp_path=str(ssp_path.resolve()))
-        except Exception as exc:  # ecospy raises bare Exception with ecos's last error
-            raise EngineError(f"{ENGINE}: cannot load SSP '{ssp_path}': {exc}") from None
-        # ecos applies no parameter set unless named at init: ours, or the file's only one
-        names = parameter_set_names(ssp_path)
-        parameter_set = PARAMETER_SET if PARAMETER_SET in names else (next(iter(names)) if len(names) == 1 else None)
+        system, infos, simulation, parameter_set = _ssp_simulation(Path(run))
+        structure = None
     else:
-        system = as_components(run, saturation_fmu, reference_fmu)
-        infos = checked_fmus(system, ENGINE)
-        structure = EcosSimulationStructure()
-        order = list(system.order) if system.order else [fmu.name for fmu in system.fmus]
-        by_name = {fmu.name: fmu for fmu in system.fmus}
-        values: dict[str, object] = {}
-        for name in order:
-            fmu = by_name[name]
-            try:
-                structure.add_model(name, str(Path(fmu.path).resolve()))
-            except Exception as exc:
-                raise EngineError(f"{ENGINE}: FMU instance '{name}' ({fmu.path}) cannot be loaded: {exc}") from None
-            for parameter, value in fmu.parameters.items():
-                values[f"{name}::{parameter}"] = _typed(value, infos[name].variable(parameter).type)
-        connect = {"Real": structure.make_real_connection, "Integer": structure.make_int_connection,
-                   "Boolean": structure.make_bool_connection, "String": structure.make_string_connection}
-        for conn in system.connections:
-            kind = infos[conn.source[0]].variable(conn.source[1]).type
-            target_kind = infos[conn.target[0]].variable(conn.target[1]).type
-            if kind != target_kind:
-                raise EngineError(f"{ENGINE}: connection {conn.source[0]}.{conn.source[1]} -> "
-                                  f"{conn.target[0]}.{conn.target[1]}: types differ ({kind} vs {target_kind})")
-            connect[kind](f"{conn.source[0]}::{conn.source[1]}", f"{conn.target[0]}::{conn.target[1]}")
-        parameter_set = None
-        if values:
-            parameter_set = "eyecosim"
-            if structure.add_parameter_set(parameter_set, values) is False:
-                raise EngineError(f"{ENGINE}: parameter set refused: {ecos_lib.get_last_error()}")
-        try:
-            simulation = EcosSimulation(step_size=float(system.step_size), structure=structure)
-        except Exception as exc:
-            raise EngineError(f"{ENGINE}: cannot create the simulation: {exc}") from None
+        system, infos, simulation, parameter_set, structure = _run_simulation(run, saturation_fmu, reference_fmu,
+                                                                              ecos_lib)
     n_steps = time_grid(system.start_time, system.stop_time, system.step_size)
     wanted = recorded_variables(system, infos, ENGINE)
     identifiers = [f"{instance}::{variable}" for instance, variable in wanted]
@@ -155,6 +112,68 @@ def simulate_ecos(run: RunConfig | str | os.PathLike, *, saturation_fmu: str | o
     units = {f"{i}.{v}": infos[i].variable(v).unit for i, v in wanted}
     return make_result(system, n_steps, {f"{i}.{v}": column for (i, v), column in zip(wanted, columns)},
                        units, _time.perf_counter() - wall_start, ENGINE)
+
+
+def _ssp_simulation(ssp_path: Path):
+    """ecos's own simulation of an ``.ssp``: (system, FMU infos, simulation, the parameter set to apply)."""
+    from ecospy.EcosSimulation import EcosSimulation
+
+    from orchestrator.interop.ssp import PARAMETER_SET
+    from orchestrator.interop.ssp_load import load_ssp, parameter_set_names
+
+    system = load_ssp(ssp_path, restore_blocks=False)
+    infos = checked_fmus(system, ENGINE)
+    try:
+        simulation = EcosSimulation(step_size=float(system.step_size), ssp_path=str(ssp_path.resolve()))
+    except Exception as exc:  # ecospy raises bare Exception with ecos's last error
+        raise EngineError(f"{ENGINE}: cannot load SSP '{ssp_path}': {exc}") from None
+    # ecos applies no parameter set unless named at init: ours, or the file's only one
+    names = parameter_set_names(ssp_path)
+    parameter_set = PARAMETER_SET if PARAMETER_SET in names else (next(iter(names)) if len(names) == 1 else None)
+    return system, infos, simulation, parameter_set
+
+
+def _run_simulation(run: RunConfig, saturation_fmu, reference_fmu, ecos_lib):
+    """A simulation of ``run``'s component system built model by model (parameters as one set,
+    connections of one type): (system, FMU infos, simulation, parameter set, structure to free)."""
+    from ecospy.EcosSimulation import EcosSimulation
+    from ecospy.EcosSimulationStructure import EcosSimulationStructure
+
+    from orchestrator.interop.ssp import as_components
+
+    system = as_components(run, saturation_fmu, reference_fmu)
+    infos = checked_fmus(system, ENGINE)
+    structure = EcosSimulationStructure()
+    order = list(system.order) if system.order else [fmu.name for fmu in system.fmus]
+    by_name = {fmu.name: fmu for fmu in system.fmus}
+    values: dict[str, object] = {}
+    for name in order:
+        fmu = by_name[name]
+        try:
+            structure.add_model(name, str(Path(fmu.path).resolve()))
+        except Exception as exc:
+            raise EngineError(f"{ENGINE}: FMU instance '{name}' ({fmu.path}) cannot be loaded: {exc}") from None
+        for parameter, value in fmu.parameters.items():
+            values[f"{name}::{parameter}"] = _typed(value, infos[name].variable(parameter).type)
+    connect = {"Real": structure.make_real_connection, "Integer": structure.make_int_connection,
+               "Boolean": structure.make_bool_connection, "String": structure.make_string_connection}
+    for conn in system.connections:
+        kind = infos[conn.source[0]].variable(conn.source[1]).type
+        target_kind = infos[conn.target[0]].variable(conn.target[1]).type
+        if kind != target_kind:
+            raise EngineError(f"{ENGINE}: connection {conn.source[0]}.{conn.source[1]} -> "
+                              f"{conn.target[0]}.{conn.target[1]}: types differ ({kind} vs {target_kind})")
+        connect[kind](f"{conn.source[0]}::{conn.source[1]}", f"{conn.target[0]}::{conn.target[1]}")
+    parameter_set = None
+    if values:
+        parameter_set = "eyecosim"
+        if structure.add_parameter_set(parameter_set, values) is False:
+            raise EngineError(f"{ENGINE}: parameter set refused: {ecos_lib.get_last_error()}")
+    try:
+        simulation = EcosSimulation(step_size=float(system.step_size), structure=structure)
+    except Exception as exc:
+        raise EngineError(f"{ENGINE}: cannot create the simulation: {exc}") from None
+    return system, infos, simulation, parameter_set, structure
 
 
 def ecos_executable() -> Path:

@@ -79,94 +79,20 @@ def simulate_libcosim(run: RunConfig | str | os.PathLike, *, saturation_fmu: str
         from .common import run_isolated
 
         return run_isolated(ENGINE, simulate_libcosim, run, saturation_fmu=saturation_fmu, reference_fmu=reference_fmu)
-    from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
-
-    from orchestrator.interop.ssp import as_components
-    from orchestrator.interop.ssp_load import load_ssp
 
     wall_start = _time.perf_counter()
     lib, last_error = _lib()
     if isinstance(run, (str, os.PathLike)):
-        ssp_path = Path(run)
-        system = load_ssp(ssp_path, restore_blocks=False)
-        from libcosimpy.CosimExecution import CosimExecution
-        try:  # the step size load_ssp found (libcosim's annotation, or ours) is given explicitly
-            execution = CosimExecution.from_ssp_file(
-                str(ssp_path.resolve()), step_size=nanoseconds(system.step_size, "step size", ENGINE))
-        except AssertionError:
-            raise EngineError(f"{ENGINE}: cannot load SSP '{ssp_path}': {last_error()}") from None
-        infos = checked_fmus(system, ENGINE)
-        slaves = {}
-        for fmu in system.fmus:
-            index = execution.slave_index_from_instance_name(fmu.name)
-            if index is None:
-                raise EngineError(f"{ENGINE}: SSP '{ssp_path}': libcosim has no instance '{fmu.name}'")
-            slaves[fmu.name] = index
+        system, execution, infos, slaves = _ssp_execution(Path(run), last_error)
     else:
-        system = as_components(run, saturation_fmu, reference_fmu)
-        infos = checked_fmus(system, ENGINE)
-        start_ns = nanoseconds(system.start_time, "start time", ENGINE)
-        step_ns = nanoseconds(system.step_size, "step size", ENGINE)
-        execution = _create_execution(start_ns, step_ns)
-        if execution is None:
-            raise EngineError(f"{ENGINE}: cannot create an execution: {last_error()}")
-        order = list(system.order) if system.order else [fmu.name for fmu in system.fmus]
-        by_name = {fmu.name: fmu for fmu in system.fmus}
-        slaves = {}
-        for name in order:
-            fmu = by_name[name]
-            slave = CosimLocalSlave(str(Path(fmu.path).resolve()), name)
-            index = execution.add_local_slave(slave) if slave.ptr() else -1
-            if index < 0:
-                raise EngineError(f"{ENGINE}: FMU instance '{name}' ({fmu.path}) cannot be loaded: {last_error()}")
-            slaves[name] = index
-            variables = _slave_variables(execution, index)
-            for parameter, value in fmu.parameters.items():
-                reference, kind = variables[parameter]
-                setter = {CosimVariableType.REAL.value: (execution.real_initial_value, float),
-                          CosimVariableType.INTEGER.value: (execution.integer_initial_value, int),
-                          CosimVariableType.BOOLEAN.value: (execution.boolean_initial_value, bool),
-                          CosimVariableType.STRING.value: (execution.string_initial_value, str)}[kind]
-                if not setter[0](index, reference, setter[1](value)):
-                    raise EngineError(f"{ENGINE}: FMU instance '{name}': cannot set parameter '{parameter}' = "
-                                      f"{value!r}: {last_error()}")
-        connect = {CosimVariableType.REAL.value: execution.connect_real_variables,
-                   CosimVariableType.INTEGER.value: execution.connect_integer_variables,
-                   CosimVariableType.BOOLEAN.value: execution.connect_boolean_variables,
-                   CosimVariableType.STRING.value: execution.connect_string_variables}
-        for conn in system.connections:
-            source_ref, source_type = _slave_variables(execution, slaves[conn.source[0]])[conn.source[1]]
-            target_ref, target_type = _slave_variables(execution, slaves[conn.target[0]])[conn.target[1]]
-            if source_type != target_type:
-                raise EngineError(f"{ENGINE}: connection {conn.source[0]}.{conn.source[1]} -> "
-                                  f"{conn.target[0]}.{conn.target[1]}: types differ ({source_type} vs {target_type})")
-            if connect[source_type](slaves[conn.source[0]], source_ref, slaves[conn.target[0]], target_ref) < 0:
-                raise EngineError(f"{ENGINE}: cannot connect {conn.source[0]}.{conn.source[1]} -> "
-                                  f"{conn.target[0]}.{conn.target[1]}: {last_error()}")
+        system, execution, infos, slaves = _run_execution(run, saturation_fmu, reference_fmu, last_error)
     n_steps = time_grid(system.start_time, system.stop_time, system.step_size)
     wanted = recorded_variables(system, infos, ENGINE)
     observer = CosimObserver.create_time_series()
     if not execution.add_observer(observer):
         raise EngineError(f"{ENGINE}: cannot add the time-series observer: {last_error()}")
-    # libcosim observes an input as the value used during the step that ends at t_k; the master
-    # records the value applied from t_k on, which for a connected input is its source at t_k.
-    driven_by = {conn.target: conn.source for conn in system.connections}
-    observed: dict[tuple[str, str], tuple[str, str]] = {}
-    references: dict[tuple[str, str], int] = {}
-    units: dict[str, str] = {}
-    for instance, variable in wanted:
-        source = driven_by.get((instance, variable), (instance, variable))
-        reference, kind = _slave_variables(execution, slaves[source[0]])[source[1]]
-        if kind != CosimVariableType.REAL.value:
-            raise EngineError(f"{ENGINE}: recorded variable '{instance}.{variable}' is not Real")
-        if source not in references:
-            if not observer.start_time_series(slaves[source[0]], reference, CosimVariableType.REAL):
-                raise EngineError(f"{ENGINE}: cannot observe '{source[0]}.{source[1]}': {last_error()}")
-            references[source] = reference
-        observed[(instance, variable)] = source
-        units[f"{instance}.{variable}"] = infos[instance].variable(variable).unit
+    observed, references, units = _observe(execution, observer, system, infos, slaves, wanted, last_error)
     start_ns = nanoseconds(system.start_time, "start time", ENGINE)
     step_ns = nanoseconds(system.step_size, "step size", ENGINE)
     if not execution.simulate_until(start_ns + n_steps * step_ns):
@@ -184,3 +110,110 @@ def simulate_libcosim(run: RunConfig | str | os.PathLike, *, saturation_fmu: str
     result = make_result(system, n_steps, columns, units, _time.perf_counter() - wall_start, ENGINE)
     del observer, execution
     return result
+
+
+def _ssp_execution(ssp_path: Path, last_error):
+    """libcosim's own execution of an ``.ssp``: (system, execution, FMU infos, slave index by instance)."""
+    from libcosimpy.CosimExecution import CosimExecution
+
+    from orchestrator.interop.ssp_load import load_ssp
+
+    system = load_ssp(ssp_path, restore_blocks=False)
+    try:  # the step size load_ssp found (libcosim's annotation, or ours) is given explicitly
+        execution = CosimExecution.from_ssp_file(
+            str(ssp_path.resolve()), step_size=nanoseconds(system.step_size, "step size", ENGINE))
+    except AssertionError:
+        raise EngineError(f"{ENGINE}: cannot load SSP '{ssp_path}': {last_error()}") from None
+    infos = checked_fmus(system, ENGINE)
+    slaves = {}
+    for fmu in system.fmus:
+        index = execution.slave_index_from_instance_name(fmu.name)
+        if index is None:
+            raise EngineError(f"{ENGINE}: SSP '{ssp_path}': libcosim has no instance '{fmu.name}'")
+        slaves[fmu.name] = index
+    return system, execution, infos, slaves
+
+
+def _run_execution(run: RunConfig, saturation_fmu, reference_fmu, last_error):
+    """An execution of ``run``'s component system built slave by slave (parameters set, connections
+    made): (system, execution, FMU infos, slave index by instance)."""
+    from orchestrator.interop.ssp import as_components
+
+    system = as_components(run, saturation_fmu, reference_fmu)
+    infos = checked_fmus(system, ENGINE)
+    start_ns = nanoseconds(system.start_time, "start time", ENGINE)
+    step_ns = nanoseconds(system.step_size, "step size", ENGINE)
+    execution = _create_execution(start_ns, step_ns)
+    if execution is None:
+        raise EngineError(f"{ENGINE}: cannot create an execution: {last_error()}")
+    order = list(system.order) if system.order else [fmu.name for fmu in system.fmus]
+    by_name = {fmu.name: fmu for fmu in system.fmus}
+    slaves = {name: _add_slave(execution, by_name[name], last_error) for name in order}
+    _connect(execution, system, slaves, last_error)
+    return system, execution, infos, slaves
+
+
+def _add_slave(execution, fmu, last_error) -> int:
+    """Add the instance ``fmu`` to ``execution`` with its parameters; its slave index."""
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    name = fmu.name
+    slave = CosimLocalSlave(str(Path(fmu.path).resolve()), name)
+    index = execution.add_local_slave(slave) if slave.ptr() else -1
+    if index < 0:
+        raise EngineError(f"{ENGINE}: FMU instance '{name}' ({fmu.path}) cannot be loaded: {last_error()}")
+    variables = _slave_variables(execution, index)
+    for parameter, value in fmu.parameters.items():
+        reference, kind = variables[parameter]
+        setter = {CosimVariableType.REAL.value: (execution.real_initial_value, float),
+                  CosimVariableType.INTEGER.value: (execution.integer_initial_value, int),
+                  CosimVariableType.BOOLEAN.value: (execution.boolean_initial_value, bool),
+                  CosimVariableType.STRING.value: (execution.string_initial_value, str)}[kind]
+        if not setter[0](index, reference, setter[1](value)):
+            raise EngineError(f"{ENGINE}: FMU instance '{name}': cannot set parameter '{parameter}' = "
+                              f"{value!r}: {last_error()}")
+    return index
+
+
+def _connect(execution, system: RunConfig, slaves: dict[str, int], last_error) -> None:
+    """Every connection of ``system`` in ``execution`` (source and target of one type)."""
+    from libcosimpy.CosimEnums import CosimVariableType
+
+    connect = {CosimVariableType.REAL.value: execution.connect_real_variables,
+               CosimVariableType.INTEGER.value: execution.connect_integer_variables,
+               CosimVariableType.BOOLEAN.value: execution.connect_boolean_variables,
+               CosimVariableType.STRING.value: execution.connect_string_variables}
+    for conn in system.connections:
+        source_ref, source_type = _slave_variables(execution, slaves[conn.source[0]])[conn.source[1]]
+        target_ref, target_type = _slave_variables(execution, slaves[conn.target[0]])[conn.target[1]]
+        if source_type != target_type:
+            raise EngineError(f"{ENGINE}: connection {conn.source[0]}.{conn.source[1]} -> "
+                              f"{conn.target[0]}.{conn.target[1]}: types differ ({source_type} vs {target_type})")
+        if connect[source_type](slaves[conn.source[0]], source_ref, slaves[conn.target[0]], target_ref) < 0:
+            raise EngineError(f"{ENGINE}: cannot connect {conn.source[0]}.{conn.source[1]} -> "
+                              f"{conn.target[0]}.{conn.target[1]}: {last_error()}")
+
+
+def _observe(execution, observer, system: RunConfig, infos, slaves: dict[str, int], wanted, last_error):
+    """Time series of every recorded variable: (observed source of each, value reference of each
+    source, units). libcosim observes an input as the value used during the step that ends at t_k;
+    the master records the value applied from t_k on, which for a connected input is its source at t_k."""
+    from libcosimpy.CosimEnums import CosimVariableType
+
+    driven_by = {conn.target: conn.source for conn in system.connections}
+    observed: dict[tuple[str, str], tuple[str, str]] = {}
+    references: dict[tuple[str, str], int] = {}
+    units: dict[str, str] = {}
+    for instance, variable in wanted:
+        source = driven_by.get((instance, variable), (instance, variable))
+        reference, kind = _slave_variables(execution, slaves[source[0]])[source[1]]
+        if kind != CosimVariableType.REAL.value:
+            raise EngineError(f"{ENGINE}: recorded variable '{instance}.{variable}' is not Real")
+        if source not in references:
+            if not observer.start_time_series(slaves[source[0]], reference, CosimVariableType.REAL):
+                raise EngineError(f"{ENGINE}: cannot observe '{source[0]}.{source[1]}': {last_error()}")
+            references[source] = reference
+        observed[(instance, variable)] = source
+        units[f"{instance}.{variable}"] = infos[instance].variable(variable).unit
+    return observed, references, units
