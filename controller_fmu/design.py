@@ -34,6 +34,7 @@ from .printed import PAPER_CLAIMS, PrintedAnalysis, analyse_printed
 from .problem import DesignProblem, SynthesisError, paper_problem
 from .reduction import (best_tuned_reduction, fast_modes, hankel_singular_values, modal_realization,
                         residualize_fast_modes)
+from .runtime.spec import PID_GAINS
 from .sampled import DESIGN_SAMPLE_TIME, nyquist_frequency, sampled_rp_mu
 from .weights import effort_weight, performance_weight
 
@@ -89,7 +90,7 @@ class ChannelDesign:
     reduced_from: dict
     peak_reduced_untuned: float
     printed: PrintedAnalysis
-    pid: Any
+    pid: Any  # pid_tuning.PidTuning (its gains: runtime.spec.PidGains)
     pid_rule: dict
     hsv: np.ndarray
     times: dict = field(default_factory=dict)
@@ -352,7 +353,8 @@ def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN
         "paper": paper,
     }
     if design.pid is not None:
-        summary["pid"] = {k: _round(getattr(design.pid, k)) for k in ("kp", "ki", "kd", "tf", "iae", "ms", "effort_norm")}
+        summary["pid"] = {**{k: _round(getattr(design.pid.gains, k)) for k in PID_GAINS},
+                          **{k: _round(getattr(design.pid, k)) for k in ("iae", "ms", "effort_norm")}}
         summary["pid"]["rule"] = {k: (_round(v) if isinstance(v, float) else v) for k, v in design.pid_rule.items()}
     return summary
 
@@ -378,7 +380,7 @@ def _spec_design(name: str, channel, design: ChannelDesign) -> dict[str, Any]:
                 "reduced_from": design.reduced_from}
     if name == "MuPaper":
         return {**base, "equation": "Eq. 15" if channel.name == "phi" else "Eq. 16"}
-    return {**base, **{k: _round(getattr(design.pid, k)) for k in ("kp", "ki", "kd", "tf")}}
+    return {**base, **{k: _round(getattr(design.pid.gains, k)) for k in PID_GAINS}}
 
 
 def _tf_json(sys) -> dict[str, list[float]]:
@@ -520,8 +522,7 @@ def write_design(result: PresetDesign, out_dir: str | os.PathLike[str] = "design
             if not all(name in per_channel[ch.name] for ch in problem.channels):
                 continue
             if name == "PID":
-                channels = {ch.name: {k: getattr(designs[ch.name].pid, k) for k in ("kp", "ki", "kd", "tf")}
-                            for ch in problem.channels}
+                channels = {ch.name: designs[ch.name].pid.gains for ch in problem.channels}
                 kind = "pid"
             else:
                 channels = {ch.name: per_channel[ch.name][name].to_control() for ch in problem.channels}

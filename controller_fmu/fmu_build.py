@@ -52,8 +52,8 @@ def _channel_rows(spec: ControllerSpec) -> str:
         pole_text = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in poles) or "none"
         gains = ""
         if spec.kind == "pid":
-            gains = (f"<br>kp = {ch.kp:.6g}, ki = {ch.ki:.6g}, kd = {ch.kd:.6g}, "
-                     f"tf = {ch.tf:.6g} s")
+            gains = (f"<br>kp = {ch.pid.kp:.6g}, ki = {ch.pid.ki:.6g}, kd = {ch.pid.kd:.6g}, "
+                     f"tf = {ch.pid.tf:.6g} s")
         limits = ""
         if ch.u_min is not None or ch.u_max is not None:
             limits = f"<br>output limits [{ch.u_min}, {ch.u_max}] rad"

@@ -28,10 +28,11 @@ import scipy.optimize
 import scipy.signal
 
 from .loops import LoopFamily
+from .runtime.spec import PidGains
 
 __all__ = [
     "PidTuningError",
-    "PidGains",
+    "PidTuning",
     "LoopBudget",
     "pid_transfer_function",
     "tune_pid",
@@ -45,8 +46,9 @@ class PidTuningError(ValueError):
 
 
 @dataclass(frozen=True)
-class PidGains:
-    """PID gains of one channel and the numbers they achieve on the tuning problem.
+class PidTuning:
+    """The tuned PID of one channel (``gains``, the one PID type `runtime.spec.PidGains`) and the numbers
+    it achieves on the tuning problem.
 
     ``iae`` is on the nominal plant over [0, ``horizon``] s; ``ms`` = ||S||_inf and ``effort_norm`` =
     ||alpha K S||_inf on the nominal plant; ``max_pole_real`` is the largest closed-loop pole real part
@@ -54,10 +56,7 @@ class PidGains:
     uncertainty weight W when one was given (None otherwise).
     """
 
-    kp: float
-    ki: float
-    kd: float
-    tf: float
+    gains: PidGains
     iae: float
     ms: float
     effort_norm: float
@@ -69,16 +68,8 @@ class PidGains:
 
     def transfer_function(self) -> control.TransferFunction:
         """K(s) = kp + ki/s + kd s/(tf s + 1) as one transfer function."""
-        return pid_transfer_function(self.kp, self.ki, self.kd, self.tf)
-
-    def state_space(self) -> tuple[list, list, list, list]:
-        """(A, B, C, D) of K: states the integral of e and the derivative filter's state."""
-        return (
-            [[0.0, 0.0], [0.0, -1.0 / self.tf]],
-            [[1.0], [1.0 / self.tf]],
-            [[self.ki, -self.kd / self.tf]],
-            [[self.kp + self.kd / self.tf]],
-        )
+        g = self.gains
+        return pid_transfer_function(g.kp, g.ki, g.kd, g.tf)
 
 
 @dataclass(frozen=True)
@@ -231,8 +222,8 @@ def evaluate_pid(
     horizon: float = 3.0,
     dt: float = 1e-3,
     weight=None,
-) -> PidGains:
-    """The numbers of `PidGains` for given gains: IAE, Ms, ||alpha K S||_inf, ||W T||_inf (peaks refined
+) -> PidTuning:
+    """The numbers of `PidTuning` for given gains: IAE, Ms, ||alpha K S||_inf, ||W T||_inf (peaks refined
     between grid points), worst closed-loop pole over all plants."""
     num, den = _plant_polynomials(G, "PID tuning: G")
     omega = _omega_grid()
@@ -257,9 +248,9 @@ def evaluate_pid(
         wt = _refined_peak(lambda w: at(w)[2], omega, t_mag * weight_mag, 0.0)
     t = np.arange(int(round(horizon / dt)) + 1) * dt
     iae = float(np.trapezoid(np.abs(_step_error(num, den, k_num, k_den, t)), t)) if worst < 0 else math.inf
-    return PidGains(
-        kp=float(kp), ki=float(ki), kd=float(kd), tf=float(tf), iae=iae, ms=ms, effort_norm=alpha * ks,
-        max_pole_real=worst, ms_bound=float(ms_bound), alpha=float(alpha), horizon=float(horizon), wt_norm=wt,
+    return PidTuning(
+        gains=PidGains(kp=float(kp), ki=float(ki), kd=float(kd), tf=float(tf)), iae=iae, ms=ms,
+        effort_norm=alpha * ks, max_pole_real=worst, ms_bound=float(ms_bound), alpha=float(alpha), horizon=float(horizon), wt_norm=wt,
     )
 
 
@@ -296,7 +287,7 @@ def tune_pid(
     tf_min: float = 1e-3,
     weight=None,
     effort_bound: float = 1.0,
-) -> PidGains:
+) -> PidTuning:
     """PID gains minimizing the nominal step IAE under the Ms, effort and stability constraints.
 
     ``G`` and ``perturbed`` are SISO, strictly proper, continuous-time python-control systems;

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass
 from datetime import datetime, timezone
 from importlib import metadata
 from pathlib import Path
@@ -23,23 +22,12 @@ import control
 import numpy as np
 
 from .runtime.pid import pid_state_space
-from .runtime.spec import CHANNEL_NAMES, FORMAT, FORMAT_VERSION, KINDS, SpecError, validate_spec
+from .runtime.spec import (CHANNEL_NAMES, FORMAT, FORMAT_VERSION, KINDS, PID_GAINS, PidGains, SpecError,
+                           validate_spec)
 
 __all__ = ["SpecError", "PidGains", "write_spec", "read_spec", "spec_to_json"]
 
 System = Union[control.StateSpace, control.TransferFunction]
-
-
-@dataclass(frozen=True)
-class PidGains:
-    """Parallel PID gains K(s) = kp + ki/s + kd s/(tf s + 1), with optional anti-windup limits."""
-
-    kp: float
-    ki: float
-    kd: float
-    tf: float
-    u_min: float | None = None
-    u_max: float | None = None
 
 
 def _prefix(name: str, path: str | None, channel: str | None = None) -> str:
@@ -82,17 +70,17 @@ def _lti_channel(system: Any, where: str) -> dict[str, Any]:
 def _pid_channel(gains: Any, where: str) -> dict[str, Any]:
     """Gains, limits and the equivalent minimal state space of one PID channel."""
     if isinstance(gains, Mapping):
-        unknown = sorted(set(gains) - {"kp", "ki", "kd", "tf", "u_min", "u_max"})
+        unknown = sorted(set(gains) - {*PID_GAINS, "u_min", "u_max"})
         if unknown:
             raise SpecError(f"{where}: unknown PID fields {unknown}; expected kp, ki, kd, tf, u_min, u_max")
-        missing = [key for key in ("kp", "ki", "kd", "tf") if key not in gains]
+        missing = [key for key in PID_GAINS if key not in gains]
         if missing:
             raise SpecError(f"{where}: missing PID gains {missing}")
         gains = PidGains(**gains)
     if not isinstance(gains, PidGains):
         raise SpecError(f"{where}: PID channel is {type(gains).__name__}; expected PidGains or a mapping "
                         f"with kp, ki, kd, tf (kind 'pid')")
-    values = {key: _float(getattr(gains, key)) for key in ("kp", "ki", "kd", "tf")}
+    values = {key: _float(getattr(gains, key)) for key in PID_GAINS}
     try:
         a, b, c, d = pid_state_space(**values)
     except ValueError as exc:

@@ -12,7 +12,7 @@ import pytest
 from controller_fmu.identification import SecondOrderModel
 from tolerances import EPS, SAFETY, freqresp_error
 from controller_fmu.pid_tuning import (
-    PidGains,
+    PidTuning,
     PidTuningError,
     controller_budget,
     evaluate_pid,
@@ -48,7 +48,7 @@ def tuned():
     return out
 
 
-def _loop(G, gains: PidGains):
+def _loop(G, gains: PidTuning):
     K = control.ss(gains.transfer_function())
     L = control.ss(G) * K
     S = control.feedback(control.ss([], [], [], [[1.0]]), L)
@@ -103,7 +103,7 @@ def test_reported_iae_is_the_exact_step_error_integral(tuned, name):
 
 @pytest.mark.parametrize("name", ["phi", "gamma"])
 def test_pid_gains_are_nonnegative_and_filter_not_faster_than_a_step(tuned, name):
-    _, _, gains = tuned[name]
+    gains = tuned[name][2].gains  # the one PID type, runtime.spec.PidGains
     assert gains.kp >= 0 and gains.ki > 0 and gains.kd >= 0
     assert gains.tf >= 1e-3
 
@@ -118,8 +118,10 @@ def test_pid_beats_its_feasible_start(tuned, name):
 
 
 def test_pid_state_space_is_the_transfer_function(tuned):
-    _, _, gains = tuned["phi"]
-    A, B, C, D = gains.state_space()
+    from controller_fmu.runtime.pid import pid_state_space
+
+    gains = tuned["phi"][2].gains
+    A, B, C, D = pid_state_space(gains.kp, gains.ki, gains.kd, gains.tf)  # what the specs store
     ss_resp = control.ss(A, B, C, D).frequency_response(OMEGA_CHECK[::100]).complex.ravel()
     w = OMEGA_CHECK[::100]
     terms = (gains.kp, gains.ki / (1j * w), gains.kd * 1j * w / (gains.tf * 1j * w + 1))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from fmibuild.native import NativeSource, c_double, c_string
 
-from ..runtime.spec import ControllerSpec
+from ..runtime.spec import PID_GAINS, ControllerSpec
 
 __all__ = ["C_DIR", "controller_spec_header", "controller_native_source", "saturation_native_source"]
 
@@ -43,8 +43,7 @@ def controller_spec_header(spec: ControllerSpec) -> str:
                   f"#define EC_CH{i}_C {_initializer(ch.c[0] if ch.c else ())}",
                   f"#define EC_CH{i}_D {c_double(ch.d[0][0])}"]
         if spec.kind == "pid":
-            lines += [f"#define EC_CH{i}_{gain.upper()} {c_double(getattr(ch, gain))}"
-                      for gain in ("kp", "ki", "kd", "tf")]
+            lines += [f"#define EC_CH{i}_{gain.upper()} {c_double(getattr(ch.pid, gain))}" for gain in PID_GAINS]
     lines += ["#endif", ""]
     return "\n".join(lines)
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 
 from .channels import ChannelBank, ControllerError, SteppingChannel, check_limits, check_step
-from .spec import ControllerSpec
+from .spec import ControllerSpec, PidGains
 
 __all__ = ["pid_state_space", "PidChannel", "PidController"]
 
@@ -71,6 +71,11 @@ class PidChannel(SteppingChannel):
         self._filter_gain = 0.0  # 1 - a
         self.integral = 0.0
         self.filtered = 0.0
+
+    @classmethod
+    def from_gains(cls, gains: PidGains, name: str = "pid") -> "PidChannel":
+        """The channel of ``gains`` (its limits included)."""
+        return cls(gains.kp, gains.ki, gains.kd, gains.tf, u_min=gains.u_min, u_max=gains.u_max, name=name)
 
     @property
     def step_size(self) -> float | None:
@@ -138,6 +143,5 @@ class PidController(ChannelBank):
         """One PidChannel per spec channel, from its gains and output limits."""
         if spec.kind != "pid":
             raise ControllerError(f"controller {spec.name!r}: kind is {spec.kind!r}; expected 'pid'")
-        return cls([PidChannel(ch.kp, ch.ki, ch.kd, ch.tf, u_min=ch.u_min, u_max=ch.u_max,
-                               name=f"controller {spec.name!r} channel {ch.name!r}")
+        return cls([PidChannel.from_gains(ch.pid, name=f"controller {spec.name!r} channel {ch.name!r}")
                     for ch in spec.channels], name=f"controller {spec.name!r}")

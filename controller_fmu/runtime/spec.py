@@ -21,7 +21,9 @@ __all__ = [
     "MAX_MAGNITUDE",
     "KINDS",
     "CHANNEL_NAMES",
+    "PID_GAINS",
     "SpecError",
+    "PidGains",
     "ChannelSpec",
     "ControllerSpec",
     "validate_spec",
@@ -44,7 +46,7 @@ _TEXT_FIELDS = ("method", "preset", "package_version", "created")
 # LTI channel below the Nyquist frequency pi/sample_time; the FMU still runs at the host's step).
 _OPTIONAL_FIELDS = ("sample_time",)
 _MATRICES = ("A", "B", "C", "D")
-_PID_GAINS = ("kp", "ki", "kd", "tf")
+PID_GAINS = ("kp", "ki", "kd", "tf")  # the fields of `PidGains` a kind-pid channel must have
 _LIMITS = ("u_min", "u_max")
 # Frequencies [rad/s] at which a PID channel's A, B, C, D must reproduce its gains, and the tolerance.
 _PID_CHECK_FREQUENCIES = (1e-3, 0.37, 3.7, 37.0, 370.0, 3.7e3, 3.7e4, 1e6)
@@ -63,10 +65,29 @@ class SpecError(ValueError):
 
 
 @dataclass(frozen=True)
-class ChannelSpec:
-    """One validated SISO channel: continuous-time (A, B, C, D), PID gains if kind is pid, limits.
+class PidGains:
+    """A parallel PID K(s) = kp + ki/s + kd s/(tf s + 1) with optional output limits (anti-windup):
+    the fields of a kind-pid channel (docs/interfaces.md), and the one PID-gains type of controller_fmu
+    (specs, runtime, FMUs, design, tuning)."""
 
-    Shapes: A n×n, B n×1, C 1×n, D 1×1 (n = 0 for a static gain: A = B = (), C = ((),)).
+    kp: float
+    ki: float
+    kd: float
+    tf: float
+    u_min: float | None = None
+    u_max: float | None = None
+
+    def frequency_response(self, omega: float) -> complex:
+        """K(jω) (ω > 0)."""
+        return pid_frequency_response(self.kp, self.ki, self.kd, self.tf, omega)
+
+
+@dataclass(frozen=True)
+class ChannelSpec:
+    """One validated SISO channel: continuous-time (A, B, C, D), the PID if kind is pid, limits.
+
+    Shapes: A n×n, B n×1, C 1×n, D 1×1 (n = 0 for a static gain: A = B = (), C = ((),)). ``pid`` holds
+    the channel's gains and the same limits as ``u_min``/``u_max`` (which apply to both kinds).
     """
 
     name: str
@@ -74,10 +95,7 @@ class ChannelSpec:
     b: Matrix
     c: Matrix
     d: Matrix
-    kp: float | None = None
-    ki: float | None = None
-    kd: float | None = None
-    tf: float | None = None
+    pid: PidGains | None = None
     u_min: float | None = None
     u_max: float | None = None
 
@@ -215,6 +233,7 @@ def pid_frequency_response(kp: float, ki: float, kd: float, tf: float, omega: fl
 
 
 def _pid(channel: Mapping[str, Any], ctx: _Context) -> dict[str, float]:
+    """The four gains of a kind-pid channel, checked (kp, ki, kd >= 0, tf > 0)."""
     gains = {}
     for gain in ("kp", "ki", "kd"):
         value = _number(channel[gain], f"PID gain {gain}", ctx)
@@ -259,23 +278,24 @@ def _channel(value: Any, index: int, kind: str, ctx: _Context) -> ChannelSpec:
     if not isinstance(name, str) or not name:
         raise ctx.error(f"field 'name' is {_describe(name)}; expected a non-empty string")
     ctx.channel = f"channel {index} {name!r}"
-    allowed = ("name",) + _MATRICES + _LIMITS + (_PID_GAINS if kind == "pid" else ())
-    required = ("name",) + _MATRICES + (_PID_GAINS if kind == "pid" else ())
+    allowed = ("name",) + _MATRICES + _LIMITS + (PID_GAINS if kind == "pid" else ())
+    required = ("name",) + _MATRICES + (PID_GAINS if kind == "pid" else ())
     for key in value:
         if key not in allowed:
-            hint = " (PID gains belong to kind 'pid')" if key in _PID_GAINS else ""
+            hint = " (PID gains belong to kind 'pid')" if key in PID_GAINS else ""
             raise ctx.error(f"unknown field {key!r}{hint}; expected fields {', '.join(allowed)}")
     for key in required:
         if key not in value:
             raise ctx.error(f"missing field {key!r}")
     abcd = _state_space(value, ctx)
-    gains: dict[str, float] = {}
+    u_min, u_max = _limits(value, ctx)
+    pid = None
     if kind == "pid":
         gains = _pid(value, ctx)
         _check_pid_matches(abcd, gains, ctx)
-    u_min, u_max = _limits(value, ctx)
+        pid = PidGains(**gains, u_min=u_min, u_max=u_max)
     ctx.channel = None
-    return ChannelSpec(name, *abcd, u_min=u_min, u_max=u_max, **gains)
+    return ChannelSpec(name, *abcd, pid=pid, u_min=u_min, u_max=u_max)
 
 
 def _sample_time(data: Mapping[str, Any], ctx: _Context) -> float | None:

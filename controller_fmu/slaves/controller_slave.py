@@ -101,7 +101,8 @@ class ControllerSlave(EyecosimSlave):
                 limits = {"u_min": getattr(self, f"u_min{i}"), "u_max": getattr(self, f"u_max{i}")}
             name = f"channel {i} ({ch.name})"
             if spec.kind == "pid":
-                channels.append(PidChannel(ch.kp, ch.ki, ch.kd, ch.tf, name=name, **limits))
+                gains = ch.pid
+                channels.append(PidChannel(gains.kp, gains.ki, gains.kd, gains.tf, name=name, **limits))
             else:
                 channels.append(LtiChannel(ch.a, ch.b, ch.c, ch.d, name=name, **limits))
         bank = (PidController if spec.kind == "pid" else LtiController)(
