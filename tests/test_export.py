@@ -184,6 +184,28 @@ def test_mat_file_reads_back_as_scipy_savemat_s(tmp_path, monkeypatch):
     assert all(_same(ours[k], reference[k]) for k in ours if not k.startswith("__"))
 
 
+def test_mat_elements_are_scipy_s_bytes(tmp_path):
+    """`_mat_matrix` writes what scipy's VarWriter5 writes for every struct of a sweep (ok and failed
+    runs, no labels, empty and one-letter strings); other values go to scipy's writer."""
+    import io
+
+    from scipy.io.matlab._mio5 import MatFile5Writer, VarWriter5
+
+    bare = RunResult(run_id="a", labels={}, status="ok", time=np.zeros(1), signals={"x.y": np.ones(1)},
+                     units={"x.y": ""}, wall_time_s=0.0, fmu_time_s=1e-300)
+    values = {"r1": export._mat_struct(_result()), "r2": export._mat_struct(_failed()),
+              "r3": export._mat_struct(bare), "abcd": "", "abcde": "xy", "n": np.array([["ab"], [""]], dtype=object)}
+    writer = VarWriter5(MatFile5Writer(io.BytesIO(), long_field_names=True, oned_as="column"))
+    for name, value in values.items():
+        stream = io.BytesIO()
+        writer.file_stream = stream
+        writer.write_top(value, name.encode("latin1"), False)
+        assert export._mat_matrix(value, name.encode("latin1")) == stream.getvalue(), name
+    for other in ("é", {"_x": 1.0}, np.zeros(3, dtype=np.int32), 1):
+        with pytest.raises(export._NotPlain):
+            export._mat_matrix(other)
+
+
 @pytest.mark.parametrize("text, expected", [
     ("plant.y1", "plant_y1"), ("1st", "r_1st"), ("_x", "r__x"), ("a" * 80, "a" * 63), ("é-ß", "r____"),
 ])

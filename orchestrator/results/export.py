@@ -295,8 +295,9 @@ MAT_ZLIB_LEVEL = 1
 
 class _CompressedMatWriter:
     """What ``scipy.io.savemat(..., do_compression=True)`` writes (a MAT 5 file of one miCOMPRESSED
-    element per variable), with zlib at `MAT_ZLIB_LEVEL` on two threads (zlib releases the GIL), so
-    compressing overlaps serializing the next variables (paper sweep: 4 s instead of 9 s).
+    element per variable): each element serialized by `_mat_matrix` (scipy's bytes; scipy's writer for
+    other values), compressed with zlib at `MAT_ZLIB_LEVEL` on two threads (zlib releases the GIL)
+    while the next ones are serialized. Paper sweep: 2.8 s instead of savemat's 6.6 s (load 4).
     `scipy.io.loadmat` and MATLAB read it as they read savemat's."""
 
     def __init__(self, handle):
@@ -311,6 +312,10 @@ class _CompressedMatWriter:
     def _element(self, name: str, value) -> bytes:
         import io
 
+        try:
+            return _mat_matrix(value, name.encode("latin1"))
+        except _NotPlain:  # anything else: scipy's own writer
+            pass
         stream = io.BytesIO()
         self._variables.file_stream = stream
         self._variables.write_top(value, name.encode("latin1"), False)
@@ -335,6 +340,70 @@ class _CompressedMatWriter:
                     self._emit(pending.popleft().result())
             while pending:
                 self._emit(pending.popleft().result())
+
+
+# MAT 5 data and array types (the MAT-file format's numbers, as scipy.io.matlab names them)
+_MI_INT8, _MI_INT32, _MI_UINT32, _MI_DOUBLE, _MI_MATRIX, _MI_UTF8 = 1, 5, 6, 9, 14, 16
+_MX_CELL, _MX_STRUCT, _MX_CHAR, _MX_DOUBLE = 1, 2, 4, 6
+
+
+class _NotPlain(Exception):
+    """A value `_mat_matrix` does not write itself (scipy's writer takes it)."""
+
+
+def _mat_data(data_type: int, payload: bytes) -> bytes:
+    """A data element: up to 4 bytes packed into the tag, else tag + data padded to 8 bytes."""
+    import struct
+
+    if len(payload) <= 4:
+        return struct.pack("=I", (len(payload) << 16) + data_type) + payload.ljust(4, b"\0")
+    return struct.pack("=II", data_type, len(payload)) + payload + b"\0" * (-len(payload) % 8)
+
+
+def _mat_matrix(value, name: bytes = b"") -> bytes:
+    """The miMATRIX element of ``value`` byte for byte as scipy's ``VarWriter5.write_top`` writes it
+    (``oned_as="column"``, ``long_field_names=True``, ASCII text) for what `_mat_struct` holds: dicts
+    of valid field names, str, float, 2-D float64 and object (cell) arrays; `_NotPlain` for anything
+    else. Why: scipy's writer spends ~3.6 ms of Python per run struct, this ~0.3 ms (a test checks
+    the bytes are scipy's)."""
+    import struct
+
+    if isinstance(value, dict):
+        keys = list(value)
+        if not all(isinstance(k, str) and k and k[0] not in "_0123456789" and k.isascii() for k in keys):
+            raise _NotPlain
+        if not keys:  # scipy's empty struct: field name length 1, no names
+            return _mat_header(name, _MX_STRUCT, (1, 1), [_mat_data(_MI_INT32, struct.pack("=i", 1)),
+                                                          _mat_data(_MI_INT8, b"")])
+        length = max(len(k) for k in keys) + 1
+        if length > 64:
+            raise _NotPlain
+        names = b"".join(k.encode("ascii").ljust(length, b"\0") for k in keys)
+        return _mat_header(name, _MX_STRUCT, (1, 1), [_mat_data(_MI_INT32, struct.pack("=i", length)),
+                                                      _mat_data(_MI_INT8, names),
+                                                      *(_mat_matrix(value[k]) for k in keys)])
+    if type(value) is str:
+        if not value.isascii() or "\0" in value:
+            raise _NotPlain
+        shape = (1, len(value)) if value else (0, 0)
+        return _mat_header(name, _MX_CHAR, shape, [_mat_data(_MI_UTF8, value.encode("ascii"))])
+    if type(value) is float:
+        return _mat_header(name, _MX_DOUBLE, (1, 1), [_mat_data(_MI_DOUBLE, struct.pack("=d", value))])
+    if isinstance(value, np.ndarray) and value.ndim == 2 and value.dtype.isnative:
+        if value.dtype == np.float64:
+            return _mat_header(name, _MX_DOUBLE, value.shape, [_mat_data(_MI_DOUBLE, value.tobytes(order="F"))])
+        if value.dtype == object:
+            return _mat_header(name, _MX_CELL, value.shape, [_mat_matrix(v) for v in value.flatten("F")])
+    raise _NotPlain
+
+
+def _mat_header(name: bytes, array_class: int, shape: Sequence[int], parts: Sequence[bytes]) -> bytes:
+    import struct
+
+    content = b"".join([struct.pack("=IIII", _MI_UINT32, 8, array_class, 0),
+                        _mat_data(_MI_INT32, np.asarray(shape, dtype="=i4").tobytes()),
+                        _mat_data(_MI_INT8, name), *parts])
+    return struct.pack("=II", _MI_MATRIX, len(content)) + content
 
 
 def package_versions() -> dict[str, str]:
