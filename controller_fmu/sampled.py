@@ -87,7 +87,11 @@ def sampled_grid(h: float, points: int = 600, low: float = 1e-4) -> np.ndarray:
 
 def sampled_is_stable(plant, controller, h: float) -> bool:
     """True when the sampled loop u = K_d (r - y), y = G_d u has every pole strictly inside |z| = 1."""
-    poles = np.linalg.eigvals(feedback_matrix(zoh(plant, h), zoh(controller, h)))
+    return _discrete_loop_stable(zoh(plant, h), zoh(controller, h))
+
+
+def _discrete_loop_stable(plant_d: StateSpaceData, controller_d: StateSpaceData) -> bool:
+    poles = np.linalg.eigvals(feedback_matrix(plant_d, controller_d))
     return bool(np.all(np.abs(poles) < 1.0))
 
 
@@ -121,8 +125,9 @@ def sampled_rp_mu(channel: ChannelProblem, K, h: float = DESIGN_SAMPLE_TIME, a: 
     if grid.size and np.max(grid) > nyquist_frequency(h) * (1 + 1e-12):
         raise SynthesisError(f"channel {channel.name!r}: sampled mu grid reaches {np.max(grid):.6g} rad/s, "
                              f"above the Nyquist frequency pi/h = {nyquist_frequency(h):.6g} rad/s")
-    g = discrete_freqresp(zoh(channel.G, h), grid, h)
-    k = discrete_freqresp(zoh(K, h), grid, h)
+    Gd, Kd = zoh(channel.G, h), zoh(K, h)  # K's once for the nominal and every perturbed loop below
+    g = discrete_freqresp(Gd, grid, h)
+    k = discrete_freqresp(Kd, grid, h)
     w = freqresp(channel.W, grid)[:, 0, 0]
     ws = freqresp(performance_weight(a_value), grid)[:, 0, 0]
     wu = freqresp(effort_weight(channel.alpha), grid)[:, 0, 0]
@@ -135,6 +140,6 @@ def sampled_rp_mu(channel: ChannelProblem, K, h: float = DESIGN_SAMPLE_TIME, a: 
         channel=channel.name, h=h, a=a_value, omega=grid, mu=mu, peak_mu=float(mu[peak]),
         peak_frequency=float(grid[peak]), robust_stability=float(np.max(robust)),
         nominal_performance=float(np.max(nominal)),
-        nominal_stable=sampled_is_stable(channel.G, K, h),
-        perturbed_stable=tuple(sampled_is_stable(Gp, K, h) for Gp in channel.perturbed),
+        nominal_stable=_discrete_loop_stable(Gd, Kd),
+        perturbed_stable=tuple(_discrete_loop_stable(zoh(Gp, h), Kd) for Gp in channel.perturbed),
     )
