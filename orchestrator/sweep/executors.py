@@ -7,6 +7,12 @@ back as ``RunResult(status="failed")``; they never stop the other runs. `orchest
 offers the same method on a Dask cluster, and `orchestrator.sweep.resume.ResumingExecutor` wraps any of
 them with a per-run result store.
 
+Memory: configurations are drawn one at a time (a lazy `RunSpace` is never expanded) and a worker has
+one run in flight, but every result is kept until ``run`` returns, because the sweep's files (HDF5,
+MAT, metrics) are written from all of them: ~265 KB a run for the paper's 3 000 steps x 11 recorded
+signals (127 MB for its 480 runs); a larger sweep needs a larger ``output_interval`` or fewer recorded
+variables. The sweep command also stores each result on disk as it comes back (`orchestrator.sweep.resume`).
+
 `LocalExecutor` (the default) keeps a pool of worker processes with one task in flight each. When a
 worker dies (a segfault in an FMU, ``os._exit``, the OOM killer), only its current run is lost: it is
 reported as failed with the exit code or signal, a fresh worker takes its place and the sweep goes on.
