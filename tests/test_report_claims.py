@@ -11,7 +11,7 @@ from orchestrator.study.claims import NOTE_IDENTIFIED, NOTE_WINDUP, Claim
 from orchestrator.study.design_claims import design_claims, model_gain_claims, uncertainty_claims
 from orchestrator.study.paper import CONTROLLER_NAMES, PAPER
 from orchestrator.study.summary import sentences
-from orchestrator.study.sweep_claims import saturation_claims, step_spec_claims, sweep_claims
+from orchestrator.study.sweep_claims import saturation_claims, step_size_claims, step_spec_claims, sweep_claims
 
 
 def test_claim_rejects_an_unknown_status_and_an_empty_reason():
@@ -178,3 +178,11 @@ def test_the_pid_sentence_reads_the_iae_of_the_rows():
     claims = sweep_claims("paper", rows) + design_claims("paper", _summary(sampled=True))
     assert "less error (median IAE, Fig. 14) than the reduced μ controller on φ and γ" in sentences(claims)[4]
 
+
+
+def test_the_step_size_is_listed_as_our_deviation_from_the_unit_step():
+    (row,) = step_size_claims("paper", {"phi": 0.1, "gamma": 0.1}, {"phi": 1.0, "gamma": -0.5}, ["1.5", "2.5"])
+    assert row.kind == "step_size" and row.paper == "unit step" and row.status == "differs"
+    assert "+0.1 rad on φ" in row.ours and "-0.5 rad on γ" in row.ours and "±1.5/2.5 rad" in row.reason
+    (unit,) = step_size_claims("paper", {"phi": 1.0}, {"phi": 1.0}, ["1.5"])
+    assert unit.status == "reproduced"

@@ -92,7 +92,9 @@ def _build_plant(fmu_dir: Path) -> dict[str, Path]:
 
 
 def _design(preset: str, designs: Path, plant_fmu: Path):
-    from controller_fmu.design import run_design, write_design
+    from controller_fmu.design import write_design
+
+    from .presets import run_design
 
     result = run_design(preset, plant_fmu=plant_fmu)
     write_design(result, designs)
@@ -257,8 +259,9 @@ def _size(sweep) -> str:
             f"{len(axes['saturation'])} saturation levels × {len(axes['reference'])} references")
 
 
-def _paper_sweep_stage(rep: _Report, preset: str, summary, fmus: Path, scenario: Path, jobs) -> list[dict]:
-    """The paper's sweep (started at the operating point) with one preset's controllers."""
+def _paper_sweep_stage(rep: _Report, preset: str, summary, fmus: Path, scenario: Path, jobs):
+    """The paper's sweep (started at the operating point) with one preset's controllers: (its metrics rows,
+    the sweep)."""
     from .analyses import continuous_overshoots
     from .figure_sets import FIG14_SATURATION, sweep_figure_set
     from .notes import sampling_note
@@ -272,7 +275,7 @@ def _paper_sweep_stage(rep: _Report, preset: str, summary, fmus: Path, scenario:
     rep.details.append(sampling_note(preset, continuous_overshoots(rep.designs, preset), rows))
     rep.figure_list += rep.stages.run(f"sweep figures ({preset})",
                                       lambda: sweep_figure_set(preset, sweep, table, rep.figures))
-    return rows
+    return rows, sweep
 
 
 def _settled_stage(rep: _Report, preset: str, summary, fmus: Path, scenario: Path, jobs) -> None:
@@ -292,14 +295,15 @@ def _settled_stage(rep: _Report, preset: str, summary, fmus: Path, scenario: Pat
                            f"(sweep/{preset}_settled/; {_size(sweep)})")
 
 
-def _large_step_stage(rep: _Report, preset: str, summary, fmus: Path, scenario: Path, jobs, paper_rows) -> None:
+def _large_step_stage(rep: _Report, preset: str, summary, fmus: Path, scenario: Path, jobs, paper_rows,
+                      paper_sweep) -> None:
     """The from-rest study with the largest steps: the claims with the windup check, the note, the figures."""
     from controller_fmu.sampled import DESIGN_SAMPLE_TIME
 
     from .analyses import large_step_windup, large_steps
     from .figure_sets import large_step_figure_set
     from .notes import large_step_note
-    from .sweep_claims import saturation_claims, step_spec_claims
+    from .sweep_claims import saturation_claims, step_size_claims, step_spec_claims
 
     folder = rep.sweeps / f"{preset}_large_step"
     sweep, table = rep.stages.run(f"large-step sweep ({preset})", lambda: _sweep(scenario, fmus, folder, jobs))
@@ -310,6 +314,7 @@ def _large_step_stage(rep: _Report, preset: str, summary, fmus: Path, scenario: 
         rep.designs, preset, steps, limits, DESIGN_SAMPLE_TIME))
     rep.claims += step_spec_claims(preset, rows, source=source, study="large", summary=summary, windup=windup)
     rep.claims += saturation_claims(preset, rows, source=source, study="large steps from rest")
+    rep.claims += step_size_claims(preset, large_steps(paper_sweep.results), steps, limits, source=source)
     rep.details.append(large_step_note(paper_rows, rows, windup, steps))
     rep.figure_list += rep.stages.run(f"large-step sweep figures ({preset})",
                                       lambda: large_step_figure_set(preset, sweep, table, rep.figures))
@@ -327,11 +332,11 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
     _robot_notes(rep, shared)
     for preset in presets:
         summary, fmus = _design_stage(rep, preset, shared)
-        paper_rows = _paper_sweep_stage(rep, preset, summary, fmus, Path(scenario), jobs)
+        paper_rows, paper_sweep = _paper_sweep_stage(rep, preset, summary, fmus, Path(scenario), jobs)
         if settled_scenario is not None and preset == presets[0]:
             _settled_stage(rep, preset, summary, fmus, Path(settled_scenario), jobs)
         if large_step_scenario is not None and preset == presets[0]:
-            _large_step_stage(rep, preset, summary, fmus, Path(large_step_scenario), jobs, paper_rows)
+            _large_step_stage(rep, preset, summary, fmus, Path(large_step_scenario), jobs, paper_rows, paper_sweep)
     total = time.perf_counter() - rep.stages.start
     intro = [f"{AUTHORS}: {TITLE} — reproduced by eyecosim. Every number of ours is computed in this run; the "
              f"paper's appear only as references.",

@@ -15,7 +15,7 @@ from .claims import (NOTE_GRAVITY_START, NOTE_LIMITS, NOTE_PID_TUNING, NOTE_ROBU
                      SYMBOL, Claim)
 from .paper import OVERSHOOT_LIMIT_PCT, ROBOTS, RP_MU_LIMIT, meets_step_spec
 
-__all__ = ["step_spec_claims", "saturation_claims", "sweep_claims", "STUDIES"]
+__all__ = ["step_spec_claims", "saturation_claims", "sweep_claims", "step_size_claims", "STUDIES"]
 
 #: The step studies: kind of claim and how the claim text names the start.
 STUDIES = {"paper": ("step_specs", ""), "settled": ("step_specs_settled", "from rest, "),
@@ -263,3 +263,23 @@ def sweep_claims(preset: str, rows: Sequence[Mapping], source: str = "", summary
         claims += _effort_claim(preset, rows, channel, source)
         claims += _pid_claim(preset, rows, channel, pid_saturation, summary, source)
     return claims
+
+
+def step_size_claims(preset: str, paper_steps: Mapping[str, float], large_steps: Mapping[str, float],
+                     limits: Sequence[str], source: str = "") -> list[Claim]:
+    """The step the experiment takes: the paper's "unit step" against ours ({channel: rad} of the paper
+    sweep and of the large-step study) — a deviation of ours, listed as one."""
+    def text(steps):
+        return ", ".join(f"{value:+g} rad on {SYMBOL[ch]}" for ch, value in steps.items())
+
+    unit = all(abs(abs(v) - 1.0) < 1e-12 for v in paper_steps.values())
+    return [Claim(
+        preset, "step_size", "the step of the experiment (Sec. V, captions of Figs. 9, 11, 14)", "unit step",
+        f"paper.toml and paper_settled.toml: {text(paper_steps)}; paper_large_step.toml: {text(large_steps)}",
+        "reproduced" if unit else "differs",
+        ("the paper's step" if unit else
+         "ours is smaller: a unit step on γ from the operating point would pass the singularity, and the small step "
+         f"keeps the ±{'/'.join(limits)} rad limits nearly idle, which the paper's α was chosen for; the large-step "
+         "study takes the largest steps the workspace allows (the Step size note says which the paper most likely "
+         "shows)"),
+        {"paper": dict(paper_steps), "large": dict(large_steps)}, source, (NOTE_LIMITS,))]
