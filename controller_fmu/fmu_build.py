@@ -39,13 +39,15 @@ def _polynomial(coefficients, variable: str = "s") -> str:
 
 def _channel_rows(spec: ControllerSpec) -> str:
     import numpy as np
-    from scipy import signal
 
     rows = []
     for i, ch in enumerate(spec.channels, start=1):
         if ch.order:
-            num, den = signal.ss2tf(np.array(ch.a), np.array(ch.b), np.array(ch.c), np.array(ch.d))
-            num, den = np.atleast_1d(num[0]), np.atleast_1d(den)
+            # K(s) = C (sI - A)^-1 B + D = (det(sI - A + B C) + (D - 1) det(sI - A)) / det(sI - A) for SISO
+            # (what scipy.signal.ss2tf computes; numpy only, so building an FMU need not import scipy.signal)
+            a, b, c, d = (np.array(m, dtype=float) for m in (ch.a, ch.b, ch.c, ch.d))
+            den = np.poly(a)
+            num = np.poly(a - b @ c) + (d[0, 0] - 1.0) * den
             poles = np.roots(den)
         else:
             num, den, poles = np.array([ch.d[0][0]]), np.array([1.0]), np.array([])
