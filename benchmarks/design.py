@@ -25,7 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=None, help="output root (default: a temporary folder)")
     parser.add_argument("--parallel", action="store_true", help="also time run_designs (presets in parallel)")
     args = parser.parse_args(argv)
-    from controller_fmu.design import run_design, run_designs, write_design
+    from controller_fmu.design import write_design
+    from orchestrator.study.presets import run_design, run_designs
 
     out = args.out or tempfile.mkdtemp(prefix="eyecosim-design-bench-")
     table: dict[str, dict[str, float]] = {}

@@ -1,7 +1,8 @@
 """The design pipeline of a preset: H-infinity, mu by D-K, reduction, the printed controllers, PID.
 
-`design_preset(preset, out_dir)` runs every stage for both channels and writes, into
-``out_dir/<preset>/``, one controller spec per controller (`Hinf`, `MuFull`, `MuReduced`, `MuPaper`,
+`run_design(problem)` runs every stage for both channels of a `DesignProblem` (which preset's problem
+it is, and how it is identified from the robot FMU, is the orchestrator's study: `orchestrator.study.presets`)
+and `write_design(result, out_dir)` writes, into ``out_dir/<preset>/``, one controller spec per controller (`Hinf`, `MuFull`, `MuReduced`, `MuPaper`,
 `PID`; docs/interfaces.md) and `summary.json`. Every stage is deterministic (fixed grids, fixed
 starts, no randomness), so two runs give identical files except for the one field `created`, which
 holds the UTC time and the wall time of each stage. The folder is written as a whole: all files go to
@@ -11,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import functools
 import json
 import os
 import shutil
@@ -24,14 +24,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from fmibuild.paths import fmu_dir
 
 from .dk import DKResult, dk_iteration, scaled_plant
 from .hinf import DigitalController, MixedSensitivityDesign, augmented_plant, design_hinf, digital_controller
 from .loops import StateSpaceData, step_metrics
 from .mu import analyse_controller
 from .printed import PAPER_CLAIMS, PrintedAnalysis, analyse_printed
-from .problem import DesignProblem, SynthesisError, paper_problem
+from .problem import DesignProblem, SynthesisError
 from .reduction import (best_tuned_reduction, fast_modes, hankel_singular_values, modal_realization,
                         residualize_fast_modes)
 from .runtime.spec import PID_GAINS
@@ -44,14 +43,12 @@ __all__ = [
     "PAPER_REFERENCE",
     "DesignSettings",
     "ChannelDesign",
-    "load_problem",
     "design_channel",
     "PresetDesign",
     "run_design",
     "run_designs",
     "single_threaded_blas",
     "write_design",
-    "design_preset",
 ]
 
 PRESETS: tuple[str, ...] = ("paper", "identified")
@@ -94,49 +91,6 @@ class ChannelDesign:
     pid_rule: dict
     hsv: np.ndarray
     times: dict = field(default_factory=dict)
-
-
-#: Where `eyecosim build` puts the robot FMU (the FMU folder of `fmibuild.paths`, at import); identification
-#: runs it when it exists.
-DEFAULT_PLANT_FMU = fmu_dir() / "DiamondRobot.fmu"
-
-
-@functools.lru_cache(maxsize=4)
-def _identification(plant_fmu: str | None):
-    from orchestrator.study.identified import identify_robot
-
-    return identify_robot(plant_fmu)
-
-
-def _plant_fmu_path(plant_fmu: str | os.PathLike[str] | None) -> str | None:
-    if plant_fmu is not None:
-        path = Path(plant_fmu)
-        if not path.is_file():
-            raise SynthesisError(f"design: plant FMU {str(path)!r} does not exist")
-        return str(path.resolve())
-    return str(DEFAULT_PLANT_FMU.resolve()) if DEFAULT_PLANT_FMU.is_file() else None
-
-
-def load_problem(preset: str, plant_fmu: str | os.PathLike[str] | None = None) -> DesignProblem:
-    """The DesignProblem of ``preset``: the paper's printed one, or the one identified from our robot.
-
-    Identification (`orchestrator.study.identified`) runs ``plant_fmu`` (default fmus/DiamondRobot.fmu if
-    built, else the pure robot model). For "paper" the 15 perturbed models, which the paper does not
-    print, are the ones identified from our perturbed robots; they serve the stability checks.
-    """
-    if preset not in PRESETS:
-        raise SynthesisError(f"design preset {preset!r} is unknown; expected one of {PRESETS}")
-    from orchestrator.study.identified import identified_problem
-
-    ident = identified_problem(_identification(_plant_fmu_path(plant_fmu)))
-    if preset == "identified":
-        return ident
-    perturbed = {ch.name: ch.perturbed for ch in ident.channels}
-    base = paper_problem(perturbed)
-    source = dict(base.source)
-    source["perturbed"] = "identified from our 15 perturbed robots (orchestrator.study.identified)"
-    source["identification"] = ident.source
-    return DesignProblem(preset="paper", channels=base.channels, source=source)
 
 
 def _timed(times: dict, stage: str, fn: Callable[[], Any]) -> Any:
@@ -465,35 +419,36 @@ def single_threaded_blas():
             set_threads(count)
 
 
-def run_design(preset: str, settings: DesignSettings | None = None, *,
-               plant_fmu: str | os.PathLike[str] | None = None) -> PresetDesign:
-    """Every stage of ``preset`` for both channels, in memory (see `write_design`), on one BLAS thread."""
+def run_design(problem: DesignProblem, settings: DesignSettings | None = None, *,
+               problem_seconds: float = 0.0) -> PresetDesign:
+    """Every stage of ``problem`` (its preset: ``problem.preset``) for both channels, in memory (see
+    `write_design`), on one BLAS thread. ``problem_seconds``: the time it took to make the problem
+    (the summary's "problem" stage, counted in its total)."""
     with single_threaded_blas():
-        return _run_design(preset, settings, plant_fmu)
+        return _run_design(problem, settings, problem_seconds)
 
 
-def run_designs(presets=PRESETS, settings: DesignSettings | None = None, *,
-                plant_fmu: str | os.PathLike[str] | None = None, jobs: int | None = None) -> dict[str, PresetDesign]:
-    """`run_design` of every preset, the presets in parallel processes (at most ``jobs``; default one per
-    preset, up to the core count); same results as one after the other (each design is deterministic
-    and single-threaded). A failure raises the first failing preset's error."""
+def run_designs(problems, settings: DesignSettings | None = None, *,
+                jobs: int | None = None) -> dict[str, PresetDesign]:
+    """`run_design` of every problem (one per preset), in parallel processes (at most ``jobs``; default
+    one per problem, up to the core count); same results as one after the other (each design is
+    deterministic and single-threaded). A failure raises the first failing preset's error."""
     from concurrent.futures import ProcessPoolExecutor
     import multiprocessing
 
-    presets = tuple(presets)
-    jobs = max(1, min(len(presets), jobs or os.cpu_count() or 1))
+    problems = tuple(problems)
+    jobs = max(1, min(len(problems), jobs or os.cpu_count() or 1))
     if jobs == 1:
-        return {p: run_design(p, settings, plant_fmu=plant_fmu) for p in presets}
+        return {p.preset: run_design(p, settings) for p in problems}
     # spawn: a fresh interpreter per worker (forking a process whose BLAS or FMU threads run is unsafe)
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {p: pool.submit(run_design, p, settings, plant_fmu=plant_fmu) for p in presets}
-        return {p: futures[p].result() for p in presets}
+        futures = {p.preset: pool.submit(run_design, p, settings) for p in problems}
+        return {preset: future.result() for preset, future in futures.items()}
 
 
-def _run_design(preset: str, settings: DesignSettings | None, plant_fmu) -> PresetDesign:
-    started = time.perf_counter()
-    stage_times: dict[str, float] = {}
-    problem = _timed(stage_times, "problem", lambda: load_problem(preset, plant_fmu))
+def _run_design(problem: DesignProblem, settings: DesignSettings | None, problem_seconds: float) -> PresetDesign:
+    started = time.perf_counter() - problem_seconds
+    stage_times: dict[str, float] = {"problem": problem_seconds}
     designs = {}
     for channel in problem.channels:
         designs[channel.name] = design_channel(channel, settings)
@@ -502,7 +457,7 @@ def _run_design(preset: str, settings: DesignSettings | None, plant_fmu) -> Pres
     h = (settings or DesignSettings()).sample_time
     summaries = _timed(stage_times, "analysis", lambda: {
         ch.name: _channel_summary(ch, designs[ch.name], h) for ch in problem.channels})
-    return PresetDesign(preset, problem, designs, summaries, stage_times, started, h)
+    return PresetDesign(problem.preset, problem, designs, summaries, stage_times, started, h)
 
 
 def write_design(result: PresetDesign, out_dir: str | os.PathLike[str] = "designs") -> dict[str, Any]:
@@ -553,13 +508,6 @@ def write_design(result: PresetDesign, out_dir: str | os.PathLike[str] = "design
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return summary
-
-
-def design_preset(preset: str, out_dir: str | os.PathLike[str] = "designs",
-                  settings: DesignSettings | None = None, *,
-                  plant_fmu: str | os.PathLike[str] | None = None) -> dict[str, Any]:
-    """Design every controller of ``preset`` and write ``out_dir/<preset>/``; returns the summary."""
-    return write_design(run_design(preset, settings, plant_fmu=plant_fmu), out_dir)
 
 
 def _jsonable(value: Any) -> Any:

@@ -5,7 +5,7 @@ export's reference signal), and the controller FMUs (Hinf, MuFull, MuReduced, Mu
 specs in ``designs/<preset>/``, in two flavours: the native C FMUs (`fmibuild.native`) into
 ``out/<Name>.fmu`` and the pythonfmu reference into ``out/python/<Name>.fmu``, with the same model
 description. Without a C compiler only the python flavour is built (said in one line). Missing specs
-are first produced by the design pipeline (`controller_fmu.design.design_preset`, once, with the
+are first produced by the design pipeline (`orchestrator.study.presets.design_preset`, once, with the
 freshly built robot FMU) unless ``design_missing`` is false. The FMUs are built into a staging folder
 beside ``out`` (holding hard links of what ``out`` has and this build does not remake) that replaces
 ``out`` in one rename when every FMU is built (`orchestrator.results.output_folder`). A controller spec
@@ -153,7 +153,7 @@ def _controller_specs(options: BuildOptions, controllers: list[str], plant: Path
     designs_dir = Path(options.designs) / options.preset
     missing = missing_specs(designs_dir, controllers)
     if missing and options.design_missing:
-        from controller_fmu.design import design_preset
+        from orchestrator.study.presets import design_preset
 
         print(f"designs missing ({', '.join(p.name for p in missing)}): running the "
               f"{options.preset!r} design pipeline into {designs_dir}", file=stdout)

@@ -22,7 +22,8 @@ class PaperDesign:
     """The summary, the output folder and the problem of one paper-preset run."""
 
     def __init__(self, out_root: Path):
-        from controller_fmu.design import run_design, write_design
+        from controller_fmu.design import write_design
+        from orchestrator.study.presets import run_design
 
         self.out_root = out_root
         self.result = run_design("paper")  # what design_preset("paper", out_root) does, kept in memory

@@ -152,7 +152,7 @@ def test_missing_designs_run_the_design_pipeline_once(tmp_path, monkeypatch, cap
     """Without --no-design, missing specs are produced by `design_preset` (here a stand-in that
     writes hand-made specs, so the test does not run the minute-long synthesis) called once with the
     freshly built robot FMU."""
-    import controller_fmu.design as design
+    import orchestrator.study.presets as design
 
     calls = []
 

@@ -5,8 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller_fmu import design as design_module
-from controller_fmu.design import CONTROLLER_NAMES, design_preset, load_problem, write_design
+from controller_fmu.design import CONTROLLER_NAMES, write_design
+from orchestrator.study import presets as design_module
+from orchestrator.study.presets import design_preset, load_problem
 from orchestrator.cli.design import format_table, run as run_command
 from controller_fmu.loops import freqresp, is_stable
 from controller_fmu.mu import analyse_controller

@@ -159,7 +159,7 @@ def test_identified_problem_is_the_design_contract(robot_identification):
 
 @pytest.mark.slow
 def test_identified_problem_without_a_result_identifies_the_default_robot_once():
-    """What `controller_fmu.design.load_problem` calls: the checkout's FMU when built, else the model."""
+    """What `orchestrator.study.presets.load_problem` calls: the checkout's FMU when built, else the model."""
     from orchestrator.study import identified
 
     first = identified_problem()

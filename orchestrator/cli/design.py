@@ -43,8 +43,8 @@ def run(args: argparse.Namespace) -> int:
 
     from orchestrator.results.output_folder import OutputFolder, OutputFolderError
 
-    from controller_fmu.design import design_preset
     from controller_fmu.problem import SynthesisError
+    from orchestrator.study.presets import design_preset
 
     try:
         # --out checked and DIR/<preset> locked before the design starts; the design swaps in the
