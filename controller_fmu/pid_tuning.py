@@ -323,8 +323,13 @@ def tune_pid(
     def gains(x: np.ndarray) -> tuple[float, float, float, float]:
         return math.exp(x[0]), math.exp(x[1]), math.exp(x[2]), tf_min + math.exp(x[3])
 
-    def violation(kp, ki, kd, tf) -> float:
-        k_num, k_den = _pid_polynomials(kp, ki, kd, tf)
+    # the trapezoid rule's weights on t (np.trapezoid's sum, rearranged: one dot product per point)
+    steps = np.diff(t)
+    trapezoid = np.zeros(t.size)
+    trapezoid[:-1] += 0.5 * steps
+    trapezoid[1:] += 0.5 * steps
+
+    def violation(kp, kd, tf, k_num, k_den) -> float:
         if not stability.stable(k_num, k_den, margin=1e-9):  # Routh's test; the poles only when it fails
             return 1.0 + stability.max_pole_real(k_num, k_den)
         s_mag, ks_mag, t_mag = loop.sensitivities(k_num, k_den)
@@ -337,12 +342,11 @@ def tune_pid(
         if np.any(np.abs(x) > 50):
             return penalty_base * 10
         kp, ki, kd, tf = gains(x)
-        v = violation(kp, ki, kd, tf)
+        k_num, k_den = _pid_polynomials(kp, ki, kd, tf)
+        v = violation(kp, kd, tf, k_num, k_den)
         if v > 0.0:
             return penalty_base * (1.0 + v)
-        k_num, k_den = _pid_polynomials(kp, ki, kd, tf)
-        e = _step_error(num, den, k_num, k_den, t)
-        return float(np.trapezoid(np.abs(e), t))
+        return float(np.abs(_step_error(num, den, k_num, k_den, t)) @ trapezoid)
 
     # fixed starts: (kp, ki, kd, tf) in units of 1/static_gain, shrunk until feasible
     starts = [(0.5, 2.0, 0.05, 0.02), (2.0, 5.0, 0.2, 0.01), (1.0, 10.0, 0.02, 0.05), (5.0, 10.0, 0.5, 0.02)]
@@ -352,7 +356,7 @@ def tune_pid(
         kp0, ki0, kd0 = kp0 * scale, ki0 * scale, kd0 * scale
         tf0 = max(tf0, 2 * tf_min)
         for _ in range(40):
-            if violation(kp0, ki0, kd0, tf0) == 0.0:
+            if violation(kp0, kd0, tf0, *_pid_polynomials(kp0, ki0, kd0, tf0)) == 0.0:
                 break
             kp0, ki0, kd0 = kp0 / 2, ki0 / 2, kd0 / 2
         else:
