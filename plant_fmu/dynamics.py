@@ -473,6 +473,16 @@ class FastDynamics:
         return 0.5 * (m11 * phi_dot * phi_dot + 2.0 * m12 * phi_dot * gamma_dot + m22 * gamma_dot * gamma_dot)
 
 
+def _same_geometry(robot: FastDynamics, model: FastDynamics) -> FastDynamics:
+    """``model``, after checking it shares the robot's geometry and gravity (one evaluation serves both)."""
+    if model.datasheet.proximal_arc != robot.datasheet.proximal_arc or \
+            model.datasheet.distal_arc != robot.datasheet.distal_arc:
+        raise ValueError("make_terms_evaluator: robot and model must have the same geometry (alpha, beta)")
+    if model.gravity != robot.gravity:
+        raise ValueError("make_terms_evaluator: robot and model must have the same gravity setting")
+    return model
+
+
 def make_terms_evaluator(robot: FastDynamics, model: FastDynamics | None = None):
     """The simulation's hot path: one function of (φ, γ, φ̇, γ̇) returning
 
@@ -483,12 +493,7 @@ def make_terms_evaluator(robot: FastDynamics, model: FastDynamics | None = None)
     `FastDynamics.terms` (tested equal), written out on local constants in one function because
     it runs four times per RK4 step.
     """
-    model = robot if model is None else model
-    if model.datasheet.proximal_arc != robot.datasheet.proximal_arc or \
-            model.datasheet.distal_arc != robot.datasheet.distal_arc:
-        raise ValueError("make_terms_evaluator: robot and model must have the same geometry (alpha, beta)")
-    if model.gravity != robot.gravity:
-        raise ValueError("make_terms_evaluator: robot and model must have the same gravity setting")
+    model = _same_geometry(robot, robot if model is None else model)
     alpha, beta = robot.datasheet.proximal_arc, robot.datasheet.distal_arc
     sa, ca, cb = math.sin(alpha), math.cos(alpha), math.cos(beta)
     sasb = sa * math.sin(beta)
