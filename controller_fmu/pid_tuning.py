@@ -276,6 +276,26 @@ def _omega_grid() -> np.ndarray:
     return np.logspace(-3, 5, 801)
 
 
+def _check_tuning_numbers(**values: float) -> None:
+    """Every number finite and > 0, ms_bound > 1, dt < horizon (PidTuningError naming the first that is not)."""
+    for name, value in values.items():
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            raise PidTuningError(f"PID tuning: {name} must be a finite positive number; got {value!r}")
+    if values["ms_bound"] <= 1.0:
+        raise PidTuningError(f"PID tuning: ms_bound must exceed 1 (||S||_inf >= 1 always); got {values['ms_bound']!r}")
+    if values["dt"] >= values["horizon"]:
+        raise PidTuningError(f"PID tuning: dt ({values['dt']}) must be smaller than horizon ({values['horizon']})")
+
+
+def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
+    """w with w @ y = the trapezoid rule's integral of y over t (np.trapezoid's sum, rearranged)."""
+    steps = np.diff(t)
+    weights = np.zeros(t.size)
+    weights[:-1] += 0.5 * steps
+    weights[1:] += 0.5 * steps
+    return weights
+
+
 def tune_pid(
     G,
     alpha: float,
@@ -298,14 +318,8 @@ def tune_pid(
     channel's multiplicative uncertainty weight W) also ||W T||_inf <= 1. Deterministic: fixed start
     points scaled by the plant's static gain, no randomness.
     """
-    for name, value in (("alpha", alpha), ("ms_bound", ms_bound), ("horizon", horizon), ("dt", dt), ("tf_min", tf_min),
-                        ("effort_bound", effort_bound)):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise PidTuningError(f"PID tuning: {name} must be a finite positive number; got {value!r}")
-    if ms_bound <= 1.0:
-        raise PidTuningError(f"PID tuning: ms_bound must exceed 1 (||S||_inf >= 1 always); got {ms_bound!r}")
-    if dt >= horizon:
-        raise PidTuningError(f"PID tuning: dt ({dt}) must be smaller than horizon ({horizon})")
+    _check_tuning_numbers(alpha=alpha, ms_bound=ms_bound, horizon=horizon, dt=dt, tf_min=tf_min,
+                          effort_bound=effort_bound)
     num, den = _plant_polynomials(G, "PID tuning: G")
     plants = [(num, den)] + [_plant_polynomials(g, f"PID tuning: perturbed[{i}]") for i, g in enumerate(perturbed)]
     omega = _omega_grid()
@@ -323,11 +337,7 @@ def tune_pid(
     def gains(x: np.ndarray) -> tuple[float, float, float, float]:
         return math.exp(x[0]), math.exp(x[1]), math.exp(x[2]), tf_min + math.exp(x[3])
 
-    # the trapezoid rule's weights on t (np.trapezoid's sum, rearranged: one dot product per point)
-    steps = np.diff(t)
-    trapezoid = np.zeros(t.size)
-    trapezoid[:-1] += 0.5 * steps
-    trapezoid[1:] += 0.5 * steps
+    trapezoid = _trapezoid_weights(t)
 
     def violation(kp, kd, tf, k_num, k_den) -> float:
         if not stability.stable(k_num, k_den, margin=1e-9):  # Routh's test; the poles only when it fails
