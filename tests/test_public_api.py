@@ -34,6 +34,16 @@ def test_import_orchestrator_stays_light():
     assert done.stdout.strip() == "[]"
 
 
+def test_eyecosim_help_imports_no_command_module():
+    """`eyecosim --help` builds the subcommand list without importing any subcommand (nor numpy)."""
+    code = ("import sys; from orchestrator.cli.main import main\n"
+            "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in sys.modules if m.startswith('orchestrator.cli.') and m != 'orchestrator.cli.main'"
+            " or m == 'numpy'))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
+    assert done.stdout.strip().splitlines()[-1] == "[]"
+
+
 @pytest.mark.skipif(not all((BUILT / f"{n}.fmu").is_file() for n in ("DiamondRobot", "PID", "Saturation")),
                     reason="needs the built FMUs (eyecosim build)")
 def test_the_documented_example_runs(tmp_path):

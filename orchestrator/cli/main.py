@@ -1,7 +1,7 @@
 """The `eyecosim` command line: one subcommand per job, each in its own module.
 
-Every subcommand module exposes ``add_arguments(parser)`` and ``run(args) -> int`` and keeps its
-heavy imports inside ``run`` so that ``eyecosim --help`` stays fast.
+Every subcommand module exposes ``add_arguments(parser)`` and ``run(args) -> int``; only the module of
+the subcommand given is imported, so that ``eyecosim --help`` stays fast.
 """
 from __future__ import annotations
 
@@ -23,23 +23,28 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
 )
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(wanted: str | None = None) -> argparse.ArgumentParser:
+    """The parser. Only the subcommand ``wanted`` (the one on the command line) imports its module and
+    gets its arguments, so ``eyecosim --help`` and each command load only what they use."""
     parser = argparse.ArgumentParser(
         prog="eyecosim",
         description="Robust control of the ARAS-Diamond eye-surgery robot as FMI co-simulation.",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, module_name, help_text in COMMANDS:
-        module = importlib.import_module(module_name)
         cmd = sub.add_parser(name, help=help_text, description=help_text)
-        module.add_arguments(cmd)
-        cmd.set_defaults(execute=module.run, parser=cmd)
+        if name == wanted:
+            module = importlib.import_module(module_name)
+            module.add_arguments(cmd)
+            cmd.set_defaults(execute=module.run, parser=cmd)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
-    parser = _parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    wanted = next((arg for arg in argv if not arg.startswith("-")), None)  # the only positional: COMMAND
+    parser = _parser(wanted)
     args = parser.parse_args(argv)
     if not getattr(args, "execute", None):
         parser.print_help()
