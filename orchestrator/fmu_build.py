@@ -23,6 +23,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
+import numpy as np
+
+from controller_fmu.runtime.spec import load_spec
+from fmibuild.native import c_compiler
+from orchestrator.results.output_folder import OutputFolder
+
 __all__ = ["ALL_FMUS", "CONTROLLER_FMUS", "FLAVOURS", "PYTHON_SUBDIR", "BuildError", "BuildOptions",
            "build_fmus", "build_default_flavour", "missing_specs", "unstable_poles"]
 
@@ -65,10 +71,6 @@ def unstable_poles(spec_path: Path) -> str | None:
     A pole counts as unstable when its real part exceeds 10·n·ε·‖A‖_F, the round-off to which an
     eigenvalue solver computes the poles (an integrator, Re = 0, stays marginal, as PID's is).
     """
-    import numpy as np
-
-    from controller_fmu.runtime.spec import load_spec
-
     spec = load_spec(str(spec_path))
     for index, channel in enumerate(spec.channels, start=1):
         if not channel.order:
@@ -111,8 +113,6 @@ def build_default_flavour(python_builder, native_builder, out_dir: Path) -> Path
     (with a C compiler) the native flavour into ``out_dir``; returns the path runs use by default
     (the native one, or the python one without a compiler). For commands that build their own FMUs
     (`eyecosim reproduce`)."""
-    from fmibuild.native import c_compiler
-
     python_fmu = python_builder(Path(out_dir) / PYTHON_SUBDIR)
     if c_compiler() is None:
         return python_fmu
@@ -125,8 +125,6 @@ def build_fmus(options: BuildOptions, *, stdout: TextIO | None = None, stderr: T
     Prints one line per built FMU to ``stdout`` (and the no-compiler note to ``stderr``). Raises
     `BuildError`, or `OutputFolderError` when ``out`` is not a folder we may replace or is busy.
     """
-    from orchestrator.results.output_folder import OutputFolder
-
     stdout = stdout or sys.stdout
     selected = list(ALL_FMUS if not options.only else dict.fromkeys(options.only))
     with OutputFolder(options.out, "build") as folder:
@@ -137,8 +135,6 @@ def build_fmus(options: BuildOptions, *, stdout: TextIO | None = None, stderr: T
 
 def _flavours(options: BuildOptions, stderr: TextIO) -> tuple[str, ...]:
     """The flavours to build: ``options.flavours``, minus native (said in one line) without a C compiler."""
-    from fmibuild.native import c_compiler
-
     wanted = tuple(options.flavours)
     if "native" in wanted and c_compiler() is None:
         print("eyecosim build: no C compiler found (cc, gcc, clang or $CC): building the python flavour "
@@ -153,7 +149,7 @@ def _controller_specs(options: BuildOptions, controllers: list[str], plant: Path
     designs_dir = Path(options.designs) / options.preset
     missing = missing_specs(designs_dir, controllers)
     if missing and options.design_missing:
-        from orchestrator.study.presets import design_preset
+        from orchestrator.study.presets import design_preset  # control, scipy: only when a design is missing
 
         print(f"designs missing ({', '.join(p.name for p in missing)}): running the "
               f"{options.preset!r} design pipeline into {designs_dir}", file=stdout)

@@ -9,6 +9,8 @@ from pathlib import Path
 from typing import Iterable, Mapping
 from xml.etree import ElementTree as ET
 
+from fmibuild.atomic import atomic_path
+
 from orchestrator.cosim.config import FmuInstance, RunConfig
 from .ssp import (ANNOTATION_TYPE, PARAMETER_SET, SSD_NAME, SspError, _FMU_MIME, _componentize,
                   _model_variables, _q, _variable_unit, default_saturation_fmu)
@@ -199,8 +201,6 @@ def export_ssp(run: RunConfig, out: str | os.PathLike, *, saturation_fmu: str | 
                                f"FMU instance '{instance}' ({Path(dict((f.name, f.path) for f in structural.fmus)[instance]).name})")
     archive_names = _archive_names(structural.fmus)
     ssd = _ssd_document(run, structural, roles, archive_names, descriptions)
-    from fmibuild.atomic import atomic_path
-
     with atomic_path(out) as temporary:
         with zipfile.ZipFile(temporary, "w", compression=zipfile.ZIP_DEFLATED) as archive:
             archive.writestr(SSD_NAME, ssd)

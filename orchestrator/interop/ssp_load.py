@@ -15,7 +15,10 @@ from typing import Mapping
 from xml.etree import ElementTree as ET
 from xml.parsers import expat
 
+from fmibuild.archive import max_fmu_bytes
+
 from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+from orchestrator.cosim.fmu_files import private_folder, user_cache_dir
 from .ssp import (ANNOTATION_TYPE, SSD_NAME, SspError, _DBL_MAX, _FMU_MIME, _NS, _model_variables, _q,
                   _with_references)
 
@@ -129,8 +132,6 @@ def _extract_dir(path: Path, extract_dir: str | os.PathLike | None) -> Path:
     """``extract_dir``, or a folder of the user's private cache named by the archive's SHA-256 (reused by later loads)."""
     if extract_dir is not None:
         return Path(extract_dir)
-    from orchestrator.cosim.fmu_files import private_folder, user_cache_dir
-
     digest = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
     return private_folder(user_cache_dir("ssp"), "SSP extraction folder") / digest
 
@@ -235,8 +236,6 @@ def _read_components(doc, system, archive, members, target_dir):
         if member not in members:
             raise SspError(f"{doc.where(element)}: its FMU '{source}' is not in the archive")
         if member not in extracted:
-            from fmibuild.archive import max_fmu_bytes
-
             if archive.getinfo(member).file_size > max_fmu_bytes():  # the FMU size limit, before writing it
                 raise SspError(f"{doc.where(element)}: its FMU '{source}' expands to {archive.getinfo(member).file_size} "
                                f"bytes, over the limit of {max_fmu_bytes()} bytes (EYECOSIM_FMU_MAX_BYTES)")

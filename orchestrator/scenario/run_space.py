@@ -13,10 +13,13 @@ the FMUs when the space is too large to check run by run (`CHECK_EVERY_RUN_UP_TO
 """
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from typing import Iterator
 
 from orchestrator.cosim.config import RunConfig
+
+from .expand import _base_labels, run_of
 
 __all__ = ["RunSpace", "CHECK_EVERY_RUN_UP_TO"]
 
@@ -27,8 +30,6 @@ class RunSpace(Sequence):
     """Every run of ``scenario``'s sweep, built on demand (see the module docstring)."""
 
     def __init__(self, scenario):
-        from .expand import _base_labels
-
         self.scenario = scenario
         self.sizes = tuple(len(axis.values) for axis in scenario.axes)
         self._base_labels = _base_labels(scenario)
@@ -49,8 +50,6 @@ class RunSpace(Sequence):
         return tuple(reversed(digits))
 
     def _run(self, combination) -> RunConfig:
-        from .expand import run_of
-
         return run_of(self.scenario, combination, self._base_labels)
 
     def __getitem__(self, index):
@@ -63,8 +62,6 @@ class RunSpace(Sequence):
         return self._run(self.combination(index))
 
     def __iter__(self) -> Iterator[RunConfig]:
-        import itertools
-
         for combination in itertools.product(*(range(size) for size in self.sizes)):
             yield self._run(combination)
 

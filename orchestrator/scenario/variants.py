@@ -4,16 +4,14 @@ from __future__ import annotations
 
 from typing import Sequence
 
+from plant_fmu.variants import iter_monte_carlo_variants, monte_carlo_variants, plant_variants
+
 
 def _plant_variants() -> list[tuple[str, dict]]:
-    from plant_fmu.variants import plant_variants  # the seeded design shared with identification
-
     return [(name, dict(params)) for name, params in plant_variants()]
 
 
 def _monte_carlo(n: int, seed: int) -> list[tuple[str, dict]]:
-    from plant_fmu.variants import monte_carlo_variants
-
     return [(name, dict(params)) for name, params in monte_carlo_variants(n, seed)]
 
 
@@ -28,8 +26,6 @@ class _MonteCarloAxis(Sequence):
     homogeneous = True
 
     def __init__(self, n: int, seed: int, part: str):
-        from plant_fmu.variants import iter_monte_carlo_variants
-
         self.n, self.seed, self.part = n, seed, part
         self.width = max(4, len(str(n)))
         self._generator = iter_monte_carlo_variants

@@ -28,8 +28,10 @@ from orchestrator.results.aggregate import aggregate_metrics, plant_count
 from orchestrator.results.output_folder import OutputFolder, check_output_folder, file_name, list_files
 from orchestrator.scenario.prepared import Prepared
 
+from .dask_executor import DaskExecutor
 from .executors import Executor, InProcessExecutor, LocalExecutor, Progress, check_run_timeout, default_jobs
 from .pipeline import SweepResult, execute, prepare
+from .resume import ResumingExecutor, RunStore
 
 __all__ = ["SweepOptions", "SweepReport", "SweepInterrupted", "RunSelectionError", "run_sweep", "default_out",
            "SWEEP_OUTPUTS"]
@@ -131,15 +133,11 @@ def _executor(options: SweepOptions, prepared: Prepared, n_runs: int, out_dir: P
     run_timeout = options.run_timeout if options.run_timeout is not None else prepared.scenario.run_timeout
     executor = options.executor
     if executor is None and options.scheduler:
-        from .dask_executor import DaskExecutor
-
         executor = DaskExecutor(options.scheduler, run_timeout=run_timeout)
     if executor is None:  # even one run goes to a worker process: a crash or hang is a failed record
         executor = LocalExecutor(min(options.jobs or default_jobs(), max(1, n_runs)), run_timeout=run_timeout)
     jobs = 1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None)
     if options.store:
-        from .resume import ResumingExecutor, RunStore
-
         executor = ResumingExecutor(executor, RunStore(out_dir / "store", prepared.fmu_hashes), stream=stream,
                                     reuse=not options.fresh)
     return executor, jobs
