@@ -154,7 +154,7 @@ def _result(config, coupling=1e-3):
                               "controller.u2": 0.2 * u1})
 
 
-def test_channel_specs_follow_the_connections():
+def test_channel_signals_follow_the_connections():
     phi, gamma = channel_signals(_config())
     assert (phi.output, phi.command, phi.applied) == ("plant.y1", "controller.u1", "plant.u1")
     assert phi.reference.kind == "step" and gamma.reference.kind == "constant"
