@@ -21,7 +21,7 @@ from .paper import CONTROLLER_NAMES
 from .windup import windup_table
 
 __all__ = ["gravity_sags", "nominal_channels", "model_gains", "weight_ratio", "sampled_mu_details",
-           "continuous_overshoots", "large_steps", "large_step_windup"]
+           "continuous_overshoots", "reference_steps", "large_step_windup"]
 
 
 def gravity_sags():
@@ -77,8 +77,9 @@ def continuous_overshoots(designs: Path, preset: str) -> dict[tuple[str, str], f
             for index, (channel, G) in enumerate(plants.items())}
 
 
-def large_steps(results) -> dict[str, float]:
-    """{channel: the step the large-step study takes on it} (the stepped reference's final value)."""
+def reference_steps(results) -> dict[str, float]:
+    """{channel: the step a sweep takes on it} (the stepped reference's final value in the first run
+    that steps that channel)."""
     steps: dict[str, float] = {}
     for result in results:
         channel = result.labels.get("reference", "").removeprefix("step_")

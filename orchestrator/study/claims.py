@@ -39,7 +39,7 @@ NOTE_IDENTIFIED = ("The identified preset designs for our own identified models 
 NOTE_GRAVITY_START = ("Started at the operating point as the experiment is written: the IDC uses the nominal "
                       "parameters, so on a perturbed robot the gravity residual pulls the pose away from t = 0 "
                       "(the free sag is in the Notes) and the outer loop removes that sag while it tracks the "
-                      "0.1 rad step; the from-rest rows remove that start.")
+                      "step, which is small against the sag; the from-rest rows remove that start.")
 NOTE_ROBUSTNESS = ("From rest the start is gone, so what is left is robustness: the controller's "
                    "robust-performance μ above 1 means the design does not guarantee the performance over the "
                    "uncertainty set (the paper's Fig. 12 shows this for H∞).")

@@ -87,7 +87,11 @@ def sweep_figure_set(preset: str, sweep, table, figures: Path) -> list[Figure]:
     """Figs. 9, 11 (steps and received commands of all 16 robots, ±1.5 rad and no saturation) and Fig. 14."""
     from orchestrator.results import plots
 
-    out = [_step_family(preset, sweep, table, figures, controller, channel, saturation, "", "0.1 rad step", "")
+    from .analyses import reference_steps
+
+    steps = reference_steps(sweep.results)
+    out = [_step_family(preset, sweep, table, figures, controller, channel, saturation, "",
+                        f"{abs(steps.get(channel, 0.0)):g} rad step", "")
            for saturation in ("1.5", "none") for controller in ("Hinf", "MuReduced") for channel in ("phi", "gamma")]
     stem = f"fig14_pid_vs_mu_{preset}"
     plots.plot_tracking_error_comparison(sweep.results, figures / stem, controllers=("PID", "MuReduced"),
@@ -99,12 +103,15 @@ def sweep_figure_set(preset: str, sweep, table, figures: Path) -> list[Figure]:
 
 def settled_figure_set(preset: str, sweep, table, figures: Path) -> list[Figure]:
     """Figs. 9 and 11 again for the from-rest study: H∞ and reduced μ on φ, ±1.5 rad."""
+    from .analyses import reference_steps
+
+    step = abs(reference_steps(sweep.results).get("phi", 0.0))
     return [_step_family(preset, sweep, table, figures, controller, "phi", "1.5", "_settled",
-                         "0.1 rad step at 1.5 s from rest", ", from rest") for controller in ("Hinf", "MuReduced")]
+                         f"{step:g} rad step from rest", ", from rest") for controller in ("Hinf", "MuReduced")]
 
 
 def large_step_figure_set(preset: str, sweep, table, figures: Path) -> list[Figure]:
     """Figs. 9 and 11 for the large-step study: H∞ and reduced μ, both channels, ±1.5 rad."""
     return [_step_family(preset, sweep, table, figures, controller, channel, "1.5", "_large_step",
-                         "large step at 1.5 s from rest", ", large step")
+                         "largest step from rest", ", large step")
             for controller in ("Hinf", "MuReduced") for channel in ("phi", "gamma")]

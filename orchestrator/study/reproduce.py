@@ -300,7 +300,7 @@ def _large_step_stage(rep: _Report, preset: str, summary, fmus: Path, scenario: 
     """The from-rest study with the largest steps: the claims with the windup check, the note, the figures."""
     from controller_fmu.sampled import DESIGN_SAMPLE_TIME
 
-    from .analyses import large_step_windup, large_steps
+    from .analyses import large_step_windup, reference_steps
     from .figure_sets import large_step_figure_set
     from .notes import large_step_note
     from .sweep_claims import saturation_claims, step_size_claims, step_spec_claims
@@ -309,12 +309,12 @@ def _large_step_stage(rep: _Report, preset: str, summary, fmus: Path, scenario: 
     sweep, table = rep.stages.run(f"large-step sweep ({preset})", lambda: _sweep(scenario, fmus, folder, jobs))
     rows, source = rep.rows(folder)
     limits = sorted({r["saturation"] for r in rows} - {"none"}, key=float)
-    steps = large_steps(sweep.results)
+    steps = reference_steps(sweep.results)
     windup = rep.stages.run(f"windup check, linear nominal loop ({preset})", lambda: large_step_windup(
         rep.designs, preset, steps, limits, DESIGN_SAMPLE_TIME))
     rep.claims += step_spec_claims(preset, rows, source=source, study="large", summary=summary, windup=windup)
     rep.claims += saturation_claims(preset, rows, source=source, study="large steps from rest")
-    rep.claims += step_size_claims(preset, large_steps(paper_sweep.results), steps, limits, source=source)
+    rep.claims += step_size_claims(preset, reference_steps(paper_sweep.results), steps, limits, source=source)
     rep.details.append(large_step_note(paper_rows, rows, windup, steps))
     rep.figure_list += rep.stages.run(f"large-step sweep figures ({preset})",
                                       lambda: large_step_figure_set(preset, sweep, table, rep.figures))
