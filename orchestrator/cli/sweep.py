@@ -45,17 +45,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run everything again, ignoring (and replacing) the runs stored in OUT/store (default: resume from them)")
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``eyecosim sweep``."""
-    add_common_arguments(parser)
-    parser.add_argument("-j", "--jobs", type=int, default=None, metavar="N",
-                        help="worker processes (default: the number of cores)")
-    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                        help="run on a Dask cluster (distributed scheduler address, e.g. tcp://host:8786)")
-    parser.add_argument("--fresh", action="store_true",
-                        help="run everything again, ignoring (and replacing) the runs stored in OUT/store (default: resume from them)")
-
-
 def options_from(args: argparse.Namespace, **overrides):
     """The `SweepOptions` of the arguments `add_common_arguments` adds, and ``overrides`` (a bad value
     is a usage error, exit code 2)."""
