@@ -66,6 +66,7 @@ __all__ = [
     "tip_positions",
     "tip_error_um",
     "channel_signals",
+    "text_table",
     "has_plant",
     "run_metrics",
     "compute_metrics",
@@ -470,13 +471,17 @@ class MetricsTable:
         body = [[(("-" if math.isnan(row[c]) else f"{row[c]:.{digits}g}")
                   if isinstance(row[c], float) else str(row[c])) for c in columns]
                 for row in self.rows]
-        widths = [max([len(c)] + [len(line[i]) for line in body]) for i, c in enumerate(columns)]
-        numeric = [c in METRICS for c in columns]
+        return text_table(columns, body, [c in METRICS for c in columns])
 
-        def render(cells: Sequence[str]) -> str:
-            return "  ".join(cell.rjust(w) if num else cell.ljust(w)
-                             for cell, w, num in zip(cells, widths, numeric)).rstrip()
 
-        lines = [render(list(columns)), "  ".join("-" * w for w in widths)]
-        lines += [render(line) for line in body]
-        return "\n".join(lines) + "\n"
+def text_table(header: Sequence[str], body: Sequence[Sequence[str]], numeric: Sequence[bool]) -> str:
+    """A fixed-width text table: the header, a rule, the rows; ``numeric`` columns right-aligned."""
+    widths = [max([len(c)] + [len(line[i]) for line in body]) for i, c in enumerate(header)]
+
+    def render(cells: Sequence[str]) -> str:
+        return "  ".join(cell.rjust(w) if num else cell.ljust(w)
+                         for cell, w, num in zip(cells, widths, numeric)).rstrip()
+
+    lines = [render(list(header)), "  ".join("-" * w for w in widths)]
+    lines += [render(line) for line in body]
+    return "\n".join(lines) + "\n"
