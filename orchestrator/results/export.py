@@ -10,9 +10,12 @@ a partial file. (`atomic_path`/`atomic_open` are re-exported here for the orches
 * HDF5 (h5py): group ``/runs/<run_id>`` per run; its attributes are status, error, timings, labels
   (``label.<axis>``) and the run configuration as JSON; one dataset per variable with a ``unit``
   attribute, plus ``time``.
-* MAT (as scipy.io.savemat writes it, compressed on two threads): one struct per run, named by a valid
-  MATLAB identifier derived from the run id; fields ``run_id``, ``status``, ``error``, ``time``, ``labels``, ``signals``, ``units`` and
-  ``variables`` (the original ``instance.variable`` names, in the order of ``signals``' fields).
+* MAT (the file scipy.io.savemat writes, compressed on two threads): one struct per run, named by a
+  valid MATLAB identifier derived from the run id; fields ``run_id``, ``status``, ``error``, ``time``,
+  ``labels``, ``signals``, ``units`` and ``variables`` (the original ``instance.variable`` names, in the
+  order of ``signals``' fields).
+* `write_run_csvs` and `write_hdf5_and_mat` write the same files over forked processes
+  (`orchestrator.results.forked`).
 * ``manifest.json``: scenario text, SHA-256 of every FMU, package and dependency versions, git
   revision, per-run status and timing (and its CSV), seed, and ``files``: every file of the result
   set (relative paths; the resumable run store ``store/`` aside), written last.
