@@ -20,7 +20,7 @@ import control
 import numpy as np
 from scipy.optimize import minimize
 
-from .loops import LoopFamily, StateSpaceData, as_ss, default_grid, freqresp
+from .loops import LoopFamily, StateSpaceData, as_ss, default_grid
 from .mu import RpMuGrid, analyse_controller
 from .problem import ChannelProblem, SynthesisError
 
