@@ -345,7 +345,8 @@ def _siso_polynomials(G) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(G, SecondOrderModel):
         G = G.tf()
     try:
-        tf = control.tf(G)
+        # a transfer function is used as it is (control.tf would copy it: ~0.2 ms, thousands of calls)
+        tf = G if isinstance(G, control.TransferFunction) else control.tf(G)
     except Exception as exc:  # python-control raises several types for non-LTI input
         raise IdentificationError(f"expected a SISO LTI model or SecondOrderModel; got {type(G).__name__}") from exc
     if tf.ninputs != 1 or tf.noutputs != 1:
