@@ -131,3 +131,34 @@ def test_a_rate_limit_or_an_observer_runs_the_python_loop(fmus, monkeypatch):
 def test_the_environment_switch_turns_the_kernel_off(monkeypatch):
     monkeypatch.setenv(kernel.KERNEL_ENV, "python")
     assert kernel.kernel_library() is None and kernel.kernel_problem() == f"{kernel.KERNEL_ENV}=python"
+
+
+def test_the_kernel_refuses_unusable_arguments_before_any_call():
+    """Every pointer, length and index from Python is checked first (EC_STOP_INVALID names what)."""
+    from orchestrator.cosim.fmi2_cffi import ffi
+
+    library = kernel.kernel_library()
+    values = ffi.new("double[]", 4)
+    rows = ffi.new("double[]", 4 * 3)
+    stop, failed = ffi.new("ec_stop *"), ffi.new("int[]", 2)
+
+    def run(instance, n_rows=3, n_steps=2, interval=1):
+        entries = ffi.new("ec_instance[]", 1)
+        entries[0] = instance
+        library.ec_run_sampled(entries, 1, values, 4, 0.0, 0.1, n_steps, interval, rows, rows, n_rows, failed, stop)
+        return stop.what, stop.status
+
+    assert run({"component": ffi.NULL}) == (7, 3)  # no component / functions
+    # never called: each case below is refused before the first FMI call
+    fine = {"component": ffi.cast("void *", 1), "set_real": ffi.cast("ec_set_real", 1),
+            "get_real": ffi.cast("ec_get_real", 1), "do_step": ffi.cast("ec_do_step", 1)}
+    assert run({**fine, "n_in": 2, "in_vr": ffi.new("unsigned int[]", 2),
+                "in_values": values + 3}) == (7, 4)  # values[3:5] is past the array's 4 values
+    copies = ffi.new("long[]", [0, 4])
+    assert run({**fine, "n_copies": 1, "copies": copies}) == (7, 5)
+    table = ffi.new("double[]", 1)
+    assert run({**fine, "n_references": 1,
+                "reference_targets": ffi.new("long[]", [0]), "reference_tables": ffi.new("double *[]", [table]),
+                "reference_length": 1}) == (7, 6)  # 1 entry for 2 steps
+    assert run(fine, n_rows=2) == (7, 2)  # 3 rows needed
+    assert run(fine, interval=0) == (7, 1)

@@ -37,7 +37,9 @@ __all__ = ["KERNEL_ENV", "SOURCE", "kernel_library", "kernel_problem", "run_samp
 KERNEL_ENV = "EYECOSIM_KERNEL"
 SOURCE = Path(__file__).with_name("step_kernel.c")
 _FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off")
-_STOP_DONE, _STOP_SET, _STOP_DIRECT, _STOP_DIRECT_VALUE, _STOP_STEP, _STOP_OTHER, _STOP_OTHER_VALUE = range(7)
+_STOP_DONE, _STOP_SET, _STOP_DIRECT, _STOP_DIRECT_VALUE, _STOP_STEP, _STOP_OTHER, _STOP_OTHER_VALUE, _STOP_INVALID = range(8)
+_INVALID = {1: "the run's arrays, steps or interval", 2: "the recorder's arrays", 3: "its component or functions",
+            4: "its value references or value buffers", 5: "its exchange indices", 6: "its reference tables"}
 
 
 def _cdef(source: str) -> str:
@@ -113,16 +115,15 @@ def _instance_struct(inst, entry, keep: list) -> bool:
 
     if not inst.calls_direct():
         return False
-    clamps, references = [], []
+    clamps, references, tables = [], [], []
     for kind, tgt, src, extra in inst.actions:
         if kind == _BLOCK:
             if extra.rate_limit is not None:
                 return False
             clamps.append((tgt, src, extra.lower, extra.upper))
         else:
-            table = np.ascontiguousarray(extra, dtype=np.float64)
-            keep.append(table)
-            references.append((tgt, ffi.from_buffer("double[]", table)))
+            tables.append(np.ascontiguousarray(extra, dtype=np.float64))
+            references.append((tgt, ffi.from_buffer("double[]", tables[-1])))
     functions = inst.functions
     entry.component = inst.component
     entry.set_real = ffi.cast("ec_set_real", functions["fmi2SetReal"])
@@ -139,11 +140,11 @@ def _instance_struct(inst, entry, keep: list) -> bool:
         "clamp_targets": _longs([c[0] for c in clamps]), "clamp_sources": _longs([c[1] for c in clamps]),
         "clamp_lower": _doubles([c[2] for c in clamps]), "clamp_upper": _doubles([c[3] for c in clamps]),
     }
-    keep.extend(arrays.values())
-    keep.extend(t for _, t in references)
+    keep.extend([*arrays.values(), *tables, *(t for _, t in references)])
     for name, array in arrays.items():
         setattr(entry, name, array)
     entry.n_copies, entry.n_references, entry.n_clamps = len(inst.copies), len(references), len(clamps)
+    entry.reference_length = min((len(t) for t in tables), default=0)
     return True
 
 
@@ -153,6 +154,9 @@ def _raise_stop(run: _Run, stop, failed) -> None:
 
     k = int(stop.k)
     t, t_next = run.t0 + k * run.h, run.t0 + (k + 1) * run.h
+    if stop.what == _STOP_INVALID:  # a bug of ours: the C refused what it was given before any call
+        raise RuntimeError(f"step kernel: {_INVALID.get(stop.status, stop.status)} of instance "
+                           f"{stop.instance} not usable (run not stepped)")
     if stop.what == _STOP_STEP:
         failures = []
         for j in range(stop.n_failed):
@@ -189,7 +193,7 @@ def run_sampled(run: _Run) -> bool:
     failed = ffi.new("int[]", 2 * len(run.instances))
     tic = _time.perf_counter()
     library.ec_run_sampled(entries, len(run.instances), pointers[0], n_values, run.t0, run.h, run.n_steps,
-                           run.interval, pointers[1], pointers[2], failed, stop)
+                           run.interval, pointers[1], pointers[2], len(recorder.inputs), failed, stop)
     run.fmu_time += _time.perf_counter() - tic
     if stop.what != _STOP_DONE:
         _raise_stop(run, stop, failed)

@@ -12,10 +12,13 @@
  *   fmi2GetReal of every instance's other outputs at t_{k+1} (checked finite);
  *   at every interval-th k+1 the value array is copied into the recorder's output row.
  * The first failed call (status not OK/Warning) or non-finite value stops the loop; `ec_stop` says
- * where, and the Python side raises the error the Python loop would have raised. C99, libc only.
+ * where, and the Python side raises the error the Python loop would have raised. Every pointer, length
+ * and index handed over is checked before the first call (EC_STOP_INVALID names what is wrong).
+ * C99, libc and libm only.
  */
 #include <math.h>
 #include <stddef.h>
+#include <stdint.h>
 #include <string.h>
 
 /* ---- shared with cffi (orchestrator/cosim/kernel.py reads the text between the markers) ---- */
@@ -34,6 +37,7 @@ typedef struct {
     const unsigned int *other_vr;  size_t n_other;  double *other_values;
     size_t n_copies; const long *copies;                      /* (target, source) index pairs */
     size_t n_references; const long *reference_targets; const double *const *reference_tables;
+    size_t reference_length;                                  /* entries of each table (t_0 ... t_N) */
     size_t n_clamps; const long *clamp_targets; const long *clamp_sources;
     const double *clamp_lower; const double *clamp_upper;
 } ec_instance;
@@ -47,11 +51,15 @@ typedef struct {
 } ec_stop;
 
 enum { EC_STOP_DONE = 0, EC_STOP_SET = 1, EC_STOP_DIRECT = 2, EC_STOP_DIRECT_VALUE = 3, EC_STOP_STEP = 4,
-       EC_STOP_OTHER = 5, EC_STOP_OTHER_VALUE = 6 };
+       EC_STOP_OTHER = 5, EC_STOP_OTHER_VALUE = 6, EC_STOP_INVALID = 7 };
+
+/* EC_STOP_INVALID: `status` says what is wrong (of `instance` where it names one); nothing was called */
+enum { EC_BAD_RUN = 1, EC_BAD_RECORDER = 2, EC_BAD_FUNCTIONS = 3, EC_BAD_BUFFER = 4, EC_BAD_INDEX = 5,
+       EC_BAD_TABLE = 6 };
 
 void ec_run_sampled(const ec_instance *instances, size_t n_instances, double *values, size_t n_values,
                     double t0, double h, long n_steps, long interval,
-                    double *recorded_inputs, double *recorded_outputs, int *failed, ec_stop *stop);
+                    double *recorded_inputs, double *recorded_outputs, size_t n_rows, int *failed, ec_stop *stop);
 /* cdef-end */
 
 #define EC_FAILED(status) ((status) > 1 || (status) < 0)  /* not fmi2OK / fmi2Warning */
@@ -158,12 +166,99 @@ static int step_and_read(const ec_instance *instances, size_t n_instances, doubl
     return 1;
 }
 
+/* Whether values[lo:lo+n] lies inside the value array (n == 0: no pointer needed). */
+static int inside(const double *part, size_t n, const double *values, size_t n_values)
+{
+    uintptr_t lo = (uintptr_t)part, start = (uintptr_t)values;
+    if (n == 0) {
+        return 1;
+    }
+    return part != NULL && values != NULL && lo >= start && (lo - start) % sizeof(double) == 0
+           && (lo - start) / sizeof(double) <= n_values && n <= n_values - (lo - start) / sizeof(double);
+}
+
+static int indices_ok(const long *index, size_t n, size_t n_values)
+{
+    if (n && index == NULL) {
+        return 0;
+    }
+    for (size_t j = 0; j < n; ++j) {
+        if (index[j] < 0 || (size_t)index[j] >= n_values) {
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* 0 when the instance's pointers, lengths and indices are usable for n_steps steps, else an EC_BAD_*. */
+static int check_instance(const ec_instance *inst, const double *values, size_t n_values, long n_steps)
+{
+    if (inst->component == NULL || inst->set_real == NULL || inst->get_real == NULL || inst->do_step == NULL) {
+        return EC_BAD_FUNCTIONS;
+    }
+    if ((inst->n_in && inst->in_vr == NULL) || (inst->n_direct && inst->direct_vr == NULL)
+        || (inst->n_other && inst->other_vr == NULL) || !inside(inst->in_values, inst->n_in, values, n_values)
+        || !inside(inst->direct_values, inst->n_direct, values, n_values)
+        || !inside(inst->other_values, inst->n_other, values, n_values)) {
+        return EC_BAD_BUFFER;
+    }
+    if (inst->n_copies > n_values * n_values || !indices_ok(inst->copies, 2 * inst->n_copies, n_values)
+        || !indices_ok(inst->reference_targets, inst->n_references, n_values)
+        || !indices_ok(inst->clamp_targets, inst->n_clamps, n_values)
+        || !indices_ok(inst->clamp_sources, inst->n_clamps, n_values)
+        || (inst->n_clamps && (inst->clamp_lower == NULL || inst->clamp_upper == NULL))) {
+        return EC_BAD_INDEX;
+    }
+    if (inst->n_references) {
+        if (inst->reference_tables == NULL || inst->reference_length < (size_t)n_steps) {
+            return EC_BAD_TABLE;
+        }
+        for (size_t j = 0; j < inst->n_references; ++j) {
+            if (inst->reference_tables[j] == NULL) {
+                return EC_BAD_TABLE;
+            }
+        }
+    }
+    return 0;
+}
+
+/* 1 when the run's arguments can be used; else `stop` says which is not. */
+static int check_run(const ec_instance *instances, size_t n_instances, const double *values, size_t n_values,
+                     long n_steps, long interval, const double *recorded_inputs, const double *recorded_outputs,
+                     size_t n_rows, const int *failed, ec_stop *stop)
+{
+    if ((n_instances && (instances == NULL || failed == NULL)) || (n_values && values == NULL) || n_steps < 0
+        || interval < 1) {
+        stop_at(stop, 0, EC_STOP_INVALID, 0, EC_BAD_RUN);
+        return 0;
+    }
+    if (n_values && (recorded_inputs == NULL || recorded_outputs == NULL || (size_t)(n_steps / interval) >= n_rows)) {
+        stop_at(stop, 0, EC_STOP_INVALID, 0, EC_BAD_RECORDER);
+        return 0;
+    }
+    for (size_t i = 0; i < n_instances; ++i) {
+        int problem = check_instance(&instances[i], values, n_values, n_steps);
+        if (problem) {
+            stop_at(stop, 0, EC_STOP_INVALID, i, problem);
+            return 0;
+        }
+    }
+    return 1;
+}
+
 void ec_run_sampled(const ec_instance *instances, size_t n_instances, double *values, size_t n_values,
                     double t0, double h, long n_steps, long interval,
-                    double *recorded_inputs, double *recorded_outputs, int *failed, ec_stop *stop)
+                    double *recorded_inputs, double *recorded_outputs, size_t n_rows, int *failed, ec_stop *stop)
 {
     size_t row_bytes = n_values * sizeof(double);
+    if (stop == NULL) {
+        return;
+    }
     stop->n_failed = 0;
+    if (!check_run(instances, n_instances, values, n_values, n_steps, interval, recorded_inputs, recorded_outputs,
+                   n_rows, failed, stop)) {
+        return;
+    }
     for (long k = 0; k < n_steps; ++k) {
         double t = t0 + (double)k * h;
         if (!resolve_point(instances, n_instances, values, k, stop)) {
