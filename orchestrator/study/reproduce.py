@@ -91,14 +91,17 @@ def _build_plant(fmu_dir: Path) -> dict[str, Path]:
             "Saturation": build_default_flavour(build_saturation_fmu, build_native_saturation_fmu, fmu_dir)}
 
 
-def _design(preset: str, designs: Path, plant_fmu: Path):
+def _design(presets, designs: Path, plant_fmu: Path) -> dict:
+    """{preset: its design} of every preset, designed in parallel processes (`presets.run_designs`), each
+    written to designs/<preset>/."""
     from controller_fmu.design import write_design
 
-    from .presets import run_design
+    from .presets import run_designs
 
-    result = run_design(preset, plant_fmu=plant_fmu)
-    write_design(result, designs)
-    return result
+    results = run_designs(tuple(presets), plant_fmu=plant_fmu)
+    for result in results.values():
+        write_design(result, designs)
+    return results
 
 
 def _build_controllers(preset: str, designs: Path, fmu_dir: Path, shared: dict[str, Path]) -> Path:
@@ -209,13 +212,12 @@ def _robot_notes(rep: _Report, shared: dict[str, Path]) -> None:
     rep.details.append(gravity_note(sags, corners, t_end))
 
 
-def _design_stage(rep: _Report, preset: str, shared: dict[str, Path]):
-    """Design one preset, build its controller FMUs, draw its design figures, add its design claims."""
+def _design_stage(rep: _Report, preset: str, design, shared: dict[str, Path]):
+    """One preset's design: its claims, its controller FMUs, its design figures."""
     from .analyses import model_gains, sampled_mu_details, weight_ratio
     from .design_claims import design_claims, model_gain_claims, uncertainty_claims
     from .figure_sets import design_figure_set
 
-    design = rep.stages.run(f"design ({preset})", lambda: _design(preset, rep.designs, shared["DiamondRobot"]))
     summary_path = rep.designs / preset / "summary.json"
     summary = json.loads(summary_path.read_text(encoding="utf-8"))
     source = str(summary_path.relative_to(rep.out))
@@ -330,8 +332,10 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
     rep = _Report(out, stream)
     shared = rep.stages.run("build robot and saturation FMUs", lambda: _build_plant(rep.fmu_dir))
     _robot_notes(rep, shared)
+    designed = rep.stages.run(f"design ({', '.join(presets)}, in parallel)",
+                              lambda: _design(presets, rep.designs, shared["DiamondRobot"]))
     for preset in presets:
-        summary, fmus = _design_stage(rep, preset, shared)
+        summary, fmus = _design_stage(rep, preset, designed[preset], shared)
         paper_rows, paper_sweep = _paper_sweep_stage(rep, preset, summary, fmus, Path(scenario), jobs)
         if settled_scenario is not None and preset == presets[0]:
             _settled_stage(rep, preset, summary, fmus, Path(settled_scenario), jobs)
