@@ -152,13 +152,11 @@ def test_the_kernel_refuses_unusable_arguments_before_any_call():
     # never called: each case below is refused before the first FMI call
     fine = {"component": ffi.cast("void *", 1), "set_real": ffi.cast("ec_set_real", 1),
             "get_real": ffi.cast("ec_get_real", 1), "do_step": ffi.cast("ec_do_step", 1)}
-    assert run({**fine, "n_in": 2, "in_vr": ffi.new("unsigned int[]", 2),
-                "in_values": values + 3}) == (7, 4)  # values[3:5] is past the array's 4 values
-    copies = ffi.new("long[]", [0, 4])
-    assert run({**fine, "n_copies": 1, "copies": copies}) == (7, 5)
-    table = ffi.new("double[]", 1)
-    assert run({**fine, "n_references": 1,
-                "reference_targets": ffi.new("long[]", [0]), "reference_tables": ffi.new("double *[]", [table]),
+    vr, targets, table = ffi.new("unsigned int[]", 2), ffi.new("long[]", [0]), ffi.new("double[]", 1)
+    tables, copies = ffi.new("double *[]", [table]), ffi.new("long[]", [0, 4])  # kept alive: the C reads them
+    assert run({**fine, "n_in": 2, "in_vr": vr, "in_values": values + 3}) == (7, 4)  # values[3:5]: past the 4
+    assert run({**fine, "n_copies": 1, "copies": copies}) == (7, 5)  # index 4 of 4 values
+    assert run({**fine, "n_references": 1, "reference_targets": targets, "reference_tables": tables,
                 "reference_length": 1}) == (7, 6)  # 1 entry for 2 steps
     assert run(fine, n_rows=2) == (7, 2)  # 3 rows needed
     assert run(fine, interval=0) == (7, 1)
