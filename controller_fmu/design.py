@@ -28,6 +28,7 @@ import numpy as np
 from .dk import DKResult, dk_iteration, scaled_plant
 from .hinf import DigitalController, MixedSensitivityDesign, augmented_plant, design_hinf, digital_controller
 from .loops import StateSpaceData, step_metrics
+from .names import CONTROLLER_NAMES, PRESETS
 from .mu import analyse_controller
 from .printed import PAPER_CLAIMS, PrintedAnalysis, analyse_printed
 from .problem import DesignProblem, SynthesisError
@@ -51,8 +52,6 @@ __all__ = [
     "write_design",
 ]
 
-PRESETS: tuple[str, ...] = ("paper", "identified")
-CONTROLLER_NAMES: tuple[str, ...] = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
 
 #: The paper's numbers, only to compare with (Sec. V): gamma_opt, the D-K history ends, orders.
 PAPER_REFERENCE: dict[str, dict[str, Any]] = {

@@ -1,7 +1,7 @@
 """H-infinity mixed-sensitivity synthesis (Eq. 7) by gamma bisection over slycot's fixed-gamma `sb10fd`.
 
 Why not `control.hinfsyn`: its `sb10ad` gamma search checks closed-loop stability only and can return
-a gamma far below the true closed-loop norm (shared/docs/CONTROL-NOTES.md). Here every candidate
+a gamma far below the true closed-loop norm (docs/design.md, Algorithms). Here every candidate
 controller is accepted only if the closed loop is stable *and* its H-infinity norm, computed
 independently (`ab13dd`), does not exceed the gamma it was designed for.
 """

@@ -145,7 +145,7 @@ def test_residualizing_without_fast_modes_returns_the_controller():
 def test_digital_hinf_controller_has_no_mode_above_nyquist_and_stays_near_optimal(name):
     ch = PAPER.channel(name)
     optimal = design_hinf(ch)
-    assert fast_modes(optimal.K, nyquist_frequency(H)).size > 0  # the optimum's far mode (CONTROL-NOTES)
+    assert fast_modes(optimal.K, nyquist_frequency(H)).size > 0  # the optimum's far mode (docs/design.md)
     P = augmented_plant(ch.G, performance_weight(ch.a_hinf), effort_weight(ch.alpha), ch.W)
     digital = digital_controller(P, optimal.gamma, H, channel=name)
     poles = np.linalg.eigvals(digital.K.A)
