@@ -25,7 +25,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from .export import atomic_open
-from .metrics import COLUMNS, METRICS, MetricsError, MetricsTable
+from .metrics import COLUMNS, METRICS, MetricsError, MetricsTable, text_table
 
 __all__ = ["GROUP_COLUMNS", "STATISTICS", "AGGREGATE_COLUMNS", "AggregateError", "AggregateTable",
            "aggregate_metrics", "plant_count"]
@@ -97,16 +97,8 @@ class AggregateTable:
         """A fixed-width text table (NaN shown as '-')."""
         body = [[(("-" if math.isnan(row[c]) else f"{row[c]:.{digits}g}") if isinstance(row[c], float)
                   else str(row[c])) for c in AGGREGATE_COLUMNS] for row in self.rows]
-        widths = [max([len(c)] + [len(line[i]) for line in body]) for i, c in enumerate(AGGREGATE_COLUMNS)]
         numeric = [c in STATISTICS or c in ("n", "failed") for c in AGGREGATE_COLUMNS]
-
-        def render(cells: Sequence[str]) -> str:
-            return "  ".join(cell.rjust(w) if num else cell.ljust(w)
-                             for cell, w, num in zip(cells, widths, numeric)).rstrip()
-
-        lines = [render(list(AGGREGATE_COLUMNS)), "  ".join("-" * w for w in widths)]
-        lines += [render(line) for line in body]
-        return "\n".join(lines) + "\n"
+        return text_table(AGGREGATE_COLUMNS, body, numeric)
 
 
 def aggregate_metrics(table: MetricsTable, *, by: Sequence[str] = GROUP_COLUMNS,

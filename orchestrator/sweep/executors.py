@@ -80,11 +80,10 @@ def time_limit_error(config: RunConfig, limit: float, given: bool) -> str:
 
 
 def default_jobs() -> int:
-    """The number of cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
+    """The number of cores this process may use (`orchestrator.results.forked.cores`)."""
+    from orchestrator.results.forked import cores
+
+    return cores()
 
 
 class Progress:
