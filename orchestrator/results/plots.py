@@ -17,6 +17,7 @@ one call. Figures are drawn on matplotlib's Agg canvas without pyplot, so nothin
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,6 +42,7 @@ __all__ = [
     "plot_tracking",
     "plot_sweep",
     "save_figure",
+    "step_family_title",
 ]
 
 _CHANNELS = ("phi", "gamma")
@@ -146,6 +148,7 @@ class StepFamily:
     saturation: str
     curves: tuple[Curve, ...]
     summary: Mapping[str, float] = field(default_factory=dict)  # worst case over the plants
+    controller_title: str | None = None  # the controller in words for the title (default: its label)
 
     def plot(self, path_stem: str | Path) -> list[Path]:
         """Draw (responses on top, efforts below) to ``path_stem``.png and .pdf."""
@@ -281,6 +284,32 @@ _SUMMARY_WORDS = {"overshoot_pct": ("overshoot", "{:.1f} %"), "settling_time_s":
                   "peak_u": ("peak |u|", "{:.2f} rad")}
 
 
+def step_family_title(family: StepFamily, received: bool) -> str:
+    """The title of a step family: controller, step, saturation, and the worst numbers over the robots.
+
+    When the lower panel draws the command the robot receives (``received``) under a limit, the peak
+    of the controller's output is worded as what it is, the command before that limit (it can be far
+    above the drawn curves)."""
+    symbol = _SYMBOLS[family.channel]
+    limited = family.saturation != "none"
+    saturation = f"saturation ±{family.saturation} rad" if limited else "no saturation"
+    title = f"{family.controller_title or family.controller}: step on {symbol}, {saturation}"
+    words = []
+    for key, value in family.summary.items():
+        if math.isnan(value):
+            continue
+        if key == "peak_u" and received and limited:
+            words.append(f"controller output up to {value:.2f} rad before the ±{family.saturation} rad limit")
+        elif key in _SUMMARY_WORDS:
+            words.append(f"{_SUMMARY_WORDS[key][0]} {_SUMMARY_WORDS[key][1].format(value)}")
+        else:
+            words.append(f"{key} {value:.3g}")
+    if words:
+        where = f"worst over the {len(family.curves)} robots" if len(family.curves) > 1 else "the robot"
+        title += f"\n{where}: " + ", ".join(words)
+    return title
+
+
 def _draw_step_family(family: StepFamily, path_stem: str | Path) -> list[Path]:
     figure = _figure(6.0)
     top, bottom = figure.subplots(2, 1, sharex=True)
@@ -299,14 +328,7 @@ def _draw_step_family(family: StepFamily, path_stem: str | Path) -> list[Path]:
     if perturbed:
         top.plot([], [], color="0.5", linewidth=0.8, label=f"perturbed ({perturbed}, in colour)")
     top.set_ylabel(f"{symbol} − {symbol}0 [rad]")
-    saturation = "no saturation" if family.saturation == "none" else f"saturation ±{family.saturation} rad"
-    title = f"{family.controller}: step on {symbol}, {saturation}"
-    words = [f"{_SUMMARY_WORDS[k][0]} {_SUMMARY_WORDS[k][1].format(v)}" if k in _SUMMARY_WORDS else f"{k} {v:.3g}"
-             for k, v in family.summary.items() if not math.isnan(v)]
-    if words:
-        where = f"worst over the {len(family.curves)} robots" if len(family.curves) > 1 else "the robot"
-        title += f"\n{where}: " + ", ".join(words)
-    top.set_title(title, fontsize=10)
+    top.set_title(step_family_title(family, received), fontsize=10)
     top.grid(True, alpha=0.3)
     top.legend(loc="lower right", fontsize=8)
     if family.saturation != "none":
@@ -355,10 +377,14 @@ def _draw_tracking_errors(errors: TrackingErrors, path_stem: str | Path) -> list
 def plot_step_family(results: Iterable[RunResult], controller: str, channel: str | int,
                      path_stem: str | Path, *, saturation: str | None = None,
                      configs: Iterable[RunConfig] | None = None,
-                     metrics: MetricsTable | None = None) -> list[Path]:
+                     metrics: MetricsTable | None = None, controller_title: str | None = None) -> list[Path]:
     """Figs. 9/11: responses and efforts of ``controller`` on every plant for a step on
-    ``channel``; writes path_stem.png and path_stem.pdf and returns their paths."""
-    return select_step_family(results, controller, channel, saturation, configs, metrics).plot(path_stem)
+    ``channel``; writes path_stem.png and path_stem.pdf and returns their paths. ``controller_title``:
+    the controller in words for the title (e.g. "reduced μ (order 4)"; default: its label)."""
+    family = select_step_family(results, controller, channel, saturation, configs, metrics)
+    if controller_title:
+        family = dataclasses.replace(family, controller_title=controller_title)
+    return family.plot(path_stem)
 
 
 def plot_tracking_error_comparison(results: Iterable[RunResult], path_stem: str | Path, *,
