@@ -1,8 +1,10 @@
 """The report's figures: which are drawn from a design or a sweep, with titles in words.
 
-Each function draws one set into ``figures/`` (PNG and PDF) and returns its `Figure` entries: the
-design figures of a preset (Figs. 4, 6, 8, 10, 12, 13, by `design_figures`), the step families and
-the PID comparison of a sweep (Figs. 9, 11, 14, by `orchestrator.results.plots`).
+Each function draws one set into ``figures/`` (PNG and PDF) on the cores — one figure per task,
+`orchestrator.results.forked.in_processes`, whose forked processes inherit the data — and returns its
+`Figure` entries in order: the design figures of a preset (Figs. 4, 6, 8, 10, 12, 13, by
+`design_figures`), the step families and the PID comparison of a sweep (Figs. 9, 11, 14, by
+`orchestrator.results.plots`).
 """
 from __future__ import annotations
 
@@ -28,48 +30,58 @@ def _limit(saturation: str) -> str:
     return "no saturation" if saturation == "none" else f"saturation ±{saturation} rad"
 
 
+def _task(draw, figure: Figure):
+    """A zero-argument task that draws one figure and returns its entry (`in_processes` runs the tasks)."""
+    def run() -> Figure:
+        draw()
+        return figure
+    return run
+
+
 def design_figure_set(preset: str, design, designs: Path, figures: Path) -> list[Figure]:
     """Figs. 4, 6, 8, 10, 12, 13 of one preset (from its problem, summary and written specs)."""
+    from orchestrator.results.forked import in_processes
+
     problem = design.problem
     summary = json.loads((designs / preset / "summary.json").read_text(encoding="utf-8"))
     specs = {name: read_spec(designs / preset / f"{name}.json")[1] for name in CONTROLLER_NAMES}
     omega = default_grid(400, 1e-3, 1e5)
-    out: list[Figure] = []
     label = "paper's models (Eq. 3, 6)" if preset == "paper" else "our identified models"
+    tasks = []
     for channel in problem.channels:
         stem = f"fig4_uncertainty_{preset}_{channel.name}"
         g0 = freqresp(channel.G, omega)[:, 0, 0]
         profiles = np.array([np.abs(freqresp(gp, omega)[:, 0, 0] / g0 - 1.0) for gp in channel.perturbed])
-        df.fig_uncertainty(omega, profiles, np.abs(freqresp(channel.W, omega)[:, 0, 0]), channel.name,
-                           figures / stem, title=f"Uncertainty profiles, {label}",
-                           weight_label="|W| (" + ("Eq. 6" if preset == "paper" else "fitted") + ")")
-        out.append(Figure(f"Multiplicative uncertainty profiles and weight, {label}, channel "
-                          f"{CHANNEL_SYMBOLS[channel.name]}", "Fig. 4", f"figures/{stem}"))
-    df.fig_controller_bode({"Hinf": specs["Hinf"]}, omega, figures / f"fig6_hinf_bode_{preset}",
-                           title=f"H∞ controllers ({label})")
-    out.append(Figure(f"Bode plot of the H∞ controllers, {label}", "Fig. 6", f"figures/fig6_hinf_bode_{preset}"))
+        tasks.append(_task(lambda c=channel, p=profiles, st=stem: df.fig_uncertainty(
+            omega, p, np.abs(freqresp(c.W, omega)[:, 0, 0]), c.name, figures / st, title=f"Uncertainty profiles, {label}",
+            weight_label="|W| (" + ("Eq. 6" if preset == "paper" else "fitted") + ")"),
+            Figure(f"Multiplicative uncertainty profiles and weight, {label}, channel {CHANNEL_SYMBOLS[channel.name]}",
+                   "Fig. 4", f"figures/{stem}")))
+    tasks.append(_task(lambda: df.fig_controller_bode({"Hinf": specs["Hinf"]}, omega, figures / f"fig6_hinf_bode_{preset}",
+                                                      title=f"H∞ controllers ({label})"),
+                       Figure(f"Bode plot of the H∞ controllers, {label}", "Fig. 6", f"figures/fig6_hinf_bode_{preset}")))
     first = problem.channels[0]
-    df.fig_closed_loop_gains(first, specs["Hinf"][0], omega, figures / f"fig8_singular_values_{preset}",
-                             a=first.a_hinf, title=f"H∞ closed loop, channel φ ({label}), a = {first.a_hinf:g}, "
-                                                   f"W_u = {first.alpha:g}")
-    out.append(Figure(f"Closed-loop gains of the H∞ design, {label}, channel φ", "Fig. 8",
-                      f"figures/fig8_singular_values_{preset}"))
+    tasks.append(_task(lambda: df.fig_closed_loop_gains(
+        first, specs["Hinf"][0], omega, figures / f"fig8_singular_values_{preset}", a=first.a_hinf,
+        title=f"H∞ closed loop, channel φ ({label}), a = {first.a_hinf:g}, W_u = {first.alpha:g}"),
+        Figure(f"Closed-loop gains of the H∞ design, {label}, channel φ", "Fig. 8", f"figures/fig8_singular_values_{preset}")))
     hsv = {name: ch["mu"]["hankel_singular_values"] for name, ch in summary["channels"].items()}
-    df.fig_hankel(hsv, figures / f"fig10_hankel_{preset}", reduced_order=4,
-                  title=f"Hankel singular values of the full μ controllers ({label})")
-    out.append(Figure(f"Hankel singular values of the full μ controllers, {label}", "Fig. 10",
-                      f"figures/fig10_hankel_{preset}"))
-    df.fig_rp_mu(problem, {"Hinf": specs["Hinf"], "MuReduced": specs["MuReduced"], "MuPaper": specs["MuPaper"]},
-                 omega, figures / f"fig12_mu_{preset}", title=f"Robust-performance μ ({label})",
-                 sample_time=float(summary.get("sample_time") or 0.0) or None)
-    out.append(Figure(f"Robust-performance μ of the H∞, reduced μ and printed μ controllers, continuous and in the "
-                      f"1 kHz loop, {label}",
-                      "Fig. 12", f"figures/fig12_mu_{preset}"))
-    df.fig_controller_bode({"Hinf": specs["Hinf"], "MuReduced": specs["MuReduced"]}, omega,
-                           figures / f"fig13_controllers_{preset}", title=f"H∞ and reduced μ controllers ({label})")
-    out.append(Figure(f"Frequency responses of the H∞ and reduced μ controllers, {label}", "Fig. 13",
-                      f"figures/fig13_controllers_{preset}"))
-    return out
+    tasks.append(_task(lambda: df.fig_hankel(hsv, figures / f"fig10_hankel_{preset}", reduced_order=4,
+                                             title=f"Hankel singular values of the full μ controllers ({label})"),
+                       Figure(f"Hankel singular values of the full μ controllers, {label}", "Fig. 10",
+                              f"figures/fig10_hankel_{preset}")))
+    tasks.append(_task(lambda: df.fig_rp_mu(
+        problem, {"Hinf": specs["Hinf"], "MuReduced": specs["MuReduced"], "MuPaper": specs["MuPaper"]}, omega,
+        figures / f"fig12_mu_{preset}", title=f"Robust-performance μ ({label})",
+        sample_time=float(summary.get("sample_time") or 0.0) or None),
+        Figure(f"Robust-performance μ of the H∞, reduced μ and printed μ controllers, continuous and in the 1 kHz loop, "
+               f"{label}", "Fig. 12", f"figures/fig12_mu_{preset}")))
+    tasks.append(_task(lambda: df.fig_controller_bode(
+        {"Hinf": specs["Hinf"], "MuReduced": specs["MuReduced"]}, omega, figures / f"fig13_controllers_{preset}",
+        title=f"H∞ and reduced μ controllers ({label})"),
+        Figure(f"Frequency responses of the H∞ and reduced μ controllers, {label}", "Fig. 13",
+               f"figures/fig13_controllers_{preset}")))
+    return in_processes(tasks)
 
 
 def _step_family(preset, sweep, table, figures, controller, channel, saturation, suffix, what, fig) -> Figure:
@@ -89,29 +101,38 @@ def sweep_figure_set(preset: str, sweep, table, figures: Path) -> list[Figure]:
 
     from .analyses import reference_steps
 
+    from orchestrator.results.forked import in_processes
+
     steps = reference_steps(sweep.results)
-    out = [_step_family(preset, sweep, table, figures, controller, channel, saturation, "",
-                        f"{abs(steps.get(channel, 0.0)):g} rad step", "")
-           for saturation in ("1.5", "none") for controller in ("Hinf", "MuReduced") for channel in ("phi", "gamma")]
+    tasks = [lambda c=controller, ch=channel, sat=saturation: _step_family(
+                 preset, sweep, table, figures, c, ch, sat, "", f"{abs(steps.get(ch, 0.0)):g} rad step", "")
+             for saturation in ("1.5", "none") for controller in ("Hinf", "MuReduced") for channel in ("phi", "gamma")]
     stem = f"fig14_pid_vs_mu_{preset}"
-    plots.plot_tracking_error_comparison(sweep.results, figures / stem, controllers=("PID", "MuReduced"),
-                                         saturation=FIG14_SATURATION, configs=sweep.configs, metrics=table)
-    out.append(Figure(f"Tracking error of PID against reduced μ, {_limit(FIG14_SATURATION)}, {preset} preset",
-                      "Fig. 14", f"figures/{stem}"))
-    return out
+    tasks.append(_task(lambda: plots.plot_tracking_error_comparison(
+        sweep.results, figures / stem, controllers=("PID", "MuReduced"), saturation=FIG14_SATURATION,
+        configs=sweep.configs, metrics=table),
+        Figure(f"Tracking error of PID against reduced μ, {_limit(FIG14_SATURATION)}, {preset} preset", "Fig. 14",
+               f"figures/{stem}")))
+    return in_processes(tasks)
 
 
 def settled_figure_set(preset: str, sweep, table, figures: Path) -> list[Figure]:
     """Figs. 9 and 11 again for the from-rest study: H∞ and reduced μ on φ, ±1.5 rad."""
     from .analyses import reference_steps
 
+    from orchestrator.results.forked import in_processes
+
     step = abs(reference_steps(sweep.results).get("phi", 0.0))
-    return [_step_family(preset, sweep, table, figures, controller, "phi", "1.5", "_settled",
-                         f"{step:g} rad step from rest", ", from rest") for controller in ("Hinf", "MuReduced")]
+    return in_processes([lambda c=controller: _step_family(preset, sweep, table, figures, c, "phi", "1.5", "_settled",
+                                                           f"{step:g} rad step from rest", ", from rest")
+                         for controller in ("Hinf", "MuReduced")])
 
 
 def large_step_figure_set(preset: str, sweep, table, figures: Path) -> list[Figure]:
     """Figs. 9 and 11 for the large-step study: H∞ and reduced μ, both channels, ±1.5 rad."""
-    return [_step_family(preset, sweep, table, figures, controller, channel, "1.5", "_large_step",
-                         "largest step from rest", ", large step")
-            for controller in ("Hinf", "MuReduced") for channel in ("phi", "gamma")]
+    from orchestrator.results.forked import in_processes
+
+    return in_processes([lambda c=controller, ch=channel: _step_family(
+                             preset, sweep, table, figures, c, ch, "1.5", "_large_step", "largest step from rest",
+                             ", large step")
+                         for controller in ("Hinf", "MuReduced") for channel in ("phi", "gamma")])
