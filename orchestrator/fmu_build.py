@@ -5,8 +5,8 @@ export's reference signal), and the controller FMUs (Hinf, MuFull, MuReduced, Mu
 specs in ``designs/<preset>/``, in two flavours: the native C FMUs (`fmibuild.native`) into
 ``out/<Name>.fmu`` and the pythonfmu reference into ``out/python/<Name>.fmu``, with the same model
 description. Without a C compiler only the python flavour is built (said in one line). Missing specs
-are first produced by the design pipeline (`orchestrator.study.presets.design_preset`, once, with the
-freshly built robot FMU) unless ``design_missing`` is false. The FMUs are built into a staging folder
+are first produced by ``design`` (`eyecosim build` gives `orchestrator.study.presets.design_preset`; once,
+with the freshly built robot FMU); without it the build fails naming them. The FMUs are built into a staging folder
 beside ``out`` (holding hard links of what ``out`` has and this build does not remake) that replaces
 ``out`` in one rename when every FMU is built (`orchestrator.results.output_folder`). A controller spec
 with a pole in the open right half-plane is refused unless ``allow_unstable``. Problems are raised as
@@ -21,7 +21,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TextIO
+from typing import Callable, TextIO
 
 import numpy as np
 
@@ -56,7 +56,8 @@ class BuildOptions:
     preset: str = "paper"
     only: tuple[str, ...] | None = None  # None: every FMU of ALL_FMUS
     flavours: tuple[str, ...] = FLAVOURS
-    design_missing: bool = True  # run the design pipeline for missing specs
+    # design(preset, designs root, plant FMU or None) writes the missing specs; None: they are an error
+    design: Callable[[str, Path, Path | None], object] | None = None
     allow_unstable: bool = False
 
 
@@ -148,12 +149,10 @@ def _controller_specs(options: BuildOptions, controllers: list[str], plant: Path
     pipeline run for missing ones, with ``plant``), each stable unless ``allow_unstable``."""
     designs_dir = Path(options.designs) / options.preset
     missing = missing_specs(designs_dir, controllers)
-    if missing and options.design_missing:
-        from orchestrator.study.presets import design_preset  # control, scipy: only when a design is missing
-
+    if missing and options.design is not None:
         print(f"designs missing ({', '.join(p.name for p in missing)}): running the "
               f"{options.preset!r} design pipeline into {designs_dir}", file=stdout)
-        design_preset(options.preset, Path(options.designs), plant_fmu=plant)
+        options.design(options.preset, Path(options.designs), plant)
         missing = missing_specs(designs_dir, controllers)
     if missing:
         raise BuildError(f"missing controller design file(s) {', '.join(str(p) for p in missing)}; run "

@@ -45,7 +45,15 @@ def options_from(args: argparse.Namespace):
     return BuildOptions(out=Path(args.out), designs=Path(args.designs), preset=args.preset,
                         only=tuple(args.only) if args.only else None,
                         flavours=FLAVOURS if args.flavour == "both" else (args.flavour,),
-                        design_missing=not args.no_design, allow_unstable=args.allow_unstable)
+                        design=None if args.no_design else _design, allow_unstable=args.allow_unstable)
+
+
+def _design(preset: str, designs: Path, plant_fmu: Path | None):
+    """The design pipeline for missing specs (`orchestrator.study.presets.design_preset`; control and scipy
+    are imported only then)."""
+    from orchestrator.study import presets
+
+    return presets.design_preset(preset, designs, plant_fmu=plant_fmu)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,0 +1,65 @@
+"""The import direction of issue 12: packages import only downward (fmibuild <- plant_fmu <-
+controller_fmu <- orchestrator), and inside orchestrator each room only from rooms below it, at module
+level and inside functions alike (read from the source, so an import hidden in a function counts)."""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("fmibuild", "plant_fmu", "controller_fmu", "orchestrator")
+#: the rooms of orchestrator and their level: a room imports only rooms of a lower level
+ROOMS = {"cosim": 0, "reference_fmu": 1, "scenario": 1, "results": 2, "interop": 2, "sweep": 3, "fmu_build": 3,
+         "study": 4, "cli": 5}
+
+
+def _imported(path: Path):
+    """(line, absolute module name) of every import in ``path``, relative ones resolved."""
+    module = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+    package = module if path.name == "__init__.py" else module.rsplit(".", 1)[0]
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield node.lineno, alias.name
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = package.split(".")
+                base = ".".join(parts[:len(parts) - node.level + 1] + ([node.module] if node.module else []))
+            else:
+                base = node.module or ""
+            yield node.lineno, base
+            for alias in node.names:  # `from orchestrator import study` imports the room
+                yield node.lineno, f"{base}.{alias.name}"
+
+
+def _sources():
+    for package in PACKAGES:
+        yield from sorted((ROOT / package).rglob("*.py"))
+
+
+def test_packages_import_only_downward():
+    bad = []
+    for path in _sources():
+        own = PACKAGES.index(path.relative_to(ROOT).parts[0])
+        for line, name in _imported(path):
+            top = name.split(".")[0]
+            if top in PACKAGES and PACKAGES.index(top) > own:
+                bad.append(f"{path.relative_to(ROOT)}:{line} imports {name}")
+    assert not bad, "\n".join(bad)
+
+
+def test_orchestrator_rooms_import_only_lower_rooms():
+    bad = []
+    for path in sorted((ROOT / "orchestrator").rglob("*.py")):
+        parts = path.relative_to(ROOT).with_suffix("").parts
+        own = parts[1] if len(parts) > 1 else None
+        if own not in ROOMS:
+            continue  # orchestrator/__init__.py (the lazy public API) and __main__.py sit above every room
+        for line, name in _imported(path):
+            segments = name.split(".")
+            if segments[0] != "orchestrator" or len(segments) < 2 or segments[1] not in ROOMS:
+                continue
+            room = segments[1]
+            if room != own and ROOMS[room] >= ROOMS[own]:
+                bad.append(f"{path.relative_to(ROOT)}:{line} ({own}) imports {name} ({room})")
+    assert not bad, "\n".join(bad)
