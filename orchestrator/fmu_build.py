@@ -25,15 +25,15 @@ from typing import Callable, TextIO
 
 import numpy as np
 
+from controller_fmu.names import CONTROLLER_NAMES
 from controller_fmu.runtime.spec import load_spec
 from fmibuild.native import c_compiler
 from orchestrator.results.output_folder import OutputFolder
 
-__all__ = ["ALL_FMUS", "CONTROLLER_FMUS", "FLAVOURS", "PYTHON_SUBDIR", "BuildError", "BuildOptions",
+__all__ = ["ALL_FMUS", "FLAVOURS", "PYTHON_SUBDIR", "BuildError", "BuildOptions",
            "build_fmus", "build_default_flavour", "missing_specs", "unstable_poles"]
 
-CONTROLLER_FMUS: tuple[str, ...] = ("Hinf", "MuFull", "MuReduced", "MuPaper", "PID")
-ALL_FMUS: tuple[str, ...] = ("DiamondRobot", "Saturation", "Reference") + CONTROLLER_FMUS
+ALL_FMUS: tuple[str, ...] = ("DiamondRobot", "Saturation", "Reference") + CONTROLLER_NAMES
 FLAVOURS: tuple[str, ...] = ("native", "python")
 #: Where each flavour goes inside the FMU folder: native FMUs at the top, the pythonfmu reference in python/.
 PYTHON_SUBDIR = "python"
@@ -176,7 +176,7 @@ def _build(options: BuildOptions, selected: list[str], out: Path, final: Path, s
     from plant_fmu.build import build_native_plant_fmu, build_plant_fmu
 
     flavours = _flavours(options, stderr)
-    controllers = [name for name in selected if name in CONTROLLER_FMUS]
+    controllers = [name for name in selected if name in CONTROLLER_NAMES]
 
     def report(path: Path, started: float) -> None:
         print(f"built {final / path.relative_to(out)} ({path.stat().st_size / 1024:.0f} KiB, "

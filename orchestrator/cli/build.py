@@ -11,6 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from controller_fmu.names import PRESETS
 from fmibuild.paths import designs_dir, fmu_dir
 from orchestrator.fmu_build import ALL_FMUS, FLAVOURS
 
@@ -19,7 +20,7 @@ __all__ = ["add_arguments", "run", "options_from"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the `build` subcommand."""
-    parser.add_argument("--preset", choices=("paper", "identified"), default="paper",
+    parser.add_argument("--preset", choices=PRESETS, default=PRESETS[0],
                         help="which designs/<preset>/ the controller FMUs come from (default: paper)")
     parser.add_argument("--out", default=str(fmu_dir()), metavar="DIR",
                         help="output folder (default: $EYECOSIM_FMU_DIR, else ./fmus, else the checkout's fmus/; "

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from controller_fmu.names import PRESETS
 from fmibuild.paths import designs_dir
 
 __all__ = ["add_arguments", "run", "format_table"]
@@ -11,7 +12,7 @@ __all__ = ["add_arguments", "run", "format_table"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of the `design` subcommand."""
-    parser.add_argument("--preset", choices=("paper", "identified"), default="paper",
+    parser.add_argument("--preset", choices=PRESETS, default=PRESETS[0],
                         help="design problem: the paper's printed models or ours identified from the robot FMU")
     parser.add_argument("--out", default=str(designs_dir()), metavar="DIR",
                         help="root folder; specs go to DIR/<preset>/ (default: $EYECOSIM_DESIGNS_DIR, else ./designs, "

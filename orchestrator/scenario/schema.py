@@ -10,12 +10,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
 
+from controller_fmu.names import CONTROLLER_NAMES
 from orchestrator.cosim import references as _references
 from orchestrator.cosim.config import ALGORITHMS
 
 
-BUILTIN_FMUS: tuple[str, ...] = (
-    "DiamondRobot", "Hinf", "MuFull", "MuReduced", "MuPaper", "PID", "Saturation")
+#: FMU names a scenario may give without a path (looked up in the FMU folder).
+BUILTIN_FMUS: tuple[str, ...] = ("DiamondRobot", *CONTROLLER_NAMES, "Saturation")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _VARIABLE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.\[\]]*)$")
 _PARAMETER_AXIS = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_.\[\]]*$")

@@ -14,9 +14,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from controller_fmu.design import PRESETS, DesignSettings, PresetDesign, write_design
+from controller_fmu.design import DesignSettings, PresetDesign, write_design
 from controller_fmu.design import run_design as _design
 from controller_fmu.design import run_designs as _designs
+from controller_fmu.names import PRESETS
 from controller_fmu.problem import DesignProblem, SynthesisError, paper_problem
 from fmibuild.paths import fmu_dir
 
