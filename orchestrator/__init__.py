@@ -1,7 +1,7 @@
 """The orchestrator: co-simulation of FMUs, scenarios, sweeps, results, interop, the paper study, the CLI.
 
-Sub-packages, each one job (imports go downward: cli -> study -> sweep -> interop, results -> scenario
--> cosim): `cosim` (run config, FMU files, the FMI master, its algorithms, blocks, references),
+Sub-packages, each one job (imports go downward: cli -> study -> sweep, fmu_build -> interop, results ->
+scenario, reference_fmu -> cosim; tests/test_layers.py): `cosim` (run config, FMU files, the FMI master, its algorithms, blocks, references),
 `scenario` (scenario files and their runs), `sweep` (preparing and executing many runs, executors,
 the resumable run store, `run_sweep`), `results` (export, metrics, plots, aggregation, the atomic
 output folder), `interop` (SSP, libcosim, ecos), `study` (the paper: robot identification,
