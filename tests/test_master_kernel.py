@@ -22,10 +22,11 @@ def fmus(tmp_path_factory):
     return {"plant": str(build_toy_plant(out, "K")), "gain": str(build_toy_gain(out, "K")), "c": str(build_c_toy(out))}
 
 
-def loop(fmus, plant_params=None, block=None, stop=0.3, h=0.01, references=(), output_interval=1, plant="plant"):
-    """u = g (r - y) around x+ = a x + b u under "sampled" (ctrl has direct feedthrough)."""
+def loop(fmus, plant_params=None, block=None, stop=0.3, h=0.01, references=(), output_interval=1, plant="plant",
+         algorithm="sampled"):
+    """u = g (r - y) around x+ = a x + b u (ctrl has direct feedthrough)."""
     return RunConfig(
-        run_id="kernel-loop", algorithm="sampled", start_time=0.0, stop_time=stop, step_size=h,
+        run_id="kernel-loop", algorithm=algorithm, start_time=0.0, stop_time=stop, step_size=h,
         fmus=(FmuInstance("ctrl", fmus["gain"], {"g": 0.5, "r": 1.0}),
               FmuInstance("plant", fmus[plant], {"a": 0.9, "b": 0.2, "x0": 0.3, **(plant_params or {})})),
         connections=(Connection(("plant", "y"), ("ctrl", "y")), Connection(("ctrl", "u"), ("plant", "u"), block)),
@@ -33,14 +34,20 @@ def loop(fmus, plant_params=None, block=None, stop=0.3, h=0.01, references=(), o
     )
 
 
+def _use_kernel(monkeypatch, use: bool) -> None:
+    for algorithm in (algorithms.Sampled, algorithms.GaussSeidel):
+        monkeypatch.setattr(algorithm, "use_kernel", use)
+
+
 def both(config, monkeypatch):
     """The run through the Python loop and through the kernel (which must have been used)."""
-    monkeypatch.setattr(algorithms.Sampled, "use_kernel", False)
+    _use_kernel(monkeypatch, False)
     python = simulate(config)
     used = []
-    original = kernel.run_sampled
-    monkeypatch.setattr(kernel, "run_sampled", lambda run: used.append(original(run)) or used[-1])
-    monkeypatch.setattr(algorithms.Sampled, "use_kernel", True)
+    for name in ("run_sampled", "run_gauss_seidel"):
+        original = getattr(kernel, name)
+        monkeypatch.setattr(kernel, name, lambda run, original=original: used.append(original(run)) or used[-1])
+    _use_kernel(monkeypatch, True)
     compiled = simulate(config)
     return python, compiled, used
 
@@ -56,14 +63,16 @@ def test_the_kernel_is_built_when_a_compiler_is_there():
     assert kernel.kernel_problem() is None and kernel.kernel_library() is not None
 
 
+@pytest.mark.parametrize("algorithm", ["sampled", "gauss-seidel"])
 @pytest.mark.parametrize("case", ["plain", "saturated", "references", "interval", "c-plant"])
-def test_kernel_results_are_the_python_loop_s_bit_for_bit(fmus, monkeypatch, case):
+def test_kernel_results_are_the_python_loop_s_bit_for_bit(fmus, monkeypatch, case, algorithm):
     config = {
-        "plain": lambda: loop(fmus),
-        "saturated": lambda: loop(fmus, block=Saturation(-0.1, 0.05)),
-        "references": lambda: loop(fmus, references=(Reference(("ctrl", "r"), "sine", {"amplitude": 0.7, "frequency_hz": 3.0}),)),
-        "interval": lambda: loop(fmus, output_interval=3, stop=0.3),
-        "c-plant": lambda: loop(fmus, plant="c"),
+        "plain": lambda: loop(fmus, algorithm=algorithm),
+        "saturated": lambda: loop(fmus, block=Saturation(-0.1, 0.05), algorithm=algorithm),
+        "references": lambda: loop(fmus, references=(Reference(("ctrl", "r"), "sine", {"amplitude": 0.7, "frequency_hz": 3.0}),),
+                                   algorithm=algorithm),
+        "interval": lambda: loop(fmus, output_interval=3, stop=0.3, algorithm=algorithm),
+        "c-plant": lambda: loop(fmus, plant="c", algorithm=algorithm),
     }[case]()
     python, compiled, used = both(config, monkeypatch)
     assert used == [True]
@@ -88,26 +97,28 @@ def test_the_paper_loop_on_the_native_fmus_is_bit_identical(monkeypatch):
     ({"discard_time": 0.1}, FmiCallError, r"at t = 0\.1 s .*'plant': fmi2DoStep returned Discard; FMU log: .*cannot step"),
     ({"fail_time": 0.1}, FmiCallError, r"'plant': fmi2DoStep returned Fatal; FMU log: .*left its workspace"),
 ])
-def test_kernel_failures_are_the_python_loop_s_errors(fmus, monkeypatch, params, error, match):
+@pytest.mark.parametrize("algorithm", ["sampled", "gauss-seidel"])
+def test_kernel_failures_are_the_python_loop_s_errors(fmus, monkeypatch, params, error, match, algorithm):
     messages = []
     for use in (False, True):
-        monkeypatch.setattr(algorithms.Sampled, "use_kernel", use)
+        _use_kernel(monkeypatch, use)
         with pytest.raises(error, match=match) as info:
-            simulate(loop(fmus, plant_params=params))
+            simulate(loop(fmus, plant_params=params, algorithm=algorithm))
         messages.append(str(info.value))
     assert messages[0] == messages[1]
 
 
-def test_several_failures_in_one_step_are_one_error_in_the_kernel_too(fmus, monkeypatch):
+@pytest.mark.parametrize("algorithm", ["sampled", "gauss-seidel"])
+def test_several_failures_in_one_step_are_one_error_in_the_kernel_too(fmus, monkeypatch, algorithm):
     config = RunConfig(
-        run_id="two", algorithm="sampled", start_time=0.0, stop_time=1.0, step_size=0.1,
+        run_id="two", algorithm=algorithm, start_time=0.0, stop_time=1.0, step_size=0.1,
         fmus=(FmuInstance("left", fmus["c"], {"fail_time": 0.5}),
               FmuInstance("right", fmus["c"], {"fail_time": 0.5, "fail_status": 2.0})),
         connections=(Connection(("left", "y"), ("right", "u")),), references=(),
     )
     errors = []
     for use in (False, True):
-        monkeypatch.setattr(algorithms.Sampled, "use_kernel", use)
+        _use_kernel(monkeypatch, use)
         with pytest.raises(FmiCallError, match=r"2 FMU call\(s\) failed at t = 0\.5 s \('left', 'right'\)") as info:
             simulate(config)
         errors.append((str(info.value), [(f.instance, f.status) for f in info.value.failures]))
@@ -117,6 +128,7 @@ def test_several_failures_in_one_step_are_one_error_in_the_kernel_too(fmus, monk
 def test_a_rate_limit_or_an_observer_runs_the_python_loop(fmus, monkeypatch):
     calls = []
     monkeypatch.setattr(kernel, "run_sampled", lambda run, original=kernel.run_sampled: calls.append(original(run)) or calls[-1])
+    monkeypatch.setattr(kernel, "run_gauss_seidel", lambda run, original=kernel.run_gauss_seidel: calls.append(original(run)) or calls[-1])
     simulate(loop(fmus, block=Saturation(-1.0, 1.0, rate_limit=2.0)))
 
     class Watcher:

@@ -1,8 +1,9 @@
-"""The sampled loop's C kernel built with AddressSanitizer + UBSan (every finding fatal) and driven by the
-paper loop on the native FMUs and by a failing C FMU, in a subprocess (the sanitizer runtime preloaded into
+"""The C kernel (sampled and Gauss-Seidel loops) built with AddressSanitizer + UBSan (every finding fatal) and
+driven by the paper loop on the native FMUs and by failing C FMUs, in a subprocess (the sanitizer runtime preloaded into
 Python): no report, and the same numbers and errors as the Python loop."""
 from __future__ import annotations
 
+import dataclasses
 import os
 import pickle
 import subprocess
@@ -26,16 +27,17 @@ kernel._FLAGS = kernel._FLAGS + ("-g", "-fno-omit-frame-pointer", "-fsanitize=ad
 assert kernel.kernel_problem() is None, kernel.kernel_problem()
 from orchestrator.cosim.master import run_safely
 used = []
-original = kernel.run_sampled
 
-def counted(run):
-    used.append(None)  # the C loop raises for a failing run; None stays then
-    used[-1] = original(run)
-    return used[-1]
-kernel.run_sampled = counted
+def counted(original):
+    def run_in_c(run):
+        used.append(None)  # the C loop raises for a failing run; None stays then
+        used[-1] = original(run)
+        return used[-1]
+    return run_in_c
+kernel.run_sampled, kernel.run_gauss_seidel = counted(kernel.run_sampled), counted(kernel.run_gauss_seidel)
 
 def outcome(config, use_kernel):
-    algorithms.Sampled.use_kernel = use_kernel
+    algorithms.Sampled.use_kernel = algorithms.GaussSeidel.use_kernel = use_kernel
     result = run_safely(config)
     data = None if result.time is None else [result.time.tobytes()] + [v.tobytes() for v in result.signals.values()]
     return result.status, result.error, data
@@ -63,13 +65,13 @@ def _runs(tmp_path) -> list[RunConfig]:
         run_id="two-failing", algorithm="sampled", start_time=0.0, stop_time=1.0, step_size=0.1,
         fmus=(FmuInstance("left", ctoy, {"fail_time": 0.5}), FmuInstance("right", ctoy, {"fail_time": 0.5, "fail_status": 2.0})),
         connections=(Connection(("left", "y"), ("right", "u")), Connection(("right", "y"), ("left", "u"))), references=())
-    runs = [failing]
+    runs = [failing, dataclasses.replace(failing, run_id="two-failing-gs", algorithm="gauss-seidel")]
     if (ROOT / "fmus" / "DiamondRobot.fmu").is_file():
         from orchestrator.sweep.pipeline import prepare
 
-        paper = prepare(ROOT / "scenarios" / "paper.toml").runs
-        runs += [r for r in paper if r.labels.get("saturation") == "1.5" and r.labels.get("plant") in ("nominal", "pert07")
-                 and r.labels.get("controller") in ("PID", "MuReduced")]
+        paper = [r for r in prepare(ROOT / "scenarios" / "paper.toml").runs if r.labels.get("saturation") == "1.5"
+                 and r.labels.get("plant") in ("nominal", "pert07") and r.labels.get("controller") in ("PID", "MuReduced")]
+        runs += paper + [dataclasses.replace(r, run_id=r.run_id + "-gs", algorithm="gauss-seidel") for r in paper[:2]]
     return runs
 
 
@@ -87,4 +89,5 @@ def test_the_kernel_under_sanitizers_gives_the_python_loop_s_results(tmp_path):
     report = done.stdout + done.stderr
     assert done.returncode == 0, report[-4000:]
     assert "runtime error" not in report and "Sanitizer" not in report, report[-4000:]
-    assert done.stdout.splitlines()[0] == "two-failing failed" and f"ok {len(runs)}" in done.stdout
+    assert done.stdout.splitlines()[:2] == ["two-failing failed", "two-failing-gs failed"]
+    assert f"ok {len(runs)}" in done.stdout

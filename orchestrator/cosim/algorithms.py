@@ -35,11 +35,22 @@ class GaussSeidel:
 
     name = "gauss-seidel"
     feedthrough_at_point = False
+    #: run the steps in C when `orchestrator.cosim.kernel` can (same calls, same numbers); False: in Python
+    use_kernel = True
 
     def after_initialization(self, run: _Run) -> None:
         pass
 
     def run(self, run: _Run) -> None:
+        if self.use_kernel:
+            from .kernel import run_gauss_seidel
+
+            if run_gauss_seidel(run):  # steps k = 0 ... N-1 done in C; the final exchange as below
+                for inst in run.instances:
+                    run.exchange(inst, run.n_steps)
+                if run.n_steps % run.interval == 0:
+                    run.inputs_at(run.n_steps // run.interval)
+                return
         instances, flat, act = run.instances, run.flat, run.act
         t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
         perf, isfinite = _time.perf_counter, math.isfinite

@@ -1,11 +1,13 @@
-"""The sampled loop in C (``step_kernel.c``): one cffi call per run instead of ~7 FMI calls a step.
+"""The sampled and Gauss-Seidel loops in C (``step_kernel.c``): one cffi call per run instead of ~7 FMI
+calls a step.
 
 Why: a cffi ABI-mode call costs ~0.6 µs and a paper-loop step makes 7 of them plus the Python master's
 own work, ~7 µs a step, while the two native FMUs need 0.85 µs (issue 10 item 8). The kernel makes the
 same calls in the same order on the same value array as `orchestrator.cosim.algorithms.Sampled`, so
 results are bit-identical; the Python loop stays the reference and the fallback.
 
-`Sampled` uses the kernel (`run_sampled`) when all of these hold, else its Python loop:
+`Sampled` and `GaussSeidel` use the kernel (`run_sampled`, `run_gauss_seidel`) when all of these hold, else
+their Python loop (Jacobi has no kernel):
 * the kernel is available (`kernel_library`): a C compiler built it once into the user's cache folder
   (``$XDG_CACHE_HOME/eyecosim/kernel``, created 0700 like the FMU cache), named by the SHA-256 of its
   source and flags; ``EYECOSIM_KERNEL=python`` turns it off;
@@ -32,7 +34,7 @@ from .fmi2_cffi import FmiCallError, ffi
 if TYPE_CHECKING:
     from .master import _Run
 
-__all__ = ["KERNEL_ENV", "SOURCE", "kernel_library", "kernel_problem", "run_sampled"]
+__all__ = ["KERNEL_ENV", "SOURCE", "kernel_library", "kernel_problem", "run_sampled", "run_gauss_seidel"]
 
 KERNEL_ENV = "EYECOSIM_KERNEL"
 SOURCE = Path(__file__).with_name("step_kernel.c")
@@ -129,7 +131,7 @@ def _instance_struct(inst, entry, keep: list) -> bool:
     entry.set_real = ffi.cast("ec_set_real", functions["fmi2SetReal"])
     entry.get_real = ffi.cast("ec_get_real", functions["fmi2GetReal"])
     entry.do_step = ffi.cast("ec_do_step", functions["fmi2DoStep"])
-    for prefix, buffer in (("in", inst.inputs), ("direct", inst.direct), ("other", inst.other)):
+    for prefix, buffer in (("in", inst.inputs), ("direct", inst.direct), ("other", inst.other), ("out", inst.outputs)):
         setattr(entry, f"{prefix}_vr", buffer.vr)
         setattr(entry, f"n_{prefix}", buffer.n)
         setattr(entry, f"{prefix}_values", buffer.values)
@@ -148,7 +150,10 @@ def _instance_struct(inst, entry, keep: list) -> bool:
     return True
 
 
-def _raise_stop(run: _Run, stop, failed) -> None:
+_CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")  # EC_CALL_SET, EC_CALL_STEP, EC_CALL_GET
+
+
+def _raise_stop(run: _Run, stop, failed, gauss_seidel: bool) -> None:
     """Raise what the Python loop raises at the point where the C loop stopped."""
     from .master import _non_finite
 
@@ -160,22 +165,25 @@ def _raise_stop(run: _Run, stop, failed) -> None:
     if stop.what == _STOP_STEP:
         failures = []
         for j in range(stop.n_failed):
+            index, function, status = ((failed[3 * j], _CALLS[failed[3 * j + 1]], failed[3 * j + 2]) if gauss_seidel
+                                       else (failed[2 * j], "fmi2DoStep", failed[2 * j + 1]))
             try:
-                run.instances[failed[2 * j]].raise_for("fmi2DoStep", failed[2 * j + 1])
+                run.instances[index].raise_for(function, status)
             except FmiCallError as exc:
                 failures.extend(exc.failures)
         raise FmiCallError(failures, t)
     inst = run.instances[stop.instance]
     if stop.what in (_STOP_SET, _STOP_DIRECT, _STOP_OTHER):
         inst.raise_for("fmi2SetReal" if stop.what == _STOP_SET else "fmi2GetReal", stop.status)
-    buffer, at = (inst.direct, t) if stop.what == _STOP_DIRECT_VALUE else (inst.other, t_next)
+    buffer, at = ((inst.direct, t) if stop.what == _STOP_DIRECT_VALUE else
+                  (inst.outputs if gauss_seidel else inst.other, t_next))
     _non_finite(run.values, run.names, buffer.lo, buffer.hi, at)
     raise AssertionError(f"step kernel stopped at k = {k} ({stop.what}) without a Python error")
 
 
-def run_sampled(run: _Run) -> bool:
-    """Steps k = 0 … N-1 of `Sampled` in C, recording as the Python loop does; False (nothing done)
-    when the kernel cannot run this run. Raises the Python loop's errors."""
+def _run_in_c(run: _Run, gauss_seidel: bool) -> bool:
+    """Steps k = 0 … N-1 in C, recording as the Python loop does; False (nothing done) when the kernel
+    cannot run this run. Raises the Python loop's errors."""
     from .master import _Recorder
 
     library = kernel_library()
@@ -190,11 +198,22 @@ def run_sampled(run: _Run) -> bool:
     pointers = [ffi.from_buffer("double[]", a) if n_values else ffi.NULL
                 for a in (run.values, recorder.inputs, recorder.outputs)]
     stop = ffi.new("ec_stop *")
-    failed = ffi.new("int[]", 2 * len(run.instances))
+    failed = ffi.new("int[]", 3 * len(run.instances))
+    loop = library.ec_run_gauss_seidel if gauss_seidel else library.ec_run_sampled
     tic = _time.perf_counter()
-    library.ec_run_sampled(entries, len(run.instances), pointers[0], n_values, run.t0, run.h, run.n_steps,
-                           run.interval, pointers[1], pointers[2], len(recorder.inputs), failed, stop)
+    loop(entries, len(run.instances), pointers[0], n_values, run.t0, run.h, run.n_steps, run.interval,
+         pointers[1], pointers[2], len(recorder.inputs), failed, stop)
     run.fmu_time += _time.perf_counter() - tic
     if stop.what != _STOP_DONE:
-        _raise_stop(run, stop, failed)
+        _raise_stop(run, stop, failed, gauss_seidel)
     return True
+
+
+def run_sampled(run: _Run) -> bool:
+    """Steps k = 0 … N-1 of `Sampled` in C (see `_run_in_c`)."""
+    return _run_in_c(run, gauss_seidel=False)
+
+
+def run_gauss_seidel(run: _Run) -> bool:
+    """Steps k = 0 … N-1 of `GaussSeidel` in C (see `_run_in_c`)."""
+    return _run_in_c(run, gauss_seidel=True)

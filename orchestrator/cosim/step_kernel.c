@@ -4,7 +4,10 @@
  * Why: through cffi's ABI mode one FMI call costs ~0.6 us, a paper-loop step makes 7 of them plus the
  * Python master's own work (~7 us a step, 0.85 us of it inside the FMUs). Here the whole run is one call.
  *
- * Per step k (t = t0 + k*h; the Python loop's arithmetic, -ffp-contract=off):
+ * ec_run_gauss_seidel is orchestrator.cosim.algorithms.GaussSeidel the same way (each instance in order: its
+ * inputs, fmi2DoStep, all its outputs; failed instances collected per step, none after fmi2Fatal).
+ *
+ * Sampled, per step k (t = t0 + k*h; the Python loop's arithmetic, -ffp-contract=off):
  *   for every instance, in order: copies, references (table[k]), clamps (Python's min(max(v, lo), hi)),
  *     fmi2SetReal of its driven inputs, fmi2GetReal of its direct-feedthrough outputs (checked finite);
  *   at every interval-th k the value array is copied into the recorder's input row;
@@ -35,6 +38,7 @@ typedef struct {
     const unsigned int *in_vr;     size_t n_in;     double *in_values;
     const unsigned int *direct_vr; size_t n_direct; double *direct_values;
     const unsigned int *other_vr;  size_t n_other;  double *other_values;
+    const unsigned int *out_vr;    size_t n_out;    double *out_values;   /* all read outputs (Gauss-Seidel) */
     size_t n_copies; const long *copies;                      /* (target, source) index pairs */
     size_t n_references; const long *reference_targets; const double *const *reference_tables;
     size_t reference_length;                                  /* entries of each table (t_0 ... t_N) */
@@ -60,6 +64,13 @@ enum { EC_BAD_RUN = 1, EC_BAD_RECORDER = 2, EC_BAD_FUNCTIONS = 3, EC_BAD_BUFFER 
 void ec_run_sampled(const ec_instance *instances, size_t n_instances, double *values, size_t n_values,
                     double t0, double h, long n_steps, long interval,
                     double *recorded_inputs, double *recorded_outputs, size_t n_rows, int *failed, ec_stop *stop);
+
+/* Gauss-Seidel: `failed` holds (index, EC_CALL_*, status) triples, one per failed instance */
+enum { EC_CALL_SET = 0, EC_CALL_STEP = 1, EC_CALL_GET = 2 };
+void ec_run_gauss_seidel(const ec_instance *instances, size_t n_instances, double *values, size_t n_values,
+                         double t0, double h, long n_steps, long interval,
+                         double *recorded_inputs, double *recorded_outputs, size_t n_rows, int *failed,
+                         ec_stop *stop);
 /* cdef-end */
 
 #define EC_FAILED(status) ((status) > 1 || (status) < 0)  /* not fmi2OK / fmi2Warning */
@@ -197,7 +208,9 @@ static int check_instance(const ec_instance *inst, const double *values, size_t 
         return EC_BAD_FUNCTIONS;
     }
     if ((inst->n_in && inst->in_vr == NULL) || (inst->n_direct && inst->direct_vr == NULL)
-        || (inst->n_other && inst->other_vr == NULL) || !inside(inst->in_values, inst->n_in, values, n_values)
+        || (inst->n_other && inst->other_vr == NULL) || (inst->n_out && inst->out_vr == NULL)
+        || !inside(inst->in_values, inst->n_in, values, n_values)
+        || !inside(inst->out_values, inst->n_out, values, n_values)
         || !inside(inst->direct_values, inst->n_direct, values, n_values)
         || !inside(inst->other_values, inst->n_other, values, n_values)) {
         return EC_BAD_BUFFER;
@@ -269,6 +282,77 @@ void ec_run_sampled(const ec_instance *instances, size_t n_instances, double *va
         }
         if (!step_and_read(instances, n_instances, t, h, k, failed, stop)) {
             return;
+        }
+        if (row_bytes && (k + 1) % interval == 0) {
+            memcpy(recorded_outputs + (size_t)((k + 1) / interval) * n_values, values, row_bytes);
+        }
+    }
+    stop_at(stop, n_steps, EC_STOP_DONE, 0, 0);
+}
+
+
+/* One Gauss-Seidel step of one instance: inputs, fmi2DoStep, all its outputs at t_{k+1}. A failed call
+ * is appended to `failed` (1 returned); a non-finite output stops the run (-1); else 0. */
+static int gauss_seidel_instance(const ec_instance *inst, size_t i, double *values, double t, double h, long k,
+                                 int *failed, int n_failed, ec_stop *stop)
+{
+    int status, call = EC_CALL_SET;
+    drive_inputs(inst, values, k);
+    status = inst->n_in ? inst->set_real(inst->component, inst->in_vr, inst->n_in, inst->in_values) : 0;
+    if (!EC_FAILED(status)) {
+        call = EC_CALL_STEP;
+        status = inst->do_step(inst->component, t, h, 1);
+    }
+    if (!EC_FAILED(status) && inst->n_out) {
+        call = EC_CALL_GET;
+        status = inst->get_real(inst->component, inst->out_vr, inst->n_out, inst->out_values);
+        if (!EC_FAILED(status) && !all_finite(inst->out_values, inst->n_out)) {
+            stop_at(stop, k, EC_STOP_OTHER_VALUE, i, 0);
+            return -1;
+        }
+    }
+    if (!EC_FAILED(status)) {
+        return 0;
+    }
+    failed[3 * n_failed] = (int)i;
+    failed[3 * n_failed + 1] = call;
+    failed[3 * n_failed + 2] = status;
+    return 1;
+}
+
+void ec_run_gauss_seidel(const ec_instance *instances, size_t n_instances, double *values, size_t n_values,
+                         double t0, double h, long n_steps, long interval,
+                         double *recorded_inputs, double *recorded_outputs, size_t n_rows, int *failed,
+                         ec_stop *stop)
+{
+    size_t row_bytes = n_values * sizeof(double);
+    if (stop == NULL) {
+        return;
+    }
+    stop->n_failed = 0;
+    if (!check_run(instances, n_instances, values, n_values, n_steps, interval, recorded_inputs, recorded_outputs,
+                   n_rows, failed, stop)) {
+        return;
+    }
+    for (long k = 0; k < n_steps; ++k) {
+        double t = t0 + (double)k * h;
+        int n_failed = 0;
+        for (size_t i = 0; i < n_instances; ++i) {
+            int outcome = gauss_seidel_instance(&instances[i], i, values, t, h, k, failed, n_failed, stop);
+            if (outcome < 0) {
+                return;
+            }
+            if (outcome > 0 && failed[3 * n_failed++ + 2] >= EC_FATAL) {
+                break;  /* FMI 2.0: after fmi2Fatal no further call this step */
+            }
+        }
+        if (n_failed) {
+            stop_at(stop, k, EC_STOP_STEP, 0, 0);
+            stop->n_failed = n_failed;
+            return;
+        }
+        if (row_bytes && k % interval == 0) {
+            memcpy(recorded_inputs + (size_t)(k / interval) * n_values, values, row_bytes);
         }
         if (row_bytes && (k + 1) % interval == 0) {
             memcpy(recorded_outputs + (size_t)((k + 1) / interval) * n_values, values, row_bytes);
