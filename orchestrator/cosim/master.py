@@ -22,7 +22,9 @@ fail in one step a single error names all of them. A NaN or inf in an exchanged 
 Speed: value references are resolved once, all exchanged values live in one float64 array that the
 cffi buffers of fmi2SetReal / fmi2GetReal point into (one call of each per FMU per step; cffi in ABI
 mode costs a fraction of a ctypes call), and only every output_interval-th point is copied into
-preallocated arrays (`benchmarks/master_step.py` measures the step).
+preallocated arrays. The Gauss-Seidel and sampled loops run in C where they can
+(`orchestrator.cosim.kernel`: the same calls on the same arrays, one cffi call per run; the paper loop
+1.4 µs a step instead of 12 µs); `benchmarks/master_step.py` measures both.
 """
 from __future__ import annotations
 
