@@ -3,7 +3,9 @@
 After a discarded fmi2DoStep a master may ask fmi2GetRealStatus(fmi2LastSuccessfulTime) and
 fmi2GetBooleanStatus(fmi2Terminated) (the FMU Compliance Checker does): the native FMU answers
 fmi2OK with the end of the last successful step (the start time right after initialization) and
-fmi2False (it never asks to stop; the discarded step can be retried). fmi2DoStep is synchronous,
+fmi2True while the last step was discarded, as the pythonfmu flavour does (a host that retries only
+a non-terminated slave then stops, instead of retrying a deterministic refusal forever); a retry with
+other inputs is still accepted and sets it back to fmi2False. fmi2DoStep is synchronous,
 so every other kind (and a kind asked of the wrong function) is fmi2Discard. A NULL value, or a
 query before initialization or after a failed one, is fmi2Error. Either sends one message naming
 the function to the FMI logger and leaves last_error to the failure the host is asking about (the
@@ -119,18 +121,22 @@ def test_last_successful_time_is_the_start_then_the_end_of_the_last_good_step(fl
     slave.freeInstance()
 
 
-def test_native_never_terminates_itself_and_a_discarded_step_can_be_retried(flavours):
-    slave, refs, log = _initialized(flavours["native"])
+@pytest.mark.parametrize("flavour", ["native", "python"])
+def test_a_discarded_step_asks_to_terminate_and_can_still_be_retried(flavours, flavour):
+    slave, refs, log = _initialized(flavours[flavour])
     slave.exitInitializationMode()
     types = _value_types()
     assert _query(slave, "GetBooleanStatus", TERMINATED, types["GetBooleanStatus"]) == (OK, 0)
     last_good, failed_at = _step_until_discard(slave, refs)
     (message,) = slave.getString([refs["last_error"]])
     assert b"input u1 = nan" in message
-    assert _query(slave, "GetBooleanStatus", TERMINATED, types["GetBooleanStatus"]) == (OK, 0)
+    assert _query(slave, "GetBooleanStatus", TERMINATED, types["GetBooleanStatus"]) == (OK, 1)
     slave.setReal([refs["u1"]], [0.1])
     slave.doStep(failed_at, STEP)  # the retry from the same point succeeds
     assert _query(slave, "GetRealStatus", LAST_SUCCESSFUL_TIME, types["GetRealStatus"]) == (OK, last_good + STEP)
+    # the native flavour withdraws the request after a good step; pythonfmu 0.7.0 keeps answering fmi2True
+    expected = 0 if flavour == "native" else 1
+    assert _query(slave, "GetBooleanStatus", TERMINATED, types["GetBooleanStatus"]) == (OK, expected)
     slave.freeInstance()
 
 

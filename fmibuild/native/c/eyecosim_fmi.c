@@ -31,6 +31,7 @@ typedef struct EcInstance {
     int model_ready;   /* ec_model_reset has run: ec_model_free is due */
     int logging_on;
     double last_successful_time;   /* start time after initialization, t + h after each fmi2OK step */
+    int last_step_discarded;       /* the last fmi2DoStep was fmi2Discard: fmi2Terminated answers fmi2True */
     char *instance_name;
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment environment;
@@ -336,6 +337,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         return fail(inst, fmi2Error, inst->message);
     }
     inst->last_successful_time = inst->vars.start_time;
+    inst->last_step_discarded = 0;
     inst->state = EC_STEP_COMPLETE;
     return fmi2OK;
 }
@@ -360,6 +362,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
     inst->outputs_dirty = 1;
     inst->init_failure[0] = '\0';
     inst->last_successful_time = 0.0;
+    inst->last_step_discarded = 0;
     inst->state = EC_INSTANTIATED;
     return fmi2OK;
 }
@@ -468,6 +471,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                             inst->message, sizeof inst->message);
     inst->outputs_dirty = 1;
     if (code == EC_OK) inst->last_successful_time = currentCommunicationPoint + communicationStepSize;
+    inst->last_step_discarded = code == EC_DISCARD;
     return from_model(inst, code);
 }
 
@@ -538,8 +542,10 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
 /* ------------------------------------------------------------------------------ status queries */
 /* FMI 2.0 sec. 4.2.3. fmi2DoStep runs synchronously (never fmi2Pending), so the two kinds a slave
  * with synchronous steps can answer are fmi2LastSuccessfulTime (fmi2GetRealStatus) and
- * fmi2Terminated (fmi2GetBooleanStatus; always fmi2False: the FMU never asks to end the simulation,
- * a discarded step leaves it able to retry). Every other kind, or a kind asked of the wrong
+ * fmi2Terminated (fmi2GetBooleanStatus: fmi2True while the last fmi2DoStep was discarded, as the
+ * pythonfmu flavour answers after a discard, so a host that retries only a non-terminated slave stops
+ * instead of retrying a deterministic refusal forever (fmusim 0.0.39 did); a host may still retry
+ * with other inputs or a smaller step, and a successful step sets it back to fmi2False). Every other kind, or a kind asked of the wrong
  * function, "cannot be retrieved by the slave": fmi2Discard. A NULL value or a query outside step
  * complete / terminated is fmi2Error. Either is logged only: last_error keeps the failure of the
  * step (or initialization) the host is asking about. */
@@ -627,7 +633,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
     status = check_status_query(inst, "fmi2GetBooleanStatus", value);
     if (status != fmi2OK) return status;
     if (s != fmi2Terminated) return status_unavailable(inst, "fmi2GetBooleanStatus", s, "fmi2GetRealStatus");
-    *value = fmi2False;   /* never asks the master to stop: a discarded step can be retried */
+    *value = inst->last_step_discarded ? fmi2True : fmi2False;
     return fmi2OK;
 }
 
