@@ -166,4 +166,8 @@ def test_the_report_reads_as_issue_13_asks(reproduced):
         assert f'<a id="note-{number}"></a>' in md
     for start in ("Gravity sag.", "From rest.", "Step size.", "Sampling (paper preset)"):
         assert f"\n{start}" in md, start
+    # the sag note carries the plant library's numbers (the study computes no physics of its own)
+    from plant_fmu.free_response import worst_corner
+
+    assert f"γ {worst_corner(2).sag.y2:+.3f} rad with " in md
 
