@@ -45,18 +45,18 @@ ANNOTATION_TYPE = "org.eyecosim"
 # Every component's .ssv carries this set name: libcosim applies each component's first set whatever
 # its name, ecos merges the sets of one name across components and applies the one chosen at init.
 PARAMETER_SET = "eyecosim"
-_FMU_MIME = "application/x-fmu-sharedlibrary"
-_NS = {
+FMU_MIME = "application/x-fmu-sharedlibrary"
+NAMESPACES = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
     "ecs": "urn:eyecosim:ssp:1",
 }
-for _prefix, _uri in _NS.items():  # libcosim matches tags by their literal prefixes: keep them
+for _prefix, _uri in NAMESPACES.items():  # libcosim matches tags by their literal prefixes: keep them
     ET.register_namespace(_prefix, _uri)
 
-_DBL_MAX = 1.7976931348623157e308  # stands for an infinite limit (.ssv has no portable infinity)
+DBL_MAX = 1.7976931348623157e308  # stands for an infinite limit (.ssv has no portable infinity)
 _SATURATION_CHANNELS = 2
 
 
@@ -64,8 +64,8 @@ class SspError(ValueError):
     """An SSP archive cannot be written or read; names the file, element, name and line."""
 
 
-def _q(prefix: str, tag: str) -> str:
-    return f"{{{_NS[prefix]}}}{tag}"
+def qualified(prefix: str, tag: str) -> str:
+    return f"{{{NAMESPACES[prefix]}}}{tag}"
 
 
 def default_saturation_fmu() -> Path:
@@ -89,7 +89,7 @@ def _unique(name: str, taken: set[str]) -> str:
 def _limit(value: float) -> float:
     """A saturation limit as a finite double (an infinite one becomes the largest double)."""
     if math.isinf(value):
-        return _DBL_MAX if value > 0 else -_DBL_MAX
+        return DBL_MAX if value > 0 else -DBL_MAX
     return float(value)
 
 
@@ -103,7 +103,7 @@ def _signal_json(reference: Reference) -> str:
     return json.dumps({"kind": reference.kind, "params": params}, sort_keys=True)
 
 
-def _componentize(run: RunConfig, saturation_fmu: Path, reference_fmu: Path | None
+def componentize(run: RunConfig, saturation_fmu: Path, reference_fmu: Path | None
                   ) -> tuple[RunConfig, dict[str, str]]:
     """`as_components` plus each added instance's role (``saturation`` or ``reference``)."""
     taken = {fmu.name for fmu in run.fmus}
@@ -125,7 +125,7 @@ def _componentize(run: RunConfig, saturation_fmu: Path, reference_fmu: Path | No
         open_groups = groups.setdefault(key, [])
         if not open_groups or open_groups[-1][2] == _SATURATION_CHANNELS:
             name = _unique(f"sat_{conn.source[0]}_{conn.target[0]}", taken)
-            params = {f"{side}{ch}": (-_DBL_MAX if side == "lower" else _DBL_MAX)
+            params = {f"{side}{ch}": (-DBL_MAX if side == "lower" else DBL_MAX)
                       for ch in range(1, _SATURATION_CHANNELS + 1) for side in ("lower", "upper")}
             open_groups.append([name, params, 0])
             roles[name] = "saturation"
@@ -157,13 +157,13 @@ def _componentize(run: RunConfig, saturation_fmu: Path, reference_fmu: Path | No
     for name in base_order:
         order.extend(sat_before.get(name, ()))
         order.append(name)
-    order = _with_references(order, references, run.algorithm)
+    order = with_references(order, references, run.algorithm)
     structural = replace(run, fmus=tuple(fmus), connections=tuple(connections), references=(),
                          order=tuple(order))
     return structural, roles
 
 
-def _with_references(order: list[str], references: list[str], algorithm: str) -> list[str]:
+def with_references(order: list[str], references: list[str], algorithm: str) -> list[str]:
     """Where reference instances go in the order (see `as_components`)."""
     return order + references if algorithm == "gauss-seidel" else references + order
 
@@ -181,14 +181,14 @@ def as_components(run: RunConfig, saturation_fmu: str | os.PathLike | None = Non
     """
     sat = Path(saturation_fmu) if saturation_fmu is not None else default_saturation_fmu()
     ref = Path(reference_fmu) if reference_fmu is not None else None
-    return _componentize(run, sat, ref)[0]
+    return componentize(run, sat, ref)[0]
 
 
 # ---------------------------------------------------------------------------------------------
 # model descriptions
 
 
-def _model_variables(path: str | os.PathLike, who: str) -> tuple[dict[str, object], object]:
+def model_variables(path: str | os.PathLike, who: str) -> tuple[dict[str, object], object]:
     """(variables by name, model description) of an FMU; `SspError` naming ``who`` if unreadable."""
     from fmpy import read_model_description
 
@@ -204,7 +204,7 @@ def _model_variables(path: str | os.PathLike, who: str) -> tuple[dict[str, objec
     return {variable.name: variable for variable in description.modelVariables}, description
 
 
-def _variable_unit(variable) -> str | None:
+def variable_unit(variable) -> str | None:
     """The variable's unit, its own or its declared type's."""
     if getattr(variable, "unit", None):
         return variable.unit

@@ -12,8 +12,8 @@ from xml.etree import ElementTree as ET
 from fmibuild.atomic import atomic_path
 
 from orchestrator.cosim.config import FmuInstance, RunConfig
-from .ssp import (ANNOTATION_TYPE, PARAMETER_SET, SSD_NAME, SspError, _FMU_MIME, _componentize,
-                  _model_variables, _q, _variable_unit, default_saturation_fmu)
+from .ssp import (ANNOTATION_TYPE, FMU_MIME, PARAMETER_SET, SSD_NAME, SspError, componentize,
+                  default_saturation_fmu, model_variables, qualified, variable_unit)
 
 __all__ = ["export_ssp"]
 
@@ -44,19 +44,19 @@ def _ssv_value(instance: str, name: str, value: object, variable) -> tuple[str, 
 
 def _ssv_document(instance: str, parameters: Mapping[str, object], variables: Mapping[str, object]
                   ) -> bytes:
-    root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": PARAMETER_SET})
-    params_el = ET.SubElement(root, _q("ssv", "Parameters"))
+    root = ET.Element(qualified("ssv", "ParameterSet"), {"version": "1.0", "name": PARAMETER_SET})
+    params_el = ET.SubElement(root, qualified("ssv", "Parameters"))
     for name, value in parameters.items():
         if name not in variables:
             raise SspError(f"FMU instance '{instance}': parameter '{name}' is not a variable of its FMU; "
                            f"expected one of {', '.join(sorted(variables))}")
         tag, text = _ssv_value(instance, name, value, variables[name])
-        param_el = ET.SubElement(params_el, _q("ssv", "Parameter"), {"name": name})
+        param_el = ET.SubElement(params_el, qualified("ssv", "Parameter"), {"name": name})
         attributes = {"value": text}
-        unit = _variable_unit(variables[name]) if tag == "Real" else None
+        unit = variable_unit(variables[name]) if tag == "Real" else None
         if unit:
             attributes["unit"] = unit
-        ET.SubElement(param_el, _q("ssv", tag), attributes)
+        ET.SubElement(param_el, qualified("ssv", tag), attributes)
     ET.indent(root)
     return ET.tostring(root, encoding="utf-8", xml_declaration=True)
 
@@ -88,15 +88,15 @@ def _archive_names(fmus: Iterable[FmuInstance]) -> dict[str, str]:
 
 def _annotation(parent: ET.Element, annotation_type: str) -> ET.Element:
     """A new ``ssc:Annotation`` of ``annotation_type`` under the element's ``ssd:Annotations``."""
-    annotations = parent.find(_q("ssd", "Annotations"))
+    annotations = parent.find(qualified("ssd", "Annotations"))
     if annotations is None:
-        annotations = ET.SubElement(parent, _q("ssd", "Annotations"))
-    return ET.SubElement(annotations, _q("ssc", "Annotation"), {"type": annotation_type})
+        annotations = ET.SubElement(parent, qualified("ssd", "Annotations"))
+    return ET.SubElement(annotations, qualified("ssc", "Annotation"), {"type": annotation_type})
 
 
 def _unit_element(units_el: ET.Element, unit, name: str) -> None:
     """``ssc:Unit`` with the SI base-unit exponents of the FMU's unit definition."""
-    unit_el = ET.SubElement(units_el, _q("ssc", "Unit"), {"name": name})
+    unit_el = ET.SubElement(units_el, qualified("ssc", "Unit"), {"name": name})
     base = {}
     if unit is not None and unit.baseUnit is not None:
         b = unit.baseUnit
@@ -106,22 +106,22 @@ def _unit_element(units_el: ET.Element, unit, name: str) -> None:
             base["factor"] = repr(float(b.factor))
         if b.offset != 0.0:
             base["offset"] = repr(float(b.offset))
-    ET.SubElement(unit_el, _q("ssc", "BaseUnit"), base)
+    ET.SubElement(unit_el, qualified("ssc", "BaseUnit"), base)
 
 
 def _ssd_document(run: RunConfig, structural: RunConfig, roles: Mapping[str, str],
                   archive_names: Mapping[str, str], descriptions: Mapping[str, tuple]) -> bytes:
     """SystemStructure.ssd of the component system, with ``run`` itself in our annotation."""
-    root = ET.Element(_q("ssd", "SystemStructureDescription"), {"version": "1.0", "name": run.run_id})
-    system = ET.SubElement(root, _q("ssd", "System"), {"name": run.run_id})
-    elements = ET.SubElement(system, _q("ssd", "Elements"))
+    root = ET.Element(qualified("ssd", "SystemStructureDescription"), {"version": "1.0", "name": run.run_id})
+    system = ET.SubElement(root, qualified("ssd", "System"), {"name": run.run_id})
+    elements = ET.SubElement(system, qualified("ssd", "Elements"))
     used_units: dict[str, object] = {}
     for fmu in structural.fmus:
         variables, description = descriptions[fmu.name]
-        component = ET.SubElement(elements, _q("ssd", "Component"), {
-            "name": fmu.name, "type": _FMU_MIME,
+        component = ET.SubElement(elements, qualified("ssd", "Component"), {
+            "name": fmu.name, "type": FMU_MIME,
             "source": archive_names[str(Path(fmu.path).resolve())]})
-        connectors = ET.SubElement(component, _q("ssd", "Connectors"))
+        connectors = ET.SubElement(component, qualified("ssd", "Connectors"))
         for variable in variables.values():
             if variable.causality in ("input", "output"):
                 kind = variable.causality
@@ -129,47 +129,47 @@ def _ssd_document(run: RunConfig, structural: RunConfig, roles: Mapping[str, str
                 kind = "parameter"
             else:
                 continue
-            connector = ET.SubElement(connectors, _q("ssd", "Connector"), {"name": variable.name, "kind": kind})
+            connector = ET.SubElement(connectors, qualified("ssd", "Connector"), {"name": variable.name, "kind": kind})
             type_tag = "Integer" if variable.type == "Enumeration" else variable.type
             type_attributes = {}
-            unit = _variable_unit(variable)
+            unit = variable_unit(variable)
             definitions = {u.name: u for u in description.unitDefinitions}
             if unit and type_tag == "Real" and definitions.get(unit) is not None:
                 # a unit is named only with its definition (base-unit exponents) in ssd:Units
                 type_attributes["unit"] = unit
                 used_units.setdefault(unit, definitions[unit])
-            ET.SubElement(connector, _q("ssc", type_tag), type_attributes)
+            ET.SubElement(connector, qualified("ssc", type_tag), type_attributes)
         if fmu.parameters:
-            bindings = ET.SubElement(component, _q("ssd", "ParameterBindings"))
-            ET.SubElement(bindings, _q("ssd", "ParameterBinding"), {
+            bindings = ET.SubElement(component, qualified("ssd", "ParameterBindings"))
+            ET.SubElement(bindings, qualified("ssd", "ParameterBinding"), {
                 "type": "application/x-ssp-parameter-set", "source": f"resources/{fmu.name}.ssv"})
         if fmu.name in roles:
             annotation = _annotation(component, ANNOTATION_TYPE)
-            ET.SubElement(annotation, _q("ecs", "Role"), {"kind": roles[fmu.name]})
-    connections = ET.SubElement(system, _q("ssd", "Connections"))
+            ET.SubElement(annotation, qualified("ecs", "Role"), {"kind": roles[fmu.name]})
+    connections = ET.SubElement(system, qualified("ssd", "Connections"))
     for conn in structural.connections:
-        ET.SubElement(connections, _q("ssd", "Connection"), {
+        ET.SubElement(connections, qualified("ssd", "Connection"), {
             "startElement": conn.source[0], "startConnector": conn.source[1],
             "endElement": conn.target[0], "endConnector": conn.target[1]})
     if used_units:
-        units_el = ET.SubElement(root, _q("ssd", "Units"))
+        units_el = ET.SubElement(root, qualified("ssd", "Units"))
         for name, unit in sorted(used_units.items()):
             _unit_element(units_el, unit, name)
-    experiment = ET.SubElement(root, _q("ssd", "DefaultExperiment"), {
+    experiment = ET.SubElement(root, qualified("ssd", "DefaultExperiment"), {
         "startTime": repr(float(run.start_time)), "stopTime": repr(float(run.stop_time))})
     osp = _annotation(experiment, "com.opensimulationplatform")
-    algorithm = ET.SubElement(osp, _q("osp", "Algorithm"))
-    ET.SubElement(algorithm, _q("osp", "FixedStepAlgorithm"), {"baseStepSize": repr(float(run.step_size))})
+    algorithm = ET.SubElement(osp, qualified("osp", "Algorithm"))
+    ET.SubElement(algorithm, qualified("osp", "FixedStepAlgorithm"), {"baseStepSize": repr(float(run.step_size))})
     ours = _annotation(root, ANNOTATION_TYPE)
-    run_el = ET.SubElement(ours, _q("ecs", "Run"), {
+    run_el = ET.SubElement(ours, qualified("ecs", "Run"), {
         "runId": run.run_id, "algorithm": run.algorithm, "stepSize": repr(float(run.step_size)),
         "outputInterval": str(run.output_interval)})
     for name in run.order:
-        ET.SubElement(run_el, _q("ecs", "Order"), {"instance": name})
+        ET.SubElement(run_el, qualified("ecs", "Order"), {"instance": name})
     for instance, variable in run.record:
-        ET.SubElement(run_el, _q("ecs", "Record"), {"instance": instance, "variable": variable})
+        ET.SubElement(run_el, qualified("ecs", "Record"), {"instance": instance, "variable": variable})
     for key, value in run.labels.items():
-        ET.SubElement(run_el, _q("ecs", "Label"), {"name": str(key), "value": str(value)})
+        ET.SubElement(run_el, qualified("ecs", "Label"), {"name": str(key), "value": str(value)})
     ET.indent(root)
     return ET.tostring(root, encoding="utf-8", xml_declaration=True)
 
@@ -186,14 +186,14 @@ def export_ssp(run: RunConfig, out: str | os.PathLike, *, saturation_fmu: str | 
     if any(conn.block is not None for conn in run.connections) and not sat.is_file():
         raise SspError(f"saturation FMU '{sat}' does not exist; build it with 'eyecosim build' "
                        f"(the run has saturation blocks)")
-    structural, roles = _componentize(run, sat, Path(reference_fmu) if reference_fmu else None)
+    structural, roles = componentize(run, sat, Path(reference_fmu) if reference_fmu else None)
     names = {fmu.name for fmu in structural.fmus}
     for index, conn in enumerate(structural.connections):
         for side, (instance, _variable) in (("source", conn.source), ("target", conn.target)):
             if instance not in names:
                 raise SspError(f"connection {index}: {side} instance '{instance}' is not an FMU instance "
                                f"of run '{run.run_id}'; instances are {', '.join(sorted(names))}")
-    descriptions = {fmu.name: _model_variables(fmu.path, f"FMU instance '{fmu.name}'") for fmu in structural.fmus}
+    descriptions = {fmu.name: model_variables(fmu.path, f"FMU instance '{fmu.name}'") for fmu in structural.fmus}
     for index, conn in enumerate(structural.connections):
         for side, (instance, variable) in (("source", conn.source), ("target", conn.target)):
             if variable not in descriptions[instance][0]:

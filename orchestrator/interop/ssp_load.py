@@ -19,8 +19,8 @@ from fmibuild.archive import max_fmu_bytes
 
 from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
 from orchestrator.cosim.fmu_files import private_folder, user_cache_dir
-from .ssp import (ANNOTATION_TYPE, SSD_NAME, SspError, _DBL_MAX, _FMU_MIME, _NS, _model_variables, _q,
-                  _with_references)
+from .ssp import (ANNOTATION_TYPE, DBL_MAX, FMU_MIME, NAMESPACES, SSD_NAME, SspError, model_variables,
+                  qualified, with_references)
 
 __all__ = ["load_ssp", "parameter_set_names"]
 
@@ -59,7 +59,7 @@ class _Document:
 
     def where(self, element: ET.Element) -> str:
         tag = element.tag.split("}", 1)[-1]
-        prefix = next((p for p, uri in _NS.items() if element.tag.startswith(f"{{{uri}}}")), None)
+        prefix = next((p for p, uri in NAMESPACES.items() if element.tag.startswith(f"{{{uri}}}")), None)
         shown = f"{prefix}:{tag}" if prefix else tag
         name = element.get("name")
         named = f" '{name}'" if name is not None else ""
@@ -81,7 +81,7 @@ def _parse_ssv_value(doc: _Document, element: ET.Element) -> tuple[str, object]:
     """(type, value) of an ``ssv:Parameter``; `SspError` naming it for a missing or bad value."""
     for child in element:
         kind = child.tag.split("}", 1)[-1]
-        if child.tag.startswith(f"{{{_NS['ssv']}}}") and kind in ("Real", "Integer", "Boolean", "String", "Enumeration"):
+        if child.tag.startswith(f"{{{NAMESPACES['ssv']}}}") and kind in ("Real", "Integer", "Boolean", "String", "Enumeration"):
             text = doc.required(child, "value")
             try:
                 if kind == "Real":
@@ -100,10 +100,10 @@ def _parse_ssv_value(doc: _Document, element: ET.Element) -> tuple[str, object]:
 
 def _parameter_set(doc: _Document, parameter_set: ET.Element, prefix: str) -> dict[str, tuple[ET.Element, object]]:
     """Parameter name (binding prefix removed) -> (its element, its value)."""
-    if parameter_set.tag != _q("ssv", "ParameterSet"):
+    if parameter_set.tag != qualified("ssv", "ParameterSet"):
         raise SspError(f"{doc.where(parameter_set)}: expected <ssv:ParameterSet>")
     out: dict[str, tuple[ET.Element, object]] = {}
-    parameters = parameter_set.find(_q("ssv", "Parameters"))
+    parameters = parameter_set.find(qualified("ssv", "Parameters"))
     for element in (parameters if parameters is not None else ()):
         name = doc.required(element, "name")
         if prefix and name.startswith(prefix):
@@ -172,10 +172,10 @@ def load_ssp(path: str | os.PathLike, *, extract_dir: str | os.PathLike | None =
             raise SspError(f"SSP file '{path}' has no {SSD_NAME}; it holds {', '.join(sorted(members)) or 'nothing'}")
         doc = _Document(archive.read(SSD_NAME), f"{path.name}:{SSD_NAME}")
         root = doc.root
-        if root.tag != _q("ssd", "SystemStructureDescription"):
+        if root.tag != qualified("ssd", "SystemStructureDescription"):
             raise SspError(f"{doc.where(root)}: the root element must be <ssd:SystemStructureDescription> "
-                           f"of namespace {_NS['ssd']}")
-        system = root.find(_q("ssd", "System"))
+                           f"of namespace {NAMESPACES['ssd']}")
+        system = root.find(qualified("ssd", "System"))
         if system is None:
             raise SspError(f"{doc.where(root)} has no <ssd:System>")
         target_dir = _extract_dir(path, extract_dir)
@@ -199,9 +199,9 @@ def load_ssp(path: str | os.PathLike, *, extract_dir: str | os.PathLike | None =
             run, run_id=run_annotation.get("runId", run.run_id),
             algorithm=run_annotation.get("algorithm", run.algorithm),
             output_interval=int(run_annotation.get("outputInterval", "1")),
-            order=tuple(el.get("instance") for el in run_annotation.findall(_q("ecs", "Order"))) or run.order,
-            record=tuple((el.get("instance"), el.get("variable")) for el in run_annotation.findall(_q("ecs", "Record"))),
-            labels={el.get("name"): el.get("value") for el in run_annotation.findall(_q("ecs", "Label"))})
+            order=tuple(el.get("instance") for el in run_annotation.findall(qualified("ecs", "Order"))) or run.order,
+            record=tuple((el.get("instance"), el.get("variable")) for el in run_annotation.findall(qualified("ecs", "Record"))),
+            labels={el.get("name"): el.get("value") for el in run_annotation.findall(qualified("ecs", "Label"))})
     if restore_blocks and roles:
         run = _restore(run, roles, doc)
     elif roles and run_annotation is not None:
@@ -212,7 +212,7 @@ def load_ssp(path: str | os.PathLike, *, extract_dir: str | os.PathLike | None =
 
 def _read_components(doc, system, archive, members, target_dir):
     """Components (name -> extracted FMU path), their parameters, variables, roles and connectors."""
-    elements = system.find(_q("ssd", "Elements"))
+    elements = system.find(qualified("ssd", "Elements"))
     if elements is None:
         raise SspError(f"{doc.where(system)} has no <ssd:Elements>")
     base = PurePosixPath(".")
@@ -223,14 +223,14 @@ def _read_components(doc, system, archive, members, target_dir):
     roles: dict[str, str] = {}
     extracted: dict[str, Path] = {}
     for element in elements:
-        if element.tag != _q("ssd", "Component"):
+        if element.tag != qualified("ssd", "Component"):
             raise SspError(f"{doc.where(element)}: only <ssd:Component> elements (FMUs) are supported")
         name = doc.required(element, "name")
         if name in components:
             raise SspError(f"{doc.where(element)}: a component of this name is already defined")
-        mime = element.get("type", _FMU_MIME)
-        if mime != _FMU_MIME:
-            raise SspError(f"{doc.where(element)}: component type {mime!r} is not supported; expected {_FMU_MIME!r}")
+        mime = element.get("type", FMU_MIME)
+        if mime != FMU_MIME:
+            raise SspError(f"{doc.where(element)}: component type {mime!r} is not supported; expected {FMU_MIME!r}")
         source = doc.required(element, "source")
         member = _safe_member(doc, element, _archive_path(base, source))
         if member not in members:
@@ -247,11 +247,11 @@ def _read_components(doc, system, archive, members, target_dir):
                     shutil.copyfileobj(src, dst)
             extracted[member] = destination
         fmu_path = extracted[member]
-        variables, _description = _model_variables(fmu_path, doc.where(element))
+        variables, _description = model_variables(fmu_path, doc.where(element))
         components[name] = str(fmu_path)
         variables_of[name] = variables
         declared[name] = set()
-        connectors = element.find(_q("ssd", "Connectors"))
+        connectors = element.find(qualified("ssd", "Connectors"))
         for connector in (connectors if connectors is not None else ()):
             cname = doc.required(connector, "name")
             if cname not in variables:
@@ -264,10 +264,10 @@ def _read_components(doc, system, archive, members, target_dir):
                                f"variable's causality is {causality!r}")
             declared[name].add(cname)
         parameters[name] = _read_bindings(doc, element, name, archive, members, base, variables)
-        annotations = element.find(_q("ssd", "Annotations"))
+        annotations = element.find(qualified("ssd", "Annotations"))
         for annotation in (annotations if annotations is not None else ()):
             if annotation.get("type") == ANNOTATION_TYPE:
-                role = annotation.find(_q("ecs", "Role"))
+                role = annotation.find(qualified("ecs", "Role"))
                 if role is not None and role.get("kind") in ("saturation", "reference"):
                     roles[name] = role.get("kind")
     return components, parameters, variables_of, roles, declared
@@ -276,7 +276,7 @@ def _read_components(doc, system, archive, members, target_dir):
 def _read_bindings(doc, element, name, archive, members, base, variables) -> dict[str, object]:
     """A component's parameter values from its ``.ssv`` files and inline ``ssd:ParameterValues``."""
     values: dict[str, object] = {}
-    bindings = element.find(_q("ssd", "ParameterBindings"))
+    bindings = element.find(qualified("ssd", "ParameterBindings"))
     for binding in (bindings if bindings is not None else ()):
         prefix = binding.get("prefix", "")
         source = binding.get("source")
@@ -289,7 +289,7 @@ def _read_bindings(doc, element, name, archive, members, base, variables) -> dic
             entries = _parameter_set(ssv, ssv.root, prefix)
             where_doc = ssv
         else:
-            inline = binding.find(_q("ssd", "ParameterValues"))
+            inline = binding.find(qualified("ssd", "ParameterValues"))
             if inline is None or len(inline) == 0:
                 raise SspError(f"{doc.where(binding)} of component '{name}': neither 'source' nor "
                                f"<ssd:ParameterValues>")
@@ -305,7 +305,7 @@ def _read_bindings(doc, element, name, archive, members, base, variables) -> dic
 def _read_connections(doc, system, components, declared, variables_of) -> list[Connection]:
     """The connections, each end checked against the components, their connectors and FMUs."""
     out: list[Connection] = []
-    connections = system.find(_q("ssd", "Connections"))
+    connections = system.find(qualified("ssd", "Connections"))
     for element in (connections if connections is not None else ()):
         ends = []
         for side in ("start", "end"):
@@ -322,7 +322,7 @@ def _read_connections(doc, system, components, declared, variables_of) -> list[C
                                f"component '{component}'")
             ends.append((component, connector))
         for child in element:
-            if child.tag != _q("ssd", "Annotations"):
+            if child.tag != qualified("ssd", "Annotations"):
                 raise SspError(f"{doc.where(element)}: connection transformations (<{child.tag.split('}')[-1]}>) "
                                f"are not supported")
         out.append(Connection(ends[0], ends[1]))
@@ -331,16 +331,16 @@ def _read_connections(doc, system, components, declared, variables_of) -> list[C
 
 def _run_annotation(root: ET.Element) -> ET.Element | None:
     """Our ``ecs:Run`` annotation, if the file has one."""
-    annotations = root.find(_q("ssd", "Annotations"))
+    annotations = root.find(qualified("ssd", "Annotations"))
     for annotation in (annotations if annotations is not None else ()):
         if annotation.get("type") == ANNOTATION_TYPE:
-            return annotation.find(_q("ecs", "Run"))
+            return annotation.find(qualified("ecs", "Run"))
     return None
 
 
 def _read_experiment(doc, root) -> tuple[float, float, float | None]:
     """(start, stop, step from libcosim's annotation or None) of ``ssd:DefaultExperiment``."""
-    experiment = root.find(_q("ssd", "DefaultExperiment"))
+    experiment = root.find(qualified("ssd", "DefaultExperiment"))
     if experiment is None:
         raise SspError(f"{doc.where(root)} has no <ssd:DefaultExperiment> (start and stop time)")
 
@@ -358,7 +358,7 @@ def _read_experiment(doc, root) -> tuple[float, float, float | None]:
     start = number(experiment, "startTime", 0.0)
     stop = number(experiment, "stopTime")
     step = None
-    for algorithm in experiment.iter(_q("osp", "FixedStepAlgorithm")):
+    for algorithm in experiment.iter(qualified("osp", "FixedStepAlgorithm")):
         step = number(algorithm, "baseStepSize")
     return start, stop, step
 
@@ -376,7 +376,7 @@ def _componentized_order(run: RunConfig, roles: Mapping[str, str]) -> tuple[str,
             continue
         order.extend(s for s in feeds.get(name, ()) if s not in order)
         order.append(name)
-    return tuple(_with_references(order, references, run.algorithm))
+    return tuple(with_references(order, references, run.algorithm))
 
 
 def _restore(run: RunConfig, roles: Mapping[str, str], doc: _Document) -> RunConfig:
@@ -402,9 +402,9 @@ def _restore(run: RunConfig, roles: Mapping[str, str], doc: _Document) -> RunCon
                                f"{conn.target[0]}.{conn.target[1]} from '{output}' but its 'in{channel}' "
                                f"is not connected")
             p = params[instance]
-            lower, upper = float(p.get(f"lower{channel}", -_DBL_MAX)), float(p.get(f"upper{channel}", _DBL_MAX))
-            block = Saturation(lower=-math.inf if lower <= -_DBL_MAX else lower,
-                               upper=math.inf if upper >= _DBL_MAX else upper)
+            lower, upper = float(p.get(f"lower{channel}", -DBL_MAX)), float(p.get(f"upper{channel}", DBL_MAX))
+            block = Saturation(lower=-math.inf if lower <= -DBL_MAX else lower,
+                               upper=math.inf if upper >= DBL_MAX else upper)
             saturated.append((index, Connection(upstream, conn.target, block)))
         elif source_role == "reference":
             spec = params[conn.source[0]].get("signal")

@@ -7,8 +7,8 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from orchestrator.cosim.config import RunConfig
-from .schema import ScenarioError, _LineFinder, _did_you_mean, _join
-from .variants import _plant_variants
+from .schema import LineFinder, ScenarioError, did_you_mean, field_path
+from .variants import plant_axis_variants
 
 # --------------------------------------------------------------------------------------------
 # checks that need the FMUs' model descriptions
@@ -59,7 +59,7 @@ def check_against_model_descriptions(
     finder = None
     if scenario_file is not None:
         try:
-            finder = _LineFinder(Path(scenario_file).read_text(encoding="utf-8-sig"))
+            finder = LineFinder(Path(scenario_file).read_text(encoding="utf-8-sig"))
         except (OSError, UnicodeDecodeError):
             finder = None
 
@@ -73,7 +73,7 @@ def check_against_model_descriptions(
             cache[fmu_path] = describe(fmu_path)
         return cache[fmu_path]
 
-    known_variants = dict(_plant_variants()) if any("plant" in r.labels for r in runs) else {}
+    known_variants = dict(plant_axis_variants()) if any("plant" in r.labels for r in runs) else {}
     for run in runs:
         by_name = {fmu.name: fmu for fmu in run.fmus}
         variant = known_variants.get(run.labels.get("plant", ""), {})
@@ -86,7 +86,7 @@ def check_against_model_descriptions(
             if variable not in known:
                 listed = sorted(v for v, (c, _) in known.items() if not causalities or c in causalities)
                 add(where, f"{fmu_text} has no variable {variable!r}"
-                           f"{_did_you_mean(variable, known)}; its {role}s are {', '.join(listed)}")
+                           f"{did_you_mean(variable, known)}; its {role}s are {', '.join(listed)}")
                 return None
             causality, kind = known[variable]
             if causalities and causality not in causalities:
@@ -99,11 +99,11 @@ def check_against_model_descriptions(
             for parameter, value in fmu.parameters.items():
                 axis = f"{fmu.name}.{parameter}"
                 if axis in run.labels:
-                    where = _join("sweep", axis)
+                    where = field_path("sweep", axis)
                 elif parameter in variant and variant[parameter] == value:
                     where = "sweep.plant"
                 else:
-                    where = _join(_join(_join("fmus", fmu.name), "parameters"), parameter)
+                    where = field_path(field_path(field_path("fmus", fmu.name), "parameters"), parameter)
                 found = lookup(fmu.name, parameter, where, ("parameter", "input"), "parameter")
                 if found is not None:
                     allowed = _FMI_TYPES.get(found[1], ())
@@ -118,14 +118,14 @@ def check_against_model_descriptions(
                             add(where, f"instance '{fmu.name}' (FMU '{Path(fmu.path).name}'): parameter "
                                        f"{parameter!r} = {value!r} is {problem}")
         for index, connection in enumerate(run.connections):
-            where = _join("connections", index)
-            lookup(*connection.source, _join(where, "from"), ("output",), "output")
-            lookup(*connection.target, _join(where, "to"), ("input",), "input")
+            where = field_path("connections", index)
+            lookup(*connection.source, field_path(where, "from"), ("output",), "output")
+            lookup(*connection.target, field_path(where, "to"), ("input",), "input")
         for reference in run.references:
-            where = _join(_join("references", run.labels.get("reference", "")),
+            where = field_path(field_path("references", run.labels.get("reference", "")),
                           ".".join(reference.target))
             lookup(*reference.target, where, ("input",), "input")
         for index, variable in enumerate(run.record):
-            lookup(*variable, _join("simulation.record", index), (), "variable")
+            lookup(*variable, field_path("simulation.record", index), (), "variable")
     if problems:
         raise ScenarioError(scenario_file, problems)

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, Saturation
-from .parse import Scenario, _id_part, _saturation_label
+from .parse import Scenario, id_part, saturation_label
 from .schema import ScenarioError
 
 # --------------------------------------------------------------------------------------------
@@ -18,7 +18,7 @@ def run_of(scenario: Scenario, combination: Sequence[int], base_labels: Mapping[
     """The run at ``combination`` (one value index per axis of ``scenario.axes``); `expand_runs`
     and the lazy `orchestrator.scenario.run_space.RunSpace` build every run with it."""
     axes = scenario.axes
-    base_labels = _base_labels(scenario) if base_labels is None else base_labels
+    base_labels = default_labels(scenario) if base_labels is None else base_labels
     fmus = {fmu.name: (fmu.path, dict(fmu.parameters)) for fmu in scenario.fmus}
     block_level: Saturation | None = None
     reference_set = next(iter(scenario.reference_sets), None)
@@ -45,7 +45,7 @@ def run_of(scenario: Scenario, combination: Sequence[int], base_labels: Mapping[
         for c in scenario.connections)
     references = scenario.reference_sets.get(reference_set, ()) if reference_set else ()
     return RunConfig(
-        run_id="__".join(id_parts) if id_parts else _id_part(scenario.name),
+        run_id="__".join(id_parts) if id_parts else id_part(scenario.name),
         fmus=tuple(FmuInstance(name, path, params) for name, (path, params) in fmus.items()),
         connections=connections, references=tuple(references),
         start_time=scenario.start_time, stop_time=scenario.stop_time,
@@ -59,7 +59,7 @@ def expand_runs(scenario: Scenario) -> list[RunConfig]:
     varying fastest. Run ids join the axis values with ``__``; labels always hold controller,
     plant, saturation and reference (the fixed value where that axis is not swept)."""
     axes = scenario.axes
-    base_labels = _base_labels(scenario)
+    base_labels = default_labels(scenario)
     runs: list[RunConfig] = [run_of(scenario, combination, base_labels)
                              for combination in itertools.product(*(range(len(axis.values)) for axis in axes))]
     ids = [run.run_id for run in runs]
@@ -70,10 +70,10 @@ def expand_runs(scenario: Scenario) -> list[RunConfig]:
     return runs
 
 
-def _base_labels(scenario: Scenario) -> dict[str, str]:
+def default_labels(scenario: Scenario) -> dict[str, str]:
     by_name = {fmu.name: fmu for fmu in scenario.fmus}
     controller = by_name.get(scenario.controller_instance)
-    fixed_blocks = {_saturation_label(c.block) for c in scenario.connections if c.block is not None}
+    fixed_blocks = {saturation_label(c.block) for c in scenario.connections if c.block is not None}
     return {
         "controller": Path(controller.path).stem if controller else "",
         "plant": "nominal" if scenario.plant_instance in by_name else "",

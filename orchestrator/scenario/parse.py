@@ -16,9 +16,10 @@ from fmibuild import paths as _paths
 
 from orchestrator.cosim import references as _references
 from orchestrator.cosim.config import FmuInstance, Reference, Saturation
-from .schema import (BUILTIN_FMUS, ScenarioError, _Checker, _PARAMETER_AXIS, _STEP_TOLERANCE, _TREE,
-                     _VARIABLE, _did_you_mean, _join, _key, _walk)
-from .variants import LAZY_MONTE_CARLO_FROM, _Chain, _MonteCarloAxis, _monte_carlo, _plant_variants
+from .schema import (BUILTIN_FMUS, Checker, PARAMETER_AXIS_PATTERN, SCHEMA_TREE, STEP_TOLERANCE,
+                     ScenarioError, VARIABLE_PATTERN, check_structure, did_you_mean, field_path, toml_key)
+from .variants import (ChainedSequence, LAZY_MONTE_CARLO_FROM, MonteCarloAxis, monte_carlo_robots,
+                       plant_axis_variants)
 
 # --------------------------------------------------------------------------------------------
 # the parsed scenario
@@ -107,7 +108,7 @@ def parse_scenario(text: str, path: str | Path, fmu_dir: str | Path | None = Non
     """Validate scenario ``text`` as if read from ``path`` (relative paths resolve beside it)."""
     path = Path(path)
     text = text.removeprefix("\ufeff")  # a UTF-8 byte-order mark, as load_scenario
-    check = _Checker(str(path), text)
+    check = Checker(str(path), text)
     try:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -118,11 +119,11 @@ def parse_scenario(text: str, path: str | Path, fmu_dir: str | Path | None = Non
         where = ""
         if twice:
             keys = [k.strip().strip("'\"") for k in twice.group(1).split(",") if k.strip()]
-            where = ".".join(_key(k) for k in keys)
+            where = ".".join(toml_key(k) for k in keys)
             hint = " (duplicate instance name)" if keys and keys[0] == "fmus" else ""
             raise ScenarioError(path, [(where, line, f"declared twice{hint}")]) from None
         raise ScenarioError(path, [(where, line, f"not valid TOML: {message}")]) from None
-    _walk(document, _TREE, "", check)
+    check_structure(document, SCHEMA_TREE, "", check)
     check.raise_if_any()
     scenario = _Builder(document, path, _paths.fmu_dir(fmu_dir), check_files,
                         check).build()
@@ -132,11 +133,11 @@ def parse_scenario(text: str, path: str | Path, fmu_dir: str | Path | None = Non
 
 
 def _resolve_fmu(value: str, where: str, base: Path, fmu_dir: Path, check_files: bool,
-                 check: _Checker) -> str | None:
+                 check: Checker) -> str | None:
     if value in BUILTIN_FMUS or ("/" not in value and not value.endswith(".fmu")):
         candidate = fmu_dir / f"{value}.fmu"
         if value not in BUILTIN_FMUS and not candidate.is_file():
-            check.error(where, f"unknown FMU {value!r}{_did_you_mean(value, BUILTIN_FMUS)}; expected "
+            check.error(where, f"unknown FMU {value!r}{did_you_mean(value, BUILTIN_FMUS)}; expected "
                                f"a built-in name ({', '.join(BUILTIN_FMUS)}) or a path to a .fmu file")
             return None
         if check_files and not candidate.is_file():
@@ -157,22 +158,22 @@ def _resolve_fmu(value: str, where: str, base: Path, fmu_dir: Path, check_files:
     return str(candidate.resolve())
 
 
-def _variable(value: str, where: str, instances: Iterable[str], check: _Checker
+def _variable(value: str, where: str, instances: Iterable[str], check: Checker
               ) -> tuple[str, str] | None:
-    match = _VARIABLE.match(value)
+    match = VARIABLE_PATTERN.match(value)
     if not match:
         check.error(where, f"expected \"instance.variable\" (e.g. \"plant.y1\"); got {value!r}")
         return None
     instance, variable = match.group(1), match.group(2)
     names = list(instances)
     if instance not in names:
-        check.error(where, f"unknown instance {instance!r} in {value!r}{_did_you_mean(instance, names)}; "
+        check.error(where, f"unknown instance {instance!r} in {value!r}{did_you_mean(instance, names)}; "
                            f"instances are {', '.join(names)}")
         return None
     return instance, variable
 
 
-def _saturation_block(value: object, where: str, check: _Checker) -> Saturation | None:
+def _saturation_block(value: object, where: str, check: Checker) -> Saturation | None:
     """A Saturation from a table {lower, upper, rate_limit} (types already checked)."""
     assert isinstance(value, dict)
     lower = float(value.get("lower", -math.inf))
@@ -182,7 +183,7 @@ def _saturation_block(value: object, where: str, check: _Checker) -> Saturation 
         check.error(where, "lower and upper must be numbers, not nan")
         return None
     if lower > upper:
-        check.error(_join(where, "lower"), f"must be <= upper ({upper:g}); got {lower:g}")
+        check.error(field_path(where, "lower"), f"must be <= upper ({upper:g}); got {lower:g}")
         return None
     if "lower" not in value and "upper" not in value and rate is None:
         check.error(where, "a saturation table needs lower, upper or rate_limit; got an empty table")
@@ -194,7 +195,7 @@ def _format_number(value: float) -> str:
     return format(value, "g")
 
 
-def _saturation_label(block: Saturation | None) -> str:
+def saturation_label(block: Saturation | None) -> str:
     if block is None:
         return "none"
     if block.lower == -block.upper and math.isfinite(block.upper):
@@ -206,17 +207,17 @@ def _saturation_label(block: Saturation | None) -> str:
     return label
 
 
-def _id_part(text: str) -> str:
+def id_part(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._=+-]", "_", text)
 
 
 class _Builder:
     """Checks the meaning of a structurally valid document, section by section, into a Scenario.
 
-    Every problem goes to the shared `_Checker`; `build` returns None when there was any.
+    Every problem goes to the shared `Checker`; `build` returns None when there was any.
     """
 
-    def __init__(self, doc: dict, path: Path, fmu_dir: Path, check_files: bool, check: _Checker):
+    def __init__(self, doc: dict, path: Path, fmu_dir: Path, check_files: bool, check: Checker):
         self.doc, self.path, self.fmu_dir, self.check_files, self.check = (
             doc, path, fmu_dir, check_files, check)
         self.base = path.resolve().parent
@@ -236,7 +237,7 @@ class _Builder:
             return False
         for index, value in enumerate(values):
             if value in values[:index]:
-                self.check.error(_join(where, index), f"value {value!r} appears twice in the axis")
+                self.check.error(field_path(where, index), f"value {value!r} appears twice in the axis")
                 return False
         return True
 
@@ -256,7 +257,7 @@ class _Builder:
             check.error("simulation.stop_time", f"must be > start_time ({start:g}); got {stop:g}")
         elif step > 0:
             n = (stop - start) / step
-            if abs(n - round(n)) > _STEP_TOLERANCE * max(1.0, abs(n)):
+            if abs(n - round(n)) > STEP_TOLERANCE * max(1.0, abs(n)):
                 check.error("simulation.step_size",
                             f"(stop_time - start_time) / step_size must be an integer within 1e-9; "
                             f"got ({stop:g} - {start:g}) / {step:g} = {n!r}")
@@ -271,12 +272,12 @@ class _Builder:
             if "controller" in self.sweep else None
         instances = []
         for instance, spec in table.items():
-            where = _join("fmus", instance)
-            resolved = self.fmu(spec["fmu"], _join(where, "fmu"), instance != filled_slot)
+            where = field_path("fmus", instance)
+            resolved = self.fmu(spec["fmu"], field_path(where, "fmu"), instance != filled_slot)
             parameters = dict(spec.get("parameters", {}))
             for name, value in parameters.items():
                 if isinstance(value, float) and not math.isfinite(value):
-                    self.check.error(_join(_join(where, "parameters"), name),
+                    self.check.error(field_path(field_path(where, "parameters"), name),
                                      f"must be a finite number; got {value!r}")
             instances.append(FmuInstance(instance, resolved or spec["fmu"], parameters))
         self.names = [fmu.name for fmu in instances]
@@ -285,15 +286,15 @@ class _Builder:
     def connections(self) -> list[ScenarioConnection]:
         connections = []
         for index, spec in enumerate(self.doc.get("connections", [])):
-            where = _join("connections", index)
-            source = _variable(spec["from"], _join(where, "from"), self.names, self.check)
-            target = _variable(spec["to"], _join(where, "to"), self.names, self.check)
+            where = field_path("connections", index)
+            source = _variable(spec["from"], field_path(where, "from"), self.names, self.check)
+            target = _variable(spec["to"], field_path(where, "to"), self.names, self.check)
             saturation = spec.get("saturation", "none")
-            block = _saturation_block(saturation, _join(where, "saturation"), self.check) \
+            block = _saturation_block(saturation, field_path(where, "saturation"), self.check) \
                 if isinstance(saturation, dict) else None
             if target is not None:
                 if target in self.targets:
-                    self.check.error(_join(where, "to"),
+                    self.check.error(field_path(where, "to"),
                                      f"input {spec['to']!r} is already driven by "
                                      f"{self.targets[target]}; an input takes one connection")
                 else:
@@ -305,12 +306,12 @@ class _Builder:
     def reference_sets(self) -> dict[str, tuple[Reference, ...]]:
         sets: dict[str, tuple[Reference, ...]] = {}
         for set_name, entries in self.doc.get("references", {}).items():
-            where_set = _join("references", set_name)
+            where_set = field_path("references", set_name)
             if not entries:
                 self.check.error(where_set, "a reference set needs at least one input")
             items = []
             for target_text, spec in entries.items():
-                item = self.reference(_join(where_set, target_text), target_text, spec)
+                item = self.reference(field_path(where_set, target_text), target_text, spec)
                 if item is not None:
                     items.append(item)
             sets[set_name] = tuple(items)
@@ -327,7 +328,7 @@ class _Builder:
             normalized = _references.validate_params(spec["kind"], params, base_dir=self.base)
         except _references.SignalError as exc:
             bad = re.search(r"parameter '([^']+)'", str(exc)) or re.search(r"'([^']+)' must", str(exc))
-            self.check.error(_join(where, bad.group(1)) if bad and bad.group(1) in params else where,
+            self.check.error(field_path(where, bad.group(1)) if bad and bad.group(1) in params else where,
                              str(exc))
             return None
         return None if target is None else Reference(target, spec["kind"], normalized)
@@ -335,10 +336,10 @@ class _Builder:
     def record(self) -> list[tuple[str, str]]:
         record: list[tuple[str, str]] = []
         for index, item in enumerate(self.sim.get("record", [])):
-            variable = _variable(item, _join("simulation.record", index), self.names, self.check)
+            variable = _variable(item, field_path("simulation.record", index), self.names, self.check)
             if variable is not None:
                 if variable in record:
-                    self.check.error(_join("simulation.record", index), f"{item!r} is listed twice")
+                    self.check.error(field_path("simulation.record", index), f"{item!r} is listed twice")
                 record.append(variable)
         return record
 
@@ -347,8 +348,8 @@ class _Builder:
         order = list(self.sim.get("order", names))
         for index, item in enumerate(order):
             if item not in names:
-                self.check.error(_join("simulation.order", index),
-                                 f"unknown instance {item!r}{_did_you_mean(item, names)}; "
+                self.check.error(field_path("simulation.order", index),
+                                 f"unknown instance {item!r}{did_you_mean(item, names)}; "
                                  f"instances are {', '.join(names)}")
         if "order" in self.sim and sorted(order) != sorted(names) and all(i in names for i in order):
             self.check.error("simulation.order", f"must list every instance once: "
@@ -364,7 +365,7 @@ class _Builder:
         if axis in self.sweep and instance not in self.names:
             self.check.error(f"sweep.{key}" if key in self.sweep else f"sweep.{axis}",
                              f"the {axis} axis fills instance {instance!r}, which is not in [fmus]"
-                             f"{_did_you_mean(instance, self.names)}; instances are "
+                             f"{did_you_mean(instance, self.names)}; instances are "
                              f"{', '.join(self.names)}")
         return instance
 
@@ -372,26 +373,26 @@ class _Builder:
         values = self.sweep["controller"]
         if not self.unique(values, "sweep.controller"):
             return None
-        resolved = [self.fmu(v, _join("sweep.controller", i)) for i, v in enumerate(values)]
+        resolved = [self.fmu(v, field_path("sweep.controller", i)) for i, v in enumerate(values)]
         labels = [Path(v).stem if v.endswith(".fmu") else v for v in values]
         for index, label in enumerate(labels):
             if labels.index(label) != index:
-                self.check.error(_join("sweep.controller", index),
+                self.check.error(field_path("sweep.controller", index),
                                  f"{values[index]!r} has the same name {label!r} as "
                                  f"{values[labels.index(label)]!r}; run ids would collide")
         return SweepAxis("controller", "sweep.controller",
                          tuple(r or v for r, v in zip(resolved, values)), tuple(labels),
-                         tuple(_id_part(label) for label in labels))
+                         tuple(id_part(label) for label in labels))
 
     def plant_axis(self) -> SweepAxis | None:
         raw = self.sweep["plant"]
         items = [raw] if isinstance(raw, str) else list(raw)
-        known = _plant_variants()
+        known = plant_axis_variants()
         by_name = dict(known)
         variants: list[tuple[str, dict]] = []
         lazy: list[tuple[str, int, int]] = []  # (where, n, seed) of large monte_carlo items
         for index, item in enumerate(items):
-            where = "sweep.plant" if isinstance(raw, str) else _join("sweep.plant", index)
+            where = "sweep.plant" if isinstance(raw, str) else field_path("sweep.plant", index)
             if item == "all":
                 variants.extend(known)
             elif item.startswith("monte_carlo"):
@@ -404,14 +405,14 @@ class _Builder:
                     lazy.append((where, int(match.group(1)), int(match.group(2))))
                     continue
                 try:
-                    variants.extend(_monte_carlo(int(match.group(1)), int(match.group(2))))
+                    variants.extend(monte_carlo_robots(int(match.group(1)), int(match.group(2))))
                 except ValueError as exc:
                     self.check.error(where, f"{item!r} cannot be expanded: {exc}")
             elif item in by_name:
                 variants.append((item, by_name[item]))
             else:
                 self.check.error(where, f"unknown plant variant {item!r}"
-                                        f"{_did_you_mean(item, by_name)}; expected \"all\", "
+                                        f"{did_you_mean(item, by_name)}; expected \"all\", "
                                         f"\"monte_carlo:N:seed\" or one of {', '.join(by_name)}")
         names = [name for name, _ in variants]
         if lazy:
@@ -419,7 +420,7 @@ class _Builder:
         if not self.unique(names, "sweep.plant"):
             return None
         return SweepAxis("plant", "sweep.plant", tuple(params for _, params in variants),
-                         tuple(names), tuple(_id_part(name) for name in names))
+                         tuple(names), tuple(id_part(name) for name in names))
 
     def _lazy_plant_axis(self, variants: list[tuple[str, dict]], lazy: list[tuple[str, int, int]]
                          ) -> SweepAxis | None:
@@ -435,57 +436,57 @@ class _Builder:
         names = [name for name, _ in variants]
         if names and not self.unique(names, "sweep.plant"):
             return None
-        values = _Chain([tuple(params for _, params in variants),
-                         *(_MonteCarloAxis(n, seed, "values") for _, n, seed in lazy)])
-        labels = _Chain([tuple(names), *(_MonteCarloAxis(n, seed, "names") for _, n, seed in lazy)])
-        id_parts = _Chain([tuple(_id_part(name) for name in names),
-                           *(_MonteCarloAxis(n, seed, "names") for _, n, seed in lazy)])
+        values = ChainedSequence([tuple(params for _, params in variants),
+                         *(MonteCarloAxis(n, seed, "values") for _, n, seed in lazy)])
+        labels = ChainedSequence([tuple(names), *(MonteCarloAxis(n, seed, "names") for _, n, seed in lazy)])
+        id_parts = ChainedSequence([tuple(id_part(name) for name in names),
+                           *(MonteCarloAxis(n, seed, "names") for _, n, seed in lazy)])
         return SweepAxis("plant", "sweep.plant", values, labels, id_parts)
 
     def saturation_axis(self) -> SweepAxis | None:
         levels: list[SaturationLevel] = []
         for index, item in enumerate(self.sweep["saturation"]):
-            where = _join("sweep.saturation", index)
+            where = field_path("sweep.saturation", index)
             if isinstance(item, str):  # "none", the only word the schema lets through
                 levels.append(SaturationLevel("none", None))
             elif isinstance(item, dict):
                 block = _saturation_block(item, where, self.check)
                 if block is not None:
-                    levels.append(SaturationLevel(_saturation_label(block), block))
+                    levels.append(SaturationLevel(saturation_label(block), block))
             elif not (item > 0 and math.isfinite(item)):
                 self.check.error(where, f"a level x means [-x, +x] and must be a finite number > 0; "
                                         f"got {item!r}")
             else:
                 block = Saturation(lower=-float(item), upper=float(item))
-                levels.append(SaturationLevel(_saturation_label(block), block))
+                levels.append(SaturationLevel(saturation_label(block), block))
         labels = [level.label for level in levels]
         if not self.unique(labels, "sweep.saturation"):
             return None
         return SweepAxis("saturation", "sweep.saturation", tuple(lv.block for lv in levels),
-                         tuple(labels), tuple("sat" + _id_part(label) for label in labels))
+                         tuple(labels), tuple("sat" + id_part(label) for label in labels))
 
     def reference_axis(self, sets: Mapping[str, object]) -> SweepAxis | None:
         values = self.sweep["reference"]
         unknown = [(i, v) for i, v in enumerate(values) if v not in sets]
         for index, value in unknown:
-            self.check.error(_join("sweep.reference", index),
-                             f"unknown reference set {value!r}{_did_you_mean(value, sets)}; "
+            self.check.error(field_path("sweep.reference", index),
+                             f"unknown reference set {value!r}{did_you_mean(value, sets)}; "
                              f"[references] has {', '.join(sets) or 'no sets'}")
         if unknown or not self.unique(values, "sweep.reference"):
             return None
         return SweepAxis("reference", "sweep.reference", tuple(values), tuple(values),
-                         tuple(_id_part(v) for v in values))
+                         tuple(id_part(v) for v in values))
 
     def parameter_axes(self) -> list[SweepAxis]:
-        keys = [k for k in self.sweep if _PARAMETER_AXIS.fullmatch(k)]
+        keys = [k for k in self.sweep if PARAMETER_AXIS_PATTERN.fullmatch(k)]
         short_names = [k.split(".", 1)[1] for k in keys]
         axes = []
         for key in keys:
-            where = _join("sweep", key)
+            where = field_path("sweep", key)
             instance, parameter = key.split(".", 1)
             if instance not in self.names:
                 self.check.error(where, f"unknown instance {instance!r}"
-                                        f"{_did_you_mean(instance, self.names)}; instances are "
+                                        f"{did_you_mean(instance, self.names)}; instances are "
                                         f"{', '.join(self.names)}")
                 continue
             values = self.sweep[key]
@@ -493,7 +494,7 @@ class _Builder:
                      _format_number(v) if isinstance(v, float) else str(v) for v in values]
             for index, value in enumerate(values):
                 if isinstance(value, float) and not math.isfinite(value):
-                    self.check.error(_join(where, index), f"must be a finite number; got {value!r}")
+                    self.check.error(field_path(where, index), f"must be a finite number; got {value!r}")
             if not self.unique(texts, where):
                 continue
             numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
@@ -503,7 +504,7 @@ class _Builder:
                 continue
             label_name = parameter if short_names.count(parameter) == 1 else key
             axes.append(SweepAxis(key, where, tuple(values), tuple(texts),
-                                  tuple(_id_part(f"{label_name}={t}") for t in texts)))
+                                  tuple(id_part(f"{label_name}={t}") for t in texts)))
         return axes
 
     def axes(self, connections: Sequence[ScenarioConnection],

@@ -19,7 +19,7 @@ from typing import Iterator
 
 from orchestrator.cosim.config import RunConfig
 
-from .expand import _base_labels, run_of
+from .expand import default_labels, run_of
 
 __all__ = ["RunSpace", "CHECK_EVERY_RUN_UP_TO"]
 
@@ -32,7 +32,7 @@ class RunSpace(Sequence):
     def __init__(self, scenario):
         self.scenario = scenario
         self.sizes = tuple(len(axis.values) for axis in scenario.axes)
-        self._base_labels = _base_labels(scenario)
+        self._base_labels = default_labels(scenario)
         total = 1
         for size in self.sizes:
             total *= size

@@ -18,9 +18,9 @@ from orchestrator.cosim.config import ALGORITHMS
 #: FMU names a scenario may give without a path (looked up in the FMU folder).
 BUILTIN_FMUS: tuple[str, ...] = ("DiamondRobot", *CONTROLLER_NAMES, "Saturation")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_VARIABLE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.\[\]]*)$")
-_PARAMETER_AXIS = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_.\[\]]*$")
-_STEP_TOLERANCE = 1e-9
+VARIABLE_PATTERN = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.\[\]]*)$")
+PARAMETER_AXIS_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_.\[\]]*$")
+STEP_TOLERANCE = 1e-9
 
 
 class ScenarioError(ValueError):
@@ -118,7 +118,7 @@ SCHEMA: tuple[Field, ...] = (
           key_pattern=r"[A-Za-z0-9_][A-Za-z0-9_+-]*"),
     Field("references.<set>.<input>", ("table",),
           "The signal driving input \"instance.variable\": kind plus its parameters "
-          "(see Reference kinds).", key_pattern=_VARIABLE.pattern[1:-1], open=True),
+          "(see Reference kinds).", key_pattern=VARIABLE_PATTERN.pattern[1:-1], open=True),
     Field("references.<set>.<input>.kind", ("string",), "Kind of signal.", required=True,
           allowed=tuple(_references.KINDS)),
     Field("sweep", ("table",), "Sweep axes; runs are their cartesian product.", default={}),
@@ -145,7 +145,7 @@ SCHEMA: tuple[Field, ...] = (
     Field("sweep.reference[]", ("string",), "A reference set name."),
     Field("sweep.<instance.parameter>", ("array",),
           "Values of one FMU parameter, key quoted: \"plant.Kp1\" = [30.0, 32.32].",
-          key_pattern=_PARAMETER_AXIS.pattern[1:-1]),
+          key_pattern=PARAMETER_AXIS_PATTERN.pattern[1:-1]),
     Field("sweep.<instance.parameter>[]", ("number", "integer", "boolean", "string"), "One value."),
 )
 
@@ -182,7 +182,7 @@ def _schema_tree() -> _Node:
     return root
 
 
-_TREE = _schema_tree()
+SCHEMA_TREE = _schema_tree()
 _TYPE_NAMES = {"string": "a string", "number": "a number", "integer": "an integer",
                "boolean": "true or false", "table": "a table", "array": "an array"}
 
@@ -208,17 +208,17 @@ def _type_ok(value: object, types: tuple[str, ...]) -> bool:
     return actual in types or (actual == "integer" and "number" in types)
 
 
-def _key(name: str) -> str:
+def toml_key(name: str) -> str:
     return name if _NAME.match(name) else '"' + name.replace('"', '\\"') + '"'
 
 
-def _join(path: str, key: str | int) -> str:
+def field_path(path: str, key: str | int) -> str:
     if isinstance(key, int):
         return f"{path}[{key}]"
-    return f"{path}.{_key(key)}" if path else _key(key)
+    return f"{path}.{toml_key(key)}" if path else toml_key(key)
 
 
-def _did_you_mean(word: str, choices: Iterable[str]) -> str:
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
     choices = list(choices)
     close = difflib.get_close_matches(word, choices, n=1, cutoff=0.6) or \
         [c for c in choices if word and c.lower().startswith(word.lower())][:1]
@@ -245,7 +245,7 @@ def _path_parts(path: str) -> list[str | int]:
     return parts
 
 
-class _LineFinder:
+class LineFinder:
     """Maps field paths to line numbers by scanning the text for table headers and keys."""
 
     def __init__(self, text: str):
@@ -297,12 +297,12 @@ class _LineFinder:
         return best
 
 
-class _Checker:
+class Checker:
     """Collects problems with their field paths and lines, raised together as one ScenarioError."""
 
     def __init__(self, file: str | None, text: str):
         self.file = file
-        self.finder = _LineFinder(text)
+        self.finder = LineFinder(text)
         self.problems: list[tuple[str, int | None, str]] = []
 
     def error(self, path: str, message: str) -> None:
@@ -313,7 +313,7 @@ class _Checker:
             raise ScenarioError(self.file, self.problems)
 
 
-def _walk(value: object, node: _Node, path: str, check: _Checker) -> None:
+def check_structure(value: object, node: _Node, path: str, check: Checker) -> None:
     spec = node.spec
     if spec is not None and not _type_ok(value, spec.types):
         expected = " or ".join(_TYPE_NAMES.get(t, t) for t in spec.types)
@@ -326,7 +326,7 @@ def _walk(value: object, node: _Node, path: str, check: _Checker) -> None:
     if spec is not None and spec.allowed and isinstance(value, str) and "string" in spec.types:
         if value not in spec.allowed:
             check.error(path, f"expected one of {', '.join(map(str, spec.allowed))}; got {value!r}"
-                        + _did_you_mean(value, map(str, spec.allowed)))
+                        + did_you_mean(value, map(str, spec.allowed)))
             return
     if spec is not None and spec.minimum is not None and _toml_type(value) in ("integer", "number"):
         bad = value <= spec.minimum if spec.exclusive_minimum else value < spec.minimum
@@ -337,35 +337,35 @@ def _walk(value: object, node: _Node, path: str, check: _Checker) -> None:
     if isinstance(value, dict) and (node.children or node.wildcard):
         for key, item in value.items():
             if key in node.children:
-                _walk(item, node.children[key], _join(path, key), check)
+                check_structure(item, node.children[key], field_path(path, key), check)
             elif node.wildcard is not None and node.wildcard.spec is not None and re.fullmatch(
                     node.wildcard.spec.key_pattern or r".+", key):
-                _walk(item, node.wildcard, _join(path, key), check)
+                check_structure(item, node.wildcard, field_path(path, key), check)
             elif spec is not None and spec.open:
                 continue
             else:
                 choices = list(node.children)
-                hint = _did_you_mean(key, choices)
+                hint = did_you_mean(key, choices)
                 if node.wildcard is not None and node.wildcard.spec is not None:
                     wild = node.wildcard.spec
                     like = wild.path.rsplit(".", 1)[-1]
                     dotted = (f" (an unquoted dotted key? quote it: \"{key}.{next(iter(item))}\")"
                               if isinstance(item, dict) and item and "\\." in (wild.key_pattern or "")
                               else "")
-                    check.error(_join(path, key),
+                    check.error(field_path(path, key),
                                 f"unknown key {key!r}{hint}; expected one of {', '.join(choices)} "
                                 f"or a key {like} matching {wild.key_pattern}{dotted}" if choices else
                                 f"invalid key {key!r}; expected a key {like} matching "
                                 f"{wild.key_pattern}{dotted}")
                 else:
-                    check.error(_join(path, key),
+                    check.error(field_path(path, key),
                                 f"unknown key {key!r}{hint}; expected one of {', '.join(choices)}")
         for key, child in node.children.items():
             if child.spec is not None and child.spec.required and key not in value:
-                check.error(_join(path, key), f"is required ({child.spec.description})")
+                check.error(field_path(path, key), f"is required ({child.spec.description})")
     if isinstance(value, list) and node.items is not None:
         for index, item in enumerate(value):
-            _walk(item, node.items, _join(path, index), check)
+            check_structure(item, node.items, field_path(path, index), check)
 
 
 # --------------------------------------------------------------------------------------------

@@ -7,15 +7,15 @@ from typing import Sequence
 from plant_fmu.variants import iter_monte_carlo_variants, monte_carlo_variants, plant_variants
 
 
-def _plant_variants() -> list[tuple[str, dict]]:
+def plant_axis_variants() -> list[tuple[str, dict]]:
     return [(name, dict(params)) for name, params in plant_variants()]
 
 
-def _monte_carlo(n: int, seed: int) -> list[tuple[str, dict]]:
+def monte_carlo_robots(n: int, seed: int) -> list[tuple[str, dict]]:
     return [(name, dict(params)) for name, params in monte_carlo_variants(n, seed)]
 
 
-class _MonteCarloAxis(Sequence):
+class MonteCarloAxis(Sequence):
     """The robots of ``monte_carlo:n:seed`` drawn on demand (plant_fmu.variants.iter_monte_carlo_variants):
     index i is reached by drawing forward from the last one asked for (from the start when going
     back), so a sweep iterating its runs in order draws each robot once per pass; ``part`` picks
@@ -61,7 +61,7 @@ class _MonteCarloAxis(Sequence):
         self.__init__(state["n"], state["seed"], state["part"])
 
 
-class _Chain(Sequence):
+class ChainedSequence(Sequence):
     """Sequences one after the other, indexed without copying them (a lazy Monte Carlo part stays lazy)."""
 
     def __init__(self, parts):
