@@ -4,7 +4,7 @@ Kept FMU-side (stdlib only) because the slave base writes the model description 
 """
 from __future__ import annotations
 
-__all__ = ["UNIT_EXPONENTS", "is_known_unit"]
+__all__ = ["UNIT_EXPONENTS"]
 
 # unit name -> exponents of the SI base units (FMI 2.0 <BaseUnit> attributes). "1" is dimensionless.
 UNIT_EXPONENTS: dict[str, dict[str, int]] = {
@@ -22,7 +22,3 @@ UNIT_EXPONENTS: dict[str, dict[str, int]] = {
     "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
 }
 
-
-def is_known_unit(unit: str) -> bool:
-    """True if `unit` has a definition that the model description can declare."""
-    return unit in UNIT_EXPONENTS
