@@ -102,11 +102,11 @@ def sampling_note(preset: str, continuous: Mapping[tuple[str, str], float], rows
 
 
 def large_step_note(small_rows: Sequence[Mapping], large_rows: Sequence[Mapping], windup: Mapping,
-                    steps: Mapping[str, float]) -> str:
+                    steps: Mapping[str, float], paper_step: float = 0.1) -> str:
     """Which steps the paper's Figs. 9 and 11 most likely show: how much the tightest limit acts and what it
-    does to the overshoot with the paper sweep's step and with the large ``steps`` {channel: rad} (H∞ and
-    reduced μ, all robots), and what holding the slow modes while clipped does on the linear nominal loop
-    (``windup``)."""
+    does to the overshoot with the paper sweep's step (``paper_step`` rad) and with the large ``steps``
+    {channel: rad} (H∞ and reduced μ, all robots), and what holding the slow modes while clipped does on the
+    linear nominal loop (``windup``)."""
     spec = ("Hinf", "MuReduced")
 
     def pick(rows, saturation):
@@ -134,7 +134,7 @@ def large_step_note(small_rows: Sequence[Mapping], large_rows: Sequence[Mapping]
     singular = math.degrees(workspace_limits(sheet.proximal_arc, sheet.distal_arc)[1])
     taken = ", ".join(f"{value:+g} rad on {_SYMBOL[0] if ch == 'phi' else _SYMBOL[1]}" for ch, value in steps.items())
     return (f"Step size. The paper's Sec. V and the captions of Figs. 9, 11 and 14 say unit step; scenarios/paper.toml "
-            f"steps by 0.1 rad, and the ±{limit} rad limit then clips at most {small_clip:.2g} % of the H∞ and "
+            f"steps by {paper_step:g} rad, and the ±{limit} rad limit then clips at most {small_clip:.2g} % of the H∞ and "
             f"reduced-μ samples (worst overshoot {small_os:.1f} %). With the largest steps the workspace allows "
             f"({taken}; scenarios/paper_large_step.toml) it clips up to {large_clip:.2g} % and the worst overshoot "
             f"over the {ROBOTS} robots is {large_os:.1f} %, against {free_os:.1f} % without a limit, where the command "

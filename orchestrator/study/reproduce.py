@@ -316,8 +316,10 @@ def _large_step_stage(rep: _Report, preset: str, summary, fmus: Path, scenario: 
         rep.designs, preset, steps, limits, DESIGN_SAMPLE_TIME))
     rep.claims += step_spec_claims(preset, rows, source=source, study="large", summary=summary, windup=windup)
     rep.claims += saturation_claims(preset, rows, source=source, study="large steps from rest")
-    rep.claims += step_size_claims(preset, reference_steps(paper_sweep.results), steps, limits, source=source)
-    rep.details.append(large_step_note(paper_rows, rows, windup, steps))
+    paper_steps = reference_steps(paper_sweep.results)
+    rep.claims += step_size_claims(preset, paper_steps, steps, limits, source=source)
+    rep.details.append(large_step_note(paper_rows, rows, windup, steps,
+                                       max((abs(v) for v in paper_steps.values()), default=0.0)))
     rep.figure_list += rep.stages.run(f"large-step sweep figures ({preset})",
                                       lambda: large_step_figure_set(preset, sweep, table, rep.figures))
     rep.sweep_names.append(f"{scenario.name}, from rest with the largest steps, with the {preset} controllers "
