@@ -109,6 +109,7 @@ def test_a_shipped_fmu_is_checked_against_its_sha256(tmp_path):
 
 def test_an_unreachable_scheduler_is_named_by_the_sweep_command(tmp_path, capsys):
     import dask
+    import distributed  # noqa: F401 - its config first: leaving dask.config.set would drop what it adds meanwhile
 
     build_toy_robot(tmp_path, "DS")
     build_toy_controller(tmp_path, "DS")
