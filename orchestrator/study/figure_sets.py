@@ -1,8 +1,7 @@
 """The report's figures: which are drawn from a design or a sweep, with titles in words.
 
-Each function draws one set into ``figures/`` (PNG and PDF) on the cores — one figure per task,
-`orchestrator.results.forked.in_processes`, whose forked processes inherit the data — and returns its
-`Figure` entries in order: the design figures of a preset (Figs. 4, 6, 8, 10, 12, 13, by
+Each function draws one set into ``figures/`` (PNG and PDF), one figure per task (`_draw`), and
+returns its `Figure` entries in order: the design figures of a preset (Figs. 4, 6, 8, 10, 12, 13, by
 `design_figures`), the step families and the PID comparison of a sweep (Figs. 9, 11, 14, by
 `orchestrator.results.plots`).
 """
@@ -30,8 +29,16 @@ def _limit(saturation: str) -> str:
     return "no saturation" if saturation == "none" else f"saturation ±{saturation} rad"
 
 
+def _draw(tasks) -> list[Figure]:
+    """Run the one-figure tasks here, in order. Drawing them in forked processes
+    (`orchestrator.results.forked.in_processes`) was measured slower inside ``eyecosim reproduce`` (three
+    runs at load 5–7: sweep figures 6–8 s against 3.6–3.8 s, design figures 17–22 s against 11–16 s), so
+    the tasks stay serial; they are independent, so that can change without touching the sets."""
+    return [task() for task in tasks]
+
+
 def _task(draw, figure: Figure):
-    """A zero-argument task that draws one figure and returns its entry (`in_processes` runs the tasks)."""
+    """A zero-argument task that draws one figure and returns its entry."""
     def run() -> Figure:
         draw()
         return figure
@@ -40,8 +47,6 @@ def _task(draw, figure: Figure):
 
 def design_figure_set(preset: str, design, designs: Path, figures: Path) -> list[Figure]:
     """Figs. 4, 6, 8, 10, 12, 13 of one preset (from its problem, summary and written specs)."""
-    from orchestrator.results.forked import in_processes
-
     problem = design.problem
     summary = json.loads((designs / preset / "summary.json").read_text(encoding="utf-8"))
     specs = {name: read_spec(designs / preset / f"{name}.json")[1] for name in CONTROLLER_NAMES}
@@ -81,7 +86,7 @@ def design_figure_set(preset: str, design, designs: Path, figures: Path) -> list
         title=f"H∞ and reduced μ controllers ({label})"),
         Figure(f"Frequency responses of the H∞ and reduced μ controllers, {label}", "Fig. 13",
                f"figures/fig13_controllers_{preset}")))
-    return in_processes(tasks)
+    return _draw(tasks)
 
 
 def _step_family(preset, sweep, table, figures, controller, channel, saturation, suffix, what, fig) -> Figure:
@@ -101,8 +106,6 @@ def sweep_figure_set(preset: str, sweep, table, figures: Path) -> list[Figure]:
 
     from .analyses import reference_steps
 
-    from orchestrator.results.forked import in_processes
-
     steps = reference_steps(sweep.results)
     tasks = [lambda c=controller, ch=channel, sat=saturation: _step_family(
                  preset, sweep, table, figures, c, ch, sat, "", f"{abs(steps.get(ch, 0.0)):g} rad step", "")
@@ -113,26 +116,22 @@ def sweep_figure_set(preset: str, sweep, table, figures: Path) -> list[Figure]:
         configs=sweep.configs, metrics=table),
         Figure(f"Tracking error of PID against reduced μ, {_limit(FIG14_SATURATION)}, {preset} preset", "Fig. 14",
                f"figures/{stem}")))
-    return in_processes(tasks)
+    return _draw(tasks)
 
 
 def settled_figure_set(preset: str, sweep, table, figures: Path) -> list[Figure]:
     """Figs. 9 and 11 again for the from-rest study: H∞ and reduced μ on φ, ±1.5 rad."""
     from .analyses import reference_steps
 
-    from orchestrator.results.forked import in_processes
-
     step = abs(reference_steps(sweep.results).get("phi", 0.0))
-    return in_processes([lambda c=controller: _step_family(preset, sweep, table, figures, c, "phi", "1.5", "_settled",
+    return _draw([lambda c=controller: _step_family(preset, sweep, table, figures, c, "phi", "1.5", "_settled",
                                                            f"{step:g} rad step from rest", ", from rest")
                          for controller in ("Hinf", "MuReduced")])
 
 
 def large_step_figure_set(preset: str, sweep, table, figures: Path) -> list[Figure]:
     """Figs. 9 and 11 for the large-step study: H∞ and reduced μ, both channels, ±1.5 rad."""
-    from orchestrator.results.forked import in_processes
-
-    return in_processes([lambda c=controller, ch=channel: _step_family(
+    return _draw([lambda c=controller, ch=channel: _step_family(
                              preset, sweep, table, figures, c, ch, "1.5", "_large_step", "largest step from rest",
                              ", large step")
                          for controller in ("Hinf", "MuReduced") for channel in ("phi", "gamma")])

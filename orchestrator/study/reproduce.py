@@ -92,13 +92,14 @@ def _build_plant(fmu_dir: Path) -> dict[str, Path]:
 
 
 def _design(presets, designs: Path, plant_fmu: Path) -> dict:
-    """{preset: its design} of every preset, designed in parallel processes (`presets.run_designs`), each
-    written to designs/<preset>/."""
+    """{preset: its design} of every preset, each written to designs/<preset>/. One after the other:
+    `presets.run_designs` (parallel processes) was measured slower inside ``eyecosim reproduce`` on this
+    shared 2-core machine (51–69 s against 33 s for both presets, load 5–7)."""
     from controller_fmu.design import write_design
 
-    from .presets import run_designs
+    from .presets import run_design
 
-    results = run_designs(tuple(presets), plant_fmu=plant_fmu)
+    results = {preset: run_design(preset, plant_fmu=plant_fmu) for preset in presets}
     for result in results.values():
         write_design(result, designs)
     return results
@@ -334,7 +335,7 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
     rep = _Report(out, stream)
     shared = rep.stages.run("build robot and saturation FMUs", lambda: _build_plant(rep.fmu_dir))
     _robot_notes(rep, shared)
-    designed = rep.stages.run(f"design ({', '.join(presets)}, in parallel)",
+    designed = rep.stages.run(f"design ({', '.join(presets)})",
                               lambda: _design(presets, rep.designs, shared["DiamondRobot"]))
     for preset in presets:
         summary, fmus = _design_stage(rep, preset, designed[preset], shared)
