@@ -32,8 +32,12 @@ def test_flavour_selects_what_is_written(tmp_path, capsys, flavour, top, python)
 
 def test_without_a_c_compiler_the_python_flavour_is_built_and_said_once(tmp_path, capsys, monkeypatch):
     import fmibuild.native
+    import orchestrator.fmu_build
 
-    monkeypatch.setattr(fmibuild.native, "c_compiler", lambda: None)
+    # patched where it is defined and where the build looks it up (imported by name there, possibly
+    # before this test by another one in the same process)
+    for module in (fmibuild.native, orchestrator.fmu_build):
+        monkeypatch.setattr(module, "c_compiler", lambda: None)
     out = tmp_path / "fmus"
     assert main(["build", "--out", str(out), "--only", "Saturation", "Reference"]) == 0
     assert _names(out) == ["python"] and _names(out / "python") == ["Reference.fmu", "Saturation.fmu"]
