@@ -25,8 +25,11 @@ _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 ROOT = Path(__file__).resolve().parent.parent
 TIMING = {"wall_time_s", "fmu_time_s"}
 
-SCENARIO = toy_loop_scenario("RS", stop_time=20.0, step_size=0.001, gains=(1.0, 2.0, 3.0, 4.0), output_interval=50)
-N_RUNS = 8
+# 24 runs of ~0.25 s: when the second run is stored, ~5 s of runs are left, so the signal lands in
+# the middle of the sweep even on a loaded machine (with 8 runs a CI worker saw the sweep finish first)
+GAINS = tuple(float(g) for g in range(1, 13))
+SCENARIO = toy_loop_scenario("RS", stop_time=20.0, step_size=0.001, gains=GAINS, output_interval=50)
+N_RUNS = 2 * len(GAINS)  # x the two saturation levels
 
 
 @pytest.fixture(scope="module")
