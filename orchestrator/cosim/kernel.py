@@ -23,6 +23,7 @@ import functools
 import hashlib
 import os
 import subprocess
+import threading
 import time as _time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -73,8 +74,18 @@ def _compile(source: bytes, folder: Path) -> Path:
     return target
 
 
-@functools.lru_cache(maxsize=None)
+_LOAD_LOCK = threading.Lock()
+
+
 def _load() -> tuple[object | None, str | None]:
+    """`_load_once` under a lock: two threads of one process (reproduce designs in the background while
+    the main thread simulates) must not both declare the kernel's cdef (cffi refuses a second one)."""
+    with _LOAD_LOCK:
+        return _load_once()
+
+
+@functools.lru_cache(maxsize=None)
+def _load_once() -> tuple[object | None, str | None]:
     """Compile (once per source and flags, in the cache folder) and load the kernel, once per process."""
     try:
         from .fmu_files import private_folder, user_cache_dir
