@@ -24,7 +24,7 @@ from orchestrator.cosim.fmu_files import read_fmu_info
 from orchestrator.cosim.master import check_run_config
 from orchestrator.interop.ssp_run import prepare_ssp
 from orchestrator.results.export import (
-    build_manifest, run_csv_name, write_hdf5, write_manifest, write_mat, write_run_csv,
+    build_manifest, run_csv_name, write_hdf5, write_hdf5_and_mat, write_manifest, write_mat, write_run_csvs,
 )
 from orchestrator.results.metrics import compute_metrics
 from orchestrator.scenario import ScenarioError, check_against_model_descriptions, expand_runs, load_scenario
@@ -118,12 +118,13 @@ class SweepResult:
 
     def to_csv_dir(self, directory: str | os.PathLike) -> list[Path]:
         """One CSV per successful run, ``<directory>/<run_id>.csv`` (`export.run_csv_name`)."""
-        written = []
+        items = []
         for result in self.results:
             if result.status == "ok":
                 name = run_csv_name(result.run_id)
-                written.append(write_run_csv(result, Path(directory) / name))
+                items.append((result, Path(directory) / name))
                 self.csv_files[result.run_id] = f"{Path(directory).name}/{name}"
+        written = write_run_csvs(items)  # over forked processes (repr of 17 M floats: ~20 s in one)
         self.files.extend(written)
         return written
 
@@ -132,6 +133,14 @@ class SweepResult:
         written = write_hdf5(self.results, path, configs=self.configs,
                              attributes={"scenario": self.prepared.scenario_path})
         self.files.append(written)
+        return written
+
+    def to_hdf5_and_mat(self, hdf5_path: str | os.PathLike, mat_path: str | os.PathLike) -> list[Path]:
+        """`to_hdf5` and `to_mat` at once: the MAT file is written by a forked process meanwhile."""
+        write_hdf5_and_mat(self.results, hdf5_path, mat_path, configs=self.configs,
+                           attributes={"scenario": self.prepared.scenario_path})
+        written = [Path(hdf5_path), Path(mat_path)]
+        self.files.extend(written)
         return written
 
     def to_mat(self, path: str | os.PathLike) -> Path:

@@ -157,8 +157,7 @@ def _execute_and_write(options: SweepOptions, prepared: Prepared, runs, out_dir:
         print(f"FAILED {failed.error}", file=stream)
     if options.csv:
         sweep.to_csv_dir(stage / "runs")
-    sweep.to_hdf5(stage / "results.h5")
-    sweep.to_mat(stage / "results.mat")
+    sweep.to_hdf5_and_mat(stage / "results.h5", stage / "results.mat")
     _metrics(options, report, stage, stream, tables)
     if options.plots and len(sweep.failed) < len(sweep.results):
         _plots(options, report, stage, stream)
