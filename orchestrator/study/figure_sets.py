@@ -30,11 +30,16 @@ def _limit(saturation: str) -> str:
 
 
 def _draw(tasks) -> list[Figure]:
-    """Run the one-figure tasks here, in order. Drawing them in forked processes
-    (`orchestrator.results.forked.in_processes`) was measured slower inside ``eyecosim reproduce`` (three
-    runs at load 5–7: sweep figures 6–8 s against 3.6–3.8 s, design figures 17–22 s against 11–16 s), so
-    the tasks stay serial; they are independent, so that can change without touching the sets."""
-    return [task() for task in tasks]
+    """Run the one-figure tasks on the cores (`orchestrator.results.forked.in_processes`: this process
+    and forked ones), entries in the order of ``tasks``. On an idle 2-core machine this halves the
+    figure stages (measured on 2026-12-18: see docs/benchmarks.md); under heavy load from other jobs it
+    is slower, which a shared machine's user can avoid with ``EYECOSIM_FIGURE_JOBS=1``."""
+    import os
+
+    from orchestrator.results.forked import in_processes
+
+    jobs = os.environ.get("EYECOSIM_FIGURE_JOBS")
+    return in_processes(tasks, jobs=int(jobs) if jobs and jobs.isdigit() and int(jobs) > 0 else None)
 
 
 def _task(draw, figure: Figure):

@@ -18,6 +18,7 @@ import os
 import shutil
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from fmibuild.paths import scenario_file
@@ -91,15 +92,23 @@ def _build_plant(fmu_dir: Path) -> dict[str, Path]:
             "Saturation": build_default_flavour(build_saturation_fmu, build_native_saturation_fmu, fmu_dir)}
 
 
-def _design(presets, designs: Path, plant_fmu: Path) -> dict:
-    """{preset: its design} of every preset, each written to designs/<preset>/. One after the other:
-    `presets.run_designs` (parallel processes) was measured slower inside ``eyecosim reproduce`` on this
-    shared 2-core machine (51–69 s against 33 s for both presets, load 5–7)."""
+def _start_designs(presets, plant_fmu: Path):
+    """The presets' designs, started in the background (`presets.run_designs`: one process per preset
+    up to the cores) so that Fig. 3 and the gravity sags are computed meanwhile; a future."""
+    from .presets import run_designs
+
+    pool = ThreadPoolExecutor(1, thread_name_prefix="designs")
+    try:
+        return pool.submit(run_designs, presets, plant_fmu=plant_fmu)
+    finally:
+        pool.shutdown(wait=False)
+
+
+def _design(started, designs: Path) -> dict:
+    """{preset: its design} of the started designs, each written to designs/<preset>/."""
     from controller_fmu.design import write_design
 
-    from .presets import run_design
-
-    results = {preset: run_design(preset, plant_fmu=plant_fmu) for preset in presets}
+    results = started.result()
     for result in results.values():
         write_design(result, designs)
     return results
@@ -121,11 +130,15 @@ def _build_controllers(preset: str, designs: Path, fmu_dir: Path, shared: dict[s
             os.link(path, link)
         except OSError:
             shutil.copy2(path, link)
-    for name in CONTROLLER_NAMES:
+    def build(name: str) -> Path:
         spec = designs / preset / f"{name}.json"
-        build_default_flavour(lambda folder: build_controller_fmu(spec, folder, name),
-                              lambda python_fmu, folder: build_native_controller_fmu(spec, python_fmu, folder, name),
-                              target)
+        return build_default_flavour(lambda folder: build_controller_fmu(spec, folder, name),
+                                     lambda python_fmu, folder: build_native_controller_fmu(spec, python_fmu, folder, name),
+                                     target)
+
+    # two at a time: most of a build is the C compiler, a subprocess (each FMU has its own files)
+    with ThreadPoolExecutor(2, thread_name_prefix="controller-fmus") as pool:
+        list(pool.map(build, CONTROLLER_NAMES))
     return target
 
 
@@ -334,9 +347,10 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
 
     rep = _Report(out, stream)
     shared = rep.stages.run("build robot and saturation FMUs", lambda: _build_plant(rep.fmu_dir))
+    started = _start_designs(presets, shared["DiamondRobot"])
     _robot_notes(rep, shared)
-    designed = rep.stages.run(f"design ({', '.join(presets)})",
-                              lambda: _design(presets, rep.designs, shared["DiamondRobot"]))
+    designed = rep.stages.run(f"design ({', '.join(presets)}; in parallel, the time after the robot notes)",
+                              lambda: _design(started, rep.designs))
     for preset in presets:
         summary, fmus = _design_stage(rep, preset, designed[preset], shared)
         paper_rows, paper_sweep = _paper_sweep_stage(rep, preset, summary, fmus, Path(scenario), jobs)
