@@ -1,6 +1,6 @@
 """The robot's data sheet: geometry, link inertias and check values, loaded from `data/diamond.toml`.
 
-The TOML conventions are those of `shared/robot/README.md`. Angles (keys ending in ``_deg``) are
+The TOML conventions are in docs/model.md ("Conventions"). Angles (keys ending in ``_deg``) are
 converted to radians here, so every other module works in SI units. Every value is validated: a bad
 entry raises `DatasheetError` naming the file, the key, the expected and the actual value.
 """

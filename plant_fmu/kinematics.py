@@ -1,6 +1,6 @@
 """Kinematics of the ARAS-Diamond spherical parallel mechanism (all axes through the centre O).
 
-Axes (unit vectors, base frame, `shared/robot/README.md`): a = (0, 0, 1) the base axis;
+Axes (unit vectors, base frame; docs/model.md "Conventions"): a = (0, 0, 1) the base axis;
 c = (sin α cos θ1, sin α sin θ1, cos α) and b = (sin α cos θ2, sin α sin θ2, cos α) at the ends of the
 proximal links; d = (sin γ cos φ, sin γ sin φ, cos γ) the tool axis; the loop closes by
 b·d = c·d = cos β. Task coordinates X = (φ, γ).

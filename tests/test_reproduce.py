@@ -1,6 +1,6 @@
 """`eyecosim reproduce` and its report (issue: one command reproduces the paper).
 
-The full reproduction takes minutes (benchmarks/reproduce.py measures it); here it runs on a reduced
+The full reproduction takes a minute or two (docs/benchmarks.md gives the measured time); here it runs on a reduced
 sweep (two robots, 1 s) of the paper scenario with the paper preset, which exercises every stage, and
 the report is checked against the files it was built from.
 """
