@@ -355,6 +355,7 @@ class EyecosimSlave(Fmi2Slave):
         root.insert(position, units)
 
     def _annotate_variables(self, root: Element) -> None:
+        by_name = {v.name: v for v in self.vars.values()}
         for node in root.find("ModelVariables"):
             meta = self._meta[node.get("name")]
             typed = node[0]
@@ -367,7 +368,10 @@ class EyecosimSlave(Fmi2Slave):
             # FMI 2.0 attribute order inside <Real>: unit before min/max before start (cosmetic).
             start = typed.attrib.pop("start", None)
             if start is not None:
-                typed.set("start", start)
+                # pythonfmu writes a Real start with 16 digits (math.pi / 2 -> 1.570796326794897, 2 ulps
+                # off): write the slave's value so that it reads back exactly (a host, the native flavour)
+                value = by_name[node.get("name")].start if typed.tag == "Real" else None
+                typed.set("start", _xml_number(value) if isinstance(value, float) else start)
 
     def _index_of(self) -> dict[str, int]:
         return {v.name: position + 1 for position, v in enumerate(self.vars.values())}
@@ -405,7 +409,12 @@ class EyecosimSlave(Fmi2Slave):
 
 
 def _xml_number(value) -> str:
-    return str(value) if isinstance(value, int) and not isinstance(value, bool) else f"{value:.16g}"
+    """An XML number that reads back as exactly ``value``: 16 significant digits where they do, else
+    repr (17 at most, the shortest that round-trips)."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return str(value)
+    text = f"{value:.16g}"
+    return text if float(text) == value else repr(float(value))
 
 
 for _name in _ENTRY_POINTS:
