@@ -100,7 +100,7 @@ def _step_family(preset, sweep, table, figures, controller, channel, saturation,
     number = 9 if controller == "Hinf" else 11
     stem = f"fig{number}_{controller}_{channel}_sat{saturation}_{preset}{suffix}"
     plots.plot_step_family(sweep.results, controller, channel, figures / stem, saturation=saturation,
-                           configs=sweep.configs, metrics=table)
+                           configs=sweep.configs, metrics=table, controller_title=CONTROLLER_TITLES[controller])
     return Figure(f"{CONTROLLER_TITLES[controller]}: {what} on {CHANNEL_SYMBOLS[channel]}, all {ROBOTS} robots, "
                   f"{_limit(saturation)}, {preset} preset", f"Fig. {number}{fig}", f"figures/{stem}")
 
