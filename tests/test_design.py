@@ -225,14 +225,15 @@ def test_command_prints_a_table(run, monkeypatch, capsys):
         assert line in text
 
 
-def test_command_reports_synthesis_error(monkeypatch, capsys):
+def test_command_reports_synthesis_error(monkeypatch, capsys, tmp_path):
     import argparse
 
     def broken(preset, out):
         raise SynthesisError("channel 'phi': weight W_s is unstable")
 
     monkeypatch.setattr(design_module, "design_preset", broken)
-    assert run_command(argparse.Namespace(preset="paper", out="x")) == 1
+    # under tmp_path: the command locks <out>/.<preset>.eyecosim-lock, which a relative "x" left in the cwd
+    assert run_command(argparse.Namespace(preset="paper", out=str(tmp_path / "x"))) == 1
     assert "weight W_s is unstable" in capsys.readouterr().err
 
 
