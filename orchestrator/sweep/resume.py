@@ -25,6 +25,7 @@ import os
 import pickle
 import queue
 import re
+import signal
 import sys
 import threading
 from pathlib import Path
@@ -189,6 +190,11 @@ class _StoringProgress:
             self.progress.update(result)
 
     def _write_all(self) -> None:
+        # Ctrl-C / SIGTERM are the main thread's: blocked here, the kernel delivers them to it at once
+        # (delivered to this thread they waited for the main thread's next wake-up, and a CI run saw a
+        # SIGINT not stop the sweep at all)
+        if hasattr(signal, "pthread_sigmask"):
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         while (item := self._queue.get()) is not None:
             if self.broken is not None or self._failure is not None:
                 continue
