@@ -32,6 +32,13 @@ SCENARIO = toy_loop_scenario("RS", stop_time=20.0, step_size=0.001, gains=GAINS,
 N_RUNS = 2 * len(GAINS)  # x the two saturation levels
 
 
+def _sigint_as_ctrl_c() -> None:
+    """In the child before exec: SIGINT back to its default, so the sweep takes it as a user's Ctrl-C even
+    when the tests run with SIGINT ignored (inherited by a background job of a non-interactive shell,
+    e.g. ``nohup bash .ci/run &``: Python then keeps it ignored and the sweep ran to its end)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.fixture(scope="module")
 def scenario(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("resume")
@@ -80,7 +87,7 @@ def _stop_midway(scenario: Path, out: Path, how: signal.Signals, log: Path) -> s
     """
     with open(log, "w") as stream:
         process = subprocess.Popen(_command(scenario, out), cwd=ROOT, stdout=stream, stderr=stream,
-                                   text=True, start_new_session=True)
+                                   text=True, start_new_session=True, preexec_fn=_sigint_as_ctrl_c)
     deadline = time.monotonic() + 90
     try:
         while len(list((out / "store").glob("*.pkl"))) < 2:
