@@ -110,6 +110,22 @@ static void drive_inputs(const ec_instance *inst, double *values, long k)
     }
 }
 
+/* get_real of n outputs into out, then their finiteness; 0 (and the stop) when either fails. */
+static int read_outputs(const ec_instance *inst, size_t i, const unsigned int *vr, size_t n, double *out,
+                        long k, int call_stop, int value_stop, ec_stop *stop)
+{
+    int status = inst->get_real(inst->component, vr, n, out);
+    if (EC_FAILED(status)) {
+        stop_at(stop, k, call_stop, i, status);
+        return 0;
+    }
+    if (!all_finite(out, n)) {
+        stop_at(stop, k, value_stop, i, 0);
+        return 0;
+    }
+    return 1;
+}
+
 /* The inputs at t_k set and the direct outputs read, instance by instance; 0 when stopped. */
 static int resolve_point(const ec_instance *instances, size_t n_instances, double *values, long k, ec_stop *stop)
 {
@@ -124,16 +140,9 @@ static int resolve_point(const ec_instance *instances, size_t n_instances, doubl
                 return 0;
             }
         }
-        if (inst->n_direct) {
-            status = inst->get_real(inst->component, inst->direct_vr, inst->n_direct, inst->direct_values);
-            if (EC_FAILED(status)) {
-                stop_at(stop, k, EC_STOP_DIRECT, i, status);
-                return 0;
-            }
-            if (!all_finite(inst->direct_values, inst->n_direct)) {
-                stop_at(stop, k, EC_STOP_DIRECT_VALUE, i, 0);
-                return 0;
-            }
+        if (inst->n_direct && !read_outputs(inst, i, inst->direct_vr, inst->n_direct, inst->direct_values, k,
+                                            EC_STOP_DIRECT, EC_STOP_DIRECT_VALUE, stop)) {
+            return 0;
         }
     }
     return 1;
@@ -162,16 +171,9 @@ static int step_and_read(const ec_instance *instances, size_t n_instances, doubl
     }
     for (size_t i = 0; i < n_instances; ++i) {
         const ec_instance *inst = &instances[i];
-        if (inst->n_other) {
-            int status = inst->get_real(inst->component, inst->other_vr, inst->n_other, inst->other_values);
-            if (EC_FAILED(status)) {
-                stop_at(stop, k, EC_STOP_OTHER, i, status);
-                return 0;
-            }
-            if (!all_finite(inst->other_values, inst->n_other)) {
-                stop_at(stop, k, EC_STOP_OTHER_VALUE, i, 0);
-                return 0;
-            }
+        if (inst->n_other && !read_outputs(inst, i, inst->other_vr, inst->n_other, inst->other_values, k,
+                                           EC_STOP_OTHER, EC_STOP_OTHER_VALUE, stop)) {
+            return 0;
         }
     }
     return 1;
