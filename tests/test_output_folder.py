@@ -23,18 +23,11 @@ import pytest
 from orchestrator.results.output_folder import (
     NAME_LIMIT, OutputFolder, OutputFolderError, check_output_folder, file_name, list_files,
 )
-from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
+from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, sigint_as_ctrl_c, toy_loop_scenario
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def _sigint_as_ctrl_c() -> None:
-    """In the child before exec: SIGINT back to its default, so the sweep takes it as a user's Ctrl-C even
-    when the tests run with SIGINT ignored (inherited by a background job of a non-interactive shell,
-    e.g. ``nohup bash .ci/run &``: Python then keeps it ignored and the sweep ran to its end)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @pytest.fixture(scope="module")
@@ -114,7 +107,7 @@ def test_a_signal_at_a_random_moment_of_the_write_phase_leaves_one_consistent_se
         log = tmp_path / f"stopped{attempt}.log"
         with open(log, "w") as stream:
             process = subprocess.Popen(_command(studies["B"], out, "--fresh"), cwd=ROOT, stdout=stream, stderr=stream,
-                                       start_new_session=True, preexec_fn=_sigint_as_ctrl_c)
+                                       start_new_session=True, preexec_fn=sigint_as_ctrl_c)
         try:
             _wait_for(log, "runs 4/4 done", process)
             time.sleep(rng.uniform(0.0, 2.5))  # the write phase (HDF5, MAT, metrics, plots, swap) is in here

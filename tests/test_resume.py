@@ -18,7 +18,7 @@ import scipy.io
 
 from orchestrator.cosim.config import FmuInstance, RunConfig, RunResult
 from orchestrator.sweep.resume import ResumingExecutor, RunStore, RunStoreError, run_key
-from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
+from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, sigint_as_ctrl_c, toy_loop_scenario
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 
@@ -30,13 +30,6 @@ TIMING = {"wall_time_s", "fmu_time_s"}
 GAINS = tuple(float(g) for g in range(1, 13))
 SCENARIO = toy_loop_scenario("RS", stop_time=20.0, step_size=0.001, gains=GAINS, output_interval=50)
 N_RUNS = 2 * len(GAINS)  # x the two saturation levels
-
-
-def _sigint_as_ctrl_c() -> None:
-    """In the child before exec: SIGINT back to its default, so the sweep takes it as a user's Ctrl-C even
-    when the tests run with SIGINT ignored (inherited by a background job of a non-interactive shell,
-    e.g. ``nohup bash .ci/run &``: Python then keeps it ignored and the sweep ran to its end)."""
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +80,7 @@ def _stop_midway(scenario: Path, out: Path, how: signal.Signals, log: Path) -> s
     """
     with open(log, "w") as stream:
         process = subprocess.Popen(_command(scenario, out), cwd=ROOT, stdout=stream, stderr=stream,
-                                   text=True, start_new_session=True, preexec_fn=_sigint_as_ctrl_c)
+                                   text=True, start_new_session=True, preexec_fn=sigint_as_ctrl_c)
     deadline = time.monotonic() + 90
     try:
         while len(list((out / "store").glob("*.pkl"))) < 2:

@@ -24,7 +24,7 @@ import subprocess
 import zipfile
 from pathlib import Path
 
-__all__ = ["isolated_fmu_cache", "toy_loop_scenario", "build_toy_plant", "build_toy_gain", "build_toy_robot", "build_toy_controller", "build_c_toy", "add_units", "have_c_compiler", "rewrite_archive"]
+__all__ = ["isolated_fmu_cache", "toy_loop_scenario", "build_toy_plant", "build_toy_gain", "build_toy_robot", "build_toy_controller", "build_c_toy", "add_units", "have_c_compiler", "rewrite_archive", "sigint_as_ctrl_c"]
 
 _PLANT = '''
 import math
@@ -404,3 +404,12 @@ def build_c_toy(out_dir: Path) -> Path:
         archive.writestr("modelDescription.xml", _C_MODEL_DESCRIPTION)
         archive.write(library, f"binaries/{fmpy.platform}/CToy.so")
     return fmu
+
+
+def sigint_as_ctrl_c() -> None:
+    """In the child before exec: SIGINT back to its default, so the sweep takes it as a user's Ctrl-C even
+    when the tests run with SIGINT ignored (inherited by a background job of a non-interactive shell,
+    e.g. ``nohup bash .ci/run &``: Python then keeps it ignored and the sweep ran to its end)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
