@@ -109,7 +109,7 @@ def test_the_first_run_of_a_ten_million_run_sweep_starts_about_as_soon_as_a_smal
 
 
 def test_a_lazy_monte_carlo_axis_draws_the_same_robots_as_the_eager_one(monkeypatch):
-    import orchestrator.scenario.parse as scenario_module
+    import orchestrator.scenario.sweep_axes as scenario_module
     from plant_fmu.variants import monte_carlo_variants
 
     text = (ROOT / "scenarios" / "paper.toml").read_text(encoding="utf-8").replace(

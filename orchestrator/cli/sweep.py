@@ -29,6 +29,11 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-fmu-bytes", metavar="SIZE", default=None,
                         help="refuse an FMU whose members expand to more than SIZE bytes (e.g. 300M, 1G; "
                              "default $EYECOSIM_FMU_MAX_BYTES or 256M)")
+    parser.add_argument("--memory-limit", metavar="SIZE", default=None,
+                        help="address-space limit of each worker process (e.g. 4G, 512M, none): a run whose FMU "
+                             "allocates past it fails with that reason and the others go on (default: the "
+                             "scenario's simulation.memory_limit, else $EYECOSIM_MEMORY_LIMIT, else 8G or the "
+                             "machine's memory shared among the workers)")
     parser.add_argument("--run-timeout", metavar="SECONDS", type=float, default=None,
                         help="time limit of each run; a run over it fails and the others go on (default: "
                              "the scenario's simulation.run_timeout, else 60 s + 0.05 s per step)")
@@ -49,14 +54,17 @@ def options_from(args: argparse.Namespace, **overrides):
     """The `SweepOptions` of the arguments `add_common_arguments` adds, and ``overrides`` (a bad value
     is a usage error, exit code 2)."""
     from fmibuild.archive import set_max_fmu_bytes
+    from orchestrator.sweep.memory_limit import memory_limit, parse_memory_limit
     from orchestrator.sweep.run import SweepOptions
 
     try:
         if args.max_fmu_bytes:
             set_max_fmu_bytes(args.max_fmu_bytes)  # through the environment: worker processes see it too
+        memory = None if args.memory_limit is None else parse_memory_limit(args.memory_limit, "--memory-limit")
+        memory_limit(memory)  # a bad $EYECOSIM_MEMORY_LIMIT is a usage error too
         return SweepOptions(scenario=args.scenario, out=args.out, fmu_dir=args.fmu_dir,
-                            run_timeout=args.run_timeout, csv=not args.no_csv, plots=not args.no_plots,
-                            command=args.command, **overrides)
+                            run_timeout=args.run_timeout, memory_limit=memory, csv=not args.no_csv,
+                            plots=not args.no_plots, command=args.command, **overrides)
     except ValueError as exc:
         args.parser.error(str(exc))
 

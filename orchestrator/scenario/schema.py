@@ -4,11 +4,12 @@ its line, `ScenarioError`, and `schema_markdown` (the field reference of docs/sc
 from __future__ import annotations
 
 import difflib
+import itertools
 import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Callable, Iterable, Sequence
 
 from controller_fmu.names import CONTROLLER_NAMES
 from orchestrator.cosim import references as _references
@@ -21,27 +22,38 @@ _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 VARIABLE_PATTERN = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z_][A-Za-z0-9_.\[\]]*)$")
 PARAMETER_AXIS_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_.\[\]]*$")
 STEP_TOLERANCE = 1e-9
+#: Problems a ScenarioError lists in full; the rest are counted (a file of 10⁶ bad names gives one screen).
+MAX_PROBLEMS = 20
+#: Characters of one problem's message (and field path) shown; the rest is cut with its length said.
+MAX_MESSAGE_CHARS = 2000
+#: Choices `did_you_mean` compares (difflib costs about a microsecond a choice).
+_SUGGESTION_CHOICES = 10_000
 
 
 class ScenarioError(ValueError):
-    """A scenario file is invalid. ``problems`` lists (field path, line or None, message)."""
+    """A scenario file is invalid. ``problems`` lists (field path, line or None, message); ``more``
+    counts the problems found beyond them (not listed)."""
 
-    def __init__(self, file: str | Path | None, problems: Sequence[tuple[str, int | None, str]]):
+    def __init__(self, file: str | Path | None, problems: Sequence[tuple[str, int | None, str]], more: int = 0):
         self.file = None if file is None else str(file)
         self.problems = list(problems)
+        self.more = more
         where = f"scenario '{self.file}'" if self.file else "scenario"
         lines = []
         for path, line, message in self.problems:
             at = f", line {line}" if line else ""
             lines.append(f"{where}{at}: field '{path}': {message}" if path else f"{where}{at}: {message}")
-        if len(lines) == 1:
+        if len(lines) == 1 and not more:
             text = lines[0]
         else:
-            text = f"{len(lines)} problems in {where}:\n  " + "\n  ".join(lines)
+            shown = f" (the first {len(lines)} listed)" if more else ""
+            text = f"{len(lines) + more} problems in {where}{shown}:\n  " + "\n  ".join(lines)
+            if more:
+                text += f"\n  ... and {more} more problem(s)"
         super().__init__(text)
 
-    def __reduce__(self):  # picklable (e.g. across a process pool) despite the two arguments
-        return (type(self), (self.file, self.problems))
+    def __reduce__(self):  # picklable (e.g. across a process pool) despite the arguments
+        return (type(self), (self.file, self.problems, self.more))
 
 
 # --------------------------------------------------------------------------------------------
@@ -84,6 +96,11 @@ SCHEMA: tuple[Field, ...] = (
           "Time limit of each run [s] of wall time: a run over it (an FMU hanging) fails with that reason "
           "and the sweep goes on; --run-timeout overrides it.",
           default="60 s + 0.05 s per communication step", minimum=0.0, exclusive_minimum=True),
+    Field("simulation.memory_limit", ("string", "integer"),
+          "Address-space limit of each worker process (RLIMIT_AS): a size such as \"4G\" or \"512M\", "
+          "bytes as an integer, or \"none\"; a run whose FMU allocates past it fails with that reason and "
+          "the sweep goes on. --memory-limit overrides it; without either, $EYECOSIM_MEMORY_LIMIT, else "
+          "the default.", default="8G"),
     Field("simulation.record", ("array",),
           "Variables to record as \"instance.variable\"; empty = every output.", default=[]),
     Field("simulation.record[]", ("string",), "One variable \"instance.variable\"."),
@@ -219,7 +236,7 @@ def field_path(path: str, key: str | int) -> str:
 
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str:
-    choices = list(choices)
+    choices = list(itertools.islice(choices, _SUGGESTION_CHOICES))
     close = difflib.get_close_matches(word, choices, n=1, cutoff=0.6) or \
         [c for c in choices if word and c.lower().startswith(word.lower())][:1]
     return f" (did you mean '{close[0]}'?)" if close else ""
@@ -297,20 +314,35 @@ class LineFinder:
         return best
 
 
+def _cut(text: str) -> str:
+    """``text``, or its first `MAX_MESSAGE_CHARS` characters and how many there were."""
+    if len(text) <= MAX_MESSAGE_CHARS:
+        return text
+    return f"{text[:MAX_MESSAGE_CHARS]}... ({len(text)} characters in all)"
+
+
 class Checker:
-    """Collects problems with their field paths and lines, raised together as one ScenarioError."""
+    """Collects problems with their field paths and lines, raised together as one ScenarioError.
+
+    The first `MAX_PROBLEMS` are kept; later ones are only counted (``more``), without finding their
+    line or building their message: give a costly message as a function returning it."""
 
     def __init__(self, file: str | None, text: str):
         self.file = file
         self.finder = LineFinder(text)
         self.problems: list[tuple[str, int | None, str]] = []
+        self.more = 0
 
-    def error(self, path: str, message: str) -> None:
-        self.problems.append((path, self.finder.line_of(path) if path else None, message))
+    def error(self, path: str, message: str | Callable[[], str]) -> None:
+        if len(self.problems) >= MAX_PROBLEMS:
+            self.more += 1
+            return
+        text = message() if callable(message) else message
+        self.problems.append((_cut(path), self.finder.line_of(path) if path else None, _cut(text)))
 
     def raise_if_any(self) -> None:
         if self.problems:
-            raise ScenarioError(self.file, self.problems)
+            raise ScenarioError(self.file, self.problems, self.more)
 
 
 def check_structure(value: object, node: _Node, path: str, check: Checker) -> None:
@@ -364,8 +396,22 @@ def check_structure(value: object, node: _Node, path: str, check: Checker) -> No
             if child.spec is not None and child.spec.required and key not in value:
                 check.error(field_path(path, key), f"is required ({child.spec.description})")
     if isinstance(value, list) and node.items is not None:
+        plain = _plain_leaf_types(node.items)  # e.g. the strings of record: checked without recursion
         for index, item in enumerate(value):
-            check_structure(item, node.items, field_path(path, index), check)
+            if type(item) not in plain:
+                check_structure(item, node.items, field_path(path, index), check)
+
+
+_PYTHON_TYPES = {"string": (str,), "number": (float, int), "integer": (int,), "boolean": (bool,)}
+
+
+def _plain_leaf_types(node: _Node) -> frozenset[type]:
+    """The Python types an array item of ``node`` may have without any further check (empty when
+    the item has parts, allowed values or a minimum)."""
+    spec = node.spec
+    if spec is None or node.children or node.wildcard or node.items or spec.allowed or spec.minimum is not None:
+        return frozenset()
+    return frozenset(t for name in spec.types for t in _PYTHON_TYPES.get(name, ()))
 
 
 # --------------------------------------------------------------------------------------------

@@ -18,6 +18,11 @@ worker dies (a segfault in an FMU, ``os._exit``, the OOM killer), only its curre
 reported as failed with the exit code or signal, a fresh worker takes its place and the sweep goes on.
 A worker also retires after a run in which an FMU returned fmi2Fatal (see `_worker_main`).
 
+Every worker runs under a memory limit (``RLIMIT_AS``, `orchestrator.sweep.memory_limit`: 8 GiB or the
+machine's memory shared among the workers, ``--memory-limit``, ``simulation.memory_limit``,
+``$EYECOSIM_MEMORY_LIMIT``): a run whose FMU allocates past it fails with a reason naming the limit and
+its worker is replaced.
+
 Every run has a time limit (`run_time_limit`): the executor's ``run_timeout`` (``--run-timeout``,
 the scenario's ``simulation.run_timeout``) or, by default, `DEFAULT_TIMEOUT_BASE_S` plus
 `DEFAULT_TIMEOUT_PER_STEP_S` per communication step (60 s + 50 ms a step: 210 s for the paper's
@@ -174,16 +179,25 @@ def _die_with_parent() -> None:
         os._exit(1)
 
 
-def _worker_main(connection) -> None:
+def _worker_main(connection, memory_limit: int | None = None) -> None:
     """Worker loop: receive (index, config), send back (index, result, retire); ``None`` ends it.
 
     ``retire`` is true after a run in which an FMU returned fmi2Fatal: FMI 2.0 then considers every
-    instance in the process corrupted, so the worker exits and the pool starts a fresh one.
+    instance in the process corrupted, so the worker exits and the pool starts a fresh one. The worker
+    runs under ``memory_limit`` bytes of address space (`memory_limit.memory_limit`: None = the
+    environment's or the default; 0 = none); a run that fails of it says so and retires the worker.
     """
     from orchestrator.cosim.master import fatal_count, run_safely
+    from .memory_limit import (apply_memory_limit, current_memory_limit, default_memory_limit, is_memory_failure,
+                               memory_note, memory_limit as resolve_limit)
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops us
     _die_with_parent()
+    try:
+        limit = resolve_limit(memory_limit)
+    except ValueError:  # a bad $EYECOSIM_MEMORY_LIMIT where this worker runs (the parent checked its own)
+        limit = default_memory_limit()
+    apply_memory_limit(limit)
     while True:
         try:
             task = connection.recv()
@@ -195,6 +209,10 @@ def _worker_main(connection) -> None:
         fatal_before = fatal_count()
         result = run_safely(config)
         retire = fatal_count() > fatal_before
+        in_force = current_memory_limit()  # ours, or a lower one the FMU set itself
+        if result.status != "ok" and is_memory_failure(result.error, in_force):
+            result.error = f"{result.error}; {memory_note(in_force)}"
+            retire = True  # what leaked stays in this process: a fresh worker takes the next run
         try:
             connection.send((index, result, retire))
         except Exception as exc:  # e.g. a result that cannot be pickled
@@ -246,18 +264,22 @@ class LocalExecutor:
     """A pool of local worker processes (default: one per core), crash-tolerant and order-preserving."""
 
     def __init__(self, jobs: int | None = None, start_method: str | None = None,
-                 run_timeout: float | None = None):
+                 run_timeout: float | None = None, memory_limit: int | None = None):
+        from .memory_limit import memory_limit as resolve_limit
+
         if jobs is not None and (not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1):
             raise ValueError(f"executor: jobs {jobs!r}; expected an integer >= 1")
         self.jobs = jobs or default_jobs()
         self.run_timeout = check_run_timeout(run_timeout, "executor: run_timeout")
+        # each worker's address space [bytes] (0: none): given, else $EYECOSIM_MEMORY_LIMIT, else the default
+        self.memory_limit = resolve_limit(memory_limit, self.jobs)
         # fork is cheap and does not re-import __main__; elsewhere spawn is the only safe choice
         default_method = "fork" if sys.platform.startswith("linux") else "spawn"
         self.context = multiprocessing.get_context(start_method or default_method)
 
     def _start_worker(self) -> _Worker:
         parent_end, child_end = self.context.Pipe(duplex=True)
-        process = self.context.Process(target=_worker_main, args=(child_end,), daemon=True)
+        process = self.context.Process(target=_worker_main, args=(child_end, self.memory_limit), daemon=True)
         process.start()
         child_end.close()
         return _Worker(process, parent_end)

@@ -59,7 +59,7 @@ class SweepOptions:
 
     ``select(runs) -> runs`` picks the runs to execute (raise `RunSelectionError` to refuse);
     ``executor`` overrides the local pool / ``scheduler``; ``run_timeout`` overrides the scenario's
-    ``simulation.run_timeout``; ``command`` names the caller in the messages (``eyecosim <command>:``).
+    ``simulation.run_timeout`` and ``memory_limit`` its ``simulation.memory_limit`` (`memory_limit`); ``command`` names the caller in the messages (``eyecosim <command>:``).
     """
 
     scenario: str | Path
@@ -67,6 +67,7 @@ class SweepOptions:
     fmu_dir: str | Path | None = None  # None: the FMU folder of fmibuild.paths
     jobs: int | None = None  # worker processes; None: one per core
     run_timeout: float | None = None  # [s] per run
+    memory_limit: int | None = None  # [bytes] per worker, 0 = none; None: the scenario's, $EYECOSIM_MEMORY_LIMIT, default
     scheduler: str | None = None  # a Dask scheduler address
     store: bool = True  # keep OUT/store/ and resume from it
     fresh: bool = False  # with store: run everything again, replacing the stored runs
@@ -135,7 +136,9 @@ def _executor(options: SweepOptions, prepared: Prepared, n_runs: int, out_dir: P
     if executor is None and options.scheduler:
         executor = DaskExecutor(options.scheduler, run_timeout=run_timeout)
     if executor is None:  # even one run goes to a worker process: a crash or hang is a failed record
-        executor = LocalExecutor(min(options.jobs or default_jobs(), max(1, n_runs)), run_timeout=run_timeout)
+        memory = options.memory_limit if options.memory_limit is not None else prepared.scenario.memory_limit
+        executor = LocalExecutor(min(options.jobs or default_jobs(), max(1, n_runs)), run_timeout=run_timeout,
+                                 memory_limit=memory)
     jobs = 1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None)
     if options.store:
         executor = ResumingExecutor(executor, RunStore(out_dir / "store", prepared.fmu_hashes), stream=stream,
