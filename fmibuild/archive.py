@@ -8,7 +8,8 @@ findings, one line each (the caller adds the file name), cover everything the or
   ``modelDescription.xml``: a reader and an extractor could see different files); more than
   `MAX_MEMBERS` members, or members expanding to more than the size limit (`max_fmu_bytes`);
 * ``modelDescription.xml``: missing, over the size limit, with a DOCTYPE (DTDs and entities are
-  refused before expansion, so an entity bomb costs nothing), not well-formed, FMI version not 2.0,
+  refused before expansion, so an entity bomb costs nothing), more than `MAX_XML_ELEMENTS` elements
+  (counted before any tree is built), not well-formed, FMI version not 2.0,
   model exchange only, no modelIdentifier or one that is not a C identifier (it becomes the binary's
   file name: ``/tmp/x`` would load ``/tmp/x.so``), a variable without type or with a bad value
   reference or start value;
@@ -35,6 +36,7 @@ __all__ = [
     "DEFAULT_MAX_FMU_BYTES",
     "MAX_BYTES_ENV",
     "MAX_MEMBERS",
+    "MAX_XML_ELEMENTS",
     "MODEL_DESCRIPTION",
     "FmuVariable",
     "ArchiveReport",
@@ -54,6 +56,9 @@ MODEL_DESCRIPTION = "modelDescription.xml"
 DEFAULT_MAX_FMU_BYTES = 256 * 1024 * 1024  # our FMUs expand to < 1 MB; a zip bomb is refused long before
 MAX_BYTES_ENV = "EYECOSIM_FMU_MAX_BYTES"
 MAX_MEMBERS = 10_000
+#: Elements a model description may have: ~100 bytes each once parsed, so at most ~0.2 GB (a 293 KB
+#: archive can expand to 60 M elements, 5.6 GB parsed); a model of 10⁵ variables needs ~4·10⁵.
+MAX_XML_ELEMENTS = 2_000_000
 _TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 _UUID = re.compile(rb"[0-9A-Fa-f]{8}-[0-9A-Fa-f]{4}-[0-9A-Fa-f]{4}-[0-9A-Fa-f]{4}-[0-9A-Fa-f]{12}")
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*\Z")
@@ -175,19 +180,30 @@ def read_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, limit: int) -> 
     return data
 
 
-def safe_xml(data: bytes) -> ET.Element:
-    """Parse an XML document that has no DOCTYPE; `UnsafeArchive` for a DTD/entity or ill-formed XML.
+def safe_xml(data: bytes, max_elements: int = MAX_XML_ELEMENTS) -> ET.Element:
+    """Parse an XML document that has no DOCTYPE; `UnsafeArchive` for a DTD/entity, ill-formed XML or
+    more than ``max_elements`` elements.
 
     A model description needs no DTD; refusing it before expat reads any declaration makes
-    entity expansion (billion laughs, external entities) impossible.
+    entity expansion (billion laughs, external entities) impossible. The elements are counted by
+    the same first pass, which stops at the budget, before any tree is built.
     """
     probe = expat.ParserCreate()
+    count = 0
 
     def refuse(*_args):
         raise UnsafeArchive("has a DOCTYPE declaration (DTDs and entities are refused)")
 
+    def element(*_args):
+        nonlocal count
+        count += 1
+        if count > max_elements:
+            raise UnsafeArchive(f"has more than {max_elements} XML elements (the budget of a model "
+                                f"description; refused before it is parsed into memory)")
+
     probe.StartDoctypeDeclHandler = refuse
     probe.EntityDeclHandler = refuse
+    probe.StartElementHandler = element
     try:
         probe.Parse(data, True)
     except expat.ExpatError as exc:
