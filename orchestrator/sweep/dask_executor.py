@@ -52,7 +52,8 @@ from fmibuild.paths import import_root
 from orchestrator.cosim.config import RunConfig, RunResult
 from .executors import Progress, _death_reason, check_run_timeout, run_time_limit, time_limit_error
 
-__all__ = ["DaskExecutorError", "DaskExecutor", "run_isolated", "shipped_fmu_path", "IN_FLIGHT_PER_THREAD"]
+__all__ = ["DaskExecutorError", "DaskExecutor", "run_isolated", "shipped_fmu_path", "IN_FLIGHT_PER_THREAD",
+           "check_scheduler", "scheduler_endpoint"]
 
 _CHILD_CODE = ("import sys\n"
                "from multiprocessing.connection import Connection\n"
@@ -73,6 +74,76 @@ CHILD_START_TIMEOUT_S = 300.0
 
 class DaskExecutorError(RuntimeError):
     """The Dask cluster cannot be reached or used; the message names the scheduler address."""
+
+
+#: Protocols a scheduler address may name (Dask's); only tcp:// is probed for Dask's handshake.
+SCHEDULER_PROTOCOLS = ("tcp", "tls", "ws", "wss", "inproc", "ucx")
+DEFAULT_SCHEDULER_PORT = 8786
+#: How long `check_scheduler` waits for the TCP connection and for the scheduler's first message [s].
+PROBE_TIMEOUT_S = 5.0
+
+
+def scheduler_endpoint(address: str) -> tuple[str, str, int]:
+    """(protocol, host, port) of a scheduler address (``tcp://host:8786``, ``host:8786``, ``tcp://[::1]:8786``);
+    `DaskExecutorError` saying what is wrong with it."""
+    from urllib.parse import urlsplit
+
+    text = address.strip()
+    where = f"dask executor: scheduler address {address!r}"
+    try:
+        parts = urlsplit(text if "://" in text else f"tcp://{text}")
+        host, port = parts.hostname, parts.port
+    except ValueError as exc:
+        raise DaskExecutorError(f"{where} is not an address ({exc}); expected tcp://HOST:PORT, "
+                                f"e.g. tcp://127.0.0.1:8786") from None
+    if parts.scheme not in SCHEDULER_PROTOCOLS:
+        raise DaskExecutorError(f"{where}: unknown protocol {parts.scheme!r}; expected one of "
+                                f"{', '.join(p + '://' for p in SCHEDULER_PROTOCOLS)}")
+    if parts.scheme == "inproc":
+        return parts.scheme, text, 0
+    if not host or parts.path not in ("", "/") or parts.query or parts.fragment:
+        what = "has no host" if not host else "has more than a host and a port"
+        raise DaskExecutorError(f"{where} {what}; expected {parts.scheme}://HOST:PORT, e.g. tcp://127.0.0.1:8786")
+    return parts.scheme, host, DEFAULT_SCHEDULER_PORT if port is None else port
+
+
+def check_scheduler(address: str, timeout_s: float = PROBE_TIMEOUT_S) -> None:
+    """Check, within about ``timeout_s``, that a Dask scheduler answers at ``address``: a well-formed
+    address, a host that resolves, a port that accepts, and (tcp://) a first message framed as Dask's
+    (the scheduler greets each connection with its handshake). `DaskExecutorError` in one line."""
+    import struct
+
+    protocol, host, port = scheduler_endpoint(address)
+    if protocol in ("inproc", "ucx"):
+        return
+    where = f"dask executor: cannot connect to the scheduler '{address}'"
+    try:
+        probe = socket.create_connection((host, port), timeout=timeout_s)
+    except socket.gaierror as exc:
+        raise DaskExecutorError(f"{where} (host {host!r} does not resolve: {exc.strerror})") from None
+    except ConnectionRefusedError:
+        raise DaskExecutorError(f"{where} (ConnectionRefusedError: nothing listens on {host} port {port})") from None
+    except (OSError, TimeoutError) as exc:
+        raise DaskExecutorError(f"{where} ({type(exc).__name__}: {exc})") from None
+    with probe:
+        if protocol != "tcp":
+            return
+        received, closed = b"", False
+        try:
+            while len(received) < 8:
+                chunk = probe.recv(8 - len(received))
+                closed = not chunk
+                if closed:
+                    break
+                received += chunk
+        except (OSError, TimeoutError):
+            pass
+    size = struct.unpack("<Q", received)[0] if len(received) == 8 else 0
+    if not 0 < size < 1 << 26:  # a handshake is a few hundred bytes
+        said = (f"sent {received[:8]!r}" if received else "closed the connection" if closed else
+                f"sent nothing within {timeout_s:g} s")
+        raise DaskExecutorError(f"{where}: something listens on {host} port {port} but it is not a Dask "
+                                f"scheduler (it {said}; a scheduler greets first)")
 
 
 class _Child:
@@ -215,6 +286,7 @@ class DaskExecutor:
 
         if not isinstance(self.scheduler, str):
             return self.scheduler, False
+        check_scheduler(self.scheduler, min(PROBE_TIMEOUT_S, self.connect_timeout_s or PROBE_TIMEOUT_S))
         try:
             timeout = (f"{self.connect_timeout_s}s" if self.connect_timeout_s is not None
                        else dask.config.get("distributed.comm.timeouts.connect"))

@@ -28,7 +28,7 @@ from orchestrator.results.aggregate import aggregate_metrics, plant_count
 from orchestrator.results.output_folder import OutputFolder, check_output_folder, file_name, list_files
 from orchestrator.scenario.prepared import Prepared
 
-from .dask_executor import DaskExecutor
+from .dask_executor import DaskExecutor, check_scheduler
 from .executors import Executor, InProcessExecutor, LocalExecutor, Progress, check_run_timeout, default_jobs
 from .pipeline import SweepResult, execute, prepare
 from .resume import ResumingExecutor, RunStore
@@ -111,6 +111,8 @@ def run_sweep(options: SweepOptions, *, stream: TextIO | None = None, tables: Te
     """Prepare, execute and write the sweep of ``options``; progress and failures go to ``stream``
     (default stderr), the metrics and aggregate tables to ``tables`` (default: not printed)."""
     stream = stream or sys.stderr
+    if options.scheduler and options.executor is None:
+        check_scheduler(options.scheduler)  # first: a bad address is one line in seconds, not a wait or a traceback
     if options.out and options.atomic:
         check_output_folder(options.out, SWEEP_OUTPUTS)  # before any work
     prepared = prepare(options.scenario, options.fmu_dir)
