@@ -122,6 +122,14 @@ def _steps_channel(result: RunResult, config: RunConfig | None, index: int) -> b
     return varying[index - 1] and sum(varying) == 1
 
 
+def _has_controller(result: RunResult, config: RunConfig | None) -> bool:
+    """Whether something drives the plant's inputs (a connection into plant.u<i>: a controller's command),
+    from the config when given, else from the recorded signals; an open-loop run has no step figure."""
+    if config is not None:
+        return any(spec.command is not None for spec in channel_signals(config))
+    return any(f"controller.u{i}" in result.signals for i in (1, 2))
+
+
 def _plant_order(curves: list[Curve]) -> list[Curve]:
     return sorted(curves, key=lambda c: (c.plant != "nominal", c.plant, c.run_id))
 
@@ -442,9 +450,11 @@ def plot_sweep(results: Iterable[RunResult], configs: Iterable[RunConfig] | None
 
     configs = list(configs) if configs is not None else None
     by_id = _configs_by_id(configs)
-    # only runs with a plant have channels to draw (a sweep of other FMUs gives no figures)
+    # only runs with a plant have channels to draw (a sweep of other FMUs gives no figures), and only
+    # closed-loop ones: every figure shows a controller's command against its reference
     results = [r for r in results if r.status == "ok" and (
-        has_plant(by_id[r.run_id]) if r.run_id in by_id else "plant.y1" in r.signals)]
+        has_plant(by_id[r.run_id]) if r.run_id in by_id else "plant.y1" in r.signals)
+        and _has_controller(r, by_id.get(r.run_id))]
     if metrics is None and configs is not None:
         metrics = compute_metrics(results, configs)
     out_dir = Path(out_dir)
