@@ -13,7 +13,8 @@ findings, one line each (the caller adds the file name), cover everything the or
   model exchange only, no modelIdentifier or one that is not a C identifier (it becomes the binary's
   file name: ``/tmp/x`` would load ``/tmp/x.so``), a variable without type or with a bad value
   reference or start value;
-* the binary: none for this platform; a GUID compiled into it that differs from the model
+* the binary: none for this platform; not a shared library, or one that does not export the fmi2
+  functions the model description needs (`fmibuild.binary_exports`, read as data); a GUID compiled into it that differs from the model
   description's (readable when the binary holds GUID-shaped strings, as C FMUs that check the token
   in fmi2Instantiate do; a pythonfmu binary holds none, so nothing is found).
 
@@ -31,6 +32,8 @@ from dataclasses import dataclass
 from pathlib import PurePosixPath
 from xml.etree import ElementTree as ET
 from xml.parsers import expat
+
+from .binary_exports import export_finding
 
 __all__ = [
     "DEFAULT_MAX_FMU_BYTES",
@@ -382,10 +385,9 @@ def _inspect(archive: zipfile.ZipFile, limit: int) -> ArchiveReport:
                         f"{', '.join(present) or 'none'}")
     elif seen[member_path(binary)] == 1:
         try:
-            mismatch = _guid_finding(root.get("guid", ""), binary,
-                                     read_member(archive, archive.getinfo(binary), limit))
+            data = read_member(archive, archive.getinfo(binary), limit)
+            problems = [export_finding(binary, data, root), _guid_finding(root.get("guid", ""), binary, data)]
         except UnsafeArchive as exc:
-            mismatch = str(exc)
-        if mismatch:
-            findings.append(mismatch)
+            problems = [str(exc)]
+        findings.extend(problem for problem in problems if problem)
     return ArchiveReport(tuple(findings), variables=variables, model_identifier=identifier, **report)

@@ -8,7 +8,10 @@ explicit attribute from a missing one): explicit causality and variability on ev
 explicit initial on every non-input; a description on every variable; a unit on every Real and a
 UnitDefinitions entry for it; a dependencies attribute on every output Unknown; the Linux binary
 declares libpython as needed and the slave module name is unique (pythonfmu flavour) or it needs
-libc and libm only (native C flavour, `fmibuild.native`); documentation/index.html present.
+libc and libm only (native C flavour, `fmibuild.native`); documentation/index.html present; every
+platform's binary exports the fmi2 functions the model description needs (`binary_rules`, read as
+data). `check_fmu_warnings`: what is said without failing the FMU (a pythonfmu binary cannot check
+the GUID).
 
 Member names and the modelName are data, never paths: the binary is copied to a fixed name inside
 a private temporary folder to be read by patchelf.
@@ -26,7 +29,7 @@ from .archive import (MODEL_DESCRIPTION, UnsafeArchive, inspect_fmu, max_fmu_byt
 from .errors import FmuBuildError
 from .libpython import needed_libraries
 
-__all__ = ["check_fmu", "our_rules"]
+__all__ = ["check_fmu", "check_fmu_warnings", "binary_rules", "our_rules"]
 
 _UNIQUE_MODULE = re.compile(r"^eyecosim_(?P<model>[A-Za-z_][A-Za-z0-9_]*)_[0-9a-f]{12}_slave$")
 
@@ -137,6 +140,65 @@ def _fmpy_problems(fmu: Path | str) -> list[str]:
         return [f"FMPy's validate_fmu failed: {type(exc).__name__}: {exc}"]
 
 
+_BINARY = re.compile(r"^binaries/(?P<platform>[^/]+)/(?P<name>[^/]+)\.(?P<suffix>so|dll|dylib)$")
+
+
+def _binaries(archive: zipfile.ZipFile, root: ElementTree.Element) -> list[zipfile.ZipInfo]:
+    """The members binaries/<platform>/<modelIdentifier>.<so|dll|dylib>: the libraries an importer loads."""
+    co_simulation = root.find("CoSimulation")
+    identifier = co_simulation.get("modelIdentifier", "") if co_simulation is not None else ""
+    return [info for info in archive.infolist()
+            if (match := _BINARY.match(info.filename)) and match.group("name") == identifier]
+
+
+def binary_rules(fmu: Path | str, *, max_bytes: int | None = None) -> tuple[list[str], list[str]]:
+    """(problems, warnings) of every platform's binary: the fmi2 functions it must export (this
+    platform's is checked by `inspect_fmu` already), and a warning for a pythonfmu binary, which
+    cannot check the GUID at fmi2Instantiate."""
+    from .archive import _UUID, binary_platform
+    from .binary_exports import BinaryFormatError, exported_functions, export_finding
+
+    limit = max_fmu_bytes() if max_bytes is None else max_bytes
+    this_platform = binary_platform()[0]
+    problems: list[str] = []
+    warnings: list[str] = []
+    unchecked: list[str] = []  # pythonfmu binaries without a GUID to compare
+    with zipfile.ZipFile(fmu) as archive:
+        root = safe_xml(read_member(archive, archive.getinfo(MODEL_DESCRIPTION), limit))
+        pythonfmu_layout = "resources/slavemodule.txt" in archive.namelist()
+        for info in _binaries(archive, root):
+            try:
+                data = read_member(archive, info, limit)
+            except UnsafeArchive as exc:
+                problems.append(str(exc))
+                continue
+            if not info.filename.startswith(f"binaries/{this_platform}/"):
+                finding = export_finding(info.filename, data, root)
+                problems += [finding] if finding else []
+            try:
+                pythonfmu = pythonfmu_layout or any("pythonfmu" in name for name in exported_functions(data))
+            except BinaryFormatError:
+                continue
+            if pythonfmu and not _UUID.search(data):
+                unchecked.append(info.filename)
+    if unchecked:
+        many = len(unchecked) > 1
+        warnings.append(f"the pythonfmu binar{'ies' if many else 'y'} {', '.join(unchecked)} "
+                        f"do{'' if many else 'es'} not check the GUID at fmi2Instantiate: "
+                        f"a modelDescription.xml changed after the build (value references swapped, say) "
+                        f"would run unnoticed (the native flavour checks it)")
+    return problems, warnings
+
+
+def check_fmu_warnings(fmu: Path | str, *, max_bytes: int | None = None) -> list[str]:
+    """What `eyecosim validate` warns about without failing the FMU (see `binary_rules`); empty when the
+    archive cannot be read (then `check_fmu` says why)."""
+    try:
+        return binary_rules(fmu, max_bytes=max_bytes)[1]
+    except (OSError, zipfile.BadZipFile, KeyError, UnsafeArchive):
+        return []
+
+
 def check_fmu(fmu: Path | str, *, max_bytes: int | None = None) -> list[str]:
     """Every problem of an FMU: `inspect_fmu`'s findings, then FMPy's `validate_fmu`, then `our_rules`.
 
@@ -147,4 +209,8 @@ def check_fmu(fmu: Path | str, *, max_bytes: int | None = None) -> list[str]:
     report = inspect_fmu(fmu, max_bytes=max_bytes)
     if report.fatal:
         return list(report.findings)
-    return [*report.findings, *_fmpy_problems(fmu), *our_rules(fmu, max_bytes=max_bytes)]
+    try:
+        binary_problems = binary_rules(fmu, max_bytes=max_bytes)[0]
+    except (OSError, zipfile.BadZipFile, KeyError, UnsafeArchive) as exc:
+        binary_problems = [f"the binaries cannot be read ({exc})"]
+    return [*report.findings, *_fmpy_problems(fmu), *our_rules(fmu, max_bytes=max_bytes), *binary_problems]

@@ -51,8 +51,10 @@ def model_description(*, model="Crafted", guid=GUID, version="2.0", interface="C
 
 def binary_with(guid: str | None) -> bytes:
     """Stand-in bytes for a C binary that compiles its GUID in (None: holds no GUID, like pythonfmu's)."""
+    from elf_stub import elf_exporting  # exports the fmi2 functions, as inspect_fmu checks
+
     token = f"{{{guid}}}".encode() if guid else b""
-    return b"\x7fELF\x02\x01\x01" + bytes(64) + b"fmi2Instantiate\x00" + token + b"\x00"
+    return elf_exporting(tail=token + b"\x00")
 
 
 def make_fmu(path: Path, *, md: bytes | None = None, binary: bytes | None = binary_with(GUID),

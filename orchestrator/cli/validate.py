@@ -2,7 +2,7 @@
 
 Without arguments every ``*.fmu`` in the FMU folder (`fmibuild.paths.fmu_dir`: $EYECOSIM_FMU_DIR, ./fmus or the
 checkout's fmus/; the native flavour) and its ``python/`` (the pythonfmu flavour) is checked. Prints each FMU with
-"ok" or its problems; an FMU that cannot be read at all (no such file, not a zip, ill-formed XML, a
+"ok" (and its warnings: a pythonfmu binary cannot check its GUID) or its problems; an FMU that cannot be read at all (no such file, not a zip, ill-formed XML, a
 DTD or entity bomb) is one line, and the next FMU is checked. Nothing is extracted and nothing is
 written outside a private temporary folder, whatever the archive holds. The exit code is 0 only if
 every FMU passed (1 otherwise, also when there is no FMU to check; 2 for a bad size limit).
@@ -37,6 +37,15 @@ def _problems(path: Path, max_bytes: int) -> list[str]:
         return [f"cannot be checked: {type(exc).__name__}: {exc}"]
 
 
+def _warnings(path: Path, max_bytes: int) -> list[str]:
+    from fmibuild.checks import check_fmu_warnings
+
+    try:
+        return check_fmu_warnings(path, max_bytes=max_bytes)
+    except Exception:  # noqa: BLE001 - a warning that cannot be computed is not a finding
+        return []
+
+
 def run(args: argparse.Namespace) -> int:
     """Check each FMU; returns 0 if all pass, 1 otherwise."""
     import sys
@@ -67,7 +76,10 @@ def run(args: argparse.Namespace) -> int:
             for problem in problems:
                 print(f"  - {problem}")
         else:
-            print(f"{path}: ok")
+            warnings = _warnings(path, max_bytes)
+            print(f"{path}: ok" + (f" ({len(warnings)} warning(s))" if warnings else ""))
+            for warning in warnings:
+                print(f"  warning: {warning}")
     if failed:
         print(f"{failed} of {len(paths)} FMU(s) failed validation", file=sys.stderr)
     return 1 if failed else 0
