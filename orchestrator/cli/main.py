@@ -9,7 +9,7 @@ import argparse
 import importlib
 import sys
 
-__all__ = ["main", "COMMANDS"]
+__all__ = ["main", "COMMANDS", "unrecognized"]
 
 # (name, module, one-line help). The order is the order of ``eyecosim --help``.
 COMMANDS: tuple[tuple[str, str, str], ...] = (
@@ -40,12 +40,34 @@ def _parser(wanted: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def unrecognized(unknown: list[str], parser: argparse.ArgumentParser) -> str:
+    """The error for arguments ``parser`` does not know, with the closest option of it for each
+    unknown option (``--otu`` -> ``--out``)."""
+    import difflib
+
+    options = [option for action in parser._actions for option in action.option_strings if option.startswith("--")]
+    hints = {}  # unknown option -> the closest known one
+    for word in unknown:
+        option = word.split("=", 1)[0]
+        close = difflib.get_close_matches(option, options, n=1, cutoff=0.6) if option.startswith("-") else []
+        if close:
+            hints[option] = close[0]
+    if len(hints) == 1:
+        hint = f" (did you mean {next(iter(hints.values()))}?)"
+    else:
+        hint = f" (did you mean {', '.join(f'{known} for {typed}' for typed, known in hints.items())}?)" if hints else ""
+    return f"unrecognized arguments: {' '.join(unknown)}{hint}"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
     wanted = next((arg for arg in argv if not arg.startswith("-")), None)  # the only positional: COMMAND
     parser = _parser(wanted)
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:  # the subcommand's usage and the closest of its options, as for a misspelled run id
+        command_parser = getattr(args, "parser", None) or parser
+        command_parser.error(unrecognized(unknown, command_parser))
     if not getattr(args, "execute", None):
         parser.print_help()
         return 2

@@ -20,7 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--run", metavar="RUN_ID", default=None,
                         help="the run to execute (default: every sweep axis at its first value); ids are "
                              "the sweep axes' values joined by '__', e.g. MuReduced__nominal__sat1.5__step_phi: "
-                             "`eyecosim sweep` prints them, its metrics.csv (column run_id) and manifest.json "
+                             "`eyecosim sweep` prints them (column run), its metrics.csv (column run) and manifest.json "
                              "list every one, and an unknown id prints the closest ones")
 
 
