@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from orchestrator.cli.main import main
-from orchestrator.sweep.dask_executor import PROBE_TIMEOUT_S, DaskExecutorError, check_scheduler
+from orchestrator.sweep.dask_executor import PROBE_TIMEOUT_S, check_scheduler
 
 ROOT = Path(__file__).resolve().parent.parent
 
