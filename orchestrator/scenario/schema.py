@@ -100,7 +100,7 @@ SCHEMA: tuple[Field, ...] = (
           "Address-space limit of each worker process (RLIMIT_AS): a size such as \"4G\" or \"512M\", "
           "bytes as an integer, or \"none\"; a run whose FMU allocates past it fails with that reason and "
           "the sweep goes on. --memory-limit overrides it; without either, $EYECOSIM_MEMORY_LIMIT, else "
-          "the default.", default="8G"),
+          "the default.", default="8G, or the machine's memory shared among the workers"),
     Field("simulation.record", ("array",),
           "Variables to record as \"instance.variable\"; empty = every output.", default=[]),
     Field("simulation.record[]", ("string",), "One variable \"instance.variable\"."),

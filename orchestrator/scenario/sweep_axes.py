@@ -81,7 +81,7 @@ class SweepAxesMixin:
                                  f"{values[index]!r} has the same name {label!r} as "
                                  f"{values[labels.index(label)]!r}; run ids would collide")
         return SweepAxis("controller", "sweep.controller",
-                         tuple(r or v for r, v in zip(resolved, values)), tuple(labels),
+                         tuple(r or v for r, v in zip(resolved, values, strict=True)), tuple(labels),
                          tuple(id_part(label) for label in labels))
 
     def plant_axis(self) -> SweepAxis | None:
@@ -127,7 +127,7 @@ class SweepAxesMixin:
         """The plant axis with large Monte Carlo parts drawn on demand; names checked without
         listing them (Monte Carlo names are mc + the index padded to the width of N)."""
         widths = [max(4, len(str(n))) for _, n, _ in lazy]
-        for (where, n, _), width in zip(lazy, widths):
+        for (where, n, _), width in zip(lazy, widths, strict=True):
             clash = next((name for name, _ in variants if re.fullmatch(rf"mc\d{{{width}}}", name)
                           and 1 <= int(name[2:]) <= n), None)
             if clash is not None or widths.count(width) > 1:
