@@ -88,8 +88,9 @@ def fmi_headers() -> dict[str, bytes]:
 
 
 def glue_files() -> dict[str, bytes]:
-    """The generic glue (eyecosim_fmi.c, eyecosim_fmi.h)."""
-    return {name: (NATIVE_DIR / name).read_bytes() for name in ("eyecosim_fmi.c", "eyecosim_fmi.h")}
+    """The generic glue (eyecosim_fmi.c, eyecosim_fmi.h and its private eyecosim_fmi_internal.h)."""
+    return {name: (NATIVE_DIR / name).read_bytes()
+            for name in ("eyecosim_fmi.c", "eyecosim_fmi.h", "eyecosim_fmi_internal.h")}
 
 
 def _guid(xml_bytes: bytes, files: Mapping[str, bytes]) -> str:
@@ -205,7 +206,7 @@ def build_native_fmu(python_fmu: Path | str, source: NativeSource, out_dir: Path
     if compiler is None:
         raise FmuBuildError(f"FMU '{name}': no C compiler found (cc, gcc, clang or $CC)")
     for file_name in source.files:
-        if not _NAME.match(file_name) or file_name in _FMI_HEADERS or file_name.startswith(("eyecosim_fmi.",
+        if not _NAME.match(file_name) or file_name in _FMI_HEADERS or file_name.startswith(("eyecosim_fmi",
                                                                                          "ec_variables.")):
             raise FmuBuildError(f"FMU '{name}': model source file name {file_name!r} must be a plain "
                                 f"C file name other than the glue's and the FMI headers'")

@@ -17,30 +17,12 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "fmi2Functions.h"
-#define EC_GLUE_TABLES
-#include "ec_model.h"
-
-enum EcState { EC_INSTANTIATED, EC_INITIALIZATION, EC_STEP_COMPLETE, EC_TERMINATED, EC_INIT_FAILED };
-
-typedef struct EcInstance {
-    EcVars vars;
-    EcModel model;
-    enum EcState state;
-    int outputs_dirty;
-    int model_ready;   /* ec_model_reset has run: ec_model_free is due */
-    int logging_on;
-    double last_successful_time;   /* start time after initialization, t + h after each fmi2OK step */
-    int last_step_discarded;       /* the last fmi2DoStep was fmi2Discard: fmi2Terminated answers fmi2True */
-    char *instance_name;
-    fmi2CallbackLogger logger;
-    fmi2ComponentEnvironment environment;
-    char message[EC_MESSAGE_SIZE];
-    char init_failure[EC_MESSAGE_SIZE];
-} EcInstance;
+#include "eyecosim_fmi_internal.h"
 
 static const char *const STATE_NAME[] = {"instantiated", "initialization mode", "step complete",
                                          "terminated", "failed initialization"};
+
+const char *ec_state_name(enum EcState state) { return STATE_NAME[state]; }
 
 /* ------------------------------------------------------------------------------ helpers */
 void ec_format(char *buf, size_t n, const char *format, ...) {
@@ -118,7 +100,7 @@ int ec_set_string(EcVars *v, int index, const char *value) {
     return 0;
 }
 
-static void log_message(EcInstance *inst, fmi2Status status, const char *message) {
+void ec_log(EcInstance *inst, fmi2Status status, const char *message) {
     const char *category = status == fmi2Discard ? "logStatusDiscard"
                          : status == fmi2Warning ? "logStatusWarning"
                          : status == fmi2Fatal ? "logStatusFatal"
@@ -129,24 +111,23 @@ static void log_message(EcInstance *inst, fmi2Status status, const char *message
                  "%s", message);
 }
 
-/* Report a failure: the message goes to the logger and to last_error; returns status. */
-static fmi2Status fail(EcInstance *inst, fmi2Status status, const char *message) {
+fmi2Status ec_fail(EcInstance *inst, fmi2Status status, const char *message) {
 #if EC_LAST_ERROR_INDEX >= 0
     ec_set_string(&inst->vars, EC_LAST_ERROR_INDEX, message);
 #endif
-    log_message(inst, status, message);
+    ec_log(inst, status, message);
     return status;
 }
 
-static fmi2Status fail_call(EcInstance *inst, const char *function, const char *what) {
+fmi2Status ec_fail_call(EcInstance *inst, const char *function, const char *what) {
     ec_format(inst->message, sizeof inst->message, "FMU '%s' instance '%s': %s: %s", EC_MODEL_NAME,
               inst->instance_name, function, what);
-    return fail(inst, fmi2Error, inst->message);
+    return ec_fail(inst, fmi2Error, inst->message);
 }
 
-static fmi2Status from_model(EcInstance *inst, int code) {
+fmi2Status ec_from_model(EcInstance *inst, int code) {
     if (code == EC_OK) return fmi2OK;
-    return fail(inst, code == EC_DISCARD ? fmi2Discard : fmi2Error, inst->message);
+    return ec_fail(inst, code == EC_DISCARD ? fmi2Discard : fmi2Error, inst->message);
 }
 
 static void load_start_values(EcInstance *inst) {
@@ -158,7 +139,7 @@ static void load_start_values(EcInstance *inst) {
 }
 
 /* fmi2OK if (vr, n, values) is a valid request; else the error is reported. */
-static fmi2Status check_request(EcInstance *inst, const char *function, const fmi2ValueReference vr[],
+fmi2Status ec_check_request(EcInstance *inst, const char *function, const fmi2ValueReference vr[],
                                 size_t nvr, const void *values, int type, int setting) {
     size_t k;
     char what[256];
@@ -166,46 +147,44 @@ static fmi2Status check_request(EcInstance *inst, const char *function, const fm
     if (vr == NULL || values == NULL) {
         ec_format(what, sizeof what, "%s is NULL with nvr = %lu; expected arrays of nvr entries",
                   vr == NULL ? "the value reference array" : "the value array", (unsigned long)nvr);
-        return fail_call(inst, function, what);
+        return ec_fail_call(inst, function, what);
     }
     if (nvr > (size_t)EC_N_VR * 64u + 1024u) {
         ec_format(what, sizeof what, "nvr = %lu; expected at most the number of variables",
                   (unsigned long)nvr);
-        return fail_call(inst, function, what);
+        return ec_fail_call(inst, function, what);
     }
     for (k = 0; k < nvr; k++) {
         fmi2ValueReference r = vr[k];
         if (r >= (fmi2ValueReference)EC_N_VR || EC_VR_TYPE[r] != type) {
             ec_format(what, sizeof what, "valueReference %lu (entry %lu) is not a %s variable of this FMU",
                       (unsigned long)r, (unsigned long)k, EC_TYPE_NAME[type]);
-            return fail_call(inst, function, what);
+            return ec_fail_call(inst, function, what);
         }
         if (setting) {
             int causality = EC_VR_CAUSALITY[r];
             if (causality == EC_OUTPUT || causality == EC_LOCAL) {
                 ec_format(what, sizeof what, "variable '%s' (valueReference %lu) is an output; it cannot be set",
                           EC_VR_NAME[r], (unsigned long)r);
-                return fail_call(inst, function, what);
+                return ec_fail_call(inst, function, what);
             }
             if (causality == EC_FIXED && inst->state != EC_INSTANTIATED && inst->state != EC_INITIALIZATION) {
                 ec_format(what, sizeof what, "variable '%s' (valueReference %lu) is a fixed parameter; it "
                           "cannot be set after initialization (state: %s)", EC_VR_NAME[r],
-                          (unsigned long)r, STATE_NAME[inst->state]);
-                return fail_call(inst, function, what);
+                          (unsigned long)r, ec_state_name(inst->state));
+                return ec_fail_call(inst, function, what);
             }
         }
     }
     return fmi2OK;
 }
 
-static void refresh_outputs(EcInstance *inst) {
+void ec_refresh_outputs(EcInstance *inst) {
     if (inst->outputs_dirty) {
         ec_model_outputs(&inst->model, &inst->vars);
         inst->outputs_dirty = 0;
     }
 }
-
-#define INSTANCE_OR_ERROR(c) EcInstance *inst = (EcInstance *)(c); if (inst == NULL) return fmi2Error
 
 /* ------------------------------------------------------------------------------ common */
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
@@ -214,12 +193,12 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
     size_t k;
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     if (nCategories > 0 && categories == NULL)
-        return fail_call(inst, "fmi2SetDebugLogging", "categories is NULL with nCategories > 0");
+        return ec_fail_call(inst, "fmi2SetDebugLogging", "categories is NULL with nCategories > 0");
     for (k = 0; k < nCategories; k++) {
         if (categories[k] == NULL)
-            return fail_call(inst, "fmi2SetDebugLogging", "a category is NULL");
+            return ec_fail_call(inst, "fmi2SetDebugLogging", "a category is NULL");
     }
     inst->logging_on = loggingOn ? 1 : 0;
     return fmi2OK;
@@ -293,16 +272,16 @@ void fmi2FreeInstance(fmi2Component c) { free_instance((EcInstance *)c); }
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     char what[256], start[40];
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
     if (inst->state != EC_INSTANTIATED) {
-        ec_format(what, sizeof what, "called in state %s; expected instantiated", STATE_NAME[inst->state]);
-        return fail_call(inst, "fmi2SetupExperiment", what);
+        ec_format(what, sizeof what, "called in state %s; expected instantiated", ec_state_name(inst->state));
+        return ec_fail_call(inst, "fmi2SetupExperiment", what);
     }
     if (!isfinite(startTime)) {
         ec_repr_double(startTime, start, sizeof start);
         ec_format(what, sizeof what, "startTime is %s; expected a finite number", start);
-        return fail_call(inst, "fmi2SetupExperiment", what);
+        return ec_fail_call(inst, "fmi2SetupExperiment", what);
     }
     inst->vars.start_time = startTime;
     return fmi2OK;
@@ -310,10 +289,10 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     char what[256];
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     if (inst->state != EC_INSTANTIATED) {
-        ec_format(what, sizeof what, "called in state %s; expected instantiated", STATE_NAME[inst->state]);
-        return fail_call(inst, "fmi2EnterInitializationMode", what);
+        ec_format(what, sizeof what, "called in state %s; expected instantiated", ec_state_name(inst->state));
+        return ec_fail_call(inst, "fmi2EnterInitializationMode", what);
     }
     inst->state = EC_INITIALIZATION;
     return fmi2OK;
@@ -322,11 +301,11 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     char what[256];
     int code;
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     if (inst->state != EC_INITIALIZATION) {
         ec_format(what, sizeof what, "called in state %s; expected initialization mode",
-                  STATE_NAME[inst->state]);
-        return fail_call(inst, "fmi2ExitInitializationMode", what);
+                  ec_state_name(inst->state));
+        return ec_fail_call(inst, "fmi2ExitInitializationMode", what);
     }
     inst->message[0] = '\0';
     code = ec_model_exit_init(&inst->model, &inst->vars, inst->message, sizeof inst->message);
@@ -334,7 +313,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     if (code != EC_OK) {
         inst->state = EC_INIT_FAILED;
         ec_format(inst->init_failure, sizeof inst->init_failure, "%s", inst->message);
-        return fail(inst, fmi2Error, inst->message);
+        return ec_fail(inst, fmi2Error, inst->message);
     }
     inst->last_successful_time = inst->vars.start_time;
     inst->last_step_discarded = 0;
@@ -344,18 +323,18 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     char what[256];
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     if (inst->state != EC_STEP_COMPLETE && inst->state != EC_INIT_FAILED) {
-        ec_format(what, sizeof what, "called in state %s; expected step complete", STATE_NAME[inst->state]);
-        return fail_call(inst, "fmi2Terminate", what);
+        ec_format(what, sizeof what, "called in state %s; expected step complete", ec_state_name(inst->state));
+        return ec_fail_call(inst, "fmi2Terminate", what);
     }
     inst->state = EC_TERMINATED;
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
-    INSTANCE_OR_ERROR(c);
-    if (load_strings(inst) != 0) return fail_call(inst, "fmi2Reset", "out of memory");
+    EC_INSTANCE_OR_ERROR(c);
+    if (load_strings(inst) != 0) return ec_fail_call(inst, "fmi2Reset", "out of memory");
     load_start_values(inst);
     ec_model_free(&inst->model);
     ec_model_reset(&inst->model, &inst->vars);
@@ -371,11 +350,11 @@ fmi2Status fmi2Reset(fmi2Component c) {
 #define GET_BODY(TYPE_CODE, FIELD, FUNCTION)                                                      \
     size_t k;                                                                                     \
     fmi2Status status;                                                                            \
-    INSTANCE_OR_ERROR(c);                                                                         \
-    status = check_request(inst, FUNCTION, vr, nvr, value, TYPE_CODE, 0);                         \
+    EC_INSTANCE_OR_ERROR(c);                                                                         \
+    status = ec_check_request(inst, FUNCTION, vr, nvr, value, TYPE_CODE, 0);                         \
     if (status != fmi2OK) return status;                                                          \
     if (nvr == 0) return fmi2OK;                                                                  \
-    refresh_outputs(inst);                                                                        \
+    ec_refresh_outputs(inst);                                                                        \
     for (k = 0; k < nvr; k++) value[k] = inst->vars.FIELD[EC_VR_INDEX[vr[k]]];                    \
     return fmi2OK
 
@@ -398,8 +377,8 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
     size_t k;
     fmi2Status status;
-    INSTANCE_OR_ERROR(c);
-    status = check_request(inst, "fmi2SetReal", vr, nvr, value, EC_TYPE_REAL, 1);
+    EC_INSTANCE_OR_ERROR(c);
+    status = ec_check_request(inst, "fmi2SetReal", vr, nvr, value, EC_TYPE_REAL, 1);
     if (status != fmi2OK) return status;
     for (k = 0; k < nvr; k++) inst->vars.real[EC_VR_INDEX[vr[k]]] = value[k];
     inst->outputs_dirty = 1;
@@ -409,8 +388,8 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
     size_t k;
     fmi2Status status;
-    INSTANCE_OR_ERROR(c);
-    status = check_request(inst, "fmi2SetInteger", vr, nvr, value, EC_TYPE_INTEGER, 1);
+    EC_INSTANCE_OR_ERROR(c);
+    status = ec_check_request(inst, "fmi2SetInteger", vr, nvr, value, EC_TYPE_INTEGER, 1);
     if (status != fmi2OK) return status;
     for (k = 0; k < nvr; k++) inst->vars.integer[EC_VR_INDEX[vr[k]]] = value[k];
     inst->outputs_dirty = 1;
@@ -420,8 +399,8 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
     size_t k;
     fmi2Status status;
-    INSTANCE_OR_ERROR(c);
-    status = check_request(inst, "fmi2SetBoolean", vr, nvr, value, EC_TYPE_BOOLEAN, 1);
+    EC_INSTANCE_OR_ERROR(c);
+    status = ec_check_request(inst, "fmi2SetBoolean", vr, nvr, value, EC_TYPE_BOOLEAN, 1);
     if (status != fmi2OK) return status;
     for (k = 0; k < nvr; k++) inst->vars.boolean[EC_VR_INDEX[vr[k]]] = value[k] ? 1 : 0;
     inst->outputs_dirty = 1;
@@ -431,19 +410,19 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
     size_t k;
     fmi2Status status;
-    INSTANCE_OR_ERROR(c);
-    status = check_request(inst, "fmi2SetString", vr, nvr, value, EC_TYPE_STRING, 1);
+    EC_INSTANCE_OR_ERROR(c);
+    status = ec_check_request(inst, "fmi2SetString", vr, nvr, value, EC_TYPE_STRING, 1);
     if (status != fmi2OK) return status;
     for (k = 0; k < nvr; k++) {
         if (value[k] == NULL) {
             char what[128];
             ec_format(what, sizeof what, "value %lu is NULL; expected a string", (unsigned long)k);
-            return fail_call(inst, "fmi2SetString", what);
+            return ec_fail_call(inst, "fmi2SetString", what);
         }
     }
     for (k = 0; k < nvr; k++)
         if (ec_set_string(&inst->vars, EC_VR_INDEX[vr[k]], value[k]) != 0)
-            return fail_call(inst, "fmi2SetString", "out of memory");
+            return ec_fail_call(inst, "fmi2SetString", "out of memory");
     inst->outputs_dirty = 1;
     return fmi2OK;
 }
@@ -453,18 +432,18 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     char what[EC_MESSAGE_SIZE];
     int code;
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     (void)noSetFMUStatePriorToCurrentPoint;
     if (inst->state == EC_INIT_FAILED) {   /* logged; last_error keeps the failure itself */
         ec_format(inst->message, sizeof inst->message, "FMU '%s' instance '%s': fmi2DoStep: refused: "
                   "initialization failed: %s", EC_MODEL_NAME, inst->instance_name, inst->init_failure);
-        log_message(inst, fmi2Error, inst->message);
+        ec_log(inst, fmi2Error, inst->message);
         return fmi2Error;
     }
     if (inst->state != EC_STEP_COMPLETE) {
         ec_format(what, sizeof what, "called in state %s; expected step complete (after "
-                  "fmi2ExitInitializationMode)", STATE_NAME[inst->state]);
-        return fail_call(inst, "fmi2DoStep", what);
+                  "fmi2ExitInitializationMode)", ec_state_name(inst->state));
+        return ec_fail_call(inst, "fmi2DoStep", what);
     }
     inst->message[0] = '\0';
     code = ec_model_do_step(&inst->model, &inst->vars, currentCommunicationPoint, communicationStepSize,
@@ -472,71 +451,71 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     inst->outputs_dirty = 1;
     if (code == EC_OK) inst->last_successful_time = currentCommunicationPoint + communicationStepSize;
     inst->last_step_discarded = code == EC_DISCARD;
-    return from_model(inst, code);
+    return ec_from_model(inst, code);
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
-    INSTANCE_OR_ERROR(c);
-    return fail_call(inst, "fmi2CancelStep", "not supported (fmi2DoStep never runs asynchronously)");
+    EC_INSTANCE_OR_ERROR(c);
+    return ec_fail_call(inst, "fmi2CancelStep", "not supported (fmi2DoStep never runs asynchronously)");
 }
 
 /* ------------------------------------------------------------------------------ not supported */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     (void)state;
-    return fail_call(inst, "fmi2GetFMUstate", "not supported (canGetAndSetFMUstate is false)");
+    return ec_fail_call(inst, "fmi2GetFMUstate", "not supported (canGetAndSetFMUstate is false)");
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     (void)state;
-    return fail_call(inst, "fmi2SetFMUstate", "not supported (canGetAndSetFMUstate is false)");
+    return ec_fail_call(inst, "fmi2SetFMUstate", "not supported (canGetAndSetFMUstate is false)");
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     (void)state;
-    return fail_call(inst, "fmi2FreeFMUstate", "not supported (canGetAndSetFMUstate is false)");
+    return ec_fail_call(inst, "fmi2FreeFMUstate", "not supported (canGetAndSetFMUstate is false)");
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     (void)state; (void)size;
-    return fail_call(inst, "fmi2SerializedFMUstateSize", "not supported (canSerializeFMUstate is false)");
+    return ec_fail_call(inst, "fmi2SerializedFMUstateSize", "not supported (canSerializeFMUstate is false)");
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     (void)state; (void)bytes; (void)size;
-    return fail_call(inst, "fmi2SerializeFMUstate", "not supported (canSerializeFMUstate is false)");
+    return ec_fail_call(inst, "fmi2SerializeFMUstate", "not supported (canSerializeFMUstate is false)");
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     (void)bytes; (void)size; (void)state;
-    return fail_call(inst, "fmi2DeSerializeFMUstate", "not supported (canSerializeFMUstate is false)");
+    return ec_fail_call(inst, "fmi2DeSerializeFMUstate", "not supported (canSerializeFMUstate is false)");
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    return fail_call(inst, "fmi2GetDirectionalDerivative", "not supported (providesDirectionalDerivative is false)");
+    return ec_fail_call(inst, "fmi2GetDirectionalDerivative", "not supported (providesDirectionalDerivative is false)");
 }
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     (void)vr; (void)nvr; (void)order; (void)value;
-    return fail_call(inst, "fmi2SetRealInputDerivatives", "not supported (canInterpolateInputs is false)");
+    return ec_fail_call(inst, "fmi2SetRealInputDerivatives", "not supported (canInterpolateInputs is false)");
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[]) {
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     (void)vr; (void)nvr; (void)order; (void)value;
-    return fail_call(inst, "fmi2GetRealOutputDerivatives", "not supported (maxOutputDerivativeOrder is 0)");
+    return ec_fail_call(inst, "fmi2GetRealOutputDerivatives", "not supported (maxOutputDerivativeOrder is 0)");
 }
 
 /* ------------------------------------------------------------------------------ status queries */
@@ -564,7 +543,7 @@ static fmi2Status query_error(EcInstance *inst, const char *function, const char
     char message[EC_MESSAGE_SIZE];
     ec_format(message, sizeof message, "FMU '%s' instance '%s': %s: %s", EC_MODEL_NAME, inst->instance_name,
               function, what);
-    log_message(inst, fmi2Error, message);
+    ec_log(inst, fmi2Error, message);
     return fmi2Error;
 }
 
@@ -575,7 +554,7 @@ static fmi2Status check_status_query(EcInstance *inst, const char *function, con
         return query_error(inst, function, "value is NULL; expected a pointer to receive the status");
     if (inst->state != EC_STEP_COMPLETE && inst->state != EC_TERMINATED) {
         ec_format(what, sizeof what, "called in state %s; expected step complete or terminated (after "
-                  "fmi2ExitInitializationMode)", STATE_NAME[inst->state]);
+                  "fmi2ExitInitializationMode)", ec_state_name(inst->state));
         return query_error(inst, function, what);
     }
     return fmi2OK;
@@ -595,13 +574,13 @@ static fmi2Status status_unavailable(EcInstance *inst, const char *function, fmi
     else
         ec_format(message, sizeof message, "FMU '%s' instance '%s': %s: status kind %s is not available "
                   "here; ask %s", EC_MODEL_NAME, inst->instance_name, function, kind, answered_by);
-    log_message(inst, fmi2Discard, message);
+    ec_log(inst, fmi2Discard, message);
     return fmi2Discard;
 }
 
 fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
     fmi2Status status;
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     status = check_status_query(inst, "fmi2GetStatus", value);
     if (status != fmi2OK) return status;
     return status_unavailable(inst, "fmi2GetStatus", s,
@@ -610,7 +589,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
     fmi2Status status;
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     status = check_status_query(inst, "fmi2GetRealStatus", value);
     if (status != fmi2OK) return status;
     if (s != fmi2LastSuccessfulTime) return status_unavailable(inst, "fmi2GetRealStatus", s, "fmi2GetBooleanStatus");
@@ -620,7 +599,7 @@ fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
     fmi2Status status;
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     status = check_status_query(inst, "fmi2GetIntegerStatus", value);
     if (status != fmi2OK) return status;
     return status_unavailable(inst, "fmi2GetIntegerStatus", s,
@@ -629,7 +608,7 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     fmi2Status status;
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     status = check_status_query(inst, "fmi2GetBooleanStatus", value);
     if (status != fmi2OK) return status;
     if (s != fmi2Terminated) return status_unavailable(inst, "fmi2GetBooleanStatus", s, "fmi2GetRealStatus");
@@ -639,7 +618,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
     fmi2Status status;
-    INSTANCE_OR_ERROR(c);
+    EC_INSTANCE_OR_ERROR(c);
     status = check_status_query(inst, "fmi2GetStringStatus", value);
     if (status != fmi2OK) return status;
     return status_unavailable(inst, "fmi2GetStringStatus", s,
