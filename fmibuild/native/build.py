@@ -2,7 +2,8 @@
 
 The archive::
 
-    modelDescription.xml          the pythonfmu flavour's, with its own GUID, no needsExecutionTool,
+    modelDescription.xml          the pythonfmu flavour's, with the GUID of its variable table
+                                  (fmibuild.native.guid, compiled in and checked at fmi2Instantiate), no needsExecutionTool,
                                   and <SourceFiles> listing the C files under sources/
     sources/                      eyecosim_fmi.c/.h (the generic glue), ec_variables.h (generated
                                   value-reference tables), the model's C files, the FMI 2.0 headers
@@ -16,14 +17,12 @@ before the archive atomically replaces ``<out_dir>/<Name>.fmu``; on any error no
 """
 from __future__ import annotations
 
-import hashlib
 import html
 import os
 import re
 import shutil
 import subprocess
 import tempfile
-import uuid
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,10 +30,11 @@ from typing import Mapping
 from xml.etree import ElementTree
 
 from ..errors import FmuBuildError
+from .guid import description_guid
 from .variables import read_variables, variables_header
 
 __all__ = ["NativeSource", "build_native_fmu", "c_compiler", "compile_flags", "glue_files",
-           "fmi_headers", "NATIVE_DIR", "ALLOWED_LIBRARIES", "native_problems", "GENERATION_TOOL"]
+           "fmi_headers", "NATIVE_DIR", "GLUE_C_FILES", "ALLOWED_LIBRARIES", "native_problems", "GENERATION_TOOL"]
 
 NATIVE_DIR = Path(__file__).resolve().parent / "c"
 GENERATION_TOOL = "eyecosim fmibuild (native C)"
@@ -87,21 +87,14 @@ def fmi_headers() -> dict[str, bytes]:
         raise FmuBuildError(f"FMI 2.0 headers not found in {folder} (FMPy's c-code): {exc}") from exc
 
 
+#: The generic glue's C files (compiled into every native FMU, before the model's).
+GLUE_C_FILES = ("eyecosim_fmi.c", "eyecosim_fmi_status.c", "eyecosim_fmi_state.c")
+
+
 def glue_files() -> dict[str, bytes]:
-    """The generic glue (eyecosim_fmi.c, eyecosim_fmi.h and its private eyecosim_fmi_internal.h)."""
+    """The generic glue: its C files, eyecosim_fmi.h (the model interface) and eyecosim_fmi_internal.h."""
     return {name: (NATIVE_DIR / name).read_bytes()
-            for name in ("eyecosim_fmi.c", "eyecosim_fmi.h", "eyecosim_fmi_internal.h")}
-
-
-def _guid(xml_bytes: bytes, files: Mapping[str, bytes]) -> str:
-    """A GUID from the variables and every source file: a changed build gets a new one."""
-    digest = hashlib.sha256()
-    root = ElementTree.fromstring(xml_bytes)
-    for node in (root.find("ModelVariables"), root.find("ModelStructure")):
-        digest.update(ElementTree.tostring(node))
-    for name in sorted(files):
-        digest.update(name.encode() + b"\0" + len(files[name]).to_bytes(8, "little") + files[name])
-    return str(uuid.UUID(bytes=digest.digest()[:16], version=5))
+            for name in (*GLUE_C_FILES, "eyecosim_fmi.h", "eyecosim_fmi_internal.h")}
 
 
 def _native_description(xml_bytes: bytes, guid: str, c_files: list[str]) -> bytes:
@@ -219,11 +212,10 @@ def build_native_fmu(python_fmu: Path | str, source: NativeSource, out_dir: Path
         raise FmuBuildError(f"FMU '{name}': {python_fmu} has modelName {python_root.get('modelName')!r}")
     variables = read_variables(python_xml, name)
     model_files = dict(source.files)
-    files_for_guid = {**glue_files(), **model_files}
-    guid = _guid(python_xml, files_for_guid)
+    guid = description_guid(python_xml, f"FMU '{name}' modelDescription.xml")   # = EC_GUID, checked at instantiation
     files = {**fmi_headers(), **glue_files(), **model_files,
              "ec_variables.h": variables_header(variables, name, guid).encode()}
-    c_files = ["eyecosim_fmi.c"] + sorted(f for f in model_files if f.endswith(".c"))
+    c_files = list(GLUE_C_FILES) + sorted(f for f in model_files if f.endswith(".c"))
     description = _native_description(python_xml, guid, c_files)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -6,6 +6,11 @@
 #include "diamond_robot.h"
 #include "eyecosim_fmi.h"
 
+/* FMU state: the held inputs (phi*, gamma*, tau_cmd1, tau_cmd2) and (phi, gamma, phi_dot, gamma_dot);
+ * the rest of RobotModel is rebuilt from the restored parameters. */
+#define EC_MODEL_STATE_MAX 8
+#define EC_MODEL_STATE_LAYOUT "robot v1: held phi*, gamma*, tau_cmd1, tau_cmd2; phi, gamma, phi_dot, gamma_dot"
+
 typedef struct EcModel {
     RobotModel robot;
 } EcModel;

@@ -4,6 +4,7 @@
  * the robot's array order) at instantiation (the start values: Python builds Plant(PlantConfig()))
  * and at fmi2ExitInitializationMode; a failed initialization keeps the previous model, as the
  * Python slave keeps its previous Plant. Messages get the slave's prefix. */
+#include <math.h>
 #include <string.h>
 
 #include "ec_model.h"
@@ -62,3 +63,40 @@ void ec_model_outputs(struct EcModel *m, EcVars *v) {
 }
 
 void ec_model_free(struct EcModel *m) { (void)m; /* nothing allocated */ }
+
+int ec_model_save(const struct EcModel *m, double *out, size_t cap) {
+    int i;
+    if (cap < 8) return -1;
+    for (i = 0; i < 4; i++) out[i] = m->robot.held[i];
+    out[4] = m->robot.phi;
+    out[5] = m->robot.gamma;
+    out[6] = m->robot.phi_dot;
+    out[7] = m->robot.gamma_dot;
+    return 8;
+}
+
+int ec_model_load(struct EcModel *m, const EcVars *v, int initialized, const double *in, size_t count,
+                  char *msg, size_t n) {
+    char inner[EC_MESSAGE_SIZE];
+    size_t i;
+    (void)initialized;   /* instantiation and initialization both build the robot from the parameters */
+    for (i = 0; i < count; i++)
+        if (!isfinite(in[i])) break;
+    if (count != 8 || i < count) {
+        ec_format(msg, n, "FMU 'DiamondRobot' instance '%s': the FMU state's model numbers are not 8 finite "
+                  "numbers (%s)", v->instance_name, EC_MODEL_STATE_LAYOUT);
+        return EC_ERROR;
+    }
+    if (initialize(m, v, inner, sizeof inner) != ROBOT_OK) {
+        ec_format(msg, n, "FMU 'DiamondRobot' instance '%s': the FMU state has a bad parameter: %s",
+                  v->instance_name, inner);
+        return EC_ERROR;
+    }
+    for (i = 0; i < 4; i++) m->robot.held[i] = in[i];
+    m->robot.phi = in[4];
+    m->robot.gamma = in[5];
+    m->robot.phi_dot = in[6];
+    m->robot.gamma_dot = in[7];
+    m->robot.kept = 0;
+    return EC_OK;
+}

@@ -40,7 +40,7 @@ int ec_lti_set_step(EcLti *ch, double h, EcZohWork *w, char *msg, size_t msg_len
             for (j = 0; j <= n; j++) {
                 double v = w->exponential[i * m + j];
                 if (!isfinite(v)) {
-                    ec_repr_double(h, text, sizeof text);
+                    ec_format_number(h, text, sizeof text);
                     ec_format(msg, msg_len, "%s: the ZOH discretization at h = %s overflows (not finite); "
                               "expected a controller whose exp(A h) is representable", ch->name, text);
                     return -1;
@@ -79,7 +79,7 @@ int ec_lti_advance(EcLti *ch, double e, char *msg, size_t msg_len) {
         return -1;
     }
     if (!(-INFINITY < e && e < INFINITY)) {
-        ec_repr_double(e, text, sizeof text);
+        ec_format_number(e, text, sizeof text);
         ec_format(msg, msg_len, "%s: input e = %s; expected a finite number", ch->name, text);
         return -1;
     }
@@ -150,7 +150,7 @@ int ec_pid_advance(EcPid *ch, double e, char *msg, size_t msg_len) {
         return -1;
     }
     if (!isfinite(e)) {
-        ec_repr_double(e, text, sizeof text);
+        ec_format_number(e, text, sizeof text);
         ec_format(msg, msg_len, "%s: input e = %s; expected a finite number", ch->name, text);
         return -1;
     }

@@ -9,7 +9,7 @@
 int ec_check_step(double h, const char *owner, char *msg, size_t msg_len) {
     char text[40];
     if (isfinite(h) && h > 0) return 0;
-    ec_repr_double(h, text, sizeof text);
+    ec_format_number(h, text, sizeof text);
     ec_format(msg, msg_len, "%s: step size h is %s; expected a finite number > 0", owner, text);
     return -1;
 }
@@ -18,7 +18,7 @@ int ec_check_limits(double lower, double upper, const char *owner, const char *l
                     const char *upper_name, double *lower_out, double *upper_out, char *msg, size_t msg_len) {
     char a[40], b[40];
     if (isnan(lower) || isnan(upper)) {
-        ec_repr_double(isnan(lower) ? lower : upper, a, sizeof a);
+        ec_format_number(isnan(lower) ? lower : upper, a, sizeof a);
         ec_format(msg, msg_len, "%s: limit %s is %s; expected a number or None", owner,
                   isnan(lower) ? lower_name : upper_name, a);
         return -1;
@@ -28,9 +28,9 @@ int ec_check_limits(double lower, double upper, const char *owner, const char *l
         *upper_out = upper;
         return 0;
     }
-    /* only an error formats the limits: ec_repr_double costs microseconds, and this runs every step */
-    ec_repr_double(lower, a, sizeof a);
-    ec_repr_double(upper, b, sizeof b);
+    /* only an error formats the limits: formatting costs time, and this runs every step */
+    ec_format_number(lower, a, sizeof a);
+    ec_format_number(upper, b, sizeof b);
     if (!(lower <= upper)) {
         ec_format(msg, msg_len, "%s: limits %s = %s > %s = %s; expected %s " LESS_EQUAL " %s", owner,
                   lower_name, a, upper_name, b, lower_name, upper_name);

@@ -349,7 +349,7 @@ int ec_expm(const double *a, int n, double *out, EcExpmWork *w, char *msg, size_
             double x = AT(a, n, i, j);
             if (!isfinite(x)) {
                 char text[40];
-                ec_repr_double(x, text, sizeof text);
+                ec_format_number(x, text, sizeof text);
                 ec_format(msg, msg_len, "expm: entry [%d][%d] is %s; expected a finite number", i, j, text);
                 return -1;
             }

@@ -6,6 +6,10 @@
 
 #include "eyecosim_fmi.h"
 
+/* FMU state: none beyond the variables (the limits are rebuilt from them). */
+#define EC_MODEL_STATE_MAX 0
+#define EC_MODEL_STATE_LAYOUT "saturation v1: no model state"
+
 typedef struct EcModel {
     double lower[2], upper[2];
 } EcModel;

@@ -39,8 +39,8 @@ int ec_model_do_step(struct EcModel *m, EcVars *v, double t, double h, char *msg
     (void)m; (void)h;
     for (i = 0; i < 2; i++) {
         if (isfinite(v->real[INPUT[i]])) continue;
-        ec_repr_double(t, time, sizeof time);
-        ec_repr_double(v->real[INPUT[i]], value, sizeof value);
+        ec_format_number(t, time, sizeof time);
+        ec_format_number(v->real[INPUT[i]], value, sizeof value);
         ec_format(msg, n, "FMU 'Saturation' instance '%s' at t = %s: channel %d (lower%d, upper%d): input in%d = "
                   "%s; expected a finite number", v->instance_name, time, i + 1, i + 1, i + 1, i + 1, value);
         return EC_DISCARD;
@@ -59,3 +59,26 @@ void ec_model_outputs(struct EcModel *m, EcVars *v) {
 }
 
 void ec_model_free(struct EcModel *m) { (void)m; /* nothing allocated */ }
+
+int ec_model_save(const struct EcModel *m, double *out, size_t cap) {
+    (void)m; (void)out; (void)cap;
+    return 0;
+}
+
+int ec_model_load(struct EcModel *m, const EcVars *v, int initialized, const double *in, size_t count,
+                  char *msg, size_t n) {
+    char inner[EC_MESSAGE_SIZE];
+    (void)in;
+    if (count != 0) {
+        ec_format(msg, n, "FMU 'Saturation' instance '%s': the FMU state holds %lu model numbers; expected 0",
+                  v->instance_name, (unsigned long)count);
+        return EC_ERROR;
+    }
+    /* in initialization mode a bad pair keeps the old limits (as ec_model_outputs does) */
+    if (make_blocks(m, v, inner, sizeof inner) != 0 && initialized) {
+        ec_format(msg, n, "FMU 'Saturation' instance '%s': the FMU state has a bad parameter: %s", v->instance_name,
+                  inner);
+        return EC_ERROR;
+    }
+    return EC_OK;
+}

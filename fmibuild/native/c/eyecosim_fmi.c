@@ -11,6 +11,7 @@
  * which accepts a partly built instance. Built with -fvisibility=hidden, only the fmi2 functions
  * are exported (FMI2_Export in fmi2Functions.h).
  */
+#include <float.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -19,10 +20,39 @@
 
 #include "eyecosim_fmi_internal.h"
 
-static const char *const STATE_NAME[] = {"instantiated", "initialization mode", "step complete",
-                                         "terminated", "failed initialization"};
+/* ------------------------------------------------------------------------------ states */
+const char *ec_state_name(unsigned state) {
+    switch (state) {
+    case EC_INSTANTIATED: return "instantiated";
+    case EC_INITIALIZATION: return "initialization mode";
+    case EC_STEP_COMPLETE: return "step complete";
+    case EC_TERMINATED: return "terminated";
+    case EC_INIT_FAILED: return "failed initialization";
+    default: return "unknown";
+    }
+}
 
-const char *ec_state_name(enum EcState state) { return STATE_NAME[state]; }
+void ec_state_refusal(unsigned state, unsigned allowed, char *buf, size_t n) {
+    char expected[160] = "";
+    unsigned bit, left = allowed & EC_ANY_STATE;
+    size_t used;
+    for (bit = 1u; bit <= EC_INIT_FAILED; bit <<= 1) {
+        if (!(left & bit)) continue;
+        left &= ~bit;
+        used = strlen(expected);
+        ec_format(expected + used, sizeof expected - used, "%s%s", used == 0 ? "" : left == 0 ? " or " : ", ",
+                  ec_state_name(bit));
+    }
+    ec_format(buf, n, "called in state %s; expected %s%s", ec_state_name(state), expected,
+              (allowed & (EC_INSTANTIATED | EC_INITIALIZATION)) ? "" : " (after fmi2ExitInitializationMode)");
+}
+
+fmi2Status ec_check_state(EcInstance *inst, const char *function, unsigned allowed) {
+    char what[256];
+    if (inst->state & allowed) return fmi2OK;
+    ec_state_refusal(inst->state, allowed, what, sizeof what);
+    return ec_fail_call(inst, function, what);
+}
 
 /* ------------------------------------------------------------------------------ helpers */
 void ec_format(char *buf, size_t n, const char *format, ...) {
@@ -34,53 +64,14 @@ void ec_format(char *buf, size_t n, const char *format, ...) {
     buf[n - 1] = '\0';
 }
 
-void ec_repr_double(double x, char *buf, size_t n) {
-    char digits[40], mantissa[24];
-    int precision, exponent = 0, count = 0, i, pos = 0;
-    const char *p;
-    if (buf == NULL || n == 0) return;
-    if (isnan(x)) { ec_format(buf, n, "nan"); return; }
-    if (isinf(x)) { ec_format(buf, n, x > 0 ? "inf" : "-inf"); return; }
-    if (x == 0.0) { ec_format(buf, n, signbit(x) ? "-0.0" : "0.0"); return; }
-    for (precision = 1; precision <= 17; precision++) {
-        snprintf(digits, sizeof digits, "%.*e", precision - 1, x);
-        if (strtod(digits, NULL) == x) break;
-    }
-    /* digits = [-]d[.ddd]e[+-]XX: collect the significant digits and the exponent */
-    for (p = digits; *p && *p != 'e'; p++)
-        if (*p >= '0' && *p <= '9' && count < (int)sizeof mantissa - 1) mantissa[count++] = *p;
-    mantissa[count] = '\0';
-    if (*p == 'e') exponent = atoi(p + 1);
-    while (count > 1 && mantissa[count - 1] == '0') mantissa[--count] = '\0';
-    {
-        char out[64];
-        if (x < 0) out[pos++] = '-';
-        if (exponent >= -5 + 1 && exponent < 16) {   /* Python: fixed notation for -4 <= exp < 16 */
-            if (exponent < 0) {
-                out[pos++] = '0'; out[pos++] = '.';
-                for (i = 0; i < -exponent - 1; i++) out[pos++] = '0';
-                for (i = 0; i < count; i++) out[pos++] = mantissa[i];
-            } else {
-                for (i = 0; i <= exponent; i++) out[pos++] = i < count ? mantissa[i] : '0';
-                out[pos++] = '.';
-                if (count > exponent + 1) {
-                    for (i = exponent + 1; i < count; i++) out[pos++] = mantissa[i];
-                } else {
-                    out[pos++] = '0';
-                }
-            }
-            out[pos] = '\0';
-        } else {
-            out[pos++] = mantissa[0];
-            if (count > 1) {
-                out[pos++] = '.';
-                for (i = 1; i < count; i++) out[pos++] = mantissa[i];
-            }
-            snprintf(out + pos, sizeof out - (size_t)pos, "e%c%02d", exponent < 0 ? '-' : '+',
-                     exponent < 0 ? -exponent : exponent);
-        }
-        ec_format(buf, n, "%s", out);
-    }
+void ec_format_number(double x, char *buf, size_t n) {
+    if (isnan(x)) ec_format(buf, n, "nan");   /* printf may write "-nan"; Python never does */
+    else ec_format(buf, n, "%.17g", x);
+}
+
+double ec_time_tolerance(double a, double b) {
+    double fa = fabs(a), fb = fabs(b);
+    return 8.0 * DBL_EPSILON * (fa > fb ? fa : fb);
 }
 
 static char *copy_string(const char *text) {
@@ -168,7 +159,7 @@ fmi2Status ec_check_request(EcInstance *inst, const char *function, const fmi2Va
                           EC_VR_NAME[r], (unsigned long)r);
                 return ec_fail_call(inst, function, what);
             }
-            if (causality == EC_FIXED && inst->state != EC_INSTANTIATED && inst->state != EC_INITIALIZATION) {
+            if (causality == EC_FIXED && !(inst->state & EC_MASK_fixed_parameter)) {
                 ec_format(what, sizeof what, "variable '%s' (valueReference %lu) is a fixed parameter; it "
                           "cannot be set after initialization (state: %s)", EC_VR_NAME[r],
                           (unsigned long)r, ec_state_name(inst->state));
@@ -238,7 +229,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                   "supports co-simulation (fmi2CoSimulation) only", EC_MODEL_NAME, name, (int)fmuType);
     else if (fmuGUID == NULL || strcmp(fmuGUID, EC_GUID) != 0)
         ec_format(what, sizeof what, "FMU '%s' instance '%s': fmi2Instantiate: GUID %s%s%s does not match "
-                  "this binary's %s", EC_MODEL_NAME, name, fmuGUID ? "'" : "", fmuGUID ? fmuGUID : "NULL",
+                  "this binary's %s, the GUID of the variable table compiled into it (names, value references, "
+                  "types, causalities, variabilities: fmibuild.native.guid): the model description is not this "
+                  "binary's or its variables were changed", EC_MODEL_NAME, name, fmuGUID ? "'" : "", fmuGUID ? fmuGUID : "NULL",
                   fmuGUID ? "'" : "", EC_GUID);
     else if (functions == NULL)
         ec_format(what, sizeof what, "FMU '%s' instance '%s': fmi2Instantiate: functions is NULL",
@@ -272,14 +265,12 @@ void fmi2FreeInstance(fmi2Component c) { free_instance((EcInstance *)c); }
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     char what[256], start[40];
+    fmi2Status status;
     EC_INSTANCE_OR_ERROR(c);
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    if (inst->state != EC_INSTANTIATED) {
-        ec_format(what, sizeof what, "called in state %s; expected instantiated", ec_state_name(inst->state));
-        return ec_fail_call(inst, "fmi2SetupExperiment", what);
-    }
+    if ((status = EC_CHECK_STATE(inst, fmi2SetupExperiment)) != fmi2OK) return status;
     if (!isfinite(startTime)) {
-        ec_repr_double(startTime, start, sizeof start);
+        ec_format_number(startTime, start, sizeof start);
         ec_format(what, sizeof what, "startTime is %s; expected a finite number", start);
         return ec_fail_call(inst, "fmi2SetupExperiment", what);
     }
@@ -288,25 +279,18 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    char what[256];
+    fmi2Status status;
     EC_INSTANCE_OR_ERROR(c);
-    if (inst->state != EC_INSTANTIATED) {
-        ec_format(what, sizeof what, "called in state %s; expected instantiated", ec_state_name(inst->state));
-        return ec_fail_call(inst, "fmi2EnterInitializationMode", what);
-    }
+    if ((status = EC_CHECK_STATE(inst, fmi2EnterInitializationMode)) != fmi2OK) return status;
     inst->state = EC_INITIALIZATION;
     return fmi2OK;
 }
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    char what[256];
+    fmi2Status status;
     int code;
     EC_INSTANCE_OR_ERROR(c);
-    if (inst->state != EC_INITIALIZATION) {
-        ec_format(what, sizeof what, "called in state %s; expected initialization mode",
-                  ec_state_name(inst->state));
-        return ec_fail_call(inst, "fmi2ExitInitializationMode", what);
-    }
+    if ((status = EC_CHECK_STATE(inst, fmi2ExitInitializationMode)) != fmi2OK) return status;
     inst->message[0] = '\0';
     code = ec_model_exit_init(&inst->model, &inst->vars, inst->message, sizeof inst->message);
     inst->outputs_dirty = 1;
@@ -316,24 +300,24 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
         return ec_fail(inst, fmi2Error, inst->message);
     }
     inst->last_successful_time = inst->vars.start_time;
+    inst->last_step = 0.0;
     inst->last_step_discarded = 0;
     inst->state = EC_STEP_COMPLETE;
     return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    char what[256];
+    fmi2Status status;
     EC_INSTANCE_OR_ERROR(c);
-    if (inst->state != EC_STEP_COMPLETE && inst->state != EC_INIT_FAILED) {
-        ec_format(what, sizeof what, "called in state %s; expected step complete", ec_state_name(inst->state));
-        return ec_fail_call(inst, "fmi2Terminate", what);
-    }
+    if ((status = EC_CHECK_STATE(inst, fmi2Terminate)) != fmi2OK) return status;
     inst->state = EC_TERMINATED;
     return fmi2OK;
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {
+    fmi2Status status;
     EC_INSTANCE_OR_ERROR(c);
+    if ((status = EC_CHECK_STATE(inst, fmi2Reset)) != fmi2OK) return status;
     if (load_strings(inst) != 0) return ec_fail_call(inst, "fmi2Reset", "out of memory");
     load_start_values(inst);
     ec_model_free(&inst->model);
@@ -341,115 +325,154 @@ fmi2Status fmi2Reset(fmi2Component c) {
     inst->outputs_dirty = 1;
     inst->init_failure[0] = '\0';
     inst->last_successful_time = 0.0;
+    inst->last_step = 0.0;
     inst->last_step_discarded = 0;
     inst->state = EC_INSTANTIATED;
     return fmi2OK;
 }
 
 /* ------------------------------------------------------------------------------ get / set */
-#define GET_BODY(TYPE_CODE, FIELD, FUNCTION)                                                      \
-    size_t k;                                                                                     \
-    fmi2Status status;                                                                            \
-    EC_INSTANCE_OR_ERROR(c);                                                                         \
-    status = ec_check_request(inst, FUNCTION, vr, nvr, value, TYPE_CODE, 0);                         \
-    if (status != fmi2OK) return status;                                                          \
-    if (nvr == 0) return fmi2OK;                                                                  \
-    ec_refresh_outputs(inst);                                                                        \
-    for (k = 0; k < nvr; k++) value[k] = inst->vars.FIELD[EC_VR_INDEX[vr[k]]];                    \
-    return fmi2OK
+/* One body for the four fmi2Get* functions: the arrays have the element types of EcVars. */
+static fmi2Status get_values(fmi2Component c, const char *function, unsigned allowed, int type,
+                             const fmi2ValueReference vr[], size_t nvr, void *value) {
+    size_t k;
+    fmi2Status status;
+    EC_INSTANCE_OR_ERROR(c);
+    if ((status = ec_check_state(inst, function, allowed)) != fmi2OK) return status;
+    if ((status = ec_check_request(inst, function, vr, nvr, value, type, 0)) != fmi2OK) return status;
+    if (nvr == 0) return fmi2OK;
+    ec_refresh_outputs(inst);
+    for (k = 0; k < nvr; k++) {
+        int index = EC_VR_INDEX[vr[k]];
+        switch (type) {
+        case EC_TYPE_REAL: ((fmi2Real *)value)[k] = inst->vars.real[index]; break;
+        case EC_TYPE_INTEGER: ((fmi2Integer *)value)[k] = inst->vars.integer[index]; break;
+        case EC_TYPE_BOOLEAN: ((fmi2Boolean *)value)[k] = inst->vars.boolean[index]; break;
+        default: ((fmi2String *)value)[k] = inst->vars.string[index]; break;
+        }
+    }
+    return fmi2OK;
+}
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    GET_BODY(EC_TYPE_REAL, real, "fmi2GetReal");
+    return get_values(c, "fmi2GetReal", EC_MASK_fmi2GetReal, EC_TYPE_REAL, vr, nvr, value);
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    GET_BODY(EC_TYPE_INTEGER, integer, "fmi2GetInteger");
+    return get_values(c, "fmi2GetInteger", EC_MASK_fmi2GetInteger, EC_TYPE_INTEGER, vr, nvr, value);
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    GET_BODY(EC_TYPE_BOOLEAN, boolean, "fmi2GetBoolean");
+    return get_values(c, "fmi2GetBoolean", EC_MASK_fmi2GetBoolean, EC_TYPE_BOOLEAN, vr, nvr, value);
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
-    GET_BODY(EC_TYPE_STRING, string, "fmi2GetString");
+    return get_values(c, "fmi2GetString", EC_MASK_fmi2GetString, EC_TYPE_STRING, vr, nvr, value);
+}
+
+/* One body for the four fmi2Set* functions; strings are checked (not NULL) before any is copied. */
+static fmi2Status set_values(fmi2Component c, const char *function, unsigned allowed, int type,
+                             const fmi2ValueReference vr[], size_t nvr, const void *value) {
+    size_t k;
+    fmi2Status status;
+    char what[128];
+    EC_INSTANCE_OR_ERROR(c);
+    if ((status = ec_check_state(inst, function, allowed)) != fmi2OK) return status;
+    if ((status = ec_check_request(inst, function, vr, nvr, value, type, 1)) != fmi2OK) return status;
+    for (k = 0; type == EC_TYPE_STRING && k < nvr; k++) {
+        if (((const fmi2String *)value)[k] == NULL) {
+            ec_format(what, sizeof what, "value %lu is NULL; expected a string", (unsigned long)k);
+            return ec_fail_call(inst, function, what);
+        }
+    }
+    for (k = 0; k < nvr; k++) {
+        int index = EC_VR_INDEX[vr[k]];
+        switch (type) {
+        case EC_TYPE_REAL: inst->vars.real[index] = ((const fmi2Real *)value)[k]; break;
+        case EC_TYPE_INTEGER: inst->vars.integer[index] = ((const fmi2Integer *)value)[k]; break;
+        case EC_TYPE_BOOLEAN: inst->vars.boolean[index] = ((const fmi2Boolean *)value)[k] ? 1 : 0; break;
+        default:
+            if (ec_set_string(&inst->vars, index, ((const fmi2String *)value)[k]) != 0)
+                return ec_fail_call(inst, function, "out of memory");
+        }
+    }
+    if (nvr > 0) inst->outputs_dirty = 1;
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
-    size_t k;
-    fmi2Status status;
-    EC_INSTANCE_OR_ERROR(c);
-    status = ec_check_request(inst, "fmi2SetReal", vr, nvr, value, EC_TYPE_REAL, 1);
-    if (status != fmi2OK) return status;
-    for (k = 0; k < nvr; k++) inst->vars.real[EC_VR_INDEX[vr[k]]] = value[k];
-    inst->outputs_dirty = 1;
-    return fmi2OK;
+    return set_values(c, "fmi2SetReal", EC_MASK_fmi2SetReal, EC_TYPE_REAL, vr, nvr, value);
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    size_t k;
-    fmi2Status status;
-    EC_INSTANCE_OR_ERROR(c);
-    status = ec_check_request(inst, "fmi2SetInteger", vr, nvr, value, EC_TYPE_INTEGER, 1);
-    if (status != fmi2OK) return status;
-    for (k = 0; k < nvr; k++) inst->vars.integer[EC_VR_INDEX[vr[k]]] = value[k];
-    inst->outputs_dirty = 1;
-    return fmi2OK;
+    return set_values(c, "fmi2SetInteger", EC_MASK_fmi2SetInteger, EC_TYPE_INTEGER, vr, nvr, value);
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
-    size_t k;
-    fmi2Status status;
-    EC_INSTANCE_OR_ERROR(c);
-    status = ec_check_request(inst, "fmi2SetBoolean", vr, nvr, value, EC_TYPE_BOOLEAN, 1);
-    if (status != fmi2OK) return status;
-    for (k = 0; k < nvr; k++) inst->vars.boolean[EC_VR_INDEX[vr[k]]] = value[k] ? 1 : 0;
-    inst->outputs_dirty = 1;
-    return fmi2OK;
+    return set_values(c, "fmi2SetBoolean", EC_MASK_fmi2SetBoolean, EC_TYPE_BOOLEAN, vr, nvr, value);
 }
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
-    size_t k;
-    fmi2Status status;
-    EC_INSTANCE_OR_ERROR(c);
-    status = ec_check_request(inst, "fmi2SetString", vr, nvr, value, EC_TYPE_STRING, 1);
-    if (status != fmi2OK) return status;
-    for (k = 0; k < nvr; k++) {
-        if (value[k] == NULL) {
-            char what[128];
-            ec_format(what, sizeof what, "value %lu is NULL; expected a string", (unsigned long)k);
-            return ec_fail_call(inst, "fmi2SetString", what);
-        }
-    }
-    for (k = 0; k < nvr; k++)
-        if (ec_set_string(&inst->vars, EC_VR_INDEX[vr[k]], value[k]) != 0)
-            return ec_fail_call(inst, "fmi2SetString", "out of memory");
-    inst->outputs_dirty = 1;
-    return fmi2OK;
+    return set_values(c, "fmi2SetString", EC_MASK_fmi2SetString, EC_TYPE_STRING, vr, nvr, value);
 }
 
 /* ------------------------------------------------------------------------------ stepping */
+/* A step FMI forbids (FMI 2.0 sec. 4.2.4: currentCommunicationPoint is the last one plus the last
+ * step; communicationStepSize > 0): the refusal's text into what, else "" (within
+ * ec_time_tolerance, so that hosts stepping t_k = t0 + k H are not refused for their roundings). The
+ * pythonfmu flavour makes the same checks with the same words (fmibuild/runtime/step_rules.py). */
+static void step_refusal(const EcInstance *inst, double t, double h, char *what, size_t n) {
+    char a[40], b[40], c[40];
+    double expected = inst->last_successful_time, tolerance;
+    what[0] = '\0';
+    if (!isfinite(t)) {
+        ec_format_number(t, a, sizeof a);
+        ec_format(what, n, "currentCommunicationPoint is %s; expected a finite number", a);
+    } else if (!(isfinite(h) && h > 0.0)) {
+        ec_format_number(h, a, sizeof a);
+        ec_format(what, n, "communicationStepSize is %s; expected a finite number > 0", a);
+    } else {
+        tolerance = ec_time_tolerance(expected, inst->last_step);
+        if (fabs(t - expected) > tolerance) {
+            ec_format_number(t, a, sizeof a);
+            ec_format_number(expected, b, sizeof b);
+            ec_format_number(tolerance, c, sizeof c);
+            ec_format(what, n, "currentCommunicationPoint is %s; expected %s (the start time or the last "
+                      "communication point plus the last step, within %s)", a, b, c);
+        }
+    }
+}
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     char what[EC_MESSAGE_SIZE];
+    fmi2Status status;
     int code;
     EC_INSTANCE_OR_ERROR(c);
     (void)noSetFMUStatePriorToCurrentPoint;
     if (inst->state == EC_INIT_FAILED) {   /* logged; last_error keeps the failure itself */
         ec_format(inst->message, sizeof inst->message, "FMU '%s' instance '%s': fmi2DoStep: refused: "
                   "initialization failed: %s", EC_MODEL_NAME, inst->instance_name, inst->init_failure);
-        ec_log(inst, fmi2Error, inst->message);
-        return fmi2Error;
+        ec_log(inst, fmi2Discard, inst->message);
+        inst->last_step_discarded = 1;
+        return fmi2Discard;
     }
-    if (inst->state != EC_STEP_COMPLETE) {
-        ec_format(what, sizeof what, "called in state %s; expected step complete (after "
-                  "fmi2ExitInitializationMode)", ec_state_name(inst->state));
-        return ec_fail_call(inst, "fmi2DoStep", what);
+    if ((status = EC_CHECK_STATE(inst, fmi2DoStep)) != fmi2OK) return status;
+    step_refusal(inst, currentCommunicationPoint, communicationStepSize, what, sizeof what);
+    if (what[0] != '\0') {
+        ec_format(inst->message, sizeof inst->message, "FMU '%s' instance '%s': fmi2DoStep: %s", EC_MODEL_NAME,
+                  inst->instance_name, what);
+        inst->last_step_discarded = 1;
+        return ec_fail(inst, fmi2Discard, inst->message);
     }
     inst->message[0] = '\0';
     code = ec_model_do_step(&inst->model, &inst->vars, currentCommunicationPoint, communicationStepSize,
                             inst->message, sizeof inst->message);
     inst->outputs_dirty = 1;
-    if (code == EC_OK) inst->last_successful_time = currentCommunicationPoint + communicationStepSize;
+    if (code == EC_OK) {
+        inst->last_successful_time = currentCommunicationPoint + communicationStepSize;
+        inst->last_step = communicationStepSize;
+    }
     inst->last_step_discarded = code == EC_DISCARD;
     return ec_from_model(inst, code);
 }
@@ -457,170 +480,4 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
 fmi2Status fmi2CancelStep(fmi2Component c) {
     EC_INSTANCE_OR_ERROR(c);
     return ec_fail_call(inst, "fmi2CancelStep", "not supported (fmi2DoStep never runs asynchronously)");
-}
-
-/* ------------------------------------------------------------------------------ not supported */
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    EC_INSTANCE_OR_ERROR(c);
-    (void)state;
-    return ec_fail_call(inst, "fmi2GetFMUstate", "not supported (canGetAndSetFMUstate is false)");
-}
-
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    EC_INSTANCE_OR_ERROR(c);
-    (void)state;
-    return ec_fail_call(inst, "fmi2SetFMUstate", "not supported (canGetAndSetFMUstate is false)");
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    EC_INSTANCE_OR_ERROR(c);
-    (void)state;
-    return ec_fail_call(inst, "fmi2FreeFMUstate", "not supported (canGetAndSetFMUstate is false)");
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
-    EC_INSTANCE_OR_ERROR(c);
-    (void)state; (void)size;
-    return ec_fail_call(inst, "fmi2SerializedFMUstateSize", "not supported (canSerializeFMUstate is false)");
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
-    EC_INSTANCE_OR_ERROR(c);
-    (void)state; (void)bytes; (void)size;
-    return ec_fail_call(inst, "fmi2SerializeFMUstate", "not supported (canSerializeFMUstate is false)");
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
-    EC_INSTANCE_OR_ERROR(c);
-    (void)bytes; (void)size; (void)state;
-    return ec_fail_call(inst, "fmi2DeSerializeFMUstate", "not supported (canSerializeFMUstate is false)");
-}
-
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
-                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
-                                        size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    EC_INSTANCE_OR_ERROR(c);
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    return ec_fail_call(inst, "fmi2GetDirectionalDerivative", "not supported (providesDirectionalDerivative is false)");
-}
-
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                       const fmi2Integer order[], const fmi2Real value[]) {
-    EC_INSTANCE_OR_ERROR(c);
-    (void)vr; (void)nvr; (void)order; (void)value;
-    return ec_fail_call(inst, "fmi2SetRealInputDerivatives", "not supported (canInterpolateInputs is false)");
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                        const fmi2Integer order[], fmi2Real value[]) {
-    EC_INSTANCE_OR_ERROR(c);
-    (void)vr; (void)nvr; (void)order; (void)value;
-    return ec_fail_call(inst, "fmi2GetRealOutputDerivatives", "not supported (maxOutputDerivativeOrder is 0)");
-}
-
-/* ------------------------------------------------------------------------------ status queries */
-/* FMI 2.0 sec. 4.2.3. fmi2DoStep runs synchronously (never fmi2Pending), so the two kinds a slave
- * with synchronous steps can answer are fmi2LastSuccessfulTime (fmi2GetRealStatus) and
- * fmi2Terminated (fmi2GetBooleanStatus: fmi2True while the last fmi2DoStep was discarded, as the
- * pythonfmu flavour answers after a discard, so a host that retries only a non-terminated slave stops
- * instead of retrying a deterministic refusal forever (fmusim 0.0.39 did); a host may still retry
- * with other inputs or a smaller step, and a successful step sets it back to fmi2False). Every other kind, or a kind asked of the wrong
- * function, "cannot be retrieved by the slave": fmi2Discard. A NULL value or a query outside step
- * complete / terminated is fmi2Error. Either is logged only: last_error keeps the failure of the
- * step (or initialization) the host is asking about. */
-static const char *status_kind_name(fmi2StatusKind s) {
-    switch (s) {
-    case fmi2DoStepStatus: return "fmi2DoStepStatus";
-    case fmi2PendingStatus: return "fmi2PendingStatus";
-    case fmi2LastSuccessfulTime: return "fmi2LastSuccessfulTime";
-    case fmi2Terminated: return "fmi2Terminated";
-    default: return NULL;
-    }
-}
-
-/* A refused status query: logged only (last_error keeps the step's or initialization's failure). */
-static fmi2Status query_error(EcInstance *inst, const char *function, const char *what) {
-    char message[EC_MESSAGE_SIZE];
-    ec_format(message, sizeof message, "FMU '%s' instance '%s': %s: %s", EC_MODEL_NAME, inst->instance_name,
-              function, what);
-    ec_log(inst, fmi2Error, message);
-    return fmi2Error;
-}
-
-/* fmi2OK if the query may be answered (value not NULL, state step complete or terminated). */
-static fmi2Status check_status_query(EcInstance *inst, const char *function, const void *value) {
-    char what[256];
-    if (value == NULL)
-        return query_error(inst, function, "value is NULL; expected a pointer to receive the status");
-    if (inst->state != EC_STEP_COMPLETE && inst->state != EC_TERMINATED) {
-        ec_format(what, sizeof what, "called in state %s; expected step complete or terminated (after "
-                  "fmi2ExitInitializationMode)", ec_state_name(inst->state));
-        return query_error(inst, function, what);
-    }
-    return fmi2OK;
-}
-
-static fmi2Status status_unavailable(EcInstance *inst, const char *function, fmi2StatusKind s,
-                                     const char *answered_by) {
-    char message[EC_MESSAGE_SIZE];
-    const char *kind = status_kind_name(s);
-    if (kind == NULL)
-        ec_format(message, sizeof message, "FMU '%s' instance '%s': %s: status kind %d is not an "
-                  "fmi2StatusKind", EC_MODEL_NAME, inst->instance_name, function, (int)s);
-    else if (s == fmi2DoStepStatus || s == fmi2PendingStatus)
-        ec_format(message, sizeof message, "FMU '%s' instance '%s': %s: status kind %s is not available "
-                  "(fmi2DoStep runs synchronously and never returns fmi2Pending)", EC_MODEL_NAME,
-                  inst->instance_name, function, kind);
-    else
-        ec_format(message, sizeof message, "FMU '%s' instance '%s': %s: status kind %s is not available "
-                  "here; ask %s", EC_MODEL_NAME, inst->instance_name, function, kind, answered_by);
-    ec_log(inst, fmi2Discard, message);
-    return fmi2Discard;
-}
-
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    fmi2Status status;
-    EC_INSTANCE_OR_ERROR(c);
-    status = check_status_query(inst, "fmi2GetStatus", value);
-    if (status != fmi2OK) return status;
-    return status_unavailable(inst, "fmi2GetStatus", s,
-                              s == fmi2LastSuccessfulTime ? "fmi2GetRealStatus" : "fmi2GetBooleanStatus");
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    fmi2Status status;
-    EC_INSTANCE_OR_ERROR(c);
-    status = check_status_query(inst, "fmi2GetRealStatus", value);
-    if (status != fmi2OK) return status;
-    if (s != fmi2LastSuccessfulTime) return status_unavailable(inst, "fmi2GetRealStatus", s, "fmi2GetBooleanStatus");
-    *value = inst->last_successful_time;
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    fmi2Status status;
-    EC_INSTANCE_OR_ERROR(c);
-    status = check_status_query(inst, "fmi2GetIntegerStatus", value);
-    if (status != fmi2OK) return status;
-    return status_unavailable(inst, "fmi2GetIntegerStatus", s,
-                              s == fmi2LastSuccessfulTime ? "fmi2GetRealStatus" : "fmi2GetBooleanStatus");
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    fmi2Status status;
-    EC_INSTANCE_OR_ERROR(c);
-    status = check_status_query(inst, "fmi2GetBooleanStatus", value);
-    if (status != fmi2OK) return status;
-    if (s != fmi2Terminated) return status_unavailable(inst, "fmi2GetBooleanStatus", s, "fmi2GetRealStatus");
-    *value = inst->last_step_discarded ? fmi2True : fmi2False;
-    return fmi2OK;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    fmi2Status status;
-    EC_INSTANCE_OR_ERROR(c);
-    status = check_status_query(inst, "fmi2GetStringStatus", value);
-    if (status != fmi2OK) return status;
-    return status_unavailable(inst, "fmi2GetStringStatus", s,
-                              s == fmi2LastSuccessfulTime ? "fmi2GetRealStatus" : "fmi2GetBooleanStatus");
 }

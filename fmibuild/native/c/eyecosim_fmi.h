@@ -9,6 +9,9 @@
  *   ec_model_outputs    before any output is read after a set or a step (outputs are computed lazily)
  *   ec_model_free       before fmi2Reset re-runs ec_model_reset and at fmi2FreeInstance: release
  *                       what the model allocated (the model struct itself is the glue's)
+ *   ec_model_save       at fmi2GetFMUstate: the model's state (beyond the variables) as doubles
+ *   ec_model_load       at fmi2SetFMUstate: rebuild the model from the restored variables and those
+ *                       doubles (EC_MODEL_STATE_LAYOUT in ec_model.h names their layout)
  * Each returns EC_OK, EC_DISCARD or EC_ERROR and writes the complete message (already prefixed
  * with the FMU and instance names, as the Python flavour words it) into msg.
  */
@@ -34,9 +37,15 @@ typedef struct EcVars {
     double start_time;               /* from fmi2SetupExperiment (0 if not called) */
 } EcVars;
 
-/* Python's repr() of a float ("0.001", "1e-05", "nan", "-inf", "1.0"): messages word numbers
- * exactly as the Python flavour does. */
-void ec_repr_double(double x, char *buf, size_t n);
+/* A number in a message: printf's "%.17g" (17 significant digits: it reads back exactly), "nan" for
+ * every NaN. The Python flavour words numbers with format(x, ".17g"), which gives the same text. */
+void ec_format_number(double x, char *buf, size_t n);
+/* The bound within which two times or step sizes of a host count as equal: 8 DBL_EPSILON max(|a|, |b|).
+ * A host stepping t_k = t0 + k H (FMPy, fmusim, libcosim's integer time) hands over t_k and h_k that
+ * differ from t_{k-1} + h_{k-1} and from H by at most about 2.5 ulp of max(|t|, |t0|, |H|) (the
+ * roundings of k H, of t0 + k H and of t_{k+1} - t_k); 8 DBL_EPSILON covers that with a margin and is
+ * still 10^-11 relative of a 1 ms step at t = 1000 s. docs/interfaces.md derives it. */
+double ec_time_tolerance(double a, double b);
 /* snprintf into buf that always NUL-terminates (truncates silently). */
 void ec_format(char *buf, size_t n, const char *format, ...);
 /* Replace a String variable's value (copied); returns 0 on success, -1 when out of memory. */
@@ -49,5 +58,12 @@ int ec_model_exit_init(struct EcModel *m, EcVars *v, char *msg, size_t n);
 int ec_model_do_step(struct EcModel *m, EcVars *v, double t, double h, char *msg, size_t n);
 void ec_model_outputs(struct EcModel *m, EcVars *v);
 void ec_model_free(struct EcModel *m);
+/* The model's state beyond the variables into out (at most cap doubles); returns how many, or -1 if
+ * more than cap are needed. */
+int ec_model_save(const struct EcModel *m, double *out, size_t cap);
+/* Rebuild the model from the (restored) variables and count doubles of ec_model_save; initialized is
+ * 1 after fmi2ExitInitializationMode. EC_OK, or EC_ERROR with the message in msg. */
+int ec_model_load(struct EcModel *m, const EcVars *v, int initialized, const double *in, size_t count,
+                  char *msg, size_t n);
 
 #endif

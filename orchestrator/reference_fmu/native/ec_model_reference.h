@@ -5,6 +5,10 @@
 #include "ec_signal.h"
 #include "eyecosim_fmi.h"
 
+/* FMU state: the time grid (the signal is compiled again from the restored parameter). */
+#define EC_MODEL_STATE_MAX 3
+#define EC_MODEL_STATE_LAYOUT "reference v1: t0, h, k"
+
 typedef struct EcModel {
     EcSignal signal;
     int compiled;          /* signal holds compiled_text's signal */

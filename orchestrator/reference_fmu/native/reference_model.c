@@ -78,3 +78,26 @@ void ec_model_outputs(struct EcModel *m, EcVars *v) {
     }
     v->real[EC_REAL_r] = ec_signal_value(&m->signal, m->t0 + (double)m->k * m->h);
 }
+
+int ec_model_save(const struct EcModel *m, double *out, size_t cap) {
+    if (cap < 3) return -1;
+    out[0] = m->t0;
+    out[1] = m->h;
+    out[2] = (double)m->k;
+    return 3;
+}
+
+int ec_model_load(struct EcModel *m, const EcVars *v, int initialized, const double *in, size_t count,
+                  char *msg, size_t n) {
+    (void)initialized;
+    if (count != 3 || !isfinite(in[0]) || !isfinite(in[1]) || !(in[1] >= 0.0) || !(in[2] >= 0.0)
+        || !(in[2] <= 9007199254740992.0) || in[2] != floor(in[2])) {
+        ec_format(msg, n, "FMU 'Reference' instance '%s': the FMU state's model numbers are not t0, h >= 0 "
+                  "and an integer k >= 0 (reference v1: t0, h, k)", v->instance_name);
+        return EC_ERROR;
+    }
+    m->t0 = in[0];
+    m->h = in[1];
+    m->k = (long long)in[2];
+    return EC_OK;
+}
