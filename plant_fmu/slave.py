@@ -16,6 +16,7 @@ imported from the source tree.
 """
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import fields
 
@@ -94,3 +95,23 @@ class DiamondRobot(EyecosimSlave):
                               f"t = {current_time!r} s with h = {step_size!r} s failed: {exc}")
             return False
         return True
+
+    # ----------------------------------------------------------------------------- FMU state
+    def state_layout(self):
+        """The native model's EC_MODEL_STATE_LAYOUT (native_fmu/ec_model_robot.h)."""
+        return "robot v1: held phi*, gamma*, tau_cmd1, tau_cmd2; phi, gamma, phi_dot, gamma_dot"
+
+    def save_model_state(self):
+        """The held inputs and (φ, γ, φ̇, γ̇)."""
+        return [*self.plant._held, *self.plant.state]
+
+    def load_model_state(self, numbers, initialized):
+        """The plant rebuilt from the restored parameters, then its held inputs and state."""
+        if len(numbers) != 8 or not all(math.isfinite(x) for x in numbers):
+            raise ValueError(f"FMU 'DiamondRobot' instance '{self.instance_name}': the FMU state's model numbers "
+                             f"are not 8 finite numbers ({self.state_layout()})")
+        config = PlantConfig(**{field.name: getattr(self, field.name) for field in fields(PlantConfig)})
+        plant = Plant(config, self.datasheet)
+        plant._held[:] = numbers[:4]
+        plant._set_state(*numbers[4:])
+        self.plant = plant

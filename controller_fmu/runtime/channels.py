@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 from typing import Protocol, Sequence
 
+from .numbers import number
+
 __all__ = ["ControllerError", "Channel", "ChannelBank", "check_step", "check_limits", "SteppingChannel"]
 
 
@@ -59,7 +61,7 @@ class SteppingChannel:
 def check_step(h: float, owner: str) -> float:
     """h as a float if it is a finite number > 0, else ControllerError naming ``owner``."""
     if isinstance(h, bool) or not isinstance(h, (int, float)) or not math.isfinite(h) or h <= 0:
-        raise ControllerError(f"{owner}: step size h is {h!r}; expected a finite number > 0")
+        raise ControllerError(f"{owner}: step size h is {number(h)}; expected a finite number > 0")
     return float(h)
 
 
@@ -72,13 +74,13 @@ def check_limits(lower: float | None, upper: float | None, owner: str,
             values.append(default)
             continue
         if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
-            raise ControllerError(f"{owner}: limit {label} is {value!r}; expected a number or None")
+            raise ControllerError(f"{owner}: limit {label} is {number(value)}; expected a number or None")
         values.append(float(value))
     if not values[0] <= values[1]:
-        raise ControllerError(f"{owner}: limits {names[0]} = {values[0]!r} > {names[1]} = {values[1]!r}; "
+        raise ControllerError(f"{owner}: limits {names[0]} = {number(values[0])} > {names[1]} = {number(values[1])}; "
                               f"expected {names[0]} ≤ {names[1]}")
     if values[0] == math.inf or values[1] == -math.inf:
-        raise ControllerError(f"{owner}: limits [{values[0]!r}, {values[1]!r}] admit no value; "
+        raise ControllerError(f"{owner}: limits [{number(values[0])}, {number(values[1])}] admit no value; "
                               f"expected {names[0]} < +inf and {names[1]} > -inf")
     return values[0], values[1]
 

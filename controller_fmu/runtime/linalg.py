@@ -18,6 +18,8 @@ import math
 from operator import mul as _mul
 from typing import Sequence
 
+from .numbers import number
+
 __all__ = [
     "LinalgError",
     "Matrix",
@@ -266,7 +268,7 @@ def expm(a: Sequence[Sequence[float]]) -> Matrix:
     for i, row in enumerate(mat):
         for j, x in enumerate(row):
             if not math.isfinite(x):
-                raise LinalgError(f"expm: entry [{i}][{j}] is {x}; expected a finite number")
+                raise LinalgError(f"expm: entry [{i}][{j}] is {number(x)}; expected a finite number")
     if all(mat[i][j] == 0.0 for i in range(n) for j in range(n) if i != j):
         return [[math.exp(mat[i][i]) if i == j else 0.0 for j in range(n)] for i in range(n)]
     balanced, scale = _balance(mat)

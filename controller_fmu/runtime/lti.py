@@ -27,6 +27,7 @@ from operator import mul
 from typing import Callable, Sequence
 
 from .channels import ChannelBank, ControllerError, SteppingChannel, check_limits, check_step
+from .numbers import number
 from .spec import ControllerSpec
 from .zoh import zoh_discretize
 
@@ -146,7 +147,7 @@ class LtiChannel(SteppingChannel):
             ad, bd, _, _ = zoh_discretize(self._a, self._b, self._c_matrix, self._d_matrix, h)
             adb = tuple(tuple(ad[i]) + (bd[i][0],) for i in range(self.order))
             if not all(math.isfinite(v) for row in adb for v in row):
-                raise ControllerError(f"{self.name}: the ZOH discretization at h = {h!r} overflows "
+                raise ControllerError(f"{self.name}: the ZOH discretization at h = {number(h)} overflows "
                                       f"(not finite); expected a controller whose exp(A h) is representable")
             cached = (adb, _compile_update(adb))
             if len(self._discretizations) >= _CACHE_SIZE:
@@ -176,7 +177,7 @@ class LtiChannel(SteppingChannel):
         if update is None:
             raise ControllerError(f"{self.name}: advance() called before set_step(h)")
         if not -math.inf < e < math.inf:
-            raise ControllerError(f"{self.name}: input e = {e!r}; expected a finite number")
+            raise ControllerError(f"{self.name}: input e = {number(e)}; expected a finite number")
         x = self._x
         candidate = update(x, e)
         if self._limited:

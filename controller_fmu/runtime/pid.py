@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 
 from .channels import ChannelBank, ControllerError, SteppingChannel, check_limits, check_step
+from .numbers import number
 from .spec import ControllerSpec, PidGains
 
 __all__ = ["pid_state_space", "PidChannel", "PidController"]
@@ -125,7 +126,7 @@ class PidChannel(SteppingChannel):
         if self._h is None:
             raise ControllerError(f"{self.name}: advance() called before set_step(h)")
         if not math.isfinite(e):
-            raise ControllerError(f"{self.name}: input e = {e!r}; expected a finite number")
+            raise ControllerError(f"{self.name}: input e = {number(e)}; expected a finite number")
         integrate = True
         if self._limited:
             u = self._unclamped(e)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 from .channels import ControllerError, check_limits, check_step
+from .numbers import number
 
 __all__ = ["saturate", "Saturation"]
 
@@ -71,7 +72,7 @@ class Saturation:
         """value, or ControllerError naming the block and `label` when it is NaN or ±inf (the FMU
         discards such a step, as the controllers and the robot do)."""
         if not math.isfinite(value):
-            raise ControllerError(f"{self.name}: input {label} = {value!r}; expected a finite number")
+            raise ControllerError(f"{self.name}: input {label} = {number(value)}; expected a finite number")
         return value
 
     def output(self, value: float) -> float:

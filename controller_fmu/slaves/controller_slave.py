@@ -17,8 +17,10 @@ import os
 from pythonfmu.default_experiment import DefaultExperiment
 
 from .fmi.slave_base import EyecosimSlave
+from .fmi.step_rules import time_tolerance
 from .model.channels import ControllerError
 from .model.lti import LtiChannel, LtiController
+from .model.numbers import number
 from .model.pid import PidChannel, PidController
 from .model.spec import SpecError, load_spec
 
@@ -120,10 +122,15 @@ class ControllerSlave(EyecosimSlave):
         self._h = None
 
     def do_step(self, current_time, step_size):
-        """x_{k+1} from x_k and e_k = r_k − y_k (exact ZOH for this step size)."""
+        """x_{k+1} from x_k and e_k = r_k − y_k (exact ZOH for this step size).
+
+        The discretization held is reused while the step equals its h within
+        ``time_tolerance(t, h)`` (a host stepping t_k = t0 + k H hands over steps that differ from H
+        in the last bits); the native model makes the same comparison.
+        """
         c1, c2 = self._channels
         try:
-            if step_size != self._h:
+            if self._h is None or not abs(step_size - self._h) <= time_tolerance(current_time, self._h):
                 c1.set_step(step_size)
                 c2.set_step(step_size)
                 self._h = step_size
@@ -131,6 +138,39 @@ class ControllerSlave(EyecosimSlave):
             c2.advance(self.r2 - self.y2)
         except ControllerError as exc:
             self.report_error(f"FMU '{self.modelName}' instance '{self.instance_name}' at "
-                              f"t = {current_time!r}: {exc}")
+                              f"t = {number(current_time)}: {exc}")
             return False
         return True
+
+    # ----------------------------------------------------------------------------- FMU state
+    def state_layout(self):
+        """The native model's EC_MODEL_STATE_LAYOUT (controller_fmu/native/c/ec_model_controller.h)."""
+        if self.spec.kind == "pid":
+            return "controller pid v1: has_step, h, integral and filtered of channels 1 and 2"
+        n1, n2 = (len(ch.a) for ch in self.spec.channels)
+        return f"controller lti v1: has_step, h, x of channel 1 ({n1}) and channel 2 ({n2})"
+
+    def save_model_state(self):
+        """[has_step, h, channel 1's state, channel 2's state]."""
+        values = [0.0 if self._h is None else 1.0, 0.0 if self._h is None else self._h]
+        for channel in self._channels:
+            values += list(channel.state)
+        return values
+
+    def load_model_state(self, numbers, initialized):
+        """Channels rebuilt with the restored limits, discretized at the saved h, state restored."""
+        expected = len(self.save_model_state())
+        if len(numbers) != expected or numbers[0] not in (0.0, 1.0) or (numbers[0] == 1.0 and not numbers[1] > 0):
+            raise ControllerError(f"FMU '{self.modelName}' instance '{self.instance_name}': the FMU state's "
+                                  f"model numbers are not valid ({self.state_layout()})")
+        self._controller = self._make_controller(limited=initialized and bool(self.limits_on))
+        self._h = None
+        if numbers[0] == 1.0:
+            for channel in self._channels:
+                channel.set_step(numbers[1])
+            self._h = numbers[1]
+        at = 2
+        for channel in self._channels:
+            size = len(channel.state)
+            channel.set_state(numbers[at:at + size])
+            at += size

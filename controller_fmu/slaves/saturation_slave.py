@@ -8,6 +8,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from .fmi.slave_base import EyecosimSlave
 from .model.channels import ControllerError
+from .model.numbers import number
 from .model.saturation import Saturation
 
 __all__ = ["SaturationSlave", "DEFAULT_LIMIT"]
@@ -80,6 +81,26 @@ class SaturationSlave(EyecosimSlave):
             for i, block in enumerate(self._current_blocks(), start=1):
                 block.check_input(self.in1 if i == 1 else self.in2, f"in{i}")
         except ControllerError as exc:
-            self.report_error(f"FMU 'Saturation' instance '{self.instance_name}' at t = {current_time!r}: {exc}")
+            self.report_error(f"FMU 'Saturation' instance '{self.instance_name}' at t = {number(current_time)}: {exc}")
             return False
         return True
+
+    # ----------------------------------------------------------------------------- FMU state
+    def state_layout(self):
+        """The native model's EC_MODEL_STATE_LAYOUT (controller_fmu/native/c/ec_model_saturation.h)."""
+        return "saturation v1: no model state"
+
+    def save_model_state(self):
+        """No state beyond the variables."""
+        return []
+
+    def load_model_state(self, numbers, initialized):
+        """Blocks rebuilt from the restored limits (in initialization mode a bad pair keeps the old)."""
+        if numbers:
+            raise ControllerError(f"FMU 'Saturation' instance '{self.instance_name}': the FMU state holds "
+                                  f"{len(numbers)} model numbers; expected 0")
+        if initialized:
+            self._blocks = self._make_blocks()
+            self._limits = (self.lower1, self.upper1, self.lower2, self.upper2)
+        else:
+            self._current_blocks()

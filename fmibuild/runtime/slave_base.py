@@ -31,6 +31,8 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real, String
 
+from . import step_rules
+from .state_support import FmuStateSupport
 from .units import UNIT_EXPONENTS
 
 __all__ = ["EyecosimSlave", "SlaveDefinitionError", "SlaveInitializationError", "GENERATION_TOOL"]
@@ -113,24 +115,75 @@ def _balance_pythonfmu_references(slave) -> None:
 def _guarded(method):
     """Wrap an FMI entry point so an escaping exception first balances pythonfmu's references.
 
-    ``do_step`` additionally refuses (returns False: fmi2Discard) after a failed initialization,
-    for hosts that ignore the failed fmi2ExitInitializationMode and step anyway.
+    The lifecycle methods also run the FMI rules the native glue enforces (`_RULES`, see
+    `fmibuild.runtime.step_rules`): pythonfmu 0.7 checks none of them.
     """
-    refuse_after_failed_init = method.__name__ == "do_step"
+    rule = _RULES.get(method.__name__)
 
     @functools.wraps(method)
     def entry_point(self, *args, **kwargs):
         try:
-            if refuse_after_failed_init and self.initialization_failure is not None:
-                self.log(f"do_step refused: initialization failed: {self.initialization_failure}",
-                         status=Fmi2Status.error)
-                return False
+            if rule is not None:
+                return rule(self, method, *args, **kwargs)
             return method(self, *args, **kwargs)
         except BaseException:
             _balance_pythonfmu_references(self)
             raise
     entry_point.__eyecosim_guarded__ = True
     return entry_point
+
+
+def _setup_rule(slave, method, start_time, stop_time=None, tolerance=None):
+    refusal = step_rules.start_time_refusal(start_time)
+    if refusal is not None:
+        slave.report_error(f"FMU '{slave.modelName}' instance '{slave.instance_name}': fmi2SetupExperiment: "
+                           f"{refusal}")
+        raise SlaveInitializationError(refusal)
+    slave.fmi_start_time = float(start_time)
+    return method(slave, start_time, stop_time, tolerance)
+
+
+def _enter_rule(slave, method, *args):
+    result = method(slave, *args)
+    slave.fmi_state = step_rules.INITIALIZATION
+    return result
+
+
+def _exit_rule(slave, method, *args):
+    result = method(slave, *args)   # raises on a failed initialization (fail_initialization)
+    slave.fmi_state = step_rules.STEP_COMPLETE
+    slave.fmi_next_time, slave.fmi_last_step, slave.last_step_discarded = slave.fmi_start_time, 0.0, False
+    return result
+
+
+def _terminate_rule(slave, method, *args):
+    result = method(slave, *args)
+    slave.fmi_state = step_rules.TERMINATED
+    return result
+
+
+def _step_rule(slave, method, current_time, step_size, *args):
+    prefix = f"FMU '{slave.modelName}' instance '{slave.instance_name}': fmi2DoStep: "
+    if slave.initialization_failure is not None:   # logged; last_error keeps the failure itself
+        slave.log(f"{prefix}refused: initialization failed: {slave.initialization_failure}",
+                  status=Fmi2Status.discard)
+        slave.last_step_discarded = True
+        return False
+    refusal = step_rules.step_refusal(current_time, step_size, slave.fmi_next_time, slave.fmi_last_step)
+    if refusal is not None:
+        slave.last_error = prefix + refusal
+        slave.log(prefix + refusal, status=Fmi2Status.discard)
+        slave.last_step_discarded = True
+        return False
+    ok = bool(method(slave, current_time, step_size, *args))
+    if ok:
+        slave.fmi_next_time, slave.fmi_last_step = current_time + step_size, step_size
+    slave.last_step_discarded = not ok
+    return ok
+
+
+_RULES = {"setup_experiment": _setup_rule, "enter_initialization_mode": _enter_rule,
+          "exit_initialization_mode": _exit_rule, "terminate": _terminate_rule, "do_step": _step_rule}
 
 
 class SlaveDefinitionError(ValueError):
@@ -154,7 +207,7 @@ class _Meta:
         self.dependencies_kind = dependencies_kind
 
 
-class EyecosimSlave(Fmi2Slave):
+class EyecosimSlave(FmuStateSupport, Fmi2Slave):
     """Fmi2Slave with declared units/ranges/dependencies and table-driven get/set.
 
     Subclasses call `add_real`/`add_integer`/`add_boolean`/`add_string` in ``__init__`` and set the
@@ -181,6 +234,12 @@ class EyecosimSlave(Fmi2Slave):
         }
         self.last_error = ""
         self.initialization_failure: Optional[str] = None
+        # the FMI state as the native glue tracks it (step_rules; stored in FMU states)
+        self.fmi_state = step_rules.INSTANTIATED
+        self.fmi_start_time = 0.0
+        self.fmi_next_time = 0.0      # the start time, then t + h after each successful step
+        self.fmi_last_step = 0.0
+        self.last_step_discarded = False
 
     # ----------------------------------------------------------------------------- declaration
     def add_real(self, name: str, *, causality: str, description: str, unit: str,
@@ -284,6 +343,7 @@ class EyecosimSlave(Fmi2Slave):
         """Report `message`, refuse every later step, and raise (pythonfmu: fmi2Fatal)."""
         self.report_error(message)
         self.initialization_failure = message
+        self.fmi_state = step_rules.INIT_FAILED
         raise SlaveInitializationError(message)
 
     # ----------------------------------------------------------------------------- get / set
@@ -335,7 +395,8 @@ class EyecosimSlave(Fmi2Slave):
     # ----------------------------------------------------------------------------- description
     def to_xml(self, model_options: Optional[Mapping[str, str]] = None) -> Element:
         """pythonfmu's description plus units, ranges, complete ModelStructure and our tool name."""
-        root = super().to_xml(dict(model_options or {}))
+        options = {"canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true", **(model_options or {})}
+        root = super().to_xml(options)
         root.set("generationTool", GENERATION_TOOL)
         self._add_unit_definitions(root)
         self._annotate_variables(root)

@@ -9,6 +9,7 @@ so a step at a grid point switches at the same k.
 from __future__ import annotations
 
 import json
+import math
 
 from pythonfmu.default_experiment import DefaultExperiment
 
@@ -76,3 +77,21 @@ class EyecosimReference(EyecosimSlave):
             self._t0, self._h, self._k = float(current_time), float(step_size), 0
         self._k += 1
         return True
+
+    # ----------------------------------------------------------------------------- FMU state
+    def state_layout(self):
+        """The native model's EC_MODEL_STATE_LAYOUT (native/ec_model_reference.h)."""
+        return "reference v1: t0, h, k"
+
+    def save_model_state(self):
+        """The time grid t0 + k h."""
+        return [self._t0, self._h, float(self._k)]
+
+    def load_model_state(self, numbers, initialized):
+        """The time grid back; the signal is compiled again from the restored parameter when read."""
+        valid = (len(numbers) == 3 and all(math.isfinite(x) for x in numbers) and numbers[1] >= 0.0
+                 and 0.0 <= numbers[2] <= 2.0 ** 53 and numbers[2] == math.floor(numbers[2]))
+        if not valid:
+            raise ValueError(f"FMU 'Reference' instance '{self.instance_name}': the FMU state's model numbers "
+                             f"are not t0, h >= 0 and an integer k >= 0 (reference v1: t0, h, k)")
+        self._t0, self._h, self._k = numbers[0], numbers[1], int(numbers[2])
