@@ -100,7 +100,7 @@ def harness(tmp_path_factory):
     (sources / "harness.c").write_text(HARNESS)
     library = root / "harness.so"
     files = [sources / f for f in ("harness.c", "ec_channels.c", "ec_linalg.c", "ec_limits.c", "eyecosim_fmi.c",
-                                   "controller_model.c")]
+                                   "eyecosim_fmi_status.c", "eyecosim_fmi_state.c", "controller_model.c")]
     subprocess.run([compiler, "-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off",
                     "-shared", "-I", str(sources), "-o", str(library), *map(str, files), "-lm"],
                    check=True, capture_output=True)
@@ -253,12 +253,12 @@ def test_c_messages_are_the_python_messages(harness):
         assert status == -1 and message.value.decode() == str(python.value)
 
 
-def test_c_float_repr_is_pythons(harness):
-    """Messages word numbers as Python's repr() does (ec_repr_double): random bit patterns, powers of
-    ten at the fixed/exponent switch, specials."""
+def test_c_numbers_are_pythons_17g(harness):
+    """Messages word numbers with "%.17g" in C (ec_format_number) and format(x, ".17g") in Python: the
+    same text, which reads back exactly: random bit patterns, powers of ten, specials."""
     import struct
 
-    repr_double = harness.ec_repr_double
+    repr_double = harness.ec_format_number
     repr_double.argtypes = [ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
     rng = np.random.default_rng(5)
     values = [struct.unpack("<d", struct.pack("<Q", int(bits)))[0]
@@ -267,6 +267,7 @@ def test_c_float_repr_is_pythons(harness):
     values += [10.0 ** k for k in range(-7, 18)] + [-(10.0 ** k) * 1.5 for k in range(-7, 18)]
     values += [0.0, -0.0, math.inf, -math.inf, math.nan, 5e-324, 1.7976931348623157e308, 0.1, 1e-3, 2.5e-4]
     buffer = ctypes.create_string_buffer(64)
-    for value in values:  # (random bit patterns include NaNs with payloads: repr says "nan")
+    for value in values:  # (random bit patterns include NaNs with payloads and signs: both say "nan")
         repr_double(value, buffer, 64)
-        assert buffer.value.decode() == repr(value), value
+        assert buffer.value.decode() == format(value, ".17g"), value
+        assert math.isnan(value) or float(buffer.value.decode()) == value

@@ -206,7 +206,7 @@ def _messages(fmu: Path, actions) -> tuple[list, str]:
 
 BAD_PARAMETERS = [
     ("Limited", {"u_min1": 1.0, "u_max1": -1.0, "limits_on": True},
-     "FMU 'Limited' instance 'instance': bad parameter: channel 1 (phi): limits u_min = 1.0 > u_max = -1.0; "
+     "FMU 'Limited' instance 'instance': bad parameter: channel 1 (phi): limits u_min = 1 > u_max = -1; "
      "expected u_min \u2264 u_max"),
     ("PID", {"u_min2": math.nan, "limits_on": True},
      "FMU 'PID' instance 'instance': bad parameter: channel 2 (gamma): limit u_min is nan; expected a number or None"),
@@ -246,7 +246,7 @@ def test_bad_parameters_fail_initialization_with_the_python_message(both_flavour
     if message is not None:
         assert native_error == message
     assert python_status[-2] != 0 and native_status[-2] == ERROR  # (pythonfmu: fmi2Fatal)
-    assert native_status[-1] == ERROR  # a step after a failed initialization is refused
+    assert native_status[-1] == python_status[-1] == DISCARD  # a step after a failed initialization is refused
 
 
 @pytest.mark.parametrize("name", CONTROLLERS + ("Saturation",))
@@ -270,7 +270,7 @@ def test_non_finite_input_discards_the_step_with_the_python_message(both_flavour
     assert native[0][-3:] == [DISCARD, 0, 0] and "expected a finite number" in native[1]
     if name == "Saturation":
         assert native[1] == (f"FMU 'Saturation' instance 'instance' at t = 0.001: channel 2 (lower2, upper2): "
-                             f"input in2 = {bad!r}; expected a finite number")
+                             f"input in2 = {bad:.17g}; expected a finite number")
 
 
 @pytest.mark.parametrize("step", [0.0, -1e-3, math.nan, math.inf])

@@ -162,9 +162,32 @@ int main(int argc, char **argv) {
                 if (c == NULL) return 7;
             }
             break;
-        case 14: {
-            fmi2FMUstate s = NULL;
-            fmi2GetFMUstate(c, &s);
+        case 14: {   /* FMU state: saved, serialized, mangled (flipped, truncated, resized, random), restored */
+            fmi2FMUstate s = NULL, d = NULL;
+            size_t size = 0, k;
+            if (fmi2GetFMUstate(c, &s) == fmi2OK && fmi2SerializedFMUstateSize(c, s, &size) == fmi2OK) {
+                size_t given = size;
+                char *bytes = (char *)malloc(size + 16);
+                if (bytes == NULL) return 8;
+                memset(bytes + size, 0, 16);
+                if (fmi2SerializeFMUstate(c, s, bytes, size) != fmi2OK) return 9;
+                switch (rnd() % 5) {
+                case 0: break;                                              /* intact */
+                case 1: bytes[rnd() % size] ^= (char)(1 + rnd() % 255); break;
+                case 2: given = rnd() % size; break;                        /* truncated */
+                case 3: given = size + 1 + rnd() % 16; break;               /* resized */
+                default: for (k = 0; k < size; k++) bytes[k] = (char)rnd(); break;
+                }
+                if (fmi2DeSerializeFMUstate(c, bytes, given, &d) == fmi2OK) {
+                    fmi2SetFMUstate(c, d);
+                    fmi2FreeFMUstate(c, &d);
+                }
+                free(bytes);
+            }
+            if (rnd() & 1) fmi2SetFMUstate(c, s);
+            if (rnd() & 1) fmi2GetFMUstate(c, &s);   /* into the same state */
+            fmi2FreeFMUstate(c, &s);
+            fmi2SetFMUstate(c, NULL);
             fmi2CancelStep(c);
             fmi2GetRealOutputDerivatives(c, vr, n, ints, reals);
             break;

@@ -150,7 +150,13 @@ def _enter_rule(slave, method, *args):
 
 
 def _exit_rule(slave, method, *args):
-    result = method(slave, *args)   # raises on a failed initialization (fail_initialization)
+    try:
+        result = method(slave, *args)   # raises on a failed initialization
+    except BaseException:
+        slave.fmi_state = step_rules.INIT_FAILED
+        if slave.initialization_failure is None:   # a slave that raised without fail_initialization
+            slave.initialization_failure = slave.last_error or "fmi2ExitInitializationMode failed"
+        raise
     slave.fmi_state = step_rules.STEP_COMPLETE
     slave.fmi_next_time, slave.fmi_last_step, slave.last_step_discarded = slave.fmi_start_time, 0.0, False
     return result
@@ -169,7 +175,10 @@ def _step_rule(slave, method, current_time, step_size, *args):
                   status=Fmi2Status.discard)
         slave.last_step_discarded = True
         return False
-    refusal = step_rules.step_refusal(current_time, step_size, slave.fmi_next_time, slave.fmi_last_step)
+    if slave.fmi_state != step_rules.STEP_COMPLETE:
+        refusal = step_rules.state_refusal(slave.fmi_state)
+    else:
+        refusal = step_rules.step_refusal(current_time, step_size, slave.fmi_next_time, slave.fmi_last_step)
     if refusal is not None:
         slave.last_error = prefix + refusal
         slave.log(prefix + refusal, status=Fmi2Status.discard)

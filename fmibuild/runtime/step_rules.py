@@ -5,7 +5,7 @@ both flavours refuse the same calls with the same words (``fmibuild/native/c/eye
 
 * ``fmi2SetupExperiment`` with a non-finite start time (native fmi2Error; here an exception, which
   pythonfmu 0.7 turns into fmi2Fatal, the only failure it offers outside fmi2DoStep);
-* ``fmi2DoStep`` after a failed initialization, at a non-finite communication point, with h ≤ 0,
+* ``fmi2DoStep`` outside step complete (native fmi2Error, here fmi2Discard), after a failed initialization, at a non-finite communication point, with h ≤ 0,
   NaN or ±inf, or at a point that is not the start time / the last point plus the last step within
   `time_tolerance` (fmi2Discard in both flavours; ``fmi2Terminated`` then answers true).
 
@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import sys
 
-__all__ = ["time_tolerance", "start_time_refusal", "step_refusal", "INSTANTIATED", "INITIALIZATION",
+__all__ = ["time_tolerance", "start_time_refusal", "step_refusal", "state_refusal", "INSTANTIATED", "INITIALIZATION",
            "STEP_COMPLETE", "TERMINATED", "INIT_FAILED"]
 
 # The FMI states, the native glue's bits (they are stored in FMU states).
@@ -33,6 +33,16 @@ def time_tolerance(a: float, b: float) -> float:
     of that; 8 DBL_EPSILON (= 8 ulp of 1) covers it with a margin (ec_time_tolerance in C).
     """
     return _EIGHT_EPSILON * max(abs(a), abs(b))
+
+
+_STATE_NAMES = {INSTANTIATED: "instantiated", INITIALIZATION: "initialization mode",
+                STEP_COMPLETE: "step complete", TERMINATED: "terminated", INIT_FAILED: "failed initialization"}
+
+
+def state_refusal(state: int) -> str:
+    """Why fmi2DoStep is refused in this FMI state (the native glue's words; it answers fmi2Error)."""
+    return (f"called in state {_STATE_NAMES.get(state, 'unknown')}; expected step complete (after "
+            f"fmi2ExitInitializationMode)")
 
 
 def start_time_refusal(start_time: float) -> str | None:

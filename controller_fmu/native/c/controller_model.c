@@ -172,8 +172,8 @@ int ec_model_load(struct EcModel *m, const EcVars *v, int initialized, const dou
     m->pid[0].integral = in[2]; m->pid[0].filtered = in[3];
     m->pid[1].integral = in[4]; m->pid[1].filtered = in[5];
 #else
-    for (i = 0; i < (size_t)EC_CH1_N; i++) m->lti[0].x[i] = in[2 + i];
-    for (i = 0; i < (size_t)EC_CH2_N; i++) m->lti[1].x[i] = in[2 + (size_t)EC_CH1_N + i];
+    for (i = 0; i < (size_t)m->lti[0].n; i++) m->lti[0].x[i] = in[2 + i];
+    for (i = 0; i < (size_t)m->lti[1].n; i++) m->lti[1].x[i] = in[2 + (size_t)m->lti[0].n + i];
 #endif
     return EC_OK;
 }

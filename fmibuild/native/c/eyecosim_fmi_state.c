@@ -411,6 +411,9 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
         free_snapshot(s);
         return ec_fail_call(inst, "fmi2DeSerializeFMUstate", what);
     }
+    /* FMI 2.0: a non-NULL *FMUstate is a state of ours for re-use; it is replaced */
+    if (*state != NULL && ((EcSnapshot *)*state)->tag == EC_SNAPSHOT_TAG && ((EcSnapshot *)*state)->owner == inst)
+        free_snapshot((EcSnapshot *)*state);
     *state = s;
     return fmi2OK;
 }
