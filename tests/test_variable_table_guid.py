@@ -3,7 +3,7 @@ build, the binary and the pythonfmu slaves; a model description whose variables 
 binary's is refused at fmi2Instantiate when the host passes the GUID computed from it."""
 from __future__ import annotations
 
-import shutil
+import subprocess
 import zipfile
 from xml.etree import ElementTree
 
@@ -45,34 +45,48 @@ def test_any_change_of_the_table_changes_the_guid(both_flavours):
     assert len(guids) == 4
 
 
-def test_swapped_value_references_are_refused_at_instantiate_with_a_message(both_flavours, tmp_path):
-    from fmpy import extract
-    from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+HOST = r"""
+#include <stdarg.h>
+#include <stdio.h>
+#include "fmi2Functions.h"
+static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c, fmi2String m, ...) {
+    va_list args;
+    (void)e; (void)n; (void)s; (void)c;
+    va_start(args, m);
+    vprintf(m, args);
+    va_end(args);
+    printf("\n");
+}
+int main(int argc, char **argv) {
+    fmi2CallbackFunctions cb = {logger, NULL, NULL, NULL, NULL};
+    fmi2Component c = fmi2Instantiate("i", fmi2CoSimulation, argv[1], "", &cb, 0, 0);
+    printf(c == NULL ? "refused\n" : "instantiated\n");
+    if (c != NULL) fmi2FreeInstance(c);
+    return argc != 2;
+}
+"""
 
+
+def test_swapped_value_references_are_refused_at_instantiate_with_a_message(both_flavours, tmp_path):
+    from fmibuild.native import c_compiler
     from fmibuild.native.guid import description_guid
 
     fmu = both_flavours["native"]["MuFull"]
     with zipfile.ZipFile(fmu) as archive:
+        archive.extractall(tmp_path)
         xml = archive.read("modelDescription.xml")
+    root = ElementTree.fromstring(xml)
+    sources = tmp_path / "sources"
+    (sources / "host.c").write_text(HOST)
+    program = tmp_path / "host"
+    subprocess.run([c_compiler(), "-std=c99", "-I", str(sources), "-o", str(program), str(sources / "host.c"),
+                    *[str(sources / f.get("name")) for f in root.iter("File")], "-lm"], check=True)
     tampered_guid = description_guid(_swapped(xml, "y1", "y2"))
-    directory = extract(str(fmu), unzipdir=str(tmp_path / "x"))
-    slave = FMU2Slave(guid=tampered_guid, unzipDirectory=directory, modelIdentifier="MuFull", instanceName="i")
-    messages = []
-
-    def logger(environment, instance, status, category, message):
-        messages.append(message.decode())
-
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-    try:
-        assert not slave.fmi2Instantiate(b"i", 1, tampered_guid.encode(), b"", callbacks, 0, 0)
-        assert any("does not match this binary's" in m and "variable table" in m and tampered_guid in m
-                   for m in messages), messages
-        good = slave.fmi2Instantiate(b"i", 1, description_guid(xml).encode(), b"", callbacks, 0, 0)
-        assert good
-        slave.fmi2FreeInstance(good)
-    finally:
-        shutil.rmtree(directory, ignore_errors=True)
+    refused = subprocess.run([str(program), tampered_guid], capture_output=True, text=True, check=True).stdout
+    assert refused.endswith("refused\n")
+    assert "does not match this binary's" in refused and "variable table" in refused and tampered_guid in refused
+    accepted = subprocess.run([str(program), description_guid(xml)], capture_output=True, text=True, check=True)
+    assert accepted.stdout == "instantiated\n"
 
 
 def test_a_description_without_variables_is_named(tmp_path):
