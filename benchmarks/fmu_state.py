@@ -100,7 +100,8 @@ def _compile(fmu: Path, folder: Path, before: bool = False) -> tuple[Path, str]:
         model.write_text(text.replace(*BEFORE))
     library = folder / "model.so"
     c_files = [str(sources / f.get("name")) for f in root.iter("File")]
-    subprocess.run([c_compiler(), *compile_flags(), "-shared", "-I", str(sources), "-o", str(library), *c_files,
+    extra = ["-Wno-unused-parameter"] if before else []   # the exact comparison does not use t
+    subprocess.run([c_compiler(), *compile_flags(), *extra, "-shared", "-I", str(sources), "-o", str(library), *c_files,
                     "-lm"], check=True)
     return library, root.get("guid")
 
