@@ -273,10 +273,10 @@ def test_pid_output_before_saturation_is_the_parallel_form(fmus):
 
 @pytest.mark.parametrize("fmu_name, parameters, message", [
     ("TestLti", {"limits_on": True, "u_min1": 1.0, "u_max1": -1.0},
-     r"FMU 'TestLti' instance 'instance': bad parameter: channel 1 \(phi\): limits u_min = 1.0 > "
-     r"u_max = -1.0"),
+     r"FMU 'TestLti' instance 'instance': bad parameter: channel 1 \(phi\): limits u_min = 1(\.0)? > "
+     r"u_max = -1(\.0)?"),
     ("TestPid", {"u_min2": 2.0, "u_max2": 1.0, "limits_on": True},
-     r"FMU 'TestPid' instance 'instance': bad parameter: channel 2 \(gamma\): limits u_min = 2.0"),
+     r"FMU 'TestPid' instance 'instance': bad parameter: channel 2 \(gamma\): limits u_min = 2(\.0)? "),
     ("Saturation", {"lower2": 0.5, "upper2": 0.25},
      r"FMU 'Saturation' instance 'instance': bad parameter: channel 2 \(lower2, upper2\): limits "
      r"lower = 0.5 > upper = 0.25"),

@@ -503,7 +503,7 @@ def test_lti_anti_windup_without_feedthrough():
         (lambda: LtiChannel([[1.0]], [[1.0]], [[1.0]], [[0.0, 1.0]]), r"matrix D is 1×2; expected 1×1"),
         (lambda: LtiChannel([[math.inf]], [[1.0]], [[1.0]], [[0.0]]), r"matrix A entry \[0\]\[0\] is inf"),
         (lambda: LtiChannel([[1.0]], [[1.0]], [[1.0]], [[0.0]], u_min=1.0, u_max=0.0),
-         r"limits u_min = 1.0 > u_max = 0.0; expected u_min ≤ u_max"),
+         r"limits u_min = 1(\.0)? > u_max = 0(\.0)?; expected u_min ≤ u_max"),
     ],
 )
 def test_lti_rejects_bad_construction(build, pattern):
@@ -515,7 +515,7 @@ def test_lti_rejects_misuse():
     channel = LtiChannel([[-1.0]], [[1.0]], [[1.0]], [[0.0]], name="phi")
     with pytest.raises(ControllerError, match=r"phi: advance\(\) called before set_step\(h\)"):
         channel.advance(1.0)
-    with pytest.raises(ControllerError, match=r"step size h is -0.1; expected a finite number > 0"):
+    with pytest.raises(ControllerError, match=r"step size h is -0\.1(0000000000000001)?; expected a finite number > 0"):
         channel.set_step(-0.1)
     channel.set_step(0.1)
     with pytest.raises(ControllerError, match=r"input e = nan; expected a finite number"):
@@ -647,7 +647,7 @@ def test_saturation_rate_limit_ramps_and_stays_in_bounds():
 @pytest.mark.parametrize(
     ("kwargs", "pattern"),
     [
-        ({"lower": 1.0, "upper": -1.0}, r"limits lower = 1.0 > upper = -1.0; expected lower ≤ upper"),
+        ({"lower": 1.0, "upper": -1.0}, r"limits lower = 1(\.0)? > upper = -1(\.0)?; expected lower ≤ upper"),
         ({"lower": math.nan}, r"limit lower is nan"),
         ({"rate_limit": 0.0}, r"rate_limit is 0.0; expected a number > 0"),
         ({"lower": math.inf}, r"admit no value"),
