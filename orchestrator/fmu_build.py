@@ -4,7 +4,9 @@
 export's reference signal), and the controller FMUs (Hinf, MuFull, MuReduced, MuPaper, PID) from the
 specs in ``designs/<preset>/``, in two flavours: the native C FMUs (`fmibuild.native`) into
 ``out/<Name>.fmu`` and the pythonfmu reference into ``out/python/<Name>.fmu``, with the same model
-description. Without a C compiler only the python flavour is built (said in one line). Missing specs
+description. Without a C compiler only the python flavour is built (said in one line). Each native FMU
+carries a binary for linux64, win64 and aarch64-linux (`fmibuild.native.platforms`); a platform whose
+cross compiler is missing is skipped, said in one line per platform with the reason. Missing specs
 are first produced by ``design`` (`eyecosim build` gives `orchestrator.study.presets.design_preset`; once,
 with the freshly built robot FMU); without it the build fails naming them. The FMUs are built into a staging folder
 beside ``out`` (holding hard links of what ``out`` has and this build does not remake) that replaces
@@ -141,6 +143,11 @@ def _flavours(options: BuildOptions, stderr: TextIO) -> tuple[str, ...]:
         print("eyecosim build: no C compiler found (cc, gcc, clang or $CC): building the python flavour "
               f"only (into {Path(options.out) / PYTHON_SUBDIR}); scripts/setup.sh installs gcc", file=stderr)
         return ("python",)
+    if "native" in wanted:
+        from fmibuild.native.platforms import missing_platforms
+
+        for platform, why in missing_platforms():
+            print(f"eyecosim build: the native FMUs get no {platform} binary: {why}", file=stderr)
     return wanted
 
 

@@ -6,13 +6,24 @@ The archive::
                                   and <SourceFiles> listing the C files under sources/
     sources/                      eyecosim_fmi.c/.h (the generic glue), ec_variables.h (generated
                                   value-reference tables), the model's C files, the FMI 2.0 headers
-                                  shipped with FMPy (fmpy/c-code)
-    binaries/linux64/<Name>.so    compiled here: C99, -O2 -fPIC -Wall -Wextra -Werror
-                                  -ffp-contract=off -fvisibility=hidden, libc and libm only
+                                  shipped with FMPy (fmpy/c-code), buildDescription.xml (FMI 3.0 build
+                                  description, as FMI 2.0.4 allows: files, flags, libm)
+    binaries/linux64/<Name>.so          x86-64 Linux  } compiled here from the same sources with the
+    binaries/win64/<Name>.dll           x86-64 Windows} same flags (`compile_flags`; win64 adds
+    binaries/aarch64-linux/<Name>.so    ARM64 Linux   } -static-libgcc), each where its compiler is
+                                                        installed (`platforms`), in parallel
     documentation/index.html
 
-The compiled library is checked (FMPy's validate_fmu, libc/libm only, only fmi2 symbols exported)
-before the archive atomically replaces ``<out_dir>/<Name>.fmu``; on any error nothing is written.
+The flags: C99, -O2 -fPIC -Wall -Wextra -Werror -ffp-contract=off -fvisibility=hidden; libc and libm
+only (the C runtime and KERNEL32 on Windows). This module owns them (`C_FLAGS`, `compile_flags`; the
+master's step kernel uses `C_FLAGS` too). Every shipped .c file carries the FP_CONTRACT pragmas
+(`FP_CONTRACT_PRAGMAS`, added at packaging to a file without them), so that a rebuild with other
+flags (-mfma, GNU modes, clang) still does not fuse multiply-adds: the numbers stay the pythonfmu
+flavour's. Never -ffast-math: it assumes no NaN and folds the NaN guards away.
+
+Every binary is checked (FMPy's validate_fmu, its format and machine, libc/libm or KERNEL32/msvcrt
+only, only fmi2 symbols exported) before the archive atomically replaces ``<out_dir>/<Name>.fmu``;
+on any error nothing is written.
 """
 from __future__ import annotations
 
@@ -31,10 +42,13 @@ from typing import Mapping
 from xml.etree import ElementTree
 
 from ..errors import FmuBuildError
+from . import platforms as _platforms
+from .build_description import build_description
 from .variables import read_variables, variables_header
 
-__all__ = ["NativeSource", "build_native_fmu", "c_compiler", "compile_flags", "glue_files",
-           "fmi_headers", "NATIVE_DIR", "ALLOWED_LIBRARIES", "native_problems", "GENERATION_TOOL"]
+__all__ = ["NativeSource", "build_native_fmu", "c_compiler", "compile_flags", "glue_files", "C_FLAGS",
+           "FP_CONTRACT_PRAGMAS", "fmi_headers", "NATIVE_DIR", "ALLOWED_LIBRARIES", "native_problems",
+           "GENERATION_TOOL", "with_fp_contract_pragmas"]
 
 NATIVE_DIR = Path(__file__).resolve().parent / "c"
 GENERATION_TOOL = "eyecosim fmibuild (native C)"
@@ -70,10 +84,29 @@ def c_compiler() -> str | None:
     return None
 
 
+#: The C flags of everything we compile: C99, warnings as errors, no fused multiply-add.
+C_FLAGS: tuple[str, ...] = ("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off")
+
+#: What every shipped .c file carries: no contraction of a*b+c into an FMA, whatever the flags
+#: (gcc ignores the STDC pragma and warns about it, hence the per-compiler forms); #line 1 keeps
+#: the compiler's line numbers those of the file.
+FP_CONTRACT_PRAGMAS = (
+    "/* No fused multiply-add whatever the flags: the numbers are the pythonfmu flavour's (eyecosim fmibuild) */\n"
+    "#if defined(__clang__)\n#pragma STDC FP_CONTRACT OFF\n"
+    "#elif defined(__GNUC__)\n#pragma GCC optimize(\"fp-contract=off\")\n"
+    "#elif defined(_MSC_VER)\n#pragma fp_contract(off)\n#endif\n#line 1\n")
+
+
 def compile_flags() -> list[str]:
-    """The flags of the shipped binary (see the module docstring)."""
-    return ["-std=c99", "-O2", "-fPIC", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off",
-            "-fvisibility=hidden"]
+    """The flags of the shipped binaries, every platform (see the module docstring)."""
+    return [*C_FLAGS[:2], "-fPIC", *C_FLAGS[2:], "-fvisibility=hidden"]
+
+
+def with_fp_contract_pragmas(source: bytes) -> bytes:
+    """``source`` (a .c file) with `FP_CONTRACT_PRAGMAS` in front unless it carries both pragmas."""
+    if b"#pragma STDC FP_CONTRACT OFF" in source and b'#pragma GCC optimize("fp-contract=off")' in source:
+        return source
+    return FP_CONTRACT_PRAGMAS.encode() + source
 
 
 def fmi_headers() -> dict[str, bytes]:
@@ -118,31 +151,23 @@ def _native_description(xml_bytes: bytes, guid: str, c_files: list[str]) -> byte
     return ElementTree.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 
-def documentation(source: NativeSource) -> str:
+def documentation(source: NativeSource, platforms: list[str] | None = None) -> str:
     """documentation/index.html of the native flavour (same body as the pythonfmu flavour)."""
     title = html.escape(source.title or source.model_name)
+    built = ", ".join(platforms or ["linux64"])
     return (
         "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\">"
         f"<title>{title}</title></head><body>\n<h1>{title}</h1>\n"
         f"{source.documentation_html}\n"
         "<h2>Requirements</h2>\n"
-        "<p>Native flavour: C99 compiled for linux64, needing libc and libm only (no Python). The C "
-        "sources are in <code>sources/</code> (listed in the model description's "
-        "<code>SourceFiles</code>) for other platforms; compile them with "
-        "<code>-ffp-contract=off</code> (no fused multiply-add) to reproduce the pythonfmu "
-        "flavour's numbers to the last bits. Same model description, variables and numbers as the "
+        f"<p>Native flavour: C99 compiled for {html.escape(built)}, needing libc and libm only (the C "
+        "runtime and KERNEL32 on Windows; no Python). The C sources are in <code>sources/</code> "
+        "(<code>sources/buildDescription.xml</code> and the model description's <code>SourceFiles</code>) "
+        "for other platforms; compile them with <code>-ffp-contract=off</code> (no fused multiply-add; "
+        "every C file also carries the pragmas) and link libm (<code>-lm</code>) to reproduce the pythonfmu "
+        "flavour's numbers to the last bits; never with <code>-ffast-math</code>, which folds the NaN "
+        "checks away. Same model description, variables and numbers as the "
         "pythonfmu reference flavour (<code>fmus/python/</code>).</p>\n</body></html>\n")
-
-
-def _run_compiler(compiler: str, sources_dir: Path, c_files: list[str], output: Path, name: str,
-                  extra_flags: list[str] | None = None) -> None:
-    command = [compiler, *compile_flags(), *(extra_flags or []), "-shared", "-I", str(sources_dir),
-               "-o", str(output), *[str(sources_dir / f) for f in c_files], "-lm"]
-    result = subprocess.run(command, capture_output=True, text=True)
-    if result.returncode != 0:
-        lines = (result.stderr or result.stdout).strip().splitlines()[:20]
-        raise FmuBuildError(f"FMU '{name}': the C compiler failed ({' '.join(command[:2])} ...):\n  "
-                            + "\n  ".join(lines))
 
 
 def exported_symbols(shared_object: Path) -> list[str]:
@@ -156,32 +181,31 @@ def exported_symbols(shared_object: Path) -> list[str]:
 
 
 def native_problems(fmu: Path | str, expected_description: bytes | None = None) -> list[str]:
-    """FMPy's validate_fmu findings plus the native rules (empty list = all hold)."""
+    """FMPy's validate_fmu findings plus the native rules (empty list = all hold): a linux64 binary,
+    every binary of a known platform and checked (`platforms.binary_problems`), the listed sources
+    present, the model description's variables the pythonfmu flavour's."""
     from fmpy.validation import validate_fmu
-
-    from .. import libpython
 
     fmu = Path(fmu)
     problems = list(validate_fmu(str(fmu)))
-    with zipfile.ZipFile(fmu) as archive, tempfile.TemporaryDirectory() as tmp:
+    with zipfile.ZipFile(fmu) as archive:
         names = set(archive.namelist())
         root = ElementTree.fromstring(archive.read("modelDescription.xml"))
         model = root.get("modelName", "")
-        binary = f"binaries/linux64/{model}.so"
         if "documentation/index.html" not in names:
             problems.append("no documentation/index.html")
         listed = [f.get("name") for f in root.iter("File")]
         problems += [f"SourceFiles lists {n!r} but sources/{n} is missing" for n in listed
                      if f"sources/{n}" not in names]
-        if binary not in names:
-            return problems + [f"no {binary}"]
-        path = Path(tmp) / f"{model}.so"
-        path.write_bytes(archive.read(binary))
-        needed = libpython.needed_libraries(path)
-        problems += [f"{binary} needs {lib}; expected only {', '.join(ALLOWED_LIBRARIES)}"
-                     for lib in needed if lib not in ALLOWED_LIBRARIES]
-        problems += [f"{binary} exports {sym}; expected only fmi2* functions"
-                     for sym in exported_symbols(path) if not sym.startswith("fmi2")]
+        known = {_platforms.binary_member(p, model): p for p in _platforms.PLATFORMS}
+        problems += [f"{n} is not a binary of a known platform ({', '.join(sorted(known))})"
+                     for n in sorted(names) if n.startswith("binaries/") and not n.endswith("/")
+                     and n not in known]
+        if "binaries/linux64/" + model + ".so" not in names:
+            return problems + [f"no binaries/linux64/{model}.so"]
+        for member, platform in known.items():
+            if member in names:
+                problems += _platforms.binary_problems(platform, member, archive.read(member))
         if expected_description is not None:
             expected = ElementTree.fromstring(expected_description)
             for tag in ("ModelVariables", "ModelStructure", "UnitDefinitions", "DefaultExperiment"):
@@ -204,6 +228,9 @@ def build_native_fmu(python_fmu: Path | str, source: NativeSource, out_dir: Path
     compiler = compiler or c_compiler()
     if compiler is None:
         raise FmuBuildError(f"FMU '{name}': no C compiler found (cc, gcc, clang or $CC)")
+    if "linux64" not in [p.name for p in _platforms.wanted_platforms()]:
+        raise FmuBuildError(f"FMU '{name}': {_platforms.PLATFORMS_ENV} must include linux64 (the binary "
+                            "every native FMU carries)")
     for file_name in source.files:
         if not _NAME.match(file_name) or file_name in _FMI_HEADERS or file_name.startswith(("eyecosim_fmi.",
                                                                                          "ec_variables.")):
@@ -217,12 +244,14 @@ def build_native_fmu(python_fmu: Path | str, source: NativeSource, out_dir: Path
     if python_root.get("modelName") != name:
         raise FmuBuildError(f"FMU '{name}': {python_fmu} has modelName {python_root.get('modelName')!r}")
     variables = read_variables(python_xml, name)
-    model_files = dict(source.files)
-    files_for_guid = {**glue_files(), **model_files}
-    guid = _guid(python_xml, files_for_guid)
-    files = {**fmi_headers(), **glue_files(), **model_files,
+    model_files = {f: with_fp_contract_pragmas(d) if f.endswith(".c") else d for f, d in source.files.items()}
+    glue = {f: with_fp_contract_pragmas(d) if f.endswith(".c") else d for f, d in glue_files().items()}
+    guid = _guid(python_xml, {**glue, **model_files})
+    files = {**fmi_headers(), **glue, **model_files,
              "ec_variables.h": variables_header(variables, name, guid).encode()}
     c_files = ["eyecosim_fmi.c"] + sorted(f for f in model_files if f.endswith(".c"))
+    flags = compile_flags()
+    files["buildDescription.xml"] = build_description(name, c_files, flags)
     description = _native_description(python_xml, guid, c_files)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -232,12 +261,12 @@ def build_native_fmu(python_fmu: Path | str, source: NativeSource, out_dir: Path
         sources_dir.mkdir()
         for file_name, data in files.items():
             (sources_dir / file_name).write_bytes(data)
-        binary = Path(tmp) / f"{name}.so"
-        _run_compiler(compiler, sources_dir, c_files, binary, name)
+        binaries = _platforms.compile_for_platforms(flags, sources_dir, c_files, Path(tmp) / "binaries", name,
+                                                    {"linux64": compiler})
         members = [("modelDescription.xml", description)]
         members += [(f"sources/{f}", files[f]) for f in sorted(files)]
-        members += [(f"binaries/linux64/{name}.so", binary.read_bytes()),
-                    ("documentation/index.html", documentation(source).encode())]
+        members += [(_platforms.binary_member(p, name), path.read_bytes()) for p, path in binaries.items()]
+        members += [("documentation/index.html", documentation(source, [p.name for p in binaries]).encode())]
         from ..atomic import atomic_path
 
         with atomic_path(final, suffix=".fmu.tmp") as target_tmp:  # the umask; moved onto final if valid

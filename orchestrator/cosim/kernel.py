@@ -30,6 +30,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from fmibuild.native.build import C_FLAGS
+
 from .fmi2_cffi import FmiCallError, ffi
 
 if TYPE_CHECKING:
@@ -39,7 +41,7 @@ __all__ = ["KERNEL_ENV", "SOURCE", "kernel_library", "kernel_problem", "run_samp
 
 KERNEL_ENV = "EYECOSIM_KERNEL"
 SOURCE = Path(__file__).with_name("step_kernel.c")
-_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off")
+_FLAGS = (*C_FLAGS, "-fPIC", "-shared")  # fmibuild.native.build owns the C flags
 _STOP_DONE, _STOP_SET, _STOP_DIRECT, _STOP_DIRECT_VALUE, _STOP_STEP, _STOP_OTHER, _STOP_OTHER_VALUE, _STOP_INVALID = range(8)
 _INVALID = {1: "the run's arrays, steps or interval", 2: "the recorder's arrays", 3: "its component or functions",
             4: "its value references or value buffers", 5: "its exchange indices", 6: "its reference tables"}
