@@ -105,6 +105,7 @@ class Hosts:
 
     def __init__(self, folder: Path):
         self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
         self.executables: dict[str, Path] = {}
         self.wineprefix = Path(tempfile.mkdtemp(prefix="wineprefix-", dir=self.folder))
 
