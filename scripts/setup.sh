@@ -5,14 +5,19 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
   # libtbb12: the ecos simulator (ecospy) links it; it is our Python-free FMI host in the tests.
-  if ! dpkg -s libtbb12 >/dev/null 2>&1; then
+  # build-essential: eyecosim build compiles the native FMUs (without a C compiler: the python flavour only).
+  # gcc-mingw-w64-x86-64, gcc-aarch64-linux-gnu + libc6-dev-arm64-cross: the native FMUs' win64 and
+  # aarch64-linux binaries (eyecosim build names a platform it skips); wine and qemu-user: the tests run
+  # those binaries (tests/test_platforms.py).
+  packages=(libtbb12 build-essential gcc-mingw-w64-x86-64 gcc-aarch64-linux-gnu libc6-dev-arm64-cross wine
+            qemu-user)
+  missing=()
+  for package in "${packages[@]}"; do
+    dpkg -s "$package" >/dev/null 2>&1 || missing+=("$package")
+  done
+  if [ ${#missing[@]} -gt 0 ]; then
     apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libtbb12 >/dev/null
-  fi
-  # a C compiler: eyecosim build compiles the native FMUs (without one it builds the python flavour only)
-  if ! command -v cc >/dev/null; then
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq build-essential >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${missing[@]}" >/dev/null
   fi
 fi
 PY=${PYTHON:-python3}
