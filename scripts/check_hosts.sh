@@ -21,6 +21,9 @@
 # Every host run is bounded (time, virtual memory, log size): a host retrying forever must not fill the
 # machine. Prints one line per FMU, host and check; exits 1 if any check fails. Scratch files go to a temp
 # folder.
+# Model Exchange: an FMU whose model description has <ModelExchange> (DiamondRobot, once it implements it)
+# is also run by both hosts with --interface-type me / -k me, same inputs, 3 s: exit 0, no FMU warning or
+# error, fmuCheck's summary 0/0 ("me" lines; its numbers come from the hosts' own solvers, not compared).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ $# -lt 2 ] || [ $# -gt 3 ]; then
@@ -179,6 +182,29 @@ for host, path in (("fmusim", sim_csv), ("fmuCheck", chk_csv)):
           f"max rel. diff to FMPy {worst:.1e}{where}")
 sys.exit(1 if failed else 0)
 EOF
+  if unzip -p "$fmu" modelDescription.xml | grep -q "<ModelExchange"; then
+    set +e
+    bounded "$work/$name.me.fmusim.log" "$fmusim" --interface-type me --stop-time 3 --output-interval 0.001 \
+      "${starts[@]}" --logging-on --log-level warning --output-file "$work/$name.me.fmusim.csv" "$fmu"
+    rc_sim=$?
+    bounded "$work/$name.me.fmucheck.out" "$fmucheck" -k me -h 0.001 -s 3 -n 0 -l 3 "${in_opt[@]}" \
+      -o "$work/$name.me.fmucheck.csv" -e "$work/$name.me.fmucheck.log" -t "$work" "$fmu"
+    rc_chk=$?
+    set -e
+    if [ $rc_sim -ne 0 ] || [ -s "$work/$name.me.fmusim.log" ]; then
+      echo "FAIL $name fmusim me: exit $rc_sim; $(head -c 400 "$work/$name.me.fmusim.log")"; fail=1
+    else
+      echo "ok   $name fmusim me: exit 0, no FMU message, $(($(wc -l < "$work/$name.me.fmusim.csv") - 1)) rows"
+    fi
+    summary=$(grep -h -A3 "FMU check summary" "$work/$name.me.fmucheck.out" "$work/$name.me.fmucheck.log" \
+      | tr '\n' ' ')
+    if [ $rc_chk -ne 0 ] || ! grep -q "FMU reported:" <<<"$summary" \
+        || grep -Eq "[1-9][0-9]* [Ww]arning|[1-9][0-9]* [Ee]rror" <<<"$summary"; then
+      echo "FAIL $name fmuCheck me: exit $rc_chk; $summary"; fail=1
+    else
+      echo "ok   $name fmuCheck me: exit 0, 0 warnings and errors"
+    fi
+  fi
   [ -n "${inputs[$name]}" ] || continue   # Reference has no input to make NaN
   set +e
   bounded "$work/$name.nan.fmusim.log" "$fmusim" --interface-type cs --stop-time 3 --output-interval 0.001 \
