@@ -125,7 +125,8 @@ def build_default_flavour(python_builder, native_builder, out_dir: Path) -> Path
 def build_fmus(options: BuildOptions, *, stdout: TextIO | None = None, stderr: TextIO | None = None) -> None:
     """Build the FMUs of ``options`` into ``options.out`` as a whole (staging folder, one rename).
 
-    Prints one line per built FMU to ``stdout`` (and the no-compiler note to ``stderr``). Raises
+    Prints one line per built FMU and per platform skipped to ``stdout`` (and the no-compiler note to
+    ``stderr``). Raises
     `BuildError`, or `OutputFolderError` when ``out`` is not a folder we may replace or is busy.
     """
     stdout = stdout or sys.stdout
@@ -136,8 +137,10 @@ def build_fmus(options: BuildOptions, *, stdout: TextIO | None = None, stderr: T
         folder.commit()
 
 
-def _flavours(options: BuildOptions, stderr: TextIO) -> tuple[str, ...]:
-    """The flavours to build: ``options.flavours``, minus native (said in one line) without a C compiler."""
+def _flavours(options: BuildOptions, stdout: TextIO, stderr: TextIO) -> tuple[str, ...]:
+    """The flavours to build: ``options.flavours``, minus native (said in one line on ``stderr``) without
+    a C compiler; a platform the native FMUs will lack is said in one line each on ``stdout``, beside
+    the "built" lines (a note, not an error: the FMUs are complete for the other platforms)."""
     wanted = tuple(options.flavours)
     if "native" in wanted and c_compiler() is None:
         print("eyecosim build: no C compiler found (cc, gcc, clang or $CC): building the python flavour "
@@ -147,7 +150,7 @@ def _flavours(options: BuildOptions, stderr: TextIO) -> tuple[str, ...]:
         from fmibuild.native.platforms import missing_platforms
 
         for platform, why in missing_platforms():
-            print(f"eyecosim build: the native FMUs get no {platform} binary: {why}", file=stderr)
+            print(f"eyecosim build: the native FMUs get no {platform} binary: {why}", file=stdout)
     return wanted
 
 
@@ -182,7 +185,7 @@ def _build(options: BuildOptions, selected: list[str], out: Path, final: Path, s
     from orchestrator.reference_fmu.build import build_native_reference_fmu, build_reference_fmu
     from plant_fmu.build import build_native_plant_fmu, build_plant_fmu
 
-    flavours = _flavours(options, stderr)
+    flavours = _flavours(options, stdout, stderr)
     controllers = [name for name in selected if name in CONTROLLER_NAMES]
 
     def report(path: Path, started: float) -> None:

@@ -149,7 +149,7 @@ def test_a_missing_cross_compiler_is_named_and_the_rest_is_built(tmp_path, capsy
     monkeypatch.setattr(platforms, "PLATFORMS", patched)
     out = tmp_path / "fmus"
     assert main(["build", "--out", str(out), "--only", "Saturation"]) == 0
-    error = capsys.readouterr().err
+    error = capsys.readouterr().out
     assert ("the native FMUs get no win64 binary: no no-such-x86_64-w64-mingw32-gcc on PATH; the Debian package "
             "gcc-mingw-w64-x86-64 installs it") in error
     with zipfile.ZipFile(out / "Saturation.fmu") as archive:
