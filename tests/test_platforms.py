@@ -178,7 +178,7 @@ def _compare(platform_name: str, labels: list[str], ours: list[str], theirs: lis
     assert len(theirs) == len(ours)
     labels = iter(labels)
     worst = 0.0
-    for index, (mine, their) in enumerate(zip(ours, theirs)):
+    for index, (mine, their) in enumerate(zip(ours, theirs, strict=True)):
         if not mine.startswith("="):
             assert mine == their, f"{platform_name} line {index}: {their!r}; linux64 {mine!r}"
             continue
@@ -188,7 +188,7 @@ def _compare(platform_name: str, labels: list[str], ours: list[str], theirs: lis
         assert not _exact_on(platform_name, label), \
             f"{platform_name} differs from linux64 in {label!r} (must be bit-identical), line {index}: {their!r} vs {mine!r}"
         steps = int(label.split()[2])
-        for a, b in zip(mine.split()[2:], their.split()[2:]):
+        for a, b in zip(mine.split()[2:], their.split()[2:], strict=True):
             assert (a == "!") == (b == "!"), f"{platform_name} line {index}: {their!r} vs {mine!r}"
             if a == b:
                 continue
