@@ -1,7 +1,8 @@
 """``sources/buildDescription.xml`` of a native FMU: how any tool rebuilds its binary from ``sources/``.
 
-FMI 2.0.4 (sec. 2.3, "sources") lets an FMI 2.0 FMU carry the FMI 3.0 build description
-(``fmiBuildDescription fmiVersion="3.0"``, schema fmi3BuildDescription.xsd): the C files, the
+FMI 2.0.4 (sec. 2.3, "FMU Distribution") lets an FMI 2.0 FMU carry the FMI 3.0 build description
+(FMI 3.0 sec. 2.4.10; ``fmiBuildDescription fmiVersion="3.0"``, schema fmi3BuildDescription.xsd),
+which then takes precedence over ``<SourceFiles>``: the C files, the
 include directory, the preprocessor definitions, the compiler options of the shipped binary and the
 libraries to link: ``m`` (libm; the fmi2 code calls log2, exp, sqrt, ...). A binary linked without
 ``-lm`` loads in a Python host (libm is already in the process) but fails in a plain C host

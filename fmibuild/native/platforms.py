@@ -2,9 +2,10 @@
 
 Every native FMU carries ``binaries/<platform>/<Name><ext>`` for each platform of `PLATFORMS` whose
 compiler is on this machine: ``linux64`` (x86-64 Linux, the host's C compiler), ``win64`` (x86-64
-Windows, MinGW-w64) and ``aarch64-linux`` (64-bit ARM Linux). FMI 2.0 names linux64 and win64;
-for a platform it does not name, FMI 2.0.4 (sec. 2.3) recommends the FMI 3.0 platform tuple
-``<arch>-<sys>``, hence ``aarch64-linux``. The same sources are compiled with the same flags
+Windows, MinGW-w64) and ``aarch64-linux`` (64-bit ARM Linux). FMI 2.0.4 (sec. 2.3, "FMU
+Distribution") standardizes win32, win64, linux32, linux64, darwin32, darwin64 and lets vendors add
+names; for ARM Linux we use the FMI 3.0 platform tuple ``<arch>-<sys>``, ``aarch64-linux``, the name
+FMI 3.0 hosts (and FMPy's `supported_platforms`) know. The same sources are compiled with the same flags
 (`fmibuild.native.build.compile_flags`) for all three, in parallel; win64 adds ``-static-libgcc``
 so that the DLL imports only KERNEL32.dll and the C runtime (msvcrt.dll), and ``-s`` (MinGW's static
 start-up code brings 260 KiB of debug sections otherwise).
