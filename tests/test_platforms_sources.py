@@ -192,3 +192,22 @@ def test_the_binary_readers_refuse_damaged_files_cleanly(reader, shipped_sources
             read(bytes(damaged))
         except binfmt.BinaryFormatError:
             pass
+
+
+def test_the_build_description_validates_and_lists_the_sources_and_libm(shipped_sources):
+    """sources/buildDescription.xml against FMI 3.0's schema (FMPy's copy): the model description's
+    SourceFiles, each present, the include directory sources/ itself, and the library m."""
+    from xml.etree import ElementTree
+
+    from fmpy.model_description import read_build_description
+
+    for name, sources in shipped_sources.items():
+        description = sources / "buildDescription.xml"
+        (configuration,) = read_build_description(str(description), validate=True)
+        (file_set,) = configuration.sourceFileSets
+        assert configuration.modelIdentifier == name and file_set.language == "C99"
+        assert sorted(file_set.sourceFiles) == sorted(p.name for p in sources.glob("*.c"))
+        assert file_set.includeDirectories == ["."]
+        root = ElementTree.parse(description).getroot()
+        assert [lib.get("name") for lib in root.iter("Library")] == ["m"]
+        assert "-ffp-contract=off" in root.find(".//SourceFileSet").get("compilerOptions").split()
