@@ -147,8 +147,17 @@ def _flavours(options: BuildOptions, stdout: TextIO, stderr: TextIO) -> tuple[st
               f"only (into {Path(options.out) / PYTHON_SUBDIR}); scripts/setup.sh installs gcc", file=stderr)
         return ("python",)
     if "native" in wanted:
-        from fmibuild.native.platforms import missing_platforms
+        from fmibuild.native.platforms import PLATFORMS, PLATFORMS_ENV, missing_platforms, wanted_platforms
 
+        from fmibuild.errors import FmuBuildError
+
+        try:
+            skipped = [p.name for p in PLATFORMS if p not in wanted_platforms()]
+        except FmuBuildError as exc:
+            raise BuildError(str(exc)) from exc
+        if skipped:
+            print(f"eyecosim build: the native FMUs get no {', '.join(skipped)} binary: not in ${PLATFORMS_ENV}",
+                  file=stdout)
         for platform, why in missing_platforms():
             print(f"eyecosim build: the native FMUs get no {platform} binary: {why}", file=stdout)
     return wanted
