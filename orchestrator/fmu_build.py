@@ -147,9 +147,8 @@ def _flavours(options: BuildOptions, stdout: TextIO, stderr: TextIO) -> tuple[st
               f"only (into {Path(options.out) / PYTHON_SUBDIR}); scripts/setup.sh installs gcc", file=stderr)
         return ("python",)
     if "native" in wanted:
-        from fmibuild.native.platforms import PLATFORMS, PLATFORMS_ENV, missing_platforms, wanted_platforms
-
         from fmibuild.errors import FmuBuildError
+        from fmibuild.native.platforms import PLATFORMS, PLATFORMS_ENV, missing_platforms, wanted_platforms
 
         try:
             skipped = [p.name for p in PLATFORMS if p not in wanted_platforms()]
