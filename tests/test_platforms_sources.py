@@ -80,7 +80,7 @@ def test_the_pragmas_keep_fma_out_under_contracting_flags(shipped_sources, tmp_p
             assert _fma_count(compiler, arch, path, path.parent) == 0, f"{arch}: {path.parent.parent.name}/{path.name}"
         text = path.read_text()
         if not without and text.startswith(FP_CONTRACT_PRAGMAS):  # the control, until one file shows FMAs
-            bare = path.parent / f"bare_{path.name}"
+            bare = tmp_path / path.name  # outside the shared sources folder; -I finds its headers
             bare.write_text(text[len(FP_CONTRACT_PRAGMAS):])
             without += _fma_count(compilers["x86_64"], "x86_64", bare, path.parent)
     assert without > 0
