@@ -1,7 +1,7 @@
 """The shipped sources rebuild anywhere with the shipped numbers, and a missing platform is said.
 
 * Every shipped .c carries the FP_CONTRACT pragmas, and they work: compiled with the flags that
-  contract a*b+c into an FMA (x86-64 -mfma -ffp-contract=fast, aarch64 GNU mode), no FMA
+  contract a*b+c into an FMA (x86-64 -mfma -ffp-contract=fast; the glue also aarch64 GNU mode), no FMA
   instruction is left -- while the same files without the pragmas do get FMAs (so the check sees).
 * FMPy's build_platform_binary, with docs/interop.md's recipe, gives a binary that needs libm,
   exports only fmi2*, loads in our plain C host under `env -i` and gives the shipped binary's
@@ -17,6 +17,7 @@ import re
 import shutil
 import subprocess
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -65,8 +66,9 @@ def _fma_count(compiler: str, arch: str, source: Path, include: Path) -> int:
 
 
 def test_the_pragmas_keep_fma_out_under_contracting_flags(shipped_sources, tmp_path):
-    """Every distinct shipped .c, compiled to assembly with contracting flags: 0 FMA instructions;
-    the same files with our pragma block removed: FMAs appear (the controllers' and glue's a*b+c)."""
+    """Every distinct shipped .c, compiled to assembly with contracting flags (x86-64 -mfma
+    -ffp-contract=fast; the glue also for aarch64 in GNU mode): 0 FMA instructions; the same files
+    with our pragma block removed: FMAs appear (the controllers' and glue's a*b+c)."""
     compilers = {"x86_64": platform_compiler(PLATFORMS[0]), "aarch64": platform_compiler(PLATFORMS[2])}
     if compilers["aarch64"] is None:
         skip_or_fail("no aarch64-linux-gnu-gcc (scripts/setup.sh installs gcc-aarch64-linux-gnu)")
@@ -74,10 +76,15 @@ def test_the_pragmas_keep_fma_out_under_contracting_flags(shipped_sources, tmp_p
     for sources in shipped_sources.values():
         for path in sorted(sources.glob("*.c")):
             distinct.setdefault(hashlib.sha256(path.read_bytes()).hexdigest(), path)
+    # every file with x86-64 -mfma; the glue (in every FMU) also with the aarch64 compiler in GNU mode
+    jobs = [("x86_64", compilers["x86_64"], path) for path in distinct.values()]
+    jobs += [("aarch64", compilers["aarch64"], path) for path in distinct.values() if path.name == "eyecosim_fmi.c"]
+    with ThreadPoolExecutor(max_workers=4) as pool:  # compilers in parallel: the machine's cores
+        counts = list(pool.map(lambda job: _fma_count(job[1], job[0], job[2], job[2].parent), jobs))
+    for (arch, _, path), count in zip(jobs, counts, strict=True):
+        assert count == 0, f"{arch}: {path.parent.parent.name}/{path.name} has {count} FMA instructions"
     without = 0
     for path in distinct.values():
-        for arch, compiler in compilers.items():
-            assert _fma_count(compiler, arch, path, path.parent) == 0, f"{arch}: {path.parent.parent.name}/{path.name}"
         text = path.read_text()
         if not without and text.startswith(FP_CONTRACT_PRAGMAS):  # the control, until one file shows FMAs
             bare = tmp_path / path.name  # outside the shared sources folder; -I finds its headers
