@@ -4,7 +4,9 @@
 export's reference signal), and the controller FMUs (Hinf, MuFull, MuReduced, MuPaper, PID) from the
 specs in ``designs/<preset>/``, in two flavours: the native C FMUs (`fmibuild.native`) into
 ``out/<Name>.fmu`` and the pythonfmu reference into ``out/python/<Name>.fmu``, with the same model
-description. Without a C compiler only the python flavour is built (said in one line). Missing specs
+description. Without a C compiler only the python flavour is built (said in one line). Each native FMU
+carries a binary for linux64, win64 and aarch64-linux (`fmibuild.native.platforms`); a platform whose
+cross compiler is missing is skipped, said in one line per platform with the reason. Missing specs
 are first produced by ``design`` (`eyecosim build` gives `orchestrator.study.presets.design_preset`; once,
 with the freshly built robot FMU); without it the build fails naming them. The FMUs are built into a staging folder
 beside ``out`` (holding hard links of what ``out`` has and this build does not remake) that replaces
@@ -123,7 +125,8 @@ def build_default_flavour(python_builder, native_builder, out_dir: Path) -> Path
 def build_fmus(options: BuildOptions, *, stdout: TextIO | None = None, stderr: TextIO | None = None) -> None:
     """Build the FMUs of ``options`` into ``options.out`` as a whole (staging folder, one rename).
 
-    Prints one line per built FMU to ``stdout`` (and the no-compiler note to ``stderr``). Raises
+    Prints one line per built FMU and per platform skipped to ``stdout`` (and the no-compiler note to
+    ``stderr``). Raises
     `BuildError`, or `OutputFolderError` when ``out`` is not a folder we may replace or is busy.
     """
     stdout = stdout or sys.stdout
@@ -134,13 +137,28 @@ def build_fmus(options: BuildOptions, *, stdout: TextIO | None = None, stderr: T
         folder.commit()
 
 
-def _flavours(options: BuildOptions, stderr: TextIO) -> tuple[str, ...]:
-    """The flavours to build: ``options.flavours``, minus native (said in one line) without a C compiler."""
+def _flavours(options: BuildOptions, stdout: TextIO, stderr: TextIO) -> tuple[str, ...]:
+    """The flavours to build: ``options.flavours``, minus native (said in one line on ``stderr``) without
+    a C compiler; a platform the native FMUs will lack is said in one line each on ``stdout``, beside
+    the "built" lines (a note, not an error: the FMUs are complete for the other platforms)."""
     wanted = tuple(options.flavours)
     if "native" in wanted and c_compiler() is None:
         print("eyecosim build: no C compiler found (cc, gcc, clang or $CC): building the python flavour "
               f"only (into {Path(options.out) / PYTHON_SUBDIR}); scripts/setup.sh installs gcc", file=stderr)
         return ("python",)
+    if "native" in wanted:
+        from fmibuild.errors import FmuBuildError
+        from fmibuild.native.platforms import PLATFORMS, PLATFORMS_ENV, missing_platforms, wanted_platforms
+
+        try:
+            skipped = [p.name for p in PLATFORMS if p not in wanted_platforms()]
+        except FmuBuildError as exc:
+            raise BuildError(str(exc)) from exc
+        if skipped:
+            print(f"eyecosim build: the native FMUs get no {', '.join(skipped)} binary: not in ${PLATFORMS_ENV}",
+                  file=stdout)
+        for platform, why in missing_platforms():
+            print(f"eyecosim build: the native FMUs get no {platform} binary: {why}", file=stdout)
     return wanted
 
 
@@ -175,7 +193,7 @@ def _build(options: BuildOptions, selected: list[str], out: Path, final: Path, s
     from orchestrator.reference_fmu.build import build_native_reference_fmu, build_reference_fmu
     from plant_fmu.build import build_native_plant_fmu, build_plant_fmu
 
-    flavours = _flavours(options, stderr)
+    flavours = _flavours(options, stdout, stderr)
     controllers = [name for name in selected if name in CONTROLLER_NAMES]
 
     def report(path: Path, started: float) -> None:
