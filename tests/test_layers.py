@@ -63,3 +63,68 @@ def test_orchestrator_rooms_import_only_lower_rooms():
             if room != own and ROOMS[room] >= ROOMS[own]:
                 bad.append(f"{path.relative_to(ROOT)}:{line} ({own}) imports {name} ({room})")
     assert not bad, "\n".join(bad)
+
+
+def _module_of(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import cycle of ``graph`` (module -> modules it imports) as [a, b, ..., a], or None."""
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+    path: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        path.append(node)
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                return path[path.index(nxt):] + [nxt]
+            if nxt not in state:
+                found = visit(nxt)
+                if found:
+                    return found
+        path.pop()
+        state[node] = 2
+        return None
+
+    for node in sorted(graph):
+        if node not in state:
+            found = visit(node)
+            if found:
+                return found
+    return None
+
+
+def _room_of(module: str) -> str:
+    """The room of an orchestrator module (orchestrator.<room>), else its package."""
+    parts = module.split(".")
+    return ".".join(parts[:2]) if parts[0] == "orchestrator" and len(parts) > 2 else parts[0]
+
+
+def _room_graphs() -> dict[str, dict[str, set[str]]]:
+    """Per room of orchestrator (sub-packages included) and per other package: which of its files import
+    which (at module level, inside functions and under TYPE_CHECKING alike; an ``__init__`` is left out,
+    it only re-exports)."""
+    modules = {_module_of(p): p for p in _sources() if p.name != "__init__.py"}
+    graphs: dict[str, dict[str, set[str]]] = {}
+    for module, path in modules.items():
+        room = _room_of(module)
+        targets = set()
+        for _, name in _imported(path):
+            target = name if name in modules else name.rsplit(".", 1)[0]
+            if target in modules and target != module and _room_of(target) == room:
+                targets.add(target)
+        graphs.setdefault(room, {})[module] = targets
+    return graphs
+
+
+def test_cycle_finder_finds_a_cycle_and_only_one():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
+
+
+def test_no_import_cycle_between_files_of_one_room():
+    cycles = {folder: cycle for folder, graph in _room_graphs().items() if (cycle := _cycle(graph))}
+    assert not cycles, "\n".join(f"{folder}: {' -> '.join(cycle)}" for folder, cycle in cycles.items())

@@ -1,17 +1,19 @@
 """The master algorithms, one class each behind the `Algorithm` protocol: `GaussSeidel`, `Jacobi`,
 `Sampled` (`RunConfig.algorithm`, `ALGORITHM_CLASSES` by name). Each steps the instances of a
-`master._Run` from t_0 to t_N on the integer grid t_k = t0 + k·h and calls the observers; the
-exchange, the FMI calls and the recording are the run's (`orchestrator.cosim.master`)."""
+`run_state.RunState` from t_0 to t_N on the integer grid t_k = t0 + k·h and calls the observers; the
+exchange, the FMI calls and the recording are the run state's (`orchestrator.cosim.run_state`). An
+algorithm knows nothing of the master. Gauss-Seidel and sampled try the C kernel first
+(`orchestrator.cosim.kernel`, one way to step the same run state) and step in Python when it cannot run;
+``RunState.loop`` says which loop ran and why."""
 from __future__ import annotations
 
 import math
 import time as _time
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
+from . import kernel
 from .fmi2_cffi import FmiCallError, FmiFailure
-
-if TYPE_CHECKING:
-    from .master import _Run
+from .run_state import RunState
 
 __all__ = ["Algorithm", "GaussSeidel", "Jacobi", "Sampled", "ALGORITHM_CLASSES"]
 
@@ -23,10 +25,10 @@ class Algorithm(Protocol):
     # direct-feedthrough outputs are recorded with the inputs (the value applied from t_k on)
     feedthrough_at_point: bool
 
-    def after_initialization(self, run: _Run) -> None:
+    def after_initialization(self, run: RunState) -> None:
         """Observer calls right after the initial exchange (its outputs are already given)."""
 
-    def run(self, run: _Run) -> None:
+    def run(self, run: RunState) -> None:
         """Steps k = 0 … N-1 with the observer calls, then the final exchange of the inputs at t_N."""
 
 
@@ -38,14 +40,13 @@ class GaussSeidel:
     #: run the steps in C when `orchestrator.cosim.kernel` can (same calls, same numbers); False: in Python
     use_kernel = True
 
-    def after_initialization(self, run: _Run) -> None:
+    def after_initialization(self, run: RunState) -> None:
         pass
 
-    def run(self, run: _Run) -> None:
+    def run(self, run: RunState) -> None:
+        run.loop = "Python: the C kernel is switched off for gauss-seidel (use_kernel = False)"
         if self.use_kernel:
-            from .kernel import run_gauss_seidel
-
-            if run_gauss_seidel(run):  # steps k = 0 ... N-1 done in C; the final exchange as below
+            if kernel.run_gauss_seidel(run):  # steps k = 0 ... N-1 done in C; the final exchange as below
                 for inst in run.instances:
                     run.exchange(inst, run.n_steps)
                 if run.n_steps % run.interval == 0:
@@ -106,10 +107,11 @@ class Jacobi:
     name = "jacobi"
     feedthrough_at_point = False
 
-    def after_initialization(self, run: _Run) -> None:
+    def after_initialization(self, run: RunState) -> None:
         run.inputs_at(0)
 
-    def run(self, run: _Run) -> None:
+    def run(self, run: RunState) -> None:
+        run.loop = "Python: jacobi has no C kernel"
         instances, exchange, read, step_all, set_inputs = run.instances, run.exchange, run.read, run.step_all, run.set_inputs
         t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
         perf = _time.perf_counter
@@ -146,14 +148,13 @@ class Sampled:
     #: run the steps in C when `orchestrator.cosim.kernel` can (same calls, same numbers); False: in Python
     use_kernel = True
 
-    def after_initialization(self, run: _Run) -> None:
+    def after_initialization(self, run: RunState) -> None:
         pass
 
-    def run(self, run: _Run) -> None:
+    def run(self, run: RunState) -> None:
+        run.loop = "Python: the C kernel is switched off for sampled (use_kernel = False)"
         if self.use_kernel:
-            from .kernel import run_sampled
-
-            if run_sampled(run):  # steps k = 0 ... N-1 done in C; the values at t_N as below
+            if kernel.run_sampled(run):  # steps k = 0 ... N-1 done in C; the values at t_N as below
                 run.resolve_point(run.n_steps, run.t0 + run.n_steps * run.h)
                 if run.n_steps % run.interval == 0:
                     run.inputs_at(run.n_steps // run.interval)

@@ -26,14 +26,11 @@ import subprocess
 import threading
 import time as _time
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .fmi2_cffi import FmiCallError, ffi
-
-if TYPE_CHECKING:
-    from .master import _Run
+from .run_state import BLOCK, Recorder, RunInstance, RunState, non_finite
 
 __all__ = ["KERNEL_ENV", "SOURCE", "kernel_library", "kernel_problem", "run_sampled", "run_gauss_seidel"]
 
@@ -124,18 +121,16 @@ def _doubles(values) -> object:
 
 def _instance_struct(inst, entry, keep: list) -> bool:
     """Fill one ``ec_instance`` from a master instance; False when the kernel cannot run it."""
-    from .master import _BLOCK
-
     if not inst.calls_direct():
         return False
     clamps, references, tables = [], [], []
-    for kind, tgt, src, extra in inst.actions:
-        if kind == _BLOCK:
-            if extra.rate_limit is not None:
+    for kind, tgt, src, block, table in inst.actions:
+        if kind == BLOCK:
+            if block.rate_limit is not None:
                 return False
-            clamps.append((tgt, src, extra.lower, extra.upper))
+            clamps.append((tgt, src, block.lower, block.upper))
         else:
-            tables.append(np.ascontiguousarray(extra, dtype=np.float64))
+            tables.append(np.ascontiguousarray(table, dtype=np.float64))
             references.append((tgt, ffi.from_buffer("double[]", tables[-1])))
     functions = inst.functions
     entry.component = inst.component
@@ -164,10 +159,8 @@ def _instance_struct(inst, entry, keep: list) -> bool:
 _CALLS = ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")  # EC_CALL_SET, EC_CALL_STEP, EC_CALL_GET
 
 
-def _raise_stop(run: _Run, stop, failed, gauss_seidel: bool) -> None:
+def _raise_stop(run: RunState, stop, failed, gauss_seidel: bool) -> None:
     """Raise what the Python loop raises at the point where the C loop stopped."""
-    from .master import _non_finite
-
     k = int(stop.k)
     t, t_next = run.t0 + k * run.h, run.t0 + (k + 1) * run.h
     if stop.what == _STOP_INVALID:  # a bug of ours: the C refused what it was given before any call
@@ -188,17 +181,15 @@ def _raise_stop(run: _Run, stop, failed, gauss_seidel: bool) -> None:
         inst.raise_for("fmi2SetReal" if stop.what == _STOP_SET else "fmi2GetReal", stop.status)
     buffer, at = ((inst.direct, t) if stop.what == _STOP_DIRECT_VALUE else
                   (inst.outputs if gauss_seidel else inst.other, t_next))
-    _non_finite(run.values, run.names, buffer.lo, buffer.hi, at)
+    non_finite(run.values, run.names, buffer.lo, buffer.hi, at)
     raise AssertionError(f"step kernel stopped at k = {k} ({stop.what}) without a Python error")
 
 
-def _run_in_c(run: _Run, gauss_seidel: bool) -> bool:
+def _run_in_c(run: RunState, gauss_seidel: bool) -> bool:
     """Steps k = 0 … N-1 in C, recording as the Python loop does; False (nothing done) when the kernel
     cannot run this run. Raises the Python loop's errors."""
-    from .master import _Recorder
-
     library = kernel_library()
-    if library is None or len(run.observers) != 1 or not isinstance(run.observers[0], _Recorder):
+    if library is None or len(run.observers) != 1 or not isinstance(run.observers[0], Recorder):
         return False
     recorder = run.observers[0]
     keep: list = []
@@ -220,11 +211,11 @@ def _run_in_c(run: _Run, gauss_seidel: bool) -> bool:
     return True
 
 
-def run_sampled(run: _Run) -> bool:
+def run_sampled(run: RunState) -> bool:
     """Steps k = 0 … N-1 of `Sampled` in C (see `_run_in_c`)."""
     return _run_in_c(run, gauss_seidel=False)
 
 
-def run_gauss_seidel(run: _Run) -> bool:
+def run_gauss_seidel(run: RunState) -> bool:
     """Steps k = 0 … N-1 of `GaussSeidel` in C (see `_run_in_c`)."""
     return _run_in_c(run, gauss_seidel=True)

@@ -31,16 +31,16 @@ from __future__ import annotations
 import math
 import os
 import time as _time
-from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Iterable
 
 import numpy as np
 
 from .algorithms import ALGORITHM_CLASSES, Algorithm
-from .blocks import Observer, SaturationBlock, ValueView, make_block, BlockError
+from .blocks import BlockError, Observer, SaturationBlock, ValueView, make_block
 from .config import ALGORITHMS, RunConfig, RunResult
-from .fmi2_cffi import FmiCallError, FmiFailure, Fmi2Instance, RealBuffer, callback_functions, clear_log, fatal_count, ffi
-from .fmu_files import FmuFileError, FmuInfo, read_fmu_info, extract_fmu
+from .fmi2_cffi import FmiCallError, FmiFailure, callback_functions, clear_log, fatal_count, ffi
+from .fmu_files import FmuFileError, FmuInfo, extract_fmu, read_fmu_info
+from .run_state import BLOCK, COPY, REFERENCE, Layout, Link, NonFiniteValueError, Recorder, RunInstance, RunState
 
 __all__ = [
     "FmiCallError",
@@ -59,17 +59,6 @@ __all__ = [
 
 class RunConfigError(ValueError):
     """A RunConfig that does not fit its FMUs (unknown variable, wrong causality, bad grid, ...)."""
-
-
-class NonFiniteValueError(FloatingPointError):
-    """An exchanged value became NaN or inf; the message names the variable and the time."""
-
-    def __init__(self, variable: str, value: float, time: float):
-        super().__init__(f"{variable} = {value} at t = {time!r} s (non-finite value; the run is stopped)")
-        self.variable = variable
-        self.value = value
-        self.time = time
-
 
 
 # ---- configuration checks ---------------------------------------------------------------------------
@@ -187,33 +176,6 @@ def check_run_config(config: RunConfig) -> dict[str, FmuInfo]:
     return infos
 
 
-class _Recorder:
-    """The built-in observer: copies every exchanged value at recorded points into preallocated arrays."""
-
-    def start(self, view: ValueView, n_rows: int) -> None:
-        n = self._width = len(view.names)
-        self.outputs = np.full((n_rows, n), np.nan)
-        self.inputs = np.full((n_rows, n), np.nan)
-        # a row copy per recorded point is the hot part: cffi slice assignment (a memcpy) into
-        # double[] views of the arrays, ~25 % cheaper than numpy's row assignment
-        self._values = ffi.from_buffer("double[]", view.values) if n else None
-        self._outputs = ffi.from_buffer("double[]", self.outputs) if n else None
-        self._inputs = ffi.from_buffer("double[]", self.inputs) if n else None
-
-    def outputs_at(self, row: int, view: ValueView) -> None:
-        if self._width:
-            lo = row * self._width
-            self._outputs[lo:lo + self._width] = self._values
-
-    def inputs_at(self, row: int, view: ValueView) -> None:
-        if self._width:
-            lo = row * self._width
-            self._inputs[lo:lo + self._width] = self._values
-
-    def finish(self) -> None:
-        pass
-
-
 def _reference_tables(config: RunConfig, n_steps: int) -> list[list[float]]:
     """Each reference evaluated once on the whole grid t_k = t0 + k·h (vectorized where it can be)."""
     if not config.references:
@@ -241,25 +203,8 @@ def _reference_tables(config: RunConfig, n_steps: int) -> list[list[float]]:
 
 # ---- the layout: every exchanged value in one array ---------------------------------------------------
 
-_REFERENCE, _COPY, _BLOCK = 0, 1, 2  # how a driven input gets its value (one link per driven input)
-
-
-@dataclass
-class _Layout:
-    """Where each exchanged value lives: per instance [driven inputs][read outputs, direct ones last]."""
-
-    names: list[str]
-    units: list[str]
-    index: dict[tuple[str, str], int]
-    spans: dict[str, tuple[int, int, int, list]]  # instance -> (start_in, start_out, end, driven keys)
-    read: dict[str, list[str]]  # instance -> the outputs read, in the order of the array
-    wanted: list[tuple[str, str]]  # the recorded (instance, variable)
-    driven: dict[tuple[str, str], tuple]
-
-
-def _layout(config: RunConfig, infos: dict[str, FmuInfo], order: list[str]) -> _Layout:
-    driven = {c.target: ("conn", c) for c in config.connections}
-    driven.update({r.target: ("ref", i) for i, r in enumerate(config.references)})
+def _layout(config: RunConfig, infos: dict[str, FmuInfo], order: list[str]) -> Layout:
+    driven = {c.target for c in config.connections} | {r.target for r in config.references}
     read: dict[str, list[str]] = {name: [] for name in order}
     wanted = list(config.record) if config.record else [
         (name, v.name) for name in order for v in infos[name].by_causality("output") if v.type == "Real"
@@ -285,166 +230,30 @@ def _layout(config: RunConfig, infos: dict[str, FmuInfo], order: list[str]) -> _
             names.append(f"{inst_name}.{var_name}")
             units.append(infos[inst_name].variable(var_name).unit)
         spans[inst_name] = (start_in, start_out, len(names), ins)
-    return _Layout(names, units, index, spans, read, wanted, driven)
+    return Layout(names, units, index, spans, read, wanted, driven)
 
 
-def _links(config: RunConfig, layout: _Layout, reference_tables, flat, h: float) -> dict[str, list[tuple]]:
-    """Per instance the (kind, target index, source index, block | table) of each driven input."""
-    plan: dict[str, list[tuple]] = {name: [] for name in layout.read}
+def _links(config: RunConfig, layout: Layout, reference_tables, flat, h: float) -> dict[str, list[Link]]:
+    """Per instance the `Link` of each driven input."""
+    plan: dict[str, list[Link]] = {name: [] for name in layout.read}
     index = layout.index
     for conn in config.connections:
         tgt, src = index[conn.target], index[conn.source]
         if conn.block is not None:
             block: SaturationBlock = make_block(conn.block)
             block.attach(lambda v, _i=tgt: flat.__setitem__(_i, v), h)
-            plan[conn.target[0]].append((_BLOCK, tgt, src, block))
+            plan[conn.target[0]].append(Link(BLOCK, tgt, src, block=block))
         else:
-            plan[conn.target[0]].append((_COPY, tgt, src, None))
+            plan[conn.target[0]].append(Link(COPY, tgt, src))
     for ref, table in zip(config.references, reference_tables):
-        plan[ref.target[0]].append((_REFERENCE, index[ref.target], -1, table))
+        plan[ref.target[0]].append(Link(REFERENCE, index[ref.target], -1, table=table))
     return plan
-
-
-class _Instance(Fmi2Instance):
-    """An FMU instance of a run with its exchange layout: buffers into the value array and its links."""
-
-    def __init__(self, name: str, info: FmuInfo, unzip_dir: str, layout: _Layout, values: np.ndarray, links):
-        super().__init__(name, info, unzip_dir)
-        start_in, start_out, end, ins = layout.spans[name]
-        read = layout.read[name]
-        direct = [v for v in read if info.variable(v).feedthrough]
-
-        def refs(variables):
-            return [info.variable(v).value_reference for v in variables]
-
-        self.inputs = RealBuffer(refs(k[1] for k in ins), values, start_in)
-        self.outputs = RealBuffer(refs(read), values, start_out)
-        # the read outputs split: without direct feedthrough first, then those with it
-        self.other = RealBuffer(refs(v for v in read if v not in direct), values, start_out)
-        self.direct = RealBuffer(refs(direct), values, end - len(direct))
-        self.n_in, self.n_out, self.n_other, self.n_direct = self.inputs.n, self.outputs.n, self.other.n, self.direct.n
-        self.links = links
-        # the hot loop's exchange: plain copies (target, source) apart from blocks and references; the
-        # order between them is moot (targets are this instance's inputs, sources are outputs)
-        self.copies = tuple((tgt, src) for kind, tgt, src, _ in links if kind == _COPY)
-        self.actions = tuple(link for link in links if link[0] != _COPY)
-
-    def bind(self) -> None:
-        """After fmi2Instantiate: the hot loop's calls bound to component and buffers (see fmi2_cffi)."""
-        self.set_inputs = self.bound_set_real(self.inputs)
-        self.get_outputs = self.bound_get_real(self.outputs)
-        self.get_other = self.bound_get_real(self.other)
-        self.get_direct = self.bound_get_real(self.direct)
-        self.step = self.bound_do_step()
-
-
-def _non_finite(values: np.ndarray, names: Sequence[str], lo: int, hi: int, t: float):
-    for j in range(lo, hi):
-        v = float(values[j])
-        if not math.isfinite(v):
-            raise NonFiniteValueError(names[j], v, t)
-
-
-class _Run:
-    """One run's state that the algorithms share: instances in order, the values, observers, the grid."""
-
-    def __init__(self, instances: list[_Instance], values: np.ndarray, names: list[str], flat, view: ValueView,
-                 observers: list, t0: float, h: float, n_steps: int, interval: int):
-        self.instances, self.values, self.names, self.flat, self.view = instances, values, names, flat, view
-        self.observers = observers
-        self.t0, self.h, self.n_steps, self.interval = t0, h, n_steps, interval
-        self.fmu_time = 0.0
-
-    def exchange(self, inst: _Instance, k: int) -> None:
-        """Compute the instance's driven inputs for step index k (connections, blocks, references)."""
-        flat = self.flat  # a cffi view of values (faster items)
-        for tgt, src in inst.copies:
-            flat[tgt] = flat[src]
-        if inst.actions:
-            self.act(inst, k)
-
-    def act(self, inst: _Instance, k: int) -> None:
-        """The blocks and references among the instance's driven inputs, for step index k."""
-        flat = self.flat
-        for kind, tgt, src, extra in inst.actions:
-            if kind == _BLOCK:
-                extra.apply(k, flat[src])
-            else:
-                flat[tgt] = extra[k]
-
-    def non_finite(self, lo: int, hi: int, t: float) -> None:
-        """`NonFiniteValueError` for the first NaN / inf among ``values[lo:hi]`` (read at ``t``)."""
-        _non_finite(self.values, self.names, lo, hi, t)
-
-    def read(self, inst: _Instance, buffer: RealBuffer, get, t: float) -> None:
-        """``get()`` (a bound fmi2GetReal into ``buffer``), then `NonFiniteValueError` for a NaN / inf."""
-        status = get()
-        if status:
-            inst.raise_for("fmi2GetReal", status)
-        if not math.isfinite(buffer.values[0] if buffer.n == 1 else sum(buffer.values)):
-            _non_finite(self.values, self.names, buffer.lo, buffer.hi, t)
-
-    def set_inputs(self, inst: _Instance) -> None:
-        if inst.n_in:
-            status = inst.set_inputs()
-            if status:
-                inst.raise_for("fmi2SetReal", status)
-
-    def step_all(self, t: float) -> None:
-        """fmi2DoStep on every instance from t; one FmiCallError naming every instance that failed."""
-        failures: list[FmiFailure] = []
-        h = self.h
-        for inst in self.instances:
-            status = inst.step(t, h, 1)
-            if status:
-                try:
-                    inst.raise_for("fmi2DoStep", status)
-                except FmiCallError as exc:
-                    failures.extend(exc.failures)
-                    if inst.fatal:  # FMI 2.0: after fmi2Fatal no further call this step
-                        break
-        if failures:
-            raise FmiCallError(failures, t)
-
-    def resolve_point(self, k: int, t: float) -> None:
-        """Set every instance's inputs at t_k in order; read its direct-feedthrough outputs (sampled)."""
-        for inst in self.instances:
-            self.exchange(inst, k)
-            self.set_inputs(inst)
-            if inst.n_direct:
-                self.read(inst, inst.direct, inst.get_direct, t)
-
-    def outputs_at(self, row: int) -> None:
-        for obs in self.observers:
-            obs.outputs_at(row, self.view)
-
-    def inputs_at(self, row: int) -> None:
-        for obs in self.observers:
-            obs.inputs_at(row, self.view)
-
-    def initial_exchange(self) -> None:
-        """At t0 in initialization mode: every instance's initial outputs, then inputs and outputs in order
-        (feedthrough propagates along the order); then leave initialization mode."""
-        tic = _time.perf_counter()
-        t0 = self.t0
-        for inst in self.instances:  # first every instance's initial outputs, so no input reads a blank
-            if inst.n_out:
-                self.read(inst, inst.outputs, inst.get_outputs, t0)
-        for inst in self.instances:
-            self.exchange(inst, 0)
-            self.set_inputs(inst)
-            if inst.n_out:
-                self.read(inst, inst.outputs, inst.get_outputs, t0)
-        for inst in self.instances:
-            inst.call("fmi2ExitInitializationMode")
-            inst.initialized = True
-        self.fmu_time += _time.perf_counter() - tic
 
 
 # ---- the run ------------------------------------------------------------------------------------------
 
-def _open_instances(config: RunConfig, order: list[str], layout: _Layout, values: np.ndarray, plan,
-                    instances: list[_Instance]) -> float:
+def _open_instances(config: RunConfig, order: list[str], layout: Layout, values: np.ndarray, plan,
+                    instances: list[RunInstance]) -> float:
     """Instantiate, set parameters, set up and enter initialization, in order; appends to ``instances``
     as it goes (so a failure leaves the opened ones to be released). Returns the time inside FMI calls."""
     fmu_by_name = {f.name: f for f in config.fmus}
@@ -452,7 +261,7 @@ def _open_instances(config: RunConfig, order: list[str], layout: _Layout, values
     fmu_time = 0.0
     for inst_name in order:
         info, unzip_dir = extract_fmu(fmu_by_name[inst_name].path)
-        inst = _Instance(inst_name, info, unzip_dir, layout, values, plan[inst_name])
+        inst = RunInstance(inst_name, info, unzip_dir, layout, values, plan[inst_name])
         instances.append(inst)
         tic = _time.perf_counter()
         inst.instantiate(callbacks)
@@ -482,10 +291,10 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
     flat = ffi.from_buffer("double[]", values) if layout.names else None
     plan = _links(config, layout, reference_tables, flat, h)
 
-    recorder = _Recorder()
+    recorder = Recorder()
     all_observers = [recorder, *observers]
-    instances: list[_Instance] = []
-    run = _Run(instances, values, layout.names, flat, view, all_observers, t0, h, n_steps, interval)
+    instances: list[RunInstance] = []
+    run = RunState(instances, values, layout.names, flat, view, all_observers, t0, h, n_steps, interval)
     clear_log()
     try:
         run.fmu_time += _open_instances(config, order, layout, values, plan, instances)
@@ -529,7 +338,7 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
     )
 
 
-def _release(instances: list[_Instance]) -> float:
+def _release(instances: list[RunInstance]) -> float:
     """Terminate (when initialized) and free every instance except a fatal one; the time it took."""
     tic = _time.perf_counter()
     errors: list[FmiFailure] = []
