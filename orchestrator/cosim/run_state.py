@@ -247,7 +247,7 @@ class RunState:
         for inst in self.instances:  # first every instance's initial outputs, so no input reads a blank
             if inst.n_out:
                 self.read(inst, inst.outputs, inst.get_outputs, t0)
-        for inst in self.instances:  # TEMP
+        for inst in dependency_order(self.instances):
             self.exchange(inst, 0)
             self.set_inputs(inst)
             if inst.n_out:
