@@ -100,3 +100,5 @@ class RunResult:
     error: str | None = None
     wall_time_s: float = 0.0
     fmu_time_s: float = 0.0
+    # which loop stepped the run: "C kernel", or "Python: <why not the kernel>" (`orchestrator.cosim.kernel`)
+    loop: str = ""

@@ -20,23 +20,22 @@ as the Python loop's is raised from where it stopped.
 from __future__ import annotations
 
 import functools
-import hashlib
+import logging
 import os
-import subprocess
 import threading
 import time as _time
-from pathlib import Path
 
 import numpy as np
 
 from .fmi2_cffi import FmiCallError, ffi
+from .kernel_cache import FLAGS as _FLAGS
+from .kernel_cache import SOURCE, KernelBuildError, ensure_built
 from .run_state import BLOCK, Recorder, RunInstance, RunState, non_finite
 
-__all__ = ["KERNEL_ENV", "SOURCE", "kernel_library", "kernel_problem", "run_sampled", "run_gauss_seidel"]
+__all__ = ["KERNEL_ENV", "SOURCE", "kernel_library", "kernel_problem", "prepare_kernel", "run_sampled", "run_gauss_seidel"]
 
 KERNEL_ENV = "EYECOSIM_KERNEL"
-SOURCE = Path(__file__).with_name("step_kernel.c")
-_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off")
+_log = logging.getLogger(__name__)
 _STOP_DONE, _STOP_SET, _STOP_DIRECT, _STOP_DIRECT_VALUE, _STOP_STEP, _STOP_OTHER, _STOP_OTHER_VALUE, _STOP_INVALID = range(8)
 _INVALID = {1: "the run's arrays, steps or interval", 2: "the recorder's arrays", 3: "its component or functions",
             4: "its value references or value buffers", 5: "its exchange indices", 6: "its reference tables"}
@@ -45,30 +44,6 @@ _INVALID = {1: "the run's arrays, steps or interval", 2: "the recorder's arrays"
 def _cdef(source: str) -> str:
     start, end = source.index("/* cdef-begin */"), source.index("/* cdef-end */")
     return source[start + len("/* cdef-begin */"):end]
-
-
-def _compile(source: bytes, folder: Path) -> Path:
-    """The kernel's shared library in ``folder``, compiled unless it is there (written atomically)."""
-    from fmibuild.atomic import temporary_sibling
-    from fmibuild.native.build import c_compiler
-
-    compiler = c_compiler()
-    if compiler is None:
-        raise OSError("no C compiler found (cc, gcc, clang or $CC)")
-    digest = hashlib.sha256(source + "\0".join((compiler, *_FLAGS)).encode()).hexdigest()[:24]
-    target = folder / f"step_kernel-{digest}.so"
-    if target.is_file():
-        return target
-    temporary = temporary_sibling(target, ".so")
-    try:
-        done = subprocess.run([compiler, *_FLAGS, "-o", str(temporary), str(SOURCE), "-lm"],
-                              capture_output=True, text=True, timeout=120)
-        if done.returncode != 0:
-            raise OSError(f"{compiler} failed on {SOURCE}: {done.stderr.strip()[:2000]}")
-        os.replace(temporary, target)
-    finally:
-        temporary.unlink(missing_ok=True)
-    return target
 
 
 _LOAD_LOCK = threading.Lock()
@@ -83,17 +58,28 @@ def _load() -> tuple[object | None, str | None]:
 
 @functools.lru_cache(maxsize=None)
 def _load_once() -> tuple[object | None, str | None]:
-    """Compile (once per source and flags, in the cache folder) and load the kernel, once per process."""
-    try:
-        from .fmu_files import private_folder, user_cache_dir
+    """Build (once per source, compiler and flags, in the cache folder) or check, then load the kernel,
+    once per process; a refused cache, a rebuilt file or a failed build is said once (logged)."""
+    from fmibuild.native.build import c_compiler
 
+    from .fmu_files import FmuCacheError, private_folder, user_cache_dir
+
+    try:
         source = SOURCE.read_bytes()
-        ffi.cdef(_cdef(source.decode("utf-8")))
+        compiler = c_compiler()
+        if compiler is None:
+            raise KernelBuildError("no C compiler found (cc, gcc, clang or $CC)")
         folder = private_folder(user_cache_dir("kernel"), "kernel cache folder")
-        library = ffi.dlopen(str(_compile(source, folder)))
+        path, note = ensure_built(folder, source, compiler)
+        if note:
+            _log.warning("%s", note)
+        ffi.cdef(_cdef(source.decode("utf-8")))
+        library = ffi.dlopen(str(path))
         library.ec_run_sampled  # noqa: B018 - the symbol must be there
-    except (OSError, ValueError, subprocess.SubprocessError, AttributeError) as exc:
-        return None, f"{type(exc).__name__}: {exc}"
+    except (OSError, ValueError, AttributeError, FmuCacheError) as exc:
+        problem = f"{type(exc).__name__}: {exc}"
+        _log.warning("the C step kernel is not used, runs step in Python (~8x slower): %s", problem)
+        return None, problem
     return library, None
 
 
@@ -189,13 +175,21 @@ def _run_in_c(run: RunState, gauss_seidel: bool) -> bool:
     """Steps k = 0 … N-1 in C, recording as the Python loop does; False (nothing done) when the kernel
     cannot run this run. Raises the Python loop's errors."""
     library = kernel_library()
-    if library is None or len(run.observers) != 1 or not isinstance(run.observers[0], Recorder):
+    if library is None:
+        run.loop = f"Python: the C kernel is not available ({kernel_problem()})"
+        return False
+    if len(run.observers) != 1 or not isinstance(run.observers[0], Recorder):
+        run.loop = "Python: an observer besides the recorder"
         return False
     recorder = run.observers[0]
     keep: list = []
     entries = ffi.new("ec_instance[]", len(run.instances))
-    if not all(_instance_struct(inst, entries[i], keep) for i, inst in enumerate(run.instances)):
-        return False
+    for i, inst in enumerate(run.instances):
+        if not _instance_struct(inst, entries[i], keep):
+            run.loop = (f"Python: instance '{inst.name}' has a rate-limited connection block or "
+                        f"calls its FMU through a wrapper")
+            return False
+    run.loop = "C kernel"
     n_values = len(run.names)
     pointers = [ffi.from_buffer("double[]", a) if n_values else ffi.NULL
                 for a in (run.values, recorder.inputs, recorder.outputs)]
@@ -219,3 +213,9 @@ def run_sampled(run: RunState) -> bool:
 def run_gauss_seidel(run: RunState) -> bool:
     """Steps k = 0 … N-1 of `GaussSeidel` in C (see `_run_in_c`)."""
     return _run_in_c(run, gauss_seidel=True)
+
+
+def prepare_kernel() -> str | None:
+    """Build or check and load the kernel now (a sweep calls it before its first run, so a slow or
+    hanging compiler never eats into a run's time limit); why it is not used, or None."""
+    return kernel_problem()

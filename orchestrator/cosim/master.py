@@ -335,6 +335,7 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
         units=out_units,
         wall_time_s=_time.perf_counter() - wall_start,
         fmu_time_s=fmu_time,
+        loop=run.loop,
     )
 
 

@@ -481,6 +481,7 @@ def build_manifest(*, scenario_text: str, scenario_path: str, fmu_hashes: Mappin
                 "error": r.error,
                 "wall_time_s": r.wall_time_s,
                 "fmu_time_s": r.fmu_time_s,
+                "loop": r.loop,
                 **({"csv": csv_files[r.run_id]} if r.run_id in csv_files else {}),
             }
             for r in results

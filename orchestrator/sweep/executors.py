@@ -263,6 +263,9 @@ class LocalExecutor:
         return _Worker(process, parent_end)
 
     def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+        from orchestrator.cosim.kernel import prepare_kernel
+
+        prepare_kernel()  # the step kernel built or checked here, before any run's time limit starts
         results: list[RunResult | None] = [None] * len(configs)
         pending = _LazyQueue(enumerate(configs))  # configs taken one at a time: a huge sweep starts at once
         workers: list[_Worker] = []
