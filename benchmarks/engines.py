@@ -92,9 +92,9 @@ def main(argv: list[str] | None = None) -> int:
 
     import numpy as np
 
+    from orchestrator.cosim.master import simulate
     from orchestrator.interop.engines.ecos import simulate_ecos
     from orchestrator.interop.engines.libcosim import simulate_libcosim
-    from orchestrator.cosim.master import simulate
     from orchestrator.interop.ssp import as_components
 
     with tempfile.TemporaryDirectory(prefix="eyecosim_bench_engines_") as scratch:

@@ -340,7 +340,7 @@ def _inspect(archive: zipfile.ZipFile, limit: int) -> ArchiveReport:
         text = str(exc)
         message = text if text.startswith("member ") else f"{MODEL_DESCRIPTION} {text}"
         return ArchiveReport((*findings, message), fatal=True, names=names, expanded_bytes=expanded)
-    report = dict(root=root, names=names, expanded_bytes=expanded)
+    report: dict = dict(root=root, names=names, expanded_bytes=expanded)
     version = _version_finding(root)
     if version:
         return ArchiveReport((*findings, version), **report)

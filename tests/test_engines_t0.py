@@ -11,13 +11,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from interop_fmus import DESIGNS, build_interop_fmus, closed_loop_run
 
 from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig
 from orchestrator.cosim.master import simulate
 from orchestrator.interop.ssp import as_components
 from orchestrator.interop.ssp_export import export_ssp
-
-from interop_fmus import DESIGNS, build_interop_fmus, closed_loop_run
 
 pytestmark = pytest.mark.interop
 ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
@@ -71,7 +70,7 @@ def _saturation_chain(fmus, n: int) -> RunConfig:
     instances = [FmuInstance(name, str(fmus["Saturation"]), {"lower1": -0.5 + 0.05 * i, "upper1": 0.5 - 0.05 * i})
                  for i, name in enumerate(sats)]
     instances.append(FmuInstance("plant", str(fmus["plant"]), {"a1": 3.0, "b2": 2.0}))
-    connections = [Connection((a, "out1"), (b, "in1")) for a, b in zip(sats, sats[1:])]
+    connections = [Connection((a, "out1"), (b, "in1")) for a, b in zip(sats, sats[1:], strict=False)]
     connections.append(Connection((sats[-1], "out1"), ("plant", "u1")))
     run = RunConfig(run_id="chain", fmus=tuple(instances), connections=tuple(connections),
                     references=(Reference((sats[0], "in1"), "step", {"amplitude": 0.7, "time": 0.0}),),

@@ -12,12 +12,12 @@ from __future__ import annotations
 from dataclasses import replace
 
 import pytest
+from toy_fmus import build_toy_plant, have_c_compiler, isolated_fmu_cache
 
 from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig
 from orchestrator.cosim.master import simulate
 from orchestrator.cosim.run_state import dependency_order
 from orchestrator.interop.ssp import as_components
-from toy_fmus import build_toy_plant, have_c_compiler, isolated_fmu_cache
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 A, B, X0, R0 = 0.9, 0.2, 0.3, 0.7
@@ -46,7 +46,7 @@ def chain(fmus, n_sat: int, algorithm: str, step_time: float = 0.0, reverse: boo
     sources = [(name, "out1") for name in sats]
     targets = [(name, "in1") for name in sats[1:]] + [("plant", "u")]
     run = RunConfig(
-        run_id="chain", fmus=tuple(instances), connections=tuple(Connection(s, t) for s, t in zip(sources, targets)),
+        run_id="chain", fmus=tuple(instances), connections=tuple(Connection(s, t) for s, t in zip(sources, targets, strict=True)),
         references=(Reference(("sat1", "in1"), "step", {"amplitude": R0, "time": step_time}),),
         start_time=0.0, stop_time=0.01, step_size=0.001, algorithm=algorithm,
         record=(("plant", "u"), ("plant", "y")))

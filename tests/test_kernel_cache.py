@@ -14,10 +14,10 @@ import time
 from pathlib import Path
 
 import pytest
+from toy_fmus import have_c_compiler
 
 from orchestrator.cosim import kernel_cache
 from orchestrator.cosim.kernel_cache import KernelBuildError, ensure_built, file_problem, record_path
-from toy_fmus import have_c_compiler
 
 pytestmark = pytest.mark.skipif(not have_c_compiler(), reason="the kernel is compiled with the system C compiler")
 ROOT = Path(__file__).resolve().parent.parent

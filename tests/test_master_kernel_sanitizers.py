@@ -11,9 +11,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from toy_fmus import build_c_toy, have_c_compiler
 
 from orchestrator.cosim.config import Connection, FmuInstance, RunConfig
-from toy_fmus import build_c_toy, have_c_compiler
 
 ROOT = Path(__file__).resolve().parent.parent
 pytestmark = [pytest.mark.slow,
@@ -21,9 +21,9 @@ pytestmark = [pytest.mark.slow,
 
 CHILD = r"""
 import pickle, sys
-from orchestrator.cosim import algorithms, kernel
-kernel._FLAGS = kernel._FLAGS + ("-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
-                                 "-fno-sanitize-recover=all")
+from orchestrator.cosim import algorithms, kernel, kernel_cache
+kernel_cache.FLAGS = kernel_cache.FLAGS + ("-g", "-fno-omit-frame-pointer", "-fsanitize=address,undefined",
+                                           "-fno-sanitize-recover=all")
 assert kernel.kernel_problem() is None, kernel.kernel_problem()
 from orchestrator.cosim.master import run_safely
 used = []

@@ -96,7 +96,10 @@ def _guid(xml_bytes: bytes, files: Mapping[str, bytes]) -> str:
     """A GUID from the variables and every source file: a changed build gets a new one."""
     digest = hashlib.sha256()
     root = ElementTree.fromstring(xml_bytes)
-    for node in (root.find("ModelVariables"), root.find("ModelStructure")):
+    for tag in ("ModelVariables", "ModelStructure"):
+        node = root.find(tag)
+        if node is None:
+            raise ValueError(f"model description without {tag}")
         digest.update(ElementTree.tostring(node))
     for name in sorted(files):
         digest.update(name.encode() + b"\0" + len(files[name]).to_bytes(8, "little") + files[name])
@@ -108,6 +111,8 @@ def _native_description(xml_bytes: bytes, guid: str, c_files: list[str]) -> byte
     root.set("guid", guid)
     root.set("generationTool", GENERATION_TOOL)
     cosim = root.find("CoSimulation")
+    if cosim is None:
+        raise ValueError("model description without CoSimulation")
     cosim.attrib.pop("needsExecutionTool", None)
     for old in cosim.findall("SourceFiles"):
         cosim.remove(old)

@@ -41,7 +41,10 @@ def read_variables(xml_bytes: bytes, fmu_name: str) -> list[NativeVariable]:
     counters = dict.fromkeys(TYPES, 0)
     out: list[NativeVariable] = []
     seen: set[int] = set()
-    for node in root.find("ModelVariables"):
+    variables = root.find("ModelVariables")
+    if variables is None:
+        raise ValueError("model description without ModelVariables")
+    for node in variables:
         name = node.get("name", "")
         typed = next((child for child in node if child.tag in TYPES), None)
         if typed is None:

@@ -24,7 +24,7 @@ from __future__ import annotations
 import functools
 import sys
 import sysconfig
-from typing import Callable, Iterable, Mapping, Optional
+from typing import Any, Callable, Iterable, Mapping, Optional
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Fmi2Slave
@@ -129,7 +129,7 @@ def _guarded(method):
         except BaseException:
             _balance_pythonfmu_references(self)
             raise
-    entry_point.__eyecosim_guarded__ = True
+    entry_point.__eyecosim_guarded__ = True  # type: ignore[attr-defined]
     return entry_point
 
 
@@ -154,6 +154,14 @@ class _Meta:
         self.dependencies_kind = dependencies_kind
 
 
+def _required(root: Element, tag: str) -> Element:
+    """The child ``tag`` of a model description pythonfmu wrote (it always has it)."""
+    node = root.find(tag)
+    if node is None:
+        raise ValueError(f"model description without {tag}")
+    return node
+
+
 class EyecosimSlave(Fmi2Slave):
     """Fmi2Slave with declared units/ranges/dependencies and table-driven get/set.
 
@@ -173,7 +181,7 @@ class EyecosimSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._meta: dict[str, _Meta] = {}
-        self._getters: dict[type, dict[int, Callable[[], object]]] = {
+        self._getters: dict[type, dict[int, Callable[[], Any]]] = {
             Real: {}, Integer: {}, Boolean: {}, String: {}
         }
         self._setters: dict[type, dict[int, Callable[[object], None]]] = {
@@ -356,8 +364,8 @@ class EyecosimSlave(Fmi2Slave):
 
     def _annotate_variables(self, root: Element) -> None:
         by_name = {v.name: v for v in self.vars.values()}
-        for node in root.find("ModelVariables"):
-            meta = self._meta[node.get("name")]
+        for node in _required(root, "ModelVariables"):
+            meta = self._meta[node.get("name", "")]
             typed = node[0]
             if meta.unit is not None:
                 typed.set("unit", meta.unit)
@@ -377,8 +385,7 @@ class EyecosimSlave(Fmi2Slave):
         return {v.name: position + 1 for position, v in enumerate(self.vars.values())}
 
     def _write_model_structure(self, root: Element) -> None:
-        old = root.find("ModelStructure")
-        root.remove(old)
+        root.remove(_required(root, "ModelStructure"))
         structure = SubElement(root, "ModelStructure")
         index = self._index_of()
         inputs = {v.name for v in self.vars.values() if v.causality == Fmi2Causality.input}

@@ -97,6 +97,10 @@ class Manipulator(Protocol):
     def apply(self, step_index: int, value: float) -> None: ...
 
 
+def _unattached(value: float) -> None:
+    raise RuntimeError("saturation block: apply() before attach()")
+
+
 class SaturationBlock:
     """Clamp to [lower, upper], then limit the change per step to rate_limit·h (units per second).
 
@@ -114,7 +118,7 @@ class SaturationBlock:
         self.lower = float(lower)
         self.upper = float(upper)
         self.rate_limit = None if rate_limit is None else float(rate_limit)
-        self._set: Callable[[float], None] | None = None
+        self._set: Callable[[float], None] = _unattached
         self._max_change = math.inf
         self._index = -1
         self._previous: float | None = None

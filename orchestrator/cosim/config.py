@@ -8,7 +8,10 @@ its configuration.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping, Union
+from typing import TYPE_CHECKING, Mapping, Union
+
+if TYPE_CHECKING:
+    import numpy
 
 __all__ = [
     "ParameterValue",

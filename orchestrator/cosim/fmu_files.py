@@ -32,8 +32,15 @@ import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmibuild.archive import (MAX_BYTES_ENV, FmuVariable, binary_platform, inspect_fmu, max_fmu_bytes,
-                              member_path, unsafe_member_reason)
+from fmibuild.archive import (
+    MAX_BYTES_ENV,
+    FmuVariable,
+    binary_platform,
+    inspect_fmu,
+    max_fmu_bytes,
+    member_path,
+    unsafe_member_reason,
+)
 
 __all__ = [
     "FmuFileError",
@@ -159,6 +166,7 @@ def read_fmu_info(path: str | os.PathLike) -> FmuInfo:
         tail = f" (and {more} more problem(s); `eyecosim validate` lists them)" if more else ""
         raise FmuFileError(f"FMU '{path_str}': {report.findings[0]}{tail}")
     root = report.root
+    assert root is not None  # no findings: the model description was parsed
     info = FmuInfo(
         path=path_str,
         sha256=sha256_of(path_str),

@@ -27,10 +27,9 @@ import time as _time
 
 import numpy as np
 
-from .fmi2_cffi import FmiCallError, ffi
-from .kernel_cache import FLAGS as _FLAGS
+from .fmi2_cffi import FmiCallError, FmiFailure, ffi
 from .kernel_cache import SOURCE, KernelBuildError, ensure_built
-from .run_state import BLOCK, Recorder, RunInstance, RunState, non_finite
+from .run_state import BLOCK, Recorder, RunState, non_finite
 
 __all__ = ["KERNEL_ENV", "SOURCE", "kernel_library", "kernel_problem", "prepare_kernel", "run_sampled", "run_gauss_seidel"]
 
@@ -153,7 +152,7 @@ def _raise_stop(run: RunState, stop, failed, gauss_seidel: bool) -> None:
         raise RuntimeError(f"step kernel: {_INVALID.get(stop.status, stop.status)} of instance "
                            f"{stop.instance} not usable (run not stepped)")
     if stop.what == _STOP_STEP:
-        failures = []
+        failures: list[FmiFailure] = []
         for j in range(stop.n_failed):
             index, function, status = ((failed[3 * j], _CALLS[failed[3 * j + 1]], failed[3 * j + 2]) if gauss_seidel
                                        else (failed[2 * j], "fmi2DoStep", failed[2 * j + 1]))

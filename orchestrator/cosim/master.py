@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import os
 import time as _time
-from typing import Iterable
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -142,6 +142,13 @@ def check_run_config(config: RunConfig) -> dict[str, FmuInfo]:
                 raise RunConfigError(
                     f"{run}: parameter '{fmu.name}.{name}' is {var.type}; got {type(value).__name__} {value!r}"
                 )
+    _check_drivers(config, run, variable)
+    return infos
+
+
+def _check_drivers(config: RunConfig, run: str, variable) -> None:
+    """The connections, references and recorded variables of ``config`` (``variable(where, instance,
+    name)`` finds a variable or raises); each input driven once. `RunConfigError` naming the culprit."""
     driven: dict[tuple[str, str], str] = {}
     for conn in config.connections:
         src = variable("connection source", *conn.source)
@@ -173,7 +180,6 @@ def check_run_config(config: RunConfig) -> dict[str, FmuInfo]:
         var = variable("record", instance, name)
         if var.type != "Real":
             raise RunConfigError(f"{run}: record '{instance}.{name}' is {var.type}; only Real variables are recorded")
-    return infos
 
 
 def _reference_tables(config: RunConfig, n_steps: int) -> list[list[float]]:
@@ -233,6 +239,13 @@ def _layout(config: RunConfig, infos: dict[str, FmuInfo], order: list[str]) -> L
     return Layout(names, units, index, spans, read, wanted, driven)
 
 
+def _setter(flat, index: int) -> Callable[[float], None]:
+    """A block's way to write its target input: ``flat[index] = value``."""
+    def set_value(value: float) -> None:
+        flat[index] = value
+    return set_value
+
+
 def _links(config: RunConfig, layout: Layout, reference_tables, flat, h: float) -> dict[str, list[Link]]:
     """Per instance the `Link` of each driven input."""
     plan: dict[str, list[Link]] = {name: [] for name in layout.read}
@@ -241,11 +254,11 @@ def _links(config: RunConfig, layout: Layout, reference_tables, flat, h: float) 
         tgt, src = index[conn.target], index[conn.source]
         if conn.block is not None:
             block: SaturationBlock = make_block(conn.block)
-            block.attach(lambda v, _i=tgt: flat.__setitem__(_i, v), h)
+            block.attach(_setter(flat, tgt), h)
             plan[conn.target[0]].append(Link(BLOCK, tgt, src, block=block))
         else:
             plan[conn.target[0]].append(Link(COPY, tgt, src))
-    for ref, table in zip(config.references, reference_tables):
+    for ref, table in zip(config.references, reference_tables, strict=True):
         plan[ref.target[0]].append(Link(REFERENCE, index[ref.target], -1, table=table))
     return plan
 

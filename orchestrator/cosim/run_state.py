@@ -13,12 +13,12 @@ from __future__ import annotations
 import math
 import time as _time
 from dataclasses import dataclass
-from typing import NamedTuple, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import numpy as np
 
 from .blocks import Observer, SaturationBlock, ValueView
-from .fmi2_cffi import FmiCallError, FmiFailure, Fmi2Instance, RealBuffer, ffi
+from .fmi2_cffi import Fmi2Instance, FmiCallError, FmiFailure, RealBuffer, ffi
 from .fmu_files import FmuInfo
 
 __all__ = ["NonFiniteValueError", "non_finite", "REFERENCE", "COPY", "BLOCK", "Link", "Layout", "Recorder",
@@ -79,9 +79,9 @@ class Recorder:
         self.inputs = np.full((n_rows, n), np.nan)
         # a row copy per recorded point is the hot part: cffi slice assignment (a memcpy) into
         # double[] views of the arrays, ~25 % cheaper than numpy's row assignment
-        self._values = ffi.from_buffer("double[]", view.values) if n else None
-        self._outputs = ffi.from_buffer("double[]", self.outputs) if n else None
-        self._inputs = ffi.from_buffer("double[]", self.inputs) if n else None
+        self._values: Any = ffi.from_buffer("double[]", view.values) if n else None
+        self._outputs: Any = ffi.from_buffer("double[]", self.outputs) if n else None
+        self._inputs: Any = ffi.from_buffer("double[]", self.inputs) if n else None
 
     def outputs_at(self, row: int, view: ValueView) -> None:
         if self._width:
@@ -183,9 +183,9 @@ class RunState:
         flat = self.flat
         for kind, tgt, src, block, table in inst.actions:
             if kind == BLOCK:
-                block.apply(k, flat[src])
+                block.apply(k, flat[src])  # type: ignore[union-attr]  # a BLOCK link has its block
             else:
-                flat[tgt] = table[k]
+                flat[tgt] = table[k]  # type: ignore[index]  # a REFERENCE link has its table
 
     def non_finite(self, lo: int, hi: int, t: float) -> None:
         """`NonFiniteValueError` for the first NaN / inf among ``values[lo:hi]`` (read at ``t``)."""
