@@ -231,3 +231,12 @@ def test_each_run_says_which_loop_stepped_it(loop_fmus, monkeypatch):
     assert limited.startswith("Python: instance 'plant' has a rate-limited connection block")
     monkeypatch.setenv(kernel.KERNEL_ENV, "python")
     assert simulate(_loop(loop_fmus)).loop == "Python: the C kernel is not available (EYECOSIM_KERNEL=python)"
+
+
+def test_the_manifest_carries_each_run_s_loop(loop_fmus):
+    from orchestrator.cosim.master import simulate
+    from orchestrator.results.export import build_manifest
+
+    results = [simulate(_loop(loop_fmus)), simulate(_loop(loop_fmus, "jacobi"))]
+    manifest = build_manifest(scenario_text="", scenario_path="x.toml", fmu_hashes={}, results=results)
+    assert [run["loop"] for run in manifest["runs"]] == ["C kernel", "Python: jacobi has no C kernel"]
