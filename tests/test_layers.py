@@ -1,6 +1,8 @@
 """The import direction of issue 12: packages import only downward (fmibuild <- plant_fmu <-
 controller_fmu <- orchestrator), and inside orchestrator each room only from rooms below it, at module
-level and inside functions alike (read from the source, so an import hidden in a function counts)."""
+level and inside functions alike (read from the source, so an import hidden in a function counts); and
+inside one room (or one other package) no two files import each other, directly or around a cycle
+(issue 19 item 4: master -> algorithms -> kernel -> master was one)."""
 from __future__ import annotations
 
 import ast

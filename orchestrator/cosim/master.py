@@ -13,6 +13,10 @@ ZOH-discretized controller FMU and the plant form exactly the discrete-time loop
 the controller's D. Saturation / rate limits on connections are master blocks (`orchestrator.cosim.blocks`),
 references are evaluated at t_k.
 
+The run's state (instances, value array, links, recorder, the initialization exchange) is
+`orchestrator.cosim.run_state.RunState`: this module builds it from a `RunConfig` and turns what the
+recorder holds into a `RunResult`; the algorithm steps it.
+
 Every FMI call is a method of `orchestrator.cosim.fmi2_cffi.Fmi2Instance`, whose one status check raises
 `FmiCallError` naming instance, function, status and the FMU's own log messages; when several FMUs
 fail in one step a single error names all of them. A NaN or inf in an exchanged value raises
