@@ -135,6 +135,8 @@ def _native_description(xml_bytes: bytes, guid: str, c_files: list[str]) -> byte
     root.set("guid", guid)
     root.set("generationTool", GENERATION_TOOL)
     cosim = root.find("CoSimulation")
+    if cosim is None:
+        raise ValueError("model description without CoSimulation")
     cosim.attrib.pop("needsExecutionTool", None)
     for old in cosim.findall("SourceFiles"):
         cosim.remove(old)

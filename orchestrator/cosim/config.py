@@ -8,7 +8,10 @@ its configuration.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping, Union
+from typing import TYPE_CHECKING, Mapping, Union
+
+if TYPE_CHECKING:
+    import numpy
 
 __all__ = [
     "ParameterValue",
@@ -100,3 +103,5 @@ class RunResult:
     error: str | None = None
     wall_time_s: float = 0.0
     fmu_time_s: float = 0.0
+    # which loop stepped the run: "C kernel", or "Python: <why not the kernel>" (`orchestrator.cosim.kernel`)
+    loop: str = ""
