@@ -1,9 +1,10 @@
 """The reference signals r(t): `make_signal(reference)` turns an `orchestrator.cosim.config.Reference`
 (or a ``kind`` and its ``params``, validated by `orchestrator.cosim.references.validate_params`) into a
 callable ``signal(t)`` that accepts a float (returns a float) or a numpy array (returns an array of
-the same shape), a pure function of t. The signal objects are plain picklable classes, so a run can be
-sent to another process. `step_info` says whether a reference is a step (the metrics' "stepped
-channel"); `tool_axis`, `task_from_axis` and `cone_directions` are the geometry of the ``cone`` kind.
+the same shape), a pure function of t: `orchestrator.cosim.reference_formulas`, the code Reference.fmu
+runs, so a reference gives the same double whether the master or the FMU evaluates it. The signal
+objects are picklable, so a run can be sent to another process. `step_info` says whether a reference
+is a step (the metrics' "stepped channel"); `tool_axis`, `task_from_axis` and `cone_directions` are the geometry of the ``cone`` kind.
 
 Tool axis convention (`plant_fmu.kinematics`):
 d(phi, gamma) = (sin gamma cos phi, sin gamma sin phi, cos gamma).
@@ -17,6 +18,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .config import Reference
+from .reference_formulas import compile_signal, typed_parameters
 from .references import validate_params
 
 __all__ = ["make_signal", "step_info", "tool_axis", "task_from_axis", "cone_directions"]
@@ -66,111 +68,33 @@ def cone_directions(t, half_angle, period, phi0, gamma0, phase=0.0, ramp_time=0.
 # signals
 
 
-def _reached(switch_time):
-    """A switching time counts as reached at a sample within 1e-9 (relative) of it, so a step
-    placed on the communication grid t0 + k h fires at that sample despite rounding."""
-    return switch_time - 1e-9 * np.maximum(1.0, np.abs(switch_time))
+class ReferenceSignal:
+    """r(t) of one reference: `reference_formulas.compile_signal` of its typed parameters (the code
+    Reference.fmu runs), evaluated at a float or elementwise on an array. Picklable (the compiled
+    function is rebuilt after unpickling)."""
 
-
-def _out(t, values):
-    return float(values) if np.ndim(t) == 0 else values
-
-
-class _Signal:
-    kind = ""
-
-    def __init__(self, params: Mapping[str, object]):
+    def __init__(self, kind: str, params: Mapping[str, object]):
+        self.kind = kind
         self.params = dict(params)
+        self._typed = typed_parameters(kind, self.params)
+        self._function = compile_signal(self._typed)
+
+    def __call__(self, t):
+        if np.ndim(t) == 0:
+            return float(self._function(float(t)))
+        t = np.asarray(t, dtype=float)
+        return np.fromiter(map(self._function, t.ravel().tolist()), dtype=float, count=t.size).reshape(t.shape)
+
+    def __getstate__(self):
+        return {"kind": self.kind, "params": self.params}
+
+    def __setstate__(self, state):
+        self.__init__(state["kind"], state["params"])
 
     def __repr__(self) -> str:
         shown = {k: v for k, v in self.params.items() if k not in ("times", "values") or
                  self.kind == "multistep"}
-        return f"{type(self).__name__}({shown})"
-
-
-class _Constant(_Signal):
-    kind = "constant"
-
-    def __call__(self, t):
-        return _out(t, np.full(np.shape(t), self.params["value"], dtype=float))
-
-
-class _Step(_Signal):
-    kind = "step"
-
-    def __call__(self, t):
-        p = self.params
-        t = np.asarray(t, dtype=float)
-        return _out(t, np.where(t >= _reached(p["time"]), p["initial"] + p["amplitude"], p["initial"]))
-
-
-class _MultiStep(_Signal):
-    kind = "multistep"
-
-    def __call__(self, t):
-        p = self.params
-        t = np.asarray(t, dtype=float)
-        levels = np.concatenate([[p["initial"]], p["values"]])
-        index = np.searchsorted(_reached(np.asarray(p["times"])), t, side="right")
-        return _out(t, levels[index])
-
-
-class _Sine(_Signal):
-    kind = "sine"
-
-    def __call__(self, t):
-        p = self.params
-        t = np.asarray(t, dtype=float)
-        value = p["offset"] + p["amplitude"] * np.sin(
-            2.0 * np.pi * p["frequency_hz"] * t + math.radians(p["phase_deg"]))
-        return _out(t, value)
-
-
-class _Ramp(_Signal):
-    kind = "ramp"
-
-    def __call__(self, t):
-        p = self.params
-        t = np.asarray(t, dtype=float)
-        end = p.get("stop_time", math.inf)
-        elapsed = np.clip(t, p["start_time"], end) - p["start_time"]
-        return _out(t, p["initial"] + p["slope"] * elapsed)
-
-
-class _Cone(_Signal):
-    kind = "cone"
-
-    def __call__(self, t):
-        p = self.params
-        t = np.asarray(t, dtype=float)
-        phi0, gamma0 = math.radians(p["phi0_deg"]), math.radians(p["gamma0_deg"])
-        d = cone_directions(t, math.radians(p["half_angle_deg"]), p["period"], phi0, gamma0,
-                            math.radians(p["phase_deg"]), p["ramp_time"])
-        phi, gamma = task_from_axis(d, phi_near=phi0)
-        if p["channel"] == "phi":
-            value = phi - phi0 if p["deviation"] else phi
-        else:
-            value = gamma - gamma0 if p["deviation"] else gamma
-        return _out(t, np.asarray(value, dtype=float))
-
-
-class _Table(_Signal):
-    kind = "csv"
-
-    def __init__(self, params: Mapping[str, object]):
-        super().__init__(params)
-        self._times = np.asarray(self.params["times"], dtype=float)
-        self._values = np.asarray(self.params["values"], dtype=float)
-
-    def __call__(self, t):
-        t = np.asarray(t, dtype=float)
-        return _out(t, np.interp(t, self._times, self._values))
-
-
-_CLASSES: dict[str, type[_Signal]] = {
-    "constant": _Constant, "step": _Step, "multistep": _MultiStep, "sine": _Sine,
-    "ramp": _Ramp, "cone": _Cone, "csv": _Table,
-}
+        return f"{type(self).__name__}({self.kind!r}, {shown})"
 
 
 def make_signal(reference: Reference | str, params: Mapping[str, object] | None = None,
@@ -184,7 +108,7 @@ def make_signal(reference: Reference | str, params: Mapping[str, object] | None 
     else:
         kind, params = reference, (params if params is not None else {})
     normalized = validate_params(kind, params, base_dir)
-    return _CLASSES[kind](normalized)
+    return ReferenceSignal(kind, normalized)
 
 
 def step_info(reference: Reference) -> tuple[float, float, float] | None:

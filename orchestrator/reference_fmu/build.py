@@ -1,4 +1,5 @@
-"""Build Reference.fmu (`slave.py` + `signals.py`) with `fmibuild`, cached by its content hash.
+"""Build Reference.fmu (`slave.py`, `tables.py` and the shared `orchestrator.cosim.reference_formulas`) with
+`fmibuild`, cached by its content hash; the native flavour from ``native/`` (the same in C).
 
 `fmibuild` gives it what every eyecosim FMU has: a unique runtime package name (two FMUs in one
 process never share code), a complete model description, libpython declared in the binary (so a
@@ -14,14 +15,19 @@ __all__ = ["reference_fmu_source", "build_reference_fmu", "build_native_referenc
 
 REFERENCE_FMU_NAME = "Reference.fmu"
 _HERE = Path(__file__).resolve().parent
+_FORMULAS = _HERE.parent / "cosim" / "reference_formulas.py"
+_NATIVE_FILES = ("ec_number.c", "ec_number.h", "ec_signal.c", "ec_signal.h", "reference_model.c")
 
 
 _DOCUMENTATION = (
     "<p>One reference signal of an eyecosim scenario: output r = signal(t_k) [rad] at every "
-    "communication point t_k = t0 + k h. The String parameter <code>signal</code> holds "
-    "JSON <code>{\"kind\": ..., \"params\": {...}}</code> with a kind of "
-    "orchestrator.cosim.references (constant, step, multistep, sine, ramp, cone, csv) and its "
-    "normalized parameters.</p>")
+    "communication point t_k = t0 + k h. The Integer parameter <code>kind</code> selects the signal "
+    "(1 constant, 2 step, 3 multistep, 4 sine, 5 ramp, 6 cone, 7 csv), the Real parameters its numbers, "
+    "<code>channel</code> and <code>deviation</code> the cone's output, the String parameters "
+    "<code>times</code> and <code>values</code> the table of a multistep or csv kind: decimal numbers "
+    "with a '.' (whatever the host's locale) separated by spaces. A switch time s is reached at "
+    "t &gt;= s - 1e-9 max(1, |s|). Parameters that are not finite, tables of different lengths or "
+    "unreadable numbers fail fmi2ExitInitializationMode with a message naming the parameter.</p>")
 
 
 def reference_fmu_source():
@@ -33,20 +39,20 @@ def reference_fmu_source():
         slave_script=_HERE / "slave.py",
         slave_class="EyecosimReference",
         model_package=_HERE,
-        model_files=("signals.py",),
+        model_files=("tables.py",),
+        slave_modules=(_FORMULAS,),
         documentation_html=_DOCUMENTATION,
         title="Reference signal",
     )
 
 
 def reference_native_source():
-    """The `fmibuild.native.NativeSource` of the native Reference.fmu (``native/``: signals.py in C
-    with a small JSON reader)."""
+    """The `fmibuild.native.NativeSource` of the native Reference.fmu (``native/``: the formulas and the
+    table reader in C)."""
     from fmibuild.native import NativeSource
 
     folder = _HERE / "native"
-    files = {name: (folder / name).read_bytes() for name in
-             ("ec_json.c", "ec_json.h", "ec_signal.c", "ec_signal.h", "reference_model.c")}
+    files = {name: (folder / name).read_bytes() for name in _NATIVE_FILES}
     files["ec_model.h"] = (folder / "ec_model_reference.h").read_bytes()
     return NativeSource(model_name="Reference", files=files, documentation_html=_DOCUMENTATION,
                         title="Reference signal")

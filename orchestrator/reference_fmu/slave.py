@@ -1,21 +1,26 @@
 """The thin slave of Reference.fmu: output ``r`` = signal(t_k) at every communication point.
 
-Built by `orchestrator.reference_fmu.build` with `fmibuild` (staged as ``<unique package>/slave.py``,
-`signals.py` as ``<unique package>/model/signals.py``), so it imports only relatively. The signal
-is the String parameter ``signal``: JSON ``{"kind": ..., "params": {...}}`` with the normalized
-parameters of `orchestrator.cosim.references`. Time is a step counter, t_k = t0 + k h, as in our master,
-so a step at a grid point switches at the same k.
+Built by `orchestrator.reference_fmu.build` with `fmibuild` (staged as ``<unique package>/slave.py``, the
+shared formulas `orchestrator.cosim.reference_formulas` next to it, `tables.py` as
+``<unique package>/model/tables.py``), so it imports only relatively. The signal is given by typed
+parameters: Integer ``kind``, the Real parameters of `reference_formulas.REALS`, Integer ``channel``,
+Boolean ``deviation`` and the String tables ``times`` and ``values``; they are read and checked at
+fmi2ExitInitializationMode (a bad one fails it, named). Time is a step counter, t_k = t0 + k h, as in
+our master, so a step at a grid point switches at the same k.
 """
 from __future__ import annotations
 
-import json
+import math
 
 from pythonfmu.default_experiment import DefaultExperiment
 
 from .fmi.slave_base import EyecosimSlave
-from .model.signals import RuntimeSignalError, runtime_signal
+from .model.tables import TableTextError, read_table
+from .reference_formulas import KINDS, REALS, ReferenceParameterError, compile_signal
 
 __all__ = ["EyecosimReference"]
+
+_KIND_HELP = ", ".join(f"{i} {name}" for i, name in enumerate(KINDS, start=1))
 
 
 class EyecosimReference(EyecosimSlave):
@@ -27,41 +32,66 @@ class EyecosimReference(EyecosimSlave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.modelName = "Reference"
-        self.signal = json.dumps({"kind": "constant", "params": {"value": 0.0}})
-        self._compiled_text = None
-        self._compiled = None
+        self.kind, self.channel, self.deviation = 1, 1, True
+        self.times = self.values = ""
+        self._signal = None
         self._t0 = 0.0
         self._h = 0.0
         self._k = 0
-        self.add_string("signal", causality="parameter", variability="fixed",
-                        description="JSON {kind, params}: an orchestrator.cosim.references kind with its "
-                                    "normalized parameters")
+        self.add_integer("kind", causality="parameter", minimum=1, maximum=len(KINDS),
+                         description=f"the reference kind: {_KIND_HELP}")
+        for name, start, unit, what in REALS:
+            setattr(self, name, start)
+            self.add_real(name, causality="parameter", unit=unit, description=what)
+        self.add_integer("channel", causality="parameter", minimum=1, maximum=2,
+                         description="cone: the tool-axis coordinate, 1 phi or 2 gamma")
+        self.add_boolean("deviation", causality="parameter",
+                         description="cone: subtract phi0/gamma0 (the plant's u/y convention)")
+        for name, what in (("times", "multistep: switching times; csv: row times [s]"),
+                           ("values", "multistep: value from each switching time on; csv: row values [rad]")):
+            self.add_string(name, causality="parameter",
+                            description=f"{what}: decimal numbers ('.' as decimal point) separated by spaces")
         self.add_real("r", causality="output", unit="rad", depends_on=(), getter=self._value,
                       description="reference value r(t_k) at the current communication point [rad]")
         self.add_last_error_output()
 
-    def _function(self):
-        if self._compiled_text != self.signal:
-            try:
-                spec = json.loads(self.signal)
-                self._compiled = runtime_signal(spec["kind"], spec["params"])
-            except (ValueError, KeyError, TypeError, RuntimeSignalError) as exc:
-                self.report_error(f"FMU 'Reference' instance '{self.instance_name}': bad parameter "
-                                  f"'signal' {self.signal!r}: {exc}")
-                raise
-            self._compiled_text = self.signal
-        return self._compiled
+    def _compiled(self):
+        """The signal of the current parameters (raises a named error if they cannot be evaluated)."""
+        typed = {name: getattr(self, name) for name, _start, _unit, _what in REALS}
+        typed.update(kind=self.kind, channel=self.channel, deviation=self.deviation, times=[], values=[])
+        if 1 <= self.kind <= len(KINDS) and KINDS[self.kind - 1] in ("multistep", "csv"):
+            typed["times"], typed["values"] = read_table("times", self.times), read_table("values", self.values)
+        return compile_signal(typed)
 
     def _value(self):
-        return float(self._function()(self._t0 + self._k * self._h))
+        signal = self._signal  # fixed from fmi2ExitInitializationMode on; before, the current parameters'
+        if signal is None:
+            try:
+                signal = self._compiled()
+            except (ReferenceParameterError, TableTextError):
+                return math.nan  # the host reads r before exiting initialization; the exit names the error
+        t = self._t0 + self._k * self._h
+        if not math.isfinite(t):
+            return math.nan
+        try:
+            return float(signal(t))
+        except (ValueError, OverflowError):  # math's domain errors: C's libm gives NaN
+            return math.nan
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         """Start the grid at the experiment's start time."""
         self._t0, self._h, self._k = float(start_time), 0.0, 0
 
+    def enter_initialization_mode(self):
+        """Parameters may change until the exit (also after fmi2Reset)."""
+        self._signal = None
+
     def exit_initialization_mode(self):
-        """A bad signal description fails initialization, naming the parameter."""
-        self._function()
+        """A bad parameter fails initialization, named with its value."""
+        try:
+            self._signal = self._compiled()
+        except (ReferenceParameterError, TableTextError) as exc:
+            self.fail_initialization(f"FMU 'Reference' instance '{self.instance_name}': bad {exc}")
 
     def do_step(self, current_time, step_size):
         """Advance the counter; stay on the grid t0 + k h while the host steps on it.

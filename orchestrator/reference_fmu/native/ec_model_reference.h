@@ -6,10 +6,8 @@
 #include "eyecosim_fmi.h"
 
 typedef struct EcModel {
-    EcSignal signal;
-    int compiled;          /* signal holds compiled_text's signal */
-    int failed;            /* compiled_text failed to compile */
-    char *compiled_text;
+    EcSignal signal;       /* the parameters' signal once fixed */
+    int fixed;             /* fmi2ExitInitializationMode compiled the parameters into signal */
     double t0, h;
     long long k;
 } EcModel;

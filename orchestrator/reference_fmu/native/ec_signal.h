@@ -1,23 +1,33 @@
-/* The reference kinds of orchestrator/reference_fmu/signals.py in C (same formulas, same order):
- * constant, step, multistep, sine, ramp, cone, csv, from the JSON {"kind": ..., "params": {...}}. */
+/* The reference kinds in C: orchestrator/cosim/reference_formulas.py operation by operation (the same
+ * checks with the same messages, the same switching rule, the same formulas in the same order). */
 #ifndef EC_SIGNAL_H
 #define EC_SIGNAL_H
 
 #include <stddef.h>
 
+enum { EC_CONSTANT = 1, EC_STEP, EC_MULTISTEP, EC_SINE, EC_RAMP, EC_CONE, EC_CSV, EC_N_KINDS = EC_CSV };
+
+/* The typed parameters (Reference.fmu's variables); the tables are the caller's. */
+typedef struct EcParameters {
+    int kind, channel, deviation;
+    double value, time, initial, amplitude, offset, frequency_hz, phase_deg, start_time, stop_time, slope,
+        half_angle_deg, period, phi0_deg, gamma0_deg, ramp_time;
+    const double *times, *values;
+    size_t n_times, n_values;
+} EcParameters;
+
 typedef struct EcSignal {
     int kind;
     double p[16];
-    double *times, *values;   /* multistep (values = levels) and csv tables, malloc'ed */
-    size_t n_times, n_values;
+    double *times, *values, *slopes;   /* multistep: thresholds and levels; csv: the table and slopes */
+    size_t n;
     int gamma_channel, deviation;
 } EcSignal;
 
-/* Compile the JSON text; 0 on success, else -1 with the Python flavour's exception text. */
-int ec_signal_compile(const char *text, EcSignal *out, char *msg, size_t msg_len);
+/* Check p (reference_formulas.check_parameters) and compile it into *s: 0, or -1 with the message
+ * naming the bad parameter. *s owns copies of the tables; ec_signal_free releases them. */
+int ec_signal_compile(EcSignal *s, const EcParameters *p, char *msg, size_t msg_len);
 double ec_signal_value(const EcSignal *s, double t);
 void ec_signal_free(EcSignal *s);
-/* Python's repr of the NUL-terminated string s into out[n] (truncated, always NUL-terminated). */
-void ec_repr_string(const char *s, char *out, size_t n);
 
 #endif

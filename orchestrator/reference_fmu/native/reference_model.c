@@ -1,41 +1,55 @@
-/* Reference.fmu: orchestrator/reference_fmu/slave.py in C. Output r = signal(t0 + k h), the String
- * parameter `signal` compiled lazily (when it changed) and at fmi2ExitInitializationMode. */
+/* Reference.fmu: orchestrator/reference_fmu/slave.py in C. Output r = signal(t0 + k h); the typed
+ * parameters are read and checked at fmi2ExitInitializationMode and fixed from then on (before, each
+ * output refresh reads the current ones, as the Python getter does). */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "ec_model.h"
+#include "ec_number.h"
 
-static char *copy_text(const char *text) {
-    size_t n = strlen(text);
-    char *copy = (char *)malloc(n + 1);
-    if (copy != NULL) memcpy(copy, text, n + 1);
-    return copy;
+static void parameters_of(const EcVars *v, EcParameters *p) {
+    p->kind = v->integer[EC_INTEGER_kind];
+    p->channel = v->integer[EC_INTEGER_channel];
+    p->deviation = v->boolean[EC_BOOLEAN_deviation];
+    p->value = v->real[EC_REAL_value];
+    p->time = v->real[EC_REAL_time];
+    p->initial = v->real[EC_REAL_initial];
+    p->amplitude = v->real[EC_REAL_amplitude];
+    p->offset = v->real[EC_REAL_offset];
+    p->frequency_hz = v->real[EC_REAL_frequency_hz];
+    p->phase_deg = v->real[EC_REAL_phase_deg];
+    p->start_time = v->real[EC_REAL_start_time];
+    p->stop_time = v->real[EC_REAL_stop_time];
+    p->slope = v->real[EC_REAL_slope];
+    p->half_angle_deg = v->real[EC_REAL_half_angle_deg];
+    p->period = v->real[EC_REAL_period];
+    p->phi0_deg = v->real[EC_REAL_phi0_deg];
+    p->gamma0_deg = v->real[EC_REAL_gamma0_deg];
+    p->ramp_time = v->real[EC_REAL_ramp_time];
 }
 
-/* 0 if the current `signal` is compiled; else -1 with the slave's message. */
-static int compile_signal(EcModel *m, const EcVars *v, char *msg, size_t n) {
-    const char *text = v->string[EC_STRING_signal];
-    char inner[EC_MESSAGE_SIZE], shown[EC_MESSAGE_SIZE / 2];
-    if (m->compiled_text != NULL && strcmp(m->compiled_text, text) == 0 && !m->failed) return 0;
-    ec_signal_free(&m->signal);
-    free(m->compiled_text);
-    m->compiled_text = copy_text(text);
-    m->compiled = 0;
-    m->failed = 1;
-    if (m->compiled_text == NULL) {
-        ec_format(msg, n, "FMU 'Reference' instance '%s': out of memory", v->instance_name);
-        return -1;
+/* Compile the current parameters into *s: 0, or -1 with the slave's message (prefixed). */
+static int compile_current(const EcVars *v, EcSignal *s, char *msg, size_t n) {
+    EcParameters p;
+    double *times = NULL, *values = NULL;
+    char inner[EC_MESSAGE_SIZE];
+    int status = 0;
+    memset(&p, 0, sizeof p);
+    memset(s, 0, sizeof *s);
+    parameters_of(v, &p);
+    if (p.kind == EC_MULTISTEP || p.kind == EC_CSV) {
+        status = ec_read_table("times", v->string[EC_STRING_times], &times, &p.n_times, inner, sizeof inner);
+        if (status == 0)
+            status = ec_read_table("values", v->string[EC_STRING_values], &values, &p.n_values, inner, sizeof inner);
+        p.times = times;
+        p.values = values;
     }
-    if (ec_signal_compile(text, &m->signal, inner, sizeof inner) != 0) {
-        ec_repr_string(text, shown, sizeof shown);
-        ec_format(msg, n, "FMU 'Reference' instance '%s': bad parameter 'signal' %s: %s", v->instance_name,
-                  shown, inner);
-        return -1;
-    }
-    m->compiled = 1;
-    m->failed = 0;
-    return 0;
+    if (status == 0) status = ec_signal_compile(s, &p, inner, sizeof inner);
+    free(times);
+    free(values);
+    if (status != 0) ec_format(msg, n, "FMU 'Reference' instance '%s': bad %s", v->instance_name, inner);
+    return status;
 }
 
 void ec_model_reset(struct EcModel *m, EcVars *v) {
@@ -45,16 +59,18 @@ void ec_model_reset(struct EcModel *m, EcVars *v) {
 
 void ec_model_free(struct EcModel *m) {
     ec_signal_free(&m->signal);
-    free(m->compiled_text);
-    m->compiled_text = NULL;
-    m->compiled = 0;
+    m->fixed = 0;
 }
 
 int ec_model_exit_init(struct EcModel *m, EcVars *v, char *msg, size_t n) {
     m->t0 = v->start_time;   /* setup_experiment: the grid starts at the start time */
     m->h = 0.0;
     m->k = 0;
-    return compile_signal(m, v, msg, n) == 0 ? EC_OK : EC_ERROR;
+    ec_signal_free(&m->signal);
+    m->fixed = 0;
+    if (compile_current(v, &m->signal, msg, n) != 0) return EC_ERROR;
+    m->fixed = 1;
+    return EC_OK;
 }
 
 int ec_model_do_step(struct EcModel *m, EcVars *v, double t, double h, char *msg, size_t n) {
@@ -72,9 +88,17 @@ int ec_model_do_step(struct EcModel *m, EcVars *v, double t, double h, char *msg
 
 void ec_model_outputs(struct EcModel *m, EcVars *v) {
     char ignored[EC_MESSAGE_SIZE];
-    if (compile_signal(m, v, ignored, sizeof ignored) != 0) {
-        v->real[EC_REAL_r] = NAN;   /* the Python getter raises here; the message came at initialization */
+    double t = m->t0 + (double)m->k * m->h;
+    EcSignal current;
+    if (m->fixed) {
+        v->real[EC_REAL_r] = isfinite(t) ? ec_signal_value(&m->signal, t) : NAN;
         return;
     }
-    v->real[EC_REAL_r] = ec_signal_value(&m->signal, m->t0 + (double)m->k * m->h);
+    t = v->start_time;   /* not stepped yet: t0 is the experiment's start (set_experiment in Python) */
+    if (compile_current(v, &current, ignored, sizeof ignored) != 0) {
+        v->real[EC_REAL_r] = NAN;   /* the Python getter gives NaN too; the exit names the error */
+        return;
+    }
+    v->real[EC_REAL_r] = isfinite(t) ? ec_signal_value(&current, t) : NAN;
+    ec_signal_free(&current);
 }
