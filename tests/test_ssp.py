@@ -16,7 +16,8 @@ import pytest
 from orchestrator.cosim.config import Connection, RunConfig, Saturation
 from orchestrator.cosim.master import simulate
 from orchestrator.cosim.signals import make_signal
-from orchestrator.reference_fmu.signals import RUNTIME_KINDS, RuntimeSignalError, runtime_signal
+from orchestrator.reference_fmu.parameters import fmu_parameters, reference_signal
+from orchestrator.reference_fmu.tables import TableTextError
 from orchestrator.interop.ssp import PARAMETER_SET, SSD_NAME, SspError, as_components
 from orchestrator.interop.ssp_export import export_ssp
 from orchestrator.interop.ssp_load import load_ssp
@@ -380,25 +381,28 @@ SIGNALS = [
 
 
 @pytest.mark.parametrize("kind, params", SIGNALS, ids=[f"{k}-{i}" for i, (k, _) in enumerate(SIGNALS)])
-def test_runtime_signal_equals_the_master_signal(kind, params):
-    from orchestrator.cosim.references import validate_params
+def test_typed_parameters_read_back_as_the_same_signal(kind, params):
+    """What the export writes for a Reference.fmu instance (its typed parameters, tables as text) reads
+    back as a reference with the same signal at every sample, bit for bit."""
+    from orchestrator.cosim.config import Reference
 
-    grid = np.arange(0, 501) * 1e-3  # includes every switching time as a grid point
-    expected = make_signal(kind, params)(grid)
-    normalized = dict(validate_params(kind, params))
-    normalized.pop("file", None)
-    fn = runtime_signal(kind, normalized)
-    assert max(abs(fn(float(t)) - e) for t, e in zip(grid, expected)) <= 1e-12
-    assert set(RUNTIME_KINDS) == {"constant", "step", "multistep", "sine", "ramp", "cone", "csv"}
+    written = fmu_parameters(Reference(("c", "r1"), kind, params))
+    assert written["kind"] == ["constant", "step", "multistep", "sine", "ramp", "cone", "csv"].index(kind) + 1
+    grid = 0.1 + np.arange(0, 501) * 1e-3  # includes every switching time as a grid point
+    restored_kind, restored = reference_signal(written)
+    assert restored_kind == kind
+    assert np.array_equal(make_signal(restored_kind, restored)(grid), make_signal(kind, params)(grid))
 
 
-@pytest.mark.parametrize("kind, params, message", [
-    ("square", {}, r"unknown reference kind 'square'"),
-    ("step", {"time": 0.0, "initial": 0.0}, r"reference kind 'step': parameter 'amplitude' is missing"),
+@pytest.mark.parametrize("parameters, error, message", [
+    ({"kind": 9}, ValueError, r"parameter 'kind' = 9; expected 1 \(constant\), 2 \(step\)"),
+    ({"kind": 3, "times": "0.1 0.2 0.3", "values": "1"}, ValueError,
+     r"parameter 'values' has length 1; expected 3 \(the length of 'times'\)"),
+    ({"kind": 7, "times": "0 0,5", "values": "1 2"}, TableTextError, r"parameter 'times': entry 1 '0,5' is not a number"),
 ])
-def test_runtime_signal_errors(kind, params, message):
-    with pytest.raises(RuntimeSignalError, match=message):
-        runtime_signal(kind, params)
+def test_bad_typed_parameters_read_back_as_an_error_naming_them(parameters, error, message):
+    with pytest.raises(error, match=message):
+        reference_signal(parameters)
 
 
 def test_eyecosim_run_of_the_exported_file_reproduces_the_scenario(fmus, tmp_path):
@@ -428,36 +432,26 @@ def test_eyecosim_run_of_a_malformed_file_exits_2_naming_it(exported, tmp_path, 
 
 def test_reference_fmu_outputs_the_master_signal_at_every_point(fmus):
     """Reference.fmu stepped by our master gives r(t0 + k h) of `orchestrator.cosim.references` for every kind."""
-    import json
+    from orchestrator.cosim.config import FmuInstance, Reference
 
-    from orchestrator.cosim.config import FmuInstance
-    from orchestrator.cosim.references import validate_params
-
-    instances = []
-    for index, (kind, params) in enumerate(SIGNALS):
-        normalized = dict(validate_params(kind, params))
-        normalized.pop("file", None)
-        signal = json.dumps({"kind": kind, "params": {k: list(v) if isinstance(v, tuple) else v
-                                                      for k, v in normalized.items()}})
-        instances.append(FmuInstance(f"ref{index}", str(fmus["Reference"]), {"signal": signal}))
+    instances = [FmuInstance(f"ref{index}", str(fmus["Reference"]), fmu_parameters(Reference(("c", "r"), kind, params)))
+                 for index, (kind, params) in enumerate(SIGNALS)]
     run = RunConfig(run_id="refs", fmus=tuple(instances), connections=(), references=(), start_time=0.0,
                     stop_time=0.5, step_size=1e-3, algorithm="jacobi")
     result = simulate(run)
     for index, (kind, params) in enumerate(SIGNALS):
         expected = make_signal(kind, params)(result.time)
-        assert np.max(np.abs(result.signals[f"ref{index}.r"] - expected)) <= 1e-12, kind
+        assert np.array_equal(result.signals[f"ref{index}.r"], expected), kind
 
 
-def test_reference_fmu_with_a_bad_signal_fails_initialization_naming_it(fmus):
+def test_reference_fmu_with_a_bad_parameter_fails_initialization_naming_it(fmus):
     from orchestrator.cosim.config import FmuInstance
     from orchestrator.cosim.master import FmiCallError
 
-    run = RunConfig(run_id="bad", fmus=(FmuInstance("ref", str(fmus["Reference"]),
-                                                    {"signal": '{"kind": "square", "params": {}}'}),),
+    run = RunConfig(run_id="bad", fmus=(FmuInstance("ref", str(fmus["Reference"]), {"kind": 12}),),
                     connections=(), references=(), start_time=0.0, stop_time=0.01, step_size=1e-3)
     with pytest.raises(FmiCallError, match=r"FMU instance 'ref': fmi2\w+ returned Fatal; FMU log: \[Error\] FMU "
-                                           r"'Reference' instance 'ref': bad parameter 'signal' .*unknown "
-                                           r"reference kind 'square'"):
+                                           r"'Reference' instance 'ref': bad parameter 'kind' = 12; expected 1 "):
         simulate(run)
 
 

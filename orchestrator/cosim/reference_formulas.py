@@ -102,7 +102,7 @@ def _check_table(times: list[float], values: list[float]) -> None:
     if not times:
         _fail("parameter 'times' is empty; expected at least one number")
     if len(values) != len(times):
-        _fail(f"parameter 'values' has {len(values)} numbers; expected {len(times)} (as many as 'times')")
+        _fail(f"parameter 'values' has length {len(values)}; expected {len(times)} (the length of 'times')")
     for name, table in (("times", times), ("values", values)):
         for index, x in enumerate(table):
             if not math.isfinite(x):

@@ -27,7 +27,6 @@ component adds no delay in either.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import replace
@@ -36,7 +35,7 @@ from xml.etree import ElementTree as ET
 
 from fmibuild.paths import fmu_dir
 
-from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig
+from orchestrator.cosim.config import Connection, FmuInstance, RunConfig
 
 __all__ = ["SspError", "SSD_NAME", "ANNOTATION_TYPE", "as_components", "default_saturation_fmu", "PARAMETER_SET"]
 
@@ -93,16 +92,6 @@ def _limit(value: float) -> float:
     return float(value)
 
 
-def _signal_json(reference: Reference) -> str:
-    """The normalized signal of a reference as the JSON that Reference.fmu evaluates."""
-    from orchestrator.cosim.references import validate_params
-
-    params = dict(validate_params(reference.kind, reference.params))
-    params.pop("file", None)  # a csv table travels as its times/values, not as a path
-    params = {k: v.tolist() if hasattr(v, "tolist") else list(v) if isinstance(v, tuple) else v for k, v in params.items()}
-    return json.dumps({"kind": reference.kind, "params": params}, sort_keys=True)
-
-
 def componentize(run: RunConfig, saturation_fmu: Path, reference_fmu: Path | None
                   ) -> tuple[RunConfig, dict[str, str]]:
     """`as_components` plus each added instance's role (``saturation`` or ``reference``)."""
@@ -142,6 +131,8 @@ def componentize(run: RunConfig, saturation_fmu: Path, reference_fmu: Path | Non
             fmus.append(FmuInstance(name, str(saturation_fmu), dict(params)))
     references: list[str] = []
     if run.references:
+        from orchestrator.reference_fmu.parameters import fmu_parameters
+
         if reference_fmu is None:
             from orchestrator.reference_fmu.build import default_reference_fmu
 
@@ -150,7 +141,7 @@ def componentize(run: RunConfig, saturation_fmu: Path, reference_fmu: Path | Non
             name = _unique(f"ref_{ref.target[0]}_{ref.target[1]}", taken)
             roles[name] = "reference"
             references.append(name)
-            fmus.append(FmuInstance(name, str(reference_fmu), {"signal": _signal_json(ref)}))
+            fmus.append(FmuInstance(name, str(reference_fmu), fmu_parameters(ref)))
             connections.append(Connection((name, "r"), ref.target))
     base_order = list(run.order) if run.order else [fmu.name for fmu in run.fmus]
     order: list[str] = []

@@ -3,6 +3,7 @@ one ``.ssv`` per component, the FMUs under ``resources/``, our run as an ``org.e
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import zipfile
 from pathlib import Path
@@ -28,6 +29,8 @@ def _ssv_value(instance: str, name: str, value: object, variable) -> tuple[str, 
     if kind == "Real":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise SspError(f"{where} is Real; got {value!r} ({type(value).__name__})")
+        if not math.isfinite(value):  # xs:double spells INF and NaN, which engines read as garbage or 0
+            raise SspError(f"{where} is {value!r}; an .ssv holds finite numbers only")
         return "Real", repr(float(value))
     if kind in ("Integer", "Enumeration"):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:

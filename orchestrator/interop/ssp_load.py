@@ -3,7 +3,6 @@ references included; another tool's loads as plain FMUs and connections), `param
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import shutil
@@ -407,13 +406,13 @@ def _restore(run: RunConfig, roles: Mapping[str, str], doc: _Document) -> RunCon
                                upper=math.inf if upper >= DBL_MAX else upper)
             saturated.append((index, Connection(upstream, conn.target, block)))
         elif source_role == "reference":
-            spec = params[conn.source[0]].get("signal")
+            from orchestrator.reference_fmu.parameters import reference_signal
+
             try:
-                signal = json.loads(spec)
-                references.append(Reference(conn.target, signal["kind"], signal["params"]))
-            except (TypeError, ValueError, KeyError):
-                raise SspError(f"{doc.filename}: reference component '{conn.source[0]}' has no valid "
-                               f"'signal' parameter; got {spec!r}") from None
+                kind, signal = reference_signal(params[conn.source[0]])
+            except (TypeError, ValueError) as exc:
+                raise SspError(f"{doc.filename}: reference component '{conn.source[0]}': {exc}") from None
+            references.append(Reference(conn.target, kind, signal))
         else:
             plain.append((index, conn))
     # the export wrote the original connections in order, each saturated one as in -> out pairs

@@ -69,7 +69,7 @@ class EyecosimReference(EyecosimSlave):
             try:
                 signal = self._compiled()
             except (ReferenceParameterError, TableTextError):
-                return math.nan  # the host reads r before exiting initialization; the exit names the error
+                return 0.0  # read in initialization mode: 0 until fmi2ExitInitializationMode names the error
         t = self._t0 + self._k * self._h
         if not math.isfinite(t):
             return math.nan

@@ -33,7 +33,7 @@ static int check_table(const EcParameters *p, char *msg, size_t n) {
         return -1;
     }
     if (p->n_values != p->n_times) {
-        snprintf(msg, n, "parameter 'values' has %lu numbers; expected %lu (as many as 'times')",
+        snprintf(msg, n, "parameter 'values' has length %lu; expected %lu (the length of 'times')",
                  (unsigned long)p->n_values, (unsigned long)p->n_times);
         return -1;
     }

@@ -96,7 +96,7 @@ void ec_model_outputs(struct EcModel *m, EcVars *v) {
     }
     t = v->start_time;   /* not stepped yet: t0 is the experiment's start (set_experiment in Python) */
     if (compile_current(v, &current, ignored, sizeof ignored) != 0) {
-        v->real[EC_REAL_r] = NAN;   /* the Python getter gives NaN too; the exit names the error */
+        v->real[EC_REAL_r] = 0.0;   /* as the Python getter: 0 until fmi2ExitInitializationMode names the error */
         return;
     }
     v->real[EC_REAL_r] = isfinite(t) ? ec_signal_value(&current, t) : NAN;
