@@ -14,7 +14,6 @@ test_native_controllers.py for the derived bound of the controllers).
 """
 from __future__ import annotations
 
-import json
 import math
 import random
 import re
@@ -173,15 +172,13 @@ SIGNALS = [
 
 @pytest.mark.parametrize("kind, params", SIGNALS, ids=[f"{k}-{i}" for i, (k, _) in enumerate(SIGNALS)])
 def test_reference_gives_the_python_signal(both_flavours, kind, params):
-    from orchestrator.cosim.references import validate_params
+    from orchestrator.cosim.config import Reference
+    from orchestrator.reference_fmu.parameters import fmu_parameters
 
-    normalized = dict(validate_params(kind, params))
-    normalized.pop("file", None)
-    signal = json.dumps({"kind": kind, "params": {k: list(v) if isinstance(v, tuple) else v
-                                                  for k, v in normalized.items()}}, sort_keys=True)
-    python = _loop(both_flavours["python"]["Reference"], 450, 1e-3, 0, {"signal": signal})
-    native = _loop(both_flavours["native"]["Reference"], 450, 1e-3, 0, {"signal": signal})
-    assert np.array_equal(native, python) or np.max(np.abs(native - python)) <= 1e-12 * np.max(np.abs(python))
+    parameters = fmu_parameters(Reference(("c", "r1"), kind, params))
+    python = _loop(both_flavours["python"]["Reference"], 450, 1e-3, 0, parameters)
+    native = _loop(both_flavours["native"]["Reference"], 450, 1e-3, 0, parameters)
+    assert np.array_equal(native, python)  # the same code, operation by operation (tests/test_reference_semantics.py)
 
 
 def _messages(fmu: Path, actions) -> tuple[list, str]:
@@ -213,17 +210,14 @@ BAD_PARAMETERS = [
     ("Saturation", {"lower2": math.inf, "upper2": math.inf},
      "FMU 'Saturation' instance 'instance': bad parameter: channel 2 (lower2, upper2): limits [inf, inf] admit "
      "no value; expected lower < +inf and upper > -inf"),
-    ("Reference", {"signal": '{"kind": "step", "params": {"time": 0.0, "initial": 0.0}}'},
-     "FMU 'Reference' instance 'instance': bad parameter 'signal' '{\"kind\": \"step\", \"params\": {\"time\": "
-     "0.0, \"initial\": 0.0}}': reference kind 'step': parameter 'amplitude' is missing"),
-    ("Reference", {"signal": '{"kind": "square", "params": {}}'},
-     "FMU 'Reference' instance 'instance': bad parameter 'signal' '{\"kind\": \"square\", \"params\": {}}': "
-     "unknown reference kind 'square'; expected one of constant, step, multistep, sine, ramp, cone, csv"),
-    *[("Reference", {"signal": text}, None) for text in (
-        "", "{", '{"kind":', "nul", '{"kind": "step"} x', '{"kind": "ste', '[1, 2]', '{"kind": "sine", "params": 3}',
-        '{"kind": "constant", "params": {"value": "abc"}}', '{"kind": "constant", "params": {"value": null}}',
-        '{"kind": "csv", "params": {"times": [0.0, 1.0], "values": [1.0]}}', '{"params": {}}',
-        '{"kind": "constant",\n "params": {"value": ]}}')],
+    ("Reference", {"kind": 3, "times": "0.1 0.2 0.3", "values": "1"},
+     "FMU 'Reference' instance 'instance': bad parameter 'values' has length 1; expected 3 (the length of 'times')"),
+    ("Reference", {"amplitude": math.inf},
+     "FMU 'Reference' instance 'instance': bad parameter 'amplitude' = inf; expected a finite number"),
+    *[("Reference", parameters, None) for parameters in (
+        {"kind": 8}, {"kind": -1}, {"kind": 6, "channel": 0}, {"kind": 7, "times": "", "values": ""},
+        {"kind": 7, "times": "1 x", "values": "1 2"}, {"kind": 3, "times": "1e-400 -0", "values": "1 2"},
+        {"kind": 4, "frequency_hz": 0.0}, {"kind": 6, "half_angle_deg": -1.0}, {"kind": 6, "ramp_time": -1e-300})],
     ("DiamondRobot", {"substeps": 0}, None),
     ("DiamondRobot", {"gamma0": 3.0}, None),
 ]
@@ -232,7 +226,8 @@ BAD_PARAMETERS = [
 @pytest.mark.parametrize("name, parameters, message", BAD_PARAMETERS)
 def test_bad_parameters_fail_initialization_with_the_python_message(both_flavours, name, parameters, message):
     def actions(slave, refs):
-        types = {"signal": slave.setString, "limits_on": slave.setBoolean, "substeps": slave.setInteger}
+        types = {"times": slave.setString, "values": slave.setString, "limits_on": slave.setBoolean,
+                 "substeps": slave.setInteger, "kind": slave.setInteger, "channel": slave.setInteger}
         yield lambda: slave.setupExperiment(startTime=0.0)
         for key, value in parameters.items():
             yield lambda key=key, value=value: types.get(key, slave.setReal)([refs[key]], [value])

@@ -6,7 +6,7 @@ random value references (including absent ones and 2³²−1) and random lengths
 strings, NaN, ±inf, ±0, subnormal and huge values; fmi2DoStep with zero, negative, NaN, infinite,
 huge and ordinary steps; the state machine driven in and out of order (setup, enter/exit
 initialization, terminate, reset, free and instantiate again, with and without a logger, a wrong
-GUID, a NULL name, model exchange); for Reference.fmu, valid and mangled JSON signals. The harness
+GUID, a NULL name, model exchange); for Reference.fmu, valid and mangled tables and every kind. The harness
 runs in a subprocess: it must exit 0 with no sanitizer report.
 """
 from __future__ import annotations
@@ -69,19 +69,12 @@ static double step(void) {
     }
 }
 
-static const char *const SIGNALS[] = {
-    "{\"kind\": \"constant\", \"params\": {\"value\": 0.3}}",
-    "{\"kind\": \"step\", \"params\": {\"amplitude\": 0.1, \"time\": 0.25, \"initial\": -0.02}}",
-    "{\"kind\": \"multistep\", \"params\": {\"times\": [0.1, 0.2, 0.35], \"values\": [0.1, -0.1, 0.05], \"initial\": 0.01}}",
-    "{\"kind\": \"sine\", \"params\": {\"amplitude\": 0.05, \"frequency_hz\": 2.5, \"phase_deg\": 30.0, \"offset\": 0.01}}",
-    "{\"kind\": \"ramp\", \"params\": {\"slope\": 0.4, \"start_time\": 0.1, \"stop_time\": 0.3, \"initial\": 0.02}}",
-    "{\"kind\": \"cone\", \"params\": {\"channel\": \"gamma\", \"half_angle_deg\": 12.0, \"period\": 0.3, \"phase_deg\": 45.0, \"deviation\": true, \"phi0_deg\": 90, \"gamma0_deg\": 50, \"ramp_time\": 0.1}}",
-    "{\"kind\": \"csv\", \"params\": {\"times\": [0.0, 0.1, 0.3], \"values\": [0.0, 0.2, -0.1]}}",
-    "{\"kind\": \"csv\", \"params\": {\"times\": [], \"values\": []}}",
-    "{\"kind\": \"multistep\", \"params\": {\"times\": [0.3, 0.1], \"values\": [1], \"initial\": \"2.5\"}}",
-    "[1, 2, {\"a\": [[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[[1]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]]}]",
-    "{\"kind\": \"st\\u00e9p\\ud83d\\ude00\", \"params\": null}", "\"just a string\"", "", "{", "{\"kind\":", "nul",
-    "{\"kind\": \"sine\", \"params\": {\"amplitude\": NaN, \"frequency_hz\": Infinity, \"phase_deg\": -Infinity, \"offset\": 1e999}}",
+static const char *const SIGNALS[] = {   /* Reference.fmu's tables (times, values) and what is not one */
+    "0.1 0.2 0.35", "0.1 -0.1 0.05", "0 0.1 0.3", "0.0\t0.2\r\n-0.1", "", " ", "0.3 0.1", "1", "1e999 -1e999",
+    "4.9406564584124654e-324 2.2250738585072014e-308", "0,5", "1_0", "inf nan", "0x1p3", ".", "-", "1e", "+.5e-3",
+    "1.797693134862315807937289714053e308",
+    "2.4703282292062327208828439643411068618252990130716238221279284125033775363510437593264991818081799618989828234772285265448189",
+    "\xc3\xa9 \xe2\x80\x93 \xff", "{\"kind\": \"constant\", \"params\": {\"value\": 0.3}}",
 };
 
 static char mangled[512];
@@ -126,7 +119,7 @@ int main(int argc, char **argv) {
         for (k = 0; k < 64; k++) {
             refs[k] = (rnd() % 50 == 0) ? 0xFFFFFFFFu : rnd() % 72;
             reals[k] = value();
-            ints[k] = (int)(rnd() % 7) - 2;
+            ints[k] = (int)(rnd() % 11) - 2;   /* Reference's kinds 1..7 and beyond */
             bools[k] = (int)(rnd() % 3);
             strings[k] = (rnd() % 20 == 0) ? NULL : signal_text();
         }
