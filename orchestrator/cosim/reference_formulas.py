@@ -22,7 +22,7 @@ import bisect
 import math
 
 __all__ = ["KINDS", "TABULATED", "CHANNELS", "REALS", "KIND_REALS", "NO_STOP", "ReferenceParameterError", "reached",
-           "typed_parameters", "check_parameters", "compile_signal", "number_text"]
+           "typed_parameters", "check_parameters", "compile_signal", "PiecewiseConstant", "number_text"]
 
 KINDS = ("constant", "step", "multistep", "sine", "ramp", "cone", "csv")
 TABULATED = ("multistep", "csv")
@@ -150,15 +150,31 @@ def check_parameters(p: dict) -> str:
 # the formulas (ec_signal.c: the same operations in the same order)
 
 
+class PiecewiseConstant:
+    """levels[bisect_right(thresholds, t)]: the constant (no threshold), step and multistep kinds.
+
+    `thresholds` (switch times moved by `reached`) and `levels` let a caller evaluate many samples at
+    once with the same rule (``numpy.searchsorted(thresholds, t, "right")`` is bisect_right)."""
+
+    __slots__ = ("thresholds", "levels")
+
+    def __init__(self, thresholds: list[float], levels: list[float]):
+        self.thresholds, self.levels = thresholds, levels
+
+    def __call__(self, t: float) -> float:
+        return self.levels[bisect.bisect_right(self.thresholds, t)]
+
+
+def _constant(p):
+    return PiecewiseConstant([], [p["value"]])
+
+
 def _step(p):
-    threshold, initial, after = reached(p["time"]), p["initial"], p["initial"] + p["amplitude"]
-    return lambda t: after if t >= threshold else initial
+    return PiecewiseConstant([reached(p["time"])], [p["initial"], p["initial"] + p["amplitude"]])
 
 
 def _multistep(p):
-    thresholds = [reached(s) for s in p["times"]]
-    levels = [p["initial"], *p["values"]]
-    return lambda t: levels[bisect.bisect_right(thresholds, t)]
+    return PiecewiseConstant([reached(s) for s in p["times"]], [p["initial"], *p["values"]])
 
 
 def _sine(p):
@@ -228,13 +244,9 @@ def _csv(p):
     return signal
 
 
-_FORMULAS = {"step": _step, "multistep": _multistep, "sine": _sine, "ramp": _ramp, "cone": _cone, "csv": _csv}
+_FORMULAS = {"constant": _constant, "step": _step, "multistep": _multistep, "sine": _sine, "ramp": _ramp, "cone": _cone, "csv": _csv}
 
 
 def compile_signal(p: dict):
     """``signal(t) -> float`` of the typed parameters ``p`` (checked first: `check_parameters`)."""
-    kind = check_parameters(p)
-    if kind == "constant":
-        value = p["value"]
-        return lambda t: value
-    return _FORMULAS[kind](p)
+    return _FORMULAS[check_parameters(p)](p)

@@ -18,7 +18,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from .config import Reference
-from .reference_formulas import compile_signal, typed_parameters
+from .reference_formulas import PiecewiseConstant, compile_signal, typed_parameters
 from .references import validate_params
 
 __all__ = ["make_signal", "step_info", "tool_axis", "task_from_axis", "cone_directions"]
@@ -80,10 +80,14 @@ class ReferenceSignal:
         self._function = compile_signal(self._typed)
 
     def __call__(self, t):
+        function = self._function
         if np.ndim(t) == 0:
-            return float(self._function(float(t)))
+            return float(function(float(t)))
         t = np.asarray(t, dtype=float)
-        return np.fromiter(map(self._function, t.ravel().tolist()), dtype=float, count=t.size).reshape(t.shape)
+        if isinstance(function, PiecewiseConstant):  # its own rule on every sample at once: bisect_right
+            index = np.searchsorted(np.asarray(function.thresholds, dtype=float), t, side="right")
+            return np.asarray(function.levels, dtype=float)[index]
+        return np.fromiter(map(function, t.ravel().tolist()), dtype=float, count=t.size).reshape(t.shape)
 
     def __getstate__(self):
         return {"kind": self.kind, "params": self.params}

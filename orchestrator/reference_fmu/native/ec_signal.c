@@ -131,14 +131,27 @@ static int compile_tables(EcSignal *s, const EcParameters *p, char *msg, size_t 
     return 0;
 }
 
-int ec_signal_compile(EcSignal *s, const EcParameters *p, char *msg, size_t n) {
+int ec_signal_compile(EcSignal *s, const EcParameters *p, char *msg, size_t n_msg) {
     double *q = s->p;
     memset(s, 0, sizeof *s);
-    if (check(p, msg, n) != 0) return -1;
+    if (check(p, msg, n_msg) != 0) return -1;
     s->kind = p->kind;
     switch (p->kind) {
-    case EC_CONSTANT: q[0] = p->value; break;
-    case EC_STEP: q[0] = reached(p->time); q[1] = p->initial; q[2] = p->initial + p->amplitude; break;
+    case EC_CONSTANT: case EC_STEP: {   /* piecewise constant, as multistep: no threshold / one */
+        size_t n = p->kind == EC_STEP ? 1 : 0;
+        s->times = allocate(1);
+        s->values = allocate(2);
+        if (s->times == NULL || s->values == NULL) {
+            ec_signal_free(s);
+            snprintf(msg, n_msg, "parameter 'kind': out of memory");
+            return -1;
+        }
+        s->n = n;
+        s->times[0] = reached(p->time);
+        s->values[0] = n ? p->initial : p->value;
+        s->values[1] = p->initial + p->amplitude;
+        break;
+    }
     case EC_SINE:
         q[0] = p->offset; q[1] = p->amplitude; q[2] = 2.0 * PI * p->frequency_hz; q[3] = RADIANS(p->phase_deg);
         break;
@@ -155,7 +168,7 @@ int ec_signal_compile(EcSignal *s, const EcParameters *p, char *msg, size_t n) {
         break;
     }
     default:
-        if (compile_tables(s, p, msg, n) != 0) {
+        if (compile_tables(s, p, msg, n_msg) != 0) {
             ec_signal_free(s);
             return -1;
         }
@@ -219,9 +232,7 @@ static double cone(const double *q, int gamma_channel, int deviation, double t) 
 double ec_signal_value(const EcSignal *s, double t) {
     const double *q = s->p;
     switch (s->kind) {
-    case EC_CONSTANT: return q[0];
-    case EC_STEP: return t >= q[0] ? q[2] : q[1];
-    case EC_MULTISTEP: return s->values[bisect_right(s->times, s->n, t)];
+    case EC_CONSTANT: case EC_STEP: case EC_MULTISTEP: return s->values[bisect_right(s->times, s->n, t)];
     case EC_SINE: return q[0] + q[1] * sin(q[2] * t + q[3]);
     case EC_RAMP: {
         double held = q[0] > t ? q[0] : t;

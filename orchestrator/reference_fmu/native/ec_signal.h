@@ -19,7 +19,7 @@ typedef struct EcParameters {
 typedef struct EcSignal {
     int kind;
     double p[16];
-    double *times, *values, *slopes;   /* multistep: thresholds and levels; csv: the table and slopes */
+    double *times, *values, *slopes;   /* constant, step, multistep: thresholds and levels; csv: the table */
     size_t n;
     int gamma_channel, deviation;
 } EcSignal;
