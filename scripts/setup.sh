@@ -9,6 +9,11 @@ if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq libtbb12 >/dev/null
   fi
+  # locales: tests/test_reference_semantics.py generates de_DE.UTF-8 (a comma-decimal locale) with localedef
+  if [ ! -f /usr/share/i18n/locales/de_DE ]; then
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq locales >/dev/null
+  fi
   # a C compiler: eyecosim build compiles the native FMUs (without one it builds the python flavour only)
   if ! command -v cc >/dev/null; then
     apt-get update -qq

@@ -2,14 +2,15 @@
 
 `validate_params(kind, params)` checks and normalizes a reference's parameters (defaults filled, a CSV
 table read once into `FloatTable` columns); `orchestrator.cosim.signals.make_signal(reference)` turns
-the normalized reference into its signal r(t). Kinds and their parameters (angles in rad unless the
-name ends in ``_deg``):
+the normalized reference into its signal r(t) (`reference_formulas`, the code Reference.fmu runs).
+Kinds and their parameters (angles in rad unless the name ends in ``_deg``):
 
 ========== ====================================================================================
 constant   ``value`` (default 0)
 step       ``amplitude`` (required), ``time`` (default 0), ``initial`` (default 0):
-           r = initial for t < time, initial + amplitude for t >= time (switching times count
-           as reached within 1e-9 relative, so a step on the grid t0 + k h fires at its sample)
+           r = initial for t < time, initial + amplitude for t >= time (a switch time s counts
+           as reached at t >= s - 1e-9 max(1, |s|), `reference_formulas.reached`, so a step on
+           the grid t0 + k h fires at its sample)
 multistep  ``times`` (strictly increasing), ``values`` (same length), ``initial`` (default 0):
            r = initial before times[0], values[i] on [times[i], times[i+1])
 sine       ``amplitude`` (required), ``frequency_hz`` (> 0, required), ``phase_deg`` (0),
