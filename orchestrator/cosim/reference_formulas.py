@@ -203,6 +203,9 @@ def _cone(p):
     e_gamma = (math.cos(gamma0) * math.cos(phi0), math.cos(gamma0) * math.sin(phi0), -math.sin(gamma0))
     e_phi = (-math.sin(phi0), math.cos(phi0), 0.0)
 
+    cos, sin, atan2, acos, pi = math.cos, math.sin, math.atan2, math.acos, math.pi
+    cos_half, sin_half = cos(half), sin(half)  # cos(psi), sin(psi) once psi = half: the same doubles
+
     def signal(t):
         if ramp > 0.0:
             psi = t / ramp
@@ -210,16 +213,20 @@ def _cone(p):
             psi = half * (1.0 if 1.0 < psi else psi)
         else:
             psi = half
-        theta = 2.0 * math.pi * t / period + phase
-        c, s, cos_psi, sin_psi = math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
+        if psi == half:
+            cos_psi, sin_psi = cos_half, sin_half
+        else:
+            cos_psi, sin_psi = cos(psi), sin(psi)
+        theta = 2.0 * pi * t / period + phase
+        c, s = cos(theta), sin(theta)
         if gamma_channel:
             dz = cos_psi * d0[2] + sin_psi * (c * e_gamma[2] + s * e_phi[2])
-            gamma = math.acos(-1.0 if -1.0 > dz else 1.0 if 1.0 < dz else dz)
+            gamma = acos(-1.0 if -1.0 > dz else 1.0 if 1.0 < dz else dz)
             return gamma - gamma0 if deviation else gamma
         dx = cos_psi * d0[0] + sin_psi * (c * e_gamma[0] + s * e_phi[0])
         dy = cos_psi * d0[1] + sin_psi * (c * e_gamma[1] + s * e_phi[1])
-        phi = math.atan2(dy, dx)
-        phi = phi0 + (phi - phi0 + math.pi) % (2.0 * math.pi) - math.pi  # the branch nearest phi0
+        phi = atan2(dy, dx)
+        phi = phi0 + (phi - phi0 + pi) % (2.0 * pi) - pi  # the branch nearest phi0
         return phi - phi0 if deviation else phi
 
     return signal
