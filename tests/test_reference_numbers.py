@@ -17,7 +17,7 @@ import random
 import re
 import struct
 import subprocess
-from decimal import Decimal, getcontext
+from fractions import Fraction
 from pathlib import Path
 
 import pytest
@@ -56,39 +56,50 @@ def _bits(x: float) -> str:
 
 
 def _digits(rng: random.Random, n: int) -> str:
-    return "".join(rng.choice("0123456789") for _ in range(n))
+    return str(rng.getrandbits(4 * n + 8)).zfill(n)[-n:] if n else ""
+
+
+def _exact_midpoint(x: float) -> tuple[str, int]:
+    """(digits, exponent) of the point halfway between x > 0 and the next double, exactly:
+    the value is 0.digits * 10^exponent (a dyadic rational n / 2^k is n 5^k / 10^k)."""
+    half = (Fraction(x) + Fraction(math.nextafter(x, math.inf))) / 2
+    k = half.denominator.bit_length() - 1
+    digits = str(half.numerator * 5 ** k)
+    return digits, len(digits) - k
+
+
+def _random_positive(rng: random.Random) -> float:
+    if rng.random() < 0.3:
+        return struct.unpack("<d", struct.pack("<Q", rng.randrange(1, 1 << 52)))[0]  # subnormal
+    x = abs(struct.unpack("<d", struct.pack("<Q", rng.getrandbits(64)))[0])
+    return x if math.isfinite(x) and x > 0.0 else 1.0
 
 
 def _midpoint(rng: random.Random) -> str:
     """The exact decimal expansion of the point halfway between a double and the next one."""
-    if rng.random() < 0.3:
-        x = struct.unpack("<d", struct.pack("<Q", rng.randrange(1, 1 << 52)))[0]  # subnormal
-    else:
-        x = abs(struct.unpack("<d", struct.pack("<Q", rng.getrandbits(64)))[0])
-        if not math.isfinite(x) or x == 0.0:
-            x = 1.0
-    half = (Decimal(x) + Decimal(math.nextafter(x, math.inf))) / 2
-    text = format(half, "f") if rng.random() < 0.5 else format(half, "e")
-    if rng.random() < 0.4:  # one unit more or less in a digit past the end: decides the rounding
-        text = text.replace("e", "1e") if "e" in text else text + "1"
+    digits, exponent = _exact_midpoint(_random_positive(rng))
+    if rng.random() < 0.4:  # one unit more in a digit past the end: decides the rounding
+        digits += "1"
     elif rng.random() < 0.2:
-        text = text[:max(3, len(text) - rng.randrange(1, 5))]
-    return text
+        digits = digits[:max(1, len(digits) - rng.randrange(1, 5))]
+    if rng.random() < 0.5 and -30 < exponent < 30:
+        if exponent <= 0:
+            return "0." + "0" * -exponent + digits
+        return digits[:exponent] + "." + digits[exponent:] if exponent < len(digits) else digits + "0" * (exponent - len(digits))
+    return f"{digits[0]}.{digits[1:]}e{exponent - 1}"
 
 
 def _near_tie(rng: random.Random) -> str:
     """A midpoint's digits with a tail a few hundred digits further down, just above or just below it:
     the digits dropped past the 800 the reader keeps (at reading or while scaling) decide the rounding."""
     x = struct.unpack("<d", struct.pack("<Q", rng.randrange(1, 0x7FF0 << 48)))[0]
-    half = (Decimal(x) + Decimal(math.nextafter(x, math.inf))) / 2
-    mantissa, exponent = format(half, "e").split("e")
-    digits = mantissa.replace(".", "")
+    digits, exponent = _exact_midpoint(x)
     length = max(len(digits) + 2, rng.choice([700, 790, 799, 805, 900]))
     if rng.random() < 0.5:
         digits = digits + "0" * (length - len(digits)) + "1"
     else:
         digits = digits[:-1] + str(int(digits[-1]) - 1) + "9" * (length - len(digits))
-    return f"{digits[0]}.{digits[1:]}e{int(exponent)}"
+    return f"{digits[0]}.{digits[1:]}e{exponent - 1}"
 
 
 def _decimal(rng: random.Random) -> str:
@@ -129,7 +140,6 @@ def _junk(rng: random.Random) -> str:
 
 def _strings() -> list[str]:
     rng = random.Random(20261224)
-    getcontext().prec = 1200
     out = list(BOUNDARIES + JUNK)
     while len(out) < COUNT:
         u = rng.random()

@@ -107,6 +107,32 @@ def test_a_step_at_0_34_from_0_1_by_1_ms_fires_at_0_33999999999999997_everywhere
             assert result.signals[key][239] == 0.0 and result.signals[key][240] == 1.0, (flavour, key)
 
 
+@pytest.mark.interop
+@pytest.mark.parametrize("engine", ["libcosim", "ecos"])
+def test_libcosim_and_ecos_read_the_typed_parameters_and_tables(fmus, engine):
+    """The exported component system (every kind, the tables as String parameters) in a third-party
+    engine: the references it records are ours within the engines' 1e-9 (libcosim keeps time in integer
+    nanoseconds: a few ulp of t; |dr/dt| <= 10 rad/s here, so <= 1e-14 expected)."""
+    if engine == "libcosim":
+        from orchestrator.interop.engines.libcosim import simulate_libcosim as simulate_engine
+    else:
+        from orchestrator.interop.engines.ecos import simulate_ecos as simulate_engine
+    for flavour in _flavours(fmus):
+        ours = _run(fmus, flavour, 0.0, 1e-3, steps=500)
+        components = RunConfig(run_id="semantics", fmus=tuple(_components(fmus, flavour)),
+                               connections=(), references=(), start_time=0.0, stop_time=0.5, step_size=1e-3,
+                               algorithm="jacobi", record=tuple((f"ref{i}", "r") for i in range(len(SIGNALS))))
+        theirs = simulate_engine(components)
+        for index, (kind, _params) in enumerate(SIGNALS):
+            mine, other = ours.signals[f"ref{index}.r"], theirs.signals[f"ref{index}.r"]
+            assert len(other) == len(mine) and np.max(np.abs(other - mine)) <= 1e-9, (flavour, kind)
+
+
+def _components(fmus, flavour):
+    return [FmuInstance(f"ref{index}", str(fmus[flavour]), fmu_parameters(Reference(("x", "y"), kind, params)))
+            for index, (kind, params) in enumerate(SIGNALS)]
+
+
 def _exit_initialization(fmu: Path, parameters: dict) -> tuple[list[int], str]:
     """Statuses of setup, the parameter sets, enter and exit initialization and one step; last_error."""
     from fmpy.fmi1 import FMICallException
