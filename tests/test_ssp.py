@@ -399,10 +399,18 @@ def test_typed_parameters_read_back_as_the_same_signal(kind, params):
     ({"kind": 3, "times": "0.1 0.2 0.3", "values": "1"}, ValueError,
      r"parameter 'values' has length 1; expected 3 \(the length of 'times'\)"),
     ({"kind": 7, "times": "0 0,5", "values": "1 2"}, TableTextError, r"parameter 'times': entry 1 '0,5' is not a number"),
+    ({"kind": 1, "amplitud": 1.0}, ValueError, r"'amplitud': not parameters of Reference.fmu; expected amplitude, "),
+    ({"signal": "[1, 2]"}, ValueError, r"parameter 'signal': expected JSON"),
 ])
 def test_bad_typed_parameters_read_back_as_an_error_naming_them(parameters, error, message):
     with pytest.raises(error, match=message):
         reference_signal(parameters)
+
+
+def test_the_json_signal_of_archives_exported_before_typed_parameters_still_reads():
+    text = '{"kind": "multistep", "params": {"initial": 0.0, "times": [0.1, 0.2], "values": [1.0, 2.0]}}'
+    kind, params = reference_signal({"signal": text})
+    assert kind == "multistep" and make_signal(kind, params)(0.15) == 1.0 and make_signal(kind, params)(0.2) == 2.0
 
 
 def test_eyecosim_run_of_the_exported_file_reproduces_the_scenario(fmus, tmp_path):

@@ -8,6 +8,7 @@ text for a multistep or csv (`tables.table_text`); the rest keep their start val
 """
 from __future__ import annotations
 
+import json
 from typing import Mapping
 
 from orchestrator.cosim.config import Reference
@@ -33,9 +34,24 @@ def fmu_parameters(reference: Reference) -> dict[str, object]:
     return out
 
 
+_NAMES = frozenset({"kind", "channel", "deviation", "times", "values", *(name for name, *_ in REALS)})
+
+
 def reference_signal(parameters: Mapping[str, object]) -> tuple[str, dict[str, object]]:
     """``(kind, params)`` of a Reference.fmu instance's parameter values (start values where absent);
-    `ReferenceParameterError` or `TableTextError` (both ValueError) naming a bad one."""
+    `ReferenceParameterError` or `TableTextError` (both ValueError) naming a bad one. The String
+    ``signal`` of the Reference.fmu before typed parameters (JSON ``{"kind", "params"}``, in archives
+    exported then, with that FMU inside) is read as it was written."""
+    if set(parameters) == {"signal"}:
+        spec = json.loads(str(parameters["signal"]))
+        if not isinstance(spec, dict) or not isinstance(spec.get("params"), dict):
+            raise ValueError(f"parameter 'signal': expected JSON {{\"kind\": ..., \"params\": {{...}}}}; "
+                             f"got {str(parameters['signal'])[:80]!r}")
+        return str(spec.get("kind")), dict(spec["params"])
+    unknown = sorted(set(parameters) - _NAMES)
+    if unknown:
+        raise ValueError(f"{', '.join(repr(name) for name in unknown)}: not parameters of Reference.fmu; "
+                         f"expected {', '.join(sorted(_NAMES))}")
     typed: dict = {name: float(parameters.get(name, start)) for name, start, _unit, _what in REALS}
     typed.update(kind=int(parameters.get("kind", 1)), channel=int(parameters.get("channel", 1)),
                  deviation=bool(parameters.get("deviation", True)), times=[], values=[])
