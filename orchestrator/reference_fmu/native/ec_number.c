@@ -295,6 +295,11 @@ void ec_write_number(double x, char *buf, size_t n) {
         if ((c >= '0' && c <= '9') || c == '-' || c == '+' || c == 'e' || c == 'i' || c == 'n' || c == 'f') {
             buf[k++] = c;
             in_separator = 0;
+            if (c == 'e' && (raw[i + 1] == '+' || raw[i + 1] == '-')) {   /* exponent: at least 2 digits, */
+                size_t digits = strlen(raw + i + 2);                       /* no more (msvcrt writes 3) */
+                if (k + 1 < n) buf[k++] = raw[++i];
+                while (digits > 2 && raw[i + 1] == '0') { i++; digits--; }
+            }
         } else if (!in_separator) {
             buf[k++] = '.';
             in_separator = 1;
