@@ -136,6 +136,17 @@ def test_export_rejects_a_parameter_its_fmu_lacks(fmus, loop, tmp_path):
     assert not (tmp_path / "bad.ssp").exists()
 
 
+def test_export_refuses_a_non_finite_real_parameter_naming_it(fmus, tmp_path):
+    from orchestrator.cosim.config import FmuInstance
+
+    run = RunConfig(run_id="inf", fmus=(FmuInstance("sat", str(fmus["Saturation"]), {"lower1": -math.inf}),),
+                    connections=(), references=(), start_time=0.0, stop_time=0.01, step_size=1e-3)
+    with pytest.raises(SspError, match=r"FMU instance 'sat': parameter 'lower1' is -inf; an \.ssv holds finite "
+                                       r"numbers only"):
+        export_ssp(run, tmp_path / "inf.ssp", saturation_fmu=fmus["Saturation"], reference_fmu=fmus["Reference"])
+    assert not (tmp_path / "inf.ssp").exists()
+
+
 # ------------------------------------------------------------------------------------------------
 # running the exported file
 
