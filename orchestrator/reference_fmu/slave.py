@@ -16,7 +16,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from .fmi.slave_base import EyecosimSlave
 from .model.tables import TableTextError, read_table
-from .reference_formulas import KINDS, REALS, ReferenceParameterError, compile_signal
+from .reference_formulas import KINDS, REALS, TABULATED, ReferenceParameterError, compile_signal
 
 __all__ = ["EyecosimReference"]
 
@@ -59,7 +59,7 @@ class EyecosimReference(EyecosimSlave):
         """The signal of the current parameters (raises a named error if they cannot be evaluated)."""
         typed = {name: getattr(self, name) for name, _start, _unit, _what in REALS}
         typed.update(kind=self.kind, channel=self.channel, deviation=self.deviation, times=[], values=[])
-        if 1 <= self.kind <= len(KINDS) and KINDS[self.kind - 1] in ("multistep", "csv"):
+        if 1 <= self.kind <= len(KINDS) and KINDS[self.kind - 1] in TABULATED:
             typed["times"], typed["values"] = read_table("times", self.times), read_table("values", self.values)
         return compile_signal(typed)
 
