@@ -9,8 +9,9 @@ if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
   # gcc-mingw-w64-x86-64, gcc-aarch64-linux-gnu + libc6-dev-arm64-cross: the native FMUs' win64 and
   # aarch64-linux binaries (eyecosim build names a platform it skips); wine and qemu-user: the tests run
   # those binaries (tests/test_platforms.py).
+  # locales: tests/test_reference_semantics.py generates de_DE.UTF-8 (a comma-decimal locale) with localedef.
   packages=(libtbb12 build-essential gcc-mingw-w64-x86-64 gcc-aarch64-linux-gnu libc6-dev-arm64-cross wine
-            qemu-user)
+            qemu-user locales)
   missing=()
   for package in "${packages[@]}"; do
     dpkg -s "$package" >/dev/null 2>&1 || missing+=("$package")

@@ -10,10 +10,8 @@
 #define EC_MODEL_STATE_LAYOUT "reference v1: t0, h, k"
 
 typedef struct EcModel {
-    EcSignal signal;
-    int compiled;          /* signal holds compiled_text's signal */
-    int failed;            /* compiled_text failed to compile */
-    char *compiled_text;
+    EcSignal signal;       /* the parameters' signal once fixed */
+    int fixed;             /* fmi2ExitInitializationMode compiled the parameters into signal */
     double t0, h;
     long long k;
 } EcModel;
