@@ -8,6 +8,8 @@
  *   load K GUID NAME PATH     dlopen/LoadLibrary PATH (rest of the line), fmi2Instantiate (co-simulation)
  *   real K VR X               fmi2SetReal
  *   str K VR TEXT             fmi2SetString (TEXT: rest of the line)
+ *   int K VR N                fmi2SetInteger (N: a decimal integer)
+ *   bool K VR B               fmi2SetBoolean (B: 0 or 1)
  *   init K X                  fmi2SetupExperiment(start X), fmi2EnterInitializationMode, ...Exit...
  *   step K X H                fmi2DoStep(X, H, fmi2True)
  *   copy K VR K2 VR2          fmi2GetReal of K, fmi2SetReal of K2 (a connection)
@@ -41,6 +43,8 @@ typedef struct {
     fmi2SetRealTYPE *set_real;
     fmi2GetRealTYPE *get_real;
     fmi2SetStringTYPE *set_string;
+    fmi2SetIntegerTYPE *set_integer;
+    fmi2SetBooleanTYPE *set_boolean;
     fmi2DoStepTYPE *do_step;
     fmi2TerminateTYPE *terminate;
     fmi2FreeInstanceTYPE *free_instance;
@@ -131,6 +135,8 @@ static int load(int k, const char *guid, const char *name, const char *path) {
     RESOLVE(set_real, "fmi2SetReal")
     RESOLVE(get_real, "fmi2GetReal")
     RESOLVE(set_string, "fmi2SetString")
+    RESOLVE(set_integer, "fmi2SetInteger")
+    RESOLVE(set_boolean, "fmi2SetBoolean")
     RESOLVE(do_step, "fmi2DoStep")
     RESOLVE(terminate, "fmi2Terminate")
     RESOLVE(free_instance, "fmi2FreeInstance")
@@ -170,6 +176,19 @@ static int run(char *line) {
         if (sscanf(line + used, "%u %n", &vr, &more) != 1 || more == 0) return fail("bad str", line);
         strings[0] = line + used + more;
         report("fmi2SetString", k, slots[k].set_string(slots[k].c, &vr, 1, strings));
+    } else if (strcmp(command, "int") == 0 || strcmp(command, "bool") == 0) {
+        int number;
+        if (sscanf(line + used, "%u %d", &vr, &number) != 2) return fail("bad int/bool", line);
+        if (command[0] == 'i') {
+            fmi2Integer values[1];
+            values[0] = number;
+            report("fmi2SetInteger", k, slots[k].set_integer(slots[k].c, &vr, 1, values));
+        } else {
+            fmi2Boolean values[1];
+            if (number != 0 && number != 1) return fail("bad bool", line);
+            values[0] = number ? fmi2True : fmi2False;
+            report("fmi2SetBoolean", k, slots[k].set_boolean(slots[k].c, &vr, 1, values));
+        }
     } else if (strcmp(command, "init") == 0) {
         if (sscanf(line + used, "%16s", text) != 1 || parse_double(text, &x) != 0) return fail("bad init", line);
         report("fmi2SetupExperiment", k, slots[k].setup(slots[k].c, fmi2False, 0.0, x, fmi2False, 0.0));

@@ -80,6 +80,12 @@ class Script:
         assert "\n" not in text
         self.lines.append(f"str {slot} {vr} {text}")
 
+    def integer(self, slot: int, vr: int, value: int) -> None:
+        self.lines.append(f"int {slot} {vr} {int(value)}")
+
+    def boolean(self, slot: int, vr: int, value: bool) -> None:
+        self.lines.append(f"bool {slot} {vr} {1 if value else 0}")
+
     def init(self, slot: int, start: float = 0.0) -> None:
         self.lines.append(f"init {slot} {bits(start)}")
 

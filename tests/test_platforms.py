@@ -26,7 +26,6 @@ In CI (CI=true) a platform that cannot run is a failure, not a skip.
 """
 from __future__ import annotations
 
-import json
 import math
 import subprocess
 import zipfile
@@ -57,6 +56,7 @@ class Fmu:
         self.name = md.coSimulation.modelIdentifier
         self.guid = md.guid
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.types = {v.name: v.type for v in md.modelVariables}
         self.inputs = [v.name for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
         self.outputs = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
 
@@ -89,12 +89,28 @@ def _staircase(k: int, j: int) -> float:
     return 0.02 * (j + 1) * (((k // 40) + j) % 5 - 2)
 
 
-def _reference_signals() -> list[str]:
-    from orchestrator.cosim.references import validate_params
+def _reference_signals() -> list[dict[str, object]]:
+    """A cone and a sine as Reference.fmu's typed parameters."""
+    from orchestrator.cosim.config import Reference
+    from orchestrator.reference_fmu.parameters import fmu_parameters
 
-    cone = validate_params("cone", {"channel": "gamma", "half_angle_deg": 5.0, "period": 0.25})
-    sine = validate_params("sine", {"amplitude": 0.1, "frequency_hz": 7.0, "phase_deg": 30.0})
-    return [json.dumps({"kind": "cone", "params": cone}), json.dumps({"kind": "sine", "params": sine})]
+    cone = Reference(("ctrl", "r1"), "cone", {"channel": "gamma", "half_angle_deg": 5.0, "period": 0.25})
+    sine = Reference(("ctrl", "r1"), "sine", {"amplitude": 0.1, "frequency_hz": 7.0, "phase_deg": 30.0})
+    return [fmu_parameters(cone), fmu_parameters(sine)]
+
+
+def _set_parameters(script: Script, slot: int, fmu: "Fmu", parameters: dict[str, object]) -> None:
+    """Each of Reference.fmu's parameters by its variable's type."""
+    for name, value in parameters.items():
+        kind = fmu.types[name]
+        if kind == "Integer":
+            script.integer(slot, fmu.vr[name], int(value))
+        elif kind == "Boolean":
+            script.boolean(slot, fmu.vr[name], bool(value))
+        elif kind == "String":
+            script.string(slot, fmu.vr[name], str(value))
+        else:
+            script.real(slot, fmu.vr[name], float(value))
 
 
 EPS = 2.0 ** -52
@@ -107,7 +123,7 @@ def _open_loop(script: Script, fmu: Fmu, steps: int) -> None:
     for slot, signal in enumerate(instances):
         script.load(slot, fmu.guid, f"{fmu.name}{slot}", fmu.library(script.platform))
         if signal is not None:
-            script.string(slot, fmu.vr["signal"], signal)
+            _set_parameters(script, slot, fmu, signal)
         script.init(slot)
         label = f"open {fmu.name} {steps}"
         script.get(slot, [fmu.vr[o] for o in fmu.outputs], label)
@@ -128,7 +144,7 @@ def _closed_loop(script: Script, fmus: dict[str, Fmu], controller: str, steps: i
     slots = {"robot": 0, "ctrl": 1, "sat": 2, "ref": 3}
     for key, fmu in (("robot", robot), ("ctrl", ctrl), ("sat", sat), ("ref", ref)):
         script.load(slots[key], fmu.guid, key, fmu.library(script.platform))
-    script.string(slots["ref"], ref.vr["signal"], _reference_signals()[0])
+    _set_parameters(script, slots["ref"], ref, _reference_signals()[0])
     for limit in ("1", "2"):
         script.real(slots["sat"], sat.vr[f"lower{limit}"], -0.02)
         script.real(slots["sat"], sat.vr[f"upper{limit}"], 0.02)
