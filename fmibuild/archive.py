@@ -34,6 +34,7 @@ from xml.etree import ElementTree as ET
 from xml.parsers import expat
 
 from .binary_exports import export_finding
+from .errors import FmuBuildError
 
 __all__ = [
     "DEFAULT_MAX_FMU_BYTES",
@@ -310,6 +311,27 @@ def _guid_finding(guid: str, binary_name: str, binary: bytes) -> str | None:
             f"holds {shown} (built from another model description?)")
 
 
+def _variable_table_finding(root) -> str | None:
+    """For our native FMUs (their GUID is the hash of the variable table compiled into the binary): a
+    model description whose variables no longer give its GUID, e.g. value references swapped after the
+    build, which the binary would otherwise serve silently under the wrong names."""
+    from .native.build import GENERATION_TOOL
+    from .native.guid import element_guid
+
+    if root.get("generationTool") != GENERATION_TOOL:
+        return None
+    try:
+        computed = element_guid(root)
+    except FmuBuildError as exc:
+        return str(exc)
+    declared = root.get("guid", "")
+    if computed == declared.strip("{}").lower():
+        return None
+    return (f"{MODEL_DESCRIPTION}'s variables (names, value references, types, causalities) give the GUID "
+            f"'{computed}', not the declared '{declared}': the model description was changed after the "
+            "build, so the binary would serve its variables under other names")
+
+
 # ---- the checker -----------------------------------------------------------------------------------
 
 def inspect_fmu(path: str | os.PathLike, *, max_bytes: int | None = None) -> ArchiveReport:
@@ -386,7 +408,8 @@ def _inspect(archive: zipfile.ZipFile, limit: int) -> ArchiveReport:
     elif seen[member_path(binary)] == 1:
         try:
             data = read_member(archive, archive.getinfo(binary), limit)
-            problems = [export_finding(binary, data, root), _guid_finding(root.get("guid", ""), binary, data)]
+            problems = [export_finding(binary, data, root), _guid_finding(root.get("guid", ""), binary, data),
+                        _variable_table_finding(root)]
         except UnsafeArchive as exc:
             problems = [str(exc)]
         findings.extend(problem for problem in problems if problem)

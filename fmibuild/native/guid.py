@@ -12,7 +12,7 @@ from xml.etree import ElementTree
 from ..errors import FmuBuildError
 from ..runtime.identity import variable_table_guid
 
-__all__ = ["description_guid", "variable_rows"]
+__all__ = ["description_guid", "element_guid", "variable_rows"]
 
 _TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 
@@ -23,6 +23,10 @@ def variable_rows(xml_bytes: bytes, where: str = "modelDescription.xml") -> list
         root = ElementTree.fromstring(xml_bytes)
     except ElementTree.ParseError as exc:
         raise FmuBuildError(f"{where}: not well-formed XML: {exc}") from exc
+    return _rows(root, where)
+
+
+def _rows(root: ElementTree.Element, where: str) -> list[tuple[str, int, str, str, str]]:
     variables = root.find("ModelVariables")
     if variables is None:
         raise FmuBuildError(f"{where}: no ModelVariables element")
@@ -43,5 +47,9 @@ def variable_rows(xml_bytes: bytes, where: str = "modelDescription.xml") -> list
 
 def description_guid(xml_bytes: bytes, where: str = "modelDescription.xml") -> str:
     """The variable-table GUID of a model description (its modelName and ModelVariables)."""
-    root = ElementTree.fromstring(xml_bytes)
-    return variable_table_guid(root.get("modelName", ""), variable_rows(xml_bytes, where))
+    return element_guid(ElementTree.fromstring(xml_bytes), where)
+
+
+def element_guid(root: ElementTree.Element, where: str = "modelDescription.xml") -> str:
+    """`description_guid` of an already parsed model description (its root element)."""
+    return variable_table_guid(root.get("modelName", ""), _rows(root, where))
