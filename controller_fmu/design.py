@@ -27,15 +27,15 @@ import numpy as np
 
 from .dk import DKResult, dk_iteration, scaled_plant
 from .hinf import DigitalController, MixedSensitivityDesign, augmented_plant, design_hinf, digital_controller
-from .loops import StateSpaceData, step_metrics
+from .loops import StateSpaceData, as_ss, freqresp, step_metrics
 from .names import CONTROLLER_NAMES, PRESETS
 from .mu import analyse_controller
 from .printed import PAPER_CLAIMS, PrintedAnalysis, analyse_printed
 from .problem import DesignProblem, SynthesisError
-from .reduction import (best_tuned_reduction, fast_modes, hankel_singular_values, modal_realization,
-                        residualize_fast_modes)
+from .reduction import fast_modes, hankel_singular_values, modal_realization, residualize_fast_modes
 from .runtime.spec import PID_GAINS
 from .sampled import DESIGN_SAMPLE_TIME, nyquist_frequency, sampled_rp_mu
+from .tuning import best_tuned_reduction, tuning_peak
 from .weights import effort_weight, performance_weight
 
 __all__ = [
@@ -68,6 +68,8 @@ class DesignSettings:
     max_dk_iterations: int = 8
     reduced_order: int = 4
     tune_evaluations: int = 1500
+    #: Nelder-Mead budget of the order-4 tuning for max(continuous, sampled) RP mu (tuning.best_tuned_reduction)
+    sampled_tune_evaluations: int = 4000
     #: the sample time [s] of the loop the controllers run in: no shipped mode above pi/sample_time
     sample_time: float = DESIGN_SAMPLE_TIME
 
@@ -149,8 +151,9 @@ def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDe
 
     Every LTI controller shipped has all its modes below pi/h (h = ``settings.sample_time``): the H-inf
     and full mu controllers are the K steps a little above the optimal gamma (`hinf.digital_controller`),
-    the order-4 mu controller is reduced from those and tuned for the continuous RP mu with its poles and
-    zeros below pi/h (docs/design.md).
+    the order-4 mu controller is reduced from those and tuned for the larger of the continuous and the
+    sampled-loop (ZOH at h) RP mu, with its poles and zeros below pi/h and every loop stable, continuous
+    and sampled (docs/design.md).
     """
     settings = settings or DesignSettings()
     h = settings.sample_time
@@ -172,21 +175,22 @@ def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDe
         band = (REDUCED_ROOT_BAND_LOW, nyquist * (1 - 1e-6))
         candidate, tuned, tuned_peak = best_tuned_reduction(
             channel, [d.K if d is not None else None for d in digital], order=settings.reduced_order,
-            max_evaluations=settings.tune_evaluations, root_band=band)
+            max_evaluations=settings.tune_evaluations, root_band=band, sample_time=h,
+            sampled_evaluations=settings.sampled_tune_evaluations)
         # the untuned candidate may carry a mode above pi/h (truncation keeps what it keeps): remove it
         untuned = residualize_fast_modes(candidate.K, nyquist)
-        untuned_analysis = analyse_controller(channel, untuned)
-        # keep the tuned controller only if it is better and stable with every model
-        tuned_analysis = analyse_controller(channel, tuned)
-        better = tuned_analysis.all_stable and (tuned_peak < untuned_analysis.peak_mu
-                                                or not untuned_analysis.all_stable)
+        untuned_peak, untuned_stable = tuning_peak(channel, untuned, sample_time=h)
+        # keep the tuned controller only if it is better (continuous and sampled) and stable in both loops
+        tuned_stable = tuning_peak(channel, tuned, sample_time=h)[1]
+        better = tuned_stable and (tuned_peak < untuned_peak or not untuned_stable)
         chosen = tuned if better else untuned
         if fast_modes(chosen, nyquist).size:
             raise SynthesisError(f"channel {channel.name!r}: the order-{settings.reduced_order} mu controller has "
                                  f"modes above pi/h = {nyquist:.6g} rad/s")
         hsv = hankel_singular_values(best_digital.K)
-        source = {"iterate": candidate.source_iterate, "method": candidate.method, "tuned": chosen is tuned}
-        return chosen, source, untuned_analysis.peak_mu, hsv
+        source = {"iterate": candidate.source_iterate, "method": candidate.method, "tuned": chosen is tuned,
+                  "criterion": "max(continuous, sampled ZOH at h) RP mu", "sample_time": h}
+        return chosen, source, untuned_peak, hsv
 
     reduced, reduced_from, untuned_peak, hsv = _timed(times, "reduction", reduce)
     printed = _timed(times, "printed", lambda: analyse_printed(channel))
@@ -229,6 +233,7 @@ def _round(value: float, digits: int = 12) -> float:
 def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN_SAMPLE_TIME) -> dict[str, Any]:
     controllers = _controllers(design)
     rp_sampled: dict[str, float] = {}
+    sampled_peak: dict[str, dict[str, float]] = {}
     stable_sampled: dict[str, bool] = {}
     pole_max: dict[str, float] = {}
     rp: dict[str, float] = {}
@@ -246,6 +251,7 @@ def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN
         nominal[name] = _round(analysis.nominal_performance)
         stable[name] = bool(analysis.all_stable)
         sampled = sampled_rp_mu(channel, K, sample_time)
+        sampled_peak[name] = _sampled_peak_terms(channel, K, sampled)
         rp_sampled[name] = _round(sampled.peak_mu)
         stable_sampled[name] = bool(sampled.all_stable)
         poles = np.linalg.eigvals(K.A) if K.order else np.zeros(0)
@@ -287,6 +293,7 @@ def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN
         },
         "rp_peak_mu": rp,
         "rp_peak_mu_sampled": rp_sampled,
+        "sampled_peak": sampled_peak,
         "stable_with_all_models_sampled": stable_sampled,
         "max_pole_magnitude": pole_max,
         "nyquist_frequency": _round(nyquist_frequency(sample_time)),
@@ -312,6 +319,24 @@ def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN
     return summary
 
 
+def _sampled_peak_terms(channel, K, sampled) -> dict[str, float]:
+    """Where the sampled RP mu peaks and what makes it (|W T_d|, |W_s S_d|, alpha |K_d S_d|, |S_d|), and
+    the controller's effort: |K_d(e^{j pi})| = |K_d(-1)| (its gain at pi/h in the ZOH loop) and
+    u(0+)/r = D, the first command per radian of a step from rest (e(0+) = r, y is continuous)."""
+    from .sampled import discrete_freqresp, zoh
+
+    w = np.array([sampled.peak_frequency, nyquist_frequency(sampled.h)])
+    g = discrete_freqresp(zoh(channel.G, sampled.h), w, sampled.h)
+    k = discrete_freqresp(zoh(K, sampled.h), w, sampled.h)
+    sens = 1.0 / (1.0 + g[0] * k[0])
+    weight, ws = (complex(freqresp(sys, w[:1])[0, 0, 0]) for sys in (channel.W, performance_weight(sampled.a)))
+    return {"omega": _round(w[0]), "robust": _round(abs(weight * g[0] * k[0] * sens)),
+            "performance": _round(abs(ws * sens)), "effort": _round(abs(channel.alpha * k[0] * sens)),
+            "sensitivity": _round(abs(sens)), "k_at_nyquist": _round(abs(k[1])),
+            "k_continuous_at_nyquist": _round(abs(freqresp(K, w[1:])[0, 0, 0])),
+            "first_command_per_rad": _round(float(as_ss(K).D[0, 0]))}
+
+
 def _digital_summary(digital: DigitalController) -> dict[str, Any]:
     """How a shipped K step was made fit for the sampled loop (gamma above the optimum, modes removed)."""
     return {"gamma": _round(digital.gamma), "gamma_above_optimum": _round(digital.ladder_step),
@@ -320,8 +345,14 @@ def _digital_summary(digital: DigitalController) -> dict[str, Any]:
             "order": int(digital.K.order)}
 
 
+#: How every shipped controller is meant to be discretized (and is, by the controller FMUs' runtime):
+#: the design's sampled-loop numbers are computed for exactly this (docs/design.md, "Which discretization").
+DISCRETIZATION = "zoh"
+
+
 def _spec_design(name: str, channel, design: ChannelDesign) -> dict[str, Any]:
-    base = {"a": channel.a_mu, "alpha": channel.alpha, "W": _tf_json(channel.W), "G": _tf_json(channel.G)}
+    base = {"a": channel.a_mu, "alpha": channel.alpha, "W": _tf_json(channel.W), "G": _tf_json(channel.G),
+            "discretization": DISCRETIZATION}
     if name == "Hinf":
         return {**base, "a": channel.a_hinf, "gamma": _round(design.hinf.gamma), "wt_peak": _round(design.hinf.wt_peak),
                 "gamma_shipped": _round(design.hinf_digital.gamma)}
@@ -349,8 +380,8 @@ METHODS = {
             "just above the optimum whose controller has every mode below pi/h",
     "MuFull": "mu-synthesis by D-K iteration (full order), last K step just above its optimal gamma so that "
               "every mode is below pi/h",
-    "MuReduced": "mu-synthesis D-K, balanced reduction to order 4, order-4 parameters tuned for peak mu with "
-                 "poles and zeros below pi/h",
+    "MuReduced": "mu-synthesis D-K, balanced reduction to order 4, order-4 parameters tuned for the larger of "
+                 "the continuous and the 1 kHz sampled-loop (exact ZOH) peak RP mu, poles and zeros below pi/h",
     "MuPaper": "the paper's printed reduced mu controllers (Eq. 15-16)",
     "PID": "PID tuned for step IAE within the reduced mu controller's Ms and effort budget and ||WT|| <= 1 "
            "(controller_fmu.pid_tuning)",

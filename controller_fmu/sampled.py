@@ -33,6 +33,9 @@ __all__ = [
     "sampled_is_stable",
     "SampledMuAnalysis",
     "sampled_rp_mu",
+    "SampledRpMuGrid",
+    "bilinear_matrix",
+    "SampledLoopFamily",
 ]
 
 #: The sample time [s] the controllers are designed for: the paper scenarios' 1 kHz loop.
@@ -143,3 +146,64 @@ def sampled_rp_mu(channel: ChannelProblem, K, h: float = DESIGN_SAMPLE_TIME, a: 
         nominal_stable=_discrete_loop_stable(Gd, Kd),
         perturbed_stable=tuple(_discrete_loop_stable(zoh(Gp, h), Kd) for Gp in channel.perturbed),
     )
+
+
+class SampledRpMuGrid:
+    """The sampled loop's RP mu on a fixed grid for any K_d(e^{jwh}) there, with G_d and the weights
+    evaluated once (the order-4 tuning evaluates it for thousands of controllers; `mu.RpMuGrid` is
+    the continuous twin)."""
+
+    def __init__(self, channel: ChannelProblem, a: float, h: float, grid: np.ndarray):
+        h = _check_h(h)
+        grid = np.asarray(grid, dtype=float)
+        if grid.size and np.max(grid) > nyquist_frequency(h) * (1 + 1e-12):
+            raise SynthesisError(f"channel {channel.name!r}: sampled mu grid reaches {np.max(grid):.6g} rad/s, "
+                                 f"above the Nyquist frequency pi/h = {nyquist_frequency(h):.6g} rad/s")
+        self.h = h
+        self.z = np.exp(1j * grid * h)
+        self.g = discrete_freqresp(zoh(channel.G, h), grid, h)
+        self.w = freqresp(channel.W, grid)[:, 0, 0]
+        self.ws = freqresp(performance_weight(a), grid)[:, 0, 0]
+        self.wu = freqresp(effort_weight(channel.alpha), grid)[:, 0, 0]
+
+    def curve(self, k: np.ndarray) -> np.ndarray:
+        """mu_d(w) = |W T_d| + sqrt(|W_s S_d|^2 + |W_u K_d S_d|^2) for K_d(e^{jwh}) = ``k`` on the grid."""
+        sens = 1.0 / (1.0 + self.g * k)
+        return np.abs(self.w * self.g * k * sens) + np.sqrt(np.abs(self.ws * sens) ** 2 + np.abs(self.wu * k * sens) ** 2)
+
+
+def bilinear_matrix(degree: int) -> np.ndarray:
+    """M with M @ p = the coefficients of q(w) = (1 - w)^n p((1 + w)/(1 - w)), n = ``degree`` (both highest
+    power first): p has every root in |z| < 1 exactly when q has every root in Re w < 0 (and q's
+    leading coefficient, p(-1) up to sign, is nonzero)."""
+    n = int(degree)
+    M = np.zeros((n + 1, n + 1))
+    for k in range(n + 1):  # p's coefficient of z^k is p[n - k]
+        M[:, n - k] = np.convolve(np.poly(np.full(k, -1.0)) if k else [1.0],
+                                  np.poly(np.full(n - k, 1.0)) * (-1.0) ** (n - k) if n - k else [1.0])
+    return M
+
+
+class SampledLoopFamily:
+    """Stability of the sampled loops of many plants (ZOH at step h) with one discrete controller
+    num_d(z)/den_d(z) of degree <= ``controller_degree``: the characteristic polynomials in z
+    (`loops.LoopFamily` on the plants' discrete polynomials), mapped by `bilinear_matrix` to w and
+    checked by Routh's test, all plants at once."""
+
+    def __init__(self, plants, h: float, controller_degree: int):
+        from .loops import LoopFamily
+
+        polys = []
+        for G in plants:
+            Gd = zoh(G, h)
+            den = np.real(np.poly(Gd.A))
+            num = np.real(np.poly(Gd.A - Gd.B @ Gd.C)) + (float(Gd.D[0, 0]) - 1.0) * den
+            polys.append((num, den))
+        self.family = LoopFamily(polys, controller_degree)
+        self.bilinear = bilinear_matrix(self.family.rows - 1)
+
+    def stable(self, num: np.ndarray, den: np.ndarray) -> bool:
+        """True when every sampled closed-loop pole of every plant lies strictly inside |z| = 1."""
+        from .loops import hurwitz_stable
+
+        return bool(np.all(hurwitz_stable(self.family.coefficients(num, den) @ self.bilinear.T)))

@@ -9,7 +9,7 @@ from controller_fmu.loops import as_ss
 from controller_fmu.mu import analyse_controller
 from controller_fmu.printed import printed_controller
 from controller_fmu.problem import paper_problem
-from controller_fmu.reduction import _zpk_of, tune_reduced
+from controller_fmu.tuning import _zpk_of, tune_reduced
 
 PAPER = paper_problem()
 NYQUIST = math.pi / 1e-3

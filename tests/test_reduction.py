@@ -10,8 +10,8 @@ from controller_fmu.reduction import (
     balanced_reduction,
     hankel_singular_values,
     modal_realization,
-    tune_reduced,
 )
+from controller_fmu.tuning import tune_reduced
 from controller_fmu.spec import read_spec
 from design_run import paper_design, uncertainty_set_members
 from tolerances import freqresp_error, hsv_error, tf_error
@@ -167,7 +167,7 @@ def test_loop_family_stability_with_margin_and_pole_real_parts():
 
 def test_tuning_parametrization_gives_the_controller_it_decodes(run):
     # the tuning evaluates K from real factors; the shipped K comes from the decoded roots: same K
-    from controller_fmu.reduction import _ZpkParameters, _zpk_of
+    from controller_fmu.tuning import _ZpkParameters, _zpk_of
 
     ch = run.problem.channels[0]
     K = as_ss(_channel_system(run.folder / "MuReduced.json", "phi"))
