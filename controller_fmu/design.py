@@ -27,14 +27,14 @@ import numpy as np
 
 from .dk import DKResult, dk_iteration, scaled_plant
 from .hinf import DigitalController, MixedSensitivityDesign, augmented_plant, design_hinf, digital_controller
-from .loops import StateSpaceData, as_ss, freqresp, step_metrics
+from .loops import StateSpaceData, step_metrics
 from .names import CONTROLLER_NAMES, PRESETS
 from .mu import analyse_controller
 from .printed import PAPER_CLAIMS, PrintedAnalysis, analyse_printed
 from .problem import DesignProblem, SynthesisError
 from .reduction import fast_modes, hankel_singular_values, modal_realization, residualize_fast_modes
 from .runtime.spec import PID_GAINS
-from .sampled import DESIGN_SAMPLE_TIME, nyquist_frequency, sampled_rp_mu
+from .sampled import DESIGN_SAMPLE_TIME, nyquist_frequency, sampled_peak_terms, sampled_rp_mu
 from .tuning import best_tuned_reduction, tuning_peak
 from .weights import effort_weight, performance_weight
 
@@ -69,7 +69,7 @@ class DesignSettings:
     reduced_order: int = 4
     tune_evaluations: int = 1500
     #: Nelder-Mead budget of the order-4 tuning for max(continuous, sampled) RP mu (tuning.best_tuned_reduction)
-    sampled_tune_evaluations: int = 4000
+    sampled_tune_evaluations: int = 2000
     #: the sample time [s] of the loop the controllers run in: no shipped mode above pi/sample_time
     sample_time: float = DESIGN_SAMPLE_TIME
 
@@ -251,7 +251,7 @@ def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN
         nominal[name] = _round(analysis.nominal_performance)
         stable[name] = bool(analysis.all_stable)
         sampled = sampled_rp_mu(channel, K, sample_time)
-        sampled_peak[name] = _sampled_peak_terms(channel, K, sampled)
+        sampled_peak[name] = {k: _round(v) for k, v in sampled_peak_terms(channel, K, sampled).items()}
         rp_sampled[name] = _round(sampled.peak_mu)
         stable_sampled[name] = bool(sampled.all_stable)
         poles = np.linalg.eigvals(K.A) if K.order else np.zeros(0)
@@ -317,24 +317,6 @@ def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN
                           **{k: _round(getattr(design.pid, k)) for k in ("iae", "ms", "effort_norm")}}
         summary["pid"]["rule"] = {k: (_round(v) if isinstance(v, float) else v) for k, v in design.pid_rule.items()}
     return summary
-
-
-def _sampled_peak_terms(channel, K, sampled) -> dict[str, float]:
-    """Where the sampled RP mu peaks and what makes it (|W T_d|, |W_s S_d|, alpha |K_d S_d|, |S_d|), and
-    the controller's effort: |K_d(e^{j pi})| = |K_d(-1)| (its gain at pi/h in the ZOH loop) and
-    u(0+)/r = D, the first command per radian of a step from rest (e(0+) = r, y is continuous)."""
-    from .sampled import discrete_freqresp, zoh
-
-    w = np.array([sampled.peak_frequency, nyquist_frequency(sampled.h)])
-    g = discrete_freqresp(zoh(channel.G, sampled.h), w, sampled.h)
-    k = discrete_freqresp(zoh(K, sampled.h), w, sampled.h)
-    sens = 1.0 / (1.0 + g[0] * k[0])
-    weight, ws = (complex(freqresp(sys, w[:1])[0, 0, 0]) for sys in (channel.W, performance_weight(sampled.a)))
-    return {"omega": _round(w[0]), "robust": _round(abs(weight * g[0] * k[0] * sens)),
-            "performance": _round(abs(ws * sens)), "effort": _round(abs(channel.alpha * k[0] * sens)),
-            "sensitivity": _round(abs(sens)), "k_at_nyquist": _round(abs(k[1])),
-            "k_continuous_at_nyquist": _round(abs(freqresp(K, w[1:])[0, 0, 0])),
-            "first_command_per_rad": _round(float(as_ss(K).D[0, 0]))}
 
 
 def _digital_summary(digital: DigitalController) -> dict[str, Any]:

@@ -33,8 +33,8 @@ __all__ = [
     "sampled_is_stable",
     "SampledMuAnalysis",
     "sampled_rp_mu",
+    "sampled_peak_terms",
     "SampledRpMuGrid",
-    "bilinear_matrix",
     "SampledLoopFamily",
 ]
 
@@ -148,6 +148,26 @@ def sampled_rp_mu(channel: ChannelProblem, K, h: float = DESIGN_SAMPLE_TIME, a: 
     )
 
 
+def sampled_peak_terms(channel: ChannelProblem, K, analysis: SampledMuAnalysis) -> dict[str, float]:
+    """What makes the sampled RP mu at its peak, and the controller's effort there and at pi/h.
+
+    ``omega`` (the peak), the terms |W T_d| (``robust``), |W_s S_d| (``performance``) and
+    alpha |K_d S_d| (``effort``), |S_d| (``sensitivity``); |K_d(e^{j pi})| = |K_d(-1)| (``k_at_nyquist``,
+    the ZOH controller's gain at pi/h), |K(j pi/h)| (``k_continuous_at_nyquist``) and the direct
+    feedthrough D = u(0+)/r, the first command per radian of a step from rest (``first_command_per_rad``).
+    """
+    h = analysis.h
+    w = np.array([analysis.peak_frequency, nyquist_frequency(h)])
+    g = discrete_freqresp(zoh(channel.G, h), w, h)
+    k = discrete_freqresp(zoh(K, h), w, h)
+    sens = 1.0 / (1.0 + g[0] * k[0])
+    weight, ws = (complex(freqresp(sys, w[:1])[0, 0, 0]) for sys in (channel.W, performance_weight(analysis.a)))
+    return {"omega": float(w[0]), "robust": abs(weight * g[0] * k[0] * sens), "performance": abs(ws * sens),
+            "effort": abs(channel.alpha * k[0] * sens), "sensitivity": abs(sens), "k_at_nyquist": abs(k[1]),
+            "k_continuous_at_nyquist": abs(complex(freqresp(K, w[1:])[0, 0, 0])),
+            "first_command_per_rad": float(as_ss(K).D[0, 0])}
+
+
 class SampledRpMuGrid:
     """The sampled loop's RP mu on a fixed grid for any K_d(e^{jwh}) there, with G_d and the weights
     evaluated once (the order-4 tuning evaluates it for thousands of controllers; `mu.RpMuGrid` is
@@ -160,7 +180,7 @@ class SampledRpMuGrid:
             raise SynthesisError(f"channel {channel.name!r}: sampled mu grid reaches {np.max(grid):.6g} rad/s, "
                                  f"above the Nyquist frequency pi/h = {nyquist_frequency(h):.6g} rad/s")
         self.h = h
-        self.z = np.exp(1j * grid * h)
+        self.zeta = np.expm1(1j * grid * h)  # z - 1 at z = e^{jwh}, without cancellation near z = 1
         self.g = discrete_freqresp(zoh(channel.G, h), grid, h)
         self.w = freqresp(channel.W, grid)[:, 0, 0]
         self.ws = freqresp(performance_weight(a), grid)[:, 0, 0]
@@ -172,38 +192,31 @@ class SampledRpMuGrid:
         return np.abs(self.w * self.g * k * sens) + np.sqrt(np.abs(self.ws * sens) ** 2 + np.abs(self.wu * k * sens) ** 2)
 
 
-def bilinear_matrix(degree: int) -> np.ndarray:
-    """M with M @ p = the coefficients of q(w) = (1 - w)^n p((1 + w)/(1 - w)), n = ``degree`` (both highest
-    power first): p has every root in |z| < 1 exactly when q has every root in Re w < 0 (and q's
-    leading coefficient, p(-1) up to sign, is nonzero)."""
-    n = int(degree)
-    M = np.zeros((n + 1, n + 1))
-    for k in range(n + 1):  # p's coefficient of z^k is p[n - k]
-        M[:, n - k] = np.convolve(np.poly(np.full(k, -1.0)) if k else [1.0],
-                                  np.poly(np.full(n - k, 1.0)) * (-1.0) ** (n - k) if n - k else [1.0])
-    return M
-
-
 class SampledLoopFamily:
-    """Stability of the sampled loops of many plants (ZOH at step h) with one discrete controller
-    num_d(z)/den_d(z) of degree <= ``controller_degree``: the characteristic polynomials in z
-    (`loops.LoopFamily` on the plants' discrete polynomials), mapped by `bilinear_matrix` to w and
-    checked by Routh's test, all plants at once."""
+    """Stability of the sampled loops of many plants (each ZOH at step h) with one discrete controller
+    (Ad, Bd, C, D): every closed-loop state matrix [[A_g - B_g D C_g, B_g C], [-Bd C_g, Ad]] at once,
+    one batched eigenvalue call per plant order."""
 
-    def __init__(self, plants, h: float, controller_degree: int):
-        from .loops import LoopFamily
-
-        polys = []
+    def __init__(self, plants, h: float):
+        groups: dict[int, list[StateSpaceData]] = {}
         for G in plants:
             Gd = zoh(G, h)
-            den = np.real(np.poly(Gd.A))
-            num = np.real(np.poly(Gd.A - Gd.B @ Gd.C)) + (float(Gd.D[0, 0]) - 1.0) * den
-            polys.append((num, den))
-        self.family = LoopFamily(polys, controller_degree)
-        self.bilinear = bilinear_matrix(self.family.rows - 1)
+            if np.any(Gd.D != 0):
+                raise SynthesisError("SampledLoopFamily: a plant with a direct feedthrough (expected strictly proper)")
+            groups.setdefault(Gd.order, []).append(Gd)
+        self.groups = [(np.stack([g.A for g in gs]), np.stack([g.B for g in gs]), np.stack([g.C for g in gs]))
+                       for gs in groups.values()]
 
-    def stable(self, num: np.ndarray, den: np.ndarray) -> bool:
+    def stable(self, Ad: np.ndarray, Bd: np.ndarray, C: np.ndarray, D: float) -> bool:
         """True when every sampled closed-loop pole of every plant lies strictly inside |z| = 1."""
-        from .loops import hurwitz_stable
-
-        return bool(np.all(hurwitz_stable(self.family.coefficients(num, den) @ self.bilinear.T)))
+        n = Ad.shape[0]
+        for A, B, Cg in self.groups:
+            count, m = A.shape[0], A.shape[1]
+            M = np.zeros((count, m + n, m + n))
+            M[:, :m, :m] = A - D * B @ Cg
+            M[:, :m, m:] = B @ C[None]
+            M[:, m:, :m] = -Bd[None] @ Cg
+            M[:, m:, m:] = Ad
+            if not np.all(np.abs(np.linalg.eigvals(M)) < 1.0):
+                return False
+        return True

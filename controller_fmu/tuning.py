@@ -28,7 +28,8 @@ __all__ = [
     "ROOT_MAGNITUDE_BAND",
     "SAMPLED_TUNING_LOW",
     "ZpkController",
-    "zoh_polynomials",
+    "zoh_realization",
+    "zoh_response",
     "tune_reduced",
     "tuning_peak",
     "best_tuned_reduction",
@@ -218,70 +219,58 @@ class _ZpkParameters:
 _REJECTED = 1e6
 
 
-def _small_expm(M: np.ndarray) -> np.ndarray:
-    """e^M of a small matrix by scaling and squaring with an order-16 Taylor series (after scaling,
-    ||M||_1 <= 1/2: truncation error <= 2^-17/17! < 1e-19). scipy's expm spends ~2 ms of set-up on a
-    5 x 5 matrix; this takes ~30 us, which matters for the thousands of tuning steps."""
+def _expm_minus_identity(M: np.ndarray) -> np.ndarray:
+    """e^M - I of a small matrix, without forming e^M (whose identity part would swamp the small
+    entries of a slow mode): order-16 Taylor series of (e^X - I) for X = M / 2^s with ||X||_1 <= 1/2
+    (truncation <= 2^-17/17! < 1e-19), then s times E -> 2E + E^2 (the squaring of I + E). scipy's
+    expm spends ~2 ms of set-up on a 5 x 5 matrix; this takes ~30 us, for thousands of tuning steps."""
     norm = float(np.max(np.sum(np.abs(M), axis=0))) if M.size else 0.0
     squarings = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
     X = M / (2.0 ** squarings)
-    term = np.eye(M.shape[0])
-    out = term.copy()
-    for k in range(1, 17):
+    term = X.copy()
+    out = X.copy()
+    for k in range(2, 17):
         term = term @ X / k
         out += term
     for _ in range(squarings):
-        out = out @ out
+        out = 2.0 * out + out @ out
     return out
 
 
-def _characteristic_polynomial(A: np.ndarray) -> np.ndarray:
-    """det(zI - A), highest power first, by Faddeev-LeVerrier (exact in exact arithmetic; for the
-    order <= 6, well-scaled matrices here as accurate as np.poly, and no eigenvalue solve)."""
-    n = A.shape[0]
-    coeffs = np.zeros(n + 1)
-    coeffs[0] = 1.0
-    M = np.zeros_like(A)
-    eye = np.eye(n)
-    for k in range(1, n + 1):
-        M = A @ M + coeffs[k - 1] * eye
-        coeffs[k] = -np.trace(A @ M) / k
-    return coeffs
-
-
-def zoh_polynomials(factors, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """(num_d, den_d) in z, highest power first, of the exact ZOH at step ``h`` of the controller given
-    by `_ZpkParameters.factors` (gain, zero factors, pole factors).
+def zoh_realization(factors, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """(Ad - I, Bd, C, D) of the exact ZOH at step ``h`` of the controller given by
+    `_ZpkParameters.factors` (gain, zero factors, pole factors): K_d(z) = D + C ((z - 1) I - (Ad - I))^-1 Bd.
 
     The realization is the companion form in sigma = s h (roots times h, magnitudes <= pi for a band
-    below pi/h: well scaled), [Ad Bd; 0 1] = expm([A B; 0 0]); den_d = prod(z - e^{p h}) exactly from
-    the poles, and num_d = det(zI - Ad + Bd C) + (D - 1) den_d (the matrix determinant lemma).
+    below pi/h: well scaled); [Ad - I, Bd] from `_expm_minus_identity` of [A B; 0 0]. Ad - I, not Ad:
+    the slow modes (e^{p h} within 1e-6 of 1) and the loop's frequencies (|z - 1| = w h) sit near
+    z = 1, where I + (Ad - I) would round the small entries away. (Polynomial coefficients, in z or in
+    z - 1, lose up to six digits here: their small trailing coefficients carry absolute rounding.)
     """
     gain, (zero_reals, zero_pairs), (pole_reals, pole_pairs) = factors
     n_zeros, n_poles = len(zero_reals) + 2 * len(zero_pairs), len(pole_reals) + 2 * len(pole_pairs)
     scaled = lambda reals, pairs: ([r * h for r in reals], [(b * h, c * h * h) for b, c in pairs])  # noqa: E731
     num = gain * h ** (n_poles - n_zeros) * _RootCodec.polynomial(scaled(zero_reals, zero_pairs))
     den = _RootCodec.polynomial(scaled(pole_reals, pole_pairs))
-    den_d = np.array([1.0])
-    for r in pole_reals:
-        den_d = np.convolve(den_d, [1.0, -math.exp(r * h)])
-    for b, c in pole_pairs:
-        sigma, omega2 = -0.5 * b * h, (c - 0.25 * b * b) * h * h
-        radius = math.exp(sigma)
-        twice_re = 2.0 * radius * (math.cos(math.sqrt(omega2)) if omega2 >= 0 else math.cosh(math.sqrt(-omega2)))
-        den_d = np.convolve(den_d, [1.0, -twice_re, radius * radius])
-    if n_poles == 0:
-        return np.atleast_1d(num).astype(float), den_d
     num = np.concatenate([np.zeros(n_poles + 1 - num.size), num])
     d = float(num[0])
     block = np.zeros((n_poles + 1, n_poles + 1))
     block[0, :n_poles] = -den[1:]
     block[1:n_poles, :n_poles - 1] = np.eye(n_poles - 1)
     block[0, n_poles] = 1.0
-    phi = _small_expm(block)
-    Ad, Bd, C = phi[:n_poles, :n_poles], phi[:n_poles, n_poles:], (num[1:] - d * den[1:])[None, :]
-    num_d = _characteristic_polynomial(Ad - Bd @ C) + (d - 1.0) * den_d
-    return num_d, den_d
+    phi = _expm_minus_identity(block)  # [Ad - I, Bd; 0, 0]
+    return phi[:n_poles, :n_poles], phi[:n_poles, n_poles:], num[1:] - d * den[1:], d
+
+
+def zoh_response(realization, zeta: np.ndarray) -> np.ndarray:
+    """K_d at z = 1 + ``zeta`` of a `zoh_realization` (batched solves: no polynomial in z is formed)."""
+    E, Bd, C, d = realization
+    n = E.shape[0]
+    if n == 0:
+        return np.full(zeta.shape, d, dtype=complex)
+    lhs = zeta[:, None, None] * np.eye(n)[None] - E[None]
+    sol = np.linalg.solve(lhs, np.broadcast_to(Bd, (zeta.size, n, 1)))[:, :, 0]
+    return sol @ C + d
 
 
 class _Criterion:
@@ -296,16 +285,15 @@ class _Criterion:
         if h is not None:
             self.sampled_grid = sampled_grid(h)[sampled_grid(h) >= SAMPLED_TUNING_LOW]
             self.rp_d = SampledRpMuGrid(channel, a, h, self.sampled_grid)
-            self.stability_d = SampledLoopFamily(plants, h, degree)
+            self.stability_d = SampledLoopFamily(plants, h)
 
     def curve(self, factors, zoh_d: tuple | None = None) -> np.ndarray:
-        """The criterion's curve (continuous, then sampled; ``zoh_d``: `zoh_polynomials` if known)."""
+        """The criterion's curve (continuous, then sampled; ``zoh_d``: its `zoh_realization` if known)."""
         continuous = self.rp.curve(_ZpkParameters.response(factors, self.rp.s, self.rp.s_squared))
         if self.h is None:
             return continuous
-        num_d, den_d = zoh_polynomials(factors, self.h) if zoh_d is None else zoh_d
-        k_d = np.polyval(num_d, self.rp_d.z) / np.polyval(den_d, self.rp_d.z)
-        return np.concatenate([continuous, self.rp_d.curve(k_d)])
+        realization = zoh_realization(factors, self.h) if zoh_d is None else zoh_d
+        return np.concatenate([continuous, self.rp_d.curve(zoh_response(realization, self.rp_d.zeta))])
 
     def stable_curve(self, factors) -> np.ndarray | None:
         """The curve when every loop (continuous and, with h, sampled) is stable, else None."""
@@ -313,8 +301,8 @@ class _Criterion:
             return None
         if self.h is None:
             return self.curve(factors)
-        zoh_d = zoh_polynomials(factors, self.h)
-        return self.curve(factors, zoh_d) if self.stability_d.stable(*zoh_d) else None
+        E, Bd, C, d = zoh_d = zoh_realization(factors, self.h)
+        return self.curve(factors, zoh_d) if self.stability_d.stable(E + np.eye(E.shape[0]), Bd, C, d) else None
 
     def peak(self, K) -> tuple[float, bool]:
         """(the criterion's peak, stable everywhere) of a state-space controller ``K``."""
@@ -414,7 +402,7 @@ def tune_reduced(
 
 def best_tuned_reduction(channel: ChannelProblem, controllers, order: int = 4, *, max_evaluations: int = 1500,
                          root_band: tuple[float, float] = ROOT_MAGNITUDE_BAND, biproper: bool = True,
-                         sample_time: float | None = None, sampled_evaluations: int = 4000
+                         sample_time: float | None = None, sampled_evaluations: int = 2000
                          ) -> tuple[ReducedController, StateSpaceData, float]:
     """Tune every reduction candidate briefly, then the best one fully: (its candidate, K, peak).
 
@@ -423,7 +411,7 @@ def best_tuned_reduction(channel: ChannelProblem, controllers, order: int = 4, *
     (a fifth of the budget, one round) and the best result is tuned again with the whole budget, both
     for the continuous RP mu. With ``sample_time`` that continuous optimum is the start of a last
     tuning for max(continuous, sampled) RP mu (``sampled_evaluations``, four rounds): from there it
-    ends lower (paper gamma: 0.8300) than the same criterion from the reductions themselves (0.8302,
+    ends lower (paper gamma: 0.8299) than the same criterion from the reductions themselves (0.8302,
     their sampled mu up to 1.1 pulls the search elsewhere), at a fraction of the cost. The peak
     returned is `tuning_peak`'s with ``sample_time``.
     """

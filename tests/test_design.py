@@ -77,10 +77,12 @@ def test_summary_sampled_mu_is_that_of_the_spec_read_back(run, name):
 
 
 def test_order_4_mu_controllers_keep_their_robust_performance(run):
-    # issue 13: at most 0.892 (phi) / 0.830 (gamma), continuous time, with every mode below pi/h
-    bounds = {"phi": 0.892, "gamma": 0.830}
+    # issue 17 (replacing issue 13's continuous-only 0.892): at most 0.900 (phi) / 0.830 (gamma) in
+    # continuous time and in the 1 kHz sampled loop at once, every mode below pi/h
+    bounds = {"phi": 0.900, "gamma": 0.830}
     for name, bound in bounds.items():
         assert run.summary["channels"][name]["rp_peak_mu"]["MuReduced"] <= bound
+        assert run.summary["channels"][name]["rp_peak_mu_sampled"]["MuReduced"] <= bound
         assert run.summary["channels"][name]["mu"]["order_reduced"] == 4
 
 

@@ -11,7 +11,7 @@ import control
 import numpy as np
 
 from controller_fmu.loops import as_ss, freqresp, step_metrics
-from controller_fmu.sampled import sampled_rp_mu
+from controller_fmu.sampled import sampled_peak_terms, sampled_rp_mu
 from controller_fmu.spec import read_spec
 from plant_fmu.free_response import SAG_TIME, gravity_sag, inner_loop_channels, worst_corner
 from plant_fmu.robot import PlantConfig
@@ -54,18 +54,20 @@ def _specs(designs: Path, preset: str) -> dict[str, list]:
 
 
 def sampled_mu_details(problem, designs: Path, preset: str) -> dict[str, dict[str, dict[str, float]]]:
-    """{channel: {controller: peak frequency [rad/s], its two terms, the controller's high-frequency gain}}
-    of the sampled loop's RP μ (the report says where and why a sampled μ exceeds 1)."""
+    """{channel: {controller: peak frequency [rad/s], its terms there (`sampled.sampled_peak_terms`:
+    |W T_d|, |W_s S_d|, α|K_d S_d|, |S_d|), |K_d(e^{jπ})|, |K(jπ/h)|, D}} of the sampled loop's RP μ
+    (the report says where and why a sampled μ exceeds 1)."""
     specs = _specs(designs, preset)
     out: dict[str, dict[str, dict[str, float]]] = {}
     for index, channel in enumerate(problem.channels):
         out[channel.name] = {}
         for name, systems in specs.items():
             analysis = sampled_rp_mu(channel, systems[index])
+            terms = sampled_peak_terms(channel, systems[index], analysis)
             out[channel.name][name] = {"peak_frequency": analysis.peak_frequency,
                                        "nominal_performance": analysis.nominal_performance,
                                        "robust_stability": analysis.robust_stability,
-                                       "hf_gain": abs(float(as_ss(systems[index]).D[0, 0]))}
+                                       "hf_gain": abs(float(as_ss(systems[index]).D[0, 0])), **terms}
     return out
 
 

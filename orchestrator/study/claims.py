@@ -51,10 +51,12 @@ NOTE_WINDUP = ("Windup: with a step larger than the limit allows, the command st
                "integration): the difference is the windup.")
 NOTE_LIMITS = ("The limits ±1.5 / ±2.5 rad are ours: the paper prints none and chose α \"to avoid reaching the "
                "saturation limit\" (Sec. III). How much they act depends on the step size.")
-NOTE_SAMPLED_HF = ("The order-4 μ controllers are tuned on the paper's continuous-time criterion, whose optimum "
-                   "wants a high-frequency gain near 1/α (W_u = α is flat); in the 1 kHz loop that gain meets the "
-                   "sample-and-hold's phase lag near π/h, which raises the sampled loop's μ there "
-                   "(docs/design.md, order-4 controllers).")
+NOTE_SAMPLED_HF = ("A controller tuned on the paper's continuous-time criterion alone wants a high-frequency gain "
+                   "near 1/α (W_u = α is flat). In the 1 kHz loop the plant's gain near π/h is ~1e-8 and |S| = 1, "
+                   "so the sampled μ there is the control-effort term α|K_d(e^{jπ})|, and the zero-order hold of a "
+                   "fast controller mode adds in phase with the direct feedthrough at z = −1 (|K_d(e^{jπ})| > "
+                   "|K(jπ/h)|). Our order-4 μ controllers are therefore tuned on the larger of the continuous and "
+                   "the sampled RP μ (docs/design.md, \"Tuned for the loop it runs in\").")
 NOTE_PID_TUNING = ("The paper does not say how its PID was tuned; ours minimizes the nominal step IAE within the "
                    "reduced μ controller's own budget (its sensitivity peak and ‖W_u K S‖∞) with ‖W T‖∞ ≤ 1, a "
                    "strong baseline that is not designed for robust performance, so its RP μ exceeds 1.")

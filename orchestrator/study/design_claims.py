@@ -105,19 +105,28 @@ def _sampled_reason(controller: str, continuous: float, sampled: float, detail: 
     """Why one controller's sampled RP μ is above 1 (empty when it is not)."""
     if sampled < RP_MU_LIMIT:
         return ""
-    where = ""
-    if detail:
-        where = (f" (peak at {detail['peak_frequency']:.3g} rad/s, in the "
-                 + ("performance" if detail["nominal_performance"] >= detail["robust_stability"]
-                    else "robust-stability") + " term"
-                 + (f"; high-frequency gain {detail['hf_gain']:.3g}" if detail.get("hf_gain") else "") + ")")
+    where = f" ({_peak_terms(detail)})" if detail else ""
     if continuous >= RP_MU_LIMIT:
         if controller == "PID":
             return f"PID {continuous:.3f} already in continuous time{where}: tuned for IAE, not for RP μ"
         return f"{controller} {continuous:.3f} already in continuous time{where}"
-    near = detail is not None and detail["peak_frequency"] > 0.5 * nyquist
-    return (f"{controller} below 1 in continuous time, above in the 1 kHz loop{where}"
-            + (": near π/h, where the sample-and-hold's lag raises |S|" if near else ""))
+    return f"{controller} below 1 in continuous time, above in the 1 kHz loop{where}"
+
+
+def _peak_terms(detail: Mapping) -> str:
+    """Where the sampled μ peaks and which term makes it: |W T_d|, |W_s S_d| or the control effort
+    α|K_d S_d| (with |S_d| and the ZOH controller's gain at π/h against the continuous one)."""
+    if "effort" not in detail:  # an older details mapping: the two terms only
+        term = "performance" if detail["nominal_performance"] >= detail["robust_stability"] else "robust-stability"
+        return f"peak at {detail['peak_frequency']:.3g} rad/s, in the {term} term"
+    terms = {"|W T|": detail["robust"], "|W_s S|": detail["performance"], "α|K S|": detail["effort"]}
+    largest = max(terms, key=terms.get)
+    text = (f"peak at {detail['peak_frequency']:.3g} rad/s: " + ", ".join(f"{k} {v:.3f}" for k, v in terms.items())
+            + f", |S| {detail['sensitivity']:.3f}")
+    if largest == "α|K S|":
+        text += (f"; the control-effort term: the ZOH controller's gain at π/h is |K_d(e^{{jπ}})| "
+                 f"{detail['k_at_nyquist']:.3g} against |K(jπ/h)| {detail['k_continuous_at_nyquist']:.3g}")
+    return text
 
 
 def _sampled_claim(preset: str, name: str, ch: Mapping, details: Mapping | None, source: str) -> list[Claim]:
