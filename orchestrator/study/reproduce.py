@@ -247,6 +247,9 @@ def _design_stage(rep: _Report, preset: str, design, shared: dict[str, Path]):
     rep.figure_list += rep.stages.run(f"design figures ({preset})",
                                       lambda: design_figure_set(preset, design, rep.designs, rep.figures))
     rep.claims += _uncertainty_claims(preset, design, gains)
+    from .readable import controller_notes
+
+    rep.details += controller_notes(rep.designs, preset, summary)
     return summary, fmus
 
 
