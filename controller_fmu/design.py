@@ -11,7 +11,6 @@ a temporary sibling folder that replaces the old one only when everything succee
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import json
 import os
 import shutil
@@ -38,19 +37,8 @@ from .sampled import DESIGN_SAMPLE_TIME, nyquist_frequency, sampled_peak_terms, 
 from .tuning import best_tuned_reduction, tuning_peak
 from .weights import effort_weight, performance_weight
 
-__all__ = [
-    "PRESETS",
-    "CONTROLLER_NAMES",
-    "PAPER_REFERENCE",
-    "DesignSettings",
-    "ChannelDesign",
-    "design_channel",
-    "PresetDesign",
-    "run_design",
-    "run_designs",
-    "single_threaded_blas",
-    "write_design",
-]
+__all__ = ["PRESETS", "CONTROLLER_NAMES", "PAPER_REFERENCE", "DesignSettings", "ChannelDesign", "design_channel",
+           "PresetDesign", "run_design", "run_designs", "single_threaded_blas", "write_design"]
 
 
 #: The paper's numbers, only to compare with (Sec. V): gamma_opt, the D-K history ends, orders.
@@ -230,36 +218,34 @@ def _round(value: float, digits: int = 12) -> float:
     return float(f"{float(value):.{digits}g}")
 
 
-def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN_SAMPLE_TIME) -> dict[str, Any]:
-    controllers = _controllers(design)
-    rp_sampled: dict[str, float] = {}
-    sampled_peak: dict[str, dict[str, float]] = {}
-    stable_sampled: dict[str, bool] = {}
-    pole_max: dict[str, float] = {}
-    rp: dict[str, float] = {}
-    rs: dict[str, float] = {}
-    nominal: dict[str, float] = {}
-    stable: dict[str, bool] = {}
-    step: dict[str, dict[str, float]] = {}
-    for name in CONTROLLER_NAMES:
-        if name not in controllers:
-            continue
+def _controller_rows(channel, controllers: dict[str, Any], sample_time: float) -> dict[str, dict[str, Any]]:
+    """Per summary field ({rp_peak_mu, rp_peak_mu_sampled, ...}) the value of every controller."""
+    rows: dict[str, dict[str, Any]] = {key: {} for key in (
+        "rp", "rs", "nominal", "stable", "rp_sampled", "sampled_peak", "stable_sampled", "pole_max", "step")}
+    for name in (n for n in CONTROLLER_NAMES if n in controllers):
         K = controllers[name]
         analysis = analyse_controller(channel, K)
-        rp[name] = _round(analysis.peak_mu)
-        rs[name] = _round(analysis.robust_stability)
-        nominal[name] = _round(analysis.nominal_performance)
-        stable[name] = bool(analysis.all_stable)
         sampled = sampled_rp_mu(channel, K, sample_time)
-        sampled_peak[name] = {k: _round(v) for k, v in sampled_peak_terms(channel, K, sampled).items()}
-        rp_sampled[name] = _round(sampled.peak_mu)
-        stable_sampled[name] = bool(sampled.all_stable)
         poles = np.linalg.eigvals(K.A) if K.order else np.zeros(0)
-        pole_max[name] = _round(float(np.max(np.abs(poles))) if poles.size else 0.0)
         metrics = step_metrics(channel.G, K)
-        step[name] = {"overshoot_pct": _round(metrics.overshoot_pct, 6),
-                      "settling_time_s": _round(metrics.settling_time, 6),
-                      "peak_effort": _round(metrics.peak_effort, 6)}
+        for key, value in (("rp", _round(analysis.peak_mu)), ("rs", _round(analysis.robust_stability)),
+                           ("nominal", _round(analysis.nominal_performance)), ("stable", bool(analysis.all_stable)),
+                           ("rp_sampled", _round(sampled.peak_mu)), ("stable_sampled", bool(sampled.all_stable)),
+                           ("sampled_peak", {k: _round(v) for k, v in sampled_peak_terms(channel, K, sampled).items()}),
+                           ("pole_max", _round(float(np.max(np.abs(poles))) if poles.size else 0.0)),
+                           ("step", {"overshoot_pct": _round(metrics.overshoot_pct, 6),
+                                     "settling_time_s": _round(metrics.settling_time, 6),
+                                     "peak_effort": _round(metrics.peak_effort, 6)})):
+            rows[key][name] = value
+    return rows
+
+
+def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN_SAMPLE_TIME) -> dict[str, Any]:
+    controllers = _controllers(design)
+    rows = _controller_rows(channel, controllers, sample_time)
+    rp, rs, nominal, stable = rows["rp"], rows["rs"], rows["nominal"], rows["stable"]
+    rp_sampled, sampled_peak, stable_sampled = rows["rp_sampled"], rows["sampled_peak"], rows["stable_sampled"]
+    pole_max, step = rows["pole_max"], rows["step"]
     hinf_at_1 = analyse_controller(channel, controllers["Hinf"], a=channel.a_hinf)
     paper = PAPER_REFERENCE[channel.name]
     summary = {
@@ -383,52 +369,20 @@ class PresetDesign:
     sample_time: float = DESIGN_SAMPLE_TIME  # [s], stated in every spec
 
 
-#: Names of OpenBLAS's thread-count (setter, getter) in the builds numpy, scipy and slycot bundle, and upstream's.
-_BLAS_THREAD_FUNCTIONS = (("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
-                          ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
-                          ("openblas_set_num_threads", "openblas_get_num_threads"))
-
-
-def _loaded_openblas() -> list[tuple[Any, Any]]:
-    """(set, get) thread-count functions of every OpenBLAS library mapped into this process (Linux:
-    /proc/self/maps; elsewhere none are found and the BLAS keeps its own thread count)."""
-    try:
-        with open("/proc/self/maps", encoding="utf-8") as maps:
-            paths = dict.fromkeys(line.split()[-1] for line in maps
-                                  if len(line.split()) >= 6 and "openblas" in os.path.basename(line.split()[-1]))
-    except OSError:
-        return []
-    found = []
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)  # already loaded: the same handle, nothing new is loaded
-        except OSError:
-            continue
-        for setter, getter in _BLAS_THREAD_FUNCTIONS:
-            if hasattr(lib, setter) and hasattr(lib, getter):
-                found.append((getattr(lib, setter), getattr(lib, getter)))
-                break
-    return found
-
-
 @contextlib.contextmanager
 def single_threaded_blas():
-    """Every loaded OpenBLAS limited to one thread inside the block, its thread count restored after.
+    """Every loaded BLAS (numpy's, scipy's, slycot's OpenBLAS builds) limited to one thread inside the
+    block, its thread count restored after (threadpoolctl, which finds them on every platform).
 
     The design's matrices are small (order <= 35), where OpenBLAS's extra threads only spin (the paper
     preset took 31 s CPU for 16 s of work on 2 cores) and where the thread count changes the rounding
     of LAPACK results (the paper MuFull's RP mu moved by 3e-4 between 1 and 2 threads); with one
     thread a design's numbers do not depend on the machine's core count.
     """
-    libraries = _loaded_openblas()
-    previous = [get() for _, get in libraries]
-    for set_threads, _ in libraries:
-        set_threads(1)
-    try:
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
         yield
-    finally:
-        for (set_threads, _), count in zip(libraries, previous):
-            set_threads(count)
 
 
 def run_design(problem: DesignProblem, settings: DesignSettings | None = None, *,

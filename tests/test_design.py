@@ -240,13 +240,15 @@ def test_command_reports_synthesis_error(monkeypatch, capsys, tmp_path):
 
 
 def test_blas_runs_on_one_thread_inside_and_is_restored_after():
-    from controller_fmu.design import _loaded_openblas, single_threaded_blas
+    from threadpoolctl import threadpool_info
 
-    libraries = _loaded_openblas()
-    before = [get() for _, get in libraries]
+    from controller_fmu.design import single_threaded_blas
+
+    before = [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"]
+    assert before  # numpy's BLAS at least is found
     with single_threaded_blas():
-        assert all(get() == 1 for _, get in libraries)
-    assert [get() for _, get in libraries] == before
+        assert all(pool["num_threads"] == 1 for pool in threadpool_info() if pool["user_api"] == "blas")
+    assert [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"] == before
 
 
 def test_a_design_crosses_process_boundaries_unchanged(run):
