@@ -20,7 +20,7 @@ from plant_fmu.variants import plant_variants
 from .paper import CONTROLLER_NAMES
 from .windup import windup_table
 
-__all__ = ["gravity_sags", "nominal_channels", "model_gains", "weight_ratio", "sampled_mu_details",
+__all__ = ["gravity_sags", "nominal_channels", "model_gains", "weight_ratio", "sampled_mu_details", "high_frequency_gain",
            "continuous_overshoots", "reference_steps", "large_step_windup"]
 
 
@@ -67,8 +67,26 @@ def sampled_mu_details(problem, designs: Path, preset: str) -> dict[str, dict[st
             out[channel.name][name] = {"peak_frequency": analysis.peak_frequency,
                                        "nominal_performance": analysis.nominal_performance,
                                        "robust_stability": analysis.robust_stability,
-                                       "hf_gain": abs(float(as_ss(systems[index]).D[0, 0])), **terms}
+                                       "hf_gain": abs(float(as_ss(systems[index]).D[0, 0])), **terms,
+                                       **high_frequency_gain(channel.G, systems[index], analysis.h)}
     return out
+
+
+def high_frequency_gain(G, K, h: float) -> dict[str, float]:
+    """The controller's gain at and above the nominal loop's crossover (|G K| = 1, the last one), up to
+    π/h (Fig. 13): {crossover [rad/s], |K| there, max |K(jω)| over [crossover, π/h]}."""
+    import numpy as np
+
+    from controller_fmu.loops import freqresp
+    from controller_fmu.sampled import nyquist_frequency
+
+    omega = np.logspace(-2, np.log10(nyquist_frequency(h)), 800)
+    k = np.abs(freqresp(K, omega)[:, 0, 0])
+    loop = np.abs(freqresp(G, omega)[:, 0, 0]) * k
+    above = np.nonzero(loop >= 1.0)[0]
+    index = int(above[-1]) if above.size else 0
+    return {"crossover": float(omega[index]), "k_at_crossover": float(k[index]),
+            "k_above_crossover": float(np.max(k[index:]))}
 
 
 def continuous_overshoots(designs: Path, preset: str) -> dict[tuple[str, str], float]:

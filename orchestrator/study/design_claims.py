@@ -169,7 +169,37 @@ def design_claims(preset: str, summary: Mapping, source: str = "", *, weight_rat
         claims += _hinf_claims(preset, name, ch, weight_ratio, source)
         claims += _mu_claims(preset, name, ch, source)
         claims += _sampled_claim(preset, name, ch, (mu_details or {}).get(name), source)
+        claims += _hf_gain_claim(preset, name, (mu_details or {}).get(name), source)
     return claims
+
+
+def _hf_gain_claim(preset: str, name: str, details: Mapping | None, source: str) -> list[Claim]:
+    """Fig. 13: "H∞ has more high-frequency gain than μ, hence more oscillation" — max |K| from the
+    nominal loop's crossover up to π/h, and |K_d(e^{jπ})| of the ZOH controller, per controller."""
+    order = [k for k in ("Hinf", "MuFull", "MuReduced", "MuPaper") if details and k in details]
+    if "Hinf" not in order or len(order) < 2:
+        return []
+    hinf = details["Hinf"]["k_above_crossover"]
+    louder = [k for k in ("MuFull", "MuReduced") if k in details and details[k]["k_above_crossover"] >= hinf]
+    ours = "; ".join(f"{k} {details[k]['k_above_crossover']:.3g} (|K_d(e^{{jπ}})| {details[k]['k_at_nyquist']:.3g})"
+                     for k in order)
+    hinf_d = details["Hinf"]["k_at_nyquist"]
+    louder_d = [k for k in ("MuFull", "MuReduced") if k in details and details[k]["k_at_nyquist"] > hinf_d]
+    values = ", ".join(f"{details[k]['k_at_nyquist']:.3g}" for k in louder_d)
+    sampled_note = ("" if not louder_d else
+                    f"; in the 1 kHz loop the ZOH {' and '.join(louder_d)} gain at π/h exceeds H∞'s ({values} "
+                    f"against {hinf_d:.3g}): the ZOH of the order-4 controller's lead mode adds to its feedthrough "
+                    "at z = −1")
+    return [Claim(
+        preset, "hf_gain", f"controller gain at and above crossover up to π/h, channel {SYMBOL.get(name, name)} "
+        "(Fig. 13)", "H∞ has more high-frequency gain than μ",
+        "max |K(jω)| from crossover to π/h: " + ours,
+        ("reproduced" if not louder else "differs") if preset == "paper" else "ours",
+        ("H∞'s gain above crossover is the largest of the designed controllers" if not louder else
+         f"{' and '.join(louder)} reach{'es' if len(louder) == 1 else ''} at least H∞'s gain above crossover: "
+         "our μ controllers keep a high-frequency gain near 1/α, the control weight's bound "
+         "(the printed Cμ, strictly proper, has less)") + sampled_note,
+        {k: dict(details[k]) for k in order}, source)]
 
 
 def model_gain_claims(preset: str, channel: str, dc_gain: float, ideal_gain: float = 1.0,
