@@ -60,8 +60,11 @@ def test_identified_rows_against_paper_numbers_are_ours_with_the_shared_note():
 
 
 def test_a_sampled_mu_above_one_names_its_cause():
+    # MuReduced: the old order-4 controller's terms at its sampled peak (issue 17): the plant's gain ~1e-8,
+    # |S| = 1, the effort alpha |K_d S_d| is the peak; the older two-term mapping for the others
     details = {"MuReduced": {"peak_frequency": 2643.0, "nominal_performance": 1.05, "robust_stability": 0.3,
-                             "hf_gain": 49.1},
+                             "hf_gain": 49.1, "robust": 1e-7, "performance": 0.04, "effort": 1.105,
+                             "sensitivity": 1.0, "k_at_nyquist": 61.4, "k_continuous_at_nyquist": 47.6},
                "Hinf": {"peak_frequency": 9.3, "nominal_performance": 0.8, "robust_stability": 0.47, "hf_gain": 0.0},
                "PID": {"peak_frequency": 350.0, "nominal_performance": 1.1, "robust_stability": 0.4, "hf_gain": 49.1}}
     rows = [c for c in design_claims("paper", _summary(sampled=True), mu_details={"phi": details, "gamma": details})
@@ -70,7 +73,9 @@ def test_a_sampled_mu_above_one_names_its_cause():
     assert "Hinf 1.100 → 1.200" in rows[0].ours and "1000 Hz" in rows[0].claim
     reason = rows[0].reason
     assert "MuReduced below 1 in continuous time, above in the 1 kHz loop (peak at 2.64e+03 rad/s" in reason
-    assert "near π/h" in reason and "Hinf 1.100 already in continuous time" in reason
+    assert "the control-effort term" in reason and "|K_d(e^{jπ})| 61.4 against |K(jπ/h)| 47.6" in reason
+    assert "|S| 1.000" in reason and "lag" not in reason  # not the sample-and-hold's lag raising |S|
+    assert "Hinf 1.100 already in continuous time (peak at 9.3 rad/s, in the performance term)" in reason
     assert "PID 1.050 already in continuous time" in reason and "tuned for IAE" in reason
     assert rows[0].values["max_pole"] == {"Hinf": 1971.0, "MuReduced": 970.0, "PID": 60.0}
 

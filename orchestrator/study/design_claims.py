@@ -176,15 +176,16 @@ def design_claims(preset: str, summary: Mapping, source: str = "", *, weight_rat
 def _hf_gain_claim(preset: str, name: str, details: Mapping | None, source: str) -> list[Claim]:
     """Fig. 13: "H∞ has more high-frequency gain than μ, hence more oscillation" — max |K| from the
     nominal loop's crossover up to π/h, and |K_d(e^{jπ})| of the ZOH controller, per controller."""
-    order = [k for k in ("Hinf", "MuFull", "MuReduced", "MuPaper") if details and k in details]
+    order = [k for k in ("Hinf", "MuFull", "MuReduced", "MuPaper")
+             if details and "k_above_crossover" in details.get(k, {})]
     if "Hinf" not in order or len(order) < 2:
         return []
     hinf = details["Hinf"]["k_above_crossover"]
-    louder = [k for k in ("MuFull", "MuReduced") if k in details and details[k]["k_above_crossover"] >= hinf]
+    louder = [k for k in ("MuFull", "MuReduced") if k in order and details[k]["k_above_crossover"] >= hinf]
     ours = "; ".join(f"{k} {details[k]['k_above_crossover']:.3g} (|K_d(e^{{jπ}})| {details[k]['k_at_nyquist']:.3g})"
                      for k in order)
     hinf_d = details["Hinf"]["k_at_nyquist"]
-    louder_d = [k for k in ("MuFull", "MuReduced") if k in details and details[k]["k_at_nyquist"] > hinf_d]
+    louder_d = [k for k in ("MuFull", "MuReduced") if k in order and details[k]["k_at_nyquist"] > hinf_d]
     values = ", ".join(f"{details[k]['k_at_nyquist']:.3g}" for k in louder_d)
     sampled_note = ("" if not louder_d else
                     f"; in the 1 kHz loop the ZOH {' and '.join(louder_d)} gain at π/h exceeds H∞'s ({values} "
