@@ -22,17 +22,9 @@ import control
 import numpy as np
 import scipy.optimize
 
-__all__ = [
-    "IdentificationError",
-    "SecondOrderModel",
-    "WeightFit",
-    "second_order_from_step",
-    "second_order_step_response",
-    "median_response_index",
-    "multiplicative_profiles",
-    "fit_uncertainty_weight",
-    "weight_bound_margin",
-]
+__all__ = ["IdentificationError", "SecondOrderModel", "WeightFit", "second_order_from_step",
+           "second_order_step_response", "median_response_index", "multiplicative_profiles",
+           "fit_uncertainty_weight", "weight_bound_margin"]
 
 
 class IdentificationError(ValueError):
@@ -410,15 +402,71 @@ def weight_bound_margin(W, omega, profiles) -> float:
     return float(np.min(ratio))
 
 
+class _WeightObjective:
+    """Mean log-excess of |W| over the profiles' maximum m, corners box-bounded by a sigmoid."""
+
+    def __init__(self, w: np.ndarray, log_m: np.ndarray, order: int):
+        self.w, self.log_m, self.order, self.w2 = w, log_m, order, w * w
+        log_w = np.log(w)
+        # trapezoid weights in log-frequency, normalized: the objective is a mean over the log band
+        quad = np.zeros_like(log_w)
+        dl = np.diff(log_w)
+        quad[:-1] += dl / 2.0
+        quad[1:] += dl / 2.0
+        self.quad = quad / quad.sum()
+        self.lo, self.hi = math.log(w[0] / 100.0), math.log(w[-1] * 100.0)
+
+    def corners(self, theta: np.ndarray) -> np.ndarray:
+        return np.exp(self.lo + (self.hi - self.lo) / (1.0 + np.exp(-theta)))  # box-bounded, smooth
+
+    def to_theta(self, c: np.ndarray) -> np.ndarray:
+        x = np.clip((np.log(c) - self.lo) / (self.hi - self.lo), 1e-9, 1 - 1e-9)
+        return np.log(x / (1 - x))
+
+    def excess_of(self, c: np.ndarray) -> tuple[float, float]:
+        """(mean log-excess, log of the gain that makes the bound touch) of corners ``c``."""
+        shape = np.zeros_like(self.w)
+        for z, p in zip(c[:self.order], c[self.order:]):
+            shape += 0.5 * (np.log(self.w2 + z * z) - np.log(self.w2 + p * p))
+        log_k = float(np.max(self.log_m - shape))
+        return float(self.quad @ (log_k + shape - self.log_m)), log_k
+
+    def objective(self, theta: np.ndarray) -> float:
+        return self.excess_of(self.corners(theta))[0]
+
+
+def _best_corners(obj: _WeightObjective) -> np.ndarray:
+    """Nelder-Mead from fixed starts: a 5 x 5 grid of corners for order 1; for order r the best order-(r-1)
+    corners with one neutral factor added (5 starts), so a higher order is never worse."""
+    if obj.order == 0:
+        return np.zeros(0)
+    starts_grid = np.exp(np.linspace(math.log(obj.w[0]), math.log(obj.w[-1]), 5))
+    previous = np.zeros(0)
+    for r in range(1, obj.order + 1):
+        if r == 1:
+            starts = [np.array([z, p]) for z in starts_grid for p in starts_grid if z != p]
+        else:
+            starts = [np.concatenate([previous[: r - 1], [c], previous[r - 1:], [c * 1.01]]) for c in starts_grid]
+        best_val, best_c = math.inf, None
+        for c0 in starts:
+            res = scipy.optimize.minimize(
+                obj.objective, obj.to_theta(c0), method="Nelder-Mead",
+                options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 4000 * r, "maxfev": 8000 * r},
+            )
+            if res.fun < best_val:
+                best_val, best_c = float(res.fun), obj.corners(res.x)
+        previous = best_c
+    return previous
+
+
 def fit_uncertainty_weight(omega, profiles, order: int = 1) -> WeightFit:
     """Least upper bound W = k prod_{i<order} (s + z_i)/(s + p_i) of the profiles on the grid ``omega``.
 
     Minimizes the mean over log-frequency of ln(|W(jw)| / m(w)), m = the pointwise maximum of the
     profiles, subject to |W(jw)| >= m(w) at every grid point, with z_i, p_i > 0 (W stable and minimum
     phase) kept within [omega_min/100, 100 omega_max]. For given z, p the best gain is the one that makes
-    the bound touch, k = max_w m/|prod|, so the search is over z, p only: Nelder-Mead from fixed start
-    points (a grid of corner frequencies for order 1; the best order-(r-1) fit times a neutral factor for
-    order r, so a higher order is never worse). Grid points where m = 0 are floored at 1e-12 max(m).
+    the bound touch, k = max_w m/|prod|, so the search is over z, p only (`_best_corners`). Grid points
+    where m = 0 are floored at 1e-12 max(m).
     Check the result on a finer grid with `weight_bound_margin` (a bound on a grid is not a bound between
     its points) and, if needed, restore it with `WeightFit.scaled`.
     """
@@ -438,64 +486,9 @@ def fit_uncertainty_weight(omega, profiles, order: int = 1) -> WeightFit:
     if top == 0.0:
         raise IdentificationError("uncertainty weight: every profile is zero; there is no uncertainty to bound")
     log_m = np.log(np.maximum(upper, 1e-12 * top))
-    log_w = np.log(w)
-    # trapezoid weights in log-frequency, normalized: the objective is a mean over the log band
-    quad = np.zeros_like(log_w)
-    dl = np.diff(log_w)
-    quad[:-1] += dl / 2.0
-    quad[1:] += dl / 2.0
-    quad /= quad.sum()
-    lo, hi = math.log(w[0] / 100.0), math.log(w[-1] * 100.0)
-    w2 = w * w
-
-    def corners(theta: np.ndarray) -> np.ndarray:
-        return np.exp(lo + (hi - lo) / (1.0 + np.exp(-theta)))  # box-bounded, smooth
-
-    def shape_log_mag(c: np.ndarray) -> np.ndarray:
-        zs, ps = c[:order], c[order:]
-        out = np.zeros_like(w)
-        for z, p in zip(zs, ps):
-            out += 0.5 * (np.log(w2 + z * z) - np.log(w2 + p * p))
-        return out
-
-    def excess_of(c: np.ndarray) -> tuple[float, float]:
-        shape = shape_log_mag(c)
-        log_k = float(np.max(log_m - shape))
-        return float(quad @ (log_k + shape - log_m)), log_k
-
-    def objective(theta: np.ndarray) -> float:
-        return excess_of(corners(theta))[0]
-
-    def to_theta(c: np.ndarray) -> np.ndarray:
-        x = (np.log(c) - lo) / (hi - lo)
-        x = np.clip(x, 1e-9, 1 - 1e-9)
-        return np.log(x / (1 - x))
-
-    best_c = np.zeros(0)
-    best_val = excess_of(best_c)[0] if order == 0 else math.inf
-    if order >= 1:
-        starts_grid = np.exp(np.linspace(math.log(w[0]), math.log(w[-1]), 5))
-        previous = np.zeros(0)
-        for r in range(1, order + 1):
-            starts = []
-            if r == 1:
-                for z in starts_grid:
-                    for p in starts_grid:
-                        if z != p:
-                            starts.append(np.array([z, p]))
-            else:
-                for c in starts_grid:
-                    starts.append(np.concatenate([previous[: r - 1], [c], previous[r - 1 :], [c * 1.01]]))
-            best_val, best_c = math.inf, None
-            for c0 in starts:
-                res = scipy.optimize.minimize(
-                    objective, to_theta(c0), method="Nelder-Mead",
-                    options={"xatol": 1e-10, "fatol": 1e-12, "maxiter": 4000 * r, "maxfev": 8000 * r},
-                )
-                if res.fun < best_val:
-                    best_val, best_c = float(res.fun), corners(res.x)
-            previous = best_c
-    excess, log_k = excess_of(best_c)
+    obj = _WeightObjective(w, log_m, int(order))
+    best_c = _best_corners(obj)
+    excess, log_k = obj.excess_of(best_c)
     zeros = tuple(float(z) for z in best_c[:order])
     poles = tuple(float(p) for p in best_c[order:])
     gain = math.exp(log_k) * (1.0 + 1e-12)  # touch from above despite rounding
