@@ -32,7 +32,8 @@ def _write(tmp_path):
 def test_summary_comes_first_and_counts_the_statuses(tmp_path):
     md, html = _write(tmp_path)
     assert md.index("## Summary") < md.index("## Contents") < md.index("## Sec. III")
-    assert "Claims by status — paper: 1 reproduced, 0 better, 3 differs, 1 ours." in md
+    assert ("Claims by status — paper: 1 reproduced, 0 better, 3 differ from the paper, 0 differ because of "
+            "the study's set-up, 1 ours.") in md
     assert html.index("Summary") < html.index("<table>")
 
 

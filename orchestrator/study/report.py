@@ -62,6 +62,60 @@ SECTIONS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
 )
 
 
+#: The headline table's rows (paper preset): (claim kind, controller prefix of the row or "").
+HEADLINE: tuple[tuple[str, str], ...] = (
+    ("hinf_gamma", ""), ("mu_history", ""), ("mu_reduced_rp", ""), ("rp_sampled", ""), ("printed_rp", ""),
+    ("step_specs_settled", "MuReduced"), ("step_specs", "MuReduced"))
+
+
+def _headline(claims: Sequence[Claim]) -> list[tuple[Claim, str]]:
+    """(claim, its section's anchor) of the paper preset's headline rows, in `HEADLINE` order."""
+    anchors = {kind: anchor for anchor, _, kinds in SECTIONS for kind in kinds}
+    return [(c, anchors.get(kind, "other")) for kind, prefix in HEADLINE for c in claims
+            if c.preset == "paper" and c.kind == kind and c.claim.startswith(prefix)]
+
+
+def _headline_md(rows) -> str:
+    lines = ["| claim | paper | ours | status | section |", "|---|---|---|---|---|"]
+    for c, anchor in rows:
+        cells = [c.claim, c.paper, c.ours, f"**{c.status}**", f"[rows](#{anchor})"]
+        lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
+    return "\n".join(lines)
+
+
+def _headline_html(rows) -> str:
+    head = "".join(f"<th>{h}</th>" for h in ("claim", "paper", "ours", "status", "section"))
+    body = "".join(f"<tr>{''.join(f'<td>{html.escape(x)}</td>' for x in (c.claim, c.paper, c.ours))}"
+                   f"<td class='{c.status}'>{html.escape(c.status)}</td><td><a href='#{a}'>rows</a></td></tr>"
+                   for c, a in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _summary_md(summary: Sequence[str]) -> list[str]:
+    """Bullets ("- …") as one list, other items as paragraphs, blocks separated by one blank line."""
+    out: list[str] = []
+    for i, item in enumerate(summary):
+        out.append(item)
+        following = summary[i + 1] if i + 1 < len(summary) else None
+        if not (item.startswith("- ") and following is not None and following.startswith("- ")):
+            out.append("")
+    return out
+
+
+def _summary_html(summary: Sequence[str]) -> str:
+    out, bullets = [], []
+    for item in list(summary) + [""]:
+        if item.startswith("- "):
+            bullets.append(f"<li>{html.escape(item[2:])}</li>")
+            continue
+        if bullets:
+            out.append(f"<ul>{''.join(bullets)}</ul>")
+            bullets = []
+        if item:
+            out.append(f"<p>{html.escape(item)}</p>")
+    return "".join(out)
+
+
 def _grouped(claims: Sequence[Claim]) -> list[tuple[str, str, list[Claim]]]:
     """(anchor, title, claims) per section; kinds no section names go to a last 'Other' section."""
     known = {k for _, _, kinds in SECTIONS for k in kinds}
@@ -116,10 +170,10 @@ td.ours{background:#eef}
 figure{margin:1.5em 0}img{max-width:100%}figcaption{font-size:0.9em;color:#555}"""
 
 
-def _markdown(title, summary, groups, notes, details, figures, toc) -> str:
-    md = [f"# {title}", "", '<a id="summary"></a>', "", "## Summary", ""]
-    for paragraph in summary:
-        md += [paragraph, ""]
+def _markdown(title, summary, groups, notes, details, figures, toc, headline=()) -> str:
+    md = [f"# {title}", "", '<a id="summary"></a>', "", "## Summary", ""] + _summary_md(summary)
+    if headline:
+        md += ['<a id="headline"></a>', "", "## Headline numbers: the paper's and ours", "", _headline_md(headline), ""]
     md += ["## Contents", ""] + [f"- [{t}](#{a})" for a, t in toc] + [""]
     for anchor, heading, rows in groups:
         md += [f'<a id="{anchor}"></a>', "", f"## {heading}", "", _markdown_table(rows, notes), ""]
@@ -136,10 +190,11 @@ def _markdown(title, summary, groups, notes, details, figures, toc) -> str:
     return "\n".join(md) + "\n"
 
 
-def _html(title, summary, groups, notes, details, figures, toc) -> str:
-    body = [f"<h1>{html.escape(title)}</h1>", "<h2 id='summary'>Summary</h2>",
-            *(f"<p>{html.escape(p)}</p>" for p in summary),
-            "<h2>Contents</h2><ul>" + "".join(f"<li><a href='#{a}'>{html.escape(t)}</a></li>" for a, t in toc)
+def _html(title, summary, groups, notes, details, figures, toc, headline=()) -> str:
+    body = [f"<h1>{html.escape(title)}</h1>", "<h2 id='summary'>Summary</h2>", _summary_html(summary)]
+    if headline:
+        body += ["<h2 id='headline'>Headline numbers: the paper's and ours</h2>", _headline_html(headline)]
+    body += ["<h2>Contents</h2><ul>" + "".join(f"<li><a href='#{a}'>{html.escape(t)}</a></li>" for a, t in toc)
             + "</ul>"]
     for anchor, heading, rows in groups:
         body += [f"<h2 id='{anchor}'>{html.escape(heading)}</h2>", _html_table(rows, notes)]
@@ -160,24 +215,28 @@ def _html(title, summary, groups, notes, details, figures, toc) -> str:
 
 def write_report(report_dir: str | Path, claims: Sequence[Claim], figures: Sequence[Figure], *,
                  title: str = f"eyecosim: reproduction of {AUTHORS}, {TITLE}", intro: Sequence[str] = (),
-                 details: Sequence[str] = ()) -> list[Path]:
+                 details: Sequence[str] = (), revision: str | None = None) -> list[Path]:
     """Write report.md, index.html and claims.json into ``report_dir`` (each atomically).
 
     Layout: title, summary (the verdict computed from the claims, then ``intro`` and the status legend),
     a table of contents with anchors, the claims grouped by the paper's sections (each row points to
     the shared notes it uses, printed once below the tables), the notes (``details``), the figures.
+    The summary's five sentences are bullets, followed by the headline table (the paper's headline
+    numbers beside ours, each row linking to its section) and, if given, the git ``revision``.
     """
     report_dir = Path(report_dir)
     report_dir.mkdir(parents=True, exist_ok=True)
     legend = "Statuses: " + "; ".join(f"{k} — {v}" for k, v in STATUS_MEANING.items()) + "."
-    summary = [*verdict(claims), *intro, legend]
+    summary = [*verdict(claims), *intro, legend] + ([f"Built from git revision {revision}."] if revision else [])
     groups = _grouped(claims)
     notes = _numbered_notes(groups)
-    toc = [("summary", "Summary")] + [(anchor, heading) for anchor, heading, _ in groups]
+    headline = _headline(claims)
+    toc = [("summary", "Summary")] + ([("headline", "Headline numbers")] if headline else [])
+    toc += [(anchor, heading) for anchor, heading, _ in groups]
     toc += [("shared-notes", "Notes shared by several claims")] if notes else []
     toc += [("notes", "Notes")] if details else []
     toc += [("figures", "Figures")] if figures else []
-    parts = (title, summary, groups, notes, details, figures, toc)
+    parts = (title, summary, groups, notes, details, figures, toc, headline)
     written = []
     for name, text in (("report.md", _markdown(*parts)), ("index.html", _html(*parts)),
                        ("claims.json", json.dumps([_finite(asdict(c)) for c in claims], indent=1, allow_nan=False)

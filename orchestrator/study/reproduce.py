@@ -369,7 +369,12 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
              "fmus/<preset>/."]
     rep.details.append("Stage times: " + "; ".join(f"{name}: {seconds:.1f} s" for name, seconds in rep.stages.times.items())
                        + f"; total {total:.1f} s.")
-    written = write_report(out / "report", rep.claims, rep.figure_list, intro=intro, details=rep.details)
+    from orchestrator.results.export import git_revision
+
+    git = git_revision()
+    revision = None if git is None else git["revision"][:12] + (" (with uncommitted changes)" if git["dirty"] else "")
+    written = write_report(out / "report", rep.claims, rep.figure_list, intro=intro, details=rep.details,
+                           revision=revision)
     print(f"[reproduce] report: report/index.html ({len(rep.claims)} claims, {len(rep.figure_list)} figures, "
           f"{total:.0f} s)", file=stream or sys.stderr)
     return written[1]

@@ -4,10 +4,15 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from .claims import NOTE_GRAVITY_START, NOTE_WINDUP, STATUSES, Claim
+from .claims import NOTE_GRAVITY_START, NOTE_LIMITS, NOTE_WINDUP, STATUSES, Claim
 from .paper import CONTROLLER_NAMES, OVERSHOOT_LIMIT_PCT, ROBOTS, RP_MU_LIMIT, SETTLING_LIMIT_S
 
-__all__ = ["verdict", "sentences", "counts"]
+__all__ = ["verdict", "sentences", "counts", "SETUP_NOTES"]
+
+#: The shared notes that mark a row as differing because of the study's set-up (the gravity sag of a
+#: perturbed robot started at the operating point, our ±1.5 rad limit and its windup on large steps),
+#: not because our reproduction disagrees with the paper.
+SETUP_NOTES = (NOTE_GRAVITY_START, NOTE_LIMITS, NOTE_WINDUP)
 
 # How the design rows are named in a sentence.
 _DESIGN_NAMES = {"hinf_gamma": "γ_opt", "wt_peak": "‖WT‖∞", "hinf_rp": "H∞ missing robust performance",
@@ -26,12 +31,23 @@ def _names(items: Sequence[str]) -> str:
     return items[0] if len(items) == 1 else ", ".join(items[:-1]) + " and " + items[-1]
 
 
+def _status_counts(rows: Sequence[Claim]) -> str:
+    setup = sum(1 for c in rows if c.status == "differs" and any(n in SETUP_NOTES for n in c.notes))
+    parts = []
+    for st in STATUSES:
+        n = sum(1 for c in rows if c.status == st)
+        if st == "differs":
+            parts += [f"{n - setup} differ from the paper", f"{setup} differ because of the study's set-up"]
+        else:
+            parts.append(f"{n} {st}")
+    return ", ".join(parts)
+
+
 def counts(claims: Sequence[Claim]) -> str:
-    """'paper: 17 reproduced, 2 better, …; identified: …'."""
-    return "; ".join(
-        f"{preset}: " + ", ".join(f"{sum(1 for c in claims if c.preset == preset and c.status == st)} {st}"
-                                  for st in STATUSES)
-        for preset in dict.fromkeys(c.preset for c in claims))
+    """'paper: 17 reproduced, 2 better, 3 differ from the paper, 4 differ because of the study's set-up,
+    …; identified: …' (set-up: the rows with a `SETUP_NOTES` note)."""
+    return "; ".join(f"{preset}: " + _status_counts([c for c in claims if c.preset == preset])
+                     for preset in dict.fromkeys(c.preset for c in claims))
 
 
 def _levels(claim: Claim) -> list[str]:
@@ -123,5 +139,5 @@ def sentences(claims: Sequence[Claim]) -> list[str]:
 
 
 def verdict(claims: Sequence[Claim]) -> list[str]:
-    """The summary: the five sentences as one paragraph, then the claim counts of every preset."""
-    return [" ".join(sentences(claims)), f"Claims by status — {counts(claims)}."]
+    """The summary: the five sentences as five bullets ("- …"), then the claim counts of every preset."""
+    return [f"- {sentence}" for sentence in sentences(claims)] + [f"Claims by status — {counts(claims)}."]
