@@ -44,8 +44,11 @@ def test_mu_status_against_the_paper(final, status):
 
 @pytest.mark.parametrize("wt, status", [(0.458, "reproduced"), (0.308, "differs"), (0.55, "differs")])
 def test_wt_peak_one_rule_for_both_channels(wt, status):
+    # on gamma the paper prints no number ("very similar"): away from 0.45 it is ours, not a difference
     rows = [c for c in design_claims("paper", _summary(wt)) if c.kind == "wt_peak"]
-    assert [c.status for c in rows] == [status, status]
+    assert [c.status for c in rows] == [status, "ours" if status == "differs" else status]
+    if status == "differs":
+        assert "gives no number for γ" in rows[1].reason
 
 
 def test_identified_rows_against_paper_numbers_are_ours_with_the_shared_note():

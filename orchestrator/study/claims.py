@@ -36,7 +36,7 @@ SYMBOL = {"phi": "φ", "gamma": "γ"}
 # -- shared explanations (each printed once in the report) ----------------------------------------
 NOTE_IDENTIFIED = ("The identified preset designs for our own identified models and weights, not the paper's "
                    "(Eq. 3, 6): a different problem, so its numbers are not compared with the paper's.")
-NOTE_GRAVITY_START = ("Started at the operating point as the experiment is written: the IDC uses the nominal "
+NOTE_GRAVITY_START = ("Started at the operating point, as we read the paper's experiment (the paper does not say how its runs start): the IDC uses the nominal "
                       "parameters, so on a perturbed robot the gravity residual pulls the pose away from t = 0 "
                       "(the free sag is in the Notes) and the outer loop removes that sag while it tracks the "
                       "step, which is small against the sag; the from-rest rows remove that start.")

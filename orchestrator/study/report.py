@@ -53,7 +53,7 @@ SECTIONS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
      ("mu_history", "mu_order", "mu_reduced_rp", "printed_rp", "hf_gain")),
     ("digital-loop", "The 1 kHz digital loop (ours: the paper analyses continuous time only)", ("rp_sampled",)),
     ("step-responses", "Sec. V, Figs. 9 and 11: the 0.1 rad steps on the 16 robots, started at the operating point "
-     "(as the experiment is written)", ("step_size", "step_specs", "saturation_active", "effort_hf")),
+     "(our reading of the paper's experiment)", ("step_size", "step_specs", "saturation_active", "effort_hf")),
     ("from-rest", "Sec. V from rest: the same steps once each robot has taken up its gravity residual in the loop",
      ("step_specs_settled",)),
     ("large-steps", "Sec. V with the largest steps the workspace allows (the paper says \"unit step\"), from rest",

@@ -99,7 +99,7 @@ def _robot_sentence(of) -> str:
             f"saturation level and {_names(rest_bad)} do not; with the largest steps the workspace allows "
             f"{_names(large_ok)} do at every level ({_names(unlimited_ok)} without a limit"
             + ("; under the limits their slow modes wind up" if windup else "") + "), and started at the operating "
-            f"point as the experiment is written {_names(paper_ok)} do"
+            f"point (our reading of the paper's experiment) {_names(paper_ok)} do"
             + (" (the gravity sag of the perturbed robots)" if gravity else "") + ".")
 
 
