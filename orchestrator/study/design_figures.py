@@ -42,8 +42,16 @@ def _figure(rows: int, cols: int = 1, height: float | None = None):
 
 
 def _finish(figure, path_stem) -> list[Path]:
-    figure.tight_layout()
+    if figure.get_layout_engine() is None:
+        figure.tight_layout()
     return save_figure(figure, path_stem)
+
+
+def _panel_layout(figure, title: str) -> None:
+    """Side-by-side channel panels: one figure title above them (the panels say only their channel),
+    laid out by constrained layout, which makes room for the title and for legends below the axes."""
+    figure.set_layout_engine("constrained")
+    figure.suptitle(title)
 
 
 def fig_decoupling(cross, path_stem) -> list[Path]:
@@ -90,6 +98,7 @@ def fig_controller_bode(controllers: Mapping[str, Sequence], omega: np.ndarray, 
     from controller_fmu.loops import freqresp
 
     figure, axes = _figure(2, len(channels), height=6.0)
+    _panel_layout(figure, title)
     for j, channel in enumerate(channels):
         mag_ax, phase_ax = axes[0, j], axes[1, j]
         for name, systems in controllers.items():
@@ -98,7 +107,7 @@ def fig_controller_bode(controllers: Mapping[str, Sequence], omega: np.ndarray, 
             label = CONTROLLER_TITLES.get(name, name)
             mag_ax.semilogx(omega, 20 * np.log10(np.abs(response)), color=color, label=label)
             phase_ax.semilogx(omega, np.degrees(np.unwrap(np.angle(response))), color=color, label=label)
-        mag_ax.set_title(f"{title}, channel {_SYMBOL.get(channel, channel)}")
+        mag_ax.set_title(f"channel {_SYMBOL.get(channel, channel)}")
         mag_ax.set_ylabel("controller gain |K| [dB]")
         phase_ax.set_ylabel("controller phase ∠K [deg]")
         phase_ax.set_xlabel("frequency ω [rad/s]")
@@ -159,7 +168,8 @@ def fig_rp_mu(problem, controllers: Mapping[str, Sequence], omega: np.ndarray, p
     from controller_fmu.mu import analyse_controller
     from controller_fmu.sampled import nyquist_frequency, sampled_grid, sampled_rp_mu
 
-    figure, axes = _figure(1, len(problem.channels), height=4.0)
+    figure, axes = _figure(1, len(problem.channels), height=5.5)
+    _panel_layout(figure, title)
     for j, channel in enumerate(problem.channels):
         ax = axes[0, j]
         for name, systems in controllers.items():
@@ -175,9 +185,10 @@ def fig_rp_mu(problem, controllers: Mapping[str, Sequence], omega: np.ndarray, p
             ax.axvline(nyquist_frequency(sample_time), color="0.4", linewidth=0.8, linestyle="-.",
                        label="π/h (Nyquist frequency)")
         ax.axhline(1.0, color="black", linewidth=0.8, linestyle=":")
-        ax.set_title(f"{title}, channel {_SYMBOL.get(channel.name, channel.name)}")
+        ax.set_title(f"channel {_SYMBOL.get(channel.name, channel.name)}")
         ax.set_xlabel("frequency ω [rad/s]")
         ax.set_ylabel("robust-performance μ (< 1: guaranteed)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(loc="best", fontsize=7)
+        # below the axes: inside, the legend hid the printed Cμ2's μ peak of 1.6 (the report's headline)
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), fontsize=7, ncol=1)
     return _finish(figure, path_stem)
