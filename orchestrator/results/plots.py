@@ -310,6 +310,17 @@ def step_family_title(family: StepFamily, received: bool) -> str:
     return title
 
 
+#: Characters of a 9-pt title line that fit the 7-inch figure's axes width (~5 pt a character).
+_TITLE_CHARS = 84
+
+
+def _wrapped(title: str) -> str:
+    """Every line of ``title`` wrapped at `_TITLE_CHARS` (a long second line ran off both edges)."""
+    import textwrap
+
+    return "\n".join(part for line in title.split("\n") for part in textwrap.wrap(line, _TITLE_CHARS) or [""])
+
+
 def _draw_step_family(family: StepFamily, path_stem: str | Path) -> list[Path]:
     figure = _figure(6.0)
     top, bottom = figure.subplots(2, 1, sharex=True)
@@ -328,7 +339,7 @@ def _draw_step_family(family: StepFamily, path_stem: str | Path) -> list[Path]:
     if perturbed:
         top.plot([], [], color="0.5", linewidth=0.8, label=f"perturbed ({perturbed}, in colour)")
     top.set_ylabel(f"{symbol} − {symbol}0 [rad]")
-    top.set_title(step_family_title(family, received), fontsize=10)
+    top.set_title(_wrapped(step_family_title(family, received)), fontsize=9)
     top.grid(True, alpha=0.3)
     top.legend(loc="lower right", fontsize=8)
     if family.saturation != "none":

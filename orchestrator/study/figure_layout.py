@@ -14,23 +14,27 @@ SLACK_PX = 1.0
 
 
 def _drawn_texts(figure):
-    """(the texts the renderer actually drew, the renderer): matplotlib keeps tick labels of ticks
-    outside the view as visible Text objects that are never drawn, so record the draw calls instead."""
+    """(the texts the figure actually draws, the renderer): matplotlib keeps tick labels of ticks
+    outside the view as visible Text objects that are never drawn, so record which texts draw.
+    (Hooking the renderer's draw_text instead misses multi-line texts, drawn line by line without
+    their artist.) Not thread-safe: `Text.draw` is patched while the figure draws."""
+    from matplotlib.text import Text
+
     figure.canvas.draw()
     renderer = figure.canvas.get_renderer()
     drawn: dict[int, object] = {}
-    original = renderer.draw_text
+    original = Text.draw
 
-    def record(gc, x, y, s, prop, angle, ismath=False, mtext=None):
-        if mtext is not None and str(s).strip():
-            drawn[id(mtext)] = mtext
-        return original(gc, x, y, s, prop, angle, ismath=ismath, mtext=mtext)
+    def record(self, *args, **kwargs):
+        if self.get_visible() and self.get_text().strip():
+            drawn[id(self)] = self
+        return original(self, *args, **kwargs)
 
-    renderer.draw_text = record
+    Text.draw = record
     try:
         figure.draw(renderer)
     finally:
-        del renderer.draw_text
+        Text.draw = original
     return list(drawn.values()), renderer
 
 
