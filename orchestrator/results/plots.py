@@ -377,6 +377,11 @@ def _draw_tracking_errors(errors: TrackingErrors, path_stem: str | Path) -> list
                                   if median is not None and not math.isnan(median) else "")
             ax.plot([], [], color=color, linestyle=style, linewidth=1.8, label=label)
         saturation = "no saturation" if errors.saturation == "none" else f"saturation ±{errors.saturation} rad"
+        # log axis: on a linear one the overshoot region (|e| ~ 1e-3 of a 0.1 rad step) was squashed
+        # into the bottom fifth by the step's own initial error
+        ax.set_yscale("log")
+        top = max((float(np.max(np.abs(c.error))) for f in errors.curves[name].values() for c in f), default=1.0)
+        ax.set_ylim(max(top, 1e-12) * 1e-5, max(top, 1e-12) * 2.0)
         ax.set_ylabel(f"tracking error |r − y| on {_SYMBOLS[name]} [rad]", fontsize=8)
         ax.set_title(f"step on {_SYMBOLS[name]}, {saturation}; thick: nominal robot, thin: perturbed", fontsize=10)
         ax.grid(True, alpha=0.3)
