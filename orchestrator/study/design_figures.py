@@ -78,12 +78,16 @@ def fig_uncertainty(omega: np.ndarray, profiles: np.ndarray, weight_magnitude: n
     """Fig. 4: the multiplicative uncertainty profiles |G_p/G_o − 1| (Eq. 5) and the weight |W|."""
     figure, axes = _figure(1, height=4.0)
     ax = axes[0, 0]
+    drawn = 0
     for row in np.atleast_2d(profiles):
         if np.all(row == 0):  # the nominal against itself
             continue
         ax.loglog(omega, row, color="0.5", linewidth=0.8)
+        drawn += 1
     ax.loglog(omega, weight_magnitude, color="tab:red", linewidth=2.0, label=weight_label)
-    ax.plot([], [], color="0.5", linewidth=0.8, label="|G_p/G_o − 1| of the perturbed robots")
+    # the models drawn are the preset's other identified models, the nominal robot's among them
+    # when it is not the median (the old legend said "perturbed robots" for all of them)
+    ax.plot([], [], color="0.5", linewidth=0.8, label=f"|G_p/G_o − 1| of the {drawn} other identified models")
     ax.set_xlabel("frequency ω [rad/s]")
     ax.set_ylabel("relative model error (1 = 100 %)")
     ax.set_title(f"{title}, channel {_SYMBOL.get(channel, channel)}")
