@@ -31,6 +31,11 @@ def format_table(summary: dict) -> str:
         lines.append(f"  orders             full {ch['mu']['order_full']} (paper {paper['order_full']}), reduced {ch['mu']['order_reduced']}")
         lines.append("  RP peak mu (a=%.2f) " % ch["mu"]["a"] + "  ".join(
             f"{k} {v:.3f}{'' if ch['stable_with_all_models'][k] else ' (unstable!)'}" for k, v in ch["rp_peak_mu"].items()))
+        if "rp_peak_mu_sampled" in ch:
+            sampled_ok = ch.get("stable_with_all_models_sampled", {})
+            lines.append("  RP peak mu, 1 kHz  " + "  ".join(
+                f"{k} {v:.3f}{'' if sampled_ok.get(k, True) else ' (unstable!)'}"
+                for k, v in ch["rp_peak_mu_sampled"].items()))
         for note in ch["printed"]["notes"]:
             lines.append(f"  note: {note}")
     seconds = summary["created"]["stage_seconds"]
