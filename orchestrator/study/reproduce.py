@@ -212,16 +212,23 @@ def _robot_notes(rep: _Report, shared: dict[str, Path]) -> None:
     from .notes import gravity_note
     from .report import Figure
 
+    from plant_fmu.variants import plant_variants
+
+    # a perturbed robot: on the nominal one the IDC cancels the coupling exactly (y2 = 0 to rounding),
+    # which shows nothing; the first perturbed robot's coupling is what the inner loop leaves
+    perturbed = plant_variants()[1]
+
     def cross():
-        result = cross_coupling_response(str(shared["DiamondRobot"]))
+        result = cross_coupling_response(str(shared["DiamondRobot"]), variant=perturbed)
         df.fig_decoupling(result, rep.figures / "fig3_decoupling")
         return result
 
     coupling = rep.stages.run("Fig. 3: IDC decoupling on the robot FMU", cross)
-    rep.figure_list.append(Figure("Decoupling of the IDC + PD inner loop (nominal robot FMU)", "Fig. 3",
-                                  "figures/fig3_decoupling"))
-    rep.details.append(f"Fig. 3: with a sinusoid on channel 1 of the nominal robot, max|y2| / max|y1| = "
-                       f"{coupling.coupling_ratio:.2e} (the paper: \"totally decoupled\").")
+    rep.figure_list.append(Figure(f"Decoupling of the IDC + PD inner loop (perturbed robot {perturbed[0]}, robot FMU)",
+                                  "Fig. 3", "figures/fig3_decoupling"))
+    rep.details.append(f"Fig. 3: with a sinusoid on channel 1 of the perturbed robot {perturbed[0]} (its free "
+                       f"response subtracted), max|y2| / max|y1| = {coupling.coupling_ratio:.2e} (the paper: "
+                       f"\"totally decoupled\"; on the nominal robot the IDC cancels the coupling exactly).")
     sags, corners, t_end = rep.stages.run("gravity sag of the perturbed robots and the worst corners", gravity_sags)
     rep.details.append(gravity_note(sags, corners, t_end))
 
