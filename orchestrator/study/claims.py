@@ -29,7 +29,7 @@ STATUS_MEANING = {
 }
 #: Every kind of claim the report must carry (the report tests check each has a row per preset).
 CLAIM_KINDS = ("model_gain", "uncertainty_bound", "hinf_gamma", "wt_peak", "hinf_rp", "mu_history", "mu_order",
-               "mu_reduced_rp", "printed_rp", "hf_gain", "rp_sampled", "step_size", "step_specs", "step_specs_settled", "step_specs_large",
+               "mu_reduced_rp", "printed_rp", "hf_gain", "rp_sampled", "sensor_noise", "step_size", "step_specs", "step_specs_settled", "step_specs_large",
                "saturation_active", "saturation_active_large", "effort_hf", "pid_vs_mu")
 SYMBOL = {"phi": "φ", "gamma": "γ"}
 

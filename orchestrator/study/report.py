@@ -51,7 +51,7 @@ SECTIONS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("hinf-design", "Sec. III and V: the H∞ design", ("hinf_gamma", "wt_peak", "hinf_rp")),
     ("mu-design", "Sec. IV and V: μ-synthesis, reduction, the printed controllers",
      ("mu_history", "mu_order", "mu_reduced_rp", "printed_rp", "hf_gain")),
-    ("digital-loop", "The 1 kHz digital loop (ours: the paper analyses continuous time only)", ("rp_sampled",)),
+    ("digital-loop", "The 1 kHz digital loop (ours: the paper analyses continuous time only)", ("rp_sampled", "sensor_noise")),
     ("step-responses", "Sec. V, Figs. 9 and 11: the 0.1 rad steps on the 16 robots, started at the operating point "
      "(our reading of the paper's experiment)", ("step_size", "step_specs", "saturation_active", "effort_hf")),
     ("from-rest", "Sec. V from rest: the same steps once each robot has taken up its gravity residual in the loop",

@@ -254,9 +254,13 @@ def _design_stage(rep: _Report, preset: str, design, shared: dict[str, Path]):
     rep.figure_list += rep.stages.run(f"design figures ({preset})",
                                       lambda: design_figure_set(preset, design, rep.designs, rep.figures))
     rep.claims += _uncertainty_claims(preset, design, gains)
+    from .noise import noise_claims, noise_table
     from .readable import controller_notes
 
     rep.details += controller_notes(rep.designs, preset, summary)
+    table = rep.stages.run(f"sensor noise through the 1 kHz loop ({preset})",
+                           lambda: noise_table(design.problem, rep.designs, preset))
+    rep.claims += noise_claims(preset, table, source)
     return summary, fmus
 
 
