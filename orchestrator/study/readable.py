@@ -100,7 +100,7 @@ def controller_notes(designs: Path, preset: str, summary: Mapping) -> list[str]:
             specs[name] = read_spec(path)
     for name, (spec, systems) in specs.items():
         parts = []
-        for channel, system in zip(("phi", "gamma"), systems):
+        for channel, system in zip(("phi", "gamma"), systems, strict=False):
             design = spec["design"].get(channel, {}) if isinstance(spec.get("design"), Mapping) else {}
             hf, d = _effort(system, h)
             text = f"{SYMBOL[channel]}: K(s) = {zpk_text(system)}; |K_d(e^{{jπ}})| {sig4(hf)}, u(0+) of a " \
