@@ -11,7 +11,6 @@ a temporary sibling folder that replaces the old one only when everything succee
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import json
 import os
 import shutil
@@ -32,25 +31,14 @@ from .names import CONTROLLER_NAMES, PRESETS
 from .mu import analyse_controller
 from .printed import PAPER_CLAIMS, PrintedAnalysis, analyse_printed
 from .problem import DesignProblem, SynthesisError
-from .reduction import (best_tuned_reduction, fast_modes, hankel_singular_values, modal_realization,
-                        residualize_fast_modes)
+from .reduction import fast_modes, hankel_singular_values, modal_realization, residualize_fast_modes
 from .runtime.spec import PID_GAINS
-from .sampled import DESIGN_SAMPLE_TIME, nyquist_frequency, sampled_rp_mu
+from .sampled import DESIGN_SAMPLE_TIME, nyquist_frequency, sampled_peak_terms, sampled_rp_mu
+from .tuning import best_tuned_reduction, tuning_peak
 from .weights import effort_weight, performance_weight
 
-__all__ = [
-    "PRESETS",
-    "CONTROLLER_NAMES",
-    "PAPER_REFERENCE",
-    "DesignSettings",
-    "ChannelDesign",
-    "design_channel",
-    "PresetDesign",
-    "run_design",
-    "run_designs",
-    "single_threaded_blas",
-    "write_design",
-]
+__all__ = ["PRESETS", "CONTROLLER_NAMES", "PAPER_REFERENCE", "DesignSettings", "ChannelDesign", "design_channel",
+           "PresetDesign", "run_design", "run_designs", "single_threaded_blas", "write_design"]
 
 
 #: The paper's numbers, only to compare with (Sec. V): gamma_opt, the D-K history ends, orders.
@@ -68,6 +56,8 @@ class DesignSettings:
     max_dk_iterations: int = 8
     reduced_order: int = 4
     tune_evaluations: int = 1500
+    #: Nelder-Mead budget of the order-4 tuning for max(continuous, sampled) RP mu (tuning.best_tuned_reduction)
+    sampled_tune_evaluations: int = 2000
     #: the sample time [s] of the loop the controllers run in: no shipped mode above pi/sample_time
     sample_time: float = DESIGN_SAMPLE_TIME
 
@@ -149,8 +139,9 @@ def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDe
 
     Every LTI controller shipped has all its modes below pi/h (h = ``settings.sample_time``): the H-inf
     and full mu controllers are the K steps a little above the optimal gamma (`hinf.digital_controller`),
-    the order-4 mu controller is reduced from those and tuned for the continuous RP mu with its poles and
-    zeros below pi/h (docs/design.md).
+    the order-4 mu controller is reduced from those and tuned for the larger of the continuous and the
+    sampled-loop (ZOH at h) RP mu, with its poles and zeros below pi/h and every loop stable, continuous
+    and sampled (docs/design.md).
     """
     settings = settings or DesignSettings()
     h = settings.sample_time
@@ -172,21 +163,22 @@ def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDe
         band = (REDUCED_ROOT_BAND_LOW, nyquist * (1 - 1e-6))
         candidate, tuned, tuned_peak = best_tuned_reduction(
             channel, [d.K if d is not None else None for d in digital], order=settings.reduced_order,
-            max_evaluations=settings.tune_evaluations, root_band=band)
+            max_evaluations=settings.tune_evaluations, root_band=band, sample_time=h,
+            sampled_evaluations=settings.sampled_tune_evaluations)
         # the untuned candidate may carry a mode above pi/h (truncation keeps what it keeps): remove it
         untuned = residualize_fast_modes(candidate.K, nyquist)
-        untuned_analysis = analyse_controller(channel, untuned)
-        # keep the tuned controller only if it is better and stable with every model
-        tuned_analysis = analyse_controller(channel, tuned)
-        better = tuned_analysis.all_stable and (tuned_peak < untuned_analysis.peak_mu
-                                                or not untuned_analysis.all_stable)
+        untuned_peak, untuned_stable = tuning_peak(channel, untuned, sample_time=h)
+        # keep the tuned controller only if it is better (continuous and sampled) and stable in both loops
+        tuned_stable = tuning_peak(channel, tuned, sample_time=h)[1]
+        better = tuned_stable and (tuned_peak < untuned_peak or not untuned_stable)
         chosen = tuned if better else untuned
         if fast_modes(chosen, nyquist).size:
             raise SynthesisError(f"channel {channel.name!r}: the order-{settings.reduced_order} mu controller has "
                                  f"modes above pi/h = {nyquist:.6g} rad/s")
         hsv = hankel_singular_values(best_digital.K)
-        source = {"iterate": candidate.source_iterate, "method": candidate.method, "tuned": chosen is tuned}
-        return chosen, source, untuned_analysis.peak_mu, hsv
+        source = {"iterate": candidate.source_iterate, "method": candidate.method, "tuned": chosen is tuned,
+                  "criterion": "max(continuous, sampled ZOH at h) RP mu", "sample_time": h}
+        return chosen, source, untuned_peak, hsv
 
     reduced, reduced_from, untuned_peak, hsv = _timed(times, "reduction", reduce)
     printed = _timed(times, "printed", lambda: analyse_printed(channel))
@@ -226,34 +218,34 @@ def _round(value: float, digits: int = 12) -> float:
     return float(f"{float(value):.{digits}g}")
 
 
-def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN_SAMPLE_TIME) -> dict[str, Any]:
-    controllers = _controllers(design)
-    rp_sampled: dict[str, float] = {}
-    stable_sampled: dict[str, bool] = {}
-    pole_max: dict[str, float] = {}
-    rp: dict[str, float] = {}
-    rs: dict[str, float] = {}
-    nominal: dict[str, float] = {}
-    stable: dict[str, bool] = {}
-    step: dict[str, dict[str, float]] = {}
-    for name in CONTROLLER_NAMES:
-        if name not in controllers:
-            continue
+def _controller_rows(channel, controllers: dict[str, Any], sample_time: float) -> dict[str, dict[str, Any]]:
+    """Per summary field ({rp_peak_mu, rp_peak_mu_sampled, ...}) the value of every controller."""
+    rows: dict[str, dict[str, Any]] = {key: {} for key in (
+        "rp", "rs", "nominal", "stable", "rp_sampled", "sampled_peak", "stable_sampled", "pole_max", "step")}
+    for name in (n for n in CONTROLLER_NAMES if n in controllers):
         K = controllers[name]
         analysis = analyse_controller(channel, K)
-        rp[name] = _round(analysis.peak_mu)
-        rs[name] = _round(analysis.robust_stability)
-        nominal[name] = _round(analysis.nominal_performance)
-        stable[name] = bool(analysis.all_stable)
         sampled = sampled_rp_mu(channel, K, sample_time)
-        rp_sampled[name] = _round(sampled.peak_mu)
-        stable_sampled[name] = bool(sampled.all_stable)
         poles = np.linalg.eigvals(K.A) if K.order else np.zeros(0)
-        pole_max[name] = _round(float(np.max(np.abs(poles))) if poles.size else 0.0)
         metrics = step_metrics(channel.G, K)
-        step[name] = {"overshoot_pct": _round(metrics.overshoot_pct, 6),
-                      "settling_time_s": _round(metrics.settling_time, 6),
-                      "peak_effort": _round(metrics.peak_effort, 6)}
+        for key, value in (("rp", _round(analysis.peak_mu)), ("rs", _round(analysis.robust_stability)),
+                           ("nominal", _round(analysis.nominal_performance)), ("stable", bool(analysis.all_stable)),
+                           ("rp_sampled", _round(sampled.peak_mu)), ("stable_sampled", bool(sampled.all_stable)),
+                           ("sampled_peak", {k: _round(v) for k, v in sampled_peak_terms(channel, K, sampled).items()}),
+                           ("pole_max", _round(float(np.max(np.abs(poles))) if poles.size else 0.0)),
+                           ("step", {"overshoot_pct": _round(metrics.overshoot_pct, 6),
+                                     "settling_time_s": _round(metrics.settling_time, 6),
+                                     "peak_effort": _round(metrics.peak_effort, 6)})):
+            rows[key][name] = value
+    return rows
+
+
+def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN_SAMPLE_TIME) -> dict[str, Any]:
+    controllers = _controllers(design)
+    rows = _controller_rows(channel, controllers, sample_time)
+    rp, rs, nominal, stable = rows["rp"], rows["rs"], rows["nominal"], rows["stable"]
+    rp_sampled, sampled_peak, stable_sampled = rows["rp_sampled"], rows["sampled_peak"], rows["stable_sampled"]
+    pole_max, step = rows["pole_max"], rows["step"]
     hinf_at_1 = analyse_controller(channel, controllers["Hinf"], a=channel.a_hinf)
     paper = PAPER_REFERENCE[channel.name]
     summary = {
@@ -287,6 +279,7 @@ def _channel_summary(channel, design: ChannelDesign, sample_time: float = DESIGN
         },
         "rp_peak_mu": rp,
         "rp_peak_mu_sampled": rp_sampled,
+        "sampled_peak": sampled_peak,
         "stable_with_all_models_sampled": stable_sampled,
         "max_pole_magnitude": pole_max,
         "nyquist_frequency": _round(nyquist_frequency(sample_time)),
@@ -320,8 +313,14 @@ def _digital_summary(digital: DigitalController) -> dict[str, Any]:
             "order": int(digital.K.order)}
 
 
+#: How every shipped controller is meant to be discretized (and is, by the controller FMUs' runtime):
+#: the design's sampled-loop numbers are computed for exactly this (docs/design.md, "Which discretization").
+DISCRETIZATION = "zoh"
+
+
 def _spec_design(name: str, channel, design: ChannelDesign) -> dict[str, Any]:
-    base = {"a": channel.a_mu, "alpha": channel.alpha, "W": _tf_json(channel.W), "G": _tf_json(channel.G)}
+    base = {"a": channel.a_mu, "alpha": channel.alpha, "W": _tf_json(channel.W), "G": _tf_json(channel.G),
+            "discretization": DISCRETIZATION}
     if name == "Hinf":
         return {**base, "a": channel.a_hinf, "gamma": _round(design.hinf.gamma), "wt_peak": _round(design.hinf.wt_peak),
                 "gamma_shipped": _round(design.hinf_digital.gamma)}
@@ -349,8 +348,8 @@ METHODS = {
             "just above the optimum whose controller has every mode below pi/h",
     "MuFull": "mu-synthesis by D-K iteration (full order), last K step just above its optimal gamma so that "
               "every mode is below pi/h",
-    "MuReduced": "mu-synthesis D-K, balanced reduction to order 4, order-4 parameters tuned for peak mu with "
-                 "poles and zeros below pi/h",
+    "MuReduced": "mu-synthesis D-K, balanced reduction to order 4, order-4 parameters tuned for the larger of "
+                 "the continuous and the 1 kHz sampled-loop (exact ZOH) peak RP mu, poles and zeros below pi/h",
     "MuPaper": "the paper's printed reduced mu controllers (Eq. 15-16)",
     "PID": "PID tuned for step IAE within the reduced mu controller's Ms and effort budget and ||WT|| <= 1 "
            "(controller_fmu.pid_tuning)",
@@ -370,52 +369,20 @@ class PresetDesign:
     sample_time: float = DESIGN_SAMPLE_TIME  # [s], stated in every spec
 
 
-#: Names of OpenBLAS's thread-count (setter, getter) in the builds numpy, scipy and slycot bundle, and upstream's.
-_BLAS_THREAD_FUNCTIONS = (("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
-                          ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
-                          ("openblas_set_num_threads", "openblas_get_num_threads"))
-
-
-def _loaded_openblas() -> list[tuple[Any, Any]]:
-    """(set, get) thread-count functions of every OpenBLAS library mapped into this process (Linux:
-    /proc/self/maps; elsewhere none are found and the BLAS keeps its own thread count)."""
-    try:
-        with open("/proc/self/maps", encoding="utf-8") as maps:
-            paths = dict.fromkeys(line.split()[-1] for line in maps
-                                  if len(line.split()) >= 6 and "openblas" in os.path.basename(line.split()[-1]))
-    except OSError:
-        return []
-    found = []
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)  # already loaded: the same handle, nothing new is loaded
-        except OSError:
-            continue
-        for setter, getter in _BLAS_THREAD_FUNCTIONS:
-            if hasattr(lib, setter) and hasattr(lib, getter):
-                found.append((getattr(lib, setter), getattr(lib, getter)))
-                break
-    return found
-
-
 @contextlib.contextmanager
 def single_threaded_blas():
-    """Every loaded OpenBLAS limited to one thread inside the block, its thread count restored after.
+    """Every loaded BLAS (numpy's, scipy's, slycot's OpenBLAS builds) limited to one thread inside the
+    block, its thread count restored after (threadpoolctl, which finds them on every platform).
 
     The design's matrices are small (order <= 35), where OpenBLAS's extra threads only spin (the paper
     preset took 31 s CPU for 16 s of work on 2 cores) and where the thread count changes the rounding
     of LAPACK results (the paper MuFull's RP mu moved by 3e-4 between 1 and 2 threads); with one
     thread a design's numbers do not depend on the machine's core count.
     """
-    libraries = _loaded_openblas()
-    previous = [get() for _, get in libraries]
-    for set_threads, _ in libraries:
-        set_threads(1)
-    try:
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
         yield
-    finally:
-        for (set_threads, _), count in zip(libraries, previous):
-            set_threads(count)
 
 
 def run_design(problem: DesignProblem, settings: DesignSettings | None = None, *,

@@ -33,6 +33,9 @@ __all__ = [
     "sampled_is_stable",
     "SampledMuAnalysis",
     "sampled_rp_mu",
+    "sampled_peak_terms",
+    "SampledRpMuGrid",
+    "SampledLoopFamily",
 ]
 
 #: The sample time [s] the controllers are designed for: the paper scenarios' 1 kHz loop.
@@ -143,3 +146,77 @@ def sampled_rp_mu(channel: ChannelProblem, K, h: float = DESIGN_SAMPLE_TIME, a: 
         nominal_stable=_discrete_loop_stable(Gd, Kd),
         perturbed_stable=tuple(_discrete_loop_stable(zoh(Gp, h), Kd) for Gp in channel.perturbed),
     )
+
+
+def sampled_peak_terms(channel: ChannelProblem, K, analysis: SampledMuAnalysis) -> dict[str, float]:
+    """What makes the sampled RP mu at its peak, and the controller's effort there and at pi/h.
+
+    ``omega`` (the peak), the terms |W T_d| (``robust``), |W_s S_d| (``performance``) and
+    alpha |K_d S_d| (``effort``), |S_d| (``sensitivity``); |K_d(e^{j pi})| = |K_d(-1)| (``k_at_nyquist``,
+    the ZOH controller's gain at pi/h), |K(j pi/h)| (``k_continuous_at_nyquist``) and the direct
+    feedthrough D = u(0+)/r, the first command per radian of a step from rest (``first_command_per_rad``).
+    """
+    h = analysis.h
+    w = np.array([analysis.peak_frequency, nyquist_frequency(h)])
+    g = discrete_freqresp(zoh(channel.G, h), w, h)
+    k = discrete_freqresp(zoh(K, h), w, h)
+    sens = 1.0 / (1.0 + g[0] * k[0])
+    weight, ws = (complex(freqresp(sys, w[:1])[0, 0, 0]) for sys in (channel.W, performance_weight(analysis.a)))
+    return {"omega": float(w[0]), "robust": abs(weight * g[0] * k[0] * sens), "performance": abs(ws * sens),
+            "effort": abs(channel.alpha * k[0] * sens), "sensitivity": abs(sens), "k_at_nyquist": abs(k[1]),
+            "k_continuous_at_nyquist": abs(complex(freqresp(K, w[1:])[0, 0, 0])),
+            "first_command_per_rad": float(as_ss(K).D[0, 0])}
+
+
+class SampledRpMuGrid:
+    """The sampled loop's RP mu on a fixed grid for any K_d(e^{jwh}) there, with G_d and the weights
+    evaluated once (the order-4 tuning evaluates it for thousands of controllers; `mu.RpMuGrid` is
+    the continuous twin)."""
+
+    def __init__(self, channel: ChannelProblem, a: float, h: float, grid: np.ndarray):
+        h = _check_h(h)
+        grid = np.asarray(grid, dtype=float)
+        if grid.size and np.max(grid) > nyquist_frequency(h) * (1 + 1e-12):
+            raise SynthesisError(f"channel {channel.name!r}: sampled mu grid reaches {np.max(grid):.6g} rad/s, "
+                                 f"above the Nyquist frequency pi/h = {nyquist_frequency(h):.6g} rad/s")
+        self.h = h
+        self.zeta = np.expm1(1j * grid * h)  # z - 1 at z = e^{jwh}, without cancellation near z = 1
+        self.g = discrete_freqresp(zoh(channel.G, h), grid, h)
+        self.w = freqresp(channel.W, grid)[:, 0, 0]
+        self.ws = freqresp(performance_weight(a), grid)[:, 0, 0]
+        self.wu = freqresp(effort_weight(channel.alpha), grid)[:, 0, 0]
+
+    def curve(self, k: np.ndarray) -> np.ndarray:
+        """mu_d(w) = |W T_d| + sqrt(|W_s S_d|^2 + |W_u K_d S_d|^2) for K_d(e^{jwh}) = ``k`` on the grid."""
+        sens = 1.0 / (1.0 + self.g * k)
+        return np.abs(self.w * self.g * k * sens) + np.sqrt(np.abs(self.ws * sens) ** 2 + np.abs(self.wu * k * sens) ** 2)
+
+
+class SampledLoopFamily:
+    """Stability of the sampled loops of many plants (each ZOH at step h) with one discrete controller
+    (Ad, Bd, C, D): every closed-loop state matrix [[A_g - B_g D C_g, B_g C], [-Bd C_g, Ad]] at once,
+    one batched eigenvalue call per plant order."""
+
+    def __init__(self, plants, h: float):
+        groups: dict[int, list[StateSpaceData]] = {}
+        for G in plants:
+            Gd = zoh(G, h)
+            if np.any(Gd.D != 0):
+                raise SynthesisError("SampledLoopFamily: a plant with a direct feedthrough (expected strictly proper)")
+            groups.setdefault(Gd.order, []).append(Gd)
+        self.groups = [(np.stack([g.A for g in gs]), np.stack([g.B for g in gs]), np.stack([g.C for g in gs]))
+                       for gs in groups.values()]
+
+    def stable(self, Ad: np.ndarray, Bd: np.ndarray, C: np.ndarray, D: float) -> bool:
+        """True when every sampled closed-loop pole of every plant lies strictly inside |z| = 1."""
+        n = Ad.shape[0]
+        for A, B, Cg in self.groups:
+            count, m = A.shape[0], A.shape[1]
+            M = np.zeros((count, m + n, m + n))
+            M[:, :m, :m] = A - D * B @ Cg
+            M[:, :m, m:] = B @ C[None]
+            M[:, m:, :m] = -Bd[None] @ Cg
+            M[:, m:, m:] = Ad
+            if not np.all(np.abs(np.linalg.eigvals(M)) < 1.0):
+                return False
+        return True

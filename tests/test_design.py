@@ -77,10 +77,12 @@ def test_summary_sampled_mu_is_that_of_the_spec_read_back(run, name):
 
 
 def test_order_4_mu_controllers_keep_their_robust_performance(run):
-    # issue 13: at most 0.892 (phi) / 0.830 (gamma), continuous time, with every mode below pi/h
-    bounds = {"phi": 0.892, "gamma": 0.830}
+    # issue 17 (replacing issue 13's continuous-only 0.892): at most 0.900 (phi) / 0.830 (gamma) in
+    # continuous time and in the 1 kHz sampled loop at once, every mode below pi/h
+    bounds = {"phi": 0.900, "gamma": 0.830}
     for name, bound in bounds.items():
         assert run.summary["channels"][name]["rp_peak_mu"]["MuReduced"] <= bound
+        assert run.summary["channels"][name]["rp_peak_mu_sampled"]["MuReduced"] <= bound
         assert run.summary["channels"][name]["mu"]["order_reduced"] == 4
 
 
@@ -238,13 +240,15 @@ def test_command_reports_synthesis_error(monkeypatch, capsys, tmp_path):
 
 
 def test_blas_runs_on_one_thread_inside_and_is_restored_after():
-    from controller_fmu.design import _loaded_openblas, single_threaded_blas
+    from threadpoolctl import threadpool_info
 
-    libraries = _loaded_openblas()
-    before = [get() for _, get in libraries]
+    from controller_fmu.design import single_threaded_blas
+
+    before = [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"]
+    assert before  # numpy's BLAS at least is found
     with single_threaded_blas():
-        assert all(get() == 1 for _, get in libraries)
-    assert [get() for _, get in libraries] == before
+        assert all(pool["num_threads"] == 1 for pool in threadpool_info() if pool["user_api"] == "blas")
+    assert [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"] == before
 
 
 def test_a_design_crosses_process_boundaries_unchanged(run):

@@ -318,6 +318,17 @@ def step_family_title(family: StepFamily, received: bool) -> str:
     return title
 
 
+#: Characters of a 9-pt title line that fit the 7-inch figure's axes width (~5 pt a character).
+_TITLE_CHARS = 84
+
+
+def _wrapped(title: str) -> str:
+    """Every line of ``title`` wrapped at `_TITLE_CHARS` (a long second line ran off both edges)."""
+    import textwrap
+
+    return "\n".join(part for line in title.split("\n") for part in textwrap.wrap(line, _TITLE_CHARS) or [""])
+
+
 def _draw_step_family(family: StepFamily, path_stem: str | Path) -> list[Path]:
     figure = _figure(6.0)
     top, bottom = figure.subplots(2, 1, sharex=True)
@@ -336,7 +347,7 @@ def _draw_step_family(family: StepFamily, path_stem: str | Path) -> list[Path]:
     if perturbed:
         top.plot([], [], color="0.5", linewidth=0.8, label=f"perturbed ({perturbed}, in colour)")
     top.set_ylabel(f"{symbol} − {symbol}0 [rad]")
-    top.set_title(step_family_title(family, received), fontsize=10)
+    top.set_title(_wrapped(step_family_title(family, received)), fontsize=9)
     top.grid(True, alpha=0.3)
     top.legend(loc="lower right", fontsize=8)
     if family.saturation != "none":
@@ -374,6 +385,11 @@ def _draw_tracking_errors(errors: TrackingErrors, path_stem: str | Path) -> list
                                   if median is not None and not math.isnan(median) else "")
             ax.plot([], [], color=color, linestyle=style, linewidth=1.8, label=label)
         saturation = "no saturation" if errors.saturation == "none" else f"saturation ±{errors.saturation} rad"
+        # log axis: on a linear one the overshoot region (|e| ~ 1e-3 of a 0.1 rad step) was squashed
+        # into the bottom fifth by the step's own initial error
+        ax.set_yscale("log")
+        top = max((float(np.max(np.abs(c.error))) for f in errors.curves[name].values() for c in f), default=1.0)
+        ax.set_ylim(max(top, 1e-12) * 1e-5, max(top, 1e-12) * 2.0)
         ax.set_ylabel(f"tracking error |r − y| on {_SYMBOLS[name]} [rad]", fontsize=8)
         ax.set_title(f"step on {_SYMBOLS[name]}, {saturation}; thick: nominal robot, thin: perturbed", fontsize=10)
         ax.grid(True, alpha=0.3)

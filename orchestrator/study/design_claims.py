@@ -29,6 +29,14 @@ def _compare(ours: float, paper: float, tol: float) -> str:
     return "better" if ours < paper else "differs"
 
 
+def _wt_status(near: bool, name: str, paper_problem: bool) -> str:
+    """‖WT‖∞'s status: compared with "about 0.45" on φ; on γ the paper prints no number ("very similar"),
+    so a value away from 0.45 is ours, not a difference."""
+    if not paper_problem:
+        return "ours"
+    return "reproduced" if near else ("ours" if name == "gamma" else "differs")
+
+
 def _hinf_claims(preset: str, name: str, ch: Mapping, weight_ratio: float | None, source: str) -> list[Claim]:
     sym, ref, hinf = SYMBOL.get(name, name), PAPER[name], ch["hinf"]
     paper_problem = preset == "paper"
@@ -43,12 +51,14 @@ def _hinf_claims(preset: str, name: str, ch: Mapping, weight_ratio: float | None
     # One rule for both channels and presets: within ±WT_TOL of "about 0.45" (φ; γ "very similar").
     reason = (f"within ±{WT_TOL:g} of the paper's {WT_PEAK_ABOUT}" if near
               else f"more than ±{WT_TOL:g} from the paper's {WT_PEAK_ABOUT}")
+    if not near and name == "gamma" and paper_problem:
+        reason = "the paper gives no number for γ (its plot is \"very similar\"), so ours is not compared"
     if not near and name == "gamma" and weight_ratio is not None and paper_problem:
         reason += (f"; the printed W2 (Eq. 6) has {weight_ratio:.2f} times W1's high-frequency gain, so a smaller "
                    f"‖WT‖∞ on γ follows from the paper's own weights")
     out.append(Claim(preset, "wt_peak", f"‖W T‖∞ of the H∞ loop, channel {sym} (Fig. 8)",
                      f"about {WT_PEAK_ABOUT}" if name == "phi" else f"\"very similar\" to channel φ (about {WT_PEAK_ABOUT})",
-                     fmt(wt), ("reproduced" if near else "differs") if paper_problem else "ours",
+                     fmt(wt), _wt_status(near, name, paper_problem),
                      reason + f"; robust stability margin 1/‖WT‖∞ = {fmt(1 / wt, 3)}", {"wt_peak": wt}, source, notes))
     hinf_rp = float(ch["rp_peak_mu"]["Hinf"])
     misses = hinf_rp > RP_MU_LIMIT
@@ -105,19 +115,28 @@ def _sampled_reason(controller: str, continuous: float, sampled: float, detail: 
     """Why one controller's sampled RP μ is above 1 (empty when it is not)."""
     if sampled < RP_MU_LIMIT:
         return ""
-    where = ""
-    if detail:
-        where = (f" (peak at {detail['peak_frequency']:.3g} rad/s, in the "
-                 + ("performance" if detail["nominal_performance"] >= detail["robust_stability"]
-                    else "robust-stability") + " term"
-                 + (f"; high-frequency gain {detail['hf_gain']:.3g}" if detail.get("hf_gain") else "") + ")")
+    where = f" ({_peak_terms(detail)})" if detail else ""
     if continuous >= RP_MU_LIMIT:
         if controller == "PID":
             return f"PID {continuous:.3f} already in continuous time{where}: tuned for IAE, not for RP μ"
         return f"{controller} {continuous:.3f} already in continuous time{where}"
-    near = detail is not None and detail["peak_frequency"] > 0.5 * nyquist
-    return (f"{controller} below 1 in continuous time, above in the 1 kHz loop{where}"
-            + (": near π/h, where the sample-and-hold's lag raises |S|" if near else ""))
+    return f"{controller} below 1 in continuous time, above in the 1 kHz loop{where}"
+
+
+def _peak_terms(detail: Mapping) -> str:
+    """Where the sampled μ peaks and which term makes it: |W T_d|, |W_s S_d| or the control effort
+    α|K_d S_d| (with |S_d| and the ZOH controller's gain at π/h against the continuous one)."""
+    if "effort" not in detail:  # an older details mapping: the two terms only
+        term = "performance" if detail["nominal_performance"] >= detail["robust_stability"] else "robust-stability"
+        return f"peak at {detail['peak_frequency']:.3g} rad/s, in the {term} term"
+    terms = {"|W T|": detail["robust"], "|W_s S|": detail["performance"], "α|K S|": detail["effort"]}
+    largest = max(terms, key=terms.get)
+    text = (f"peak at {detail['peak_frequency']:.3g} rad/s: " + ", ".join(f"{k} {v:.3f}" for k, v in terms.items())
+            + f", |S| {detail['sensitivity']:.3f}")
+    if largest == "α|K S|":
+        text += (f"; the control-effort term: the ZOH controller's gain at π/h is |K_d(e^{{jπ}})| "
+                 f"{detail['k_at_nyquist']:.3g} against |K(jπ/h)| {detail['k_continuous_at_nyquist']:.3g}")
+    return text
 
 
 def _sampled_claim(preset: str, name: str, ch: Mapping, details: Mapping | None, source: str) -> list[Claim]:
@@ -160,7 +179,38 @@ def design_claims(preset: str, summary: Mapping, source: str = "", *, weight_rat
         claims += _hinf_claims(preset, name, ch, weight_ratio, source)
         claims += _mu_claims(preset, name, ch, source)
         claims += _sampled_claim(preset, name, ch, (mu_details or {}).get(name), source)
+        claims += _hf_gain_claim(preset, name, (mu_details or {}).get(name), source)
     return claims
+
+
+def _hf_gain_claim(preset: str, name: str, details: Mapping | None, source: str) -> list[Claim]:
+    """Fig. 13: "H∞ has more high-frequency gain than μ, hence more oscillation" — max |K| from the
+    nominal loop's crossover up to π/h, and |K_d(e^{jπ})| of the ZOH controller, per controller."""
+    order = [k for k in ("Hinf", "MuFull", "MuReduced", "MuPaper")
+             if details and "k_above_crossover" in details.get(k, {})]
+    if "Hinf" not in order or len(order) < 2:
+        return []
+    hinf = details["Hinf"]["k_above_crossover"]
+    louder = [k for k in ("MuFull", "MuReduced") if k in order and details[k]["k_above_crossover"] >= hinf]
+    ours = "; ".join(f"{k} {details[k]['k_above_crossover']:.3g} (|K_d(e^{{jπ}})| {details[k]['k_at_nyquist']:.3g})"
+                     for k in order)
+    hinf_d = details["Hinf"]["k_at_nyquist"]
+    louder_d = [k for k in ("MuFull", "MuReduced") if k in order and details[k]["k_at_nyquist"] > hinf_d]
+    values = ", ".join(f"{details[k]['k_at_nyquist']:.3g}" for k in louder_d)
+    sampled_note = ("" if not louder_d else
+                    f"; in the 1 kHz loop the ZOH {' and '.join(louder_d)} gain at π/h exceeds H∞'s ({values} "
+                    f"against {hinf_d:.3g}): the ZOH of the order-4 controller's lead mode adds to its feedthrough "
+                    "at z = −1")
+    return [Claim(
+        preset, "hf_gain", f"controller gain at and above crossover up to π/h, channel {SYMBOL.get(name, name)} "
+        "(Fig. 13)", "H∞ has more high-frequency gain than μ",
+        "max |K(jω)| from crossover to π/h: " + ours,
+        ("reproduced" if not louder else "differs") if preset == "paper" else "ours",
+        ("H∞'s gain above crossover is the largest of the designed controllers" if not louder else
+         f"{' and '.join(louder)} reach{'es' if len(louder) == 1 else ''} at least H∞'s gain above crossover: "
+         "our μ controllers keep a high-frequency gain near 1/α, the control weight's bound "
+         "(the printed Cμ, strictly proper, has less)") + sampled_note,
+        {k: dict(details[k]) for k in order}, source)]
 
 
 def model_gain_claims(preset: str, channel: str, dc_gain: float, ideal_gain: float = 1.0,

@@ -212,16 +212,23 @@ def _robot_notes(rep: _Report, shared: dict[str, Path]) -> None:
     from .notes import gravity_note
     from .report import Figure
 
+    from plant_fmu.variants import plant_variants
+
+    # a perturbed robot: on the nominal one the IDC cancels the coupling exactly (y2 = 0 to rounding),
+    # which shows nothing; the first perturbed robot's coupling is what the inner loop leaves
+    perturbed = plant_variants()[1]
+
     def cross():
-        result = cross_coupling_response(str(shared["DiamondRobot"]))
+        result = cross_coupling_response(str(shared["DiamondRobot"]), variant=perturbed)
         df.fig_decoupling(result, rep.figures / "fig3_decoupling")
         return result
 
     coupling = rep.stages.run("Fig. 3: IDC decoupling on the robot FMU", cross)
-    rep.figure_list.append(Figure("Decoupling of the IDC + PD inner loop (nominal robot FMU)", "Fig. 3",
-                                  "figures/fig3_decoupling"))
-    rep.details.append(f"Fig. 3: with a sinusoid on channel 1 of the nominal robot, max|y2| / max|y1| = "
-                       f"{coupling.coupling_ratio:.2e} (the paper: \"totally decoupled\").")
+    rep.figure_list.append(Figure(f"Decoupling of the IDC + PD inner loop (perturbed robot {perturbed[0]}, robot FMU)",
+                                  "Fig. 3", "figures/fig3_decoupling"))
+    rep.details.append(f"Fig. 3: with a sinusoid on channel 1 of the perturbed robot {perturbed[0]} (its free "
+                       f"response subtracted), max|y2| / max|y1| = {coupling.coupling_ratio:.2e} (the paper: "
+                       f"\"totally decoupled\"; on the nominal robot the IDC cancels the coupling exactly).")
     sags, corners, t_end = rep.stages.run("gravity sag of the perturbed robots and the worst corners", gravity_sags)
     rep.details.append(gravity_note(sags, corners, t_end))
 
@@ -247,6 +254,13 @@ def _design_stage(rep: _Report, preset: str, design, shared: dict[str, Path]):
     rep.figure_list += rep.stages.run(f"design figures ({preset})",
                                       lambda: design_figure_set(preset, design, rep.designs, rep.figures))
     rep.claims += _uncertainty_claims(preset, design, gains)
+    from .noise import noise_claims, noise_table
+    from .readable import controller_notes
+
+    rep.details += controller_notes(rep.designs, preset, summary)
+    table = rep.stages.run(f"sensor noise through the 1 kHz loop ({preset})",
+                           lambda: noise_table(design.problem, rep.designs, preset))
+    rep.claims += noise_claims(preset, table, source)
     return summary, fmus
 
 
@@ -366,7 +380,12 @@ def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, str
              "fmus/<preset>/."]
     rep.details.append("Stage times: " + "; ".join(f"{name}: {seconds:.1f} s" for name, seconds in rep.stages.times.items())
                        + f"; total {total:.1f} s.")
-    written = write_report(out / "report", rep.claims, rep.figure_list, intro=intro, details=rep.details)
+    from orchestrator.results.export import git_revision
+
+    git = git_revision()
+    revision = None if git is None else git["revision"][:12] + (" (with uncommitted changes)" if git["dirty"] else "")
+    written = write_report(out / "report", rep.claims, rep.figure_list, intro=intro, details=rep.details,
+                           revision=revision)
     print(f"[reproduce] report: report/index.html ({len(rep.claims)} claims, {len(rep.figure_list)} figures, "
           f"{total:.0f} s)", file=stream or sys.stderr)
     return written[1]
