@@ -72,6 +72,6 @@ def build_native_plant_fmu(python_fmu: Path | str, out_dir: Path | str) -> Path:
     with the model description of the pythonfmu flavour ``python_fmu``."""
     from fmibuild.native import build_native_fmu
 
-    from .native_fmu import robot_native_source
+    from .native.fmu import robot_native_source
 
     return build_native_fmu(python_fmu, robot_native_source(_documentation(), TITLE), out_dir)

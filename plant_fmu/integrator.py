@@ -97,14 +97,14 @@ def substeps_for(h: float, minimum: int, rate: float) -> int:
     if not isinstance(minimum, int) or isinstance(minimum, bool) or minimum < 1:
         raise IntegratorError(f"substeps = {minimum!r}; expected an integer >= 1")
     if not (h > 0.0 and math.isfinite(h)):
-        raise IntegratorError(f"step size h = {h!r}; expected a finite positive number of seconds")
+        raise IntegratorError(f"step size h = {h:.17g}; expected a finite positive number of seconds")
     if not (rate >= 0.0 and math.isfinite(rate)):
-        raise IntegratorError(f"rate = {rate!r}; expected a finite rate >= 0 [1/s]")
+        raise IntegratorError(f"rate = {rate:.17g}; expected a finite rate >= 0 [1/s]")
     need = h * rate / MAX_RATE_TIMES_STEP  # inf when h · rate overflows (math.ceil(inf) would raise)
     need = math.ceil(need) if math.isfinite(need) else need
     if need > MAX_SUBSTEPS:
         raise IntegratorError(
-            f"step size h = {h!r} s needs {need} RK4 substeps (rate bound {rate:.6g} 1/s, at most "
+            f"step size h = {h:.17g} s needs {need} RK4 substeps (rate bound {rate:.6g} 1/s, at most "
             f"{MAX_RATE_TIMES_STEP:g}/rate = {MAX_RATE_TIMES_STEP / rate:.6g} s each); expected at "
             f"most {MAX_SUBSTEPS} substeps, i.e. h <= {MAX_SUBSTEPS * MAX_RATE_TIMES_STEP / rate:.6g} s")
     return max(minimum, need)

@@ -84,7 +84,7 @@ def check_workspace(phi: float, gamma: float, alpha: float, beta: float, margin:
     if lower > margin and upper > margin:
         return
     if not math.isfinite(gamma):
-        raise WorkspaceError(f"pose phi = {phi!r} rad, gamma = {gamma!r} rad is not finite "
+        raise WorkspaceError(f"pose phi = {phi:.17g} rad, gamma = {gamma:.17g} rad is not finite "
                              f"(singularity margin {margin:.6g} rad)", phi, gamma, margin, -math.inf)
     if lower <= upper:
         name = "gamma -> 0 (tool axis on the base axis)" if low == 0.0 else \

@@ -147,33 +147,38 @@ class PlantConfig(_PerturbationFactors):
             value = getattr(self, field.name)
             if info.type == "Boolean":
                 if not isinstance(value, bool):
-                    raise ParameterError(f"parameter {field.name} = {value!r}; expected a Boolean "
+                    raise ParameterError(f"parameter {field.name} = {_number(value)}; expected a Boolean "
                                          f"(True or False)")
                 continue
             if info.type == "Integer":
                 if not isinstance(value, int) or isinstance(value, bool):
-                    raise ParameterError(f"parameter {field.name} = {value!r}; expected an Integer "
+                    raise ParameterError(f"parameter {field.name} = {_number(value)}; expected an Integer "
                                          f"in {_range_text(info)}")
             elif (not isinstance(value, (int, float)) or isinstance(value, bool)
                   or not math.isfinite(value)):
-                raise ParameterError(f"parameter {field.name} = {value!r}; expected a finite Real "
+                raise ParameterError(f"parameter {field.name} = {_number(value)}; expected a finite Real "
                                      f"in {_range_text(info)}")
             if (info.min is not None and value < info.min) or (info.max is not None and value > info.max):
-                raise ParameterError(f"parameter {field.name} = {value!r}; expected a value in "
+                raise ParameterError(f"parameter {field.name} = {_number(value)}; expected a value in "
                                      f"{_range_text(info)}")
         sheet = datasheet if datasheet is not None else load_datasheet()
         low, high = workspace_limits(sheet.proximal_arc, sheet.distal_arc)
         margin = self.singularity_margin
         if not high - low > 2.0 * margin:
             raise ParameterError(
-                f"parameter singularity_margin = {margin!r} rad leaves no workspace: expected less "
+                f"parameter singularity_margin = {_number(margin)} rad leaves no workspace: expected less "
                 f"than half of alpha + beta - |alpha - beta| = {high - low:.6g} rad")
         if not low + margin < self.gamma0 < high - margin:
             raise ParameterError(
-                f"parameter gamma0 = {self.gamma0!r} rad is within the singularity margin "
+                f"parameter gamma0 = {_number(self.gamma0)} rad is within the singularity margin "
                 f"{margin:.6g} rad; expected {low + margin:.6g} < gamma0 < {high - margin:.6g} rad "
                 f"(singularities at gamma = {low:.6g} and {high:.6g} rad)")
         return self
+
+
+def _number(value) -> str:
+    """A number in a message as the C flavour writes it: a float as %.17g (reads back exactly), else repr."""
+    return format(value, ".17g") if isinstance(value, float) else repr(value)
 
 
 def _range_text(info: ParameterInfo) -> str:
@@ -402,10 +407,11 @@ class Plant:
         comes within the singularity margin; in both cases the state stays as it was.
         """
         if not (h > 0.0 and math.isfinite(h)):
-            raise StepError(f"do_step: step size h = {h!r}; expected a finite positive number of seconds")
+            raise StepError(f"do_step: step size h = {_number(h)}; expected a finite positive number of "
+                            f"seconds")
         for name, value in (("u1", u1), ("u2", u2), ("tau_cmd1", tau_cmd1), ("tau_cmd2", tau_cmd2)):
             if not math.isfinite(value):
-                raise StepError(f"do_step: input {name} = {value!r}; expected a finite number")
+                raise StepError(f"do_step: input {name} = {_number(value)}; expected a finite number")
         held = self._held
         previous_inputs = held[:]
         held[0] = self.config.phi0 + u1
@@ -440,12 +446,13 @@ class Plant:
         except (ZeroDivisionError, OverflowError, ValueError) as error:
             held[:] = previous_inputs
             raise StepError(f"do_step failed from phi = {self.phi:.6g} rad, gamma = {self.gamma:.6g} rad "
-                            f"with h = {h!r}: {error}") from error
+                            f"with h = {_number(h)}: {error}") from error
         if not (math.isfinite(phi) and math.isfinite(phi_dot) and math.isfinite(gamma_dot)):
             held[:] = previous_inputs
             raise StepError(f"do_step from phi = {self.phi:.6g} rad, gamma = {self.gamma:.6g} rad with "
-                            f"h = {h!r} gave a non-finite state (phi = {phi!r}, phi_dot = {phi_dot!r}, "
-                            f"gamma_dot = {gamma_dot!r}); the state is unchanged")
+                            f"h = {_number(h)} gave a non-finite state (phi = {_number(phi)}, "
+                            f"phi_dot = {_number(phi_dot)}, gamma_dot = {_number(gamma_dot)}); the state "
+                            f"is unchanged")
         self._set_state(phi, gamma, phi_dot, gamma_dot)
         self.steps += 1
         self.last_substeps = substeps

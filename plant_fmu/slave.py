@@ -91,6 +91,6 @@ class DiamondRobot(EyecosimSlave):
             self.plant.do_step(step_size, self.u1, self.u2, self.tau_cmd1, self.tau_cmd2)
         except (WorkspaceError, StepError) as exc:
             self.report_error(f"FMU 'DiamondRobot' instance '{self.instance_name}': step from "
-                              f"t = {current_time!r} s with h = {step_size!r} s failed: {exc}")
+                              f"t = {current_time:.17g} s with h = {step_size:.17g} s failed: {exc}")
             return False
         return True

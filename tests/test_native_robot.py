@@ -1,6 +1,6 @@
-"""The DiamondRobot model generated as C (`plant_fmu.native`) against the pure-Python `Plant`.
+"""The DiamondRobot model in C (`plant_fmu/native/c/` + the generated data header) against the pure-Python `Plant`.
 
-The generated ``diamond_robot.c`` is compiled here as a shared library with the FMU's flags
+The hand-written ``diamond_robot.c`` with its generated ``robot_data.h`` is compiled here as a shared library with the FMU's flags
 (gcc -std=c99 -O2 -fPIC -Wall -Wextra -Werror -ffp-contract=off, libm only) and driven through
 ctypes beside `plant_fmu.robot.Plant` with the same parameters and inputs.
 
@@ -35,7 +35,8 @@ from plant_fmu.datasheet import load_datasheet
 from plant_fmu.dynamics import FastDynamics, FastGeometry
 from plant_fmu.inner_loop import InverseDynamicsController
 from plant_fmu.kinematics import WorkspaceError
-from plant_fmu.native import HEADER_NAME, SOURCE_NAME, GenerationError, robot_sources, write_robot_sources
+from plant_fmu.native import (DATA_NAME, HEADER_NAME, SOURCE_NAME, GenerationError, robot_sources,
+                              write_robot_sources)
 from plant_fmu.robot import (INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, ParameterError, Plant,
                              PlantConfig, StepError)
 from plant_fmu.variants import plant_variants
@@ -88,7 +89,8 @@ double shim_default(int kind, int i)
 
 def compile_library(directory, datasheet=None, flags=CFLAGS):
     """Generate the sources into `directory` and build them (+ the shim) as a shared library."""
-    header, source = write_robot_sources(directory, datasheet)
+    source = directory / SOURCE_NAME
+    write_robot_sources(directory, datasheet)
     shim = directory / "shim.c"
     shim.write_text(SHIM)
     library = directory / "libdiamond_robot.so"
@@ -139,8 +141,8 @@ def load_library(path):
                                       ctypes.c_char_p, ctypes.c_size_t]
     library.robot_outputs.argtypes = [ctypes.c_void_p, double_p]
     library.robot_outputs.restype = None
-    library.robot_repr.argtypes = [ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
-    library.robot_repr.restype = ctypes.c_size_t
+    library.robot_format_g.argtypes = [ctypes.c_double, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t]
+    library.robot_format_g.restype = ctypes.c_size_t
     return library
 
 
@@ -166,7 +168,7 @@ def python_step(plant: Plant, t: float, h: float, inputs) -> tuple[int, str]:
     try:
         plant.do_step(h, *inputs)
     except (WorkspaceError, StepError) as error:
-        return 1, f"step from t = {t!r} s with h = {h!r} s failed: {error}"
+        return 1, f"step from t = {t:.17g} s with h = {h:.17g} s failed: {error}"
     return 0, ""
 
 
@@ -220,26 +222,39 @@ def test_header_tables_are_the_fmu_variables_in_plantconfig_order(lib):
 
 
 def test_data_sheet_numbers_are_generated_not_typed():
-    """A different data sheet gives different C: every mass, length, arc and moment comes from it."""
-    base = robot_sources()[SOURCE_NAME]
+    """A different data sheet gives a different data header: every mass, length, arc and moment
+    comes from it, and the hand-written C holds no number of the data sheet."""
+    sources = robot_sources()
+    base = sources[DATA_NAME]
     link = SHEET.links[2]
     heavier = replace(SHEET, links=SHEET.links[:2] + (replace(link, mass=link.mass * 1.5),) + SHEET.links[3:])
-    changed = robot_sources(heavier)[SOURCE_NAME]
+    changed = robot_sources(heavier)[DATA_NAME]
+    assert robot_sources(heavier)[SOURCE_NAME] == sources[SOURCE_NAME]
+    assert repr(link.mass) not in sources[SOURCE_NAME] + sources[HEADER_NAME]
     assert repr(link.mass) in base and repr(link.mass) not in changed and repr(link.mass * 1.5) in changed
     for value in (SHEET.proximal_arc, SHEET.distal_arc, *SHEET.gravity):
         assert repr(value) in base
     for link in SHEET.links:
         for value in (link.mass, link.com_distance, link.com_arc, *link.inertia_com):
             assert repr(value) in base, (link.name, value)
-    assert "${" not in base and "${" not in robot_sources()[HEADER_NAME]
+    assert all("${" not in text for text in sources.values())
 
 
-def test_the_command_line_writes_both_files(tmp_path, capsys):
+def test_an_output_the_c_does_not_compute_fails_the_generation(monkeypatch):
+    """OUTPUT_INFO and the hand-written robot_outputs must list the same outputs in the same order."""
+    from plant_fmu.native import generate
+
+    monkeypatch.setattr(generate, "OUTPUT_INFO", {**OUTPUT_INFO, "extra": None})
+    with pytest.raises(GenerationError, match=r"computes \['phi', 'gamma'"):
+        robot_sources()
+
+
+def test_the_command_line_writes_the_three_files(tmp_path, capsys):
     from plant_fmu.native.generate import main
 
     assert main([]) == 2 and "usage: python -m plant_fmu.native OUT_DIR" in capsys.readouterr().err
     assert main([str(tmp_path / "out")]) == 0
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [SOURCE_NAME, HEADER_NAME]
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted([SOURCE_NAME, HEADER_NAME, DATA_NAME])
     assert (tmp_path / "out" / SOURCE_NAME).read_text() == robot_sources()[SOURCE_NAME]
 
 
@@ -460,7 +475,8 @@ def test_a_step_whose_substep_count_overflows_is_discarded_naming_the_limit(lib)
     assert native.initialize(PlantConfig(input_mode=1)) == (0, "")
     before = native.outputs()
     status, message = native.step(0.0, 1e300, (0.0, 0.0, 1e200, 0.0))
-    assert status == 1 and message.startswith("step from t = 0.0 s with h = 1e+300 s failed: do_step from phi = ")
+    assert status == 1 and message.startswith("step from t = 0 s with h = 1.0000000000000001e+300 s failed: "
+                                              "do_step from phi = ")
     assert "needs inf RK4 substeps" in message and "expected at most 1000000 substeps" in message
     assert native.outputs() == before
 
@@ -552,31 +568,31 @@ def _doubles(rng: random.Random, n: int):
     return values
 
 
-def test_repr_of_doubles_is_python_s(lib):
-    """robot_repr = Python's repr: shortest round trip, nearest of that length, Python's layout."""
+def test_numbers_in_messages_are_python_s_format_g(lib):
+    """robot_format_g = Python's format(x, '.17g') / '.6g' / '.4g': the messages' numbers, "nan"
+    for every NaN (printf may write "-nan")."""
     buffer = ctypes.create_string_buffer(64)
-    for x in _doubles(random.Random(5), 3000) + [math.nan, math.inf, -math.inf]:
-        lib.robot_repr(x, buffer, 64)
-        assert buffer.value.decode() == repr(x), x
-
-
-def test_format_g_of_doubles_is_python_s(tmp_path):
-    """The messages' format(x, '.6g') and '.4g' (a static function: reached by including the C)."""
-    header, source = write_robot_sources(tmp_path)
-    shim = tmp_path / "shim_g.c"
-    shim.write_text('#include "diamond_robot.c"\n'
-                    'void shim_format_g(double x, int prec, char *buf, size_t len) { format_g(x, prec, buf, len); }\n')
-    library = tmp_path / "libshim_g.so"
-    subprocess.run(["gcc", *CFLAGS, "-shared", "-o", str(library), str(shim), "-lm"], check=True,
-                   capture_output=True, text=True, timeout=120)
-    shim_lib = ctypes.CDLL(str(library))
-    shim_lib.shim_format_g.argtypes = [ctypes.c_double, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t]
-    shim_lib.shim_format_g.restype = None
-    buffer = ctypes.create_string_buffer(64)
-    rng = random.Random(7)
-    values = _doubles(rng, 2000) + [math.nan, -math.nan, math.inf, -math.inf, 0.5, 0.00001, 999999.5,
-                                    9999995.0, 0.0001, 123456.5, 1234565.0]
+    values = _doubles(random.Random(7), 2000) + [math.nan, -math.nan, math.inf, -math.inf, 0.5, 0.00001,
+                                                 999999.5, 9999995.0, 0.0001, 123456.5, 1234565.0]
     for x in values:
-        for prec in (4, 6):
-            shim_lib.shim_format_g(x, prec, buffer, 64)
+        for prec in (4, 6, 17):
+            lib.robot_format_g(x, prec, buffer, 64)
             assert buffer.value.decode() == format(x, f".{prec}g"), (x, prec)
+
+
+def test_numbers_in_messages_have_a_point_in_a_comma_locale(tmp_path):
+    """A host that sets a comma-decimal locale (Qt applications do) gets the same text: '.'."""
+    program = tmp_path / "locale_g.c"
+    program.write_text('#include <locale.h>\n#include <stdio.h>\n#include "diamond_robot.h"\n'
+                       'int main(void) { char buf[64]; const char *l = setlocale(LC_ALL, "de_DE.UTF-8");\n'
+                       '  if (l == NULL) l = setlocale(LC_ALL, "fr_FR.UTF-8");\n'
+                       '  robot_format_g(0.25, 17, buf, sizeof buf); printf("%s %s\\n", l ? "set" : "none", buf);'
+                       ' return 0; }\n')
+    write_robot_sources(tmp_path)
+    exe = tmp_path / "locale_g"
+    subprocess.run(["gcc", *CFLAGS, "-o", str(exe), str(program), str(tmp_path / SOURCE_NAME), "-lm"],
+                   check=True, capture_output=True, text=True, timeout=120)
+    state, text = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split()
+    if state == "none":
+        pytest.skip("no comma-decimal locale (de_DE.UTF-8, fr_FR.UTF-8) installed")
+    assert text == "0.25"

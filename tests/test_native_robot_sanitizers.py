@@ -96,7 +96,7 @@ def test_a_fuzz_loop_under_address_and_undefined_behaviour_sanitizers_finds_noth
     zero, negative and huge steps and inputs, NULL pointers, message buffers of every length
     allocated to exactly msg_len) on the generated C built with -fsanitize=address,undefined and
     float-divide-by-zero (every division Python would refuse is checked before it is made)."""
-    header, source = write_robot_sources(tmp_path)
+    source = write_robot_sources(tmp_path)[1]  # (diamond_robot.h, diamond_robot.c, robot_data.h)
     driver = tmp_path / "fuzz.c"
     driver.write_text(FUZZ_DRIVER)
     binary = tmp_path / "fuzz"

@@ -414,7 +414,7 @@ def test_a_step_too_large_for_the_rule_is_discarded_naming_the_limit(plant_fmu):
             runner.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e6)
         assert failure.value.status == 2  # fmi2Discard
         (error,) = runner.slave.getString([runner.refs["last_error"]])
-        assert re.search(r"h = 1000000.0 s needs \d+ RK4 substeps .*expected at most 1000000 substeps, "
+        assert re.search(r"h = 1000000 s needs \d+ RK4 substeps .*expected at most 1000000 substeps, "
                          r"i.e. h <= [0-9.]+ s; the state is unchanged", error.decode()), error
         assert runner.real(OUTPUTS) == before
     finally:

@@ -1,23 +1,21 @@
-"""Generate the DiamondRobot model in C99 (``diamond_robot.h``, ``diamond_robot.c``) from plant_fmu.
+"""Generate the DiamondRobot model's data header ``robot_data.h`` for the hand-written C in ``c/``.
 
 Nothing numeric is typed twice: the data sheet (`plant_fmu.datasheet`, in SI units), the
 `PlantConfig` fields (their order, FMI types, defaults, ranges and range texts from
-`robot.PARAMETER_INFO`), the inputs and outputs (`INPUT_INFO`, `OUTPUT_INFO`) and Python's own
-error texts are read from the package here and written into the C templates beside this module
-(``diamond_robot.h.tmpl``, ``diamond_robot.c.tmpl``, `string.Template` placeholders). The templates
-hold the formulas of `dynamics.make_terms_evaluator`, `dynamics.dynamics_coefficients`, `robot.Plant`
-(with its substep rule: `inner_loop.closed_loop_rate` and the constants of `integrator` and
-`inner_loop`, imported here) and `integrator.rk4_second_order` in the same order of operations, and
-switch floating-point contraction off themselves, so the C agrees with the Python flavour bit for
-bit against the same libm (docs/model.md, "The model in C").
+`robot.PARAMETER_INFO`), the inputs and outputs (`INPUT_INFO`, `OUTPUT_INFO`), Python's own error
+texts and the substep rule's constants (`inner_loop.closed_loop_rate`, `integrator`) are read from the
+package and written as C data. The code is ``c/diamond_robot.{h,c}``, written by hand with the
+formulas of `dynamics.make_terms_evaluator`, `dynamics.dynamics_coefficients`, `robot.Plant` and
+`integrator.rk4_second_order` in the same order of operations, so the C agrees with the Python
+flavour bit for bit against the same libm (docs/model.md, "The model in C").
 
-    python -m plant_fmu.native OUT_DIR    # writes OUT_DIR/diamond_robot.{h,c}
+    python -m plant_fmu.native OUT_DIR    # writes OUT_DIR/diamond_robot.{h,c} and robot_data.h
 """
 from __future__ import annotations
 
 import inspect
 import math
-import string
+import re
 import sys
 from dataclasses import fields
 from pathlib import Path
@@ -28,29 +26,14 @@ from ..integrator import MAX_RATE_TIMES_STEP, MAX_SUBSTEPS
 from ..robot import (INPUT_INFO, INPUT_MODE_SETPOINT, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig,
                      _range_text)
 
-__all__ = ["GenerationError", "HEADER_NAME", "SOURCE_NAME", "robot_sources", "write_robot_sources", "main"]
+__all__ = ["GenerationError", "HEADER_NAME", "SOURCE_NAME", "DATA_NAME", "C_DIR", "robot_data_header",
+           "robot_sources", "write_robot_sources", "main"]
 
 HEADER_NAME = "diamond_robot.h"
 SOURCE_NAME = "diamond_robot.c"
-_HERE = Path(__file__).resolve().parent
-_TEMPLATES = {HEADER_NAME: _HERE / "diamond_robot.h.tmpl", SOURCE_NAME: _HERE / "diamond_robot.c.tmpl"}
-
-#: How each output is computed in ``robot_outputs`` (locals of that function; `Plant` attributes).
-_OUTPUT_EXPRESSIONS = {
-    "phi": "phi",
-    "gamma": "gamma",
-    "y1": "phi - m->phi0",
-    "y2": "gamma - m->gamma0",
-    "phi_dot": "m->phi_dot",
-    "gamma_dot": "m->gamma_dot",
-    "theta1": "theta1",
-    "theta2": "theta2",
-    "tau1": "tau1",
-    "tau2": "tau2",
-    "tip_x": "tip_x",
-    "tip_y": "tip_y",
-    "tip_z": "tip_z",
-}
+DATA_NAME = "robot_data.h"
+#: The hand-written C of the native DiamondRobot.fmu.
+C_DIR = Path(__file__).resolve().parent / "c"
 
 _FMI_TYPES = ("Real", "Integer", "Boolean")
 _TYPE_PREFIX = {"Real": "REAL", "Integer": "INT", "Boolean": "BOOL"}
@@ -115,40 +98,51 @@ def _enum(prefix: str, names: list[str], comment: str) -> str:
     return f"enum {{  /* {comment} */\n{entries}\n}};"
 
 
-def _check_interface() -> None:
-    if list(_OUTPUT_EXPRESSIONS) != list(OUTPUT_INFO):
-        raise GenerationError(f"OUTPUT_INFO is {list(OUTPUT_INFO)}; the C template computes "
-                              f"{list(_OUTPUT_EXPRESSIONS)} (update _OUTPUT_EXPRESSIONS and the template)")
+def _check_interface(source: str) -> None:
+    """The hand-written C assigns every output of OUTPUT_INFO, and no other, in its order."""
+    assigned = [name.lower() for name in re.findall(r"outputs\[ROBOT_OUTPUT_([A-Z0-9_]+)\]\s*=", source)]
+    if assigned != list(OUTPUT_INFO):
+        raise GenerationError(f"OUTPUT_INFO is {list(OUTPUT_INFO)}; {SOURCE_NAME} computes {assigned} "
+                              f"(update robot_outputs in {C_DIR / SOURCE_NAME})")
     step_inputs = [p for p in inspect.signature(Plant.do_step).parameters if p not in ("self", "h")]
     if step_inputs != list(INPUT_INFO):
         raise GenerationError(f"Plant.do_step takes the inputs {step_inputs}, INPUT_INFO lists "
                               f"{list(INPUT_INFO)}; the C checks them in INPUT_INFO order")
 
 
-def _header_values(sheet: Datasheet) -> dict[str, str]:
+def _interface_block() -> str:
+    """Counts, indices, names and defaults of the parameters, inputs and outputs."""
     by_type = _parameters_by_type()
     defaults = PlantConfig()
-    values: dict[str, str] = {"datasheet_name": Path(sheet.source).name}
-    enums = [_enum("ROBOT_" + _TYPE_PREFIX[kind], by_type[kind], f"{kind} parameters")
-             for kind in _FMI_TYPES]
-    enums.append(_enum("ROBOT_INPUT", list(INPUT_INFO), "inputs"))
-    enums.append(_enum("ROBOT_OUTPUT", list(OUTPUT_INFO), "outputs"))
-    values["index_enums"] = "\n".join(enums)
-    for key, kind in (("real", "Real"), ("int", "Integer"), ("bool", "Boolean")):
+    lines = []
+    for key, kind in (("REAL", "Real"), ("INT", "Integer"), ("BOOL", "Boolean")):
+        lines.append(f"#define ROBOT_N_{key}_PARAMS {len(by_type[kind])}")
+    lines += [f"#define ROBOT_N_INPUTS {len(INPUT_INFO)}", f"#define ROBOT_N_OUTPUTS {len(OUTPUT_INFO)}",
+              "/* array dimensions: C99 has no zero-length arrays, so an empty list has one entry */"]
+    for key, kind in (("REAL", "Real"), ("INT", "Integer"), ("BOOL", "Boolean")):
+        lines.append(f"#define ROBOT_{key}_DIM {_array(by_type[kind])[1]}")
+    lines += ["", "/* Indices into the parameter, input and output arrays (PlantConfig field order per FMI type). */"]
+    lines += [_enum("ROBOT_" + _TYPE_PREFIX[kind], by_type[kind], f"{kind} parameters") for kind in _FMI_TYPES]
+    lines.append(_enum("ROBOT_INPUT", list(INPUT_INFO), "inputs"))
+    lines.append(_enum("ROBOT_OUTPUT", list(OUTPUT_INFO), "outputs"))
+    lines += ["", "/* Names of the DiamondRobot.fmu variables, in the order of the arrays above. */"]
+    for key, names in (("real_param", by_type["Real"]), ("int_param", by_type["Integer"]),
+                       ("bool_param", by_type["Boolean"]), ("input", list(INPUT_INFO)),
+                       ("output", list(OUTPUT_INFO))):
+        text, dim = _array([_c_string(n) for n in names])
+        lines.append(f"static const char *const robot_{key}_names[{dim}] = {{{text}}};")
+    lines += ["", "/* PlantConfig defaults (the FMU's start values). */"]
+    for key, kind, c_type in (("real", "Real", "double"), ("int", "Integer", "int"), ("bool", "Boolean", "int")):
         names = by_type[kind]
-        values[f"n_{key}"] = str(len(names))
-        values[f"{key}_names"], values[f"{key}_dim"] = _array([_c_string(n) for n in names])
         if kind == "Real":
             items = [_c_double(getattr(defaults, n)) for n in names]
         elif kind == "Integer":
             items = [str(int(getattr(defaults, n))) for n in names]
         else:
             items = ["1" if getattr(defaults, n) else "0" for n in names]
-        values[f"{key}_defaults"] = _array(items)[0]
-    for key, table in (("input", INPUT_INFO), ("output", OUTPUT_INFO)):
-        values[f"n_{key}s"] = str(len(table))
-        values[f"{key}_names"], values[f"{key}_dim"] = _array([_c_string(n) for n in table])
-    return values
+        text, dim = _array(items)
+        lines.append(f"static const {c_type} robot_{key}_param_defaults[{dim}] = {{{text}}};")
+    return "\n".join(lines)
 
 
 def _bound(value) -> tuple[str, str]:
@@ -159,9 +153,9 @@ def _bound(value) -> tuple[str, str]:
     return "1", _c_double(value)
 
 
-def _source_values(sheet: Datasheet) -> dict[str, str]:
+def _model_block(sheet: Datasheet) -> str:
+    """The data sheet, the parameter table, the factor indices and Python's constants."""
     by_type = _parameters_by_type()
-    _check_interface()
     if tuple(link.name for link in sheet.links) != LINK_NAMES:
         raise GenerationError(f"{sheet.source}: links {[l.name for l in sheet.links]}; expected {LINK_NAMES}")
     links = []
@@ -214,36 +208,52 @@ def _source_values(sheet: Datasheet) -> dict[str, str]:
         f"#define ROBOT_VISCOUS_RATE ({_c_double(VISCOUS_RATE)})",
         f"#define ROBOT_TORQUE_RATE ({_c_double(TORQUE_RATE)})",
     ])
-    outputs = "\n".join(f"    outputs[{_identifier('ROBOT_OUTPUT', name)}] = {expression};"
-                        for name, expression in _OUTPUT_EXPRESSIONS.items())
-    return {
-        "datasheet_block": datasheet_block,
-        "n_params": str(len(checks)),
-        "param_checks": ",\n".join(checks),
-        "factor_index": ",\n".join(factor_rows),
-        "constants_block": constants_block,
-        "output_assignments": outputs,
-    }
+    return "\n".join([
+        datasheet_block, "",
+        "/* Every PlantConfig field in its order (PlantConfig.validate checks them in this order). */",
+        f"#define ROBOT_N_PARAMS {len(checks)}",
+        "static const RobotParamCheck robot_param_checks[ROBOT_N_PARAMS] = {", ",\n".join(checks), "};", "",
+        "/* Real-parameter index of the (mass, com, inertia) factor of each link. */",
+        "static const int robot_factor_index[ROBOT_N_LINKS][3] = {", ",\n".join(factor_rows), "};", "",
+        constants_block,
+    ])
+
+
+def robot_data_header(datasheet: Datasheet | None = None) -> str:
+    """The text of ``robot_data.h`` for `datasheet` (default: the shipped data sheet)."""
+    sheet = datasheet if datasheet is not None else load_datasheet()
+    return "\n".join([
+        f"/* {DATA_NAME}: the data of the DiamondRobot model (diamond_robot.c) in C99.",
+        " *",
+        " * GENERATED by plant_fmu.native.generate from the plant_fmu package (PlantConfig, INPUT_INFO,",
+        f" * OUTPUT_INFO, the data sheet {Path(sheet.source).name}); do not edit, regenerate.",
+        " * Included by diamond_robot.h after the RobotLinkData and RobotParamCheck types. */",
+        "#ifndef ROBOT_DATA_H", "#define ROBOT_DATA_H", "",
+        _interface_block(), "",
+        "#ifdef ROBOT_MODEL_DATA   /* the model's own tables: diamond_robot.c only */",
+        _model_block(sheet),
+        "#endif", "", "#endif /* ROBOT_DATA_H */", ""])
 
 
 def robot_sources(datasheet: Datasheet | None = None) -> dict[str, str]:
-    """{file name: C text} of ``diamond_robot.h`` and ``diamond_robot.c`` for `datasheet`
-    (default: the shipped data sheet, the one the FMU ships). Pure: writes nothing."""
-    sheet = datasheet if datasheet is not None else load_datasheet()
-    values = {HEADER_NAME: _header_values(sheet), SOURCE_NAME: _source_values(sheet)}
-    return {name: string.Template(path.read_text(encoding="utf-8")).substitute(values[name])
-            for name, path in _TEMPLATES.items()}
+    """{file name: C text} of the model for `datasheet` (default: the shipped data sheet): the
+    hand-written ``diamond_robot.h`` and ``diamond_robot.c`` and the generated ``robot_data.h``.
+    Pure: writes nothing. Raises GenerationError if the C and the Python interface disagree."""
+    files = {name: (C_DIR / name).read_text(encoding="utf-8") for name in (HEADER_NAME, SOURCE_NAME)}
+    _check_interface(files[SOURCE_NAME])
+    files[DATA_NAME] = robot_data_header(datasheet)
+    return files
 
 
-def write_robot_sources(out_dir: str | Path, datasheet: Datasheet | None = None) -> tuple[Path, Path]:
-    """Write ``diamond_robot.h`` and ``diamond_robot.c`` into `out_dir` (created if missing);
-    returns (header path, source path)."""
+def write_robot_sources(out_dir: str | Path, datasheet: Datasheet | None = None) -> tuple[Path, ...]:
+    """Write ``diamond_robot.h``, ``diamond_robot.c`` and ``robot_data.h`` into `out_dir` (created if
+    missing); returns their paths."""
     from fmibuild.atomic import write_text  # each file whole or not at all, with the user's umask
 
     out = Path(out_dir)
     sources = robot_sources(datasheet)  # everything generated before anything is written
     out.mkdir(parents=True, exist_ok=True)
-    return write_text(out / HEADER_NAME, sources[HEADER_NAME]), write_text(out / SOURCE_NAME, sources[SOURCE_NAME])
+    return tuple(write_text(out / name, text) for name, text in sources.items())
 
 
 def main(argv: list[str] | None = None) -> int:

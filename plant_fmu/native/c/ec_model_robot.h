@@ -1,5 +1,5 @@
 /* ec_model.h of DiamondRobot.fmu: the FMI glue's view of the generated robot model
- * (diamond_robot.h by plant_fmu.native) and the generated variable map ec_robot_map.h. */
+ * (c/diamond_robot.h with the generated robot_data.h, plant_fmu.native) and the generated variable map ec_robot_map.h. */
 #ifndef EC_MODEL_H
 #define EC_MODEL_H
 
