@@ -84,7 +84,7 @@ def _python_slave(directory: Path):
 
 def bench_plant(work: Path, steps: int, repeats: int) -> dict[str, float]:
     from plant_fmu.build import build_plant_fmu
-    from plant_fmu.robot import Plant, PlantConfig
+    from plant_fmu.runtime.robot import Plant, PlantConfig
 
     fmu = build_plant_fmu(work / "fmus")
     h = 1e-3

@@ -16,7 +16,7 @@ import math
 import statistics
 import time
 
-from plant_fmu.robot import OUTPUT_INFO, Plant, PlantConfig
+from plant_fmu.runtime.robot import OUTPUT_INFO, Plant, PlantConfig
 from plant_fmu.variants import plant_variants
 
 __all__ = ["step_times", "main"]

@@ -1,4 +1,4 @@
-"""Build DiamondRobot.fmu: the plant model modules + `plant_fmu/slave.py` via `fmibuild`."""
+"""Build DiamondRobot.fmu: the plant model (`plant_fmu.runtime`) + `plant_fmu/slave.py` via `fmibuild`."""
 from __future__ import annotations
 
 import html
@@ -12,12 +12,12 @@ __all__ = ["build_plant_fmu", "build_native_plant_fmu", "MODEL_FILES", "TITLE"]
 _HERE = Path(__file__).resolve().parent
 #: The runtime modules shipped in the FMU (stdlib only); the data sheet goes to resources/.
 TITLE = "DiamondRobot: ARAS-Diamond eye-surgery robot"
-MODEL_FILES = ("datasheet.py", "kinematics.py", "taylor.py", "dynamics.py", "factors.py", "inner_loop.py",
-               "integrator.py", "robot.py")
+MODEL_FILES = ("datasheet.py", "kinematics.py", "dynamics.py", "factors.py", "inner_loop.py", "integrator.py",
+               "robot.py")
 
 
 def _documentation() -> str:
-    from .robot import INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, PlantConfig
+    from .runtime.robot import INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, PlantConfig
 
     defaults = PlantConfig()
 
@@ -58,7 +58,7 @@ def build_plant_fmu(out_dir: Path | str) -> Path:
         model_name="DiamondRobot",
         slave_script=_HERE / "slave.py",
         slave_class="DiamondRobot",
-        model_package=_HERE,
+        model_package=_HERE / "runtime",
         model_files=MODEL_FILES,
         resource_files={"diamond.toml": (_HERE / "data" / "diamond.toml").read_bytes()},
         documentation_html=_documentation(),

@@ -24,10 +24,10 @@ import dataclasses
 import math
 from typing import Mapping, NamedTuple
 
-from .datasheet import Datasheet, load_datasheet
-from .dynamics import FastDynamics
-from .factors import FACTORS, PERTURBATION_FACTORS, link_factors
-from .robot import INPUT_MODE_SETPOINT, Plant, PlantConfig
+from .runtime.datasheet import Datasheet, load_datasheet
+from .runtime.dynamics import FastDynamics
+from .runtime.factors import FACTORS, PERTURBATION_FACTORS, link_factors
+from .runtime.robot import INPUT_MODE_SETPOINT, Plant, PlantConfig
 from .variants import PERTURBATION_RANGE
 
 __all__ = ["Sag", "Corner", "FreeResponseError", "inner_loop_channels", "free_response", "gravity_sag", "static_sag", "gravity_sensitivities",

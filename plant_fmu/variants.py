@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import random
 
-from .factors import PERTURBATION_FACTORS
+from .runtime.factors import PERTURBATION_FACTORS
 
 __all__ = [
     "VariantError",

@@ -36,7 +36,10 @@ def run(plant_cls, config_cls, outputs, overrides, steps, inputs):
 
 
 def main(path: str) -> None:
-    from plant_fmu.robot import OUTPUT_INFO, Plant, PlantConfig
+    try:
+        from plant_fmu.runtime.robot import OUTPUT_INFO, Plant, PlantConfig
+    except ImportError:  # the layout before issue 19 (eaa7583)
+        from plant_fmu.robot import OUTPUT_INFO, Plant, PlantConfig
 
     data = {"h": H, "every": EVERY, "outputs": list(OUTPUT_INFO),
             "cases": {name: run(Plant, PlantConfig, list(OUTPUT_INFO), o, n, u) for name, o, n, u in CASES}}

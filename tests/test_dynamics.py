@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from plant_fmu import taylor
-from plant_fmu.datasheet import LINK_NAMES, load_datasheet
-from plant_fmu.dynamics import (FastDynamics, LinkFactors, ReferenceDynamics, dynamics_coefficients,
-                                make_terms_evaluator,
-                                perturbed_links)
-from plant_fmu.kinematics import WorkspaceError, joint_jacobian
+from plant_fmu.runtime.datasheet import LINK_NAMES, load_datasheet
+from plant_fmu.reference_dynamics import ReferenceDynamics
+from plant_fmu.runtime.dynamics import (FastDynamics, LinkFactors, dynamics_coefficients, make_terms_evaluator,
+                                        perturbed_links)
+from plant_fmu.runtime.kinematics import WorkspaceError, joint_jacobian
 
 SHEET = load_datasheet()
 ALPHA, BETA = SHEET.proximal_arc, SHEET.distal_arc
@@ -188,7 +188,7 @@ def test_proximal_links_turn_about_the_base_axis_with_the_joint_rates(models):
 def test_link_angular_velocities_move_the_axes_each_link_carries(models, phi, gamma):
     """Rigid bodies: every axis fixed in a link moves as ω × axis (ȧ = 0 for the proximal links;
     distal_1 carries c and d, distal_2 carries b and d); axis rates by central differences."""
-    from plant_fmu.kinematics import axes
+    from plant_fmu.runtime.kinematics import axes
     reference = models["nominal"][0]
     phi_dot, gamma_dot = 0.7, -0.4
     omegas = reference.angular_velocities(phi, gamma, phi_dot, gamma_dot)

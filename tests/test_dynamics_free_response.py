@@ -10,12 +10,12 @@ import math
 
 import pytest
 
-from plant_fmu.datasheet import load_datasheet
-from plant_fmu.dynamics import ReferenceDynamics
-from plant_fmu.factors import FACTORS, PERTURBATION_FACTORS
+from plant_fmu.runtime.datasheet import load_datasheet
+from plant_fmu.reference_dynamics import ReferenceDynamics
+from plant_fmu.runtime.factors import FACTORS, PERTURBATION_FACTORS
 from plant_fmu.free_response import (FreeResponseError, Sag, free_response, gravity_sag, gravity_sensitivities,
                                      inner_loop_channels, static_sag, worst_corner)
-from plant_fmu.robot import Plant, PlantConfig
+from plant_fmu.runtime.robot import Plant, PlantConfig
 from plant_fmu.variants import PERTURBATION_RANGE, plant_variants
 
 SHEET = load_datasheet()

@@ -1,7 +1,7 @@
 """Identification of our robot (paper Sec. II on plant_fmu): the identified preset and Fig. 3's data.
 
 Physics used: on the nominal robot the IDC + PD inner loop is exactly Kp/(s^2 + Kd s + Kp) per channel
-and exactly decoupled (plant_fmu/inner_loop.py), so its identified model must be that one and its
+and exactly decoupled (plant_fmu/runtime/inner_loop.py), so its identified model must be that one and its
 cross-coupling zero; the incremental step response of a perturbed robot is linear in the step for
 small steps (superposition about the sagged equilibrium).
 """
@@ -21,7 +21,7 @@ from orchestrator.study.identified import (
     identified_problem,
     identify_robot,
 )
-from plant_fmu.inner_loop import DEFAULT_KD, DEFAULT_KP
+from plant_fmu.runtime.inner_loop import DEFAULT_KD, DEFAULT_KP
 from plant_fmu.variants import plant_variants
 
 

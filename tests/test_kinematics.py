@@ -8,8 +8,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from plant_fmu import kinematics as kin
-from plant_fmu.datasheet import (DEFAULT_DATASHEET_PATH, DatasheetError, LINK_NAMES, load_datasheet,
+from plant_fmu.runtime import kinematics as kin
+from plant_fmu.runtime.datasheet import (DEFAULT_DATASHEET_PATH, DatasheetError, LINK_NAMES, load_datasheet,
                                  parse_datasheet)
 
 SHEET = load_datasheet()

@@ -14,7 +14,7 @@ from orchestrator.results.metrics import (COLUMNS, METRICS, MetricsError, Metric
                                   compute_metrics, error_integrals, overshoot_pct, rise_time_s,
                                   run_metrics, saturated_fraction, settling_time_s,
                                   steady_state_error, tip_error_um, tip_positions, total_variation)
-from plant_fmu import kinematics
+from plant_fmu.runtime import kinematics
 
 H = 1e-3
 T = np.arange(0, 3000 + 1) * H  # integer time grid, t_k = k h
@@ -235,7 +235,7 @@ def test_table_rejects_rows_without_columns_and_unknown_columns():
 def test_tip_error_defaults_to_the_plant_insertion_depth_and_uses_recorded_pose():
     """Without an insertion_depth parameter the plant's default (PlantConfig) is used; recorded
     phi/gamma outputs are preferred over phi0 + y."""
-    from plant_fmu.robot import PlantConfig
+    from plant_fmu.runtime.robot import PlantConfig
 
     config = _config()
     plant = config.fmus[0]

@@ -2,7 +2,7 @@
 
 The hand-written ``diamond_robot.c`` with its generated ``robot_data.h`` is compiled here as a shared library with the FMU's flags
 (gcc -std=c99 -O2 -fPIC -Wall -Wextra -Werror -ffp-contract=off, libm only) and driven through
-ctypes beside `plant_fmu.robot.Plant` with the same parameters and inputs.
+ctypes beside `plant_fmu.runtime.robot.Plant` with the same parameters and inputs.
 
 Tolerance: issue 10 item 5 asks for every output within 1e-12 (rad, rad/s, N m) over 3 s at 1 ms.
 The C evaluates the same IEEE operations in the same order as the Python (no contraction, the same
@@ -31,13 +31,13 @@ from dataclasses import fields, replace
 import numpy as np
 import pytest
 
-from plant_fmu.datasheet import load_datasheet
-from plant_fmu.dynamics import FastDynamics, FastGeometry
-from plant_fmu.inner_loop import InverseDynamicsController
-from plant_fmu.kinematics import WorkspaceError
+from plant_fmu.runtime.datasheet import load_datasheet
+from plant_fmu.runtime.dynamics import FastDynamics, FastGeometry
+from plant_fmu.runtime.inner_loop import InverseDynamicsController
+from plant_fmu.runtime.kinematics import WorkspaceError
 from plant_fmu.native import (DATA_NAME, HEADER_NAME, SOURCE_NAME, GenerationError, robot_sources,
                               write_robot_sources)
-from plant_fmu.robot import (INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, ParameterError, Plant,
+from plant_fmu.runtime.robot import (INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, ParameterError, Plant,
                              PlantConfig, StepError)
 from plant_fmu.variants import plant_variants
 

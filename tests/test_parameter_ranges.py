@@ -13,7 +13,7 @@ from fmibuild.archive import inspect_fmu
 from orchestrator.scenario import ScenarioError
 from orchestrator.sweep.pipeline import prepare
 from plant_fmu.build import build_plant_fmu
-from plant_fmu.robot import PARAMETER_INFO
+from plant_fmu.runtime.robot import PARAMETER_INFO
 
 SCENARIO = '''\
 [scenario]

@@ -1,6 +1,6 @@
 """DiamondRobot.fmu: its variables, equality with the pure `Plant`, errors, instances, hosts.
 
-The reference is the pure model (`plant_fmu.robot.Plant`) stepped directly: the slave must be a
+The reference is the pure model (`plant_fmu.runtime.robot.Plant`) stepped directly: the slave must be a
 lossless forwarder, so the FMU must reproduce it to 1e-12 through FMPy and (to the CSV's six
 decimals) through ecos, a host process without Python.
 """
@@ -18,8 +18,8 @@ import pytest
 from fmibuild import check_fmu
 from fmu_harness import ECOS_CSV_RESOLUTION, FmuRunner, instantiate, run_ecos, run_fmpy
 from plant_fmu.build import build_plant_fmu
-from plant_fmu.datasheet import load_datasheet
-from plant_fmu.robot import INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig
+from plant_fmu.runtime.datasheet import load_datasheet
+from plant_fmu.runtime.robot import INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig
 
 OUTPUTS = list(OUTPUT_INFO)
 
@@ -125,7 +125,7 @@ def test_fmu_never_imports_the_hosts_plant_fmu(plant_fmu):
     """This process has plant_fmu importable; the FMU's model is its own copy in its archive."""
     import sys
 
-    import plant_fmu.robot as host_robot
+    import plant_fmu.runtime.robot as host_robot
 
     with zipfile.ZipFile(plant_fmu) as archive:
         package = archive.read("resources/slavemodule.txt").decode()[: -len("_slave")]
@@ -235,17 +235,17 @@ def _pure_run_with_sheet(sheet: Path, inputs: np.ndarray, h: float) -> np.ndarra
 
 
 @pytest.mark.parametrize("parameters, message", [
-    ({"mass_factor_distal_1": -1.0}, r"parameter mass_factor_distal_1 = -1.0; expected a value in \[0.1, 10\]"),
-    ({"inertia_factor_proximal_2": 0.0}, r"parameter inertia_factor_proximal_2 = 0.0; expected"),
+    ({"mass_factor_distal_1": -1.0}, r"parameter mass_factor_distal_1 = -1; expected a value in \[0.1, 10\]"),
+    ({"inertia_factor_proximal_2": 0.0}, r"parameter inertia_factor_proximal_2 = 0; expected"),
     ({"substeps": 0}, r"parameter substeps = 0; expected a value in \[1, 1000\]"),
     ({"input_mode": 2}, r"parameter input_mode = 2; expected a value in \[0, 1\]"),
-    ({"gamma0": 0.05}, r"parameter gamma0 = 0.05 rad is within the singularity margin"),
+    ({"gamma0": 0.05}, r"parameter gamma0 = 0.050000000000000003 rad is within the singularity margin"),
     ({"gamma0": 1.55}, r"parameter gamma0 = 1.55 rad is within the singularity margin"),
-    ({"viscous2": -0.1}, r"parameter viscous2 = -0.1; expected a value in \[0, 10\] N.m.s/rad"),
-    ({"singularity_margin": 0.9}, r"parameter singularity_margin = 0.9; expected a value in \[0.001, 0.5\]"),
+    ({"viscous2": -0.1}, r"parameter viscous2 = -0.10000000000000001; expected a value in \[0, 10\] N.m.s/rad"),
+    ({"singularity_margin": 0.9}, r"parameter singularity_margin = 0.90000000000000002; expected a value in \[0.001, 0.5\]"),
     ({"insertion_depth": 0.5}, r"parameter insertion_depth = 0.5; expected a value in \[0, 0.1\] m"),
     ({"phi0": 1e17}, r"parameter phi0 = 1e\+17; expected a value in \[-6.28319, 6.28319\] rad"),
-    ({"Kd2": 1e5}, r"parameter Kd2 = 100000.0; expected a value in \[0, 10000\] 1/s"),
+    ({"Kd2": 1e5}, r"parameter Kd2 = 100000; expected a value in \[0, 10000\] 1/s"),
 ])
 def test_bad_parameters_fail_initialization(plant_fmu, parameters, message):
     """fmi2ExitInitializationMode fails; the message names parameter, value and allowed range."""
@@ -290,7 +290,7 @@ def test_singular_state_discards_the_step_with_pose_and_margin(plant_fmu):
         assert 50 < k < 1000
         (error,) = runner.slave.getString([runner.refs["last_error"]])
         error = error.decode()
-        assert re.search(rf"step from t = {k * h!r} s with h = 0.001 s failed: pose phi = [0-9.]+ rad, "
+        assert re.search(rf"step from t = {k * h:.17g} s with h = 0.001 s failed: pose phi = [0-9.]+ rad, "
                          r"gamma = [0-9.]+ rad .* from the singularity gamma -> 0 .*the singularity "
                          r"margin is 0.0872665 rad", error), error
         values = np.array(runner.real(OUTPUTS))

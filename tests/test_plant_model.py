@@ -1,4 +1,4 @@
-"""The simulated robot (`plant_fmu.robot.Plant`): integrator accuracy, energy, the IDC inner loop
+"""The simulated robot (`plant_fmu.runtime.robot.Plant`): integrator accuracy, energy, the IDC inner loop
 against its closed form, perturbations, friction, torque limits, parameter validation, singularities,
 and the seeded plant variants."""
 from __future__ import annotations
@@ -9,11 +9,11 @@ from dataclasses import fields, replace
 import numpy as np
 import pytest
 
-from plant_fmu.datasheet import LINK_NAMES, load_datasheet
-from plant_fmu.dynamics import ReferenceDynamics
-from plant_fmu.integrator import IntegratorError, rk4, rk4_second_order
-from plant_fmu.kinematics import WorkspaceError, inverse_kinematics, joint_jacobian, tool_tip
-from plant_fmu.robot import (INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, ParameterError, Plant,
+from plant_fmu.runtime.datasheet import LINK_NAMES, load_datasheet
+from plant_fmu.reference_dynamics import ReferenceDynamics
+from plant_fmu.runtime.integrator import IntegratorError, rk4, rk4_second_order
+from plant_fmu.runtime.kinematics import WorkspaceError, inverse_kinematics, joint_jacobian, tool_tip
+from plant_fmu.runtime.robot import (INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, ParameterError, Plant,
                              PlantConfig, StepError)
 from plant_fmu.variants import (PERTURBATION_FACTORS, PERTURBATION_RANGE, VariantError,
                                 monte_carlo_variants, plant_variants)
@@ -317,31 +317,32 @@ def test_interface_tables_describe_every_name():
 
 # ------------------------------------------------------------------------------ bad input
 
+# Numbers in messages are %.17g (read back exactly; the C writes the same): 0.1 is 0.10000000000000001.
 @pytest.mark.parametrize("field, value, pattern", [
     ("input_mode", 2, r"input_mode = 2; expected a value in \[0, 1\]"),
     ("input_mode", 0.0, r"input_mode = 0.0; expected an Integer"),
     ("substeps", 0, r"substeps = 0; expected a value in \[1, 1000\]"),
     ("substeps", True, r"substeps = True; expected an Integer"),
-    ("mass_factor_distal_1", -0.1, r"mass_factor_distal_1 = -0.1; expected a value in \[0.1, 10\]"),
-    ("com_factor_proximal_2", 0.0, r"com_factor_proximal_2 = 0.0; expected a value in \[0.1, 10\]"),
+    ("mass_factor_distal_1", -0.1, r"mass_factor_distal_1 = -0.10000000000000001; expected a value in \[0.1, 10\]"),
+    ("com_factor_proximal_2", 0.0, r"com_factor_proximal_2 = 0; expected a value in \[0.1, 10\]"),
     ("inertia_factor_distal_2", math.nan, r"inertia_factor_distal_2 = nan; expected a finite Real"),
-    ("Kp1", -1.0, r"Kp1 = -1.0; expected a value in \[0, 1e\+06\] 1/s2"),
-    ("Kd1", 2e4, r"Kd1 = 20000.0; expected a value in \[0, 10000\] 1/s"),
+    ("Kp1", -1.0, r"Kp1 = -1; expected a value in \[0, 1e\+06\] 1/s2"),
+    ("Kd1", 2e4, r"Kd1 = 20000; expected a value in \[0, 10000\] 1/s"),
     ("Kd2", "8", r"Kd2 = '8'; expected a finite Real"),
     ("viscous1", -1e-3, r"viscous1 = -0.001; expected a value in \[0, 10\] N.m.s/rad"),
-    ("viscous2", 11.0, r"viscous2 = 11.0; expected a value in \[0, 10\] N.m.s/rad"),
-    ("coulomb2", -1.0, r"coulomb2 = -1.0"),
+    ("viscous2", 11.0, r"viscous2 = 11; expected a value in \[0, 10\] N.m.s/rad"),
+    ("coulomb2", -1.0, r"coulomb2 = -1;"),
     ("tau_max1", -0.5, r"tau_max1 = -0.5; expected a value in \[0, 100\] N.m"),
-    ("coulomb1", 1e3, r"coulomb1 = 1000.0; expected a value in \[0, 100\] N.m"),
+    ("coulomb1", 1e3, r"coulomb1 = 1000; expected a value in \[0, 100\] N.m"),
     ("gravity_on", 1, r"gravity_on = 1; expected a Boolean"),
     ("insertion_depth", 0.5, r"insertion_depth = 0.5; expected a value in \[0, 0.1\] m"),
-    ("singularity_margin", 0.0, r"singularity_margin = 0.0; expected a value in \[0.001, 0.5\] rad"),
-    ("gamma0", 0.05, r"gamma0 = 0.05 rad is within the singularity margin 0.0872665.*expected 0.0872665 < gamma0 < 1.48353"),
+    ("singularity_margin", 0.0, r"singularity_margin = 0; expected a value in \[0.001, 0.5\] rad"),
+    ("gamma0", 0.05, r"gamma0 = 0.050000000000000003 rad is within the singularity margin 0.0872665.*expected 0.0872665 < gamma0 < 1.48353"),
     ("gamma0", 1.5, r"gamma0 = 1.5 rad is within the singularity margin"),
     ("phi0", math.inf, r"phi0 = inf; expected a finite Real"),
     ("phi0", 1e17, r"phi0 = 1e\+17; expected a value in \[-6.28319, 6.28319\] rad"),  # issue 11 item 8
-    ("phi_dot0", -60.0, r"phi_dot0 = -60.0; expected a value in \[-50, 50\] rad/s"),
-    ("gamma_dot0", 1e300, r"gamma_dot0 = 1e\+300; expected a value in \[-50, 50\] rad/s"),
+    ("phi_dot0", -60.0, r"phi_dot0 = -60; expected a value in \[-50, 50\] rad/s"),
+    ("gamma_dot0", 1e300, r"gamma_dot0 = 1.0000000000000001e\+300; expected a value in \[-50, 50\] rad/s"),
 ])
 def test_bad_parameters_are_rejected_with_their_name_value_and_range(field, value, pattern):
     with pytest.raises(ParameterError, match=pattern):
@@ -355,7 +356,7 @@ def test_unknown_parameter_names_are_rejected():
 
 
 @pytest.mark.parametrize("args, pattern", [
-    ((0.0,), r"step size h = 0.0"),
+    ((0.0,), r"step size h = 0;"),
     ((math.nan,), r"step size h = nan"),
     ((H, math.nan), r"input u1 = nan; expected a finite number"),
     ((H, 0.0, 0.0, 0.0, math.inf), r"input tau_cmd2 = inf"),

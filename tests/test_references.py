@@ -11,7 +11,7 @@ from orchestrator.cosim.config import Reference
 from orchestrator.cosim.references import (CsvTableError, SignalError, read_csv_table, validate_params,
                                            workspace_gamma_limit_deg)
 from orchestrator.cosim.signals import cone_directions, make_signal, step_info, task_from_axis, tool_axis
-from plant_fmu import kinematics
+from plant_fmu.runtime import kinematics
 
 T = np.linspace(-1.0, 5.0, 6001)
 
@@ -104,7 +104,7 @@ def _cone(channel, **extra):
 
 def test_cone_keeps_the_half_angle_about_the_operating_direction():
     """Every reference pose lies on the cone: angle(d(phi, gamma), d0) = half-angle, with d from
-    plant_fmu.kinematics (the plant's own convention)."""
+    plant_fmu.runtime.kinematics (the plant's own convention)."""
     phi0, gamma0 = math.radians(90.0), math.radians(50.0)
     alpha = beta = math.radians(45.0)
     d0 = np.array(kinematics.axes(phi0, gamma0, alpha, beta).d)

@@ -7,7 +7,7 @@ import numpy as np
 
 from orchestrator.study.notes import from_rest_motion, from_rest_note, gravity_note, large_step_note
 from plant_fmu.free_response import Corner, Sag
-from plant_fmu.factors import PERTURBATION_FACTORS
+from plant_fmu.runtime.factors import PERTURBATION_FACTORS
 
 
 def _run(run_id, y1, y2, step_at, channel="phi", status="ok"):

@@ -1,4 +1,4 @@
-"""The 12 perturbation factors are listed once (`plant_fmu.factors`): PlantConfig's fields, the FMU
+"""The 12 perturbation factors are listed once (`plant_fmu.runtime.factors`): PlantConfig's fields, the FMU
 parameters and the variants all come from that list, in its order."""
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import dataclasses
 import inspect
 
 from plant_fmu import variants
-from plant_fmu.datasheet import LINK_NAMES
-from plant_fmu.dynamics import LinkFactors
-from plant_fmu.factors import FACTORS, PERTURBATION_FACTORS, link_factors
-from plant_fmu.robot import PARAMETER_INFO, PlantConfig
+from plant_fmu.runtime.datasheet import LINK_NAMES
+from plant_fmu.runtime.dynamics import LinkFactors
+from plant_fmu.runtime.factors import FACTORS, PERTURBATION_FACTORS, link_factors
+from plant_fmu.runtime.robot import PARAMETER_INFO, PlantConfig
 
 
 def test_the_factors_are_every_link_times_every_linkfactors_field_in_that_order():

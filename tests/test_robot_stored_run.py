@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from plant_fmu.robot import OUTPUT_INFO, Plant, PlantConfig
+from plant_fmu.runtime.robot import OUTPUT_INFO, Plant, PlantConfig
 from robot_stored_run import CASES, run
 from test_native_robot import NativeRobot, compile_library, load_library
 

@@ -21,7 +21,7 @@ from controller_fmu.spec import write_spec
 from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
 from orchestrator.cosim.master import simulate
 from plant_fmu.build import build_plant_fmu
-from plant_fmu.robot import PlantConfig
+from plant_fmu.runtime.robot import PlantConfig
 
 H = 1e-3
 N = 600

@@ -550,6 +550,6 @@ def test_paper_scenario_end_to_end_on_real_fmus(built_fmus, tmp_path):
 
 
 def _depth():
-    from plant_fmu.robot import PlantConfig
+    from plant_fmu.runtime.robot import PlantConfig
 
     return PlantConfig().insertion_depth

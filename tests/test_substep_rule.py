@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from plant_fmu.datasheet import LINK_NAMES, load_datasheet
-from plant_fmu.inner_loop import closed_loop_rate, inertia_scales
-from plant_fmu.integrator import (MAX_RATE_TIMES_STEP, MAX_SUBSTEPS, IntegratorError, rk4_local_error,
+from plant_fmu.runtime.datasheet import LINK_NAMES, load_datasheet
+from plant_fmu.runtime.inner_loop import closed_loop_rate, inertia_scales
+from plant_fmu.runtime.integrator import (MAX_RATE_TIMES_STEP, MAX_SUBSTEPS, IntegratorError, rk4_local_error,
                                   substeps_for)
-from plant_fmu.kinematics import workspace_limits
-from plant_fmu.robot import Plant, PlantConfig, StepError
+from plant_fmu.runtime.kinematics import workspace_limits
+from plant_fmu.runtime.robot import Plant, PlantConfig, StepError
 from plant_fmu.variants import plant_variants
 
 SHEET = load_datasheet()
@@ -46,11 +46,11 @@ def test_substeps_for_keeps_every_rk4_step_within_the_bound(h, minimum, rate, ex
 
 
 @pytest.mark.parametrize("h, minimum, rate, pattern", [
-    (0.0, 1, 30.0, r"step size h = 0.0; expected a finite positive"),
+    (0.0, 1, 30.0, r"step size h = 0; expected a finite positive"),
     (math.inf, 1, 30.0, r"step size h = inf; expected a finite positive"),
     (1e-3, 0, 30.0, r"substeps = 0; expected an integer >= 1"),
     (1e-3, 1, math.nan, r"rate = nan; expected a finite rate >= 0"),
-    (1e4, 1, 30.0, r"h = 10000.0 s needs 3000000 RK4 substeps .* expected at most 1000000 substeps, "
+    (1e4, 1, 30.0, r"h = 10000 s needs 3000000 RK4 substeps .* expected at most 1000000 substeps, "
                    r"i.e. h <= 3333.33 s"),
 ])
 def test_substeps_for_refuses_what_it_cannot_do(h, minimum, rate, pattern):
@@ -129,7 +129,7 @@ def test_rate_bound_dominates_the_linearised_dynamics(name):
 
 def test_inertia_scales_bound_the_perturbed_mass_matrix():
     """low·M̂ ⪯ M ⪯ high·M̂ for the paper's robots and extreme factors (generalised eigenvalues)."""
-    from plant_fmu.dynamics import FastDynamics
+    from plant_fmu.runtime.dynamics import FastDynamics
     nominal = FastDynamics(SHEET, None, True)
     for factors in [PAPER["pert03"], PAPER["pert07"], _extreme(0.1), _extreme(3.0, ("com",))]:
         config = PlantConfig(**factors)
@@ -226,9 +226,9 @@ def test_the_plant_converges_with_order_four_in_the_substeps():
 
 
 @pytest.mark.parametrize("h, config, pattern", [
-    (1e5, PlantConfig(), r"do_step from phi = 1.5708 rad, gamma = 0.872665 rad: step size h = 100000.0 s "
+    (1e5, PlantConfig(), r"do_step from phi = 1.5708 rad, gamma = 0.872665 rad: step size h = 100000 s "
                          r"needs \d+ RK4 substeps .* expected at most 1000000 substeps"),
-    (100.0, PlantConfig(Kp1=1e6), r"h = 100.0 s needs \d+ RK4 substeps \(rate bound \d+\.?\d* 1/s"),
+    (100.0, PlantConfig(Kp1=1e6), r"h = 100 s needs \d+ RK4 substeps \(rate bound \d+\.?\d* 1/s"),
 ])
 def test_a_step_the_rule_cannot_take_is_refused_and_the_state_kept(h, config, pattern):
     plant = Plant(config, SHEET)

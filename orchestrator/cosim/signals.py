@@ -5,7 +5,7 @@ the same shape), a pure function of t. The signal objects are plain picklable cl
 sent to another process. `step_info` says whether a reference is a step (the metrics' "stepped
 channel"); `tool_axis`, `task_from_axis` and `cone_directions` are the geometry of the ``cone`` kind.
 
-Tool axis convention (`plant_fmu.kinematics`):
+Tool axis convention (`plant_fmu.runtime.kinematics`):
 d(phi, gamma) = (sin gamma cos phi, sin gamma sin phi, cos gamma).
 """
 from __future__ import annotations

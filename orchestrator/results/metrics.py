@@ -26,7 +26,7 @@ of the instance driving plant.u<i>, i.e. the controller's output *before* the sa
   u lies outside [lower, upper] of the block on the connection (0 with no block).
 - ``tip_error_um`` (the same on both channel rows: the tool tip is one point): max over the run of
   |p(phi, gamma) - p(phi0 + r1, gamma0 + r2)| in micrometres, p the tool-tip position at the plant's
-  insertion depth (plant_fmu.kinematics conventions). phi, gamma are the plant's outputs when
+  insertion depth (plant_fmu.runtime.kinematics conventions). phi, gamma are the plant's outputs when
   recorded, else phi0 + y1, gamma0 + y2.
 
 The reference is the recorded input (e.g. controller.r1) when recorded, else the run's `Reference`
@@ -48,7 +48,7 @@ import numpy as np
 
 from orchestrator.cosim.config import Reference, RunConfig, RunResult
 from orchestrator.cosim.signals import make_signal, step_info, tool_axis
-from plant_fmu.robot import PlantConfig
+from plant_fmu.runtime.robot import PlantConfig
 
 __all__ = [
     "METRICS",
@@ -206,7 +206,7 @@ def saturated_fraction(u, lower: float = -math.inf, upper: float = math.inf, app
 
 def tip_positions(phi, gamma, depth: float):
     """Tool-tip positions [m], shape (..., 3): -depth d(phi, gamma), the convention of
-    `plant_fmu.kinematics.tool_tip` (the point at ``depth`` from the remote centre of motion,
+    `plant_fmu.runtime.kinematics.tool_tip` (the point at ``depth`` from the remote centre of motion,
     into the eye), vectorised over samples (tests check it against tool_tip)."""
     phi, gamma = np.broadcast_arrays(np.asarray(phi, dtype=float), np.asarray(gamma, dtype=float))
     return -depth * tool_axis(phi, gamma)

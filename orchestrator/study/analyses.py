@@ -14,7 +14,7 @@ from controller_fmu.loops import as_ss, freqresp, step_metrics
 from controller_fmu.sampled import sampled_rp_mu
 from controller_fmu.spec import read_spec
 from plant_fmu.free_response import SAG_TIME, gravity_sag, inner_loop_channels, worst_corner
-from plant_fmu.robot import PlantConfig
+from plant_fmu.runtime.robot import PlantConfig
 from plant_fmu.variants import plant_variants
 
 from .paper import CONTROLLER_NAMES

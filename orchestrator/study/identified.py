@@ -4,7 +4,7 @@
 robot and of the 15 perturbed robots of `plant_fmu.variants.plant_variants()`, and identifies a
 second-order model per channel and robot (`controller_fmu.identification`). It runs the plant FMU
 itself (`DiamondRobot.fmu`) through the orchestrator's master, so what is identified is what is
-shipped; with ``plant_fmu_path=None`` it runs the pure model `plant_fmu.robot.Plant` instead (the same
+shipped; with ``plant_fmu_path=None`` it runs the pure model `plant_fmu.runtime.robot.Plant` instead (the same
 equations, no FMU; for development and as a cross-check).
 
 Incremental responses. The inner loop's IDC uses the nominal parameters, so a perturbed robot at rest
@@ -45,7 +45,7 @@ from fmibuild.paths import fmu_dir
 from orchestrator.cosim.config import FmuInstance, Reference, RunConfig
 from orchestrator.cosim.fmu_files import sha256_of
 from orchestrator.cosim.master import simulate
-from plant_fmu.robot import Plant, PlantConfig
+from plant_fmu.runtime.robot import Plant, PlantConfig
 from plant_fmu.variants import VARIANT_SEED, plant_variants
 
 __all__ = [
@@ -213,7 +213,7 @@ def _fmu_runner(path: str) -> _Runner:
 
 def _backend(plant_fmu_path) -> tuple[_Runner, dict]:
     if plant_fmu_path is None:
-        return _pure_model_runner(), {"backend": "pure model plant_fmu.robot.Plant (no FMU)"}
+        return _pure_model_runner(), {"backend": "pure model plant_fmu.runtime.robot.Plant (no FMU)"}
     path = os.fspath(plant_fmu_path)
     if not os.path.isfile(path):
         raise IdentificationError(f"robot identification: plant FMU {path!r} does not exist (build it with `eyecosim build`)")

@@ -7,11 +7,11 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from plant_fmu.datasheet import load_datasheet
-from plant_fmu.factors import FACTORS
+from plant_fmu.runtime.datasheet import load_datasheet
+from plant_fmu.runtime.factors import FACTORS
 from plant_fmu.free_response import Corner, Sag
-from plant_fmu.kinematics import workspace_limits
-from plant_fmu.robot import PlantConfig
+from plant_fmu.runtime.kinematics import workspace_limits
+from plant_fmu.runtime.robot import PlantConfig
 
 from .paper import OVERSHOOT_LIMIT_PCT, ROBOTS
 

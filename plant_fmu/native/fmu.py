@@ -14,7 +14,7 @@ from pathlib import Path
 from fmibuild import FmuBuildError
 from fmibuild.native import NativeSource
 
-from ..robot import INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, PlantConfig
+from ..runtime.robot import INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, PlantConfig
 from .generate import C_DIR, DATA_NAME, robot_sources
 
 __all__ = ["robot_interface", "robot_map_header", "robot_native_source"]

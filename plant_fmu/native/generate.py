@@ -1,6 +1,6 @@
 """Generate the DiamondRobot model's data header ``robot_data.h`` for the hand-written C in ``c/``.
 
-Nothing numeric is typed twice: the data sheet (`plant_fmu.datasheet`, in SI units), the
+Nothing numeric is typed twice: the data sheet (`plant_fmu.runtime.datasheet`, in SI units), the
 `PlantConfig` fields (their order, FMI types, defaults, ranges and range texts from
 `robot.PARAMETER_INFO`), the inputs and outputs (`INPUT_INFO`, `OUTPUT_INFO`), Python's own error
 texts and the substep rule's constants (`inner_loop.closed_loop_rate`, `integrator`) are read from the
@@ -20,10 +20,10 @@ import sys
 from dataclasses import fields
 from pathlib import Path
 
-from ..datasheet import LINK_NAMES, Datasheet, load_datasheet
-from ..inner_loop import CORIOLIS_RATE_MARGIN, GRAVITY_RATE, TORQUE_RATE, VISCOUS_RATE
-from ..integrator import MAX_RATE_TIMES_STEP, MAX_SUBSTEPS
-from ..robot import (INPUT_INFO, INPUT_MODE_SETPOINT, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig,
+from ..runtime.datasheet import LINK_NAMES, Datasheet, load_datasheet
+from ..runtime.inner_loop import CORIOLIS_RATE_MARGIN, GRAVITY_RATE, TORQUE_RATE, VISCOUS_RATE
+from ..runtime.integrator import MAX_RATE_TIMES_STEP, MAX_SUBSTEPS
+from ..runtime.robot import (INPUT_INFO, INPUT_MODE_SETPOINT, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig,
                      _range_text)
 
 __all__ = ["GenerationError", "HEADER_NAME", "SOURCE_NAME", "DATA_NAME", "C_DIR", "robot_data_header",
@@ -165,7 +165,7 @@ def _model_block(sheet: Datasheet) -> str:
                      f"{_c_double(link.com_arc)}, {{{inertia}}}}}")
     link_enum = ",\n".join(f"    {_identifier('ROBOT_LINK', name)} = {i}" for i, name in enumerate(LINK_NAMES))
     datasheet_block = "\n".join([
-        f"/* The data sheet {Path(sheet.source).name} (plant_fmu.datasheet.load_datasheet, SI units). */",
+        f"/* The data sheet {Path(sheet.source).name} (plant_fmu.runtime.datasheet.load_datasheet, SI units). */",
         f"#define ROBOT_N_LINKS {len(LINK_NAMES)}",
         f"enum {{  /* datasheet.LINK_NAMES */\n{link_enum}\n}};",
         f"static const double robot_proximal_arc = {_c_double(sheet.proximal_arc)};  /* alpha [rad] */",

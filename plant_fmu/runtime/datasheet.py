@@ -34,7 +34,7 @@ LINK_AXES = {
     "distal_2": ("b", "d"),
 }
 
-DEFAULT_DATASHEET_PATH = Path(__file__).resolve().parent / "data" / "diamond.toml"
+DEFAULT_DATASHEET_PATH = Path(__file__).resolve().parent.parent / "data" / "diamond.toml"
 
 
 class DatasheetError(ValueError):

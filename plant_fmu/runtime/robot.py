@@ -147,12 +147,12 @@ class PlantConfig(_PerturbationFactors):
             value = getattr(self, field.name)
             if info.type == "Boolean":
                 if not isinstance(value, bool):
-                    raise ParameterError(f"parameter {field.name} = {_number(value)}; expected a Boolean "
+                    raise ParameterError(f"parameter {field.name} = {value!r}; expected a Boolean "
                                          f"(True or False)")
                 continue
             if info.type == "Integer":
                 if not isinstance(value, int) or isinstance(value, bool):
-                    raise ParameterError(f"parameter {field.name} = {_number(value)}; expected an Integer "
+                    raise ParameterError(f"parameter {field.name} = {value!r}; expected an Integer "
                                          f"in {_range_text(info)}")
             elif (not isinstance(value, (int, float)) or isinstance(value, bool)
                   or not math.isfinite(value)):

@@ -31,7 +31,8 @@ _SCALES = {
     "inertia": "factor on the inertia about the centre of mass of the {link} (1 = data sheet)",
 }
 if tuple(_SCALES) != LinkFactors._fields:  # pragma: no cover - a guard for whoever edits LinkFactors
-    raise ImportError(f"plant_fmu.factors describes {tuple(_SCALES)}; LinkFactors has {LinkFactors._fields}")
+    raise ImportError(f"plant_fmu.runtime.factors describes {tuple(_SCALES)}; LinkFactors has "
+                      f"{LinkFactors._fields}")
 
 #: The 12 factors in their fixed order (also the FMU's value-reference order): link by link, then
 #: mass, com, inertia.

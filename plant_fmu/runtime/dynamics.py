@@ -4,7 +4,7 @@
 
 with τ the actuator torques on θ1, θ2 and J = dθ/dX. Two formulations, tested against each other:
 
-`ReferenceDynamics` — general and plain: each link's rotation matrix R_i from its frame
+`plant_fmu.reference_dynamics.ReferenceDynamics` (not shipped in the FMU: the tests' reference) — general and plain: each link's rotation matrix R_i from its frame
 (z = axis p, y = p × q/|p × q|, x = y × p; README), inertia about O by the parallel-axis theorem
 I_O = I_com + m (|ρ|² E − ρ ρᵀ), angular velocities ω_i = vee(Ṙ_i R_iᵀ) and the Jacobians J_ωi from
 exact Taylor jets (`taylor.py`), M = Σ J_ωᵢᵀ R I_O Rᵀ J_ωᵢ, velocity terms by Newton–Euler about the
@@ -31,14 +31,12 @@ import math
 from dataclasses import dataclass
 from typing import Mapping, NamedTuple
 
-from . import taylor
 from .datasheet import LINK_NAMES, Datasheet, LinkData
 from .kinematics import check_workspace
 
 __all__ = [
     "LinkFactors",
     "perturbed_links",
-    "ReferenceDynamics",
     "DynamicsCoefficients",
     "dynamics_coefficients",
     "FastGeometry",
@@ -76,162 +74,6 @@ def perturbed_links(datasheet: Datasheet,
             inertia_com=tuple(moment * f.inertia for moment in link.inertia_com),
         ))
     return tuple(links)
-
-
-# --------------------------------------------------------------------------------------------------
-# The general reference formulation.
-
-def _cross(u, v):
-    return (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
-
-
-def _dot(u, v):
-    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
-
-
-def _matvec(m, v):
-    return tuple(_dot(row, v) for row in m)
-
-
-def _matmul(p, q):
-    return tuple(tuple(sum(p[i][k] * q[k][j] for k in range(3)) for j in range(3)) for i in range(3))
-
-
-def _transpose(m):
-    return tuple(tuple(m[j][i] for j in range(3)) for i in range(3))
-
-
-def _vee(w):
-    """The axial vector of the skew-symmetric part of a 3x3 matrix."""
-    return (0.5 * (w[2][1] - w[1][2]), 0.5 * (w[0][2] - w[2][0]), 0.5 * (w[1][0] - w[0][1]))
-
-
-def _link_frame(p, q):
-    """Rotation matrix (columns x, y, z) of the frame z = p, y = p × q/|p × q|, x = y × p."""
-    n = _cross(p, q)
-    norm = taylor.sqrt(_dot(n, n))
-    y = (n[0] / norm, n[1] / norm, n[2] / norm)
-    x = _cross(y, p)
-    return ((x[0], y[0], p[0]), (x[1], y[1], p[1]), (x[2], y[2], p[2]))
-
-
-def _coefficient(m, which):
-    """Matrix of one Taylor coefficient (0, 1 or 2) of a matrix of jets."""
-    attribute = ("c0", "c1", "c2")[which]
-    return tuple(tuple(getattr(entry, attribute) if isinstance(entry, taylor.Jet)
-                       else (entry if which == 0 else 0.0) for entry in row) for row in m)
-
-
-class ReferenceDynamics:
-    """General formulation (rotation matrices, exact jets): clarity over speed; the test oracle."""
-
-    def __init__(self, datasheet: Datasheet, factors: Mapping[str, LinkFactors] | None = None,
-                 gravity_on: bool = True) -> None:
-        self.datasheet = datasheet
-        self.alpha = datasheet.proximal_arc
-        self.beta = datasheet.distal_arc
-        self.gravity = datasheet.gravity if gravity_on else (0.0, 0.0, 0.0)
-        self.links = perturbed_links(datasheet, factors)
-        self._com = []  # ρ in the link frame
-        self._inertia_o = []  # I_O in the link frame
-        for link in self.links:
-            s, c = math.sin(link.com_arc), math.cos(link.com_arc)
-            rho = (link.com_distance * s, 0.0, link.com_distance * c)
-            rho2 = _dot(rho, rho)
-            inertia = tuple(
-                tuple((link.inertia_com[i] if i == j else 0.0)
-                      + link.mass * ((rho2 if i == j else 0.0) - rho[i] * rho[j]) for j in range(3))
-                for i in range(3))
-            self._com.append(rho)
-            self._inertia_o.append(inertia)
-
-    def _frames(self, phi, gamma):
-        """Rotation matrices of the four links (floats or jets), in LINK_NAMES order."""
-        sa, ca = math.sin(self.alpha), math.cos(self.alpha)
-        # cos β − cos α cos γ written without cancellation near γ = 0: (cos β − cos α) + 2 cos α sin²(γ/2)
-        half = taylor.sin(0.5 * gamma)
-        numerator = (math.cos(self.beta) - ca) + 2.0 * ca * half * half
-        cos_open = numerator / (sa * taylor.sin(gamma))
-        opening = taylor.acos(cos_open)
-        theta1, theta2 = phi + opening, phi - opening
-        a = (0.0, 0.0, 1.0)
-        b = (sa * taylor.cos(theta2), sa * taylor.sin(theta2), ca)
-        c = (sa * taylor.cos(theta1), sa * taylor.sin(theta1), ca)
-        d = (taylor.sin(gamma) * taylor.cos(phi), taylor.sin(gamma) * taylor.sin(phi), taylor.cos(gamma))
-        named = {"a": a, "b": b, "c": c, "d": d}
-        return [_link_frame(named[link.axis], named[link.toward]) for link in self.links]
-
-    def _motion(self, phi, gamma, phi_dot, gamma_dot):
-        """Per link (R, ω, ω̇ at Ẍ = 0) along the straight path X + Ẋ t."""
-        check_workspace(phi, gamma, self.alpha, self.beta)
-        frames = self._frames(taylor.Jet(phi, phi_dot), taylor.Jet(gamma, gamma_dot))
-        motion = []
-        for frame in frames:
-            r0, r1, r2 = (_coefficient(frame, k) for k in range(3))
-            r0t = _transpose(r0)
-            omega = _vee(_matmul(r1, r0t))
-            omega_dot = _vee(_matmul(tuple(tuple(2.0 * x for x in row) for row in r2), r0t))
-            motion.append((r0, omega, omega_dot))
-        return motion
-
-    def _world_inertia(self, index, rotation):
-        return _matmul(_matmul(rotation, self._inertia_o[index]), _transpose(rotation))
-
-    def angular_velocities(self, phi: float, gamma: float, phi_dot: float,
-                           gamma_dot: float) -> dict[str, tuple[float, float, float]]:
-        """{link name: ω [rad/s] in the base frame}."""
-        motion = self._motion(phi, gamma, phi_dot, gamma_dot)
-        return {link.name: m[1] for link, m in zip(self.links, motion)}
-
-    def kinetic_energy(self, phi: float, gamma: float, phi_dot: float, gamma_dot: float) -> float:
-        """T = Σ ωᵢᵀ I_O,i ωᵢ / 2 [J]."""
-        total = 0.0
-        for index, (rotation, omega, _) in enumerate(self._motion(phi, gamma, phi_dot, gamma_dot)):
-            total += 0.5 * _dot(omega, _matvec(self._world_inertia(index, rotation), omega))
-        return total
-
-    def potential_energy(self, phi: float, gamma: float) -> float:
-        """V = −Σ mᵢ gᵀ Rᵢ ρᵢ [J] (zero at O)."""
-        check_workspace(phi, gamma, self.alpha, self.beta)
-        return self._potential(self._frames(phi, gamma))
-
-    def _potential(self, frames):
-        total = 0.0
-        for link, rho, frame in zip(self.links, self._com, frames):
-            total = total - link.mass * _dot(self.gravity, _matvec(frame, rho))
-        return total
-
-    def mass_matrix(self, phi: float, gamma: float) -> Matrix2:
-        """M(X) = Σ J_ωᵢᵀ (R I_O Rᵀ) J_ωᵢ [kg m^2]."""
-        columns = [self._motion(phi, gamma, 1.0, 0.0), self._motion(phi, gamma, 0.0, 1.0)]
-        entries = [[0.0, 0.0], [0.0, 0.0]]
-        for index in range(len(self.links)):
-            inertia = self._world_inertia(index, columns[0][index][0])
-            for j in range(2):
-                for k in range(2):
-                    entries[j][k] += _dot(columns[j][index][1], _matvec(inertia, columns[k][index][1]))
-        return (entries[0][0], entries[0][1]), (entries[1][0], entries[1][1])
-
-    def velocity_terms(self, phi: float, gamma: float, phi_dot: float, gamma_dot: float) -> tuple[float, float]:
-        """C(X, Ẋ) Ẋ [N m] by Newton–Euler about O projected on the J_ωᵢ (Kane's equations)."""
-        jacobians = [self._motion(phi, gamma, 1.0, 0.0), self._motion(phi, gamma, 0.0, 1.0)]
-        motion = self._motion(phi, gamma, phi_dot, gamma_dot)
-        result = [0.0, 0.0]
-        for index, (rotation, omega, omega_dot) in enumerate(motion):
-            inertia = self._world_inertia(index, rotation)
-            moment = _matvec(inertia, omega_dot)
-            gyro = _cross(omega, _matvec(inertia, omega))
-            torque = (moment[0] + gyro[0], moment[1] + gyro[1], moment[2] + gyro[2])
-            for j in range(2):
-                result[j] += _dot(jacobians[j][index][1], torque)
-        return result[0], result[1]
-
-    def gravity_vector(self, phi: float, gamma: float) -> tuple[float, float]:
-        """G(X) = ∂V/∂X [N m], differentiated exactly with jets."""
-        check_workspace(phi, gamma, self.alpha, self.beta)
-        d_phi = self._potential(self._frames(taylor.Jet(phi, 1.0), taylor.Jet(gamma, 0.0)))
-        d_gamma = self._potential(self._frames(taylor.Jet(phi, 0.0), taylor.Jet(gamma, 1.0)))
-        return taylor.first(d_phi), taylor.first(d_gamma)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -404,10 +246,8 @@ class FastDynamics:
         k = self.coefficients
         gx, gy, gz = self.gravity
         w, dw, a1, a2, c1, c2, sp, cp, sg, cg, cos_a, sin_a = geo
-        st1 = sp * cos_a + cp * sin_a
-        ct1 = cp * cos_a - sp * sin_a
-        st2 = sp * cos_a - cp * sin_a
-        ct2 = cp * cos_a + sp * sin_a
+        st1, ct1 = sp * cos_a + cp * sin_a, cp * cos_a - sp * sin_a
+        st2, ct2 = sp * cos_a - cp * sin_a, cp * cos_a + sp * sin_a
         gc = k.kc * (gy * ct1 - gx * st1)  # k_c g·∂c/∂θ1
         gb = k.kb * (gy * ct2 - gx * st2)  # k_b g·∂b/∂θ2
         g1 = -(gc + gb + k.kd * sg * (gy * cp - gx * sp))
@@ -459,10 +299,8 @@ class FastDynamics:
         gx, gy, gz = self.gravity
         geo = self.geometry.evaluate(phi, gamma)
         sp, cp, sg, cg, cos_a, sin_a = geo[6:]
-        st1 = sp * cos_a + cp * sin_a
-        ct1 = cp * cos_a - sp * sin_a
-        st2 = sp * cos_a - cp * sin_a
-        ct2 = cp * cos_a + sp * sin_a
+        st1, ct1 = sp * cos_a + cp * sin_a, cp * cos_a - sp * sin_a
+        st2, ct2 = sp * cos_a - cp * sin_a, cp * cos_a + sp * sin_a
         # −V = k_const + kc (gx cos θ1 + gy sin θ1) + kb (gx cos θ2 + gy sin θ2) + kd g·d
         return -(k.k_const + k.kc * (gx * ct1 + gy * st1) + k.kb * (gx * ct2 + gy * st2)
                  + k.kd * (sg * (gx * cp + gy * sp) + gz * cg))
@@ -483,16 +321,18 @@ def _same_geometry(robot: FastDynamics, model: FastDynamics) -> FastDynamics:
     return model
 
 
+def _constants(k: DynamicsCoefficients) -> tuple[float, ...]:
+    """One parameter set's 14 coefficients and the doubles used in M' (make_terms_evaluator)."""
+    return (k.m0, k.m1, k.m2, k.n0, k.n1, k.n2, k.e0, k.e1, k.f0, k.f1, k.hz, k.kb, k.kc, k.kd,
+            2.0 * k.m2, 2.0 * k.n2, 2.0 * k.e1, 2.0 * k.hz)
+
+
 def make_terms_evaluator(robot: FastDynamics, model: FastDynamics | None = None):
     """The simulation's hot path: one function of (φ, γ, φ̇, γ̇) returning
-
-        (M_φφ, M_φγ, M_γγ, h_φ, h_γ, A', M̂_φφ, M̂_φγ, M̂_γγ, ĥ_φ, ĥ_γ),
-
-    h = C Ẋ + G, for the robot and (hats) for the model (the nominal one of the IDC; default: the
-    robot itself), from ONE geometric evaluation. The formulas of `FastGeometry.evaluate` and
-    `FastDynamics.terms` (tested equal), written out on local constants in one function because
-    it runs four times per RK4 step.
-    """
+    (M_φφ, M_φγ, M_γγ, h_φ, h_γ, A', M̂_φφ, M̂_φγ, M̂_γγ, ĥ_φ, ĥ_γ), h = C Ẋ + G, for the robot and (hats)
+    for the model (the nominal one of the IDC; default: the robot), from ONE geometric evaluation:
+    `FastGeometry.evaluate` and `FastDynamics.terms` (tested equal) on local constants, in one
+    function because it runs four times per RK4 step."""
     model = _same_geometry(robot, robot if model is None else model)
     alpha, beta = robot.datasheet.proximal_arc, robot.datasheet.distal_arc
     sa, ca, cb = math.sin(alpha), math.cos(alpha), math.cos(beta)
@@ -502,21 +342,16 @@ def make_terms_evaluator(robot: FastDynamics, model: FastDynamics | None = None)
     low, high = abs(alpha - beta), alpha + beta
     sin, cos, sqrt = math.sin, math.cos, math.sqrt
     gx, gy, gz = robot.gravity
-    k = robot.coefficients
-    m0, m1, m2, n0, n1, n2 = k.m0, k.m1, k.m2, k.n0, k.n1, k.n2
-    e0, e1, f0, f1, hz, kb, kc, kd = k.e0, k.e1, k.f0, k.f1, k.hz, k.kb, k.kc, k.kd
-    two_m2, two_n2, two_e1, two_hz = 2.0 * m2, 2.0 * n2, 2.0 * e1, 2.0 * hz
-    q = model.coefficients
-    qm0, qm1, qm2, qn0, qn1, qn2 = q.m0, q.m1, q.m2, q.n0, q.n1, q.n2
-    qe0, qe1, qf0, qf1, qhz, qkb, qkc, qkd = q.e0, q.e1, q.f0, q.f1, q.hz, q.kb, q.kc, q.kd
-    two_qm2, two_qn2, two_qe1, two_qhz = 2.0 * qm2, 2.0 * qn2, 2.0 * qe1, 2.0 * qhz
+    (m0, m1, m2, n0, n1, n2, e0, e1, f0, f1, hz, kb, kc, kd,
+     two_m2, two_n2, two_e1, two_hz) = _constants(robot.coefficients)
+    (qm0, qm1, qm2, qn0, qn1, qn2, qe0, qe1, qf0, qf1, qhz, qkb, qkc, qkd,
+     two_qm2, two_qn2, two_qe1, two_qhz) = _constants(model.coefficients)
 
     def robot_and_model_terms(phi, gamma, phi_dot, gamma_dot):
         if not low < gamma < high:
             check_workspace(phi, gamma, alpha, beta)
         # geometry (FastGeometry.evaluate)
-        cg = cos(gamma)
-        sg = sin(gamma)
+        cg, sg = cos(gamma), sin(gamma)
         half = sin(0.5 * gamma)
         half2 = half * half
         sa_sg = sa * sg
@@ -532,29 +367,20 @@ def make_terms_evaluator(robot: FastDynamics, model: FastDynamics | None = None)
         dw = -sg / sasb
         c1 = -dw / sin_c
         c2 = (cg * sin_c + sg * w * dw / sin_c) / (sasb * sin_c * sin_c)
-        sp = sin(phi)
-        cp = cos(phi)
+        sp, cp = sin(phi), cos(phi)
         # products shared by both parameter sets
-        a1a1 = a1 * a1
-        a1c1 = a1 * c1
-        c1c1 = c1 * c1
+        a1a1, a1c1, c1c1 = a1 * a1, a1 * c1, c1 * c1
         a1a2 = 2.0 * a1 * a2
         mixed = 2.0 * (a2 * c1 + a1 * c2)
-        a1c1dw = a1c1 * dw
-        c1c2 = c1 * c2
-        a1dw = a1 * dw
-        c1dw = c1 * dw
-        st1 = sp * cos_a + cp * sin_a
-        ct1 = cp * cos_a - sp * sin_a
-        st2 = sp * cos_a - cp * sin_a
-        ct2 = cp * cos_a + sp * sin_a
+        a1c1dw, c1c2 = a1c1 * dw, c1 * c2
+        a1dw, c1dw = a1 * dw, c1 * dw
+        st1, ct1 = sp * cos_a + cp * sin_a, cp * cos_a - sp * sin_a
+        st2, ct2 = sp * cos_a - cp * sin_a, cp * cos_a + sp * sin_a
         gc1 = gy * ct1 - gx * st1
         gb2 = gy * ct2 - gx * st2
         gd_phi = sg * (gy * cp - gx * sp)
         gd_gamma = cg * (gx * cp + gy * sp) - gz * sg
-        pd2 = phi_dot * phi_dot
-        gd2 = gamma_dot * gamma_dot
-        pdgd = phi_dot * gamma_dot
+        pd2, gd2, pdgd = phi_dot * phi_dot, gamma_dot * gamma_dot, phi_dot * gamma_dot
         # the robot
         m11 = m0 + w * (m1 + m2 * w)
         p = n0 + w * (n1 + n2 * w)
