@@ -35,7 +35,7 @@ from plant_fmu.runtime.datasheet import load_datasheet
 from plant_fmu.runtime.dynamics import FastDynamics, FastGeometry
 from plant_fmu.runtime.inner_loop import InverseDynamicsController
 from plant_fmu.runtime.kinematics import WorkspaceError
-from plant_fmu.native import (DATA_NAME, HEADER_NAME, SOURCE_NAME, GenerationError, robot_sources,
+from plant_fmu.native import (DATA_NAME, HEADER_NAME, MODEL_FILES, SOURCE_NAME, GenerationError, robot_sources,
                               write_robot_sources)
 from plant_fmu.runtime.robot import (INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, ParameterError, Plant,
                              PlantConfig, StepError)
@@ -89,12 +89,11 @@ double shim_default(int kind, int i)
 
 def compile_library(directory, datasheet=None, flags=CFLAGS):
     """Generate the sources into `directory` and build them (+ the shim) as a shared library."""
-    source = directory / SOURCE_NAME
-    write_robot_sources(directory, datasheet)
+    sources = [str(p) for p in write_robot_sources(directory, datasheet) if p.suffix == ".c"]
     shim = directory / "shim.c"
     shim.write_text(SHIM)
     library = directory / "libdiamond_robot.so"
-    subprocess.run(["gcc", *flags, "-shared", "-o", str(library), str(source), str(shim), "-lm"],
+    subprocess.run(["gcc", *flags, "-shared", "-o", str(library), *sources, str(shim), "-lm"],
                    check=True, capture_output=True, text=True, timeout=120)
     return library
 
@@ -230,7 +229,7 @@ def test_data_sheet_numbers_are_generated_not_typed():
     heavier = replace(SHEET, links=SHEET.links[:2] + (replace(link, mass=link.mass * 1.5),) + SHEET.links[3:])
     changed = robot_sources(heavier)[DATA_NAME]
     assert robot_sources(heavier)[SOURCE_NAME] == sources[SOURCE_NAME]
-    assert repr(link.mass) not in sources[SOURCE_NAME] + sources[HEADER_NAME]
+    assert all(repr(link.mass) not in sources[name] for name in MODEL_FILES)
     assert repr(link.mass) in base and repr(link.mass) not in changed and repr(link.mass * 1.5) in changed
     for value in (SHEET.proximal_arc, SHEET.distal_arc, *SHEET.gravity):
         assert repr(value) in base
@@ -254,7 +253,7 @@ def test_the_command_line_writes_the_three_files(tmp_path, capsys):
 
     assert main([]) == 2 and "usage: python -m plant_fmu.native OUT_DIR" in capsys.readouterr().err
     assert main([str(tmp_path / "out")]) == 0
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted([SOURCE_NAME, HEADER_NAME, DATA_NAME])
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted([*MODEL_FILES, DATA_NAME])
     assert (tmp_path / "out" / SOURCE_NAME).read_text() == robot_sources()[SOURCE_NAME]
 
 
@@ -588,9 +587,9 @@ def test_numbers_in_messages_have_a_point_in_a_comma_locale(tmp_path):
                        '  if (l == NULL) l = setlocale(LC_ALL, "fr_FR.UTF-8");\n'
                        '  robot_format_g(0.25, 17, buf, sizeof buf); printf("%s %s\\n", l ? "set" : "none", buf);'
                        ' return 0; }\n')
-    write_robot_sources(tmp_path)
+    sources = [str(p) for p in write_robot_sources(tmp_path) if p.suffix == ".c"]
     exe = tmp_path / "locale_g"
-    subprocess.run(["gcc", *CFLAGS, "-o", str(exe), str(program), str(tmp_path / SOURCE_NAME), "-lm"],
+    subprocess.run(["gcc", *CFLAGS, "-o", str(exe), str(program), *sources, "-lm"],
                    check=True, capture_output=True, text=True, timeout=120)
     state, text = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split()
     if state == "none":

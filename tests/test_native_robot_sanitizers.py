@@ -96,13 +96,13 @@ def test_a_fuzz_loop_under_address_and_undefined_behaviour_sanitizers_finds_noth
     zero, negative and huge steps and inputs, NULL pointers, message buffers of every length
     allocated to exactly msg_len) on the generated C built with -fsanitize=address,undefined and
     float-divide-by-zero (every division Python would refuse is checked before it is made)."""
-    source = write_robot_sources(tmp_path)[1]  # (diamond_robot.h, diamond_robot.c, robot_data.h)
+    sources = [str(p) for p in write_robot_sources(tmp_path) if p.suffix == ".c"]
     driver = tmp_path / "fuzz.c"
     driver.write_text(FUZZ_DRIVER)
     binary = tmp_path / "fuzz"
     flags = [f for f in compile_flags() if f not in ("-fPIC", "-fvisibility=hidden")] + [
         "-g", "-fsanitize=address,undefined,float-divide-by-zero", "-fno-sanitize-recover=all"]
-    built = subprocess.run(["gcc", *flags, "-o", str(binary), str(driver), str(source), "-lm"],
+    built = subprocess.run(["gcc", *flags, "-o", str(binary), str(driver), *sources, "-lm"],
                            capture_output=True, text=True, timeout=180)
     if built.returncode != 0 and "sanitize" in built.stderr and "cannot find" in built.stderr:
         pytest.skip(f"the sanitizer runtimes are not installed: {built.stderr.strip()}")

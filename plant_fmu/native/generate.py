@@ -26,12 +26,14 @@ from ..runtime.integrator import MAX_RATE_TIMES_STEP, MAX_SUBSTEPS
 from ..runtime.robot import (INPUT_INFO, INPUT_MODE_SETPOINT, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig,
                      _range_text)
 
-__all__ = ["GenerationError", "HEADER_NAME", "SOURCE_NAME", "DATA_NAME", "C_DIR", "robot_data_header",
+__all__ = ["GenerationError", "HEADER_NAME", "SOURCE_NAME", "DATA_NAME", "MODEL_FILES", "C_DIR", "robot_data_header",
            "robot_sources", "write_robot_sources", "main"]
 
 HEADER_NAME = "diamond_robot.h"
 SOURCE_NAME = "diamond_robot.c"
 DATA_NAME = "robot_data.h"
+#: The hand-written model files (the FMI face robot_model.c / ec_model_robot.h is `fmu`'s).
+MODEL_FILES = (HEADER_NAME, "robot_internal.h", SOURCE_NAME, "robot_dynamics.c", "robot_text.c")
 #: The hand-written C of the native DiamondRobot.fmu.
 C_DIR = Path(__file__).resolve().parent / "c"
 
@@ -121,6 +123,8 @@ def _interface_block() -> str:
               "/* array dimensions: C99 has no zero-length arrays, so an empty list has one entry */"]
     for key, kind in (("REAL", "Real"), ("INT", "Integer"), ("BOOL", "Boolean")):
         lines.append(f"#define ROBOT_{key}_DIM {_array(by_type[kind])[1]}")
+    link_enum = ",\n".join(f"    {_identifier('ROBOT_LINK', name)} = {i}" for i, name in enumerate(LINK_NAMES))
+    lines += [f"#define ROBOT_N_LINKS {len(LINK_NAMES)}", f"enum {{  /* datasheet.LINK_NAMES */\n{link_enum}\n}};"]
     lines += ["", "/* Indices into the parameter, input and output arrays (PlantConfig field order per FMI type). */"]
     lines += [_enum("ROBOT_" + _TYPE_PREFIX[kind], by_type[kind], f"{kind} parameters") for kind in _FMI_TYPES]
     lines.append(_enum("ROBOT_INPUT", list(INPUT_INFO), "inputs"))
@@ -163,11 +167,8 @@ def _model_block(sheet: Datasheet) -> str:
         inertia = ", ".join(_c_double(x) for x in link.inertia_com)
         links.append(f"    {{{_c_string(link.name)}, {_c_double(link.mass)}, {_c_double(link.com_distance)}, "
                      f"{_c_double(link.com_arc)}, {{{inertia}}}}}")
-    link_enum = ",\n".join(f"    {_identifier('ROBOT_LINK', name)} = {i}" for i, name in enumerate(LINK_NAMES))
     datasheet_block = "\n".join([
         f"/* The data sheet {Path(sheet.source).name} (plant_fmu.runtime.datasheet.load_datasheet, SI units). */",
-        f"#define ROBOT_N_LINKS {len(LINK_NAMES)}",
-        f"enum {{  /* datasheet.LINK_NAMES */\n{link_enum}\n}};",
         f"static const double robot_proximal_arc = {_c_double(sheet.proximal_arc)};  /* alpha [rad] */",
         f"static const double robot_distal_arc = {_c_double(sheet.distal_arc)};  /* beta [rad] */",
         "static const double robot_gravity[3] = {" + ", ".join(_c_double(g) for g in sheet.gravity)
@@ -237,17 +238,17 @@ def robot_data_header(datasheet: Datasheet | None = None) -> str:
 
 def robot_sources(datasheet: Datasheet | None = None) -> dict[str, str]:
     """{file name: C text} of the model for `datasheet` (default: the shipped data sheet): the
-    hand-written ``diamond_robot.h`` and ``diamond_robot.c`` and the generated ``robot_data.h``.
+    hand-written `MODEL_FILES` (``diamond_robot.h`` is the API) and the generated ``robot_data.h``.
     Pure: writes nothing. Raises GenerationError if the C and the Python interface disagree."""
-    files = {name: (C_DIR / name).read_text(encoding="utf-8") for name in (HEADER_NAME, SOURCE_NAME)}
+    files = {name: (C_DIR / name).read_text(encoding="utf-8") for name in MODEL_FILES}
     _check_interface(files[SOURCE_NAME])
     files[DATA_NAME] = robot_data_header(datasheet)
     return files
 
 
 def write_robot_sources(out_dir: str | Path, datasheet: Datasheet | None = None) -> tuple[Path, ...]:
-    """Write ``diamond_robot.h``, ``diamond_robot.c`` and ``robot_data.h`` into `out_dir` (created if
-    missing); returns their paths."""
+    """Write the model's files (`robot_sources`) into `out_dir` (created if missing); returns their
+    paths, the .c files to compile among them."""
     from fmibuild.atomic import write_text  # each file whole or not at all, with the user's umask
 
     out = Path(out_dir)
