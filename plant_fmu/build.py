@@ -13,7 +13,7 @@ _HERE = Path(__file__).resolve().parent
 #: The runtime modules shipped in the FMU (stdlib only); the data sheet goes to resources/.
 TITLE = "DiamondRobot: ARAS-Diamond eye-surgery robot"
 MODEL_FILES = ("datasheet.py", "kinematics.py", "dynamics.py", "factors.py", "inner_loop.py", "integrator.py",
-               "robot.py")
+               "robot.py", "states.py")
 
 
 def _documentation() -> str:

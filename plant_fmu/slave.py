@@ -25,6 +25,7 @@ from .fmi.slave_base import EyecosimSlave
 from .model.datasheet import load_datasheet
 from .model.robot import (INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, ParameterError, Plant,
                           PlantConfig, StepError, WorkspaceError)
+from .model.states import ACCELERATIONS, STATE_DERIVATIVES, STATES
 
 __all__ = ["DiamondRobot", "DATASHEET_FILE"]
 
@@ -35,6 +36,13 @@ def _unit(unit: str) -> str:
     return unit or "1"
 
 
+def _depends_on(output: str) -> tuple[str, ...]:
+    """Every output is a function of the state; the applied torques also of the inputs (declared
+    for Model Exchange, where they are evaluated with the current inputs; in co-simulation they
+    use the last step's, and the declaration only over-approximates)."""
+    return STATES + (tuple(INPUT_INFO) if output in ("tau1", "tau2") else ())
+
+
 class DiamondRobot(EyecosimSlave):
     """The ARAS-Diamond 2RT spherical parallel robot with its IDC + PD inner loop."""
 
@@ -42,6 +50,7 @@ class DiamondRobot(EyecosimSlave):
                    "rigid-body dynamics, joint friction, torque limits and the nominal IDC + PD inner "
                    "loop, fixed-step RK4")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=3.0, step_size=0.001)
+    number_of_event_indicators = 2  # the singularity margin's two ends (native Model Exchange)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -56,11 +65,15 @@ class DiamondRobot(EyecosimSlave):
         for name, info in INPUT_INFO.items():
             self.add_real(name, causality="input", unit=_unit(info.unit), description=info.description)
         for name, info in OUTPUT_INFO.items():
-            self.add_real(name, causality="output", unit=_unit(info.unit), depends_on=(),
-                          description=info.description, getter=self._output_getter(name))
+            self.add_real(name, causality="output", unit=_unit(info.unit), depends_on=_depends_on(name),
+                          derivative_of=STATE_DERIVATIVES.get(name), description=info.description,
+                          getter=self._output_getter(name))
         for field in fields(PlantConfig):
             self._add_parameter(field.name, PARAMETER_INFO[field.name])
         self.add_last_error_output()
+        for name, (state, description) in ACCELERATIONS.items():
+            self.add_real(name, causality="local", unit="rad/s2", depends_on=STATES + tuple(INPUT_INFO),
+                          derivative_of=state, description=description, getter=self._acceleration_getter(name))
 
     def _add_parameter(self, name, info):
         common = {"causality": "parameter", "description": info.description}
@@ -70,6 +83,13 @@ class DiamondRobot(EyecosimSlave):
             self.add_integer(name, minimum=info.min, maximum=info.max, **common)
         else:
             self.add_boolean(name, **common)
+
+    def _acceleration_getter(self, name):
+        index = list(ACCELERATIONS).index(name)
+
+        def acceleration():
+            return self.plant.acceleration()[index]
+        return acceleration
 
     def _output_getter(self, name):
         def output():

@@ -89,7 +89,15 @@ def test_variables_are_the_interface(plant_fmu):
     assert int(by_name["substeps"].start) == defaults.substeps
     for name in OUTPUTS:
         assert by_name[name].unit == OUTPUT_INFO[name].unit
-    assert all(o.dependencies == [] for o in description.outputs)  # no direct feedthrough
+    # every output depends on the continuous states only, but the applied torques, which Model
+    # Exchange evaluates with the current inputs (co-simulation: the last step's; declared for both)
+    states = {"phi", "gamma", "phi_dot", "gamma_dot"}
+    for output in description.outputs:
+        names = {d.name for d in output.dependencies}
+        expected = states | (inputs if output.variable.name in ("tau1", "tau2") else set())
+        assert names == (set() if output.variable.name == "last_error" else expected), output.variable.name
+    assert [d.variable.name for d in description.derivatives] == ["phi_dot", "gamma_dot", "phi_ddot", "gamma_ddot"]
+    assert [d.variable.derivative.name for d in description.derivatives] == ["phi", "gamma", "phi_dot", "gamma_dot"]
 
 
 def test_simulate_fmu_equals_the_pure_plant(plant_fmu):

@@ -57,6 +57,9 @@ class NativeSource:
     documentation_html: str = ""
     title: str = ""
     extra: Mapping[str, str] = field(default_factory=dict)
+    #: The model also implements FMI 2.0 Model Exchange (its own C file with the ME functions, on the
+    #: glue's instance): the model description gets <ModelExchange> beside <CoSimulation>.
+    model_exchange: bool = False
 
 
 def c_compiler() -> str | None:
@@ -104,7 +107,12 @@ def _guid(xml_bytes: bytes, files: Mapping[str, bytes]) -> str:
     return str(uuid.UUID(bytes=digest.digest()[:16], version=5))
 
 
-def _native_description(xml_bytes: bytes, guid: str, c_files: list[str]) -> bytes:
+#: The capabilities a <ModelExchange> element shares with the <CoSimulation> one (FMI 2.0 sec. 3.3).
+_SHARED_CAPABILITIES = ("modelIdentifier", "canBeInstantiatedOnlyOncePerProcess", "canNotUseMemoryManagementFunctions",
+                        "canGetAndSetFMUstate", "canSerializeFMUstate")
+
+
+def _native_description(xml_bytes: bytes, guid: str, c_files: list[str], model_exchange: bool = False) -> bytes:
     root = ElementTree.fromstring(xml_bytes)
     root.set("guid", guid)
     root.set("generationTool", GENERATION_TOOL)
@@ -112,9 +120,16 @@ def _native_description(xml_bytes: bytes, guid: str, c_files: list[str]) -> byte
     cosim.attrib.pop("needsExecutionTool", None)
     for old in cosim.findall("SourceFiles"):
         cosim.remove(old)
-    sources = ElementTree.SubElement(cosim, "SourceFiles")
-    for name in c_files:
-        ElementTree.SubElement(sources, "File", {"name": name})
+    elements = [cosim]
+    if model_exchange:  # FMI 2.0 order: ModelExchange before CoSimulation; exact directional derivatives
+        attributes = {k: cosim.get(k) for k in _SHARED_CAPABILITIES if cosim.get(k) is not None}
+        me = ElementTree.Element("ModelExchange", {**attributes, "providesDirectionalDerivative": "true"})
+        root.insert(list(root).index(cosim), me)
+        elements.insert(0, me)
+    for element in elements:
+        sources = ElementTree.SubElement(element, "SourceFiles")
+        for name in c_files:
+            ElementTree.SubElement(sources, "File", {"name": name})
     ElementTree.indent(root, space="\t")
     return ElementTree.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
@@ -224,7 +239,7 @@ def build_native_fmu(python_fmu: Path | str, source: NativeSource, out_dir: Path
     files = {**fmi_headers(), **glue_files(), **model_files,
              "ec_variables.h": variables_header(variables, name, guid).encode()}
     c_files = ["eyecosim_fmi.c"] + sorted(f for f in model_files if f.endswith(".c"))
-    description = _native_description(python_xml, guid, c_files)
+    description = _native_description(python_xml, guid, c_files, source.model_exchange)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     final = out_dir / f"{name}.fmu"

@@ -41,6 +41,7 @@ _CAUSALITY = {
     "parameter": Fmi2Causality.parameter,
     "input": Fmi2Causality.input,
     "output": Fmi2Causality.output,
+    "local": Fmi2Causality.local,
 }
 _VARIABILITY = {
     "fixed": Fmi2Variability.fixed,
@@ -144,14 +145,15 @@ class SlaveInitializationError(ValueError):
 class _Meta:
     """What pythonfmu's ScalarVariable does not carry: unit, range, dependencies."""
 
-    __slots__ = ("unit", "minimum", "maximum", "dependencies", "dependencies_kind")
+    __slots__ = ("unit", "minimum", "maximum", "dependencies", "dependencies_kind", "derivative_of")
 
-    def __init__(self, unit, minimum, maximum, dependencies, dependencies_kind):
+    def __init__(self, unit, minimum, maximum, dependencies, dependencies_kind, derivative_of=None):
         self.unit = unit
         self.minimum = minimum
         self.maximum = maximum
         self.dependencies = dependencies
         self.dependencies_kind = dependencies_kind
+        self.derivative_of = derivative_of   # the continuous state this Real is the derivative of
 
 
 class EyecosimSlave(Fmi2Slave):
@@ -162,6 +164,8 @@ class EyecosimSlave(Fmi2Slave):
     """
 
     author = "eyecosim"
+    #: event indicators of the model (declared for a native flavour that also offers Model Exchange)
+    number_of_event_indicators = 0
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -186,10 +190,21 @@ class EyecosimSlave(Fmi2Slave):
     def add_real(self, name: str, *, causality: str, description: str, unit: str,
                  variability: Optional[str] = None, minimum: Optional[float] = None,
                  maximum: Optional[float] = None, depends_on: Optional[Iterable[str]] = None,
-                 dependencies_kind: str = "dependent",
+                 dependencies_kind: str = "dependent", derivative_of: Optional[str] = None,
                  getter: Optional[Callable[[], float]] = None,
                  setter: Optional[Callable[[float], None]] = None) -> None:
-        """Declare a Real variable; outputs must say which inputs they depend on directly."""
+        """Declare a Real variable; outputs must say which inputs (and states) they depend on
+        directly. ``derivative_of`` names the continuous state (declared before) this variable is the
+        time derivative of: the model description gets ``derivative`` and ModelStructure/Derivatives
+        (with ``depends_on``: the states and inputs it depends on)."""
+        if derivative_of is not None and derivative_of not in self._meta:
+            raise SlaveDefinitionError(
+                f"FMU '{self.modelName}': variable '{name}' is the derivative of '{derivative_of}', "
+                f"which is not declared before it")
+        if derivative_of is not None and depends_on is None:
+            raise SlaveDefinitionError(
+                f"FMU '{self.modelName}': derivative '{name}' must declare depends_on (its states and "
+                f"inputs)")
         if unit not in UNIT_EXPONENTS:
             raise SlaveDefinitionError(
                 f"FMU '{self.modelName}': variable '{name}' has unit {unit!r}; expected one of "
@@ -198,7 +213,7 @@ class EyecosimSlave(Fmi2Slave):
             raise SlaveDefinitionError(
                 f"FMU '{self.modelName}': variable '{name}' has min {minimum} > max {maximum}")
         self._add(Real, name, causality, description, variability, getter, setter,
-                  _Meta(unit, minimum, maximum, depends_on, dependencies_kind))
+                  _Meta(unit, minimum, maximum, depends_on, dependencies_kind, derivative_of))
 
     def add_integer(self, name: str, *, causality: str, description: str,
                     minimum: Optional[int] = None, maximum: Optional[int] = None,
@@ -259,19 +274,21 @@ class EyecosimSlave(Fmi2Slave):
                 f"depends on directly; () for none)")
         if name in self._meta:
             raise SlaveDefinitionError(f"FMU '{self.modelName}': variable '{name}' declared twice")
-        # FMI 2.0 forbids the attribute `initial` on inputs; parameters are exact, outputs calculated.
-        initial = {"parameter": Fmi2Initial.exact, "output": Fmi2Initial.calculated}.get(causality)
+        # FMI 2.0 forbids the attribute `initial` on inputs; parameters are exact, outputs and locals
+        # (state derivatives) calculated.
+        initial = {"parameter": Fmi2Initial.exact, "output": Fmi2Initial.calculated,
+                   "local": Fmi2Initial.calculated}.get(causality)
         variable = kind(name, causality=_CAUSALITY[causality], description=description,
                         variability=_VARIABILITY[variability], initial=initial,
                         getter=getter, setter=setter)
         self.register_variable(variable)
-        if variable.setter is None and causality != "output":
+        if variable.setter is None and causality not in ("output", "local"):
             raise SlaveDefinitionError(
                 f"FMU '{self.modelName}': {causality} '{name}' has no setter and no attribute")
         self._meta[name] = meta
         vr = variable.value_reference
         self._getters[kind][vr] = variable.getter
-        if causality != "output":
+        if causality not in ("output", "local"):
             self._setters[kind][vr] = variable.setter
 
     # ----------------------------------------------------------------------------- errors
@@ -337,6 +354,8 @@ class EyecosimSlave(Fmi2Slave):
         """pythonfmu's description plus units, ranges, complete ModelStructure and our tool name."""
         root = super().to_xml(dict(model_options or {}))
         root.set("generationTool", GENERATION_TOOL)
+        if self.number_of_event_indicators:  # for a native flavour's Model Exchange (same description)
+            root.set("numberOfEventIndicators", str(self.number_of_event_indicators))
         self._add_unit_definitions(root)
         self._annotate_variables(root)
         self._write_model_structure(root)
@@ -356,11 +375,14 @@ class EyecosimSlave(Fmi2Slave):
 
     def _annotate_variables(self, root: Element) -> None:
         by_name = {v.name: v for v in self.vars.values()}
+        index = self._index_of()
         for node in root.find("ModelVariables"):
             meta = self._meta[node.get("name")]
             typed = node[0]
             if meta.unit is not None:
                 typed.set("unit", meta.unit)
+            if meta.derivative_of is not None:
+                typed.set("derivative", str(index[meta.derivative_of]))
             if meta.minimum is not None:
                 typed.set("min", _xml_number(meta.minimum))
             if meta.maximum is not None:
@@ -382,30 +404,37 @@ class EyecosimSlave(Fmi2Slave):
         structure = SubElement(root, "ModelStructure")
         index = self._index_of()
         inputs = {v.name for v in self.vars.values() if v.causality == Fmi2Causality.input}
+        states = {m.derivative_of for m in self._meta.values() if m.derivative_of is not None}
         outputs = [v for v in self.vars.values() if v.causality == Fmi2Causality.output]
-        if outputs:
-            node = SubElement(structure, "Outputs")
-            for v in outputs:
-                meta = self._meta[v.name]
-                deps = list(meta.dependencies)
-                unknown = [d for d in deps if d not in inputs]
-                if unknown:
-                    raise SlaveDefinitionError(
-                        f"FMU '{self.modelName}': output '{v.name}' depends on {unknown}, which are "
-                        f"not inputs; inputs are {sorted(inputs)}")
-                refs = sorted(index[d] for d in deps)
-                SubElement(node, "Unknown", {
-                    "index": str(index[v.name]),
-                    "dependencies": " ".join(map(str, refs)),
-                    "dependenciesKind": " ".join([meta.dependencies_kind] * len(refs)),
-                })
-        # FMI 2.0: InitialUnknowns are the outputs with initial approx/calculated (no states here);
-        # without a dependencies attribute each may depend on every exact parameter and input.
-        initial = [v for v in outputs if v.initial in (Fmi2Initial.calculated, Fmi2Initial.approx)]
+        derivatives = [v for v in self.vars.values() if self._meta[v.name].derivative_of is not None]
+        for tag, unknowns in (("Outputs", outputs), ("Derivatives", derivatives)):
+            if unknowns:
+                self._write_unknowns(SubElement(structure, tag), unknowns, index, inputs | states)
+        # FMI 2.0: InitialUnknowns are the outputs with initial approx/calculated and the states and
+        # derivatives (in index order); without a dependencies attribute each may depend on every
+        # exact parameter and input.
+        initial = {index[v.name] for v in outputs if v.initial in (Fmi2Initial.calculated, Fmi2Initial.approx)}
+        initial |= {index[name] for name in states} | {index[v.name] for v in derivatives}
         if initial:
             node = SubElement(structure, "InitialUnknowns")
-            for v in initial:
-                SubElement(node, "Unknown", {"index": str(index[v.name])})
+            for position in sorted(initial):
+                SubElement(node, "Unknown", {"index": str(position)})
+
+    def _write_unknowns(self, node: Element, unknowns, index: dict[str, int], knowns: set[str]) -> None:
+        for v in unknowns:
+            meta = self._meta[v.name]
+            deps = list(meta.dependencies if meta.dependencies is not None else ())
+            unknown = [d for d in deps if d not in knowns]
+            if unknown:
+                raise SlaveDefinitionError(
+                    f"FMU '{self.modelName}': '{v.name}' depends on {unknown}, which are not inputs "
+                    f"or states; those are {sorted(knowns)}")
+            refs = sorted(index[d] for d in deps)
+            SubElement(node, "Unknown", {
+                "index": str(index[v.name]),
+                "dependencies": " ".join(map(str, refs)),
+                "dependenciesKind": " ".join([meta.dependencies_kind] * len(refs)),
+            })
 
 
 def _xml_number(value) -> str:

@@ -15,13 +15,15 @@ from fmibuild import FmuBuildError
 from fmibuild.native import NativeSource
 
 from ..runtime.robot import INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, PlantConfig
+from ..runtime.states import ACCELERATIONS, STATES
 from .generate import C_DIR, DATA_NAME, robot_sources
 
 __all__ = ["robot_interface", "robot_map_header", "robot_native_source"]
 
 _ARRAYS = {"real": ("robot_real_param_names", "EC_REAL"), "int": ("robot_int_param_names", "EC_INTEGER"),
            "bool": ("robot_bool_param_names", "EC_BOOLEAN"), "input": ("robot_input_names", "EC_REAL"),
-           "output": ("robot_output_names", "EC_REAL")}
+           "output": ("robot_output_names", "EC_REAL"), "state": ("robot_state_names", "EC_REAL"),
+           "acceleration": ("robot_acceleration_names", "EC_REAL")}
 
 
 def robot_interface() -> dict[str, list[str]]:
@@ -30,7 +32,8 @@ def robot_interface() -> dict[str, list[str]]:
     for field in fields(PlantConfig):
         by_type[PARAMETER_INFO[field.name].type].append(field.name)
     return {"real": by_type["Real"], "int": by_type["Integer"], "bool": by_type["Boolean"],
-            "input": list(INPUT_INFO), "output": list(OUTPUT_INFO)}
+            "input": list(INPUT_INFO), "output": list(OUTPUT_INFO), "state": list(STATES),
+            "acceleration": list(ACCELERATIONS)}
 
 
 def _header_names(header: str, array: str) -> list[str]:
@@ -64,5 +67,6 @@ def robot_native_source(documentation_html: str, title: str) -> NativeSource:
     files["ec_robot_map.h"] = robot_map_header(generated[DATA_NAME]).encode()
     files["ec_model.h"] = (C_DIR / "ec_model_robot.h").read_bytes()
     files["robot_model.c"] = (C_DIR / "robot_model.c").read_bytes()
+    files["robot_me.c"] = (C_DIR / "robot_me.c").read_bytes()
     return NativeSource(model_name="DiamondRobot", files=files, documentation_html=documentation_html,
-                        title=title)
+                        title=title, model_exchange=True)

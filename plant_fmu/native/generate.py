@@ -24,7 +24,8 @@ from ..runtime.datasheet import LINK_NAMES, Datasheet, load_datasheet
 from ..runtime.inner_loop import CORIOLIS_RATE_MARGIN, GRAVITY_RATE, TORQUE_RATE, VISCOUS_RATE
 from ..runtime.integrator import MAX_RATE_TIMES_STEP, MAX_SUBSTEPS
 from ..runtime.robot import (INPUT_INFO, INPUT_MODE_SETPOINT, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig,
-                     _range_text)
+                             _range_text)
+from ..runtime.states import ACCELERATIONS, STATES
 
 __all__ = ["GenerationError", "HEADER_NAME", "SOURCE_NAME", "DATA_NAME", "MODEL_FILES", "C_DIR", "robot_data_header",
            "robot_sources", "write_robot_sources", "main"]
@@ -33,7 +34,8 @@ HEADER_NAME = "diamond_robot.h"
 SOURCE_NAME = "diamond_robot.c"
 DATA_NAME = "robot_data.h"
 #: The hand-written model files (the FMI face robot_model.c / ec_model_robot.h is `fmu`'s).
-MODEL_FILES = (HEADER_NAME, "robot_internal.h", SOURCE_NAME, "robot_dynamics.c", "robot_text.c")
+MODEL_FILES = (HEADER_NAME, "robot_internal.h", SOURCE_NAME, "robot_dynamics.c", "robot_text.c", "robot_state.c",
+               "robot_jacobian.c")
 #: The hand-written C of the native DiamondRobot.fmu.
 C_DIR = Path(__file__).resolve().parent / "c"
 
@@ -129,10 +131,13 @@ def _interface_block() -> str:
     lines += [_enum("ROBOT_" + _TYPE_PREFIX[kind], by_type[kind], f"{kind} parameters") for kind in _FMI_TYPES]
     lines.append(_enum("ROBOT_INPUT", list(INPUT_INFO), "inputs"))
     lines.append(_enum("ROBOT_OUTPUT", list(OUTPUT_INFO), "outputs"))
+    lines += [f"#define ROBOT_N_STATES {len(STATES)}  /* the continuous states (plant_fmu.runtime.states) */",
+              f"#define ROBOT_N_ACCELERATIONS {len(ACCELERATIONS)}"]
     lines += ["", "/* Names of the DiamondRobot.fmu variables, in the order of the arrays above. */"]
     for key, names in (("real_param", by_type["Real"]), ("int_param", by_type["Integer"]),
                        ("bool_param", by_type["Boolean"]), ("input", list(INPUT_INFO)),
-                       ("output", list(OUTPUT_INFO))):
+                       ("output", list(OUTPUT_INFO)), ("state", list(STATES)),
+                       ("acceleration", list(ACCELERATIONS))):
         text, dim = _array([_c_string(n) for n in names])
         lines.append(f"static const char *const robot_{key}_names[{dim}] = {{{text}}};")
     lines += ["", "/* PlantConfig defaults (the FMU's start values). */"]

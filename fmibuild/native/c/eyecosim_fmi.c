@@ -233,9 +233,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     what[0] = '\0';
     if (instanceName == NULL || instanceName[0] == '\0')
         ec_format(what, sizeof what, "FMU '%s': fmi2Instantiate: instanceName is NULL or empty", EC_MODEL_NAME);
-    else if (fmuType != fmi2CoSimulation)
+    else if (fmuType != fmi2CoSimulation && !(EC_MODEL_EXCHANGE && fmuType == fmi2ModelExchange))
         ec_format(what, sizeof what, "FMU '%s' instance '%s': fmi2Instantiate: fmuType is %d; this FMU "
-                  "supports co-simulation (fmi2CoSimulation) only", EC_MODEL_NAME, name, (int)fmuType);
+                  "supports %s", EC_MODEL_NAME, name, (int)fmuType, EC_MODEL_EXCHANGE
+                  ? "co-simulation (fmi2CoSimulation) and model exchange (fmi2ModelExchange)"
+                  : "co-simulation (fmi2CoSimulation) only");
     else if (fmuGUID == NULL || strcmp(fmuGUID, EC_GUID) != 0)
         ec_format(what, sizeof what, "FMU '%s' instance '%s': fmi2Instantiate: GUID %s%s%s does not match "
                   "this binary's %s", EC_MODEL_NAME, name, fmuGUID ? "'" : "", fmuGUID ? fmuGUID : "NULL",
@@ -249,6 +251,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     inst = (EcInstance *)calloc(1, sizeof *inst);
     if (inst == NULL) return NULL;
+    inst->vars.model_exchange = fmuType == fmi2ModelExchange;
     inst->logger = logger;
     inst->environment = environment;
     inst->logging_on = loggingOn ? 1 : 0;
@@ -440,6 +443,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         ec_log(inst, fmi2Error, inst->message);
         return fmi2Error;
     }
+    if (inst->vars.model_exchange)
+        return ec_fail_call(inst, "fmi2DoStep", "this instance is model exchange (fmi2ModelExchange); "
+                            "fmi2DoStep is co-simulation only");
     if (inst->state != EC_STEP_COMPLETE) {
         ec_format(what, sizeof what, "called in state %s; expected step complete (after "
                   "fmi2ExitInitializationMode)", ec_state_name(inst->state));
@@ -496,6 +502,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
     return ec_fail_call(inst, "fmi2DeSerializeFMUstate", "not supported (canSerializeFMUstate is false)");
 }
 
+#if !EC_MODEL_EXCHANGE   /* a model exchange model defines it (exact directional derivatives) */
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
@@ -503,6 +510,7 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
     return ec_fail_call(inst, "fmi2GetDirectionalDerivative", "not supported (providesDirectionalDerivative is false)");
 }
+#endif
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[]) {

@@ -32,6 +32,7 @@ typedef struct EcVars {
     char *string[EC_N_STRING + 1];   /* owned by the glue, never NULL after instantiation */
     const char *instance_name;       /* owned by the glue */
     double start_time;               /* from fmi2SetupExperiment (0 if not called) */
+    int model_exchange;              /* instantiated as fmi2ModelExchange (EC_MODEL_EXCHANGE models) */
 } EcVars;
 
 /* Python's repr() of a float ("0.001", "1e-05", "nan", "-inf", "1.0"): messages word numbers

@@ -14,6 +14,12 @@
 #define EC_GLUE_TABLES
 #include "ec_model.h"
 
+/* A model that also implements Model Exchange (its own C file with the ME fmi2 functions on this
+ * instance) defines EC_MODEL_EXCHANGE 1 in its ec_model.h. */
+#ifndef EC_MODEL_EXCHANGE
+#define EC_MODEL_EXCHANGE 0
+#endif
+
 enum EcState { EC_INSTANTIATED, EC_INITIALIZATION, EC_STEP_COMPLETE, EC_TERMINATED, EC_INIT_FAILED };
 
 typedef struct EcInstance {

@@ -98,6 +98,27 @@ void robot_outputs(RobotModel *m, double *outputs);
  * (Python's format(x, '.<prec>g')) into buf (NUL-terminated, truncated to len); returns its length. */
 size_t robot_format_g(double x, int prec, char *buf, size_t len);
 
+/* Model Exchange (robot_state.c; robot_me.c is the FMI face). The continuous state
+ * x = (phi, gamma, phi_dot, gamma_dot), in robot_state_names order (robot_data.h), is the model's
+ * own state; robot_acceleration_names are the FMU's locals for d(phi_dot)/dt, d(gamma_dot)/dt. */
+#define ROBOT_N_EVENT_INDICATORS 2
+/* hold the inputs (robot_input_names order) for the derivatives and outputs; ROBOT_ERROR if one is
+ * not finite */
+int robot_hold_inputs(RobotModel *m, const double *inputs, char *msg, size_t msg_len);
+void robot_get_state(const RobotModel *m, double *x);
+/* ROBOT_ERROR (state unchanged) if an entry is not finite */
+int robot_set_state(RobotModel *m, const double *x, char *msg, size_t msg_len);
+/* dx/dt at the state with the held inputs; ROBOT_DISCARD where the dynamics cannot be evaluated */
+int robot_derivatives(RobotModel *m, double *dx, char *msg, size_t msg_len);
+/* z = (gamma - (low + margin), (high - margin) - gamma): both > 0 inside the singularity margin */
+void robot_event_indicators(const RobotModel *m, double *z);
+/* 1 (and the co-simulation step's message) if the state is within the singularity margin */
+int robot_margin_violated(const RobotModel *m, char *msg, size_t msg_len);
+/* Exact directional derivatives (robot_jacobian.c) at the state with the held inputs: for the seed
+ * (dx, du) of the state and the inputs, d(dx/dt) and d(outputs) (robot_output_names order). */
+int robot_directional(RobotModel *m, const double *dx, const double *du, double *d_derivatives,
+                      double *d_outputs, char *msg, size_t msg_len);
+
 #ifdef __cplusplus
 }
 #endif

@@ -4,6 +4,7 @@
  * the robot's array order) at instantiation (the start values: Python builds Plant(PlantConfig()))
  * and at fmi2ExitInitializationMode; a failed initialization keeps the previous model, as the
  * Python slave keeps its previous Plant. Messages get the slave's prefix. */
+#include <math.h>
 #include <string.h>
 
 #include "ec_model.h"
@@ -14,6 +15,7 @@ static const int INT_PARAM_VARS[] = EC_ROBOT_INT_PARAM_VARS;
 static const int BOOL_PARAM_VARS[] = EC_ROBOT_BOOL_PARAM_VARS;
 static const int INPUT_VARS[] = EC_ROBOT_INPUT_VARS;
 static const int OUTPUT_VARS[] = EC_ROBOT_OUTPUT_VARS;
+static const int ACCELERATION_VARS[] = EC_ROBOT_ACCELERATION_VARS;
 
 static int initialize(EcModel *m, const EcVars *v, char *msg, size_t n) {
     double real_params[ROBOT_N_REAL_PARAMS + 1];
@@ -30,7 +32,7 @@ static int initialize(EcModel *m, const EcVars *v, char *msg, size_t n) {
 
 void ec_model_reset(struct EcModel *m, EcVars *v) {
     char ignored[EC_MESSAGE_SIZE];
-    memset(&m->robot, 0, sizeof m->robot);
+    memset(m, 0, sizeof *m);
     initialize(m, v, ignored, sizeof ignored);   /* the defaults are valid (tested) */
 }
 
@@ -40,6 +42,8 @@ int ec_model_exit_init(struct EcModel *m, EcVars *v, char *msg, size_t n) {
         ec_format(msg, n, "FMU 'DiamondRobot' instance '%s': %s", v->instance_name, inner);
         return EC_ERROR;
     }
+    m->me_mode = EC_ME_EVENT;   /* Model Exchange: initialization ends in event mode */
+    m->me_time = v->start_time;
     return EC_OK;
 }
 
@@ -54,11 +58,25 @@ int ec_model_do_step(struct EcModel *m, EcVars *v, double t, double h, char *msg
     return code == ROBOT_DISCARD ? EC_DISCARD : EC_ERROR;
 }
 
-void ec_model_outputs(struct EcModel *m, EcVars *v) {
-    double outputs[ROBOT_N_OUTPUTS];
+/* Model Exchange: the inputs act at once (co-simulation: from the next step on). */
+int ec_robot_hold_inputs(struct EcModel *m, const EcVars *v, char *msg, size_t n) {
+    double inputs[ROBOT_N_INPUTS];
     int i;
+    for (i = 0; i < ROBOT_N_INPUTS; i++) inputs[i] = v->real[INPUT_VARS[i]];
+    return robot_hold_inputs(&m->robot, inputs, msg, n);
+}
+
+void ec_model_outputs(struct EcModel *m, EcVars *v) {
+    double outputs[ROBOT_N_OUTPUTS], dx[ROBOT_N_STATES];
+    char ignored[EC_MESSAGE_SIZE];
+    int i, code = ROBOT_OK;
+    if (v->model_exchange) code = ec_robot_hold_inputs(m, v, ignored, sizeof ignored);
     robot_outputs(&m->robot, outputs);
     for (i = 0; i < ROBOT_N_OUTPUTS; i++) v->real[OUTPUT_VARS[i]] = outputs[i];
+    /* the accelerations (FMU locals) at this state with the applied inputs; NaN where undefined */
+    if (code != ROBOT_OK || robot_derivatives(&m->robot, dx, ignored, sizeof ignored) != ROBOT_OK)
+        dx[2] = dx[3] = NAN;
+    for (i = 0; i < ROBOT_N_ACCELERATIONS; i++) v->real[ACCELERATION_VARS[i]] = dx[2 + i];
 }
 
 void ec_model_free(struct EcModel *m) { (void)m; /* nothing allocated */ }
