@@ -113,7 +113,9 @@ int main(int argc, char **argv) {
     if (fmi2Instantiate("", fmi2CoSimulation, guid, NULL, &with_logger, 0, 0) != NULL) return 3;
     if (fmi2Instantiate("x", fmi2CoSimulation, "{wrong}", NULL, &with_logger, 0, 0) != NULL) return 3;
     if (fmi2Instantiate("x", fmi2CoSimulation, NULL, NULL, &without_logger, 0, 0) != NULL) return 3;
-    if (fmi2Instantiate("x", fmi2ModelExchange, guid, NULL, &with_logger, 0, 0) != NULL) return 3;
+    c = fmi2Instantiate("x", fmi2ModelExchange, guid, NULL, &with_logger, 0, 0);
+    if ((c != NULL) != (argc > 4 && strcmp(argv[4], "me") == 0)) return 3;   /* only an FMU with ME */
+    fmi2FreeInstance(c);
     if (fmi2Instantiate("x", fmi2CoSimulation, guid, NULL, NULL, 0, 0) != NULL) return 3;
     fmi2FreeInstance(NULL);
     if (fmi2DoStep(NULL, 0.0, 1e-3, 0) != fmi2Error || fmi2GetReal(NULL, refs, 0, reals) != fmi2Error) return 4;
@@ -198,7 +200,7 @@ def test_fuzzed_fmi_calls_under_sanitizers(both_flavours, name, tmp_path):
         root = ElementTree.fromstring(archive.read("modelDescription.xml"))
     sources = tmp_path / "sources"
     (sources / "fuzz_harness.c").write_text(HARNESS)
-    c_files = [sources / f.get("name") for f in root.iter("File")] + [sources / "fuzz_harness.c"]
+    c_files = [sources / f.get("name") for f in root.find("CoSimulation").iter("File")] + [sources / "fuzz_harness.c"]
     program = tmp_path / "fuzz"
     compiled = subprocess.run(
         [compiler, "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off",
@@ -209,7 +211,8 @@ def test_fuzzed_fmi_calls_under_sanitizers(both_flavours, name, tmp_path):
     assert compiled.returncode == 0, compiled.stderr
     env = {**os.environ, "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0:halt_on_error=1",
            "UBSAN_OPTIONS": "print_stacktrace=1:halt_on_error=1"}
-    result = subprocess.run([str(program), root.get("guid"), str(CALLS), str(len(name))], capture_output=True,
+    me = "me" if root.find("ModelExchange") is not None else "cs"
+    result = subprocess.run([str(program), root.get("guid"), str(CALLS), str(len(name)), me], capture_output=True,
                             text=True, timeout=300, env=env)
     report = result.stdout + result.stderr
     assert result.returncode == 0, report[-4000:]

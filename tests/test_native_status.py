@@ -301,7 +301,7 @@ def test_native_status_queries_under_sanitizers(flavours, tmp_path):
     substeps = next(v.get("valueReference") for v in root.iter("ScalarVariable") if v.get("name") == "substeps")
     sources = tmp_path / "sources"
     (sources / "status_harness.c").write_text(SANITIZED_HARNESS)
-    c_files = [sources / f.get("name") for f in root.iter("File")] + [sources / "status_harness.c"]
+    c_files = [sources / f.get("name") for f in root.find("CoSimulation").iter("File")] + [sources / "status_harness.c"]
     program = tmp_path / "status"
     compiled = subprocess.run(
         [c_compiler(), "-std=c99", "-O1", "-g", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off",
