@@ -5,7 +5,8 @@
 #
 #   bash scripts/check_hosts.sh FMUSIM FMUCHECK [FMU_DIR]     (FMU_DIR defaults to fmus)
 #
-# For each FMU: both hosts run it under `env -i` (no Python anywhere in the environment), co-simulation,
+# For each FMU: both hosts run it under `env -i` (no Python anywhere in the environment), co-simulation
+# (and, at the end, DiamondRobot in Model Exchange),
 # 3 s at 1 ms, with the same constant inputs; the FMU must log no warning or error and the host must
 # exit 0 (fmuCheck: its summary must count 0 warnings and 0 errors, FMU's and checker's); then each
 # host's CSV is compared with the same FMU run by FMPy (fmpy.fmi2, .venv) on that host's own time grid
@@ -202,4 +203,51 @@ EOF
     fi
   done
 done
+
+# Model Exchange (DiamondRobot only: the native flavour's ME interface, issue 16 item 5): both hosts
+# integrate it (fmusim: CVode; fmuCheck: its fixed-step explicit Euler, h = 1 ms) 3 s with the same
+# constant inputs; each must exit 0 with no FMU message and (fmuCheck) 0 warnings and 0 errors. At 3 s
+# the loop has settled at the commands: both hosts' final y1, y2 must equal the co-simulation run's
+# within 1e-6 rad (the settled state does not depend on the integrator; what is left of the transient
+# at 3 s is below e^(-zeta wn 3 s) ~ 1e-10 of the step).
+name=DiamondRobot; fmu=$(readlink -f "$fmudir/$name.fmu")
+set +e
+bounded "$work/me.fmusim.log" "$fmusim" --interface-type me --stop-time 3 --output-interval 0.001 \
+  --start-value u1 0.1 --start-value u2 0.05 --logging-on --log-level warning --output-file "$work/me.fmusim.csv" "$fmu"
+rc_sim=$?
+bounded "$work/me.fmucheck.out" "$fmucheck" -k me -h 0.001 -s 3 -n 0 -l 3 -i "$work/$name.in.csv" \
+  -o "$work/me.fmucheck.csv" -e "$work/me.fmucheck.log" -t "$work" "$fmu"
+rc_chk=$?
+set -e
+if [ $rc_sim -ne 0 ] || [ -s "$work/me.fmusim.log" ]; then
+  echo "FAIL $name fmusim ME: exit $rc_sim; $(head -c 400 "$work/me.fmusim.log")"; fail=1
+fi
+summary=$(grep -h -A3 "FMU check summary" "$work/me.fmucheck.out" "$work/me.fmucheck.log" | tr '\n' ' ')
+if [ $rc_chk -ne 0 ] || ! grep -q "FMU reported:" <<<"$summary" \
+    || grep -Eq "[1-9][0-9]* [Ww]arning|[1-9][0-9]* [Ee]rror" <<<"$summary"; then
+  echo "FAIL $name fmuCheck ME: exit $rc_chk; $summary"; fail=1
+fi
+.venv/bin/python - "$work/$name.fmusim.csv" "$work/me.fmusim.csv" "$work/me.fmucheck.csv" <<'EOF' || fail=1
+"""The ME hosts' settled y1, y2 at 3 s against the co-simulation run's (fmusim, co-simulation)."""
+import csv
+import sys
+
+
+def last(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    head = [h.strip().strip('"') for h in rows[0]]
+    return [float(rows[-1][head.index(k)]) for k in ("y1", "y2")]
+
+
+cs = last(sys.argv[1])
+failed = False
+for host, path in (("fmusim", sys.argv[2]), ("fmuCheck", sys.argv[3])):
+    me = last(path)
+    worst = max(abs(a - b) for a, b in zip(me, cs))
+    failed |= worst > 1e-6
+    print(f"{'ok  ' if worst <= 1e-6 else 'FAIL'} DiamondRobot {host} ME: y1, y2 at 3 s {me}, "
+          f"co-simulation {cs}, max diff {worst:.1e} rad")
+sys.exit(1 if failed else 0)
+EOF
 exit $fail
