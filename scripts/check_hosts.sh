@@ -207,9 +207,10 @@ done
 # Model Exchange (DiamondRobot only: the native flavour's ME interface, issue 16 item 5): both hosts
 # integrate it (fmusim: CVode; fmuCheck: its fixed-step explicit Euler, h = 1 ms) 3 s with the same
 # constant inputs; each must exit 0 with no FMU message and (fmuCheck) 0 warnings and 0 errors. At 3 s
-# the loop has settled at the commands: both hosts' final y1, y2 must equal the co-simulation run's
-# within 1e-6 rad (the settled state does not depend on the integrator; what is left of the transient
-# at 3 s is below e^(-zeta wn 3 s) ~ 1e-10 of the step).
+# the loop has all but settled at the commands: both hosts' final y1, y2 must equal the co-simulation
+# run's within 1e-6 rad (the settled state does not depend on the integrator; what is left of the
+# transient at 3 s is e^(-zeta wn 3 s) ~ 1e-6 of the 0.1 rad step, zeta wn = Kd/2 ~ 4.5 1/s, and
+# the integrators differ in it by a fraction of that: 1.1e-8 rad measured).
 name=DiamondRobot; fmu=$(readlink -f "$fmudir/$name.fmu")
 set +e
 bounded "$work/me.fmusim.log" "$fmusim" --interface-type me --stop-time 3 --output-interval 0.001 \
