@@ -35,7 +35,7 @@ from plant_fmu.runtime.datasheet import load_datasheet
 from plant_fmu.runtime.dynamics import FastDynamics, FastGeometry
 from plant_fmu.runtime.inner_loop import InverseDynamicsController
 from plant_fmu.runtime.kinematics import WorkspaceError
-from plant_fmu.native import (DATA_NAME, HEADER_NAME, MODEL_FILES, SOURCE_NAME, GenerationError, robot_sources,
+from plant_fmu.native import (DATA_NAME, MODEL_FILES, SOURCE_NAME, GenerationError, robot_sources,
                               write_robot_sources)
 from plant_fmu.runtime.robot import (INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, ParameterError, Plant,
                              PlantConfig, StepError)

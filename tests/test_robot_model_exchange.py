@@ -157,7 +157,7 @@ def test_the_derivatives_are_the_python_plant_s_acceleration_bit_for_bit(robot_f
             plant._set_state(*x)
             plant._held[:] = [plant.config.phi0 + inputs[0], plant.config.gamma0 + inputs[1], inputs[2], inputs[3]]
             assert robot.derivatives() == [x[2], x[3], *plant.acceleration()]
-            outputs = dict(zip(OUTPUT_INFO, robot.outputs()))
+            outputs = dict(zip(OUTPUT_INFO, robot.outputs(), strict=True))
             assert [outputs[n] for n in OUTPUT_INFO] == [float(getattr(plant, n)) for n in OUTPUT_INFO]
             assert robot.model.getReal([robot.vr[n] for n in ACCELERATIONS]) == list(plant.acceleration())
     finally:
@@ -210,7 +210,7 @@ def test_directional_derivatives_equal_central_differences(robot_fmus, unzipped,
         # the accelerations are M^-1 (J^T tau - h): their rounding is that of tau / M times cond(M)
         config = PlantConfig(**parameters)
         mass = np.array(Plant(config).dynamics.mass_matrix(x0[0], x0[1]))
-        outputs = dict(zip(OUTPUT_INFO, robot.outputs()))
+        outputs = dict(zip(OUTPUT_INFO, robot.outputs(), strict=True))
         torque = abs(outputs["tau1"]) + abs(outputs["tau2"]) + config.coulomb1 + config.coulomb2
         floor = np.zeros(len(unknowns))
         floor[:2] = np.linalg.cond(mass) * torque / np.min(np.linalg.eigvalsh(mass)) + np.max(

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import re
 from dataclasses import fields
-from pathlib import Path
 
 from fmibuild import FmuBuildError
 from fmibuild.native import NativeSource
