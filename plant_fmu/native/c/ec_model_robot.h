@@ -9,6 +9,11 @@
 
 #define EC_MODEL_EXCHANGE 1
 
+/* FMU state: the held inputs (phi*, gamma*, tau_cmd1, tau_cmd2) and (phi, gamma, phi_dot, gamma_dot);
+ * the rest of RobotModel is rebuilt from the restored parameters. */
+#define EC_MODEL_STATE_MAX 8
+#define EC_MODEL_STATE_LAYOUT "robot v1: held phi*, gamma*, tau_cmd1, tau_cmd2; phi, gamma, phi_dot, gamma_dot"
+
 /* Model Exchange modes after fmi2ExitInitializationMode (FMI 2.0 sec. 3.2.3). */
 enum { EC_ME_NONE = 0, EC_ME_EVENT, EC_ME_CONTINUOUS };
 
