@@ -20,22 +20,14 @@
 
 #include <math.h>
 #include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
 
 /* ------------------------------------------------------------------------------------------------
  * The substep rule (inner_loop.inertia_scales, inner_loop.closed_loop_rate, Plant.substeps_for,
  * integrator.substeps_for): RK4 substeps from h so that every RK4 step has rate * dt <= 0.1. */
 
-static double py_min(double a, double b)  /* Python's min(a, b) */
-{
-    return b < a ? b : a;
-}
+static double py_min(double a, double b) { return b < a ? b : a; }  /* Python's min(a, b) */
 
-static double py_max(double a, double b)  /* Python's max(a, b) */
-{
-    return b > a ? b : a;
-}
+static double py_max(double a, double b) { return b > a ? b : a; }  /* Python's max(a, b) */
 
 /* inertia_scales(factors): (low, high, gravity) */
 static void inertia_scales(const double factors[ROBOT_N_LINKS][3], double *low, double *high, double *gravity)
@@ -205,12 +197,52 @@ static void plant_constants(RobotModel *m, double low, double high, double margi
     m->error_speed = sqrt(py_max(py_max(m->kp1, m->kp2), 0.0) / m->scale_low);
 }
 
+/* robot_initialize after the checks: the mechanism, both coefficient sets, the plant's constants and
+ * Plant.reset's initial state with zero inputs. */
+static void build_model(RobotModel *m, double low, double high, double margin)
+{
+    double factors[ROBOT_N_LINKS][3], ones[ROBOT_N_LINKS][3];
+    int i, j, gravity_on;
+    m->sa = libm_sin(m->alpha);
+    m->ca = libm_cos(m->alpha);
+    m->sb = libm_sin(m->beta);
+    m->cb = libm_cos(m->beta);
+    m->sasb = m->sa * m->sb;
+    m->cb_ca = m->cb - m->ca;
+    m->ca_cb = m->ca - m->cb;
+    m->k_low = 2.0 * libm_pow(libm_sin(0.5 * (m->alpha - m->beta)), 2.0);
+    m->low = low;
+    m->high = high;
+    gravity_on = m->bool_params[ROBOT_BOOL_GRAVITY_ON];
+    m->gx = gravity_on ? robot_gravity[0] : 0.0;
+    m->gy = gravity_on ? robot_gravity[1] : 0.0;
+    m->gz = gravity_on ? robot_gravity[2] : 0.0;
+    for (i = 0; i < ROBOT_N_LINKS; i++) {
+        for (j = 0; j < 3; j++) {
+            factors[i][j] = m->real_params[robot_factor_index[i][j]];
+            ones[i][j] = 1.0;
+        }
+    }
+    robot_coefficients(m, (const double (*)[3])factors, gravity_on, &m->robot);
+    robot_coefficients(m, (const double (*)[3])ones, gravity_on, &m->model);
+    plant_constants(m, low, high, margin, gravity_on, (const double (*)[3])factors);
+    /* Plant.reset: the initial state with zero inputs */
+    m->held[0] = m->phi0;
+    m->held[1] = m->gamma0;
+    m->held[2] = 0.0;
+    m->held[3] = 0.0;
+    m->phi = m->phi0;
+    m->gamma = m->gamma0;
+    m->phi_dot = m->real_params[ROBOT_REAL_PHI_DOT0];
+    m->gamma_dot = m->real_params[ROBOT_REAL_GAMMA_DOT0];
+}
+
 int robot_initialize(RobotModel *m, const double *real_params, const int *int_params,
                      const int *bool_params, char *msg, size_t msg_len)
 {
     RobotText t;
-    double low, high, margin, factors[ROBOT_N_LINKS][3], ones[ROBOT_N_LINKS][3];
-    int i, j, gravity_on;
+    double low, high, margin;
+    int i;
     text_init(&t, msg, msg_len);
     if (m == NULL) {
         text_add(&t, "robot_initialize: the model pointer is NULL");
@@ -266,38 +298,7 @@ int robot_initialize(RobotModel *m, const double *real_params, const int *int_pa
         text_add(&t, " rad)");
         return ROBOT_ERROR;
     }
-    m->sa = libm_sin(m->alpha);
-    m->ca = libm_cos(m->alpha);
-    m->sb = libm_sin(m->beta);
-    m->cb = libm_cos(m->beta);
-    m->sasb = m->sa * m->sb;
-    m->cb_ca = m->cb - m->ca;
-    m->ca_cb = m->ca - m->cb;
-    m->k_low = 2.0 * libm_pow(libm_sin(0.5 * (m->alpha - m->beta)), 2.0);
-    m->low = low;
-    m->high = high;
-    gravity_on = m->bool_params[ROBOT_BOOL_GRAVITY_ON];
-    m->gx = gravity_on ? robot_gravity[0] : 0.0;
-    m->gy = gravity_on ? robot_gravity[1] : 0.0;
-    m->gz = gravity_on ? robot_gravity[2] : 0.0;
-    for (i = 0; i < ROBOT_N_LINKS; i++) {
-        for (j = 0; j < 3; j++) {
-            factors[i][j] = m->real_params[robot_factor_index[i][j]];
-            ones[i][j] = 1.0;
-        }
-    }
-    robot_coefficients(m, (const double (*)[3])factors, gravity_on, &m->robot);
-    robot_coefficients(m, (const double (*)[3])ones, gravity_on, &m->model);
-    plant_constants(m, low, high, margin, gravity_on, (const double (*)[3])factors);
-    /* Plant.reset: the initial state with zero inputs */
-    m->held[0] = m->phi0;
-    m->held[1] = m->gamma0;
-    m->held[2] = 0.0;
-    m->held[3] = 0.0;
-    m->phi = m->phi0;
-    m->gamma = m->gamma0;
-    m->phi_dot = m->real_params[ROBOT_REAL_PHI_DOT0];
-    m->gamma_dot = m->real_params[ROBOT_REAL_GAMMA_DOT0];
+    build_model(m, low, high, margin);
     m->initialized = ROBOT_INITIALIZED_MAGIC;
     return ROBOT_OK;
 }
