@@ -1,6 +1,6 @@
 """DiamondRobot.fmu: its variables, equality with the pure `Plant`, errors, instances, hosts.
 
-The reference is the pure model (`plant_fmu.robot.Plant`) stepped directly: the slave must be a
+The reference is the pure model (`plant_fmu.runtime.robot.Plant`) stepped directly: the slave must be a
 lossless forwarder, so the FMU must reproduce it to 1e-12 through FMPy and (to the CSV's six
 decimals) through ecos, a host process without Python.
 """
@@ -18,8 +18,8 @@ import pytest
 from fmibuild import check_fmu
 from fmu_harness import ECOS_CSV_RESOLUTION, FmuRunner, instantiate, run_ecos, run_fmpy
 from plant_fmu.build import build_plant_fmu
-from plant_fmu.datasheet import load_datasheet
-from plant_fmu.robot import INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig
+from plant_fmu.runtime.datasheet import load_datasheet
+from plant_fmu.runtime.robot import INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig
 
 OUTPUTS = list(OUTPUT_INFO)
 
@@ -89,7 +89,15 @@ def test_variables_are_the_interface(plant_fmu):
     assert int(by_name["substeps"].start) == defaults.substeps
     for name in OUTPUTS:
         assert by_name[name].unit == OUTPUT_INFO[name].unit
-    assert all(o.dependencies == [] for o in description.outputs)  # no direct feedthrough
+    # every output depends on the continuous states only, but the applied torques, which Model
+    # Exchange evaluates with the current inputs (co-simulation: the last step's; declared for both)
+    states = {"phi", "gamma", "phi_dot", "gamma_dot"}
+    for output in description.outputs:
+        names = {d.name for d in output.dependencies}
+        expected = states | (inputs if output.variable.name in ("tau1", "tau2") else set())
+        assert names == (set() if output.variable.name == "last_error" else expected), output.variable.name
+    assert [d.variable.name for d in description.derivatives] == ["phi_dot", "gamma_dot", "phi_ddot", "gamma_ddot"]
+    assert [d.variable.derivative.name for d in description.derivatives] == ["phi", "gamma", "phi_dot", "gamma_dot"]
 
 
 def test_simulate_fmu_equals_the_pure_plant(plant_fmu):
@@ -125,7 +133,7 @@ def test_fmu_never_imports_the_hosts_plant_fmu(plant_fmu):
     """This process has plant_fmu importable; the FMU's model is its own copy in its archive."""
     import sys
 
-    import plant_fmu.robot as host_robot
+    import plant_fmu.runtime.robot as host_robot
 
     with zipfile.ZipFile(plant_fmu) as archive:
         package = archive.read("resources/slavemodule.txt").decode()[: -len("_slave")]
@@ -235,17 +243,17 @@ def _pure_run_with_sheet(sheet: Path, inputs: np.ndarray, h: float) -> np.ndarra
 
 
 @pytest.mark.parametrize("parameters, message", [
-    ({"mass_factor_distal_1": -1.0}, r"parameter mass_factor_distal_1 = -1.0; expected a value in \[0.1, 10\]"),
-    ({"inertia_factor_proximal_2": 0.0}, r"parameter inertia_factor_proximal_2 = 0.0; expected"),
+    ({"mass_factor_distal_1": -1.0}, r"parameter mass_factor_distal_1 = -1; expected a value in \[0.1, 10\]"),
+    ({"inertia_factor_proximal_2": 0.0}, r"parameter inertia_factor_proximal_2 = 0; expected"),
     ({"substeps": 0}, r"parameter substeps = 0; expected a value in \[1, 1000\]"),
     ({"input_mode": 2}, r"parameter input_mode = 2; expected a value in \[0, 1\]"),
-    ({"gamma0": 0.05}, r"parameter gamma0 = 0.05 rad is within the singularity margin"),
+    ({"gamma0": 0.05}, r"parameter gamma0 = 0.050000000000000003 rad is within the singularity margin"),
     ({"gamma0": 1.55}, r"parameter gamma0 = 1.55 rad is within the singularity margin"),
-    ({"viscous2": -0.1}, r"parameter viscous2 = -0.1; expected a value in \[0, 10\] N.m.s/rad"),
-    ({"singularity_margin": 0.9}, r"parameter singularity_margin = 0.9; expected a value in \[0.001, 0.5\]"),
+    ({"viscous2": -0.1}, r"parameter viscous2 = -0.10000000000000001; expected a value in \[0, 10\] N.m.s/rad"),
+    ({"singularity_margin": 0.9}, r"parameter singularity_margin = 0.90000000000000002; expected a value in \[0.001, 0.5\]"),
     ({"insertion_depth": 0.5}, r"parameter insertion_depth = 0.5; expected a value in \[0, 0.1\] m"),
     ({"phi0": 1e17}, r"parameter phi0 = 1e\+17; expected a value in \[-6.28319, 6.28319\] rad"),
-    ({"Kd2": 1e5}, r"parameter Kd2 = 100000.0; expected a value in \[0, 10000\] 1/s"),
+    ({"Kd2": 1e5}, r"parameter Kd2 = 100000; expected a value in \[0, 10000\] 1/s"),
 ])
 def test_bad_parameters_fail_initialization(plant_fmu, parameters, message):
     """fmi2ExitInitializationMode fails; the message names parameter, value and allowed range."""
@@ -290,7 +298,7 @@ def test_singular_state_discards_the_step_with_pose_and_margin(plant_fmu):
         assert 50 < k < 1000
         (error,) = runner.slave.getString([runner.refs["last_error"]])
         error = error.decode()
-        assert re.search(rf"step from t = {k * h!r} s with h = 0.001 s failed: pose phi = [0-9.]+ rad, "
+        assert re.search(rf"step from t = {k * h:.17g} s with h = 0.001 s failed: pose phi = [0-9.]+ rad, "
                          r"gamma = [0-9.]+ rad .* from the singularity gamma -> 0 .*the singularity "
                          r"margin is 0.0872665 rad", error), error
         values = np.array(runner.real(OUTPUTS))
@@ -414,7 +422,7 @@ def test_a_step_too_large_for_the_rule_is_discarded_naming_the_limit(plant_fmu):
             runner.slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e6)
         assert failure.value.status == 2  # fmi2Discard
         (error,) = runner.slave.getString([runner.refs["last_error"]])
-        assert re.search(r"h = 1000000.0 s needs \d+ RK4 substeps .*expected at most 1000000 substeps, "
+        assert re.search(r"h = 1000000 s needs \d+ RK4 substeps .*expected at most 1000000 substeps, "
                          r"i.e. h <= [0-9.]+ s; the state is unchanged", error.decode()), error
         assert runner.real(OUTPUTS) == before
     finally:

@@ -6,7 +6,7 @@ runs, so a reference gives the same double whether the master or the FMU evaluat
 objects are picklable, so a run can be sent to another process. `step_info` says whether a reference
 is a step (the metrics' "stepped channel"); `tool_axis`, `task_from_axis` and `cone_directions` are the geometry of the ``cone`` kind.
 
-Tool axis convention (`plant_fmu.kinematics`):
+Tool axis convention (`plant_fmu.runtime.kinematics`):
 d(phi, gamma) = (sin gamma cos phi, sin gamma sin phi, cos gamma).
 """
 from __future__ import annotations

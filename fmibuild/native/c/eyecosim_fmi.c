@@ -224,9 +224,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     what[0] = '\0';
     if (instanceName == NULL || instanceName[0] == '\0')
         ec_format(what, sizeof what, "FMU '%s': fmi2Instantiate: instanceName is NULL or empty", EC_MODEL_NAME);
-    else if (fmuType != fmi2CoSimulation)
+    else if (fmuType != fmi2CoSimulation && !(EC_MODEL_EXCHANGE && fmuType == fmi2ModelExchange))
         ec_format(what, sizeof what, "FMU '%s' instance '%s': fmi2Instantiate: fmuType is %d; this FMU "
-                  "supports co-simulation (fmi2CoSimulation) only", EC_MODEL_NAME, name, (int)fmuType);
+                  "supports %s", EC_MODEL_NAME, name, (int)fmuType, EC_MODEL_EXCHANGE
+                  ? "co-simulation (fmi2CoSimulation) and model exchange (fmi2ModelExchange)"
+                  : "co-simulation (fmi2CoSimulation) only");
     else if (fmuGUID == NULL || strcmp(fmuGUID, EC_GUID) != 0)
         ec_format(what, sizeof what, "FMU '%s' instance '%s': fmi2Instantiate: GUID %s%s%s does not match "
                   "this binary's %s, the GUID of the variable table compiled into it (names, value references, "
@@ -242,6 +244,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     inst = (EcInstance *)calloc(1, sizeof *inst);
     if (inst == NULL) return NULL;
+    inst->vars.model_exchange = fmuType == fmi2ModelExchange;
     inst->logger = logger;
     inst->environment = environment;
     inst->logging_on = loggingOn ? 1 : 0;
@@ -457,6 +460,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         inst->last_step_discarded = 1;
         return fmi2Discard;
     }
+    if (inst->vars.model_exchange)
+        return ec_fail_call(inst, "fmi2DoStep", "this instance is model exchange (fmi2ModelExchange); "
+                            "fmi2DoStep is co-simulation only");
     if ((status = EC_CHECK_STATE(inst, fmi2DoStep)) != fmi2OK) return status;
     step_refusal(inst, currentCommunicationPoint, communicationStepSize, what, sizeof what);
     if (what[0] != '\0') {
