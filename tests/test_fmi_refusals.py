@@ -26,7 +26,7 @@ BEGIN, END = "<!-- refusals table: tests/test_fmi_refusals.py -->", "<!-- end of
 FMUS = ("Saturation", "Reference", "MuFull", "PID", "DiamondRobot")
 STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal"}
 BAD_PARAMETER = {"Saturation": ("Real", {"lower1": 1.0, "upper1": -1.0}),
-                 "Reference": ("String", {"signal": "{"}),
+                 "Reference": ("Integer", {"kind": 99}),
                  "MuFull": ("Real", {"u_min1": 1.0, "u_max1": -1.0}),
                  "PID": ("Real", {"u_min1": 1.0, "u_max1": -1.0}),
                  "DiamondRobot": ("Integer", {"substeps": 0})}

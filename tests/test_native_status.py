@@ -50,26 +50,40 @@ def _query(slave, function: str, kind: int, value_type):
     return status, value.value
 
 
+_RECORDING: dict[str, object] = {"log": None, "callbacks": None}
+
+
+def _record(env, name, status, category, message) -> None:
+    log = _RECORDING["log"]
+    if log is not None:
+        log.append((status, message.decode()))
+
+
 def _logging_instance(fmu):
     """(FMU2Slave instantiated, {name: valueReference}, [(status, message)] its logger receives).
 
-    fmpy's logger proxy (which formats the FMU's "%s", message) keeps one logger per process, so
-    it is pointed at this instance's recorder right before fmi2Instantiate."""
+    fmpy's logger proxy (which formats the FMU's "%s", message) keeps one logger per process, and every
+    later FMU2Slave of the process (default callbacks too) calls it: so it is installed once, for the
+    life of the process (a per-instance logger would dangle once its instance is gone, and the next
+    FMU's message in another test file would call freed memory), and records into this instance's list."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
     from fmpy.logging import addLoggerProxy
 
     log: list[tuple[int, str]] = []
-    callbacks = fmi2CallbackFunctions()
-    callbacks.logger = fmi2CallbackLoggerTYPE(
-        lambda env, name, status, category, message: log.append((status, message.decode())))
-    callbacks.allocateMemory = defaultCallbacks.allocateMemory
-    callbacks.freeMemory = defaultCallbacks.freeMemory
-    addLoggerProxy(byref(callbacks))
+    if _RECORDING["callbacks"] is None:
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(_record)
+        callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        callbacks.freeMemory = defaultCallbacks.freeMemory
+        addLoggerProxy(byref(callbacks))
+        _RECORDING["callbacks"] = callbacks
+    _RECORDING["log"] = log
+    callbacks = _RECORDING["callbacks"]
     description = read_model_description(str(fmu))
     slave = FMU2Slave(guid=description.guid, unzipDirectory=extract(str(fmu)),
                       modelIdentifier=description.coSimulation.modelIdentifier, instanceName="instance")
-    slave.instantiate(callbacks=callbacks)  # fmpy keeps callbacks (and so the recorder) alive
+    slave.instantiate(callbacks=callbacks)
     return slave, {v.name: v.valueReference for v in description.modelVariables}, log
 
 
