@@ -222,7 +222,7 @@ def test_a_long_scenario_name_gives_short_file_names_not_a_traceback(studies, tm
     assert done.returncode == 0, done.stderr
     assert "cannot write" not in done.stderr and "Traceback" not in done.stderr
     manifest = _one_consistent_set(tmp_path / "out")
-    assert len(manifest["runs"]) == 1 and len(list((tmp_path / "out" / "store").glob("*.pkl"))) == 1
+    assert len(manifest["runs"]) == 1 and len(list((tmp_path / "out" / "store").glob("*.h5"))) == 1
     assert all(len(p.name.encode()) <= NAME_LIMIT for p in (tmp_path / "out").rglob("*"))
 
 

@@ -83,7 +83,7 @@ def _stop_midway(scenario: Path, out: Path, how: signal.Signals, log: Path) -> s
                                    text=True, start_new_session=True, preexec_fn=sigint_as_ctrl_c)
     deadline = time.monotonic() + 90
     try:
-        while len(list((out / "store").glob("*.pkl"))) < 2:
+        while len(list((out / "store").glob("*.h5"))) < 2:
             assert process.poll() is None, f"the sweep ended before it could be stopped: {log.read_text()}"
             assert time.monotonic() < deadline, "no run was stored within 90 s"
             time.sleep(0.01)
@@ -156,7 +156,7 @@ def test_a_stopped_sweep_resumes_to_the_files_of_an_uninterrupted_one(scenario, 
     assert stopped.survivors == []  # no worker outlives the sweep, even a SIGKILLed one
     if how == signal.SIGINT:
         assert "interrupted; nothing was written; the finished runs are kept in" in (tmp_path / "stopped.log").read_text()
-    stored = len(list((out / "store").glob("*.pkl")))
+    stored = len(list((out / "store").glob("*.h5")))
     assert 2 <= stored < N_RUNS
     assert not (out / "metrics.csv").exists()  # nothing was exported by the stopped sweep
     rerun = _sweep(scenario, out)
@@ -193,7 +193,7 @@ def test_only_entries_of_the_same_configuration_and_fmu_bytes_are_reused(tmp_pat
     store = RunStore(tmp_path / "store", hashes)
     first = _Counting()
     ResumingExecutor(first, store).run([_config("r1", "A.fmu", 1.0), _config("r2", "A.fmu", 2.0)])
-    assert first.asked == ["r1", "r2"] and len(list((tmp_path / "store").glob("*.pkl"))) == 2
+    assert first.asked == ["r1", "r2"] and len(list((tmp_path / "store").glob("*.h5"))) == 2
     again = _Counting()
     results = ResumingExecutor(again, store).run([_config("r1", "A.fmu", 1.0), _config("r2", "A.fmu", 2.5)])
     assert again.asked == ["r2"]  # r2's gain changed: its entry is stale

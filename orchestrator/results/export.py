@@ -58,6 +58,7 @@ __all__ = [
     "build_manifest",
     "run_csv_name",
     "write_manifest",
+    "config_json",
     "MANIFEST_FORMAT",
 ]
 
@@ -139,7 +140,8 @@ def _json_default(value: object) -> object:
     return str(value)
 
 
-def _config_json(config: RunConfig | None) -> str:
+def config_json(config: RunConfig | None) -> str:
+    """A run's configuration as JSON (``null`` for none): the ``config`` attribute of its HDF5 group."""
     if config is None:
         return "null"
     return json.dumps(dataclasses.asdict(config), sort_keys=True, default=_json_default)
@@ -179,7 +181,7 @@ def _write_run_group(objects: "_H5Objects", group, result: RunResult, config: Ru
     objects.text(gid, "labels", json.dumps(dict(result.labels), sort_keys=True))
     for axis, label in result.labels.items():
         objects.text(gid, f"label.{axis}", label)
-    objects.text(gid, "config", _config_json(config))
+    objects.text(gid, "config", config_json(config))
     if result.time is None:
         return
     objects.column(gid, "time", result.time, "s")

@@ -1,14 +1,17 @@
 """Resumable sweeps: a per-run result store in the output folder, and an executor that uses it.
 
 A sweep stopped mid-way (Ctrl-C, SIGKILL, a power cut) keeps the runs that had finished: each
-successful `RunResult` is pickled into ``OUT/store/<run_id>.pkl`` as it comes back (by a writer
+successful `RunResult` is written into ``OUT/store/<run_id>.h5`` (a run file of
+`orchestrator.results.run_file`: HDF5 data, never pickle or anything that executes) as it comes back (by a writer
 thread, so the executor hands out the next run meanwhile; Ctrl-C waits for it, a SIGKILL or power cut
 loses at most the `STORE_BACKLOG` results not yet written), atomically (temporary file +
 ``os.replace``), so the store never holds a partial entry. Each entry
 carries the key of its run: the SHA-256 of the `RunConfig` (all fields, floats by ``repr``) and of
 the SHA-256 of every FMU archive the run uses. Rerunning the same command loads the entries whose
 key matches and runs only the others; a changed scenario, parameter or rebuilt FMU changes the key,
-so a stale entry is never reused (it is overwritten by the new run).
+so a stale entry is never reused (it is overwritten by the new run). An entry that cannot be read as a
+run file of this format (damaged, truncated, foreign, hostile) is a missing entry: its run runs again,
+and such entries are named once on the stream.
 
 Only successful runs are stored: a failed run is run again on resume (a crash may have been an
 out-of-memory kill that does not recur). The final files (metrics.csv, results.h5, results.mat,
@@ -22,7 +25,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import pickle
 import queue
 import re
 import signal
@@ -34,12 +36,14 @@ from typing import IO, Mapping
 
 from orchestrator.cosim.config import RunConfig, RunResult
 from .executors import Executor, Progress
-from orchestrator.results.export import atomic_open
+from orchestrator.results.export import config_json
+from orchestrator.results.run_file import RunFileError, read_run_file, write_run_file
 from orchestrator.cosim.references import FloatTable
 
 __all__ = ["STORE_FORMAT", "RESUME_CHUNK", "RunStoreError", "run_key", "RunStore", "ResumingExecutor"]
 
-STORE_FORMAT = "eyecosim-run-store-1"
+STORE_FORMAT = "eyecosim-run-store-1"  # of the run key (unchanged: a key stays valid across store formats)
+ENTRY_SUFFIX = ".h5"
 RESUME_CHUNK = 20_000  # runs looked up at a time when resuming a larger sweep
 STORE_BACKLOG = 32  # results at most waiting for the store's writer thread
 _SAFE_NAME = re.compile(r"[A-Za-z0-9_.=+,\-]+")
@@ -79,46 +83,57 @@ def run_key(config: RunConfig, fmu_hashes: Mapping[str, str]) -> str:
 
 
 class RunStore:
-    """The folder of finished runs: ``<folder>/<run_id>.pkl`` = pickled {format, key, result}."""
+    """The folder of finished runs: ``<folder>/<run_id>.h5``, one run file each
+    (`orchestrator.results.run_file`: data only, never unpickled or executed).
 
-    def __init__(self, folder: str | os.PathLike, fmu_hashes: Mapping[str, str]):
+    An entry that is damaged, truncated, foreign (not a run file of this format, e.g. a ``.pkl`` of an
+    older version or a planted file) or made for another key is a missing entry: the run runs again,
+    and the entries found unusable are named once (`ignored`)."""
+
+    def __init__(self, folder: str | os.PathLike, fmu_hashes: Mapping[str, str], signals: bool = True):
         self.folder = Path(folder)
         if self.folder.exists() and not self.folder.is_dir():
             raise RunStoreError(f"run store '{self.folder}': exists and is not a folder")
         self.fmu_hashes = dict(fmu_hashes)
+        self.signals = signals  # False: entries hold metrics' inputs only (--signals none)
+        self.ignored: list[str] = []  # entries found damaged or foreign, by file name
 
     def path(self, config: RunConfig) -> Path:
-        """Where the entry of ``config`` lives: ``<run_id>.pkl``, or ``_<sha256 of the id>.pkl`` for
+        """Where the entry of ``config`` lives: ``<run_id>.h5``, or ``_<sha256 of the id>.h5`` for
         an id that is not a plain file name (a slash, a space, a leading dot, over 200 characters)."""
         if (_SAFE_NAME.fullmatch(config.run_id) and not config.run_id.startswith(".")
                 and len(config.run_id) <= 200):  # a longer name than the file system takes: hashed
-            return self.folder / f"{config.run_id}.pkl"
-        return self.folder / f"_{hashlib.sha256(config.run_id.encode('utf-8')).hexdigest()[:32]}.pkl"
+            return self.folder / f"{config.run_id}{ENTRY_SUFFIX}"
+        return self.folder / f"_{hashlib.sha256(config.run_id.encode('utf-8')).hexdigest()[:32]}{ENTRY_SUFFIX}"
 
     def has_entries(self) -> bool:
         """Whether the store holds any entry at all (a fresh sweep skips looking up each run)."""
         try:
             with os.scandir(self.folder) as entries:
-                return any(entry.name.endswith(".pkl") for entry in entries)
+                return any(True for _ in entries)
         except OSError:
             return False
 
-    def load(self, config: RunConfig) -> RunResult | None:
-        """The stored result of ``config``, or None when absent, unreadable or made for another key."""
-        path = self.path(config)
+    def foreign(self) -> list[str]:
+        """Files in the store that are not entries of this format (never read; named once)."""
         try:
-            with open(path, "rb") as handle:
-                entry = pickle.load(handle)
-        except FileNotFoundError:
+            with os.scandir(self.folder) as entries:
+                return sorted(e.name for e in entries if not e.name.endswith(ENTRY_SUFFIX) and not e.name.startswith("."))
+        except OSError:
+            return []
+
+    def load(self, config: RunConfig) -> RunResult | None:
+        """The stored result of ``config``, or None when absent, unusable or made for another key."""
+        path = self.path(config)
+        if not path.exists():
             return None
-        except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError):
-            return None  # damaged or from another version: run it again
-        if (not isinstance(entry, dict) or entry.get("format") != STORE_FORMAT
-                or entry.get("key") != run_key(config, self.fmu_hashes)):
+        try:
+            key, result = read_run_file(path)
+        except RunFileError:
+            self.ignored.append(path.name)  # damaged, foreign or hostile: run it again
             return None
-        result = entry.get("result")
-        if not isinstance(result, RunResult) or result.run_id != config.run_id or result.status != "ok":
-            return None
+        if key != run_key(config, self.fmu_hashes) or result.run_id != config.run_id or result.status != "ok":
+            return None  # a stale entry (another configuration or FMU): overwritten by the new run
         return result
 
     def save(self, config: RunConfig, result: RunResult) -> Path | None:
@@ -127,11 +142,17 @@ class RunStore:
             return None
         if result.run_id != config.run_id:
             raise RunStoreError(f"run store: result '{result.run_id}' given for run '{config.run_id}'")
-        path = self.path(config)
-        entry = {"format": STORE_FORMAT, "key": run_key(config, self.fmu_hashes), "result": result}
-        with atomic_open(path, "wb") as handle:
-            pickle.dump(entry, handle, protocol=pickle.HIGHEST_PROTOCOL)
-        return path
+        return write_run_file(self.path(config), result, config_json=config_json(config),
+                              key=run_key(config, self.fmu_hashes), signals=self.signals)
+
+    def say_ignored(self, stream: IO[str]) -> None:
+        """Name, once, the entries that could not be used (and files that are no entries)."""
+        names = [*self.ignored, *self.foreign()]
+        if names:
+            shown = ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
+            print(f"run store '{self.folder}': {len(names)} damaged or foreign entr{'y' if len(names) == 1 else 'ies'} "
+                  f"ignored, their runs run again: {shown}", file=stream)
+        self.ignored = []
 
 
 class _Tracked(Sequence):
@@ -163,7 +184,7 @@ class _Tracked(Sequence):
 class _StoringProgress:
     """Hands each result to the real progress display and to a writer thread that stores it.
 
-    Why a thread: pickling and fsync-ing an entry takes ~9 ms (the paper sweep: 4.4 s for 480), which
+    Why a thread: writing an entry takes a few ms (HDF5 with compression), which
     the executor's loop would otherwise spend before it hands out the next run. The thread writes in
     arrival order and is at most `STORE_BACKLOG` results behind; `close` (always called, also on
     Ctrl-C) waits until every result handed over is stored. A SIGKILL loses at most that backlog.
@@ -221,7 +242,7 @@ class ResumingExecutor:
     """Wraps any executor: runs found in the store are loaded, the others run and are stored.
 
     Results come back in the order of ``configs`` and are those of the wrapped executor (a stored
-    result is the pickled result of an earlier run of the same configuration on the same FMUs).
+    result is the stored result of an earlier run of the same configuration on the same FMUs).
     The progress display counts only the runs that actually run; the number resumed is printed.
     ``reuse=False`` runs everything (and stores it anew), so a fresh sweep is resumable too.
     """
@@ -249,6 +270,7 @@ class ResumingExecutor:
         results: list[RunResult | None] = [self.store.load(config) for config in configs]
         todo = [(i, c) for i, (c, r) in enumerate(zip(configs, results)) if r is None]
         self.resumed = len(configs) - len(todo)
+        self.store.say_ignored(self.stream)
         if self.resumed:
             print(f"resumed {self.resumed} of {len(configs)} run(s) from '{self.store.folder}'",
                   file=self.stream)
@@ -291,6 +313,7 @@ class ResumingExecutor:
             self.resumed += len(chunk) - len(todo)
             fresh = iter(self._run_storing(todo, progress) if len(todo) else ())
             results.extend(r if r is not None else next(fresh) for r in loaded)
+        self.store.say_ignored(self.stream)
         if self.resumed:
             print(f"resumed {self.resumed} of {len(configs)} run(s) from '{self.store.folder}'", file=self.stream)
         return results

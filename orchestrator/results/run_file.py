@@ -1,0 +1,182 @@
+"""One run as one HDF5 file: the entry of the run store and the group ``results.h5`` links to.
+
+A run file holds data only (HDF5 attributes and float64 datasets; nothing in it is ever executed or
+unpickled): the root group's attributes are the run's ``run_id``, ``status``, ``error``, timings,
+``labels`` (JSON) and ``label.<axis>``, ``config`` (the `RunConfig` as JSON), ``variables`` (JSON: the
+recorded names in recording order), ``store_format``, ``eyecosim`` (the version that wrote it) and
+``key`` (`orchestrator.sweep.resume.run_key`); its datasets are ``time`` and one per recorded
+variable, each with a ``unit`` attribute, compressed losslessly (byte shuffle + deflate; float64
+bit for bit). `read_run_file` checks every field's type and shape and raises `RunFileError` for
+anything else (a truncated, foreign or hostile file is a missing entry to the store).
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from fmibuild.atomic import atomic_path
+from orchestrator.cosim.config import RunResult
+
+__all__ = ["RUN_FILE_FORMAT", "RunFileError", "write_run_file", "read_run_file", "read_run_key", "eyecosim_version"]
+
+RUN_FILE_FORMAT = "eyecosim-run-2"
+#: deflate level of the signals: level 1 (after the byte shuffle) gives 95 % of level 6's gain at a
+#: third of its time on our signals (docs/benchmarks.md, "Result store")
+DEFLATE_LEVEL = 1
+_CHUNK = 1 << 17  # samples per chunk (1 MiB of float64)
+
+
+class RunFileError(ValueError):
+    """A run file that is not one we wrote (damaged, truncated, foreign, another format)."""
+
+
+def eyecosim_version() -> str:
+    """The installed eyecosim version ('unknown' outside an installation)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("eyecosim")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def write_run_file(path: str | os.PathLike, result: RunResult, *, config_json: str = "null",
+                   key: str = "", signals: bool = True) -> Path:
+    """Write ``result`` as a run file at ``path``, atomically (a full disk leaves no partial file).
+
+    ``signals=False`` writes the attributes only (``--signals none``)."""
+    import h5py
+
+    with atomic_path(path) as temporary:
+        with h5py.File(temporary, "w") as h5:
+            root = h5.attrs
+            text = {"run_id": result.run_id, "status": result.status, "error": result.error or "",
+                    "labels": json.dumps(dict(result.labels), ensure_ascii=False),  # in order: MAT field order
+                    "config": config_json, "store_format": RUN_FILE_FORMAT, "key": key,
+                    "eyecosim": eyecosim_version(),
+                    "variables": json.dumps(list(result.signals) if signals and result.time is not None else [],
+                                            ensure_ascii=False)}
+            for name, value in text.items():
+                root[name] = _clean(value)
+            root["wall_time_s"] = float(result.wall_time_s)
+            root["fmu_time_s"] = float(result.fmu_time_s)
+            for axis, label in result.labels.items():
+                root[f"label.{axis}"] = _clean(label)
+            if signals and result.time is not None:
+                _column(h5, "time", result.time, "s")
+                for name, column in result.signals.items():
+                    _column(h5, name, column, result.units.get(name, ""))
+    return Path(path)
+
+
+def _clean(text: str) -> str:
+    """Text HDF5 can hold as UTF-8: lone surrogates (an OS message decoded with surrogateescape)
+    become ``\\udcxx`` escapes, NUL becomes ``\\x00`` (HDF5 strings end at NUL)."""
+    text = str(text)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        text = text.encode("utf-8", "backslashreplace").decode("utf-8")
+    return text.replace("\0", "\\x00")
+
+
+def _column(h5, name: str, values, unit: str) -> None:
+    data = np.ascontiguousarray(values, dtype=np.float64)
+    options = {}
+    if data.size:
+        options = {"chunks": (min(data.size, _CHUNK),), "shuffle": True, "compression": "gzip",
+                   "compression_opts": DEFLATE_LEVEL}
+    dataset = h5.create_dataset(name, data=data, track_times=False, **options)
+    dataset.attrs["unit"] = _clean(unit)
+
+
+def _text(attrs, name: str) -> str:
+    value = attrs.get(name)
+    if isinstance(value, bytes):
+        value = value.decode("utf-8", "backslashreplace")
+    if not isinstance(value, str):
+        raise RunFileError(f"attribute '{name}' is {type(value).__name__}; expected text")
+    return value
+
+
+def _number(attrs, name: str) -> float:
+    value = attrs.get(name)
+    if not isinstance(value, (float, np.floating)) or np.ndim(value) != 0:
+        raise RunFileError(f"attribute '{name}' is not a number")
+    return float(value)
+
+
+def _json(text: str, kind: type, what: str):
+    try:
+        value = json.loads(text)
+    except ValueError as exc:
+        raise RunFileError(f"attribute '{what}' is not JSON ({exc})") from None
+    if not isinstance(value, kind):
+        raise RunFileError(f"attribute '{what}' is {type(value).__name__}; expected {kind.__name__}")
+    return value
+
+
+def _open(path: str | os.PathLike):
+    import h5py
+
+    try:
+        return h5py.File(path, "r")
+    except (OSError, ValueError) as exc:  # truncated, not HDF5, unreadable
+        raise RunFileError(f"'{path}' is not a readable run file ({exc})") from None
+
+
+def read_run_key(path: str | os.PathLike) -> tuple[str, str]:
+    """(run_id, key) of a run file, checked to be ours and of this format; `RunFileError` otherwise."""
+    with _open(path) as h5:
+        attrs = h5.attrs
+        if _text(attrs, "store_format") != RUN_FILE_FORMAT:
+            raise RunFileError(f"'{path}': format {_text(attrs, 'store_format')!r}; expected {RUN_FILE_FORMAT!r}")
+        return _text(attrs, "run_id"), _text(attrs, "key")
+
+
+def read_run_file(path: str | os.PathLike) -> tuple[str, RunResult]:
+    """(key, result) of a run file; every field checked, `RunFileError` for anything not ours."""
+    try:
+        with _open(path) as h5:
+            return _read(h5, path)
+    except RunFileError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:  # h5py on a damaged file
+        raise RunFileError(f"'{path}': {type(exc).__name__}: {exc}") from None
+
+
+def _read(h5, path) -> tuple[str, RunResult]:
+    attrs = h5.attrs
+    if _text(attrs, "store_format") != RUN_FILE_FORMAT:
+        raise RunFileError(f"'{path}': not a run file of format {RUN_FILE_FORMAT!r}")
+    labels = _json(_text(attrs, "labels"), dict, "labels")
+    variables = _json(_text(attrs, "variables"), list, "variables")
+    if not all(isinstance(v, str) for v in labels.values()) or not all(isinstance(v, str) for v in variables):
+        raise RunFileError(f"'{path}': labels or variables that are not text")
+    time, signals, units = None, {}, {}
+    if "time" in h5:
+        time = _dataset(h5, "time", path)
+        for name in variables:
+            signals[name] = _dataset(h5, name, path, len(time))
+            units[name] = _text(h5[name].attrs, "unit")
+    elif variables:
+        raise RunFileError(f"'{path}': variables without a time dataset")
+    result = RunResult(run_id=_text(attrs, "run_id"), labels=labels, status=_text(attrs, "status"), time=time,
+                       signals=signals, units=units, error=_text(attrs, "error") or None,
+                       wall_time_s=_number(attrs, "wall_time_s"), fmu_time_s=_number(attrs, "fmu_time_s"))
+    return _text(attrs, "key"), result
+
+
+def _dataset(h5, name: str, path, length: int | None = None) -> np.ndarray:
+    import h5py
+
+    dataset = h5.get(name)
+    if not isinstance(dataset, h5py.Dataset) or dataset.dtype != np.float64 or dataset.ndim != 1:
+        raise RunFileError(f"'{path}': '{name}' is not a 1-D float64 dataset")
+    if length is not None and dataset.shape[0] != length:
+        raise RunFileError(f"'{path}': '{name}' has {dataset.shape[0]} samples; time has {length}")
+    return dataset[()]
+
