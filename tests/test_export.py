@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from orchestrator.results import export
+from orchestrator.results import export, mat
 from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, RunResult
 from orchestrator.results.export import (
     ExportError, atomic_open, build_manifest, matlab_name, write_hdf5, write_manifest, write_mat, write_run_csv,
@@ -91,7 +91,7 @@ def _high_level_hdf5(results, path, configs):
             group.attrs["labels"] = json.dumps(dict(result.labels), sort_keys=True)
             for axis, label in result.labels.items():
                 group.attrs[f"label.{axis}"] = label
-            group.attrs["config"] = export._config_json(by_id.get(result.run_id))
+            group.attrs["config"] = export.config_json(by_id.get(result.run_id))
             if result.time is not None:
                 group.create_dataset("time", data=result.time).attrs["unit"] = "s"
                 for name, column in result.signals.items():
@@ -170,40 +170,67 @@ def _same(a, b) -> bool:
     return a.tobytes() == b.tobytes()
 
 
-def test_mat_file_reads_back_as_scipy_savemat_s(tmp_path, monkeypatch):
-    """The threaded writer's file holds what savemat's holds (only zlib's level differs)."""
+def _savemat(results, path) -> None:
+    """The same variables written by scipy's public savemat (the reference for ours)."""
+    _, content = mat.mat_content(results)
+    scipy.io.savemat(path, content, long_field_names=True, do_compression=True, oned_as="column")
+
+
+def test_mat_file_reads_back_as_scipy_savemat_s(tmp_path):
+    """Our writer's file holds what savemat's holds (only zlib's level differs)."""
     results = [_result("Hinf__nominal__sat_0.5", n=5000), _result("9lives-run", seed=2), _failed()]
     write_mat(results, tmp_path / "ours.mat")
-
-    def unavailable(handle):
-        raise ImportError("scipy's writer moved")
-    monkeypatch.setattr(export, "_CompressedMatWriter", unavailable)
-    write_mat(results, tmp_path / "savemat.mat")
+    _savemat(results, tmp_path / "savemat.mat")
     ours, reference = (scipy.io.loadmat(tmp_path / name) for name in ("ours.mat", "savemat.mat"))
     assert ours.keys() == reference.keys()
     assert all(_same(ours[k], reference[k]) for k in ours if not k.startswith("__"))
 
 
-def test_mat_elements_are_scipy_s_bytes(tmp_path):
-    """`_mat_matrix` writes what scipy's VarWriter5 writes for every struct of a sweep (ok and failed
-    runs, no labels, empty and one-letter strings); other values go to scipy's writer."""
-    import io
+def _elements(path) -> list[bytes]:
+    """The decompressed elements of a MAT 5 file after its 128-byte header (the format's own layout:
+    an 8-byte tag, miCOMPRESSED = 15, then the zlib stream)."""
+    import struct
+    import zlib
 
-    from scipy.io.matlab._mio5 import MatFile5Writer, VarWriter5
+    data, elements, at = path.read_bytes(), [], 128
+    while at < len(data):
+        kind, size = struct.unpack_from("=II", data, at)
+        assert kind == 15
+        elements.append(zlib.decompress(data[at + 8:at + 8 + size]))
+        at += 8 + size
+    return elements
 
+
+def test_mat_file_is_scipy_savemat_s_bytes(tmp_path):
+    """Without scipy's private writer (issue 19): the header and every decompressed element are the
+    bytes scipy.io.savemat writes (ok and failed runs, no labels, empty strings, tiny numbers). If a
+    scipy release changes what savemat writes, this fails and names the element."""
     bare = RunResult(run_id="a", labels={}, status="ok", time=np.zeros(1), signals={"x.y": np.ones(1)},
                      units={"x.y": ""}, wall_time_s=0.0, fmu_time_s=1e-300)
-    values = {"r1": export._mat_struct(_result()), "r2": export._mat_struct(_failed()),
-              "r3": export._mat_struct(bare), "abcd": "", "abcde": "xy", "n": np.array([["ab"], [""]], dtype=object)}
-    writer = VarWriter5(MatFile5Writer(io.BytesIO(), long_field_names=True, oned_as="column"))
-    for name, value in values.items():
-        stream = io.BytesIO()
-        writer.file_stream = stream
-        writer.write_top(value, name.encode("latin1"), False)
-        assert export._mat_matrix(value, name.encode("latin1")) == stream.getvalue(), name
-    for other in ("é", {"_x": 1.0}, np.zeros(3, dtype=np.int32), 1):
-        with pytest.raises(export._NotPlain):
-            export._mat_matrix(other)
+    results = [_result(), _failed(), bare, _result("b", n=1, seed=3)]
+    write_mat(results, tmp_path / "ours.mat")
+    _savemat(results, tmp_path / "savemat.mat")
+    ours, reference = _elements(tmp_path / "ours.mat"), _elements(tmp_path / "savemat.mat")
+    assert len(ours) == len(reference) == len(results) + 1
+    for index, (a, b) in enumerate(zip(ours, reference)):
+        assert a == b, f"element {index} differs from scipy.io.savemat's"
+    header_ours, header_reference = ((tmp_path / n).read_bytes()[:128] for n in ("ours.mat", "savemat.mat"))
+    assert header_ours[:49] == header_reference[:49] and header_ours[116:] == header_reference[116:]
+    for other in ({"_x": 1.0}, np.zeros(3, dtype=np.int32), 1):
+        with pytest.raises(mat._NotPlain):
+            mat._mat_matrix(other)
+
+
+def test_any_text_of_a_message_reaches_the_mat_file(tmp_path):
+    """Issue 20 item 2: a message with "≤" (what our FMUs write), NUL, a lone surrogate and a
+    character beyond U+FFFF: written (BMP as UTF-8, the rest escaped), read back by loadmat."""
+    failed = RunResult(run_id="f", labels={"plant": "nominal ≤ ∞"}, status="failed",
+                       error="expected u_min ≤ u_max; got \0 \udc80 \U0001f600 end")
+    write_mat([failed, _result()], tmp_path / "r.mat")
+    back = scipy.io.loadmat(tmp_path / "r.mat", simplify_cells=True)
+    assert back["f"]["error"] == "expected u_min ≤ u_max; got \\x00 \\udc80 \\U0001f600 end"
+    assert back["f"]["labels"]["plant"] == "nominal ≤ ∞"
+    assert back["Hinf__nominal__sat_0_5"]["signals"]["plant_y1"].tobytes() == _result().signals["plant.y1"].tobytes()
 
 
 @pytest.mark.parametrize("text, expected", [
@@ -261,10 +288,10 @@ def _hdf5_interrupted(tmp_path, monkeypatch):
 
 
 def _mat_interrupted(tmp_path, monkeypatch):
-    def partial_then_interrupt(self, content):
-        self.handle.write(b"MATLAB 5.0 MAT-file, partial")
+    def partial_then_interrupt(content, handle):
+        handle.write(b"MATLAB 5.0 MAT-file, partial")
         raise KeyboardInterrupt
-    monkeypatch.setattr(export._CompressedMatWriter, "write", partial_then_interrupt)
+    monkeypatch.setattr(mat, "write_mat_content", partial_then_interrupt)
     write_mat([_result()], tmp_path / "out")
 
 
@@ -314,8 +341,8 @@ def test_a_csv_reference_in_the_hdf5_config_is_its_numbers_when_short_its_hash_w
                          stop_time=1.0, step_size=0.1)
 
     short, long = config(3), config(export._TABLE_IN_FULL + 1)
-    assert json.loads(export._config_json(short))["references"][0]["params"]["times"] == [0.0, 1.0, 2.0]
-    text = export._config_json(long)
+    assert json.loads(export.config_json(short))["references"][0]["params"]["times"] == [0.0, 1.0, 2.0]
+    text = export.config_json(long)
     assert f"FloatTable(n={export._TABLE_IN_FULL + 1}, sha256=" in text and len(text) < 2000
 
 

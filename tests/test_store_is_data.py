@@ -56,11 +56,12 @@ def test_hostile_truncated_and_foreign_entries_are_missing_entries_and_nothing_r
     marker = tmp_path / "code-ran"
     payload = pickle.dumps(_Hostile(str(marker)))
     folder = tmp_path / "store"
-    (folder / "r0.h5").write_bytes(payload)  # a pickle under the entry's own name
+    entry = [store.path(c) for c in configs]
+    entry[0].write_bytes(payload)  # a pickle under the entry's own name
     (folder / "r1.pkl").write_bytes(payload)  # the old format's name (what eaa7583 unpickled)
-    good = (folder / "r2.h5").read_bytes()
-    (folder / "r2.h5").write_bytes(good[: len(good) // 2])  # truncated
-    with h5py.File(folder / "r3.h5", "w") as foreign:  # valid HDF5, not a run file
+    good = entry[2].read_bytes()
+    entry[2].write_bytes(good[: len(good) // 2])  # truncated
+    with h5py.File(entry[3], "w") as foreign:  # valid HDF5, not a run file
         foreign.attrs["store_format"] = np.arange(3)
         foreign["time"] = np.zeros(2)
     stream = io.StringIO()
@@ -72,7 +73,7 @@ def test_hostile_truncated_and_foreign_entries_are_missing_entries_and_nothing_r
     assert [float(r.signals["x.y"][1]) for r in results] == [0.0, 1.0, 2.0, 3.0, 4.0]
     said = stream.getvalue()
     assert said.count("damaged or foreign") == 1  # named once, in one line
-    for name in ("r0.h5", "r1.pkl", "r2.h5", "r3.h5"):
+    for name in (entry[0].name, "r1.pkl", entry[2].name, entry[3].name):
         assert said.count(name) == 1, said
     assert "resumed 2 of 5 run(s)" in said
     assert not marker.exists()

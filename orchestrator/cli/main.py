@@ -20,6 +20,7 @@ COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("reproduce", "orchestrator.cli.reproduce", "reproduce the paper end to end and write the report"),
     ("validate", "orchestrator.cli.validate", "check FMUs (FMPy's validate_fmu plus our own rules)"),
     ("export-ssp", "orchestrator.cli.export_ssp", "write a scenario as an SSP 1.0 archive"),
+    ("export", "orchestrator.cli.export", "export a finished sweep's results as MAT and/or per-run CSV files"),
 )
 
 

@@ -1,12 +1,15 @@
 """``eyecosim sweep SCENARIO [--out DIR] [-j N] [--fmu-dir DIR]``: every run of a scenario's sweep.
 
 Arguments -> `orchestrator.sweep.run.SweepOptions` -> `orchestrator.sweep.run.run_sweep`, which says
-what is written (``runs/``, ``results.h5``, ``results.mat``, ``metrics.csv``, ``aggregate.csv``,
-``plots/``, ``manifest.json``; the run store ``OUT/store/``, ``--fresh`` ignores it; ``--scheduler
-ADDRESS`` runs on a Dask cluster). Prints the metrics (and aggregate) table. Exit code 0 when every
-run succeeded, 1 when any run failed (each named on stderr with its error), 2 when the scenario or an
-FMU is invalid, ``--out`` cannot be used (an existing file, not writable, a folder of other files, in
-use by another command) or the Dask scheduler cannot be reached (nothing is run then), 130 when
+what is written (``store/`` — one run file per run — ``results.h5`` over it, ``metrics.csv``,
+``aggregate.csv``, ``manifest.json``; on request ``--csv`` ``runs/``, ``--mat`` ``results.mat``,
+``--plots`` ``plots/``; ``--signals none`` stores the numbers only; a rerun resumes from ``OUT/store/``,
+``--fresh`` ignores it; ``--scheduler ADDRESS`` runs on a Dask cluster). Prints a one-screen summary
+(the worst case per controller and channel; ``--verbose``: the full metrics and aggregate tables).
+Exit code 0 when every run succeeded, 1 when any run failed (each named on stderr with its error),
+2 when the scenario or an FMU is invalid, ``--out`` cannot be used (an existing file, not writable,
+a folder of other files, in use by another command), an output cannot be written (a full disk: the
+previous results stay whole) or the Dask scheduler cannot be reached (nothing is run then), 130 when
 interrupted (Ctrl-C; nothing written).
 """
 from __future__ import annotations
@@ -24,8 +27,20 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
                         help="output folder (default: results/<scenario name>)")
     parser.add_argument("--fmu-dir", metavar="DIR", default=None,
                         help="folder with the built FMUs (default: the project's fmus/)")
+    parser.add_argument("--csv", action="store_true", default=None,
+                        help="also export a CSV per run into DIR/runs/ (default: on for run, off for sweep)")
+    parser.add_argument("--mat", action="store_true", default=None,
+                        help="also export DIR/results.mat (default: on for run, off for sweep; later: "
+                             "eyecosim export DIR --mat)")
+    parser.add_argument("--plots", action="store_true", default=None,
+                        help="also draw the plots into DIR/plots/ (default: on for run, off for sweep)")
     parser.add_argument("--no-csv", action="store_true", help="do not write a CSV per run")
     parser.add_argument("--no-plots", action="store_true", help="do not draw plots")
+    parser.add_argument("--signals", choices=("all", "none"), default="all",
+                        help="'none': store no signals, only what the metrics and aggregates need "
+                             "(studies where only the numbers matter); default all")
+    parser.add_argument("--verbose", action="store_true",
+                        help="print the full metrics (and aggregate) tables instead of the summary")
     parser.add_argument("--max-fmu-bytes", metavar="SIZE", default=None,
                         help="refuse an FMU whose members expand to more than SIZE bytes (e.g. 300M, 1G; "
                              "default $EYECOSIM_FMU_MAX_BYTES or 256M)")
@@ -54,9 +69,13 @@ def options_from(args: argparse.Namespace, **overrides):
     try:
         if args.max_fmu_bytes:
             set_max_fmu_bytes(args.max_fmu_bytes)  # through the environment: worker processes see it too
+        one_run = args.command == "run"  # one run: its CSV, MAT and plots are cheap, written by default
+        exports = {name: (not getattr(args, f"no_{name}", False)) and (getattr(args, name) if getattr(args, name)
+                                                                       is not None else one_run)
+                   for name in ("csv", "mat", "plots")}
         return SweepOptions(scenario=args.scenario, out=args.out, fmu_dir=args.fmu_dir,
-                            run_timeout=args.run_timeout, csv=not args.no_csv, plots=not args.no_plots,
-                            command=args.command, **overrides)
+                            run_timeout=args.run_timeout, signals=args.signals, command=args.command,
+                            **exports, **overrides)
     except ValueError as exc:
         args.parser.error(str(exc))
 
@@ -70,12 +89,18 @@ def run_command(args: argparse.Namespace, options) -> int:
     from orchestrator.sweep.dask_executor import DaskExecutorError
     from orchestrator.sweep.run import RunSelectionError, SweepInterrupted, run_sweep
 
+    from orchestrator.results.write_errors import ResultWriteError
+
     err = sys.stderr
+    for stream in (sys.stdout, sys.stderr):  # any text of a message or label prints, in any locale
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
     try:
-        report = run_sweep(options, stream=err, tables=sys.stdout)
+        report = run_sweep(options, stream=err, tables=sys.stdout if args.verbose else None)
     except RunSelectionError as exc:
         args.parser.error(str(exc))
-    except (ScenarioError, FmuFileError, RunConfigError, OutputFolderError, DaskExecutorError) as exc:
+    except (ScenarioError, FmuFileError, RunConfigError, OutputFolderError, DaskExecutorError,
+            ResultWriteError) as exc:
         print(f"eyecosim {args.command}: {exc}", file=err)
         return 2
     except SweepInterrupted as exc:
@@ -83,6 +108,11 @@ def run_command(args: argparse.Namespace, options) -> int:
         print(f"\neyecosim {args.command}: interrupted; nothing was written{kept}", file=err)
         return 130
     sweep = report.sweep
+    if report.table is not None and not args.verbose:
+        from orchestrator.results.summary import summary_text
+
+        print(summary_text(report.table, len(sweep.results), [r.run_id for r in sweep.failed], report.out,
+                           aggregate=report.aggregate is not None), end="")
     ok = len(sweep.results) - len(sweep.failed)
     print(f"eyecosim {args.command}: {ok} ok, {len(sweep.failed)} failed, {sweep.wall_time_s:.1f} s "
           f"(FMU {sweep.fmu_time_s():.1f} s, master {sweep.master_time_s():.1f} s summed over runs)", file=err)

@@ -41,6 +41,8 @@ from fmibuild.atomic import atomic_open, atomic_path
 from orchestrator.cosim.config import RunConfig, RunResult
 
 from .forked import Forked, can_fork, in_processes
+from .mat import matlab_name, write_mat
+from .run_file import hdf5_text
 
 __all__ = [
     "ExportError",
@@ -64,7 +66,6 @@ __all__ = [
 
 MANIFEST_FORMAT = "eyecosim-manifest"
 _DEPENDENCIES = ("numpy", "scipy", "control", "slycot", "fmpy", "pythonfmu", "h5py", "matplotlib")
-_MATLAB_MAX = 63  # namelengthmax
 
 
 class ExportError(ValueError):
@@ -210,6 +211,7 @@ class _H5Objects:
         self._dcpl.set_obj_track_times(False)
 
     def text(self, oid, name: str, value: str) -> None:
+        value = hdf5_text(value)
         attribute = self._h5a.create(oid, name.encode("utf-8"), self._string_file, self._scalar)
         try:
             attribute.write(np.array(value, dtype=self._string), mtype=self._string_memory)
@@ -233,182 +235,6 @@ class _H5Objects:
             self.text(dataset, "unit", unit)
         finally:
             dataset.close()
-
-
-def matlab_name(text: str, taken: set[str] | None = None, prefix: str = "r") -> str:
-    """A valid MATLAB identifier for ``text`` (letters, digits, _; starts with a letter; <= 63 chars),
-    made unique against ``taken`` (which it updates)."""
-    name = re.sub(r"[^A-Za-z0-9_]", "_", text)
-    if not name or not name[0].isalpha():
-        name = f"{prefix}_{name}"
-    name = name[:_MATLAB_MAX]
-    if taken is not None:
-        base, counter = name, 2
-        while name in taken:
-            suffix = f"_{counter}"
-            name = base[: _MATLAB_MAX - len(suffix)] + suffix
-            counter += 1
-        taken.add(name)
-    return name
-
-
-def _mat_struct(result: RunResult) -> dict:
-    field_names: set[str] = set()
-    signals, units, variables = {}, {}, []
-    for name, column in result.signals.items():
-        field = matlab_name(name, field_names, prefix="v")
-        signals[field] = np.asarray(column, dtype=np.float64).reshape(-1, 1)
-        units[field] = result.units.get(name, "")
-        variables.append(name)
-    label_names: set[str] = set()
-    return {
-        "run_id": result.run_id,
-        "status": result.status,
-        "error": result.error or "",
-        "time": np.zeros((0, 1)) if result.time is None else np.asarray(result.time).reshape(-1, 1),
-        "labels": {matlab_name(k, label_names, prefix="l"): v for k, v in result.labels.items()},
-        "signals": signals,
-        "units": units,
-        "variables": np.array(variables, dtype=object).reshape(-1, 1),
-        "wall_time_s": result.wall_time_s,
-        "fmu_time_s": result.fmu_time_s,
-    }
-
-
-def write_mat(results: Sequence[RunResult], path: str | os.PathLike) -> dict[str, str]:
-    """All runs as MATLAB structs in one .mat file; returns {run_id: struct name}. Atomically."""
-    import scipy.io
-
-    taken: set[str] = set()
-    names = {result.run_id: matlab_name(result.run_id, taken) for result in results}
-    content = {names[r.run_id]: _mat_struct(r) for r in results}
-    content["run_names"] = np.array([names[r.run_id] for r in results], dtype=object).reshape(-1, 1)
-    with atomic_open(path, "wb") as handle:
-        try:
-            writer = _CompressedMatWriter(handle)
-        except ImportError:  # scipy's private writer moved: its public (slower, one-thread) savemat
-            scipy.io.savemat(handle, content, long_field_names=True, do_compression=True, oned_as="column")
-        else:
-            writer.write(content)
-    return names
-
-
-#: zlib level of the MAT file's compressed elements: our float64 signals compress to ~55 % at every
-#: level (measured 70.5 MB at 1, 70.6 MB at 6 for the paper sweep), and level 1 costs 0.4x the time of 6.
-MAT_ZLIB_LEVEL = 1
-
-
-class _CompressedMatWriter:
-    """What ``scipy.io.savemat(..., do_compression=True)`` writes (a MAT 5 file of one miCOMPRESSED
-    element per variable): each element serialized by `_mat_matrix` (scipy's bytes; scipy's writer for
-    other values), compressed with zlib at `MAT_ZLIB_LEVEL` on two threads (zlib releases the GIL)
-    while the next ones are serialized. Paper sweep: 2.8 s instead of savemat's 6.6 s (load 4).
-    `scipy.io.loadmat` and MATLAB read it as they read savemat's."""
-
-    def __init__(self, handle):
-        from scipy.io.matlab._mio5 import NDT_TAG_FULL, MatFile5Writer, VarWriter5, miCOMPRESSED
-
-        self.handle = handle
-        self._file = MatFile5Writer(handle, long_field_names=True, do_compression=True, oned_as="column")
-        self._variables = VarWriter5(self._file)
-        self._tag = np.zeros((), NDT_TAG_FULL)
-        self._tag["mdtype"] = miCOMPRESSED
-
-    def _element(self, name: str, value) -> bytes:
-        import io
-
-        try:
-            return _mat_matrix(value, name.encode("latin1"))
-        except _NotPlain:  # anything else: scipy's own writer
-            pass
-        stream = io.BytesIO()
-        self._variables.file_stream = stream
-        self._variables.write_top(value, name.encode("latin1"), False)
-        return stream.getvalue()
-
-    def _emit(self, compressed: bytes) -> None:
-        self._tag["byte_count"] = len(compressed)
-        self.handle.write(self._tag.tobytes())
-        self.handle.write(compressed)
-
-    def write(self, content: Mapping[str, object]) -> None:
-        import zlib
-        from collections import deque
-        from concurrent.futures import ThreadPoolExecutor
-
-        self._file.write_file_header()
-        pending: deque = deque()
-        with ThreadPoolExecutor(max_workers=2) as pool:
-            for name, value in content.items():
-                pending.append(pool.submit(zlib.compress, self._element(name, value), MAT_ZLIB_LEVEL))
-                while len(pending) > 4 or (pending and pending[0].done()):
-                    self._emit(pending.popleft().result())
-            while pending:
-                self._emit(pending.popleft().result())
-
-
-# MAT 5 data and array types (the MAT-file format's numbers, as scipy.io.matlab names them)
-_MI_INT8, _MI_INT32, _MI_UINT32, _MI_DOUBLE, _MI_MATRIX, _MI_UTF8 = 1, 5, 6, 9, 14, 16
-_MX_CELL, _MX_STRUCT, _MX_CHAR, _MX_DOUBLE = 1, 2, 4, 6
-
-
-class _NotPlain(Exception):
-    """A value `_mat_matrix` does not write itself (scipy's writer takes it)."""
-
-
-def _mat_data(data_type: int, payload: bytes) -> bytes:
-    """A data element: up to 4 bytes packed into the tag, else tag + data padded to 8 bytes."""
-    import struct
-
-    if len(payload) <= 4:
-        return struct.pack("=I", (len(payload) << 16) + data_type) + payload.ljust(4, b"\0")
-    return struct.pack("=II", data_type, len(payload)) + payload + b"\0" * (-len(payload) % 8)
-
-
-def _mat_matrix(value, name: bytes = b"") -> bytes:
-    """The miMATRIX element of ``value`` byte for byte as scipy's ``VarWriter5.write_top`` writes it
-    (``oned_as="column"``, ``long_field_names=True``, ASCII text) for what `_mat_struct` holds: dicts
-    of valid field names, str, float, 2-D float64 and object (cell) arrays; `_NotPlain` for anything
-    else. Why: scipy's writer spends ~3.6 ms of Python per run struct, this ~0.3 ms (a test checks
-    the bytes are scipy's)."""
-    import struct
-
-    if isinstance(value, dict):
-        keys = list(value)
-        if not all(isinstance(k, str) and k and k[0] not in "_0123456789" and k.isascii() for k in keys):
-            raise _NotPlain
-        if not keys:  # scipy's empty struct: field name length 1, no names
-            return _mat_header(name, _MX_STRUCT, (1, 1), [_mat_data(_MI_INT32, struct.pack("=i", 1)),
-                                                          _mat_data(_MI_INT8, b"")])
-        length = max(len(k) for k in keys) + 1
-        if length > 64:
-            raise _NotPlain
-        names = b"".join(k.encode("ascii").ljust(length, b"\0") for k in keys)
-        return _mat_header(name, _MX_STRUCT, (1, 1), [_mat_data(_MI_INT32, struct.pack("=i", length)),
-                                                      _mat_data(_MI_INT8, names),
-                                                      *(_mat_matrix(value[k]) for k in keys)])
-    if type(value) is str:
-        if not value.isascii() or "\0" in value:
-            raise _NotPlain
-        shape = (1, len(value)) if value else (0, 0)
-        return _mat_header(name, _MX_CHAR, shape, [_mat_data(_MI_UTF8, value.encode("ascii"))])
-    if type(value) is float:
-        return _mat_header(name, _MX_DOUBLE, (1, 1), [_mat_data(_MI_DOUBLE, struct.pack("=d", value))])
-    if isinstance(value, np.ndarray) and value.ndim == 2 and value.dtype.isnative:
-        if value.dtype == np.float64:
-            return _mat_header(name, _MX_DOUBLE, value.shape, [_mat_data(_MI_DOUBLE, value.tobytes(order="F"))])
-        if value.dtype == object:
-            return _mat_header(name, _MX_CELL, value.shape, [_mat_matrix(v) for v in value.flatten("F")])
-    raise _NotPlain
-
-
-def _mat_header(name: bytes, array_class: int, shape: Sequence[int], parts: Sequence[bytes]) -> bytes:
-    import struct
-
-    content = b"".join([struct.pack("=IIII", _MI_UINT32, 8, array_class, 0),
-                        _mat_data(_MI_INT32, np.asarray(shape, dtype="=i4").tobytes()),
-                        _mat_data(_MI_INT8, name), *parts])
-    return struct.pack("=II", _MI_MATRIX, len(content)) + content
 
 
 def package_versions() -> dict[str, str]:

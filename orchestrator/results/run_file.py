@@ -20,7 +20,8 @@ import numpy as np
 from fmibuild.atomic import atomic_path
 from orchestrator.cosim.config import RunResult
 
-__all__ = ["RUN_FILE_FORMAT", "RunFileError", "write_run_file", "read_run_file", "read_run_key", "eyecosim_version"]
+__all__ = ["RUN_FILE_FORMAT", "RunFileError", "write_run_file", "read_run_file", "read_run_key", "eyecosim_version",
+           "hdf5_text", "write_run_group", "read_run_group"]
 
 RUN_FILE_FORMAT = "eyecosim-run-2"
 #: deflate level of the signals: level 1 (after the byte shuffle) gives 95 % of level 6's gain at a
@@ -52,27 +53,33 @@ def write_run_file(path: str | os.PathLike, result: RunResult, *, config_json: s
 
     with atomic_path(path) as temporary:
         with h5py.File(temporary, "w") as h5:
-            root = h5.attrs
-            text = {"run_id": result.run_id, "status": result.status, "error": result.error or "",
-                    "labels": json.dumps(dict(result.labels), ensure_ascii=False),  # in order: MAT field order
-                    "config": config_json, "store_format": RUN_FILE_FORMAT, "key": key,
-                    "eyecosim": eyecosim_version(),
-                    "variables": json.dumps(list(result.signals) if signals and result.time is not None else [],
-                                            ensure_ascii=False)}
-            for name, value in text.items():
-                root[name] = _clean(value)
-            root["wall_time_s"] = float(result.wall_time_s)
-            root["fmu_time_s"] = float(result.fmu_time_s)
-            for axis, label in result.labels.items():
-                root[f"label.{axis}"] = _clean(label)
-            if signals and result.time is not None:
-                _column(h5, "time", result.time, "s")
-                for name, column in result.signals.items():
-                    _column(h5, name, column, result.units.get(name, ""))
+            write_run_group(h5, result, config_json=config_json, key=key, signals=signals)
     return Path(path)
 
 
-def _clean(text: str) -> str:
+def write_run_group(group, result: RunResult, *, config_json: str = "null", key: str = "",
+                    signals: bool = True) -> None:
+    """The attributes and datasets of a run file into an HDF5 group (a run file's root, or a failed
+    run's group in ``results.h5``)."""
+    attrs = group.attrs
+    recorded = signals and result.time is not None
+    text = {"run_id": result.run_id, "status": result.status, "error": result.error or "",
+            "labels": json.dumps(dict(result.labels), ensure_ascii=False),  # in order: MAT field order
+            "config": config_json, "store_format": RUN_FILE_FORMAT, "key": key, "eyecosim": eyecosim_version(),
+            "variables": json.dumps(list(result.signals) if recorded else [], ensure_ascii=False)}
+    for name, value in text.items():
+        attrs[name] = hdf5_text(value)
+    attrs["wall_time_s"] = float(result.wall_time_s)
+    attrs["fmu_time_s"] = float(result.fmu_time_s)
+    for axis, label in result.labels.items():
+        attrs[f"label.{axis}"] = hdf5_text(label)
+    if recorded:
+        _column(group, "time", result.time, "s")
+        for name, column in result.signals.items():
+            _column(group, name, column, result.units.get(name, ""))
+
+
+def hdf5_text(text: str) -> str:
     """Text HDF5 can hold as UTF-8: lone surrogates (an OS message decoded with surrogateescape)
     become ``\\udcxx`` escapes, NUL becomes ``\\x00`` (HDF5 strings end at NUL)."""
     text = str(text)
@@ -90,7 +97,7 @@ def _column(h5, name: str, values, unit: str) -> None:
         options = {"chunks": (min(data.size, _CHUNK),), "shuffle": True, "compression": "gzip",
                    "compression_opts": DEFLATE_LEVEL}
     dataset = h5.create_dataset(name, data=data, track_times=False, **options)
-    dataset.attrs["unit"] = _clean(unit)
+    dataset.attrs["unit"] = hdf5_text(unit)
 
 
 def _text(attrs, name: str) -> str:
@@ -137,18 +144,24 @@ def read_run_key(path: str | os.PathLike) -> tuple[str, str]:
         return _text(attrs, "run_id"), _text(attrs, "key")
 
 
-def read_run_file(path: str | os.PathLike) -> tuple[str, RunResult]:
-    """(key, result) of a run file; every field checked, `RunFileError` for anything not ours."""
+def read_run_file(path: str | os.PathLike, signals: bool = True) -> tuple[str, RunResult]:
+    """(key, result) of a run file; every field checked, `RunFileError` for anything not ours.
+    ``signals=False``: the attributes only (time None, no signals)."""
+    with _open(path) as h5:
+        return read_run_group(h5, path, signals)
+
+
+def read_run_group(group, where, signals: bool = True) -> tuple[str, RunResult]:
+    """(key, result) of a run group (see `read_run_file`); ``where`` names it in errors."""
     try:
-        with _open(path) as h5:
-            return _read(h5, path)
+        return _read(group, where, signals)
     except RunFileError:
         raise
     except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:  # h5py on a damaged file
-        raise RunFileError(f"'{path}': {type(exc).__name__}: {exc}") from None
+        raise RunFileError(f"'{where}': {type(exc).__name__}: {exc}") from None
 
 
-def _read(h5, path) -> tuple[str, RunResult]:
+def _read(h5, path, with_signals: bool = True) -> tuple[str, RunResult]:
     attrs = h5.attrs
     if _text(attrs, "store_format") != RUN_FILE_FORMAT:
         raise RunFileError(f"'{path}': not a run file of format {RUN_FILE_FORMAT!r}")
@@ -157,12 +170,12 @@ def _read(h5, path) -> tuple[str, RunResult]:
     if not all(isinstance(v, str) for v in labels.values()) or not all(isinstance(v, str) for v in variables):
         raise RunFileError(f"'{path}': labels or variables that are not text")
     time, signals, units = None, {}, {}
-    if "time" in h5:
+    if with_signals and "time" in h5:
         time = _dataset(h5, "time", path)
         for name in variables:
             signals[name] = _dataset(h5, name, path, len(time))
             units[name] = _text(h5[name].attrs, "unit")
-    elif variables:
+    elif with_signals and variables:
         raise RunFileError(f"'{path}': variables without a time dataset")
     result = RunResult(run_id=_text(attrs, "run_id"), labels=labels, status=_text(attrs, "status"), time=time,
                        signals=signals, units=units, error=_text(attrs, "error") or None,

@@ -144,11 +144,12 @@ def _build_controllers(preset: str, designs: Path, fmu_dir: Path, shared: dict[s
 
 def _sweep(scenario: Path, fmu_dir: Path, out: Path, jobs: int | None):
     """One sweep of the reproduction, straight into ``out`` (inside the reproduction's staging folder):
-    results.h5, results.mat, metrics.csv, manifest.json (`orchestrator.sweep.run.run_sweep`); a failed
+    store/, results.h5 over it, results.mat (for partners), metrics.csv, manifest.json
+    (`orchestrator.sweep.run.run_sweep`); a failed
     run or metrics step fails the stage."""
     from orchestrator.sweep.run import SweepOptions, run_sweep
 
-    report = run_sweep(SweepOptions(scenario, out=out, fmu_dir=fmu_dir, jobs=jobs, store=False, csv=False,
+    report = run_sweep(SweepOptions(scenario, out=out, fmu_dir=fmu_dir, jobs=jobs, store=False, csv=False, mat=True,
                                     plots=False, aggregate=False, atomic=False, command="reproduce"))
     sweep = report.sweep
     if sweep.failed:

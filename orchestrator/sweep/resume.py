@@ -1,7 +1,7 @@
 """Resumable sweeps: a per-run result store in the output folder, and an executor that uses it.
 
 A sweep stopped mid-way (Ctrl-C, SIGKILL, a power cut) keeps the runs that had finished: each
-successful `RunResult` is written into ``OUT/store/<run_id>.h5`` (a run file of
+successful `RunResult` is written into ``OUT/store/<run_id>~<key>.h5`` (a run file of
 `orchestrator.results.run_file`: HDF5 data, never pickle or anything that executes) as it comes back (by a writer
 thread, so the executor hands out the next run meanwhile; Ctrl-C waits for it, a SIGKILL or power cut
 loses at most the `STORE_BACKLOG` results not yet written), atomically (temporary file +
@@ -21,6 +21,7 @@ timings) differ, a resumed run keeping the timings of the process that ran it.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -35,6 +36,7 @@ from collections.abc import Sequence
 from typing import IO, Mapping
 
 from orchestrator.cosim.config import RunConfig, RunResult
+from .collect import Collector
 from .executors import Executor, Progress
 from orchestrator.results.export import config_json
 from orchestrator.results.run_file import RunFileError, read_run_file, write_run_file
@@ -46,7 +48,7 @@ STORE_FORMAT = "eyecosim-run-store-1"  # of the run key (unchanged: a key stays 
 ENTRY_SUFFIX = ".h5"
 RESUME_CHUNK = 20_000  # runs looked up at a time when resuming a larger sweep
 STORE_BACKLOG = 32  # results at most waiting for the store's writer thread
-_SAFE_NAME = re.compile(r"[A-Za-z0-9_.=+,\-]+")
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_.=+,\-]+")  # no "~": it separates the key
 
 
 class RunStoreError(ValueError):
@@ -99,12 +101,26 @@ class RunStore:
         self.ignored: list[str] = []  # entries found damaged or foreign, by file name
 
     def path(self, config: RunConfig) -> Path:
-        """Where the entry of ``config`` lives: ``<run_id>.h5``, or ``_<sha256 of the id>.h5`` for
-        an id that is not a plain file name (a slash, a space, a leading dot, over 200 characters)."""
+        """Where the entry of ``config`` lives: ``<run_id>~<16 hex digits of its key>.h5``, or
+        ``_<sha256 of the id>~<key>.h5`` for an id that is not a plain file name (a slash, a space, a
+        leading dot, over 200 characters). The key in the name: a run of a changed configuration
+        never overwrites the entry the previous ``results.h5`` links to (it stays whole)."""
+        tag = f"~{run_key(config, self.fmu_hashes)[:16]}{ENTRY_SUFFIX}"
         if (_SAFE_NAME.fullmatch(config.run_id) and not config.run_id.startswith(".")
                 and len(config.run_id) <= 200):  # a longer name than the file system takes: hashed
-            return self.folder / f"{config.run_id}{ENTRY_SUFFIX}"
-        return self.folder / f"_{hashlib.sha256(config.run_id.encode('utf-8')).hexdigest()[:32]}{ENTRY_SUFFIX}"
+            return self.folder / f"{config.run_id}{tag}"
+        return self.folder / f"_{hashlib.sha256(config.run_id.encode('utf-8')).hexdigest()[:32]}{tag}"
+
+    def prune(self, keep: set[str]) -> None:
+        """Remove the entries not named in ``keep`` (stale runs no result file links to any more)."""
+        try:
+            with os.scandir(self.folder) as entries:
+                stale = [e.path for e in entries if e.name.endswith(ENTRY_SUFFIX) and e.name not in keep]
+        except OSError:
+            return
+        for path in stale:
+            with contextlib.suppress(OSError):
+                os.unlink(path)
 
     def has_entries(self) -> bool:
         """Whether the store holds any entry at all (a fresh sweep skips looking up each run)."""
@@ -190,8 +206,10 @@ class _StoringProgress:
     Ctrl-C) waits until every result handed over is stored. A SIGKILL loses at most that backlog.
     """
 
-    def __init__(self, store: RunStore, configs: _Tracked, progress: Progress | None, stream: IO[str]):
+    def __init__(self, store: RunStore, configs: _Tracked, progress: Progress | None, stream: IO[str],
+                 collector: Collector | None = None):
         self.store = store
+        self.collector = collector
         self.configs = configs
         self.progress = progress
         self.stream = stream
@@ -202,6 +220,8 @@ class _StoringProgress:
 
     def update(self, result: RunResult) -> None:
         config = self.configs.take(result.run_id)
+        if config is not None and self.collector is not None:
+            self.collector.accept(config, result)  # the metrics, while the signals are at hand
         if config is not None and self.broken is None and result.status == "ok":
             if self._writer is None:
                 self._writer = threading.Thread(target=self._write_all, name="run-store", daemon=True)
@@ -220,13 +240,17 @@ class _StoringProgress:
             if self.broken is not None or self._failure is not None:
                 continue
             try:
-                self.store.save(*item)
-            except OSError as exc:  # e.g. a full disk: the sweep goes on, only resuming is lost
+                path = self.store.save(*item)
+            except OSError as exc:  # e.g. a full disk: the sweep goes on, its runs kept in memory
                 self.broken = exc
                 print(f"run store '{self.store.folder}': cannot write ({exc}); the sweep goes on "
                       f"without storing its runs", file=self.stream)
+                continue
             except BaseException as exc:  # raised by close(), in the caller's thread
                 self._failure = exc
+                continue
+            if self.collector is not None and path is not None:
+                self.collector.written(item[1], path.name)
 
     def close(self) -> None:
         """Wait until every result handed over is stored; raise what the writer could not handle."""
@@ -248,9 +272,10 @@ class ResumingExecutor:
     """
 
     def __init__(self, executor: Executor, store: RunStore, stream: IO[str] | None = None,
-                 reuse: bool = True):
+                 reuse: bool = True, collector: Collector | None = None):
         self.executor = executor
         self.store = store
+        self.collector = collector  # given: metrics computed and signals dropped as runs come back
         self.reuse = reuse
         self.stream = stream if stream is not None else sys.stderr
         self.resumed = 0
@@ -267,7 +292,7 @@ class ResumingExecutor:
             return self._run_storing(tracked, progress)
         if len(configs) > RESUME_CHUNK:  # a huge sweep: look up and run a chunk at a time
             return self._run_in_chunks(configs, progress)
-        results: list[RunResult | None] = [self.store.load(config) for config in configs]
+        results: list[RunResult | None] = [self._load(config) for config in configs]
         todo = [(i, c) for i, (c, r) in enumerate(zip(configs, results)) if r is None]
         self.resumed = len(configs) - len(todo)
         self.store.say_ignored(self.stream)
@@ -283,9 +308,17 @@ class ResumingExecutor:
                 results[index] = result
         return results  # type: ignore[return-value]
 
+    def _load(self, config: RunConfig) -> RunResult | None:
+        """A stored run, measured and handed to the collector as a fresh one would be."""
+        result = self.store.load(config)
+        if result is not None and self.collector is not None:
+            self.collector.accept(config, result)
+            self.collector.written(result, self.store.path(config).name)
+        return result
+
     def _run_storing(self, configs: _Tracked, progress: Progress | None) -> list[RunResult]:
         """The wrapped executor's run, each result stored as it comes back (all of them by the return)."""
-        storing = _StoringProgress(self.store, configs, progress, self.stream)
+        storing = _StoringProgress(self.store, configs, progress, self.stream, self.collector)
         try:
             return self.executor.run(configs, storing)
         finally:
@@ -305,7 +338,7 @@ class ResumingExecutor:
             chunk = list(itertools.islice(pending, RESUME_CHUNK))
             if not chunk:
                 break
-            loaded = [self.store.load(config) for config in chunk]
+            loaded = [self._load(config) for config in chunk]
             todo = _Tracked([c for c, r in zip(chunk, loaded) if r is None])
             for result in loaded:
                 if result is not None and progress is not None:

@@ -1,22 +1,28 @@
 """A whole sweep in one call: `run_sweep(SweepOptions(scenario, ...)) -> SweepReport`.
 
 Prepares the scenario (validated, checked against the FMUs' model descriptions before anything runs),
-executes its runs (a local process pool, a Dask cluster or a given executor; with ``store`` every
-finished run is kept in ``OUT/store/`` and a rerun skips the stored ones, `orchestrator.sweep.resume`),
-then writes into ``out`` (default ``results/<scenario name>``): ``runs/<run_id>.csv`` per successful
-run, ``results.h5``, ``results.mat``, ``metrics.csv``, with more than one plant ``aggregate.csv``
-(`orchestrator.results.aggregate`), ``plots/`` and ``manifest.json`` listing every file. With
+executes its runs (a local process pool, a Dask cluster or a given executor), writing every
+successful run as it comes back into the run store ``OUT/store/`` (`orchestrator.sweep.resume`; with
+``store`` a rerun skips the runs stored there) and computing its metrics then, so that a run's
+signals leave memory once written (unless an export needs them). Then, into ``out`` (default
+``results/<scenario name>``): ``results.h5`` — the store's runs, linked, not copied
+(`orchestrator.results.result_file`) — ``metrics.csv``, with more than one plant ``aggregate.csv``
+(`orchestrator.results.aggregate`), and only when asked ``runs/<run_id>.csv`` (``csv``),
+``results.mat`` (``mat``) and ``plots/`` (``plots``); ``manifest.json`` last, listing every file. With
 ``atomic`` every output goes into a staging folder beside ``out`` that replaces it in one rename at
 the end (`orchestrator.results.output_folder`), so ``out`` holds the previous result set or the new
-one, never a mix, and a second sweep on the same ``out`` is refused at once. `eyecosim run` and
-`eyecosim sweep` are this call; `eyecosim reproduce` calls it for each of its sweeps.
+one, never a mix, and a second sweep on the same ``out`` is refused at once; a write that fails
+(a full disk) raises `ResultWriteError` naming the file. `eyecosim run` and `eyecosim sweep` are
+this call; `eyecosim reproduce` calls it for each of its sweeps.
 
 Raises, before anything runs: `ScenarioError`, `FmuFileError`, `RunConfigError`, `OutputFolderError`,
 `RunSelectionError`, `DaskExecutorError`; `SweepInterrupted` (a KeyboardInterrupt) when interrupted.
 A run that fails does not stop the others: it is in ``report.sweep.failed`` and makes ``status`` 1.
+`ResultWriteError` when an output cannot be written (the previous results stay whole).
 """
 from __future__ import annotations
 
+import logging
 import re
 import sys
 from dataclasses import dataclass, field
@@ -25,16 +31,24 @@ from typing import Callable, Sequence, TextIO
 
 from orchestrator.cosim.config import RunConfig
 from orchestrator.results.aggregate import aggregate_metrics, plant_count
-from orchestrator.results.output_folder import OutputFolder, check_output_folder, file_name, list_files
+from orchestrator.results.output_folder import STORE, OutputFolder, check_output_folder, file_name, list_files
+from orchestrator.results.result_file import write_results_h5
+from orchestrator.results.write_errors import write_or_name
 from orchestrator.scenario.prepared import Prepared
 
+from .collect import Collector
 from .dask_executor import DaskExecutor
 from .executors import Executor, InProcessExecutor, LocalExecutor, Progress, check_run_timeout, default_jobs
 from .pipeline import SweepResult, execute, prepare
 from .resume import ResumingExecutor, RunStore
 
-__all__ = ["SweepOptions", "SweepReport", "SweepInterrupted", "RunSelectionError", "run_sweep", "default_out",
+logger = logging.getLogger(__name__)
+
+__all__ = ["SIGNALS", "SweepOptions", "SweepReport", "SweepInterrupted", "RunSelectionError", "run_sweep", "default_out",
            "SWEEP_OUTPUTS"]
+
+#: What ``--signals`` takes: every recorded signal in the store, or none (metrics and aggregates only).
+SIGNALS = ("all", "none")
 
 #: What a sweep writes into its output folder (the folder may hold nothing else).
 SWEEP_OUTPUTS = ("runs", "plots", "results.h5", "results.mat", "metrics.csv", "aggregate.csv", "manifest.json",
@@ -70,8 +84,10 @@ class SweepOptions:
     scheduler: str | None = None  # a Dask scheduler address
     store: bool = True  # keep OUT/store/ and resume from it
     fresh: bool = False  # with store: run everything again, replacing the stored runs
-    csv: bool = True  # runs/<run_id>.csv
-    plots: bool = True
+    csv: bool = False  # export runs/<run_id>.csv
+    mat: bool = False  # export results.mat
+    plots: bool = False  # draw plots/ (seconds for a large sweep: on request)
+    signals: str = "all"  # "none": run files hold metrics' inputs only, no signals (the numbers only)
     aggregate: bool = True  # aggregate.csv when the sweep has more than one plant
     atomic: bool = True  # False: write straight into ``out`` (a caller's own staging folder)
     select: Callable[[Sequence[RunConfig]], Sequence[RunConfig]] | None = None
@@ -83,6 +99,10 @@ class SweepOptions:
             raise ValueError(f"-j/--jobs {self.jobs}; expected an integer >= 1")
         if self.run_timeout is not None:
             check_run_timeout(self.run_timeout, "--run-timeout")
+        if self.signals not in SIGNALS:
+            raise ValueError(f"--signals {self.signals!r}; expected one of {', '.join(SIGNALS)}")
+        if self.signals == "none" and (self.csv or self.mat or self.plots):
+            raise ValueError("--signals none records no signals: it cannot be combined with --csv, --mat or --plots")
 
 
 @dataclass
@@ -101,6 +121,27 @@ class SweepReport:
         return 1 if self.sweep.failed or self.problems else 0
 
 
+class _LogStream:
+    """A text stream whose lines go to this module's logger (INFO), for library calls."""
+
+    def __init__(self):
+        self._pending = ""
+
+    def write(self, text: str) -> int:
+        lines = (self._pending + text).split("\n")
+        self._pending = lines.pop()
+        for line in lines:
+            if line.strip():
+                logger.info("%s", line.strip("\r"))
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+    def isatty(self) -> bool:
+        return False
+
+
 def default_out(scenario_name: str) -> Path:
     """``results/<scenario name>``, the name made a plain, short file name."""
     return Path("results") / file_name(re.sub(r"[^A-Za-z0-9_.=+,-]", "_", scenario_name).lstrip(".") or "scenario")
@@ -108,8 +149,9 @@ def default_out(scenario_name: str) -> Path:
 
 def run_sweep(options: SweepOptions, *, stream: TextIO | None = None, tables: TextIO | None = None) -> SweepReport:
     """Prepare, execute and write the sweep of ``options``; progress and failures go to ``stream``
-    (default stderr), the metrics and aggregate tables to ``tables`` (default: not printed)."""
-    stream = stream or sys.stderr
+    (default: the ``orchestrator.sweep.run`` logger, a library call prints nothing), the metrics and
+    aggregate tables to ``tables`` (default: not printed)."""
+    stream = stream or _LogStream()  # a library call prints nothing: its lines go to logging
     if options.out and options.atomic:
         check_output_folder(options.out, SWEEP_OUTPUTS)  # before any work
     prepared = prepare(options.scenario, options.fmu_dir)
@@ -128,8 +170,10 @@ def run_sweep(options: SweepOptions, *, stream: TextIO | None = None, tables: Te
         raise SweepInterrupted(out_dir, store) from exc
 
 
-def _executor(options: SweepOptions, prepared: Prepared, n_runs: int, out_dir: Path, stream: TextIO):
-    """The executor of ``options`` (given, Dask or a local pool; wrapped by the run store) and its job count."""
+def _executor(options: SweepOptions, prepared: Prepared, n_runs: int, out_dir: Path, stream: TextIO,
+              collector: Collector):
+    """The executor of ``options`` (given, Dask or a local pool; wrapped by the run store, which every
+    run is written to and, with ``options.store``, resumed from) and its job count."""
     run_timeout = options.run_timeout if options.run_timeout is not None else prepared.scenario.run_timeout
     executor = options.executor
     if executor is None and options.scheduler:
@@ -137,16 +181,18 @@ def _executor(options: SweepOptions, prepared: Prepared, n_runs: int, out_dir: P
     if executor is None:  # even one run goes to a worker process: a crash or hang is a failed record
         executor = LocalExecutor(min(options.jobs or default_jobs(), max(1, n_runs)), run_timeout=run_timeout)
     jobs = 1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None)
-    if options.store:
-        executor = ResumingExecutor(executor, RunStore(out_dir / "store", prepared.fmu_hashes), stream=stream,
-                                    reuse=not options.fresh)
+    store = RunStore(out_dir / "store", prepared.fmu_hashes, signals=options.signals != "none")
+    executor = ResumingExecutor(executor, store, stream=stream, reuse=options.store and not options.fresh,
+                                collector=collector)
     return executor, jobs
 
 
 def _execute_and_write(options: SweepOptions, prepared: Prepared, runs, out_dir: Path, stage: Path,
                        folder: OutputFolder | None, stream: TextIO, tables: TextIO | None) -> SweepReport:
-    """Run ``runs``, write every output into ``stage`` (the manifest last) and swap it in."""
-    executor, jobs = _executor(options, prepared, len(runs), out_dir, stream)
+    """Run ``runs`` (each written to the store as it comes back), write ``results.h5`` over the store,
+    the metrics, the exports asked for, the manifest last, and swap the stage in."""
+    collector = Collector(keep_signals=options.csv or options.mat or options.plots)
+    executor, jobs = _executor(options, prepared, len(runs), out_dir, stream, collector)
     print(f"eyecosim {options.command}: {len(runs)} run(s) of '{prepared.scenario_path}' -> {out_dir}",
           file=stream)
     sweep = execute(prepared, runs, executor, Progress(len(runs), stream=stream), jobs=jobs)
@@ -155,17 +201,30 @@ def _execute_and_write(options: SweepOptions, prepared: Prepared, runs, out_dir:
     report = SweepReport(out_dir, sweep)
     for failed in sweep.failed:
         print(f"FAILED {failed.error}", file=stream)
+    stored = {run_id: f"{STORE}/{name}" for run_id, name in collector.stored.items()}
+    _write(stage, out_dir, "results.h5", lambda path: write_results_h5(
+        path, sweep.results, stored, configs=sweep.configs, signals=options.signals != "none",
+        attributes={"scenario": prepared.scenario_path}))
+    sweep.files.append(stage / "results.h5")
     if options.csv:
-        sweep.to_csv_dir(stage / "runs")
-    sweep.to_hdf5_and_mat(stage / "results.h5", stage / "results.mat")
-    _metrics(options, report, stage, stream, tables)
+        _write(stage, out_dir, "runs", sweep.to_csv_dir)
+    if options.mat:
+        _write(stage, out_dir, "results.mat", sweep.to_mat)
+    _metrics(options, report, stage, stream, tables, collector)
     if options.plots and len(sweep.failed) < len(sweep.results):
         _plots(options, report, stage, stream)
     files = folder.files() if folder is not None else list_files(stage)
-    sweep.write_manifest(stage / "manifest.json", files=[*files, "manifest.json"])
+    _write(stage, out_dir, "manifest.json", lambda path: sweep.write_manifest(path, files=[*files, "manifest.json"]))
     if folder is not None:
         folder.commit()
+    if options.select is None:  # the whole sweep: entries no result links to are stale
+        executor.store.prune(set(collector.stored.values()))
     return report
+
+
+def _write(stage: Path, out_dir: Path, name: str, write):
+    """``write(stage / name)``; a failing write names ``out_dir / name`` (`write_or_name`)."""
+    return write_or_name(stage / name, write, shown=out_dir / name)
 
 
 def _problem(options: SweepOptions, report: SweepReport, text: str, stream: TextIO) -> None:
@@ -173,14 +232,15 @@ def _problem(options: SweepOptions, report: SweepReport, text: str, stream: Text
     print(f"eyecosim {options.command}: {text}", file=stream)
 
 
-def _metrics(options: SweepOptions, report: SweepReport, stage: Path, stream: TextIO, tables: TextIO | None) -> None:
+def _metrics(options: SweepOptions, report: SweepReport, stage: Path, stream: TextIO, tables: TextIO | None,
+             collector: Collector) -> None:
     """metrics.csv and, with more than one plant, aggregate.csv (worst / mean / percentiles per controller)."""
     try:
-        report.table = report.sweep.metrics()
+        report.table = collector.metrics_table(report.sweep.results)
     except (ValueError, KeyError) as exc:  # MetricsError is a ValueError
         _problem(options, report, f"metrics: {exc}", stream)
         return
-    report.table.to_csv(stage / "metrics.csv")
+    _write(stage, report.out, "metrics.csv", report.table.to_csv)
     if tables is not None:
         print(report.table.format_table(), file=tables)
     configs = report.sweep.configs
@@ -191,7 +251,7 @@ def _metrics(options: SweepOptions, report: SweepReport, stage: Path, stream: Te
     except ValueError as exc:
         _problem(options, report, f"aggregate: {exc}", stream)
         return
-    report.aggregate.to_csv(stage / "aggregate.csv")
+    _write(stage, report.out, "aggregate.csv", report.aggregate.to_csv)
     if tables is not None:
         print(report.aggregate.format_table(), file=tables)
 
