@@ -113,7 +113,7 @@ def test_eyecosim_sweep_over_monte_carlo_plants_writes_the_aggregate_of_its_metr
     scenario.write_text(text)
     out = tmp_path / "out"
     assert main(["sweep", str(scenario), "--out", str(out), "--fmu-dir", str(built_fmus), "-j", "2",
-                 "--no-plots", "--no-csv"]) == 0
+                 "--no-plots", "--no-csv", "--verbose"]) == 0
     assert "p95" in capsys.readouterr().out  # the aggregate table is printed
     metrics = MetricsTable.from_csv(out / "metrics.csv")
     assert sorted(set(metrics.column("plant"))) == ["mc0001", "mc0002", "mc0003"]

@@ -83,7 +83,7 @@ def _no_temporary_files(folder: Path) -> bool:
 def test_sweep_writes_every_output_and_exits_zero(tmp_path, fmu_dir, capsys):
     path = scenario(tmp_path, fmu_dir)
     out = tmp_path / "out"
-    assert main(["sweep", str(path), "--out", str(out), "-j", "2", "--no-plots"]) == 0
+    assert main(["sweep", str(path), "--out", str(out), "-j", "2", "--no-plots", "--csv", "--mat"]) == 0
     captured = capsys.readouterr()
     ids = ["satnone__g=1", "satnone__g=3", "sat0.1__g=1", "sat0.1__g=3"]
     assert sorted(p.stem for p in (out / "runs").glob("*.csv")) == sorted(ids)
@@ -103,14 +103,15 @@ def test_sweep_writes_every_output_and_exits_zero(tmp_path, fmu_dir, capsys):
     with open(out / "metrics.csv", newline="") as handle:
         metric_rows = list(csv.DictReader(handle))
     assert len(metric_rows) == 8 and {r["run"] for r in metric_rows} == set(ids)  # two channels per run
-    assert "satnone__g=3" in captured.out and "4 ok, 0 failed" in captured.err
+    assert "4 of 4 run(s) ok" in captured.out and "4 ok, 0 failed" in captured.err  # the summary
+    assert "full tables: " in captured.out and "satnone__g=3" not in captured.out  # not every run's rows
     assert (out / "results.mat").is_file() and _no_temporary_files(out)
 
 
 def test_a_failed_run_is_named_the_others_complete_and_the_exit_code_is_nonzero(tmp_path, fmu_dir, capsys):
     path = scenario(tmp_path, fmu_dir, extra_axis='"plant.nan_time" = [1e300, 0.25]')
     out = tmp_path / "out"
-    assert main(["sweep", str(path), "--out", str(out), "-j", "2", "--no-plots"]) == 1
+    assert main(["sweep", str(path), "--out", str(out), "-j", "2", "--no-plots", "--csv", "--mat"]) == 1
     err = capsys.readouterr().err
     failed_ids = ["satnone__g=1__nan_time=0.25", "satnone__g=3__nan_time=0.25", "sat0.1__g=1__nan_time=0.25", "sat0.1__g=3__nan_time=0.25"]
     for run_id in failed_ids:

@@ -140,8 +140,8 @@ def test_eyecosim_sweep_with_scheduler_writes_the_same_files_as_the_local_pool(t
     scenario = tmp_path / "toy.toml"
     scenario.write_text(SCENARIO)
     address = client.scheduler.address
-    assert main(["sweep", str(scenario), "--out", str(tmp_path / "local"), "-j", "2", "--no-plots"]) == 0
-    assert main(["sweep", str(scenario), "--out", str(tmp_path / "dask"), "--scheduler", address, "--no-plots"]) == 0
+    assert main(["sweep", str(scenario), "--out", str(tmp_path / "local"), "-j", "2", "--no-plots", "--csv"]) == 0
+    assert main(["sweep", str(scenario), "--out", str(tmp_path / "dask"), "--scheduler", address, "--no-plots", "--csv"]) == 0
     assert "4 ok, 0 failed" in capsys.readouterr().err
     assert (tmp_path / "local/metrics.csv").read_bytes() == (tmp_path / "dask/metrics.csv").read_bytes()
     assert not (tmp_path / "dask/aggregate.csv").exists()  # one plant: nothing to aggregate over

@@ -59,7 +59,7 @@ def _one_consistent_set(out: Path) -> dict:
     manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
     assert list_files(out) == manifest["files"]
     csvs = sorted(f"runs/{p.name}" for p in (out / "runs").glob("*.csv"))
-    assert csvs == sorted(r["csv"] for r in manifest["runs"] if r["status"] == "ok")
+    assert csvs == sorted(r["csv"] for r in manifest["runs"] if "csv" in r)  # the CSVs are on request (--csv)
     return manifest
 
 
@@ -72,7 +72,7 @@ def _scenario_sha(path: Path) -> str:
 @pytest.mark.slow
 def test_a_second_different_study_replaces_the_first_wholly(studies, tmp_path):
     out = tmp_path / "out"
-    first = _sweep(studies["A"], out)
+    first = _sweep(studies["A"], out, "--plots", "--csv")
     assert first.returncode == 0, first.stderr
     a = _one_consistent_set(out)
     assert len(a["runs"]) == 6 and (out / "plots").is_dir() and (out / "aggregate.csv").exists() is False

@@ -43,7 +43,7 @@ def scenario(tmp_path_factory) -> Path:
 
 
 def _command(scenario: Path, out: Path) -> list[str]:
-    return [sys.executable, "-m", "orchestrator", "sweep", str(scenario), "--out", str(out), "-j", "1", "--no-plots"]
+    return [sys.executable, "-m", "orchestrator", "sweep", str(scenario), "--out", str(out), "-j", "1", "--no-plots", "--csv", "--mat"]
 
 
 def _sweep(scenario: Path, out: Path) -> subprocess.CompletedProcess:

@@ -81,8 +81,8 @@ def _seconds_to_first_stored_run(scenario: Path, out: Path) -> float:
                                 "-j", "1", "--no-plots"], cwd=ROOT, stdout=subprocess.DEVNULL,
                                stderr=subprocess.DEVNULL, start_new_session=True)
     try:
-        while not list((out / "store").glob("*.pkl")):
-            assert process.poll() is None or list((out / "store").glob("*.pkl")), "the sweep ended with no run stored"
+        while not list((out / "store").glob("*.h5")):
+            assert process.poll() is None or list((out / "store").glob("*.h5")), "the sweep ended with no run stored"
             assert time.monotonic() - started < 600, "no run stored within 600 s"
             time.sleep(0.02)
         return time.monotonic() - started

@@ -263,6 +263,26 @@ class _Builder:
                             f"got ({stop:g} - {start:g}) / {step:g} = {n!r}")
         return start, stop, step
 
+    def output_interval(self, step: float) -> int:
+        """``output_interval``, or ``record_interval`` [s] as a whole number of steps (refused when it
+        is not a positive multiple of the step within 1e-9, or given with output_interval)."""
+        if "record_interval" not in self.sim:
+            return int(self.sim.get("output_interval", 1))
+        value = self.sim["record_interval"]
+        where = "simulation.record_interval"
+        if "output_interval" in self.sim:
+            self.check.error(where, "give record_interval [s] or output_interval [steps], not both")
+            return 1
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            self.check.error(where, f"must be a number of seconds > 0; got {value!r}")
+            return 1
+        n = value / step if step > 0 else 0.0
+        if n < 1 - STEP_TOLERANCE or abs(n - round(n)) > STEP_TOLERANCE * max(1.0, n):
+            self.check.error(where, f"must be a whole multiple of step_size ({step!r} s); got {value!r} s = "
+                                    f"{n!r} steps")
+            return 1
+        return int(round(n))
+
     def instances(self) -> list[FmuInstance]:
         table: dict = self.doc["fmus"]
         if not table:
@@ -550,7 +570,7 @@ class _Builder:
             path=str(self.path), name=name, description=scenario_table.get("description", ""),
             start_time=start, stop_time=stop, step_size=step,
             algorithm=self.sim.get("algorithm", "gauss-seidel"),
-            output_interval=int(self.sim.get("output_interval", 1)), record=tuple(record),
+            output_interval=self.output_interval(step), record=tuple(record),
             order=tuple(order), fmus=tuple(instances), connections=tuple(connections),
             reference_sets=sets, axes=tuple(axes), controller_instance=controller_instance,
             plant_instance=plant_instance, fmu_dir=str(self.fmu_dir),

@@ -80,6 +80,9 @@ SCHEMA: tuple[Field, ...] = (
           allowed=ALGORITHMS),
     Field("simulation.output_interval", ("integer",), "Record every n-th communication point.",
           default=1, minimum=1),
+    Field("simulation.record_interval", ("number",),
+          "Record every record_interval seconds: a whole multiple of step_size (instead of output_interval).",
+          minimum=0.0, exclusive_minimum=True),
     Field("simulation.run_timeout", ("number",),
           "Time limit of each run [s] of wall time: a run over it (an FMU hanging) fails with that reason "
           "and the sweep goes on; --run-timeout overrides it.",

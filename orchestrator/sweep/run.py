@@ -162,7 +162,7 @@ def run_sweep(options: SweepOptions, *, stream: TextIO | None = None, tables: Te
         out_dir.mkdir(parents=True, exist_ok=True)
         return _execute_and_write(options, prepared, runs, out_dir, out_dir, None, stream, tables)
     try:
-        with OutputFolder(out_dir, options.command, SWEEP_OUTPUTS, store=options.store) as folder:
+        with OutputFolder(out_dir, options.command, SWEEP_OUTPUTS, store=True) as folder:  # results.h5 links into it
             return _execute_and_write(options, prepared, runs, folder.out, folder.stage, folder, stream, tables)
     except SweepInterrupted:
         raise
