@@ -1,4 +1,4 @@
-"""Wall time of a 1000-robot Monte Carlo sweep through `eyecosim sweep` (execution + export + aggregate).
+"""Wall time, memory and disk of an N-robot Monte Carlo sweep through `eyecosim sweep` (execution + store + aggregate).
 
 The scenario is scenarios/paper.toml with its sweep replaced by one controller (MuReduced), the
 plant axis ``monte_carlo:N:seed`` (N robots with every perturbation factor uniform in [0.9, 1.1]),
@@ -7,8 +7,13 @@ built FMUs of ``fmus/`` (``eyecosim build``). Reports the command's total wall t
 time it prints, the workers' CPU time, and the worst / p95 of the overshoot and settling time from
 ``aggregate.csv``.
 
+Also reports the peak resident memory (the command's process and its largest worker) and the output
+folder's size on disk. ``--signals none`` stores the numbers only; ``--stop-after S`` first runs the
+sweep as a subprocess, stops it with SIGINT after S seconds, then reruns it and reports how many runs
+were resumed (a stopped study resumes).
+
 Run: .venv/bin/python benchmarks/monte_carlo.py [-n 1000] [--seed 2021] [-j 2] [--fmu-dir fmus]
-     [--out DIR] [--csv] [--scheduler ADDRESS | --local-cluster]
+     [--out DIR] [--csv] [--signals none] [--stop-after S] [--scheduler ADDRESS | --local-cluster]
 ``--local-cluster`` starts a Dask LocalCluster of -j worker processes (1 thread each) and runs the
 sweep on it through ``--scheduler``.
 """
@@ -51,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fmu-dir", default=str(ROOT / "fmus"))
     parser.add_argument("--out", default=None, help="output folder (default: a temporary one, removed)")
     parser.add_argument("--csv", action="store_true", help="also write a CSV per run")
+    parser.add_argument("--signals", choices=("all", "none"), default="all")
+    parser.add_argument("--stop-after", type=float, default=None, metavar="S",
+                        help="first stop a run of the sweep with SIGINT after S seconds, then resume it")
     parser.add_argument("--scheduler", default=None, help="a Dask scheduler address instead of -j")
     parser.add_argument("--local-cluster", action="store_true",
                         help="start a Dask LocalCluster of -j workers and run on it")
@@ -70,10 +78,13 @@ def main(argv: list[str] | None = None) -> int:
         scenario = work / "monte_carlo.toml"
         scenario.write_text(monte_carlo_scenario(args.n, args.seed), encoding="utf-8")
         out = Path(args.out) if args.out else work / "out"
-        command = ["sweep", str(scenario), "--out", str(out), "--fmu-dir", args.fmu_dir, "--no-plots", "--fresh"]
+        command = ["sweep", str(scenario), "--out", str(out), "--fmu-dir", args.fmu_dir, "--signals", args.signals]
         command += ["--scheduler", args.scheduler] if args.scheduler else ["-j", str(args.jobs)]
-        if not args.csv:
-            command.append("--no-csv")
+        command += ["--csv"] if args.csv else []
+        if args.stop_after is not None:
+            _stop_after(command, args.stop_after)
+        else:
+            command.append("--fresh")
         cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
         start = time.perf_counter()
         status = eyecosim(command)
@@ -84,6 +95,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"exit status {status}; total wall time {wall:.1f} s (execution, export, metrics, aggregate); "
               f"worker CPU {'not measured (Dask workers)' if args.scheduler else f'{worker_cpu:.1f} s'}",
               file=sys.stderr)
+        own, child = (resource.getrusage(w).ru_maxrss / 1024 for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+        disk = sum(p.stat().st_blocks * 512 for p in out.rglob("*") if p.is_file()) / 1e6
+        print(f"peak resident memory: {own:.0f} MB (this process), {child:.0f} MB (largest worker); "
+              f"on disk: {disk:.1f} MB in {out}", file=sys.stderr)
         aggregate = out / "aggregate.csv"
         if aggregate.is_file():
             with open(aggregate, newline="") as handle:
@@ -95,6 +110,19 @@ def main(argv: list[str] | None = None) -> int:
         return status
     finally:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _stop_after(command: list[str], seconds: float) -> None:
+    """Run the sweep as a subprocess and stop it with SIGINT after ``seconds`` (a stopped study)."""
+    import signal
+    import subprocess
+
+    process = subprocess.Popen([sys.executable, "-m", "orchestrator", *command, "--fresh"], cwd=ROOT,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    time.sleep(seconds)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=300)
+    print(f"stopped after {seconds:.0f} s (exit {process.returncode}): {err.strip().splitlines()[-1:]}", file=sys.stderr)
 
 
 if __name__ == "__main__":

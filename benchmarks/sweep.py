@@ -78,12 +78,21 @@ def _timed(label: str, work) -> None:
 
 
 def _time_export(sweep, out: Path, csv: bool) -> None:
-    """The files of a sweep stage: HDF5 and MAT one after the other and together (the MAT in a forked
-    process), metrics, and with ``csv`` the run CSVs and the figures (both over forked processes)."""
+    """The files of a sweep stage: the run store and results.h5 over it (what a sweep writes), HDF5
+    and MAT one after the other and together (the MAT in a forked process), metrics, and with ``csv`` the run CSVs and the figures (both over forked processes)."""
     from orchestrator.results import export, plots
 
+    from orchestrator.results import run_file
+    from orchestrator.results.result_file import write_results_h5
+
     out.mkdir(parents=True, exist_ok=True)
-    _timed("HDF5", lambda: sweep.to_hdf5(out / "results.h5"))
+    (out / "store").mkdir(exist_ok=True)
+    ok = [r for r in sweep.results if r.status == "ok"]
+    _timed("run store (a run file per run)", lambda: [run_file.write_run_file(out / "store" / f"{i}.h5", r)
+                                                      for i, r in enumerate(ok)])
+    _timed("results.h5 over the store (links)", lambda: write_results_h5(
+        out / "linked.h5", ok, {r.run_id: f"store/{i}.h5" for i, r in enumerate(ok)}))
+    _timed("HDF5 (one file, a copy)", lambda: sweep.to_hdf5(out / "results.h5"))
     _timed("MAT", lambda: sweep.to_mat(out / "results.mat"))
     _timed("HDF5 + MAT together", lambda: export.write_hdf5_and_mat(
         sweep.results, out / "results.h5", out / "results.mat", configs=sweep.configs))

@@ -514,12 +514,8 @@ def _jsonable(value: Any) -> Any:
 
 
 def _replace_dir(staging: Path, target: Path) -> None:
-    """Swap the finished staging folder in for ``target`` (two renames; the old one is removed)."""
-    if target.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
-        old.rmdir()
-        os.replace(target, old)
-        os.replace(staging, target)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(staging, target)
+    """Swap the finished staging folder in for ``target`` (`fmibuild.atomic.swap_dir`: one atomic
+    exchange where the system offers it; the old one is removed)."""
+    from fmibuild.atomic import swap_dir
+
+    swap_dir(staging, target)

@@ -10,19 +10,24 @@ can use it:
 
 * `write_bytes(path, data)`, `write_text(path, text)`: a whole file at once;
 * `atomic_open(path, mode)`: a file object for writers that stream (``json.dump``, pickle, CSV);
+* `swap_dir(stage, target)`: a finished folder in place of another, in one atomic exchange where
+  the system offers it (Linux ``renameat2(RENAME_EXCHANGE)``), else two renames;
 * `atomic_path(path)`: a temporary path for writers that insist on a file name (h5py, matplotlib,
   zipfile, a compiler); it exists, empty, with the right permissions, when the block starts.
 """
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import os
 import secrets
+import shutil
 from pathlib import Path
 from typing import IO, Iterator
 
 __all__ = ["atomic_path", "atomic_open", "write_bytes", "write_text", "temporary_sibling", "fsync_dir",
-           "current_umask"]
+           "current_umask", "swap_dir"]
 
 _FILE_MODE = 0o666  # minus the umask, as for open(); no file we write is executable
 
@@ -119,3 +124,50 @@ def write_text(path: str | os.PathLike, text: str, encoding: str = "utf-8") -> P
     with atomic_open(path, "w", encoding=encoding) as handle:
         handle.write(text)
     return Path(path)
+
+
+_RENAME_EXCHANGE = 2
+
+
+def _libc_renameat2():
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        function = libc.renameat2
+    except (OSError, AttributeError):
+        return None
+    function.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    function.restype = ctypes.c_int
+    return function
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths atomically (Linux renameat2); False where the system cannot."""
+    function = _libc_renameat2()
+    if function is None:
+        return False
+    at_fdcwd = -100
+    if function(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), _RENAME_EXCHANGE) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
+        return False
+    raise OSError(code, os.strerror(code), str(a))
+
+
+def swap_dir(stage: str | os.PathLike, target: str | os.PathLike) -> None:
+    """Put the finished folder ``stage`` in place of ``target`` (a sibling of it) and remove the old
+    one: one atomic exchange where the system offers it, else two renames (the old folder waits as
+    ``.<name>.old-*`` between them, which `orchestrator.results.output_folder.OutputFolder` puts back
+    after a kill). The one folder swap of the package (output folders, the designs folder)."""
+    stage, target = Path(stage), Path(target)
+    fsync_dir(stage)
+    if not target.exists():
+        os.rename(stage, target)
+    elif _exchange(stage, target):
+        shutil.rmtree(stage, ignore_errors=True)  # stage now names the old folder
+    else:
+        old = target.parent / f".{target.name}.old-{secrets.token_hex(4)}"
+        os.rename(target, old)
+        os.rename(stage, target)
+        shutil.rmtree(old, ignore_errors=True)
+    fsync_dir(target.parent)

@@ -21,7 +21,6 @@
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import errno
 import fnmatch
 import os
@@ -30,12 +29,13 @@ import shutil
 from pathlib import Path
 from typing import Iterable, Sequence
 
+from fmibuild.atomic import swap_dir
+
 __all__ = ["OutputFolderError", "OutputFolder", "check_output_folder", "list_files", "file_name", "swap_in",
            "STORE", "NAME_LIMIT"]
 
 STORE = "store"
 NAME_LIMIT = 200  # bytes of a file name we write (NAME_MAX is 255; room for our temporary prefixes)
-_RENAME_EXCHANGE = 2
 
 
 class OutputFolderError(ValueError):
@@ -127,49 +127,9 @@ def list_files(folder: str | os.PathLike, skip: Iterable[str] = (STORE,)) -> lis
     return sorted(found)
 
 
-def _libc_renameat2():
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        function = libc.renameat2
-    except (OSError, AttributeError):
-        return None
-    function.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
-    function.restype = ctypes.c_int
-    return function
-
-
-def _exchange(a: Path, b: Path) -> bool:
-    """Swap two paths atomically (Linux renameat2); False where the system cannot."""
-    function = _libc_renameat2()
-    if function is None:
-        return False
-    at_fdcwd = -100
-    if function(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), _RENAME_EXCHANGE) == 0:
-        return True
-    code = ctypes.get_errno()
-    if code in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
-        return False
-    raise OSError(code, os.strerror(code), str(a))
-
-
 def swap_in(stage: str | os.PathLike, target: str | os.PathLike) -> None:
-    """Put the finished folder ``stage`` in place of ``target`` (a sibling of it) and remove the old
-    one: one atomic exchange where the system offers it, else two renames (the old folder waits as
-    ``.<name>.old-*`` between them, which `OutputFolder` puts back after a kill)."""
-    from fmibuild.atomic import fsync_dir
-
-    stage, target = Path(stage), Path(target)
-    fsync_dir(stage)
-    if not target.exists():
-        os.rename(stage, target)
-    elif _exchange(stage, target):
-        shutil.rmtree(stage, ignore_errors=True)  # stage now names the old folder
-    else:
-        old = target.parent / f".{target.name}.old-{secrets.token_hex(4)}"
-        os.rename(target, old)
-        os.rename(stage, target)
-        shutil.rmtree(old, ignore_errors=True)
-    fsync_dir(target.parent)
+    """`fmibuild.atomic.swap_dir` (the one implementation; kept under this name for callers)."""
+    swap_dir(stage, target)
 
 
 class OutputFolder:
@@ -291,6 +251,6 @@ class OutputFolder:
         stage = self.stage
         if self.store and (self.out / STORE).is_dir() and not (stage / STORE).exists():
             os.rename(self.out / STORE, stage / STORE)
-        swap_in(stage, self.out)
+        swap_dir(stage, self.out)
         self.stage = None
         return self.out
