@@ -80,6 +80,11 @@ def options_from(args: argparse.Namespace, **overrides):
         args.parser.error(str(exc))
 
 
+def _verbose(args: argparse.Namespace) -> bool:
+    """The full tables: asked for, or ``eyecosim run`` (one run's two rows are its summary)."""
+    return bool(args.verbose) or args.command == "run"
+
+
 def run_command(args: argparse.Namespace, options) -> int:
     """`run_sweep(options)` with the messages and exit codes of ``eyecosim run`` / ``eyecosim sweep``."""
     from orchestrator.cosim.fmu_files import FmuFileError
@@ -96,7 +101,7 @@ def run_command(args: argparse.Namespace, options) -> int:
         if hasattr(stream, "reconfigure"):
             stream.reconfigure(errors="backslashreplace")
     try:
-        report = run_sweep(options, stream=err, tables=sys.stdout if args.verbose else None)
+        report = run_sweep(options, stream=err, tables=sys.stdout if _verbose(args) else None)
     except RunSelectionError as exc:
         args.parser.error(str(exc))
     except (ScenarioError, FmuFileError, RunConfigError, OutputFolderError, DaskExecutorError,
@@ -108,7 +113,7 @@ def run_command(args: argparse.Namespace, options) -> int:
         print(f"\neyecosim {args.command}: interrupted; nothing was written{kept}", file=err)
         return 130
     sweep = report.sweep
-    if report.table is not None and not args.verbose:
+    if report.table is not None and not _verbose(args):
         from orchestrator.results.summary import summary_text
 
         print(summary_text(report.table, len(sweep.results), [r.run_id for r in sweep.failed], report.out,

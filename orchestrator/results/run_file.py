@@ -60,23 +60,81 @@ def write_run_file(path: str | os.PathLike, result: RunResult, *, config_json: s
 def write_run_group(group, result: RunResult, *, config_json: str = "null", key: str = "",
                     signals: bool = True) -> None:
     """The attributes and datasets of a run file into an HDF5 group (a run file's root, or a failed
-    run's group in ``results.h5``)."""
-    attrs = group.attrs
+    run's group in ``results.h5``), through h5py's low-level API (`_Objects`)."""
+    objects, gid = _Objects.get(), group.id
     recorded = signals and result.time is not None
     text = {"run_id": result.run_id, "status": result.status, "error": result.error or "",
             "labels": json.dumps(dict(result.labels), ensure_ascii=False),  # in order: MAT field order
             "config": config_json, "store_format": RUN_FILE_FORMAT, "key": key, "eyecosim": eyecosim_version(),
             "variables": json.dumps(list(result.signals) if recorded else [], ensure_ascii=False)}
     for name, value in text.items():
-        attrs[name] = hdf5_text(value)
-    attrs["wall_time_s"] = float(result.wall_time_s)
-    attrs["fmu_time_s"] = float(result.fmu_time_s)
+        objects.text(gid, name, value)
+    objects.number(gid, "wall_time_s", result.wall_time_s)
+    objects.number(gid, "fmu_time_s", result.fmu_time_s)
     for axis, label in result.labels.items():
-        attrs[f"label.{axis}"] = hdf5_text(label)
+        objects.text(gid, f"label.{axis}", label)
     if recorded:
-        _column(group, "time", result.time, "s")
+        objects.column(gid, "time", result.time, "s")
         for name, column in result.signals.items():
-            _column(group, name, column, result.units.get(name, ""))
+            objects.column(gid, name, column, result.units.get(name, ""))
+
+
+class _Objects:
+    """Attributes and datasets with the types h5py's ``attrs[name] = value`` and ``create_dataset``
+    use (a str: a scalar variable-length UTF-8 string; a float: a scalar float64; an array: float64,
+    one chunk of up to `_CHUNK` samples, byte shuffle + deflate `DEFLATE_LEVEL`, no time stamps),
+    without their per-call Python work (about half the time of a run file at the same load)."""
+
+    _instance: "_Objects | None" = None
+
+    @classmethod
+    def get(cls) -> "_Objects":
+        if cls._instance is None:
+            cls._instance = cls()
+        return cls._instance
+
+    def __init__(self):
+        import h5py
+        from h5py import h5s, h5t
+
+        self._h5a, self._h5d, self._h5p, self._h5s = h5py.h5a, h5py.h5d, h5py.h5p, h5s
+        self._string = h5t.string_dtype()
+        self._string_file, self._string_memory = h5t.py_create(self._string, logical=True), h5t.py_create(self._string)
+        float64 = np.dtype("float64")
+        self._float_file, self._float_memory = h5t.py_create(float64, logical=True), h5t.py_create(float64)
+        self._scalar = h5s.create_simple(())
+
+    def text(self, oid, name: str, value: str) -> None:
+        attribute = self._h5a.create(oid, name.encode("utf-8"), self._string_file, self._scalar)
+        try:
+            attribute.write(np.array(hdf5_text(value), dtype=self._string), mtype=self._string_memory)
+        finally:
+            attribute.close()
+
+    def number(self, oid, name: str, value: float) -> None:
+        attribute = self._h5a.create(oid, name.encode("utf-8"), self._float_file, self._scalar)
+        try:
+            attribute.write(np.array(float(value), dtype=np.float64), mtype=self._float_memory)
+        finally:
+            attribute.close()
+
+    def column(self, gid, name: str, values, unit: str) -> None:
+        data = np.ascontiguousarray(values, dtype=np.float64)
+        if data.ndim != 1:
+            raise RunFileError(f"signal '{name}' has shape {data.shape}; expected one dimension")
+        dcpl = self._h5p.create(self._h5p.DATASET_CREATE)
+        dcpl.set_obj_track_times(False)
+        if data.size:
+            dcpl.set_chunk((min(data.size, _CHUNK),))
+            dcpl.set_shuffle()
+            dcpl.set_deflate(DEFLATE_LEVEL)
+        dataset = self._h5d.create(gid, name.encode("utf-8"), self._float_file, self._h5s.create_simple(data.shape),
+                                   dcpl=dcpl)
+        try:
+            dataset.write(self._h5s.ALL, self._h5s.ALL, data, mtype=self._float_memory)
+            self.text(dataset, "unit", unit)
+        finally:
+            dataset.close()
 
 
 def hdf5_text(text: str) -> str:
@@ -88,16 +146,6 @@ def hdf5_text(text: str) -> str:
     except UnicodeEncodeError:
         text = text.encode("utf-8", "backslashreplace").decode("utf-8")
     return text.replace("\0", "\\x00")
-
-
-def _column(h5, name: str, values, unit: str) -> None:
-    data = np.ascontiguousarray(values, dtype=np.float64)
-    options = {}
-    if data.size:
-        options = {"chunks": (min(data.size, _CHUNK),), "shuffle": True, "compression": "gzip",
-                   "compression_opts": DEFLATE_LEVEL}
-    dataset = h5.create_dataset(name, data=data, track_times=False, **options)
-    dataset.attrs["unit"] = hdf5_text(unit)
 
 
 def _text(attrs, name: str) -> str:

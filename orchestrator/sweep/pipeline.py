@@ -102,6 +102,7 @@ class SweepResult:
     wall_time_s: float = 0.0
     files: list[Path] = field(default_factory=list)
     csv_files: dict[str, str] = field(default_factory=dict)
+    table: object | None = None  # the metrics, when computed as the runs came back (run_sweep)
 
     @property
     def failed(self) -> list[RunResult]:
@@ -166,7 +167,10 @@ class SweepResult:
         return written
 
     def metrics(self):
-        """The metrics table of the successful runs (`orchestrator.results.metrics.compute_metrics`)."""
+        """The metrics table of the successful runs (`orchestrator.results.metrics.compute_metrics`;
+        the one `run_sweep` computed as the runs came back, whose signals may have left memory since)."""
+        if self.table is not None:
+            return self.table
         return compute_metrics(self.results, self.configs)
 
 

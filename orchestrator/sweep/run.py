@@ -235,7 +235,7 @@ def _metrics(options: SweepOptions, report: SweepReport, stage: Path, stream: Te
              collector: Collector) -> None:
     """metrics.csv and, with more than one plant, aggregate.csv (worst / mean / percentiles per controller)."""
     try:
-        report.table = collector.metrics_table(report.sweep.results)
+        report.table = report.sweep.table = collector.metrics_table(report.sweep.results)
     except (ValueError, KeyError) as exc:  # MetricsError is a ValueError
         _problem(options, report, f"metrics: {exc}", stream)
         return
