@@ -81,15 +81,18 @@ def _fsync_file(path: Path) -> None:
 
 
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike, suffix: str = ".tmp", durable: bool = True) -> Iterator[Path]:
     """A temporary path next to ``path`` (created empty); moved onto ``path`` only if the block
-    finishes. ``suffix`` lets writers that choose a format from the name (matplotlib) see it."""
+    finishes. ``suffix`` lets writers that choose a format from the name (matplotlib) see it.
+    ``durable=False`` skips the fsync before the rename (a crash may then leave a damaged file under
+    the name: only for files whose reader detects that, as the run store's checksummed entries)."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     temporary = temporary_sibling(target, suffix)
     try:
         yield temporary
-        _fsync_file(temporary)
+        if durable:
+            _fsync_file(temporary)
         os.replace(temporary, target)
     except BaseException:
         with contextlib.suppress(OSError):

@@ -55,4 +55,6 @@ def test_the_documented_example_runs(tmp_path):
     assert lines[0].startswith("PID__nominal__satnone__step_phi ")
     assert lines[1] == "0 results/first_two"
     assert (tmp_path / "results" / "first_two" / "metrics.csv").is_file()
+    assert (tmp_path / "results" / "first_two" / "results.mat").is_file()  # mat=True: the export asked for
     assert "overshoot_pct" in done.stdout
+    assert "runs 2/2 done" not in done.stderr and "run(s) of" not in done.stderr  # a library call prints nothing

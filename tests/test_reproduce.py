@@ -58,6 +58,9 @@ def test_report_files_exist(reproduced):
     html = (report / "index.html").read_text(encoding="utf-8")
     for src in re.findall(r"src='([^']+)'", html):
         assert (report / src).is_file(), src
+    for sweep in (reproduced / "sweep").iterdir():  # partners still get results.mat beside the store
+        assert (sweep / "results.mat").stat().st_size > 0 and any((sweep / "store").glob("*.h5")), sweep
+        assert (sweep / "results.h5").is_file() and (sweep / "metrics.csv").is_file(), sweep
 
 
 def test_every_claim_kind_has_a_row_with_a_status(reproduced):

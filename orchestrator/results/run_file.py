@@ -6,11 +6,13 @@ unpickled): the root group's attributes are the run's ``run_id``, ``status``, ``
 recorded names in recording order), ``store_format``, ``eyecosim`` (the version that wrote it) and
 ``key`` (`orchestrator.sweep.resume.run_key`); its datasets are ``time`` and one per recorded
 variable, each with a ``unit`` attribute, compressed losslessly (byte shuffle + deflate; float64
-bit for bit). `read_run_file` checks every field's type and shape and raises `RunFileError` for
+bit for bit) and checksummed (Fletcher-32; the file format 1.8's metadata checksums cover the rest),
+so a run file is written without an fsync: one damaged by a crash fails its read and is run again. `read_run_file` checks every field's type and shape and raises `RunFileError` for
 anything else (a truncated, foreign or hostile file is a missing entry to the store).
 """
 from __future__ import annotations
 
+import functools
 import json
 import os
 from pathlib import Path
@@ -34,8 +36,10 @@ class RunFileError(ValueError):
     """A run file that is not one we wrote (damaged, truncated, foreign, another format)."""
 
 
+@functools.lru_cache(maxsize=1)
 def eyecosim_version() -> str:
-    """The installed eyecosim version ('unknown' outside an installation)."""
+    """The installed eyecosim version ('unknown' outside an installation); looked up once (importlib's
+    metadata search costs ~18 ms a call, more than writing a run file)."""
     from importlib import metadata
 
     try:
@@ -51,8 +55,8 @@ def write_run_file(path: str | os.PathLike, result: RunResult, *, config_json: s
     ``signals=False`` writes the attributes only (``--signals none``)."""
     import h5py
 
-    with atomic_path(path) as temporary:
-        with h5py.File(temporary, "w") as h5:
+    with atomic_path(path, durable=False) as temporary:  # no fsync per run: every dataset is checksummed
+        with h5py.File(temporary, "w", libver=("v108", "latest")) as h5:  # and so is the metadata
             write_run_group(h5, result, config_json=config_json, key=key, signals=signals)
     return Path(path)
 
@@ -128,6 +132,7 @@ class _Objects:
             dcpl.set_chunk((min(data.size, _CHUNK),))
             dcpl.set_shuffle()
             dcpl.set_deflate(DEFLATE_LEVEL)
+            dcpl.set_fletcher32()  # a damaged chunk (a crash before the data reached the disk) fails its read
         dataset = self._h5d.create(gid, name.encode("utf-8"), self._float_file, self._h5s.create_simple(data.shape),
                                    dcpl=dcpl)
         try:
