@@ -42,7 +42,7 @@ def test_paper_sweep_metrics_are_the_same_with_either_flavour(tmp_path, capsys):
     scenario = _subset(tmp_path)
     for flavour, folder in (("native", FMUS), ("python", FMUS / "python")):
         assert main(["sweep", str(scenario), "--out", str(tmp_path / flavour), "--fmu-dir", str(folder),
-                     "--no-plots", "-j", "2"]) == 0
+                     "--no-plots", "--csv", "-j", "2"]) == 0
     capsys.readouterr()
     rows = {}
     for flavour in ("native", "python"):
