@@ -159,3 +159,25 @@ def test_the_readme_h5py_and_matlab_examples_run(tmp_path, capsys, monkeypatch):
     assert r["time"].shape == r["signals"][field].shape == (3001,)
     np.testing.assert_array_equal(r["signals"][field], namespace["y1"])  # the two files hold the same run
     shutil.rmtree(tmp_path / "results")
+
+
+def test_signals_none_keeps_the_numbers_resumes_from_them_and_a_full_sweep_runs_again(scenario, tmp_path, capsys):
+    """``--signals none``: the run files hold no signals but each run's metric rows, so a rerun
+    resumes every run with the same metrics.csv; a sweep that wants the signals runs them again."""
+    full, none = tmp_path / "full", tmp_path / "none"
+    assert main(["sweep", str(scenario), "--out", str(full), "-j", "2"]) == 0
+    assert main(["sweep", str(scenario), "--out", str(none), "-j", "2", "--signals", "none"]) == 0
+    reference = (full / "metrics.csv").read_bytes()
+    assert (none / "metrics.csv").read_bytes() == reference  # computed from the full-rate signals
+    with h5py.File(none / "results.h5") as h5:
+        assert all("time" not in h5["runs"][r] for r in h5["runs"])
+    capsys.readouterr()
+    assert main(["sweep", str(scenario), "--out", str(none), "-j", "2", "--signals", "none"]) == 0
+    assert "resumed 4 of 4 run(s)" in capsys.readouterr().err
+    assert (none / "metrics.csv").read_bytes() == reference  # the stored numbers
+    assert main(["sweep", str(scenario), "--out", str(none), "-j", "2"]) == 0
+    err = capsys.readouterr().err
+    assert "resumed" not in err and "runs 4/4 done" in err  # no signals stored: every run again
+    assert (none / "metrics.csv").read_bytes() == reference
+    with h5py.File(none / "results.h5") as h5:
+        assert all(len(h5["runs"][r]["time"]) == 51 for r in h5["runs"])

@@ -23,6 +23,7 @@ from fmibuild.atomic import atomic_path
 from orchestrator.cosim.config import RunResult
 
 __all__ = ["RUN_FILE_FORMAT", "RunFileError", "write_run_file", "read_run_file", "read_run_key", "eyecosim_version",
+           "read_run_metrics",
            "hdf5_text", "write_run_group", "read_run_group"]
 
 RUN_FILE_FORMAT = "eyecosim-run-2"
@@ -49,7 +50,7 @@ def eyecosim_version() -> str:
 
 
 def write_run_file(path: str | os.PathLike, result: RunResult, *, config_json: str = "null",
-                   key: str = "", signals: bool = True) -> Path:
+                   key: str = "", signals: bool = True, metrics: list | None = None) -> Path:
     """Write ``result`` as a run file at ``path``, atomically (a full disk leaves no partial file).
 
     ``signals=False`` writes the attributes only (``--signals none``)."""
@@ -58,6 +59,8 @@ def write_run_file(path: str | os.PathLike, result: RunResult, *, config_json: s
     with atomic_path(path, durable=False) as temporary:  # no fsync per run: every dataset is checksummed
         with h5py.File(temporary, "w", libver=("v108", "latest")) as h5:  # and so is the metadata
             write_run_group(h5, result, config_json=config_json, key=key, signals=signals)
+            if metrics is not None:  # the run's metric rows: a --signals none entry keeps its numbers
+                _Objects.get().text(h5.id, "metrics", json.dumps(metrics, allow_nan=True, default=str))
     return Path(path)
 
 
@@ -246,3 +249,13 @@ def _dataset(h5, name: str, path, length: int | None = None) -> np.ndarray:
         raise RunFileError(f"'{path}': '{name}' has {dataset.shape[0]} samples; time has {length}")
     return dataset[()]
 
+
+def read_run_metrics(path: str | os.PathLike) -> list | None:
+    """The metric rows stored with a run (None when the entry holds none); `RunFileError` if unreadable."""
+    with _open(path) as h5:
+        if "metrics" not in h5.attrs:
+            return None
+        rows = _json(_text(h5.attrs, "metrics"), list, "metrics")
+    if not all(isinstance(row, dict) for row in rows):
+        raise RunFileError(f"'{path}': metric rows that are not tables")
+    return rows

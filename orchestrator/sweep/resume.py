@@ -39,7 +39,7 @@ from orchestrator.cosim.config import RunConfig, RunResult
 from .collect import Collector
 from .executors import Executor, Progress
 from orchestrator.results.export import config_json
-from orchestrator.results.run_file import RunFileError, read_run_file, write_run_file
+from orchestrator.results.run_file import RunFileError, read_run_file, read_run_metrics, write_run_file
 from orchestrator.cosim.references import FloatTable
 
 __all__ = ["STORE_FORMAT", "RESUME_CHUNK", "RunStoreError", "run_key", "RunStore", "ResumingExecutor"]
@@ -99,6 +99,7 @@ class RunStore:
         self.fmu_hashes = dict(fmu_hashes)
         self.signals = signals  # False: entries hold metrics' inputs only (--signals none)
         self.ignored: list[str] = []  # entries found damaged or foreign, by file name
+        self.metrics: dict[str, list | None] = {}  # metric rows of loaded entries without signals
 
     def path(self, config: RunConfig) -> Path:
         """Where the entry of ``config`` lives: ``<run_id>~<16 hex digits of its key>.h5``, or
@@ -139,27 +140,33 @@ class RunStore:
             return []
 
     def load(self, config: RunConfig) -> RunResult | None:
-        """The stored result of ``config``, or None when absent, unusable or made for another key."""
+        """The stored result of ``config``, or None when absent, unusable, made for another key, or
+        without the signals this store wants (an entry of ``--signals none`` for a full sweep)."""
         path = self.path(config)
         if not path.exists():
             return None
         try:
             key, result = read_run_file(path)
+            metrics = read_run_metrics(path) if result.time is None else None
         except RunFileError:
             self.ignored.append(path.name)  # damaged, foreign or hostile: run it again
             return None
         if key != run_key(config, self.fmu_hashes) or result.run_id != config.run_id or result.status != "ok":
             return None  # a stale entry (another configuration or FMU): overwritten by the new run
+        if result.time is None and (self.signals or metrics is None):
+            return None  # no signals, or no numbers either: run it again
+        self.metrics[result.run_id] = metrics
         return result
 
-    def save(self, config: RunConfig, result: RunResult) -> Path | None:
-        """Store a successful result atomically; a failed one is not stored (returns None)."""
+    def save(self, config: RunConfig, result: RunResult, metrics: list | None = None) -> Path | None:
+        """Store a successful result atomically (with its metric rows, when given); a failed one is
+        not stored (returns None)."""
         if result.status != "ok":
             return None
         if result.run_id != config.run_id:
             raise RunStoreError(f"run store: result '{result.run_id}' given for run '{config.run_id}'")
         return write_run_file(self.path(config), result, config_json=config_json(config),
-                              key=run_key(config, self.fmu_hashes), signals=self.signals)
+                              key=run_key(config, self.fmu_hashes), signals=self.signals, metrics=metrics)
 
     def say_ignored(self, stream: IO[str]) -> None:
         """Name, once, the entries that could not be used (and files that are no entries)."""
@@ -240,7 +247,9 @@ class _StoringProgress:
             if self.broken is not None or self._failure is not None:
                 continue
             try:
-                path = self.store.save(*item)
+                config, result = item
+                rows = self.collector.rows.get(result.run_id) if self.collector is not None else None
+                path = self.store.save(config, result, metrics=rows if not self.store.signals else None)
             except OSError as exc:  # e.g. a full disk: the sweep goes on, its runs kept in memory
                 self.broken = exc
                 print(f"run store '{self.store.folder}': cannot write ({exc}); the sweep goes on "
@@ -312,7 +321,11 @@ class ResumingExecutor:
         """A stored run, measured and handed to the collector as a fresh one would be."""
         result = self.store.load(config)
         if result is not None and self.collector is not None:
-            self.collector.accept(config, result)
+            rows = self.store.metrics.pop(result.run_id, None)
+            if rows is not None:  # a --signals none entry: its numbers, as stored
+                self.collector.rows[result.run_id] = rows
+            else:
+                self.collector.accept(config, result)
             self.collector.written(result, self.store.path(config).name)
         return result
 
