@@ -172,6 +172,8 @@ def test_signals_none_keeps_the_numbers_resumes_from_them_and_a_full_sweep_runs_
     with h5py.File(none / "results.h5") as h5:
         assert all("time" not in h5["runs"][r] for r in h5["runs"])
     capsys.readouterr()
+    assert main(["export", str(none), "--csv"]) == 2  # nothing to export: said in one line
+    assert "was written with --signals none" in capsys.readouterr().err
     assert main(["sweep", str(scenario), "--out", str(none), "-j", "2", "--signals", "none"]) == 0
     assert "resumed 4 of 4 run(s)" in capsys.readouterr().err
     assert (none / "metrics.csv").read_bytes() == reference  # the stored numbers

@@ -25,6 +25,9 @@ def export_folder(folder: str | os.PathLike, *, mat: bool = False, csv: bool = F
     """Write ``folder/results.mat`` and/or ``folder/runs/<run_id>.csv``; returns the files written."""
     folder = Path(folder)
     results = list(read_results(folder))  # refuses another version before anything is written
+    if any(r.status == "ok" and r.time is None for r in results):
+        raise ResultFileError(f"'{folder}' was written with --signals none: it holds no signals to export "
+                              f"(rerun the sweep without --signals none)")
     written: list[Path] = []
     csv_files: dict[str, str] = {}
     if mat:
