@@ -33,7 +33,6 @@ import os
 import signal
 import sys
 import time
-from collections import deque
 from dataclasses import dataclass
 from multiprocessing.connection import wait
 from typing import IO, Protocol, Sequence
