@@ -1,14 +1,17 @@
 """Resumable sweeps: a per-run result store in the output folder, and an executor that uses it.
 
 A sweep stopped mid-way (Ctrl-C, SIGKILL, a power cut) keeps the runs that had finished: each
-successful `RunResult` is pickled into ``OUT/store/<run_id>.pkl`` as it comes back (by a writer
+successful `RunResult` is written into ``OUT/store/<run_id>~<key>.h5`` (a run file of
+`orchestrator.results.run_file`: HDF5 data, never pickle or anything that executes) as it comes back (by a writer
 thread, so the executor hands out the next run meanwhile; Ctrl-C waits for it, a SIGKILL or power cut
 loses at most the `STORE_BACKLOG` results not yet written), atomically (temporary file +
 ``os.replace``), so the store never holds a partial entry. Each entry
 carries the key of its run: the SHA-256 of the `RunConfig` (all fields, floats by ``repr``) and of
 the SHA-256 of every FMU archive the run uses. Rerunning the same command loads the entries whose
 key matches and runs only the others; a changed scenario, parameter or rebuilt FMU changes the key,
-so a stale entry is never reused (it is overwritten by the new run).
+so a stale entry is never reused (it is overwritten by the new run). An entry that cannot be read as a
+run file of this format (damaged, truncated, foreign, hostile) is a missing entry: its run runs again,
+and such entries are named once on the stream.
 
 Only successful runs are stored: a failed run is run again on resume (a crash may have been an
 out-of-memory kill that does not recur). The final files (metrics.csv, results.h5, results.mat,
@@ -18,11 +21,11 @@ timings) differ, a resumed run keeping the timings of the process that ran it.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import os
-import pickle
 import queue
 import re
 import signal
@@ -33,16 +36,19 @@ from collections.abc import Sequence
 from typing import IO, Mapping
 
 from orchestrator.cosim.config import RunConfig, RunResult
+from .collect import Collector
 from .executors import Executor, Progress
-from orchestrator.results.export import atomic_open
+from orchestrator.results.export import config_json
+from orchestrator.results.run_file import RunFileError, read_run_file, read_run_metrics, write_run_file
 from orchestrator.cosim.references import FloatTable
 
 __all__ = ["STORE_FORMAT", "RESUME_CHUNK", "RunStoreError", "run_key", "RunStore", "ResumingExecutor"]
 
-STORE_FORMAT = "eyecosim-run-store-1"
+STORE_FORMAT = "eyecosim-run-store-1"  # of the run key (unchanged: a key stays valid across store formats)
+ENTRY_SUFFIX = ".h5"
 RESUME_CHUNK = 20_000  # runs looked up at a time when resuming a larger sweep
 STORE_BACKLOG = 32  # results at most waiting for the store's writer thread
-_SAFE_NAME = re.compile(r"[A-Za-z0-9_.=+,\-]+")
+_SAFE_NAME = re.compile(r"[A-Za-z0-9_.=+,\-]+")  # no "~": it separates the key
 
 
 class RunStoreError(ValueError):
@@ -79,59 +85,97 @@ def run_key(config: RunConfig, fmu_hashes: Mapping[str, str]) -> str:
 
 
 class RunStore:
-    """The folder of finished runs: ``<folder>/<run_id>.pkl`` = pickled {format, key, result}."""
+    """The folder of finished runs: ``<folder>/<run_id>.h5``, one run file each
+    (`orchestrator.results.run_file`: data only, never unpickled or executed).
 
-    def __init__(self, folder: str | os.PathLike, fmu_hashes: Mapping[str, str]):
+    An entry that is damaged, truncated, foreign (not a run file of this format, e.g. a ``.pkl`` of an
+    older version or a planted file) or made for another key is a missing entry: the run runs again,
+    and the entries found unusable are named once (`ignored`)."""
+
+    def __init__(self, folder: str | os.PathLike, fmu_hashes: Mapping[str, str], signals: bool = True):
         self.folder = Path(folder)
         if self.folder.exists() and not self.folder.is_dir():
             raise RunStoreError(f"run store '{self.folder}': exists and is not a folder")
         self.fmu_hashes = dict(fmu_hashes)
+        self.signals = signals  # False: entries hold metrics' inputs only (--signals none)
+        self.ignored: list[str] = []  # entries found damaged or foreign, by file name
+        self.metrics: dict[str, list | None] = {}  # metric rows of loaded entries without signals
 
     def path(self, config: RunConfig) -> Path:
-        """Where the entry of ``config`` lives: ``<run_id>.pkl``, or ``_<sha256 of the id>.pkl`` for
-        an id that is not a plain file name (a slash, a space, a leading dot, over 200 characters)."""
+        """Where the entry of ``config`` lives: ``<run_id>~<16 hex digits of its key>.h5``, or
+        ``_<sha256 of the id>~<key>.h5`` for an id that is not a plain file name (a slash, a space, a
+        leading dot, over 200 characters). The key in the name: a run of a changed configuration
+        never overwrites the entry the previous ``results.h5`` links to (it stays whole)."""
+        tag = f"~{run_key(config, self.fmu_hashes)[:16]}{ENTRY_SUFFIX}"
         if (_SAFE_NAME.fullmatch(config.run_id) and not config.run_id.startswith(".")
                 and len(config.run_id) <= 200):  # a longer name than the file system takes: hashed
-            return self.folder / f"{config.run_id}.pkl"
-        return self.folder / f"_{hashlib.sha256(config.run_id.encode('utf-8')).hexdigest()[:32]}.pkl"
+            return self.folder / f"{config.run_id}{tag}"
+        return self.folder / f"_{hashlib.sha256(config.run_id.encode('utf-8')).hexdigest()[:32]}{tag}"
+
+    def prune(self, keep: set[str]) -> None:
+        """Remove the entries not named in ``keep`` (stale runs no result file links to any more)."""
+        try:
+            with os.scandir(self.folder) as entries:
+                stale = [e.path for e in entries if e.name.endswith(ENTRY_SUFFIX) and e.name not in keep]
+        except OSError:
+            return
+        for path in stale:
+            with contextlib.suppress(OSError):
+                os.unlink(path)
 
     def has_entries(self) -> bool:
         """Whether the store holds any entry at all (a fresh sweep skips looking up each run)."""
         try:
             with os.scandir(self.folder) as entries:
-                return any(entry.name.endswith(".pkl") for entry in entries)
+                return any(True for _ in entries)
         except OSError:
             return False
 
-    def load(self, config: RunConfig) -> RunResult | None:
-        """The stored result of ``config``, or None when absent, unreadable or made for another key."""
-        path = self.path(config)
+    def foreign(self) -> list[str]:
+        """Files in the store that are not entries of this format (never read; named once)."""
         try:
-            with open(path, "rb") as handle:
-                entry = pickle.load(handle)
-        except FileNotFoundError:
+            with os.scandir(self.folder) as entries:
+                return sorted(e.name for e in entries if not e.name.endswith(ENTRY_SUFFIX) and not e.name.startswith("."))
+        except OSError:
+            return []
+
+    def load(self, config: RunConfig) -> RunResult | None:
+        """The stored result of ``config``, or None when absent, unusable, made for another key, or
+        without the signals this store wants (an entry of ``--signals none`` for a full sweep)."""
+        path = self.path(config)
+        if not path.exists():
             return None
-        except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError, TypeError):
-            return None  # damaged or from another version: run it again
-        if (not isinstance(entry, dict) or entry.get("format") != STORE_FORMAT
-                or entry.get("key") != run_key(config, self.fmu_hashes)):
+        try:
+            key, result = read_run_file(path)
+            metrics = read_run_metrics(path) if result.time is None else None
+        except RunFileError:
+            self.ignored.append(path.name)  # damaged, foreign or hostile: run it again
             return None
-        result = entry.get("result")
-        if not isinstance(result, RunResult) or result.run_id != config.run_id or result.status != "ok":
-            return None
+        if key != run_key(config, self.fmu_hashes) or result.run_id != config.run_id or result.status != "ok":
+            return None  # a stale entry (another configuration or FMU): overwritten by the new run
+        if result.time is None and (self.signals or metrics is None):
+            return None  # no signals, or no numbers either: run it again
+        self.metrics[result.run_id] = metrics
         return result
 
-    def save(self, config: RunConfig, result: RunResult) -> Path | None:
-        """Store a successful result atomically; a failed one is not stored (returns None)."""
+    def save(self, config: RunConfig, result: RunResult, metrics: list | None = None) -> Path | None:
+        """Store a successful result atomically (with its metric rows, when given); a failed one is
+        not stored (returns None)."""
         if result.status != "ok":
             return None
         if result.run_id != config.run_id:
             raise RunStoreError(f"run store: result '{result.run_id}' given for run '{config.run_id}'")
-        path = self.path(config)
-        entry = {"format": STORE_FORMAT, "key": run_key(config, self.fmu_hashes), "result": result}
-        with atomic_open(path, "wb") as handle:
-            pickle.dump(entry, handle, protocol=pickle.HIGHEST_PROTOCOL)
-        return path
+        return write_run_file(self.path(config), result, config_json=config_json(config),
+                              key=run_key(config, self.fmu_hashes), signals=self.signals, metrics=metrics)
+
+    def say_ignored(self, stream: IO[str]) -> None:
+        """Name, once, the entries that could not be used (and files that are no entries)."""
+        names = [*self.ignored, *self.foreign()]
+        if names:
+            shown = ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
+            print(f"run store '{self.folder}': {len(names)} damaged or foreign entr{'y' if len(names) == 1 else 'ies'} "
+                  f"ignored, their runs run again: {shown}", file=stream)
+        self.ignored = []
 
 
 class _Tracked(Sequence):
@@ -163,14 +207,16 @@ class _Tracked(Sequence):
 class _StoringProgress:
     """Hands each result to the real progress display and to a writer thread that stores it.
 
-    Why a thread: pickling and fsync-ing an entry takes ~9 ms (the paper sweep: 4.4 s for 480), which
+    Why a thread: writing an entry takes a few ms (HDF5 with compression), which
     the executor's loop would otherwise spend before it hands out the next run. The thread writes in
     arrival order and is at most `STORE_BACKLOG` results behind; `close` (always called, also on
     Ctrl-C) waits until every result handed over is stored. A SIGKILL loses at most that backlog.
     """
 
-    def __init__(self, store: RunStore, configs: _Tracked, progress: Progress | None, stream: IO[str]):
+    def __init__(self, store: RunStore, configs: _Tracked, progress: Progress | None, stream: IO[str],
+                 collector: Collector | None = None):
         self.store = store
+        self.collector = collector
         self.configs = configs
         self.progress = progress
         self.stream = stream
@@ -181,6 +227,8 @@ class _StoringProgress:
 
     def update(self, result: RunResult) -> None:
         config = self.configs.take(result.run_id)
+        if config is not None and self.collector is not None:
+            self.collector.accept(config, result)  # the metrics, while the signals are at hand
         if config is not None and self.broken is None and result.status == "ok":
             if self._writer is None:
                 self._writer = threading.Thread(target=self._write_all, name="run-store", daemon=True)
@@ -199,13 +247,19 @@ class _StoringProgress:
             if self.broken is not None or self._failure is not None:
                 continue
             try:
-                self.store.save(*item)
-            except OSError as exc:  # e.g. a full disk: the sweep goes on, only resuming is lost
+                config, result = item
+                rows = self.collector.rows.get(result.run_id) if self.collector is not None else None
+                path = self.store.save(config, result, metrics=rows if not self.store.signals else None)
+            except OSError as exc:  # e.g. a full disk: the sweep goes on, its runs kept in memory
                 self.broken = exc
                 print(f"run store '{self.store.folder}': cannot write ({exc}); the sweep goes on "
                       f"without storing its runs", file=self.stream)
+                continue
             except BaseException as exc:  # raised by close(), in the caller's thread
                 self._failure = exc
+                continue
+            if self.collector is not None and path is not None:
+                self.collector.written(item[1], path.name)
 
     def close(self) -> None:
         """Wait until every result handed over is stored; raise what the writer could not handle."""
@@ -221,15 +275,16 @@ class ResumingExecutor:
     """Wraps any executor: runs found in the store are loaded, the others run and are stored.
 
     Results come back in the order of ``configs`` and are those of the wrapped executor (a stored
-    result is the pickled result of an earlier run of the same configuration on the same FMUs).
+    result is the stored result of an earlier run of the same configuration on the same FMUs).
     The progress display counts only the runs that actually run; the number resumed is printed.
     ``reuse=False`` runs everything (and stores it anew), so a fresh sweep is resumable too.
     """
 
     def __init__(self, executor: Executor, store: RunStore, stream: IO[str] | None = None,
-                 reuse: bool = True):
+                 reuse: bool = True, collector: Collector | None = None):
         self.executor = executor
         self.store = store
+        self.collector = collector  # given: metrics computed and signals dropped as runs come back
         self.reuse = reuse
         self.stream = stream if stream is not None else sys.stderr
         self.resumed = 0
@@ -246,9 +301,10 @@ class ResumingExecutor:
             return self._run_storing(tracked, progress)
         if len(configs) > RESUME_CHUNK:  # a huge sweep: look up and run a chunk at a time
             return self._run_in_chunks(configs, progress)
-        results: list[RunResult | None] = [self.store.load(config) for config in configs]
+        results: list[RunResult | None] = [self._load(config) for config in configs]
         todo = [(i, c) for i, (c, r) in enumerate(zip(configs, results)) if r is None]
         self.resumed = len(configs) - len(todo)
+        self.store.say_ignored(self.stream)
         if self.resumed:
             print(f"resumed {self.resumed} of {len(configs)} run(s) from '{self.store.folder}'",
                   file=self.stream)
@@ -261,9 +317,21 @@ class ResumingExecutor:
                 results[index] = result
         return results  # type: ignore[return-value]
 
+    def _load(self, config: RunConfig) -> RunResult | None:
+        """A stored run, measured and handed to the collector as a fresh one would be."""
+        result = self.store.load(config)
+        if result is not None and self.collector is not None:
+            rows = self.store.metrics.pop(result.run_id, None)
+            if rows is not None:  # a --signals none entry: its numbers, as stored
+                self.collector.rows[result.run_id] = rows
+            else:
+                self.collector.accept(config, result)
+            self.collector.written(result, self.store.path(config).name)
+        return result
+
     def _run_storing(self, configs: _Tracked, progress: Progress | None) -> list[RunResult]:
         """The wrapped executor's run, each result stored as it comes back (all of them by the return)."""
-        storing = _StoringProgress(self.store, configs, progress, self.stream)
+        storing = _StoringProgress(self.store, configs, progress, self.stream, self.collector)
         try:
             return self.executor.run(configs, storing)
         finally:
@@ -283,7 +351,7 @@ class ResumingExecutor:
             chunk = list(itertools.islice(pending, RESUME_CHUNK))
             if not chunk:
                 break
-            loaded = [self.store.load(config) for config in chunk]
+            loaded = [self._load(config) for config in chunk]
             todo = _Tracked([c for c, r in zip(chunk, loaded) if r is None])
             for result in loaded:
                 if result is not None and progress is not None:
@@ -291,6 +359,7 @@ class ResumingExecutor:
             self.resumed += len(chunk) - len(todo)
             fresh = iter(self._run_storing(todo, progress) if len(todo) else ())
             results.extend(r if r is not None else next(fresh) for r in loaded)
+        self.store.say_ignored(self.stream)
         if self.resumed:
             print(f"resumed {self.resumed} of {len(configs)} run(s) from '{self.store.folder}'", file=self.stream)
         return results
