@@ -135,7 +135,8 @@ def test_a_binary_that_cannot_be_loaded_is_a_file_error_naming_the_fmu(ctoy, tmp
     broken = rewrite_archive(Path(ctoy), tmp_path / "Broken.fmu",
                              lambda name, data: (name, b"not a shared library" if name.endswith(".so") else data))
     config = _pair(str(broken))
-    with pytest.raises(FmuFileError, match=r"FMU '.*Broken\.fmu': cannot load its binary"):
+    with pytest.raises(FmuFileError, match=r"FMU '.*Broken\.fmu': (cannot load its binary|binary .* cannot be read as a shared library)"):
         simulate(config)
     failed = run_safely(config)
-    assert failed.status == "failed" and "cannot load its binary" in failed.error
+    assert failed.status == "failed" and ("cannot load its binary" in failed.error
+                                          or "cannot be read as a shared library" in failed.error)

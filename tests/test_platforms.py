@@ -9,18 +9,22 @@ run: our C host (tests/fmi_host.c), compiled for each platform, drives every FMU
 
 The same C, compiled with -ffp-contract=off (no FMA contraction on any target), does the same
 IEEE-754 operations everywhere; only the libm differs. aarch64-linux uses glibc's, as linux64: its
-outputs must equal linux64's bit for bit. win64 does not: MinGW-w64 links its own sin, cos and pow
-statically (libmingwex: the x87 fsin/fcos and an x87 log2/exp2 pow, each within 1 ulp of the exact
-value) and takes acos from msvcrt.dll (wine's, or Microsoft's on Windows); glibc's are also within
-1 ulp, so one call differs by at most 2 ulp. Hence on win64:
+outputs must equal linux64's bit for bit (and since aarch64 has fused multiply-add in every core, a
+contraction to FMA anywhere would show there). win64 does not: MinGW-w64 links its own sin, cos and
+pow statically (libmingwex: the x87 fsin/fcos and an x87 log2/exp2 pow, each within 1 ulp of the
+exact value) and takes acos, exp, expm1 and log2 from msvcrt.dll (wine's, or Microsoft's on Windows);
+glibc's are also within 1 ulp, so one call differs by at most 2 ulp. Hence on win64:
 
-* what calls none of them -- every controller and Saturation, open loop -- is bit-identical;
-* the rest (the robot's trigonometric outputs, Reference's sine and cone, the closed loops fed by
-  the cone) is within a bound from that error model: each step adds at most C = 16 ulp-sized errors
-  (a few sin/cos/acos/pow results, each <= 2 ulp, through O(1) sensitivities), and a stable loop at
-  worst accumulates them linearly, so after n steps |win64 - linux64| <= n * C * eps * max(1, |x|)
-  (n = 200 and 300 here: 7e-13 and 1.1e-12 for O(1) values). Observed: 5.3e-15 (2026-12-24).
-  A contraction to FMA or another flag shows as a difference in the controllers, which must be exact.
+* what calls none of them -- Saturation -- is bit-identical;
+* the rest is within a bound from that error model: the controllers call exp/expm1/log2 once, when
+  they discretize (the matrix exponential of the ZOH, PID's filter decay exp(-h/tf)), the robot and
+  Reference's sine and cone call sin/cos/acos/pow every step. Each step adds at most C = 16
+  ulp-sized errors (a few such results, each <= 2 ulp, through O(1) sensitivities; a discretization
+  error of 2 ulp in a stable filter's coefficients enters each output once per step at most), and a
+  stable loop at worst accumulates them linearly, so after n steps
+  |win64 - linux64| <= n * C * eps * max(1, |x|) (n = 200 and 300 here: 7e-13 and 1.1e-12 for O(1)
+  values). Observed: 5.3e-15 (2026-12-24); PID's exp(-h/tf) differs by 1 ulp for the shipped gains,
+  so its outputs differ in the last bit.
 
 In CI (CI=true) a platform that cannot run is a failure, not a skip.
 """
@@ -186,7 +190,7 @@ def linux64_output(shipped, hosts) -> list[str]:
 def _exact_on(platform_name: str, label: str) -> bool:
     """Whether the values of ``label`` must be bit-identical on ``platform_name`` (module doc)."""
     kind, name, _ = label.split()
-    return platform_name != "win64" or (kind == "open" and name not in ("DiamondRobot", "Reference"))
+    return platform_name != "win64" or (kind == "open" and name == "Saturation")
 
 
 def _compare(platform_name: str, labels: list[str], ours: list[str], theirs: list[str]) -> float:

@@ -70,7 +70,7 @@ def write_run_group(group, result: RunResult, *, config_json: str = "null", key:
     run's group in ``results.h5``), through h5py's low-level API (`_Objects`)."""
     objects, gid = _Objects.get(), group.id
     recorded = signals and result.time is not None
-    text = {"run_id": result.run_id, "status": result.status, "error": result.error or "",
+    text = {"run_id": result.run_id, "status": result.status, "error": result.error or "", "loop": result.loop,
             "labels": json.dumps(dict(result.labels), ensure_ascii=False),  # in order: MAT field order
             "config": config_json, "store_format": RUN_FILE_FORMAT, "key": key, "eyecosim": eyecosim_version(),
             "variables": json.dumps(list(result.signals) if recorded else [], ensure_ascii=False)}
@@ -235,7 +235,8 @@ def _read(h5, path, with_signals: bool = True) -> tuple[str, RunResult]:
         raise RunFileError(f"'{path}': variables without a time dataset")
     result = RunResult(run_id=_text(attrs, "run_id"), labels=labels, status=_text(attrs, "status"), time=time,
                        signals=signals, units=units, error=_text(attrs, "error") or None,
-                       wall_time_s=_number(attrs, "wall_time_s"), fmu_time_s=_number(attrs, "fmu_time_s"))
+                       wall_time_s=_number(attrs, "wall_time_s"), fmu_time_s=_number(attrs, "fmu_time_s"),
+                       loop=_text(attrs, "loop"))
     return _text(attrs, "key"), result
 
 

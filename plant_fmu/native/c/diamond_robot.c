@@ -5,11 +5,7 @@
  * compiled without contraction and linked with the same libm, the numbers are the Python flavour's
  * bit for bit; everything that raises in Python is checked where Python would raise. */
 #define ROBOT_MODEL_DATA   /* robot_data.h: also the parameter table and Python's constants */
-#include "robot_internal.h"
-
-/* No fused multiply-add, whatever the host's flags (GNU C modes contract a*b+c by default where the
- * CPU has FMA, e.g. aarch64 or -march=native): Python rounds every operation, and one rounding
- * difference in the substep rule's rate can change the number of RK4 substeps. */
+/* no FMA contraction, whatever the flags (before the includes: the headers' inline code too) */
 #if defined(__clang__)
 #pragma STDC FP_CONTRACT OFF
 #elif defined(__GNUC__)
@@ -17,6 +13,11 @@
 #elif defined(_MSC_VER)
 #pragma fp_contract(off)
 #endif
+#include "robot_internal.h"
+
+/* No fused multiply-add, whatever the host's flags (GNU C modes contract a*b+c by default where the
+ * CPU has FMA, e.g. aarch64 or -march=native): Python rounds every operation, and one rounding
+ * difference in the substep rule's rate can change the number of RK4 substeps. */
 
 #include <math.h>
 #include <stdio.h>

@@ -3,11 +3,7 @@
  * integrator.rk4_second_order) in Python's order of operations, every operation that raises in
  * Python checked where Python would raise. The data sheet is robot_data.h (generated). */
 #define ROBOT_MODEL_DATA   /* robot_data.h: also the data sheet */
-#include "robot_internal.h"
-
-/* No fused multiply-add, whatever the host's flags (GNU C modes contract a*b+c by default where the
- * CPU has FMA, e.g. aarch64 or -march=native): Python rounds every operation, and one rounding
- * difference in the substep rule's rate can change the number of RK4 substeps. */
+/* no FMA contraction, whatever the flags (before the includes: the headers' inline code too) */
 #if defined(__clang__)
 #pragma STDC FP_CONTRACT OFF
 #elif defined(__GNUC__)
@@ -15,6 +11,11 @@
 #elif defined(_MSC_VER)
 #pragma fp_contract(off)
 #endif
+#include "robot_internal.h"
+
+/* No fused multiply-add, whatever the host's flags (GNU C modes contract a*b+c by default where the
+ * CPU has FMA, e.g. aarch64 or -march=native): Python rounds every operation, and one rounding
+ * difference in the substep rule's rate can change the number of RK4 substeps. */
 
 #include <math.h>
 #include <string.h>

@@ -10,15 +10,18 @@
  * Branches (torque limits, Coulomb sign, the opening angle's clamp) follow the real part: the
  * derivative of the branch taken, as in the real model. The real evaluation (robot_derivatives)
  * runs first and refuses states where the dynamics cannot be evaluated. */
-#include "robot_internal.h"
-
+/* no FMA contraction, whatever the flags (before the includes: the headers' inline code too). GCC's
+ * SLP vectorizer turns the complex products below into vfmaddsub (fused) with -mfma even under
+ * fp-contract=off, so this file also switches that vectorizer off (tests/test_platforms_sources.py). */
 #if defined(__clang__)
 #pragma STDC FP_CONTRACT OFF
 #elif defined(__GNUC__)
 #pragma GCC optimize("fp-contract=off")
+#pragma GCC optimize("no-tree-slp-vectorize")
 #elif defined(_MSC_VER)
 #pragma fp_contract(off)
 #endif
+#include "robot_internal.h"
 
 #include <complex.h>
 #include <math.h>

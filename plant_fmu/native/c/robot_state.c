@@ -7,8 +7,7 @@
  * singularity margin is the pair of event indicators z = (gamma - (low + margin), (high - margin) -
  * gamma): the run ends where a co-simulation step is discarded, with the same message. */
 #define ROBOT_MODEL_DATA   /* robot_data.h: also Python's error texts */
-#include "robot_internal.h"
-
+/* no FMA contraction, whatever the flags (before the includes: the headers' inline code too) */
 #if defined(__clang__)
 #pragma STDC FP_CONTRACT OFF
 #elif defined(__GNUC__)
@@ -16,6 +15,7 @@
 #elif defined(_MSC_VER)
 #pragma fp_contract(off)
 #endif
+#include "robot_internal.h"
 
 #include <math.h>
 
