@@ -150,7 +150,7 @@ def _native_description(xml_bytes: bytes, guid: str, c_files: list[str], model_e
         cosim.remove(old)
     elements = [cosim]
     if model_exchange:  # FMI 2.0 order: ModelExchange before CoSimulation; exact directional derivatives
-        attributes = {k: cosim.get(k) for k in _SHARED_CAPABILITIES if cosim.get(k) is not None}
+        attributes = {k: str(cosim.get(k)) for k in _SHARED_CAPABILITIES if cosim.get(k) is not None}
         me = ElementTree.Element("ModelExchange", {**attributes, "providesDirectionalDerivative": "true"})
         root.insert(list(root).index(cosim), me)
         elements.insert(0, me)

@@ -176,6 +176,7 @@ def _step_rule(slave, method, current_time, step_size, *args):
                   status=Fmi2Status.discard)
         slave.last_step_discarded = True
         return False
+    refusal: str | None
     if slave.fmi_state != step_rules.STEP_COMPLETE:
         refusal = step_rules.state_refusal(slave.fmi_state)
     else:

@@ -27,6 +27,20 @@ _MAX_MODEL_NUMBERS = 1 << 16
 class FmuStateSupport:
     """fmi2Get/SetFMUstate and (de)serialization in the native flavour's byte format."""
 
+    # what the slave class this is mixed into (EyecosimSlave, an Fmi2Slave) provides
+    vars: dict
+    modelName: str
+    instance_name: str
+    fmi_state: int
+    last_step_discarded: bool
+    fmi_start_time: float
+    fmi_next_time: float
+    fmi_last_step: float
+    initialization_failure: str | None
+
+    def report_error(self, message: str) -> None:  # pragma: no cover - EyecosimSlave's own replaces it
+        raise NotImplementedError
+
     def state_layout(self) -> str:  # pragma: no cover - every slave overrides it
         raise NotImplementedError
 
@@ -61,8 +75,9 @@ class FmuStateSupport:
             if not isinstance(state, (bytes, bytearray)):
                 raise FmuStateError(f"the state is a {type(state).__name__}; expected the bytes of "
                                     f"fmi2GetFMUstate or fmi2DeSerializeFMUstate")
-            loaded = decode(state, self.modelName, self.table_guid(), self.state_layout(),
-                            tuple(len(g) for g in groups), _MAX_MODEL_NUMBERS)
+            counts = (len(groups[0]), len(groups[1]), len(groups[2]), len(groups[3]))
+            loaded = decode(bytes(state), self.modelName, self.table_guid(), self.state_layout(), counts,
+                            _MAX_MODEL_NUMBERS)
         except FmuStateError as exc:
             self.report_error(f"FMU '{self.modelName}' instance '{self.instance_name}': fmi2SetFMUstate: {exc}")
             raise
