@@ -11,6 +11,7 @@ a temporary sibling folder that replaces the old one only when everything succee
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import shutil
@@ -23,22 +24,22 @@ from typing import Any, Callable
 
 import numpy as np
 
-
 from .dk import DKResult, dk_iteration, scaled_plant
 from .hinf import DigitalController, MixedSensitivityDesign, augmented_plant, design_hinf, digital_controller
 from .loops import StateSpaceData, step_metrics
-from .names import CONTROLLER_NAMES, PRESETS
 from .mu import analyse_controller
+from .names import CONTROLLER_NAMES, PRESETS
 from .printed import PAPER_CLAIMS, PrintedAnalysis, analyse_printed
 from .problem import DesignProblem, SynthesisError
 from .reduction import fast_modes, hankel_singular_values, modal_realization, residualize_fast_modes
 from .runtime.spec import PID_GAINS
 from .sampled import DESIGN_SAMPLE_TIME, nyquist_frequency, sampled_peak_terms, sampled_rp_mu
+from .spec_fields import METHODS, spec_design
 from .tuning import best_tuned_reduction, tuning_peak
 from .weights import effort_weight, performance_weight
 
 __all__ = ["PRESETS", "CONTROLLER_NAMES", "PAPER_REFERENCE", "DesignSettings", "ChannelDesign", "design_channel",
-           "PresetDesign", "run_design", "run_designs", "single_threaded_blas", "write_design"]
+           "PresetDesign", "assemble_design", "with_pid", "run_design", "run_designs", "single_threaded_blas", "write_design"]
 
 
 #: The paper's numbers, only to compare with (Sec. V): gamma_opt, the D-K history ends, orders.
@@ -60,6 +61,8 @@ class DesignSettings:
     sampled_tune_evaluations: int = 2000
     #: the sample time [s] of the loop the controllers run in: no shipped mode above pi/sample_time
     sample_time: float = DESIGN_SAMPLE_TIME
+    #: False: no PID (`with_pid` adds it later; the alpha ladder's rungs skip it)
+    pid: bool = True
 
 
 @dataclass
@@ -182,7 +185,7 @@ def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDe
 
     reduced, reduced_from, untuned_peak, hsv = _timed(times, "reduction", reduce)
     printed = _timed(times, "printed", lambda: analyse_printed(channel))
-    pid, pid_rule = _timed(times, "pid", lambda: _pid(channel, reduced))
+    pid, pid_rule = _timed(times, "pid", lambda: _pid(channel, reduced)) if settings.pid else (None, {})
     return ChannelDesign(
         name=channel.name,
         hinf=hinf,
@@ -199,6 +202,15 @@ def design_channel(channel, settings: DesignSettings | None = None) -> ChannelDe
         hsv=hsv,
         times=times,
     )
+
+
+def with_pid(channel, design: ChannelDesign) -> ChannelDesign:
+    """``design`` with its PID (designed for ``channel`` against its MuReduced), if it has none."""
+    if design.pid is not None:
+        return design
+    times = dict(design.times)
+    pid, rule = _timed(times, "pid", lambda: _pid(channel, design.mu_reduced))
+    return dataclasses.replace(design, pid=pid, pid_rule=rule, times=times)
 
 
 def _controllers(design: ChannelDesign) -> dict[str, Any]:
@@ -313,49 +325,6 @@ def _digital_summary(digital: DigitalController) -> dict[str, Any]:
             "order": int(digital.K.order)}
 
 
-#: How every shipped controller is meant to be discretized (and is, by the controller FMUs' runtime):
-#: the design's sampled-loop numbers are computed for exactly this (docs/design.md, "Which discretization").
-DISCRETIZATION = "zoh"
-
-
-def _spec_design(name: str, channel, design: ChannelDesign) -> dict[str, Any]:
-    base = {"a": channel.a_mu, "alpha": channel.alpha, "W": _tf_json(channel.W), "G": _tf_json(channel.G),
-            "discretization": DISCRETIZATION}
-    if name == "Hinf":
-        return {**base, "a": channel.a_hinf, "gamma": _round(design.hinf.gamma), "wt_peak": _round(design.hinf.wt_peak),
-                "gamma_shipped": _round(design.hinf_digital.gamma)}
-    if name == "MuFull":
-        return {**base, "mu_history": [_round(v) for v in design.dk.history], "order": int(design.mu_full.order),
-                "gamma_above_optimum": _round(design.mu_full_digital.ladder_step)}
-    if name == "MuReduced":
-        return {**base, "order": int(design.mu_reduced.order), "order_full": int(design.mu_full.order),
-                "reduced_from": design.reduced_from}
-    if name == "MuPaper":
-        return {**base, "equation": "Eq. 15" if channel.name == "phi" else "Eq. 16"}
-    return {**base, **{k: _round(getattr(design.pid.gains, k)) for k in PID_GAINS}}
-
-
-def _tf_json(sys) -> dict[str, list[float]]:
-    import control
-
-    tf = control.tf(sys)
-    return {"num": [float(v) for v in np.atleast_1d(tf.num[0][0])],
-            "den": [float(v) for v in np.atleast_1d(tf.den[0][0])]}
-
-
-METHODS = {
-    "Hinf": "H-infinity mixed sensitivity (Eq. 7), gamma bisection over sb10fd; shipped at the smallest gamma "
-            "just above the optimum whose controller has every mode below pi/h",
-    "MuFull": "mu-synthesis by D-K iteration (full order), last K step just above its optimal gamma so that "
-              "every mode is below pi/h",
-    "MuReduced": "mu-synthesis D-K, balanced reduction to order 4, order-4 parameters tuned for the larger of "
-                 "the continuous and the 1 kHz sampled-loop (exact ZOH) peak RP mu, poles and zeros below pi/h",
-    "MuPaper": "the paper's printed reduced mu controllers (Eq. 15-16)",
-    "PID": "PID tuned for step IAE within the reduced mu controller's Ms and effort budget and ||WT|| <= 1 "
-           "(controller_fmu.pid_tuning)",
-}
-
-
 @dataclass
 class PresetDesign:
     """The computed (not yet written) design of a preset: problem, channel designs, summaries, times."""
@@ -367,6 +336,8 @@ class PresetDesign:
     stage_times: dict  # stage -> seconds
     started: float  # perf_counter at the start (for the total time)
     sample_time: float = DESIGN_SAMPLE_TIME  # [s], stated in every spec
+    #: how alpha was chosen (`orchestrator.study.alpha`, `eyecosim design --tune-alpha`); in summary.json if set
+    alpha_tuning: dict | None = None
 
 
 @contextlib.contextmanager
@@ -399,8 +370,8 @@ def run_designs(problems, settings: DesignSettings | None = None, *,
     """`run_design` of every problem (one per preset), in parallel processes (at most ``jobs``; default
     one per problem, up to the core count); same results as one after the other (each design is
     deterministic and single-threaded). A failure raises the first failing preset's error."""
-    from concurrent.futures import ProcessPoolExecutor
     import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
 
     problems = tuple(problems)
     jobs = max(1, min(len(problems), jobs or os.cpu_count() or 1))
@@ -420,10 +391,18 @@ def _run_design(problem: DesignProblem, settings: DesignSettings | None, problem
         designs[channel.name] = design_channel(channel, settings)
         for stage, seconds in designs[channel.name].times.items():
             stage_times[f"{channel.name}.{stage}"] = seconds
-    h = (settings or DesignSettings()).sample_time
+    return assemble_design(problem, designs, stage_times, started, (settings or DesignSettings()).sample_time)
+
+
+def assemble_design(problem: DesignProblem, designs: dict, stage_times: dict, started: float,
+                    sample_time: float = DESIGN_SAMPLE_TIME, alpha_tuning: dict | None = None) -> PresetDesign:
+    """The `PresetDesign` of channel designs already made (``designs``: name -> `ChannelDesign`, each
+    designed for the channel of ``problem`` with the same name, its alpha included): the summaries
+    computed here ("analysis" stage)."""
     summaries = _timed(stage_times, "analysis", lambda: {
-        ch.name: _channel_summary(ch, designs[ch.name], h) for ch in problem.channels})
-    return PresetDesign(problem.preset, problem, designs, summaries, stage_times, started, h)
+        ch.name: _channel_summary(ch, designs[ch.name], sample_time) for ch in problem.channels})
+    return PresetDesign(problem.preset, problem, designs, summaries, stage_times, started, sample_time,
+                        alpha_tuning)
 
 
 def write_design(result: PresetDesign, out_dir: str | os.PathLike[str] = "designs") -> dict[str, Any]:
@@ -449,7 +428,7 @@ def write_design(result: PresetDesign, out_dir: str | os.PathLike[str] = "design
                 channels = {ch.name: per_channel[ch.name][name].to_control() for ch in problem.channels}
                 kind = "lti"
             spec.write_spec(staging / f"{name}.json", name, kind, channels, METHODS[name], preset,
-                            {ch.name: _spec_design(name, ch, designs[ch.name]) for ch in problem.channels},
+                            {ch.name: spec_design(name, ch, designs[ch.name]) for ch in problem.channels},
                             created=created, sample_time=result.sample_time)
         stage_times["write"] = time.perf_counter() - write_start
         stage_times["total"] = time.perf_counter() - result.started
@@ -461,6 +440,7 @@ def write_design(result: PresetDesign, out_dir: str | os.PathLike[str] = "design
             "source": _jsonable(problem.source),
             "channels": result.summaries,
             "controllers": [n for n in CONTROLLER_NAMES if (staging / f"{n}.json").exists()],
+            **({"alpha_tuning": _jsonable(result.alpha_tuning)} if result.alpha_tuning else {}),
             "created": {"utc": created,
                         "stage_seconds": {k: round(v, 4) for k, v in sorted(stage_times.items())}},
         }

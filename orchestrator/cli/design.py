@@ -17,6 +17,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=str(designs_dir()), metavar="DIR",
                         help="root folder; specs go to DIR/<preset>/ (default: $EYECOSIM_DESIGNS_DIR, else ./designs, "
                              "else the checkout's designs/, where `eyecosim build` reads them; now %(default)s)")
+    parser.add_argument("--tune-alpha", action="store_true",
+                        help="choose the control weight alpha per channel by co-simulating the 16 robots under "
+                             "the smallest command limit of scenarios/paper.toml with its step: the smallest RP mu "
+                             "on the alpha ladder whose MuReduced command stays within the limit (needs the plant "
+                             "FMU: eyecosim build)")
+    parser.add_argument("--alpha-factors", type=_factors, default=None, metavar="F,F,...",
+                        help="the alpha ladder as multiples of the preset's alpha (default 1,1.5,2,2.5)")
+    parser.add_argument("--max-clipped", type=float, default=0.0, metavar="SHARE",
+                        help="with --tune-alpha: admit a rung whose largest share of clipped samples is at most "
+                             "SHARE (default 0: the command stays within the limit)")
+
+
+def _factors(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers; got {text!r}") from None
 
 
 def format_table(summary: dict) -> str:
@@ -47,16 +64,20 @@ def run(args: argparse.Namespace) -> int:
     """Design the preset and print its table; returns the exit code (1 on a synthesis error)."""
     import sys
 
-    from orchestrator.results.output_folder import OutputFolder, OutputFolderError
-
     from controller_fmu.problem import SynthesisError
-    from orchestrator.study.presets import design_preset
+    from orchestrator.results.output_folder import OutputFolder, OutputFolderError
+    from orchestrator.study.alpha import ladder_table
+    from orchestrator.study.presets import design_preset, tune_alpha_preset
 
     try:
         # --out checked and DIR/<preset> locked before the design starts; the design swaps in the
         # finished folder itself (controller_fmu.design.write_design)
         with OutputFolder(Path(args.out) / args.preset, "design", names=("*.json",)):
-            summary = design_preset(args.preset, args.out)
+            if args.tune_alpha:
+                summary = tune_alpha_preset(args.preset, args.out, factors=args.alpha_factors,
+                                            max_clipped=args.max_clipped)
+            else:
+                summary = design_preset(args.preset, args.out)
     except OutputFolderError as exc:
         print(f"eyecosim design: {exc}", file=sys.stderr)
         return 1
@@ -64,5 +85,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"eyecosim design: {exc}", file=sys.stderr)
         return 1
     print(format_table(summary))
+    if "alpha_tuning" in summary:
+        print(ladder_table(summary["alpha_tuning"]))
     print(f"wrote {args.out}/{args.preset}/ ({', '.join(summary['controllers'])}, summary.json)")
     return 0

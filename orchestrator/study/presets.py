@@ -23,7 +23,7 @@ from fmibuild.paths import fmu_dir
 
 from .identified import identified_problem, identify_robot
 
-__all__ = ["PRESETS", "load_problem", "run_design", "run_designs", "design_preset"]
+__all__ = ["PRESETS", "load_problem", "run_design", "run_designs", "design_preset", "tune_alpha_preset"]
 
 
 @functools.lru_cache(maxsize=4)
@@ -82,3 +82,17 @@ def design_preset(preset: str, out_dir: str | os.PathLike[str] = "designs",
                   plant_fmu: str | os.PathLike[str] | None = None) -> dict[str, Any]:
     """Design every controller of ``preset`` and write ``out_dir/<preset>/``; returns the summary."""
     return write_design(run_design(preset, settings, plant_fmu=plant_fmu), out_dir)
+
+
+def tune_alpha_preset(preset: str, out_dir: str | os.PathLike[str] = "designs", *, factors=None,
+                      max_clipped: float = 0.0, settings: DesignSettings | None = None,
+                      plant_fmu: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+    """Design ``preset`` with alpha per channel chosen by co-simulating the 16 robots
+    (`orchestrator.study.alpha.tune_alpha`) and write ``out_dir/<preset>/``; returns the summary."""
+    from .alpha import DEFAULT_FACTORS, tune_alpha
+
+    started = time.perf_counter()
+    problem = load_problem(preset, plant_fmu)
+    return write_design(tune_alpha(problem, factors=DEFAULT_FACTORS if factors is None else factors,
+                                   max_clipped=max_clipped, settings=settings, plant_fmu=_plant_fmu_path(plant_fmu),
+                                   problem_seconds=time.perf_counter() - started), out_dir)
