@@ -33,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--large-step-scenario", default=str(LARGE_STEP_SCENARIO), metavar="TOML",
                         help="the study from rest with the largest steps the workspace allows, run with the first "
                              "preset's controllers (default: scenarios/paper_large_step.toml)")
+    parser.add_argument("--tune-alpha", action="store_true",
+                        help="design each preset with alpha chosen per channel by co-simulating the 16 robots "
+                             "under the command limit (as eyecosim design --tune-alpha); the ladder goes in the report")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         index = reproduce(Path(args.out), presets=tuple(args.presets), jobs=args.jobs, scenario=Path(args.scenario),
                           settled_scenario=Path(args.settled_scenario),
-                          large_step_scenario=Path(args.large_step_scenario))
+                          large_step_scenario=Path(args.large_step_scenario), tune_alpha=args.tune_alpha)
     except ReproduceError as exc:
         print(f"eyecosim reproduce: {exc}", file=sys.stderr)
         return 1

@@ -43,7 +43,7 @@ from controller_fmu.design import (
 )
 from controller_fmu.problem import DesignProblem, SynthesisError
 
-__all__ = ["DEFAULT_FACTORS", "SCENARIO", "tune_alpha", "ladder_table"]
+__all__ = ["DEFAULT_FACTORS", "SCENARIO", "tune_alpha", "ladder_table", "scenario_steps", "alpha_note"]
 
 #: The rungs, as multiples of the preset's alpha (the paper's 0.018 / 0.02): the first is the paper's
 #: own. The first command of a step is D * step and D comes down roughly as 1 / alpha (near pi/h the RP
@@ -260,3 +260,41 @@ def ladder_table(tuning: dict) -> str:
         if ch["note"]:
             lines.append(f"    note: {ch['note']}")
     return "\n".join(lines)
+
+
+def scenario_steps(path) -> dict[str, float]:
+    """The step amplitude [rad] of each channel in the scenario file ``path`` (its step references)."""
+    from orchestrator.scenario import expand_runs, load_scenario
+
+    runs = [r for r in expand_runs(load_scenario(path, check_files=False))
+            if r.labels.get("reference") in _CHANNEL_OF_REFERENCE]
+    return _steps(runs)
+
+
+def alpha_note(preset: str, summary: dict) -> str:
+    """The report's paragraph on alpha: the ladder when the design tuned it, else which alpha and why."""
+    tuning = summary.get("alpha_tuning")
+    channels = summary["channels"]
+    if not tuning:
+        used = ", ".join(f"{name} {ch['mu']['alpha']:g}" for name, ch in channels.items())
+        first = ", ".join(f"{name} {ch['sampled_peak'].get('MuReduced', {}).get('first_command_per_rad', float('nan')) * 0.1:.3g} rad"
+                          for name, ch in channels.items())
+        return (f"Control weight α ({preset} preset): {used} — the paper's values (Sec. III), kept so that the "
+                f"design is the paper's problem (and the identified preset's the same weights on our models). "
+                f"With them MuReduced's first command of the study's 0.1 rad step is {first}, beyond the ±1.5 rad "
+                f"limit for that first sample: `eyecosim design --tune-alpha` (or `eyecosim reproduce "
+                f"--tune-alpha`, which puts its ladder here) chooses α per channel by co-simulating the 16 robots "
+                f"under the limit (docs/design.md).")
+    parts = []
+    for name, ch in tuning["channels"].items():
+        rungs = "; ".join(
+            f"α {r['alpha']:.4g}: RP μ {r['rp_mu_continuous']:.4f} (1 kHz {r['rp_mu_sampled']:.4f}), peak |u| "
+            f"{r['peak_u']:.3f} rad, u(0+) {r['u0']:.3f} rad, clipped {100 * r['clipped_fraction']:.2f} %"
+            + (" ← chosen" if i == ch["chosen"] else "") for i, r in enumerate(ch["ladder"]))
+        parts.append(f"{name}: {rungs}" + (f" ({ch['note']})" if ch["note"] else ""))
+    rule = ("the command within the limit" if tuning["max_clipped"] <= 0
+            else f"at most {100 * tuning['max_clipped']:g} % of the samples clipped")
+    return (f"Control weight α ({preset} preset) chosen by co-simulation (`--tune-alpha`): per channel the "
+            f"smallest RP μ (largest robust-performance margin) on the ladder whose {tuning['controller']} keeps "
+            f"{rule} on the {tuning['robots']} robots ({tuning['scenario']}, steps {tuning['step']} rad, limit "
+            f"±{tuning['limit']:g} rad, 1 kHz); RP μ for that rung's own α. " + " | ".join(parts) + ".")

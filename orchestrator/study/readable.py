@@ -89,8 +89,10 @@ def _effort(system, h: float) -> tuple[float, float]:
             float(K.D[0, 0]))
 
 
-def controller_notes(designs: Path, preset: str, summary: Mapping) -> list[str]:
-    """One paragraph per shipped controller of ``preset`` and one for its models and weights."""
+def controller_notes(designs: Path, preset: str, summary: Mapping,
+                     large_steps: Mapping[str, float] | None = None) -> list[str]:
+    """One paragraph per shipped controller of ``preset`` and one for its models and weights;
+    ``large_steps`` (channel -> step [rad], the large-step study's) adds u(0+) of that step too."""
     h = float(summary.get("sample_time", 1e-3))
     out = []
     specs = {}
@@ -105,6 +107,9 @@ def controller_notes(designs: Path, preset: str, summary: Mapping) -> list[str]:
             hf, d = _effort(system, h)
             text = f"{SYMBOL[channel]}: K(s) = {zpk_text(system)}; |K_d(e^{{jπ}})| {sig4(hf)}, u(0+) of a " \
                    f"{STUDY_STEP:g} rad step {sig4(d * STUDY_STEP)} rad (D = {sig4(d)} rad/rad)"
+            if large_steps and channel in large_steps:
+                step = abs(float(large_steps[channel]))
+                text += f", of the largest step ({step:g} rad) {sig4(d * step)} rad"
             if "alpha" in design:
                 text += f", α = {sig4(design['alpha'])}"
             if spec["kind"] == "pid":

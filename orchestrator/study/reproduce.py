@@ -92,14 +92,20 @@ def _build_plant(fmu_dir: Path) -> dict[str, Path]:
             "Saturation": build_default_flavour(build_saturation_fmu, build_native_saturation_fmu, fmu_dir)}
 
 
-def _start_designs(presets, plant_fmu: Path):
+def _start_designs(presets, plant_fmu: Path, tune_alpha: bool = False):
     """The presets' designs, started in the background (`presets.run_designs`: one process per preset
-    up to the cores) so that Fig. 3 and the gravity sags are computed meanwhile; a future."""
-    from .presets import run_designs
+    up to the cores; with ``tune_alpha`` each preset's alpha chosen by co-simulation, `alpha.tune_alpha`,
+    one preset after the other) so that Fig. 3 and the gravity sags are computed meanwhile; a future."""
+    from .presets import load_problem, run_designs
+
+    def tuned():
+        from .alpha import tune_alpha as tune
+
+        return {p: tune(load_problem(p, plant_fmu), plant_fmu=plant_fmu) for p in presets}
 
     pool = ThreadPoolExecutor(1, thread_name_prefix="designs")
     try:
-        return pool.submit(run_designs, presets, plant_fmu=plant_fmu)
+        return pool.submit(tuned) if tune_alpha else pool.submit(run_designs, presets, plant_fmu=plant_fmu)
     finally:
         pool.shutdown(wait=False)
 
@@ -163,8 +169,9 @@ def _sweep(scenario: Path, fmu_dir: Path, out: Path, jobs: int | None):
 
 def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: Path = PAPER_SCENARIO,
               settled_scenario: Path | None = SETTLED_SCENARIO,
-              large_step_scenario: Path | None = LARGE_STEP_SCENARIO, stream=None) -> Path:
-    """Run the whole chain into ``out``; returns the report's index.html.
+              large_step_scenario: Path | None = LARGE_STEP_SCENARIO, stream=None, tune_alpha: bool = False) -> Path:
+    """Run the whole chain into ``out``; returns the report's index.html (``tune_alpha``: each preset's
+    alpha chosen by co-simulation, `orchestrator.study.alpha`, its ladder in the report).
 
     ``out`` is checked and locked before any work starts; everything is written into a staging
     folder beside it that replaces it in one rename at the end (`orchestrator.results.output_folder`), so a
@@ -176,7 +183,7 @@ def reproduce(out: Path, *, presets=PRESETS, jobs: int | None = None, scenario: 
         with OutputFolder(out, "reproduce", REPRODUCE_OUTPUTS) as folder:
             index = _reproduce_into(folder.stage, presets=presets, jobs=jobs, scenario=scenario,
                                     settled_scenario=settled_scenario, large_step_scenario=large_step_scenario,
-                                    stream=stream)
+                                    stream=stream, tune_alpha=tune_alpha)
             _write_manifest(folder.stage, presets, started)
             relative = index.relative_to(folder.stage)
             folder.commit()
@@ -258,7 +265,10 @@ def _design_stage(rep: _Report, preset: str, design, shared: dict[str, Path]):
     from .noise import noise_claims, noise_table
     from .readable import controller_notes
 
-    rep.details += controller_notes(rep.designs, preset, summary)
+    from .alpha import alpha_note, scenario_steps
+
+    rep.details += controller_notes(rep.designs, preset, summary, scenario_steps(LARGE_STEP_SCENARIO))
+    rep.details.append(alpha_note(preset, summary))
     table = rep.stages.run(f"sensor noise through the 1 kHz loop ({preset})",
                            lambda: noise_table(design.problem, rep.designs, preset))
     rep.claims += noise_claims(preset, table, source)
@@ -356,13 +366,13 @@ def _large_step_stage(rep: _Report, preset: str, summary, fmus: Path, scenario: 
 
 
 def _reproduce_into(out: Path, *, presets, jobs, scenario, settled_scenario, stream,
-                    large_step_scenario=None) -> Path:
+                    large_step_scenario=None, tune_alpha: bool = False) -> Path:
     """The whole chain into the (staging) folder ``out``; returns the report's index.html."""
     from .report import write_report
 
     rep = _Report(out, stream)
     shared = rep.stages.run("build robot and saturation FMUs", lambda: _build_plant(rep.fmu_dir))
-    started = _start_designs(presets, shared["DiamondRobot"])
+    started = _start_designs(presets, shared["DiamondRobot"], tune_alpha)
     _robot_notes(rep, shared)
     designed = rep.stages.run(f"design ({', '.join(presets)}; in parallel, the time after the robot notes)",
                               lambda: _design(started, rep.designs))
