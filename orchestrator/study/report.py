@@ -62,6 +62,41 @@ SECTIONS: tuple[tuple[str, str, tuple[str, ...]], ...] = (
 )
 
 
+#: Which section each of the paper's figures supports (the figure is drawn after that section's claims).
+FIGURE_SECTIONS: Mapping[str, str] = {
+    "Fig. 3": "uncertainty", "Fig. 4": "uncertainty", "Fig. 6": "hinf-design", "Fig. 7": "hinf-design",
+    "Fig. 8": "hinf-design", "Fig. 10": "mu-design", "Fig. 12": "mu-design", "Fig. 13": "mu-design",
+    "Fig. 9": "step-responses", "Fig. 11": "step-responses", "Fig. 14": "pid",
+}
+
+
+def figure_section(fig: Figure) -> str | None:
+    """The anchor of the section whose claims ``fig`` supports (None: the closing "Figures" list).
+    Figs. 9 and 11 of the from-rest and large-step studies go to those studies' sections."""
+    number = fig.paper_figure.split(",")[0].strip()
+    section = FIGURE_SECTIONS.get(number)
+    if section == "step-responses":
+        if "_settled" in fig.stem:
+            return "from-rest"
+        if "_large_step" in fig.stem:
+            return "large-steps"
+    return section
+
+
+def _placed(groups, figures) -> tuple[dict[str, list[Figure]], list[Figure]]:
+    """The figures per section shown in ``groups``, and the rest (for the closing list)."""
+    present = {anchor for anchor, _, _ in groups}
+    placed: dict[str, list[Figure]] = {}
+    rest = []
+    for fig in figures:
+        section = figure_section(fig)
+        if section in present:
+            placed.setdefault(section, []).append(fig)
+        else:
+            rest.append(fig)
+    return placed, rest
+
+
 #: The headline table's rows (paper preset): (claim kind, controller prefix of the row or "").
 HEADLINE: tuple[tuple[str, str], ...] = (
     ("hinf_gamma", ""), ("mu_history", ""), ("mu_reduced_rp", ""), ("rp_sampled", ""), ("printed_rp", ""),
@@ -175,8 +210,10 @@ def _markdown(title, summary, groups, notes, details, figures, toc, headline=())
     if headline:
         md += ['<a id="headline"></a>', "", "## Headline numbers: the paper's and ours", "", _headline_md(headline), ""]
     md += ["## Contents", ""] + [f"- [{t}](#{a})" for a, t in toc] + [""]
+    placed, figures = _placed(groups, figures)
     for anchor, heading, rows in groups:
         md += [f'<a id="{anchor}"></a>', "", f"## {heading}", "", _markdown_table(rows, notes), ""]
+        md += [line for fig in placed.get(anchor, ()) for line in _figure_md(fig)]
     if notes:
         md += ['<a id="shared-notes"></a>', "", "## Notes shared by several claims", ""]
         md += [line for note, number in notes.items() for line in (f'<a id="note-{number}"></a>[{number}] {note}', "")]
@@ -185,9 +222,19 @@ def _markdown(title, summary, groups, notes, details, figures, toc, headline=())
     if figures:
         md += ['<a id="figures"></a>', "", "## Figures", ""]
     for fig in figures:
-        md += [f"### {fig.title} ({fig.paper_figure})", "", f"![{fig.title}]({fig.stem}.png)", "",
-               f"[PDF]({fig.stem}.pdf)", ""]
+        md += _figure_md(fig)
     return "\n".join(md) + "\n"
+
+
+def _figure_md(fig: Figure) -> list[str]:
+    return [f"### {fig.title} ({fig.paper_figure})", "", f"![{fig.title}]({fig.stem}.png)", "",
+            f"[PDF]({fig.stem}.pdf)", ""]
+
+
+def _figure_html(fig: Figure) -> str:
+    return (f"<figure id='{_anchor(fig.stem)}'><img src='{fig.stem}.png' alt='{html.escape(fig.title)}'>"
+            f"<figcaption>{html.escape(fig.title)} ({html.escape(fig.paper_figure)}) — "
+            f"<a href='{fig.stem}.pdf'>PDF</a></figcaption></figure>")
 
 
 def _html(title, summary, groups, notes, details, figures, toc, headline=()) -> str:
@@ -196,8 +243,10 @@ def _html(title, summary, groups, notes, details, figures, toc, headline=()) -> 
         body += ["<h2 id='headline'>Headline numbers: the paper's and ours</h2>", _headline_html(headline)]
     body += ["<h2>Contents</h2><ul>" + "".join(f"<li><a href='#{a}'>{html.escape(t)}</a></li>" for a, t in toc)
             + "</ul>"]
+    placed, figures = _placed(groups, figures)
     for anchor, heading, rows in groups:
         body += [f"<h2 id='{anchor}'>{html.escape(heading)}</h2>", _html_table(rows, notes)]
+        body += [_figure_html(fig) for fig in placed.get(anchor, ())]
     if notes:
         body.append("<h2 id='shared-notes'>Notes shared by several claims</h2>")
         body += [f"<p id='note-{n}'>[{n}] {html.escape(note)}</p>" for note, n in notes.items()]
@@ -205,10 +254,7 @@ def _html(title, summary, groups, notes, details, figures, toc, headline=()) -> 
         body += ["<h2 id='notes'>Notes</h2>", *(f"<p>{html.escape(p)}</p>" for p in details)]
     if figures:
         body.append("<h2 id='figures'>Figures</h2>")
-    for fig in figures:
-        body.append(f"<figure id='{_anchor(fig.stem)}'><img src='{fig.stem}.png' alt='{html.escape(fig.title)}'>"
-                    f"<figcaption>{html.escape(fig.title)} ({html.escape(fig.paper_figure)}) — "
-                    f"<a href='{fig.stem}.pdf'>PDF</a></figcaption></figure>")
+    body += [_figure_html(fig) for fig in figures]
     return (f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
             f"<style>{_CSS}</style></head><body>{''.join(body)}</body></html>\n")
 
@@ -235,7 +281,7 @@ def write_report(report_dir: str | Path, claims: Sequence[Claim], figures: Seque
     toc += [(anchor, heading) for anchor, heading, _ in groups]
     toc += [("shared-notes", "Notes shared by several claims")] if notes else []
     toc += [("notes", "Notes")] if details else []
-    toc += [("figures", "Figures")] if figures else []
+    toc += [("figures", "Figures")] if _placed(groups, figures)[1] else []
     parts = (title, summary, groups, notes, details, figures, toc, headline)
     written = []
     for name, text in (("report.md", _markdown(*parts)), ("index.html", _html(*parts)),
