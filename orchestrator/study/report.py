@@ -19,8 +19,8 @@ from typing import Mapping, Sequence
 from orchestrator.results.export import atomic_open
 
 from .claims import STATUS_MEANING, Claim
-from .summary import verdict
 from .paper import AUTHORS, TITLE
+from .summary import verdict
 
 __all__ = ["Figure", "SECTIONS", "write_report"]
 
