@@ -79,3 +79,27 @@ def test_the_command_is_measured_before_the_limit_on_the_robot_fmu(tmp_path):
         assert row["u0"] == d * 0.1
         assert row["peak_u"] >= row["u0"] > limit
         assert 1.0 / n <= row["clipped_fraction"] <= 1.0
+
+
+def _summary(tuning=None):
+    channels = {name: {"mu": {"alpha": a}, "sampled_peak": {"MuReduced": {"first_command_per_rad": d}}}
+                for name, a, d in (("phi", 0.018, 31.0), ("gamma", 0.02, 24.4))}
+    return {"channels": channels, **({"alpha_tuning": tuning} if tuning else {})}
+
+
+def test_the_report_says_which_alpha_and_why_without_a_ladder():
+    text = alpha.alpha_note("paper", _summary())
+    assert "phi 0.018, gamma 0.02" in text and "the paper's values" in text
+    assert "phi 3.1 rad, gamma 2.44 rad" in text and "--tune-alpha" in text
+
+
+def test_the_report_gives_every_rung_of_the_ladder():
+    ladder = [{"factor": f, "alpha": 0.018 * f, "rp_mu_continuous": mu, "rp_mu_sampled": mu, "rp_mu": mu,
+               "peak_u": u, "u0": u, "clipped_fraction": c, "stable": True}
+              for f, mu, u, c in ((1.0, 0.8988, 3.103, 0.0023), (2.5, 0.9573, 1.475, 0.0))]
+    tuning = {"scenario": "paper.toml", "limit": 1.5, "max_clipped": 0.0, "controller": "MuReduced", "robots": 16,
+              "step": {"phi": 0.1}, "channels": {"phi": {"ladder": ladder, "chosen": 1, "alpha": 0.045, "note": ""}}}
+    text = alpha.alpha_note("paper", _summary(tuning))
+    assert "α 0.018: RP μ 0.8988 (1 kHz 0.8988), peak |u| 3.103 rad" in text
+    assert "α 0.045: RP μ 0.9573 (1 kHz 0.9573), peak |u| 1.475 rad, u(0+) 1.475 rad, clipped 0.00 % ← chosen" in text
+    assert "the command within the limit on the 16 robots" in text
