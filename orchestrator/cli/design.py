@@ -73,9 +73,9 @@ def run(args: argparse.Namespace) -> int:
         # --out checked and DIR/<preset> locked before the design starts; the design swaps in the
         # finished folder itself (controller_fmu.design.write_design)
         with OutputFolder(Path(args.out) / args.preset, "design", names=("*.json",)):
-            if args.tune_alpha:
-                summary = tune_alpha_preset(args.preset, args.out, factors=args.alpha_factors,
-                                            max_clipped=args.max_clipped)
+            if getattr(args, "tune_alpha", False):  # a Namespace built by hand may lack the options
+                summary = tune_alpha_preset(args.preset, args.out, factors=getattr(args, "alpha_factors", None),
+                                            max_clipped=getattr(args, "max_clipped", 0.0))
             else:
                 summary = design_preset(args.preset, args.out)
     except OutputFolderError as exc:
