@@ -146,7 +146,8 @@ def paper_problem(perturbed: Mapping[str, Sequence] | Sequence | None = None) ->
     source = {
         "nominal": "paper Eq. 3 (G1, G2)",
         "uncertainty_weight": "paper Eq. 6 (W1, W2)",
-        "alpha": "paper Sec. III (0.018, 0.02)",
+        "alpha": "paper Sec. III (0.018, 0.02), kept: the paper's design problem, whose numbers are stated at it "
+                 "(eyecosim design --tune-alpha chooses alpha by co-simulation instead)",
         "a": "paper Sec. III (1, H-infinity) and Sec. IV (0.75, mu)",
         "perturbed": origin,
     }

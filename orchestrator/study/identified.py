@@ -418,6 +418,8 @@ def identified_problem(result: IdentificationResult | None = None, alpha=(0.018,
                 for ch in result.channels
             },
             "alpha": list(alphas),
+            "alpha_why": "the paper's alpha (Sec. III) unless given: the same effort weights as the paper preset, "
+                         "so that the two presets compare (eyecosim design --tune-alpha chooses it by co-simulation)",
             "a_hinf": list(a_h),
             "a_mu": list(a_m),
         }
