@@ -46,6 +46,7 @@ def format_table(summary: dict) -> str:
         lines.append(f"  H-inf gamma        {ch['hinf']['gamma']:.4f}   (paper {paper['gamma']})   ||WT|| {ch['hinf']['wt_peak']:.3f}")
         lines.append(f"  D-K peak mu        {history}   (paper -> {paper['mu_final']})")
         lines.append(f"  orders             full {ch['mu']['order_full']} (paper {paper['order_full']}), reduced {ch['mu']['order_reduced']}")
+        lines.append(f"  alpha (W_u)        {ch['mu']['alpha']:.4g}")
         lines.append("  RP peak mu (a=%.2f) " % ch["mu"]["a"] + "  ".join(
             f"{k} {v:.3f}{'' if ch['stable_with_all_models'][k] else ' (unstable!)'}" for k, v in ch["rp_peak_mu"].items()))
         if "rp_peak_mu_sampled" in ch:
