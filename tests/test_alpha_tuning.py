@@ -89,8 +89,8 @@ def _summary(tuning=None):
 
 def test_the_report_says_which_alpha_and_why_without_a_ladder():
     text = alpha.alpha_note("paper", _summary())
-    assert "phi 0.018, gamma 0.02" in text and "the paper's values" in text
-    assert "phi 3.1 rad, gamma 2.44 rad" in text and "--tune-alpha" in text
+    assert "φ 0.018, γ 0.02" in text and "the paper's values" in text
+    assert "φ 3.1 rad, γ 2.44 rad" in text and "--tune-alpha" in text
 
 
 def test_the_report_gives_every_rung_of_the_ladder():

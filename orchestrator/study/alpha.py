@@ -247,9 +247,10 @@ def _steps(runs) -> dict[str, float]:
 
 def ladder_table(tuning: dict) -> str:
     """The ladder as text: per channel and rung alpha, RP mu (continuous, 1 kHz), peak |u|, u(0+), clipped share."""
+    steps = ", ".join(f"{name} {step:g} rad" for name, step in _ordered(tuning["step"]))
     lines = [f"alpha ladder ({tuning['controller']} on {tuning['robots']} robots, {tuning['scenario']}, "
-             f"limit +-{tuning['limit']:g} rad, step {tuning['step']}):"]
-    for name, ch in tuning["channels"].items():
+             f"limit +-{tuning['limit']:g} rad, step {steps}):"]
+    for name, ch in _ordered(tuning["channels"]):
         lines.append(f"  channel {name}:")
         for i, rung in enumerate(ch["ladder"]):
             mark = "  <- chosen" if i == ch["chosen"] else ""
@@ -273,12 +274,13 @@ def scenario_steps(path) -> dict[str, float]:
 
 def alpha_note(preset: str, summary: dict) -> str:
     """The report's paragraph on alpha: the ladder when the design tuned it, else which alpha and why."""
+    from .claims import SYMBOL
+
     tuning = summary.get("alpha_tuning")
-    channels = summary["channels"]
+    channels = _ordered(summary["channels"])
     if not tuning:
-        used = ", ".join(f"{name} {ch['mu']['alpha']:g}" for name, ch in channels.items())
-        first = ", ".join(f"{name} {ch['sampled_peak'].get('MuReduced', {}).get('first_command_per_rad', float('nan')) * 0.1:.3g} rad"
-                          for name, ch in channels.items())
+        used = ", ".join(f"{SYMBOL[name]} {ch['mu']['alpha']:g}" for name, ch in channels)
+        first = ", ".join(f"{SYMBOL[name]} {_first_command(ch) * 0.1:.3g} rad" for name, ch in channels)
         return (f"Control weight α ({preset} preset): {used} — the paper's values (Sec. III), kept so that the "
                 f"design is the paper's problem (and the identified preset's the same weights on our models). "
                 f"With them MuReduced's first command of the study's 0.1 rad step is {first}, beyond the ±1.5 rad "
@@ -286,15 +288,27 @@ def alpha_note(preset: str, summary: dict) -> str:
                 f"--tune-alpha`, which puts its ladder here) chooses α per channel by co-simulating the 16 robots "
                 f"under the limit (docs/design.md).")
     parts = []
-    for name, ch in tuning["channels"].items():
+    for name, ch in _ordered(tuning["channels"]):
         rungs = "; ".join(
             f"α {r['alpha']:.4g}: RP μ {r['rp_mu_continuous']:.4f} (1 kHz {r['rp_mu_sampled']:.4f}), peak |u| "
             f"{r['peak_u']:.3f} rad, u(0+) {r['u0']:.3f} rad, clipped {100 * r['clipped_fraction']:.2f} %"
             + (" ← chosen" if i == ch["chosen"] else "") for i, r in enumerate(ch["ladder"]))
-        parts.append(f"{name}: {rungs}" + (f" ({ch['note']})" if ch["note"] else ""))
+        parts.append(f"{SYMBOL[name]}: {rungs}" + (f" ({ch['note']})" if ch["note"] else ""))
     rule = ("the command within the limit" if tuning["max_clipped"] <= 0
             else f"at most {100 * tuning['max_clipped']:g} % of the samples clipped")
     return (f"Control weight α ({preset} preset) chosen by co-simulation (`--tune-alpha`): per channel the "
             f"smallest RP μ (largest robust-performance margin) on the ladder whose {tuning['controller']} keeps "
-            f"{rule} on the {tuning['robots']} robots ({tuning['scenario']}, steps {tuning['step']} rad, limit "
+            f"{rule} on the {tuning['robots']} robots ({tuning['scenario']}, steps "
+            + ", ".join(f"{SYMBOL[n]} {v:g} rad" for n, v in _ordered(tuning["step"])) + ", limit "
             f"±{tuning['limit']:g} rad, 1 kHz); RP μ for that rung's own α. " + " | ".join(parts) + ".")
+
+
+def _ordered(per_channel: dict) -> list[tuple[str, Any]]:
+    """(name, value) in channel order, phi then gamma (summary.json sorts its keys)."""
+    order = ("phi", "gamma")
+    return sorted(per_channel.items(), key=lambda item: order.index(item[0]) if item[0] in order else len(order))
+
+
+def _first_command(channel_summary: dict) -> float:
+    """MuReduced's u(0+) per radian of step (D), from the summary's sampled-peak terms."""
+    return float(channel_summary["sampled_peak"].get("MuReduced", {}).get("first_command_per_rad", float("nan")))
