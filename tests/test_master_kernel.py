@@ -154,13 +154,16 @@ def test_the_kernel_refuses_unusable_arguments_before_any_call():
     rows = ffi.new("double[]", 4 * 3)
     stop, failed = ffi.new("ec_stop *"), ffi.new("int[]", 2)
 
-    def run(instance, n_rows=3, n_steps=2, interval=1):
+    def run(instance, n_rows=3, n_steps=2, interval=1, k_begin=0):
         entries = ffi.new("ec_instance[]", 1)
         entries[0] = instance
-        library.ec_run_sampled(entries, 1, values, 4, 0.0, 0.1, n_steps, interval, rows, rows, n_rows, failed, stop)
+        library.ec_run_sampled(entries, 1, values, 4, 0.0, 0.1, k_begin, n_steps, interval, rows, rows, n_rows,
+                               failed, stop)
         return stop.what, stop.status
 
     assert run({"component": ffi.NULL}) == (7, 3)  # no component / functions
+    assert run({"component": ffi.NULL}, k_begin=3) == (7, 1)  # a first step past the last
+    assert run({"component": ffi.NULL}, k_begin=-1) == (7, 1)
     # never called: each case below is refused before the first FMI call
     fine = {"component": ffi.cast("void *", 1), "set_real": ffi.cast("ec_set_real", 1),
             "get_real": ffi.cast("ec_get_real", 1), "do_step": ffi.cast("ec_do_step", 1)}

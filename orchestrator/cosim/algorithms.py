@@ -37,6 +37,8 @@ class GaussSeidel:
 
     name = "gauss-seidel"
     feedthrough_at_point = False
+    #: a run may stop after any step and go on from a saved state (`steps`, `finish`; cosim.checkpoint)
+    resumable = True
     #: run the steps in C when `orchestrator.cosim.kernel` can (same calls, same numbers); False: in Python
     use_kernel = True
 
@@ -44,19 +46,26 @@ class GaussSeidel:
         pass
 
     def run(self, run: RunState) -> None:
+        self.steps(run, 0, run.n_steps)
+        self.finish(run)
+
+    def finish(self, run: RunState) -> None:
+        """The final exchange: the inputs at t_N (recorded, not stepped)."""
+        for inst in run.instances:
+            run.exchange(inst, run.n_steps)
+        if run.n_steps % run.interval == 0:
+            run.inputs_at(run.n_steps // run.interval)
+
+    def steps(self, run: RunState, k_begin: int, k_end: int) -> None:
+        """Steps k = k_begin … k_end-1 (in C when the kernel can)."""
         run.loop = "Python: the C kernel is switched off for gauss-seidel (use_kernel = False)"
-        if self.use_kernel:
-            if kernel.run_gauss_seidel(run):  # steps k = 0 ... N-1 done in C; the final exchange as below
-                for inst in run.instances:
-                    run.exchange(inst, run.n_steps)
-                if run.n_steps % run.interval == 0:
-                    run.inputs_at(run.n_steps // run.interval)
-                return
+        if self.use_kernel and kernel.run_gauss_seidel(run, k_begin, k_end):
+            return
         instances, flat, act = run.instances, run.flat, run.act
-        t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
+        t0, h, interval = run.t0, run.h, run.interval
         perf, isfinite = _time.perf_counter, math.isfinite
         fmu_time = 0.0
-        for k in range(n_steps):
+        for k in range(k_begin, k_end):
             t = t0 + k * h
             t_next = t0 + (k + 1) * h
             failures: list[FmiFailure] = []
@@ -93,11 +102,6 @@ class GaussSeidel:
                 run.inputs_at(k // interval)
             if (k + 1) % interval == 0:
                 run.outputs_at((k + 1) // interval)
-        # final exchange: the inputs at t_N (recorded, not stepped)
-        for inst in instances:
-            run.exchange(inst, n_steps)
-        if n_steps % interval == 0:
-            run.inputs_at(n_steps // interval)
         run.fmu_time += fmu_time
 
 
@@ -106,6 +110,8 @@ class Jacobi:
 
     name = "jacobi"
     feedthrough_at_point = False
+    #: its inputs for step k+1 are set at the end of step k: no `steps` / `finish` split
+    resumable = False
 
     def after_initialization(self, run: RunState) -> None:
         run.inputs_at(0)
@@ -145,6 +151,8 @@ class Sampled:
 
     name = "sampled"
     feedthrough_at_point = True
+    #: a run may stop after any step and go on from a saved state (`steps`, `finish`; cosim.checkpoint)
+    resumable = True
     #: run the steps in C when `orchestrator.cosim.kernel` can (same calls, same numbers); False: in Python
     use_kernel = True
 
@@ -152,18 +160,25 @@ class Sampled:
         pass
 
     def run(self, run: RunState) -> None:
+        self.steps(run, 0, run.n_steps)
+        self.finish(run)
+
+    def finish(self, run: RunState) -> None:
+        """The values at t_N (recorded, not stepped)."""
+        run.resolve_point(run.n_steps, run.t0 + run.n_steps * run.h)
+        if run.n_steps % run.interval == 0:
+            run.inputs_at(run.n_steps // run.interval)
+
+    def steps(self, run: RunState, k_begin: int, k_end: int) -> None:
+        """Steps k = k_begin … k_end-1 (in C when the kernel can)."""
         run.loop = "Python: the C kernel is switched off for sampled (use_kernel = False)"
-        if self.use_kernel:
-            if kernel.run_sampled(run):  # steps k = 0 ... N-1 done in C; the values at t_N as below
-                run.resolve_point(run.n_steps, run.t0 + run.n_steps * run.h)
-                if run.n_steps % run.interval == 0:
-                    run.inputs_at(run.n_steps // run.interval)
-                return
+        if self.use_kernel and kernel.run_sampled(run, k_begin, k_end):
+            return
         instances, read, step_all, flat, act = run.instances, run.read, run.step_all, run.flat, run.act
-        t0, h, n_steps, interval = run.t0, run.h, run.n_steps, run.interval
+        t0, h, interval = run.t0, run.h, run.interval
         perf = _time.perf_counter
         fmu_time = 0.0
-        for k in range(n_steps):
+        for k in range(k_begin, k_end):
             t = t0 + k * h
             t_next = t0 + (k + 1) * h
             tic = perf()
@@ -191,9 +206,6 @@ class Sampled:
             fmu_time += perf() - tic
             if (k + 1) % interval == 0:
                 run.outputs_at((k + 1) // interval)
-        run.resolve_point(n_steps, t0 + n_steps * h)  # the values at t_N (recorded, not stepped)
-        if n_steps % interval == 0:
-            run.inputs_at(n_steps // interval)
         run.fmu_time += fmu_time
 
 

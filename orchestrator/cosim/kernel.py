@@ -170,9 +170,9 @@ def _raise_stop(run: RunState, stop, failed, gauss_seidel: bool) -> None:
     raise AssertionError(f"step kernel stopped at k = {k} ({stop.what}) without a Python error")
 
 
-def _run_in_c(run: RunState, gauss_seidel: bool) -> bool:
-    """Steps k = 0 … N-1 in C, recording as the Python loop does; False (nothing done) when the kernel
-    cannot run this run. Raises the Python loop's errors."""
+def _run_in_c(run: RunState, gauss_seidel: bool, k_begin: int, k_end: int) -> bool:
+    """Steps k = k_begin … k_end-1 in C, recording as the Python loop does; False (nothing done) when the
+    kernel cannot run this run. Raises the Python loop's errors."""
     library = kernel_library()
     if library is None:
         run.loop = f"Python: the C kernel is not available ({kernel_problem()})"
@@ -196,7 +196,7 @@ def _run_in_c(run: RunState, gauss_seidel: bool) -> bool:
     failed = ffi.new("int[]", 3 * len(run.instances))
     loop = library.ec_run_gauss_seidel if gauss_seidel else library.ec_run_sampled
     tic = _time.perf_counter()
-    loop(entries, len(run.instances), pointers[0], n_values, run.t0, run.h, run.n_steps, run.interval,
+    loop(entries, len(run.instances), pointers[0], n_values, run.t0, run.h, k_begin, k_end, run.interval,
          pointers[1], pointers[2], len(recorder.inputs), failed, stop)
     run.fmu_time += _time.perf_counter() - tic
     if stop.what != _STOP_DONE:
@@ -204,14 +204,14 @@ def _run_in_c(run: RunState, gauss_seidel: bool) -> bool:
     return True
 
 
-def run_sampled(run: RunState) -> bool:
-    """Steps k = 0 … N-1 of `Sampled` in C (see `_run_in_c`)."""
-    return _run_in_c(run, gauss_seidel=False)
+def run_sampled(run: RunState, k_begin: int = 0, k_end: int | None = None) -> bool:
+    """Steps k = k_begin … k_end-1 (default 0 … N-1) of `Sampled` in C (see `_run_in_c`)."""
+    return _run_in_c(run, False, k_begin, run.n_steps if k_end is None else k_end)
 
 
-def run_gauss_seidel(run: RunState) -> bool:
-    """Steps k = 0 … N-1 of `GaussSeidel` in C (see `_run_in_c`)."""
-    return _run_in_c(run, gauss_seidel=True)
+def run_gauss_seidel(run: RunState, k_begin: int = 0, k_end: int | None = None) -> bool:
+    """Steps k = k_begin … k_end-1 (default 0 … N-1) of `GaussSeidel` in C (see `_run_in_c`)."""
+    return _run_in_c(run, True, k_begin, run.n_steps if k_end is None else k_end)
 
 
 def prepare_kernel() -> str | None:

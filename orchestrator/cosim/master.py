@@ -57,6 +57,7 @@ __all__ = [
     "failure_reason",
     "time_grid",
     "fatal_count",
+    "reference_tables",
 ]
 
 
@@ -210,6 +211,11 @@ def _reference_tables(config: RunConfig, n_steps: int) -> list[list[float]]:
     return tables
 
 
+#: each reference of a run on its grid t_0 … t_N (the tables the run uses; orchestrator.sweep.grouping
+#: compares them to find the runs that share their start)
+reference_tables = _reference_tables
+
+
 
 # ---- the layout: every exchanged value in one array ---------------------------------------------------
 
@@ -291,12 +297,20 @@ def _open_instances(config: RunConfig, order: list[str], layout: Layout, values:
     return fmu_time
 
 
-def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult:
-    """Run one configuration; raises `RunConfigError`, `FmiCallError`, `NonFiniteValueError`, `FmuFileError`."""
+def simulate(config: RunConfig, observers: Iterable[Observer] = (), *,
+             save_at: tuple[int, Callable[[RunState], None]] | None = None,
+             resume: Callable[[RunState], int] | None = None) -> RunResult:
+    """Run one configuration; raises `RunConfigError`, `FmiCallError`, `NonFiniteValueError`, `FmuFileError`.
+
+    ``save_at = (k, save)``: ``save(run)`` is called after step k-1, when every instance is at t_k;
+    ``resume(run) -> k``: called after the initial exchange, it brings the run to a saved step k, from
+    which it is stepped on (`orchestrator.cosim.checkpoint`; both need a resumable algorithm)."""
     wall_start = _time.perf_counter()
     infos = check_run_config(config)
     algorithm: Algorithm = ALGORITHM_CLASSES[config.algorithm]()
     n_steps = time_grid(config.start_time, config.stop_time, config.step_size)
+    if (save_at is not None or resume is not None) and not getattr(algorithm, "resumable", False):
+        raise RunConfigError(f"run '{config.run_id}': algorithm '{config.algorithm}' cannot save or resume a run")
     t0, h = float(config.start_time), float(config.step_size)
     interval = config.output_interval
     order = list(config.order) if config.order else [f.name for f in config.fmus]
@@ -320,7 +334,10 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
         run.initial_exchange()
         run.outputs_at(0)
         algorithm.after_initialization(run)
-        algorithm.run(run)
+        if save_at is None and resume is None:
+            algorithm.run(run)
+        else:
+            _segments(algorithm, run, save_at, resume)
         for obs in all_observers:
             obs.finish()
     except BaseException:
@@ -356,6 +373,17 @@ def simulate(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult
     )
 
 
+def _segments(algorithm, run: RunState, save_at, resume) -> None:
+    """Steps 0 (or where ``resume`` brought the run) … N-1, ``save_at``'s call after its step; the end."""
+    k = resume(run) if resume is not None else 0
+    if save_at is not None and k < save_at[0] <= run.n_steps:
+        algorithm.steps(run, k, save_at[0])
+        k = save_at[0]
+        save_at[1](run)
+    algorithm.steps(run, k, run.n_steps)
+    algorithm.finish(run)
+
+
 def _release(instances: list[RunInstance]) -> float:
     """Terminate (when initialized) and free every instance except a fatal one; the time it took."""
     tic = _time.perf_counter()
@@ -385,11 +413,16 @@ def failure_reason(exc: Exception) -> str:
     return text
 
 
-def run_safely(config: RunConfig, observers: Iterable[Observer] = ()) -> RunResult:
-    """`simulate`, but any failure becomes ``RunResult(status="failed", error=...)`` naming the culprit."""
+def run_safely(config: RunConfig, observers: Iterable[Observer] = (), **segments) -> RunResult:
+    """`simulate` (``segments``: its ``save_at`` / ``resume``), but any failure becomes
+    ``RunResult(status="failed", error=...)`` naming the culprit. A task that runs itself (a
+    `orchestrator.cosim.checkpoint.RunGroup` in an executor's place of a RunConfig) is its ``run_safely()``."""
+    runs_itself = getattr(config, "run_safely", None)
+    if runs_itself is not None:
+        return runs_itself()
     wall_start = _time.perf_counter()
     try:
-        return simulate(config, observers)
+        return simulate(config, observers, **segments)
     except (RunConfigError, FmiCallError, NonFiniteValueError, FmuFileError) as exc:
         error = failure_reason(exc)
     except Exception as exc:  # anything else (e.g. a reference that raises) must not stop a sweep

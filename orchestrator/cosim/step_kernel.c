@@ -7,6 +7,9 @@
  * ec_run_gauss_seidel is orchestrator.cosim.algorithms.GaussSeidel the same way (each instance in order: its
  * inputs, fmi2DoStep, all its outputs; failed instances collected per step, none after fmi2Fatal).
  *
+ * Both step k = k_begin ... n_steps-1 (0 for a whole run; a run resumed from a saved state,
+ * orchestrator.cosim.checkpoint, starts at the step it was saved at, on the same grid t = t0 + k*h).
+ *
  * Sampled, per step k (t = t0 + k*h; the Python loop's arithmetic, -ffp-contract=off):
  *   for every instance, in order: copies, references (table[k]), clamps (Python's min(max(v, lo), hi)),
  *     fmi2SetReal of its driven inputs, fmi2GetReal of its direct-feedthrough outputs (checked finite);
@@ -62,13 +65,13 @@ enum { EC_BAD_RUN = 1, EC_BAD_RECORDER = 2, EC_BAD_FUNCTIONS = 3, EC_BAD_BUFFER 
        EC_BAD_TABLE = 6 };
 
 void ec_run_sampled(const ec_instance *instances, size_t n_instances, double *values, size_t n_values,
-                    double t0, double h, long n_steps, long interval,
+                    double t0, double h, long k_begin, long n_steps, long interval,
                     double *recorded_inputs, double *recorded_outputs, size_t n_rows, int *failed, ec_stop *stop);
 
 /* Gauss-Seidel: `failed` holds (index, EC_CALL_*, status) triples, one per failed instance */
 enum { EC_CALL_SET = 0, EC_CALL_STEP = 1, EC_CALL_GET = 2 };
 void ec_run_gauss_seidel(const ec_instance *instances, size_t n_instances, double *values, size_t n_values,
-                         double t0, double h, long n_steps, long interval,
+                         double t0, double h, long k_begin, long n_steps, long interval,
                          double *recorded_inputs, double *recorded_outputs, size_t n_rows, int *failed,
                          ec_stop *stop);
 /* cdef-end */
@@ -239,11 +242,11 @@ static int check_instance(const ec_instance *inst, const double *values, size_t 
 
 /* 1 when the run's arguments can be used; else `stop` says which is not. */
 static int check_run(const ec_instance *instances, size_t n_instances, const double *values, size_t n_values,
-                     long n_steps, long interval, const double *recorded_inputs, const double *recorded_outputs,
+                     long k_begin, long n_steps, long interval, const double *recorded_inputs, const double *recorded_outputs,
                      size_t n_rows, const int *failed, ec_stop *stop)
 {
     if ((n_instances && (instances == NULL || failed == NULL)) || (n_values && values == NULL) || n_steps < 0
-        || interval < 1) {
+        || k_begin < 0 || k_begin > n_steps || interval < 1) {
         stop_at(stop, 0, EC_STOP_INVALID, 0, EC_BAD_RUN);
         return 0;
     }
@@ -262,7 +265,7 @@ static int check_run(const ec_instance *instances, size_t n_instances, const dou
 }
 
 void ec_run_sampled(const ec_instance *instances, size_t n_instances, double *values, size_t n_values,
-                    double t0, double h, long n_steps, long interval,
+                    double t0, double h, long k_begin, long n_steps, long interval,
                     double *recorded_inputs, double *recorded_outputs, size_t n_rows, int *failed, ec_stop *stop)
 {
     size_t row_bytes = n_values * sizeof(double);
@@ -270,11 +273,11 @@ void ec_run_sampled(const ec_instance *instances, size_t n_instances, double *va
         return;
     }
     stop->n_failed = 0;
-    if (!check_run(instances, n_instances, values, n_values, n_steps, interval, recorded_inputs, recorded_outputs,
-                   n_rows, failed, stop)) {
+    if (!check_run(instances, n_instances, values, n_values, k_begin, n_steps, interval, recorded_inputs,
+                   recorded_outputs, n_rows, failed, stop)) {
         return;
     }
-    for (long k = 0; k < n_steps; ++k) {
+    for (long k = k_begin; k < n_steps; ++k) {
         double t = t0 + (double)k * h;
         if (!resolve_point(instances, n_instances, values, k, stop)) {
             return;
@@ -323,7 +326,7 @@ static int gauss_seidel_instance(const ec_instance *inst, size_t i, double *valu
 }
 
 void ec_run_gauss_seidel(const ec_instance *instances, size_t n_instances, double *values, size_t n_values,
-                         double t0, double h, long n_steps, long interval,
+                         double t0, double h, long k_begin, long n_steps, long interval,
                          double *recorded_inputs, double *recorded_outputs, size_t n_rows, int *failed,
                          ec_stop *stop)
 {
@@ -332,11 +335,11 @@ void ec_run_gauss_seidel(const ec_instance *instances, size_t n_instances, doubl
         return;
     }
     stop->n_failed = 0;
-    if (!check_run(instances, n_instances, values, n_values, n_steps, interval, recorded_inputs, recorded_outputs,
-                   n_rows, failed, stop)) {
+    if (!check_run(instances, n_instances, values, n_values, k_begin, n_steps, interval, recorded_inputs,
+                   recorded_outputs, n_rows, failed, stop)) {
         return;
     }
-    for (long k = 0; k < n_steps; ++k) {
+    for (long k = k_begin; k < n_steps; ++k) {
         double t = t0 + (double)k * h;
         int n_failed = 0;
         for (size_t i = 0; i < n_instances; ++i) {

@@ -67,11 +67,13 @@ def check_run_timeout(value: object, where: str) -> float | None:
 
 
 def run_time_limit(config: RunConfig, run_timeout: float | None = None) -> float:
-    """The time limit [s] of one run: ``run_timeout`` when given, else the default from its length."""
+    """The time limit [s] of one run: ``run_timeout`` when given, else the default from its length; a
+    task of several runs (`orchestrator.cosim.checkpoint.RunGroup`, ``n_runs``) has that many times it."""
+    runs = getattr(config, "n_runs", 1)
     if run_timeout is not None:
-        return float(run_timeout)
+        return float(run_timeout) * runs
     steps = max(0.0, (config.stop_time - config.start_time) / config.step_size)
-    return DEFAULT_TIMEOUT_BASE_S + DEFAULT_TIMEOUT_PER_STEP_S * steps
+    return (DEFAULT_TIMEOUT_BASE_S + DEFAULT_TIMEOUT_PER_STEP_S * steps) * runs
 
 
 def time_limit_error(config: RunConfig, limit: float, given: bool) -> str:

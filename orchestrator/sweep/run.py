@@ -38,6 +38,7 @@ from orchestrator.scenario.prepared import Prepared
 from .collect import Collector
 from .dask_executor import DaskExecutor, check_scheduler
 from .executors import Executor, InProcessExecutor, LocalExecutor, Progress, check_run_timeout, default_jobs
+from .grouping import GroupingExecutor
 from .pipeline import SweepResult, execute, prepare
 from .resume import ResumingExecutor, RunStore
 
@@ -185,6 +186,7 @@ def _executor(options: SweepOptions, prepared: Prepared, n_runs: int, out_dir: P
         executor = LocalExecutor(min(options.jobs or default_jobs(), max(1, n_runs)), run_timeout=run_timeout,
                                  memory_limit=memory)
     jobs = 1 if isinstance(executor, InProcessExecutor) else getattr(executor, "jobs", None)
+    executor = GroupingExecutor(executor)  # runs that share their start simulate it once (cosim.checkpoint)
     store = RunStore(out_dir / "store", prepared.fmu_hashes, signals=options.signals != "none")
     executor = ResumingExecutor(executor, store, stream=stream, reuse=options.store and not options.fresh,
                                 collector=collector)
