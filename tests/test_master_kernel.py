@@ -46,7 +46,7 @@ def both(config, monkeypatch):
     used = []
     for name in ("run_sampled", "run_gauss_seidel"):
         original = getattr(kernel, name)
-        monkeypatch.setattr(kernel, name, lambda run, original=original: used.append(original(run)) or used[-1])
+        monkeypatch.setattr(kernel, name, lambda run, *segment, original=original: used.append(original(run, *segment)) or used[-1])
     _use_kernel(monkeypatch, True)
     compiled = simulate(config)
     return python, compiled, used
@@ -127,8 +127,8 @@ def test_several_failures_in_one_step_are_one_error_in_the_kernel_too(fmus, monk
 
 def test_a_rate_limit_or_an_observer_runs_the_python_loop(fmus, monkeypatch):
     calls = []
-    monkeypatch.setattr(kernel, "run_sampled", lambda run, original=kernel.run_sampled: calls.append(original(run)) or calls[-1])
-    monkeypatch.setattr(kernel, "run_gauss_seidel", lambda run, original=kernel.run_gauss_seidel: calls.append(original(run)) or calls[-1])
+    monkeypatch.setattr(kernel, "run_sampled", lambda run, *segment, original=kernel.run_sampled: calls.append(original(run, *segment)) or calls[-1])
+    monkeypatch.setattr(kernel, "run_gauss_seidel", lambda run, *segment, original=kernel.run_gauss_seidel: calls.append(original(run, *segment)) or calls[-1])
     simulate(loop(fmus, block=Saturation(-1.0, 1.0, rate_limit=2.0)))
 
     class Watcher:

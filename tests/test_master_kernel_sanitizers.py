@@ -29,9 +29,9 @@ from orchestrator.cosim.master import run_safely
 used = []
 
 def counted(original):
-    def run_in_c(run):
+    def run_in_c(run, *segment):
         used.append(None)  # the C loop raises for a failing run; None stays then
-        used[-1] = original(run)
+        used[-1] = original(run, *segment)
         return used[-1]
     return run_in_c
 kernel.run_sampled, kernel.run_gauss_seidel = counted(kernel.run_sampled), counted(kernel.run_gauss_seidel)
