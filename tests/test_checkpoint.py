@@ -134,7 +134,7 @@ def test_a_checkpoint_that_does_not_fit_is_refused(settled):
     for words, bad in bad_cases.items():
         problems = []
 
-        def restore(run, bad=bad):
+        def restore(run, bad=bad, problems=problems):
             try:
                 return checkpoint.restore_checkpoint(run, bad)
             except checkpoint.CheckpointError as exc:
