@@ -207,3 +207,12 @@ def test_a_lost_task_is_a_failure_of_each_of_its_runs(settled):
     expanded = _expand(group, lost)
     assert [r.run_id for r in expanded] == [r.run_id for r in runs]
     assert all(r.status == "failed" and "SIGKILL" in r.error and group.run_id in r.error for r in expanded)
+
+
+def test_a_recording_interval_that_does_not_divide_the_split(settled):
+    """Every 7th point recorded (1500 = 7 * 214 + 2): the rows saved and restored are those written so far."""
+    runs = [dataclasses.replace(r, output_interval=7, stop_time=2.1)
+            for r in _select(settled, controllers=("MuReduced",), plants=("pert15",), saturations=("1.5",))]
+    reused = checkpoint.run_group(runs, 1500)
+    assert "from the state" in reused[1].loop
+    _assert_identical([run_safely(r) for r in runs], reused)

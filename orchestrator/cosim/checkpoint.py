@@ -77,7 +77,7 @@ class CheckpointError(RuntimeError):
 
 @dataclass(frozen=True)
 class Checkpoint:
-    """A run at step ``k``: each instance's serialized FMU state, the value array, the recorder's arrays."""
+    """A run at step ``k``: each instance's serialized FMU state, the value array, the recorder's rows so far."""
 
     k: int
     states: tuple[tuple[str, str, bytes], ...]  # (instance name, FMU GUID, serialized FMU state)
@@ -122,7 +122,9 @@ def save_checkpoint(run: RunState, k: int) -> Checkpoint:
     refuses. Saving changes nothing in the run."""
     recorder = _recorder(run)
     states = tuple((inst.name, inst.info.guid, _serialize(inst)) for inst in run.instances)
-    return Checkpoint(k, states, run.values.copy(), recorder.inputs.copy(), recorder.outputs.copy())
+    # the rows recorded so far (inputs at t_0 … t_{k-1}, outputs at t_0 … t_k); the others are unwritten
+    inputs, outputs = (k - 1) // run.interval + 1, k // run.interval + 1
+    return Checkpoint(k, states, run.values.copy(), recorder.inputs[:inputs].copy(), recorder.outputs[:outputs].copy())
 
 
 def restore_checkpoint(run: RunState, checkpoint: Checkpoint) -> int:
@@ -135,13 +137,15 @@ def restore_checkpoint(run: RunState, checkpoint: Checkpoint) -> int:
     if names != [(name, guid) for name, guid, _ in checkpoint.states]:
         raise CheckpointError(f"the checkpoint holds instances {[s[:2] for s in checkpoint.states]}; "
                               f"the run has {names}")
-    if (checkpoint.values.shape != run.values.shape or checkpoint.recorded_inputs.shape != recorder.inputs.shape
-            or checkpoint.recorded_outputs.shape != recorder.outputs.shape):
-        raise CheckpointError(f"the checkpoint's value layout {checkpoint.values.shape} / recorder "
-                              f"{checkpoint.recorded_inputs.shape} does not fit the run's {run.values.shape} / "
-                              f"{recorder.inputs.shape}")
     if not 0 < checkpoint.k <= run.n_steps:
         raise CheckpointError(f"the checkpoint's step {checkpoint.k} is outside the run's 1 … {run.n_steps}")
+    rows = ((checkpoint.k - 1) // run.interval + 1, checkpoint.k // run.interval + 1)
+    if (checkpoint.values.shape != run.values.shape
+            or checkpoint.recorded_inputs.shape != (rows[0], recorder.inputs.shape[1])
+            or checkpoint.recorded_outputs.shape != (rows[1], recorder.outputs.shape[1])):
+        raise CheckpointError(f"the checkpoint's value layout {checkpoint.values.shape} / recorded rows "
+                              f"{checkpoint.recorded_inputs.shape} does not fit the run's {run.values.shape} / "
+                              f"{(rows[0], recorder.inputs.shape[1])}")
     for inst, (_, _, blob) in zip(run.instances, checkpoint.states, strict=True):
         state = ffi.new("fmi2FMUstate *")
         data = ffi.new("char[]", blob) if blob else ffi.new("char[]", 1)
@@ -153,8 +157,8 @@ def restore_checkpoint(run: RunState, checkpoint: Checkpoint) -> int:
             if not inst.fatal:
                 _state_function(inst, "fmi2FreeFMUstate")(inst.component, state)
     run.values[:] = checkpoint.values  # in place: the FMI buffers point into this array
-    recorder.inputs[:] = checkpoint.recorded_inputs
-    recorder.outputs[:] = checkpoint.recorded_outputs
+    recorder.inputs[:rows[0]] = checkpoint.recorded_inputs
+    recorder.outputs[:rows[1]] = checkpoint.recorded_outputs
     return checkpoint.k
 
 
