@@ -4,7 +4,7 @@ Each scenario's runs are executed on the default pool (``-j`` workers, `LocalExe
 repetition, alternating: as separate runs (every run from t = 0) and grouped (`GroupingExecutor`: the
 step_phi run of each controller, robot and saturation simulated whole, its state saved at 1.5 s, the
 step_gamma run started from it). Printed per scenario: the wall time of each (median and min over the
-repetitions), the speed-up, the steps simulated and the grouping's own time in the parent; the results
+repetitions), the speed-up, the CPU time (this process and its joined workers: less sensitive to load), the steps simulated and the grouping's own time in the parent; the results
 of the last repetition are checked bit-identical signal by signal.
 
 Run: .venv/bin/python benchmarks/state_reuse.py [-j 2] [--repeat 3] [--in-process]
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import sys
 import time
@@ -39,6 +40,12 @@ def _same(plain, reused) -> None:
             assert np.array_equal(column.view(np.uint64), b.signals[name].view(np.uint64)), (a.run_id, name)
 
 
+def _cpu() -> float:
+    """CPU seconds of this process and of its finished (joined) worker processes: robust under load."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
 def bench(scenario: str, jobs: int, repeat: int, in_process: bool) -> dict:
     from orchestrator.cosim.checkpoint import RunGroup
     from orchestrator.sweep.grouping import GroupingExecutor, group_runs
@@ -54,19 +61,24 @@ def bench(scenario: str, jobs: int, repeat: int, in_process: bool) -> dict:
                     for t in tasks)
     _executor(jobs, in_process).run(runs[:2 * jobs])  # warm: kernel, FMU cache, page cache
     times: dict[str, list[float]] = {"plain": [], "reuse": []}
-    plain = reused = None
+    cpu: dict[str, list[float]] = {"plain": [], "reuse": []}
+    results = {}
     for _ in range(repeat):
-        tic = time.perf_counter()
-        plain = _executor(jobs, in_process).run(runs)
-        times["plain"].append(time.perf_counter() - tic)
-        tic = time.perf_counter()
-        reused = GroupingExecutor(_executor(jobs, in_process)).run(runs)
-        times["reuse"].append(time.perf_counter() - tic)
-    _same(plain, reused)
+        for mode in ("plain", "reuse"):
+            executor = _executor(jobs, in_process)
+            if mode == "reuse":
+                executor = GroupingExecutor(executor)
+            tic, cpu_tic = time.perf_counter(), _cpu()
+            results[mode] = executor.run(runs)
+            times[mode].append(time.perf_counter() - tic)
+            cpu[mode].append(_cpu() - cpu_tic)
+    _same(results["plain"], results["reuse"])
     median = {k: statistics.median(v) for k, v in times.items()}
+    cpu_median = {k: statistics.median(v) for k, v in cpu.items()}
     return {"scenario": scenario, "runs": len(runs), "tasks": len(tasks), "steps_plain": len(runs) * n_steps,
-            "steps_reuse": simulated, "grouping_s": grouping_s, "median": median,
-            "min": {k: min(v) for k, v in times.items()}, "speedup": median["plain"] / median["reuse"]}
+            "steps_reuse": simulated, "grouping_s": grouping_s, "median": median, "cpu": cpu_median,
+            "min": {k: min(v) for k, v in times.items()}, "speedup": median["plain"] / median["reuse"],
+            "cpu_speedup": cpu_median["plain"] / cpu_median["reuse"]}
 
 
 def main(argv=None) -> int:
@@ -86,6 +98,8 @@ def main(argv=None) -> int:
         print(f"  from t = 0: median {r['median']['plain']:.2f} s (min {r['min']['plain']:.2f}); shared start "
               f"once: median {r['median']['reuse']:.2f} s (min {r['min']['reuse']:.2f}); speed-up "
               f"{r['speedup']:.2f}x; results bit-identical")
+        print(f"  CPU (this process + workers): median {r['cpu']['plain']:.2f} s -> {r['cpu']['reuse']:.2f} s, "
+              f"{r['cpu_speedup']:.2f}x")
     print(f"load after: {os.getloadavg()[0]:.2f} (1 min)")
     return 0
 
