@@ -181,6 +181,19 @@ def test_no_group_without_fmu_state_or_with_jacobi(settled, tmp_path, monkeypatc
     assert group_runs(runs) == (runs, f"{REUSE_ENV}=off")
 
 
+def test_an_executor_of_single_runs_gets_single_runs(settled):
+    """Dask's executor rewrites each RunConfig's FMU paths: it is handed the runs as they are."""
+    runs = _select(settled, controllers=("PID",), plants=("nominal",), saturations=("none",))
+
+    class SingleRuns:
+        def run(self, configs, progress=None):
+            assert all(type(c).__name__ == "RunConfig" for c in configs)
+            return InProcessExecutor().run(configs, progress)
+
+    grouped = GroupingExecutor(SingleRuns())
+    assert [r.status for r in grouped.run(runs)] == ["ok", "ok"] and "single runs" in grouped.note
+
+
 def test_split_is_the_first_differing_reference_value(settled):
     """A step at 3.0 s against one at 1.5 s splits at 1.5 s; one at 0.3 s (6.7 % of the 4.5 s run, below
     MIN_SHARED_FRACTION) joins no group; -0.0 against 0.0 differs (bits, not ==)."""

@@ -13,7 +13,9 @@ No group forms (each run runs alone, as before) for a lazy run space, a run whos
 resumed (jacobi), a rate-limited saturation (a block with a state of its own), an FMU without
 ``canGetAndSetFMUstate`` / ``canSerializeFMUstate`` (a third party's), or a shared start shorter than
 `MIN_SHARED_FRACTION` of the run. A group holds at most ``len(configs) / (2 jobs)`` runs (at least 2),
-so every worker still has tasks. ``EYECOSIM_STATE_REUSE=off`` turns grouping off.
+so every worker still has tasks. Only the local pool and the in-process executor get groups
+(`TAKES_GROUPS`; the Dask executor rewrites each run's FMU paths). ``EYECOSIM_STATE_REUSE=off`` turns
+grouping off.
 """
 from __future__ import annotations
 
@@ -28,7 +30,7 @@ from orchestrator.cosim.checkpoint import GroupResult, RunGroup, state_problem
 from orchestrator.cosim.config import Reference, RunConfig, RunResult
 from orchestrator.cosim.master import RunConfigError, reference_tables, time_grid
 
-from .executors import Executor, Progress
+from .executors import Executor, InProcessExecutor, LocalExecutor, Progress
 
 __all__ = ["REUSE_ENV", "MIN_SHARED_FRACTION", "group_runs", "GroupingExecutor"]
 
@@ -36,6 +38,8 @@ REUSE_ENV = "EYECOSIM_STATE_REUSE"
 #: a group forms only when its runs share at least this fraction of their steps (else saving the
 #: state costs about what it saves)
 MIN_SHARED_FRACTION = 0.1
+#: the executors that run a `RunGroup` task as they run a RunConfig (through the master's run_safely)
+TAKES_GROUPS = (LocalExecutor, InProcessExecutor)
 _MAX_GROUPED = 100_000  # above this many runs the tables are not compared (no grouping)
 _log = logging.getLogger(__name__)
 
@@ -177,6 +181,9 @@ class GroupingExecutor:
         return getattr(self.executor, "jobs", None)
 
     def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+        if not isinstance(self.executor, TAKES_GROUPS):  # e.g. Dask's, which rewrites each run's FMU paths
+            self.note = f"{type(self.executor).__name__} takes single runs only"
+            return self.executor.run(configs, progress)
         tasks, self.note = group_runs(configs, self.jobs or 1)
         if self.note is None:
             groups = sum(isinstance(t, RunGroup) for t in tasks)
