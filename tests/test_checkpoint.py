@@ -229,3 +229,25 @@ def test_a_recording_interval_that_does_not_divide_the_split(settled):
     reused = checkpoint.run_group(runs, 1500)
     assert "from the state" in reused[1].loop
     _assert_identical([run_safely(r) for r in runs], reused)
+
+
+def test_run_sweep_groups_and_writes_the_same_metrics(tmp_path, monkeypatch):
+    """Through `run_sweep` (the run store's ResumingExecutor around the grouping): the runs share their
+    start, and metrics.csv is byte-identical to the sweep without reuse."""
+    from orchestrator.sweep.run import SweepOptions, run_sweep
+
+    def pick(runs):
+        return _select(type("P", (), {"runs": runs}), controllers=("Hinf",), plants=("nominal", "pert02"))
+
+    def sweep(out):
+        return run_sweep(SweepOptions(scenario=SCENARIO, out=tmp_path / out, select=pick,
+                                      executor=InProcessExecutor(), aggregate=False))
+
+    reused = sweep("reused")
+    monkeypatch.setenv(REUSE_ENV, "off")
+    plain = sweep("plain")
+    assert reused.status == plain.status == 0
+    loops = [r.loop for r in reused.sweep.results]
+    assert sum("from the state of run" in loop for loop in loops) == len(loops) // 2 == 6
+    assert not any("state" in r.loop for r in plain.sweep.results)
+    assert (tmp_path / "reused" / "metrics.csv").read_bytes() == (tmp_path / "plain" / "metrics.csv").read_bytes()

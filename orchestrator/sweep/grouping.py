@@ -9,7 +9,7 @@ robot and saturation share the 1.5 s of settling before the step). `GroupingExec
 executor: it hands it the groups and gives back one result per run, in the order of ``configs``, so
 the run store, the progress and the result files see runs as before.
 
-No group forms (each run runs alone, as before) for a lazy run space, a run whose algorithm cannot be
+No group forms (each run runs alone, as before) for a run space too large to expand (`_MAX_GROUPED`), a run whose algorithm cannot be
 resumed (jacobi), a rate-limited saturation (a block with a state of its own), an FMU without
 ``canGetAndSetFMUstate`` / ``canSerializeFMUstate`` (a third party's), or a shared start shorter than
 `MIN_SHARED_FRACTION` of the run. A group holds at most ``len(configs) / (2 jobs)`` runs (at least 2),
@@ -29,6 +29,7 @@ import numpy as np
 from orchestrator.cosim.checkpoint import GroupResult, RunGroup, state_problem
 from orchestrator.cosim.config import Reference, RunConfig, RunResult
 from orchestrator.cosim.master import RunConfigError, reference_tables, time_grid
+from orchestrator.scenario.run_space import CHECK_EVERY_RUN_UP_TO
 
 from .executors import Executor, InProcessExecutor, LocalExecutor, Progress
 
@@ -40,7 +41,7 @@ REUSE_ENV = "EYECOSIM_STATE_REUSE"
 MIN_SHARED_FRACTION = 0.1
 #: the executors that run a `RunGroup` task as they run a RunConfig (through the master's run_safely)
 TAKES_GROUPS = (LocalExecutor, InProcessExecutor)
-_MAX_GROUPED = 100_000  # above this many runs the tables are not compared (no grouping)
+_MAX_GROUPED = CHECK_EVERY_RUN_UP_TO  # above it prepare() leaves the runs lazy, and so does the grouping
 _log = logging.getLogger(__name__)
 
 
@@ -76,13 +77,14 @@ def _first_difference(a: np.ndarray, b: np.ndarray) -> int:
     return int(where[0]) if where.size else a.shape[1]
 
 
-def group_runs(configs: Sequence[RunConfig], jobs: int = 1) -> tuple[list[RunConfig | RunGroup], str | None]:
+def group_runs(configs: Sequence[RunConfig], jobs: int = 1) -> tuple[Sequence[RunConfig | RunGroup], str | None]:
     """The tasks for ``configs`` (groups and single runs, in the order of their first run) and, when no
     group formed, why (None when one did)."""
     if reuse_switched_off():
-        return list(configs), f"{REUSE_ENV}={os.environ[REUSE_ENV]}"
-    if not isinstance(configs, (list, tuple)) or len(configs) > _MAX_GROUPED:
-        return list(configs), "a lazy or very large run space"
+        return configs, f"{REUSE_ENV}={os.environ[REUSE_ENV]}"
+    if len(configs) > _MAX_GROUPED:  # a lazy run space stays lazy
+        return configs, f"more than {_MAX_GROUPED} runs (a run space that is not expanded)"
+    configs = list(configs)  # drawn once (the run store's tracking sees every run taken)
     buckets: dict[str, list[int]] = {}
     reasons: list[str] = []
     for index, config in enumerate(configs):
@@ -192,7 +194,7 @@ class GroupingExecutor:
         else:
             _log.info("runs do not share a saved state: %s", self.note)
         if len(tasks) == len(configs):
-            return self.executor.run(tasks, progress)
+            return self.executor.run(tasks, progress)  # no group: the runs as they came (a lazy one stays lazy)
         unpacking = _Unpacking(tasks, progress)
         raw = self.executor.run(tasks, unpacking)
         by_id = {}
