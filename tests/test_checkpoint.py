@@ -94,8 +94,9 @@ def test_python_loop_and_gauss_seidel_are_bit_identical(settled, monkeypatch):
 def test_pythonfmu_flavour_is_bit_identical(settled):
     runs = _select(settled, controllers=("PID",), plants=("nominal",), saturations=("none",))
     python_dir = ROOT / "fmus" / "python"
-    flavour = [dataclasses.replace(r, fmus=tuple(dataclasses.replace(f, path=str(python_dir / Path(f.path).name))
-                                                 for f in r.fmus)) for r in runs]
+    flavour = [dataclasses.replace(r, stop_time=1.8,  # the settling and 0.3 s of the step: fast enough
+                                   fmus=tuple(dataclasses.replace(f, path=str(python_dir / Path(f.path).name))
+                                              for f in r.fmus)) for r in runs]
     assert all(Path(f.path).is_file() for r in flavour for f in r.fmus)
     reused = checkpoint.run_group(flavour, 1500)
     assert "from the state" in reused[1].loop
