@@ -76,8 +76,8 @@ def test_sweep_with_reuse_is_bit_identical_in_a_worker(settled):
     assert grouped.note is None
     _assert_identical(plain, reused)
     assert compute_metrics(plain, runs).to_csv_text() == compute_metrics(reused, runs).to_csv_text()
-    followers = [r for r in reused if "from the state of run" in r.loop]
-    assert len(followers) == len(runs) // 2 and all(r.loop.startswith("C kernel") for r in followers)
+    followers = [r for r in reused if r.start.startswith("from the state of run")]
+    assert len(followers) == len(runs) // 2 and all(r.loop == "C kernel" for r in reused)
 
 
 def test_python_loop_and_gauss_seidel_are_bit_identical(settled, monkeypatch):
@@ -87,7 +87,7 @@ def test_python_loop_and_gauss_seidel_are_bit_identical(settled, monkeypatch):
     _assert_identical([run_safely(r) for r in gauss_seidel], checkpoint.run_group(gauss_seidel, 1500))
     monkeypatch.setenv("EYECOSIM_KERNEL", "python")
     reused = checkpoint.run_group(runs, 1500)
-    assert all(r.loop.startswith("Python") for r in reused) and "from the state" in reused[1].loop
+    assert all(r.loop.startswith("Python") for r in reused) and "from the state" in reused[1].start
     _assert_identical([run_safely(r) for r in runs], reused)
 
 
@@ -99,7 +99,7 @@ def test_pythonfmu_flavour_is_bit_identical(settled):
                                               for f in r.fmus)) for r in runs]
     assert all(Path(f.path).is_file() for r in flavour for f in r.fmus)
     reused = checkpoint.run_group(flavour, 1500)
-    assert "from the state" in reused[1].loop
+    assert "from the state" in reused[1].start
     _assert_identical([run_safely(r) for r in flavour], reused)
 
 
@@ -116,8 +116,8 @@ def test_a_refused_state_means_a_run_from_t0(settled, monkeypatch, caplog):
     monkeypatch.setattr(checkpoint, "save_checkpoint", lambda run, k: _corrupt(save(run, k)))
     with caplog.at_level(logging.WARNING, logger="orchestrator.cosim.checkpoint"):
         reused = checkpoint.run_group(runs, 1500)
-    assert "simulated from t = 0 (the saved state did not restore" in reused[1].loop
-    assert "fmi2DeSerializeFMUstate" in reused[1].loop
+    assert "simulated from t = 0 (the saved state did not restore" in reused[1].start
+    assert "fmi2DeSerializeFMUstate" in reused[1].start
     assert len([r for r in caplog.records if "did not restore" in r.getMessage()]) == 1
     _assert_identical([run_safely(r) for r in runs], reused)
 
@@ -154,7 +154,7 @@ def test_a_state_that_cannot_be_saved_lets_the_others_run_from_t0(settled, monke
 
     monkeypatch.setattr(checkpoint, "save_checkpoint", refuse)
     reused = checkpoint.run_group(runs, 1500)
-    assert "simulated from t = 0 (FMU instance 'plant': fmi2GetFMUstate" in reused[1].loop
+    assert "simulated from t = 0 (FMU instance 'plant': fmi2GetFMUstate" in reused[1].start
     _assert_identical([run_safely(r) for r in runs], reused)
 
 
@@ -228,7 +228,7 @@ def test_a_recording_interval_that_does_not_divide_the_split(settled):
     runs = [dataclasses.replace(r, output_interval=7, stop_time=2.1)
             for r in _select(settled, controllers=("MuReduced",), plants=("pert15",), saturations=("1.5",))]
     reused = checkpoint.run_group(runs, 1500)
-    assert "from the state" in reused[1].loop
+    assert "from the state" in reused[1].start
     _assert_identical([run_safely(r) for r in runs], reused)
 
 
@@ -248,7 +248,8 @@ def test_run_sweep_groups_and_writes_the_same_metrics(tmp_path, monkeypatch):
     monkeypatch.setenv(REUSE_ENV, "off")
     plain = sweep("plain")
     assert reused.status == plain.status == 0
-    loops = [r.loop for r in reused.sweep.results]
-    assert sum("from the state of run" in loop for loop in loops) == len(loops) // 2 == 6
-    assert not any("state" in r.loop for r in plain.sweep.results)
+    starts = [r.start for r in reused.sweep.results]
+    assert sum(start.startswith("from the state of run") for start in starts) == len(starts) // 2 == 6
+    assert not any(r.start for r in plain.sweep.results)
+    assert [r.loop for r in reused.sweep.results] == [r.loop for r in plain.sweep.results]
     assert (tmp_path / "reused" / "metrics.csv").read_bytes() == (tmp_path / "plain" / "metrics.csv").read_bytes()

@@ -17,7 +17,8 @@ bit-identical to the run simulated from t_0 (tests/test_checkpoint.py compares e
 
 Bad input: a checkpoint that does not fit the follower (another layout or FMU) or that an FMU refuses
 is a `CheckpointError`; `RunGroup.run_safely` then simulates that run from t_0 and says so once (log
-and the run's ``loop`` field), never a wrong result. A leader whose state cannot be saved lets every
+and the run's ``start`` field), never a wrong result. ``RunResult.start`` says where each run of a group
+started; ``loop`` keeps saying which loop stepped it. A leader whose state cannot be saved lets every
 follower run from t_0 the same way.
 """
 from __future__ import annotations
@@ -214,9 +215,10 @@ class RunGroup:
                            wall_time_s=sum(r.wall_time_s for r in members))
 
 
-def _with_loop(result: RunResult, note: str) -> RunResult:
+def _started(result: RunResult, note: str) -> RunResult:
+    """``result`` with ``start`` saying where it started (the loop field keeps saying which loop ran)."""
     if result.status == "ok":
-        result.loop = f"{result.loop}; {note}"
+        result.start = note
     return result
 
 
@@ -244,8 +246,8 @@ def run_group(configs: Sequence[RunConfig], split: int,
         if problems:
             _log.warning("run '%s': its state at t = %r s was not saved (%s); %d run(s) simulated from t = 0",
                          leader.run_id, t_split, why, len(followers))
-        return results + [_with_loop(runner(config), f"simulated from t = 0 ({why})") for config in followers]
-    _with_loop(results[0], f"its state at t = {t_split!r} s started {len(followers)} other run(s)")
+        return results + [_started(runner(config), f"simulated from t = 0 ({why})") for config in followers]
+    _started(results[0], f"t = 0; its state at t = {t_split!r} s started {len(followers)} other run(s)")
     checkpoint = saved[0]
     for config in followers:
         results.append(_follower(runner, config, checkpoint, leader.run_id, t_split))
@@ -265,10 +267,10 @@ def _follower(runner, config: RunConfig, checkpoint: Checkpoint, leader: str, t_
 
     result = runner(config, resume=restore)
     if not refused:
-        return _with_loop(result, f"from the state of run '{leader}' at t = {t_split!r} s")
+        return _started(result, f"from the state of run '{leader}' at t = {t_split!r} s")
     _log.warning("run '%s': the state of run '%s' at t = %r s did not restore (%s); simulated from t = 0",
                  config.run_id, leader, t_split, refused[0])
-    return _with_loop(runner(config), f"simulated from t = 0 (the saved state did not restore: {refused[0]})")
+    return _started(runner(config), f"simulated from t = 0 (the saved state did not restore: {refused[0]})")
 
 
 _capability_memo: dict[tuple[str, int, int], str | None] = {}

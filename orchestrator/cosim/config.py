@@ -105,3 +105,7 @@ class RunResult:
     fmu_time_s: float = 0.0
     # which loop stepped the run: "C kernel", or "Python: <why not the kernel>" (`orchestrator.cosim.kernel`)
     loop: str = ""
+    # where the run started when not simply at t_0: "from the state of run '<id>' at t = <t> s", or why a
+    # saved state was not used (`orchestrator.cosim.checkpoint`); not in the manifest, as the grouping
+    # depends on which runs a resumed sweep still runs
+    start: str = ""
