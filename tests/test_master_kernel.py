@@ -46,7 +46,7 @@ def both(config, monkeypatch):
     used = []
     for name in ("run_sampled", "run_gauss_seidel"):
         original = getattr(kernel, name)
-        monkeypatch.setattr(kernel, name, lambda run, original=original: used.append(original(run)) or used[-1])
+        monkeypatch.setattr(kernel, name, lambda run, *segment, original=original: used.append(original(run, *segment)) or used[-1])
     _use_kernel(monkeypatch, True)
     compiled = simulate(config)
     return python, compiled, used
@@ -127,8 +127,8 @@ def test_several_failures_in_one_step_are_one_error_in_the_kernel_too(fmus, monk
 
 def test_a_rate_limit_or_an_observer_runs_the_python_loop(fmus, monkeypatch):
     calls = []
-    monkeypatch.setattr(kernel, "run_sampled", lambda run, original=kernel.run_sampled: calls.append(original(run)) or calls[-1])
-    monkeypatch.setattr(kernel, "run_gauss_seidel", lambda run, original=kernel.run_gauss_seidel: calls.append(original(run)) or calls[-1])
+    monkeypatch.setattr(kernel, "run_sampled", lambda run, *segment, original=kernel.run_sampled: calls.append(original(run, *segment)) or calls[-1])
+    monkeypatch.setattr(kernel, "run_gauss_seidel", lambda run, *segment, original=kernel.run_gauss_seidel: calls.append(original(run, *segment)) or calls[-1])
     simulate(loop(fmus, block=Saturation(-1.0, 1.0, rate_limit=2.0)))
 
     class Watcher:
@@ -154,13 +154,16 @@ def test_the_kernel_refuses_unusable_arguments_before_any_call():
     rows = ffi.new("double[]", 4 * 3)
     stop, failed = ffi.new("ec_stop *"), ffi.new("int[]", 2)
 
-    def run(instance, n_rows=3, n_steps=2, interval=1):
+    def run(instance, n_rows=3, n_steps=2, interval=1, k_begin=0):
         entries = ffi.new("ec_instance[]", 1)
         entries[0] = instance
-        library.ec_run_sampled(entries, 1, values, 4, 0.0, 0.1, n_steps, interval, rows, rows, n_rows, failed, stop)
+        library.ec_run_sampled(entries, 1, values, 4, 0.0, 0.1, k_begin, n_steps, interval, rows, rows, n_rows,
+                               failed, stop)
         return stop.what, stop.status
 
     assert run({"component": ffi.NULL}) == (7, 3)  # no component / functions
+    assert run({"component": ffi.NULL}, k_begin=3) == (7, 1)  # a first step past the last
+    assert run({"component": ffi.NULL}, k_begin=-1) == (7, 1)
     # never called: each case below is refused before the first FMI call
     fine = {"component": ffi.cast("void *", 1), "set_real": ffi.cast("ec_set_real", 1),
             "get_real": ffi.cast("ec_get_real", 1), "do_step": ffi.cast("ec_do_step", 1)}
