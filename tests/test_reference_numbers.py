@@ -1,4 +1,4 @@
-"""Reference.fmu's number reader (``native/ec_number.c``) against Python's ``float()`` (issue 19 item 1).
+"""Reference.fmu's number reader (``native/c/ec_number.c``) against Python's ``float()`` (issue 19 item 1).
 
 10⁵ strings generated here (seeded): reprs of random bit patterns, random decimals with signs and exponents,
 mantissas of hundreds of digits, the exact decimal expansions of the midpoints between adjacent doubles
@@ -24,7 +24,7 @@ import pytest
 
 from orchestrator.reference_fmu.tables import NUMBER, TableTextError, read_table, table_text
 
-NATIVE = Path(__file__).resolve().parent.parent / "orchestrator" / "reference_fmu" / "native"
+NATIVE = Path(__file__).resolve().parent.parent / "orchestrator" / "reference_fmu" / "native" / "c"
 COUNT = 100_000
 
 HARNESS = r"""

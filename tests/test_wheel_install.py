@@ -26,7 +26,8 @@ TOP_PACKAGES = ("fmibuild", "plant_fmu", "controller_fmu", "orchestrator")
 #: Folders read at run time that hold no Python (listed as namespace packages, with package data).
 DATA_FOLDERS = {"fmibuild.native.c": "fmibuild/native/c", "plant_fmu.data": "plant_fmu/data",
                 "controller_fmu.native.c": "controller_fmu/native/c",
-                "orchestrator.reference_fmu.native": "orchestrator/reference_fmu/native",
+                "plant_fmu.native.c": "plant_fmu/native/c",
+                "orchestrator.reference_fmu.native.c": "orchestrator/reference_fmu/native/c",
                 "orchestrator.scenarios": "scenarios"}
 TINY_SCENARIO = """\
 [scenario]

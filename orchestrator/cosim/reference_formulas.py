@@ -2,7 +2,7 @@
 
 The master's references (`orchestrator.cosim.signals.make_signal`) and the pythonfmu flavour of Reference.fmu
 (which ships this file) both evaluate a reference with `compile_signal`; the native flavour
-(`orchestrator/reference_fmu/native/ec_signal.c`) performs the same IEEE-754 operations in the same order, so
+(`orchestrator/reference_fmu/native/c/ec_signal.c`) performs the same IEEE-754 operations in the same order, so
 the three give the same double at every sample. Standard library only: it runs inside the FMU.
 
 Typed parameters (Reference.fmu's variables, `typed_parameters` builds them from validated params):

@@ -1,5 +1,5 @@
 """Build Reference.fmu (`slave.py`, `tables.py` and the shared `orchestrator.cosim.reference_formulas`) with
-`fmibuild`, cached by its content hash; the native flavour from ``native/`` (the same in C).
+`fmibuild`, cached by its content hash; the native flavour from ``native/`` (the same in C, ``native/c/``).
 
 `fmibuild` gives it what every eyecosim FMU has: a unique runtime package name (two FMUs in one
 process never share code), a complete model description, libpython declared in the binary (so a
@@ -16,7 +16,6 @@ __all__ = ["reference_fmu_source", "build_reference_fmu", "build_native_referenc
 REFERENCE_FMU_NAME = "Reference.fmu"
 _HERE = Path(__file__).resolve().parent
 _FORMULAS = _HERE.parent / "cosim" / "reference_formulas.py"
-_NATIVE_FILES = ("ec_number.c", "ec_number.h", "ec_signal.c", "ec_signal.h", "reference_model.c")
 
 
 _DOCUMENTATION = (
@@ -47,15 +46,10 @@ def reference_fmu_source():
 
 
 def reference_native_source():
-    """The `fmibuild.native.NativeSource` of the native Reference.fmu (``native/``: the formulas and the
-    table reader in C)."""
-    from fmibuild.native import NativeSource
+    """The `fmibuild.native.NativeSource` of the native Reference.fmu (`native.reference_native_source`)."""
+    from .native import reference_native_source as native_source
 
-    folder = _HERE / "native"
-    files = {name: (folder / name).read_bytes() for name in _NATIVE_FILES}
-    files["ec_model.h"] = (folder / "ec_model_reference.h").read_bytes()
-    return NativeSource(model_name="Reference", files=files, documentation_html=_DOCUMENTATION,
-                        title="Reference signal")
+    return native_source(_DOCUMENTATION, "Reference signal")
 
 
 def build_native_reference_fmu(python_fmu: str | os.PathLike, dest_dir: str | os.PathLike) -> Path:

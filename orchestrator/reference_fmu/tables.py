@@ -5,7 +5,7 @@ A table is decimal numbers separated by ASCII white space (space, tab, CR, LF). 
 reads it (correctly rounded; an overflow is ±inf, refused later as not finite). Refused although
 ``float()`` takes them: inf/nan spellings, underscores, non-ASCII digits, white space other than the
 four, and a comma as decimal separator (``0,5`` is not a number, whatever the host's locale).
-The native flavour reads the same grammar with `ec_read_number` (``native/ec_number.c``), never the
+The native flavour reads the same grammar with `ec_read_number` (``native/c/ec_number.c``), never the
 C library's locale-dependent ``strtod``. `table_text` writes a table (``repr``: the shortest text
 that reads back as the same double).
 """

@@ -1,5 +1,5 @@
-"""The sources of the native DiamondRobot.fmu: the model (`generate.robot_sources`), its FMI face
-(``c/robot_model.c``, ``c/ec_model_robot.h``) and ``ec_robot_map.h``.
+"""The sources of the native DiamondRobot.fmu (listed in `files`): the model (`generate.robot_sources`),
+its FMI face (`files.FMU_FILES`, `files.FMU_HEADER`) and the generated ``ec_robot_map.h``.
 
 ``ec_robot_map.h`` maps the robot's parameter, input and output arrays onto the FMU variables by
 name. The names are checked against the generated ``robot_data.h``, so a model and a map that
@@ -15,7 +15,8 @@ from fmibuild.native import NativeSource
 
 from ..runtime.robot import INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, PlantConfig
 from ..runtime.states import ACCELERATIONS, STATES
-from .generate import C_DIR, DATA_NAME, robot_sources
+from .files import C_DIR, DATA_NAME, FMU_FILES, FMU_HEADER, MAP_NAME
+from .generate import robot_sources
 
 __all__ = ["robot_interface", "robot_map_header", "robot_native_source"]
 
@@ -63,9 +64,8 @@ def robot_native_source(documentation_html: str, title: str) -> NativeSource:
     """The model sources of the native DiamondRobot.fmu."""
     generated = robot_sources()
     files = {name: text.encode() for name, text in generated.items()}
-    files["ec_robot_map.h"] = robot_map_header(generated[DATA_NAME]).encode()
-    files["ec_model.h"] = (C_DIR / "ec_model_robot.h").read_bytes()
-    files["robot_model.c"] = (C_DIR / "robot_model.c").read_bytes()
-    files["robot_me.c"] = (C_DIR / "robot_me.c").read_bytes()
+    files[MAP_NAME] = robot_map_header(generated[DATA_NAME]).encode()
+    files["ec_model.h"] = (C_DIR / FMU_HEADER).read_bytes()
+    files.update((name, (C_DIR / name).read_bytes()) for name in FMU_FILES)
     return NativeSource(model_name="DiamondRobot", files=files, documentation_html=documentation_html,
                         title=title, model_exchange=True)

@@ -26,18 +26,10 @@ from ..runtime.integrator import MAX_RATE_TIMES_STEP, MAX_SUBSTEPS
 from ..runtime.robot import (INPUT_INFO, INPUT_MODE_SETPOINT, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig,
                              _range_text)
 from ..runtime.states import ACCELERATIONS, STATES
+from .files import C_DIR, DATA_NAME, HEADER_NAME, MODEL_FILES, SOURCE_NAME
 
 __all__ = ["GenerationError", "HEADER_NAME", "SOURCE_NAME", "DATA_NAME", "MODEL_FILES", "C_DIR", "robot_data_header",
            "robot_sources", "write_robot_sources", "main"]
-
-HEADER_NAME = "diamond_robot.h"
-SOURCE_NAME = "diamond_robot.c"
-DATA_NAME = "robot_data.h"
-#: The hand-written model files (the FMI face robot_model.c / ec_model_robot.h is `fmu`'s).
-MODEL_FILES = (HEADER_NAME, "robot_internal.h", SOURCE_NAME, "robot_dynamics.c", "robot_text.c", "robot_state.c",
-               "robot_jacobian.c")
-#: The hand-written C of the native DiamondRobot.fmu.
-C_DIR = Path(__file__).resolve().parent / "c"
 
 _FMI_TYPES = ("Real", "Integer", "Boolean")
 _TYPE_PREFIX = {"Real": "REAL", "Integer": "INT", "Boolean": "BOOL"}
