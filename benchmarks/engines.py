@@ -60,17 +60,17 @@ def _fmus(fmu_dir: Path, controller: str, scratch: Path) -> dict[str, Path]:
 
 def paper_loop(fmus: dict[str, Path], stop_time: float):
     """The RunConfig of the benchmark loop (Jacobi)."""
-    from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+    from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, SaturationConfig
 
     return RunConfig(
         run_id="bench", fmus=(FmuInstance("plant", str(fmus["robot"]), dict(_ROBOT)),
                               FmuInstance("controller", str(fmus["controller"]))),
-        connections=(Connection(("controller", "u1"), ("plant", "u1"), Saturation(-1.5, 1.5)),
-                     Connection(("controller", "u2"), ("plant", "u2"), Saturation(-1.5, 1.5)),
+        connections=(Connection(("controller", "u1"), ("plant", "u1"), SaturationConfig(-1.5, 1.5)),
+                     Connection(("controller", "u2"), ("plant", "u2"), SaturationConfig(-1.5, 1.5)),
                      Connection(("plant", "y1"), ("controller", "y1")),
                      Connection(("plant", "y2"), ("controller", "y2"))),
-        references=(Reference(("controller", "r1"), "step", {"amplitude": 0.1, "time": 0.0}),
-                    Reference(("controller", "r2"), "constant", {"value": 0.0})),
+        references=(ReferenceConfig(("controller", "r1"), "step", {"amplitude": 0.1, "time": 0.0}),
+                    ReferenceConfig(("controller", "r2"), "constant", {"value": 0.0})),
         start_time=0.0, stop_time=stop_time, step_size=1e-3, algorithm="jacobi",
         order=("plant", "controller"),
         record=(("plant", "y1"), ("plant", "y2"), ("plant", "tau1"), ("plant", "tau2"),

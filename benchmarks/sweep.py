@@ -31,22 +31,22 @@ __all__ = ["toy_runs", "main"]
 
 def toy_runs(fmu_dir: Path, stop_time: float = 3.0, step_size: float = 1e-3):
     """480 RunConfigs of the paper's shape on the toy FMUs."""
-    from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+    from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, SaturationConfig
     from toy_fmus import build_toy_controller, build_toy_robot
 
     plant = str(build_toy_robot(fmu_dir, "Bench"))
     controller = str(build_toy_controller(fmu_dir, "Bench"))
     references = {
-        "step_phi": (Reference(("controller", "r1"), "step", {"amplitude": 0.1}),
-                     Reference(("controller", "r2"), "constant", {"value": 0.0})),
-        "step_gamma": (Reference(("controller", "r1"), "constant", {"value": 0.0}),
-                       Reference(("controller", "r2"), "step", {"amplitude": 0.1})),
+        "step_phi": (ReferenceConfig(("controller", "r1"), "step", {"amplitude": 0.1}),
+                     ReferenceConfig(("controller", "r2"), "constant", {"value": 0.0})),
+        "step_gamma": (ReferenceConfig(("controller", "r1"), "constant", {"value": 0.0}),
+                       ReferenceConfig(("controller", "r2"), "step", {"amplitude": 0.1})),
     }
     runs = []
     for gain in (1.0, 2.0, 3.0, 4.0, 5.0):
         for variant in range(16):
             for level in (None, 2.5, 1.5):
-                block = None if level is None else Saturation(-level, level)
+                block = None if level is None else SaturationConfig(-level, level)
                 for ref_name, refs in references.items():
                     runs.append(RunConfig(
                         run_id=f"g{gain:g}__p{variant:02d}__sat{level}__{ref_name}",

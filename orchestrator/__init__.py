@@ -9,7 +9,10 @@ reproduce, report, figures), `cli` (the `eyecosim` command). `fmu_build` builds 
 
 The public Python API is the names below (``from orchestrator import load_scenario, run_sweep, ...``),
 imported on first use so that ``import orchestrator`` (and ``eyecosim --help``) stays fast; the
-example in docs/interfaces.md "Python API" shows them together.
+example in docs/interfaces.md "Python API" shows them together. One verb per job: `simulate` runs one
+run, `run_sweep` a whole sweep; the steps of a sweep (`prepare`, `execute`, `SweepResult`) are one
+level down, in `orchestrator.sweep`, and `run_safely` (simulate, failures as a result) in
+`orchestrator.cosim.master`.
 """
 from __future__ import annotations
 
@@ -24,17 +27,14 @@ _API = {
     "RunResult": "orchestrator.cosim.config",
     "FmuInstance": "orchestrator.cosim.config",
     "Connection": "orchestrator.cosim.config",
-    "Reference": "orchestrator.cosim.config",
-    "Saturation": "orchestrator.cosim.config",
+    "ReferenceConfig": "orchestrator.cosim.config",
+    "SaturationConfig": "orchestrator.cosim.config",
+    "Status": "orchestrator.cosim.config",
     "simulate": "orchestrator.cosim.master",
-    "run_safely": "orchestrator.cosim.master",
     "Scenario": "orchestrator.scenario",
     "ScenarioError": "orchestrator.scenario",
     "load_scenario": "orchestrator.scenario",
     "expand_runs": "orchestrator.scenario",
-    "prepare": "orchestrator.sweep.pipeline",
-    "execute": "orchestrator.sweep.pipeline",
-    "SweepResult": "orchestrator.sweep.pipeline",
     "SweepOptions": "orchestrator.sweep.run",
     "SweepReport": "orchestrator.sweep.run",
     "run_sweep": "orchestrator.sweep.run",

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, SaturationConfig
 
 __all__ = ["build_interop_fmus", "closed_loop_run", "FIXTURES", "DESIGNS", "ROBOT_PARAMETERS"]
 
@@ -73,12 +73,12 @@ def closed_loop_run(fmus: dict[str, Path], controller: str = "MuPaper", *, plant
         fmus=(FmuInstance("plant", str(fmus[plant]), dict(parameters)),
               FmuInstance("controller", str(fmus[controller]))),
         connections=(
-            Connection(("controller", "u1"), ("plant", "u1"), Saturation(-limit, limit)),
-            Connection(("controller", "u2"), ("plant", "u2"), Saturation(-0.8 * limit, limit)),
+            Connection(("controller", "u1"), ("plant", "u1"), SaturationConfig(-limit, limit)),
+            Connection(("controller", "u2"), ("plant", "u2"), SaturationConfig(-0.8 * limit, limit)),
             Connection(("plant", "y1"), ("controller", "y1")),
             Connection(("plant", "y2"), ("controller", "y2")),
         ),
-        references=(Reference(("controller", "r1"), "step", {"amplitude": 0.1, "time": 0.05}),
-                    Reference(("controller", "r2"), "step", {"amplitude": -0.05, "time": 0.2})),
+        references=(ReferenceConfig(("controller", "r1"), "step", {"amplitude": 0.1, "time": 0.05}),
+                    ReferenceConfig(("controller", "r2"), "step", {"amplitude": -0.05, "time": 0.2})),
         start_time=0.0, stop_time=stop_time, step_size=0.001, algorithm=algorithm,
         order=("plant", "controller"), record=record)

@@ -10,7 +10,7 @@ import pytest
 
 from dask_cluster import local_cluster
 from orchestrator.cli.main import main
-from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, Saturation
+from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, SaturationConfig
 from orchestrator.sweep.executors import LocalExecutor, Progress
 from toy_fmus import build_toy_controller, build_toy_gain, build_toy_plant, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
@@ -33,7 +33,7 @@ def loops(fmus) -> list[RunConfig]:
         run_id=f"g{i}", labels={"gain": str(g)},
         fmus=(FmuInstance("ctrl", gain, {"g": g, "r": 1.0}), FmuInstance("plant", plant, {"a": 0.9, "b": 0.2, "x0": 0.1 * i})),
         connections=(Connection(("plant", "y"), ("ctrl", "y")),
-                     Connection(("ctrl", "u"), ("plant", "u"), Saturation(-0.15, 0.15, 3.0))),
+                     Connection(("ctrl", "u"), ("plant", "u"), SaturationConfig(-0.15, 0.15, 3.0))),
         references=(), start_time=0.0, stop_time=0.5, step_size=0.005, order=("ctrl", "plant"))
         for i, g in enumerate((0.1, 0.3, 0.5, 0.7, 0.9, 1.1))]
 

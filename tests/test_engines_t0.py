@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from interop_fmus import DESIGNS, build_interop_fmus, closed_loop_run
 
-from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig
+from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig
 from orchestrator.cosim.master import simulate
 from orchestrator.interop.ssp import as_components
 from orchestrator.interop.ssp_export import export_ssp
@@ -73,7 +73,7 @@ def _saturation_chain(fmus, n: int) -> RunConfig:
     connections = [Connection((a, "out1"), (b, "in1")) for a, b in zip(sats, sats[1:], strict=False)]
     connections.append(Connection((sats[-1], "out1"), ("plant", "u1")))
     run = RunConfig(run_id="chain", fmus=tuple(instances), connections=tuple(connections),
-                    references=(Reference((sats[0], "in1"), "step", {"amplitude": 0.7, "time": 0.0}),),
+                    references=(ReferenceConfig((sats[0], "in1"), "step", {"amplitude": 0.7, "time": 0.0}),),
                     start_time=0.0, stop_time=0.05, step_size=0.001, algorithm="jacobi",
                     record=(("plant", "y1"), ("plant", "u1")))
     system = as_components(run, fmus["Saturation"], fmus["Reference"])

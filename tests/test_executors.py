@@ -5,7 +5,7 @@ import io
 
 import pytest
 
-from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, RunResult, Saturation
+from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, RunResult, SaturationConfig
 from orchestrator.sweep.executors import InProcessExecutor, LocalExecutor, Progress, default_jobs
 from toy_fmus import isolated_fmu_cache, build_toy_gain, build_toy_plant
 
@@ -28,7 +28,7 @@ def sweep(fmus, faults=None):
             run_id=f"g{i}", labels={"gain": str(g)},
             fmus=(FmuInstance("ctrl", gain, {"g": g, "r": 1.0}), FmuInstance("plant", plant, plant_params)),
             connections=(Connection(("plant", "y"), ("ctrl", "y")),
-                         Connection(("ctrl", "u"), ("plant", "u"), Saturation(-0.15, 0.15, 3.0))),
+                         Connection(("ctrl", "u"), ("plant", "u"), SaturationConfig(-0.15, 0.15, 3.0))),
             references=(), start_time=0.0, stop_time=0.5, step_size=0.005, order=("ctrl", "plant")))
     return runs
 

@@ -331,12 +331,12 @@ def test_atomic_open_on_error_removes_the_temporary_file(tmp_path):
 
 
 def test_a_csv_reference_in_the_hdf5_config_is_its_numbers_when_short_its_hash_when_long(tmp_path):
-    from orchestrator.cosim.config import Reference
+    from orchestrator.cosim.config import ReferenceConfig
     from orchestrator.cosim.references import FloatTable
 
     def config(n):
         table = FloatTable(np.arange(n, dtype=float))
-        reference = Reference(("c", "r"), "csv", {"file": "t.csv", "column": "x", "times": table, "values": table})
+        reference = ReferenceConfig(("c", "r"), "csv", {"file": "t.csv", "column": "x", "times": table, "values": table})
         return RunConfig(run_id=f"r{n}", fmus=(), connections=(), references=(reference,), start_time=0.0,
                          stop_time=1.0, step_size=0.1)
 

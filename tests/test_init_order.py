@@ -14,7 +14,7 @@ from dataclasses import replace
 import pytest
 from toy_fmus import build_toy_plant, have_c_compiler, isolated_fmu_cache
 
-from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig
+from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig
 from orchestrator.cosim.master import simulate
 from orchestrator.cosim.run_state import dependency_order
 from orchestrator.interop.ssp import as_components
@@ -47,7 +47,7 @@ def chain(fmus, n_sat: int, algorithm: str, step_time: float = 0.0, reverse: boo
     targets = [(name, "in1") for name in sats[1:]] + [("plant", "u")]
     run = RunConfig(
         run_id="chain", fmus=tuple(instances), connections=tuple(Connection(s, t) for s, t in zip(sources, targets, strict=True)),
-        references=(Reference(("sat1", "in1"), "step", {"amplitude": R0, "time": step_time}),),
+        references=(ReferenceConfig(("sat1", "in1"), "step", {"amplitude": R0, "time": step_time}),),
         start_time=0.0, stop_time=0.01, step_size=0.001, algorithm=algorithm,
         record=(("plant", "u"), ("plant", "y")))
     system = as_components(run, fmus["sat"], fmus["ref"])

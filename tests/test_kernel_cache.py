@@ -220,14 +220,14 @@ def _loop(fmus, algorithm="sampled", block=None):
 
 def test_each_run_says_which_loop_stepped_it(loop_fmus, monkeypatch):
     from orchestrator.cosim import kernel
-    from orchestrator.cosim.config import Saturation
+    from orchestrator.cosim.config import SaturationConfig
     from orchestrator.cosim.master import simulate
 
     assert kernel.kernel_problem() is None
     assert simulate(_loop(loop_fmus)).loop == "C kernel"
     assert simulate(_loop(loop_fmus, "gauss-seidel")).loop == "C kernel"
     assert simulate(_loop(loop_fmus, "jacobi")).loop == "Python: jacobi has no C kernel"
-    limited = simulate(_loop(loop_fmus, block=Saturation(-1.0, 1.0, rate_limit=5.0))).loop
+    limited = simulate(_loop(loop_fmus, block=SaturationConfig(-1.0, 1.0, rate_limit=5.0))).loop
     assert limited.startswith("Python: instance 'plant' has a rate-limited connection block")
     monkeypatch.setenv(kernel.KERNEL_ENV, "python")
     assert simulate(_loop(loop_fmus)).loop == "Python: the C kernel is not available (EYECOSIM_KERNEL=python)"

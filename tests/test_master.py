@@ -9,7 +9,7 @@ import pytest
 
 from orchestrator.cosim import fmi2_cffi, master
 from orchestrator.cosim.blocks import SaturationBlock, ValueView, BlockError
-from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, SaturationConfig
 from orchestrator.cosim.master import (
     FmiCallError, NonFiniteValueError, RunConfigError, run_safely, simulate, time_grid,
 )
@@ -64,8 +64,8 @@ def test_time_grid_is_exact_integer_multiples(fmus):
 def test_output_interval_records_every_nth_point(fmus):
     for algorithm in ("gauss-seidel", "jacobi"):
         record = [("plant", "y"), ("ctrl", "u"), ("plant", "u"), ("ctrl", "y")]  # outputs and inputs
-        full = simulate(loop(fmus, algorithm, stop=0.3, record=record, block=Saturation(-0.1, 0.1, 4.0)))
-        sparse = simulate(loop(fmus, algorithm, stop=0.3, output_interval=5, record=record, block=Saturation(-0.1, 0.1, 4.0)))
+        full = simulate(loop(fmus, algorithm, stop=0.3, record=record, block=SaturationConfig(-0.1, 0.1, 4.0)))
+        sparse = simulate(loop(fmus, algorithm, stop=0.3, output_interval=5, record=record, block=SaturationConfig(-0.1, 0.1, 4.0)))
         assert np.array_equal(sparse.time, full.time[::5])
         for name in full.signals:
             assert np.array_equal(sparse.signals[name], full.signals[name][::5]), (algorithm, name)
@@ -112,8 +112,8 @@ def test_jacobi_has_the_one_step_delay_of_the_recursion(fmus):
 
 
 def test_reruns_are_bit_identical(fmus):
-    first = simulate(loop(fmus, "gauss-seidel", block=Saturation(-0.2, 0.2, 5.0)))
-    second = simulate(loop(fmus, "gauss-seidel", block=Saturation(-0.2, 0.2, 5.0)))
+    first = simulate(loop(fmus, "gauss-seidel", block=SaturationConfig(-0.2, 0.2, 5.0)))
+    second = simulate(loop(fmus, "gauss-seidel", block=SaturationConfig(-0.2, 0.2, 5.0)))
     assert first.time.tobytes() == second.time.tobytes()
     assert first.signals.keys() == second.signals.keys()
     for name in first.signals:
@@ -132,7 +132,7 @@ def test_recording_default_is_every_output_with_units(fmus):
 
 def test_saturation_on_a_connection_clamps_what_reaches_the_input(fmus):
     lower, upper = -0.05, 0.05
-    result = simulate(loop(fmus, block=Saturation(lower, upper), record=[("ctrl", "u"), ("plant", "u"), ("plant", "y")]))
+    result = simulate(loop(fmus, block=SaturationConfig(lower, upper), record=[("ctrl", "u"), ("plant", "u"), ("plant", "y")]))
     commanded, applied = result.signals["ctrl.u"], result.signals["plant.u"]
     # Gauss-Seidel: the plant's input over [t_k, t_k+1) is the controller output just computed (row k+1)
     np.testing.assert_array_equal(applied[:-1], np.clip(commanded[1:], lower, upper))
@@ -143,7 +143,7 @@ def test_saturation_on_a_connection_clamps_what_reaches_the_input(fmus):
 
 def test_rate_limit_on_a_connection_bounds_the_change_per_step(fmus):
     rate, h = 2.0, 0.01
-    result = simulate(loop(fmus, block=Saturation(-1.0, 1.0, rate), h=h, record=[("ctrl", "u"), ("plant", "u")]))
+    result = simulate(loop(fmus, block=SaturationConfig(-1.0, 1.0, rate), h=h, record=[("ctrl", "u"), ("plant", "u")]))
     applied = result.signals["plant.u"]
     assert np.all(np.abs(np.diff(applied)) <= rate * h * (1 + 1e-12))
     assert np.isclose(np.abs(np.diff(applied)).max(), rate * h)  # and it was reached
@@ -181,7 +181,7 @@ def test_observers_get_a_read_only_view():
 
 
 def test_references_are_evaluated_on_the_grid(fmus):
-    step = Reference(("ctrl", "r"), "step", {"amplitude": 1.0, "time": 0.05})
+    step = ReferenceConfig(("ctrl", "r"), "step", {"amplitude": 1.0, "time": 0.05})
     result = simulate(loop(fmus, references=[step], gain_params={"r": 0.0}, record=[("ctrl", "r"), ("plant", "y")]))
     from orchestrator.cosim.signals import make_signal
 
@@ -273,7 +273,7 @@ BAD_CONFIGS = [
      r"FMU instance 'plant' \(ToyPlantM\.fmu\) has no variable 'phi'; its inputs: u; outputs: y, last_time"),
     ("output to output", lambda c: _replace(c, connections=(Connection(("plant", "y"), ("ctrl", "u")),)),
      r"connection plant\.y -> ctrl\.u: target has causality 'output'; expected input"),
-    ("driven twice", lambda c: _replace(c, references=(Reference(("plant", "u"), "constant", {"value": 1.0}),)),
+    ("driven twice", lambda c: _replace(c, references=(ReferenceConfig(("plant", "u"), "constant", {"value": 1.0}),)),
      r"input 'plant\.u' is driven twice"),
     ("parameter type", lambda c: _replace(c, fmus=(FmuInstance("ctrl", c.fmus[0].path, {"g": "big"}), c.fmus[1])),
      r"parameter 'ctrl\.g' is Real; got str 'big'"),
@@ -281,7 +281,7 @@ BAD_CONFIGS = [
      r"parameter 'ctrl\.u' has causality 'output'"),
     ("order", lambda c: _replace(c, order=("ctrl",)), r"order \['ctrl'\] must list every FMU instance exactly once"),
     ("output interval", lambda c: _replace(c, output_interval=0), r"output_interval 0; expected an integer >= 1"),
-    ("bad block", lambda c: _replace(c, connections=(Connection(("ctrl", "u"), ("plant", "u"), Saturation(1.0, 0.0)),)),
+    ("bad block", lambda c: _replace(c, connections=(Connection(("ctrl", "u"), ("plant", "u"), SaturationConfig(1.0, 0.0)),)),
      r"connection ctrl\.u -> plant\.u: saturation block: lower 1\.0 must be <= upper 0\.0"),
 ]
 
@@ -299,7 +299,7 @@ def test_non_finite_reference_is_named_before_the_run(fmus, monkeypatch):
     from orchestrator.cosim import signals
 
     monkeypatch.setattr(signals, "make_signal", lambda ref: (lambda t: np.where(np.asarray(t) >= 0.05, np.inf, 0.0)))
-    step = Reference(("ctrl", "r"), "step", {"amplitude": 1.0})
+    step = ReferenceConfig(("ctrl", "r"), "step", {"amplitude": 1.0})
     with pytest.raises(NonFiniteValueError, match=r"reference 'step' -> ctrl\.r = inf at t = 0\.05 s"):
         simulate(loop(fmus, references=[step], gain_params={"r": 0.0}))
 
@@ -312,7 +312,7 @@ def test_the_real_plant_leaving_its_workspace_fails_the_run_naming_fmu_and_time(
     """Open loop, setpoint mode: gamma0 = 50 deg plus a 0.8 rad command heads past the 90 deg singularity."""
     config = RunConfig(
         run_id="leave", fmus=(FmuInstance("plant", str(ROBOT), {"input_mode": 0}),), connections=(),
-        references=(Reference(("plant", "u2"), "step", {"amplitude": 0.8, "time": 0.1}),),
+        references=(ReferenceConfig(("plant", "u2"), "step", {"amplitude": 0.8, "time": 0.1}),),
         start_time=0.0, stop_time=2.0, step_size=0.001, record=(("plant", "gamma"),))
     with pytest.raises(FmiCallError, match=r"'plant': fmi2DoStep returned Discard; FMU log: .*DiamondRobot.*step from t = ") as info:
         simulate(config)

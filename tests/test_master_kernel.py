@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from orchestrator.cosim import algorithms, kernel
-from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, SaturationConfig
 from orchestrator.cosim.master import FmiCallError, NonFiniteValueError, simulate
 from toy_fmus import build_c_toy, build_toy_gain, build_toy_plant, have_c_compiler, isolated_fmu_cache
 
@@ -68,8 +68,8 @@ def test_the_kernel_is_built_when_a_compiler_is_there():
 def test_kernel_results_are_the_python_loop_s_bit_for_bit(fmus, monkeypatch, case, algorithm):
     config = {
         "plain": lambda: loop(fmus, algorithm=algorithm),
-        "saturated": lambda: loop(fmus, block=Saturation(-0.1, 0.05), algorithm=algorithm),
-        "references": lambda: loop(fmus, references=(Reference(("ctrl", "r"), "sine", {"amplitude": 0.7, "frequency_hz": 3.0}),),
+        "saturated": lambda: loop(fmus, block=SaturationConfig(-0.1, 0.05), algorithm=algorithm),
+        "references": lambda: loop(fmus, references=(ReferenceConfig(("ctrl", "r"), "sine", {"amplitude": 0.7, "frequency_hz": 3.0}),),
                                    algorithm=algorithm),
         "interval": lambda: loop(fmus, output_interval=3, stop=0.3, algorithm=algorithm),
         "c-plant": lambda: loop(fmus, plant="c", algorithm=algorithm),
@@ -129,7 +129,7 @@ def test_a_rate_limit_or_an_observer_runs_the_python_loop(fmus, monkeypatch):
     calls = []
     monkeypatch.setattr(kernel, "run_sampled", lambda run, original=kernel.run_sampled: calls.append(original(run)) or calls[-1])
     monkeypatch.setattr(kernel, "run_gauss_seidel", lambda run, original=kernel.run_gauss_seidel: calls.append(original(run)) or calls[-1])
-    simulate(loop(fmus, block=Saturation(-1.0, 1.0, rate_limit=2.0)))
+    simulate(loop(fmus, block=SaturationConfig(-1.0, 1.0, rate_limit=2.0)))
 
     class Watcher:
         def start(self, view, n_rows): pass

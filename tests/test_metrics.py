@@ -9,7 +9,7 @@ import re
 import numpy as np
 import pytest
 
-from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, RunResult, Saturation
+from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, RunResult, SaturationConfig
 from orchestrator.results.metrics import (COLUMNS, METRICS, MetricsError, MetricsTable, channel_signals,
                                   compute_metrics, error_integrals, overshoot_pct, rise_time_s,
                                   run_metrics, saturated_fraction, settling_time_s,
@@ -134,12 +134,12 @@ def _config(run_id="Hinf__nominal__sat0.5__step_phi", labels=None):
         fmus=(FmuInstance("plant", "/x/fmus/DiamondRobot.fmu",
                           {"insertion_depth": 0.02, "phi0": math.pi / 2, "gamma0": math.radians(50)}),
               FmuInstance("controller", "/x/fmus/Hinf.fmu")),
-        connections=(Connection(("controller", "u1"), ("plant", "u1"), Saturation(-0.5, 0.5)),
-                     Connection(("controller", "u2"), ("plant", "u2"), Saturation(-0.5, 0.5)),
+        connections=(Connection(("controller", "u1"), ("plant", "u1"), SaturationConfig(-0.5, 0.5)),
+                     Connection(("controller", "u2"), ("plant", "u2"), SaturationConfig(-0.5, 0.5)),
                      Connection(("plant", "y1"), ("controller", "y1")),
                      Connection(("plant", "y2"), ("controller", "y2"))),
-        references=(Reference(("controller", "r1"), "step", {"amplitude": AMP}),
-                    Reference(("controller", "r2"), "constant", {"value": 0.0})),
+        references=(ReferenceConfig(("controller", "r1"), "step", {"amplitude": AMP}),
+                    ReferenceConfig(("controller", "r2"), "constant", {"value": 0.0})),
         start_time=0.0, stop_time=3.0, step_size=H,
         labels=labels or {"controller": "Hinf", "plant": "nominal", "saturation": "0.5",
                           "reference": "step_phi"})

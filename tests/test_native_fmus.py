@@ -172,10 +172,10 @@ SIGNALS = [
 
 @pytest.mark.parametrize("kind, params", SIGNALS, ids=[f"{k}-{i}" for i, (k, _) in enumerate(SIGNALS)])
 def test_reference_gives_the_python_signal(both_flavours, kind, params):
-    from orchestrator.cosim.config import Reference
+    from orchestrator.cosim.config import ReferenceConfig
     from orchestrator.reference_fmu.parameters import fmu_parameters
 
-    parameters = fmu_parameters(Reference(("c", "r1"), kind, params))
+    parameters = fmu_parameters(ReferenceConfig(("c", "r1"), kind, params))
     python = _loop(both_flavours["python"]["Reference"], 450, 1e-3, 0, parameters)
     native = _loop(both_flavours["native"]["Reference"], 450, 1e-3, 0, parameters)
     assert np.array_equal(native, python)  # the same code, operation by operation (tests/test_reference_semantics.py)

@@ -91,11 +91,11 @@ def _staircase(k: int, j: int) -> float:
 
 def _reference_signals() -> list[dict[str, object]]:
     """A cone and a sine as Reference.fmu's typed parameters."""
-    from orchestrator.cosim.config import Reference
+    from orchestrator.cosim.config import ReferenceConfig
     from orchestrator.reference_fmu.parameters import fmu_parameters
 
-    cone = Reference(("ctrl", "r1"), "cone", {"channel": "gamma", "half_angle_deg": 5.0, "period": 0.25})
-    sine = Reference(("ctrl", "r1"), "sine", {"amplitude": 0.1, "frequency_hz": 7.0, "phase_deg": 30.0})
+    cone = ReferenceConfig(("ctrl", "r1"), "cone", {"channel": "gamma", "half_angle_deg": 5.0, "period": 0.25})
+    sine = ReferenceConfig(("ctrl", "r1"), "sine", {"amplitude": 0.1, "frequency_hz": 7.0, "phase_deg": 30.0})
     return [fmu_parameters(cone), fmu_parameters(sine)]
 
 

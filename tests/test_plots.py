@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, RunResult, Saturation
+from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, RunResult, SaturationConfig
 from orchestrator.results.metrics import compute_metrics
 from orchestrator.results.plots import (PlotError, plot_step_family, plot_sweep,
                                 plot_tracking_error_comparison, select_step_family,
@@ -34,10 +34,10 @@ def _runs(saturations=("none",)):
                     run_id = f"{controller}__{plant}__sat{sat}__step_{stepped}"
                     amplitude = {"phi": (0.1, 0.0), "gamma": (0.0, 0.1)}[stepped]
                     refs = tuple(
-                        Reference(("controller", f"r{i}"), "step", {"amplitude": a}) if a else
-                        Reference(("controller", f"r{i}"), "constant", {"value": 0.0})
+                        ReferenceConfig(("controller", f"r{i}"), "step", {"amplitude": a}) if a else
+                        ReferenceConfig(("controller", f"r{i}"), "constant", {"value": 0.0})
                         for i, a in enumerate(amplitude, start=1))
-                    block = None if sat == "none" else Saturation(-float(sat), float(sat))
+                    block = None if sat == "none" else SaturationConfig(-float(sat), float(sat))
                     labels = {"controller": controller, "plant": plant, "saturation": sat,
                               "reference": f"step_{stepped}"}
                     configs.append(RunConfig(
@@ -164,8 +164,8 @@ def test_plot_sweep_draws_every_family_and_the_comparison(tmp_path):
 def test_plot_tracking_for_runs_that_are_not_steps(tmp_path):
     results, configs = _runs()
     cone = [RunConfig(**{**c.__dict__, "references": (
-        Reference(("controller", "r1"), "cone", {"channel": "phi", "half_angle_deg": 3.0, "period": 2.0}),
-        Reference(("controller", "r2"), "cone", {"channel": "gamma", "half_angle_deg": 3.0, "period": 2.0}))})
+        ReferenceConfig(("controller", "r1"), "cone", {"channel": "phi", "half_angle_deg": 3.0, "period": 2.0}),
+        ReferenceConfig(("controller", "r2"), "cone", {"channel": "gamma", "half_angle_deg": 3.0, "period": 2.0}))})
         for c in configs[:2]]
     paths = plot_sweep(results[:2], cone, tmp_path)
     assert [p.name for p in paths] == ["tracking_PID.png", "tracking_PID.pdf"]

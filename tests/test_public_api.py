@@ -53,7 +53,7 @@ def test_the_documented_example_runs(tmp_path):
     assert done.returncode == 0, done.stderr
     lines = done.stdout.splitlines()
     assert lines[0].startswith("PID__nominal__satnone__step_phi ")
-    assert lines[1] == "0 results/first_two"
+    assert lines[1] == "ok results/first_two"
     assert (tmp_path / "results" / "first_two" / "metrics.csv").is_file()
     assert (tmp_path / "results" / "first_two" / "results.mat").is_file()  # mat=True: the export asked for
     assert "overshoot_pct" in done.stdout

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig
+from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig
 from orchestrator.cosim.master import simulate
 from orchestrator.cosim.signals import make_signal
 from orchestrator.reference_fmu.parameters import fmu_parameters
@@ -67,7 +67,7 @@ def _run(fmus, flavour, start, h, steps=None):
     """One run: every reference as a master block into a Saturation input and as a Reference.fmu instance."""
     instances, connections, references = [], [], []
     for index, (kind, params) in enumerate(SIGNALS):
-        reference = Reference((f"sat{index}", "in1"), kind, params)
+        reference = ReferenceConfig((f"sat{index}", "in1"), kind, params)
         instances += [FmuInstance(f"sat{index}", str(fmus["Saturation"]), {"lower1": -10.0, "upper1": 10.0}),
                       FmuInstance(f"ref{index}", str(fmus[flavour]), fmu_parameters(reference))]
         references.append(reference)
@@ -129,7 +129,7 @@ def test_libcosim_and_ecos_read_the_typed_parameters_and_tables(fmus, engine):
 
 
 def _components(fmus, flavour):
-    return [FmuInstance(f"ref{index}", str(fmus[flavour]), fmu_parameters(Reference(("x", "y"), kind, params)))
+    return [FmuInstance(f"ref{index}", str(fmus[flavour]), fmu_parameters(ReferenceConfig(("x", "y"), kind, params)))
             for index, (kind, params) in enumerate(SIGNALS)]
 
 

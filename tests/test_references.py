@@ -7,7 +7,7 @@ import pickle
 import numpy as np
 import pytest
 
-from orchestrator.cosim.config import Reference
+from orchestrator.cosim.config import ReferenceConfig
 from orchestrator.cosim.references import (CsvTableError, SignalError, read_csv_table, validate_params,
                                            workspace_gamma_limit_deg)
 from orchestrator.cosim.signals import cone_directions, make_signal, step_info, task_from_axis, tool_axis
@@ -25,7 +25,7 @@ def test_constant_and_scalar_vs_array():
 
 
 def test_step_switches_at_its_time_inclusive():
-    signal = make_signal(Reference(("c", "r1"), "step", {"amplitude": 0.1, "time": 0.5, "initial": -0.2}))
+    signal = make_signal(ReferenceConfig(("c", "r1"), "step", {"amplitude": 0.1, "time": 0.5, "initial": -0.2}))
     assert signal(0.5 - 1e-6) == -0.2
     assert signal(0.5 - 1e-12) == pytest.approx(-0.1)  # within 1e-9 of the switching time
     assert signal(0.5) == pytest.approx(-0.1, abs=1e-15)
@@ -150,9 +150,9 @@ def test_task_from_axis_inverts_tool_axis():
 
 
 def test_step_info():
-    assert step_info(Reference(("c", "r1"), "step", {"amplitude": 0.1, "time": 0.5})) == (0.5, 0.0, 0.1)
-    assert step_info(Reference(("c", "r1"), "step", {"amplitude": 0.0})) is None
-    assert step_info(Reference(("c", "r1"), "constant", {"value": 1.0})) is None
+    assert step_info(ReferenceConfig(("c", "r1"), "step", {"amplitude": 0.1, "time": 0.5})) == (0.5, 0.0, 0.1)
+    assert step_info(ReferenceConfig(("c", "r1"), "step", {"amplitude": 0.0})) is None
+    assert step_info(ReferenceConfig(("c", "r1"), "constant", {"value": 1.0})) is None
 
 
 @pytest.mark.parametrize("kind, params, pattern", [

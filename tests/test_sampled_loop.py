@@ -18,7 +18,7 @@ from scipy.signal import cont2discrete
 
 from controller_fmu.fmu_build import build_controller_fmu
 from controller_fmu.spec import write_spec
-from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, SaturationConfig
 from orchestrator.cosim.master import simulate
 from plant_fmu.build import build_plant_fmu
 from plant_fmu.runtime.robot import PlantConfig
@@ -68,7 +68,7 @@ def _hand_loop(K, channel: int, lower: float, upper: float):
 
 
 def _run(fmus, controller: str, channel: int, lower: float, upper: float):
-    block = Saturation(lower, upper) if np.isfinite(lower) else None
+    block = SaturationConfig(lower, upper) if np.isfinite(lower) else None
     other = 3 - channel
     config = RunConfig(
         run_id="sampled",
@@ -79,8 +79,8 @@ def _run(fmus, controller: str, channel: int, lower: float, upper: float):
             Connection(("plant", "y1"), ("controller", "y1")),
             Connection(("plant", "y2"), ("controller", "y2")),
         ),
-        references=(Reference(("controller", f"r{channel}"), "step", {"amplitude": STEP, "time": 0.0}),
-                    Reference(("controller", f"r{other}"), "constant", {"value": 0.0})),
+        references=(ReferenceConfig(("controller", f"r{channel}"), "step", {"amplitude": STEP, "time": 0.0}),
+                    ReferenceConfig(("controller", f"r{other}"), "constant", {"value": 0.0})),
         start_time=0.0, stop_time=N * H, step_size=H, algorithm="sampled",
         record=(("plant", f"y{channel}"), ("plant", f"y{other}"), ("controller", f"u{channel}")),
         order=("controller", "plant"),
@@ -114,8 +114,8 @@ def test_sampled_differs_from_gauss_seidel_for_a_feedthrough_controller(fmus):
         fmus=(FmuInstance("controller", str(fmus["Proper"])), FmuInstance("plant", str(fmus["plant"]))),
         connections=(Connection(("controller", "u1"), ("plant", "u1")), Connection(("controller", "u2"), ("plant", "u2")),
                      Connection(("plant", "y1"), ("controller", "y1")), Connection(("plant", "y2"), ("controller", "y2"))),
-        references=(Reference(("controller", "r1"), "step", {"amplitude": STEP, "time": 0.0}),
-                    Reference(("controller", "r2"), "constant", {"value": 0.0})),
+        references=(ReferenceConfig(("controller", "r1"), "step", {"amplitude": STEP, "time": 0.0}),
+                    ReferenceConfig(("controller", "r2"), "constant", {"value": 0.0})),
         start_time=0.0, stop_time=N * H, step_size=H, algorithm="gauss-seidel",
         record=(("plant", "y1"),), order=("plant", "controller")))
     assert np.max(np.abs(gs.signals["plant.y1"] - y_ref)) > 1e-5

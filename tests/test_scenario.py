@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.cosim.config import RunConfig, Saturation
+from orchestrator.cosim.config import RunConfig, SaturationConfig
 from orchestrator.scenario import (BUILTIN_FMUS, SCHEMA, ScenarioError,
                                    check_against_model_descriptions, expand_runs, load_scenario,
                                    parse_scenario, schema_markdown)
@@ -299,7 +299,7 @@ def test_base_expands_to_the_cartesian_product(workdir):
     fmus = {fmu.name: fmu for fmu in run.fmus}
     assert Path(fmus["controller"].path) == (workdir / "fmus" / "PID.fmu").resolve()
     assert fmus["plant"].parameters == {"phi0": 1.5, "Kp1": 30.0}  # the axis overrides the base
-    assert run.connections[0].block == Saturation(-2.5, 2.5)
+    assert run.connections[0].block == SaturationConfig(-2.5, 2.5)
     assert run.connections[1].block is None  # not a swept connection
     assert [r.target for r in run.references] == [("controller", "r1")]
     assert (run.start_time, run.stop_time, run.step_size, run.algorithm) == (0.0, 1.0, 0.001,
@@ -374,7 +374,7 @@ def test_paper_scenario_expands_to_480_runs(workdir):
     assert {run.labels["controller"] for run in runs} == {"PID", "Hinf", "MuFull", "MuReduced", "MuPaper"}
     assert {run.labels["saturation"] for run in runs} == {"none", "2.5", "1.5"}
     run = runs[ids.index("Hinf__pert03__sat1.5__step_phi")]
-    assert run.connections[0].block == Saturation(-1.5, 1.5) == run.connections[1].block
+    assert run.connections[0].block == SaturationConfig(-1.5, 1.5) == run.connections[1].block
     assert run.connections[2].block is None
     plant = next(f for f in run.fmus if f.name == "plant")
     assert plant.parameters["phi0"] == pytest.approx(math.radians(90))

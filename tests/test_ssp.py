@@ -13,7 +13,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 import pytest
 
-from orchestrator.cosim.config import Connection, RunConfig, Saturation
+from orchestrator.cosim.config import Connection, RunConfig, SaturationConfig
 from orchestrator.cosim.master import simulate
 from orchestrator.cosim.signals import make_signal
 from orchestrator.reference_fmu.parameters import fmu_parameters, reference_signal
@@ -120,7 +120,7 @@ def test_failed_export_leaves_no_file_and_keeps_the_old_one(fmus, loop, exported
     target = tmp_path / "kept.ssp"
     target.write_bytes(exported.read_bytes())
     limited = replace(loop, connections=(
-        Connection(("controller", "u1"), ("plant", "u1"), Saturation(-1.0, 1.0, rate_limit=5.0)),
+        Connection(("controller", "u1"), ("plant", "u1"), SaturationConfig(-1.0, 1.0, rate_limit=5.0)),
         *loop.connections[1:]))
     with pytest.raises(SspError, match=r"connection 0 controller\.u1 -> plant\.u1: a rate limit \(5\.0/s\) "
                                        r"cannot be exported"):
@@ -395,9 +395,9 @@ SIGNALS = [
 def test_typed_parameters_read_back_as_the_same_signal(kind, params):
     """What the export writes for a Reference.fmu instance (its typed parameters, tables as text) reads
     back as a reference with the same signal at every sample, bit for bit."""
-    from orchestrator.cosim.config import Reference
+    from orchestrator.cosim.config import ReferenceConfig
 
-    written = fmu_parameters(Reference(("c", "r1"), kind, params))
+    written = fmu_parameters(ReferenceConfig(("c", "r1"), kind, params))
     assert written["kind"] == ["constant", "step", "multistep", "sine", "ramp", "cone", "csv"].index(kind) + 1
     grid = 0.1 + np.arange(0, 501) * 1e-3  # includes every switching time as a grid point
     restored_kind, restored = reference_signal(written)
@@ -451,9 +451,9 @@ def test_eyecosim_run_of_a_malformed_file_exits_2_naming_it(exported, tmp_path, 
 
 def test_reference_fmu_outputs_the_master_signal_at_every_point(fmus):
     """Reference.fmu stepped by our master gives r(t0 + k h) of `orchestrator.cosim.references` for every kind."""
-    from orchestrator.cosim.config import FmuInstance, Reference
+    from orchestrator.cosim.config import FmuInstance, ReferenceConfig
 
-    instances = [FmuInstance(f"ref{index}", str(fmus["Reference"]), fmu_parameters(Reference(("c", "r"), kind, params)))
+    instances = [FmuInstance(f"ref{index}", str(fmus["Reference"]), fmu_parameters(ReferenceConfig(("c", "r"), kind, params)))
                  for index, (kind, params) in enumerate(SIGNALS)]
     run = RunConfig(run_id="refs", fmus=tuple(instances), connections=(), references=(), start_time=0.0,
                     stop_time=0.5, step_size=1e-3, algorithm="jacobi")
@@ -518,14 +518,14 @@ def test_an_infinite_limit_travels_as_the_largest_double_and_comes_back_infinite
 
     run = closed_loop_run(fmus, "pi", stop_time=0.3, limit=0.3)
     one_sided = replace(run, connections=(
-        Connection(("controller", "u1"), ("plant", "u1"), Saturation(lower=-math.inf, upper=0.3)),
+        Connection(("controller", "u1"), ("plant", "u1"), SaturationConfig(lower=-math.inf, upper=0.3)),
         *run.connections[1:]))
     path = export_ssp(one_sided, tmp_path / "one_sided.ssp", saturation_fmu=fmus["Saturation"],
                       reference_fmu=fmus["Reference"])
     with zipfile.ZipFile(path) as archive:
         ssv = archive.read("resources/sat_controller_plant.ssv").decode()
     assert 'name="lower1"' in ssv and 'value="-1.7976931348623157e+308"' in ssv
-    assert load_ssp(path, extract_dir=tmp_path / "x").connections[0].block == Saturation(-math.inf, 0.3)
+    assert load_ssp(path, extract_dir=tmp_path / "x").connections[0].block == SaturationConfig(-math.inf, 0.3)
     ours = simulate(load_ssp(path, extract_dir=tmp_path / "x", restore_blocks=False))
     theirs = simulate_libcosim(path)
     assert _max_difference(ours, theirs, ours.signals) <= 1e-9

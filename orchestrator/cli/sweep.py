@@ -129,7 +129,7 @@ def run_command(args: argparse.Namespace, options) -> int:
     ok = len(sweep.results) - len(sweep.failed)
     print(f"eyecosim {args.command}: {ok} ok, {len(sweep.failed)} failed, {sweep.wall_time_s:.1f} s "
           f"(FMU {sweep.fmu_time_s():.1f} s, master {sweep.master_time_s():.1f} s summed over runs)", file=err)
-    return report.status
+    return report.exit_code
 
 
 def run(args: argparse.Namespace) -> int:

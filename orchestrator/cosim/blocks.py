@@ -36,7 +36,7 @@ from typing import Callable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-from .config import Saturation
+from .config import SaturationConfig
 
 __all__ = [
     "ValueView",
@@ -153,6 +153,6 @@ class SaturationBlock:
         self._set(self.output(step_index, value))
 
 
-def make_block(spec: Saturation) -> SaturationBlock:
-    """The manipulator for a connection's block settings (`orchestrator.cosim.config.Saturation`)."""
+def make_block(spec: SaturationConfig) -> SaturationBlock:
+    """The manipulator for a connection's block settings (`orchestrator.cosim.config.SaturationConfig`)."""
     return SaturationBlock(spec.lower, spec.upper, spec.rate_limit)

@@ -8,6 +8,7 @@ its configuration.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import TYPE_CHECKING, Mapping, Union
 
 if TYPE_CHECKING:
@@ -16,11 +17,12 @@ if TYPE_CHECKING:
 __all__ = [
     "ParameterValue",
     "FmuInstance",
-    "Saturation",
+    "SaturationConfig",
     "Connection",
-    "Reference",
+    "ReferenceConfig",
     "RunConfig",
     "RunResult",
+    "Status",
     "ALGORITHMS",
 ]
 
@@ -37,7 +39,7 @@ class FmuInstance:
 
 
 @dataclass(frozen=True)
-class Saturation:
+class SaturationConfig:
     """A block on a connection: clamp to [lower, upper], then limit the rate of change (units/s)."""
 
     lower: float = float("-inf")
@@ -51,11 +53,11 @@ class Connection:
 
     source: tuple[str, str]
     target: tuple[str, str]
-    block: Saturation | None = None
+    block: SaturationConfig | None = None
 
 
 @dataclass(frozen=True)
-class Reference:
+class ReferenceConfig:
     """A reference signal driving one input: ``kind`` names the signal, ``params`` its settings.
 
     Kinds (see `orchestrator.cosim.references`): ``constant``, ``step``, ``multistep``, ``sine``, ``ramp``,
@@ -65,6 +67,22 @@ class Reference:
     target: tuple[str, str]
     kind: str
     params: Mapping[str, object] = field(default_factory=dict)
+
+
+# The names before issue 19 item 8 (they clashed with Saturation.fmu / the controller runtime's
+# Saturation and Reference.fmu); kept, outside __all__, for code written against them.
+Saturation = SaturationConfig
+Reference = ReferenceConfig
+
+
+class Status(StrEnum):
+    """The outcome of a run (`RunResult.status`) and of a sweep (`SweepReport.status`): one type for both.
+
+    A `StrEnum`, so ``status == "ok"``, f-strings and JSON/HDF5 text keep the plain value.
+    """
+
+    OK = "ok"
+    FAILED = "failed"
 
 
 #: The master algorithms a run may ask for (`orchestrator.cosim.algorithms`, one class each).
@@ -78,7 +96,7 @@ class RunConfig:
     run_id: str
     fmus: tuple[FmuInstance, ...]
     connections: tuple[Connection, ...]
-    references: tuple[Reference, ...]
+    references: tuple[ReferenceConfig, ...]
     start_time: float
     stop_time: float
     step_size: float
@@ -96,7 +114,7 @@ class RunResult:
 
     run_id: str
     labels: Mapping[str, str]
-    status: str  # "ok" or "failed"
+    status: Status  # Status.OK or Status.FAILED (a plain "ok" / "failed" is converted)
     time: "numpy.ndarray | None" = None  # the recorded communication points, t_k = t0 + k*h
     signals: dict[str, "numpy.ndarray"] = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)
@@ -105,3 +123,6 @@ class RunResult:
     fmu_time_s: float = 0.0
     # which loop stepped the run: "C kernel", or "Python: <why not the kernel>" (`orchestrator.cosim.kernel`)
     loop: str = ""
+
+    def __post_init__(self):
+        self.status = Status(self.status)  # a plain "ok" / "failed" (a stored run read back) becomes a Status

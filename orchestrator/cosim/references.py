@@ -43,7 +43,7 @@ import numpy as np
 
 from fmibuild.paths import datasheet_file
 
-from .config import Reference
+from .config import ReferenceConfig
 
 __all__ = [
     "SignalError",

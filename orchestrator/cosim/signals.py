@@ -1,4 +1,4 @@
-"""The reference signals r(t): `make_signal(reference)` turns an `orchestrator.cosim.config.Reference`
+"""The reference signals r(t): `make_signal(reference)` turns an `orchestrator.cosim.config.ReferenceConfig`
 (or a ``kind`` and its ``params``, validated by `orchestrator.cosim.references.validate_params`) into a
 callable ``signal(t)`` that accepts a float (returns a float) or a numpy array (returns an array of
 the same shape), a pure function of t: `orchestrator.cosim.reference_formulas`, the code Reference.fmu
@@ -17,7 +17,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from .config import Reference
+from .config import ReferenceConfig
 from .reference_formulas import PiecewiseConstant, compile_signal, typed_parameters
 from .references import validate_params
 
@@ -101,13 +101,13 @@ class ReferenceSignal:
         return f"{type(self).__name__}({self.kind!r}, {shown})"
 
 
-def make_signal(reference: Reference | str, params: Mapping[str, object] | None = None,
+def make_signal(reference: ReferenceConfig | str, params: Mapping[str, object] | None = None,
                 base_dir: str | Path | None = None) -> Callable:
-    """The signal r(t) of a `Reference` (or of ``kind`` and ``params``), validated first.
+    """The signal r(t) of a `ReferenceConfig` (or of ``kind`` and ``params``), validated first.
 
     The returned callable takes a float or a numpy array of times and returns a float or an array.
     """
-    if isinstance(reference, Reference):
+    if isinstance(reference, ReferenceConfig):
         kind, params = reference.kind, reference.params
     else:
         kind, params = reference, (params if params is not None else {})
@@ -115,7 +115,7 @@ def make_signal(reference: Reference | str, params: Mapping[str, object] | None 
     return ReferenceSignal(kind, normalized)
 
 
-def step_info(reference: Reference) -> tuple[float, float, float] | None:
+def step_info(reference: ReferenceConfig) -> tuple[float, float, float] | None:
     """(step time, value before, value after) of a non-zero ``step`` reference, else None.
 
     The metrics use it: a channel whose reference is such a step is "stepped".

@@ -16,7 +16,7 @@ from xml.parsers import expat
 
 from fmibuild.archive import max_fmu_bytes
 
-from orchestrator.cosim.config import Connection, FmuInstance, Reference, RunConfig, Saturation
+from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, SaturationConfig
 from orchestrator.cosim.fmu_files import private_folder, user_cache_dir
 from .ssp import (ANNOTATION_TYPE, DBL_MAX, FMU_MIME, NAMESPACES, SSD_NAME, SspError, model_variables,
                   qualified, with_references)
@@ -384,7 +384,7 @@ def _restore(run: RunConfig, roles: Mapping[str, str], doc: _Document) -> RunCon
     feeding: dict[tuple[str, str], tuple[str, str]] = {}
     plain: list[tuple[int, Connection]] = []
     saturated: list[tuple[int, Connection]] = []
-    references: list[Reference] = []
+    references: list[ReferenceConfig] = []
     for conn in run.connections:
         if roles.get(conn.target[0]) == "saturation":
             feeding[conn.target] = conn.source
@@ -402,7 +402,7 @@ def _restore(run: RunConfig, roles: Mapping[str, str], doc: _Document) -> RunCon
                                f"is not connected")
             p = params[instance]
             lower, upper = float(p.get(f"lower{channel}", -DBL_MAX)), float(p.get(f"upper{channel}", DBL_MAX))
-            block = Saturation(lower=-math.inf if lower <= -DBL_MAX else lower,
+            block = SaturationConfig(lower=-math.inf if lower <= -DBL_MAX else lower,
                                upper=math.inf if upper >= DBL_MAX else upper)
             saturated.append((index, Connection(upstream, conn.target, block)))
         elif source_role == "reference":
@@ -412,7 +412,7 @@ def _restore(run: RunConfig, roles: Mapping[str, str], doc: _Document) -> RunCon
                 kind, signal = reference_signal(params[conn.source[0]])
             except (TypeError, ValueError) as exc:
                 raise SspError(f"{doc.filename}: reference component '{conn.source[0]}': {exc}") from None
-            references.append(Reference(conn.target, kind, signal))
+            references.append(ReferenceConfig(conn.target, kind, signal))
         else:
             plain.append((index, conn))
     # the export wrote the original connections in order, each saturated one as in -> out pairs

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from typing import Mapping
 
-from orchestrator.cosim.config import Reference
+from orchestrator.cosim.config import ReferenceConfig
 from orchestrator.cosim.reference_formulas import (CHANNELS, KIND_REALS, KINDS, NO_STOP, REALS, TABULATED,
                                                    check_parameters, typed_parameters)
 from orchestrator.cosim.references import validate_params
@@ -21,7 +21,7 @@ from .tables import read_table, table_text
 __all__ = ["fmu_parameters", "reference_signal"]
 
 
-def fmu_parameters(reference: Reference) -> dict[str, object]:
+def fmu_parameters(reference: ReferenceConfig) -> dict[str, object]:
     """The parameter values of the Reference.fmu instance that outputs ``reference``'s signal."""
     params = validate_params(reference.kind, reference.params)
     typed = typed_parameters(reference.kind, params)

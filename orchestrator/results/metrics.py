@@ -29,7 +29,7 @@ of the instance driving plant.u<i>, i.e. the controller's output *before* the sa
   insertion depth (plant_fmu.runtime.kinematics conventions). phi, gamma are the plant's outputs when
   recorded, else phi0 + y1, gamma0 + y2.
 
-The reference is the recorded input (e.g. controller.r1) when recorded, else the run's `Reference`
+The reference is the recorded input (e.g. controller.r1) when recorded, else the run's `ReferenceConfig`
 evaluated on the recorded time grid (0 when the channel has none). ``peak_u``,
 ``u_total_variation`` and ``saturated_fraction`` are NaN when the command was not recorded.
 Failed runs have no rows (`MetricsTable.failed`), nor do runs without a plant instance
@@ -46,7 +46,7 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from orchestrator.cosim.config import Reference, RunConfig, RunResult
+from orchestrator.cosim.config import ReferenceConfig, RunConfig, RunResult
 from orchestrator.cosim.signals import make_signal, step_info, tool_axis
 from plant_fmu.runtime.robot import PlantConfig
 
@@ -232,7 +232,7 @@ class ChannelSignals:
     output: str  # e.g. "plant.y1"
     command: str | None  # e.g. "controller.u1" (before the block)
     applied: str  # the plant input, e.g. "plant.u1"
-    reference: Reference | None
+    reference: ReferenceConfig | None
     lower: float = -math.inf
     upper: float = math.inf
 
@@ -280,7 +280,7 @@ def _default_insertion_depth() -> float:
 def run_metrics(result: RunResult, config: RunConfig) -> list[dict[str, object]]:
     """One row per channel (phi, gamma) of a successful run: labels then `METRICS`."""
     if result.status != "ok" or result.time is None:
-        raise MetricsError(f"run '{result.run_id}' has status {result.status!r}; no metrics")
+        raise MetricsError(f"run '{result.run_id}' has status '{result.status}'; no metrics")
     t = np.asarray(result.time, dtype=float)
     signals = result.signals
     specs = channel_signals(config)

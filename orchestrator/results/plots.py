@@ -82,7 +82,7 @@ class Curve:
 
 def _curve(result: RunResult, config: RunConfig | None, index: int) -> Curve:
     if result.status != "ok" or result.time is None:
-        raise PlotError(f"run '{result.run_id}' has status {result.status!r}; nothing to plot")
+        raise PlotError(f"run '{result.run_id}' has status '{result.status}'; nothing to plot")
     t = np.asarray(result.time, dtype=float)
     if config is not None:
         spec = channel_signals(config)[index - 1]

@@ -6,7 +6,7 @@ import itertools
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, Saturation
+from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, SaturationConfig
 from .parse import Scenario, id_part, saturation_label
 from .schema import ScenarioError
 
@@ -20,7 +20,7 @@ def run_of(scenario: Scenario, combination: Sequence[int], base_labels: Mapping[
     axes = scenario.axes
     base_labels = default_labels(scenario) if base_labels is None else base_labels
     fmus = {fmu.name: (fmu.path, dict(fmu.parameters)) for fmu in scenario.fmus}
-    block_level: Saturation | None = None
+    block_level: SaturationConfig | None = None
     reference_set = next(iter(scenario.reference_sets), None)
     labels = dict(base_labels)
     id_parts: list[str] = []

@@ -15,7 +15,7 @@ from fmibuild import paths as _paths
 from fmibuild.archive import parse_byte_size
 
 from orchestrator.cosim import references as _references
-from orchestrator.cosim.config import FmuInstance, Reference
+from orchestrator.cosim.config import FmuInstance, ReferenceConfig
 from .parsed import SaturationLevel, Scenario, ScenarioConnection, SweepAxis, id_part, saturation_label
 from .schema import (BUILTIN_FMUS, SCHEMA_TREE, STEP_TOLERANCE, VARIABLE_PATTERN, Checker, ScenarioError, check_structure,
                      did_you_mean, field_path, toml_key)
@@ -196,8 +196,8 @@ class _Builder(SweepAxesMixin):
                 connections.append(ScenarioConnection(source, target, block, saturation == "sweep"))
         return connections
 
-    def reference_sets(self) -> dict[str, tuple[Reference, ...]]:
-        sets: dict[str, tuple[Reference, ...]] = {}
+    def reference_sets(self) -> dict[str, tuple[ReferenceConfig, ...]]:
+        sets: dict[str, tuple[ReferenceConfig, ...]] = {}
         for set_name, entries in self.doc.get("references", {}).items():
             where_set = field_path("references", set_name)
             if not entries:
@@ -210,7 +210,7 @@ class _Builder(SweepAxesMixin):
             sets[set_name] = tuple(items)
         return sets
 
-    def reference(self, where: str, target_text: str, spec: dict) -> Reference | None:
+    def reference(self, where: str, target_text: str, spec: dict) -> ReferenceConfig | None:
         target = _variable(target_text, where, self.names, self.check)
         if target is not None and target in self.targets:
             self.check.error(where, f"input {target_text!r} is driven by {self.targets[target]} "
@@ -224,7 +224,7 @@ class _Builder(SweepAxesMixin):
             self.check.error(field_path(where, bad.group(1)) if bad and bad.group(1) in params else where,
                              str(exc))
             return None
-        return None if target is None else Reference(target, spec["kind"], normalized)
+        return None if target is None else ReferenceConfig(target, spec["kind"], normalized)
 
     def record(self) -> list[tuple[str, str]]:
         """simulation.record as (instance, variable) pairs; each name is looked at once (linear time)."""

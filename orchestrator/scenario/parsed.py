@@ -7,7 +7,7 @@ import re
 from dataclasses import dataclass
 from typing import Mapping
 
-from orchestrator.cosim.config import FmuInstance, Reference, Saturation
+from orchestrator.cosim.config import FmuInstance, ReferenceConfig, SaturationConfig
 
 __all__ = ["SaturationLevel", "SweepAxis", "ScenarioConnection", "Scenario", "saturation_label", "id_part",
            "format_number"]
@@ -18,7 +18,7 @@ class SaturationLevel:
     """One level of the saturation axis; ``block`` None means no saturation."""
 
     label: str
-    block: Saturation | None
+    block: SaturationConfig | None
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,7 @@ class ScenarioConnection:
 
     source: tuple[str, str]
     target: tuple[str, str]
-    block: Saturation | None
+    block: SaturationConfig | None
     swept: bool
 
 
@@ -58,7 +58,7 @@ class Scenario:
     order: tuple[str, ...]
     fmus: tuple[FmuInstance, ...]
     connections: tuple[ScenarioConnection, ...]
-    reference_sets: Mapping[str, tuple[Reference, ...]]
+    reference_sets: Mapping[str, tuple[ReferenceConfig, ...]]
     axes: tuple[SweepAxis, ...]
     controller_instance: str
     plant_instance: str
@@ -76,7 +76,7 @@ def format_number(value: float) -> str:
     return format(value, "g")
 
 
-def saturation_label(block: Saturation | None) -> str:
+def saturation_label(block: SaturationConfig | None) -> str:
     if block is None:
         return "none"
     if block.lower == -block.upper and math.isfinite(block.upper):

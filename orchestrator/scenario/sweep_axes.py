@@ -8,7 +8,7 @@ import re
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from orchestrator.cosim.config import Saturation
+from orchestrator.cosim.config import SaturationConfig
 from .parsed import SaturationLevel, ScenarioConnection, SweepAxis, format_number, id_part, saturation_label
 from .schema import PARAMETER_AXIS_PATTERN, Checker, did_you_mean, field_path
 from .variants import (LAZY_MONTE_CARLO_FROM, ChainedSequence, MonteCarloAxis, monte_carlo_robots,
@@ -17,7 +17,7 @@ from .variants import (LAZY_MONTE_CARLO_FROM, ChainedSequence, MonteCarloAxis, m
 __all__ = ["SweepAxesMixin", "saturation_block"]
 
 
-def saturation_block(value: object, where: str, check: Checker) -> Saturation | None:
+def saturation_block(value: object, where: str, check: Checker) -> SaturationConfig | None:
     """A Saturation from a table {lower, upper, rate_limit} (types already checked)."""
     assert isinstance(value, dict)
     lower = float(value.get("lower", -math.inf))
@@ -32,7 +32,7 @@ def saturation_block(value: object, where: str, check: Checker) -> Saturation | 
     if "lower" not in value and "upper" not in value and rate is None:
         check.error(where, "a saturation table needs lower, upper or rate_limit; got an empty table")
         return None
-    return Saturation(lower=lower, upper=upper, rate_limit=None if rate is None else float(rate))
+    return SaturationConfig(lower=lower, upper=upper, rate_limit=None if rate is None else float(rate))
 
 
 class SweepAxesMixin:
@@ -157,7 +157,7 @@ class SweepAxesMixin:
                 self.check.error(where, f"a level x means [-x, +x] and must be a finite number > 0; "
                                         f"got {item!r}")
             else:
-                block = Saturation(lower=-float(item), upper=float(item))
+                block = SaturationConfig(lower=-float(item), upper=float(item))
                 levels.append(SaturationLevel(saturation_label(block), block))
         labels = [level.label for level in levels]
         if not self.unique(labels, "sweep.saturation"):

@@ -42,7 +42,7 @@ from controller_fmu.identification import (
 )
 from controller_fmu.problem import ChannelProblem, DesignProblem
 from fmibuild.paths import fmu_dir
-from orchestrator.cosim.config import FmuInstance, Reference, RunConfig
+from orchestrator.cosim.config import FmuInstance, ReferenceConfig, RunConfig
 from orchestrator.cosim.fmu_files import sha256_of
 from orchestrator.cosim.master import simulate
 from plant_fmu.runtime.robot import Plant, PlantConfig
@@ -198,7 +198,7 @@ def _fmu_runner(path: str) -> _Runner:
             run_id=f"identify-{name}-" + "-".join(f"{k}{kind}" for k, (kind, _) in sorted(inputs.items())),
             fmus=(FmuInstance(_INSTANCE, path, dict(parameters)),),
             connections=(),
-            references=tuple(Reference((_INSTANCE, key), kind, dict(params)) for key, (kind, params) in inputs.items()),
+            references=tuple(ReferenceConfig((_INSTANCE, key), kind, dict(params)) for key, (kind, params) in inputs.items()),
             start_time=0.0,
             stop_time=float(t_end),
             step_size=float(h),

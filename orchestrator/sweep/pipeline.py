@@ -1,6 +1,7 @@
 """A scenario's runs, executed: load + validate, check against the FMUs, execute, and the result object.
 
-`prepare(scenario_path, fmu_dir)` loads and validates a scenario, expands its runs and checks every
+`prepare(scenario, fmu_dir)` loads and validates a scenario (a file, or a loaded and possibly modified
+`Scenario`), expands its runs and checks every
 connection, reference, record entry and parameter against the FMUs' model descriptions before
 anything runs (errors name the scenario field, the FMU and the variable). A sweep of more than
 `run_space.CHECK_EVERY_RUN_UP_TO` runs is not expanded: its runs are a lazy `RunSpace` and the
@@ -27,7 +28,7 @@ from orchestrator.results.export import (
     build_manifest, run_csv_name, write_hdf5, write_hdf5_and_mat, write_manifest, write_mat, write_run_csvs,
 )
 from orchestrator.results.metrics import compute_metrics
-from orchestrator.scenario import ScenarioError, check_against_model_descriptions, expand_runs, load_scenario
+from orchestrator.scenario import Scenario, ScenarioError, check_against_model_descriptions, expand_runs, load_scenario
 from orchestrator.scenario.prepared import Prepared
 from orchestrator.scenario.run_space import CHECK_EVERY_RUN_UP_TO, RunSpace
 from plant_fmu.variants import VARIANT_SEED
@@ -60,15 +61,41 @@ def _ranges_for_scenario(path: str) -> dict[str, tuple[object, object]]:
     return {v.name: (v.minimum, v.maximum) for v in read_fmu_info(path).variables}
 
 
-def prepare(scenario_path: str | os.PathLike, fmu_dir: str | os.PathLike | None = None) -> Prepared:
-    """Load, validate and expand a scenario; check every run against its FMUs.
+def prepare(scenario: str | os.PathLike | Scenario, fmu_dir: str | os.PathLike | None = None) -> Prepared:
+    """Load, validate and expand a scenario (a ``.toml`` or ``.ssp`` file, or a loaded `Scenario`, which
+    may have been modified after `load_scenario`); check every run against its FMUs.
 
-    Raises `orchestrator.scenario.ScenarioError`, `FmuFileError` or `master.RunConfigError`.
+    Raises `orchestrator.scenario.ScenarioError`, `FmuFileError` or `master.RunConfigError`; ValueError
+    for a `Scenario` with ``fmu_dir`` (its FMU paths are resolved already).
     """
-    if Path(scenario_path).suffix.lower() == ".ssp":  # an SSP archive (orchestrator.interop.ssp_run)
-        return prepare_ssp(scenario_path)
-    scenario = load_scenario(scenario_path, fmu_dir=fmu_dir)
-    text = Path(scenario_path).read_text(encoding="utf-8")
+    if isinstance(scenario, Scenario):
+        if fmu_dir is not None:
+            raise ValueError(f"scenario '{scenario.path}' is loaded already (its FMUs resolved against "
+                             f"{scenario.fmu_dir}); fmu_dir={str(fmu_dir)!r} applies only to a scenario file")
+        return _checked(scenario, scenario.path, _loaded_text(scenario))
+    if Path(scenario).suffix.lower() == ".ssp":  # an SSP archive (orchestrator.interop.ssp_run)
+        return prepare_ssp(scenario)
+    loaded = load_scenario(scenario, fmu_dir=fmu_dir)
+    return _checked(loaded, scenario, Path(scenario).read_text(encoding="utf-8"))
+
+
+def _loaded_text(scenario: Scenario) -> str:
+    """The text the manifest records for a loaded `Scenario`: its file's, marked when the object was
+    modified after loading (the runs themselves are in results.h5 with their configs)."""
+    path = Path(scenario.path)
+    text = path.read_text(encoding="utf-8") if path.is_file() else ""
+    try:
+        unchanged = path.is_file() and load_scenario(path, fmu_dir=scenario.fmu_dir, check_files=False) == scenario
+    except ScenarioError:
+        unchanged = False
+    if unchanged:
+        return text
+    return (f"# eyecosim: this scenario was modified in memory after loading {scenario.path}; the text below\n"
+            f"# is the file as loaded, the runs as run are the configs in results.h5.\n{text}")
+
+
+def _checked(scenario: Scenario, scenario_path: str | os.PathLike, text: str) -> Prepared:
+    """Expand ``scenario`` (lazily for a huge sweep) and check its runs against the FMUs and the master."""
     space = RunSpace(scenario)
     if len(space) <= CHECK_EVERY_RUN_UP_TO:
         runs: Sequence[RunConfig] = tuple(expand_runs(scenario))

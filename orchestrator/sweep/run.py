@@ -17,7 +17,8 @@ this call; `eyecosim reproduce` calls it for each of its sweeps.
 
 Raises, before anything runs: `ScenarioError`, `FmuFileError`, `RunConfigError`, `OutputFolderError`,
 `RunSelectionError`, `DaskExecutorError`; `SweepInterrupted` (a KeyboardInterrupt) when interrupted.
-A run that fails does not stop the others: it is in ``report.sweep.failed`` and makes ``status`` 1.
+A run that fails does not stop the others: it is in ``report.sweep.failed`` and makes ``status``
+``Status.FAILED`` (``exit_code`` 1).
 `ResultWriteError` when an output cannot be written (the previous results stay whole).
 """
 from __future__ import annotations
@@ -28,11 +29,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence, TextIO
 
-from orchestrator.cosim.config import RunConfig
+from orchestrator.cosim.config import RunConfig, Status
 from orchestrator.results.aggregate import aggregate_metrics, plant_count
 from orchestrator.results.output_folder import STORE, OutputFolder, check_output_folder, file_name, list_files
 from orchestrator.results.result_file import write_results_h5
 from orchestrator.results.write_errors import write_or_name
+from orchestrator.scenario import Scenario
 from orchestrator.scenario.prepared import Prepared
 
 from .collect import Collector
@@ -75,7 +77,7 @@ class SweepOptions:
     ``simulation.run_timeout`` and ``memory_limit`` its ``simulation.memory_limit`` (`memory_limit`); ``command`` names the caller in the messages (``eyecosim <command>:``).
     """
 
-    scenario: str | Path
+    scenario: str | Path | Scenario  # a .toml / .ssp file, or a loaded (and maybe modified) Scenario
     out: str | Path | None = None  # None: results/<scenario name>
     fmu_dir: str | Path | None = None  # None: the FMU folder of fmibuild.paths
     jobs: int | None = None  # worker processes; None: one per core
@@ -116,9 +118,15 @@ class SweepReport:
     problems: list[str] = field(default_factory=list)  # metrics / aggregate / plots steps that failed
 
     @property
-    def status(self) -> int:
-        """0 when every run and every output succeeded, else 1 (the exit code of `eyecosim sweep`)."""
-        return 1 if self.sweep.failed or self.problems else 0
+    def status(self) -> Status:
+        """`Status.OK` when every run and every output succeeded, else `Status.FAILED` (the type of
+        `RunResult.status`)."""
+        return Status.FAILED if self.sweep.failed or self.problems else Status.OK
+
+    @property
+    def exit_code(self) -> int:
+        """The exit code of `eyecosim sweep`: 0 for `Status.OK`, 1 for `Status.FAILED`."""
+        return 0 if self.status is Status.OK else 1
 
 
 class _LogStream:
