@@ -296,6 +296,38 @@ def _trapezoid_weights(t: np.ndarray) -> np.ndarray:
     return weights
 
 
+def _multistart(objective, violation, static_gain: float, tf_min: float, penalty_base: float):
+    """The best Nelder-Mead result over the fixed start points (None if no start is feasible).
+
+    Each start (kp, ki, kd, tf), in units of 1/``static_gain``, is halved until ``violation`` is 0;
+    a start that never gets there is skipped. ``objective`` takes the log-parameters
+    (log kp, log ki, log kd, log(tf - ``tf_min``)) and is ``penalty_base`` or more where infeasible.
+    """
+    starts = [(0.5, 2.0, 0.05, 0.02), (2.0, 5.0, 0.2, 0.01), (1.0, 10.0, 0.02, 0.05), (5.0, 10.0, 0.5, 0.02)]
+    best = None
+    for kp0, ki0, kd0, tf0 in starts:
+        scale = 1.0 / static_gain
+        kp0, ki0, kd0 = kp0 * scale, ki0 * scale, kd0 * scale
+        tf0 = max(tf0, 2 * tf_min)
+        for _ in range(40):
+            if violation(kp0, kd0, tf0, *_pid_polynomials(kp0, ki0, kd0, tf0)) == 0.0:
+                break
+            kp0, ki0, kd0 = kp0 / 2, ki0 / 2, kd0 / 2
+        else:
+            continue
+        x0 = np.array([math.log(kp0), math.log(ki0), math.log(kd0), math.log(tf0 - tf_min)])
+        res = scipy.optimize.minimize(
+            objective, x0, method="Nelder-Mead", options={"xatol": 1e-7, "fatol": 1e-9, "maxiter": 4000, "maxfev": 6000}
+        )
+        # one restart from the result: Nelder-Mead's simplex often collapses on a constraint boundary
+        res = scipy.optimize.minimize(
+            objective, res.x, method="Nelder-Mead", options={"xatol": 1e-8, "fatol": 1e-10, "maxiter": 4000, "maxfev": 6000}
+        )
+        if res.fun < penalty_base and (best is None or res.fun < best.fun):
+            best = res
+    return best
+
+
 def tune_pid(
     G,
     alpha: float,
@@ -358,29 +390,7 @@ def tune_pid(
             return penalty_base * (1.0 + v)
         return float(np.abs(_step_error(num, den, k_num, k_den, t)) @ trapezoid)
 
-    # fixed starts: (kp, ki, kd, tf) in units of 1/static_gain, shrunk until feasible
-    starts = [(0.5, 2.0, 0.05, 0.02), (2.0, 5.0, 0.2, 0.01), (1.0, 10.0, 0.02, 0.05), (5.0, 10.0, 0.5, 0.02)]
-    best = None
-    for kp0, ki0, kd0, tf0 in starts:
-        scale = 1.0 / static_gain
-        kp0, ki0, kd0 = kp0 * scale, ki0 * scale, kd0 * scale
-        tf0 = max(tf0, 2 * tf_min)
-        for _ in range(40):
-            if violation(kp0, kd0, tf0, *_pid_polynomials(kp0, ki0, kd0, tf0)) == 0.0:
-                break
-            kp0, ki0, kd0 = kp0 / 2, ki0 / 2, kd0 / 2
-        else:
-            continue
-        x0 = np.array([math.log(kp0), math.log(ki0), math.log(kd0), math.log(tf0 - tf_min)])
-        res = scipy.optimize.minimize(
-            objective, x0, method="Nelder-Mead", options={"xatol": 1e-7, "fatol": 1e-9, "maxiter": 4000, "maxfev": 6000}
-        )
-        # one restart from the result: Nelder-Mead's simplex often collapses on a constraint boundary
-        res = scipy.optimize.minimize(
-            objective, res.x, method="Nelder-Mead", options={"xatol": 1e-8, "fatol": 1e-10, "maxiter": 4000, "maxfev": 6000}
-        )
-        if res.fun < penalty_base and (best is None or res.fun < best.fun):
-            best = res
+    best = _multistart(objective, violation, static_gain, tf_min, penalty_base)
     if best is None:
         raise PidTuningError(
             f"PID tuning: no start point meets Ms <= {ms_bound}, ||alpha K S|| <= {effort_bound} (alpha = {alpha})"

@@ -63,11 +63,17 @@ def test_no_public_name_is_an_fmu_or_a_runtime_class():
 
 
 def test_run_and_sweep_status_are_one_type():
-    ok = RunResult("r", {}, "ok")
-    failed = RunResult("r", {}, Status.FAILED, error="boom")
-    assert type(ok.status) is Status and ok.status is Status.OK and ok.status == "ok"
-    assert failed.status is Status.FAILED and f"{failed.status}" == "failed"
-    with pytest.raises(ValueError, match="'done' is not a valid Status"):
+    import typing
+
+    from orchestrator.cosim.config import STATUSES
+    from orchestrator.sweep import run
+
+    # both annotated with the one name, bound to the one object
+    assert RunResult.__annotations__["status"] == SweepReport.status.fget.__annotations__["return"] == "Status"
+    assert run.Status is Status
+    assert STATUSES == ("ok", "failed") == typing.get_args(Status)
+    failed = RunResult("r", {}, "failed", error="boom")
+    with pytest.raises(ValueError, match="run 'r': status 'done'; expected one of ok, failed"):
         RunResult("r", {}, "done")
 
     class _Sweep:  # what SweepReport reads of a SweepResult
@@ -76,8 +82,8 @@ def test_run_and_sweep_status_are_one_type():
 
     good, bad = SweepReport(Path("out"), _Sweep([])), SweepReport(Path("out"), _Sweep([failed]))
     problem = SweepReport(Path("out"), _Sweep([]), problems=["metrics: no runs"])
-    assert (good.status, bad.status, problem.status) == (Status.OK, Status.FAILED, Status.FAILED)
-    assert all(type(r.status) is type(ok.status) for r in (good, bad, problem))
+    assert (good.status, bad.status, problem.status) == ("ok", "failed", "failed")
+    assert {good.status, bad.status} == set(STATUSES)
     assert (good.exit_code, bad.exit_code, problem.exit_code) == (0, 1, 1)
 
 

@@ -156,8 +156,12 @@ def test_non_settling_response_raises_even_with_fallback():
         second_order_from_step(_T, 0.5 * _T, 1.0, fallback="least_squares")
 
 
-def test_identification_error_is_a_value_error():
-    assert issubclass(IdentificationError, ValueError)
+def test_identification_errors_are_caught_as_value_errors():
+    """A caller that handles bad input as ValueError (the CLI's exit 2) catches an identification
+    failure, with its message intact."""
+    with pytest.raises(ValueError, match="has not settled") as info:
+        second_order_from_step(_T, 0.5 * _T, 1.0)
+    assert type(info.value) is IdentificationError
 
 
 # --------------------------------------------------------------------------------------------------

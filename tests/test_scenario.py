@@ -189,8 +189,18 @@ def test_bad_scenarios_name_file_field_and_problem(workdir, case, old, new, fiel
     assert re.search(message, text), text
 
 
-def test_enough_distinct_bad_cases():
-    assert len({row[0] for row in BAD}) >= 20
+def test_each_bad_case_is_its_own_problem(workdir):
+    """The table tests what it says: the base scenario loads, each mutation changes it, and no two
+    cases are refused with the same message (each finds a different problem)."""
+    _load(workdir, BASE)  # the base is valid: every refusal above is the mutation's
+    messages = {}
+    for case, old, new, _, _ in BAD:
+        assert _mutate(old, new) != BASE, case
+        with pytest.raises(ScenarioError) as info:
+            _load(workdir, _mutate(old, new))
+        problems = str(info.value).split("\n", 1)[-1]  # without the first line (names only the file)
+        assert problems not in messages, (case, messages.get(problems))
+        messages[problems] = case
 
 
 @pytest.mark.parametrize("csv_text, pattern", [

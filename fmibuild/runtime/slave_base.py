@@ -14,16 +14,13 @@ Lifecycle as pythonfmu drives it: ``__init__`` (fmi2Instantiate and fmi2Reset) -
 0.7.0 (the only way to make fmi2ExitInitializationMode fail); a falsy ``do_step`` becomes
 fmi2Discard. `report_error` keeps the last message in the String output ``last_error`` and logs it.
 
-pythonfmu 0.7.0 releases its references to the slave class, the slave and its log queue once when
-a Python exception reaches it and once more when the instance is freed; every entry point of this
-class therefore takes one extra reference to those three objects before an exception leaves it
-(`_balance_pythonfmu_references`), which keeps the counts exact instead of freeing live objects.
+pythonfmu 0.7.0 releases its references to the slave class, the slave and its log queue once too
+often when a Python exception reaches it; every entry point of this class therefore balances them
+before an exception leaves it (`pythonfmu_references.balance_pythonfmu_references`).
 """
 from __future__ import annotations
 
 import functools
-import sys
-import sysconfig
 from typing import Any, Callable, Iterable, Mapping, Optional
 from xml.etree.ElementTree import Element, SubElement
 
@@ -32,6 +29,7 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variabil
 from pythonfmu.variables import Boolean, Integer, Real, String
 
 from . import step_rules
+from .pythonfmu_references import balance_pythonfmu_references
 from .state_support import FmuStateSupport
 from .units import UNIT_EXPONENTS
 
@@ -61,58 +59,6 @@ _ENTRY_POINTS = (
 )
 
 
-# References parked for pythonfmu when ctypes is unavailable (a C host cannot load extension
-# modules such as _ctypes, because it loads libpython privately): two per exception, so that the
-# stolen one never makes a parked object's count reach zero while the list still holds it. A daemon
-# thread that never returns holds the list too, so interpreter finalization (which clears module
-# globals but leaves daemon threads' frames alone) never releases the parked references.
-_PARKED_REFERENCES: list = []
-_KEEPER: list = []
-
-
-def _park(objects) -> None:
-    _PARKED_REFERENCES.extend(tuple(objects) * 2)
-    if not _KEEPER:
-        import threading
-
-        def hold_forever(parked, never=threading.Event()):
-            never.wait()
-
-        keeper = threading.Thread(target=hold_forever, args=(_PARKED_REFERENCES,), daemon=True,
-                                  name="eyecosim-pythonfmu-references")
-        keeper.start()
-        _KEEPER.append(keeper)
-
-
-def _incref_function():
-    """Py_IncRef of the running libpython, or None where ctypes cannot be imported."""
-    try:
-        import ctypes
-    except ImportError:
-        return None
-    try:
-        return ctypes.pythonapi.Py_IncRef, ctypes.py_object
-    except AttributeError:
-        soname = sysconfig.get_config_var("INSTSONAME") or (
-            f"libpython{sys.version_info.major}.{sys.version_info.minor}.so.1.0")
-        try:
-            return ctypes.PyDLL(soname).Py_IncRef, ctypes.py_object
-        except (OSError, AttributeError):
-            return None
-
-
-def _balance_pythonfmu_references(slave) -> None:
-    """One reference each to what pythonfmu will release once too often (see module docstring)."""
-    objects = (type(slave), slave, slave.log_queue)
-    found = _incref_function()
-    if found is None:
-        _park(objects)
-        return
-    incref, py_object = found
-    for obj in objects:
-        incref(py_object(obj))
-
-
 def _guarded(method):
     """Wrap an FMI entry point so an escaping exception first balances pythonfmu's references.
 
@@ -128,7 +74,7 @@ def _guarded(method):
                 return rule(self, method, *args, **kwargs)
             return method(self, *args, **kwargs)
         except BaseException:
-            _balance_pythonfmu_references(self)
+            balance_pythonfmu_references(self)
             raise
     entry_point.__eyecosim_guarded__ = True  # type: ignore[attr-defined]
     return entry_point

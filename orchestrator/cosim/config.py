@@ -8,8 +8,7 @@ its configuration.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import StrEnum
-from typing import TYPE_CHECKING, Mapping, Union
+from typing import TYPE_CHECKING, Literal, Mapping, Union, get_args
 
 if TYPE_CHECKING:
     import numpy
@@ -23,6 +22,7 @@ __all__ = [
     "RunConfig",
     "RunResult",
     "Status",
+    "STATUSES",
     "ALGORITHMS",
 ]
 
@@ -75,14 +75,10 @@ Saturation = SaturationConfig
 Reference = ReferenceConfig
 
 
-class Status(StrEnum):
-    """The outcome of a run (`RunResult.status`) and of a sweep (`SweepReport.status`): one type for both.
-
-    A `StrEnum`, so ``status == "ok"``, f-strings and JSON/HDF5 text keep the plain value.
-    """
-
-    OK = "ok"
-    FAILED = "failed"
+#: The outcome of a run (`RunResult.status`) and of a sweep (`SweepReport.status`): one type for both,
+#: plain text (what the run files, HDF5, MAT and JSON outputs hold).
+Status = Literal["ok", "failed"]
+STATUSES: tuple[Status, ...] = get_args(Status)
 
 
 #: The master algorithms a run may ask for (`orchestrator.cosim.algorithms`, one class each).
@@ -114,7 +110,7 @@ class RunResult:
 
     run_id: str
     labels: Mapping[str, str]
-    status: Status  # Status.OK or Status.FAILED (a plain "ok" / "failed" is converted)
+    status: Status  # "ok" or "failed"
     time: "numpy.ndarray | None" = None  # the recorded communication points, t_k = t0 + k*h
     signals: dict[str, "numpy.ndarray"] = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)
@@ -125,4 +121,5 @@ class RunResult:
     loop: str = ""
 
     def __post_init__(self):
-        self.status = Status(self.status)  # a plain "ok" / "failed" (a stored run read back) becomes a Status
+        if self.status not in STATUSES:
+            raise ValueError(f"run '{self.run_id}': status {self.status!r}; expected one of {', '.join(STATUSES)}")

@@ -281,47 +281,8 @@ def identify_robot(
         steps = {inp: runner(name, params, {inp: ("step", {"amplitude": float(step)})}, h, t_end) for _, inp, _ in CHANNELS}
         runs[name] = (free, steps)
 
-    channels = []
-    for index, (ch_name, inp, out) in enumerate(CHANNELS):
-        models, responses, coupling = [], [], []
-        t = None
-        for name, _ in chosen:
-            (_, y1_free, y2_free), steps = runs[name]
-            t_run, y1, y2 = steps[inp]
-            free_out = (y1_free, y2_free)
-            stepped = (y1, y2)
-            incremental = stepped[index] - free_out[index]
-            try:
-                model = second_order_from_step(t_run, incremental, step)
-            except IdentificationError as exc:
-                raise IdentificationError(f"robot {name!r}, channel {ch_name} ({inp} -> {out}): {exc}") from exc
-            models.append(model)
-            responses.append(incremental / step)
-            coupling.append(float(np.max(np.abs(stepped[1 - index] - free_out[1 - index])) / abs(step)))
-            t = t_run
-        responses = np.array(responses)
-        k = median_response_index(responses)
-        nominal = models[k]
-        profiles = multiplicative_profiles(nominal, models, grid)
-        weight = fit_uncertainty_weight(grid, profiles, order=weight_order)
-        fine_margin = _continuous_margin(weight, nominal, models, fine)
-        if fine_margin < 1.0:
-            weight = weight.scaled((1.0 + 1e-12) / fine_margin)
-        channels.append(
-            ChannelIdentification(
-                name=ch_name,
-                variant_names=tuple(name for name, _ in chosen),
-                models=tuple(models),
-                t=np.asarray(t),
-                responses=responses,
-                nominal_index=k,
-                omega=grid,
-                profiles=profiles,
-                weight=weight,
-                fine_margin=fine_margin,
-                coupling=tuple(coupling),
-            )
-        )
+    channels = [_identify_channel(index, chosen, runs, step, grid, fine, weight_order)
+                for index in range(len(CHANNELS))]
     source.update(
         {
             "h": float(h),
@@ -336,6 +297,50 @@ def identify_robot(
         }
     )
     return IdentificationResult(channels=tuple(channels), source=source)
+
+
+def _identify_channel(index: int, chosen, runs, step: float, grid: np.ndarray, fine: np.ndarray,
+                      weight_order: int) -> ChannelIdentification:
+    """Channel ``index`` of `CHANNELS` over every robot of ``chosen`` (``runs``: its free and step runs):
+    the models of Eq. 2, the median nominal, the Eq. 5 profiles and the weight, the coupling."""
+    ch_name, inp, out = CHANNELS[index]
+    models, responses, coupling = [], [], []
+    t = None
+    for name, _ in chosen:
+        (_, y1_free, y2_free), steps = runs[name]
+        t_run, y1, y2 = steps[inp]
+        free_out = (y1_free, y2_free)
+        stepped = (y1, y2)
+        incremental = stepped[index] - free_out[index]
+        try:
+            model = second_order_from_step(t_run, incremental, step)
+        except IdentificationError as exc:
+            raise IdentificationError(f"robot {name!r}, channel {ch_name} ({inp} -> {out}): {exc}") from exc
+        models.append(model)
+        responses.append(incremental / step)
+        coupling.append(float(np.max(np.abs(stepped[1 - index] - free_out[1 - index])) / abs(step)))
+        t = t_run
+    responses = np.array(responses)
+    k = median_response_index(responses)
+    nominal = models[k]
+    profiles = multiplicative_profiles(nominal, models, grid)
+    weight = fit_uncertainty_weight(grid, profiles, order=weight_order)
+    fine_margin = _continuous_margin(weight, nominal, models, fine)
+    if fine_margin < 1.0:
+        weight = weight.scaled((1.0 + 1e-12) / fine_margin)
+    return ChannelIdentification(
+        name=ch_name,
+        variant_names=tuple(name for name, _ in chosen),
+        models=tuple(models),
+        t=np.asarray(t),
+        responses=responses,
+        nominal_index=k,
+        omega=grid,
+        profiles=profiles,
+        weight=weight,
+        fine_margin=fine_margin,
+        coupling=tuple(coupling),
+    )
 
 
 def _continuous_margin(weight: WeightFit, nominal: SecondOrderModel, models, fine: np.ndarray) -> float:

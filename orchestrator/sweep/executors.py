@@ -287,97 +287,115 @@ class LocalExecutor:
         from orchestrator.cosim.kernel import prepare_kernel
 
         prepare_kernel()  # the step kernel built or checked here, before any run's time limit starts
-        results: list[RunResult | None] = [None] * len(configs)
-        pending = _LazyQueue(enumerate(configs))  # configs taken one at a time: a huge sweep starts at once
-        workers: list[_Worker] = []
-
-        def finish(index: int, result: RunResult) -> None:
-            results[index] = result
-            if progress is not None:
-                progress.update(result)
-
-        def give_task(worker: _Worker) -> None:
-            worker.task = pending.popleft()
-            worker.deadline = time.monotonic() + run_time_limit(worker.task[1], self.run_timeout)
-            try:
-                worker.connection.send(worker.task)
-            except OSError:  # the worker has just died: its sentinel reports the run as failed
-                pass
-
-        def retire(worker: _Worker) -> None:
-            """Drop a finished or dead worker; start a fresh one if runs are waiting."""
-            worker.process.join(timeout=5)
-            worker.connection.close()
-            workers.remove(worker)
-            if pending:
-                replacement = self._start_worker()
-                workers.append(replacement)
-                give_task(replacement)
-
+        pool = _PoolRun(self, configs, progress)
         try:
             for _ in range(min(self.jobs, len(configs))):
                 worker = self._start_worker()
-                workers.append(worker)
-                give_task(worker)
-            while any(w.task is not None for w in workers):
-                busy = [w for w in workers if w.task is not None]
+                pool.workers.append(worker)
+                pool.give_task(worker)
+            while any(w.task is not None for w in pool.workers):
+                busy = [w for w in pool.workers if w.task is not None]
                 timeout = max(0.0, min(w.deadline for w in busy) - time.monotonic())
                 ready = wait([w.connection for w in busy] + [w.process.sentinel for w in busy], timeout)
                 now = time.monotonic()
                 for worker in busy:
-                    if (worker.connection not in ready and worker.process.sentinel not in ready
-                            and now >= worker.deadline and not worker.connection.poll()):
-                        worker.process.kill()  # over its time limit: SIGKILL, a fresh worker follows
-                        worker.process.join(timeout=5)
-                        index, config = worker.task
-                        limit = run_time_limit(config, self.run_timeout)
-                        finish(index, RunResult(
-                            run_id=config.run_id, labels=dict(config.labels), status="failed",
-                            error=time_limit_error(config, limit, self.run_timeout is not None),
-                            wall_time_s=limit))
-                        worker.task = None
-                        retire(worker)
-                        continue
-                    if worker.connection not in ready and worker.process.sentinel not in ready:
-                        continue
-                    try:
-                        answer = worker.connection.recv() if worker.connection.poll() else None
-                    except (EOFError, OSError):
-                        answer = None
-                    if answer is not None:
-                        index, result, leaves = answer
-                        worker.task = None
-                        if leaves:  # the worker exits by itself; a fresh one takes its place
-                            retire(worker)
-                        elif pending:
-                            give_task(worker)  # before the progress / run store see the result
-                        finish(index, result)
-                        continue
-                    if worker.process.is_alive() and worker.process.sentinel not in ready:
-                        continue
-                    worker.process.join(timeout=5)
-                    index, config = worker.task
-                    finish(index, RunResult(
-                        run_id=config.run_id, labels=dict(config.labels), status="failed",
-                        error=f"run '{config.run_id}': {_death_reason(worker.process.exitcode)} during the run"))
-                    worker.task = None
-                    retire(worker)
+                    pool.serve(worker, ready, now)
         except BaseException:  # KeyboardInterrupt included: stop the workers now, report nothing
-            for worker in workers:
-                worker.process.kill()
-            for worker in workers:
-                worker.process.join()
-                worker.connection.close()
+            pool.kill_all()
             raise
-        for worker in workers:  # all idle: ask them to leave
+        pool.dismiss()
+        return pool.results  # type: ignore[return-value]
+
+
+class _PoolRun:
+    """One `LocalExecutor.run`: its workers, the runs waiting and the results as they come back."""
+
+    def __init__(self, executor: LocalExecutor, configs: Sequence[RunConfig], progress: Progress | None):
+        self.executor, self.progress = executor, progress
+        self.results: list[RunResult | None] = [None] * len(configs)
+        self.pending = _LazyQueue(enumerate(configs))  # configs taken one at a time: a huge sweep starts at once
+        self.workers: list[_Worker] = []
+
+    def finish(self, index: int, result: RunResult) -> None:
+        self.results[index] = result
+        if self.progress is not None:
+            self.progress.update(result)
+
+    def give_task(self, worker: _Worker) -> None:
+        worker.task = self.pending.popleft()
+        worker.deadline = time.monotonic() + run_time_limit(worker.task[1], self.executor.run_timeout)
+        try:
+            worker.connection.send(worker.task)
+        except OSError:  # the worker has just died: its sentinel reports the run as failed
+            pass
+
+    def retire(self, worker: _Worker) -> None:
+        """Drop a finished or dead worker; start a fresh one if runs are waiting."""
+        worker.process.join(timeout=5)
+        worker.connection.close()
+        self.workers.remove(worker)
+        if self.pending:
+            replacement = self.executor._start_worker()
+            self.workers.append(replacement)
+            self.give_task(replacement)
+
+    def serve(self, worker: _Worker, ready, now: float) -> None:
+        """Handle one busy worker after `wait`: over its time limit, answered, or dead."""
+        if (worker.connection not in ready and worker.process.sentinel not in ready
+                and now >= worker.deadline and not worker.connection.poll()):
+            worker.process.kill()  # over its time limit: SIGKILL, a fresh worker follows
+            worker.process.join(timeout=5)
+            index, config = worker.task
+            limit = run_time_limit(config, self.executor.run_timeout)
+            self.finish(index, RunResult(
+                run_id=config.run_id, labels=dict(config.labels), status="failed",
+                error=time_limit_error(config, limit, self.executor.run_timeout is not None),
+                wall_time_s=limit))
+            worker.task = None
+            self.retire(worker)
+            return
+        if worker.connection not in ready and worker.process.sentinel not in ready:
+            return
+        try:
+            answer = worker.connection.recv() if worker.connection.poll() else None
+        except (EOFError, OSError):
+            answer = None
+        if answer is not None:
+            index, result, leaves = answer
+            worker.task = None
+            if leaves:  # the worker exits by itself; a fresh one takes its place
+                self.retire(worker)
+            elif self.pending:
+                self.give_task(worker)  # before the progress / run store see the result
+            self.finish(index, result)
+            return
+        if worker.process.is_alive() and worker.process.sentinel not in ready:
+            return
+        worker.process.join(timeout=5)
+        index, config = worker.task
+        self.finish(index, RunResult(
+            run_id=config.run_id, labels=dict(config.labels), status="failed",
+            error=f"run '{config.run_id}': {_death_reason(worker.process.exitcode)} during the run"))
+        worker.task = None
+        self.retire(worker)
+
+    def kill_all(self) -> None:
+        for worker in self.workers:
+            worker.process.kill()
+        for worker in self.workers:
+            worker.process.join()
+            worker.connection.close()
+
+    def dismiss(self) -> None:
+        """All idle: ask the workers to leave, kill those that do not."""
+        for worker in self.workers:
             try:
                 worker.connection.send(None)
             except (OSError, ValueError):
                 pass
-        for worker in workers:
+        for worker in self.workers:
             worker.process.join(timeout=5)
             if worker.process.is_alive():
                 worker.process.kill()
                 worker.process.join()
             worker.connection.close()
-        return results  # type: ignore[return-value]

@@ -18,7 +18,7 @@ this call; `eyecosim reproduce` calls it for each of its sweeps.
 Raises, before anything runs: `ScenarioError`, `FmuFileError`, `RunConfigError`, `OutputFolderError`,
 `RunSelectionError`, `DaskExecutorError`; `SweepInterrupted` (a KeyboardInterrupt) when interrupted.
 A run that fails does not stop the others: it is in ``report.sweep.failed`` and makes ``status``
-``Status.FAILED`` (``exit_code`` 1).
+``"failed"`` (``exit_code`` 1).
 `ResultWriteError` when an output cannot be written (the previous results stay whole).
 """
 from __future__ import annotations
@@ -119,14 +119,14 @@ class SweepReport:
 
     @property
     def status(self) -> Status:
-        """`Status.OK` when every run and every output succeeded, else `Status.FAILED` (the type of
+        """``"ok"`` when every run and every output succeeded, else ``"failed"`` (a `Status`, the type of
         `RunResult.status`)."""
-        return Status.FAILED if self.sweep.failed or self.problems else Status.OK
+        return "failed" if self.sweep.failed or self.problems else "ok"
 
     @property
     def exit_code(self) -> int:
-        """The exit code of `eyecosim sweep`: 0 for `Status.OK`, 1 for `Status.FAILED`."""
-        return 0 if self.status is Status.OK else 1
+        """The exit code of `eyecosim sweep`: 0 for ``"ok"``, 1 for ``"failed"``."""
+        return 0 if self.status == "ok" else 1
 
 
 class _LogStream:
