@@ -12,7 +12,9 @@ What it does, all from the source (ast), nothing by hand:
 * every helper module (a ``.py`` in ``tests/`` that is neither ``conftest.py`` nor ``test_*.py``) goes
   to ``tests/support/``, and ``import helper`` / ``from helper import ...`` become
   ``support.helper`` everywhere (``tests/conftest.py`` stays, so ``tests/`` is on ``sys.path``);
-  ``from test_x import ...`` follows test_x to its folder the same way;
+  ``from test_x import ...`` stays as it is: pytest puts a test file's own folder on ``sys.path``, so it
+  works when both files land in one folder (today's three such imports do), and the plan refuses a
+  move that would put them in different folders (move the shared code to ``tests/support/`` first);
 * in a moved file, ``Path(__file__).resolve().parent`` (and ``Path(__file__).parent``,
   ``Path(__file__).resolve().parents[i]``) gains one level, so paths to ``tests/``, ``tests/data``
   and the repository root still point where they did;
@@ -76,18 +78,27 @@ def plan() -> dict[Path, Path]:
     clashes = [name for name, n in names.items() if n > 1]
     if clashes:
         raise SystemExit(f"two test files would share a module name: {clashes}")
+    apart = []
+    for test in sorted(TESTS.glob("test_*.py")):
+        for module in _imports(ast.parse(test.read_text(encoding="utf-8"))):
+            other = TESTS / f"{module.split('.')[0]}.py"
+            if module.startswith("test_") and other.is_file() and \
+                    moves.get(other, other).parent != moves.get(test, test).parent:
+                apart.append(f"{test.name} imports {other.name}")
+    if apart:
+        raise SystemExit(f"test files importing each other would land in different folders: {sorted(set(apart))}")
     existing = [str(new) for new in moves.values() if new.exists()]
     if existing:
         raise SystemExit(f"targets exist already: {existing}")
     return moves
 
 
-def _deeper(text: str) -> str:
-    """One more level up in every path derived from this file's folder."""
+def _deeper(text: str, levels: int) -> str:
+    """``levels`` more levels up in every path derived from this file's folder."""
     text = re.sub(r"Path\(__file__\)(\.resolve\(\))?\.parents\[(\d+)\]",
-                  lambda m: f"Path(__file__){m.group(1) or ''}.parents[{int(m.group(2)) + 1}]", text)
+                  lambda m: f"Path(__file__){m.group(1) or ''}.parents[{int(m.group(2)) + levels}]", text)
     return re.sub(r"Path\(__file__\)(\.resolve\(\))?\.parent\b(?!s)",
-                  lambda m: f"Path(__file__){m.group(1) or ''}.parent.parent", text)
+                  lambda m: f"Path(__file__){m.group(1) or ''}.parent" + ".parent" * levels, text)
 
 
 def _rename_imports(text: str, modules: dict[str, str]) -> str:
@@ -99,7 +110,8 @@ def _rename_imports(text: str, modules: dict[str, str]) -> str:
 
 
 def apply(moves: dict[Path, Path]) -> None:
-    modules = {old.stem: ".".join(new.relative_to(TESTS).with_suffix("").parts) for old, new in moves.items()}
+    modules = {old.stem: ".".join(new.relative_to(TESTS).with_suffix("").parts) for old, new in moves.items()
+               if not old.name.startswith("test_")}  # helpers only: a test imports a test of its own folder
     for folder in {new.parent for new in moves.values()}:
         folder.mkdir(parents=True, exist_ok=True)
     (TESTS / "support" / "__init__.py").write_text('"""Helpers shared by the tests (FMU builders, hosts)."""\n')
@@ -110,7 +122,7 @@ def apply(moves: dict[Path, Path]) -> None:
         text = path.read_text(encoding="utf-8")
         changed = _rename_imports(text, modules)
         if path in moved:
-            changed = _deeper(changed)
+            changed = _deeper(changed, len(path.relative_to(TESTS).parts) - 1)
         if changed != text:
             path.write_text(changed, encoding="utf-8")
     rel = {f"tests/{old.name}": f"tests/{new.relative_to(TESTS).as_posix()}" for old, new in moves.items()}
