@@ -28,7 +28,7 @@ def _park(objects) -> None:
     if not _KEEPER:
         import threading
 
-        def hold_forever(parked, never=threading.Event()):
+        def hold_forever(parked, never=threading.Event()):  # noqa: B008 (one Event per keeper, never set)
             never.wait()
 
         keeper = threading.Thread(target=hold_forever, args=(_PARKED_REFERENCES,), daemon=True,
