@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.cosim.config import RunConfig, Saturation
+from orchestrator.cosim.config import RunConfig, SaturationConfig
 from orchestrator.scenario import (BUILTIN_FMUS, SCHEMA, ScenarioError,
                                    check_against_model_descriptions, expand_runs, load_scenario,
                                    parse_scenario, schema_markdown)
@@ -189,8 +189,18 @@ def test_bad_scenarios_name_file_field_and_problem(workdir, case, old, new, fiel
     assert re.search(message, text), text
 
 
-def test_enough_distinct_bad_cases():
-    assert len({row[0] for row in BAD}) >= 20
+def test_each_bad_case_is_its_own_problem(workdir):
+    """The table tests what it says: the base scenario loads, each mutation changes it, and no two
+    cases are refused with the same message (each finds a different problem)."""
+    _load(workdir, BASE)  # the base is valid: every refusal above is the mutation's
+    messages = {}
+    for case, old, new, _, _ in BAD:
+        assert _mutate(old, new) != BASE, case
+        with pytest.raises(ScenarioError) as info:
+            _load(workdir, _mutate(old, new))
+        problems = str(info.value).split("\n", 1)[-1]  # without the first line (names only the file)
+        assert problems not in messages, (case, messages.get(problems))
+        messages[problems] = case
 
 
 @pytest.mark.parametrize("csv_text, pattern", [
@@ -299,7 +309,7 @@ def test_base_expands_to_the_cartesian_product(workdir):
     fmus = {fmu.name: fmu for fmu in run.fmus}
     assert Path(fmus["controller"].path) == (workdir / "fmus" / "PID.fmu").resolve()
     assert fmus["plant"].parameters == {"phi0": 1.5, "Kp1": 30.0}  # the axis overrides the base
-    assert run.connections[0].block == Saturation(-2.5, 2.5)
+    assert run.connections[0].block == SaturationConfig(-2.5, 2.5)
     assert run.connections[1].block is None  # not a swept connection
     assert [r.target for r in run.references] == [("controller", "r1")]
     assert (run.start_time, run.stop_time, run.step_size, run.algorithm) == (0.0, 1.0, 0.001,
@@ -374,7 +384,7 @@ def test_paper_scenario_expands_to_480_runs(workdir):
     assert {run.labels["controller"] for run in runs} == {"PID", "Hinf", "MuFull", "MuReduced", "MuPaper"}
     assert {run.labels["saturation"] for run in runs} == {"none", "2.5", "1.5"}
     run = runs[ids.index("Hinf__pert03__sat1.5__step_phi")]
-    assert run.connections[0].block == Saturation(-1.5, 1.5) == run.connections[1].block
+    assert run.connections[0].block == SaturationConfig(-1.5, 1.5) == run.connections[1].block
     assert run.connections[2].block is None
     plant = next(f for f in run.fmus if f.name == "plant")
     assert plant.parameters["phi0"] == pytest.approx(math.radians(90))

@@ -8,7 +8,7 @@ its configuration.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Mapping, Union
+from typing import TYPE_CHECKING, Literal, Mapping, Union, get_args
 
 if TYPE_CHECKING:
     import numpy
@@ -16,11 +16,13 @@ if TYPE_CHECKING:
 __all__ = [
     "ParameterValue",
     "FmuInstance",
-    "Saturation",
+    "SaturationConfig",
     "Connection",
-    "Reference",
+    "ReferenceConfig",
     "RunConfig",
     "RunResult",
+    "Status",
+    "STATUSES",
     "ALGORITHMS",
 ]
 
@@ -37,7 +39,7 @@ class FmuInstance:
 
 
 @dataclass(frozen=True)
-class Saturation:
+class SaturationConfig:
     """A block on a connection: clamp to [lower, upper], then limit the rate of change (units/s)."""
 
     lower: float = float("-inf")
@@ -51,11 +53,11 @@ class Connection:
 
     source: tuple[str, str]
     target: tuple[str, str]
-    block: Saturation | None = None
+    block: SaturationConfig | None = None
 
 
 @dataclass(frozen=True)
-class Reference:
+class ReferenceConfig:
     """A reference signal driving one input: ``kind`` names the signal, ``params`` its settings.
 
     Kinds (see `orchestrator.cosim.references`): ``constant``, ``step``, ``multistep``, ``sine``, ``ramp``,
@@ -65,6 +67,18 @@ class Reference:
     target: tuple[str, str]
     kind: str
     params: Mapping[str, object] = field(default_factory=dict)
+
+
+# The names before issue 19 item 8 (they clashed with Saturation.fmu / the controller runtime's
+# Saturation and Reference.fmu); kept, outside __all__, for code written against them.
+Saturation = SaturationConfig
+Reference = ReferenceConfig
+
+
+#: The outcome of a run (`RunResult.status`) and of a sweep (`SweepReport.status`): one type for both,
+#: plain text (what the run files, HDF5, MAT and JSON outputs hold).
+Status = Literal["ok", "failed"]
+STATUSES: tuple[Status, ...] = get_args(Status)
 
 
 #: The master algorithms a run may ask for (`orchestrator.cosim.algorithms`, one class each).
@@ -78,7 +92,7 @@ class RunConfig:
     run_id: str
     fmus: tuple[FmuInstance, ...]
     connections: tuple[Connection, ...]
-    references: tuple[Reference, ...]
+    references: tuple[ReferenceConfig, ...]
     start_time: float
     stop_time: float
     step_size: float
@@ -96,7 +110,7 @@ class RunResult:
 
     run_id: str
     labels: Mapping[str, str]
-    status: str  # "ok" or "failed"
+    status: Status  # "ok" or "failed"
     time: "numpy.ndarray | None" = None  # the recorded communication points, t_k = t0 + k*h
     signals: dict[str, "numpy.ndarray"] = field(default_factory=dict)
     units: dict[str, str] = field(default_factory=dict)
@@ -109,3 +123,7 @@ class RunResult:
     # saved state was not used (`orchestrator.cosim.checkpoint`); not in the manifest, as the grouping
     # depends on which runs a resumed sweep still runs
     start: str = ""
+
+    def __post_init__(self):
+        if self.status not in STATUSES:
+            raise ValueError(f"run '{self.run_id}': status {self.status!r}; expected one of {', '.join(STATUSES)}")
