@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from orchestrator.cosim import checkpoint
-from orchestrator.cosim.config import Reference
+from orchestrator.cosim.config import ReferenceConfig
 from orchestrator.cosim.master import run_safely
 from orchestrator.results.metrics import compute_metrics
 from orchestrator.sweep.executors import InProcessExecutor, LocalExecutor
@@ -201,8 +201,8 @@ def test_split_is_the_first_differing_reference_value(settled):
     [base, _] = _select(settled, controllers=("PID",), plants=("nominal",), saturations=("none",))
 
     def with_step(run_id, time, value=0.0):
-        refs = (Reference(("controller", "r1"), "step", {"amplitude": 0.1, "time": time}),
-                Reference(("controller", "r2"), "constant", {"value": value}))
+        refs = (ReferenceConfig(("controller", "r1"), "step", {"amplitude": 0.1, "time": time}),
+                ReferenceConfig(("controller", "r2"), "constant", {"value": value}))
         return dataclasses.replace(base, run_id=run_id, references=refs)
 
     tasks, _ = group_runs([with_step("a", 1.5), with_step("b", 3.0), with_step("c", 0.3)])

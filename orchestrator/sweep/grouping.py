@@ -27,7 +27,7 @@ from typing import Sequence
 import numpy as np
 
 from orchestrator.cosim.checkpoint import GroupResult, RunGroup, state_problem
-from orchestrator.cosim.config import Reference, RunConfig, RunResult
+from orchestrator.cosim.config import ReferenceConfig, RunConfig, RunResult
 from orchestrator.cosim.master import RunConfigError, reference_tables, time_grid
 from orchestrator.scenario.run_space import CHECK_EVERY_RUN_UP_TO
 
@@ -66,7 +66,7 @@ def _why_not(config: RunConfig) -> str | None:
 
 def _key(config: RunConfig) -> str:
     """The configuration but run id, labels and the references' signals (their targets stay)."""
-    references = tuple(Reference(r.target, "", {}) for r in config.references)
+    references = tuple(ReferenceConfig(r.target, "", {}) for r in config.references)
     return repr(dataclasses.replace(config, run_id="", labels={}, references=references))
 
 
@@ -107,7 +107,7 @@ def group_runs(configs: Sequence[RunConfig], jobs: int = 1) -> tuple[Sequence[Ru
     return tasks, why
 
 
-def _table(config: RunConfig, ref: Reference, n_steps: int, memo: dict) -> np.ndarray:
+def _table(config: RunConfig, ref: ReferenceConfig, n_steps: int, memo: dict) -> np.ndarray:
     """One reference on the run's grid, evaluated once per sweep (the master's own evaluation)."""
     key = (repr(ref), repr(config.start_time), repr(config.step_size), n_steps)
     if key not in memo:
