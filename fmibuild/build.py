@@ -22,6 +22,7 @@ import re
 import shutil
 import sys
 import tempfile
+import threading
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -181,6 +182,12 @@ def _stage(source: FmuSource, package: str, stage: Path) -> Path:
     return entry
 
 
+#: pythonfmu's build imports the staged slave through sys.path, and `_forget_modules` rewrites sys.path:
+#: two builds in threads (reproduce builds the controller FMUs two at a time) would drop each other's
+#: path ("No module named 'eyecosim_MuPaper_...'"), so that part runs under this lock.
+_PYTHONFMU_LOCK = threading.Lock()
+
+
 def _forget_modules(package: str, stage: Path) -> None:
     """Drop the staged modules and paths so a later load imports the archive's own copy."""
     for module in list(sys.modules):
@@ -261,19 +268,20 @@ def build_fmu(source: FmuSource, out_dir: Path | str) -> Path:
                          *sorted((stage / "resource_files").iterdir())]
         built = work / "pythonfmu" / f"{source.model_name}.fmu"
         built.parent.mkdir()
-        dont_write = sys.dont_write_bytecode
-        sys.dont_write_bytecode = True
-        try:
-            FmuBuilder.build_FMU(entry, dest=built, project_files=project_files)
-        except FmuBuildError:
-            raise
-        except Exception as exc:  # pythonfmu raises bare exceptions; name the FMU at fault
-            raise FmuBuildError(
-                f"FMU '{source.model_name}': pythonfmu build failed: "
-                f"{type(exc).__name__}: {exc}") from exc
-        finally:
-            sys.dont_write_bytecode = dont_write
-            _forget_modules(package, stage)
+        with _PYTHONFMU_LOCK:  # it edits sys.path and sys.modules: one build at a time per process
+            dont_write = sys.dont_write_bytecode
+            sys.dont_write_bytecode = True
+            try:
+                FmuBuilder.build_FMU(entry, dest=built, project_files=project_files)
+            except FmuBuildError:
+                raise
+            except Exception as exc:  # pythonfmu raises bare exceptions; name the FMU at fault
+                raise FmuBuildError(
+                    f"FMU '{source.model_name}': pythonfmu build failed: "
+                    f"{type(exc).__name__}: {exc}") from exc
+            finally:
+                sys.dont_write_bytecode = dont_write
+                _forget_modules(package, stage)
         from .atomic import atomic_path
 
         with atomic_path(final, suffix=".fmu.tmp") as target_tmp:  # the user's umask, not 0600

@@ -247,7 +247,7 @@ def test_run_sweep_groups_and_writes_the_same_metrics(tmp_path, monkeypatch):
     reused = sweep("reused")
     monkeypatch.setenv(REUSE_ENV, "off")
     plain = sweep("plain")
-    assert reused.status == plain.status == 0
+    assert reused.status == plain.status == "ok"
     starts = [r.start for r in reused.sweep.results]
     assert sum(start.startswith("from the state of run") for start in starts) == len(starts) // 2 == 6
     assert not any(r.start for r in plain.sweep.results)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from orchestrator.results import figures as figures_module
 from orchestrator.results import plots
 from orchestrator.results.plots import Curve, StepFamily
 from orchestrator.study.figure_layout import text_defects
@@ -17,8 +18,10 @@ def test_a_limited_step_figure_keeps_its_title_on_the_canvas(tmp_path, monkeypat
                         {"overshoot_pct": 25.34, "settling_time_s": 0.713, "peak_u": 4.91},
                         controller_title="reduced μ (order 4)")
     captured = []
-    save = plots.save_figure
-    monkeypatch.setattr(plots, "save_figure", lambda figure, stem: captured.append(figure) or save(figure, stem))
+    save = figures_module.save_figure
+    recording = lambda figure, stem: captured.append(figure) or save(figure, stem)
+    monkeypatch.setattr(figures_module, "save_figure", recording)
+    monkeypatch.setattr(plots, "save_figure", recording)
     family.plot(tmp_path / "step")
     (figure,) = captured
     assert text_defects(figure, "step") == []

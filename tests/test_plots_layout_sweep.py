@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from orchestrator.cosim.config import RunResult
+from orchestrator.results import figures as figures_module
 from orchestrator.results import plots
 from orchestrator.results.plots import Curve, TrackingErrors
 from orchestrator.study.figure_layout import text_defects
@@ -14,8 +15,10 @@ from orchestrator.study.figure_layout import text_defects
 @pytest.fixture
 def captured(monkeypatch):
     figures = []
-    save = plots.save_figure
-    monkeypatch.setattr(plots, "save_figure", lambda figure, stem: figures.append(figure) or save(figure, stem))
+    save = figures_module.save_figure
+    recording = lambda figure, stem: figures.append(figure) or save(figure, stem)
+    monkeypatch.setattr(figures_module, "save_figure", recording)
+    monkeypatch.setattr(plots, "save_figure", recording)
     return figures
 
 
