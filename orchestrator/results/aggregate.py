@@ -28,7 +28,7 @@ from .export import atomic_open
 from .metrics import COLUMNS, METRICS, MetricsError, MetricsTable, text_table
 
 __all__ = ["GROUP_COLUMNS", "STATISTICS", "AGGREGATE_COLUMNS", "AggregateError", "AggregateTable",
-           "aggregate_metrics", "plant_count"]
+           "aggregate_metrics", "aggregate_groups", "plant_count"]
 
 GROUP_COLUMNS: tuple[str, ...] = ("controller", "saturation", "reference", "channel")
 STATISTICS: tuple[str, ...] = ("worst", "mean", "p50", "p95", "p99")
@@ -118,19 +118,28 @@ def aggregate_metrics(table: MetricsTable, *, by: Sequence[str] = GROUP_COLUMNS,
     groups: dict[tuple[str, ...], list[Mapping[str, object]]] = {}
     for row in table.rows:
         groups.setdefault(tuple(str(row[c]) for c in by), []).append(row)
+    values = {key: {m: np.asarray([float(r[m]) for r in group_rows], dtype=float) for m in metrics}
+              for key, group_rows in groups.items()}
+    return aggregate_groups(values, by, metrics, failed_labels)
+
+
+def aggregate_groups(values: Mapping[tuple[str, ...], Mapping[str, np.ndarray]], by: Sequence[str],
+                     metrics: Sequence[str], failed_labels: Iterable[Mapping[str, str]] = ()) -> AggregateTable:
+    """The statistics of each group's values of each metric (group key: the labels of ``by``, in
+    the order of the sweep), the failed runs counted per group (see `aggregate_metrics`)."""
     run_columns = [c for c in by if c != "channel"]
     failed_keys = [tuple(str(labels.get(c, "")) for c in run_columns) for labels in failed_labels]
     rows = []
-    for key, group_rows in groups.items():  # in the order of the sweep
+    for key, columns in values.items():  # in the order of the sweep
         labels = dict(zip(by, key))
         run_key = tuple(labels[c] for c in run_columns)
         failed = sum(1 for k in failed_keys if k == run_key)
         for metric in metrics:
-            values = np.asarray([float(r[metric]) for r in group_rows], dtype=float)
+            column = np.asarray(columns[metric], dtype=float)
             if metric == "steady_state_error":
-                values = np.abs(values)
-            stats = _statistics(values)
+                column = np.abs(column)
+            stats = _statistics(column)
             row = {c: labels.get(c, "") for c in GROUP_COLUMNS}
-            row.update(metric=metric, n=int(np.count_nonzero(~np.isnan(values))), failed=failed, **stats)
+            row.update(metric=metric, n=int(np.count_nonzero(~np.isnan(column))), failed=failed, **stats)
             rows.append(row)
     return AggregateTable(rows)

@@ -32,7 +32,7 @@ import re
 import subprocess
 import sys
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -301,19 +301,7 @@ def build_manifest(*, scenario_text: str, scenario_path: str, fmu_hashes: Mappin
         "seed": seed,
         "jobs": jobs,
         "wall_time_s": wall_time_s,
-        "runs": [
-            {
-                "run_id": r.run_id,
-                "labels": dict(r.labels),
-                "status": r.status,
-                "error": r.error,
-                "wall_time_s": r.wall_time_s,
-                "fmu_time_s": r.fmu_time_s,
-                "loop": r.loop,
-                **({"csv": csv_files[r.run_id]} if r.run_id in csv_files else {}),
-            }
-            for r in results
-        ],
+        "runs": [_manifest_run(r, csv_files) for r in results],
         "summary": {
             "runs": len(results),
             "failed": sum(1 for r in results if r.status != "ok"),
@@ -321,6 +309,31 @@ def build_manifest(*, scenario_text: str, scenario_path: str, fmu_hashes: Mappin
         **({"files": sorted(files)} if files is not None else {}),
         **dict(extra or {}),
     }
+
+
+def _manifest_run(r: RunResult, csv_files: Mapping[str, str]) -> dict:
+    return {"run_id": r.run_id, "labels": dict(r.labels), "status": r.status, "error": r.error,
+            "wall_time_s": r.wall_time_s, "fmu_time_s": r.fmu_time_s, "loop": r.loop,
+            **({"csv": csv_files[r.run_id]} if r.run_id in csv_files else {})}
+
+
+def write_manifest_streamed(path: str | os.PathLike, manifest: Mapping[str, object], results: Iterable[RunResult],
+                            csv_files: Mapping[str, str] | None = None) -> Path:
+    """`write_manifest` with the ``runs`` entries of ``results`` written one at a time (the same JSON
+    as the manifest holding them: a sweep's memory does not grow with its runs); atomically."""
+    marker = "\u0000runs\u0000"
+    head, tail = json.dumps({**manifest, "runs": [marker]}, indent=2).split(json.dumps(marker))
+    csv_files = dict(csv_files or {})
+    with atomic_open(path, "w") as handle:
+        handle.write(head.rstrip(" \n"))
+        first = True
+        for result in results:
+            entry = json.dumps(_manifest_run(result, csv_files), indent=2).replace("\n", "\n    ")
+            handle.write(("\n    " if first else ",\n    ") + entry)
+            first = False
+        handle.write(tail.lstrip() if first else "\n  " + tail.lstrip())
+        handle.write("\n")
+    return Path(path)
 
 
 def write_manifest(path: str | os.PathLike, manifest: Mapping[str, object]) -> Path:

@@ -32,9 +32,10 @@ class ResultFileError(ValueError):
 
 def write_results_h5(path: str | os.PathLike, results: Sequence[RunResult], stored: Mapping[str, str],
                      configs: Sequence[RunConfig] | None = None, attributes: Mapping[str, str] | None = None,
-                     signals: bool = True) -> Path:
+                     signals: bool = True, store_prefix: str = "") -> Path:
     """``results.h5`` at ``path``: a link per run in ``stored`` (run id -> its run file, relative to
-    ``path``'s folder), the whole group for every other run; atomically."""
+    ``path``'s folder; for spooled results their own entry, ``store_prefix`` + its name), the whole
+    group for every other run; atomically."""
     import h5py
 
     from .export import ExportError, config_json
@@ -48,16 +49,27 @@ def write_results_h5(path: str | os.PathLike, results: Sequence[RunResult], stor
             h5.attrs["eyecosim"] = eyecosim_version()
             h5.attrs["run_order"] = hdf5_text(json.dumps([r.run_id for r in results], ensure_ascii=False))
             runs = h5.create_group("runs")
-            for result in results:
+            for result, entry in _with_stored(results, stored, store_prefix):
                 if "/" in result.run_id or result.run_id in (".", ""):
                     raise ExportError(f"run id {result.run_id!r} cannot be an HDF5 group name")
-                if result.run_id in stored:
-                    runs[result.run_id] = h5py.ExternalLink(stored[result.run_id], "/")
+                if entry is not None:
+                    runs[result.run_id] = h5py.ExternalLink(entry, "/")
                     continue
                 config = by_id.get(result.run_id) if by_id is not None else None
                 write_run_group(runs.create_group(result.run_id), result, config_json=config_json(config),
                                 signals=signals)
     return Path(path)
+
+
+def _with_stored(results, stored: Mapping[str, str], prefix: str):
+    """(result, its run file relative to results.h5 or None) in sweep order; spooled results
+    (`orchestrator.sweep.spool.SpooledResults`) carry their store entry's name (``prefix`` + name)."""
+    if hasattr(results, "with_stored"):
+        for result, name in results.with_stored():
+            yield result, (prefix + name if name is not None else None)
+        return
+    for result in results:
+        yield result, stored.get(result.run_id)
 
 
 def result_version(path: str | os.PathLike) -> str:

@@ -1,7 +1,7 @@
 """One run as one HDF5 file: the entry of the run store and the group ``results.h5`` links to.
 
 A run file holds data only (HDF5 attributes and float64 datasets; nothing in it is ever executed or
-unpickled): the root group's attributes are the run's ``run_id``, ``status``, ``error``, timings,
+unpickled): the root group's attributes are the run's ``run_id``, ``status``, ``error``, timings, ``loop``,
 ``labels`` (JSON) and ``label.<axis>``, ``config`` (the `RunConfig` as JSON), ``variables`` (JSON: the
 recorded names in recording order), ``store_format``, ``eyecosim`` (the version that wrote it) and
 ``key`` (`orchestrator.sweep.resume.run_key`); its datasets are ``time`` and one per recorded
@@ -73,6 +73,7 @@ def write_run_group(group, result: RunResult, *, config_json: str = "null", key:
     text = {"run_id": result.run_id, "status": result.status, "error": result.error or "",
             "labels": json.dumps(dict(result.labels), ensure_ascii=False),  # in order: MAT field order
             "config": config_json, "store_format": RUN_FILE_FORMAT, "key": key, "eyecosim": eyecosim_version(),
+            "loop": result.loop,
             "variables": json.dumps(list(result.signals) if recorded else [], ensure_ascii=False)}
     for name, value in text.items():
         objects.text(gid, name, value)
@@ -235,7 +236,8 @@ def _read(h5, path, with_signals: bool = True) -> tuple[str, RunResult]:
         raise RunFileError(f"'{path}': variables without a time dataset")
     result = RunResult(run_id=_text(attrs, "run_id"), labels=labels, status=_text(attrs, "status"), time=time,
                        signals=signals, units=units, error=_text(attrs, "error") or None,
-                       wall_time_s=_number(attrs, "wall_time_s"), fmu_time_s=_number(attrs, "fmu_time_s"))
+                       wall_time_s=_number(attrs, "wall_time_s"), fmu_time_s=_number(attrs, "fmu_time_s"),
+                       loop=_text(attrs, "loop") if "loop" in attrs else "")
     return _text(attrs, "key"), result
 
 

@@ -309,7 +309,8 @@ class DaskExecutor:
                     shipped[fmu.path] = client.submit(_identity, payload, pure=False)
         return {fmu.path: shipped[fmu.path] for fmu in config.fmus}
 
-    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None,
+            keep_results: bool = True) -> list[RunResult]:
         """Submit at most `IN_FLIGHT_PER_THREAD` runs per cluster thread, the next as each one returns
         (configs are drawn from ``configs`` one at a time: a lazy sweep is never expanded)."""
         from distributed import as_completed
@@ -325,7 +326,7 @@ class DaskExecutor:
             shipped: dict = {}
             batch = uuid.uuid4().hex
             pending = iter(enumerate(configs))
-            results: list[RunResult | None] = [None] * len(configs)
+            results: list[RunResult | None] = [None] * len(configs) if keep_results else []
 
             def submit_next() -> None:
                 item = next(pending, None)
@@ -341,10 +342,12 @@ class DaskExecutor:
                 submit_next()
             for future in futures:
                 index, config, _ = in_flight.pop(future.key)
-                results[index] = self._result(future, config)
+                result = self._result(future, config)
+                if keep_results:
+                    results[index] = result
                 submit_next()
                 if progress is not None:
-                    progress.update(results[index])
+                    progress.update(result)
             return results  # type: ignore[return-value]
         except BaseException:
             if in_flight:

@@ -144,17 +144,22 @@ class Executor(Protocol):
 
     def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]: ...
 
+    # optional: ``run(configs, progress, keep_results=False)`` hands each result to ``progress`` only and
+    # returns an empty list (`orchestrator.sweep.spool`: a sweep's memory does not grow with its runs)
+
 
 class InProcessExecutor:
     """Runs everything in this process, one after the other (debugging, profiling, tiny sweeps)."""
 
-    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None,
+            keep_results: bool = True) -> list[RunResult]:
         from orchestrator.cosim.master import run_safely
 
         results = []
         for config in configs:
             result = run_safely(config)
-            results.append(result)
+            if keep_results:
+                results.append(result)
             if progress is not None:
                 progress.update(result)
         return results
@@ -283,16 +288,19 @@ class LocalExecutor:
         child_end.close()
         return _Worker(process, parent_end)
 
-    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None,
+            keep_results: bool = True) -> list[RunResult]:
+        """Results in the order of ``configs`` (``keep_results=False``: to ``progress`` only, [] returned)."""
         from orchestrator.cosim.kernel import prepare_kernel
 
         prepare_kernel()  # the step kernel built or checked here, before any run's time limit starts
-        results: list[RunResult | None] = [None] * len(configs)
+        results: list[RunResult | None] = [None] * len(configs) if keep_results else []
         pending = _LazyQueue(enumerate(configs))  # configs taken one at a time: a huge sweep starts at once
         workers: list[_Worker] = []
 
         def finish(index: int, result: RunResult) -> None:
-            results[index] = result
+            if keep_results:
+                results[index] = result
             if progress is not None:
                 progress.update(result)
 

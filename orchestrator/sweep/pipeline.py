@@ -24,7 +24,8 @@ from orchestrator.cosim.fmu_files import read_fmu_info
 from orchestrator.cosim.master import check_run_config
 from orchestrator.interop.ssp_run import prepare_ssp
 from orchestrator.results.export import (
-    build_manifest, run_csv_name, write_hdf5, write_hdf5_and_mat, write_manifest, write_mat, write_run_csvs,
+    build_manifest, run_csv_name, write_hdf5, write_hdf5_and_mat, write_manifest, write_manifest_streamed, write_mat,
+    write_run_csvs,
 )
 from orchestrator.results.metrics import compute_metrics
 from orchestrator.scenario import ScenarioError, check_against_model_descriptions, expand_runs, load_scenario
@@ -33,6 +34,7 @@ from orchestrator.scenario.run_space import CHECK_EVERY_RUN_UP_TO, RunSpace
 from plant_fmu.variants import VARIANT_SEED
 
 from .executors import Executor, Progress
+from .spool import SpooledResults
 
 __all__ = ["SweepResult", "prepare", "execute", "scenario_seeds"]
 
@@ -107,14 +109,20 @@ class SweepResult:
     @property
     def failed(self) -> list[RunResult]:
         """The runs that did not finish."""
+        if isinstance(self.results, SpooledResults):
+            return self.results.failed  # kept in memory: no pass over the spool
         return [r for r in self.results if r.status != "ok"]
 
     def fmu_time_s(self) -> float:
         """Time spent inside FMU calls, summed over runs."""
+        if isinstance(self.results, SpooledResults):
+            return self.results.spool.fmu_time_s
         return sum(r.fmu_time_s for r in self.results)
 
     def master_time_s(self) -> float:
         """Run wall time outside FMU calls (the master's own overhead), summed over runs."""
+        if isinstance(self.results, SpooledResults):
+            return self.results.spool.master_time_s
         return sum(r.wall_time_s - r.fmu_time_s for r in self.results if r.status == "ok")
 
     def to_csv_dir(self, directory: str | os.PathLike) -> list[Path]:
@@ -152,16 +160,26 @@ class SweepResult:
 
     def manifest(self, files: Sequence[str] | None = None) -> dict:
         """The manifest of this sweep (scenario, FMU hashes, versions, git, seeds, per-run status);
-        ``files``: every file of the result set, listed in it."""
-        return build_manifest(
+        ``files``: every file of the result set, listed in it. A spooled sweep's ``runs`` are left
+        empty here (`write_manifest` streams them) and its ``summary`` counted from the spool."""
+        spooled = isinstance(self.results, SpooledResults)
+        manifest = build_manifest(
             scenario_text=self.prepared.scenario_text, scenario_path=self.prepared.scenario_path,
-            fmu_hashes=self.prepared.fmu_hashes, results=self.results,
+            fmu_hashes=self.prepared.fmu_hashes, results=[] if spooled else self.results,
             seed=scenario_seeds(self.prepared.scenario_text), jobs=self.jobs,
             wall_time_s=self.wall_time_s, files=files, csv_files=self.csv_files,
             extra={"fmu_time_s": self.fmu_time_s(), "master_time_s": self.master_time_s()})
+        if spooled:
+            manifest["summary"] = {"runs": len(self.results), "failed": len(self.failed)}
+        return manifest
 
     def write_manifest(self, path: str | os.PathLike, files: Sequence[str] | None = None) -> Path:
-        """Write `manifest` as JSON (``files``: the result set's files, the manifest included)."""
+        """Write `manifest` as JSON (``files``: the result set's files, the manifest included); a
+        spooled sweep's run entries one at a time (`export.write_manifest_streamed`)."""
+        if isinstance(self.results, SpooledResults):
+            written = write_manifest_streamed(path, self.manifest(files), self.results, self.csv_files)
+            self.files.append(written)
+            return written
         written = write_manifest(path, self.manifest(files))
         self.files.append(written)
         return written

@@ -37,6 +37,7 @@ from typing import IO, Mapping
 
 from orchestrator.cosim.config import RunConfig, RunResult
 from .collect import Collector
+from .spool import RunSpool, SpooledResults
 from .executors import Executor, Progress
 from orchestrator.results.export import config_json
 from orchestrator.results.run_file import RunFileError, read_run_file, read_run_metrics, write_run_file
@@ -179,28 +180,34 @@ class RunStore:
 
 
 class _Tracked(Sequence):
-    """``configs`` as the executor sees them, remembering each one it has taken until its result
-    comes back (so a lazy sweep is never expanded into a dict of every run)."""
+    """``configs`` as the executor sees them, remembering each one it has taken (with its index in
+    the whole sweep: ``positions[i]``, or ``offset + i``) until its result comes back (so a lazy sweep
+    is never expanded into a dict of every run)."""
 
-    def __init__(self, configs: Sequence[RunConfig]):
+    def __init__(self, configs: Sequence[RunConfig], positions: Sequence[int] | None = None, offset: int = 0):
         self.configs = configs
-        self.in_flight: dict[str, RunConfig] = {}
+        self.positions = positions
+        self.offset = offset
+        self.in_flight: dict[str, tuple[int, RunConfig]] = {}
 
     def __len__(self) -> int:
         return len(self.configs)
 
+    def _position(self, index: int) -> int:
+        return self.positions[index] if self.positions is not None else self.offset + index
+
     def __getitem__(self, index):
         config = self.configs[index]
         if isinstance(config, RunConfig):
-            self.in_flight[config.run_id] = config
+            self.in_flight[config.run_id] = (self._position(index % len(self.configs)), config)
         return config
 
     def __iter__(self):
-        for config in self.configs:
-            self.in_flight[config.run_id] = config
+        for index, config in enumerate(self.configs):
+            self.in_flight[config.run_id] = (self._position(index), config)
             yield config
 
-    def take(self, run_id: str) -> RunConfig | None:
+    def take(self, run_id: str) -> tuple[int, RunConfig] | None:
         return self.in_flight.pop(run_id, None)
 
 
@@ -226,14 +233,17 @@ class _StoringProgress:
         self._writer: threading.Thread | None = None
 
     def update(self, result: RunResult) -> None:
-        config = self.configs.take(result.run_id)
+        taken = self.configs.take(result.run_id)
+        index, config = taken if taken is not None else (-1, None)
         if config is not None and self.collector is not None:
             self.collector.accept(config, result)  # the metrics, while the signals are at hand
         if config is not None and self.broken is None and result.status == "ok":
             if self._writer is None:
                 self._writer = threading.Thread(target=self._write_all, name="run-store", daemon=True)
                 self._writer.start()
-            self._queue.put((config, result))
+            self._queue.put((index, config, result))
+        elif config is not None and self.collector is not None:
+            self.collector.finish(index, result, None)  # failed, or the store cannot be written
         if self.progress is not None:
             self.progress.update(result)
 
@@ -244,22 +254,26 @@ class _StoringProgress:
         if hasattr(signal, "pthread_sigmask"):
             signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         while (item := self._queue.get()) is not None:
+            index, config, result = item
             if self.broken is not None or self._failure is not None:
+                if self.collector is not None:
+                    self.collector.finish(index, result, None)  # kept in memory: nowhere else to be
                 continue
             try:
-                config, result = item
                 rows = self.collector.rows.get(result.run_id) if self.collector is not None else None
                 path = self.store.save(config, result, metrics=rows if not self.store.signals else None)
             except OSError as exc:  # e.g. a full disk: the sweep goes on, its runs kept in memory
                 self.broken = exc
                 print(f"run store '{self.store.folder}': cannot write ({exc}); the sweep goes on "
                       f"without storing its runs", file=self.stream)
-                continue
+                path = None
             except BaseException as exc:  # raised by close(), in the caller's thread
                 self._failure = exc
                 continue
-            if self.collector is not None and path is not None:
-                self.collector.written(item[1], path.name)
+            if self.collector is not None:
+                if path is not None:
+                    self.collector.written(result, path.name)
+                self.collector.finish(index, result, path.name if path is not None else None)
 
     def close(self) -> None:
         """Wait until every result handed over is stored; raise what the writer could not handle."""
@@ -269,6 +283,16 @@ class _StoringProgress:
             self._writer = None
         if self._failure is not None:
             raise self._failure
+
+
+def _takes_keep_results(executor) -> bool:
+    """Whether ``executor.run`` accepts ``keep_results`` (ours do; a caller's may not)."""
+    import inspect
+
+    try:
+        return "keep_results" in inspect.signature(executor.run).parameters
+    except (TypeError, ValueError):
+        return False
 
 
 class ResumingExecutor:
@@ -294,15 +318,25 @@ class ResumingExecutor:
         """The wrapped executor's worker count."""
         return getattr(self.executor, "jobs", None)
 
-    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+    @property
+    def spool(self) -> RunSpool | None:
+        """Where the runs go instead of a list, when the collector spools them."""
+        return self.collector.spool if self.collector is not None else None
+
+    def _results(self, results: list) -> Sequence[RunResult]:
+        return SpooledResults(self.spool) if self.spool is not None else results
+
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> Sequence[RunResult]:
         if not self.reuse or not self.store.has_entries():  # nothing to resume: run lazily, at once
             self.resumed = 0
             tracked = _Tracked(configs)
-            return self._run_storing(tracked, progress)
+            return self._results(self._run_storing(tracked, progress))
         if len(configs) > RESUME_CHUNK:  # a huge sweep: look up and run a chunk at a time
-            return self._run_in_chunks(configs, progress)
-        results: list[RunResult | None] = [self._load(config) for config in configs]
+            return self._results(self._run_in_chunks(configs, progress))
+        results: list[RunResult | None] = [self._load(config, i) for i, config in enumerate(configs)]
         todo = [(i, c) for i, (c, r) in enumerate(zip(configs, results)) if r is None]
+        if self.spool is not None:
+            results = []  # spooled: nothing of a run stays here
         self.resumed = len(configs) - len(todo)
         self.store.say_ignored(self.stream)
         if self.resumed:
@@ -311,14 +345,15 @@ class ResumingExecutor:
         if progress is not None:
             progress.total = len(todo)
         if todo:
-            todo_configs = _Tracked([c for _, c in todo])
+            todo_configs = _Tracked([c for _, c in todo], positions=[i for i, _ in todo])
             fresh = self._run_storing(todo_configs, progress)
             for (index, _), result in zip(todo, fresh):
                 results[index] = result
-        return results  # type: ignore[return-value]
+        return self._results(results)  # type: ignore[arg-type]
 
-    def _load(self, config: RunConfig) -> RunResult | None:
-        """A stored run, measured and handed to the collector as a fresh one would be."""
+    def _load(self, config: RunConfig, index: int) -> RunResult | None:
+        """A stored run (run ``index`` of the sweep), measured and handed to the collector as a fresh
+        one would be."""
         result = self.store.load(config)
         if result is not None and self.collector is not None:
             rows = self.store.metrics.pop(result.run_id, None)
@@ -326,14 +361,21 @@ class ResumingExecutor:
                 self.collector.rows[result.run_id] = rows
             else:
                 self.collector.accept(config, result)
-            self.collector.written(result, self.store.path(config).name)
+            name = self.store.path(config).name
+            self.collector.written(result, name)
+            self.collector.finish(index, result, name)
         return result
 
     def _run_storing(self, configs: _Tracked, progress: Progress | None) -> list[RunResult]:
-        """The wrapped executor's run, each result stored as it comes back (all of them by the return)."""
+        """The wrapped executor's run, each result stored as it comes back (all of them by the return;
+        spooled: none, the wrapped executor keeping none when it can)."""
         storing = _StoringProgress(self.store, configs, progress, self.stream, self.collector)
         try:
-            return self.executor.run(configs, storing)
+            if self.spool is not None and _takes_keep_results(self.executor):
+                self.executor.run(configs, storing, keep_results=False)
+                return []
+            results = self.executor.run(configs, storing)
+            return [] if self.spool is not None else results
         finally:
             storing.close()
 
@@ -347,18 +389,23 @@ class ResumingExecutor:
         results: list[RunResult] = []
         self.resumed = 0
         pending = iter(configs)
+        offset = 0
         while True:
             chunk = list(itertools.islice(pending, RESUME_CHUNK))
             if not chunk:
                 break
-            loaded = [self._load(config) for config in chunk]
-            todo = _Tracked([c for c, r in zip(chunk, loaded) if r is None])
+            loaded = [self._load(config, offset + i) for i, config in enumerate(chunk)]
+            todo = _Tracked([c for c, r in zip(chunk, loaded) if r is None],
+                            positions=[offset + i for i, r in enumerate(loaded) if r is None])
             for result in loaded:
                 if result is not None and progress is not None:
                     progress.update(result)
             self.resumed += len(chunk) - len(todo)
             fresh = iter(self._run_storing(todo, progress) if len(todo) else ())
-            results.extend(r if r is not None else next(fresh) for r in loaded)
+            if self.spool is None:
+                results.extend(r if r is not None else next(fresh) for r in loaded)
+            offset += len(chunk)
+            del chunk, loaded
         self.store.say_ignored(self.stream)
         if self.resumed:
             print(f"resumed {self.resumed} of {len(configs)} run(s) from '{self.store.folder}'", file=self.stream)

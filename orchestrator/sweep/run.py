@@ -23,7 +23,9 @@ A run that fails does not stop the others: it is in ``report.sweep.failed`` and 
 from __future__ import annotations
 
 import logging
+import os
 import re
+import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence, TextIO
@@ -40,6 +42,7 @@ from .dask_executor import DaskExecutor, check_scheduler
 from .executors import Executor, InProcessExecutor, LocalExecutor, Progress, check_run_timeout, default_jobs
 from .pipeline import SweepResult, execute, prepare
 from .resume import ResumingExecutor, RunStore
+from .spool import SPOOL_NAME, RunSpool, StreamedMetrics, aggregate_streamed
 
 logger = logging.getLogger(__name__)
 
@@ -195,8 +198,23 @@ def _execute_and_write(options: SweepOptions, prepared: Prepared, runs, out_dir:
                        folder: OutputFolder | None, stream: TextIO, tables: TextIO | None) -> SweepReport:
     """Run ``runs`` (each written to the store as it comes back), write ``results.h5`` over the store,
     the metrics, the exports asked for, the manifest last, and swap the stage in."""
-    collector = Collector(keep_signals=options.csv or options.mat or options.plots)
+    keep = options.csv or options.mat or options.plots  # exports read the signals from memory at the end
+    spool = None if keep else RunSpool(stage)  # nothing of a run stays in memory (orchestrator.sweep.spool)
+    try:
+        return _execute_collected(options, prepared, runs, out_dir, stage, folder, stream, tables,
+                                  Collector(keep_signals=keep, spool=spool))
+    except BaseException:
+        if spool is not None:
+            spool.remove()
+        raise
+
+
+def _execute_collected(options: SweepOptions, prepared: Prepared, runs, out_dir: Path, stage: Path,
+                       folder: OutputFolder | None, stream: TextIO, tables: TextIO | None,
+                       collector: Collector) -> SweepReport:
+    """`_execute_and_write` with its collector (spooling or not)."""
     executor, jobs = _executor(options, prepared, len(runs), out_dir, stream, collector)
+    stale_possible = executor.store.has_entries()  # an empty store before the sweep has no stale entry
     print(f"eyecosim {options.command}: {len(runs)} run(s) of '{prepared.scenario_path}' -> {out_dir}",
           file=stream)
     sweep = execute(prepared, runs, executor, Progress(len(runs), stream=stream), jobs=jobs)
@@ -208,7 +226,7 @@ def _execute_and_write(options: SweepOptions, prepared: Prepared, runs, out_dir:
     stored = {run_id: f"{STORE}/{name}" for run_id, name in collector.stored.items()}
     _write(stage, out_dir, "results.h5", lambda path: write_results_h5(
         path, sweep.results, stored, configs=sweep.configs, signals=options.signals != "none",
-        attributes={"scenario": prepared.scenario_path}))
+        attributes={"scenario": prepared.scenario_path}, store_prefix=f"{STORE}/"))
     sweep.files.append(stage / "results.h5")
     if options.csv:
         _write(stage, out_dir, "runs", sweep.to_csv_dir)
@@ -217,12 +235,20 @@ def _execute_and_write(options: SweepOptions, prepared: Prepared, runs, out_dir:
     _metrics(options, report, stage, stream, tables, collector)
     if options.plots and len(sweep.failed) < len(sweep.results):
         _plots(options, report, stage, stream)
-    files = folder.files() if folder is not None else list_files(stage)
+    files = [f for f in (folder.files() if folder is not None else list_files(stage)) if f != SPOOL_NAME]
     _write(stage, out_dir, "manifest.json", lambda path: sweep.write_manifest(path, files=[*files, "manifest.json"]))
+    if collector.spool is not None:
+        keep = ({record["stored"] for record in collector.spool.records() if record["stored"]} if stale_possible
+                else set())
+        # before the swap, out of the result set; beside it while the report lives (a leftover of a killed
+        # command is a staging folder of --out: the next command on it removes it)
+        collector.spool.detach(out_dir.parent / f".{out_dir.name}.staging-{os.getpid()}-{secrets.token_hex(4)}-runs")
+    else:
+        keep = set(collector.stored.values())
     if folder is not None:
         folder.commit()
-    if options.select is None:  # the whole sweep: entries no result links to are stale
-        executor.store.prune(set(collector.stored.values()))
+    if options.select is None and (stale_possible or collector.spool is None):  # entries no result links to
+        executor.store.prune(keep)
     return report
 
 
@@ -240,7 +266,9 @@ def _metrics(options: SweepOptions, report: SweepReport, stage: Path, stream: Te
              collector: Collector) -> None:
     """metrics.csv and, with more than one plant, aggregate.csv (worst / mean / percentiles per controller)."""
     try:
-        report.table = report.sweep.table = collector.metrics_table(report.sweep.results)
+        report.table = report.sweep.table = (
+            StreamedMetrics(collector.spool, collector.errors) if collector.spool is not None
+            else collector.metrics_table(report.sweep.results))
     except (ValueError, KeyError) as exc:  # MetricsError is a ValueError
         _problem(options, report, f"metrics: {exc}", stream)
         return
@@ -251,7 +279,9 @@ def _metrics(options: SweepOptions, report: SweepReport, stage: Path, stream: Te
     if not options.aggregate or plant_count(c.labels for c in configs) <= 1:
         return
     try:
-        report.aggregate = aggregate_metrics(report.table, failed_labels=[r.labels for r in report.sweep.failed])
+        failed_labels = [r.labels for r in report.sweep.failed]
+        report.aggregate = (aggregate_streamed(report.table, failed_labels) if isinstance(report.table, StreamedMetrics)
+                            else aggregate_metrics(report.table, failed_labels=failed_labels))
     except ValueError as exc:
         _problem(options, report, f"aggregate: {exc}", stream)
         return
