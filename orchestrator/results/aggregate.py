@@ -131,7 +131,7 @@ def aggregate_groups(values: Mapping[tuple[str, ...], Mapping[str, np.ndarray]],
     failed_keys = [tuple(str(labels.get(c, "")) for c in run_columns) for labels in failed_labels]
     rows = []
     for key, columns in values.items():  # in the order of the sweep
-        labels = dict(zip(by, key))
+        labels = dict(zip(by, key, strict=True))
         run_key = tuple(labels[c] for c in run_columns)
         failed = sum(1 for k in failed_keys if k == run_key)
         for metric in metrics:

@@ -4,7 +4,9 @@ Prepares the scenario (validated, checked against the FMUs' model descriptions b
 executes its runs (a local process pool, a Dask cluster or a given executor), writing every
 successful run as it comes back into the run store ``OUT/store/`` (`orchestrator.sweep.resume`; with
 ``store`` a rerun skips the runs stored there) and computing its metrics then, so that a run's
-signals leave memory once written (unless an export needs them). Then, into ``out`` (default
+signals leave memory once written (unless an export needs them); without an export (no ``csv``, ``mat``
+or ``plots``) nothing of a run stays in memory: it is spooled to a file in the staging folder
+(`orchestrator.sweep.spool`), so the sweep's memory does not grow with its run count. Then, into ``out`` (default
 ``results/<scenario name>``): ``results.h5`` — the store's runs, linked, not copied
 (`orchestrator.results.result_file`) — ``metrics.csv``, with more than one plant ``aggregate.csv``
 (`orchestrator.results.aggregate`), and only when asked ``runs/<run_id>.csv`` (``csv``),

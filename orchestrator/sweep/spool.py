@@ -215,8 +215,8 @@ def aggregate_streamed(table: StreamedMetrics, failed_labels=()) -> AggregateTab
     for row in table.iter_rows():
         columns = groups.setdefault(tuple(str(row[c]) for c in GROUP_COLUMNS),
                                     [array.array("d") for _ in METRICS])
-        for column, metric in zip(columns, METRICS):
+        for column, metric in zip(columns, METRICS, strict=True):
             column.append(float(row[metric]))
-    values = {key: {m: np.frombuffer(c, dtype=np.float64) for m, c in zip(METRICS, cols)}
+    values = {key: {m: np.frombuffer(c, dtype=np.float64) for m, c in zip(METRICS, cols, strict=True)}
               for key, cols in groups.items()}
     return aggregate_groups(values, GROUP_COLUMNS, METRICS, failed_labels)
