@@ -19,10 +19,10 @@ import tracemalloc
 from pathlib import Path
 
 import pytest
+from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
 from orchestrator.sweep.executors import InProcessExecutor
 from orchestrator.sweep.run import SweepOptions, run_sweep
-from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 
