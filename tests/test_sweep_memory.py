@@ -89,3 +89,35 @@ def test_a_sweeps_memory_does_not_grow_with_its_run_count(tmp_path):
     bound = PER_RUN_BOUND * (runs_large - runs_small) + FIXED_SLACK
     assert large - small <= bound, (f"{runs_small} runs: {small} B, {runs_large} runs: {large} B; grew "
                                     f"{(large - small) / (runs_large - runs_small):.0f} B a run (bound {bound} B)")
+
+
+def test_a_spooled_sweep_resumes_to_the_files_of_an_uninterrupted_one(tmp_path):
+    """With some store entries gone (a stopped sweep), the rerun loads the others and runs the rest;
+    the spool puts them back in sweep order: metrics.csv and the manifest's runs are those of the
+    uninterrupted sweep."""
+    import gc
+    import json
+
+    from orchestrator.sweep.executors import InProcessExecutor as Executor
+
+    build_toy_robot(tmp_path, "M")
+    build_toy_controller(tmp_path, "M")
+    scenario = tmp_path / "toy.toml"
+    scenario.write_text(toy_loop_scenario("M", stop_time=0.2, step_size=0.01, gains=(1.0, 2.0, 3.0, 4.0)))
+    out = tmp_path / "out"
+    first = run_sweep(SweepOptions(scenario, out=out, signals="none", executor=Executor()))
+    assert first.status == 0
+    metrics, manifest = (out / "metrics.csv").read_bytes(), json.loads((out / "manifest.json").read_text())
+    entries = sorted((out / "store").glob("*.h5"))
+    assert len(entries) == 8
+    for entry in entries[::3]:
+        entry.unlink()
+    again = run_sweep(SweepOptions(scenario, out=out, signals="none", executor=Executor()))
+    assert again.status == 0 and (out / "metrics.csv").read_bytes() == metrics
+    rerun = json.loads((out / "manifest.json").read_text())
+    assert ([(r["run_id"], r["status"], r["labels"]) for r in rerun["runs"]]
+            == [(r["run_id"], r["status"], r["labels"]) for r in manifest["runs"]])
+    assert len(list((out / "store").glob("*.h5"))) == 8
+    del first, again  # the spools the reports read: removed with them
+    gc.collect()
+    assert not list(tmp_path.glob(".out.staging-*"))
