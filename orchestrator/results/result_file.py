@@ -47,7 +47,7 @@ def write_results_h5(path: str | os.PathLike, results: Sequence[RunResult], stor
                 h5.attrs[key] = hdf5_text(value)
             h5.attrs["store_format"] = RUN_FILE_FORMAT
             h5.attrs["eyecosim"] = eyecosim_version()
-            h5.attrs["run_order"] = hdf5_text(json.dumps([r.run_id for r in results], ensure_ascii=False))
+            h5.attrs["run_order"] = hdf5_text(_json_ids(results))
             runs = h5.create_group("runs")
             for result, entry in _with_stored(results, stored, store_prefix):
                 if "/" in result.run_id or result.run_id in (".", ""):
@@ -59,6 +59,19 @@ def write_results_h5(path: str | os.PathLike, results: Sequence[RunResult], stor
                 write_run_group(runs.create_group(result.run_id), result, config_json=config_json(config),
                                 signals=signals)
     return Path(path)
+
+
+def _json_ids(results) -> str:
+    """``json.dumps([r.run_id for r in results], ensure_ascii=False)``, built without the list of ids
+    (the text only: a spooled sweep's memory at its end grows by the text, not by an object a run)."""
+    import io
+
+    text = io.StringIO()
+    text.write("[")
+    for index, result in enumerate(results):
+        text.write((", " if index else "") + json.dumps(result.run_id, ensure_ascii=False))
+    text.write("]")
+    return text.getvalue()
 
 
 def _with_stored(results, stored: Mapping[str, str], prefix: str):
