@@ -146,17 +146,22 @@ class Executor(Protocol):
 
     def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]: ...
 
+    # optional: ``run(configs, progress, keep_results=False)`` hands each result to ``progress`` only and
+    # returns an empty list (`orchestrator.sweep.spool`: a sweep's memory does not grow with its runs)
+
 
 class InProcessExecutor:
     """Runs everything in this process, one after the other (debugging, profiling, tiny sweeps)."""
 
-    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None,
+            keep_results: bool = True) -> list[RunResult]:
         from orchestrator.cosim.master import run_safely
 
         results = []
         for config in configs:
             result = run_safely(config)
-            results.append(result)
+            if keep_results:
+                results.append(result)
             if progress is not None:
                 progress.update(result)
         return results
@@ -285,11 +290,13 @@ class LocalExecutor:
         child_end.close()
         return _Worker(process, parent_end)
 
-    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None) -> list[RunResult]:
+    def run(self, configs: Sequence[RunConfig], progress: Progress | None = None,
+            keep_results: bool = True) -> list[RunResult]:
+        """Results in the order of ``configs`` (``keep_results=False``: to ``progress`` only, [] returned)."""
         from orchestrator.cosim.kernel import prepare_kernel
 
         prepare_kernel()  # the step kernel built or checked here, before any run's time limit starts
-        pool = _PoolRun(self, configs, progress)
+        pool = _PoolRun(self, configs, progress, keep_results)
         try:
             for _ in range(min(self.jobs, len(configs))):
                 worker = self._start_worker()
@@ -312,14 +319,16 @@ class LocalExecutor:
 class _PoolRun:
     """One `LocalExecutor.run`: its workers, the runs waiting and the results as they come back."""
 
-    def __init__(self, executor: LocalExecutor, configs: Sequence[RunConfig], progress: Progress | None):
-        self.executor, self.progress = executor, progress
-        self.results: list[RunResult | None] = [None] * len(configs)
+    def __init__(self, executor: LocalExecutor, configs: Sequence[RunConfig], progress: Progress | None,
+                 keep_results: bool = True):
+        self.executor, self.progress, self.keep_results = executor, progress, keep_results
+        self.results: list[RunResult | None] = [None] * len(configs) if keep_results else []
         self.pending = _LazyQueue(enumerate(configs))  # configs taken one at a time: a huge sweep starts at once
         self.workers: list[_Worker] = []
 
     def finish(self, index: int, result: RunResult) -> None:
-        self.results[index] = result
+        if self.keep_results:
+            self.results[index] = result
         if self.progress is not None:
             self.progress.update(result)
 
