@@ -336,7 +336,7 @@ def paper_cffi_us(steps: int) -> float:
 
     loop, values, calls, opened = paper_loop(), np.zeros(12), {}, []
     try:
-        for offset, (role, name) in zip((0, 6), (("controller", PAPER_CONTROLLER), ("plant", "DiamondRobot"))):
+        for offset, (role, name) in zip((0, 6), (("controller", PAPER_CONTROLLER), ("plant", "DiamondRobot")), strict=False):
             info, folder = extract_fmu(FMUS / f"{name}.fmu")
             inst = Fmi2Instance(role, info, folder)
             inst.instantiate(callback_functions())
@@ -401,7 +401,7 @@ def sweep_comparison() -> None:
             with open(f"{tmp}/{flavour}/metrics.csv", newline="") as handle:
                 rows[flavour] = list(csv.DictReader(handle))
         worst, compared = 0.0, 0
-        for a, b in zip(rows["native"], rows["python"]):
+        for a, b in zip(rows["native"], rows["python"], strict=False):
             for key, value in b.items():
                 try:
                     x, y = float(a[key]), float(value)

@@ -31,8 +31,9 @@ __all__ = ["toy_runs", "main"]
 
 def toy_runs(fmu_dir: Path, stop_time: float = 3.0, step_size: float = 1e-3):
     """480 RunConfigs of the paper's shape on the toy FMUs."""
-    from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, SaturationConfig
     from toy_fmus import build_toy_controller, build_toy_robot
+
+    from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, SaturationConfig
 
     plant = str(build_toy_robot(fmu_dir, "Bench"))
     controller = str(build_toy_controller(fmu_dir, "Bench"))
@@ -80,9 +81,7 @@ def _timed(label: str, work) -> None:
 def _time_export(sweep, out: Path, csv: bool) -> None:
     """The files of a sweep stage: the run store and results.h5 over it (what a sweep writes), HDF5
     and MAT one after the other and together (the MAT in a forked process), metrics, and with ``csv`` the run CSVs and the figures (both over forked processes)."""
-    from orchestrator.results import export, plots
-
-    from orchestrator.results import run_file
+    from orchestrator.results import export, plots, run_file
     from orchestrator.results.result_file import write_results_h5
 
     out.mkdir(parents=True, exist_ok=True)
@@ -115,8 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--csv", action="store_true", help="with --export: also one CSV per run")
     args = parser.parse_args(argv)
 
-    from orchestrator.sweep.executors import LocalExecutor, Progress
     from orchestrator.scenario.prepared import Prepared
+    from orchestrator.sweep.executors import LocalExecutor, Progress
     from orchestrator.sweep.pipeline import SweepResult, execute, prepare
 
     if args.toy:

@@ -40,14 +40,14 @@ class DScaleFit:
     def magnitude(self, omega: np.ndarray) -> np.ndarray:
         s = 1j * np.asarray(omega, dtype=float)
         value = np.full(s.shape, self.gain, dtype=complex)
-        for z, p in zip(self.zeros, self.poles):
+        for z, p in zip(self.zeros, self.poles, strict=False):
             value *= (s + z) / (s + p)
         return np.abs(value)
 
     def transfer_function(self) -> control.TransferFunction:
         num = np.array([self.gain])
         den = np.array([1.0])
-        for z, p in zip(self.zeros, self.poles):
+        for z, p in zip(self.zeros, self.poles, strict=False):
             num = np.polymul(num, [1.0, z])
             den = np.polymul(den, [1.0, p])
         return control.tf(num, den)
@@ -55,7 +55,7 @@ class DScaleFit:
     def state_space(self, inverse: bool = False) -> StateSpaceData:
         """D (or 1/D) as a cascade of first-order sections, well conditioned for any spread of corners."""
         gain = 1.0 / self.gain if inverse else self.gain
-        pairs = [(p, z) if inverse else (z, p) for z, p in zip(self.zeros, self.poles)]
+        pairs = [(p, z) if inverse else (z, p) for z, p in zip(self.zeros, self.poles, strict=False)]
         A = np.zeros((0, 0))
         B = np.zeros((0, 1))
         C = np.zeros((1, 0))

@@ -29,7 +29,7 @@ _SLAVE_OF_KIND = {"lti": ("lti_slave.py", "LtiControllerSlave"),
 def _polynomial(coefficients, variable: str = "s") -> str:
     terms = []
     degree = len(coefficients) - 1
-    for power, value in zip(range(degree, -1, -1), coefficients):
+    for power, value in zip(range(degree, -1, -1), coefficients, strict=False):
         if value == 0.0:
             continue
         monomial = "" if power == 0 else (variable if power == 1 else f"{variable}^{power}")

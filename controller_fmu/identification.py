@@ -376,7 +376,7 @@ def multiplicative_profiles(nominal, perturbed: Sequence, omega) -> np.ndarray:
 def _factor_magnitude(omega: np.ndarray, zeros: Sequence[float], poles: Sequence[float]) -> np.ndarray:
     w2 = omega * omega
     mag = np.ones_like(omega)
-    for z, p in zip(zeros, poles):
+    for z, p in zip(zeros, poles, strict=False):
         mag = mag * np.sqrt((w2 + z * z) / (w2 + p * p))
     return mag
 
@@ -426,7 +426,7 @@ class _WeightObjective:
     def excess_of(self, c: np.ndarray) -> tuple[float, float]:
         """(mean log-excess, log of the gain that makes the bound touch) of corners ``c``."""
         shape = np.zeros_like(self.w)
-        for z, p in zip(c[:self.order], c[self.order:]):
+        for z, p in zip(c[:self.order], c[self.order:], strict=False):
             shape += 0.5 * (np.log(self.w2 + z * z) - np.log(self.w2 + p * p))
         log_k = float(np.max(self.log_m - shape))
         return float(self.quad @ (log_k + shape - self.log_m)), log_k

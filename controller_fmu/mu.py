@@ -74,8 +74,8 @@ def rp_dscale(loop: LoopResponse, W, Ws, Wu) -> np.ndarray:
 
 def _scaled_norm(M: np.ndarray, log_d: np.ndarray, blocks: Sequence[tuple[int, int]]) -> float:
     d = np.exp(np.append(log_d, 0.0))
-    left = np.concatenate([np.full(r, dk) for (r, _), dk in zip(blocks, d)])
-    right = np.concatenate([np.full(c, dk) for (_, c), dk in zip(blocks, d)])
+    left = np.concatenate([np.full(r, dk) for (r, _), dk in zip(blocks, d, strict=False)])
+    right = np.concatenate([np.full(c, dk) for (_, c), dk in zip(blocks, d, strict=False)])
     return float(np.linalg.norm(left[:, None] * M / right[None, :], 2))
 
 

@@ -129,7 +129,7 @@ def paper_problem(perturbed: Mapping[str, Sequence] | Sequence | None = None) ->
             raise SynthesisError(
                 f"paper_problem: perturbed must hold 2 channels (phi, gamma); got {len(seq)}"
             )
-        per_channel = dict(zip(CHANNEL_NAMES, (tuple(seq[0]), tuple(seq[1]))))
+        per_channel = dict(zip(CHANNEL_NAMES, (tuple(seq[0]), tuple(seq[1])), strict=False))
         origin = "given"
     channels = tuple(
         ChannelProblem(

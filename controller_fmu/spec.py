@@ -22,8 +22,7 @@ import control
 import numpy as np
 
 from .runtime.pid import pid_state_space
-from .runtime.spec import (CHANNEL_NAMES, FORMAT, FORMAT_VERSION, KINDS, PID_GAINS, PidGains, SpecError,
-                           validate_spec)
+from .runtime.spec import CHANNEL_NAMES, FORMAT, FORMAT_VERSION, KINDS, PID_GAINS, PidGains, SpecError, validate_spec
 
 __all__ = ["SpecError", "PidGains", "write_spec", "read_spec", "spec_to_json"]
 

@@ -21,7 +21,7 @@ from scipy.optimize import minimize
 from .loops import LoopFamily, StateSpaceData, as_ss, default_grid
 from .mu import RpMuGrid, analyse_controller
 from .problem import ChannelProblem
-from .reduction import ReductionError, ReducedController, modal_realization, reduction_candidates
+from .reduction import ReducedController, ReductionError, modal_realization, reduction_candidates
 from .sampled import SampledLoopFamily, SampledRpMuGrid, sampled_grid, sampled_rp_mu
 
 __all__ = [
@@ -111,7 +111,7 @@ class _RootCodec:
     def _parts(self, theta) -> tuple[list[float], list[float], list[float]]:
         """Real roots, pair magnitudes and pair dampings (plain floats: a handful per controller)."""
         nr = self.n_real
-        reals = [sign * math.exp(t) for sign, t in zip(self.real_signs, theta[:nr])]
+        reals = [sign * math.exp(t) for sign, t in zip(self.real_signs, theta[:nr], strict=False)]
         mags = [math.exp(t) for t in theta[nr::2]]
         if self.stable:
             zetas = [1.0 / (1.0 + math.exp(-t)) if t > -700 else 0.0 for t in theta[nr + 1::2]]
@@ -122,12 +122,12 @@ class _RootCodec:
     def factors(self, theta) -> tuple[list[float], list[tuple[float, float]]]:
         """The real roots r (factors s - r) and the pairs' (b, c) (factors s^2 + b s + c)."""
         reals, mags, zetas = self._parts(theta)
-        return reals, [(2.0 * zeta * mag, mag * mag) for mag, zeta in zip(mags, zetas)]
+        return reals, [(2.0 * zeta * mag, mag * mag) for mag, zeta in zip(mags, zetas, strict=False)]
 
     def decode(self, theta: np.ndarray) -> list[complex]:
         reals, mags, zetas = self._parts(theta)
         roots = [complex(r) for r in reals]
-        for mag, zeta in zip(mags, zetas):
+        for mag, zeta in zip(mags, zetas, strict=False):
             re, im = -zeta * mag, mag * math.sqrt(max(1 - zeta * zeta, 0.0))
             roots += [complex(re, im), complex(re, -im)]
         return roots
@@ -325,7 +325,7 @@ def _minimize_peak(cost, curve, theta0, lower, upper, max_evaluations: int, roun
     epigraph form min t s.t. mu(w_k) = ``curve(theta)[k]`` <= t on the grid (smooth in theta), each from
     the best point so far."""
     best_theta, best_cost = theta0, cost(theta0)
-    bounds = [(lo_, hi_) for lo_, hi_ in zip(lower, upper)] + [(0.0, None)]
+    bounds = [(lo_, hi_) for lo_, hi_ in zip(lower, upper, strict=False)] + [(0.0, None)]
     for _ in range(rounds):
         res = minimize(cost, best_theta, method="Nelder-Mead",
                        options={"maxfev": max_evaluations // rounds, "xatol": 1e-7, "fatol": 1e-9, "adaptive": True})

@@ -24,8 +24,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-from .archive import (MODEL_DESCRIPTION, UnsafeArchive, inspect_fmu, max_fmu_bytes, read_member,
-                      safe_xml)
+from .archive import MODEL_DESCRIPTION, UnsafeArchive, inspect_fmu, max_fmu_bytes, read_member, safe_xml
 from .errors import FmuBuildError
 from .libpython import needed_libraries
 
@@ -156,7 +155,7 @@ def binary_rules(fmu: Path | str, *, max_bytes: int | None = None) -> tuple[list
     platform's is checked by `inspect_fmu` already), and a warning for a pythonfmu binary, which
     cannot check the GUID at fmi2Instantiate."""
     from .archive import _UUID, binary_platform
-    from .binary_exports import BinaryFormatError, exported_functions, export_finding
+    from .binary_exports import BinaryFormatError, export_finding, exported_functions
 
     limit = max_fmu_bytes() if max_bytes is None else max_bytes
     this_platform = binary_platform()[0]

@@ -187,8 +187,12 @@ def _build(options: BuildOptions, selected: list[str], out: Path, final: Path, s
     """Build ``selected`` into ``out`` (the staging folder of ``final``): native FMUs in ``out``,
     the pythonfmu flavour in ``out/python`` (or a scratch folder if only native is wanted: the
     native flavour reuses the python flavour's model description)."""
-    from controller_fmu.fmu_build import (build_controller_fmu, build_native_controller_fmu,
-                                          build_native_saturation_fmu, build_saturation_fmu)
+    from controller_fmu.fmu_build import (
+        build_controller_fmu,
+        build_native_controller_fmu,
+        build_native_saturation_fmu,
+        build_saturation_fmu,
+    )
     from fmibuild import FmuBuildError
     from orchestrator.reference_fmu.build import build_native_reference_fmu, build_reference_fmu
     from plant_fmu.build import build_native_plant_fmu, build_plant_fmu

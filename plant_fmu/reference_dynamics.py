@@ -120,7 +120,7 @@ class ReferenceDynamics:
                            gamma_dot: float) -> dict[str, tuple[float, float, float]]:
         """{link name: ω [rad/s] in the base frame}."""
         motion = self._motion(phi, gamma, phi_dot, gamma_dot)
-        return {link.name: m[1] for link, m in zip(self.links, motion)}
+        return {link.name: m[1] for link, m in zip(self.links, motion, strict=False)}
 
     def kinetic_energy(self, phi: float, gamma: float, phi_dot: float, gamma_dot: float) -> float:
         """T = Σ ωᵢᵀ I_O,i ωᵢ / 2 [J]."""
@@ -136,7 +136,7 @@ class ReferenceDynamics:
 
     def _potential(self, frames):
         total = 0.0
-        for link, rho, frame in zip(self.links, self._com, frames):
+        for link, rho, frame in zip(self.links, self._com, frames, strict=False):
             total = total - link.mass * _dot(self.gravity, _matvec(frame, rho))
         return total
 

@@ -24,8 +24,16 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from .fmi.slave_base import EyecosimSlave
 from .model.datasheet import load_datasheet
-from .model.robot import (INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, ParameterError, Plant,
-                          PlantConfig, StepError, WorkspaceError)
+from .model.robot import (
+    INPUT_INFO,
+    OUTPUT_INFO,
+    PARAMETER_INFO,
+    ParameterError,
+    Plant,
+    PlantConfig,
+    StepError,
+    WorkspaceError,
+)
 from .model.states import ACCELERATIONS, STATE_DERIVATIVES, STATES
 
 __all__ = ["DiamondRobot", "DATASHEET_FILE"]

@@ -61,13 +61,13 @@ def _min_distance(points: list[list[float]]) -> float:
     best = math.inf
     for i in range(len(points)):
         for j in range(i + 1, len(points)):
-            best = min(best, sum((a - b) ** 2 for a, b in zip(points[i], points[j])))
+            best = min(best, sum((a - b) ** 2 for a, b in zip(points[i], points[j], strict=False)))
     return math.sqrt(best)
 
 
 def _to_factors(unit_point: list[float]) -> dict[str, float]:
     low, high = PERTURBATION_RANGE
-    return {name: round(low + (high - low) * x, 6) for name, x in zip(PERTURBATION_FACTORS, unit_point)}
+    return {name: round(low + (high - low) * x, 6) for name, x in zip(PERTURBATION_FACTORS, unit_point, strict=False)}
 
 
 def plant_variants(seed: int = VARIANT_SEED) -> list[tuple[str, dict[str, float]]]:

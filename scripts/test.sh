@@ -5,11 +5,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 .venv/bin/eyecosim build
-# Lint (issue 19 item 6, configured in pyproject.toml): mypy on orchestrator/cosim and fmibuild; ruff on
-# the folders that are clean so far (the whole tree is the goal).
+# Lint (issue 19 item 6, configured in pyproject.toml): mypy on orchestrator/cosim and fmibuild, ruff
+# (pyflakes, import order, bugbear) over the whole tree.
 .venv/bin/python -m mypy
-.venv/bin/ruff check orchestrator/cosim tests/test_layers.py tests/test_init_order.py tests/test_engines_t0.py \
-  tests/test_kernel_cache.py tests/test_lint.py benchmarks/engines.py --extend-exclude orchestrator/cosim/references.py
+.venv/bin/ruff check .
 # Two worker processes (the machine has 2 cores), one test file per worker at a time (module fixtures
 # such as a design run are then built once).
 exec .venv/bin/python -m pytest -n auto --dist loadfile "$@"

@@ -8,8 +8,9 @@ import pytest
 def both_flavours(tmp_path_factory):
     """Both flavours of our FMUs (`native_fmus.build_both`), built once per session; skipped
     without a C compiler (the native flavour cannot be built then)."""
-    from fmibuild.native import c_compiler
     from native_fmus import build_both
+
+    from fmibuild.native import c_compiler
 
     if c_compiler() is None:
         pytest.skip("no C compiler: the native flavour is not built")

@@ -30,8 +30,12 @@ LIMITED_SPEC = {
 
 def build_both(dest: Path) -> dict[str, dict[str, Path]]:
     """{"python": {name: path}, "native": {name: path}} for `NATIVE_NAMES`."""
-    from controller_fmu.fmu_build import (build_controller_fmu, build_native_controller_fmu,
-                                          build_native_saturation_fmu, build_saturation_fmu)
+    from controller_fmu.fmu_build import (
+        build_controller_fmu,
+        build_native_controller_fmu,
+        build_native_saturation_fmu,
+        build_saturation_fmu,
+    )
     from orchestrator.reference_fmu.build import build_native_reference_fmu, build_reference_fmu
     from plant_fmu.build import build_native_plant_fmu, build_plant_fmu
 

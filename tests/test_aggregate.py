@@ -9,7 +9,10 @@ from pathlib import Path
 import pytest
 
 from orchestrator.results.aggregate import (
-    AGGREGATE_COLUMNS, AggregateError, aggregate_metrics, plant_count,
+    AGGREGATE_COLUMNS,
+    AggregateError,
+    aggregate_metrics,
+    plant_count,
 )
 from orchestrator.results.metrics import METRICS, MetricsTable
 

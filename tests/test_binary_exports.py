@@ -12,13 +12,13 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from toy_fmus import isolated_fmu_cache, rewrite_archive
 
 from fmibuild import check_fmu
 from fmibuild.archive import inspect_fmu
-from fmibuild.binary_exports import (FMI2_CO_SIMULATION, FMI2_COMMON, BinaryFormatError, exported_functions)
+from fmibuild.binary_exports import FMI2_CO_SIMULATION, FMI2_COMMON, BinaryFormatError, exported_functions
 from fmibuild.checks import check_fmu_warnings
 from orchestrator.cosim.fmu_files import FmuFileError, read_fmu_info
-from toy_fmus import isolated_fmu_cache, rewrite_archive
 
 ROOT = Path(__file__).resolve().parent.parent
 NATIVE = ROOT / "fmus" / "Saturation.fmu"

@@ -9,9 +9,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache
 
 from orchestrator.cli.main import main
-from toy_fmus import isolated_fmu_cache, build_toy_controller, build_toy_robot
 
 SCENARIO = """
 [scenario]

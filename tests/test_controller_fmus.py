@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmu_harness import ECOS_CSV_RESOLUTION, FmuRunner, instantiate, run_ecos, run_fmpy
 from scipy import signal
 from scipy.integrate import solve_ivp
+from tolerances import EPS, SAFETY, recursion_bound, zoh_bounds
 
 from controller_fmu.fmu_build import build_controller_fmu, build_saturation_fmu
 from fmibuild import FmuBuildError, check_fmu
-from fmu_harness import ECOS_CSV_RESOLUTION, FmuRunner, instantiate, run_ecos, run_fmpy
-from tolerances import EPS, SAFETY, recursion_bound, zoh_bounds
 
 LTI_CHANNELS = [
     {"name": "phi", "A": [[-2.0, 1.0], [0.0, -3.0]], "B": [[0.0], [1.0]], "C": [[1.0, 0.5]],
@@ -45,7 +45,7 @@ def _spec(name: str, channels, kind: str = "lti") -> dict:
 def _pid_channels() -> list[dict]:
     """PID channels with A, B, C, D = the parallel form x_i' = e, x_f' = (e − x_f)/tf."""
     channels = []
-    for name, gains in zip(("phi", "gamma"), PID_GAINS):
+    for name, gains in zip(("phi", "gamma"), PID_GAINS, strict=False):
         kp, ki, kd, tf = gains["kp"], gains["ki"], gains["kd"], gains["tf"]
         poles, b, c = [], [], []
         if ki:
@@ -83,7 +83,7 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
 
 def _zoh(channel: dict, h: float):
     a, b, c, d = (np.array(channel[k], dtype=float).reshape(s) for k, s in
-                  zip("ABCD", _shapes(channel)))
+                  zip("ABCD", _shapes(channel), strict=False))
     ad, bd, cd, dd, _ = signal.cont2discrete((a, b, c, d), h, method="zoh")
     return ad, bd, cd, dd
 
@@ -107,7 +107,7 @@ def _run_controller(fmu: Path, inputs: np.ndarray, steps_h, parameters=None) -> 
     outputs = np.empty((len(inputs), 2))
     t = 0.0
     try:
-        for k, (row, h) in enumerate(zip(inputs, steps_h)):
+        for k, (row, h) in enumerate(zip(inputs, steps_h, strict=False)):
             runner.slave.setReal(vrs, list(row))
             outputs[k] = runner.slave.getReal(out_vrs)
             runner.slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
@@ -153,7 +153,7 @@ def test_step_equals_exact_zoh_of_the_spec(fmus, name, channels):
             expected.append((cd @ x + dd * e).item())
             x = ad @ x + bd * e
         # Derived: the FMU's and scipy's ZOH each within zoh_bounds, both recursions within recursion_bound.
-        a, b = (np.array(channel[m], dtype=float).reshape(s) for m, s in zip("AB", _shapes(channel)[:2]))
+        a, b = (np.array(channel[m], dtype=float).reshape(s) for m, s in zip("AB", _shapes(channel)[:2], strict=False))
         bound_ad, bound_bd = zoh_bounds(a, b, h) if a.size else (0.0, 0.0)
         errors = inputs[:, i] - inputs[:, 2 + i]
         bound = 2 * recursion_bound(ad, bd, cd, dd, errors, rel_ad=2 * bound_ad, rel_bd=2 * bound_bd) \
@@ -163,10 +163,10 @@ def test_step_equals_exact_zoh_of_the_spec(fmus, name, channels):
 
 def _continuous_samples(channel: dict, errors: np.ndarray, steps_h) -> np.ndarray:
     """u(t_k) of the continuous system under piecewise-constant e, by a tight ODE solve."""
-    a, b, c, d = (np.array(channel[k], dtype=float).reshape(s) for k, s in zip("ABCD", _shapes(channel)))
+    a, b, c, d = (np.array(channel[k], dtype=float).reshape(s) for k, s in zip("ABCD", _shapes(channel), strict=False))
     x = np.zeros(a.shape[0])
     samples = []
-    for e, h in zip(errors, steps_h):
+    for e, h in zip(errors, steps_h, strict=False):
         samples.append((c @ x).item() + d.item() * e if x.size else d.item() * e)
         if x.size:
             solution = solve_ivp(lambda t, z: a @ z + b[:, 0] * e, (0.0, h), x, method="DOP853",
@@ -196,7 +196,7 @@ def test_frequency_response_equals_the_specs(fmus):
     k = np.arange(steps)
     for i, channel in enumerate(LTI_CHANNELS):
         ad, bd, cd, dd = _zoh(channel, h)
-        a, b, c, d = (np.array(channel[m], dtype=float).reshape(s) for m, s in zip("ABCD", _shapes(channel)))
+        a, b, c, d = (np.array(channel[m], dtype=float).reshape(s) for m, s in zip("ABCD", _shapes(channel), strict=False))
         for omega in (0.0, 0.3, 3.0, 30.0):
             z = np.exp(1j * omega * h)
             fmu_response = np.sum(pulse[:, i] * z ** (-k))

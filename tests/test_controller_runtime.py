@@ -21,6 +21,7 @@ import pytest
 import scipy.integrate
 import scipy.linalg
 import scipy.signal
+from tolerances import EPS, SAFETY, balance, expm_bound, recursion_bound, rel_fro, solve_bound, sum_bound, zoh_bounds
 
 from controller_fmu.runtime import lti as lti_module
 from controller_fmu.runtime.channels import ControllerError
@@ -29,8 +30,6 @@ from controller_fmu.runtime.lti import LtiChannel, LtiController
 from controller_fmu.runtime.pid import PidChannel, PidController, pid_state_space
 from controller_fmu.runtime.saturation import Saturation, saturate
 from controller_fmu.runtime.zoh import DiscretizationError, zoh_discretize
-from tolerances import (EPS, SAFETY, balance, expm_bound, recursion_bound, rel_fro, solve_bound, sum_bound,
-                        zoh_bounds)
 
 RNG_SEED = 20261213
 
@@ -66,7 +65,7 @@ def _expm_decimal(a: np.ndarray, digits: int = 60) -> np.ndarray:
         term = [row[:] for row in result]
         for k in range(1, 26):  # (0.01)^26 / 26! is far below 1e-60
             term = [[x / k for x in row] for row in mm(term, mat)]
-            result = [[r + t for r, t in zip(rr, tr)] for rr, tr in zip(result, term)]
+            result = [[r + t for r, t in zip(rr, tr, strict=False)] for rr, tr in zip(result, term, strict=False)]
         for _ in range(squarings):
             result = mm(result, result)
         return np.array([[float(x) for x in row] for row in result])

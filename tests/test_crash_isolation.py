@@ -5,11 +5,11 @@ from __future__ import annotations
 import faulthandler
 
 import pytest
-
 from crash_fmus import CRASH_MODES, build_crash_plant, crash_loop_runs
 from dask_cluster import local_cluster
-from orchestrator.sweep.executors import InProcessExecutor, LocalExecutor
 from toy_fmus import build_toy_gain, isolated_fmu_cache
+
+from orchestrator.sweep.executors import InProcessExecutor, LocalExecutor
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 client = pytest.fixture(scope="module")(local_cluster)
@@ -27,12 +27,12 @@ def fmus(tmp_path_factory):
 def healthy_reference(fmus):
     """The healthy runs alone, in this process: what the crashing sweep must still produce."""
     runs = crash_loop_runs(*fmus, MODES)
-    return {r.run_id: r for r in InProcessExecutor().run([c for c, m in zip(runs, MODES) if m == 0])}
+    return {r.run_id: r for r in InProcessExecutor().run([c for c, m in zip(runs, MODES, strict=False) if m == 0])}
 
 
 def _check(results, runs, reference):
     assert [r.run_id for r in results] == [c.run_id for c in runs]
-    for result, mode in zip(results, MODES):
+    for result, mode in zip(results, MODES, strict=False):
         if mode == 0:
             assert result.status == "ok", result.error
             expected = reference[result.run_id]

@@ -7,12 +7,19 @@ import json
 
 import h5py
 import pytest
-
 from dask_cluster import local_cluster
+from toy_fmus import (
+    build_toy_controller,
+    build_toy_gain,
+    build_toy_plant,
+    build_toy_robot,
+    isolated_fmu_cache,
+    toy_loop_scenario,
+)
+
 from orchestrator.cli.main import main
 from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, SaturationConfig
 from orchestrator.sweep.executors import LocalExecutor, Progress
-from toy_fmus import build_toy_controller, build_toy_gain, build_toy_plant, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
 pytestmark = pytest.mark.interop
 
@@ -40,7 +47,7 @@ def loops(fmus) -> list[RunConfig]:
 
 def _identical(a, b) -> None:
     assert [r.run_id for r in a] == [r.run_id for r in b]
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=False):
         assert (x.status, x.error, x.units) == (y.status, y.error, y.units)
         assert x.time.tobytes() == y.time.tobytes() and list(x.signals) == list(y.signals)
         for name in x.signals:

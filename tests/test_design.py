@@ -4,18 +4,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from design_run import paper_design
+from tolerances import EPS, SAFETY, freqresp_error, tf_error
 
 from controller_fmu.design import CONTROLLER_NAMES, write_design
-from orchestrator.study import presets as design_module
-from orchestrator.study.presets import design_preset, load_problem
-from orchestrator.cli.design import format_table, run as run_command
 from controller_fmu.loops import freqresp, is_stable
 from controller_fmu.mu import analyse_controller
 from controller_fmu.printed import printed_controller
 from controller_fmu.problem import SynthesisError
 from controller_fmu.spec import read_spec
-from design_run import paper_design
-from tolerances import EPS, SAFETY, freqresp_error, tf_error
+from orchestrator.cli.design import format_table
+from orchestrator.cli.design import run as run_command
+from orchestrator.study import presets as design_module
+from orchestrator.study.presets import design_preset, load_problem
 
 pytestmark = pytest.mark.slow
 OMEGA = np.logspace(-4, 6, 200)
@@ -38,7 +39,7 @@ def test_spec_read_back_has_the_designed_frequency_response(run, name):
     data, systems = read_spec(run.folder / f"{name}.json")
     assert data["name"] == name and data["preset"] == "paper"
     assert [c["name"] for c in data["channels"]] == ["phi", "gamma"]
-    for ch, K in zip(run.problem.channels, systems):
+    for ch, K in zip(run.problem.channels, systems, strict=False):
         designed = run.result.channels[ch.name]
         in_memory = {"Hinf": designed.hinf_digital.K, "MuFull": designed.mu_full, "MuReduced": designed.mu_reduced,
                      "MuPaper": designed.printed.K, "PID": designed.pid.transfer_function()}[name]
@@ -57,7 +58,7 @@ NYQUIST = np.pi / 1e-3  # the 1 kHz loop of the paper scenarios
 def test_every_shipped_controller_has_its_modes_below_nyquist_and_states_the_sample_time(run, name):
     data, systems = read_spec(run.folder / f"{name}.json")
     assert data["sample_time"] == 1e-3
-    for ch, K in zip(run.problem.channels, systems):
+    for ch, K in zip(run.problem.channels, systems, strict=False):
         poles = np.linalg.eigvals(K.A) if K.nstates else np.zeros(0)
         assert np.all(np.abs(poles) < NYQUIST), (name, ch.name, poles)
         assert run.summary["channels"][ch.name]["max_pole_magnitude"][name] == pytest.approx(
@@ -69,7 +70,7 @@ def test_summary_sampled_mu_is_that_of_the_spec_read_back(run, name):
     from controller_fmu.sampled import sampled_rp_mu
 
     _, systems = read_spec(run.folder / f"{name}.json")
-    for ch, K in zip(run.problem.channels, systems):
+    for ch, K in zip(run.problem.channels, systems, strict=False):
         sampled = sampled_rp_mu(ch, K, 1e-3)
         assert sampled.omega[-1] == pytest.approx(NYQUIST, rel=1e-12)  # the grid reaches pi/h
         assert sampled.peak_mu == pytest.approx(run.summary["channels"][ch.name]["rp_peak_mu_sampled"][name], rel=1e-9)
@@ -96,7 +97,7 @@ def test_shipped_hinf_is_just_above_the_optimum(run):
 
 def test_mu_paper_spec_is_the_printed_controller(run):
     _, systems = read_spec(run.folder / "MuPaper.json")
-    for name, K in zip(("phi", "gamma"), systems):
+    for name, K in zip(("phi", "gamma"), systems, strict=False):
         printed = printed_controller(name)
         expected = np.array([complex(printed(1j * w)) for w in OMEGA])
         bound = freqresp_error(K, OMEGA)[:, 0, 0] + tf_error(printed, OMEGA)  # derived, both evaluations
@@ -106,7 +107,7 @@ def test_mu_paper_spec_is_the_printed_controller(run):
 def test_pid_spec_matches_its_gains(run):
     data, systems = read_spec(run.folder / "PID.json")
     assert data["kind"] == "pid"
-    for channel, K in zip(data["channels"], systems):
+    for channel, K in zip(data["channels"], systems, strict=False):
         s = 1j * OMEGA
         terms = (channel["kp"], channel["ki"] / s, channel["kd"] * s / (channel["tf"] * s + 1))
         expected = sum(terms)

@@ -2,8 +2,6 @@
 import math
 
 import control
-import numpy as np
-import pytest
 
 from controller_fmu.loops import as_ss
 from controller_fmu.mu import analyse_controller

@@ -1,9 +1,9 @@
 """mu-synthesis by D-K iteration (Sec. IV-V) on the paper preset, run once (design_run.paper_design)."""
-import json
 
-import control
 import numpy as np
 import pytest
+from design_run import paper_design, uncertainty_set_members
+from tolerances import EPS, SAFETY, freqresp_error, tf_error
 
 from controller_fmu.dk import DScaleFit, fit_dscale, scaled_plant
 from controller_fmu.hinf import augmented_plant
@@ -12,8 +12,6 @@ from controller_fmu.mu import analyse_controller
 from controller_fmu.problem import SynthesisError
 from controller_fmu.spec import read_spec
 from controller_fmu.weights import effort_weight, performance_weight
-from design_run import paper_design, uncertainty_set_members
-from tolerances import EPS, SAFETY, freqresp_error, tf_error
 
 # Sec. V: "the initial structured singular value of 1.197 is reduced to 0.892 for the first channel
 # ... through four iterations the structure singular value of 1.072 is reduced to 0.833"
@@ -31,7 +29,7 @@ def run():
 def test_history_non_increasing_and_reaches_paper(run, name):
     history = run.summary["channels"][name]["mu"]["history"]
     assert len(history) >= 2
-    assert all(b <= a for a, b in zip(history, history[1:]))
+    assert all(b <= a for a, b in zip(history, history[1:], strict=False))
     assert history[-1] <= PAPER_FINAL_MU[name]
     assert history[-1] < history[0]  # D-K improved on the unscaled first step
 

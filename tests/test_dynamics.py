@@ -9,10 +9,15 @@ import numpy as np
 import pytest
 
 from plant_fmu import taylor
-from plant_fmu.runtime.datasheet import LINK_NAMES, load_datasheet
 from plant_fmu.reference_dynamics import ReferenceDynamics
-from plant_fmu.runtime.dynamics import (FastDynamics, LinkFactors, dynamics_coefficients, make_terms_evaluator,
-                                        perturbed_links)
+from plant_fmu.runtime.datasheet import LINK_NAMES, load_datasheet
+from plant_fmu.runtime.dynamics import (
+    FastDynamics,
+    LinkFactors,
+    dynamics_coefficients,
+    make_terms_evaluator,
+    perturbed_links,
+)
 from plant_fmu.runtime.kinematics import WorkspaceError, joint_jacobian
 
 SHEET = load_datasheet()

@@ -10,11 +10,19 @@ import math
 
 import pytest
 
-from plant_fmu.runtime.datasheet import load_datasheet
+from plant_fmu.free_response import (
+    FreeResponseError,
+    Sag,
+    free_response,
+    gravity_sag,
+    gravity_sensitivities,
+    inner_loop_channels,
+    static_sag,
+    worst_corner,
+)
 from plant_fmu.reference_dynamics import ReferenceDynamics
+from plant_fmu.runtime.datasheet import load_datasheet
 from plant_fmu.runtime.factors import FACTORS, PERTURBATION_FACTORS
-from plant_fmu.free_response import (FreeResponseError, Sag, free_response, gravity_sag, gravity_sensitivities,
-                                     inner_loop_channels, static_sag, worst_corner)
 from plant_fmu.runtime.robot import Plant, PlantConfig
 from plant_fmu.variants import PERTURBATION_RANGE, plant_variants
 
@@ -76,7 +84,7 @@ def test_the_peak_sag_is_the_settled_sag_plus_the_pd_loops_small_overshoot():
     settled = static_sag(config)
     # The PD loop is damped (ζ = Kd/(2√Kp) ≥ 0.8 per channel, overshoot ≤ exp(−πζ/√(1−ζ²)) < 2 %, and
     # the inertia ratio changes ζ by √1.1 at most): the peak lies between the settled value and 1.03×.
-    for peak, rest in zip(sag, settled):
+    for peak, rest in zip(sag, settled, strict=False):
         assert math.copysign(1.0, peak) == math.copysign(1.0, rest)
         assert abs(rest) <= abs(peak) <= 1.03 * abs(rest)
 
@@ -93,7 +101,7 @@ def test_the_sensitivities_are_the_central_differences_of_the_static_sag(channel
         # 1e-13 rad over 2·step adds 1e-10.
         assert slopes[factor.name] == pytest.approx(central, rel=1e-5, abs=1e-9)
     # G depends on each link's mass and CoM distance only through their product m·c.
-    for link_factors in zip(*[iter(FACTORS)] * 3):
+    for link_factors in zip(*[iter(FACTORS)] * 3, strict=False):
         mass, com, inertia = (slopes[f.name] for f in link_factors)
         assert mass == pytest.approx(com, rel=1e3 * EPS) and inertia == 0.0
 
@@ -123,7 +131,7 @@ def test_the_worst_corners_are_the_worst_of_all_mass_and_com_corners():
     inertia = {f.name: high for f in FACTORS if f.kind == "inertia"}
     largest = [0.0, 0.0]
     for ends in itertools.product((low, high), repeat=len(gravity)):
-        sag = gravity_sag(dataclasses.replace(PlantConfig(), **inertia, **dict(zip(gravity, ends))), t_end=1.5)
+        sag = gravity_sag(dataclasses.replace(PlantConfig(), **inertia, **dict(zip(gravity, ends, strict=False))), t_end=1.5)
         largest = [max(largest[0], abs(sag.y1)), max(largest[1], abs(sag.y2))]
     assert largest[0] <= abs(corners[0].sag.y1) and largest[1] <= abs(corners[1].sag.y2)
 

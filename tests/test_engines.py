@@ -13,12 +13,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from interop_fmus import DESIGNS, build_interop_fmus, closed_loop_run
 
 from orchestrator.cosim.master import simulate
 from orchestrator.interop.ssp import as_components
 from orchestrator.interop.ssp_export import export_ssp
-
-from interop_fmus import DESIGNS, build_interop_fmus, closed_loop_run
 
 pytestmark = pytest.mark.interop
 

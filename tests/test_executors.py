@@ -4,11 +4,10 @@ from __future__ import annotations
 import io
 
 import pytest
+from toy_fmus import build_toy_gain, build_toy_plant, isolated_fmu_cache
 
 from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, RunResult, SaturationConfig
 from orchestrator.sweep.executors import InProcessExecutor, LocalExecutor, Progress, default_jobs
-from toy_fmus import isolated_fmu_cache, build_toy_gain, build_toy_plant
-
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 
@@ -35,7 +34,7 @@ def sweep(fmus, faults=None):
 
 def _same(a: list[RunResult], b: list[RunResult]) -> None:
     assert [r.run_id for r in a] == [r.run_id for r in b]
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=False):
         assert x.status == y.status and x.error == y.error
         assert x.time.tobytes() == y.time.tobytes()
         assert x.signals.keys() == y.signals.keys()

@@ -11,10 +11,17 @@ import numpy as np
 import pytest
 import scipy.io
 
-from orchestrator.results import export, mat
 from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, RunResult
+from orchestrator.results import export, mat
 from orchestrator.results.export import (
-    ExportError, atomic_open, build_manifest, matlab_name, write_hdf5, write_manifest, write_mat, write_run_csv,
+    ExportError,
+    atomic_open,
+    build_manifest,
+    matlab_name,
+    write_hdf5,
+    write_manifest,
+    write_mat,
+    write_run_csv,
 )
 
 
@@ -149,7 +156,7 @@ def test_mat_round_trip_structs_with_valid_matlab_names(tmp_path):
         assert struct["run_id"] == result.run_id and struct["status"] == "ok"
         assert struct["time"].tobytes() == result.time.tobytes()
         assert list(struct["variables"]) == list(result.signals)
-        for field, name in zip(struct["signals"], result.signals):
+        for field, name in zip(struct["signals"], result.signals, strict=False):
             assert identifier.match(field)
             assert struct["signals"][field].tobytes() == result.signals[name].tobytes()
             assert _text(struct["units"][field]) == result.units[name]
@@ -212,7 +219,7 @@ def test_mat_file_is_scipy_savemat_s_bytes(tmp_path):
     _savemat(results, tmp_path / "savemat.mat")
     ours, reference = _elements(tmp_path / "ours.mat"), _elements(tmp_path / "savemat.mat")
     assert len(ours) == len(reference) == len(results) + 1
-    for index, (a, b) in enumerate(zip(ours, reference)):
+    for index, (a, b) in enumerate(zip(ours, reference, strict=False)):
         assert a == b, f"element {index} differs from scipy.io.savemat's"
     header_ours, header_reference = ((tmp_path / n).read_bytes()[:128] for n in ("ours.mat", "savemat.mat"))
     assert header_ours[:49] == header_reference[:49] and header_ours[116:] == header_reference[116:]
@@ -323,7 +330,7 @@ def test_atomic_open_on_error_removes_the_temporary_file(tmp_path):
     with pytest.raises(ZeroDivisionError):
         with atomic_open(tmp_path / "a.txt") as handle:
             handle.write("half")
-            1 / 0
+            raise ZeroDivisionError
     assert list(tmp_path.iterdir()) == []
     with atomic_open(tmp_path / "a.txt") as handle:
         handle.write("whole")
@@ -353,7 +360,7 @@ def test_csvs_written_by_several_processes_are_those_of_one(tmp_path):
     serial = [write_run_csv(r, tmp_path / "one" / f"{r.run_id}.csv") for r in results]
     written = export.write_run_csvs([(r, tmp_path / "many" / f"{r.run_id}.csv") for r in results], jobs=3)
     assert [p.name for p in written] == [p.name for p in serial]
-    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(serial, written))
+    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(serial, written, strict=False))
     assert sorted(p.name for p in (tmp_path / "many").iterdir()) == sorted(p.name for p in serial)  # no temporaries
 
 

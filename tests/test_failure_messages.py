@@ -13,7 +13,6 @@ from pathlib import Path
 import h5py
 import pytest
 import scipy.io
-
 from toy_fmus import _build, add_units, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)

@@ -4,10 +4,10 @@
 of the paper preset (Figs. 4, 6, 8, 10, 12, 13 as the report draws them).
 """
 import pytest
+from design_run import paper_design
 
 from orchestrator.study import design_figures
 from orchestrator.study.figure_layout import text_defects
-from design_run import paper_design
 
 
 def _figure(width=4.0, height=3.0):

@@ -2,18 +2,17 @@
 status check, and what the master calls per step."""
 from __future__ import annotations
 
-import ctypes
 import re
 from collections import Counter
 from pathlib import Path
 
 import cffi
 import pytest
+from toy_fmus import build_c_toy, have_c_compiler, isolated_fmu_cache
 
 from orchestrator.cosim import fmi2_cffi
 from orchestrator.cosim.config import Connection, FmuInstance, RunConfig
 from orchestrator.cosim.master import FmiCallError, simulate
-from toy_fmus import build_c_toy, have_c_compiler, isolated_fmu_cache
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 needs_gcc = pytest.mark.skipif(not have_c_compiler(), reason="the C fixture FMU needs gcc")
@@ -128,9 +127,10 @@ def test_each_step_is_one_set_one_step_one_get_per_instance(ctoy, algorithm, mon
 
 @needs_gcc
 def test_a_binary_that_cannot_be_loaded_is_a_file_error_naming_the_fmu(ctoy, tmp_path):
+    from toy_fmus import rewrite_archive
+
     from orchestrator.cosim.fmu_files import FmuFileError
     from orchestrator.cosim.master import run_safely
-    from toy_fmus import rewrite_archive
 
     broken = rewrite_archive(Path(ctoy), tmp_path / "Broken.fmu",
                              lambda name, data: (name, b"not a shared library" if name.endswith(".so") else data))

@@ -18,7 +18,6 @@ import shutil
 from pathlib import Path
 
 import pytest
-
 from fmu_harness import instantiate
 
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "interfaces.md"

@@ -15,11 +15,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmu_harness import ECOS_CSV_RESOLUTION, FmuRunner, ecos_binary, instantiate, run_ecos, run_fmpy
 
 from fmibuild import FmuBuildError, FmuSource, build_fmu, check_fmu, our_rules, unique_package_name
 from fmibuild.libpython import libpython_soname, needed_libraries
-from fmu_harness import (ECOS_CSV_RESOLUTION, FmuRunner, ecos_binary, instantiate, run_ecos,
-                         run_fmpy)
 
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
@@ -65,7 +64,7 @@ def test_unique_names_follow_code_and_data(fixture_fmus, tmp_path):
     modules = {key: zipfile.ZipFile(p).read("resources/slavemodule.txt").decode()
                for key, p in fixture_fmus.items()}
     assert len(set(modules.values())) == 3
-    for key, module in modules.items():
+    for _key, module in modules.items():
         assert module.startswith("eyecosim_Fix")
         assert module.endswith("_slave")
     # Identical content gives the identical name (a rebuild does not change what is imported).

@@ -9,10 +9,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from toy_fmus import isolated_fmu_cache, rewrite_archive
 
 from fmibuild.archive import MAX_XML_ELEMENTS, inspect_fmu
 from orchestrator.cosim.fmu_files import FmuFileError, read_fmu_info
-from toy_fmus import isolated_fmu_cache, rewrite_archive
 
 ROOT = Path(__file__).resolve().parent.parent
 _cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)

@@ -7,10 +7,10 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from toy_fmus import build_toy_plant, rewrite_archive
 
 from orchestrator.cosim import fmu_files
-from orchestrator.cosim.fmu_files import FmuFileError, read_fmu_info, describe, extract_fmu, sha256_of
-from toy_fmus import build_toy_plant, rewrite_archive
+from orchestrator.cosim.fmu_files import FmuFileError, describe, extract_fmu, read_fmu_info, sha256_of
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,6 @@ import sys
 import textwrap
 
 import pytest
-
 from fmu_harness import instantiate
 
 NAMES = ("Saturation", "Reference", "MuFull", "PID", "Limited", "DiamondRobot")

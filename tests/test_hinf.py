@@ -2,6 +2,7 @@
 import control
 import numpy as np
 import pytest
+from tolerances import freqresp_error
 
 from controller_fmu.hinf import (
     _try_gamma,
@@ -15,7 +16,6 @@ from controller_fmu.hinf import (
 from controller_fmu.loops import StateSpaceData, as_ss, freqresp, loop_response
 from controller_fmu.problem import SynthesisError, paper_problem
 from controller_fmu.weights import effort_weight, performance_weight
-from tolerances import freqresp_error
 
 PAPER = paper_problem()
 # Sec. V: "gamma_opt = 0.9987 and gamma_opt = 0.9953, respectively for two channels"

@@ -174,7 +174,7 @@ def _family(n=15, seed=3):
     zetas = 0.8 * (1 + 0.15 * rng.uniform(-1, 1, n))
     wns = 5.7 * (1 + 0.15 * rng.uniform(-1, 1, n))
     gains = 1 + 0.1 * rng.uniform(-1, 1, n)
-    return [SecondOrderModel(z, w, g, 0.0, 0.0) for z, w, g in zip(zetas, wns, gains)]
+    return [SecondOrderModel(z, w, g, 0.0, 0.0) for z, w, g in zip(zetas, wns, gains, strict=False)]
 
 
 def test_median_model_is_a_member_closest_to_the_pointwise_median():

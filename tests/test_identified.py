@@ -122,7 +122,7 @@ def test_fmu_identification_is_the_pure_model_identification(robot_fmu):
     variants = plant_variants()[:3]
     on_fmu = identify_robot(robot_fmu, variants=variants)
     on_model = identify_robot(None, variants=variants)
-    for a, b in zip(on_fmu.channels, on_model.channels):
+    for a, b in zip(on_fmu.channels, on_model.channels, strict=False):
         np.testing.assert_allclose(a.responses, b.responses, rtol=0, atol=1e-12)
         assert a.nominal_index == b.nominal_index
     assert on_fmu.source["fmu_sha256"] == sha256_of(robot_fmu)
@@ -145,7 +145,7 @@ def test_identified_problem_is_the_design_contract(robot_identification):
 
     problem = identified_problem(robot_identification, alpha=(0.018, 0.02), a_hinf=1.0, a_mu=0.75)
     assert isinstance(problem, DesignProblem) and problem.preset == "identified"
-    for ch, (name, _, _), alpha in zip(problem.channels, CHANNELS, (0.018, 0.02)):
+    for ch, (name, _, _), alpha in zip(problem.channels, CHANNELS, (0.018, 0.02), strict=False):
         ident = robot_identification.channel(name)
         assert ch.name == name and ch.alpha == alpha and ch.a_hinf == 1.0 and ch.a_mu == 0.75
         assert len(ch.perturbed) == 15

@@ -9,8 +9,13 @@ import numpy as np
 import pytest
 
 from plant_fmu.runtime import kinematics as kin
-from plant_fmu.runtime.datasheet import (DEFAULT_DATASHEET_PATH, DatasheetError, LINK_NAMES, load_datasheet,
-                                 parse_datasheet)
+from plant_fmu.runtime.datasheet import (
+    DEFAULT_DATASHEET_PATH,
+    LINK_NAMES,
+    DatasheetError,
+    load_datasheet,
+    parse_datasheet,
+)
 
 SHEET = load_datasheet()
 ALPHA, BETA = SHEET.proximal_arc, SHEET.distal_arc

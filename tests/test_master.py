@@ -6,14 +6,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from toy_fmus import build_c_toy, build_toy_gain, build_toy_plant, have_c_compiler, isolated_fmu_cache
 
 from orchestrator.cosim import fmi2_cffi, master
-from orchestrator.cosim.blocks import SaturationBlock, ValueView, BlockError
+from orchestrator.cosim.blocks import BlockError, SaturationBlock, ValueView
 from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, SaturationConfig
 from orchestrator.cosim.master import (
-    FmiCallError, NonFiniteValueError, RunConfigError, run_safely, simulate, time_grid,
+    FmiCallError,
+    NonFiniteValueError,
+    RunConfigError,
+    run_safely,
+    simulate,
+    time_grid,
 )
-from toy_fmus import isolated_fmu_cache, build_c_toy, build_toy_gain, build_toy_plant, have_c_compiler
 
 A, B, G, R, X0 = 0.9, 0.2, 0.5, 1.0, 0.3
 

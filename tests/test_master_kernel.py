@@ -4,11 +4,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from toy_fmus import build_c_toy, build_toy_gain, build_toy_plant, have_c_compiler, isolated_fmu_cache
 
 from orchestrator.cosim import algorithms, kernel
 from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, SaturationConfig
 from orchestrator.cosim.master import FmiCallError, NonFiniteValueError, simulate
-from toy_fmus import build_c_toy, build_toy_gain, build_toy_plant, have_c_compiler, isolated_fmu_cache
 
 pytestmark = pytest.mark.skipif(not have_c_compiler(), reason="the kernel is compiled with the system C compiler")
 

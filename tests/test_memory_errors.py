@@ -4,13 +4,13 @@ from __future__ import annotations
 import faulthandler
 
 import pytest
-
 from crash_fmus import build_crash_plant, crash_loop_runs
+from toy_fmus import build_toy_gain, isolated_fmu_cache
+
 from orchestrator.cosim import master
 from orchestrator.cosim.config import RunConfig
-from orchestrator.sweep.executors import LocalExecutor
 from orchestrator.cosim.fmi2_cffi import FmiCallError, FmiFailure
-from toy_fmus import build_toy_gain, isolated_fmu_cache
+from orchestrator.sweep.executors import LocalExecutor
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 

@@ -4,14 +4,19 @@ $EYECOSIM_MEMORY_LIMIT or the default (issue 20, item 4)."""
 from __future__ import annotations
 
 import pytest
-
 from leak_fmus import build_leak_plant
+from toy_fmus import isolated_fmu_cache
+
 from orchestrator.cosim.config import FmuInstance, RunConfig
 from orchestrator.scenario import ScenarioError, parse_scenario
 from orchestrator.sweep.executors import LocalExecutor
-from orchestrator.sweep.memory_limit import (DEFAULT_MEMORY_LIMIT, MEMORY_LIMIT_ENV, default_memory_limit,
-                                             memory_limit, parse_memory_limit)
-from toy_fmus import isolated_fmu_cache
+from orchestrator.sweep.memory_limit import (
+    DEFAULT_MEMORY_LIMIT,
+    MEMORY_LIMIT_ENV,
+    default_memory_limit,
+    memory_limit,
+    parse_memory_limit,
+)
 
 _cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 

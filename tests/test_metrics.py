@@ -10,10 +10,24 @@ import numpy as np
 import pytest
 
 from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, RunResult, SaturationConfig
-from orchestrator.results.metrics import (COLUMNS, METRICS, MetricsError, MetricsTable, channel_signals,
-                                  compute_metrics, error_integrals, overshoot_pct, rise_time_s,
-                                  run_metrics, saturated_fraction, settling_time_s,
-                                  steady_state_error, tip_error_um, tip_positions, total_variation)
+from orchestrator.results.metrics import (
+    COLUMNS,
+    METRICS,
+    MetricsError,
+    MetricsTable,
+    channel_signals,
+    compute_metrics,
+    error_integrals,
+    overshoot_pct,
+    rise_time_s,
+    run_metrics,
+    saturated_fraction,
+    settling_time_s,
+    steady_state_error,
+    tip_error_um,
+    tip_positions,
+    total_variation,
+)
 from plant_fmu.runtime import kinematics
 
 H = 1e-3
@@ -206,7 +220,7 @@ def test_table_csv_columns_empty_cells_and_round_trip(tmp_path):
     with open(path, newline="") as stream:
         rows = list(csv.reader(stream))
     assert tuple(rows[0]) == COLUMNS
-    gamma = dict(zip(rows[0], rows[2]))
+    gamma = dict(zip(rows[0], rows[2], strict=False))
     assert gamma["overshoot_pct"] == gamma["rise_time_s"] == gamma["settling_time_s"] == ""
     assert float(gamma["iae"]) == pytest.approx(6e-3 / math.pi, rel=1e-5)
     again = MetricsTable.from_csv(path)

@@ -1,5 +1,4 @@
 """Robust-performance mu of the SISO loop: closed form vs. the D-scaled upper bound; NP and RS."""
-import control
 import numpy as np
 import pytest
 

@@ -26,11 +26,9 @@ import json
 import math
 import subprocess
 import zipfile
-from pathlib import Path
 
 import numpy as np
 import pytest
-
 from tolerances import EPS, SAFETY, balance, expm_bound
 
 pytestmark = pytest.mark.slow

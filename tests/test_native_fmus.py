@@ -25,7 +25,6 @@ from xml.etree import ElementTree
 
 import numpy as np
 import pytest
-
 from fmu_harness import instantiate, run_ecos
 from native_fmus import NATIVE_NAMES
 
@@ -413,9 +412,10 @@ def test_native_closed_loop_in_libcosim_and_ecos_equals_our_master(both_flavours
     in libcosim and ecos (both C++ hosts) gives our master's numbers; and our master gives the same
     numbers with the pythonfmu flavour of every FMU (swapping flavours changes nothing else)."""
     from interop_fmus import closed_loop_run
+
+    from orchestrator.cosim.master import simulate
     from orchestrator.interop.engines.ecos import simulate_ecos
     from orchestrator.interop.engines.libcosim import simulate_libcosim
-    from orchestrator.cosim.master import simulate
     from orchestrator.interop.ssp import as_components
 
     native, python = ({"robot": f["DiamondRobot"], **f} for f in (both_flavours["native"], both_flavours["python"]))

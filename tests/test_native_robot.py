@@ -31,14 +31,20 @@ from dataclasses import fields, replace
 import numpy as np
 import pytest
 
+from plant_fmu.native import DATA_NAME, MODEL_FILES, SOURCE_NAME, GenerationError, robot_sources, write_robot_sources
 from plant_fmu.runtime.datasheet import load_datasheet
 from plant_fmu.runtime.dynamics import FastDynamics, FastGeometry
 from plant_fmu.runtime.inner_loop import InverseDynamicsController
 from plant_fmu.runtime.kinematics import WorkspaceError
-from plant_fmu.native import (DATA_NAME, MODEL_FILES, SOURCE_NAME, GenerationError, robot_sources,
-                              write_robot_sources)
-from plant_fmu.runtime.robot import (INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, ParameterError, Plant,
-                             PlantConfig, StepError)
+from plant_fmu.runtime.robot import (
+    INPUT_INFO,
+    OUTPUT_INFO,
+    PARAMETER_INFO,
+    ParameterError,
+    Plant,
+    PlantConfig,
+    StepError,
+)
 from plant_fmu.variants import plant_variants
 
 SHEET = load_datasheet()
@@ -186,7 +192,8 @@ def assert_same_run(lib, config, steps, datasheet=None):
     failures = 0
     if callable(steps):
         step_at = steps
-        steps = iter(lambda k=iter(range(10 ** 9)): step_at(plant, next(k)), None)
+        counter = iter(range(10 ** 9))
+        steps = iter(lambda: step_at(plant, next(counter)), None)
     for t, h, inputs in steps:
         expected = python_step(plant, t, h, inputs)
         assert native.step(t, h, inputs) == expected, (t, h, inputs)
@@ -495,7 +502,7 @@ def test_random_parameters_and_steps_agree_in_numbers_messages_and_codes(lib):
     rng = random.Random(11)
     real = [n for n in KINDS["Real"] if n not in ("gamma0",)]
     total_failures = 0
-    for case in range(40):
+    for _case in range(40):
         changes = {}
         for name in rng.sample(real, 6):
             info = PARAMETER_INFO[name]
@@ -509,7 +516,7 @@ def test_random_parameters_and_steps_agree_in_numbers_messages_and_codes(lib):
         changes["substeps"] = rng.choice([1, 1, 2, 5])
         config = replace(PlantConfig(), **changes)
         steps, t = [], 0.0
-        for k in range(60):
+        for _k in range(60):
             h = rng.choice([H, H, H, 1e-4, 0.02, 0.0, -H, math.nan, math.inf, 1e300])
             inputs = [rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-2, 2), rng.uniform(-2, 2)]
             if rng.random() < 0.05:

@@ -50,7 +50,7 @@ def test_paper_sweep_metrics_are_the_same_with_either_flavour(tmp_path, capsys):
             rows[flavour] = list(csv.DictReader(handle))
     assert len(rows["native"]) == len(rows["python"]) >= 8
     compared = 0
-    for native, python in zip(rows["native"], rows["python"]):
+    for native, python in zip(rows["native"], rows["python"], strict=False):
         assert native.keys() == python.keys()
         for key, value in python.items():
             try:

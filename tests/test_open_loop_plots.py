@@ -3,9 +3,9 @@ show a controller's command against its reference (issue 20, item 5); closed loo
 from __future__ import annotations
 
 import pytest
+from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
 from orchestrator.cli.main import main
-from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
 _cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 

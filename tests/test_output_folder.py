@@ -19,11 +19,16 @@ import time
 from pathlib import Path
 
 import pytest
+from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, sigint_as_ctrl_c, toy_loop_scenario
 
 from orchestrator.results.output_folder import (
-    NAME_LIMIT, OutputFolder, OutputFolderError, check_output_folder, file_name, list_files,
+    NAME_LIMIT,
+    OutputFolder,
+    OutputFolderError,
+    check_output_folder,
+    file_name,
+    list_files,
 )
-from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, sigint_as_ctrl_c, toy_loop_scenario
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 

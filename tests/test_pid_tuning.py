@@ -8,9 +8,9 @@ import math
 import control
 import numpy as np
 import pytest
+from tolerances import EPS, SAFETY, freqresp_error
 
 from controller_fmu.identification import SecondOrderModel
-from tolerances import EPS, SAFETY, freqresp_error
 from controller_fmu.pid_tuning import (
     PidTuning,
     PidTuningError,

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmu_harness import ECOS_CSV_RESOLUTION, FmuRunner, instantiate, run_ecos, run_fmpy
 
 from fmibuild import check_fmu
-from fmu_harness import ECOS_CSV_RESOLUTION, FmuRunner, instantiate, run_ecos, run_fmpy
 from plant_fmu.build import build_plant_fmu
 from plant_fmu.runtime.datasheet import load_datasheet
 from plant_fmu.runtime.robot import INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig
@@ -162,7 +162,7 @@ def test_two_instances_with_different_parameters(plant_fmu):
     tables = [[], []]
     try:
         for k in range(steps):
-            for runner, table, row in zip(runners, tables, (inputs[k], torque_inputs[k])):
+            for runner, table, row in zip(runners, tables, (inputs[k], torque_inputs[k]), strict=False):
                 table.append(runner.real(OUTPUTS))
                 runner.slave.setReal([runner.refs[n] for n in INPUT_INFO], list(row))
                 runner.slave.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
@@ -320,7 +320,7 @@ def test_plant_and_two_controller_fmus_in_one_process(plant_fmu, tmp_path):
 
     def spec(name, gains):
         channels = [{"name": ch, "A": [[-10.0]], "B": [[1.0]], "C": [[g * 10.0]], "D": [[g]]}
-                    for ch, g in zip(("phi", "gamma"), gains)]
+                    for ch, g in zip(("phi", "gamma"), gains, strict=False)]
         data = {"format": "eyecosim-controller", "format_version": 1, "name": name, "kind": "lti",
                 "method": "lead test", "preset": "test", "channels": channels, "design": {},
                 "package_version": "0.1.0", "created": "2026-12-13T06:00:00Z"}
@@ -357,7 +357,7 @@ def test_plant_and_two_controller_fmus_in_one_process(plant_fmu, tmp_path):
     pure = Plant(PlantConfig(), load_datasheet())
     xa, xb = [0.0, 0.0], [0.0, 0.0]
     want_y, want_b = [], []
-    for k in range(steps):
+    for _ in range(steps):
         y = (pure.y1, pure.y2)
         want_y.append(y)
         u, ub = [], []

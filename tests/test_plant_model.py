@@ -9,14 +9,26 @@ from dataclasses import fields, replace
 import numpy as np
 import pytest
 
-from plant_fmu.runtime.datasheet import LINK_NAMES, load_datasheet
 from plant_fmu.reference_dynamics import ReferenceDynamics
+from plant_fmu.runtime.datasheet import LINK_NAMES, load_datasheet
 from plant_fmu.runtime.integrator import IntegratorError, rk4, rk4_second_order
 from plant_fmu.runtime.kinematics import WorkspaceError, inverse_kinematics, joint_jacobian, tool_tip
-from plant_fmu.runtime.robot import (INPUT_INFO, OUTPUT_INFO, PARAMETER_INFO, ParameterError, Plant,
-                             PlantConfig, StepError)
-from plant_fmu.variants import (PERTURBATION_FACTORS, PERTURBATION_RANGE, VariantError,
-                                monte_carlo_variants, plant_variants)
+from plant_fmu.runtime.robot import (
+    INPUT_INFO,
+    OUTPUT_INFO,
+    PARAMETER_INFO,
+    ParameterError,
+    Plant,
+    PlantConfig,
+    StepError,
+)
+from plant_fmu.variants import (
+    PERTURBATION_FACTORS,
+    PERTURBATION_RANGE,
+    VariantError,
+    monte_carlo_variants,
+    plant_variants,
+)
 
 SHEET = load_datasheet()
 H = 1e-3  # the FMU's communication step

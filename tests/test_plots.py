@@ -8,9 +8,14 @@ import pytest
 
 from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, RunResult, SaturationConfig
 from orchestrator.results.metrics import compute_metrics
-from orchestrator.results.plots import (PlotError, plot_step_family, plot_sweep,
-                                plot_tracking_error_comparison, select_step_family,
-                                select_tracking_errors)
+from orchestrator.results.plots import (
+    PlotError,
+    plot_step_family,
+    plot_sweep,
+    plot_tracking_error_comparison,
+    select_step_family,
+    select_tracking_errors,
+)
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 PDF_MAGIC = b"%PDF-"

@@ -2,6 +2,8 @@
 import control
 import numpy as np
 import pytest
+from design_run import paper_design, uncertainty_set_members
+from tolerances import freqresp_error, hsv_error, tf_error
 
 from controller_fmu.loops import StateSpaceData, as_ss, freqresp, is_stable
 from controller_fmu.mu import analyse_controller
@@ -11,10 +13,8 @@ from controller_fmu.reduction import (
     hankel_singular_values,
     modal_realization,
 )
-from controller_fmu.tuning import tune_reduced
 from controller_fmu.spec import read_spec
-from design_run import paper_design, uncertainty_set_members
-from tolerances import freqresp_error, hsv_error, tf_error
+from controller_fmu.tuning import tune_reduced
 
 OMEGA = np.logspace(-4, 7, 800)
 
@@ -167,7 +167,7 @@ def test_loop_family_stability_with_margin_and_pole_real_parts():
 
 def test_tuning_parametrization_gives_the_controller_it_decodes(run):
     # the tuning evaluates K from real factors; the shipped K comes from the decoded roots: same K
-    from controller_fmu.tuning import _ZpkParameters, _zpk_of
+    from controller_fmu.tuning import _zpk_of, _ZpkParameters
 
     ch = run.problem.channels[0]
     K = as_ss(_channel_system(run.folder / "MuReduced.json", "phi"))

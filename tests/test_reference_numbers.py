@@ -201,7 +201,7 @@ def test_the_c_reader_gives_float_s_bits_on_100000_random_strings(reader):
     answers = reader(strings)
     assert len(answers) == len(strings)
     accepted = 0
-    for text, answer in zip(strings, answers):
+    for text, answer in zip(strings, answers, strict=False):
         ours = NUMBER.fullmatch(text) is not None
         assert (answer != "E") == ours, f"C and tables.NUMBER disagree on {text!r}: {answer}"
         try:

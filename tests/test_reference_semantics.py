@@ -20,13 +20,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fmu_harness import instantiate
 
-from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig
+from orchestrator.cosim.config import FmuInstance, ReferenceConfig, RunConfig
 from orchestrator.cosim.master import simulate
 from orchestrator.cosim.signals import make_signal
 from orchestrator.reference_fmu.parameters import fmu_parameters
-
-from fmu_harness import instantiate
 
 DISCARD, ERROR = 2, 3  # fmi2Status
 

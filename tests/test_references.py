@@ -8,8 +8,13 @@ import numpy as np
 import pytest
 
 from orchestrator.cosim.config import ReferenceConfig
-from orchestrator.cosim.references import (CsvTableError, SignalError, read_csv_table, validate_params,
-                                           workspace_gamma_limit_deg)
+from orchestrator.cosim.references import (
+    CsvTableError,
+    SignalError,
+    read_csv_table,
+    validate_params,
+    workspace_gamma_limit_deg,
+)
 from orchestrator.cosim.signals import cone_directions, make_signal, step_info, task_from_axis, tool_axis
 from plant_fmu.runtime import kinematics
 
@@ -110,7 +115,7 @@ def test_cone_keeps_the_half_angle_about_the_operating_direction():
     d0 = np.array(kinematics.axes(phi0, gamma0, alpha, beta).d)
     t = np.linspace(0.0, 2.0, 97)
     dphi, dgamma = _cone("phi")(t), _cone("gamma")(t)
-    for p, g in zip(dphi, dgamma):
+    for p, g in zip(dphi, dgamma, strict=False):
         d = np.array(kinematics.axes(phi0 + p, gamma0 + g, alpha, beta).d)
         assert math.degrees(math.acos(np.clip(d @ d0, -1, 1))) == pytest.approx(5.0, abs=1e-9)
 

@@ -17,9 +17,9 @@ import h5py
 import numpy as np
 import pytest
 import scipy.io
+from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
 from orchestrator.cli.main import main
-from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 

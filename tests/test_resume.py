@@ -15,10 +15,10 @@ import h5py
 import numpy as np
 import pytest
 import scipy.io
+from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, sigint_as_ctrl_c, toy_loop_scenario
 
 from orchestrator.cosim.config import FmuInstance, RunConfig, RunResult
 from orchestrator.sweep.resume import ResumingExecutor, RunStore, RunStoreError, run_key
-from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, sigint_as_ctrl_c, toy_loop_scenario
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 

@@ -14,10 +14,10 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-
-from plant_fmu.runtime.robot import OUTPUT_INFO, Plant, PlantConfig
 from robot_stored_run import CASES, run
 from test_native_robot import NativeRobot, compile_library, load_library
+
+from plant_fmu.runtime.robot import OUTPUT_INFO, Plant, PlantConfig
 
 STORED = json.loads((Path(__file__).parent / "data" / "robot_stored_run.json").read_text(encoding="utf-8"))
 

@@ -13,13 +13,17 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+from toy_fmus import build_toy_controller, build_toy_gain, build_toy_plant, build_toy_robot, isolated_fmu_cache
 
 from orchestrator.cli.main import main
 from orchestrator.cosim.config import Connection, FmuInstance, RunConfig
-from orchestrator.sweep.executors import (DEFAULT_TIMEOUT_BASE_S, DEFAULT_TIMEOUT_PER_STEP_S, LocalExecutor,
-                                    check_run_timeout, run_time_limit)
-from toy_fmus import build_toy_controller, build_toy_plant, build_toy_gain, build_toy_robot, \
-    isolated_fmu_cache
+from orchestrator.sweep.executors import (
+    DEFAULT_TIMEOUT_BASE_S,
+    DEFAULT_TIMEOUT_PER_STEP_S,
+    LocalExecutor,
+    check_run_timeout,
+    run_time_limit,
+)
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 
@@ -200,7 +204,7 @@ def test_local_executor_kills_a_run_over_its_limit_and_finishes_the_others(fmu_d
     assert [r.status for r in results] == ["ok", "failed", "ok", "ok"], [r.error for r in results]
     assert results[1].error.startswith("run 'robot1': exceeded its time limit of 10 s (--run-timeout")
     healthy = LocalExecutor(jobs=1).run([configs[i] for i in (0, 2, 3)])
-    for result, expected in zip([results[i] for i in (0, 2, 3)], healthy):
+    for result, expected in zip([results[i] for i in (0, 2, 3)], healthy, strict=False):
         assert result.signals.keys() == expected.signals.keys()
         assert all(result.signals[n].tobytes() == expected.signals[n].tobytes() for n in expected.signals)
 
@@ -245,6 +249,7 @@ def test_dask_executor_kills_a_run_over_its_limit_and_finishes_the_others(fmu_di
     """The same on a Dask cluster: the hanging run's child process is killed at the limit; the Dask
     workers survive and run the rest."""
     from dask_cluster import local_cluster
+
     from orchestrator.sweep.dask_executor import DaskExecutor
 
     configs = [_robot_loop(fmu_dir, i, **({"hang_time": 0.05} if i == 1 else {})) for i in range(3)]

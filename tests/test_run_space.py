@@ -3,17 +3,16 @@ run for run; a 10⁷-run sweep is prepared in the memory of its axes and its fir
 as soon as a 2-run sweep's."""
 from __future__ import annotations
 
-import resource
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
-
-from orchestrator.scenario.run_space import RunSpace
-from orchestrator.scenario import expand_runs, parse_scenario
 from toy_fmus import build_toy_controller, build_toy_robot, isolated_fmu_cache, toy_loop_scenario
+
+from orchestrator.scenario import expand_runs, parse_scenario
+from orchestrator.scenario.run_space import RunSpace
 
 _fmu_cache = pytest.fixture(scope="module", autouse=True)(isolated_fmu_cache)
 

@@ -9,8 +9,6 @@ with direct feedthrough (D ≠ 0) and a strictly proper one are checked, with an
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import control
 import numpy as np
 import pytest

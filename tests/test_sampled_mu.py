@@ -11,13 +11,12 @@ import numpy as np
 import pytest
 
 from controller_fmu.hinf import augmented_plant, design_hinf, digital_controller, hinf_norm, lower_lft
-from controller_fmu.loops import StateSpaceData, as_ss, freqresp
+from controller_fmu.loops import as_ss, freqresp
 from controller_fmu.mu import analyse_controller
 from controller_fmu.printed import printed_controller
 from controller_fmu.problem import ChannelProblem, SynthesisError, paper_problem
 from controller_fmu.reduction import fast_modes, modal_realization, residualize_fast_modes
 from controller_fmu.sampled import (
-    discrete_freqresp,
     nyquist_frequency,
     sampled_grid,
     sampled_is_stable,

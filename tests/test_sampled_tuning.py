@@ -10,15 +10,29 @@ import math
 import control
 import numpy as np
 import pytest
+from design_run import paper_design
 
 from controller_fmu.mu import analyse_controller
 from controller_fmu.problem import paper_problem
 from controller_fmu.reduction import reduction_candidates
-from controller_fmu.sampled import (SampledLoopFamily, discrete_freqresp, nyquist_frequency, sampled_grid,
-                                    sampled_is_stable, sampled_rp_mu, zoh)
-from controller_fmu.tuning import (SAMPLED_TUNING_LOW, ZpkController, _expm_minus_identity, _ZpkParameters,
-                                   tune_reduced, zoh_realization, zoh_response)
-from design_run import paper_design
+from controller_fmu.sampled import (
+    SampledLoopFamily,
+    discrete_freqresp,
+    nyquist_frequency,
+    sampled_grid,
+    sampled_is_stable,
+    sampled_rp_mu,
+    zoh,
+)
+from controller_fmu.tuning import (
+    SAMPLED_TUNING_LOW,
+    ZpkController,
+    _expm_minus_identity,
+    _ZpkParameters,
+    tune_reduced,
+    zoh_realization,
+    zoh_response,
+)
 
 H = 1e-3
 EPS = np.finfo(float).eps

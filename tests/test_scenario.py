@@ -10,9 +10,16 @@ import numpy as np
 import pytest
 
 from orchestrator.cosim.config import RunConfig, SaturationConfig
-from orchestrator.scenario import (BUILTIN_FMUS, SCHEMA, ScenarioError,
-                                   check_against_model_descriptions, expand_runs, load_scenario,
-                                   parse_scenario, schema_markdown)
+from orchestrator.scenario import (
+    BUILTIN_FMUS,
+    SCHEMA,
+    ScenarioError,
+    check_against_model_descriptions,
+    expand_runs,
+    load_scenario,
+    parse_scenario,
+    schema_markdown,
+)
 from plant_fmu import variants
 
 ROOT = Path(__file__).resolve().parent.parent

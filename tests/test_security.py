@@ -24,9 +24,9 @@ import pytest
 
 from fmibuild import check_fmu as validate_findings
 from fmibuild.archive import DEFAULT_MAX_FMU_BYTES, inspect_fmu, parse_byte_size
-from orchestrator.cosim import fmu_files
 from orchestrator.cli.main import main
-from orchestrator.cosim.fmu_files import FmuCacheError, FmuCacheWarning, FmuFileError, read_fmu_info, extract_fmu
+from orchestrator.cosim import fmu_files
+from orchestrator.cosim.fmu_files import FmuCacheError, FmuCacheWarning, FmuFileError, extract_fmu, read_fmu_info
 
 GUID = "1b4e28ba-2fa1-11d2-883f-0016d3cca427"
 OTHER_GUID = "6fa459ea-ee8a-3ca4-894e-db77e160355e"
@@ -194,7 +194,7 @@ def test_unreadable_fmus_are_one_line_each_and_validate_goes_on(tmp_path, capsys
     assert code == 1
     captured = capsys.readouterr()
     lines = captured.out.splitlines()
-    for (case, _make, message), path in zip(UNREADABLE, paths):
+    for (case, _make, message), path in zip(UNREADABLE, paths, strict=False):
         mine = [i for i, line in enumerate(lines) if line.startswith(f"{path}: ")]
         assert len(mine) == 1 and re.search(message, lines[mine[0]]), (case, lines)
         assert not lines[mine[0] + 1].startswith("  - ")  # one line: no list of problems follows

@@ -13,13 +13,13 @@ from pathlib import Path
 import control
 import numpy as np
 import pytest
+from tolerances import EPS, SAFETY, evalfr_error, recursion_bound, rel_fro, zoh_bounds
 
 from controller_fmu.runtime.controller import controller_from_spec, load_controller
 from controller_fmu.runtime.lti import LtiController
 from controller_fmu.runtime.pid import PidController
 from controller_fmu.runtime.spec import SpecError, load_spec, parse_spec, validate_spec
 from controller_fmu.spec import PidGains, read_spec, spec_to_json, write_spec
-from tolerances import EPS, SAFETY, evalfr_error, recursion_bound, rel_fro, zoh_bounds
 
 SOURCE = "designs/paper/MuReduced.json"
 CREATED = "2026-12-13T06:00:00Z"
@@ -215,7 +215,7 @@ def test_lti_round_trip_has_the_same_frequency_response(tmp_path):
     data, systems = read_spec(path)
     assert data["name"] == "MuReduced" and data["design"] == {"mu_peak": 0.892, "orders": [27, 4]}
     assert systems[0].nstates == 4 and systems[1].nstates == 14
-    for original, restored in zip((c_mu1, stiff), systems):
+    for original, restored in zip((c_mu1, stiff), systems, strict=False):
         expected = _frequency_response(original)
         # repr of a float round-trips exactly; the tf → ss realization (one similarity, balanced) and
         # the two evaluations round: derived bound of each evaluation, the realization's counted like one.
@@ -291,7 +291,7 @@ def test_output_is_deterministic_except_created(tmp_path):
     second = spec_to_json("X", "lti", systems, "m", "p", {"a": (1.5, 2)}, created=CREATED)
     later = spec_to_json("X", "lti", systems, "m", "p", {"a": [1.5, 2]}, created="2030-01-01T00:00:00Z")
     assert first == second
-    changed = [(a, b) for a, b in zip(first.splitlines(), later.splitlines()) if a != b]
+    changed = [(a, b) for a, b in zip(first.splitlines(), later.splitlines(), strict=False) if a != b]
     assert changed == [('  "created": "2026-12-13T06:00:00Z",', '  "created": "2030-01-01T00:00:00Z",')]
     data = json.loads(first)
     assert list(data) == sorted(data)
@@ -348,7 +348,7 @@ def test_committed_design_specs_load_and_discretize_like_scipy(path):
     spec = load_spec(str(path))
     controller = controller_from_spec(spec)
     controller.set_step(1e-3)
-    for channel, runtime in zip(spec.channels, controller.channels):
+    for channel, runtime in zip(spec.channels, controller.channels, strict=False):
         if channel.order == 0 or spec.kind == "pid":
             continue
         reference = scipy.signal.cont2discrete(

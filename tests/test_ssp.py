@@ -12,17 +12,16 @@ from xml.etree import ElementTree as ET
 
 import numpy as np
 import pytest
+from interop_fmus import build_interop_fmus, closed_loop_run
 
 from orchestrator.cosim.config import Connection, RunConfig, SaturationConfig
 from orchestrator.cosim.master import simulate
 from orchestrator.cosim.signals import make_signal
-from orchestrator.reference_fmu.parameters import fmu_parameters, reference_signal
-from orchestrator.reference_fmu.tables import TableTextError
 from orchestrator.interop.ssp import PARAMETER_SET, SSD_NAME, SspError, as_components
 from orchestrator.interop.ssp_export import export_ssp
 from orchestrator.interop.ssp_load import load_ssp
-
-from interop_fmus import build_interop_fmus, closed_loop_run
+from orchestrator.reference_fmu.parameters import fmu_parameters, reference_signal
+from orchestrator.reference_fmu.tables import TableTextError
 
 pytestmark = pytest.mark.interop
 
@@ -68,7 +67,7 @@ def test_archive_holds_structure_fmus_and_parameter_sets(exported, loop):
     # two saturated connections between the same instances share one two-channel Saturation instance
     assert sorted(components) == ["controller", "plant", "ref_controller_r1", "ref_controller_r2",
                                   "sat_controller_plant"]
-    for name, component in components.items():
+    for _name, component in components.items():
         assert ("resources/" + component.get("source").split("/")[-1]) in names
     # connectors carry their type and, where the FMU declares one, the unit
     sat_in1 = components["sat_controller_plant"].find("ssd:Connectors/ssd:Connector[@name='in1']", NS)
@@ -99,8 +98,8 @@ def test_archive_holds_structure_fmus_and_parameter_sets(exported, loop):
 def test_archive_validates_against_the_ssp_1_0_schemas(exported, tmp_path):
     """SystemStructure.ssd and every .ssv against the SSP 1.0 XSDs (the copies FMPy ships, with lxml);
     the same schema refuses a file that breaks it."""
-    from lxml import etree
     import fmpy.ssp
+    from lxml import etree
 
     schemas = Path(fmpy.ssp.__file__).parent / "schema"
     ssd_schema = etree.XMLSchema(etree.parse(str(schemas / "SystemStructureDescription.xsd")))
@@ -185,7 +184,7 @@ def test_loading_an_exported_file_reproduces_the_run_exactly(fmus, tmp_path, alg
     assert (loaded.run_id, loaded.algorithm, loaded.order, loaded.start_time, loaded.stop_time, loaded.step_size) \
         == (run.run_id, run.algorithm, run.order, run.start_time, run.stop_time, run.step_size)
     grid = np.arange(401) * 1e-3
-    for original, restored in zip(run.references, loaded.references):
+    for original, restored in zip(run.references, loaded.references, strict=False):
         assert restored.target == original.target
         assert np.array_equal(make_signal(restored)(grid), make_signal(original)(grid))
     a, b = simulate(run), simulate(loaded)

@@ -26,7 +26,7 @@ def _values_after_instantiation(fmu, names) -> dict[str, float]:
                       modelIdentifier=description.coSimulation.modelIdentifier, instanceName="starts")
     slave.instantiate()
     try:
-        return dict(zip(names, slave.getReal([refs[n] for n in names])))
+        return dict(zip(names, slave.getReal([refs[n] for n in names]), strict=False))
     finally:
         slave.freeInstance()
 

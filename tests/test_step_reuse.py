@@ -15,7 +15,6 @@ import shutil
 import struct
 
 import pytest
-
 from fmu_harness import instantiate
 
 H = 1e-3

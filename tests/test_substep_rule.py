@@ -17,9 +17,13 @@ import pytest
 import scipy.linalg
 
 from plant_fmu.runtime.datasheet import LINK_NAMES, load_datasheet
-from plant_fmu.runtime.inner_loop import closed_loop_rate, inertia_scales
-from plant_fmu.runtime.integrator import (MAX_RATE_TIMES_STEP, MAX_SUBSTEPS, IntegratorError, rk4_local_error,
-                                  substeps_for)
+from plant_fmu.runtime.inner_loop import inertia_scales
+from plant_fmu.runtime.integrator import (
+    MAX_RATE_TIMES_STEP,
+    IntegratorError,
+    rk4_local_error,
+    substeps_for,
+)
 from plant_fmu.runtime.kinematics import workspace_limits
 from plant_fmu.runtime.robot import Plant, PlantConfig, StepError
 from plant_fmu.variants import plant_variants

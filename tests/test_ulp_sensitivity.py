@@ -16,12 +16,12 @@ import shutil
 import control
 import numpy as np
 import pytest
+from fmu_harness import instantiate
 from scipy.linalg import solve_continuous_lyapunov
 
 from controller_fmu.loops import StateSpaceData, as_ss
 from controller_fmu.reduction import MAX_MODAL_AMPLIFICATION, modal_realization
 from controller_fmu.runtime.lti import LtiChannel
-from fmu_harness import instantiate
 
 EPS = np.finfo(float).eps
 
@@ -39,7 +39,7 @@ def _near_pair_controller():
 def _step_response(K: StateSpaceData, steps_h, errors) -> np.ndarray:
     channel = LtiChannel(K.A.tolist(), K.B.tolist(), K.C.tolist(), K.D.tolist(), name="test")
     out = []
-    for h, e in zip(steps_h, errors):
+    for h, e in zip(steps_h, errors, strict=False):
         channel.set_step(float(h))
         out.append(channel.output(float(e)))
         channel.advance(float(e))

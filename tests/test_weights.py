@@ -2,10 +2,10 @@
 import control
 import numpy as np
 import pytest
+from tolerances import EPS, SAFETY, tf_error
 
 from controller_fmu.problem import ChannelProblem, SynthesisError, paper_problem
 from controller_fmu.weights import check_weight, effort_weight, paper_uncertainty_weight, performance_weight
-from tolerances import EPS, SAFETY, tf_error
 
 OMEGA = np.logspace(-4, 5, 200)
 

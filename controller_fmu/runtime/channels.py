@@ -116,7 +116,7 @@ class ChannelBank:
         """Restore the channel states saved from ``state``."""
         if len(states) != len(self.channels):
             raise ControllerError(f"{self.name}: got {len(states)} channel states; expected {len(self.channels)}")
-        for channel, state in zip(self.channels, states):
+        for channel, state in zip(self.channels, states, strict=False):
             channel.set_state(state)
 
     def set_step(self, h: float) -> None:
@@ -127,15 +127,15 @@ class ChannelBank:
     def output(self, errors: Sequence[float]) -> list[float]:
         """u_k per channel from e_k per channel; the state is unchanged."""
         self._check(errors)
-        return [channel.output(e) for channel, e in zip(self.channels, errors)]
+        return [channel.output(e) for channel, e in zip(self.channels, errors, strict=False)]
 
     def advance(self, errors: Sequence[float]) -> None:
         """Move every channel's state from k to k+1 with its input e_k."""
         self._check(errors)
-        for channel, e in zip(self.channels, errors):
+        for channel, e in zip(self.channels, errors, strict=False):
             channel.advance(e)
 
     def step(self, errors: Sequence[float]) -> list[float]:
         """output(errors), then advance(errors); returns u_k."""
         self._check(errors)
-        return [channel.step(e) for channel, e in zip(self.channels, errors)]
+        return [channel.step(e) for channel, e in zip(self.channels, errors, strict=False)]

@@ -65,7 +65,7 @@ def matmul(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]]) -> Matrix
     k2, n = _shape(b, "matmul right factor")
     if k != k2:
         raise LinalgError(f"matmul: left factor has {k} columns but right factor has {k2} rows")
-    columns = list(zip(*b)) if n else []
+    columns = list(zip(*b, strict=False)) if n else []
     return [[sum(map(_mul, row, col)) for col in columns] for row in a]
 
 
@@ -73,7 +73,7 @@ def matadd(a: Sequence[Sequence[float]], b: Sequence[Sequence[float]], scale_b: 
     """a + scale_b·b for two matrices of the same shape."""
     if _shape(a, "matadd left term") != _shape(b, "matadd right term"):
         raise LinalgError(f"matadd: shapes {_shape(a, 'a')} and {_shape(b, 'b')} differ")
-    return [[x + scale_b * y for x, y in zip(ra, rb)] for ra, rb in zip(a, b)]
+    return [[x + scale_b * y for x, y in zip(ra, rb, strict=False)] for ra, rb in zip(a, b, strict=False)]
 
 
 def matscale(a: Sequence[Sequence[float]], factor: float) -> Matrix:

@@ -60,11 +60,11 @@ class ControllerSlave(EyecosimSlave):
             setattr(self, f"u_max{i}", open_side if ch.u_max is None else ch.u_max)
         self._h = None
         self._controller = self._make_controller(limited=False)
-        for i, ch in enumerate(channels, start=1):
+        for i in range(1, len(channels) + 1):
             label = "φ" if i == 1 else "γ"
             self.add_real(f"r{i}", causality="input", unit="rad",
                           description=f"reference of channel {i} ({label}) [rad]")
-        for i, ch in enumerate(channels, start=1):
+        for i in range(1, len(channels) + 1):
             label = "φ" if i == 1 else "γ"
             self.add_real(f"y{i}", causality="input", unit="rad",
                           description=f"measured output of channel {i} ({label}) [rad]")

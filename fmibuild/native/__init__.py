@@ -4,8 +4,17 @@
 description: one source of truth for the variables) and writes a native FMU that needs only libc
 and libm. See `fmibuild.native.build` for the archive layout and docs/interop.md for hosts.
 """
-from .build import (ALLOWED_LIBRARIES, GLUE_C_FILES, NativeSource, build_native_fmu, c_compiler,
-                    compile_flags, fmi_headers, glue_files, native_problems)
+from .build import (
+                    ALLOWED_LIBRARIES,
+                    GLUE_C_FILES,
+                    NativeSource,
+                    build_native_fmu,
+                    c_compiler,
+                    compile_flags,
+                    fmi_headers,
+                    glue_files,
+                    native_problems,
+)
 from .guid import description_guid
 from .variables import NativeVariable, c_double, c_string, read_variables, variables_header
 

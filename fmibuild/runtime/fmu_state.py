@@ -127,7 +127,7 @@ def decode(data: bytes, model_name: str, guid: str, layout: str, counts: tuple[i
     if fmi_state not in (1, 2, 4, 8, 16):
         raise FmuStateError(f"FMI state {fmi_state} is not a state of this FMU")
     found = r.unpack("<4I", "the variable counts")
-    for n, expected, kind in zip(found, counts, ("Real", "Integer", "Boolean", "String")):
+    for n, expected, kind in zip(found, counts, ("Real", "Integer", "Boolean", "String"), strict=False):
         if n != expected:
             raise FmuStateError(f"the state has {n} {kind} variables; this FMU has {expected}")
     (n_model,) = r.unpack("<I", "the model state count")

@@ -346,7 +346,7 @@ class EyecosimSlave(FmuStateSupport, Fmi2Slave):
     def set_real(self, vrs, values):
         setters = self._setters[Real]
         try:
-            for vr, value in zip(vrs, values):
+            for vr, value in zip(vrs, values, strict=False):
                 setters[vr](value)
         except KeyError as exc:
             self._lookup(self._setters, Real, exc.args[0])
@@ -356,21 +356,21 @@ class EyecosimSlave(FmuStateSupport, Fmi2Slave):
         return [int(self._lookup(self._getters, Integer, vr)()) for vr in vrs]
 
     def set_integer(self, vrs, values):
-        for vr, value in zip(vrs, values):
+        for vr, value in zip(vrs, values, strict=False):
             self._lookup(self._setters, Integer, vr)(int(value))
 
     def get_boolean(self, vrs):
         return [bool(self._lookup(self._getters, Boolean, vr)()) for vr in vrs]
 
     def set_boolean(self, vrs, values):
-        for vr, value in zip(vrs, values):
+        for vr, value in zip(vrs, values, strict=False):
             self._lookup(self._setters, Boolean, vr)(bool(value))
 
     def get_string(self, vrs):
         return [str(self._lookup(self._getters, String, vr)()) for vr in vrs]
 
     def set_string(self, vrs, values):
-        for vr, value in zip(vrs, values):
+        for vr, value in zip(vrs, values, strict=False):
             self._lookup(self._setters, String, vr)(str(value))
 
     # ----------------------------------------------------------------------------- description

@@ -81,8 +81,8 @@ class FmuStateSupport:
         except FmuStateError as exc:
             self.report_error(f"FMU '{self.modelName}' instance '{self.instance_name}': fmi2SetFMUstate: {exc}")
             raise
-        for variables, values in zip(groups, (loaded.reals, loaded.integers, loaded.booleans, loaded.strings)):
-            for variable, value in zip(variables, values):
+        for variables, values in zip(groups, (loaded.reals, loaded.integers, loaded.booleans, loaded.strings), strict=False):
+            for variable, value in zip(variables, values, strict=False):
                 if variable.name == "last_error":
                     self.last_error = value
                 elif variable.causality.name != "output" and variable.setter is not None:

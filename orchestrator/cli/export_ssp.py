@@ -27,9 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Export the chosen run; errors go through the parser (exit code 2) with the file named."""
-    from orchestrator.scenario import ScenarioError, expand_runs, load_scenario
     from orchestrator.interop.ssp import SspError, default_saturation_fmu
     from orchestrator.interop.ssp_export import export_ssp
+    from orchestrator.scenario import ScenarioError, expand_runs, load_scenario
 
     parser = getattr(args, "parser", None)
 

@@ -98,11 +98,10 @@ def run_command(args: argparse.Namespace, options) -> int:
     from orchestrator.cosim.fmu_files import FmuFileError
     from orchestrator.cosim.master import RunConfigError
     from orchestrator.results.output_folder import OutputFolderError
+    from orchestrator.results.write_errors import ResultWriteError
     from orchestrator.scenario import ScenarioError
     from orchestrator.sweep.dask_executor import DaskExecutorError
     from orchestrator.sweep.run import RunSelectionError, SweepInterrupted, run_sweep
-
-    from orchestrator.results.write_errors import ResultWriteError
 
     err = sys.stderr
     for stream in (sys.stdout, sys.stderr):  # any text of a message or label prints, in any locale

@@ -43,8 +43,6 @@ import numpy as np
 
 from fmibuild.paths import datasheet_file
 
-from .config import ReferenceConfig
-
 __all__ = [
     "SignalError",
     "CsvTableError",

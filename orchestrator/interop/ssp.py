@@ -34,7 +34,6 @@ from pathlib import Path
 from xml.etree import ElementTree as ET
 
 from fmibuild.paths import fmu_dir
-
 from orchestrator.cosim.config import Connection, FmuInstance, RunConfig
 
 __all__ = ["SspError", "SSD_NAME", "ANNOTATION_TYPE", "as_components", "default_saturation_fmu", "PARAMETER_SET"]

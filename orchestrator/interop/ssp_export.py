@@ -11,10 +11,20 @@ from typing import Iterable, Mapping
 from xml.etree import ElementTree as ET
 
 from fmibuild.atomic import atomic_path
-
 from orchestrator.cosim.config import FmuInstance, RunConfig
-from .ssp import (ANNOTATION_TYPE, FMU_MIME, PARAMETER_SET, SSD_NAME, SspError, componentize,
-                  default_saturation_fmu, model_variables, qualified, variable_unit)
+
+from .ssp import (
+    ANNOTATION_TYPE,
+    FMU_MIME,
+    PARAMETER_SET,
+    SSD_NAME,
+    SspError,
+    componentize,
+    default_saturation_fmu,
+    model_variables,
+    qualified,
+    variable_unit,
+)
 
 __all__ = ["export_ssp"]
 

@@ -15,11 +15,20 @@ from xml.etree import ElementTree as ET
 from xml.parsers import expat
 
 from fmibuild.archive import max_fmu_bytes
-
 from orchestrator.cosim.config import Connection, FmuInstance, ReferenceConfig, RunConfig, SaturationConfig
 from orchestrator.cosim.fmu_files import private_folder, user_cache_dir
-from .ssp import (ANNOTATION_TYPE, DBL_MAX, FMU_MIME, NAMESPACES, SSD_NAME, SspError, model_variables,
-                  qualified, with_references)
+
+from .ssp import (
+    ANNOTATION_TYPE,
+    DBL_MAX,
+    FMU_MIME,
+    NAMESPACES,
+    SSD_NAME,
+    SspError,
+    model_variables,
+    qualified,
+    with_references,
+)
 
 __all__ = ["load_ssp", "parameter_set_names"]
 

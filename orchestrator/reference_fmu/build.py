@@ -67,7 +67,6 @@ def build_reference_fmu(dest_dir: str | os.PathLike | None = None) -> Path:
     package name.
     """
     from fmibuild.build import build_fmu, unique_package_name
-
     from orchestrator.cosim.fmu_files import private_folder, user_cache_dir
 
     source = reference_fmu_source()

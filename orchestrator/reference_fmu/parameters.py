@@ -12,8 +12,16 @@ import json
 from typing import Mapping
 
 from orchestrator.cosim.config import ReferenceConfig
-from orchestrator.cosim.reference_formulas import (CHANNELS, KIND_REALS, KINDS, NO_STOP, REALS, TABULATED,
-                                                   check_parameters, typed_parameters)
+from orchestrator.cosim.reference_formulas import (
+    CHANNELS,
+    KIND_REALS,
+    KINDS,
+    NO_STOP,
+    REALS,
+    TABULATED,
+    check_parameters,
+    typed_parameters,
+)
 from orchestrator.cosim.references import validate_params
 
 from .tables import read_table, table_text

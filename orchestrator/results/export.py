@@ -37,7 +37,6 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from fmibuild.atomic import atomic_open, atomic_path
-
 from orchestrator.cosim.config import RunConfig, RunResult
 
 from .forked import Forked, can_fork, in_processes

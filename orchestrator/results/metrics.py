@@ -178,7 +178,7 @@ def error_integrals(t, e, t0: float | None = None) -> tuple[float, float, float]
     integrals = (scale * float(_trapezoid(np.abs(unit), t)),
                  scale * (scale * float(_trapezoid(unit * unit, t))),
                  scale * float(_trapezoid(weight * np.abs(unit), t)))
-    for name, value in zip(("IAE", "ISE", "ITAE"), integrals):
+    for name, value in zip(("IAE", "ISE", "ITAE"), integrals, strict=False):
         if math.isinf(value):
             peak = "inf" if not np.all(np.isfinite(e) | np.isnan(e)) else f"{scale:.3g}"
             raise MetricsError(f"{name} overflows a double: the error reaches |e| = {peak}")
@@ -480,7 +480,7 @@ def text_table(header: Sequence[str], body: Sequence[Sequence[str]], numeric: Se
 
     def render(cells: Sequence[str]) -> str:
         return "  ".join(cell.rjust(w) if num else cell.ljust(w)
-                         for cell, w, num in zip(cells, widths, numeric)).rstrip()
+                         for cell, w, num in zip(cells, widths, numeric, strict=False)).rstrip()
 
     lines = [render(list(header)), "  ".join("-" * w for w in widths)]
     lines += [render(line) for line in body]

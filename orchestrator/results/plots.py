@@ -27,10 +27,11 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from orchestrator.cosim.config import RunConfig, RunResult
+from orchestrator.cosim.signals import make_signal, step_info
+
 from .figures import _CHANNELS, _draw_step_family, _draw_tracking_errors, _figure, save_figure, step_family_title
 from .forked import in_processes
-from .metrics import MetricsTable, has_plant, channel_signals
-from orchestrator.cosim.signals import make_signal, step_info
+from .metrics import MetricsTable, channel_signals, has_plant
 
 __all__ = [
     "PlotError",
@@ -289,7 +290,7 @@ def plot_tracking(results: Iterable[RunResult], path_stem: str | Path,
     for k, result in enumerate(results):
         color = f"C{k % 10}"
         curves = [_curve(result, by_id.get(result.run_id), index) for index in (1, 2)]
-        for curve, ax in zip(curves, axes[:2]):
+        for curve, ax in zip(curves, axes[:2], strict=False):
             ax.plot(curve.time, curve.output, color=color, linewidth=1.0,
                     label=result.run_id if ax is axes[0] else None)
             ax.plot(curve.time, curve.reference, color=color, linestyle="--", linewidth=0.8)

@@ -7,7 +7,7 @@
 from .checks import check_against_model_descriptions
 from .expand import expand_runs, run_of
 from .parse import SaturationLevel, Scenario, ScenarioConnection, SweepAxis, load_scenario, parse_scenario
-from .schema import ALGORITHMS, BUILTIN_FMUS, Field, SCHEMA, ScenarioError, schema_markdown
+from .schema import ALGORITHMS, BUILTIN_FMUS, SCHEMA, Field, ScenarioError, schema_markdown
 
 __all__ = [
     "ScenarioError", "Field", "SCHEMA", "BUILTIN_FMUS", "ALGORITHMS", "SaturationLevel",

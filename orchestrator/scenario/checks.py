@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from orchestrator.cosim.config import RunConfig
+
 from .schema import MAX_PROBLEMS, LineFinder, ScenarioError, did_you_mean, field_path
 from .variants import plant_axis_variants
 

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from orchestrator.cosim.config import Connection, FmuInstance, RunConfig, SaturationConfig
+
 from .parse import Scenario, id_part, saturation_label
 from .schema import ScenarioError
 
@@ -24,7 +25,7 @@ def run_of(scenario: Scenario, combination: Sequence[int], base_labels: Mapping[
     reference_set = next(iter(scenario.reference_sets), None)
     labels = dict(base_labels)
     id_parts: list[str] = []
-    for axis, index in zip(axes, combination):
+    for axis, index in zip(axes, combination, strict=False):
         value = axis.values[index]
         labels[axis.name] = axis.labels[index]
         id_parts.append(axis.id_parts[index])
@@ -36,7 +37,7 @@ def run_of(scenario: Scenario, combination: Sequence[int], base_labels: Mapping[
             block_level = value  # type: ignore[assignment]
         elif axis.name == "reference":
             reference_set = str(value)
-    for axis, index in zip(axes, combination):  # parameter axes override variants
+    for axis, index in zip(axes, combination, strict=False):  # parameter axes override variants
         if "." in axis.name:
             instance, parameter = axis.name.split(".", 1)
             fmus[instance][1][parameter] = axis.values[index]  # type: ignore[assignment]

@@ -13,12 +13,22 @@ from pathlib import Path
 
 from fmibuild import paths as _paths
 from fmibuild.archive import parse_byte_size
-
 from orchestrator.cosim import references as _references
 from orchestrator.cosim.config import FmuInstance, ReferenceConfig
+
 from .parsed import SaturationLevel, Scenario, ScenarioConnection, SweepAxis, id_part, saturation_label
-from .schema import (BUILTIN_FMUS, SCHEMA_TREE, STEP_TOLERANCE, VARIABLE_PATTERN, Checker, ScenarioError, check_structure,
-                     did_you_mean, field_path, toml_key)
+from .schema import (
+    BUILTIN_FMUS,
+    SCHEMA_TREE,
+    STEP_TOLERANCE,
+    VARIABLE_PATTERN,
+    Checker,
+    ScenarioError,
+    check_structure,
+    did_you_mean,
+    field_path,
+    toml_key,
+)
 from .sweep_axes import SweepAxesMixin, saturation_block
 from .time_grid import check_time_grid
 

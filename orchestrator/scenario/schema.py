@@ -15,7 +15,6 @@ from controller_fmu.names import CONTROLLER_NAMES
 from orchestrator.cosim import references as _references
 from orchestrator.cosim.config import ALGORITHMS
 
-
 #: FMU names a scenario may give without a path (looked up in the FMU folder).
 BUILTIN_FMUS: tuple[str, ...] = ("DiamondRobot", *CONTROLLER_NAMES, "Saturation")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")

@@ -9,10 +9,10 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from orchestrator.cosim.config import SaturationConfig
+
 from .parsed import SaturationLevel, ScenarioConnection, SweepAxis, format_number, id_part, saturation_label
 from .schema import PARAMETER_AXIS_PATTERN, Checker, did_you_mean, field_path
-from .variants import (LAZY_MONTE_CARLO_FROM, ChainedSequence, MonteCarloAxis, monte_carlo_robots,
-                       plant_axis_variants)
+from .variants import LAZY_MONTE_CARLO_FROM, ChainedSequence, MonteCarloAxis, monte_carlo_robots, plant_axis_variants
 
 __all__ = ["SweepAxesMixin", "saturation_block"]
 

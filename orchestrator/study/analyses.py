@@ -32,7 +32,7 @@ def gravity_sags():
 
 def nominal_channels() -> dict[str, control.TransferFunction]:
     """{channel: the exact nominal inner loop Kp/(s² + Kd s + Kp)} of the robot's default parameters."""
-    return {name: control.tf(list(num), list(den)) for name, (num, den) in zip(("phi", "gamma"), inner_loop_channels())}
+    return {name: control.tf(list(num), list(den)) for name, (num, den) in zip(("phi", "gamma"), inner_loop_channels(), strict=False)}
 
 
 def model_gains(problem) -> dict[str, float]:

@@ -9,8 +9,17 @@ from __future__ import annotations
 import math
 from typing import Mapping, Sequence
 
-from .claims import (NOTE_DSCALE_ORDER, NOTE_IDENTIFIED, NOTE_MUSYN_START, NOTE_PID_TUNING, NOTE_SAMPLED_HF,
-                     SPEC_TEXT, SYMBOL, Claim, fmt)
+from .claims import (
+    NOTE_DSCALE_ORDER,
+    NOTE_IDENTIFIED,
+    NOTE_MUSYN_START,
+    NOTE_PID_TUNING,
+    NOTE_SAMPLED_HF,
+    SPEC_TEXT,
+    SYMBOL,
+    Claim,
+    fmt,
+)
 from .paper import PAPER, RP_MU_LIMIT, WT_PEAK_ABOUT, meets_step_spec
 
 __all__ = ["design_claims", "model_gain_claims", "uncertainty_claims", "GAMMA_TOL", "MU_TOL", "WT_TOL"]

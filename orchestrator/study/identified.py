@@ -24,8 +24,8 @@ from __future__ import annotations
 import functools
 import math
 import os
-from pathlib import Path
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
@@ -352,7 +352,7 @@ def _continuous_margin(weight: WeightFit, nominal: SecondOrderModel, models, fin
     profiles = multiplicative_profiles(nominal, models, fine)
     mag = weight.magnitude(fine)
     margin = weight_bound_margin(weight.W, fine, profiles)
-    for model, profile in zip(models, profiles):
+    for model, profile in zip(models, profiles, strict=False):
         if not np.any(profile > 0):
             continue
         k = int(np.argmax(profile / mag))

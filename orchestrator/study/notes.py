@@ -7,9 +7,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from plant_fmu.free_response import Corner, Sag
 from plant_fmu.runtime.datasheet import load_datasheet
 from plant_fmu.runtime.factors import FACTORS
-from plant_fmu.free_response import Corner, Sag
 from plant_fmu.runtime.kinematics import workspace_limits
 from plant_fmu.runtime.robot import PlantConfig
 

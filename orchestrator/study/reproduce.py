@@ -67,7 +67,6 @@ def _write_manifest(stage: Path, presets, started: float) -> None:
     import datetime
 
     from fmibuild.atomic import write_text
-
     from orchestrator.results.export import git_revision, package_versions
     from orchestrator.results.output_folder import list_files
 
@@ -84,9 +83,8 @@ def _write_manifest(stage: Path, presets, started: float) -> None:
 def _build_plant(fmu_dir: Path) -> dict[str, Path]:
     """The robot and saturation FMUs: native in fmu_dir (pythonfmu flavour in fmu_dir/python)."""
     from controller_fmu.fmu_build import build_native_saturation_fmu, build_saturation_fmu
-    from plant_fmu.build import build_native_plant_fmu, build_plant_fmu
-
     from orchestrator.fmu_build import build_default_flavour
+    from plant_fmu.build import build_native_plant_fmu, build_plant_fmu
 
     return {"DiamondRobot": build_default_flavour(build_plant_fmu, build_native_plant_fmu, fmu_dir),
             "Saturation": build_default_flavour(build_saturation_fmu, build_native_saturation_fmu, fmu_dir)}
@@ -123,12 +121,11 @@ def _design(started, designs: Path) -> dict:
 def _build_controllers(preset: str, designs: Path, fmu_dir: Path, shared: dict[str, Path]) -> Path:
     """The preset's controller FMUs in fmu_dir/<preset>/, next to links to the robot and saturation."""
     from controller_fmu.fmu_build import build_controller_fmu, build_native_controller_fmu
-
     from orchestrator.fmu_build import build_default_flavour
 
     target = fmu_dir / preset
     target.mkdir(parents=True, exist_ok=True)
-    for name, path in shared.items():
+    for _name, path in shared.items():
         link = target / path.name
         if link.exists() or link.is_symlink():
             link.unlink()
@@ -214,13 +211,12 @@ class _Report:
 def _robot_notes(rep: _Report, shared: dict[str, Path]) -> None:
     """Fig. 3 (the IDC's decoupling on the robot FMU) and the gravity sag of the perturbed robots."""
     from orchestrator.study.identified import cross_coupling_response
+    from plant_fmu.variants import plant_variants
 
     from . import design_figures as df
     from .analyses import gravity_sags
     from .notes import gravity_note
     from .report import Figure
-
-    from plant_fmu.variants import plant_variants
 
     # a perturbed robot: on the nominal one the IDC cancels the coupling exactly (y2 = 0 to rounding),
     # which shows nothing; the first perturbed robot's coupling is what the inner loop leaves
@@ -244,7 +240,7 @@ def _robot_notes(rep: _Report, shared: dict[str, Path]) -> None:
 def _design_stage(rep: _Report, preset: str, design, shared: dict[str, Path]):
     """One preset's design: its claims, its controller FMUs, its design figures."""
     from .analyses import model_gains, sampled_mu_details, weight_ratio
-    from .design_claims import design_claims, model_gain_claims, uncertainty_claims
+    from .design_claims import design_claims, model_gain_claims
     from .figure_sets import design_figure_set
 
     summary_path = rep.designs / preset / "summary.json"
@@ -262,10 +258,9 @@ def _design_stage(rep: _Report, preset: str, design, shared: dict[str, Path]):
     rep.figure_list += rep.stages.run(f"design figures ({preset})",
                                       lambda: design_figure_set(preset, design, rep.designs, rep.figures))
     rep.claims += _uncertainty_claims(preset, design, gains)
+    from .alpha import alpha_note, scenario_steps
     from .noise import noise_claims, noise_table
     from .readable import controller_notes
-
-    from .alpha import alpha_note, scenario_steps
 
     rep.details += controller_notes(rep.designs, preset, summary, scenario_steps(LARGE_STEP_SCENARIO))
     rep.details.append(alpha_note(preset, summary))

@@ -11,8 +11,16 @@ import math
 import statistics
 from typing import Iterable, Mapping, Sequence
 
-from .claims import (NOTE_GRAVITY_START, NOTE_LIMITS, NOTE_PID_TUNING, NOTE_ROBUSTNESS, NOTE_WINDUP, SPEC_TEXT,
-                     SYMBOL, Claim)
+from .claims import (
+    NOTE_GRAVITY_START,
+    NOTE_LIMITS,
+    NOTE_PID_TUNING,
+    NOTE_ROBUSTNESS,
+    NOTE_WINDUP,
+    SPEC_TEXT,
+    SYMBOL,
+    Claim,
+)
 from .paper import OVERSHOOT_LIMIT_PCT, ROBOTS, RP_MU_LIMIT, meets_step_spec
 
 __all__ = ["step_spec_claims", "saturation_claims", "sweep_claims", "step_size_claims", "STUDIES"]
@@ -170,8 +178,8 @@ def _fold_saturations(claims: list[Claim]) -> list[Claim]:
         first = group[0]
         out.append(Claim(first.preset, first.kind, f"{controller}, saturation {' / '.join(levels)}:"
                          + first.claim.split(":", 1)[1], first.paper,
-                         "; ".join(f"{level}: {c.ours}" for level, c in zip(levels, group)), first.status,
-                         first.reason, {level: dict(c.values) for level, c in zip(levels, group)}, first.source,
+                         "; ".join(f"{level}: {c.ours}" for level, c in zip(levels, group, strict=False)), first.status,
+                         first.reason, {level: dict(c.values) for level, c in zip(levels, group, strict=False)}, first.source,
                          first.notes))
     return out
 

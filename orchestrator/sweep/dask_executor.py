@@ -48,8 +48,8 @@ from pathlib import Path
 from typing import Mapping, Sequence
 
 from fmibuild.paths import import_root
-
 from orchestrator.cosim.config import RunConfig, RunResult
+
 from .executors import Progress, _death_reason, check_run_timeout, run_time_limit, time_limit_error
 
 __all__ = ["DaskExecutorError", "DaskExecutor", "run_isolated", "shipped_fmu_path", "IN_FLIGHT_PER_THREAD",

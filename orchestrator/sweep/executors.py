@@ -194,8 +194,15 @@ def _worker_main(connection, memory_limit: int | None = None) -> None:
     environment's or the default; 0 = none); a run that fails of it says so and retires the worker.
     """
     from orchestrator.cosim.master import fatal_count, run_safely
-    from .memory_limit import (apply_memory_limit, current_memory_limit, default_memory_limit, is_memory_failure,
-                               memory_note, memory_limit as resolve_limit)
+
+    from .memory_limit import (
+        apply_memory_limit,
+        current_memory_limit,
+        default_memory_limit,
+        is_memory_failure,
+        memory_note,
+    )
+    from .memory_limit import memory_limit as resolve_limit
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops us
     _die_with_parent()

@@ -25,7 +25,13 @@ from orchestrator.cosim.fmu_files import read_fmu_info
 from orchestrator.cosim.master import check_run_config
 from orchestrator.interop.ssp_run import prepare_ssp
 from orchestrator.results.export import (
-    build_manifest, run_csv_name, write_hdf5, write_hdf5_and_mat, write_manifest, write_manifest_streamed, write_mat,
+    build_manifest,
+    run_csv_name,
+    write_hdf5,
+    write_hdf5_and_mat,
+    write_manifest,
+    write_manifest_streamed,
+    write_mat,
     write_run_csvs,
 )
 from orchestrator.results.metrics import compute_metrics

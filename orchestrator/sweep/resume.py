@@ -31,17 +31,18 @@ import re
 import signal
 import sys
 import threading
-from pathlib import Path
 from collections.abc import Sequence
+from pathlib import Path
 from typing import IO, Mapping
 
 from orchestrator.cosim.config import RunConfig, RunResult
-from .collect import Collector
-from .spool import RunSpool, SpooledResults
-from .executors import Executor, Progress
+from orchestrator.cosim.references import FloatTable
 from orchestrator.results.export import config_json
 from orchestrator.results.run_file import RunFileError, read_run_file, read_run_metrics, write_run_file
-from orchestrator.cosim.references import FloatTable
+
+from .collect import Collector
+from .executors import Executor, Progress
+from .spool import RunSpool, SpooledResults
 
 __all__ = ["STORE_FORMAT", "RESUME_CHUNK", "RunStoreError", "run_key", "RunStore", "ResumingExecutor"]
 
@@ -334,7 +335,7 @@ class ResumingExecutor:
         if len(configs) > RESUME_CHUNK:  # a huge sweep: look up and run a chunk at a time
             return self._results(self._run_in_chunks(configs, progress))
         results: list[RunResult | None] = [self._load(config, i) for i, config in enumerate(configs)]
-        todo = [(i, c) for i, (c, r) in enumerate(zip(configs, results)) if r is None]
+        todo = [(i, c) for i, (c, r) in enumerate(zip(configs, results, strict=False)) if r is None]
         if self.spool is not None:
             results = []  # spooled: nothing of a run stays here
         self.resumed = len(configs) - len(todo)
@@ -347,7 +348,7 @@ class ResumingExecutor:
         if todo:
             todo_configs = _Tracked([c for _, c in todo], positions=[i for i, _ in todo])
             fresh = self._run_storing(todo_configs, progress)
-            for (index, _), result in zip(todo, fresh):
+            for (index, _), result in zip(todo, fresh, strict=False):
                 results[index] = result
         return self._results(results)  # type: ignore[arg-type]
 
@@ -395,7 +396,7 @@ class ResumingExecutor:
             if not chunk:
                 break
             loaded = [self._load(config, offset + i) for i, config in enumerate(chunk)]
-            todo = _Tracked([c for c, r in zip(chunk, loaded) if r is None],
+            todo = _Tracked([c for c, r in zip(chunk, loaded, strict=False) if r is None],
                             positions=[offset + i for i, r in enumerate(loaded) if r is None])
             for result in loaded:
                 if result is not None and progress is not None:

@@ -23,8 +23,15 @@ from pathlib import Path
 from ..runtime.datasheet import LINK_NAMES, Datasheet, load_datasheet
 from ..runtime.inner_loop import CORIOLIS_RATE_MARGIN, GRAVITY_RATE, TORQUE_RATE, VISCOUS_RATE
 from ..runtime.integrator import MAX_RATE_TIMES_STEP, MAX_SUBSTEPS
-from ..runtime.robot import (INPUT_INFO, INPUT_MODE_SETPOINT, OUTPUT_INFO, PARAMETER_INFO, Plant, PlantConfig,
-                             _range_text)
+from ..runtime.robot import (
+    INPUT_INFO,
+    INPUT_MODE_SETPOINT,
+    OUTPUT_INFO,
+    PARAMETER_INFO,
+    Plant,
+    PlantConfig,
+    _range_text,
+)
 from ..runtime.states import ACCELERATIONS, STATES
 from .files import C_DIR, DATA_NAME, HEADER_NAME, MODEL_FILES, SOURCE_NAME
 

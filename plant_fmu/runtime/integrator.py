@@ -46,11 +46,11 @@ def rk4(f: Callable[[float, Sequence[float]], Sequence[float]], t: float, y: Seq
     for index in range(substeps):
         t0 = t + index * dt
         k1 = f(t0, state)
-        k2 = f(t0 + 0.5 * dt, tuple(s + 0.5 * dt * k for s, k in zip(state, k1)))
-        k3 = f(t0 + 0.5 * dt, tuple(s + 0.5 * dt * k for s, k in zip(state, k2)))
-        k4 = f(t0 + dt, tuple(s + dt * k for s, k in zip(state, k3)))
+        k2 = f(t0 + 0.5 * dt, tuple(s + 0.5 * dt * k for s, k in zip(state, k1, strict=False)))
+        k3 = f(t0 + 0.5 * dt, tuple(s + 0.5 * dt * k for s, k in zip(state, k2, strict=False)))
+        k4 = f(t0 + dt, tuple(s + dt * k for s, k in zip(state, k3, strict=False)))
         state = tuple(s + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
-                      for s, a, b, c, d in zip(state, k1, k2, k3, k4))
+                      for s, a, b, c, d in zip(state, k1, k2, k3, k4, strict=False))
     return state
 
 

@@ -24,8 +24,7 @@ from typing import Mapping, NamedTuple
 from .datasheet import Datasheet, load_datasheet
 from .dynamics import FastDynamics, FastGeometry, LinkFactors, make_terms_evaluator
 from .factors import FACTORS, link_factors
-from .inner_loop import (DEFAULT_KD, DEFAULT_KP, InverseDynamicsController, closed_loop_rate,
-                         inertia_scales)
+from .inner_loop import DEFAULT_KD, DEFAULT_KP, InverseDynamicsController, closed_loop_rate, inertia_scales
 from .integrator import MAX_RATE_TIMES_STEP, IntegratorError, rk4_second_order, substeps_for
 from .kinematics import WorkspaceError, check_workspace, opening_angle, tool_tip, workspace_limits
 

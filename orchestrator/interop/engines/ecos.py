@@ -22,6 +22,7 @@ from xml.sax.saxutils import quoteattr
 
 from orchestrator.cosim.config import RunConfig, RunResult
 from orchestrator.cosim.master import time_grid
+
 from .common import EngineError, checked_fmus, make_result, recorded_variables
 
 __all__ = ["simulate_ecos", "simulate_ecos_cli", "ecos_executable", "ENGINE"]
@@ -82,7 +83,7 @@ def simulate_ecos(run: RunConfig | str | os.PathLike, *, saturation_fmu: str | o
     failures: list[str] = []
 
     def sample() -> None:
-        for column, identifier in zip(columns, identifiers):
+        for column, identifier in zip(columns, identifiers, strict=False):
             try:
                 column.append(simulation.get_real(identifier))
             except Exception as exc:  # ecos: unknown identifier
@@ -110,7 +111,7 @@ def simulate_ecos(run: RunConfig | str | os.PathLike, *, saturation_fmu: str | o
         if structure is not None:
             structure.free()
     units = {f"{i}.{v}": infos[i].variable(v).unit for i, v in wanted}
-    return make_result(system, n_steps, {f"{i}.{v}": column for (i, v), column in zip(wanted, columns)},
+    return make_result(system, n_steps, {f"{i}.{v}": column for (i, v), column in zip(wanted, columns, strict=False)},
                        units, _time.perf_counter() - wall_start, ENGINE)
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from orchestrator.cosim.config import RunConfig, RunResult
 from orchestrator.cosim.master import time_grid
+
 from .common import EngineError, checked_fmus, make_result, nanoseconds, recorded_variables
 
 __all__ = ["simulate_libcosim", "ENGINE"]
@@ -34,8 +35,8 @@ def _lib():
 
 
 def _create_execution(start_ns: int, step_ns: int):
+    from libcosimpy._internal import libcosimc, wrap_function
     from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy._internal import wrap_function, libcosimc
 
     create = wrap_function(lib=libcosimc(), funcname="cosim_execution_create",
                            argtypes=[ctypes.c_int64, ctypes.c_int64], restype=ctypes.POINTER(CosimExecution))
