@@ -75,7 +75,7 @@ def _sweep_peak(folder: Path, gains: int) -> tuple[int, int]:
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert report.status == 0 and len(report.sweep.results) == 2 * gains
+    assert report.status == "ok" and len(report.sweep.results) == 2 * gains
     assert (folder / f"out{gains}" / "metrics.csv").read_text().count("\n") == 1 + 2 * 2 * gains  # 2 channels
     return 2 * gains, peak - baseline["bytes"]
 
@@ -106,14 +106,14 @@ def test_a_spooled_sweep_resumes_to_the_files_of_an_uninterrupted_one(tmp_path):
     scenario.write_text(toy_loop_scenario("M", stop_time=0.2, step_size=0.01, gains=(1.0, 2.0, 3.0, 4.0)))
     out = tmp_path / "out"
     first = run_sweep(SweepOptions(scenario, out=out, signals="none", executor=Executor()))
-    assert first.status == 0
+    assert first.status == "ok"
     metrics, manifest = (out / "metrics.csv").read_bytes(), json.loads((out / "manifest.json").read_text())
     entries = sorted((out / "store").glob("*.h5"))
     assert len(entries) == 8
     for entry in entries[::3]:
         entry.unlink()
     again = run_sweep(SweepOptions(scenario, out=out, signals="none", executor=Executor()))
-    assert again.status == 0 and (out / "metrics.csv").read_bytes() == metrics
+    assert again.status == "ok" and (out / "metrics.csv").read_bytes() == metrics
     rerun = json.loads((out / "manifest.json").read_text())
     assert ([(r["run_id"], r["status"], r["labels"]) for r in rerun["runs"]]
             == [(r["run_id"], r["status"], r["labels"]) for r in manifest["runs"]])

@@ -58,7 +58,7 @@ class RunSpool:
         """One finished run (``stored``: its store entry's file name; ``rows``: its metric rows)."""
         record = {"run_id": result.run_id, "labels": dict(result.labels), "status": result.status,
                   "error": result.error, "wall_time_s": result.wall_time_s, "fmu_time_s": result.fmu_time_s,
-                  "loop": result.loop, "stored": stored, "rows": rows, "skipped": skipped}
+                  "loop": result.loop, "start": result.start, "stored": stored, "rows": rows, "skipped": skipped}
         line = f"{int(index)}\t{json.dumps(record, ensure_ascii=True, allow_nan=True, default=str)}\n"
         with self._lock:
             self._handle.write(line.encode("ascii"))
@@ -118,7 +118,7 @@ def _result(record: Mapping, unstored: Mapping[str, RunResult]) -> RunResult:
         return unstored[record["run_id"]]
     return RunResult(run_id=record["run_id"], labels=record["labels"], status=record["status"],
                      error=record["error"], wall_time_s=record["wall_time_s"], fmu_time_s=record["fmu_time_s"],
-                     loop=record["loop"])
+                     loop=record["loop"], start=str(record.get("start", "")))
 
 
 class SpooledResults(Sequence):
