@@ -91,9 +91,10 @@ def _number(kind: str, params: Mapping[str, object], name: str, default: object 
         raise SignalError(
             f"reference kind '{kind}': parameter '{name}' must be a finite number; "
             f"got {value!r} ({type(value).__name__})")
-    if positive and value <= 0:
+    number = float(value)  # type: ignore[arg-type]  # _is_number: an int or float, not a bool
+    if positive and number <= 0:
         raise SignalError(f"reference kind '{kind}': parameter '{name}' must be > 0; got {value!r}")
-    return float(value)  # type: ignore[arg-type]
+    return number
 
 
 def _numbers(kind: str, params: Mapping[str, object], name: str) -> tuple[float, ...]:
@@ -261,11 +262,12 @@ def _validate_csv(p: Mapping[str, object], base_dir: str | Path | None) -> dict[
             if len(times) != len(values):
                 raise SignalError(f"reference kind 'csv': 'values' has {len(values)} entries; "
                                   f"expected {len(times)} (the length of 'times')")
-            out = {"column": column, "time_column": time_column, "times": times, "values": values}
+            checked: dict[str, object] = {"column": column, "time_column": time_column, "times": times,
+                                          "values": values}
             if isinstance(p.get("file"), str):
-                out["file"] = p["file"]
-            return out
-        times, values = _numbers("csv", p, "times"), _numbers("csv", p, "values")
+                checked["file"] = p["file"]
+            return checked
+        times, values = _numbers("csv", p, "times"), _numbers("csv", p, "values")  # type: ignore[assignment]
         if len(times) != len(values):
             raise SignalError(f"reference kind 'csv': 'values' has {len(values)} entries; "
                               f"expected {len(times)} (the length of 'times')")
@@ -273,7 +275,7 @@ def _validate_csv(p: Mapping[str, object], base_dir: str | Path | None) -> dict[
             if not times[index] > times[index - 1]:
                 raise SignalError(f"reference kind 'csv': 'times' must be strictly increasing; "
                                   f"times[{index}] = {times[index]!r} after {times[index - 1]!r}")
-        out = {"column": column, "time_column": time_column, "times": times, "values": values}
+        out: dict[str, object] = {"column": column, "time_column": time_column, "times": times, "values": values}
         if isinstance(p.get("file"), str):
             out["file"] = p["file"]
         return out

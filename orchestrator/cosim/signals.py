@@ -93,7 +93,7 @@ class ReferenceSignal:
         return {"kind": self.kind, "params": self.params}
 
     def __setstate__(self, state):
-        self.__init__(state["kind"], state["params"])
+        type(self).__init__(self, state["kind"], state["params"])
 
     def __repr__(self) -> str:
         shown = {k: v for k, v in self.params.items() if k not in ("times", "values") or
@@ -123,6 +123,7 @@ def step_info(reference: ReferenceConfig) -> tuple[float, float, float] | None:
     if reference.kind != "step":
         return None
     p = validate_params("step", reference.params)
-    if p["amplitude"] == 0:
+    time, initial, amplitude = (float(p[name]) for name in ("time", "initial", "amplitude"))  # type: ignore[arg-type]
+    if amplitude == 0:
         return None
-    return p["time"], p["initial"], p["initial"] + p["amplitude"]
+    return time, initial, initial + amplitude
